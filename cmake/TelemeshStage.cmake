@@ -1,0 +1,53 @@
+# Warnings that project targets treat as errors (STYLE.md habit 13).
+set(TELEMESH_WARNINGS -Wall -Wextra -Wpedantic -Wconversion -Wshadow -Werror)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  # GCC 12 at -O3 reports std::vector<small struct>::resize as writing into a region of size 0 (false positives,
+  # GCC bugs 105651 and 106199); the sanitizer build checks real overflows.
+  list(APPEND TELEMESH_WARNINGS -Wno-stringop-overflow)
+endif()
+
+# telemesh_add_stage(NAME SOURCES ... DEPENDS ... [PUBLIC_LIBS ...] [PRIVATE_LIBS ...])
+# Builds the static library telemesh_<NAME>, aliased telemesh::<NAME>. DEPENDS lists other stages; the allowed
+# edges are in docs/ARCHITECTURE.md and checked by scripts/check-deps.
+function(telemesh_add_stage name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPENDS;PUBLIC_LIBS;PRIVATE_LIBS" ${ARGN})
+  add_library(telemesh_${name} STATIC ${ARG_SOURCES})
+  add_library(telemesh::${name} ALIAS telemesh_${name})
+  target_include_directories(telemesh_${name} PUBLIC ${PROJECT_SOURCE_DIR}/src)
+  target_compile_options(telemesh_${name} PRIVATE ${TELEMESH_WARNINGS})
+  foreach(dep IN LISTS ARG_DEPENDS)
+    target_link_libraries(telemesh_${name} PUBLIC telemesh::${dep})
+  endforeach()
+  target_link_libraries(telemesh_${name} PUBLIC ${ARG_PUBLIC_LIBS} PRIVATE ${ARG_PRIVATE_LIBS})
+  set_property(GLOBAL APPEND PROPERTY TELEMESH_STAGES telemesh::${name})
+endfunction()
+
+# telemesh_add_feature(NAME): records an optional feature that this build has, for `telemesh --version`.
+function(telemesh_add_feature name)
+  set_property(GLOBAL APPEND PROPERTY TELEMESH_FEATURES ${name})
+endfunction()
+
+# telemesh_add_test(NAME SOURCES ... LIBS ...): one GoogleTest executable registered with CTest.
+function(telemesh_add_test name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_compile_options(${name} PRIVATE ${TELEMESH_WARNINGS})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} telemesh_test_support GTest::gtest GTest::gmock GTest::gtest_main)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "TELEMESH_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+endfunction()
+
+# telemesh_add_bench(NAME SOURCES ... LIBS ...): one Google Benchmark executable.
+function(telemesh_add_bench name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_compile_options(${name} PRIVATE ${TELEMESH_WARNINGS})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} benchmark::benchmark benchmark::benchmark_main)
+endfunction()
+
+# telemesh_add_fuzzer(NAME SOURCES ... LIBS ...): one libFuzzer target.
+function(telemesh_add_fuzzer name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS})
+  target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+endfunction()

@@ -1,0 +1,255 @@
+#include "telemesh/io/rig_folder.hpp"
+
+#include <algorithm>
+#include <charconv>
+#include <sstream>
+
+#include <fmt/format.h>
+
+#include "telemesh/io/file.hpp"
+#include "telemesh/io/image_codec.hpp"
+#include "telemesh/io/rig_json.hpp"
+
+namespace telemesh::io {
+namespace fs = std::filesystem;
+namespace {
+
+constexpr const char* kIndexHeader = "frame,sensor,t_capture_ns,depth,color,mask";
+
+std::string ImagePath(const std::string& sensor, const char* kind, std::int64_t index, const std::string& ext) {
+  return fmt::format("{}/{}/{:06d}{}", sensor, kind, index, ext);
+}
+
+// Splits one CSV line of plain fields (no quoting: paths in a rig folder never hold commas).
+std::vector<std::string_view> SplitCsv(std::string_view line) {
+  std::vector<std::string_view> out;
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t comma = line.find(',', start);
+    out.push_back(line.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start));
+    if (comma == std::string_view::npos) break;
+    start = comma + 1;
+  }
+  return out;
+}
+
+template <typename T>
+bool ParseInt(std::string_view s, T& out) {
+  const auto r = std::from_chars(s.data(), s.data() + s.size(), out);
+  return r.ec == std::errc() && r.ptr == s.data() + s.size();
+}
+
+bool SafeRelativePath(std::string_view p) {
+  if (p.empty() || p.front() == '/') return false;
+  return p.find("..") == std::string_view::npos;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------- writer
+
+Expected<RigFolderWriter> RigFolderWriter::Create(const fs::path& dir, const Rig& rig,
+                                                  const RigFolderWriteOptions& options) {
+  TELEMESH_RETURN_IF_ERROR(rig.Validate());
+  if (options.color_extension != ".jpg" && options.color_extension != ".png") {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("colour extension '{}' is not .jpg or .png", options.color_extension));
+  }
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot create folder: {}", dir.string(), ec.message()));
+  TELEMESH_RETURN_IF_ERROR(WriteRigJson(dir / "rig.json", rig));
+  RigFolderWriter w;
+  w.dir_ = dir;
+  w.rig_ = rig;
+  w.options_ = options;
+  const fs::path index = dir / "frames.csv";
+  w.index_ = std::fopen(index.c_str(), "wb");
+  if (!w.index_) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot create", index.string()));
+  std::fprintf(w.index_, "%s\n", kIndexHeader);
+  std::fflush(w.index_);
+  return w;
+}
+
+RigFolderWriter::RigFolderWriter(RigFolderWriter&& o) noexcept
+    : dir_(std::move(o.dir_)), rig_(std::move(o.rig_)), options_(std::move(o.options_)), index_(o.index_) {
+  o.index_ = nullptr;
+}
+
+RigFolderWriter& RigFolderWriter::operator=(RigFolderWriter&& o) noexcept {
+  if (this != &o) {
+    (void)Close();
+    dir_ = std::move(o.dir_);
+    rig_ = std::move(o.rig_);
+    options_ = std::move(o.options_);
+    index_ = o.index_;
+    o.index_ = nullptr;
+  }
+  return *this;
+}
+
+RigFolderWriter::~RigFolderWriter() { (void)Close(); }
+
+Status RigFolderWriter::Write(std::int64_t frame_index, const RGBDFrame& frame) {
+  if (!index_) return MakeError(ErrorCode::kInvalidArgument, fmt::format("{}: writer is closed", dir_.string()));
+  if (frame.sensor_id >= rig_.size()) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("frame {}: sensor {} is not in the rig of {} sensors", frame_index, frame.sensor_id,
+                                 rig_.size()));
+  }
+  if (frame_index < 0) return MakeError(ErrorCode::kInvalidArgument, fmt::format("frame index {} < 0", frame_index));
+  const std::string& name = rig_.sensors[frame.sensor_id].name;
+  const std::string depth = ImagePath(name, "depth", frame_index, ".png");
+  TELEMESH_RETURN_IF_ERROR(WriteDepthPng(dir_ / depth, frame.depth.raw.view(), options_.png_level));
+  std::string color, mask;
+  if (!frame.color.empty()) {
+    color = ImagePath(name, "color", frame_index, options_.color_extension);
+    TELEMESH_RETURN_IF_ERROR(WriteColorImage(dir_ / color, frame.color.view(), options_.jpeg_quality));
+  }
+  if (!frame.mask.empty()) {
+    mask = ImagePath(name, "mask", frame_index, ".png");
+    TELEMESH_RETURN_IF_ERROR(WriteMaskPng(dir_ / mask, frame.mask.view(), options_.png_level));
+  }
+  std::fprintf(index_, "%lld,%u,%lld,%s,%s,%s\n", static_cast<long long>(frame_index), frame.sensor_id,
+               static_cast<long long>(frame.t_capture_ns), depth.c_str(), color.c_str(), mask.c_str());
+  if (std::fflush(index_) != 0) {
+    return MakeError(ErrorCode::kIo, fmt::format("{}: cannot append to frames.csv", dir_.string()));
+  }
+  return {};
+}
+
+Status RigFolderWriter::Write(const FrameSet& set) {
+  for (const RGBDFrame& f : set.frames) TELEMESH_RETURN_IF_ERROR(Write(set.index, f));
+  return {};
+}
+
+Status RigFolderWriter::Close() {
+  if (!index_) return {};
+  const bool ok = std::fclose(index_) == 0;
+  index_ = nullptr;
+  if (!ok) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot close frames.csv", dir_.string()));
+  return {};
+}
+
+// ---------------------------------------------------------------------------------------------- reader
+
+Expected<std::unique_ptr<RigFolderSource>> RigFolderSource::Open(const fs::path& dir) {
+  auto src = std::make_unique<RigFolderSource>();
+  src->dir_ = dir;
+  TELEMESH_ASSIGN_OR_RETURN(src->rig_, ReadRigJson(dir / "rig.json"));
+  const fs::path index_path = dir / "frames.csv";
+  TELEMESH_ASSIGN_OR_RETURN(std::string text, ReadFileText(index_path, 1u << 30));
+  std::istringstream lines(text);
+  std::string line;
+  std::size_t line_no = 0;
+  while (std::getline(lines, line)) {
+    ++line_no;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) continue;
+    if (line_no == 1) {
+      if (line != kIndexHeader) {
+        return MakeError(ErrorCode::kCorrupt, fmt::format("{}:1: header is '{}', expected '{}'", index_path.string(),
+                                                          line, kIndexHeader));
+      }
+      continue;
+    }
+    const auto f = SplitCsv(line);
+    auto bad = [&](const std::string& what) {
+      return MakeError(ErrorCode::kCorrupt, fmt::format("{}:{}: {}", index_path.string(), line_no, what));
+    };
+    if (f.size() != 6) return bad(fmt::format("{} fields, expected 6", f.size()));
+    RigFolderEntry e;
+    if (!ParseInt(f[0], e.frame_index) || e.frame_index < 0) return bad(fmt::format("frame '{}' is not an index", f[0]));
+    if (!ParseInt(f[1], e.sensor_id) || e.sensor_id >= src->rig_.size()) {
+      return bad(fmt::format("sensor '{}' is not one of the rig's {} sensors", f[1], src->rig_.size()));
+    }
+    if (!ParseInt(f[2], e.t_capture_ns)) return bad(fmt::format("t_capture_ns '{}' is not an integer", f[2]));
+    if (!SafeRelativePath(f[3])) return bad(fmt::format("depth path '{}' is not a path inside the folder", f[3]));
+    for (int k : {4, 5}) {
+      if (!f[static_cast<std::size_t>(k)].empty() && !SafeRelativePath(f[static_cast<std::size_t>(k)])) {
+        return bad(fmt::format("path '{}' is not a path inside the folder", f[static_cast<std::size_t>(k)]));
+      }
+    }
+    e.depth = std::string(f[3]);
+    e.color = std::string(f[4]);
+    e.mask = std::string(f[5]);
+    src->entries_.push_back(std::move(e));
+  }
+  std::stable_sort(src->entries_.begin(), src->entries_.end(), [](const RigFolderEntry& a, const RigFolderEntry& b) {
+    return a.frame_index != b.frame_index ? a.frame_index < b.frame_index : a.sensor_id < b.sensor_id;
+  });
+  for (std::size_t i = 0; i < src->entries_.size(); ++i) {
+    const RigFolderEntry& e = src->entries_[i];
+    if (i > 0 && src->entries_[i - 1].frame_index == e.frame_index) {
+      if (src->entries_[i - 1].sensor_id == e.sensor_id) {
+        return MakeError(ErrorCode::kCorrupt, fmt::format("{}: frame {} of sensor {} is listed twice",
+                                                          index_path.string(), e.frame_index, e.sensor_id));
+      }
+      continue;
+    }
+    src->frame_starts_.push_back(i);
+  }
+  return src;
+}
+
+Status RigFolderSource::Read(std::size_t i, FrameSet& out) const {
+  if (i >= frame_starts_.size()) {
+    return MakeError(ErrorCode::kOutOfRange, fmt::format("frame set {} of {}", i, frame_starts_.size()));
+  }
+  const std::size_t begin = frame_starts_[i];
+  const std::size_t end = i + 1 < frame_starts_.size() ? frame_starts_[i + 1] : entries_.size();
+  out.frames.resize(end - begin);
+  out.index = entries_[begin].frame_index;
+  out.t_ns = entries_[begin].t_capture_ns;
+  out.T_world_rig_gt.reset();
+  for (std::size_t k = begin; k < end; ++k) {
+    const RigFolderEntry& e = entries_[k];
+    RGBDFrame& f = out.frames[k - begin];
+    const SensorCalibration& cal = rig_.sensors[e.sensor_id];
+    f.sensor_id = e.sensor_id;
+    f.t_capture_ns = e.t_capture_ns;
+    TELEMESH_ASSIGN_OR_RETURN(f.depth.raw, ReadDepthPng(dir_ / e.depth));
+    f.depth.units_per_m = cal.depth_units_per_m;
+    const PinholeIntrinsics& dk = cal.depth_camera.intrinsics;
+    if (f.depth.width() != dk.width || f.depth.height() != dk.height) {
+      return MakeError(ErrorCode::kCorrupt,
+                       fmt::format("{}: depth is {} x {} but rig.json says {} x {} for sensor {}",
+                                   (dir_ / e.depth).string(), f.depth.width(), f.depth.height(), dk.width, dk.height,
+                                   cal.name));
+    }
+    f.color = ColorImage();
+    if (!e.color.empty()) {
+      TELEMESH_ASSIGN_OR_RETURN(f.color, ReadColorImage(dir_ / e.color));
+      const PinholeIntrinsics& ck = cal.color_camera.intrinsics;
+      if (f.color.width() != ck.width || f.color.height() != ck.height) {
+        return MakeError(ErrorCode::kCorrupt,
+                         fmt::format("{}: colour is {} x {} but rig.json says {} x {} for sensor {}",
+                                     (dir_ / e.color).string(), f.color.width(), f.color.height(), ck.width,
+                                     ck.height, cal.name));
+      }
+    }
+    f.mask = MaskImage();
+    if (!e.mask.empty()) {
+      TELEMESH_ASSIGN_OR_RETURN(f.mask, ReadMaskPng(dir_ / e.mask));
+      if (f.mask.width() != dk.width || f.mask.height() != dk.height) {
+        return MakeError(ErrorCode::kCorrupt, fmt::format("{}: mask is {} x {}, depth is {} x {}",
+                                                          (dir_ / e.mask).string(), f.mask.width(),
+                                                          f.mask.height(), dk.width, dk.height));
+      }
+    }
+  }
+  return {};
+}
+
+Expected<bool> RigFolderSource::Next(FrameSet& out) {
+  if (next_ >= frame_starts_.size()) return false;
+  TELEMESH_RETURN_IF_ERROR(Read(next_, out));
+  ++next_;
+  return true;
+}
+
+std::string RigFolderSource::Describe() const {
+  return fmt::format("rig folder {}, {} sensor(s), {} frame set(s)", dir_.string(), rig_.size(), size());
+}
+
+}  // namespace telemesh::io

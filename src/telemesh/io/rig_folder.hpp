@@ -1,0 +1,80 @@
+// The project's multi-camera rig folder (docs/formats.md): rig.json, frames.csv and per-sensor image folders.
+// The simulator writes it, recordings write it, and it reads back as a FrameSource.
+#pragma once
+
+#include <cstdint>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "telemesh/core/expected.hpp"
+#include "telemesh/core/frame.hpp"
+
+namespace telemesh::io {
+
+struct RigFolderWriteOptions {
+  std::string color_extension = ".jpg";  // ".jpg" or ".png"
+  int jpeg_quality = 90;
+  int png_level = 1;                     // zlib level for depth and masks (1: fast enough for live recording)
+};
+
+// Writes frames into a rig folder. Create() writes rig.json at once; each Write() writes the images of one frame
+// and appends its line to frames.csv (flushed, so a crash loses at most the frame being written).
+class RigFolderWriter {
+ public:
+  static Expected<RigFolderWriter> Create(const std::filesystem::path& dir, const Rig& rig,
+                                          const RigFolderWriteOptions& options = {});
+  RigFolderWriter(RigFolderWriter&&) noexcept;
+  RigFolderWriter& operator=(RigFolderWriter&&) noexcept;
+  ~RigFolderWriter();
+
+  // Writes frame `frame_index` of sensor frame.sensor_id (depth, colour if present, mask if present).
+  Status Write(std::int64_t frame_index, const RGBDFrame& frame);
+  Status Write(const FrameSet& set);
+  // Flushes and closes frames.csv.
+  Status Close();
+  const std::filesystem::path& dir() const { return dir_; }
+
+ private:
+  RigFolderWriter() = default;
+  std::filesystem::path dir_;
+  Rig rig_;
+  RigFolderWriteOptions options_;
+  std::FILE* index_ = nullptr;
+};
+
+// One line of frames.csv.
+struct RigFolderEntry {
+  std::int64_t frame_index = 0;
+  std::uint32_t sensor_id = 0;
+  std::int64_t t_capture_ns = 0;
+  std::string depth, color, mask;  // paths relative to the folder; color and mask may be empty
+};
+
+// Reads a rig folder as a FrameSource: frame sets in frame-index order, each with the frames of every sensor
+// that has that index (a missing camera is simply absent from the set).
+class RigFolderSource final : public FrameSource {
+ public:
+  static Expected<std::unique_ptr<RigFolderSource>> Open(const std::filesystem::path& dir);
+
+  const Rig& rig() const override { return rig_; }
+  Expected<bool> Next(FrameSet& out) override;
+  std::int64_t size() const override { return static_cast<std::int64_t>(frame_starts_.size()); }
+  std::string Describe() const override;
+
+  // Random access: frame set `i` in [0, size()).
+  Status Read(std::size_t i, FrameSet& out) const;
+  const std::vector<RigFolderEntry>& entries() const { return entries_; }
+  const std::filesystem::path& dir() const { return dir_; }
+
+ private:
+  std::filesystem::path dir_;
+  Rig rig_;
+  std::vector<RigFolderEntry> entries_;     // sorted by (frame_index, sensor_id)
+  std::vector<std::size_t> frame_starts_;   // index into entries_ of each frame set's first entry
+  std::size_t next_ = 0;
+};
+
+}  // namespace telemesh::io

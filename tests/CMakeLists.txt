@@ -1,0 +1,16 @@
+include(GoogleTest)
+
+# Shared helpers for tests: where ../shared/data is, temporary folders.
+add_library(telemesh_test_support STATIC support/test_data.cpp)
+target_include_directories(telemesh_test_support PUBLIC ${PROJECT_SOURCE_DIR}/tests)
+target_compile_options(telemesh_test_support PRIVATE ${TELEMESH_WARNINGS})
+target_compile_definitions(telemesh_test_support PRIVATE TELEMESH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(telemesh_test_support PUBLIC telemesh::core GTest::gtest)
+
+# One folder per stage, mirroring src/telemesh/.
+file(GLOB _test_dirs LIST_DIRECTORIES true ${CMAKE_CURRENT_SOURCE_DIR}/*)
+foreach(dir IN LISTS _test_dirs)
+  if(IS_DIRECTORY ${dir} AND EXISTS ${dir}/CMakeLists.txt)
+    add_subdirectory(${dir})
+  endif()
+endforeach()
