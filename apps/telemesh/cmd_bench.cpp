@@ -1,13 +1,69 @@
-// telemesh bench: run a benchmark suite against the peers
-// Not built yet: issue 5 (benchmarks) builds it. This file is replaced whole when it is.
+// telemesh bench SUITE [--quick] [--json FILE] [--peers]
+#include <cstdlib>
+#include <filesystem>
+
+#include <spdlog/spdlog.h>
+
+#include "bench.hpp"
 #include "cli.hpp"
 
 namespace telemesh::app {
+namespace {
+
+using SuiteFn = int (*)(const BenchOptions&, BenchReport&);
+struct Suite {
+  const char* name;
+  SuiteFn run;
+};
+constexpr Suite kSuites[] = {
+    {"sim", RunBenchSim},     {"fusion", RunBenchFusion}, {"telepresence", RunBenchTelepresence},
+    {"codec", RunBenchCodec}, {"stream", RunBenchStream}, {"scan", RunBenchScan},
+    {"fleet", RunBenchFleet},
+};
+
+struct Args {
+  std::string suite;
+  std::string json_path;
+  BenchOptions options;
+};
+
+std::string DefaultDataDir() {
+  if (const char* env = std::getenv("TELEMESH_DATA"); env && *env) return env;
+  return "../shared/data";
+}
+
+int Run(const Args& args) {
+  for (const Suite& s : kSuites) {
+    if (args.suite != s.name) continue;
+    BenchReport report(s.name);
+    report.config()["quick"] = args.options.quick;
+    report.config()["peers"] = args.options.peers;
+    const int rc = s.run(args.options, report);
+    if (rc != kExitOk) return rc;
+    report.Print();
+    if (!args.json_path.empty()) return WriteJson(report.ToJson(Pool().threads()), args.json_path);
+    return kExitOk;
+  }
+  spdlog::error("bench: unknown suite '{}'", args.suite);
+  return kExitUsage;
+}
+
+}  // namespace
 
 void RegisterBench(CLI::App& app) {
-  CLI::App* sub = app.add_subcommand("bench", "run a benchmark suite against the peers (not built yet: issue 5 (benchmarks))");
-  sub->allow_extras();
-  OnRun(sub, [] { return NotBuilt("bench", "issue 5 (benchmarks)"); });
+  auto args = std::make_shared<Args>();
+  args->options.data_dir = DefaultDataDir();
+  CLI::App* sub = app.add_subcommand("bench", "Run a benchmark suite: telemesh and its peers on the same input");
+  std::vector<std::string> names;
+  for (const Suite& s : kSuites) names.emplace_back(s.name);
+  sub->add_option("suite", args->suite, "Suite to run")->required()->check(CLI::IsMember(names));
+  sub->add_flag("--quick", args->options.quick, "Short run that fits in a minute (CI)");
+  sub->add_flag("--peers", args->options.peers, "Also run the peers (Open3D, PCL; scripts/setup --peers)");
+  sub->add_option("--repetitions", args->options.repetitions, "Repetitions per case (0 = the suite's default)")
+      ->default_val(0);
+  sub->add_option("--json", args->json_path, "Write the results as JSON to this file ('-' = stdout)");
+  sub->add_option("--data", args->options.data_dir, "Shared data folder")->default_val(args->options.data_dir);
+  OnRun(sub, [args] { return Run(*args); });
 }
 
 }  // namespace telemesh::app

@@ -101,7 +101,8 @@ int main(int argc, char** argv) {
   } catch (const CLI::RuntimeError& e) {
     return e.get_exit_code();
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help and --version exit 0; every bad command line exits kExitUsage, whatever CLI11's own code.
+    return app.exit(e) == 0 ? kExitOk : kExitUsage;
   }
   return kExitOk;
 }
