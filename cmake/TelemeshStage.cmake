@@ -33,7 +33,8 @@ function(telemesh_add_test name)
   add_executable(${name} ${ARG_SOURCES})
   target_compile_options(${name} PRIVATE ${TELEMESH_WARNINGS})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} telemesh_test_support GTest::gtest GTest::gmock GTest::gtest_main)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "TELEMESH_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+                       PROPERTIES LABELS unit ENVIRONMENT "TELEMESH_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
 endfunction()
 
 # telemesh_add_bench(NAME SOURCES ... LIBS ...): one Google Benchmark executable.

@@ -1,11 +1,4 @@
-# Generates build_info.hpp with the version, the git hash and the optional features built in.
+# build_info.hpp (version, git hash, build type, optional features) is regenerated on every build by
+# cmake/WriteBuildInfo.cmake, so the git hash that `telemesh --version` prints is never stale. The file is only
+# rewritten when its text changes, so an unchanged tree does not relink.
 find_package(Git QUIET)
-set(TELEMESH_GIT_HASH "unknown")
-if(GIT_FOUND)
-  execute_process(COMMAND ${GIT_EXECUTABLE} rev-parse --short=12 HEAD
-                  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
-                  OUTPUT_VARIABLE _hash OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET RESULT_VARIABLE _rc)
-  if(_rc EQUAL 0 AND _hash)
-    set(TELEMESH_GIT_HASH ${_hash})
-  endif()
-endif()

@@ -4,10 +4,16 @@ if(_features)
 else()
   set(TELEMESH_FEATURES_TEXT "none")
 endif()
-configure_file(build_info.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/build_info.hpp @ONLY)
+add_custom_target(telemesh_build_info
+  COMMAND ${CMAKE_COMMAND} -DSRC=${PROJECT_SOURCE_DIR} -DOUT=${CMAKE_CURRENT_BINARY_DIR}/build_info.hpp
+          -DVERSION=${PROJECT_VERSION} -DBUILD_TYPE=${CMAKE_BUILD_TYPE} "-DFEATURES=${TELEMESH_FEATURES_TEXT}"
+          -DGIT=${GIT_EXECUTABLE} -P ${PROJECT_SOURCE_DIR}/cmake/WriteBuildInfo.cmake
+  BYPRODUCTS ${CMAKE_CURRENT_BINARY_DIR}/build_info.hpp
+  COMMENT "build info")
 
 file(GLOB TELEMESH_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(telemesh ${TELEMESH_APP_SOURCES})
+add_dependencies(telemesh telemesh_build_info)
 target_include_directories(telemesh PRIVATE ${CMAKE_CURRENT_BINARY_DIR} ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_options(telemesh PRIVATE ${TELEMESH_WARNINGS})
 get_property(_stages GLOBAL PROPERTY TELEMESH_STAGES)

@@ -1,6 +1,6 @@
-// `telemesh bench SUITE`: one suite per stage of work, each measured against its peers in the same run.
-// The JSON it writes is a contract (docs/benchmarks.md): {"suite", "machine", "input", "config",
-// "results": [{"case", "system", "metric", "value", "unit"}]}; extend it, never rename.
+// `telemesh bench SUITE`: one suite per stage of work, each measured against its peers in the same
+// run. The JSON it writes is a contract (docs/benchmarks.md): {"suite", "machine", "input",
+// "config", "results": [{"case", "system", "metric", "value", "unit"}]}; extend it, never rename.
 #pragma once
 
 #include <string>
@@ -11,10 +11,10 @@
 namespace telemesh::app {
 
 struct BenchOptions {
-  bool quick = false;   // fits in a minute, for CI
-  bool peers = false;   // also run Open3D / PCL (installed by scripts/setup --peers)
-  int repetitions = 0;  // 0 = the suite's default
-  std::string data_dir; // ../shared/data or $TELEMESH_DATA
+  bool quick = false;    // fits in a minute, for CI
+  bool peers = false;    // also run Open3D / PCL (installed by scripts/setup --peers)
+  int repetitions = 0;   // 0 = the suite's default
+  std::string data_dir;  // ../shared/data or $TELEMESH_DATA
 };
 
 struct BenchRecord {
@@ -23,7 +23,7 @@ struct BenchRecord {
   std::string metric;     // ms_per_frame, fps, fscore_1cm, ... (docs/benchmarks.md lists them)
   double value = 0;
   std::string unit;
-  bool published = false; // a figure from a paper, not measured here
+  bool published = false;  // a figure from a paper, not measured here
 };
 
 struct SampleStats {
@@ -36,13 +36,15 @@ class BenchReport {
  public:
   explicit BenchReport(std::string suite) : suite_(std::move(suite)) {}
   void Add(BenchRecord r) { results_.push_back(std::move(r)); }
-  void Add(const std::string& case_name, const std::string& system, const std::string& metric, double value,
-           const std::string& unit) {
+  void Add(const std::string& case_name, const std::string& system, const std::string& metric,
+           double value, const std::string& unit) {
     results_.push_back({case_name, system, metric, value, unit, false});
   }
   // Per-frame times in ms: adds ms_per_frame (median), ms_per_frame_p90 and fps (from the median).
-  void AddFrameTimes(const std::string& case_name, const std::string& system, const std::vector<double>& ms);
-  // ratio_vs_<other>: how many times faster `system` is than `other` on every case where both have ms_per_frame.
+  void AddFrameTimes(const std::string& case_name, const std::string& system,
+                     const std::vector<double>& ms);
+  // ratio_vs_<other>: how many times faster `system` is than `other` on every case where both have
+  // ms_per_frame.
   void AddSpeedRatios(const std::string& system, const std::string& other);
   nlohmann::json& input() { return input_; }
   nlohmann::json& config() { return config_; }
@@ -62,7 +64,8 @@ class BenchReport {
 // CPU model, cores, threads used, OS, build type, git hash.
 nlohmann::json MachineInfo(int threads);
 
-// Suites, one file each (bench_<suite>.cpp). Return an exit code (kExitNotBuilt until their issue lands).
+// Suites, one file each (bench_<suite>.cpp). Return an exit code (kExitNotBuilt until their issue
+// lands).
 int RunBenchSim(const BenchOptions& options, BenchReport& report);
 int RunBenchFusion(const BenchOptions& options, BenchReport& report);
 int RunBenchTelepresence(const BenchOptions& options, BenchReport& report);

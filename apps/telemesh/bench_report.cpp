@@ -58,20 +58,26 @@ void BenchReport::AddSpeedRatios(const std::string& system, const std::string& o
 nlohmann::json BenchReport::ToJson(int threads) const {
   nlohmann::json results = nlohmann::json::array();
   for (const BenchRecord& r : results_) {
-    nlohmann::json j = {{"case", r.case_name}, {"system", r.system}, {"metric", r.metric}, {"value", r.value},
+    nlohmann::json j = {{"case", r.case_name},
+                        {"system", r.system},
+                        {"metric", r.metric},
+                        {"value", r.value},
                         {"unit", r.unit}};
     if (r.published) j["published"] = true;
     results.push_back(std::move(j));
   }
-  return {{"suite", suite_}, {"machine", MachineInfo(threads)}, {"input", input_}, {"config", config_},
+  return {{"suite", suite_},
+          {"machine", MachineInfo(threads)},
+          {"input", input_},
+          {"config", config_},
           {"results", results}};
 }
 
 void BenchReport::Print() const {
   std::printf("%-40s %-12s %-20s %14s %s\n", "case", "system", "metric", "value", "unit");
   for (const BenchRecord& r : results_) {
-    std::printf("%-40s %-12s %-20s %14.4g %s%s\n", r.case_name.c_str(), r.system.c_str(), r.metric.c_str(), r.value,
-                r.unit.c_str(), r.published ? " (published)" : "");
+    std::printf("%-40s %-12s %-20s %14.4g %s%s\n", r.case_name.c_str(), r.system.c_str(),
+                r.metric.c_str(), r.value, r.unit.c_str(), r.published ? " (published)" : "");
   }
 }
 
@@ -87,12 +93,9 @@ nlohmann::json MachineInfo(int threads) {
   }
   struct utsname u {};
   uname(&u);
-  return {{"cpu", cpu},
-          {"cores", HardwareThreads()},
-          {"threads", threads},
-          {"os", fmt::format("{} {}", u.sysname, u.release)},
-          {"build", kBuildType},
-          {"version", kVersion},
+  return {{"cpu", cpu},          {"cores", HardwareThreads()},
+          {"threads", threads},  {"os", fmt::format("{} {}", u.sysname, u.release)},
+          {"build", kBuildType}, {"version", kVersion},
           {"git", kGitHash}};
 }
 

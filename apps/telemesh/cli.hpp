@@ -1,4 +1,5 @@
-// What every subcommand shares: global options, logging, the thread pool, JSON output and exit codes.
+// What every subcommand shares: global options, logging, the thread pool, JSON output and exit
+// codes.
 #pragma once
 
 #include <memory>
@@ -14,13 +15,13 @@ namespace telemesh::app {
 
 // Exit codes of the telemesh program.
 inline constexpr int kExitOk = 0;
-inline constexpr int kExitError = 1;        // the command failed (bad input, I/O, ...)
-inline constexpr int kExitUsage = 2;        // bad command line (CLI11's own code for parse errors)
-inline constexpr int kExitNotBuilt = 3;     // the command or feature is not built yet
+inline constexpr int kExitError = 1;     // the command failed (bad input, I/O, ...)
+inline constexpr int kExitUsage = 2;     // bad command line (CLI11's own code for parse errors)
+inline constexpr int kExitNotBuilt = 3;  // the command or feature is not built yet
 
 struct GlobalOptions {
-  int threads = 0;     // 0 = every core
-  int verbosity = 0;   // -v: +1 each, -q: -1
+  int threads = 0;    // 0 = every core
+  int verbosity = 0;  // -v: +1 each, -q: -1
 };
 
 // Set up by main() before any subcommand runs.

@@ -53,16 +53,21 @@ int Run(const Args& args) {
 void RegisterBench(CLI::App& app) {
   auto args = std::make_shared<Args>();
   args->options.data_dir = DefaultDataDir();
-  CLI::App* sub = app.add_subcommand("bench", "Run a benchmark suite: telemesh and its peers on the same input");
+  CLI::App* sub = app.add_subcommand(
+      "bench", "Run a benchmark suite: telemesh and its peers on the same input");
   std::vector<std::string> names;
   for (const Suite& s : kSuites) names.emplace_back(s.name);
   sub->add_option("suite", args->suite, "Suite to run")->required()->check(CLI::IsMember(names));
   sub->add_flag("--quick", args->options.quick, "Short run that fits in a minute (CI)");
-  sub->add_flag("--peers", args->options.peers, "Also run the peers (Open3D, PCL; scripts/setup --peers)");
-  sub->add_option("--repetitions", args->options.repetitions, "Repetitions per case (0 = the suite's default)")
+  sub->add_flag("--peers", args->options.peers,
+                "Also run the peers (Open3D, PCL; scripts/setup --peers)");
+  sub->add_option("--repetitions", args->options.repetitions,
+                  "Repetitions per case (0 = the suite's default)")
       ->default_val(0);
-  sub->add_option("--json", args->json_path, "Write the results as JSON to this file ('-' = stdout)");
-  sub->add_option("--data", args->options.data_dir, "Shared data folder")->default_val(args->options.data_dir);
+  sub->add_option("--json", args->json_path,
+                  "Write the results as JSON to this file ('-' = stdout; default: not written)");
+  sub->add_option("--data", args->options.data_dir, "Shared data folder")
+      ->default_val(args->options.data_dir);
   OnRun(sub, [args] { return Run(*args); });
 }
 

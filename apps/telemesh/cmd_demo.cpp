@@ -1,6 +1,6 @@
-// telemesh demo: the main job. A virtual studio (or a real rig) feeds the telepresence capture pipeline, whose
-// meshes stream to the web viewer on http://127.0.0.1:8080. Parts that are not built yet are named, and the demo
-// runs what exists.
+// telemesh demo: the main job. A virtual studio (or a real rig) feeds the telepresence capture
+// pipeline, whose meshes stream to the web viewer on http://127.0.0.1:8080. Parts that are not
+// built yet are named, and the demo runs what exists.
 #include <spdlog/spdlog.h>
 
 #include "cli.hpp"
@@ -37,7 +37,8 @@ int RunDemo(const DemoOptions& opt) {
   spdlog::info("demo: source {}, {} frames, viewer port {}", opt.source,
                opt.frames > 0 ? std::to_string(opt.frames) : std::string("unlimited"), opt.port);
   if (missing == static_cast<int>(std::size(parts))) {
-    spdlog::warn("demo: nothing of the live pipeline is built yet; the foundation (core, io) is ready");
+    spdlog::warn(
+        "demo: nothing of the live pipeline is built yet; the foundation (core, io) is ready");
   }
   return kExitOk;
 }
@@ -46,14 +47,17 @@ int RunDemo(const DemoOptions& opt) {
 
 void RegisterDemo(CLI::App& app) {
   auto opt = std::make_shared<DemoOptions>();
-  CLI::App* sub = app.add_subcommand("demo", "Run the live telepresence demo on the built-in virtual studio");
-  sub->add_option("--frames", opt->frames, "Stop after this many frames (0 = run until interrupted)")
+  CLI::App* sub =
+      app.add_subcommand("demo", "Run the live telepresence demo on the built-in virtual studio");
+  sub->add_option("--frames", opt->frames,
+                  "Stop after this many frames (0 = run until interrupted)")
       ->default_val(0)
       ->check(CLI::NonNegativeNumber);
   sub->add_option("--port", opt->port, "HTTP/WebSocket port of the viewer on 127.0.0.1")
       ->default_val(8080)
       ->check(CLI::Range(1, 65535));
-  sub->add_option("--source", opt->source, "Frame source: a sim:// URL, a dataset folder or a device")
+  sub->add_option("--source", opt->source,
+                  "Frame source: a sim:// URL, a dataset folder or a device")
       ->default_val(opt->source);
   OnRun(sub, [opt] { return RunDemo(*opt); });
 }

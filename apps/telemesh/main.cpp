@@ -19,15 +19,20 @@ void SetUpLogging(int verbosity) {
   logger->set_pattern("%^[%L]%$ %v");
   spdlog::set_default_logger(logger);
   spdlog::level::level_enum level = spdlog::level::info;
-  if (verbosity >= 2) level = spdlog::level::trace;
-  else if (verbosity == 1) level = spdlog::level::debug;
-  else if (verbosity == -1) level = spdlog::level::warn;
-  else if (verbosity <= -2) level = spdlog::level::err;
+  if (verbosity >= 2)
+    level = spdlog::level::trace;
+  else if (verbosity == 1)
+    level = spdlog::level::debug;
+  else if (verbosity == -1)
+    level = spdlog::level::warn;
+  else if (verbosity <= -2)
+    level = spdlog::level::err;
   spdlog::set_level(level);
 }
 
 std::string VersionText() {
-  return fmt::format("telemesh {} (git {}, {} build)\nfeatures: {}", kVersion, kGitHash, kBuildType, kFeatures);
+  return fmt::format("telemesh {} (git {}, {} build)\nfeatures: {}", kVersion, kGitHash, kBuildType,
+                     kFeatures);
 }
 
 }  // namespace
@@ -68,8 +73,10 @@ int WriteJson(const nlohmann::json& doc, const std::string& path) {
 
 int main(int argc, char** argv) {
   using namespace telemesh::app;
-  CLI::App app{"telemesh: live 3D capture, reconstruction and streaming from depth sensors", "telemesh"};
-  app.set_version_flag("--version", VersionText(), "Print the version, git hash and optional features, then exit");
+  CLI::App app{"telemesh: live 3D capture, reconstruction and streaming from depth sensors",
+               "telemesh"};
+  app.set_version_flag("--version", VersionText(),
+                       "Print the version, git hash and optional features, then exit");
   app.require_subcommand(1);
   app.fallthrough();
   int verbose = 0, quiet = 0;
@@ -101,7 +108,8 @@ int main(int argc, char** argv) {
   } catch (const CLI::RuntimeError& e) {
     return e.get_exit_code();
   } catch (const CLI::ParseError& e) {
-    // --help and --version exit 0; every bad command line exits kExitUsage, whatever CLI11's own code.
+    // --help and --version exit 0; every bad command line exits kExitUsage, whatever CLI11's own
+    // code.
     return app.exit(e) == 0 ? kExitOk : kExitUsage;
   }
   return kExitOk;

@@ -48,10 +48,12 @@ void Progress::Draw(bool final_line) {
     if (tty_) {
       constexpr int kWidth = 30;
       const int filled = static_cast<int>(frac * kWidth);
-      text = fmt::format("\r{} [{}{}] {}/{} {:.0f}% {:.1f}/s eta {:.0f}s", label_, std::string(filled, '#'),
-                         std::string(kWidth - filled, '.'), done_, total_, 100 * frac, rate, eta);
+      text = fmt::format("\r{} [{}{}] {}/{} {:.0f}% {:.1f}/s eta {:.0f}s", label_,
+                         std::string(filled, '#'), std::string(kWidth - filled, '.'), done_, total_,
+                         100 * frac, rate, eta);
     } else {
-      text = fmt::format("{}: {}/{} ({:.0f}%), {:.1f}/s, eta {:.0f}s\n", label_, done_, total_, 100 * frac, rate, eta);
+      text = fmt::format("{}: {}/{} ({:.0f}%), {:.1f}/s, eta {:.0f}s\n", label_, done_, total_,
+                         100 * frac, rate, eta);
     }
   } else {
     text = tty_ ? fmt::format("\r{}: {} done, {:.1f}/s", label_, done_, rate)

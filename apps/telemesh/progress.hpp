@@ -1,5 +1,5 @@
-// Progress of long offline work on stderr: a redrawn bar on a terminal, a plain line every few seconds otherwise
-// (logs, CI). Thread-safety: call Update from one thread.
+// Progress of long offline work on stderr: a redrawn bar on a terminal, a plain line every few
+// seconds otherwise (logs, CI). Thread-safety: call Update from one thread.
 #pragma once
 
 #include <chrono>

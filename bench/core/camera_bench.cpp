@@ -1,4 +1,5 @@
-// Back-projection of a full depth frame: through the camera model per pixel, and through the ray table.
+// Back-projection of a full depth frame: through the camera model per pixel, and through the ray
+// table.
 #include <benchmark/benchmark.h>
 
 #include "telemesh/core/camera.hpp"

@@ -42,7 +42,8 @@ double MaxRoundTripErrorPx(const CameraModel& cam, double depth) {
 TEST(Camera, ProjectUnprojectRoundTripPinhole) {
   CameraModel cam;
   cam.intrinsics = PinholeIntrinsics::FromFov(640, 480, 62.0, 48.6);
-  for (double z : {0.3, 1.0, 4.5, 60.0}) EXPECT_LT(MaxRoundTripErrorPx(cam, z), 1e-6) << "depth " << z;
+  for (double z : {0.3, 1.0, 4.5, 60.0})
+    EXPECT_LT(MaxRoundTripErrorPx(cam, z), 1e-6) << "depth " << z;
 }
 
 TEST(Camera, ProjectUnprojectRoundTripWithDistortion) {
@@ -61,7 +62,8 @@ TEST(Camera, UndistortInvertsDistortOverTheWholeImage) {
         const Eigen::Vector2d xd((u - k.cx) / k.fx, (v - k.cy) / k.fy);
         const Eigen::Vector2d xu = cam.Undistort(xd);
         const Eigen::Vector2d again = cam.Distort(xu);
-        worst = std::max(worst, std::hypot((again.x() - xd.x()) * k.fx, (again.y() - xd.y()) * k.fy));
+        worst =
+            std::max(worst, std::hypot((again.x() - xd.x()) * k.fx, (again.y() - xd.y()) * k.fy));
       }
     }
     EXPECT_LT(worst, 1e-4);
@@ -70,7 +72,8 @@ TEST(Camera, UndistortInvertsDistortOverTheWholeImage) {
 
 TEST(Camera, DistortionMovesCornersAsTheCoefficientsSay) {
   const CameraModel cam = KinectV2Depth();
-  // On the optical axis distortion is the identity; off it, radial factor 1 + k1 r^2 + k2 r^4 + k3 r^6.
+  // On the optical axis distortion is the identity; off it, radial factor 1 + k1 r^2 + k2 r^4 + k3
+  // r^6.
   EXPECT_NEAR((cam.Distort({0, 0})).norm(), 0.0, 1e-15);
   const double x = 0.5, r2 = x * x;
   const double expected = x * (1 + 0.0905474 * r2 - 0.26819 * r2 * r2 + 0.0950862 * r2 * r2 * r2);
@@ -84,7 +87,8 @@ TEST(Camera, RayTableMatchesUnproject) {
   for (int v : {0, 100, 423}) {
     for (int u : {0, 256, 511}) {
       const Eigen::Vector3d p = cam.Unproject({u, v}, 2.0);
-      const Eigen::Vector2f r = rays[static_cast<std::size_t>(v) * 512 + static_cast<std::size_t>(u)];
+      const Eigen::Vector2f r =
+          rays[static_cast<std::size_t>(v) * 512 + static_cast<std::size_t>(u)];
       EXPECT_NEAR(r.x() * 2.0, p.x(), 1e-6);
       EXPECT_NEAR(r.y() * 2.0, p.y(), 1e-6);
     }

@@ -8,7 +8,8 @@ namespace telemesh {
 namespace {
 
 Expected<int> Half(int v) {
-  if (v % 2) return MakeError(ErrorCode::kInvalidArgument, "value " + std::to_string(v) + " is odd");
+  if (v % 2)
+    return MakeError(ErrorCode::kInvalidArgument, "value " + std::to_string(v) + " is odd");
   return v / 2;
 }
 
@@ -32,7 +33,8 @@ Status CheckBoth(int a, int b) {
 TEST(Error, TextsNameTheCodeAndTheProblem) {
   const Error e{ErrorCode::kCorrupt, "depth/000001.png: file is truncated"};
   EXPECT_EQ(e.ToString(), "corrupt input: depth/000001.png: file is truncated");
-  EXPECT_EQ(e.WithContext("rig folder /x").message, "rig folder /x: depth/000001.png: file is truncated");
+  EXPECT_EQ(e.WithContext("rig folder /x").message,
+            "rig folder /x: depth/000001.png: file is truncated");
   EXPECT_EQ(e.WithContext("a").code, ErrorCode::kCorrupt);
   EXPECT_EQ(ErrorCodeName(ErrorCode::kNotFound), "not found");
   EXPECT_EQ(ErrorCodeName(ErrorCode::kOutOfRange), "out of range");

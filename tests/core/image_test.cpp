@@ -43,7 +43,7 @@ TEST(Image, ViewOverForeignBufferWithPadding) {
   ImageView<float> v(buf.data(), 4, 3, 5);
   for (int y = 0; y < 3; ++y)
     for (int x = 0; x < 4; ++x) v(x, y) = static_cast<float>(y);
-  EXPECT_EQ(buf[4], -1.0f);   // padding untouched
+  EXPECT_EQ(buf[4], -1.0f);  // padding untouched
   EXPECT_EQ(buf[9], -1.0f);
   EXPECT_EQ(buf[10], 2.0f);
 }
@@ -55,7 +55,8 @@ TEST(Image, AllocateRefusesAbsurdSizes) {
   auto huge = Image<std::uint16_t>::Allocate(1000000000, 1000000000);
   ASSERT_FALSE(huge);
   EXPECT_EQ(huge.error().code, ErrorCode::kOutOfRange);
-  EXPECT_EQ(huge.error().message, "image of 1000000000 x 1000000000 pixels exceeds the limit of 2^28 pixels");
+  EXPECT_EQ(huge.error().message,
+            "image of 1000000000 x 1000000000 pixels exceeds the limit of 2^28 pixels");
   EXPECT_FALSE(Image<std::uint8_t>::Allocate(-1, 10));
 }
 

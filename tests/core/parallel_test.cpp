@@ -3,9 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <mutex>
 #include <set>
 #include <thread>
-#include <mutex>
 #include <vector>
 
 namespace telemesh {
@@ -55,8 +55,9 @@ TEST(Parallel, EmptyRangeDoesNothing) {
   int calls = 0;
   pool.For(5, 5, 1, [&](std::int64_t, std::int64_t) { ++calls; });
   EXPECT_EQ(calls, 0);
-  EXPECT_EQ(pool.Reduce(3, 1, 1, 42, [](std::int64_t, std::int64_t, int a) { return a + 1; },
-                        [](int a, int b) { return a + b; }),
+  EXPECT_EQ(pool.Reduce(
+                3, 1, 1, 42, [](std::int64_t, std::int64_t, int a) { return a + 1; },
+                [](int a, int b) { return a + b; }),
             42);
 }
 

@@ -24,7 +24,10 @@ TEST(Transform, CompositionChainsFrames) {
   const Eigen::Vector3d p_cam(0.3, -0.2, 2.0);
   EXPECT_LT((T_world_cam * p_cam - T_world_rig * (T_rig_cam * p_cam)).norm(), 1e-14);
   // Matches 4x4 matrix multiplication.
-  EXPECT_LT((T_world_cam.ToMatrix() - T_world_rig.ToMatrix() * T_rig_cam.ToMatrix()).cwiseAbs().maxCoeff(), 1e-14);
+  EXPECT_LT((T_world_cam.ToMatrix() - T_world_rig.ToMatrix() * T_rig_cam.ToMatrix())
+                .cwiseAbs()
+                .maxCoeff(),
+            1e-14);
   // (AB)^-1 = B^-1 A^-1
   const Transform3d lhs = T_world_cam.Inverse();
   const Transform3d rhs = T_rig_cam.Inverse() * T_world_rig.Inverse();
@@ -32,7 +35,8 @@ TEST(Transform, CompositionChainsFrames) {
 }
 
 TEST(Transform, CompositionIsAssociative) {
-  const Transform3d A = Pose(1, 2, 3, 0.7, 1, 0, 0), B = Pose(-1, 0, 1, 2.0, 0, 1, 0), C = Pose(0, 1, 0, -1, 0, 0, 1);
+  const Transform3d A = Pose(1, 2, 3, 0.7, 1, 0, 0), B = Pose(-1, 0, 1, 2.0, 0, 1, 0),
+                    C = Pose(0, 1, 0, -1, 0, 0, 1);
   EXPECT_LT((((A * B) * C).ToMatrix() - (A * (B * C)).ToMatrix()).cwiseAbs().maxCoeff(), 1e-14);
 }
 
@@ -52,7 +56,8 @@ TEST(Transform, RotationAngleAndDistance) {
   const Transform3d B = A * Pose(1, 1, 0, 0.05, 0.03, 0.04, 0);
   EXPECT_NEAR(RotationAngleRad(A, B), 0.05, 1e-12);
   EXPECT_NEAR(RotationAngleRad(A, A), 0.0, 1e-12);
-  EXPECT_NEAR(TranslationDistance(Transform3d::Identity(), Pose(1, 0, 0, 0, 0.03, 0.04, 0)), 0.05, 1e-15);
+  EXPECT_NEAR(TranslationDistance(Transform3d::Identity(), Pose(1, 0, 0, 0, 0.03, 0.04, 0)), 0.05,
+              1e-15);
 }
 
 TEST(Transform, FromMatrixCheckedRefusesNonRigidMatrices) {
@@ -70,7 +75,8 @@ TEST(Transform, FromMatrixCheckedRefusesNonRigidMatrices) {
             "rotation has determinant -1 (a reflection, not a rotation)");
   Eigen::Matrix4d last = m;
   last(3, 0) = 0.5;
-  EXPECT_EQ(Transform3d::FromMatrixChecked(last).error().message, "last row is (0.5 0 0 1), not (0 0 0 1)");
+  EXPECT_EQ(Transform3d::FromMatrixChecked(last).error().message,
+            "last row is (0.5 0 0 1), not (0 0 0 1)");
 }
 
 TEST(Transform, FloatCastKeepsPrecision) {

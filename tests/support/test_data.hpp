@@ -30,6 +30,6 @@ class ScratchDir {
 }  // namespace telemesh::testing
 
 // Skips (visibly, as skipped, never passed) when a shared data folder is missing.
-#define TELEMESH_REQUIRE_DATA(var, name)                                                        \
-  const std::filesystem::path var = ::telemesh::testing::DataDir(name);                        \
+#define TELEMESH_REQUIRE_DATA(var, name)                                \
+  const std::filesystem::path var = ::telemesh::testing::DataDir(name); \
   if (var.empty()) GTEST_SKIP() << "shared data '" << (name) << "' not found (set TELEMESH_DATA)"

@@ -2,8 +2,8 @@
 
 #include <cmath>
 
-#include <Eigen/LU>
 #include <fmt/format.h>
+#include <Eigen/LU>
 
 namespace telemesh {
 namespace {
@@ -44,7 +44,8 @@ void RemapNearestImpl(ImageView<const T> src, const UndistortMap& map, Image<T>&
 
 }  // namespace
 
-PinholeIntrinsics PinholeIntrinsics::FromFov(int width, int height, double hfov_deg, double vfov_deg) {
+PinholeIntrinsics PinholeIntrinsics::FromFov(int width, int height, double hfov_deg,
+                                             double vfov_deg) {
   PinholeIntrinsics k;
   k.width = width;
   k.height = height;
@@ -57,7 +58,8 @@ PinholeIntrinsics PinholeIntrinsics::FromFov(int width, int height, double hfov_
 
 Status PinholeIntrinsics::Validate() const {
   if (width <= 0 || height <= 0 || static_cast<std::int64_t>(width) * height > kMaxImagePixels) {
-    return MakeError(ErrorCode::kOutOfRange, fmt::format("image size {} x {} is not a usable size", width, height));
+    return MakeError(ErrorCode::kOutOfRange,
+                     fmt::format("image size {} x {} is not a usable size", width, height));
   }
   const struct {
     const char* name;
@@ -66,8 +68,9 @@ Status PinholeIntrinsics::Validate() const {
   } fields[] = {{"fx", fx, true}, {"fy", fy, true}, {"cx", cx, false}, {"cy", cy, false}};
   for (const auto& f : fields) {
     if (!std::isfinite(f.value) || (f.positive && f.value <= 0)) {
-      return MakeError(ErrorCode::kOutOfRange, fmt::format("{}: {} is not a {}", f.name, f.value,
-                                                           f.positive ? "positive focal length" : "finite value"));
+      return MakeError(ErrorCode::kOutOfRange,
+                       fmt::format("{}: {} is not a {}", f.name, f.value,
+                                   f.positive ? "positive focal length" : "finite value"));
     }
   }
   return {};
@@ -97,7 +100,8 @@ Eigen::Vector2d CameraModel::Undistort(const Eigen::Vector2d& xy_distorted) cons
     J(1, 0) = 2.0 * x * y * rad.d_factor_d_r2 + 2.0 * d.p1 * x + 2.0 * d.p2 * y;
     J(1, 1) = rad.factor + 2.0 * y * y * rad.d_factor_d_r2 + 6.0 * d.p1 * y + 2.0 * d.p2 * x;
     const double det = J.determinant();
-    if (!(std::abs(det) > 1e-12)) break;  // outside the lens's invertible region: keep the best estimate
+    if (!(std::abs(det) > 1e-12))
+      break;  // outside the lens's invertible region: keep the best estimate
     const Eigen::Vector2d step = J.inverse() * residual;
     xy -= step;
     if (step.squaredNorm() < 1e-26) break;
@@ -111,8 +115,8 @@ Eigen::Vector2d CameraModel::Project(const Eigen::Vector3d& p_cam) const {
 }
 
 Eigen::Vector3d CameraModel::Unproject(const Eigen::Vector2d& pixel, double depth_z) const {
-  const Eigen::Vector2d xy = Undistort(Eigen::Vector2d((pixel.x() - intrinsics.cx) / intrinsics.fx,
-                                                       (pixel.y() - intrinsics.cy) / intrinsics.fy));
+  const Eigen::Vector2d xy = Undistort(Eigen::Vector2d(
+      (pixel.x() - intrinsics.cx) / intrinsics.fx, (pixel.y() - intrinsics.cy) / intrinsics.fy));
   return {xy.x() * depth_z, xy.y() * depth_z, depth_z};
 }
 
@@ -125,7 +129,8 @@ UndistortMap BuildUndistortMap(const CameraModel& camera, const PinholeIntrinsic
   UndistortMap map;
   map.width = target.width;
   map.height = target.height;
-  const std::size_t n = static_cast<std::size_t>(target.width) * static_cast<std::size_t>(target.height);
+  const std::size_t n =
+      static_cast<std::size_t>(target.width) * static_cast<std::size_t>(target.height);
   map.src_x.resize(n);
   map.src_y.resize(n);
   const PinholeIntrinsics& k = camera.intrinsics;
@@ -142,10 +147,12 @@ UndistortMap BuildUndistortMap(const CameraModel& camera, const PinholeIntrinsic
   return map;
 }
 
-void RemapNearest(ImageView<const std::uint16_t> src, const UndistortMap& map, Image<std::uint16_t>& dst) {
+void RemapNearest(ImageView<const std::uint16_t> src, const UndistortMap& map,
+                  Image<std::uint16_t>& dst) {
   RemapNearestImpl(src, map, dst);
 }
-void RemapNearest(ImageView<const std::uint8_t> src, const UndistortMap& map, Image<std::uint8_t>& dst) {
+void RemapNearest(ImageView<const std::uint8_t> src, const UndistortMap& map,
+                  Image<std::uint8_t>& dst) {
   RemapNearestImpl(src, map, dst);
 }
 
@@ -158,24 +165,30 @@ void RemapBilinear(ImageView<const Rgb8> src, const UndistortMap& map, Image<Rgb
       return src.Contains(x, y) ? src(x, y) : Rgb8{};
     }
     const float ax = sx - fx0, ay = sy - fy0;
-    const Rgb8 c00 = src(x0, y0), c10 = src(x0 + 1, y0), c01 = src(x0, y0 + 1), c11 = src(x0 + 1, y0 + 1);
+    const Rgb8 c00 = src(x0, y0), c10 = src(x0 + 1, y0), c01 = src(x0, y0 + 1),
+               c11 = src(x0 + 1, y0 + 1);
     auto mix = [&](std::uint8_t a, std::uint8_t b, std::uint8_t c, std::uint8_t e) {
-      const float top = static_cast<float>(a) + ax * (static_cast<float>(b) - static_cast<float>(a));
-      const float bottom = static_cast<float>(c) + ax * (static_cast<float>(e) - static_cast<float>(c));
+      const float top =
+          static_cast<float>(a) + ax * (static_cast<float>(b) - static_cast<float>(a));
+      const float bottom =
+          static_cast<float>(c) + ax * (static_cast<float>(e) - static_cast<float>(c));
       return static_cast<std::uint8_t>(std::lround(top + ay * (bottom - top)));
     };
-    return {mix(c00.r, c10.r, c01.r, c11.r), mix(c00.g, c10.g, c01.g, c11.g), mix(c00.b, c10.b, c01.b, c11.b)};
+    return {mix(c00.r, c10.r, c01.r, c11.r), mix(c00.g, c10.g, c01.g, c11.g),
+            mix(c00.b, c10.b, c01.b, c11.b)};
   });
 }
 
 std::vector<Eigen::Vector2f> BuildRayTable(const CameraModel& camera) {
   const PinholeIntrinsics& k = camera.intrinsics;
-  std::vector<Eigen::Vector2f> rays(static_cast<std::size_t>(k.width) * static_cast<std::size_t>(k.height));
+  std::vector<Eigen::Vector2f> rays(static_cast<std::size_t>(k.width) *
+                                    static_cast<std::size_t>(k.height));
   for (int v = 0; v < k.height; ++v) {
     for (int u = 0; u < k.width; ++u) {
-      const Eigen::Vector2d xy = camera.Undistort(Eigen::Vector2d((u - k.cx) / k.fx, (v - k.cy) / k.fy));
-      rays[static_cast<std::size_t>(v) * static_cast<std::size_t>(k.width) + static_cast<std::size_t>(u)] =
-          xy.cast<float>();
+      const Eigen::Vector2d xy =
+          camera.Undistort(Eigen::Vector2d((u - k.cx) / k.fx, (v - k.cy) / k.fy));
+      rays[static_cast<std::size_t>(v) * static_cast<std::size_t>(k.width) +
+           static_cast<std::size_t>(u)] = xy.cast<float>();
     }
   }
   return rays;

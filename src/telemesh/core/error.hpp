@@ -11,9 +11,9 @@ enum class ErrorCode {
   kNotFound,         // a file, field, sensor or frame that should exist does not
   kIo,               // the operating system refused a read or a write
   kCorrupt,          // bytes that do not follow their format (truncated, bad checksum, bad header)
-  kUnsupported,      // a valid input that this build cannot handle (format variant, feature not built)
-  kOutOfRange,       // a value that parses but is absurd (a 10^9 x 10^9 image, a negative depth scale)
-  kInternal,         // a broken invariant inside telemesh: a bug
+  kUnsupported,  // a valid input that this build cannot handle (format variant, feature not built)
+  kOutOfRange,   // a value that parses but is absurd (a 10^9 x 10^9 image, a negative depth scale)
+  kInternal,     // a broken invariant inside telemesh: a bug
 };
 
 // The code's name as a lower-case word ("invalid argument", "not found", ...).
@@ -27,7 +27,8 @@ struct Error {
 
   // "<code name>: <message>".
   std::string ToString() const;
-  // A copy whose message is prefixed with `context` and ": " (e.g. the file name a lower layer did not know).
+  // A copy whose message is prefixed with `context` and ": " (e.g. the file name a lower layer did
+  // not know).
   Error WithContext(std::string_view context) const;
 };
 

@@ -1,5 +1,6 @@
-// Expected<T>: a value or an Error, with the interface of C++23 std::expected<T, Error> that telemesh uses.
-// The project keeps its own because the libFuzzer builds use clang 14, which cannot compile GCC 12's <expected>.
+// Expected<T>: a value or an Error, with the interface of C++23 std::expected<T, Error> that
+// telemesh uses. The project keeps its own because the libFuzzer builds use clang 14, which cannot
+// compile GCC 12's <expected>.
 #pragma once
 
 #include <cassert>
@@ -24,25 +25,42 @@ class [[nodiscard]] Expected {
   using value_type = T;
 
   template <typename U = T>
-    requires std::is_constructible_v<T, U&&> && (!std::is_same_v<std::remove_cvref_t<U>, Unexpected>) &&
-             (!std::is_same_v<std::remove_cvref_t<U>, Expected>)
-  Expected(U&& value) : state_(std::in_place_index<0>, std::forward<U>(value)) {}  // NOLINT: implicit by design
-  Expected(Unexpected u) : state_(std::in_place_index<1>, std::move(u.error)) {}  // NOLINT: implicit by design
+  requires std::is_constructible_v<T, U&&> &&
+      (!std::is_same_v<std::remove_cvref_t<U>, Unexpected>)&&(
+          !std::is_same_v<std::remove_cvref_t<U>, Expected>)Expected(U&& value)
+      : state_(std::in_place_index<0>, std::forward<U>(value)) {}  // NOLINT: implicit by design
+  Expected(Unexpected u)
+      : state_(std::in_place_index<1>, std::move(u.error)) {}  // NOLINT: implicit by design
 
   bool has_value() const noexcept { return state_.index() == 0; }
   explicit operator bool() const noexcept { return has_value(); }
 
   // Preconditions: has_value() for value()/*/->, !has_value() for error().
-  T& value() & { assert(has_value()); return *std::get_if<0>(&state_); }
-  const T& value() const& { assert(has_value()); return *std::get_if<0>(&state_); }
-  T&& value() && { assert(has_value()); return std::move(*std::get_if<0>(&state_)); }
+  T& value() & {
+    assert(has_value());
+    return *std::get_if<0>(&state_);
+  }
+  const T& value() const& {
+    assert(has_value());
+    return *std::get_if<0>(&state_);
+  }
+  T&& value() && {
+    assert(has_value());
+    return std::move(*std::get_if<0>(&state_));
+  }
   T& operator*() & { return value(); }
   const T& operator*() const& { return value(); }
   T&& operator*() && { return std::move(*this).value(); }
   T* operator->() { return &value(); }
   const T* operator->() const { return &value(); }
-  const Error& error() const& { assert(!has_value()); return *std::get_if<1>(&state_); }
-  Error&& error() && { assert(!has_value()); return std::move(*std::get_if<1>(&state_)); }
+  const Error& error() const& {
+    assert(!has_value());
+    return *std::get_if<1>(&state_);
+  }
+  Error&& error() && {
+    assert(!has_value());
+    return std::move(*std::get_if<1>(&state_));
+  }
 
   template <typename U>
   T value_or(U&& fallback) const& {
@@ -64,8 +82,14 @@ class [[nodiscard]] Expected<void> {
   bool has_value() const noexcept { return ok_; }
   explicit operator bool() const noexcept { return ok_; }
   void value() const { assert(ok_); }
-  const Error& error() const& { assert(!ok_); return error_; }
-  Error&& error() && { assert(!ok_); return std::move(error_); }
+  const Error& error() const& {
+    assert(!ok_);
+    return error_;
+  }
+  Error&& error() && {
+    assert(!ok_);
+    return std::move(error_);
+  }
 
  private:
   Error error_{};
@@ -82,9 +106,9 @@ inline Unexpected MakeError(ErrorCode code, std::string message) {
 }  // namespace telemesh
 
 // Evaluates `expr` (an Expected); on error returns the error from the enclosing function.
-#define TELEMESH_RETURN_IF_ERROR(expr)                               \
-  do {                                                              \
-    auto&& telemesh_status_ = (expr);                               \
+#define TELEMESH_RETURN_IF_ERROR(expr)                                                         \
+  do {                                                                                         \
+    auto&& telemesh_status_ = (expr);                                                          \
     if (!telemesh_status_) return ::telemesh::Unexpected(std::move(telemesh_status_).error()); \
   } while (false)
 
@@ -93,7 +117,7 @@ inline Unexpected MakeError(ErrorCode code, std::string message) {
 // TELEMESH_ASSIGN_OR_RETURN(auto x, Parse(...)); declares x from the value or returns the error.
 #define TELEMESH_ASSIGN_OR_RETURN(decl, expr) \
   TELEMESH_ASSIGN_OR_RETURN_IMPL_(TELEMESH_CONCAT_(telemesh_expected_, __LINE__), decl, expr)
-#define TELEMESH_ASSIGN_OR_RETURN_IMPL_(tmp, decl, expr)                 \
-  auto tmp = (expr);                                                     \
-  if (!tmp) return ::telemesh::Unexpected(std::move(tmp).error());       \
+#define TELEMESH_ASSIGN_OR_RETURN_IMPL_(tmp, decl, expr)           \
+  auto tmp = (expr);                                               \
+  if (!tmp) return ::telemesh::Unexpected(std::move(tmp).error()); \
   decl = std::move(tmp).value()

@@ -20,21 +20,28 @@ Status Rig::Validate() const {
   for (std::size_t i = 0; i < sensors.size(); ++i) {
     const SensorCalibration& s = sensors[i];
     const std::string where = fmt::format("sensors[{}] ({})", i, s.name);
-    if (s.name.empty()) return MakeError(ErrorCode::kInvalidArgument, fmt::format("sensors[{}]: name is empty", i));
+    if (s.name.empty())
+      return MakeError(ErrorCode::kInvalidArgument, fmt::format("sensors[{}]: name is empty", i));
     if (!names.insert(s.name).second) {
-      return MakeError(ErrorCode::kInvalidArgument, fmt::format("{}: name is used by an earlier sensor", where));
+      return MakeError(ErrorCode::kInvalidArgument,
+                       fmt::format("{}: name is used by an earlier sensor", where));
     }
-    if (auto st = s.depth_camera.Validate(); !st) return Unexpected(st.error().WithContext(where + ": depth_camera"));
-    if (auto st = s.color_camera.Validate(); !st) return Unexpected(st.error().WithContext(where + ": color_camera"));
+    if (auto st = s.depth_camera.Validate(); !st)
+      return Unexpected(st.error().WithContext(where + ": depth_camera"));
+    if (auto st = s.color_camera.Validate(); !st)
+      return Unexpected(st.error().WithContext(where + ": color_camera"));
     if (!s.T_rig_depth.R.allFinite() || !s.T_rig_depth.t.allFinite()) {
-      return MakeError(ErrorCode::kOutOfRange, fmt::format("{}: T_rig_depth has a non-finite entry", where));
+      return MakeError(ErrorCode::kOutOfRange,
+                       fmt::format("{}: T_rig_depth has a non-finite entry", where));
     }
     if (!s.T_color_depth.R.allFinite() || !s.T_color_depth.t.allFinite()) {
-      return MakeError(ErrorCode::kOutOfRange, fmt::format("{}: T_color_depth has a non-finite entry", where));
+      return MakeError(ErrorCode::kOutOfRange,
+                       fmt::format("{}: T_color_depth has a non-finite entry", where));
     }
     if (!(s.depth_units_per_m > 0) || !std::isfinite(s.depth_units_per_m)) {
       return MakeError(ErrorCode::kOutOfRange,
-                       fmt::format("{}: depth_units_per_m: {} is not a positive scale", where, s.depth_units_per_m));
+                       fmt::format("{}: depth_units_per_m: {} is not a positive scale", where,
+                                   s.depth_units_per_m));
     }
   }
   return {};

@@ -13,10 +13,10 @@
 
 namespace telemesh {
 
-// One depth camera with its colour camera. On sensors whose colour is registered to depth (or absent),
-// color_camera equals depth_camera and T_color_depth is the identity.
+// One depth camera with its colour camera. On sensors whose colour is registered to depth (or
+// absent), color_camera equals depth_camera and T_color_depth is the identity.
 struct SensorCalibration {
-  std::string name;                   // unique within the rig ("cam0", a serial number, ...)
+  std::string name;  // unique within the rig ("cam0", a serial number, ...)
   CameraModel depth_camera;
   CameraModel color_camera;
   Transform3d T_rig_depth;            // depth camera -> rig (world for a fixed rig)
@@ -32,13 +32,15 @@ struct Rig {
   std::size_t size() const { return sensors.size(); }
   // The index of the sensor called `name`, or kNotFound naming it.
   Expected<std::size_t> Find(const std::string& name) const;
-  // At least one sensor, unique names, valid intrinsics, finite extrinsics, positive depth scale; the error
-  // names the sensor and field ("sensors[1] (cam1): depth_camera: fx: -3 is not a positive focal length").
+  // At least one sensor, unique names, valid intrinsics, finite extrinsics, positive depth scale;
+  // the error names the sensor and field ("sensors[1] (cam1): depth_camera: fx: -3 is not a
+  // positive focal length").
   Status Validate() const;
 };
 
-// One capture of one sensor. `depth` is in the sensor's depth camera; `color` in its colour camera (may be empty);
-// `mask` (may be empty) is aligned with depth: 0 background, other values foreground labels.
+// One capture of one sensor. `depth` is in the sensor's depth camera; `color` in its colour camera
+// (may be empty); `mask` (may be empty) is aligned with depth: 0 background, other values
+// foreground labels.
 struct RGBDFrame {
   std::uint32_t sensor_id = 0;  // index into Rig::sensors
   std::int64_t t_capture_ns = 0;
@@ -52,17 +54,20 @@ struct FrameSet {
   std::int64_t index = 0;  // position in the stream, from 0
   std::int64_t t_ns = 0;
   std::vector<RGBDFrame> frames;
-  // Ground-truth pose of the rig in the world, when the source knows it (datasets with poses, the simulator).
+  // Ground-truth pose of the rig in the world, when the source knows it (datasets with poses, the
+  // simulator).
   std::optional<Transform3d> T_world_rig_gt;
 };
 
-// Anything that yields frame sets: dataset readers, recordings, live devices, the simulator. The pipeline cannot
-// tell them apart. Virtual per frame set, never per pixel. Thread-safety: one caller at a time.
+// Anything that yields frame sets: dataset readers, recordings, live devices, the simulator. The
+// pipeline cannot tell them apart. Virtual per frame set, never per pixel. Thread-safety: one
+// caller at a time.
 class FrameSource {
  public:
   virtual ~FrameSource() = default;
   virtual const Rig& rig() const = 0;
-  // Fills `out` with the next frame set, reusing its buffers. Returns false at the end of the stream.
+  // Fills `out` with the next frame set, reusing its buffers. Returns false at the end of the
+  // stream.
   virtual Expected<bool> Next(FrameSet& out) = 0;
   // Number of frame sets, or -1 when unknown (live sources).
   virtual std::int64_t size() const { return -1; }

@@ -8,8 +8,9 @@ namespace {
 template <typename V>
 Status CheckAttribute(const char* name, const V& attr, std::size_t n) {
   if (!attr.empty() && attr.size() != n) {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     fmt::format("attribute {} has {} entries for {} vertices", name, attr.size(), n));
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        fmt::format("attribute {} has {} entries for {} vertices", name, attr.size(), n));
   }
   return {};
 }
@@ -59,7 +60,9 @@ Status PointCloud::Validate() const {
 }
 
 Aabb PointCloud::Bounds() const { return BoundsOf(positions); }
-void PointCloud::Transform(const Transform3f& T_a_b) { TransformInPlace(T_a_b, positions, normals); }
+void PointCloud::Transform(const Transform3f& T_a_b) {
+  TransformInPlace(T_a_b, positions, normals);
+}
 
 void TriangleMesh::Clear() {
   positions.clear();
@@ -88,7 +91,9 @@ Status TriangleMesh::Validate() const {
 }
 
 Aabb TriangleMesh::Bounds() const { return BoundsOf(positions); }
-void TriangleMesh::Transform(const Transform3f& T_a_b) { TransformInPlace(T_a_b, positions, normals); }
+void TriangleMesh::Transform(const Transform3f& T_a_b) {
+  TransformInPlace(T_a_b, positions, normals);
+}
 
 void TriangleMesh::ComputeVertexNormals() {
   normals.assign(positions.size(), Eigen::Vector3f::Zero());
@@ -108,7 +113,8 @@ double TriangleMesh::Area() const {
   double area = 0;
   for (const Triangle& t : triangles) {
     const Eigen::Vector3d a = positions[t[0]].cast<double>();
-    area += 0.5 * (positions[t[1]].cast<double>() - a).cross(positions[t[2]].cast<double>() - a).norm();
+    area +=
+        0.5 * (positions[t[1]].cast<double>() - a).cross(positions[t[2]].cast<double>() - a).norm();
   }
   return area;
 }

@@ -1,10 +1,10 @@
-// Point clouds and triangle meshes as structs of arrays (STYLE.md habit 3): each attribute is one contiguous
-// vector, either empty (absent) or as long as `positions`.
+// Point clouds and triangle meshes as structs of arrays (STYLE.md habit 3): each attribute is one
+// contiguous vector, either empty (absent) or as long as `positions`.
 #pragma once
 
 #include <array>
-#include <limits>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include <Eigen/Core>
@@ -29,8 +29,12 @@ struct Aabb {
     min = min.cwiseMin(b.min);
     max = max.cwiseMax(b.max);
   }
-  bool Contains(const Eigen::Vector3f& p) const { return (p.array() >= min.array()).all() && (p.array() <= max.array()).all(); }
-  Eigen::Vector3f Size() const { return Empty() ? Eigen::Vector3f::Zero() : Eigen::Vector3f(max - min); }
+  bool Contains(const Eigen::Vector3f& p) const {
+    return (p.array() >= min.array()).all() && (p.array() <= max.array()).all();
+  }
+  Eigen::Vector3f Size() const {
+    return Empty() ? Eigen::Vector3f::Zero() : Eigen::Vector3f(max - min);
+  }
 };
 
 // Source-camera value for "seen by no camera".
@@ -38,9 +42,9 @@ inline constexpr std::uint8_t kNoCamera = 255;
 
 struct PointCloud {
   std::vector<Eigen::Vector3f> positions;
-  std::vector<Eigen::Vector3f> normals;       // unit length, or empty
-  std::vector<Rgb8> colors;                   // or empty
-  std::vector<std::uint8_t> labels;           // per-point class/person id, or empty
+  std::vector<Eigen::Vector3f> normals;  // unit length, or empty
+  std::vector<Rgb8> colors;              // or empty
+  std::vector<std::uint8_t> labels;      // per-point class/person id, or empty
 
   std::size_t size() const { return positions.size(); }
   bool empty() const { return positions.empty(); }
@@ -58,18 +62,19 @@ using Triangle = std::array<std::uint32_t, 3>;
 
 struct TriangleMesh {
   std::vector<Eigen::Vector3f> positions;
-  std::vector<Eigen::Vector3f> normals;       // per vertex, or empty
-  std::vector<Rgb8> colors;                   // per vertex, or empty
-  std::vector<Eigen::Vector2f> uvs;           // per vertex texture coordinates in [0, 1], or empty
-  std::vector<std::uint8_t> source_camera;    // per vertex index of the camera whose image textures it, or empty
-  std::vector<Triangle> triangles;            // counter-clockwise seen from outside
+  std::vector<Eigen::Vector3f> normals;  // per vertex, or empty
+  std::vector<Rgb8> colors;              // per vertex, or empty
+  std::vector<Eigen::Vector2f> uvs;      // per vertex texture coordinates in [0, 1], or empty
+  std::vector<std::uint8_t>
+      source_camera;  // per vertex index of the camera whose image textures it, or empty
+  std::vector<Triangle> triangles;  // counter-clockwise seen from outside
 
   std::size_t num_vertices() const { return positions.size(); }
   std::size_t num_triangles() const { return triangles.size(); }
   bool empty() const { return positions.empty(); }
   void Clear();
-  // Attributes sized like positions (or empty), indices in range, positions finite; the error names the first
-  // offending attribute or triangle.
+  // Attributes sized like positions (or empty), indices in range, positions finite; the error names
+  // the first offending attribute or triangle.
   Status Validate() const;
   Aabb Bounds() const;
   void Transform(const Transform3f& T_a_b);

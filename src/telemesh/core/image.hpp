@@ -1,10 +1,11 @@
-// Images: owning `Image<T>` (rows packed, stride == width) and non-owning `ImageView<T>` (any stride).
-// Depth comes as raw 16-bit units with a scale (`DepthImage`), or as float metres (`Image<float>`).
+// Images: owning `Image<T>` (rows packed, stride == width) and non-owning `ImageView<T>` (any
+// stride). Depth comes as raw 16-bit units with a scale (`DepthImage`), or as float metres
+// (`Image<float>`).
 #pragma once
 
+#include <algorithm>
 #include <cassert>
 #include <cstddef>
-#include <algorithm>
 #include <cstdint>
 #include <span>
 #include <string>
@@ -22,7 +23,8 @@ struct Rgb8 {
 };
 static_assert(sizeof(Rgb8) == 3);
 
-// Largest image any reader may allocate: 2^28 pixels (16384 x 16384). Headers asking for more are refused.
+// Largest image any reader may allocate: 2^28 pixels (16384 x 16384). Headers asking for more are
+// refused.
 inline constexpr std::int64_t kMaxImagePixels = std::int64_t{1} << 28;
 
 // A rectangle of pixels in memory that someone else owns. `stride` is in elements (>= width).
@@ -31,7 +33,8 @@ template <typename T>
 class ImageView {
  public:
   ImageView() = default;
-  // Preconditions: width, height >= 0; stride >= width; data spans (height-1)*stride + width elements.
+  // Preconditions: width, height >= 0; stride >= width; data spans (height-1)*stride + width
+  // elements.
   ImageView(T* data, int width, int height, std::ptrdiff_t stride)
       : data_(data), width_(width), height_(height), stride_(stride) {
     assert(width >= 0 && height >= 0 && stride >= width);
@@ -39,8 +42,8 @@ class ImageView {
   ImageView(T* data, int width, int height) : ImageView(data, width, height, width) {}
   // A view of const pixels from a view of mutable ones.
   template <typename U>
-    requires std::is_same_v<const U, T>
-  ImageView(ImageView<U> other)  // NOLINT: implicit like T* -> const T*
+  requires std::is_same_v<const U, T> ImageView(
+      ImageView<U> other)  // NOLINT: implicit like T* -> const T*
       : ImageView(other.data(), other.width(), other.height(), other.stride()) {}
 
   int width() const { return width_; }
@@ -78,17 +81,20 @@ template <typename T>
 class Image {
  public:
   Image() = default;
-  // Precondition: 0 <= width * height <= kMaxImagePixels (use Allocate for sizes from untrusted input).
+  // Precondition: 0 <= width * height <= kMaxImagePixels (use Allocate for sizes from untrusted
+  // input).
   Image(int width, int height, T fill = T{})
       : pixels_(static_cast<std::size_t>(width) * static_cast<std::size_t>(height), fill),
         width_(width),
         height_(height) {
     assert(width >= 0 && height >= 0);
   }
-  // Checked construction for sizes read from files or the network: kOutOfRange beyond kMaxImagePixels.
+  // Checked construction for sizes read from files or the network: kOutOfRange beyond
+  // kMaxImagePixels.
   static Expected<Image> Allocate(std::int64_t width, std::int64_t height, T fill = T{});
 
-  // Resizes to width x height, reusing the allocation when it is big enough; contents are unspecified.
+  // Resizes to width x height, reusing the allocation when it is big enough; contents are
+  // unspecified.
   void Resize(int width, int height) {
     pixels_.resize(static_cast<std::size_t>(width) * static_cast<std::size_t>(height));
     width_ = width;
@@ -109,11 +115,13 @@ class Image {
 
   T& operator()(int x, int y) {
     assert(Contains(x, y));
-    return pixels_[static_cast<std::size_t>(y) * static_cast<std::size_t>(width_) + static_cast<std::size_t>(x)];
+    return pixels_[static_cast<std::size_t>(y) * static_cast<std::size_t>(width_) +
+                   static_cast<std::size_t>(x)];
   }
   const T& operator()(int x, int y) const {
     assert(Contains(x, y));
-    return pixels_[static_cast<std::size_t>(y) * static_cast<std::size_t>(width_) + static_cast<std::size_t>(x)];
+    return pixels_[static_cast<std::size_t>(y) * static_cast<std::size_t>(width_) +
+                   static_cast<std::size_t>(x)];
   }
 
   std::span<T> Row(int y) { return view().Row(y); }
@@ -135,7 +143,8 @@ class Image {
 template <typename T>
 Expected<Image<T>> Image<T>::Allocate(std::int64_t width, std::int64_t height, T fill) {
   if (width < 0 || height < 0 || (width > 0 && height > kMaxImagePixels / width)) {
-    return MakeError(ErrorCode::kOutOfRange, "image of " + std::to_string(width) + " x " + std::to_string(height) +
+    return MakeError(ErrorCode::kOutOfRange, "image of " + std::to_string(width) + " x " +
+                                                 std::to_string(height) +
                                                  " pixels exceeds the limit of 2^28 pixels");
   }
   return Image<T>(static_cast<int>(width), static_cast<int>(height), fill);
@@ -146,10 +155,10 @@ using MaskImage = Image<std::uint8_t>;  // 0 = background, anything else = foreg
 // Body index as the Kinect SDK gives it: 0-5 = the person seen there, kBodyIndexNone = background.
 using BodyIndexImage = Image<std::uint8_t>;
 inline constexpr std::uint8_t kBodyIndexNone = 255;
-using DepthImageM = Image<float>;       // metres along the optical axis; 0 = no measurement
+using DepthImageM = Image<float>;  // metres along the optical axis; 0 = no measurement
 
-// Raw sensor depth: 16-bit units along the optical axis, `units_per_m` of them per metre (1000 for millimetres,
-// 5000 for ICL-NUIM/TUM). 0 means no measurement.
+// Raw sensor depth: 16-bit units along the optical axis, `units_per_m` of them per metre (1000 for
+// millimetres, 5000 for ICL-NUIM/TUM). 0 means no measurement.
 struct DepthImage {
   Image<std::uint16_t> raw;
   float units_per_m = 1000.0f;

@@ -1,5 +1,6 @@
-// The one parallel seam (after Open3D's ParallelFor): TBB algorithms run inside a task_arena whose size the
-// caller chooses (the CLI's --threads). No threads are spawned per call and no process-wide state is set.
+// The one parallel seam (after Open3D's ParallelFor): TBB algorithms run inside a task_arena whose
+// size the caller chooses (the CLI's --threads). No threads are spawned per call and no
+// process-wide state is set.
 #pragma once
 
 #include <cstdint>
@@ -22,8 +23,8 @@ class Parallel {
 
   int threads() const { return threads_; }
 
-  // Calls body(begin, end) on disjoint chunks covering [begin, end), at least `grain` long except the last.
-  // Thread-safety: body runs concurrently on different chunks.
+  // Calls body(begin, end) on disjoint chunks covering [begin, end), at least `grain` long except
+  // the last. Thread-safety: body runs concurrently on different chunks.
   template <typename Body>
   void For(std::int64_t begin, std::int64_t end, std::int64_t grain, Body&& body) const {
     if (end <= begin) return;
@@ -32,13 +33,15 @@ class Parallel {
       return;
     }
     arena_->execute([&] {
-      tbb::parallel_for(tbb::blocked_range<std::int64_t>(begin, end, grain > 0 ? grain : 1),
-                        [&](const tbb::blocked_range<std::int64_t>& r) { body(r.begin(), r.end()); });
+      tbb::parallel_for(
+          tbb::blocked_range<std::int64_t>(begin, end, grain > 0 ? grain : 1),
+          [&](const tbb::blocked_range<std::int64_t>& r) { body(r.begin(), r.end()); });
     });
   }
 
-  // Folds chunks: partial = body(begin, end, partial) on each chunk from `identity`, then combine(a, b) pairwise.
-  // combine must be associative; the result is deterministic only if it is also exact (integers, max, ...).
+  // Folds chunks: partial = body(begin, end, partial) on each chunk from `identity`, then
+  // combine(a, b) pairwise. combine must be associative; the result is deterministic only if it is
+  // also exact (integers, max, ...).
   template <typename T, typename Body, typename Combine>
   T Reduce(std::int64_t begin, std::int64_t end, std::int64_t grain, T identity, Body&& body,
            Combine&& combine) const {
@@ -48,7 +51,9 @@ class Parallel {
     arena_->execute([&] {
       result = tbb::parallel_reduce(
           tbb::blocked_range<std::int64_t>(begin, end, grain > 0 ? grain : 1), identity,
-          [&](const tbb::blocked_range<std::int64_t>& r, T partial) { return body(r.begin(), r.end(), partial); },
+          [&](const tbb::blocked_range<std::int64_t>& r, T partial) {
+            return body(r.begin(), r.end(), partial);
+          },
           combine);
     });
     return result;

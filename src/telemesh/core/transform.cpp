@@ -20,14 +20,15 @@ Expected<Rigid3<S>> Rigid3<S>::FromMatrixChecked(const Mat4& m, S tolerance) {
                                  static_cast<double>(orth), static_cast<double>(tolerance)));
   }
   if (r.determinant() < S(0)) {
-    return MakeError(ErrorCode::kCorrupt, "rotation has determinant -1 (a reflection, not a rotation)");
+    return MakeError(ErrorCode::kCorrupt,
+                     "rotation has determinant -1 (a reflection, not a rotation)");
   }
   const Eigen::Matrix<S, 1, 4> last = m.template bottomRows<1>();
   if ((last - Eigen::Matrix<S, 1, 4>(0, 0, 0, 1)).cwiseAbs().maxCoeff() > tolerance) {
     return MakeError(ErrorCode::kCorrupt,
-                     fmt::format("last row is ({} {} {} {}), not (0 0 0 1)", static_cast<double>(last[0]),
-                                 static_cast<double>(last[1]), static_cast<double>(last[2]),
-                                 static_cast<double>(last[3])));
+                     fmt::format("last row is ({} {} {} {}), not (0 0 0 1)",
+                                 static_cast<double>(last[0]), static_cast<double>(last[1]),
+                                 static_cast<double>(last[2]), static_cast<double>(last[3])));
   }
   return Rigid3<S>{r, m.template topRightCorner<3, 1>()};
 }
@@ -40,7 +41,9 @@ double RotationAngleRad(const Transform3d& a, const Transform3d& b) {
   return 2.0 * std::atan2(s, std::abs(q.w()));
 }
 
-double TranslationDistance(const Transform3d& a, const Transform3d& b) { return (a.t - b.t).norm(); }
+double TranslationDistance(const Transform3d& a, const Transform3d& b) {
+  return (a.t - b.t).norm();
+}
 
 template struct Rigid3<float>;
 template struct Rigid3<double>;

@@ -1,5 +1,5 @@
-// Rigid transforms named by their frames (STYLE.md habit 4): `T_world_cam` maps camera coordinates to world
-// coordinates, and frames chain as `T_world_cam = T_world_rig * T_rig_cam`.
+// Rigid transforms named by their frames (STYLE.md habit 4): `T_world_cam` maps camera coordinates
+// to world coordinates, and frames chain as `T_world_cam = T_world_rig * T_rig_cam`.
 #pragma once
 
 #include <Eigen/Core>
@@ -19,19 +19,24 @@ struct Rigid3 {
   Vec3 t = Vec3::Zero();
 
   static Rigid3 Identity() { return {}; }
-  static Rigid3 FromRt(const Mat3& rotation, const Vec3& translation) { return {rotation, translation}; }
+  static Rigid3 FromRt(const Mat3& rotation, const Vec3& translation) {
+    return {rotation, translation};
+  }
   // Quaternion (normalized here) and translation, as TUM trajectories store them.
   static Rigid3 FromQuaternion(const Eigen::Quaternion<S>& q, const Vec3& translation) {
     return {q.normalized().toRotationMatrix(), translation};
   }
   // Rotation of `angle_rad` about `axis` (normalized here), then translation.
-  static Rigid3 FromAxisAngle(const Vec3& axis, S angle_rad, const Vec3& translation = Vec3::Zero()) {
+  static Rigid3 FromAxisAngle(const Vec3& axis, S angle_rad,
+                              const Vec3& translation = Vec3::Zero()) {
     return {Eigen::AngleAxis<S>(angle_rad, axis.normalized()).toRotationMatrix(), translation};
   }
   // Takes the upper 3x4 of a homogeneous matrix without checking it; see FromMatrixChecked.
-  static Rigid3 FromMatrix(const Mat4& m) { return {m.template topLeftCorner<3, 3>(), m.template topRightCorner<3, 1>()}; }
-  // Like FromMatrix, but refuses a matrix whose rotation is not orthonormal with det +1 within `tolerance`
-  // or whose last row is not (0 0 0 1); the error names the defect.
+  static Rigid3 FromMatrix(const Mat4& m) {
+    return {m.template topLeftCorner<3, 3>(), m.template topRightCorner<3, 1>()};
+  }
+  // Like FromMatrix, but refuses a matrix whose rotation is not orthonormal with det +1 within
+  // `tolerance` or whose last row is not (0 0 0 1); the error names the defect.
   static Expected<Rigid3> FromMatrixChecked(const Mat4& m, S tolerance = S(1e-4));
 
   Mat4 ToMatrix() const {
