@@ -2,3 +2,5 @@
 add_subdirectory(core)
 add_subdirectory(io)
 add_subdirectory(eval)
+add_subdirectory(fusion)
+add_subdirectory(meshing)

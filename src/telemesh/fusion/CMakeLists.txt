@@ -1,0 +1,1 @@
+telemesh_add_stage(fusion SOURCES tsdf_volume.cpp DEPENDS core)

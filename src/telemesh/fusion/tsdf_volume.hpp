@@ -1,0 +1,113 @@
+// A sparse truncated signed distance volume of 8^3-voxel blocks in a hash map (voxel hashing,
+// Niessner et al. 2013), integrated projectively from depth images (Curless & Levoy 1996;
+// KinectFusion, Newcombe et al. 2011). Integration reports the blocks it changed, the contract from
+// fusion to meshing (STYLE.md habit 10).
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <unordered_map>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "telemesh/core/camera.hpp"
+#include "telemesh/core/image.hpp"
+#include "telemesh/core/parallel.hpp"
+#include "telemesh/core/transform.hpp"
+
+namespace telemesh::fusion {
+
+inline constexpr int kBlockSide = 8;  // voxels per block side
+inline constexpr int kBlockVoxels = kBlockSide * kBlockSide * kBlockSide;
+
+// Integer coordinates of a block; block b covers voxels [8 b, 8 b + 8) on each axis.
+struct BlockIndex {
+  std::int32_t x = 0, y = 0, z = 0;
+  friend bool operator==(const BlockIndex&, const BlockIndex&) = default;
+  friend auto operator<=>(const BlockIndex&, const BlockIndex&) = default;
+};
+
+// 64-bit key of a block index (21 bits per axis, offset binary): unique for |coordinate| < 2^20.
+std::uint64_t BlockKey(BlockIndex b);
+
+enum class TsdfWeighting {
+  kConstant,    // every observation weighs 1 (Open3D, KinectFusion)
+  kDepthNoise,  // 1 / sigma_z(z)^2 with the Kinect axial noise model of Nguyen et al. 2012,
+                // normalised to 1 at 1 m
+};
+
+struct TsdfConfig {
+  float voxel_m = 0.01f;
+  float truncation_m = 0.04f;  // the band |sdf| <= truncation around each surface
+  float max_weight = 128.0f;   // running average saturates here, so the volume still adapts
+  float min_depth_m = 0.1f;
+  float max_depth_m = 5.0f;
+  TsdfWeighting weighting = TsdfWeighting::kConstant;
+  int allocation_stride =
+      1;  // back-project every n-th pixel per axis to find the blocks a frame touches
+};
+
+struct TsdfVoxel {
+  float tsdf = 0;    // signed distance / truncation, in [-1, 1]; positive in front of the surface
+  float weight = 0;  // 0 = never observed
+  Rgb8 color;
+  std::uint8_t pad = 0;
+};
+static_assert(sizeof(TsdfVoxel) == 12);
+
+struct TsdfBlock {
+  BlockIndex index;
+  std::array<TsdfVoxel, kBlockVoxels> voxels;  // x fastest, then y, then z
+};
+
+// One depth frame to integrate: undistorted depth (remap distorted sensors first, core/camera.hpp),
+// its pinhole intrinsics, the camera's pose, and optionally a colour image registered to the depth
+// image (same size).
+struct DepthFrameInput {
+  const DepthImage* depth = nullptr;
+  const ColorImage* color = nullptr;  // may be null
+  PinholeIntrinsics intrinsics;
+  Transform3d T_world_cam;
+  const MaskImage* mask = nullptr;  // may be null; 0 = ignore the pixel
+};
+
+class TsdfVolume {
+ public:
+  explicit TsdfVolume(const TsdfConfig& config = {});
+
+  const TsdfConfig& config() const { return config_; }
+  // Fuses one frame; returns the (sorted, unique) indices of the blocks it allocated or updated.
+  // Thread-safety: one Integrate at a time; it runs in parallel on `pool`.
+  std::vector<BlockIndex> Integrate(const DepthFrameInput& frame, const Parallel& pool);
+
+  std::size_t num_blocks() const { return blocks_.size(); }
+  std::span<const TsdfBlock> blocks() const { return blocks_; }
+  // The block at `index`, or nullptr if it was never allocated.
+  const TsdfBlock* Find(BlockIndex index) const;
+  // The block at `index`, allocated with unobserved voxels if needed (for loading volumes and for
+  // tests). Invalidates pointers returned by Find and references from earlier calls.
+  TsdfBlock& Allocate(BlockIndex index) { return blocks_[FindOrAllocate(index)]; }
+  // World position of the centre of global voxel (i, j, k) (block * 8 + local).
+  Eigen::Vector3f VoxelCenter(int i, int j, int k) const {
+    return {static_cast<float>(i) * config_.voxel_m, static_cast<float>(j) * config_.voxel_m,
+            static_cast<float>(k) * config_.voxel_m};
+  }
+  // Removes every block, keeping the allocations.
+  void Clear();
+  // Bytes held by blocks and the index.
+  std::size_t MemoryBytes() const;
+
+ private:
+  std::uint32_t FindOrAllocate(BlockIndex index);
+
+  TsdfConfig config_;
+  std::vector<TsdfBlock> blocks_;
+  std::unordered_map<std::uint64_t, std::uint32_t> index_;
+  std::vector<std::vector<std::uint64_t>>
+      scratch_keys_;  // per-chunk allocation keys, reused across frames
+  std::vector<std::uint64_t> merged_keys_;
+};
+
+}  // namespace telemesh::fusion

@@ -1,0 +1,316 @@
+#include "telemesh/meshing/marching_cubes.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+namespace telemesh::meshing {
+namespace {
+
+using fusion::BlockIndex;
+using fusion::kBlockSide;
+using fusion::TsdfBlock;
+using fusion::TsdfVoxel;
+
+Eigen::Vector3i CornerOffset(int c) { return {c & 1, (c >> 1) & 1, (c >> 2) & 1}; }
+
+int EdgeId(int a, int b) {
+  const int diff = a ^ b;
+  const int axis = diff == 1 ? 0 : diff == 2 ? 1 : 2;
+  const int lo = std::min(a, b);
+  // The k-th corner (in increasing order) whose bit `axis` is 0.
+  int k = 0;
+  for (int c = 0; c < lo; ++c) k += ((c >> axis) & 1) == 0 ? 1 : 0;
+  return axis * 4 + k;
+}
+
+// Builds the table: on each face, walking its corners counter-clockwise seen from outside, pair
+// every outside-to-inside crossing with the next inside-to-outside crossing; the directed segments
+// chain into closed loops around the inside corners; each loop is fanned into triangles.
+std::array<McCase, 256> BuildTable() {
+  struct Face {
+    std::array<int, 4> corners;
+  };
+  std::vector<Face> faces;
+  for (int axis = 0; axis < 3; ++axis) {
+    for (int side = 0; side < 2; ++side) {
+      std::vector<int> cs;
+      for (int c = 0; c < 8; ++c)
+        if (((c >> axis) & 1) == side) cs.push_back(c);
+      Eigen::Vector3d n = Eigen::Vector3d::Zero();
+      n[axis] = side ? 1.0 : -1.0;
+      const Eigen::Vector3d u = Eigen::Vector3d::Unit((axis + 1) % 3), v = n.cross(u);
+      const Eigen::Vector3d center = Eigen::Vector3d::Constant(0.5) + 0.5 * n;
+      std::sort(cs.begin(), cs.end(), [&](int a, int b) {
+        const Eigen::Vector3d pa = CornerOffset(a).cast<double>() - center;
+        const Eigen::Vector3d pb = CornerOffset(b).cast<double>() - center;
+        return std::atan2(pa.dot(v), pa.dot(u)) < std::atan2(pb.dot(v), pb.dot(u));
+      });
+      faces.push_back({{cs[0], cs[1], cs[2], cs[3]}});
+    }
+  }
+  std::array<McCase, 256> table{};
+  for (int mask = 0; mask < 256; ++mask) {
+    auto inside = [&](int c) { return ((mask >> c) & 1) != 0; };
+    std::array<int, 12> next;
+    next.fill(-1);
+    for (const Face& f : faces) {
+      std::array<int, 4> type{};  // 0 none, 1 out->in, 2 in->out, for the edge from corner k to k+1
+      for (int k = 0; k < 4; ++k) {
+        const bool a = inside(f.corners[k]), b = inside(f.corners[(k + 1) % 4]);
+        type[k] = a == b ? 0 : (b ? 1 : 2);
+      }
+      for (int k = 0; k < 4; ++k) {
+        if (type[k] != 1) continue;
+        for (int j = 1; j < 4; ++j) {
+          const int m = (k + j) % 4;
+          if (type[m] == 2) {
+            next[EdgeId(f.corners[k], f.corners[(k + 1) % 4])] =
+                EdgeId(f.corners[m], f.corners[(m + 1) % 4]);
+            break;
+          }
+        }
+      }
+    }
+    McCase& out = table[mask];
+    out.fill(-1);
+    int n = 0;
+    std::array<bool, 12> used{};
+    for (int start = 0; start < 12; ++start) {
+      if (next[start] < 0 || used[start]) continue;
+      std::vector<int> loop;
+      for (int e = start; !used[e]; e = next[e]) {
+        used[e] = true;
+        loop.push_back(e);
+      }
+      for (std::size_t i = 1; i + 1 < loop.size(); ++i) {
+        out[n++] = static_cast<std::int8_t>(loop[0]);
+        out[n++] = static_cast<std::int8_t>(loop[i]);
+        out[n++] = static_cast<std::int8_t>(loop[i + 1]);
+      }
+    }
+  }
+  // Orientation: for corner 0 alone inside, the normal must point away from corner 0. Flip every
+  // case if not. (Eigen expressions must not escape the lambda: they would refer to its
+  // temporaries.)
+  auto mid = [](int e) -> Eigen::Vector3d {
+    const auto c = McEdgeCorners(e);
+    return 0.5 * (CornerOffset(c[0]) + CornerOffset(c[1])).cast<double>();
+  };
+  const McCase& one = table[1];
+  const Eigen::Vector3d a = mid(one[0]), b = mid(one[1]), c = mid(one[2]);
+  if ((b - a).cross(c - a).dot(Eigen::Vector3d::Ones()) < 0) {
+    for (McCase& t : table)
+      for (int i = 0; i + 2 < 37 && t[i] >= 0; i += 3) std::swap(t[i + 1], t[i + 2]);
+  }
+  return table;
+}
+
+// Neighbourhood of one block: itself and the 7 blocks at +x, +y, +z and their combinations.
+struct Neighbourhood {
+  std::array<const TsdfBlock*, 8> blocks{};
+  const TsdfVoxel* Voxel(int x, int y, int z) const {
+    const int bi =
+        (x >= kBlockSide ? 1 : 0) | (y >= kBlockSide ? 2 : 0) | (z >= kBlockSide ? 4 : 0);
+    const TsdfBlock* b = blocks[static_cast<std::size_t>(bi)];
+    if (!b) return nullptr;
+    x &= kBlockSide - 1;
+    y &= kBlockSide - 1;
+    z &= kBlockSide - 1;
+    return &b->voxels[static_cast<std::size_t>((z * kBlockSide + y) * kBlockSide + x)];
+  }
+};
+
+// Per block: the vertex on each edge owned by its voxels (edges from voxel (x, y, z) towards
+// +axis), as an index into the block's own vertex list, or -1.
+struct BlockVertices {
+  std::vector<std::int32_t> edge_vertex;  // kBlockVoxels * 3
+  std::vector<Eigen::Vector3f> positions;
+  std::vector<Rgb8> colors;
+  std::vector<Triangle> triangles;  // local vertex ids first, global after the offsets are known
+  std::uint32_t offset = 0;
+};
+
+}  // namespace
+
+std::array<int, 2> McEdgeCorners(int e) {
+  const int axis = e / 4, k = e % 4;
+  int found = 0;
+  for (int c = 0; c < 8; ++c) {
+    if (((c >> axis) & 1) != 0) continue;
+    if (found++ == k) return {c, c | (1 << axis)};
+  }
+  return {0, 0};
+}
+
+const std::array<McCase, 256>& MarchingCubesTable() {
+  static const std::array<McCase, 256> table = BuildTable();
+  return table;
+}
+
+TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
+                         std::span<const BlockIndex> blocks, const MarchingCubesConfig& config) {
+  const auto& table = MarchingCubesTable();
+  std::vector<BlockIndex> list;
+  if (blocks.empty()) {
+    for (const TsdfBlock& b : volume.blocks()) list.push_back(b.index);
+  } else {
+    list.assign(blocks.begin(), blocks.end());
+  }
+  // Cubes straddling into a listed block's -x/-y/-z neighbours belong to those neighbours, and the
+  // listed block's own boundary cubes need vertices its +x/+y/+z neighbours own: take both in when
+  // they exist, so the listed region's surface is closed. Duplicates are removed.
+  if (!blocks.empty()) {
+    const std::size_t n = list.size();
+    for (std::size_t i = 0; i < n; ++i) {
+      for (int c = 1; c < 8; ++c) {
+        for (int sign : {-1, 1}) {
+          const BlockIndex nb{list[i].x + sign * (c & 1), list[i].y + sign * ((c >> 1) & 1),
+                              list[i].z + sign * ((c >> 2) & 1)};
+          if (volume.Find(nb)) list.push_back(nb);
+        }
+      }
+    }
+    std::sort(list.begin(), list.end());
+    list.erase(std::unique(list.begin(), list.end()), list.end());
+  }
+  std::vector<Neighbourhood> hoods(list.size());
+  std::vector<BlockVertices> per_block(list.size());
+  std::unordered_map<std::uint64_t, std::uint32_t> slot;  // block key -> position in `list`
+  slot.reserve(list.size() * 2);
+  for (std::size_t i = 0; i < list.size(); ++i)
+    slot.emplace(fusion::BlockKey(list[i]), static_cast<std::uint32_t>(i));
+
+  const float min_w = config.min_weight;
+  const float voxel_m = volume.config().voxel_m;
+  auto valid = [min_w](const TsdfVoxel* v) { return v && v->weight > min_w; };
+
+  // Pass 1: vertices on the edges each block owns.
+  pool.For(0, static_cast<std::int64_t>(list.size()), 8, [&](std::int64_t b, std::int64_t e) {
+    for (std::int64_t i = b; i < e; ++i) {
+      const BlockIndex bi = list[static_cast<std::size_t>(i)];
+      Neighbourhood& h = hoods[static_cast<std::size_t>(i)];
+      for (int c = 0; c < 8; ++c) {
+        h.blocks[static_cast<std::size_t>(c)] =
+            volume.Find({bi.x + (c & 1), bi.y + ((c >> 1) & 1), bi.z + ((c >> 2) & 1)});
+      }
+      BlockVertices& bv = per_block[static_cast<std::size_t>(i)];
+      bv.edge_vertex.assign(static_cast<std::size_t>(fusion::kBlockVoxels) * 3, -1);
+      for (int z = 0; z < kBlockSide; ++z) {
+        for (int y = 0; y < kBlockSide; ++y) {
+          for (int x = 0; x < kBlockSide; ++x) {
+            const TsdfVoxel* v0 = h.Voxel(x, y, z);
+            if (!valid(v0)) continue;
+            for (int axis = 0; axis < 3; ++axis) {
+              const TsdfVoxel* v1 = h.Voxel(x + (axis == 0), y + (axis == 1), z + (axis == 2));
+              if (!valid(v1) || (v0->tsdf < 0) == (v1->tsdf < 0)) continue;
+              // Linear interpolation of the zero crossing between the two voxel centres.
+              const float t = v0->tsdf / (v0->tsdf - v1->tsdf);
+              Eigen::Vector3f p = volume.VoxelCenter(bi.x * kBlockSide + x, bi.y * kBlockSide + y,
+                                                     bi.z * kBlockSide + z);
+              p[axis] += t * voxel_m;
+              bv.edge_vertex[static_cast<std::size_t>(((z * kBlockSide + y) * kBlockSide + x) * 3 +
+                                                      axis)] =
+                  static_cast<std::int32_t>(bv.positions.size());
+              bv.positions.push_back(p);
+              if (config.colors) {
+                auto lerp = [t](std::uint8_t a, std::uint8_t c) {
+                  return static_cast<std::uint8_t>(
+                      static_cast<float>(a) + t * (static_cast<float>(c) - static_cast<float>(a)) +
+                      0.5f);
+                };
+                bv.colors.push_back({lerp(v0->color.r, v1->color.r), lerp(v0->color.g, v1->color.g),
+                                     lerp(v0->color.b, v1->color.b)});
+              }
+            }
+          }
+        }
+      }
+    }
+  });
+  std::uint32_t total = 0;
+  for (BlockVertices& bv : per_block) {
+    bv.offset = total;
+    total += static_cast<std::uint32_t>(bv.positions.size());
+  }
+
+  // Pass 2: triangles of the cubes whose lowest corner lies in each block, with global vertex ids.
+  pool.For(0, static_cast<std::int64_t>(list.size()), 8, [&](std::int64_t b, std::int64_t e) {
+    for (std::int64_t i = b; i < e; ++i) {
+      const BlockIndex bi = list[static_cast<std::size_t>(i)];
+      const Neighbourhood& h = hoods[static_cast<std::size_t>(i)];
+      BlockVertices& bv = per_block[static_cast<std::size_t>(i)];
+      // The vertex of cube edge `edge` of the cube at local (x, y, z), looked up in the block that
+      // owns it.
+      auto vertex_of = [&](int x, int y, int z, int edge) -> std::int64_t {
+        const auto corners = McEdgeCorners(edge);
+        const int axis = edge / 4;
+        const Eigen::Vector3i c = CornerOffset(corners[0]);
+        int gx = x + c.x(), gy = y + c.y(), gz = z + c.z();
+        const int nb =
+            (gx >= kBlockSide ? 1 : 0) | (gy >= kBlockSide ? 2 : 0) | (gz >= kBlockSide ? 4 : 0);
+        std::size_t owner = static_cast<std::size_t>(i);
+        if (nb != 0) {
+          const auto it = slot.find(
+              fusion::BlockKey({bi.x + (nb & 1), bi.y + ((nb >> 1) & 1), bi.z + ((nb >> 2) & 1)}));
+          if (it == slot.end()) return -1;
+          owner = it->second;
+        }
+        gx &= kBlockSide - 1;
+        gy &= kBlockSide - 1;
+        gz &= kBlockSide - 1;
+        const BlockVertices& ob = per_block[owner];
+        const std::int32_t local = ob.edge_vertex[static_cast<std::size_t>(
+            ((gz * kBlockSide + gy) * kBlockSide + gx) * 3 + axis)];
+        return local < 0 ? -1 : static_cast<std::int64_t>(ob.offset) + local;
+      };
+      for (int z = 0; z < kBlockSide; ++z) {
+        for (int y = 0; y < kBlockSide; ++y) {
+          for (int x = 0; x < kBlockSide; ++x) {
+            int mask = 0;
+            bool ok = true;
+            for (int c = 0; c < 8 && ok; ++c) {
+              const TsdfVoxel* v = h.Voxel(x + (c & 1), y + ((c >> 1) & 1), z + ((c >> 2) & 1));
+              ok = valid(v);
+              if (ok && v->tsdf < 0) mask |= 1 << c;
+            }
+            if (!ok || mask == 0 || mask == 255) continue;
+            const McCase& cs = table[static_cast<std::size_t>(mask)];
+            for (int t = 0; t + 2 < 37 && cs[static_cast<std::size_t>(t)] >= 0; t += 3) {
+              std::int64_t ids[3];
+              bool complete = true;
+              for (int k = 0; k < 3; ++k) {
+                ids[k] = vertex_of(x, y, z, cs[static_cast<std::size_t>(t + k)]);
+                complete = complete && ids[k] >= 0;
+              }
+              if (!complete || ids[0] == ids[1] || ids[1] == ids[2] || ids[0] == ids[2]) continue;
+              // The table orients triangles towards the outside of the inside (negative) corners;
+              // the observed free space is positive, so that is already the side the surface faces.
+              bv.triangles.push_back({static_cast<std::uint32_t>(ids[0]),
+                                      static_cast<std::uint32_t>(ids[1]),
+                                      static_cast<std::uint32_t>(ids[2])});
+            }
+          }
+        }
+      }
+    }
+  });
+
+  TriangleMesh mesh;
+  mesh.positions.reserve(total);
+  if (config.colors) mesh.colors.reserve(total);
+  std::size_t tris = 0;
+  for (const BlockVertices& bv : per_block) tris += bv.triangles.size();
+  mesh.triangles.reserve(tris);
+  for (const BlockVertices& bv : per_block) {
+    mesh.positions.insert(mesh.positions.end(), bv.positions.begin(), bv.positions.end());
+    if (config.colors) mesh.colors.insert(mesh.colors.end(), bv.colors.begin(), bv.colors.end());
+    mesh.triangles.insert(mesh.triangles.end(), bv.triangles.begin(), bv.triangles.end());
+  }
+  if (config.normals) mesh.ComputeVertexNormals();
+  return mesh;
+}
+
+}  // namespace telemesh::meshing

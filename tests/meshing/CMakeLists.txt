@@ -1,0 +1,1 @@
+telemesh_add_test(meshing_test SOURCES marching_cubes_test.cpp LIBS telemesh::meshing)
