@@ -1,7 +1,10 @@
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
+find_package(liblzf REQUIRED)       # Debian liblzf-dev: PCD binary_compressed
+find_package(TinyGLTF REQUIRED)     # Debian libtinygltf-dev: GLB writer and reader
 
 telemesh_add_stage(io
   SOURCES file.cpp image_file.cpp jpeg.cpp ply.cpp png.cpp rig_folder.cpp rig_json.cpp
+          datasets.cpp gltf.cpp info.cpp lidar.cpp obj.cpp pcd.cpp source.cpp trajectory.cpp
   DEPENDS core
-  PRIVATE_LIBS PNG::PNG PkgConfig::TURBOJPEG nlohmann_json::nlohmann_json)
+  PRIVATE_LIBS PNG::PNG PkgConfig::TURBOJPEG nlohmann_json::nlohmann_json liblzf::liblzf TinyGLTF::TinyGLTF)

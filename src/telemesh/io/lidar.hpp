@@ -1,0 +1,31 @@
+// Raw Lidar scans as datasets store them: KITTI Velodyne `.bin` (float32 x y z reflectance) and nuScenes
+// `.pcd.bin` (float32 x y z intensity ring). Metres, in the sensor frame.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <span>
+#include <vector>
+
+#include "telemesh/core/expected.hpp"
+#include "telemesh/core/geometry.hpp"
+
+namespace telemesh::io {
+
+struct LidarScan {
+  PointCloud cloud;                // positions only
+  std::vector<float> intensity;    // KITTI reflectance 0-1, nuScenes intensity 0-255
+  std::vector<std::uint8_t> ring;  // laser index (nuScenes), or empty
+};
+
+enum class LidarBinLayout { kKitti, kNuscenes };  // 4 or 5 float32 per point
+
+// The byte count must be a whole number of points; the error says how many bytes are left over.
+Expected<LidarScan> DecodeLidarBin(std::span<const std::uint8_t> bytes, LidarBinLayout layout);
+// The layout follows the name: "*.pcd.bin" is nuScenes, any other "*.bin" is KITTI.
+Expected<LidarScan> ReadLidarBin(const std::filesystem::path& path);
+LidarBinLayout LidarLayoutForPath(const std::filesystem::path& path);
+// KITTI layout (x y z intensity); intensity is 0 where the scan has none.
+Status WriteKittiBin(const std::filesystem::path& path, const LidarScan& scan);
+
+}  // namespace telemesh::io
