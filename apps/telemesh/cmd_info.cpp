@@ -112,13 +112,17 @@ void PrintText(const io::PathInfo& info, int indent) {
     out(fmt::format("depth: {:.3f} - {:.3f} m (1-99%: {:.3f} - {:.3f}, median {:.3f}), {:.0f}% valid, {} frame(s) sampled",
                     d.min_m, d.max_m, d.p01_m, d.p99_m, d.median_m, d.valid_fraction * 100.0, d.frames_sampled));
   }
-  if (info.kind != "rgbd" && info.kind != "collection") {
+  if (info.kind == "point_cloud" || info.kind == "mesh" || info.kind == "lidar_scan") {
     std::string s = fmt::format("points: {} ({} finite)", info.points, info.finite_points);
     if (info.triangles) s += fmt::format(", triangles: {}", info.triangles);
     if (info.width) s += fmt::format(", {} x {}", info.width, info.height);
     if (!info.encoding.empty()) s += ", " + info.encoding;
     if (!info.fields.empty()) s += fmt::format(", fields: {}", fmt::join(info.fields, " "));
     out(s);
+  } else if (info.width) {
+    out(fmt::format("{} x {}{}", info.width, info.height, info.bit_depth ? fmt::format(", {}-bit", info.bit_depth) : ""));
+  }
+  {
     if (info.bounds) {
       const Aabb& b = *info.bounds;
       out(fmt::format("bounds: [{:.3f} {:.3f} {:.3f}] - [{:.3f} {:.3f} {:.3f}]", b.min.x(), b.min.y(), b.min.z(),

@@ -34,6 +34,7 @@ Expected<ObjData> ParseObj(std::string_view text, std::string_view source) {
   ObjData out;
   TriangleMesh& m = out.mesh;
   std::map<std::tuple<std::size_t, std::size_t, std::size_t>, std::uint32_t> corners;
+  std::vector<Triangle> raw_triangles;  // in `v` indices, for files without vt/vn
   bool any_vt = false, any_vn = false;
   const auto lines = SplitLines(text);
   auto bad = [&](std::size_t li, const std::string& what) {
@@ -70,7 +71,7 @@ Expected<ObjData> ParseObj(std::string_view text, std::string_view source) {
       vn.emplace_back(p[0], p[1], p[2]);
     } else if (key == "f") {
       if (tok.size() < 4) return bad(li, fmt::format("face has {} corners, needs at least 3", tok.size() - 1));
-      std::vector<std::uint32_t> face;
+      std::vector<std::uint32_t> face, raw;
       for (std::size_t k = 1; k < tok.size(); ++k) {
         const std::string_view c = tok[k];
         const std::size_t s1 = c.find('/');
@@ -97,8 +98,12 @@ Expected<ObjData> ParseObj(std::string_view text, std::string_view source) {
           if (!vc.empty()) m.colors.push_back(iv < vc.size() ? vc[iv] : Rgb8{});
         }
         face.push_back(pos->second);
+        raw.push_back(static_cast<std::uint32_t>(iv));
       }
-      for (std::size_t k = 2; k < face.size(); ++k) m.triangles.push_back({face[0], face[k - 1], face[k]});
+      for (std::size_t k = 2; k < face.size(); ++k) {
+        m.triangles.push_back({face[0], face[k - 1], face[k]});
+        raw_triangles.push_back({raw[0], raw[k - 1], raw[k]});
+      }
       if (m.triangles.size() > kMaxObjElements) return bad(li, "more than 2^28 triangles");
     } else if (key == "mtllib" && tok.size() >= 2) {
       out.material_library = std::string(tok[1]);
@@ -107,8 +112,9 @@ Expected<ObjData> ParseObj(std::string_view text, std::string_view source) {
   }
   if (!any_vt) m.uvs.clear();
   if (!any_vn) m.normals.clear();
-  if (m.triangles.empty()) {
-    // A point-only OBJ: keep the vertices as they are.
+  if (!any_vt && !any_vn) {
+    // Positions only: keep the file's vertices and indices as they are (unused vertices included).
+    m.triangles = std::move(raw_triangles);
     m.positions = v;
     m.colors = vc.size() == v.size() ? vc : std::vector<Rgb8>{};
     m.uvs.clear();
