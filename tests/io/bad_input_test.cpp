@@ -153,6 +153,14 @@ TEST(BadInput, TruncatedPlyAndAbsurdCounts) {
   auto bi = DecodePly(Bytes(bad_index));
   ASSERT_FALSE(bi);
   EXPECT_THAT(bi.error().message, HasSubstr("vertex index 7"));
+  // fuzz_ply found this: a second vertex element with a partial normal overflowed the first one's arrays.
+  const std::string two = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+                          "property float z\nproperty float nx\nproperty float ny\nproperty float nz\n"
+                          "element vertex 3\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\n"
+                          "end_header\n0 0 0 0 0 1\n1 1 1 1\n2 2 2 2\n3 3 3 3\n";
+  auto tv = DecodePly(Bytes(two));
+  ASSERT_FALSE(tv);
+  EXPECT_THAT(tv.error().message, HasSubstr("more than one vertex element"));
 }
 
 TEST(BadInput, PcdTruncatedCorruptAndAbsurd) {

@@ -18,7 +18,6 @@ namespace telemesh::io {
 namespace fs = std::filesystem;
 namespace {
 
-constexpr std::int64_t kNsPerS = 1'000'000'000;
 constexpr double kNominalHz = 30.0;  // Kinect-class sensors; used where a dataset stores no timestamps
 
 std::int64_t NominalTime(std::size_t index) {

@@ -340,6 +340,7 @@ Expected<PlyData> DecodePly(std::span<const std::uint8_t> bytes) {
   out.vertex_properties = L.header.vertex_properties;
   Cursor cur(bytes.subspan(L.header.data_offset), L.header.format);
   TriangleMesh& m = out.mesh;
+  bool seen_vertex = false;
   for (const Element& e : L.elements) {
     const std::size_t count = static_cast<std::size_t>(e.count);
     const std::size_t min_bytes = MinElementBytes(e, L.header.format);
@@ -352,6 +353,9 @@ Expected<PlyData> DecodePly(std::span<const std::uint8_t> bytes) {
     std::vector<Role> roles(e.props.size(), kNone);
     bool has[14] = {};
     if (is_vertex) {
+      // A second vertex element would mix attribute arrays of different lengths (found by fuzz_ply).
+      if (seen_vertex) return Unexpected(PlyBad("PLY has more than one vertex element"));
+      seen_vertex = true;
       for (std::size_t k = 0; k < e.props.size(); ++k) {
         if (!e.props[k].is_list) roles[k] = VertexRole(e.props[k].name);
         has[roles[k]] = true;

@@ -1,0 +1,13 @@
+# libFuzzer targets for the io decoders (STYLE.md habit 6). Configure with
+#   CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DTELEMESH_FUZZ=ON -DTELEMESH_TESTS=OFF -DTELEMESH_BENCH=OFF
+# and run e.g. build-fuzz/fuzz/fuzz_pcd fuzz/corpus/pcd -max_total_time=60.
+telemesh_add_fuzzer(fuzz_ply SOURCES fuzz_ply.cpp LIBS telemesh::io)
+telemesh_add_fuzzer(fuzz_pcd SOURCES fuzz_pcd.cpp LIBS telemesh::io)
+telemesh_add_fuzzer(fuzz_png_depth SOURCES fuzz_png_depth.cpp LIBS telemesh::io)
+telemesh_add_fuzzer(fuzz_rig_json SOURCES fuzz_rig_json.cpp LIBS telemesh::io)
+telemesh_add_fuzzer(fuzz_opencv_xml SOURCES fuzz_opencv_xml.cpp LIBS telemesh::io)
+telemesh_add_fuzzer(fuzz_trajectory SOURCES fuzz_trajectory.cpp LIBS telemesh::io)
+
+# Seed corpora from telemesh's own writers (an ordinary program, not a fuzzer).
+add_executable(fuzz_make_seeds make_seeds.cpp)
+target_link_libraries(fuzz_make_seeds PRIVATE telemesh::io)

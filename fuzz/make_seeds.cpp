@@ -1,0 +1,86 @@
+// Writes the seed corpora for the fuzzers with telemesh's own writers (never copies of shared data):
+//   fuzz_make_seeds OUT_DIR  ->  OUT_DIR/{ply,pcd,png_depth,rig_json,opencv_xml,trajectory}/...
+#include <cmath>
+#include <cstdio>
+#include <string>
+
+#include "telemesh/io/file.hpp"
+#include "telemesh/io/image_codec.hpp"
+#include "telemesh/io/pcd.hpp"
+#include "telemesh/io/ply.hpp"
+#include "telemesh/io/rig_json.hpp"
+#include "telemesh/io/trajectory.hpp"
+
+using namespace telemesh;
+
+int main(int argc, char** argv) {
+  if (argc != 2) {
+    std::fprintf(stderr, "usage: fuzz_make_seeds OUT_DIR\n");
+    return 2;
+  }
+  const std::filesystem::path out = argv[1];
+  bool ok = true;
+  auto put = [&](const std::filesystem::path& p, const Expected<std::vector<std::uint8_t>>& bytes) {
+    ok = ok && bytes && io::WriteFileAtomic(out / p, *bytes);
+  };
+  auto put_text = [&](const std::filesystem::path& p, const std::string& text) {
+    ok = ok && io::WriteFileAtomic(out / p, std::string_view(text));
+  };
+  TriangleMesh m;
+  for (int i = 0; i < 6; ++i) {
+    m.positions.emplace_back(static_cast<float>(i), std::sin(static_cast<float>(i)), 1.0f);
+    m.normals.emplace_back(0.0f, 0.0f, 1.0f);
+    m.colors.push_back({static_cast<std::uint8_t>(i * 40), 10, 200});
+    m.uvs.emplace_back(0.1f * static_cast<float>(i), 0.5f);
+  }
+  m.triangles = {{0, 1, 2}, {2, 3, 4}, {3, 4, 5}};
+  put("ply/mesh.ply", io::EncodePly(m));
+  PointCloud c;
+  c.positions = m.positions;
+  c.colors = m.colors;
+  c.labels = {1, 2, 3, 4, 5, 6};
+  put("ply/cloud.ply", io::EncodePly(c));
+  put_text("ply/ascii.ply",
+           "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+           "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  io::PcdCloud pcd = io::ToPcd(c);
+  pcd.intensity = {0.1f, 0.2f, 0.3f, 0.4f, 0.5f, 0.6f};
+  put("pcd/ascii.pcd", io::EncodePcd(pcd, io::PcdEncoding::kAscii));
+  put("pcd/binary.pcd", io::EncodePcd(pcd, io::PcdEncoding::kBinary));
+  put("pcd/compressed.pcd", io::EncodePcd(pcd, io::PcdEncoding::kBinaryCompressed));
+  pcd.width = 3;
+  pcd.height = 2;
+  put("pcd/organized.pcd", io::EncodePcd(pcd, io::PcdEncoding::kBinaryCompressed));
+  Image<std::uint16_t> depth(8, 6);
+  for (std::size_t i = 0; i < depth.size(); ++i) depth.data()[i] = static_cast<std::uint16_t>(500 + i * 13);
+  put("png_depth/depth.png", io::EncodePng(depth.view(), 6));
+  put("png_depth/gray8.png", io::EncodePng(Image<std::uint8_t>(4, 4, 7).view(), 1));
+  Rig rig;
+  SensorCalibration s;
+  s.name = "cam0";
+  s.depth_camera.intrinsics = {640, 480, 525, 525, 319.5, 239.5};
+  s.depth_camera.distortion.k1 = 0.1;
+  s.color_camera = s.depth_camera;
+  rig.sensors.push_back(s);
+  s.name = "cam1";
+  s.T_rig_depth = Transform3d::FromAxisAngle(Eigen::Vector3d::UnitY(), 3.14159, Eigen::Vector3d(0, 0, 3));
+  rig.sensors.push_back(s);
+  put_text("rig_json/rig.json", io::RigToJson(rig));
+  put_text("opencv_xml/camera.xml",
+           "<?xml version=\"1.0\"?>\n<opencv_storage>\n<intrinsic type_id=\"opencv-matrix\">\n  <rows>3</rows>\n"
+           "  <cols>3</cols>\n  <dt>f</dt>\n  <data>\n    525. 0. 320. 0. 525. 240. 0. 0. 1.</data></intrinsic>\n"
+           "<R type_id=\"opencv-matrix\">\n  <rows>3</rows>\n  <cols>3</cols>\n  <dt>f</dt>\n  <data>\n"
+           "    1. 0. 0. 0. 1. 0. 0. 0. 1.</data></R>\n<t type_id=\"opencv-matrix\">\n  <rows>3</rows>\n"
+           "  <cols>1</cols>\n  <dt>f</dt>\n  <data>\n    6.26666665e-001 6.26666665e-001 -1.25333369e-001</data></t>\n"
+           "</opencv_storage>\n");
+  std::vector<io::TimedPose> poses(3);
+  for (int i = 0; i < 3; ++i) {
+    poses[static_cast<std::size_t>(i)].t_ns = 1'000'000'000LL + i * 33'333'333LL;
+    poses[static_cast<std::size_t>(i)].T_world_cam.t = Eigen::Vector3d(i, 0, 0);
+  }
+  put_text("trajectory/tum.txt", io::FormatTumTrajectory(poses));
+  put_text("trajectory/redwood.log", "0 0 1\n1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n");
+  put_text("trajectory/kitti.txt", "1 0 0 0 0 1 0 0 0 0 1 0\n");
+  if (!ok) std::fprintf(stderr, "fuzz_make_seeds: a writer failed\n");
+  return ok ? 0 : 1;
+}
