@@ -111,6 +111,8 @@ TEST(SevenScenes, Frame10WithItsPoseLandsOnFrame0) {
   const double right = FractionWithin(WorldPoints(f10, rig, *f10.T_world_rig_gt, 4, false), grid, 0.01);
   // The wrong way round (world-to-camera) must be much worse: this is what proves the direction.
   const double inverse = FractionWithin(WorldPoints(f10, rig, f10.T_world_rig_gt->Inverse(), 4, false), grid, 0.01);
+  RecordProperty("within_1cm_gt_pose", std::to_string(right));
+  RecordProperty("within_1cm_inverse_pose", std::to_string(inverse));
   EXPECT_GT(right, 0.5);
   EXPECT_LT(inverse, right - 0.2);
 }
@@ -141,6 +143,8 @@ TEST(UvaPerson360, MaskedPersonPointsOfFrames0And5AgreeAfterPoses) {
     return d[d.size() / 2];
   };
   const double with_pose = median(*f5.T_world_rig_gt);
+  RecordProperty("median_nn_m_with_poses", std::to_string(with_pose));
+  RecordProperty("median_nn_m_frame0_pose", std::to_string(median(*f0.T_world_rig_gt)));
   EXPECT_LT(with_pose, 0.003);
   EXPECT_GT(median(*f0.T_world_rig_gt), 2 * with_pose);  // frame 0's pose for frame 5: the person has turned
 }
