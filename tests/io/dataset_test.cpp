@@ -12,6 +12,7 @@
 #include "telemesh/io/datasets.hpp"
 #include "telemesh/io/file.hpp"
 #include "telemesh/io/image_codec.hpp"
+#include "telemesh/io/rig_folder.hpp"
 #include "telemesh/io/source.hpp"
 #include "telemesh/io/trajectory.hpp"
 
@@ -241,6 +242,41 @@ TEST(Tum, AssociatesNearestAndInterpolatesGroundTruth) {
   EXPECT_NEAR(set.T_world_rig_gt->t.x(), 1.5, 1e-9);  // t = 100.1 is half way from 99.9 (x = 0) to 100.3 (x = 3)
   EXPECT_FLOAT_EQ(set.frames[0].depth.MetresAt(0, 0), 1.0f);
   EXPECT_EQ(set.frames[0].color(0, 0), (Rgb8{1, 2, 3}));
+}
+
+}  // namespace
+}  // namespace telemesh::io
+
+namespace telemesh::io {
+namespace {
+
+TEST(RigFolderSource, IsDetectedAndDescribedThroughOpenSource) {
+  telemesh::testing::ScratchDir tmp;
+  Rig rig;
+  SensorCalibration s;
+  s.name = "front";
+  s.depth_camera.intrinsics = {8, 6, 10, 10, 3.5, 2.5};
+  s.color_camera = s.depth_camera;
+  rig.sensors.push_back(s);
+  auto w = RigFolderWriter::Create(tmp.path(), rig);
+  ASSERT_TRUE(w) << w.error().message;
+  for (int i = 0; i < 3; ++i) {
+    RGBDFrame f;
+    f.t_capture_ns = 1000 + i * 33'000'000LL;
+    f.depth.raw = Image<std::uint16_t>(8, 6, 1500);
+    f.mask = MaskImage(8, 6, 255);
+    ASSERT_TRUE(w->Write(i, f));
+  }
+  ASSERT_TRUE(w->Close());
+  auto d = DetectSourceFormat(tmp.path());
+  ASSERT_TRUE(d) << d.error().message;
+  EXPECT_EQ(*d, "rig-folder");
+  auto o = OpenSourceWithMeta(tmp.path());
+  ASSERT_TRUE(o) << o.error().message;
+  EXPECT_EQ(o->meta.frames, 3);
+  EXPECT_TRUE(o->meta.has_masks);
+  EXPECT_FALSE(o->meta.has_color);
+  EXPECT_EQ(o->meta.t_last_ns - o->meta.t_first_ns, 66'000'000);
 }
 
 }  // namespace
