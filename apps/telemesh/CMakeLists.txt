@@ -16,5 +16,7 @@ add_executable(telemesh ${TELEMESH_APP_SOURCES})
 add_dependencies(telemesh telemesh_build_info)
 target_include_directories(telemesh PRIVATE ${CMAKE_CURRENT_BINARY_DIR} ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_options(telemesh PRIVATE ${TELEMESH_WARNINGS})
+# Benchmarks find their peer runners (bench/peers/) in the source tree the binary was built from.
+target_compile_definitions(telemesh PRIVATE TELEMESH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 get_property(_stages GLOBAL PROPERTY TELEMESH_STAGES)
 target_link_libraries(telemesh PRIVATE ${_stages} CLI11::CLI11 spdlog::spdlog nlohmann_json::nlohmann_json)

@@ -24,6 +24,8 @@ struct BenchRecord {
   double value = 0;
   std::string unit;
   bool published = false;  // a figure from a paper, not measured here
+  std::string
+      variant;  // optional: which configuration of the system (e.g. Open3D's VoxelBlockGrid)
 };
 
 struct SampleStats {
@@ -37,15 +39,16 @@ class BenchReport {
   explicit BenchReport(std::string suite) : suite_(std::move(suite)) {}
   void Add(BenchRecord r) { results_.push_back(std::move(r)); }
   void Add(const std::string& case_name, const std::string& system, const std::string& metric,
-           double value, const std::string& unit) {
-    results_.push_back({case_name, system, metric, value, unit, false});
+           double value, const std::string& unit, const std::string& variant = "") {
+    results_.push_back({case_name, system, metric, value, unit, false, variant});
   }
   // Per-frame times in ms: adds ms_per_frame (median), ms_per_frame_p90 and fps (from the median).
   void AddFrameTimes(const std::string& case_name, const std::string& system,
-                     const std::vector<double>& ms);
-  // ratio_vs_<other>: how many times faster `system` is than `other` on every case where both have
-  // ms_per_frame.
-  void AddSpeedRatios(const std::string& system, const std::string& other);
+                     const std::vector<double>& ms, const std::string& variant = "");
+  // ratio_vs_<other><suffix>: how many times faster `system` is than `other` on every case where
+  // both have `metric`; where `other` has several variants, against its fastest.
+  void AddSpeedRatios(const std::string& system, const std::string& other,
+                      const std::string& metric = "ms_per_frame", const std::string& suffix = "");
   nlohmann::json& input() { return input_; }
   nlohmann::json& config() { return config_; }
   const std::vector<BenchRecord>& results() const { return results_; }
@@ -63,6 +66,14 @@ class BenchReport {
 
 // CPU model, cores, threads used, OS, build type, git hash.
 nlohmann::json MachineInfo(int threads);
+// Peak resident memory of this process so far, in MiB (VmHWM).
+double PeakRssMb();
+// The source tree this binary was built from (for the peer runners in bench/peers/).
+std::string SourceDir();
+// Peak resident memory of this process so far, in MiB (VmHWM).
+double PeakRssMb();
+// The folder holding bench/peers/ (the source tree this binary was built from).
+std::string SourceDir();
 
 // Suites, one file each (bench_<suite>.cpp). Return an exit code (kExitNotBuilt until their issue
 // lands).

@@ -1,9 +1,249 @@
-// telemesh bench fusion: not built yet (issue 5 (fusion peers) and the TSDF stage). This file is replaced whole when it is.
+// telemesh bench fusion: TSDF integration and mesh extraction on real Kinect frames (7-Scenes
+// redkitchen, reference poses) for telemesh and Open3D 0.16's two volumes, at 1 cm and 5 mm, with
+// accuracy against a reference fusion.
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
 #include "bench.hpp"
 #include "cli.hpp"
+#include "telemesh/eval/surface_metrics.hpp"
+#include "telemesh/fusion/tsdf_volume.hpp"
+#include "telemesh/io/ply.hpp"
+#include "telemesh/io/source.hpp"
+#include "telemesh/meshing/marching_cubes.hpp"
 
 namespace telemesh::app {
+namespace {
 
-int RunBenchFusion(const BenchOptions&, BenchReport&) { return NotBuilt("bench fusion", "issue 5 (fusion peers) and the TSDF stage"); }
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+constexpr const char* kDataset = "7scenes_redkitchen_tsdf500";
+constexpr float kTruncationVoxels = 4.0f;
+constexpr float kMaxDepthM = 4.0f;
+// glibc settings under which Open3D allocates fastest here (PITFALLS.md); peers run both ways.
+constexpr const char* kMallocTuned =
+    "MALLOC_TRIM_THRESHOLD_=68719476736 MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TOP_PAD_=268435456";
+
+double Ms(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+struct Frames {
+  std::vector<DepthImage> depth;
+  std::vector<Transform3d> T_world_cam;
+  std::vector<std::string> depth_paths;
+  PinholeIntrinsics intrinsics;
+};
+
+Expected<Frames> LoadFrames(const fs::path& dir, int count) {
+  TELEMESH_ASSIGN_OR_RETURN(auto source, io::OpenSource(dir));
+  Frames f;
+  const SensorCalibration& cam = source->rig().sensors.at(0);
+  f.intrinsics = cam.depth_camera.intrinsics;
+  FrameSet set;
+  while (static_cast<int>(f.depth.size()) < count) {
+    TELEMESH_ASSIGN_OR_RETURN(bool more, source->Next(set));
+    if (!more) break;
+    if (!set.T_world_rig_gt || set.frames.empty()) continue;
+    f.depth.push_back(set.frames[0].depth);
+    f.T_world_cam.push_back(*set.T_world_rig_gt * cam.T_rig_depth);
+    f.depth_paths.push_back((dir / fmt::format("frame-{:06d}.depth.png", set.index)).string());
+  }
+  if (f.depth.empty())
+    return MakeError(ErrorCode::kNotFound, fmt::format("{}: no frames with poses", dir.string()));
+  return f;
+}
+
+struct Fused {
+  std::vector<double> integrate_ms;
+  double extract_ms = 0;
+  TriangleMesh mesh;
+  std::size_t blocks = 0;
+};
+
+Fused FuseTelemesh(const Frames& frames, float voxel_m, const Parallel& pool) {
+  fusion::TsdfConfig cfg;
+  cfg.voxel_m = voxel_m;
+  cfg.truncation_m = kTruncationVoxels * voxel_m;
+  cfg.max_depth_m = kMaxDepthM;
+  Fused out;
+  {  // Warm-up: the first frames into a throwaway volume (page faults of the pools, TBB's threads).
+    fusion::TsdfVolume warm(cfg);
+    for (std::size_t i = 0; i < std::min<std::size_t>(3, frames.depth.size()); ++i) {
+      (void)warm.Integrate(
+          {&frames.depth[i], nullptr, frames.intrinsics, frames.T_world_cam[i], nullptr}, pool);
+    }
+  }
+  fusion::TsdfVolume volume(cfg);
+  for (std::size_t i = 0; i < frames.depth.size(); ++i) {
+    const auto t0 = Clock::now();
+    (void)volume.Integrate(
+        {&frames.depth[i], nullptr, frames.intrinsics, frames.T_world_cam[i], nullptr}, pool);
+    out.integrate_ms.push_back(Ms(t0, Clock::now()));
+  }
+  const auto t0 = Clock::now();
+  meshing::MarchingCubesConfig mc;
+  mc.colors = false;
+  out.mesh = meshing::ExtractMesh(volume, pool, {}, mc);
+  out.extract_ms = Ms(t0, Clock::now());
+  out.blocks = volume.num_blocks();
+  return out;
+}
+
+struct PeerRun {
+  std::vector<double> integrate_ms;
+  double extract_ms = 0;
+  fs::path mesh;
+  bool ok = false;
+};
+
+PeerRun RunOpen3d(const fs::path& frame_list, const Frames& frames, float voxel_m,
+                  const std::string& volume, bool tuned_malloc, int threads,
+                  const fs::path& mesh_out) {
+  const PinholeIntrinsics& k = frames.intrinsics;
+  std::string cmd = fmt::format(
+      "{}OMP_NUM_THREADS={} /usr/bin/python3 {}/bench/peers/open3d_tsdf.py --frames {} --fx {} "
+      "--fy {} --cx {} "
+      "--cy {} --width {} --height {} --voxel {} --trunc {} --depth-scale {} --depth-max {} "
+      "--volume {} "
+      "--mesh-out {} 2>/dev/null",
+      tuned_malloc ? std::string(kMallocTuned) + " " : "", threads, SourceDir(),
+      frame_list.string(), k.fx, k.fy, k.cx, k.cy, k.width, k.height, voxel_m,
+      kTruncationVoxels * voxel_m, frames.depth[0].units_per_m, kMaxDepthM, volume,
+      mesh_out.string());
+  PeerRun run;
+  std::string out;
+  if (FILE* p = popen(cmd.c_str(), "r")) {
+    char buf[1 << 14];
+    while (std::fgets(buf, sizeof buf, p)) out += buf;
+    if (pclose(p) != 0) return run;
+  }
+  const auto j = nlohmann::json::parse(out, nullptr, false);
+  if (j.is_discarded() || !j.contains("ms_per_frame")) return run;
+  run.integrate_ms = j["ms_per_frame"].get<std::vector<double>>();
+  run.extract_ms = j["extract_ms"].get<double>();
+  run.mesh = mesh_out;
+  run.ok = true;
+  return run;
+}
+
+void AddAccuracy(BenchReport& report, const std::string& case_name, const std::string& system,
+                 const std::string& variant, const TriangleMesh& mesh,
+                 const TriangleMesh& reference, std::size_t samples, const Parallel& pool) {
+  if (mesh.triangles.empty()) return;
+  eval::SurfaceMetricsConfig cfg;
+  cfg.samples = samples;
+  const eval::SurfaceMetrics m = eval::CompareMeshes(mesh, reference, cfg, pool);
+  report.Add(case_name, system, "fscore_5mm", m.scores[0].fscore, "", variant);
+  report.Add(case_name, system, "fscore_1cm", m.scores[1].fscore, "", variant);
+  report.Add(case_name, system, "chamfer_mm", 1000 * m.chamfer_m, "mm", variant);
+  report.Add(case_name, system, "accuracy_mm", 1000 * m.accuracy_mean_m, "mm", variant);
+  report.Add(case_name, system, "completeness_mm", 1000 * m.completeness_mean_m, "mm", variant);
+}
+
+}  // namespace
+
+int RunBenchFusion(const BenchOptions& options, BenchReport& report) {
+  const fs::path dir = fs::path(options.data_dir) / kDataset;
+  if (!fs::is_directory(dir)) {
+    return Fail(Error{ErrorCode::kNotFound,
+                      fmt::format("{}: not found (set --data or TELEMESH_DATA)", dir.string())});
+  }
+  const int count = options.quick ? 50 : 500;
+  const std::vector<float> voxels =
+      options.quick ? std::vector<float>{0.01f} : std::vector<float>{0.01f, 0.005f};
+  const float reference_voxel = options.quick ? 0.005f : 0.0025f;
+  const std::size_t samples = options.quick ? 50000 : 200000;
+  const Parallel& pool = Pool();
+
+  spdlog::info("bench fusion: loading {} frames of {}", count, kDataset);
+  auto frames = LoadFrames(dir, count);
+  if (!frames) return Fail(frames.error());
+  report.input() = {
+      {"dataset", kDataset},
+      {"frames", frames->depth.size()},
+      {"poses", "reference (pose.txt)"},
+      {"resolution", fmt::format("{}x{}", frames->intrinsics.width, frames->intrinsics.height)}};
+  report.config()["truncation_voxels"] = kTruncationVoxels;
+  report.config()["max_depth_m"] = kMaxDepthM;
+  report.config()["weighting"] = "constant";
+  report.config()["reference"] = fmt::format(
+      "telemesh TSDF at {} mm of the same frames (constant weights, {}-voxel truncation)",
+      1000 * reference_voxel, kTruncationVoxels);
+
+  const fs::path scratch =
+      fs::temp_directory_path() / fmt::format("telemesh-bench-fusion-{}", getpid());
+  fs::create_directories(scratch);
+  const fs::path frame_list = scratch / "frames.txt";
+  {
+    std::ofstream list(frame_list);
+    for (std::size_t i = 0; i < frames->depth.size(); ++i) {
+      list << frames->depth_paths[i];
+      const Eigen::Matrix4d T = frames->T_world_cam[i].ToMatrix();
+      for (int r = 0; r < 4; ++r)
+        for (int c = 0; c < 4; ++c) list << fmt::format(" {:.17g}", T(r, c));
+      list << "\n";
+    }
+  }
+
+  spdlog::info("bench fusion: reference fusion at {} mm", 1000 * reference_voxel);
+  const Fused reference = FuseTelemesh(*frames, reference_voxel, pool);
+
+  for (float voxel : voxels) {
+    const std::string case_name = fmt::format("7scenes_{}", voxel >= 0.0095f ? "1cm" : "5mm");
+    spdlog::info("bench fusion: {} telemesh", case_name);
+    const Fused ours = FuseTelemesh(*frames, voxel, pool);
+    report.AddFrameTimes(case_name, "telemesh", ours.integrate_ms);
+    report.Add(case_name, "telemesh", "extract_ms", ours.extract_ms, "ms");
+    report.Add(case_name, "telemesh", "triangles", static_cast<double>(ours.mesh.num_triangles()),
+               "");
+    report.Add(case_name, "telemesh", "blocks", static_cast<double>(ours.blocks), "");
+    AddAccuracy(report, case_name, "telemesh", "", ours.mesh, reference.mesh, samples, pool);
+
+    if (!options.peers) continue;
+    struct Variant {
+      const char* volume;
+      const char* name;
+    };
+    for (const Variant v :
+         {Variant{"legacy", "ScalableTSDFVolume"}, Variant{"vbg", "VoxelBlockGrid"},
+          Variant{"vbg-centred", "VoxelBlockGrid (cx, cy + 0.5)"}}) {
+      for (bool tuned : {false, true}) {
+        const std::string variant = fmt::format("{}{}", v.name, tuned ? ", tuned malloc" : "");
+        spdlog::info("bench fusion: {} open3d {}", case_name, variant);
+        const fs::path mesh_path =
+            scratch / fmt::format("open3d-{}-{}-{}.ply", case_name, v.volume, tuned);
+        const PeerRun run =
+            RunOpen3d(frame_list, *frames, voxel, v.volume, tuned, pool.threads(), mesh_path);
+        if (!run.ok) {
+          spdlog::warn("bench fusion: Open3D {} did not run (scripts/setup --peers installs it)",
+                       v.name);
+          break;
+        }
+        report.AddFrameTimes(case_name, "open3d", run.integrate_ms, variant);
+        report.Add(case_name, "open3d", "extract_ms", run.extract_ms, "ms", variant);
+        if (!tuned) {  // accuracy does not depend on the allocator
+          auto ply = io::ReadPly(run.mesh);
+          if (ply)
+            AddAccuracy(report, case_name, "open3d", v.name, ply->mesh, reference.mesh, samples,
+                        pool);
+        }
+      }
+    }
+  }
+  report.AddSpeedRatios("telemesh", "open3d");
+  report.AddSpeedRatios("telemesh", "open3d", "extract_ms", "_extract");
+  report.Add("all", "telemesh", "peak_rss_mb", PeakRssMb(), "MiB");
+  std::error_code ec;
+  fs::remove_all(scratch, ec);
+  return kExitOk;
+}
 
 }  // namespace telemesh::app

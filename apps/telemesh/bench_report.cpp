@@ -35,23 +35,27 @@ SampleStats Summarize(std::vector<double> samples) {
 }
 
 void BenchReport::AddFrameTimes(const std::string& case_name, const std::string& system,
-                                const std::vector<double>& ms) {
+                                const std::vector<double>& ms, const std::string& variant) {
   const SampleStats s = Summarize(ms);
-  Add(case_name, system, "ms_per_frame", s.median, "ms");
-  Add(case_name, system, "ms_per_frame_p90", s.p90, "ms");
-  Add(case_name, system, "fps", s.median > 0 ? 1000.0 / s.median : 0.0, "1/s");
+  Add(case_name, system, "ms_per_frame", s.median, "ms", variant);
+  Add(case_name, system, "ms_per_frame_p90", s.p90, "ms", variant);
+  Add(case_name, system, "fps", s.median > 0 ? 1000.0 / s.median : 0.0, "1/s", variant);
 }
 
-void BenchReport::AddSpeedRatios(const std::string& system, const std::string& other) {
+void BenchReport::AddSpeedRatios(const std::string& system, const std::string& other,
+                                 const std::string& metric, const std::string& ratio_suffix) {
   std::map<std::string, double> mine, theirs;
   for (const BenchRecord& r : results_) {
-    if (r.metric != "ms_per_frame" || r.published) continue;
-    if (r.system == system) mine[r.case_name] = r.value;
-    if (r.system == other) theirs[r.case_name] = r.value;
+    if (r.metric != metric || r.published || !(r.value > 0)) continue;
+    if (r.system == system && r.variant.empty()) mine[r.case_name] = r.value;
+    if (r.system == other) {
+      auto [it, inserted] = theirs.emplace(r.case_name, r.value);
+      if (!inserted) it->second = std::min(it->second, r.value);  // the peer at its best
+    }
   }
   for (const auto& [c, t] : mine) {
     auto it = theirs.find(c);
-    if (it != theirs.end() && t > 0) Add(c, system, "ratio_vs_" + other, it->second / t, "x");
+    if (it != theirs.end()) Add(c, system, "ratio_vs_" + other + ratio_suffix, it->second / t, "x");
   }
 }
 
@@ -64,6 +68,7 @@ nlohmann::json BenchReport::ToJson(int threads) const {
                         {"value", r.value},
                         {"unit", r.unit}};
     if (r.published) j["published"] = true;
+    if (!r.variant.empty()) j["variant"] = r.variant;
     results.push_back(std::move(j));
   }
   return {{"suite", suite_},
@@ -74,10 +79,12 @@ nlohmann::json BenchReport::ToJson(int threads) const {
 }
 
 void BenchReport::Print() const {
-  std::printf("%-40s %-12s %-20s %14s %s\n", "case", "system", "metric", "value", "unit");
+  std::printf("%-16s %-10s %-34s %-22s %12s %s\n", "case", "system", "variant", "metric", "value",
+              "unit");
   for (const BenchRecord& r : results_) {
-    std::printf("%-40s %-12s %-20s %14.4g %s%s\n", r.case_name.c_str(), r.system.c_str(),
-                r.metric.c_str(), r.value, r.unit.c_str(), r.published ? " (published)" : "");
+    std::printf("%-16s %-10s %-34s %-22s %12.4g %s%s\n", r.case_name.c_str(), r.system.c_str(),
+                r.variant.c_str(), r.metric.c_str(), r.value, r.unit.c_str(),
+                r.published ? " (published)" : "");
   }
 }
 
@@ -98,5 +105,15 @@ nlohmann::json MachineInfo(int threads) {
           {"build", kBuildType}, {"version", kVersion},
           {"git", kGitHash}};
 }
+
+double PeakRssMb() {
+  std::ifstream status("/proc/self/status");
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind("VmHWM:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;  // kB
+  }
+  return 0;
+}
+
+std::string SourceDir() { return TELEMESH_SOURCE_DIR; }
 
 }  // namespace telemesh::app
