@@ -1,6 +1,7 @@
 #include "telemesh/fusion/tsdf_volume.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 namespace telemesh::fusion {
@@ -43,26 +44,29 @@ TsdfVolume::TsdfVolume(const TsdfConfig& config) : config_(config) {}
 
 const TsdfBlock* TsdfVolume::Find(BlockIndex index) const {
   const auto it = index_.find(BlockKey(index));
-  return it == index_.end() ? nullptr : &blocks_[it->second];
+  return it == index_.end() ? nullptr : &block(it->second);
 }
 
 std::uint32_t TsdfVolume::FindOrAllocate(BlockIndex index) {
   const auto [it, inserted] =
-      index_.try_emplace(BlockKey(index), static_cast<std::uint32_t>(blocks_.size()));
+      index_.try_emplace(BlockKey(index), static_cast<std::uint32_t>(num_blocks_));
   if (inserted) {
-    blocks_.emplace_back();
-    blocks_.back().index = index;
+    if (num_blocks_ == slabs_.size() * kSlabBlocks) {
+      slabs_.push_back(std::make_unique<TsdfBlock[]>(kSlabBlocks));
+    }
+    Block(num_blocks_++).index = index;
   }
   return it->second;
 }
 
 void TsdfVolume::Clear() {
-  blocks_.clear();
+  slabs_.clear();
+  num_blocks_ = 0;
   index_.clear();
 }
 
 std::size_t TsdfVolume::MemoryBytes() const {
-  return blocks_.capacity() * sizeof(TsdfBlock) +
+  return slabs_.size() * kSlabBlocks * sizeof(TsdfBlock) +
          index_.size() * (sizeof(std::uint64_t) + sizeof(std::uint32_t) + 2 * sizeof(void*));
 }
 
@@ -88,7 +92,10 @@ std::vector<BlockIndex> TsdfVolume::Integrate(const DepthFrameInput& frame, cons
     for (std::int64_t c = cb; c < ce; ++c) {
       std::vector<std::uint64_t>& keys = scratch_keys_[static_cast<std::size_t>(c)];
       keys.clear();
-      std::uint64_t last = ~std::uint64_t{0};
+      // Neighbouring pixels hit the same few blocks: a small direct-mapped table of recent keys
+      // drops most repeats before they reach the sort below.
+      std::array<std::uint64_t, 1024> recent;
+      recent.fill(~std::uint64_t{0});
       const int v0 = static_cast<int>(c * height / chunks),
                 v1 = static_cast<int>((c + 1) * height / chunks);
       for (int v = v0 - v0 % stride + (v0 % stride ? stride : 0); v < v1; v += stride) {
@@ -102,9 +109,10 @@ std::vector<BlockIndex> TsdfVolume::Integrate(const DepthFrameInput& frame, cons
           for (float s = std::max(z - trunc, 1e-3f);; s += 0.5f * block_m) {
             const float si = std::min(s, s_end);
             const std::uint64_t key = BlockKey(BlockOf(T_world_cam * (ray * si), inv_block_m));
-            if (key != last) {
+            std::uint64_t& slot = recent[(key * 0x9E3779B97F4A7C15ull) >> 54];
+            if (slot != key) {
+              slot = key;
               keys.push_back(key);
-              last = key;
             }
             if (si >= s_end) break;
           }
@@ -137,7 +145,7 @@ std::vector<BlockIndex> TsdfVolume::Integrate(const DepthFrameInput& frame, cons
   const Eigen::Vector3f step_z = T_cam_world.R.col(2) * config_.voxel_m;
   pool.For(0, static_cast<std::int64_t>(ids.size()), 4, [&](std::int64_t b, std::int64_t e) {
     for (std::int64_t i = b; i < e; ++i) {
-      TsdfBlock& block = blocks_[ids[static_cast<std::size_t>(i)]];
+      TsdfBlock& block = Block(ids[static_cast<std::size_t>(i)]);
       const Eigen::Vector3f origin =
           T_cam_world * VoxelCenter(block.index.x * kBlockSide, block.index.y * kBlockSide,
                                     block.index.z * kBlockSide);

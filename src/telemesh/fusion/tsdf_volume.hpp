@@ -6,6 +6,7 @@
 
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <unordered_map>
 #include <vector>
@@ -82,28 +83,35 @@ class TsdfVolume {
   // Thread-safety: one Integrate at a time; it runs in parallel on `pool`.
   std::vector<BlockIndex> Integrate(const DepthFrameInput& frame, const Parallel& pool);
 
-  std::size_t num_blocks() const { return blocks_.size(); }
-  std::span<const TsdfBlock> blocks() const { return blocks_; }
+  std::size_t num_blocks() const { return num_blocks_; }
+  // Block i in allocation order, i < num_blocks(). References stay valid until Clear().
+  const TsdfBlock& block(std::size_t i) const { return slabs_[i / kSlabBlocks][i % kSlabBlocks]; }
   // The block at `index`, or nullptr if it was never allocated.
   const TsdfBlock* Find(BlockIndex index) const;
   // The block at `index`, allocated with unobserved voxels if needed (for loading volumes and for
-  // tests). Invalidates pointers returned by Find and references from earlier calls.
-  TsdfBlock& Allocate(BlockIndex index) { return blocks_[FindOrAllocate(index)]; }
+  // tests). References to blocks stay valid until Clear().
+  TsdfBlock& Allocate(BlockIndex index) { return Block(FindOrAllocate(index)); }
   // World position of the centre of global voxel (i, j, k) (block * 8 + local).
   Eigen::Vector3f VoxelCenter(int i, int j, int k) const {
     return {static_cast<float>(i) * config_.voxel_m, static_cast<float>(j) * config_.voxel_m,
             static_cast<float>(k) * config_.voxel_m};
   }
-  // Removes every block, keeping the allocations.
+  // Removes every block.
   void Clear();
   // Bytes held by blocks and the index.
   std::size_t MemoryBytes() const;
 
  private:
+  // Blocks live in fixed slabs, so growing the volume never copies or moves a block (a 6 KiB block
+  // copied on every vector reallocation, and the page faults of the copy, were a tenth of
+  // integration time).
+  static constexpr std::size_t kSlabBlocks = 256;
   std::uint32_t FindOrAllocate(BlockIndex index);
+  TsdfBlock& Block(std::size_t i) { return slabs_[i / kSlabBlocks][i % kSlabBlocks]; }
 
   TsdfConfig config_;
-  std::vector<TsdfBlock> blocks_;
+  std::vector<std::unique_ptr<TsdfBlock[]>> slabs_;
+  std::size_t num_blocks_ = 0;
   std::unordered_map<std::uint64_t, std::uint32_t> index_;
   std::vector<std::vector<std::uint64_t>>
       scratch_keys_;  // per-chunk allocation keys, reused across frames

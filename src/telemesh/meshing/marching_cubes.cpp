@@ -155,7 +155,7 @@ TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
   const auto& table = MarchingCubesTable();
   std::vector<BlockIndex> list;
   if (blocks.empty()) {
-    for (const TsdfBlock& b : volume.blocks()) list.push_back(b.index);
+    for (std::size_t i = 0; i < volume.num_blocks(); ++i) list.push_back(volume.block(i).index);
   } else {
     list.assign(blocks.begin(), blocks.end());
   }
