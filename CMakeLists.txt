@@ -39,7 +39,9 @@ include(cmake/TelemeshStage.cmake)
 include(cmake/Version.cmake)
 
 add_subdirectory(src/telemesh)
-add_subdirectory(apps/telemesh)
+if(NOT TELEMESH_FUZZ)
+  add_subdirectory(apps/telemesh)
+endif()
 
 if(TELEMESH_TESTS AND NOT TELEMESH_FUZZ)
   enable_testing()

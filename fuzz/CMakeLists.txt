@@ -11,3 +11,6 @@ telemesh_add_fuzzer(fuzz_trajectory SOURCES fuzz_trajectory.cpp LIBS telemesh::i
 # Seed corpora from telemesh's own writers (an ordinary program, not a fuzzer).
 add_executable(fuzz_make_seeds make_seeds.cpp)
 target_link_libraries(fuzz_make_seeds PRIVATE telemesh::io)
+
+# `scripts/build --fuzz` builds this target: every fuzzer and what it needs, nothing else.
+add_custom_target(fuzzers DEPENDS fuzz_ply fuzz_pcd fuzz_png_depth fuzz_rig_json fuzz_opencv_xml fuzz_trajectory)
