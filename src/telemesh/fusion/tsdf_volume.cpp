@@ -53,6 +53,8 @@ std::uint32_t TsdfVolume::FindOrAllocate(BlockIndex index) {
   if (inserted) {
     if (num_blocks_ == slabs_.size() * kSlabBlocks) {
       slabs_.push_back(std::make_unique<TsdfBlock[]>(kSlabBlocks));
+    } else if (num_blocks_ < slabs_.size() * kSlabBlocks && reused_) {
+      Block(num_blocks_).voxels.fill(TsdfVoxel{});  // a block from before Clear(): already paged in
     }
     Block(num_blocks_++).index = index;
   }
@@ -60,9 +62,9 @@ std::uint32_t TsdfVolume::FindOrAllocate(BlockIndex index) {
 }
 
 void TsdfVolume::Clear() {
-  slabs_.clear();
   num_blocks_ = 0;
   index_.clear();
+  reused_ = true;
 }
 
 std::size_t TsdfVolume::MemoryBytes() const {

@@ -84,7 +84,8 @@ class TsdfVolume {
   std::vector<BlockIndex> Integrate(const DepthFrameInput& frame, const Parallel& pool);
 
   std::size_t num_blocks() const { return num_blocks_; }
-  // Block i in allocation order, i < num_blocks(). References stay valid until Clear().
+  // Block i in allocation order, i < num_blocks(). References stay valid until Clear(), after which they may
+  // point at other blocks.
   const TsdfBlock& block(std::size_t i) const { return slabs_[i / kSlabBlocks][i % kSlabBlocks]; }
   // The block at `index`, or nullptr if it was never allocated.
   const TsdfBlock* Find(BlockIndex index) const;
@@ -96,7 +97,7 @@ class TsdfVolume {
     return {static_cast<float>(i) * config_.voxel_m, static_cast<float>(j) * config_.voxel_m,
             static_cast<float>(k) * config_.voxel_m};
   }
-  // Removes every block.
+  // Removes every block, keeping their memory for the next frames (per-frame volumes never page-fault twice).
   void Clear();
   // Bytes held by blocks and the index.
   std::size_t MemoryBytes() const;
@@ -112,6 +113,7 @@ class TsdfVolume {
   TsdfConfig config_;
   std::vector<std::unique_ptr<TsdfBlock[]>> slabs_;
   std::size_t num_blocks_ = 0;
+  bool reused_ = false;  // slabs hold blocks from before a Clear() that must be reset when handed out again
   std::unordered_map<std::uint64_t, std::uint32_t> index_;
   std::vector<std::vector<std::uint64_t>>
       scratch_keys_;  // per-chunk allocation keys, reused across frames

@@ -1,0 +1,1 @@
+telemesh_add_stage(pipeline SOURCES capture.cpp DEPENDS core fusion meshing)

@@ -1,0 +1,96 @@
+#include "telemesh/pipeline/capture.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace telemesh::pipeline {
+namespace {
+
+// Two cameras 2.1 m in front of and behind a sphere at the origin, looking at it (a front/back rig,
+// seed 001).
+Rig FrontBack(bool distorted) {
+  Rig rig;
+  for (int i = 0; i < 2; ++i) {
+    SensorCalibration s;
+    s.name = i == 0 ? "front" : "back";
+    s.depth_camera.intrinsics = PinholeIntrinsics::FromFov(512, 424, 70.6, 60.0);
+    if (distorted) s.depth_camera.distortion = {0.09, -0.27, 0, 0, 0.095, 0, 0, 0};
+    s.color_camera = s.depth_camera;
+    // Camera z axis towards the origin; the back camera turned half round about y.
+    s.T_rig_depth = Transform3d::FromAxisAngle({0, 1, 0}, i == 0 ? 0.0 : M_PI, {0, 0, 0}) *
+                    Transform3d::FromRt(Eigen::Matrix3d::Identity(), {0, 0, -2.1});
+    rig.sensors.push_back(s);
+  }
+  return rig;
+}
+
+// Depth of the sphere (radius r at the rig origin) through the camera model, with its foreground
+// mask.
+RGBDFrame Render(const Rig& rig, std::uint32_t id, double r) {
+  const SensorCalibration& s = rig.sensors[id];
+  const CameraModel& cam = s.depth_camera;
+  const Transform3d T_cam_rig = s.T_rig_depth.Inverse();
+  const Eigen::Vector3d c = T_cam_rig * Eigen::Vector3d::Zero();
+  RGBDFrame f;
+  f.sensor_id = id;
+  f.depth.raw = Image<std::uint16_t>(cam.intrinsics.width, cam.intrinsics.height, 0);
+  f.mask = MaskImage(cam.intrinsics.width, cam.intrinsics.height, 0);
+  for (int v = 0; v < cam.intrinsics.height; ++v)
+    for (int u = 0; u < cam.intrinsics.width; ++u) {
+      const Eigen::Vector3d ray = cam.Unproject({u, v}, 1.0);  // z = 1
+      const double a = ray.squaredNorm(), b = -2 * ray.dot(c), cc = c.squaredNorm() - r * r;
+      const double disc = b * b - 4 * a * cc;
+      if (disc < 0) continue;
+      f.depth.raw(u, v) =
+          static_cast<std::uint16_t>(std::lround((-b - std::sqrt(disc)) / (2 * a) * 1000));
+      f.mask(u, v) = 255;
+    }
+  return f;
+}
+
+TEST(Capture, FrontAndBackCamerasCloseTheSurface) {
+  for (bool distorted : {false, true}) {
+    const Rig rig = FrontBack(distorted);
+    FrameSet set;
+    set.frames = {Render(rig, 0, 0.3), Render(rig, 1, 0.3)};
+    CaptureConfig cfg;
+    cfg.voxel_m = 0.01f;
+    CapturePipeline pipeline(rig, cfg);
+    const Parallel pool(2);
+    for (int repeat = 0; repeat < 2; ++repeat) {  // the second frame reuses the volume's memory
+      const CaptureResult r = pipeline.Process(set, pool);
+      EXPECT_EQ(r.cameras_used, 2u);
+      ASSERT_GT(r.mesh.num_triangles(), 1000u);
+      double sum = 0;
+      int front = 0, back = 0;
+      for (const auto& p : r.mesh.positions) {
+        sum += std::abs(p.norm() - 0.3);
+        front += p.z() < -0.1f;
+        back += p.z() > 0.1f;
+      }
+      // On the sphere (through the lens model when distorted), and both halves present.
+      EXPECT_LT(sum / static_cast<double>(r.mesh.num_vertices()), 0.002)
+          << "distorted " << distorted;
+      EXPECT_GT(front, 500);
+      EXPECT_GT(back, 500);
+      EXPECT_GT(r.times.total_ms(), 0.0);
+    }
+  }
+}
+
+TEST(Capture, AMissingCameraFusesTheOthers) {
+  const Rig rig = FrontBack(false);
+  FrameSet set;
+  set.frames = {Render(rig, 1, 0.3)};
+  CapturePipeline pipeline(rig, {});
+  const CaptureResult r = pipeline.Process(set, Parallel(2));
+  EXPECT_EQ(r.cameras_used, 1u);
+  int front = 0;
+  for (const auto& p : r.mesh.positions) front += p.z() < -0.1f;
+  EXPECT_EQ(front, 0);
+  EXPECT_GT(r.mesh.num_triangles(), 500u);
+}
+
+}  // namespace
+}  // namespace telemesh::pipeline
