@@ -1,0 +1,182 @@
+#!/usr/bin/env python3
+"""Writes docs/benchmarks.md and its plots from the JSON results in docs/bench/ (see scripts/bench).
+
+  bench_report.py RESULTS_DIR PAGE.md IMG_DIR
+
+Nothing in the page is typed by hand: every figure comes from a results file, and the page says which command
+and which machine produced it.
+"""
+import glob
+import json
+import os
+import sys
+from collections import OrderedDict
+
+SCHEMA = """## JSON schema (a contract: extend, never rename)
+
+`telemesh bench SUITE --json FILE` writes
+
+```json
+{"suite": "fusion",
+ "machine": {"cpu": "...", "cores": 2, "threads": 2, "os": "...", "build": "Release", "version": "...", "git": "..."},
+ "input": {...}, "config": {...},
+ "results": [{"case": "7scenes_1cm", "system": "telemesh", "metric": "ms_per_frame", "value": 12.3, "unit": "ms"},
+             {"case": "7scenes_1cm", "system": "open3d", "variant": "ScalableTSDFVolume", "metric": "...", ...}]}
+```
+
+`system` is `telemesh`, `open3d`, `pcl` or `seed-NNN`; a seed's published figure carries `"published": true` and is
+never presented as measured. `variant` (optional) names the configuration of a system (e.g. Open3D's
+`VoxelBlockGrid`). Metric names: `ms_per_frame` (median), `ms_per_frame_p90`, `fps`, `fscore_5mm`, `fscore_1cm`,
+`chamfer_mm`, `accuracy_mm`, `completeness_mm`, `bytes_per_frame`, `mbit_per_s`, `latency_ms`, `ate_rmse_m`,
+`rpe_trans_m`, `precision`, `recall`, `f1`, `peak_rss_mb`, `ratio_vs_<system>` (how many times faster telemesh is
+than that system on the same case; against the peer's fastest variant), and suite-specific ones such as
+`extract_ms`.
+"""
+
+TIME_METRICS = ('ms_per_frame', 'ms_per_frame_p90', 'extract_ms')
+ACCURACY_METRICS = ('fscore_5mm', 'fscore_1cm', 'chamfer_mm', 'accuracy_mm', 'completeness_mm')
+
+
+def fmt(v):
+    if isinstance(v, float):
+        if v == 0:
+            return '0'
+        if abs(v) >= 100:
+            return f'{v:.0f}'
+        if abs(v) >= 10:
+            return f'{v:.1f}'
+        if abs(v) >= 1:
+            return f'{v:.2f}'
+        return f'{v:.3f}'
+    return str(v)
+
+
+def label(r):
+    s = r['system']
+    if r.get('variant'):
+        s += f" ({r['variant']})"
+    if r.get('published'):
+        s += ' [published]'
+    return s
+
+
+def suite_section(doc, img_dir, page_dir):
+    suite = doc['suite']
+    m = doc['machine']
+    out = [f"## {suite}\n"]
+    cfg = doc.get('config', {})
+    quick = ' --quick' if cfg.get('quick') else ''
+    peers = ' --peers' if cfg.get('peers') else ''
+    out.append(f"Command: `telemesh --threads {m.get('threads')} bench {suite}{peers}{quick} --json "
+               f"docs/bench/{suite}.json` (run by `scripts/bench`).  ")
+    out.append(f"Machine: {m.get('cpu')}, {m.get('cores')} cores, {m.get('threads')} threads; {m.get('os')}; "
+               f"{m.get('build')} build, git {m.get('git')}.  ")
+    if doc.get('input'):
+        out.append('Input: ' + ', '.join(f'{k} {v}' for k, v in doc['input'].items()) + '.  ')
+    if cfg:
+        out.append('Configuration: ' + ', '.join(f'{k} {v}' for k, v in cfg.items()) + '.')
+    out.append('')
+    cases = OrderedDict()
+    for r in doc['results']:
+        cases.setdefault(r['case'], []).append(r)
+    for case, rows in cases.items():
+        metrics = list(OrderedDict.fromkeys(r['metric'] for r in rows))
+        systems = list(OrderedDict.fromkeys(label(r) for r in rows))
+        table = {(label(r), r['metric']): r for r in rows}
+        units = {r['metric']: r.get('unit', '') for r in rows}
+        out.append(f"### {case}\n")
+        out.append('| system | ' + ' | '.join(f"{mm} ({units[mm]})" if units[mm] else mm for mm in metrics) + ' |')
+        out.append('|---|' + '---|' * len(metrics))
+        for s in systems:
+            out.append(f'| {s} | ' + ' | '.join(fmt(table[(s, mm)]['value']) if (s, mm) in table else ''
+                                                for mm in metrics) + ' |')
+        out.append('')
+    plots = make_plots(doc, img_dir)
+    for p in plots:
+        out.append(f"![{os.path.basename(p)}]({os.path.relpath(p, page_dir)})\n")
+    return '\n'.join(out)
+
+
+def make_plots(doc, img_dir):
+    try:
+        import matplotlib
+        matplotlib.use('Agg')
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return []
+    made = []
+    for kind, metrics in (('time', ('ms_per_frame',)), ('accuracy', ('fscore_1cm', 'fscore_5mm'))):
+        rows = [r for r in doc['results'] if r['metric'] in metrics]
+        if not rows:
+            continue
+        cases = list(OrderedDict.fromkeys(r['case'] for r in rows))
+        systems = list(OrderedDict.fromkeys(label(r) for r in rows))
+        fig, axes = plt.subplots(1, len(metrics), figsize=(6 * len(metrics), 0.5 + 0.45 * len(systems) * len(cases)),
+                                 squeeze=False)
+        for ax, metric in zip(axes[0], metrics):
+            names, values = [], []
+            for c in cases:
+                for s in systems:
+                    v = [r['value'] for r in rows if r['case'] == c and label(r) == s and r['metric'] == metric]
+                    if v:
+                        names.append(f'{c}: {s}')
+                        values.append(v[0])
+            colors = ['tab:blue' if n.split(': ', 1)[1].startswith('telemesh') else 'tab:gray' for n in names]
+            ax.barh(range(len(values)), values, color=colors)
+            ax.set_yticks(range(len(values)))
+            ax.set_yticklabels(names, fontsize=7)
+            ax.invert_yaxis()
+            unit = next((r.get('unit') for r in rows if r['metric'] == metric), '')
+            ax.set_xlabel(f'{metric} ({unit})' if unit else metric)
+            for i, v in enumerate(values):
+                ax.text(v, i, f' {fmt(v)}', va='center', fontsize=7)
+        m = doc['machine']
+        fig.suptitle(f"telemesh bench {doc['suite']} — {m.get('cpu')}, {m.get('threads')} threads", fontsize=9)
+        fig.tight_layout()
+        path = os.path.join(img_dir, f"{doc['suite']}_{kind}.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        made.append(path)
+    return made
+
+
+def gbench_section(path):
+    doc = json.load(open(path))
+    name = os.path.basename(path).replace('.gbench.json', '')
+    ctx = doc.get('context', {})
+    out = [f"## {name} (Google Benchmark)\n",
+           f"Command: `build/bench/*/{name} --benchmark_min_time=1` (run by `scripts/bench`).  ",
+           f"Machine: {ctx.get('num_cpus')} CPUs at {ctx.get('mhz_per_cpu')} MHz, library build "
+           f"{ctx.get('library_build_type')}; {ctx.get('date')}.\n",
+           '| benchmark | real time | CPU time | items per second |', '|---|---|---|---|']
+    for b in doc.get('benchmarks', []):
+        ips = b.get('items_per_second')
+        out.append(f"| `{b['name']}` | {fmt(float(b['real_time']))} {b['time_unit']} | "
+                   f"{fmt(float(b['cpu_time']))} {b['time_unit']} | {fmt(ips / 1e6) + ' M' if ips else ''} |")
+    out.append('')
+    return '\n'.join(out)
+
+
+def main():
+    results, page, img_dir = sys.argv[1], sys.argv[2], sys.argv[3]
+    os.makedirs(img_dir, exist_ok=True)
+    page_dir = os.path.dirname(os.path.abspath(page))
+    parts = ['# Benchmarks\n',
+             'Generated by `scripts/bench` from the JSON files in `docs/bench/`; do not edit by hand. Every figure '
+             'comes from `telemesh bench SUITE` (Release build) or a Google Benchmark in `bench/`, on the machine '
+             'its section names. Peers run on the same frames, intrinsics, poses, voxel size, truncation and '
+             'thread count, in the same run; each peer is also run with the allocator settings that suit it best '
+             '(PITFALLS.md) and compared at its better figure.\n', SCHEMA]
+    for path in sorted(glob.glob(os.path.join(results, '*.json'))):
+        if path.endswith('.gbench.json'):
+            continue
+        parts.append(suite_section(json.load(open(path)), img_dir, page_dir))
+    for path in sorted(glob.glob(os.path.join(results, '*.gbench.json'))):
+        parts.append(gbench_section(path))
+    with open(page, 'w') as f:
+        f.write('\n'.join(parts))
+    print(f'bench_report: wrote {page}')
+
+
+if __name__ == '__main__':
+    main()
