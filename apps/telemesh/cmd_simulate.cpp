@@ -1,13 +1,158 @@
-// telemesh simulate: render the virtual studio, a scanned room or a robot fleet to files
-// Not built yet: issue 3 (virtual studio) builds it. This file is replaced whole when it is.
+// telemesh simulate studio: render the virtual studio (a moving person seen by an RGB-D rig) to a rig folder with
+// its ground truth (docs/simulator.md). The room and terrain scenes (issue 3) are not built yet.
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
 #include "cli.hpp"
+#include "progress.hpp"
+#include "telemesh/io/image_codec.hpp"
+#include "telemesh/sim/preview.hpp"
+#include "telemesh/sim/studio.hpp"
+#include "telemesh/sim/studio_writer.hpp"
 
 namespace telemesh::app {
+namespace {
+
+struct SimulateArgs {
+  std::string scene = "studio";
+  std::string rig = "front-back";
+  std::string profile = "kinect-v2";
+  std::string motion = "wave";
+  std::string color = "native";
+  std::string color_format = "jpg";
+  std::int64_t frames = 300;
+  std::uint64_t seed = 1;
+  int people = 1;
+  double height_m = 1.75;
+  double fps = 30.0;
+  double jitter_ms = 0.0;
+  double offset_ms = 0.0;
+  double perturb_rot_deg = 0.0;
+  double perturb_trans_m = 0.0;
+  bool no_noise = false;
+  bool no_distortion = false;
+  bool no_room = false;
+  int gt_mesh_every = 1;
+  bool no_gt_images = false;
+  std::string out;
+  std::string preview;
+  bool no_progress = false;
+};
+
+int Run(const SimulateArgs& a) {
+  if (a.scene != "studio") {
+    return NotBuilt(fmt::format("simulate {}", a.scene), "the room and terrain scenes of issue 3 (only studio is built)");
+  }
+  if (a.out.empty() && a.preview.empty()) {
+    return Fail(Error{ErrorCode::kInvalidArgument, "simulate: give --out DIR, --preview FILE, or both"});
+  }
+  sim::StudioConfig c;
+  c.rig = a.rig;
+  c.profile = a.profile;
+  auto motion = sim::ParseMotion(a.motion);
+  if (!motion) return Fail(motion.error());
+  c.motion = *motion;
+  auto color = sim::ParseColorMode(a.color);
+  if (!color) return Fail(color.error());
+  c.color = *color;
+  c.people = a.people;
+  c.height_m = a.height_m;
+  c.seed = a.seed;
+  c.noise = !a.no_noise;
+  c.distortion = !a.no_distortion;
+  c.fps = a.fps;
+  c.jitter_ms = a.jitter_ms;
+  c.offset_ms = a.offset_ms;
+  c.perturb_rot_deg = a.perturb_rot_deg;
+  c.perturb_trans_m = a.perturb_trans_m;
+  c.room = !a.no_room;
+  auto studio = sim::Studio::Create(c, Pool());
+  if (!studio) return Fail(studio.error());
+  sim::Studio& s = **studio;
+  spdlog::info("simulate: studio, rig {} ({} cameras), profile {}, motion {}, {} frames, seed {}", a.rig,
+               s.rig().size(), a.profile, a.motion, a.frames, a.seed);
+
+  std::optional<sim::StudioWriter> writer;
+  if (!a.out.empty()) {
+    sim::StudioWriteOptions wo;
+    wo.color_extension = "." + a.color_format;
+    wo.gt_mesh_every = a.gt_mesh_every;
+    wo.gt_images = !a.no_gt_images;
+    auto w = sim::StudioWriter::Create(a.out, s, wo);
+    if (!w) return Fail(w.error());
+    writer.emplace(std::move(*w));
+  }
+  FrameSet set;
+  sim::StudioTruth truth;
+  const std::int64_t frames = a.out.empty() ? 1 : a.frames;
+  Progress progress("simulate", frames, !a.no_progress && frames > 1);
+  for (std::int64_t i = 0; i < frames; ++i) {
+    if (Status st = s.Render(i, Pool(), set, &truth); !st) return Fail(st.error());
+    if (i == 0 && !a.preview.empty()) {
+      ColorImage sheet;
+      sim::ContactSheet(set, s.rig(), sheet);
+      if (Status st = io::WriteColorImage(a.preview, sheet.view()); !st) return Fail(st.error());
+      spdlog::info("simulate: preview of frame 0 written to {}", a.preview);
+    }
+    if (writer) {
+      if (Status st = writer->Write(set, truth, s); !st) return Fail(st.error());
+    }
+    progress.Update(i + 1);
+  }
+  progress.Finish();
+  if (writer) {
+    if (Status st = writer->Close(); !st) return Fail(st.error());
+    spdlog::info("simulate: wrote {} frame sets to {}", frames, a.out);
+  }
+  return kExitOk;
+}
+
+}  // namespace
 
 void RegisterSimulate(CLI::App& app) {
-  CLI::App* sub = app.add_subcommand("simulate", "render the virtual studio, a scanned room or a robot fleet to files (not built yet: issue 3 (virtual studio))");
-  sub->allow_extras();
-  OnRun(sub, [] { return NotBuilt("simulate", "issue 3 (virtual studio)"); });
+  auto a = std::make_shared<SimulateArgs>();
+  CLI::App* sub = app.add_subcommand(
+      "simulate", "Render the virtual studio (an animated person seen by an RGB-D rig) with exact ground truth");
+  sub->add_option("scene", a->scene, "Scene: studio (room and terrain are not built yet)")->default_val("studio");
+  sub->add_option("--rig", a->rig, "Rig preset (front-back, ring3, ring4, desk) or a rig.json file")
+      ->default_val(a->rig);
+  sub->add_option("--profile", a->profile, "Sensor profile: kinect-v2, kinect-v1, realsense-d435, zed-mini")
+      ->default_val(a->profile);
+  sub->add_option("--motion", a->motion, "Motion: idle, wave, turn, walk, talk")->default_val(a->motion);
+  sub->add_option("--frames", a->frames, "Frame sets to render")->default_val(a->frames)->check(CLI::Range(1, 1000000));
+  sub->add_option("--seed", a->seed, "Seed of every random draw (same seed: byte-identical output)")
+      ->default_val(a->seed);
+  sub->add_option("--out", a->out, "Output folder: rig folder (rig.json, frames.csv, images) plus gt/");
+  sub->add_option("--preview", a->preview, "Write a contact sheet of frame 0 (depth and colour per camera) as PNG");
+  sub->add_option("--people", a->people, "People in the studio (1 or 2)")->default_val(a->people)->check(CLI::Range(1, 2));
+  sub->add_option("--height", a->height_m, "Height of the first person in metres")->default_val(a->height_m)
+      ->check(CLI::Range(1.6, 1.9));
+  sub->add_option("--color", a->color, "Colour: native (own camera), registered (in the depth camera), none")
+      ->default_val(a->color);
+  sub->add_option("--color-format", a->color_format, "Colour image format: jpg or png")->default_val(a->color_format)
+      ->check(CLI::IsMember({"jpg", "png"}));
+  sub->add_option("--fps", a->fps, "Frame rate of every camera")->default_val(a->fps);
+  sub->add_option("--jitter-ms", a->jitter_ms, "Capture time jitter, uniform +-ms per frame and camera")
+      ->default_val(a->jitter_ms);
+  sub->add_option("--offset-ms", a->offset_ms, "Camera i captures i * offset ms after camera 0")
+      ->default_val(a->offset_ms);
+  sub->add_option("--perturb-rot-deg", a->perturb_rot_deg,
+                  "Rotation error of the written extrinsics, degrees (gt/rig.json keeps the true ones)")
+      ->default_val(a->perturb_rot_deg);
+  sub->add_option("--perturb-trans-m", a->perturb_trans_m, "Translation error of the written extrinsics, metres")
+      ->default_val(a->perturb_trans_m);
+  sub->add_flag("--no-noise", a->no_noise, "Exact depth and colour (only range gating and quantization)");
+  sub->add_flag("--no-distortion", a->no_distortion, "Ideal pinhole depth cameras (presets)");
+  sub->add_flag("--no-room", a->no_room, "Leave out the room: people in empty space");
+  sub->add_option("--gt-mesh-every", a->gt_mesh_every, "Write the people's GT meshes every n-th frame (0: never)")
+      ->default_val(a->gt_mesh_every)->check(CLI::NonNegativeNumber);
+  sub->add_flag("--no-gt-images", a->no_gt_images, "Skip gt/ noise-free depth and body-index images");
+  sub->add_flag("--no-progress", a->no_progress, "No progress bar");
+  OnRun(sub, [a] { return Run(*a); });
 }
 
 }  // namespace telemesh::app

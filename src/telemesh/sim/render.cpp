@@ -1,0 +1,348 @@
+#include "telemesh/sim/render.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "telemesh/sim/random.hpp"
+
+namespace telemesh::sim {
+namespace {
+
+using Eigen::Vector2f;
+using Eigen::Vector3f;
+
+constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
+constexpr int kBand = 16;          // rows per raster band (bands run in parallel, each owns its rows)
+constexpr float kNear = 0.02f;     // near plane, metres
+constexpr float kDistortedEps = 1e-3f;
+
+bool SameCamera(const CameraModel& a, const CameraModel& b) {
+  const PinholeIntrinsics &p = a.intrinsics, &q = b.intrinsics;
+  const Distortion &d = a.distortion, &e = b.distortion;
+  return p.width == q.width && p.height == q.height && p.fx == q.fx && p.fy == q.fy && p.cx == q.cx &&
+         p.cy == q.cy && d.k1 == e.k1 && d.k2 == e.k2 && d.p1 == e.p1 && d.p2 == e.p2 && d.k3 == e.k3 &&
+         d.k4 == e.k4 && d.k5 == e.k5 && d.k6 == e.k6;
+}
+
+// Screen vertex on the visibility grid: pixel position and 1/z (affine in screen space, so it interpolates
+// linearly with screen barycentrics).
+struct ScreenVertex {
+  double u, v, iz;
+};
+
+struct Grid {
+  int w, h;
+  float* zbuf;
+  std::uint32_t* ids;
+};
+
+// Edge-function rasterization (Pineda 1988) of one triangle into rows [row0, row1) with a z-test on 1/z.
+// Pixel centres at integers; a small tolerance on the barycentrics closes cracks between neighbours (shared
+// pixels are drawn twice and the z-test keeps the nearer, the earlier triangle on exact ties).
+void RasterTriangle(const ScreenVertex& a, const ScreenVertex& b, const ScreenVertex& c, std::uint32_t id, int row0,
+                    int row1, const Grid& g) {
+  const double area = (b.u - a.u) * (c.v - a.v) - (b.v - a.v) * (c.u - a.u);
+  if (std::abs(area) < 1e-12) return;
+  const int x0 = std::max(0, static_cast<int>(std::ceil(std::min({a.u, b.u, c.u}))));
+  const int x1 = std::min(g.w - 1, static_cast<int>(std::floor(std::max({a.u, b.u, c.u}))));
+  const int y0 = std::max(row0, static_cast<int>(std::ceil(std::min({a.v, b.v, c.v}))));
+  const int y1 = std::min(row1 - 1, static_cast<int>(std::floor(std::max({a.v, b.v, c.v}))));
+  if (x0 > x1 || y0 > y1) return;
+  const double inv = 1.0 / area;
+  // Normalized barycentric of vertex a is the edge function of (b, c), and so on: bk = A*x + B*y + C.
+  const double A0 = -(c.v - b.v) * inv, B0 = (c.u - b.u) * inv, C0 = -(A0 * b.u + B0 * b.v);
+  const double A1 = -(a.v - c.v) * inv, B1 = (a.u - c.u) * inv, C1 = -(A1 * c.u + B1 * c.v);
+  const double A2 = -(b.v - a.v) * inv, B2 = (b.u - a.u) * inv, C2 = -(A2 * a.u + B2 * a.v);
+  constexpr double kTol = -1e-7;
+  for (int y = y0; y <= y1; ++y) {
+    double w0 = A0 * x0 + B0 * y + C0, w1 = A1 * x0 + B1 * y + C1, w2 = A2 * x0 + B2 * y + C2;
+    float* zrow = g.zbuf + static_cast<std::ptrdiff_t>(y) * g.w;
+    std::uint32_t* irow = g.ids + static_cast<std::ptrdiff_t>(y) * g.w;
+    for (int x = x0; x <= x1; ++x, w0 += A0, w1 += A1, w2 += A2) {
+      if (w0 < kTol || w1 < kTol || w2 < kTol) continue;
+      const auto iz = static_cast<float>(w0 * a.iz + w1 * b.iz + w2 * c.iz);
+      if (iz > zrow[x]) {
+        zrow[x] = iz;
+        irow[x] = id;
+      }
+    }
+  }
+}
+
+// Möller–Trumbore (1997) ray/triangle intersection for the ray (rx, ry, 1) from the camera centre: t is then the
+// depth z. Returns the barycentrics of v1 and v2.
+struct Hit {
+  float z, b1, b2;
+};
+inline Hit IntersectRay(const Vector3f& v0, const Vector3f& v1, const Vector3f& v2, float rx, float ry) {
+  const Vector3f d(rx, ry, 1.0f);
+  const Vector3f e1 = v1 - v0, e2 = v2 - v0;
+  const Vector3f p = d.cross(e2);
+  const float det = e1.dot(p);
+  if (std::abs(det) < 1e-20f) return {0.0f, -1.0f, -1.0f};
+  const float inv = 1.0f / det;
+  const Vector3f s = -v0;
+  const float b1 = s.dot(p) * inv;
+  const Vector3f q = s.cross(e1);
+  const float b2 = d.dot(q) * inv;
+  return {e2.dot(q) * inv, b1, b2};
+}
+
+inline bool Inside(const Hit& h, float eps) { return h.b1 >= -eps && h.b2 >= -eps && h.b1 + h.b2 <= 1.0f + eps; }
+
+}  // namespace
+
+void ViewRenderer::Prepare(const CameraModel& camera) {
+  if (prepared_ && SameCamera(camera, camera_)) return;
+  camera_ = camera;
+  rays_ = BuildRayTable(camera);
+  const PinholeIntrinsics& k = camera.intrinsics;
+  if (camera.distortion.IsZero()) {
+    grid_w_ = k.width;
+    grid_h_ = k.height;
+    grid_cx_ = k.cx;
+    grid_cy_ = k.cy;
+  } else {
+    // The grid must cover where every distorted pixel's ray lands on an ideal pinhole image.
+    double umin = 1e300, umax = -1e300, vmin = 1e300, vmax = -1e300;
+    for (const Vector2f& r : rays_) {
+      const double u = k.fx * r.x() + k.cx, v = k.fy * r.y() + k.cy;
+      umin = std::min(umin, u);
+      umax = std::max(umax, u);
+      vmin = std::min(vmin, v);
+      vmax = std::max(vmax, v);
+    }
+    umin = std::max(umin, -1.0 * k.width);
+    vmin = std::max(vmin, -1.0 * k.height);
+    umax = std::min(umax, 2.0 * k.width);
+    vmax = std::min(vmax, 2.0 * k.height);
+    grid_cx_ = k.cx - std::floor(umin) + 1.0;
+    grid_cy_ = k.cy - std::floor(vmin) + 1.0;
+    grid_w_ = static_cast<int>(std::ceil(umax) - std::floor(umin)) + 3;
+    grid_h_ = static_cast<int>(std::ceil(vmax) - std::floor(vmin)) + 3;
+  }
+  const std::size_t n = static_cast<std::size_t>(grid_w_) * static_cast<std::size_t>(grid_h_);
+  zbuf_.assign(n, 0.0f);
+  ids_.assign(n, kNone);
+  bins_.assign(static_cast<std::size_t>((grid_h_ + kBand - 1) / kBand), {});
+  prepared_ = true;
+}
+
+void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_world_cam, const Parallel& pool) {
+  const Transform3f T_cam_world = T_world_cam.Inverse().cast<float>();
+  const auto fx = static_cast<float>(camera_.intrinsics.fx), fy = static_cast<float>(camera_.intrinsics.fy);
+  const auto gcx = static_cast<float>(grid_cx_), gcy = static_cast<float>(grid_cy_);
+  const std::size_t nv = scene.positions.size();
+  cam_.resize(nv);
+  proj_.resize(nv);
+  pool.For(0, static_cast<std::int64_t>(nv), 8192, [&](std::int64_t b0, std::int64_t b1) {
+    for (auto i = static_cast<std::size_t>(b0); i < static_cast<std::size_t>(b1); ++i) {
+      const Vector3f p = T_cam_world.R * scene.positions[i] + T_cam_world.t;
+      cam_[i] = p;
+      if (p.z() >= kNear) {
+        const float iz = 1.0f / p.z();
+        proj_[i] = Vector3f(fx * p.x() * iz + gcx, fy * p.y() * iz + gcy, iz);
+      } else {
+        proj_[i] = Vector3f(0.0f, 0.0f, -1.0f);
+      }
+    }
+  });
+  // Triangle setup: cull back faces and triangles outside the grid; record the rows each one covers. Triangles
+  // crossing the near plane are clipped later and conservatively span every row.
+  const std::size_t nt = scene.triangles.size();
+  tri_y_.resize(2 * nt);
+  const int gw = grid_w_, gh = grid_h_;
+  pool.For(0, static_cast<std::int64_t>(nt), 8192, [&](std::int64_t b0, std::int64_t b1) {
+    for (auto t = static_cast<std::size_t>(b0); t < static_cast<std::size_t>(b1); ++t) {
+      const Triangle& tri = scene.triangles[t];
+      const Vector3f &a = cam_[tri[0]], &b = cam_[tri[1]], &c = cam_[tri[2]];
+      tri_y_[2 * t] = -1;
+      if (a.z() < kNear && b.z() < kNear && c.z() < kNear) continue;
+      if ((b - a).cross(c - a).dot(a) >= 0.0f) continue;  // facing away (or edge-on)
+      const Vector3f &pa = proj_[tri[0]], &pb = proj_[tri[1]], &pc = proj_[tri[2]];
+      if (pa.z() < 0 || pb.z() < 0 || pc.z() < 0) {
+        tri_y_[2 * t] = 0;
+        tri_y_[2 * t + 1] = gh - 1;
+        continue;
+      }
+      const float umin = std::min({pa.x(), pb.x(), pc.x()}), umax = std::max({pa.x(), pb.x(), pc.x()});
+      const float vmin = std::min({pa.y(), pb.y(), pc.y()}), vmax = std::max({pa.y(), pb.y(), pc.y()});
+      if (umax < 0.0f || umin > static_cast<float>(gw - 1) || vmax < 0.0f || vmin > static_cast<float>(gh - 1)) continue;
+      const int y0 = std::max(0, static_cast<int>(std::ceil(vmin)));
+      const int y1 = std::min(gh - 1, static_cast<int>(std::floor(vmax)));
+      const int x0 = static_cast<int>(std::ceil(umin)), x1 = static_cast<int>(std::floor(umax));
+      if (y0 > y1 || x0 > x1) continue;  // covers no pixel centre
+      tri_y_[2 * t] = y0;
+      tri_y_[2 * t + 1] = y1;
+    }
+  });
+  for (auto& bin : bins_) bin.clear();
+  for (std::size_t t = 0; t < nt; ++t) {
+    if (tri_y_[2 * t] < 0) continue;
+    const int b0 = tri_y_[2 * t] / kBand, b1 = tri_y_[2 * t + 1] / kBand;
+    for (int b = b0; b <= b1; ++b) bins_[static_cast<std::size_t>(b)].push_back(static_cast<std::uint32_t>(t));
+  }
+  const Grid grid{gw, gh, zbuf_.data(), ids_.data()};
+  const double dfx = camera_.intrinsics.fx, dfy = camera_.intrinsics.fy;
+  pool.For(0, static_cast<std::int64_t>(bins_.size()), 1, [&](std::int64_t b0, std::int64_t b1) {
+    for (auto b = static_cast<int>(b0); b < static_cast<int>(b1); ++b) {
+      const int row0 = b * kBand, row1 = std::min(gh, row0 + kBand);
+      const std::size_t off = static_cast<std::size_t>(row0) * static_cast<std::size_t>(gw);
+      const std::size_t len = static_cast<std::size_t>(row1 - row0) * static_cast<std::size_t>(gw);
+      std::fill_n(zbuf_.begin() + static_cast<std::ptrdiff_t>(off), len, 0.0f);
+      std::fill_n(ids_.begin() + static_cast<std::ptrdiff_t>(off), len, kNone);
+      for (const std::uint32_t t : bins_[static_cast<std::size_t>(b)]) {
+        const Triangle& tri = scene.triangles[t];
+        const Vector3f &pa = proj_[tri[0]], &pb = proj_[tri[1]], &pc = proj_[tri[2]];
+        if (pa.z() > 0 && pb.z() > 0 && pc.z() > 0) {
+          RasterTriangle({pa.x(), pa.y(), pa.z()}, {pb.x(), pb.y(), pb.z()}, {pc.x(), pc.y(), pc.z()}, t, row0,
+                         row1, grid);
+          continue;
+        }
+        // Sutherland–Hodgman clipping against z = near, then a fan of at most two triangles.
+        Vector3f in[3] = {cam_[tri[0]], cam_[tri[1]], cam_[tri[2]]};
+        Vector3f poly[4];
+        int n = 0;
+        for (int i = 0; i < 3; ++i) {
+          const Vector3f &p = in[i], &q = in[(i + 1) % 3];
+          const bool pin = p.z() >= kNear, qin = q.z() >= kNear;
+          if (pin) poly[n++] = p;
+          if (pin != qin) poly[n++] = p + (q - p) * ((kNear - p.z()) / (q.z() - p.z()));
+        }
+        ScreenVertex s[4];
+        for (int i = 0; i < n; ++i) {
+          const double iz = 1.0 / poly[i].z();
+          s[i] = {dfx * poly[i].x() * iz + grid_cx_, dfy * poly[i].y() * iz + grid_cy_, iz};
+        }
+        for (int i = 1; i + 1 < n; ++i) RasterTriangle(s[0], s[i], s[i + 1], t, row0, row1, grid);
+      }
+    }
+  });
+}
+
+void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& camera, const Transform3d& T_world_cam,
+                               const Parallel& pool, DepthView& out) {
+  Prepare(camera);
+  Rasterize(scene, T_world_cam, pool);
+  const int w = camera.intrinsics.width, h = camera.intrinsics.height;
+  out.depth.Resize(w, h);
+  out.labels.Resize(w, h);
+  out.cos_incidence.Resize(w, h);
+  out.albedo.Resize(w, h);
+  const bool distorted = !camera.distortion.IsZero();
+  const auto fx = static_cast<float>(camera.intrinsics.fx), fy = static_cast<float>(camera.intrinsics.fy);
+  const auto gcx = static_cast<float>(grid_cx_), gcy = static_cast<float>(grid_cy_);
+  pool.For(0, h, 8, [&](std::int64_t y0, std::int64_t y1) {
+    for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+      for (int x = 0; x < w; ++x) {
+        const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
+        const Vector2f r = rays_[i];
+        const int gx = static_cast<int>(std::floor(fx * r.x() + gcx + 0.5f));
+        const int gy = static_cast<int>(std::floor(fy * r.y() + gcy + 0.5f));
+        std::uint32_t id = kNone;
+        if (gx >= 0 && gy >= 0 && gx < grid_w_ && gy < grid_h_) id = ids_[static_cast<std::size_t>(gy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(gx)];
+        Hit hit{0, 0, 0};
+        if (id != kNone) {
+          const Triangle& tri = scene.triangles[id];
+          hit = IntersectRay(cam_[tri[0]], cam_[tri[1]], cam_[tri[2]], r.x(), r.y());
+          if (distorted && !Inside(hit, kDistortedEps)) {
+            // The nearest grid sample belongs to a neighbour: take the nearest triangle around it that this
+            // pixel's ray really hits.
+            std::uint32_t best = id;
+            Hit best_hit = hit;
+            bool found = false;
+            for (int dy = -1; dy <= 1; ++dy) {
+              for (int dx = -1; dx <= 1; ++dx) {
+                const int qx = gx + dx, qy = gy + dy;
+                if (qx < 0 || qy < 0 || qx >= grid_w_ || qy >= grid_h_) continue;
+                const std::uint32_t cand = ids_[static_cast<std::size_t>(qy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(qx)];
+                if (cand == kNone || cand == id) continue;
+                const Triangle& ct = scene.triangles[cand];
+                const Hit ch = IntersectRay(cam_[ct[0]], cam_[ct[1]], cam_[ct[2]], r.x(), r.y());
+                if (Inside(ch, kDistortedEps) && ch.z > 0 && (!found || ch.z < best_hit.z)) {
+                  best = cand;
+                  best_hit = ch;
+                  found = true;
+                }
+              }
+            }
+            id = best;
+            hit = best_hit;
+          }
+          if (!(hit.z > 0)) id = kNone;
+        }
+        if (id == kNone) {
+          out.depth.data()[i] = 0.0f;
+          out.labels.data()[i] = kBodyIndexNone;
+          out.cos_incidence.data()[i] = 0.0f;
+          out.albedo.data()[i] = 0.0f;
+          continue;
+        }
+        const Triangle& tri = scene.triangles[id];
+        const Vector3f &v0 = cam_[tri[0]], &v1 = cam_[tri[1]], &v2 = cam_[tri[2]];
+        const Vector3f n = (v1 - v0).cross(v2 - v0);
+        const Vector3f d(r.x(), r.y(), 1.0f);
+        out.depth.data()[i] = hit.z;
+        out.labels.data()[i] = scene.labels[id];
+        out.cos_incidence.data()[i] = std::abs(n.dot(d)) / (n.norm() * d.norm());
+        const float b0 = 1.0f - hit.b1 - hit.b2;
+        const Vector3f p = b0 * scene.texture[tri[0]] + hit.b1 * scene.texture[tri[1]] + hit.b2 * scene.texture[tri[2]];
+        const Vector3f c = Albedo(scene.materials[id], p, scene.styles[id]);
+        out.albedo.data()[i] = std::clamp(0.2126f * c.x() + 0.7152f * c.y() + 0.0722f * c.z(), 0.0f, 1.0f);
+      }
+    }
+  });
+}
+
+void ViewRenderer::RenderColor(const SceneGeometry& scene, const CameraModel& camera, const Transform3d& T_world_cam,
+                               const Lighting& lighting, float noise_dn, std::uint64_t noise_key, const Parallel& pool,
+                               ColorImage& out) {
+  Prepare(camera);
+  Rasterize(scene, T_world_cam, pool);
+  const int w = camera.intrinsics.width, h = camera.intrinsics.height;
+  out.Resize(w, h);
+  const auto fx = static_cast<float>(camera.intrinsics.fx), fy = static_cast<float>(camera.intrinsics.fy);
+  const auto gcx = static_cast<float>(grid_cx_), gcy = static_cast<float>(grid_cy_);
+  const Vector3f key = lighting.key_dir.normalized(), fill = lighting.fill_dir.normalized();
+  const Rgb8 background{0, 0, 0};
+  pool.For(0, h, 8, [&](std::int64_t y0, std::int64_t y1) {
+    for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+      Rgb8* row = out.data() + static_cast<std::ptrdiff_t>(y) * w;
+      for (int x = 0; x < w; ++x) {
+        const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
+        const Vector2f r = rays_[i];
+        const int gx = static_cast<int>(std::floor(fx * r.x() + gcx + 0.5f));
+        const int gy = static_cast<int>(std::floor(fy * r.y() + gcy + 0.5f));
+        std::uint32_t id = kNone;
+        if (gx >= 0 && gy >= 0 && gx < grid_w_ && gy < grid_h_) id = ids_[static_cast<std::size_t>(gy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(gx)];
+        if (id == kNone) {
+          row[x] = background;
+          continue;
+        }
+        const Triangle& tri = scene.triangles[id];
+        const Hit hit = IntersectRay(cam_[tri[0]], cam_[tri[1]], cam_[tri[2]], r.x(), r.y());
+        // Colour blends at most a pixel's footprint across a silhouette: clamp the barycentrics to the triangle.
+        float b1 = std::clamp(hit.b1, 0.0f, 1.0f), b2 = std::clamp(hit.b2, 0.0f, 1.0f);
+        if (b1 + b2 > 1.0f) {
+          const float s = 1.0f / (b1 + b2);
+          b1 *= s;
+          b2 *= s;
+        }
+        const float b0 = 1.0f - b1 - b2;
+        const Vector3f p = b0 * scene.texture[tri[0]] + b1 * scene.texture[tri[1]] + b2 * scene.texture[tri[2]];
+        const Vector3f n = (b0 * scene.normals[tri[0]] + b1 * scene.normals[tri[1]] + b2 * scene.normals[tri[2]]).normalized();
+        const float shade = lighting.ambient + lighting.key * std::max(0.0f, n.dot(key)) +
+                            lighting.fill * std::max(0.0f, n.dot(fill));
+        const Vector3f c = Albedo(scene.materials[id], p, scene.styles[id]) * (shade * 255.0f);
+        const float noise = noise_dn > 0 ? noise_dn * Gauss(Mix64(noise_key ^ i)) : 0.0f;
+        const auto q = [noise](float v) {
+          return static_cast<std::uint8_t>(std::clamp(v + noise + 0.5f, 0.0f, 255.0f));
+        };
+        row[x] = {q(c.x()), q(c.y()), q(c.z())};
+      }
+    }
+  });
+}
+
+}  // namespace telemesh::sim

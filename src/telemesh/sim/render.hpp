@@ -1,0 +1,69 @@
+// The studio's renderer: a z-buffered triangle rasterizer into a visibility buffer (triangle ids), then a resolve
+// pass that intersects each pixel's exact ray with its triangle. Depth is therefore exact (z along the optical
+// axis, to float precision) and every attribute is perspective-correct; lens distortion is handled by resolving
+// each distorted pixel's ray (docs/simulator.md says why this beats ray tracing here).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "telemesh/core/camera.hpp"
+#include "telemesh/core/image.hpp"
+#include "telemesh/core/parallel.hpp"
+#include "telemesh/core/transform.hpp"
+#include "telemesh/sim/scene.hpp"
+
+namespace telemesh::sim {
+
+// Per-pixel outputs of a depth view, all aligned with the depth camera's (distorted) pixels.
+struct DepthView {
+  DepthImageM depth;               // metres along the optical axis, 0 where nothing is hit
+  BodyIndexImage labels;           // person id 0-5, or kBodyIndexNone
+  Image<float> cos_incidence;      // |cos| of the angle between the pixel's ray and the surface normal
+  Image<float> albedo;             // luminance of the surface's albedo in [0, 1]
+};
+
+// Lighting of the colour views: fixed in the world, so that every camera sees the same (Lambertian) colours.
+struct Lighting {
+  Eigen::Vector3f key_dir{0.3f, -0.5f, 0.8f};   // towards the key light (normalized on use)
+  float key = 0.62f;
+  Eigen::Vector3f fill_dir{-0.4f, 0.6f, 0.45f};
+  float fill = 0.22f;
+  float ambient = 0.32f;
+};
+
+// One camera's renderer with its buffers. Keep one per camera and reuse it frame after frame: the ray table and
+// every buffer are built on first use and reused (first touch of memory is expensive, PITFALLS.md).
+// Thread-safety: one call at a time per object; it parallelizes internally on `pool`.
+class ViewRenderer {
+ public:
+  // Depth, labels, incidence and albedo of `scene` seen by `camera` at pose T_world_cam.
+  void RenderDepth(const SceneGeometry& scene, const CameraModel& camera, const Transform3d& T_world_cam,
+                   const Parallel& pool, DepthView& out);
+  // Shaded colour. Sensor noise: zero-mean with standard deviation `noise_dn` grey levels, drawn from `noise_key`.
+  void RenderColor(const SceneGeometry& scene, const CameraModel& camera, const Transform3d& T_world_cam,
+                   const Lighting& lighting, float noise_dn, std::uint64_t noise_key, const Parallel& pool,
+                   ColorImage& out);
+
+ private:
+  void Prepare(const CameraModel& camera);
+  void Rasterize(const SceneGeometry& scene, const Transform3d& T_world_cam, const Parallel& pool);
+
+  // Camera the buffers were built for.
+  CameraModel camera_;
+  bool prepared_ = false;
+  std::vector<Eigen::Vector2f> rays_;  // undistorted normalized coordinates per pixel
+  // The visibility grid: an ideal pinhole with the camera's focal lengths covering every pixel's ray.
+  int grid_w_ = 0, grid_h_ = 0;
+  double grid_cx_ = 0, grid_cy_ = 0;
+  std::vector<Eigen::Vector3f> cam_;   // vertices in camera coordinates
+  std::vector<Eigen::Vector3f> proj_;  // (u, v, 1/z) on the grid; 1/z <= 0 when behind the near plane
+  std::vector<std::int32_t> tri_y_;    // per triangle: first row (or -1 culled), last row
+  std::vector<std::vector<std::uint32_t>> bins_;  // per band of rows: triangles overlapping it, in index order
+  std::vector<float> zbuf_;            // 1/z of the nearest surface, 0 = nothing
+  std::vector<std::uint32_t> ids_;     // triangle id, or kNone
+};
+
+}  // namespace telemesh::sim

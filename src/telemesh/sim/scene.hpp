@@ -1,0 +1,69 @@
+// Scene geometry of the virtual studio: one flat soup of triangles in world coordinates (room first, then people),
+// with what the renderer needs per vertex (normal, texture position) and per triangle (label, material).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "telemesh/core/expected.hpp"
+#include "telemesh/core/geometry.hpp"
+#include "telemesh/core/image.hpp"
+#include "telemesh/core/parallel.hpp"
+#include "telemesh/core/transform.hpp"
+#include "telemesh/sim/body.hpp"
+
+namespace telemesh::sim {
+
+struct SceneGeometry {
+  std::vector<Eigen::Vector3f> positions;  // world, this instant
+  std::vector<Eigen::Vector3f> normals;    // world, unit, per vertex (smooth on people, flat on the room)
+  std::vector<Eigen::Vector3f> texture;    // where the procedural texture is evaluated: rest pose / world
+  std::vector<Triangle> triangles;         // counter-clockwise seen from the side that is drawn (back faces culled)
+  std::vector<std::uint8_t> labels;        // per triangle: person id 0-5, or kBodyIndexNone
+  std::vector<Material> materials;         // per triangle
+  std::vector<std::uint8_t> styles;        // per triangle: texture variant
+
+  void Clear();
+  // Adds a planar quad p0 p1 p2 p3 (counter-clockwise seen from the drawn side) with a flat normal.
+  void AddQuad(const Eigen::Vector3f& p0, const Eigen::Vector3f& p1, const Eigen::Vector3f& p2,
+               const Eigen::Vector3f& p3, Material material, std::uint8_t label = kBodyIndexNone);
+  // Adds the six faces of `box`, drawn from outside (inward = false) or from inside (a room).
+  void AddBox(const Aabb& box, Material material, bool inward = false, std::uint8_t label = kBodyIndexNone);
+};
+
+// What the studio contains.
+struct StudioSceneConfig {
+  int people = 1;                 // 1 or 2
+  Motion motion = Motion::kWave;  // every person's motion (the second is phase-shifted)
+  double height_m = 1.75;         // first person; the second is 0.1 m shorter
+  double body_voxel_m = 0.01;     // rest-pose meshing step
+  bool room = true;               // floor, walls and furniture as background clutter
+};
+
+struct Person {
+  BodyModel body;
+  Motion motion = Motion::kIdle;
+  Transform3d T_world_person;  // where the rest frame stands
+  double phase_s = 0;
+  TriangleMesh posed;          // the exact surface at the last PoseStudio time (world coordinates)
+  std::size_t first_vertex = 0;
+};
+
+struct StudioScene {
+  SceneGeometry geometry;
+  std::vector<Person> people;
+  Eigen::Vector3f subject{0.0f, 0.0f, 0.0f};  // floor point the rigs aim at (the first person's stand)
+  double posed_t_s = -1.0;
+};
+
+// A 7 m x 7 m x 2.8 m room (planked floor, painted walls, a table, a cabinet, a sofa, a shelf and a lamp) around
+// the subject standing at the origin, and the people. The second person stands 1.1 m to the subject's left,
+// 0.6 m behind.
+Expected<StudioScene> BuildStudioScene(const StudioSceneConfig& config, const Parallel& pool);
+
+// Poses every person at time t (seconds) and updates their vertices in the geometry. A no-op if already there.
+void PoseStudio(StudioScene& scene, double t_s, const Parallel& pool);
+
+}  // namespace telemesh::sim

@@ -1,0 +1,46 @@
+// The studio as a live FrameSource: frames rendered on demand, never written to disk.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <string_view>
+
+#include "telemesh/core/expected.hpp"
+#include "telemesh/core/frame.hpp"
+#include "telemesh/core/parallel.hpp"
+#include "telemesh/sim/studio.hpp"
+
+namespace telemesh::sim {
+
+// Renders frame sets 0, 1, 2, ... of a Studio (with its true poses in T_world_rig_gt). `pool` is borrowed and
+// must outlive the source. Thread-safety: one caller at a time (FrameSource's contract).
+class SimSource final : public FrameSource {
+ public:
+  // frames < 0: endless.
+  static Expected<std::unique_ptr<SimSource>> Create(const StudioConfig& config, std::int64_t frames,
+                                                     const Parallel& pool);
+  const Rig& rig() const override { return studio_->rig(); }
+  Expected<bool> Next(FrameSet& out) override;
+  std::int64_t size() const override { return frames_; }
+  std::string Describe() const override;
+  const Studio& studio() const { return *studio_; }
+
+ private:
+  SimSource() = default;
+  std::unique_ptr<Studio> studio_;
+  std::int64_t frames_ = -1;
+  std::int64_t next_ = 0;
+  const Parallel* pool_ = nullptr;
+};
+
+// Parses "sim://studio?rig=front-back&motion=wave&profile=kinect-v2&seed=1" into a config. Keys: rig, profile,
+// motion, seed, people, height, noise (0/1), distortion (0/1), color (native/registered/none), fps, jitter_ms,
+// offset_ms, perturb_rot_deg, perturb_trans_m, frames (into *frames; -1 = endless when absent). Errors name the
+// key and value.
+Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames = nullptr);
+
+// ParseSimUrl + SimSource::Create.
+Expected<std::unique_ptr<FrameSource>> OpenSimSource(std::string_view url, const Parallel& pool);
+
+}  // namespace telemesh::sim
