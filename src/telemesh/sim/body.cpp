@@ -142,17 +142,17 @@ Material VertexMaterial(const Skeleton& sk, Bone bone, const Vector3f& p, float 
 }
 
 // Value in [-0.5, 0.5) of a hash of the integer cell containing p / cell (crisp fine detail, one hash).
-float CellNoise(const Vector3f& p, float cell_x, float cell_y, float cell_z, std::uint64_t salt) {
-  const auto ix = static_cast<std::int64_t>(std::floor(p.x() / cell_x));
-  const auto iy = static_cast<std::int64_t>(std::floor(p.y() / cell_y));
-  const auto iz = static_cast<std::int64_t>(std::floor(p.z() / cell_z));
-  const std::uint64_t h = Mix64(static_cast<std::uint64_t>(ix) * 0x9E3779B1ull ^
-                                Mix64(static_cast<std::uint64_t>(iy) * 0x85EBCA77ull ^
-                                      (static_cast<std::uint64_t>(iz) * 0xC2B2AE3Dull) ^ salt));
+inline float CellNoise(const Vector3f& p, float cell_x, float cell_y, float cell_z, std::uint64_t salt) {
+  const auto ix = static_cast<std::int64_t>(FastFloor(p.x() * (1.0f / cell_x)));
+  const auto iy = static_cast<std::int64_t>(FastFloor(p.y() * (1.0f / cell_y)));
+  const auto iz = static_cast<std::int64_t>(FastFloor(p.z() * (1.0f / cell_z)));
+  const std::uint64_t h = Mix64((static_cast<std::uint64_t>(ix) * 0x9E3779B97F4A7C15ull) ^
+                                (static_cast<std::uint64_t>(iy) * 0xC2B2AE3D27D4EB4Full) ^
+                                (static_cast<std::uint64_t>(iz) * 0x165667B19E3779F9ull) ^ salt);
   return Uniform01(h) - 0.5f;
 }
 
-float Fract(float x) { return x - std::floor(x); }
+float Fract(float x) { return x - static_cast<float>(FastFloor(x)); }
 
 Eigen::Matrix3f Rx(float a) { return Eigen::AngleAxisf(a, Vector3f::UnitX()).toRotationMatrix(); }
 Eigen::Matrix3f Ry(float a) { return Eigen::AngleAxisf(a, Vector3f::UnitY()).toRotationMatrix(); }
@@ -164,9 +164,9 @@ Transform3f RotAbout(const Vector3f& j, const Eigen::Matrix3f& R) { return Trans
 }  // namespace
 
 Eigen::Vector3f Albedo(Material material, const Eigen::Vector3f& p, std::uint8_t style) {
-  const float grain = CellNoise(p, 0.002f, 0.002f, 0.002f, 17);  // 2 mm detail everywhere
+  const auto grain_at = [&p] { return CellNoise(p, 0.002f, 0.002f, 0.002f, 17); };  // 2 mm detail
   switch (material) {
-    case Material::kSkin: return Vector3f(0.80f, 0.60f, 0.48f) * (1.0f + 0.08f * grain);
+    case Material::kSkin: return Vector3f(0.80f, 0.60f, 0.48f) * (1.0f + 0.08f * grain_at());
     case Material::kHair: return Vector3f(0.09f, 0.065f, 0.05f) * (1.0f + 0.5f * CellNoise(p, 0.002f, 0.002f, 0.02f, 3));
     case Material::kShirt: {
       Vector3f c;
@@ -176,26 +176,42 @@ Eigen::Vector3f Albedo(Material material, const Eigen::Vector3f& p, std::uint8_t
         const bool a = Fract(p.z() / 0.05f) < 0.5f, b = Fract((p.x() + p.y()) / 0.05f) < 0.5f;
         c = a != b ? Vector3f(0.72f, 0.14f, 0.12f) : Vector3f(0.25f, 0.08f, 0.08f);
       }
-      return c * (1.0f + 0.25f * grain);  // weave
+      return c * (1.0f + 0.25f * grain_at());  // weave
     }
     case Material::kTrousers: {  // denim: 4 mm diagonal twill
       const float twill = Fract((p.x() + p.y() + p.z()) / 0.004f) < 0.5f ? 1.12f : 0.88f;
-      return Vector3f(0.20f, 0.24f, 0.38f) * (twill + 0.3f * grain);
+      return Vector3f(0.20f, 0.24f, 0.38f) * (twill + 0.3f * grain_at());
     }
-    case Material::kShoes: return Vector3f(0.09f, 0.08f, 0.08f) * (1.0f + 0.3f * grain);
+    case Material::kShoes: return Vector3f(0.09f, 0.08f, 0.08f) * (1.0f + 0.3f * grain_at());
     case Material::kFloor: {  // 15 cm oak planks along x, each its own tone, grain stretched along the plank
       const float plank = CellNoise(p, 1.2f, 0.15f, 1.0f, 5);
       const float g2 = CellNoise(p, 0.03f, 0.002f, 1.0f, 9);
-      const bool seam = Fract(p.y() / 0.15f) < 0.02f;
+      const bool seam = Fract(p.y() * (1.0f / 0.15f)) < 0.02f;
       const Vector3f c = Vector3f(0.62f, 0.45f, 0.28f) * (1.0f + 0.35f * plank + 0.2f * g2);
       return seam ? Vector3f(c * 0.5f) : c;
     }
     case Material::kWall: return Vector3f(0.82f, 0.80f, 0.74f) * (1.0f + 0.06f * CellNoise(p, 0.005f, 0.005f, 0.005f, 11));
     case Material::kWood: return Vector3f(0.50f, 0.33f, 0.19f) * (1.0f + 0.3f * CellNoise(p, 0.004f, 0.004f, 0.04f, 13));
-    case Material::kFabric: return Vector3f(0.35f, 0.45f, 0.32f) * (1.0f + 0.3f * grain);
-    case Material::kMetal: return Vector3f(0.55f, 0.56f, 0.58f) * (1.0f + 0.1f * grain);
+    case Material::kFabric: return Vector3f(0.35f, 0.45f, 0.32f) * (1.0f + 0.3f * grain_at());
+    case Material::kMetal: return Vector3f(0.55f, 0.56f, 0.58f) * (1.0f + 0.1f * grain_at());
   }
   return Vector3f::Constant(0.5f);
+}
+
+float MaterialLuminance(Material material) {
+  switch (material) {
+    case Material::kSkin: return 0.64f;
+    case Material::kHair: return 0.07f;
+    case Material::kShirt: return 0.35f;
+    case Material::kTrousers: return 0.24f;
+    case Material::kShoes: return 0.08f;
+    case Material::kFloor: return 0.48f;
+    case Material::kWall: return 0.80f;
+    case Material::kWood: return 0.36f;
+    case Material::kFabric: return 0.42f;
+    case Material::kMetal: return 0.56f;
+  }
+  return 0.5f;
 }
 
 Expected<BodyModel> BuildBody(const BodyParams& params, const Parallel& pool) {

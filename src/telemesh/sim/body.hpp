@@ -77,4 +77,7 @@ void SkinBody(const BodyModel& body, const Pose& pose, const Parallel& pool, Tri
 // weave, planks and 2 mm grain, so that texture errors can be measured. `style` varies the shirt.
 Eigen::Vector3f Albedo(Material material, const Eigen::Vector3f& p, std::uint8_t style);
 
+// The mean luminance of a material's albedo (what time-of-flight dropouts on dark surfaces depend on).
+float MaterialLuminance(Material material);
+
 }  // namespace telemesh::sim

@@ -35,4 +35,10 @@ inline float Gauss(std::uint64_t h) {
   return (s + 2.0f - 2.0f * 65536.0f) * kScale;
 }
 
+// floor() for floats that fit an int, without a libm call on baseline x86-64.
+inline int FastFloor(float x) {
+  const int i = static_cast<int>(x);
+  return i - (x < static_cast<float>(i) ? 1 : 0);
+}
+
 }  // namespace telemesh::sim

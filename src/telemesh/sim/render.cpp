@@ -6,6 +6,8 @@
 
 #include "telemesh/sim/random.hpp"
 
+// Pixel lookups round with FastFloor(x + 0.5) (exact for the grid coordinates, |x| < 2^31).
+
 namespace telemesh::sim {
 namespace {
 
@@ -97,6 +99,8 @@ void ViewRenderer::Prepare(const CameraModel& camera) {
   if (prepared_ && SameCamera(camera, camera_)) return;
   camera_ = camera;
   rays_ = BuildRayTable(camera);
+  ray_inv_norm_.resize(rays_.size());
+  for (std::size_t i = 0; i < rays_.size(); ++i) ray_inv_norm_[i] = 1.0f / std::sqrt(rays_[i].squaredNorm() + 1.0f);
   const PinholeIntrinsics& k = camera.intrinsics;
   if (camera.distortion.IsZero()) {
     grid_w_ = k.width;
@@ -129,6 +133,20 @@ void ViewRenderer::Prepare(const CameraModel& camera) {
   prepared_ = true;
 }
 
+void ViewRenderer::EnsureAdjacency(const SceneGeometry& scene) {
+  if (adjacency_triangles_ == scene.triangles.size() && vertex_tri_start_.size() == scene.positions.size() + 1) return;
+  const std::size_t nv = scene.positions.size();
+  vertex_tri_start_.assign(nv + 1, 0);
+  for (const Triangle& t : scene.triangles)
+    for (const std::uint32_t v : t) ++vertex_tri_start_[v + 1];
+  for (std::size_t v = 0; v < nv; ++v) vertex_tri_start_[v + 1] += vertex_tri_start_[v];
+  vertex_tris_.resize(vertex_tri_start_[nv]);
+  std::vector<std::uint32_t> fill(vertex_tri_start_.begin(), vertex_tri_start_.end() - 1);
+  for (std::size_t t = 0; t < scene.triangles.size(); ++t)
+    for (const std::uint32_t v : scene.triangles[t]) vertex_tris_[fill[v]++] = static_cast<std::uint32_t>(t);
+  adjacency_triangles_ = scene.triangles.size();
+}
+
 void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_world_cam, const Parallel& pool) {
   const Transform3f T_cam_world = T_world_cam.Inverse().cast<float>();
   const auto fx = static_cast<float>(camera_.intrinsics.fx), fy = static_cast<float>(camera_.intrinsics.fy);
@@ -152,6 +170,8 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
   // crossing the near plane are clipped later and conservatively span every row.
   const std::size_t nt = scene.triangles.size();
   tri_y_.resize(2 * nt);
+  planes_.resize(nt);
+  bary_.resize(2 * nt);
   const int gw = grid_w_, gh = grid_h_;
   pool.For(0, static_cast<std::int64_t>(nt), 8192, [&](std::int64_t b0, std::int64_t b1) {
     for (auto t = static_cast<std::size_t>(b0); t < static_cast<std::size_t>(b1); ++t) {
@@ -159,7 +179,17 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
       const Vector3f &a = cam_[tri[0]], &b = cam_[tri[1]], &c = cam_[tri[2]];
       tri_y_[2 * t] = -1;
       if (a.z() < kNear && b.z() < kNear && c.z() < kNear) continue;
-      if ((b - a).cross(c - a).dot(a) >= 0.0f) continue;  // facing away (or edge-on)
+      const Vector3f normal = (b - a).cross(c - a);
+      if (normal.dot(a) >= 0.0f) continue;  // facing away (or edge-on)
+      const Vector3f unit = normal.normalized();
+      planes_[t] = Eigen::Vector4f(unit.x(), unit.y(), unit.z(), unit.dot(a));
+      // Barycentrics of the point t * ray on the plane (derived from p - v0 = b1 e1 + b2 e2):
+      // b1 = ((p - v0) x e2) . n / |n|^2, b2 = (e1 x (p - v0)) . n / |n|^2, linear in p = t * ray.
+      const Vector3f e1 = b - a, e2 = c - a;
+      const float inv_nn = 1.0f / normal.squaredNorm();
+      const Vector3f u1 = e2.cross(normal) * inv_nn, u2 = normal.cross(e1) * inv_nn;
+      bary_[2 * t] = Eigen::Vector4f(u1.x(), u1.y(), u1.z(), a.cross(e2).dot(normal) * inv_nn);
+      bary_[2 * t + 1] = Eigen::Vector4f(u2.x(), u2.y(), u2.z(), e1.cross(a).dot(normal) * inv_nn);
       const Vector3f &pa = proj_[tri[0]], &pb = proj_[tri[1]], &pc = proj_[tri[2]];
       if (pa.z() < 0 || pb.z() < 0 || pc.z() < 0) {
         tri_y_[2 * t] = 0;
@@ -172,7 +202,10 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
       const int y0 = std::max(0, static_cast<int>(std::ceil(vmin)));
       const int y1 = std::min(gh - 1, static_cast<int>(std::floor(vmax)));
       const int x0 = static_cast<int>(std::ceil(umin)), x1 = static_cast<int>(std::floor(umax));
-      if (y0 > y1 || x0 > x1) continue;  // covers no pixel centre
+      if (y0 > y1 || x0 > x1) {  // covers no pixel centre: not rasterized, but a distorted ray may still hit it
+        tri_y_[2 * t] = -2;
+        continue;
+      }
       tri_y_[2 * t] = y0;
       tri_y_[2 * t + 1] = y1;
     }
@@ -224,6 +257,7 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
 void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& camera, const Transform3d& T_world_cam,
                                const Parallel& pool, DepthView& out) {
   Prepare(camera);
+  if (!camera.distortion.IsZero()) EnsureAdjacency(scene);
   Rasterize(scene, T_world_cam, pool);
   const int w = camera.intrinsics.width, h = camera.intrinsics.height;
   out.depth.Resize(w, h);
@@ -238,40 +272,10 @@ void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& ca
       for (int x = 0; x < w; ++x) {
         const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
         const Vector2f r = rays_[i];
-        const int gx = static_cast<int>(std::floor(fx * r.x() + gcx + 0.5f));
-        const int gy = static_cast<int>(std::floor(fy * r.y() + gcy + 0.5f));
+        const int gx = FastFloor(fx * r.x() + gcx + 0.5f);
+        const int gy = FastFloor(fy * r.y() + gcy + 0.5f);
         std::uint32_t id = kNone;
         if (gx >= 0 && gy >= 0 && gx < grid_w_ && gy < grid_h_) id = ids_[static_cast<std::size_t>(gy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(gx)];
-        Hit hit{0, 0, 0};
-        if (id != kNone) {
-          const Triangle& tri = scene.triangles[id];
-          hit = IntersectRay(cam_[tri[0]], cam_[tri[1]], cam_[tri[2]], r.x(), r.y());
-          if (distorted && !Inside(hit, kDistortedEps)) {
-            // The nearest grid sample belongs to a neighbour: take the nearest triangle around it that this
-            // pixel's ray really hits.
-            std::uint32_t best = id;
-            Hit best_hit = hit;
-            bool found = false;
-            for (int dy = -1; dy <= 1; ++dy) {
-              for (int dx = -1; dx <= 1; ++dx) {
-                const int qx = gx + dx, qy = gy + dy;
-                if (qx < 0 || qy < 0 || qx >= grid_w_ || qy >= grid_h_) continue;
-                const std::uint32_t cand = ids_[static_cast<std::size_t>(qy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(qx)];
-                if (cand == kNone || cand == id) continue;
-                const Triangle& ct = scene.triangles[cand];
-                const Hit ch = IntersectRay(cam_[ct[0]], cam_[ct[1]], cam_[ct[2]], r.x(), r.y());
-                if (Inside(ch, kDistortedEps) && ch.z > 0 && (!found || ch.z < best_hit.z)) {
-                  best = cand;
-                  best_hit = ch;
-                  found = true;
-                }
-              }
-            }
-            id = best;
-            hit = best_hit;
-          }
-          if (!(hit.z > 0)) id = kNone;
-        }
         if (id == kNone) {
           out.depth.data()[i] = 0.0f;
           out.labels.data()[i] = kBodyIndexNone;
@@ -279,17 +283,76 @@ void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& ca
           out.albedo.data()[i] = 0.0f;
           continue;
         }
-        const Triangle& tri = scene.triangles[id];
-        const Vector3f &v0 = cam_[tri[0]], &v1 = cam_[tri[1]], &v2 = cam_[tri[2]];
-        const Vector3f n = (v1 - v0).cross(v2 - v0);
-        const Vector3f d(r.x(), r.y(), 1.0f);
-        out.depth.data()[i] = hit.z;
-        out.labels.data()[i] = scene.labels[id];
-        out.cos_incidence.data()[i] = std::abs(n.dot(d)) / (n.norm() * d.norm());
-        const float b0 = 1.0f - hit.b1 - hit.b2;
-        const Vector3f p = b0 * scene.texture[tri[0]] + hit.b1 * scene.texture[tri[1]] + hit.b2 * scene.texture[tri[2]];
-        const Vector3f c = Albedo(scene.materials[id], p, scene.styles[id]);
-        out.albedo.data()[i] = std::clamp(0.2126f * c.x() + 0.7152f * c.y() + 0.0722f * c.z(), 0.0f, 1.0f);
+        const std::size_t g = static_cast<std::size_t>(gy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(gx);
+        // With distortion the ray lands up to half a grid pixel from the sample that chose the triangle. If the four
+        // neighbours hold the same triangle, their hull (which contains that half pixel) is inside it; otherwise
+        // test the triangles around exactly.
+        if (distorted && !(gx > 0 && gy > 0 && gx + 1 < grid_w_ && gy + 1 < grid_h_ && ids_[g - 1] == id &&
+                           ids_[g + 1] == id && ids_[g - static_cast<std::size_t>(grid_w_)] == id &&
+                           ids_[g + static_cast<std::size_t>(grid_w_)] == id)) {
+          const Triangle& tri = scene.triangles[id];
+          Hit hit = IntersectRay(cam_[tri[0]], cam_[tri[1]], cam_[tri[2]], r.x(), r.y());
+          if (!Inside(hit, kDistortedEps)) {
+            // Search the triangles visible around the sample (5 x 5) for the nearest one this ray really hits.
+            // If none does (a triangle hidden at every sample but visible between them: rare, at silhouettes),
+            // the pixel is left without a measurement rather than given a wrong depth.
+            std::uint32_t best = kNone;
+            float best_z = 0.0f;
+            for (int dy = -2; dy <= 2; ++dy) {
+              for (int dx = -2; dx <= 2; ++dx) {
+                const int qx = gx + dx, qy = gy + dy;
+                if (qx < 0 || qy < 0 || qx >= grid_w_ || qy >= grid_h_) continue;
+                const std::uint32_t cand = ids_[static_cast<std::size_t>(qy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(qx)];
+                if (cand == kNone || cand == id || cand == best) continue;
+                const Triangle& ct = scene.triangles[cand];
+                const Hit ch = IntersectRay(cam_[ct[0]], cam_[ct[1]], cam_[ct[2]], r.x(), r.y());
+                if (Inside(ch, kDistortedEps) && ch.z > 0 && (best == kNone || ch.z < best_z)) {
+                  best = cand;
+                  best_z = ch.z;
+                }
+              }
+            }
+            // Then the triangles around the vertices of those seen: a triangle too small to hold a sample is
+            // adjacent to one that does.
+            for (int dy = -2; dy <= 2 && best == kNone; ++dy) {
+              for (int dx = -2; dx <= 2; ++dx) {
+                const int qx = gx + dx, qy = gy + dy;
+                if (qx < 0 || qy < 0 || qx >= grid_w_ || qy >= grid_h_) continue;
+                const std::uint32_t seen = ids_[static_cast<std::size_t>(qy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(qx)];
+                if (seen == kNone) continue;
+                for (const std::uint32_t v : scene.triangles[seen]) {
+                  for (std::uint32_t k = vertex_tri_start_[v]; k < vertex_tri_start_[v + 1]; ++k) {
+                    const std::uint32_t cand = vertex_tris_[k];
+                    if (tri_y_[2 * static_cast<std::size_t>(cand)] == -1) continue;  // culled: facing away or off-grid
+                    const Triangle& ct = scene.triangles[cand];
+                    const Hit ch = IntersectRay(cam_[ct[0]], cam_[ct[1]], cam_[ct[2]], r.x(), r.y());
+                    if (Inside(ch, kDistortedEps) && ch.z > 0 && (best == kNone || ch.z < best_z)) {
+                      best = cand;
+                      best_z = ch.z;
+                    }
+                  }
+                }
+              }
+            }
+            id = best;
+            if (id == kNone) {
+              out.depth.data()[i] = 0.0f;
+              out.labels.data()[i] = kBodyIndexNone;
+              out.cos_incidence.data()[i] = 0.0f;
+              out.albedo.data()[i] = 0.0f;
+              continue;
+            }
+          }
+        }
+        // Ray-plane intersection: z = (n . v0) / (n . ray) for the ray (rx, ry, 1).
+        const Eigen::Vector4f& pl = planes_[id];
+        const float nd = pl.x() * r.x() + pl.y() * r.y() + pl.z();
+        const float z = nd != 0.0f ? pl.w() / nd : 0.0f;
+        const bool hit = z > 0.0f;
+        out.depth.data()[i] = hit ? z : 0.0f;
+        out.labels.data()[i] = hit ? scene.labels[id] : kBodyIndexNone;
+        out.cos_incidence.data()[i] = hit ? std::abs(nd) * ray_inv_norm_[i] : 0.0f;
+        out.albedo.data()[i] = hit ? MaterialLuminance(scene.materials[id]) : 0.0f;
       }
     }
   });
@@ -300,6 +363,12 @@ void ViewRenderer::RenderColor(const SceneGeometry& scene, const CameraModel& ca
                                ColorImage& out) {
   Prepare(camera);
   Rasterize(scene, T_world_cam, pool);
+  ShadeColor(scene, lighting, noise_dn, noise_key, pool, out);
+}
+
+void ViewRenderer::ShadeColor(const SceneGeometry& scene, const Lighting& lighting, float noise_dn,
+                              std::uint64_t noise_key, const Parallel& pool, ColorImage& out) const {
+  const CameraModel& camera = camera_;
   const int w = camera.intrinsics.width, h = camera.intrinsics.height;
   out.Resize(w, h);
   const auto fx = static_cast<float>(camera.intrinsics.fx), fy = static_cast<float>(camera.intrinsics.fy);
@@ -312,8 +381,8 @@ void ViewRenderer::RenderColor(const SceneGeometry& scene, const CameraModel& ca
       for (int x = 0; x < w; ++x) {
         const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
         const Vector2f r = rays_[i];
-        const int gx = static_cast<int>(std::floor(fx * r.x() + gcx + 0.5f));
-        const int gy = static_cast<int>(std::floor(fy * r.y() + gcy + 0.5f));
+        const int gx = FastFloor(fx * r.x() + gcx + 0.5f);
+        const int gy = FastFloor(fy * r.y() + gcy + 0.5f);
         std::uint32_t id = kNone;
         if (gx >= 0 && gy >= 0 && gx < grid_w_ && gy < grid_h_) id = ids_[static_cast<std::size_t>(gy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(gx)];
         if (id == kNone) {
@@ -321,9 +390,13 @@ void ViewRenderer::RenderColor(const SceneGeometry& scene, const CameraModel& ca
           continue;
         }
         const Triangle& tri = scene.triangles[id];
-        const Hit hit = IntersectRay(cam_[tri[0]], cam_[tri[1]], cam_[tri[2]], r.x(), r.y());
+        const Eigen::Vector4f& pl = planes_[id];
+        const Eigen::Vector4f &u1 = bary_[2 * id], &u2 = bary_[2 * id + 1];
+        const float nd = pl.x() * r.x() + pl.y() * r.y() + pl.z();
+        const float t = nd != 0.0f ? pl.w() / nd : 0.0f;
         // Colour blends at most a pixel's footprint across a silhouette: clamp the barycentrics to the triangle.
-        float b1 = std::clamp(hit.b1, 0.0f, 1.0f), b2 = std::clamp(hit.b2, 0.0f, 1.0f);
+        float b1 = std::clamp(t * (u1.x() * r.x() + u1.y() * r.y() + u1.z()) - u1.w(), 0.0f, 1.0f);
+        float b2 = std::clamp(t * (u2.x() * r.x() + u2.y() * r.y() + u2.z()) - u2.w(), 0.0f, 1.0f);
         if (b1 + b2 > 1.0f) {
           const float s = 1.0f / (b1 + b2);
           b1 *= s;
@@ -331,13 +404,14 @@ void ViewRenderer::RenderColor(const SceneGeometry& scene, const CameraModel& ca
         }
         const float b0 = 1.0f - b1 - b2;
         const Vector3f p = b0 * scene.texture[tri[0]] + b1 * scene.texture[tri[1]] + b2 * scene.texture[tri[2]];
-        const Vector3f n = (b0 * scene.normals[tri[0]] + b1 * scene.normals[tri[1]] + b2 * scene.normals[tri[2]]).normalized();
+        // Interpolated normals are not renormalized: on these small triangles they are unit to within 1e-3.
+        const Vector3f n = b0 * scene.normals[tri[0]] + b1 * scene.normals[tri[1]] + b2 * scene.normals[tri[2]];
         const float shade = lighting.ambient + lighting.key * std::max(0.0f, n.dot(key)) +
                             lighting.fill * std::max(0.0f, n.dot(fill));
         const Vector3f c = Albedo(scene.materials[id], p, scene.styles[id]) * (shade * 255.0f);
         const float noise = noise_dn > 0 ? noise_dn * Gauss(Mix64(noise_key ^ i)) : 0.0f;
         const auto q = [noise](float v) {
-          return static_cast<std::uint8_t>(std::clamp(v + noise + 0.5f, 0.0f, 255.0f));
+          return static_cast<std::uint8_t>(std::clamp(v + noise + 0.5f, 0.0f, 255.0f));  // truncation = floor here
         };
         row[x] = {q(c.x()), q(c.y()), q(c.z())};
       }

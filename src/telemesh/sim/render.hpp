@@ -22,7 +22,7 @@ struct DepthView {
   DepthImageM depth;               // metres along the optical axis, 0 where nothing is hit
   BodyIndexImage labels;           // person id 0-5, or kBodyIndexNone
   Image<float> cos_incidence;      // |cos| of the angle between the pixel's ray and the surface normal
-  Image<float> albedo;             // luminance of the surface's albedo in [0, 1]
+  Image<float> albedo;             // mean luminance of the surface's material (MaterialLuminance)
 };
 
 // Lighting of the colour views: fixed in the world, so that every camera sees the same (Lambertian) colours.
@@ -46,24 +46,35 @@ class ViewRenderer {
   void RenderColor(const SceneGeometry& scene, const CameraModel& camera, const Transform3d& T_world_cam,
                    const Lighting& lighting, float noise_dn, std::uint64_t noise_key, const Parallel& pool,
                    ColorImage& out);
+  // Shaded colour of the view rendered last (by RenderDepth or RenderColor, on the same scene state): colour
+  // registered to depth without rasterizing again.
+  void ShadeColor(const SceneGeometry& scene, const Lighting& lighting, float noise_dn, std::uint64_t noise_key,
+                  const Parallel& pool, ColorImage& out) const;
 
  private:
   void Prepare(const CameraModel& camera);
   void Rasterize(const SceneGeometry& scene, const Transform3d& T_world_cam, const Parallel& pool);
+  void EnsureAdjacency(const SceneGeometry& scene);
 
   // Camera the buffers were built for.
   CameraModel camera_;
   bool prepared_ = false;
   std::vector<Eigen::Vector2f> rays_;  // undistorted normalized coordinates per pixel
+  std::vector<float> ray_inv_norm_;    // 1 / |(rx, ry, 1)| per pixel
   // The visibility grid: an ideal pinhole with the camera's focal lengths covering every pixel's ray.
   int grid_w_ = 0, grid_h_ = 0;
   double grid_cx_ = 0, grid_cy_ = 0;
   std::vector<Eigen::Vector3f> cam_;   // vertices in camera coordinates
   std::vector<Eigen::Vector3f> proj_;  // (u, v, 1/z) on the grid; 1/z <= 0 when behind the near plane
-  std::vector<std::int32_t> tri_y_;    // per triangle: first row (or -1 culled), last row
+  std::vector<std::int32_t> tri_y_;    // per triangle: first row (-1 culled, -2 between pixel centres), last row
+  std::vector<Eigen::Vector4f> planes_;  // per drawn triangle: unit normal n and n . v0 in camera coordinates
+  std::vector<Eigen::Vector4f> bary_;    // per drawn triangle, two rows: b_k = t (U_k . ray) - c_k, k = 1, 2
   std::vector<std::vector<std::uint32_t>> bins_;  // per band of rows: triangles overlapping it, in index order
   std::vector<float> zbuf_;            // 1/z of the nearest surface, 0 = nothing
   std::vector<std::uint32_t> ids_;     // triangle id, or kNone
+  // Triangles around each vertex (CSR), for distorted pixels whose triangle no grid sample saw.
+  std::vector<std::uint32_t> vertex_tri_start_, vertex_tris_;
+  std::size_t adjacency_triangles_ = 0;
 };
 
 }  // namespace telemesh::sim

@@ -26,8 +26,25 @@ double TofSigma(const TofNoise& n, double z, double cos_inc) {
   return n.sigma0_m + n.sigma2_per_m * dz * dz + n.sigma_theta_m * theta * theta / ((kPi / 2 - theta) * (kPi / 2 - theta));
 }
 
+// sigma(z, theta) with the angle term tabulated over cos(theta) (acos per pixel is too slow for 120 fps).
+struct TofSigmaTable {
+  static constexpr int kBins = 1024;
+  float angle[kBins + 1];
+  explicit TofSigmaTable(const TofNoise& n) {
+    for (int b = 0; b <= kBins; ++b) angle[b] = static_cast<float>(TofSigma(n, n.z0_m, double(b) / kBins) - n.sigma0_m);
+  }
+  float operator()(const TofNoise& n, float z, float c) const {
+    const float f = std::clamp(c, 0.0f, 1.0f) * kBins;
+    const int b = std::min(kBins - 1, static_cast<int>(f));
+    const float a = angle[b] + (angle[b + 1] - angle[b]) * (f - static_cast<float>(b));
+    const float dz = z - static_cast<float>(n.z0_m);
+    return static_cast<float>(n.sigma0_m) + static_cast<float>(n.sigma2_per_m) * dz * dz + a;
+  }
+};
+
 void ApplyTof(const SensorProfile& p, const DepthView& clean, bool noise, std::uint64_t key, const Parallel& pool,
               DepthImage& out) {
+  const TofSigmaTable sigma(p.tof);
   const int w = clean.depth.width(), h = clean.depth.height();
   const TofNoise& n = p.tof;
   const float units = p.depth_units_per_m;
@@ -46,20 +63,18 @@ void ApplyTof(const SensorProfile& p, const DepthView& clean, bool noise, std::u
         }
         if (noise) {
           const std::uint64_t h1 = Mix64(key ^ (static_cast<std::uint64_t>(i) << 1));
-          const std::uint64_t h2 = Mix64(h1 ^ 0xA5A5A5A5ull);
-          const float u = Uniform01(h2);
-          const float u2 = Uniform01(h2 << 24);
+          const std::uint64_t h2 = Mix64(h1 ^ 0xA5A5A5A5ull);  // only evaluated where a branch below needs it
           const float c = clean.cos_incidence.data()[i];
           // Dropouts: grazing incidence (too little light comes back), dark surfaces.
           if (c < cos_grazing) {
             const float g = std::min(1.0f, (cos_grazing - c) / (cos_grazing - cos_88));
-            if (u < g * g) {
+            if (Uniform01(h2) < g * g) {
               raw = 0;
               continue;
             }
           }
           const float a = clean.albedo.data()[i];
-          if (a < n.dark_albedo && u2 < n.dark_dropout * (1.0 - a / n.dark_albedo)) {
+          if (a < n.dark_albedo && Uniform01(h2 << 24) < n.dark_dropout * (1.0 - a / n.dark_albedo)) {
             raw = 0;
             continue;
           }
@@ -75,17 +90,17 @@ void ApplyTof(const SensorProfile& p, const DepthView& clean, bool noise, std::u
             }
           }
           const float edge = std::max(static_cast<float>(n.flying_jump_m), 0.03f * z);
-          if (jump > edge && u < n.flying_prob) {
+          if (jump > edge && Uniform01(h2) < n.flying_prob) {
             z = z + (other - z) * Uniform01(h1);
           } else {
-            z += static_cast<float>(TofSigma(n, z, c)) * Gauss(h1);
+            z += sigma(n, z, c) * Gauss(h1);
           }
         }
         if (z < zmin || z > zmax) {
           raw = 0;
           continue;
         }
-        raw = static_cast<std::uint16_t>(std::min(65535.0f, std::floor(z * units + 0.5f)));
+        raw = static_cast<std::uint16_t>(std::min(65535.0f, z * units + 0.5f));  // z > 0: truncation rounds
       }
     }
   });
@@ -110,7 +125,7 @@ void ApplyStereo(const SensorProfile& p, const DepthView& clean, bool noise, std
         const float z = clean.depth.data()[row + static_cast<std::size_t>(x)];
         disp[x] = z > 0 ? fb / z : 0.0f;
         // The second view at +baseline sees this point at column x - d; keep the nearest (largest d) there.
-        const int ur = static_cast<int>(std::floor(static_cast<float>(x) - disp[x] + 0.5f));
+        const int ur = FastFloor(static_cast<float>(x) - disp[x] + 0.5f);
         if (disp[x] > 0 && ur >= 0 && ur < w) right[ur] = std::max(right[ur], disp[x]);
       }
       for (int x = 0; x < w; ++x) {
@@ -122,7 +137,7 @@ void ApplyStereo(const SensorProfile& p, const DepthView& clean, bool noise, std
           continue;
         }
         if (noise && n.shadows) {
-          const int ur = static_cast<int>(std::floor(static_cast<float>(x) - d + 0.5f));
+          const int ur = FastFloor(static_cast<float>(x) - d + 0.5f);
           if (ur < 0 || d < right[ur] - 0.5f) {  // outside the second view, or hidden from it: a shadow
             raw = 0;
             continue;
@@ -136,7 +151,7 @@ void ApplyStereo(const SensorProfile& p, const DepthView& clean, bool noise, std
             const float mag = 1.0f + static_cast<float>(n.speckle_max_px - 1.0) * Uniform01(h2 << 24);
             d += (h2 & 1) ? mag : -mag;
           }
-          d = std::floor(d * sub + 0.5f) / sub;
+          d = static_cast<float>(FastFloor(d * sub + 0.5f)) / sub;
         }
         if (!(d > 0)) {
           raw = 0;
@@ -147,7 +162,7 @@ void ApplyStereo(const SensorProfile& p, const DepthView& clean, bool noise, std
           raw = 0;
           continue;
         }
-        raw = static_cast<std::uint16_t>(std::min(65535.0f, std::floor(z * units + 0.5f)));
+        raw = static_cast<std::uint16_t>(std::min(65535.0f, z * units + 0.5f));  // z > 0: truncation rounds
       }
     }
   });

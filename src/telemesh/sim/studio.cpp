@@ -125,6 +125,11 @@ Status Studio::Render(std::int64_t index, const Parallel& pool, FrameSet& out, S
     }
     if (config_.color == ColorMode::kNone) {
       f.color = ColorImage();
+    } else if (config_.color == ColorMode::kRegistered && cal.T_color_depth.t.isZero() &&
+               cal.T_color_depth.R.isIdentity()) {
+      const float noise_dn = config_.noise ? static_cast<float>(profile_.color_noise_dn) : 0.0f;
+      depth_renderers_[c].ShadeColor(scene_.geometry, lighting_, noise_dn,
+                                     StreamKey(config_.seed, index, cam, kStreamColor), pool, f.color);
     } else {
       const Transform3d T_world_color = cal.T_rig_depth * cal.T_color_depth.Inverse();
       const float noise_dn = config_.noise ? static_cast<float>(profile_.color_noise_dn) : 0.0f;

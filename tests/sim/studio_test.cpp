@@ -1,0 +1,118 @@
+// The studio end to end: determinism (byte-identical for the same seed, any thread count), the writer's layout,
+// the sim:// source.
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+
+#include <gtest/gtest.h>
+
+#include "telemesh/io/rig_folder.hpp"
+#include "telemesh/io/rig_json.hpp"
+#include "telemesh/sim/sim_source.hpp"
+#include "telemesh/sim/studio_writer.hpp"
+#include "support/test_data.hpp"
+
+namespace telemesh::sim {
+namespace {
+
+namespace fs = std::filesystem;
+
+void WriteRun(const fs::path& dir, int threads, std::uint64_t seed) {
+  const Parallel pool(threads);
+  StudioConfig cfg;
+  cfg.seed = seed;
+  cfg.color = ColorMode::kRegistered;
+  cfg.jitter_ms = 2.0;
+  cfg.perturb_rot_deg = 0.3;
+  cfg.perturb_trans_m = 0.005;
+  auto studio = Studio::Create(cfg, pool);
+  ASSERT_TRUE(studio) << studio.error().ToString();
+  auto writer = StudioWriter::Create(dir, **studio);
+  ASSERT_TRUE(writer) << writer.error().ToString();
+  FrameSet set;
+  StudioTruth truth;
+  for (int i = 0; i < 2; ++i) {
+    ASSERT_TRUE((*studio)->Render(i, pool, set, &truth));
+    ASSERT_TRUE(writer->Write(set, truth, **studio));
+  }
+  ASSERT_TRUE(writer->Close());
+}
+
+std::string Bytes(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
+}
+
+TEST(Studio, SameSeedGivesByteIdenticalOutputForAnyThreadCount) {
+  testing::ScratchDir a, b, c;
+  WriteRun(a.path(), 1, 5);
+  WriteRun(b.path(), 2, 5);
+  WriteRun(c.path(), 2, 6);
+  std::size_t files = 0, differ_from_other_seed = 0;
+  for (const auto& e : fs::recursive_directory_iterator(a.path())) {
+    if (!e.is_regular_file()) continue;
+    const fs::path rel = fs::relative(e.path(), a.path());
+    ASSERT_TRUE(fs::exists(b.path() / rel)) << rel;
+    EXPECT_EQ(Bytes(e.path()), Bytes(b.path() / rel)) << rel;
+    if (Bytes(e.path()) != Bytes(c.path() / rel)) ++differ_from_other_seed;
+    ++files;
+  }
+  // rig.json, frames.csv, gt/{rig.json,studio.json,poses.csv}, 2 cameras x 2 frames x (depth, colour, mask, gt
+  // depth, gt body index), 2 meshes.
+  EXPECT_EQ(files, 5u + 2 * 2 * 5 + 2);
+  EXPECT_GT(differ_from_other_seed, 10u);
+}
+
+TEST(Studio, WrittenFolderReadsBackWithBelievedAndTrueRigs) {
+  testing::ScratchDir dir;
+  WriteRun(dir.path(), 2, 1);
+  auto source = io::RigFolderSource::Open(dir.path());
+  ASSERT_TRUE(source) << source.error().ToString();
+  EXPECT_EQ((*source)->size(), 2);
+  FrameSet set;
+  ASSERT_TRUE((*source)->Next(set));
+  ASSERT_EQ(set.frames.size(), 2u);
+  EXPECT_EQ(set.frames[0].depth.width(), 512);
+  auto truth = io::ReadRigJson(dir.path() / "gt" / "rig.json");
+  ASSERT_TRUE(truth);
+  const double angle = RotationAngleRad((*source)->rig().sensors[0].T_rig_depth, truth->sensors[0].T_rig_depth);
+  EXPECT_NEAR(angle * 180 / M_PI, 0.3, 1e-6);
+  EXPECT_TRUE(fs::exists(dir.path() / "gt" / "mesh" / "000001_person0.ply"));
+}
+
+TEST(SimSource, UrlOpensALiveSourceThatReusesBuffers) {
+  const Parallel pool(2);
+  auto source = OpenSimSource("sim://studio?rig=desk&profile=zed-mini&motion=talk&seed=3&frames=2&color=none", pool);
+  ASSERT_TRUE(source) << source.error().ToString();
+  EXPECT_EQ((*source)->rig().size(), 1u);
+  EXPECT_EQ((*source)->size(), 2);
+  FrameSet set;
+  ASSERT_TRUE(*(*source)->Next(set));
+  const std::uint16_t* buffer = set.frames[0].depth.raw.data();
+  ASSERT_TRUE(*(*source)->Next(set));
+  EXPECT_EQ(set.frames[0].depth.raw.data(), buffer);
+  EXPECT_EQ(set.frames[0].t_capture_ns, 33333333);
+  EXPECT_FALSE(*(*source)->Next(set));
+  // The desk camera sees the upper body at 0.5 - 1 m.
+  std::size_t person = 0;
+  for (std::uint8_t m : set.frames[0].mask.pixels()) person += m == 1 ? 1 : 0;
+  EXPECT_GT(person, 100000u);
+}
+
+TEST(SimSource, BadUrlsNameWhatIsWrong) {
+  const Parallel pool(1);
+  auto a = ParseSimUrl("sim://studio?motion=dance");
+  ASSERT_FALSE(a);
+  EXPECT_NE(a.error().message.find("dance"), std::string::npos);
+  auto b = ParseSimUrl("sim://studio?colour=native");
+  ASSERT_FALSE(b);
+  EXPECT_NE(b.error().message.find("colour"), std::string::npos);
+  EXPECT_FALSE(ParseSimUrl("file://x"));
+  EXPECT_EQ(ParseSimUrl("sim://terrain").error().code, ErrorCode::kUnsupported);
+  auto c = OpenSimSource("sim://studio?profile=kinect-v3", pool);
+  ASSERT_FALSE(c);
+  EXPECT_NE(c.error().message.find("kinect-v3"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace telemesh::sim
