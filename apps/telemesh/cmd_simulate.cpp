@@ -126,8 +126,8 @@ void RegisterSimulate(CLI::App& app) {
   sub->add_option("--frames", a->frames, "Frame sets to render")->default_val(a->frames)->check(CLI::Range(1, 1000000));
   sub->add_option("--seed", a->seed, "Seed of every random draw (same seed: byte-identical output)")
       ->default_val(a->seed);
-  sub->add_option("--out", a->out, "Output folder: rig folder (rig.json, frames.csv, images) plus gt/");
-  sub->add_option("--preview", a->preview, "Write a contact sheet of frame 0 (depth and colour per camera) as PNG");
+  sub->add_option("--out", a->out, "Output folder: rig folder (rig.json, frames.csv, images) plus gt/ (default: none)");
+  sub->add_option("--preview", a->preview, "Write a contact sheet of frame 0 (depth and colour per camera), PNG or JPEG by extension (default: none)");
   sub->add_option("--people", a->people, "People in the studio (1 or 2)")->default_val(a->people)->check(CLI::Range(1, 2));
   sub->add_option("--height", a->height_m, "Height of the first person in metres")->default_val(a->height_m)
       ->check(CLI::Range(1.6, 1.9));

@@ -293,44 +293,35 @@ void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& ca
           const Triangle& tri = scene.triangles[id];
           Hit hit = IntersectRay(cam_[tri[0]], cam_[tri[1]], cam_[tri[2]], r.x(), r.y());
           if (!Inside(hit, kDistortedEps)) {
-            // Search the triangles visible around the sample (5 x 5) for the nearest one this ray really hits.
-            // If none does (a triangle hidden at every sample but visible between them: rare, at silhouettes),
-            // the pixel is left without a measurement rather than given a wrong depth.
+            // The ray hits a neighbour of the sampled triangle (often one too small to hold a grid sample): try the
+            // triangles around its vertices first, then those seen by the samples around and their neighbours.
+            // If none is hit (not seen here yet), the pixel gets no measurement rather than a wrong depth.
             std::uint32_t best = kNone;
             float best_z = 0.0f;
-            for (int dy = -2; dy <= 2; ++dy) {
-              for (int dx = -2; dx <= 2; ++dx) {
-                const int qx = gx + dx, qy = gy + dy;
-                if (qx < 0 || qy < 0 || qx >= grid_w_ || qy >= grid_h_) continue;
-                const std::uint32_t cand = ids_[static_cast<std::size_t>(qy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(qx)];
-                if (cand == kNone || cand == id || cand == best) continue;
-                const Triangle& ct = scene.triangles[cand];
-                const Hit ch = IntersectRay(cam_[ct[0]], cam_[ct[1]], cam_[ct[2]], r.x(), r.y());
-                if (Inside(ch, kDistortedEps) && ch.z > 0 && (best == kNone || ch.z < best_z)) {
-                  best = cand;
-                  best_z = ch.z;
-                }
+            const auto try_triangle = [&](std::uint32_t cand) {
+              if (tri_y_[2 * static_cast<std::size_t>(cand)] == -1) return;  // culled: facing away or off-grid
+              const Triangle& ct = scene.triangles[cand];
+              const Hit ch = IntersectRay(cam_[ct[0]], cam_[ct[1]], cam_[ct[2]], r.x(), r.y());
+              if (Inside(ch, kDistortedEps) && ch.z > 0 && (best == kNone || ch.z < best_z)) {
+                best = cand;
+                best_z = ch.z;
               }
-            }
-            // Then the triangles around the vertices of those seen: a triangle too small to hold a sample is
-            // adjacent to one that does.
-            for (int dy = -2; dy <= 2 && best == kNone; ++dy) {
-              for (int dx = -2; dx <= 2; ++dx) {
-                const int qx = gx + dx, qy = gy + dy;
-                if (qx < 0 || qy < 0 || qx >= grid_w_ || qy >= grid_h_) continue;
-                const std::uint32_t seen = ids_[static_cast<std::size_t>(qy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(qx)];
-                if (seen == kNone) continue;
-                for (const std::uint32_t v : scene.triangles[seen]) {
-                  for (std::uint32_t k = vertex_tri_start_[v]; k < vertex_tri_start_[v + 1]; ++k) {
-                    const std::uint32_t cand = vertex_tris_[k];
-                    if (tri_y_[2 * static_cast<std::size_t>(cand)] == -1) continue;  // culled: facing away or off-grid
-                    const Triangle& ct = scene.triangles[cand];
-                    const Hit ch = IntersectRay(cam_[ct[0]], cam_[ct[1]], cam_[ct[2]], r.x(), r.y());
-                    if (Inside(ch, kDistortedEps) && ch.z > 0 && (best == kNone || ch.z < best_z)) {
-                      best = cand;
-                      best_z = ch.z;
-                    }
-                  }
+            };
+            const auto try_around = [&](std::uint32_t seen) {
+              for (const std::uint32_t v : scene.triangles[seen])
+                for (std::uint32_t k = vertex_tri_start_[v]; k < vertex_tri_start_[v + 1]; ++k) try_triangle(vertex_tris_[k]);
+            };
+            try_around(id);
+            for (int ring = 1; ring <= 2 && best == kNone; ++ring) {
+              for (int dy = -ring; dy <= ring; ++dy) {
+                for (int dx = -ring; dx <= ring; ++dx) {
+                  if (std::max(std::abs(dx), std::abs(dy)) != ring) continue;
+                  const int qx = gx + dx, qy = gy + dy;
+                  if (qx < 0 || qy < 0 || qx >= grid_w_ || qy >= grid_h_) continue;
+                  const std::uint32_t seen = ids_[static_cast<std::size_t>(qy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(qx)];
+                  if (seen == kNone || seen == id) continue;
+                  try_triangle(seen);
+                  try_around(seen);
                 }
               }
             }

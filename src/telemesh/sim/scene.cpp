@@ -103,7 +103,7 @@ Expected<StudioScene> BuildStudioScene(const StudioSceneConfig& config, const Pa
     person.motion = config.motion;
     person.T_world_person = p == 0 ? Transform3d::Identity()
                                    : Transform3d::FromAxisAngle(Eigen::Vector3d::UnitZ(), 0.3,
-                                                                Eigen::Vector3d(1.1, 0.6, 0.0));
+                                                                Eigen::Vector3d(1.3, -0.2, 0.0));
     person.phase_s = 2.7 * p;
     SceneGeometry& g = scene.geometry;
     person.first_vertex = g.positions.size();

@@ -59,8 +59,8 @@ struct StudioScene {
 };
 
 // A 7 m x 7 m x 2.8 m room (planked floor, painted walls, a table, a cabinet, a sofa, a shelf and a lamp) around
-// the subject standing at the origin, and the people. The second person stands 1.1 m to the subject's left,
-// 0.6 m behind.
+// the subject standing at the origin, and the people. The second person stands 1.3 m to the subject's left,
+// 0.2 m in front, turned by 17 degrees (clear of every preset camera and of the first person's walking circle).
 Expected<StudioScene> BuildStudioScene(const StudioSceneConfig& config, const Parallel& pool);
 
 // Poses every person at time t (seconds) and updates their vertices in the geometry. A no-op if already there.
