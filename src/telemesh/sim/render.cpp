@@ -58,10 +58,23 @@ void RasterTriangle(const ScreenVertex& a, const ScreenVertex& b, const ScreenVe
   const double A2 = -(b.v - a.v) * inv, B2 = (b.u - a.u) * inv, C2 = -(A2 * a.u + B2 * a.v);
   constexpr double kTol = -1e-7;
   for (int y = y0; y <= y1; ++y) {
-    double w0 = A0 * x0 + B0 * y + C0, w1 = A1 * x0 + B1 * y + C1, w2 = A2 * x0 + B2 * y + C2;
+    // The span of this row where all three barycentrics are >= kTol (solved per edge), widened by a pixel on each
+    // side; the per-pixel test below stays the arbiter, so the span only saves work on large triangles.
+    double lo = x0, hi = x1;
+    const double A[3] = {A0, A1, A2}, R[3] = {B0 * y + C0, B1 * y + C1, B2 * y + C2};
+    for (int k = 0; k < 3; ++k) {
+      if (A[k] > 1e-12) {
+        lo = std::max(lo, (kTol - R[k]) / A[k] - 1.0);
+      } else if (A[k] < -1e-12) {
+        hi = std::min(hi, (kTol - R[k]) / A[k] + 1.0);
+      }
+    }
+    if (lo > hi) continue;
+    const int xs = std::max(x0, static_cast<int>(std::ceil(lo))), xe = std::min(x1, static_cast<int>(std::floor(hi)));
+    double w0 = A0 * xs + B0 * y + C0, w1 = A1 * xs + B1 * y + C1, w2 = A2 * xs + B2 * y + C2;
     float* zrow = g.zbuf + static_cast<std::ptrdiff_t>(y) * g.w;
     std::uint32_t* irow = g.ids + static_cast<std::ptrdiff_t>(y) * g.w;
-    for (int x = x0; x <= x1; ++x, w0 += A0, w1 += A1, w2 += A2) {
+    for (int x = xs; x <= xe; ++x, w0 += A0, w1 += A1, w2 += A2) {
       if (w0 < kTol || w1 < kTol || w2 < kTol) continue;
       const auto iz = static_cast<float>(w0 * a.iz + w1 * b.iz + w2 * c.iz);
       if (iz > zrow[x]) {
@@ -91,6 +104,26 @@ inline Hit IntersectRay(const Vector3f& v0, const Vector3f& v1, const Vector3f& 
   return {e2.dot(q) * inv, b1, b2};
 }
 
+}  // namespace
+
+// Brown–Conrady distortion (OpenCV form) of normalized coordinates, in float for the vertex loop. Beyond 1.3 times
+// the image's largest radius the polynomial may fold back; there it continues radially with the edge's factor.
+Vector2f ViewRenderer::LensF::Apply(float x, float y) const {
+  if (!on) return {x, y};
+  const float r2 = x * x + y * y;
+  const auto radial = [this](float q) {
+    return (1.0f + q * (k1 + q * (k2 + q * k3))) / (1.0f + q * (k4 + q * (k5 + q * k6)));
+  };
+  if (r2 > r2_max) {
+    const float f = radial(r2_max);
+    return {x * f, y * f};
+  }
+  const float f = radial(r2);
+  return {x * f + 2.0f * p1 * x * y + p2 * (r2 + 2.0f * x * x), y * f + p1 * (r2 + 2.0f * y * y) + 2.0f * p2 * x * y};
+}
+
+namespace {
+
 inline bool Inside(const Hit& h, float eps) { return h.b1 >= -eps && h.b2 >= -eps && h.b1 + h.b2 <= 1.0f + eps; }
 
 }  // namespace
@@ -102,34 +135,20 @@ void ViewRenderer::Prepare(const CameraModel& camera) {
   ray_inv_norm_.resize(rays_.size());
   for (std::size_t i = 0; i < rays_.size(); ++i) ray_inv_norm_[i] = 1.0f / std::sqrt(rays_[i].squaredNorm() + 1.0f);
   const PinholeIntrinsics& k = camera.intrinsics;
-  if (camera.distortion.IsZero()) {
-    grid_w_ = k.width;
-    grid_h_ = k.height;
-    grid_cx_ = k.cx;
-    grid_cy_ = k.cy;
-  } else {
-    // The grid must cover where every distorted pixel's ray lands on an ideal pinhole image.
-    double umin = 1e300, umax = -1e300, vmin = 1e300, vmax = -1e300;
-    for (const Vector2f& r : rays_) {
-      const double u = k.fx * r.x() + k.cx, v = k.fy * r.y() + k.cy;
-      umin = std::min(umin, u);
-      umax = std::max(umax, u);
-      vmin = std::min(vmin, v);
-      vmax = std::max(vmax, v);
-    }
-    umin = std::max(umin, -1.0 * k.width);
-    vmin = std::max(vmin, -1.0 * k.height);
-    umax = std::min(umax, 2.0 * k.width);
-    vmax = std::min(vmax, 2.0 * k.height);
-    grid_cx_ = k.cx - std::floor(umin) + 1.0;
-    grid_cy_ = k.cy - std::floor(vmin) + 1.0;
-    grid_w_ = static_cast<int>(std::ceil(umax) - std::floor(umin)) + 3;
-    grid_h_ = static_cast<int>(std::ceil(vmax) - std::floor(vmin)) + 3;
-  }
+  grid_w_ = k.width;
+  grid_h_ = k.height;
+  const Distortion& d = camera.distortion;
+  lens_ = {!d.IsZero(), static_cast<float>(d.k1), static_cast<float>(d.k2), static_cast<float>(d.p1),
+           static_cast<float>(d.p2), static_cast<float>(d.k3), static_cast<float>(d.k4), static_cast<float>(d.k5),
+           static_cast<float>(d.k6), 0.0f};
+  float r2 = 0.0f;
+  for (const Vector2f& r : rays_) r2 = std::max(r2, r.squaredNorm());
+  lens_.r2_max = 1.3f * r2;
   const std::size_t n = static_cast<std::size_t>(grid_w_) * static_cast<std::size_t>(grid_h_);
   zbuf_.assign(n, 0.0f);
   ids_.assign(n, kNone);
   bins_.assign(static_cast<std::size_t>((grid_h_ + kBand - 1) / kBand), {});
+  color_cache_valid_ = false;
   prepared_ = true;
 }
 
@@ -148,9 +167,11 @@ void ViewRenderer::EnsureAdjacency(const SceneGeometry& scene) {
 }
 
 void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_world_cam, const Parallel& pool) {
+  raster_T_world_cam_ = T_world_cam;
   const Transform3f T_cam_world = T_world_cam.Inverse().cast<float>();
   const auto fx = static_cast<float>(camera_.intrinsics.fx), fy = static_cast<float>(camera_.intrinsics.fy);
-  const auto gcx = static_cast<float>(grid_cx_), gcy = static_cast<float>(grid_cy_);
+  const auto cx = static_cast<float>(camera_.intrinsics.cx), cy = static_cast<float>(camera_.intrinsics.cy);
+  const LensF lens = lens_;
   const std::size_t nv = scene.positions.size();
   cam_.resize(nv);
   proj_.resize(nv);
@@ -160,7 +181,8 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
       cam_[i] = p;
       if (p.z() >= kNear) {
         const float iz = 1.0f / p.z();
-        proj_[i] = Vector3f(fx * p.x() * iz + gcx, fy * p.y() * iz + gcy, iz);
+        const Vector2f q = lens.Apply(p.x() * iz, p.y() * iz);
+        proj_[i] = Vector3f(fx * q.x() + cx, fy * q.y() + cy, iz);
       } else {
         proj_[i] = Vector3f(0.0f, 0.0f, -1.0f);
       }
@@ -246,7 +268,8 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
         ScreenVertex s[4];
         for (int i = 0; i < n; ++i) {
           const double iz = 1.0 / poly[i].z();
-          s[i] = {dfx * poly[i].x() * iz + grid_cx_, dfy * poly[i].y() * iz + grid_cy_, iz};
+          const Vector2f q = lens.Apply(static_cast<float>(poly[i].x() * iz), static_cast<float>(poly[i].y() * iz));
+          s[i] = {dfx * q.x() + camera_.intrinsics.cx, dfy * q.y() + camera_.intrinsics.cy, iz};
         }
         for (int i = 1; i + 1 < n; ++i) RasterTriangle(s[0], s[i], s[i + 1], t, row0, row1, grid);
       }
@@ -265,17 +288,13 @@ void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& ca
   out.cos_incidence.Resize(w, h);
   out.albedo.Resize(w, h);
   const bool distorted = !camera.distortion.IsZero();
-  const auto fx = static_cast<float>(camera.intrinsics.fx), fy = static_cast<float>(camera.intrinsics.fy);
-  const auto gcx = static_cast<float>(grid_cx_), gcy = static_cast<float>(grid_cy_);
   pool.For(0, h, 8, [&](std::int64_t y0, std::int64_t y1) {
     for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
       for (int x = 0; x < w; ++x) {
         const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
         const Vector2f r = rays_[i];
-        const int gx = FastFloor(fx * r.x() + gcx + 0.5f);
-        const int gy = FastFloor(fy * r.y() + gcy + 0.5f);
-        std::uint32_t id = kNone;
-        if (gx >= 0 && gy >= 0 && gx < grid_w_ && gy < grid_h_) id = ids_[static_cast<std::size_t>(gy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(gx)];
+        const int gx = x, gy = y;  // the visibility grid is the image (distorted vertices)
+        std::uint32_t id = ids_[i];
         if (id == kNone) {
           out.depth.data()[i] = 0.0f;
           out.labels.data()[i] = kBodyIndexNone;
@@ -287,9 +306,15 @@ void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& ca
         // With distortion the ray lands up to half a grid pixel from the sample that chose the triangle. If the four
         // neighbours hold the same triangle, their hull (which contains that half pixel) is inside it; otherwise
         // test the triangles around exactly.
-        if (distorted && !(gx > 0 && gy > 0 && gx + 1 < grid_w_ && gy + 1 < grid_h_ && ids_[g - 1] == id &&
-                           ids_[g + 1] == id && ids_[g - static_cast<std::size_t>(grid_w_)] == id &&
-                           ids_[g + static_cast<std::size_t>(grid_w_)] == id)) {
+        // Neighbours on the same plane (the tiles of a wall) count as the same: the plane gives the same depth.
+        const auto same = [&](std::uint32_t other) {
+          if (other == id) return true;
+          if (other == kNone) return false;
+          return (planes_[other] - planes_[id]).cwiseAbs().maxCoeff() < 1e-6f;
+        };
+        if (distorted && !(gx > 0 && gy > 0 && gx + 1 < grid_w_ && gy + 1 < grid_h_ && same(ids_[g - 1]) &&
+                           same(ids_[g + 1]) && same(ids_[g - static_cast<std::size_t>(grid_w_)]) &&
+                           same(ids_[g + static_cast<std::size_t>(grid_w_)]))) {
           const Triangle& tri = scene.triangles[id];
           Hit hit = IntersectRay(cam_[tri[0]], cam_[tri[1]], cam_[tri[2]], r.x(), r.y());
           if (!Inside(hit, kDistortedEps)) {
@@ -358,12 +383,27 @@ void ViewRenderer::RenderColor(const SceneGeometry& scene, const CameraModel& ca
 }
 
 void ViewRenderer::ShadeColor(const SceneGeometry& scene, const Lighting& lighting, float noise_dn,
-                              std::uint64_t noise_key, const Parallel& pool, ColorImage& out) const {
+                              std::uint64_t noise_key, const Parallel& pool, ColorImage& out) {
   const CameraModel& camera = camera_;
   const int w = camera.intrinsics.width, h = camera.intrinsics.height;
   out.Resize(w, h);
-  const auto fx = static_cast<float>(camera.intrinsics.fx), fy = static_cast<float>(camera.intrinsics.fy);
-  const auto gcx = static_cast<float>(grid_cx_), gcy = static_cast<float>(grid_cy_);
+  const auto same_light = [](const Lighting& a, const Lighting& b) {
+    return a.key_dir == b.key_dir && a.key == b.key && a.fill_dir == b.fill_dir && a.fill == b.fill &&
+           a.ambient == b.ambient;
+  };
+  const bool reuse = color_cache_valid_ && color_cache_scene_ == static_cast<const void*>(&scene) &&
+                     color_cache_T_.R == raster_T_world_cam_.R && color_cache_T_.t == raster_T_world_cam_.t &&
+                     same_light(color_cache_lighting_, lighting);
+  const std::size_t npix = static_cast<std::size_t>(w) * static_cast<std::size_t>(h);
+  if (!reuse || color_cache_id_.size() != npix) {
+    color_cache_id_.assign(npix, kNone);
+    color_cache_.resize(npix);
+  }
+  color_cache_valid_ = true;
+  color_cache_scene_ = &scene;
+  color_cache_T_ = raster_T_world_cam_;
+  color_cache_lighting_ = lighting;
+  const std::uint32_t static_tris = static_cast<std::uint32_t>(scene.static_triangles);
   const Vector3f key = lighting.key_dir.normalized(), fill = lighting.fill_dir.normalized();
   const Rgb8 background{0, 0, 0};
   pool.For(0, h, 8, [&](std::int64_t y0, std::int64_t y1) {
@@ -372,12 +412,19 @@ void ViewRenderer::ShadeColor(const SceneGeometry& scene, const Lighting& lighti
       for (int x = 0; x < w; ++x) {
         const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
         const Vector2f r = rays_[i];
-        const int gx = FastFloor(fx * r.x() + gcx + 0.5f);
-        const int gy = FastFloor(fy * r.y() + gcy + 0.5f);
-        std::uint32_t id = kNone;
-        if (gx >= 0 && gy >= 0 && gx < grid_w_ && gy < grid_h_) id = ids_[static_cast<std::size_t>(gy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(gx)];
+        std::uint32_t id = ids_[i];
         if (id == kNone) {
           row[x] = background;
+          continue;
+        }
+        const float noise = noise_dn > 0 ? noise_dn * Gauss(Mix64(noise_key ^ i)) : 0.0f;
+        const auto q = [noise](std::uint16_t v) {
+          // truncation = floor here (the value is >= 0)
+          return static_cast<std::uint8_t>(std::clamp(static_cast<float>(v) * (1.0f / 64.0f) + noise + 0.5f, 0.0f, 255.0f));
+        };
+        std::array<std::uint16_t, 3>& cached = color_cache_[i];
+        if (id < static_tris && color_cache_id_[i] == id) {
+          row[x] = {q(cached[0]), q(cached[1]), q(cached[2])};
           continue;
         }
         const Triangle& tri = scene.triangles[id];
@@ -399,12 +446,11 @@ void ViewRenderer::ShadeColor(const SceneGeometry& scene, const Lighting& lighti
         const Vector3f n = b0 * scene.normals[tri[0]] + b1 * scene.normals[tri[1]] + b2 * scene.normals[tri[2]];
         const float shade = lighting.ambient + lighting.key * std::max(0.0f, n.dot(key)) +
                             lighting.fill * std::max(0.0f, n.dot(fill));
-        const Vector3f c = Albedo(scene.materials[id], p, scene.styles[id]) * (shade * 255.0f);
-        const float noise = noise_dn > 0 ? noise_dn * Gauss(Mix64(noise_key ^ i)) : 0.0f;
-        const auto q = [noise](float v) {
-          return static_cast<std::uint8_t>(std::clamp(v + noise + 0.5f, 0.0f, 255.0f));  // truncation = floor here
-        };
-        row[x] = {q(c.x()), q(c.y()), q(c.z())};
+        const Vector3f c = Albedo(scene.materials[id], p, scene.styles[id]) * (shade * 255.0f * 64.0f);
+        const auto fixed = [](float v) { return static_cast<std::uint16_t>(std::clamp(v + 0.5f, 0.0f, 65535.0f)); };
+        cached = {fixed(c.x()), fixed(c.y()), fixed(c.z())};
+        color_cache_id_[i] = id < static_tris ? id : kNone;
+        row[x] = {q(cached[0]), q(cached[1]), q(cached[2])};
       }
     }
   });

@@ -4,6 +4,7 @@
 // each distorted pixel's ray (docs/simulator.md says why this beats ray tracing here).
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -47,9 +48,11 @@ class ViewRenderer {
                    const Lighting& lighting, float noise_dn, std::uint64_t noise_key, const Parallel& pool,
                    ColorImage& out);
   // Shaded colour of the view rendered last (by RenderDepth or RenderColor, on the same scene state): colour
-  // registered to depth without rasterizing again.
+  // registered to depth without rasterizing again. While the camera pose, lighting and scene stay the same, the
+  // shading of static triangles is reused from the previous frame (exactly: colours are kept in the same 1/64
+  // fixed point either way, so the output does not depend on what was rendered before).
   void ShadeColor(const SceneGeometry& scene, const Lighting& lighting, float noise_dn, std::uint64_t noise_key,
-                  const Parallel& pool, ColorImage& out) const;
+                  const Parallel& pool, ColorImage& out);
 
  private:
   void Prepare(const CameraModel& camera);
@@ -61,9 +64,17 @@ class ViewRenderer {
   bool prepared_ = false;
   std::vector<Eigen::Vector2f> rays_;  // undistorted normalized coordinates per pixel
   std::vector<float> ray_inv_norm_;    // 1 / |(rx, ry, 1)| per pixel
-  // The visibility grid: an ideal pinhole with the camera's focal lengths covering every pixel's ray.
+  // The visibility grid is the image: vertices are projected with the lens distortion and triangles drawn with
+  // straight edges (exact for undistorted cameras, a sub-pixel approximation of the curved edges otherwise; the
+  // resolve pass then checks each pixel's exact ray against its triangle).
   int grid_w_ = 0, grid_h_ = 0;
-  double grid_cx_ = 0, grid_cy_ = 0;
+  struct LensF {
+    bool on = false;
+    float k1 = 0, k2 = 0, p1 = 0, p2 = 0, k3 = 0, k4 = 0, k5 = 0, k6 = 0;
+    float r2_max = 0;
+    Eigen::Vector2f Apply(float x, float y) const;
+  };
+  LensF lens_;
   std::vector<Eigen::Vector3f> cam_;   // vertices in camera coordinates
   std::vector<Eigen::Vector3f> proj_;  // (u, v, 1/z) on the grid; 1/z <= 0 when behind the near plane
   std::vector<std::int32_t> tri_y_;    // per triangle: first row (-1 culled, -2 between pixel centres), last row
@@ -72,6 +83,14 @@ class ViewRenderer {
   std::vector<std::vector<std::uint32_t>> bins_;  // per band of rows: triangles overlapping it, in index order
   std::vector<float> zbuf_;            // 1/z of the nearest surface, 0 = nothing
   std::vector<std::uint32_t> ids_;     // triangle id, or kNone
+  Transform3d raster_T_world_cam_;     // pose of the last Rasterize
+  // Shading cache of static triangles, per output pixel: the triangle and its colour before noise (x64).
+  std::vector<std::uint32_t> color_cache_id_;
+  std::vector<std::array<std::uint16_t, 3>> color_cache_;
+  Transform3d color_cache_T_;
+  Lighting color_cache_lighting_;
+  const void* color_cache_scene_ = nullptr;
+  bool color_cache_valid_ = false;
   // Triangles around each vertex (CSR), for distorted pixels whose triangle no grid sample saw.
   std::vector<std::uint32_t> vertex_tri_start_, vertex_tris_;
   std::size_t adjacency_triangles_ = 0;

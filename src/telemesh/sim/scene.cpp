@@ -1,5 +1,8 @@
 #include "telemesh/sim/scene.hpp"
 
+#include <algorithm>
+#include <cmath>
+
 #include <fmt/format.h>
 
 namespace telemesh::sim {
@@ -14,6 +17,7 @@ void SceneGeometry::Clear() {
   labels.clear();
   materials.clear();
   styles.clear();
+  static_triangles = 0;
 }
 
 void SceneGeometry::AddQuad(const Vector3f& p0, const Vector3f& p1, const Vector3f& p2, const Vector3f& p3,
@@ -32,6 +36,19 @@ void SceneGeometry::AddQuad(const Vector3f& p0, const Vector3f& p1, const Vector
     materials.push_back(material);
     styles.push_back(0);
   }
+}
+
+void SceneGeometry::AddTiledQuad(const Vector3f& p0, const Vector3f& p1, const Vector3f& p2, const Vector3f& p3,
+                                 Material material, float tile_m) {
+  const int nu = std::max(1, static_cast<int>(std::ceil((p1 - p0).norm() / tile_m)));
+  const int nv = std::max(1, static_cast<int>(std::ceil((p3 - p0).norm() / tile_m)));
+  // Bilinear in the quad's corners (exact for the planar parallelograms used here).
+  const auto at = [&](int i, int j) {
+    const float u = static_cast<float>(i) / static_cast<float>(nu), v = static_cast<float>(j) / static_cast<float>(nv);
+    return Vector3f((1 - u) * (1 - v) * p0 + u * (1 - v) * p1 + u * v * p2 + (1 - u) * v * p3);
+  };
+  for (int j = 0; j < nv; ++j)
+    for (int i = 0; i < nu; ++i) AddQuad(at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1), material);
 }
 
 void SceneGeometry::AddBox(const Aabb& box, Material material, bool inward, std::uint8_t label) {
@@ -63,12 +80,13 @@ Aabb Box(float x0, float y0, float z0, float x1, float y1, float z1) {
 void AddRoom(SceneGeometry& g) {
   // Room: walls and ceiling seen from inside; the floor gets its own material.
   const float h = 3.5f, top = 2.8f;
-  g.AddQuad({-h, -h, 0}, {h, -h, 0}, {h, h, 0}, {-h, h, 0}, Material::kFloor);
-  g.AddQuad({-h, -h, top}, {-h, h, top}, {h, h, top}, {h, -h, top}, Material::kWall);
-  g.AddQuad({-h, -h, 0}, {-h, -h, top}, {h, -h, top}, {h, -h, 0}, Material::kWall);  // y = -h
-  g.AddQuad({h, h, 0}, {h, h, top}, {-h, h, top}, {-h, h, 0}, Material::kWall);      // y = +h
-  g.AddQuad({-h, h, 0}, {-h, h, top}, {-h, -h, top}, {-h, -h, 0}, Material::kWall);  // x = -h
-  g.AddQuad({h, -h, 0}, {h, -h, top}, {h, h, top}, {h, h, 0}, Material::kWall);      // x = +h
+  const float tile = 0.5f;
+  g.AddTiledQuad({-h, -h, 0}, {h, -h, 0}, {h, h, 0}, {-h, h, 0}, Material::kFloor, tile);
+  g.AddTiledQuad({-h, -h, top}, {-h, h, top}, {h, h, top}, {h, -h, top}, Material::kWall, tile);
+  g.AddTiledQuad({-h, -h, 0}, {-h, -h, top}, {h, -h, top}, {h, -h, 0}, Material::kWall, tile);  // y = -h
+  g.AddTiledQuad({h, h, 0}, {h, h, top}, {-h, h, top}, {-h, h, 0}, Material::kWall, tile);      // y = +h
+  g.AddTiledQuad({-h, h, 0}, {-h, h, top}, {-h, -h, top}, {-h, -h, 0}, Material::kWall, tile);  // x = -h
+  g.AddTiledQuad({h, -h, 0}, {h, -h, top}, {h, h, top}, {h, h, 0}, Material::kWall, tile);      // x = +h
   // Clutter, kept out of the 1.2 m circle where people move and out of the 2.1 m camera stands' sight lines' centre.
   // Table with four legs behind-left of the subject.
   g.AddBox(Box(1.6f, 1.2f, 0.72f, 2.8f, 2.0f, 0.76f), Material::kWood);
@@ -91,6 +109,7 @@ Expected<StudioScene> BuildStudioScene(const StudioSceneConfig& config, const Pa
   }
   StudioScene scene;
   if (config.room) AddRoom(scene.geometry);
+  scene.geometry.static_triangles = scene.geometry.triangles.size();
   for (int p = 0; p < config.people; ++p) {
     BodyParams bp;
     bp.height_m = p == 0 ? config.height_m : config.height_m - 0.1;

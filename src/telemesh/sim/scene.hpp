@@ -24,11 +24,17 @@ struct SceneGeometry {
   std::vector<std::uint8_t> labels;        // per triangle: person id 0-5, or kBodyIndexNone
   std::vector<Material> materials;         // per triangle
   std::vector<std::uint8_t> styles;        // per triangle: texture variant
+  // The first `static_triangles` triangles never move or change (the room): renderers whose camera stays put cache
+  // their shading between frames.
+  std::size_t static_triangles = 0;
 
   void Clear();
   // Adds a planar quad p0 p1 p2 p3 (counter-clockwise seen from the drawn side) with a flat normal.
   void AddQuad(const Eigen::Vector3f& p0, const Eigen::Vector3f& p1, const Eigen::Vector3f& p2,
                const Eigen::Vector3f& p3, Material material, std::uint8_t label = kBodyIndexNone);
+  // Adds the quad as a grid of tiles no larger than `tile_m` (large triangles cost the rasterizer their bounding box).
+  void AddTiledQuad(const Eigen::Vector3f& p0, const Eigen::Vector3f& p1, const Eigen::Vector3f& p2,
+                    const Eigen::Vector3f& p3, Material material, float tile_m);
   // Adds the six faces of `box`, drawn from outside (inward = false) or from inside (a room).
   void AddBox(const Aabb& box, Material material, bool inward = false, std::uint8_t label = kBodyIndexNone);
 };
