@@ -62,7 +62,7 @@ void RasterTriangle(const ScreenVertex& a, const ScreenVertex& b, const ScreenVe
     // side; the per-pixel test below stays the arbiter, so the span only saves work on large triangles.
     double lo = x0, hi = x1;
     const double A[3] = {A0, A1, A2}, R[3] = {B0 * y + C0, B1 * y + C1, B2 * y + C2};
-    for (int k = 0; k < 3; ++k) {
+    for (int k = 0; k < 3 && x1 - x0 > 16; ++k) {
       if (A[k] > 1e-12) {
         lo = std::max(lo, (kTol - R[k]) / A[k] - 1.0);
       } else if (A[k] < -1e-12) {
@@ -193,6 +193,7 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
   const std::size_t nt = scene.triangles.size();
   tri_y_.resize(2 * nt);
   planes_.resize(nt);
+  big_.resize(nt);
   bary_.resize(2 * nt);
   const int gw = grid_w_, gh = grid_h_;
   pool.For(0, static_cast<std::int64_t>(nt), 8192, [&](std::int64_t b0, std::int64_t b1) {
@@ -213,6 +214,7 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
       bary_[2 * t] = Eigen::Vector4f(u1.x(), u1.y(), u1.z(), a.cross(e2).dot(normal) * inv_nn);
       bary_[2 * t + 1] = Eigen::Vector4f(u2.x(), u2.y(), u2.z(), e1.cross(a).dot(normal) * inv_nn);
       const Vector3f &pa = proj_[tri[0]], &pb = proj_[tri[1]], &pc = proj_[tri[2]];
+      big_[t] = 1;
       if (pa.z() < 0 || pb.z() < 0 || pc.z() < 0) {
         tri_y_[2 * t] = 0;
         tri_y_[2 * t + 1] = gh - 1;
@@ -230,6 +232,8 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
       }
       tri_y_[2 * t] = y0;
       tri_y_[2 * t + 1] = y1;
+      // Large on screen: its straight edges may stray from the curved (distorted) ones by a fraction of a pixel.
+      big_[t] = (umax - umin > 8.0f || vmax - vmin > 8.0f) ? 1 : 0;
     }
   });
   for (auto& bin : bins_) bin.clear();
@@ -303,16 +307,16 @@ void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& ca
           continue;
         }
         const std::size_t g = static_cast<std::size_t>(gy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(gx);
-        // With distortion the ray lands up to half a grid pixel from the sample that chose the triangle. If the four
-        // neighbours hold the same triangle, their hull (which contains that half pixel) is inside it; otherwise
-        // test the triangles around exactly.
+        // With distortion the grid drew straight edges where the true ones curve. On small triangles (< 8 px) the
+        // two differ by < 1e-2 px (distortion curvature ~1e-4 / px), so the sampled triangle is the hit. On large
+        // ones, a pixel whose four neighbours hold the same plane is inside; otherwise test exactly.
         // Neighbours on the same plane (the tiles of a wall) count as the same: the plane gives the same depth.
         const auto same = [&](std::uint32_t other) {
           if (other == id) return true;
           if (other == kNone) return false;
           return (planes_[other] - planes_[id]).cwiseAbs().maxCoeff() < 1e-6f;
         };
-        if (distorted && !(gx > 0 && gy > 0 && gx + 1 < grid_w_ && gy + 1 < grid_h_ && same(ids_[g - 1]) &&
+        if (distorted && big_[id] && !(gx > 0 && gy > 0 && gx + 1 < grid_w_ && gy + 1 < grid_h_ && same(ids_[g - 1]) &&
                            same(ids_[g + 1]) && same(ids_[g - static_cast<std::size_t>(grid_w_)]) &&
                            same(ids_[g + static_cast<std::size_t>(grid_w_)]))) {
           const Triangle& tri = scene.triangles[id];

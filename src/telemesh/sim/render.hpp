@@ -78,6 +78,7 @@ class ViewRenderer {
   std::vector<Eigen::Vector3f> cam_;   // vertices in camera coordinates
   std::vector<Eigen::Vector3f> proj_;  // (u, v, 1/z) on the grid; 1/z <= 0 when behind the near plane
   std::vector<std::int32_t> tri_y_;    // per triangle: first row (-1 culled, -2 between pixel centres), last row
+  std::vector<std::uint8_t> big_;      // per drawn triangle: larger than 8 px on screen
   std::vector<Eigen::Vector4f> planes_;  // per drawn triangle: unit normal n and n . v0 in camera coordinates
   std::vector<Eigen::Vector4f> bary_;    // per drawn triangle, two rows: b_k = t (U_k . ray) - c_k, k = 1, 2
   std::vector<std::vector<std::uint32_t>> bins_;  // per band of rows: triangles overlapping it, in index order

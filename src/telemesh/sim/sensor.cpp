@@ -63,34 +63,36 @@ void ApplyTof(const SensorProfile& p, const DepthView& clean, bool noise, std::u
         }
         if (noise) {
           const std::uint64_t h1 = Mix64(key ^ (static_cast<std::uint64_t>(i) << 1));
-          const std::uint64_t h2 = Mix64(h1 ^ 0xA5A5A5A5ull);  // only evaluated where a branch below needs it
+          const auto h2 = [h1] { return Mix64(h1 ^ 0xA5A5A5A5ull); };  // only where a branch below needs it
           const float c = clean.cos_incidence.data()[i];
           // Dropouts: grazing incidence (too little light comes back), dark surfaces.
           if (c < cos_grazing) {
             const float g = std::min(1.0f, (cos_grazing - c) / (cos_grazing - cos_88));
-            if (Uniform01(h2) < g * g) {
+            if (Uniform01(h2()) < g * g) {
               raw = 0;
               continue;
             }
           }
           const float a = clean.albedo.data()[i];
-          if (a < n.dark_albedo && Uniform01(h2 << 24) < n.dark_dropout * (1.0 - a / n.dark_albedo)) {
+          if (a < n.dark_albedo && Uniform01(h2() << 24) < n.dark_dropout * (1.0 - a / n.dark_albedo)) {
             raw = 0;
             continue;
           }
           // Flying pixels: a pixel straddling a depth edge integrates both surfaces (mixed pixel).
           float other = z, jump = 0.0f;
-          const int nx[4] = {x - 1, x + 1, x, x}, ny[4] = {y, y, y - 1, y + 1};
-          for (int k = 0; k < 4; ++k) {
-            if (nx[k] < 0 || ny[k] < 0 || nx[k] >= w || ny[k] >= h) continue;
-            const float zn = clean.depth(nx[k], ny[k]);
+          const float* zp = clean.depth.data() + i;
+          const auto consider = [&](float zn) {
             if (zn > 0 && std::abs(zn - z) > jump) {
               jump = std::abs(zn - z);
               other = zn;
             }
-          }
+          };
+          if (x > 0) consider(zp[-1]);
+          if (x + 1 < w) consider(zp[1]);
+          if (y > 0) consider(zp[-w]);
+          if (y + 1 < h) consider(zp[w]);
           const float edge = std::max(static_cast<float>(n.flying_jump_m), 0.03f * z);
-          if (jump > edge && Uniform01(h2) < n.flying_prob) {
+          if (jump > edge && Uniform01(h2()) < n.flying_prob) {
             z = z + (other - z) * Uniform01(h1);
           } else {
             z += sigma(n, z, c) * Gauss(h1);
