@@ -51,12 +51,19 @@ void ApplyTof(const SensorProfile& p, const DepthView& clean, bool noise, std::u
   const auto zmin = static_cast<float>(p.min_depth_m), zmax = static_cast<float>(p.max_depth_m);
   const float cos_grazing = static_cast<float>(std::cos(n.grazing_deg * kPi / 180.0));
   const float cos_88 = static_cast<float>(std::cos(88.0 * kPi / 180.0));
+  // Parameters as local floats: the compiler cannot keep struct fields in registers across the stores to `out`.
+  const auto dark_albedo = static_cast<float>(n.dark_albedo), dark_dropout = static_cast<float>(n.dark_dropout);
+  const auto flying_jump = static_cast<float>(n.flying_jump_m), flying_prob = static_cast<float>(n.flying_prob);
+  const float* const clean_z = clean.depth.data();
+  const float* const clean_cos = clean.cos_incidence.data();
+  const float* const clean_albedo = clean.albedo.data();
+  std::uint16_t* const raw_out = out.raw.data();
   pool.For(0, h, 8, [&](std::int64_t y0, std::int64_t y1) {
     for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
       for (int x = 0; x < w; ++x) {
         const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
-        float z = clean.depth.data()[i];
-        std::uint16_t& raw = out.raw.data()[i];
+        float z = clean_z[i];
+        std::uint16_t& raw = raw_out[i];
         if (!(z > 0)) {
           raw = 0;
           continue;
@@ -64,7 +71,7 @@ void ApplyTof(const SensorProfile& p, const DepthView& clean, bool noise, std::u
         if (noise) {
           const std::uint64_t h1 = Mix64(key ^ (static_cast<std::uint64_t>(i) << 1));
           const auto h2 = [h1] { return Mix64(h1 ^ 0xA5A5A5A5ull); };  // only where a branch below needs it
-          const float c = clean.cos_incidence.data()[i];
+          const float c = clean_cos[i];
           // Dropouts: grazing incidence (too little light comes back), dark surfaces.
           if (c < cos_grazing) {
             const float g = std::min(1.0f, (cos_grazing - c) / (cos_grazing - cos_88));
@@ -73,14 +80,14 @@ void ApplyTof(const SensorProfile& p, const DepthView& clean, bool noise, std::u
               continue;
             }
           }
-          const float a = clean.albedo.data()[i];
-          if (a < n.dark_albedo && Uniform01(h2() << 24) < n.dark_dropout * (1.0 - a / n.dark_albedo)) {
+          const float a = clean_albedo[i];
+          if (a < dark_albedo && Uniform01(h2() << 24) < dark_dropout * (1.0f - a / dark_albedo)) {
             raw = 0;
             continue;
           }
           // Flying pixels: a pixel straddling a depth edge integrates both surfaces (mixed pixel).
           float other = z, jump = 0.0f;
-          const float* zp = clean.depth.data() + i;
+          const float* zp = clean_z + i;
           const auto consider = [&](float zn) {
             if (zn > 0 && std::abs(zn - z) > jump) {
               jump = std::abs(zn - z);
@@ -91,8 +98,8 @@ void ApplyTof(const SensorProfile& p, const DepthView& clean, bool noise, std::u
           if (x + 1 < w) consider(zp[1]);
           if (y > 0) consider(zp[-w]);
           if (y + 1 < h) consider(zp[w]);
-          const float edge = std::max(static_cast<float>(n.flying_jump_m), 0.03f * z);
-          if (jump > edge && Uniform01(h2()) < n.flying_prob) {
+          const float edge = std::max(flying_jump, 0.03f * z);
+          if (jump > edge && Uniform01(h2()) < flying_prob) {
             z = z + (other - z) * Uniform01(h1);
           } else {
             z += sigma(n, z, c) * Gauss(h1);
