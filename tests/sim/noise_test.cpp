@@ -91,11 +91,19 @@ TEST(NoiseSpec, TimeOfFlightSigmaGrowsWithDepthAndIncidence) {
   EXPECT_LT(AxialSigmaM(*p, 2.0, 1.0), AxialSigmaM(*p, 2.0, std::cos(70.0 * 3.14159265 / 180.0)));
 }
 
-TEST(Random, GaussHasUnitVarianceAndZeroMean) {
+TEST(Random, GaussAndTriangularHaveUnitVarianceAndZeroMean) {
   double s = 0, s2 = 0;
   const int n = 200000;
   for (int i = 0; i < n; ++i) {
     const double g = Gauss(Mix64(static_cast<std::uint64_t>(i)));
+    s += g;
+    s2 += g * g;
+  }
+  EXPECT_NEAR(s / n, 0.0, 0.01);
+  EXPECT_NEAR(s2 / n, 1.0, 0.01);
+  s = s2 = 0;
+  for (int i = 0; i < n; ++i) {
+    const double g = Triangular(static_cast<std::uint32_t>(Mix64(static_cast<std::uint64_t>(i)) >> 7));
     s += g;
     s2 += g * g;
   }

@@ -35,6 +35,14 @@ inline float Gauss(std::uint64_t h) {
   return (s + 2.0f - 2.0f * 65536.0f) * kScale;
 }
 
+// Unit-variance, zero-mean triangular noise from 32 bits (the sum of two 16-bit uniforms, rescaled by sqrt(6)):
+// half a hash per draw, for colour sensor noise where the shape of the tails does not matter.
+inline float Triangular(std::uint32_t h) {
+  const float s = static_cast<float>(h & 0xFFFF) + static_cast<float>(h >> 16);
+  constexpr float kScale = 2.4494897f / 65536.0f;  // sqrt(6) / 65536
+  return (s + 1.0f - 65536.0f) * kScale;
+}
+
 // floor() for floats that fit an int, without a libm call on baseline x86-64.
 inline int FastFloor(float x) {
   const int i = static_cast<int>(x);

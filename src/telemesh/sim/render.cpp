@@ -421,7 +421,9 @@ void ViewRenderer::ShadeColor(const SceneGeometry& scene, const Lighting& lighti
           row[x] = background;
           continue;
         }
-        const float noise = noise_dn > 0 ? noise_dn * Gauss(Mix64(noise_key ^ i)) : 0.0f;
+        // One hash serves two neighbouring pixels (32 bits each).
+        const std::uint64_t hn = noise_dn > 0 ? Mix64(noise_key ^ (i >> 1)) : 0;
+        const float noise = noise_dn > 0 ? noise_dn * Triangular(static_cast<std::uint32_t>(i & 1 ? hn >> 32 : hn)) : 0.0f;
         const auto q = [noise](std::uint16_t v) {
           // truncation = floor here (the value is >= 0)
           return static_cast<std::uint8_t>(std::clamp(static_cast<float>(v) * (1.0f / 64.0f) + noise + 0.5f, 0.0f, 255.0f));
