@@ -63,6 +63,26 @@ TEST(Studio, SameSeedGivesByteIdenticalOutputForAnyThreadCount) {
   EXPECT_GT(differ_from_other_seed, 10u);
 }
 
+TEST(Studio, FrameDoesNotDependOnWhatWasRenderedBefore) {
+  // The renderers cache static visibility and shading between frames; a frame rendered cold must equal the same
+  // frame rendered after others.
+  const Parallel pool(2);
+  StudioConfig cfg;
+  cfg.profile = "kinect-v2";
+  cfg.color = ColorMode::kNative;
+  auto warm = Studio::Create(cfg, pool);
+  auto cold = Studio::Create(cfg, pool);
+  ASSERT_TRUE(warm && cold);
+  FrameSet a, b;
+  for (int i = 0; i < 4; ++i) ASSERT_TRUE((*warm)->Render(i, pool, a));
+  ASSERT_TRUE((*cold)->Render(3, pool, b));
+  for (std::size_t c = 0; c < a.frames.size(); ++c) {
+    EXPECT_TRUE(a.frames[c].depth.raw == b.frames[c].depth.raw) << "camera " << c;
+    EXPECT_TRUE(a.frames[c].color == b.frames[c].color) << "camera " << c;
+    EXPECT_TRUE(a.frames[c].mask == b.frames[c].mask) << "camera " << c;
+  }
+}
+
 TEST(Studio, WrittenFolderReadsBackWithBelievedAndTrueRigs) {
   testing::ScratchDir dir;
   WriteRun(dir.path(), 2, 1);

@@ -149,6 +149,7 @@ void ViewRenderer::Prepare(const CameraModel& camera) {
   ids_.assign(n, kNone);
   bins_.assign(static_cast<std::size_t>((grid_h_ + kBand - 1) / kBand), {});
   color_cache_valid_ = false;
+  static_valid_ = false;
   prepared_ = true;
 }
 
@@ -236,8 +237,19 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
       big_[t] = (umax - umin > 8.0f || vmax - vmin > 8.0f) ? 1 : 0;
     }
   });
+  // Static triangles (the room) seen from an unchanged pose give the same visibility every frame: keep their
+  // z-buffer and ids, start each frame from that, and rasterize only the moving ones. Triangles are drawn in index
+  // order either way (static first), so the result is identical to drawing everything.
+  const std::size_t nstatic = std::min(scene.static_triangles, nt);
+  const bool use_static = nstatic > 0 && static_valid_ && static_scene_ == static_cast<const void*>(&scene) &&
+                          static_count_ == nstatic && static_T_.R == T_world_cam.R && static_T_.t == T_world_cam.t;
+  const bool build_static = nstatic > 0 && !use_static;
+  if (build_static) {
+    static_zbuf_.resize(zbuf_.size());
+    static_ids_.resize(ids_.size());
+  }
   for (auto& bin : bins_) bin.clear();
-  for (std::size_t t = 0; t < nt; ++t) {
+  for (std::size_t t = use_static ? nstatic : 0; t < nt; ++t) {
     if (tri_y_[2 * t] < 0) continue;
     const int b0 = tri_y_[2 * t] / kBand, b1 = tri_y_[2 * t + 1] / kBand;
     for (int b = b0; b <= b1; ++b) bins_[static_cast<std::size_t>(b)].push_back(static_cast<std::uint32_t>(t));
@@ -249,9 +261,22 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
       const int row0 = b * kBand, row1 = std::min(gh, row0 + kBand);
       const std::size_t off = static_cast<std::size_t>(row0) * static_cast<std::size_t>(gw);
       const std::size_t len = static_cast<std::size_t>(row1 - row0) * static_cast<std::size_t>(gw);
-      std::fill_n(zbuf_.begin() + static_cast<std::ptrdiff_t>(off), len, 0.0f);
-      std::fill_n(ids_.begin() + static_cast<std::ptrdiff_t>(off), len, kNone);
+      const auto o = static_cast<std::ptrdiff_t>(off);
+      if (use_static) {
+        std::copy_n(static_zbuf_.begin() + o, len, zbuf_.begin() + o);
+        std::copy_n(static_ids_.begin() + o, len, ids_.begin() + o);
+      } else {
+        std::fill_n(zbuf_.begin() + o, len, 0.0f);
+        std::fill_n(ids_.begin() + o, len, kNone);
+      }
+      bool snapshot = !build_static;
+      const auto take_snapshot = [&] {
+        std::copy_n(zbuf_.begin() + o, len, static_zbuf_.begin() + o);
+        std::copy_n(ids_.begin() + o, len, static_ids_.begin() + o);
+        snapshot = true;
+      };
       for (const std::uint32_t t : bins_[static_cast<std::size_t>(b)]) {
+        if (!snapshot && t >= nstatic) take_snapshot();
         const Triangle& tri = scene.triangles[t];
         const Vector3f &pa = proj_[tri[0]], &pb = proj_[tri[1]], &pc = proj_[tri[2]];
         if (pa.z() > 0 && pb.z() > 0 && pc.z() > 0) {
@@ -277,8 +302,15 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
         }
         for (int i = 1; i + 1 < n; ++i) RasterTriangle(s[0], s[i], s[i + 1], t, row0, row1, grid);
       }
+      if (!snapshot) take_snapshot();
     }
   });
+  if (build_static) {
+    static_valid_ = true;
+    static_scene_ = &scene;
+    static_count_ = nstatic;
+    static_T_ = T_world_cam;
+  }
 }
 
 void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& camera, const Transform3d& T_world_cam,

@@ -85,6 +85,13 @@ class ViewRenderer {
   std::vector<float> zbuf_;            // 1/z of the nearest surface, 0 = nothing
   std::vector<std::uint32_t> ids_;     // triangle id, or kNone
   Transform3d raster_T_world_cam_;     // pose of the last Rasterize
+  // Visibility of the static triangles alone, for the pose static_T_ (reused while the camera stays put).
+  std::vector<float> static_zbuf_;
+  std::vector<std::uint32_t> static_ids_;
+  Transform3d static_T_;
+  const void* static_scene_ = nullptr;
+  std::size_t static_count_ = 0;
+  bool static_valid_ = false;
   // Shading cache of static triangles, per output pixel: the triangle and its colour before noise (x64).
   std::vector<std::uint32_t> color_cache_id_;
   std::vector<std::array<std::uint16_t, 3>> color_cache_;
