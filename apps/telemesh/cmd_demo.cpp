@@ -1,44 +1,107 @@
-// telemesh demo: the main job. A virtual studio (or a real rig) feeds the telepresence capture
-// pipeline, whose meshes stream to the web viewer on http://127.0.0.1:8080. Parts that are not
-// built yet are named, and the demo runs what exists.
+// telemesh demo: the main job. The virtual studio (or any source) feeds the telepresence capture
+// pipeline frame by frame; the meshes will stream to the web viewer on http://127.0.0.1:8080 once
+// the codec, relay and viewer land. Until then the demo runs the pipeline that exists, reports its
+// per-stage times, and names what is missing.
+#include <chrono>
+#include <csignal>
+
 #include <spdlog/spdlog.h>
 
+#include "bench.hpp"
 #include "cli.hpp"
+#include "telemesh/io/ply.hpp"
+#include "telemesh/io/source.hpp"
+#include "telemesh/pipeline/capture.hpp"
+#include "telemesh/sim/sim_source.hpp"
 
 namespace telemesh::app {
 namespace {
 
+using Clock = std::chrono::steady_clock;
+
 struct DemoOptions {
   int frames = 0;  // 0 = run until interrupted
   int port = 8080;
-  std::string source = "sim://studio?rig=front-back&motion=wave";
+  std::string source = "sim://studio?rig=front-back&motion=wave&profile=kinect-v2";
+  float voxel_m = 0.01f;
+  std::string mesh_out;
+  bool realtime = true;
 };
 
-struct Part {
-  const char* name;
-  const char* built_by;
-  bool built;
-};
+volatile std::sig_atomic_t g_stop = 0;
+void OnSignal(int) { g_stop = 1; }
+
+Expected<std::unique_ptr<FrameSource>> OpenAnySource(const std::string& spec,
+                                                     const Parallel& pool) {
+  if (spec.rfind("sim://", 0) == 0) return sim::OpenSimSource(spec, pool);
+  return io::OpenSource(spec);
+}
 
 int RunDemo(const DemoOptions& opt) {
-  const Part parts[] = {
-      {"virtual studio source", "issue 3", false},
-      {"telepresence capture pipeline", "issue 6", false},
-      {"mesh codec and relay server", "the streaming issue (not filed yet)", false},
-      {"web viewer on http://127.0.0.1", "the viewer issue (not filed yet)", false},
-  };
-  int missing = 0;
-  for (const Part& p : parts) {
-    if (!p.built) {
-      spdlog::warn("demo: {} is not built yet ({})", p.name, p.built_by);
-      ++missing;
+  spdlog::warn(
+      "demo: texture, the mesh codec, the relay server and the web viewer on http://127.0.0.1:{} "
+      "are not "
+      "built yet (issue 6 and the streaming and viewer issues); running capture and reconstruction "
+      "only",
+      opt.port);
+  const Parallel& pool = Pool();
+  auto source = OpenAnySource(opt.source, pool);
+  if (!source) return Fail(source.error());
+  spdlog::info("demo: {}", (*source)->Describe());
+  pipeline::CaptureConfig cfg;
+  cfg.voxel_m = opt.voxel_m;
+  pipeline::CapturePipeline capture((*source)->rig(), cfg);
+
+  std::signal(SIGINT, OnSignal);
+  std::signal(SIGTERM, OnSignal);
+  std::vector<double> read_ms, undistort_ms, fuse_ms, mesh_ms, total_ms;
+  FrameSet set;
+  pipeline::CaptureResult last;
+  const auto start = Clock::now();
+  auto last_log = start;
+  int done = 0;
+  while (!g_stop && (opt.frames == 0 || done < opt.frames)) {
+    const auto t0 = Clock::now();
+    auto more = (*source)->Next(set);
+    if (!more) return Fail(more.error());
+    if (!*more) break;
+    const auto t1 = Clock::now();
+    last = capture.Process(set, pool, set.T_world_rig_gt.value_or(Transform3d::Identity()));
+    const double read = std::chrono::duration<double, std::milli>(t1 - t0).count();
+    read_ms.push_back(read);
+    undistort_ms.push_back(last.times.undistort_ms);
+    fuse_ms.push_back(last.times.fuse_ms);
+    mesh_ms.push_back(last.times.mesh_ms);
+    total_ms.push_back(read + last.times.total_ms());
+    ++done;
+    if (opt.realtime && (*source)->size() < 0) {
+      // A live source paces itself at 30 fps: never run ahead of the cameras.
+      const auto due = start + std::chrono::microseconds(static_cast<std::int64_t>(done) * 33333);
+      std::this_thread::sleep_until(due);
+    }
+    if (Clock::now() - last_log > std::chrono::seconds(2)) {
+      last_log = Clock::now();
+      spdlog::info(
+          "demo: frame {}: {} cameras, {} triangles; source {:.1f} ms, undistort {:.1f}, fuse "
+          "{:.1f}, "
+          "mesh {:.1f}",
+          done, last.cameras_used, last.mesh.num_triangles(), read, last.times.undistort_ms,
+          last.times.fuse_ms, last.times.mesh_ms);
     }
   }
-  spdlog::info("demo: source {}, {} frames, viewer port {}", opt.source,
-               opt.frames > 0 ? std::to_string(opt.frames) : std::string("unlimited"), opt.port);
-  if (missing == static_cast<int>(std::size(parts))) {
-    spdlog::warn(
-        "demo: nothing of the live pipeline is built yet; the foundation (core, io) is ready");
+  if (done == 0) return Fail(Error{ErrorCode::kNotFound, opt.source + ": no frames"});
+  const double wall_s = std::chrono::duration<double>(Clock::now() - start).count();
+  spdlog::info(
+      "demo: {} frames in {:.1f} s; median per frame: source {:.2f} ms, undistort {:.2f} ms, fuse "
+      "{:.2f} "
+      "ms, mesh {:.2f} ms, total {:.2f} ms ({:.0f} fps possible); last mesh {} vertices, {} "
+      "triangles",
+      done, wall_s, Summarize(read_ms).median, Summarize(undistort_ms).median,
+      Summarize(fuse_ms).median, Summarize(mesh_ms).median, Summarize(total_ms).median,
+      1000.0 / Summarize(total_ms).median, last.mesh.num_vertices(), last.mesh.num_triangles());
+  if (!opt.mesh_out.empty()) {
+    if (auto st = io::WritePly(opt.mesh_out, last.mesh); !st) return Fail(st.error());
+    spdlog::info("demo: wrote the last mesh to {}", opt.mesh_out);
   }
   return kExitOk;
 }
@@ -57,8 +120,15 @@ void RegisterDemo(CLI::App& app) {
       ->default_val(8080)
       ->check(CLI::Range(1, 65535));
   sub->add_option("--source", opt->source,
-                  "Frame source: a sim:// URL, a dataset folder or a device")
+                  "Frame source: a sim:// URL (docs/simulator.md) or a dataset folder")
       ->default_val(opt->source);
+  sub->add_option("--voxel", opt->voxel_m, "TSDF voxel size in metres")
+      ->default_val(0.01f)
+      ->check(CLI::Range(0.002f, 0.05f));
+  sub->add_option("--mesh-out", opt->mesh_out,
+                  "Write the last frame's mesh to this PLY file (default: none)");
+  sub->add_flag("!--no-realtime", opt->realtime,
+                "Run a live source as fast as possible instead of at 30 fps");
   OnRun(sub, [opt] { return RunDemo(*opt); });
 }
 
