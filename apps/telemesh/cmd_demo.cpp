@@ -9,6 +9,8 @@
 
 #include "bench.hpp"
 #include "cli.hpp"
+#include "mesh_preview.hpp"
+#include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/ply.hpp"
 #include "telemesh/io/source.hpp"
 #include "telemesh/pipeline/capture.hpp"
@@ -25,6 +27,7 @@ struct DemoOptions {
   std::string source = "sim://studio?rig=front-back&motion=wave&profile=kinect-v2";
   float voxel_m = 0.01f;
   std::string mesh_out;
+  std::string preview;
   bool realtime = true;
 };
 
@@ -103,6 +106,14 @@ int RunDemo(const DemoOptions& opt) {
     if (auto st = io::WritePly(opt.mesh_out, last.mesh); !st) return Fail(st.error());
     spdlog::info("demo: wrote the last mesh to {}", opt.mesh_out);
   }
+  if (!opt.preview.empty()) {
+    // The simulator's world is z-up; datasets come in camera-style frames (y down).
+    const bool sim = opt.source.rfind("sim://", 0) == 0;
+    const ColorImage picture =
+        RenderMeshPreview(last.mesh, sim ? Eigen::Vector3f(0, 0, 1) : Eigen::Vector3f(0, -1, 0));
+    if (auto st = io::WriteColorImage(opt.preview, picture.view()); !st) return Fail(st.error());
+    spdlog::info("demo: wrote a picture of the last mesh to {}", opt.preview);
+  }
   return kExitOk;
 }
 
@@ -127,6 +138,9 @@ void RegisterDemo(CLI::App& app) {
       ->check(CLI::Range(0.002f, 0.05f));
   sub->add_option("--mesh-out", opt->mesh_out,
                   "Write the last frame's mesh to this PLY file (default: none)");
+  sub->add_option(
+      "--preview", opt->preview,
+      "Write shaded views of the last frame's mesh to this PNG or JPEG (default: none)");
   sub->add_flag("!--no-realtime", opt->realtime,
                 "Run a live source as fast as possible instead of at 30 fps");
   OnRun(sub, [opt] { return RunDemo(*opt); });

@@ -28,8 +28,18 @@ for sub in $subcommands; do
   if [[ -z "$missing" ]]; then pass "$sub --help gives every option's default"; else fail "$sub --help: options without a default: $missing"; fi
 done
 
-expect_rc 0 "demo --frames 2 runs and ends by itself" -- timeout 120 "$bin" demo --frames 2
-expect_contains "demo" "demo reports what it runs"
+expect_rc 0 "demo --frames 2 runs and ends by itself" -- timeout 120 "$bin" demo --frames 2 \
+  --mesh-out "$scratch/person.ply" --preview "$scratch/person.png"
+expect_contains "median per frame" "demo reports its per-stage times"
+expect_contains "not built yet" "demo names what is missing"
+python3 - "$scratch/person.ply" "$scratch/person.png" <<'PY' && pass "demo wrote a person-sized mesh and its picture" || fail "demo mesh or picture wrong"
+import struct, sys
+d = open(sys.argv[1], "rb").read()
+head = d[:d.index(b"end_header\n")].decode()
+n = int(head.split("element vertex ")[1].split()[0])
+assert n > 1000, n
+assert open(sys.argv[2], "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+PY
 expect_rc 3 "a command not built yet exits 3" -- "$bin" scan
 expect_contains "not built yet" "and says so"
 finish

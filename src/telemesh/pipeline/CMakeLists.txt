@@ -1,1 +1,1 @@
-telemesh_add_stage(pipeline SOURCES capture.cpp DEPENDS core fusion meshing)
+telemesh_add_stage(pipeline SOURCES capture.cpp DEPENDS core preprocess fusion meshing)

@@ -43,19 +43,24 @@ CaptureResult CapturePipeline::Process(const FrameSet& set, const Parallel& pool
     const bool masked = config_.use_masks && !f.mask.empty();
 
     auto t0 = Clock::now();
-    const DepthImage* depth = &f.depth;
     const MaskImage* mask = masked ? &f.mask : nullptr;
     if (!s.map.src_x.empty()) {
       // Nearest-neighbour resampling keeps depth edges sharp (no blend of foreground and
       // background).
       RemapNearest(f.depth.raw.view(), s.map, s.undistorted.raw);
-      s.undistorted.units_per_m = f.depth.units_per_m;
-      depth = &s.undistorted;
       if (masked) {
         RemapNearest(f.mask.view(), s.map, s.mask);
         mask = &s.mask;
       }
+    } else {
+      s.undistorted.raw = f.depth.raw;  // into a reused buffer: the filter below edits it
     }
+    s.undistorted.units_per_m = f.depth.units_per_m;
+    if (config_.remove_flying_pixels) {
+      out.flying_pixels_removed +=
+          preprocess::RemoveFlyingPixels(s.undistorted, config_.flying, s.scratch);
+    }
+    const DepthImage* depth = &s.undistorted;
     auto t1 = Clock::now();
     (void)volume_.Integrate({depth, nullptr, s.ideal, T_world_rig * cal.T_rig_depth, mask}, pool);
     auto t2 = Clock::now();

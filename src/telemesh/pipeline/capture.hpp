@@ -1,7 +1,7 @@
-// The telepresence capture job, frame by frame: undistort each camera's depth, fuse every camera of
-// a frame set into a fresh TSDF (only foreground pixels when the frames carry masks), and mesh it.
-// Later stages (texture, codec, transport) attach to the mesh this returns. Per-stage times are
-// part of the result.
+// The telepresence capture job, frame by frame: undistort each camera's depth, drop flying pixels,
+// fuse every camera of a frame set into a fresh TSDF (only foreground pixels when the frames carry
+// masks), and mesh it. Later stages (texture, codec, transport) attach to the mesh this returns.
+// Per-stage times are part of the result.
 #pragma once
 
 #include <cstdint>
@@ -13,6 +13,7 @@
 #include "telemesh/core/parallel.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 #include "telemesh/meshing/marching_cubes.hpp"
+#include "telemesh/preprocess/depth_filter.hpp"
 
 namespace telemesh::pipeline {
 
@@ -22,6 +23,8 @@ struct CaptureConfig {
   bool use_masks = true;  // fuse only pixels the frame's mask marks as foreground, when it has one
   float max_depth_m = 4.5f;
   fusion::TsdfWeighting weighting = fusion::TsdfWeighting::kDepthNoise;
+  bool remove_flying_pixels = true;
+  preprocess::FlyingPixelConfig flying;
 };
 
 struct StageTimes {
@@ -36,6 +39,7 @@ struct CaptureResult {
   StageTimes times;
   std::size_t cameras_used = 0;
   std::size_t blocks = 0;
+  std::int64_t flying_pixels_removed = 0;
 };
 
 // Holds per-sensor undistortion maps and buffers, so each frame allocates little. Thread-safety:
@@ -55,6 +59,7 @@ class CapturePipeline {
     UndistortMap map;         // empty when the depth camera has no distortion
     DepthImage undistorted;
     MaskImage mask;
+    Image<std::uint16_t> scratch;
   };
   Rig rig_;
   CaptureConfig config_;

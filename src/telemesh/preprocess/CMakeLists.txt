@@ -1,0 +1,1 @@
+telemesh_add_stage(preprocess SOURCES depth_filter.cpp DEPENDS core)
