@@ -105,12 +105,15 @@ std::vector<BlockIndex> TsdfVolume::Integrate(const DepthFrameInput& frame, cons
         for (int u = 0; u < width; u += stride) {
           const float z = static_cast<float>(row[u]) * to_m;
           if (z < min_z || z > max_z || (mask && (*mask)(u, v) == 0)) continue;
-          const Eigen::Vector3f ray((static_cast<float>(u) - K.cx) / K.fx,
-                                    (static_cast<float>(v) - K.cy) / K.fy, 1.0f);
+          // Along the ray in the world: p(s) = origin + s * dir, one multiply-add per axis per
+          // sample.
+          const Eigen::Vector3f dir =
+              T_world_cam.R * Eigen::Vector3f((static_cast<float>(u) - K.cx) / K.fx,
+                                              (static_cast<float>(v) - K.cy) / K.fy, 1.0f);
           const float s_end = z + trunc;
           for (float s = std::max(z - trunc, 1e-3f);; s += 0.5f * block_m) {
             const float si = std::min(s, s_end);
-            const std::uint64_t key = BlockKey(BlockOf(T_world_cam * (ray * si), inv_block_m));
+            const std::uint64_t key = BlockKey(BlockOf(T_world_cam.t + si * dir, inv_block_m));
             std::uint64_t& slot = recent[(key * 0x9E3779B97F4A7C15ull) >> 54];
             if (slot != key) {
               slot = key;

@@ -46,8 +46,10 @@ struct TsdfConfig {
   float min_depth_m = 0.1f;
   float max_depth_m = 5.0f;
   TsdfWeighting weighting = TsdfWeighting::kConstant;
-  int allocation_stride =
-      1;  // back-project every n-th pixel per axis to find the blocks a frame touches
+  // Back-project every n-th pixel per axis to find the blocks a frame touches. 2 costs a quarter as
+  // much but misses the slivers of blocks at surface edges (on 7-Scenes at 1 cm: 5 % fewer blocks,
+  // F@1cm 0.951 vs 0.954).
+  int allocation_stride = 1;
 };
 
 struct TsdfVoxel {
@@ -84,8 +86,8 @@ class TsdfVolume {
   std::vector<BlockIndex> Integrate(const DepthFrameInput& frame, const Parallel& pool);
 
   std::size_t num_blocks() const { return num_blocks_; }
-  // Block i in allocation order, i < num_blocks(). References stay valid until Clear(), after which they may
-  // point at other blocks.
+  // Block i in allocation order, i < num_blocks(). References stay valid until Clear(), after which
+  // they may point at other blocks.
   const TsdfBlock& block(std::size_t i) const { return slabs_[i / kSlabBlocks][i % kSlabBlocks]; }
   // The block at `index`, or nullptr if it was never allocated.
   const TsdfBlock* Find(BlockIndex index) const;
@@ -97,7 +99,8 @@ class TsdfVolume {
     return {static_cast<float>(i) * config_.voxel_m, static_cast<float>(j) * config_.voxel_m,
             static_cast<float>(k) * config_.voxel_m};
   }
-  // Removes every block, keeping their memory for the next frames (per-frame volumes never page-fault twice).
+  // Removes every block, keeping their memory for the next frames (per-frame volumes never
+  // page-fault twice).
   void Clear();
   // Bytes held by blocks and the index.
   std::size_t MemoryBytes() const;
@@ -113,7 +116,8 @@ class TsdfVolume {
   TsdfConfig config_;
   std::vector<std::unique_ptr<TsdfBlock[]>> slabs_;
   std::size_t num_blocks_ = 0;
-  bool reused_ = false;  // slabs hold blocks from before a Clear() that must be reset when handed out again
+  bool reused_ =
+      false;  // slabs hold blocks from before a Clear() that must be reset when handed out again
   std::unordered_map<std::uint64_t, std::uint32_t> index_;
   std::vector<std::vector<std::uint64_t>>
       scratch_keys_;  // per-chunk allocation keys, reused across frames
