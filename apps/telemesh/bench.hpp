@@ -75,14 +75,8 @@ double PeakRssMb();
 // The folder holding bench/peers/ (the source tree this binary was built from).
 std::string SourceDir();
 
-// Suites, one file each (bench_<suite>.cpp). Return an exit code (kExitNotBuilt until their issue
-// lands).
+// Suites, one file each (bench_<suite>.cpp). Return an exit code.
 int RunBenchSim(const BenchOptions& options, BenchReport& report);
 int RunBenchFusion(const BenchOptions& options, BenchReport& report);
-int RunBenchTelepresence(const BenchOptions& options, BenchReport& report);
-int RunBenchCodec(const BenchOptions& options, BenchReport& report);
-int RunBenchStream(const BenchOptions& options, BenchReport& report);
-int RunBenchScan(const BenchOptions& options, BenchReport& report);
-int RunBenchFleet(const BenchOptions& options, BenchReport& report);
 
 }  // namespace telemesh::app

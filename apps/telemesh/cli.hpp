@@ -49,14 +49,9 @@ void OnRun(CLI::App* sub, Run run) {
 void RegisterDemo(CLI::App& app);
 void RegisterSimulate(CLI::App& app);
 void RegisterInfo(CLI::App& app);
-void RegisterReconstruct(CLI::App& app);
-void RegisterCalibrate(CLI::App& app);
-void RegisterStream(CLI::App& app);
-void RegisterServe(CLI::App& app);
-void RegisterReceive(CLI::App& app);
-void RegisterScan(CLI::App& app);
-void RegisterFleet(CLI::App& app);
 void RegisterBench(CLI::App& app);
 void RegisterEval(CLI::App& app);
+// The subcommands not built yet (cmd_not_built.cpp).
+void RegisterNotBuilt(CLI::App& app);
 
 }  // namespace telemesh::app

@@ -13,12 +13,17 @@ namespace {
 using SuiteFn = int (*)(const BenchOptions&, BenchReport&);
 struct Suite {
   const char* name;
-  SuiteFn run;
+  SuiteFn run;           // nullptr: not built yet
+  const char* built_by;  // the issue that builds it, while run is nullptr
 };
 constexpr Suite kSuites[] = {
-    {"sim", RunBenchSim},     {"fusion", RunBenchFusion}, {"telepresence", RunBenchTelepresence},
-    {"codec", RunBenchCodec}, {"stream", RunBenchStream}, {"scan", RunBenchScan},
-    {"fleet", RunBenchFleet},
+    {"sim", RunBenchSim, ""},
+    {"fusion", RunBenchFusion, ""},
+    {"telepresence", nullptr, "issue 6 (telepresence capture)"},
+    {"codec", nullptr, "the codec issue (not filed yet)"},
+    {"stream", nullptr, "the streaming issue (not filed yet)"},
+    {"scan", nullptr, "the scene-scanning issue (not filed yet)"},
+    {"fleet", nullptr, "the fleet-mapping issue (not filed yet)"},
 };
 
 struct Args {
@@ -35,6 +40,7 @@ std::string DefaultDataDir() {
 int Run(const Args& args) {
   for (const Suite& s : kSuites) {
     if (args.suite != s.name) continue;
+    if (!s.run) return NotBuilt("bench " + args.suite, s.built_by);
     BenchReport report(s.name);
     report.config()["quick"] = args.options.quick;
     report.config()["peers"] = args.options.peers;

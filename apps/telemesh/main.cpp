@@ -93,15 +93,9 @@ int main(int argc, char** argv) {
   RegisterDemo(app);
   RegisterSimulate(app);
   RegisterInfo(app);
-  RegisterReconstruct(app);
-  RegisterCalibrate(app);
-  RegisterStream(app);
-  RegisterServe(app);
-  RegisterReceive(app);
-  RegisterScan(app);
-  RegisterFleet(app);
   RegisterBench(app);
   RegisterEval(app);
+  RegisterNotBuilt(app);
 
   try {
     app.parse(argc, argv);
