@@ -1,5 +1,6 @@
-// telemesh simulate studio: render the virtual studio (a moving person seen by an RGB-D rig) to a rig folder with
-// its ground truth (docs/simulator.md). The room and terrain scenes (issue 3) are not built yet.
+// telemesh simulate studio|room: render the virtual studio (a moving person seen by an RGB-D rig) to a rig folder
+// with its ground truth, or a hand-held scan of the furnished room to a TUM sequence (docs/simulator.md). The terrain
+// scene and robot fleet (issue 3) are not built yet.
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -11,6 +12,7 @@
 #include "progress.hpp"
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/sim/preview.hpp"
+#include "telemesh/sim/room_scan.hpp"
 #include "telemesh/sim/studio.hpp"
 #include "telemesh/sim/studio_writer.hpp"
 
@@ -43,12 +45,63 @@ struct SimulateArgs {
   bool no_progress = false;
 };
 
-int Run(const SimulateArgs& a) {
-  if (a.scene != "studio") {
-    return NotBuilt(fmt::format("simulate {}", a.scene), "the room and terrain scenes of issue 3 (only studio is built)");
+// simulate room: a hand-held camera scanning the furnished room, written as a TUM RGB-D sequence.
+int RunRoom(const SimulateArgs& a) {
+  sim::RoomScanConfig c;
+  c.profile = a.profile;
+  c.seed = a.seed;
+  c.noise = !a.no_noise;
+  c.distortion = !a.no_distortion;
+  c.fps = a.fps;
+  auto scan = sim::RoomScan::Create(c, Pool());
+  if (!scan) return Fail(scan.error());
+  spdlog::info("simulate: room, hand-held {}, {} frames, seed {}", a.profile, a.frames, a.seed);
+  std::optional<sim::TumWriter> writer;
+  if (!a.out.empty()) {
+    auto w = sim::TumWriter::Create(a.out, **scan);
+    if (!w) return Fail(w.error());
+    writer.emplace(std::move(*w));
   }
+  FrameSet set;
+  set.frames.resize(1);
+  const std::int64_t frames = a.out.empty() ? 1 : a.frames;
+  Progress progress("simulate room", frames, !a.no_progress && frames > 1);
+  for (std::int64_t i = 0; i < frames; ++i) {
+    Transform3d T_world_cam;
+    if (Status st = (*scan)->Render(i, Pool(), set.frames[0], T_world_cam); !st) return Fail(st.error());
+    if (i == 0 && !a.preview.empty()) {
+      Rig rig;
+      SensorCalibration cal;
+      cal.depth_camera = (*scan)->profile().depth_camera;
+      cal.min_depth_m = (*scan)->profile().min_depth_m;
+      cal.max_depth_m = (*scan)->profile().max_depth_m;
+      rig.sensors.push_back(cal);
+      ColorImage sheet;
+      sim::ContactSheet(set, rig, sheet);
+      if (Status st = io::WriteColorImage(a.preview, sheet.view()); !st) return Fail(st.error());
+    }
+    if (writer) {
+      if (Status st = writer->Write(static_cast<double>(i) / a.fps, set.frames[0], T_world_cam); !st) {
+        return Fail(st.error());
+      }
+    }
+    progress.Update(i + 1);
+  }
+  progress.Finish();
+  if (writer) {
+    if (Status st = writer->Close(); !st) return Fail(st.error());
+    spdlog::info("simulate: wrote a TUM sequence of {} frames to {}", frames, a.out);
+  }
+  return kExitOk;
+}
+
+int Run(const SimulateArgs& a) {
   if (a.out.empty() && a.preview.empty()) {
     return Fail(Error{ErrorCode::kInvalidArgument, "simulate: give --out DIR, --preview FILE, or both"});
+  }
+  if (a.scene == "room") return RunRoom(a);
+  if (a.scene != "studio") {
+    return NotBuilt(fmt::format("simulate {}", a.scene), "the terrain scene and fleet of issue 3 (studio and room are built)");
   }
   sim::StudioConfig c;
   c.rig = a.rig;
@@ -117,7 +170,9 @@ void RegisterSimulate(CLI::App& app) {
   auto a = std::make_shared<SimulateArgs>();
   CLI::App* sub = app.add_subcommand(
       "simulate", "Render the virtual studio (an animated person seen by an RGB-D rig) with exact ground truth");
-  sub->add_option("scene", a->scene, "Scene: studio (room and terrain are not built yet)")->default_val("studio");
+  sub->add_option("scene", a->scene,
+                  "Scene: studio (people seen by a rig), room (hand-held scan, TUM layout); terrain is not built yet")
+      ->default_val("studio");
   sub->add_option("--rig", a->rig, "Rig preset (front-back, ring3, ring4, desk) or a rig.json file")
       ->default_val(a->rig);
   sub->add_option("--profile", a->profile, "Sensor profile: kinect-v2, kinect-v1, realsense-d435, zed-mini")

@@ -77,7 +77,9 @@ Aabb Box(float x0, float y0, float z0, float x1, float y1, float z1) {
   return b;
 }
 
-void AddRoom(SceneGeometry& g) {
+}  // namespace
+
+void AddStudioRoom(SceneGeometry& g) {
   // Room: walls and ceiling seen from inside; the floor gets its own material.
   const float h = 3.5f, top = 2.8f;
   const float tile = 0.5f;
@@ -101,14 +103,27 @@ void AddRoom(SceneGeometry& g) {
   g.AddBox(Box(-1.9f, 2.3f, 0.0f, -1.3f, 2.9f, 0.45f), Material::kWood);       // a crate
 }
 
-}  // namespace
+void SceneToMesh(const SceneGeometry& g, TriangleMesh& out) {
+  out.Clear();
+  out.positions = g.positions;
+  out.normals = g.normals;
+  out.triangles = g.triangles;
+  out.colors.assign(g.positions.size(), Rgb8{128, 128, 128});
+  for (std::size_t t = 0; t < g.triangles.size(); ++t) {
+    for (const std::uint32_t v : g.triangles[t]) {
+      const Vector3f c = Albedo(g.materials[t], g.texture[v], g.styles[t]).cwiseMax(0.0f).cwiseMin(1.0f) * 255.0f;
+      out.colors[v] = {static_cast<std::uint8_t>(c.x() + 0.5f), static_cast<std::uint8_t>(c.y() + 0.5f),
+                       static_cast<std::uint8_t>(c.z() + 0.5f)};
+    }
+  }
+}
 
 Expected<StudioScene> BuildStudioScene(const StudioSceneConfig& config, const Parallel& pool) {
   if (config.people < 1 || config.people > 2) {
     return MakeError(ErrorCode::kInvalidArgument, fmt::format("people: {} is not 1 or 2", config.people));
   }
   StudioScene scene;
-  if (config.room) AddRoom(scene.geometry);
+  if (config.room) AddStudioRoom(scene.geometry);
   scene.geometry.static_triangles = scene.geometry.triangles.size();
   for (int p = 0; p < config.people; ++p) {
     BodyParams bp;

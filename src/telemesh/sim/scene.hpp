@@ -69,6 +69,12 @@ struct StudioScene {
 // 0.2 m in front, turned by 17 degrees (clear of every preset camera and of the first person's walking circle).
 Expected<StudioScene> BuildStudioScene(const StudioSceneConfig& config, const Parallel& pool);
 
+// Adds the studio's furnished room (all of it static) to `g`.
+void AddStudioRoom(SceneGeometry& g);
+
+// The scene as a plain mesh with per-vertex albedo colours, for ground truth (PLY).
+void SceneToMesh(const SceneGeometry& g, TriangleMesh& out);
+
 // Poses every person at time t (seconds) and updates their vertices in the geometry. A no-op if already there.
 void PoseStudio(StudioScene& scene, double t_s, const Parallel& pool);
 

@@ -1,5 +1,6 @@
 #include "telemesh/sim/studio.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include <fmt/format.h>
@@ -87,6 +88,7 @@ std::int64_t Studio::CaptureTimeNs(std::int64_t index, std::uint32_t camera) con
     const float u = Uniform01(Mix64(StreamKey(config_.seed, index, camera, kStreamJitter)));
     t += (2.0 * u - 1.0) * config_.jitter_ms * 1e6;
   }
+  t = std::max(t, 0.0);  // nothing is captured before the stream starts
   return static_cast<std::int64_t>(std::llround(t));
 }
 
