@@ -83,6 +83,29 @@ TEST(Studio, FrameDoesNotDependOnWhatWasRenderedBefore) {
   }
 }
 
+TEST(Studio, TwoPeopleGetTheirOwnBodyIndexAndCamerasTheirOwnClock) {
+  const Parallel pool(2);
+  StudioConfig cfg;
+  cfg.people = 2;
+  cfg.rig = "ring3";
+  cfg.offset_ms = 5.0;
+  cfg.color = ColorMode::kNone;
+  auto studio = Studio::Create(cfg, pool);
+  ASSERT_TRUE(studio) << studio.error().ToString();
+  FrameSet set;
+  StudioTruth truth;
+  ASSERT_TRUE((*studio)->Render(3, pool, set, &truth));
+  std::size_t seen[2] = {0, 0};
+  for (const DepthView& v : truth.views)
+    for (std::uint8_t l : v.labels.pixels())
+      if (l < 2) ++seen[l];
+  EXPECT_GT(seen[0], 1000u);
+  EXPECT_GT(seen[1], 1000u);
+  EXPECT_EQ(set.frames[0].t_capture_ns, 100000000);
+  EXPECT_EQ(set.frames[2].t_capture_ns, 110000000);  // camera 2: 2 x 5 ms later
+  EXPECT_FALSE(Studio::Create(StudioConfig{.people = 3}, pool));
+}
+
 TEST(Studio, WrittenFolderReadsBackWithBelievedAndTrueRigs) {
   testing::ScratchDir dir;
   WriteRun(dir.path(), 2, 1);

@@ -6,8 +6,6 @@
 
 #include "telemesh/sim/random.hpp"
 
-// Pixel lookups round with FastFloor(x + 0.5) (exact for the grid coordinates, |x| < 2^31).
-
 namespace telemesh::sim {
 namespace {
 
