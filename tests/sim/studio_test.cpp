@@ -142,6 +142,22 @@ TEST(SimSource, UrlOpensALiveSourceThatReusesBuffers) {
   EXPECT_GT(person, 100000u);
 }
 
+TEST(SimSource, RoomUrlOpensAHandHeldScanWithTruePoses) {
+  const Parallel pool(2);
+  auto source = OpenSimSource("sim://room?profile=realsense-d435&seed=2&frames=2", pool);
+  ASSERT_TRUE(source) << source.error().ToString();
+  FrameSet set;
+  ASSERT_TRUE(*(*source)->Next(set));
+  ASSERT_TRUE(set.T_world_rig_gt.has_value());
+  const Transform3d first = *set.T_world_rig_gt;
+  ASSERT_TRUE(*(*source)->Next(set));
+  EXPECT_GT(TranslationDistance(first, *set.T_world_rig_gt), 1e-4);
+  EXPECT_EQ(set.frames[0].depth.units_per_m, 5000.0f);
+  EXPECT_EQ(set.frames[0].color.width(), 848);
+  EXPECT_FALSE(*(*source)->Next(set));
+  EXPECT_FALSE(OpenSimSource("sim://room?rig=ring3", pool));
+}
+
 TEST(SimSource, BadUrlsNameWhatIsWrong) {
   const Parallel pool(1);
   auto a = ParseSimUrl("sim://studio?motion=dance");

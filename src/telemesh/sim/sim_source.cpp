@@ -1,6 +1,7 @@
 #include "telemesh/sim/sim_source.hpp"
 
 #include <charconv>
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 
@@ -37,7 +38,7 @@ Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames) {
   const std::string_view scene = rest.substr(0, q);
   if (scene != "studio") {
     return MakeError(ErrorCode::kUnsupported,
-                     fmt::format("sim url: scene '{}' is not built (only studio; room and terrain are planned)", scene));
+                     fmt::format("sim url: scene '{}' is not a studio (sim://room opens the room; terrain is not built)", scene));
   }
   StudioConfig c;
   if (frames) *frames = -1;
@@ -114,7 +115,79 @@ std::string SimSource::Describe() const {
                      c.profile, MotionName(c.motion), c.seed);
 }
 
+Expected<std::unique_ptr<RoomSource>> RoomSource::Create(const RoomScanConfig& config, std::int64_t frames,
+                                                         const Parallel& pool) {
+  std::unique_ptr<RoomSource> s(new RoomSource());
+  TELEMESH_ASSIGN_OR_RETURN(s->scan_, RoomScan::Create(config, pool));
+  SensorCalibration cal;
+  cal.name = "cam0";
+  cal.depth_camera = s->scan_->profile().depth_camera;
+  cal.color_camera = cal.depth_camera;
+  cal.depth_units_per_m = s->scan_->profile().depth_units_per_m;
+  cal.min_depth_m = s->scan_->profile().min_depth_m;
+  cal.max_depth_m = s->scan_->profile().max_depth_m;
+  s->rig_.sensors.push_back(cal);
+  s->frames_ = frames < 0 ? -1 : frames;
+  s->pool_ = &pool;
+  return s;
+}
+
+Expected<bool> RoomSource::Next(FrameSet& out) {
+  if (frames_ >= 0 && next_ >= frames_) return false;
+  out.frames.resize(1);
+  Transform3d T_world_cam;
+  TELEMESH_RETURN_IF_ERROR(scan_->Render(next_, *pool_, out.frames[0], T_world_cam));
+  out.index = next_;
+  out.t_ns = out.frames[0].t_capture_ns;
+  out.T_world_rig_gt = T_world_cam;
+  ++next_;
+  return true;
+}
+
+std::string RoomSource::Describe() const {
+  return fmt::format("simulated room scan, hand-held {}, seed {}", scan_->config().profile, scan_->config().seed);
+}
+
+namespace {
+
+Expected<std::unique_ptr<FrameSource>> OpenRoomSource(std::string_view query, const Parallel& pool) {
+  RoomScanConfig c;
+  std::int64_t frames = -1;
+  while (!query.empty()) {
+    const std::size_t amp = query.find('&');
+    const std::string_view item = query.substr(0, amp);
+    query = amp == std::string_view::npos ? std::string_view() : query.substr(amp + 1);
+    if (item.empty()) continue;
+    const std::size_t eq = item.find('=');
+    if (eq == std::string_view::npos) {
+      return MakeError(ErrorCode::kInvalidArgument, fmt::format("sim url: '{}' is not key=value", item));
+    }
+    const std::string_view key = item.substr(0, eq), value = item.substr(eq + 1);
+    if (key == "profile") {
+      c.profile = std::string(value);
+    } else if (key == "noise") {
+      TELEMESH_ASSIGN_OR_RETURN(c.noise, ParseBool(key, value));
+    } else if (key == "distortion") {
+      TELEMESH_ASSIGN_OR_RETURN(c.distortion, ParseBool(key, value));
+    } else if (key == "seed" || key == "fps" || key == "frames") {
+      TELEMESH_ASSIGN_OR_RETURN(const double v, ParseNumber(key, value));
+      if (key == "seed") c.seed = static_cast<std::uint64_t>(std::max(0.0, v));
+      if (key == "fps") c.fps = v;
+      if (key == "frames") frames = static_cast<std::int64_t>(v);
+    } else {
+      return MakeError(ErrorCode::kInvalidArgument, fmt::format("sim url: unknown key '{}' for the room", key));
+    }
+  }
+  TELEMESH_ASSIGN_OR_RETURN(std::unique_ptr<RoomSource> source, RoomSource::Create(c, frames, pool));
+  return std::unique_ptr<FrameSource>(std::move(source));
+}
+
+}  // namespace
+
 Expected<std::unique_ptr<FrameSource>> OpenSimSource(std::string_view url, const Parallel& pool) {
+  if (url.substr(0, 10) == "sim://room" && (url.size() == 10 || url[10] == '?')) {
+    return OpenRoomSource(url.size() > 11 ? url.substr(11) : std::string_view(), pool);
+  }
   std::int64_t frames = -1;
   TELEMESH_ASSIGN_OR_RETURN(StudioConfig config, ParseSimUrl(url, &frames));
   TELEMESH_ASSIGN_OR_RETURN(std::unique_ptr<SimSource> source, SimSource::Create(config, frames, pool));

@@ -9,6 +9,7 @@
 #include "telemesh/core/expected.hpp"
 #include "telemesh/core/frame.hpp"
 #include "telemesh/core/parallel.hpp"
+#include "telemesh/sim/room_scan.hpp"
 #include "telemesh/sim/studio.hpp"
 
 namespace telemesh::sim {
@@ -34,13 +35,34 @@ class SimSource final : public FrameSource {
   const Parallel* pool_ = nullptr;
 };
 
+// The room scene as a live source: one hand-held camera (rig of one sensor at the rig origin, colour registered);
+// each frame set carries the camera's true pose in T_world_rig_gt. `pool` is borrowed.
+class RoomSource final : public FrameSource {
+ public:
+  static Expected<std::unique_ptr<RoomSource>> Create(const RoomScanConfig& config, std::int64_t frames,
+                                                      const Parallel& pool);
+  const Rig& rig() const override { return rig_; }
+  Expected<bool> Next(FrameSet& out) override;
+  std::int64_t size() const override { return frames_; }
+  std::string Describe() const override;
+
+ private:
+  RoomSource() = default;
+  std::unique_ptr<RoomScan> scan_;
+  Rig rig_;
+  std::int64_t frames_ = -1;
+  std::int64_t next_ = 0;
+  const Parallel* pool_ = nullptr;
+};
+
 // Parses "sim://studio?rig=front-back&motion=wave&profile=kinect-v2&seed=1" into a config. Keys: rig, profile,
 // motion, seed, people, height, noise (0/1), distortion (0/1), color (native/registered/none), fps, jitter_ms,
 // offset_ms, perturb_rot_deg, perturb_trans_m, frames (into *frames; -1 = endless when absent). Errors name the
 // key and value.
 Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames = nullptr);
 
-// ParseSimUrl + SimSource::Create.
+// sim://studio?... (ParseSimUrl + SimSource::Create) or sim://room?profile=realsense-d435&seed=1 (keys: profile,
+// seed, noise, distortion, fps, frames) as a RoomSource.
 Expected<std::unique_ptr<FrameSource>> OpenSimSource(std::string_view url, const Parallel& pool);
 
 }  // namespace telemesh::sim
