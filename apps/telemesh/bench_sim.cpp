@@ -2,6 +2,7 @@
 // image (with noise) plus its colour image; the front-back rig renders two per frame set.
 #include <chrono>
 #include <ctime>
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -35,6 +36,14 @@ double ProcessCpuMs() {
   return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
 }
 
+// The 1-minute load average (Linux), or -1: on a shared machine it says how much of the cores the run could have.
+double LoadAverage() {
+  std::ifstream f("/proc/loadavg");
+  double load = -1;
+  if (f) f >> load;
+  return f ? load : -1.0;
+}
+
 }  // namespace
 
 int RunBenchSim(const BenchOptions& options, BenchReport& report) {
@@ -48,6 +57,7 @@ int RunBenchSim(const BenchOptions& options, BenchReport& report) {
   report.input()["scene"] = "studio, front-back rig (2 cameras), motion wave, 1 person, room";
   report.input()["frame"] = "one camera: depth with noise + colour (per case)";
   report.config()["frame_sets"] = frames;
+  report.config()["load_average_1min_at_start"] = LoadAverage();
   for (const SimCase& c : cases) {
     sim::StudioConfig cfg;
     cfg.profile = c.profile;
