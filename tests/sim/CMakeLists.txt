@@ -1,3 +1,3 @@
 telemesh_add_test(sim_test
   SOURCES body_test.cpp noise_test.cpp render_test.cpp noise_features_test.cpp rig_test.cpp room_scan_test.cpp studio_test.cpp
-  LIBS telemesh::sim telemesh::io)
+  LIBS telemesh::sim telemesh::io telemesh::eval)

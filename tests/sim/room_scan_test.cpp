@@ -49,7 +49,7 @@ TEST(RoomScan, NoiseFreeDepthLiesOnTheRoomAndTumFilesAreWritten) {
   ASSERT_TRUE(writer->Close());
   TriangleMesh mesh;
   SceneToMesh((*scan)->scene(), mesh);
-  const testing::MeshDistance distance(mesh, 0.05);
+  const testing::MeshDistance distance(mesh);
   const CameraModel& cam = (*scan)->profile().depth_camera;
   double worst = 0;
   std::size_t n = 0;
