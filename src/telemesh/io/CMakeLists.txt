@@ -3,8 +3,16 @@ pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
 find_package(liblzf REQUIRED)       # Debian liblzf-dev: PCD binary_compressed
 find_package(TinyGLTF REQUIRED)     # Debian libtinygltf-dev: GLB writer and reader
 
+# Optional: FFmpeg's demuxer for Azure Kinect .mkv recordings (Debian libavformat-dev, libavcodec-dev).
+pkg_check_modules(FFMPEG QUIET IMPORTED_TARGET libavformat libavcodec libavutil)
+
 telemesh_add_stage(io
   SOURCES file.cpp image_file.cpp jpeg.cpp ply.cpp png.cpp rig_folder.cpp rig_json.cpp
-          datasets.cpp gltf.cpp info.cpp lidar.cpp obj.cpp pcd.cpp source.cpp trajectory.cpp
+          azure_kinect.cpp datasets.cpp gltf.cpp info.cpp lidar.cpp obj.cpp pcd.cpp source.cpp trajectory.cpp
   DEPENDS core
   PRIVATE_LIBS PNG::PNG PkgConfig::TURBOJPEG nlohmann_json::nlohmann_json liblzf::liblzf TinyGLTF::TinyGLTF)
+if(FFMPEG_FOUND)
+  target_compile_definitions(telemesh_io PRIVATE TELEMESH_HAVE_FFMPEG)
+  target_link_libraries(telemesh_io PRIVATE PkgConfig::FFMPEG)
+  telemesh_add_feature(azure-kinect-mkv)
+endif()

@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "telemesh/io/azure_kinect.hpp"
 #include "telemesh/io/datasets.hpp"
 #include "telemesh/io/file.hpp"
 #include "telemesh/io/image_codec.hpp"
@@ -220,10 +221,25 @@ Expected<PathInfo> DescribeFile(const fs::path& path, const DescribeOptions& opt
     return info;
   }
   if (ext == ".mkv") {
-    info.kind = "unsupported";
-    info.format = "matroska";
-    info.notes.push_back("Azure Kinect .mkv recordings are not read by this build yet (FFmpeg reader not built)");
-    return info;
+    if (!AzureKinectMkvSupported()) {
+      info.kind = "unsupported";
+      info.format = "matroska";
+      info.notes.push_back("Azure Kinect .mkv recordings need FFmpeg (libavformat-dev), which this build lacks");
+      return info;
+    }
+    return DescribeSource(path, opt);
+  }
+  if (ext == ".json" && name == "calibration.json") {
+    // An Azure Kinect factory calibration: report it for the modes of the recording beside it, if any.
+    TELEMESH_ASSIGN_OR_RETURN(std::string text, ReadFileText(path, 1 << 24));
+    if (text.find("CalibrationInformation") != std::string::npos) {
+      TELEMESH_ASSIGN_OR_RETURN(SensorCalibration cal, ParseAzureKinectCalibration(text, 640, 576, 1280, 720, path.string()));
+      info.kind = "camera";
+      info.format = "azure-kinect-calibration";
+      info.rig.sensors.push_back(cal);
+      info.notes.push_back("Azure Kinect factory calibration, shown for depth NFOV unbinned (640 x 576) and colour 720p");
+      return info;
+    }
   }
   if (ext == ".json") {
     TELEMESH_ASSIGN_OR_RETURN(std::string text, ReadFileText(path, 1 << 24));

@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include "telemesh/io/azure_kinect.hpp"
 #include "telemesh/io/datasets.hpp"
 #include "telemesh/io/pcd.hpp"
 #include "telemesh/io/rig_folder.hpp"
@@ -38,10 +39,7 @@ Expected<Detected> Detect(const fs::path& path, int depth) {
   if (IsFile(path)) {
     const std::string name = Lower(path.filename().string());
     if (name.ends_with(".pcd")) return Detected{"pcd-organized", path};
-    if (name.ends_with(".mkv")) {
-      return MakeError(ErrorCode::kUnsupported,
-                       fmt::format("{}: Azure Kinect .mkv recordings are not supported by this build yet", path.string()));
-    }
+    if (name.ends_with(".mkv")) return Detected{"azure-kinect-mkv", path};
     if (name.ends_with(".oni")) {
       return MakeError(ErrorCode::kUnsupported, fmt::format("{}: OpenNI2 .oni recordings are not supported by this build", path.string()));
     }
@@ -96,7 +94,8 @@ SourceMeta RigFolderMeta(const RigFolderSource& src) {
 
 const std::vector<std::string>& SourceFormats() {
   static const std::vector<std::string> formats = {"rig-folder", "tum",        "icl-nuim", "icl-nuim-poses",
-                                                   "7scenes",    "redwood",    "opencv-xml", "pcd-organized"};
+                                                   "7scenes",    "redwood",    "opencv-xml", "pcd-organized",
+                                                   "azure-kinect-mkv"};
   return formats;
 }
 
@@ -127,6 +126,7 @@ Expected<OpenedSource> OpenSourceWithMeta(const fs::path& path, const SourceOpti
   if (f == "7scenes") return Open7ScenesFolder(d.path, options);
   if (f == "redwood") return OpenRedwoodFolder(d.path, options);
   if (f == "opencv-xml") return OpenOpenCvXmlFolder(d.path, options);
+  if (f == "azure-kinect-mkv") return OpenAzureKinectMkv(d.path, options);
   return OpenOrganizedPcd(d.path, options);
 }
 
