@@ -1,11 +1,14 @@
 // telemesh info PATH [--json]: describe a dataset, recording, point cloud, mesh or folder of them.
+#include <chrono>
 #include <cstdio>
+#include <optional>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include "cli.hpp"
 #include "telemesh/io/info.hpp"
+#include "telemesh/io/replay.hpp"
 
 namespace telemesh::app {
 namespace {
@@ -133,6 +136,31 @@ void PrintText(const io::PathInfo& info, int indent) {
   for (const io::PathInfo& i : info.items) PrintText(i, indent + 2);
 }
 
+struct VerifyResult {
+  std::int64_t frame_sets = 0;
+  std::int64_t frames = 0;
+  std::vector<io::BadFrame> bad;
+  double seconds = 0;
+};
+
+// Reads every frame of an RGB-D source (paced with --realtime); a bad frame fails unless skip_bad is set.
+Expected<VerifyResult> Verify(const std::filesystem::path& path, const io::SourceOptions& so, const io::ReplayOptions& ro) {
+  TELEMESH_ASSIGN_OR_RETURN(auto src, io::OpenSource(path, so));
+  io::ReplaySource replay(std::move(src), ro);
+  VerifyResult v;
+  const auto t0 = std::chrono::steady_clock::now();
+  FrameSet set;
+  while (true) {
+    TELEMESH_ASSIGN_OR_RETURN(bool more, replay.Next(set));
+    if (!more) break;
+    ++v.frame_sets;
+    v.frames += static_cast<std::int64_t>(set.frames.size());
+  }
+  v.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  v.bad = replay.bad_frames();
+  return v;
+}
+
 }  // namespace
 
 void RegisterInfo(CLI::App& app) {
@@ -142,20 +170,53 @@ void RegisterInfo(CLI::App& app) {
     bool json = false;
     std::string format;
     int depth_frames = 10;
+    bool verify = false;
+    bool skip_bad = false;
+    bool realtime = false;
   };
   auto args = std::make_shared<Args>();
   sub->add_option("path", args->path, "dataset folder, rig folder, or file (.pcd .ply .obj .glb .bin .png ...)")->required();
   sub->add_flag("--json", args->json, "print JSON instead of text");
   sub->add_option("--format", args->format, "force the RGB-D source format (tum, 7scenes, redwood, ...)");
   sub->add_option("--depth-frames", args->depth_frames, "frames sampled for the depth range (0: none)")->check(CLI::Range(0, 100000));
+  sub->add_flag("--verify", args->verify, "read and decode every frame of an RGB-D source");
+  sub->add_flag("--skip-bad", args->skip_bad, "with --verify: report frames that fail to read and carry on");
+  sub->add_flag("--realtime", args->realtime, "with --verify: read at the recorded frame rate");
   OnRun(sub, [args] {
     io::DescribeOptions opt;
     opt.source.format = args->format;
     opt.depth_sample_frames = args->depth_frames;
+    opt.skip_bad = args->skip_bad;
     auto info = io::DescribePath(args->path, opt);
     if (!info) return Fail(info.error());
-    if (args->json) return WriteJson(ToJson(*info), "-");
+    std::optional<VerifyResult> verified;
+    if (args->verify) {
+      if (!info->meta) {
+        return Fail(Error{ErrorCode::kInvalidArgument, fmt::format("{}: --verify needs an RGB-D source", args->path)});
+      }
+      io::ReplayOptions ro;
+      ro.skip_bad = args->skip_bad;
+      ro.realtime = args->realtime;
+      auto v = Verify(args->path, opt.source, ro);
+      if (!v) return Fail(v.error());
+      for (const io::BadFrame& b : v->bad) spdlog::warn("bad frame at position {}: {}", b.position, b.error.message);
+      verified = std::move(*v);
+    }
+    if (args->json) {
+      nlohmann::json j = ToJson(*info);
+      if (verified) {
+        nlohmann::json bad = nlohmann::json::array();
+        for (const io::BadFrame& b : verified->bad) bad.push_back({{"position", b.position}, {"error", b.error.message}});
+        j["verify"] = {{"frame_sets_read", verified->frame_sets}, {"frames_read", verified->frames},
+                       {"bad_frames", bad}, {"seconds", verified->seconds}};
+      }
+      return WriteJson(j, "-");
+    }
     PrintText(*info, 0);
+    if (verified) {
+      std::fputs(fmt::format("verified: {} frame set(s) read in {:.2f} s, {} bad\n", verified->frame_sets,
+                             verified->seconds, verified->bad.size()).c_str(), stdout);
+    }
     return kExitOk;
   });
 }

@@ -1,6 +1,6 @@
 telemesh_add_test(io_test
   SOURCES image_codec_test.cpp rig_folder_test.cpp rig_json_test.cpp
-          azure_kinect_test.cpp bad_input_test.cpp dataset_test.cpp formats_test.cpp
+          azure_kinect_test.cpp bad_input_test.cpp dataset_test.cpp formats_test.cpp replay_test.cpp
   LIBS telemesh::io nlohmann_json::nlohmann_json)
 # The bad-input suite also checks `telemesh info`'s exit code on the built program.
 add_dependencies(io_test telemesh)

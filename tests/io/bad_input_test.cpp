@@ -66,9 +66,9 @@ struct RunResult {
 };
 
 // Runs the built `telemesh` with arguments (stderr folded into the output).
-RunResult RunCli(const std::string& args) {
+RunResult RunCli(const std::string& args, bool with_stderr = true) {
   RunResult r;
-  const std::string cmd = fmt::format("'{}' {} 2>&1", TELEMESH_CLI, args);
+  const std::string cmd = fmt::format("'{}' {} {}", TELEMESH_CLI, args, with_stderr ? "2>&1" : "2>/dev/null");
   std::FILE* p = popen(cmd.c_str(), "r");
   if (!p) return r;
   std::array<char, 4096> buf;
@@ -264,6 +264,23 @@ TEST(BadInput, InfoExitsNonZeroNamingTheFile) {
   const RunResult missing = RunCli("info " + (tmp.path() / "nothing-here").string());
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_THAT(missing.output, HasSubstr("nothing-here"));
+}
+
+TEST(BadInput, InfoVerifyFailsOnABadFrameAndSkipBadCarriesOn) {
+  telemesh::testing::ScratchDir tmp;
+  Write7Scenes(tmp.path(), 4);
+  ASSERT_TRUE(WriteFileAtomic(tmp.path() / "frame-000002.depth.png", std::string_view("\x89PNG\r\n\x1a\n garbage")));
+  const RunResult strict = RunCli("info --verify --depth-frames 0 " + tmp.path().string());
+  EXPECT_EQ(strict.exit_code, 1);
+  EXPECT_THAT(strict.output, HasSubstr("frame-000002.depth.png"));
+  const RunResult skip = RunCli("info --json --verify --skip-bad " + tmp.path().string(), false);
+  ASSERT_EQ(skip.exit_code, 0) << skip.output;
+  const auto j = nlohmann::json::parse(skip.output, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << skip.output;
+  EXPECT_EQ(j["verify"]["frame_sets_read"], 3);
+  ASSERT_EQ(j["verify"]["bad_frames"].size(), 1u);
+  EXPECT_EQ(j["verify"]["bad_frames"][0]["position"], 2);
+  EXPECT_THAT(j["verify"]["bad_frames"][0]["error"].get<std::string>(), HasSubstr("frame-000002.depth.png"));
 }
 
 TEST(Info, JsonOnAGoodFolderHasTheKeys) {

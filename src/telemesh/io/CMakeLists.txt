@@ -8,7 +8,7 @@ pkg_check_modules(FFMPEG QUIET IMPORTED_TARGET libavformat libavcodec libavutil)
 
 telemesh_add_stage(io
   SOURCES file.cpp image_file.cpp jpeg.cpp ply.cpp png.cpp rig_folder.cpp rig_json.cpp
-          azure_kinect.cpp datasets.cpp gltf.cpp info.cpp lidar.cpp obj.cpp pcd.cpp source.cpp trajectory.cpp
+          azure_kinect.cpp datasets.cpp replay.cpp gltf.cpp info.cpp lidar.cpp obj.cpp pcd.cpp source.cpp trajectory.cpp
   DEPENDS core
   PRIVATE_LIBS PNG::PNG PkgConfig::TURBOJPEG nlohmann_json::nlohmann_json liblzf::liblzf TinyGLTF::TinyGLTF)
 if(FFMPEG_FOUND)

@@ -44,8 +44,9 @@ class FileListSource final : public IndexedSource {
 
   Expected<bool> Next(FrameSet& out) override {
     if (next_ >= frames_.size()) return false;
-    TELEMESH_RETURN_IF_ERROR(Read(next_, out));
-    ++next_;
+    // Move on even when the frame is bad, so a caller that skips bad frames (ReplaySource) gets the next one.
+    const std::size_t i = next_++;
+    TELEMESH_RETURN_IF_ERROR(Read(i, out));
     return true;
   }
 

@@ -77,7 +77,7 @@ struct DepthAccumulator {
   }
 };
 
-Status SampleDepth(FrameSource& src, int samples, PathInfo& info) {
+Status SampleDepth(FrameSource& src, int samples, PathInfo& info, bool skip_bad = false) {
   if (samples <= 0 || src.size() <= 0) return {};
   DepthAccumulator acc;
   const auto n = static_cast<std::size_t>(src.size());
@@ -87,10 +87,13 @@ Status SampleDepth(FrameSource& src, int samples, PathInfo& info) {
   auto* rig = dynamic_cast<RigFolderSource*>(&src);
   for (std::size_t s = 0; s < k; ++s) {
     const std::size_t i = k == 1 ? 0 : s * (n - 1) / (k - 1);
-    if (indexed) {
-      TELEMESH_RETURN_IF_ERROR(indexed->Read(i, set));
-    } else if (rig) {
-      TELEMESH_RETURN_IF_ERROR(rig->Read(i, set));
+    if (indexed || rig) {
+      const Status st = indexed ? indexed->Read(i, set) : rig->Read(i, set);
+      if (!st) {
+        if (!skip_bad) return st;
+        info.notes.push_back(fmt::format("depth sample skipped a bad frame: {}", st.error().message));
+        continue;
+      }
     } else {
       TELEMESH_ASSIGN_OR_RETURN(bool more, src.Next(set));
       if (!more) break;
@@ -112,7 +115,7 @@ Expected<PathInfo> DescribeSource(const fs::path& path, const DescribeOptions& o
   info.format = s.meta.format;
   info.rig = s.source->rig();
   info.notes = s.meta.notes;
-  TELEMESH_RETURN_IF_ERROR(SampleDepth(*s.source, opt.depth_sample_frames, info));
+  TELEMESH_RETURN_IF_ERROR(SampleDepth(*s.source, opt.depth_sample_frames, info, opt.skip_bad));
   info.meta = std::move(s.meta);
   // has_color / has_masks come from the file lists, which load_color=false emptied: ask again cheaply.
   if (opt.source.load_color || opt.source.load_masks) {

@@ -52,6 +52,7 @@ struct PathInfo {
 struct DescribeOptions {
   SourceOptions source;
   int depth_sample_frames = 10;  // evenly spaced frames decoded for DepthStats; 0 = none
+  bool skip_bad = false;         // a sampled frame that fails to read is noted and left out instead of failing
 };
 
 // Files that cannot be read (corrupt, truncated) are errors; inside a folder, files of unknown type are skipped,
