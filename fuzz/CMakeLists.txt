@@ -7,6 +7,9 @@ telemesh_add_fuzzer(fuzz_png_depth SOURCES fuzz_png_depth.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_rig_json SOURCES fuzz_rig_json.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_opencv_xml SOURCES fuzz_opencv_xml.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_trajectory SOURCES fuzz_trajectory.cpp LIBS telemesh::io)
+telemesh_add_fuzzer(fuzz_obj SOURCES fuzz_obj.cpp LIBS telemesh::io)
+telemesh_add_fuzzer(fuzz_glb SOURCES fuzz_glb.cpp LIBS telemesh::io)
+telemesh_add_fuzzer(fuzz_azure_calibration SOURCES fuzz_azure_calibration.cpp LIBS telemesh::io)
 
 # Seed corpora from telemesh's own writers (an ordinary program, not a fuzzer).
 add_executable(fuzz_make_seeds make_seeds.cpp)

@@ -5,7 +5,9 @@
 #include <string>
 
 #include "telemesh/io/file.hpp"
+#include "telemesh/io/gltf.hpp"
 #include "telemesh/io/image_codec.hpp"
+#include "telemesh/io/obj.hpp"
 #include "telemesh/io/pcd.hpp"
 #include "telemesh/io/ply.hpp"
 #include "telemesh/io/rig_json.hpp"
@@ -81,6 +83,21 @@ int main(int argc, char** argv) {
   put_text("trajectory/tum.txt", io::FormatTumTrajectory(poses));
   put_text("trajectory/redwood.log", "0 0 1\n1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n");
   put_text("trajectory/kitti.txt", "1 0 0 0 0 1 0 0 0 0 1 0\n");
+  ColorImage tex(4, 4, Rgb8{200, 100, 50});
+  put("glb/textured.glb", io::EncodeGlb(m, &tex));
+  TriangleMesh pts = m;
+  pts.triangles.clear();
+  put("glb/points.glb", io::EncodeGlb(pts));
+  ok = ok && io::WriteObj(out / "obj" / "mesh.obj", m);
+  std::error_code ec;
+  std::filesystem::create_directories(out / "azure_calibration", ec);
+  put_text("azure_calibration/calibration.json",
+           "{\"CalibrationInformation\": {\"Cameras\": [{\"Location\": \"CALIBRATION_CameraLocationD0\", "
+           "\"Intrinsics\": {\"ModelParameters\": [0.51, 0.51, 0.49, 0.49, 1, 0.5, 0.1, 1.2, 0.7, 0.2, 0, 0, 0, 0]}, "
+           "\"Rt\": {\"Rotation\": [1,0,0,0,1,0,0,0,1], \"Translation\": [0,0,0]}}, {\"Location\": "
+           "\"CALIBRATION_CameraLocationPV0\", \"Intrinsics\": {\"ModelParameters\": [0.5, 0.5, 0.48, 0.64, 0.7, "
+           "-2.8, 1.6, 0.6, -2.7, 1.5, 0, 0, 0, 0]}, \"Rt\": {\"Rotation\": [1,0,0,0,1,0,0,0,1], \"Translation\": "
+           "[-0.032, 0, 0.004]}}]}}\n");
   if (!ok) std::fprintf(stderr, "fuzz_make_seeds: a writer failed\n");
   return ok ? 0 : 1;
 }
