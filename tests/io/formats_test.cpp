@@ -199,6 +199,15 @@ TEST(Obj, WriteThenReadKeepsGeometryAndTexture) {
   for (std::size_t i = 0; i < m.uvs.size(); ++i) EXPECT_NEAR(back->mesh.uvs[i].y(), m.uvs[i].y(), 1e-6f);
 }
 
+// fuzz_obj found this: a face that uses vertices before a later `v` line has colours left the colour array short.
+TEST(Obj, ColoursOnLaterVerticesKeepAttributesSized) {
+  auto r = ParseObj("v 0 0 0\nv 1 0 0\nvt 0 0\nf 1/1 2/1 1/1\nv 0 1 0 1 0 0\nf 1/1 2/1 3/1\n", "late.obj");
+  ASSERT_TRUE(r) << r.error().message;
+  EXPECT_TRUE(r->mesh.Validate());
+  ASSERT_EQ(r->mesh.colors.size(), r->mesh.positions.size());
+  EXPECT_EQ(r->mesh.colors.back(), (Rgb8{255, 0, 0}));
+}
+
 TEST(Obj, ReadsReferenceMeshes) {
   TELEMESH_REQUIRE_DATA(dir, "reference_meshes");
   auto bunny = ReadObj(dir / "stanford-bunny.obj");

@@ -51,6 +51,11 @@ int AddAccessor(tinygltf::Model& model, int view, int component, int type, std::
   return static_cast<int>(model.accessors.size() - 1);
 }
 
+// memcpy of a whole accessor into a vector's storage; nothing for empty accessors (whose data() may be null).
+void CopyBytes(void* dst, const std::vector<std::uint8_t>& src) {
+  if (!src.empty()) std::memcpy(dst, src.data(), src.size());
+}
+
 bool NoImageDecode(tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*, int, void*) {
   return true;  // DecodeGlb decodes the bytes of the buffer view itself
 }
@@ -202,28 +207,28 @@ Expected<GltfMesh> DecodeGlb(std::span<const std::uint8_t> bytes) {
   TELEMESH_ASSIGN_OR_RETURN(auto pb, AccessorBytes(m, attr("POSITION"), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 12, any, "POSITION"));
   const std::size_t n = pb.size() / 12;
   mesh.positions.resize(n);
-  std::memcpy(static_cast<void*>(mesh.positions.data()), pb.data(), pb.size());
+  CopyBytes(mesh.positions.data(), pb);
   if (attr("NORMAL") >= 0) {
     TELEMESH_ASSIGN_OR_RETURN(auto b, AccessorBytes(m, attr("NORMAL"), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 12, n, "NORMAL"));
     mesh.normals.resize(n);
-    std::memcpy(static_cast<void*>(mesh.normals.data()), b.data(), b.size());
+    CopyBytes(mesh.normals.data(), b);
   }
   if (attr("COLOR_0") >= 0) {
     TELEMESH_ASSIGN_OR_RETURN(auto b, AccessorBytes(m, attr("COLOR_0"), TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE, TINYGLTF_TYPE_VEC3, 3, n, "COLOR_0"));
     mesh.colors.resize(n);
-    std::memcpy(mesh.colors.data(), b.data(), b.size());
+    CopyBytes(mesh.colors.data(), b);
   }
   if (attr("TEXCOORD_0") >= 0) {
     TELEMESH_ASSIGN_OR_RETURN(auto b, AccessorBytes(m, attr("TEXCOORD_0"), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC2, 8, n, "TEXCOORD_0"));
     mesh.uvs.resize(n);
-    std::memcpy(static_cast<void*>(mesh.uvs.data()), b.data(), b.size());
+    CopyBytes(mesh.uvs.data(), b);
   }
   if (p.indices >= 0) {
     if (p.mode != TINYGLTF_MODE_TRIANGLES) return MakeError(ErrorCode::kUnsupported, fmt::format("glTF primitive mode {} is not triangles", p.mode));
     TELEMESH_ASSIGN_OR_RETURN(auto b, AccessorBytes(m, p.indices, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR, 4, any, "indices"));
     if (b.size() % 12 != 0) return MakeError(ErrorCode::kCorrupt, "glTF: index count is not a multiple of 3");
     mesh.triangles.resize(b.size() / 12);
-    std::memcpy(mesh.triangles.data(), b.data(), b.size());
+    CopyBytes(mesh.triangles.data(), b);
   }
   TELEMESH_RETURN_IF_ERROR(mesh.Validate());
   if (!m.images.empty()) {

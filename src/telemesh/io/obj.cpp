@@ -35,6 +35,7 @@ Expected<ObjData> ParseObj(std::string_view text, std::string_view source) {
   TriangleMesh& m = out.mesh;
   std::map<std::tuple<std::size_t, std::size_t, std::size_t>, std::uint32_t> corners;
   std::vector<Triangle> raw_triangles;  // in `v` indices, for files without vt/vn
+  std::vector<std::size_t> corner_vertex;  // the `v` index of each output vertex
   bool any_vt = false, any_vn = false;
   const auto lines = SplitLines(text);
   auto bad = [&](std::size_t li, const std::string& what) {
@@ -95,7 +96,7 @@ Expected<ObjData> ParseObj(std::string_view text, std::string_view source) {
           m.positions.push_back(v[iv]);
           m.uvs.push_back(it != SIZE_MAX ? vt[it] : Eigen::Vector2f::Zero());
           m.normals.push_back(in != SIZE_MAX ? vn[in] : Eigen::Vector3f::Zero());
-          if (!vc.empty()) m.colors.push_back(iv < vc.size() ? vc[iv] : Rgb8{});
+          corner_vertex.push_back(iv);
         }
         face.push_back(pos->second);
         raw.push_back(static_cast<std::uint32_t>(iv));
@@ -110,13 +111,19 @@ Expected<ObjData> ParseObj(std::string_view text, std::string_view source) {
     }
     // o, g, s, usemtl, l, p: not needed for geometry.
   }
+  // Colours last: `v` lines may gain colours after the faces that use them (found by fuzz_obj).
+  if (!vc.empty()) {
+    m.colors.resize(m.positions.size());
+    for (std::size_t k = 0; k < corner_vertex.size(); ++k) m.colors[k] = corner_vertex[k] < vc.size() ? vc[corner_vertex[k]] : Rgb8{};
+  }
   if (!any_vt) m.uvs.clear();
   if (!any_vn) m.normals.clear();
   if (!any_vt && !any_vn) {
     // Positions only: keep the file's vertices and indices as they are (unused vertices included).
     m.triangles = std::move(raw_triangles);
     m.positions = v;
-    m.colors = vc.size() == v.size() ? vc : std::vector<Rgb8>{};
+    vc.resize(vc.empty() ? 0 : v.size());  // vertices after the last coloured one are black
+    m.colors = vc;
     m.uvs.clear();
     m.normals.clear();
   }
