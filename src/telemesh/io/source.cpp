@@ -90,6 +90,25 @@ SourceMeta RigFolderMeta(const RigFolderSource& src) {
   return m;
 }
 
+Expected<OpenedSource> OpenDetected(const Detected& d, const SourceOptions& options) {
+  const std::string& f = d.format;
+  if (f == "rig-folder") {
+    TELEMESH_ASSIGN_OR_RETURN(auto src, RigFolderSource::Open(d.path));
+    OpenedSource out;
+    out.meta = RigFolderMeta(*src);
+    out.source = std::move(src);
+    return out;
+  }
+  if (f == "tum") return OpenTumFolder(d.path, options, false);
+  if (f == "icl-nuim") return OpenTumFolder(d.path, options, true);
+  if (f == "icl-nuim-poses") return OpenIclPoseFolder(d.path, options);
+  if (f == "7scenes") return Open7ScenesFolder(d.path, options);
+  if (f == "redwood") return OpenRedwoodFolder(d.path, options);
+  if (f == "opencv-xml") return OpenOpenCvXmlFolder(d.path, options);
+  if (f == "azure-kinect-mkv") return OpenAzureKinectMkv(d.path, options);
+  return OpenOrganizedPcd(d.path, options);
+}
+
 }  // namespace
 
 const std::vector<std::string>& SourceFormats() {
@@ -112,22 +131,9 @@ Expected<OpenedSource> OpenSourceWithMeta(const fs::path& path, const SourceOpti
     return MakeError(ErrorCode::kInvalidArgument, fmt::format("unknown source format '{}' (known: {})", d.format,
                                                               fmt::join(SourceFormats(), ", ")));
   }
-  const std::string& f = d.format;
-  if (f == "rig-folder") {
-    TELEMESH_ASSIGN_OR_RETURN(auto src, RigFolderSource::Open(d.path));
-    OpenedSource out;
-    out.meta = RigFolderMeta(*src);
-    out.source = std::move(src);
-    return out;
-  }
-  if (f == "tum") return OpenTumFolder(d.path, options, false);
-  if (f == "icl-nuim") return OpenTumFolder(d.path, options, true);
-  if (f == "icl-nuim-poses") return OpenIclPoseFolder(d.path, options);
-  if (f == "7scenes") return Open7ScenesFolder(d.path, options);
-  if (f == "redwood") return OpenRedwoodFolder(d.path, options);
-  if (f == "opencv-xml") return OpenOpenCvXmlFolder(d.path, options);
-  if (f == "azure-kinect-mkv") return OpenAzureKinectMkv(d.path, options);
-  return OpenOrganizedPcd(d.path, options);
+  TELEMESH_ASSIGN_OR_RETURN(OpenedSource out, OpenDetected(d, options));
+  if (d.path != path) out.meta.notes.insert(out.meta.notes.begin(), fmt::format("the sequence is in {}", d.path.string()));
+  return out;
 }
 
 Expected<std::unique_ptr<FrameSource>> OpenSource(const fs::path& path, const SourceOptions& options) {
