@@ -61,7 +61,7 @@ class FileListSource final : public IndexedSource {
     RGBDFrame& fr = out.frames[0];
     fr.sensor_id = 0;
     fr.t_capture_ns = f.t_ns;
-    TELEMESH_ASSIGN_OR_RETURN(fr.depth.raw, ReadDepthPng(f.depth));
+    TELEMESH_RETURN_IF_ERROR(ReadDepthPngInto(f.depth, fr.depth.raw));
     fr.depth.units_per_m = cal.depth_units_per_m;
     const PinholeIntrinsics& dk = cal.depth_camera.intrinsics;
     if (fr.depth.width() != dk.width || fr.depth.height() != dk.height) {
@@ -69,9 +69,10 @@ class FileListSource final : public IndexedSource {
                                                         f.depth.string(), fr.depth.width(), fr.depth.height(),
                                                         dk.width, dk.height));
     }
-    fr.color = ColorImage();
-    if (!f.color.empty()) {
-      TELEMESH_ASSIGN_OR_RETURN(fr.color, ReadColorImage(f.color));
+    if (f.color.empty()) {
+      fr.color = ColorImage();
+    } else {
+      TELEMESH_RETURN_IF_ERROR(ReadColorImageInto(f.color, fr.color));
       const PinholeIntrinsics& ck = cal.color_camera.intrinsics;
       if (fr.color.width() != ck.width || fr.color.height() != ck.height) {
         return MakeError(ErrorCode::kCorrupt, fmt::format("{}: colour is {} x {}, but the sequence is {} x {}",
@@ -79,14 +80,16 @@ class FileListSource final : public IndexedSource {
                                                           ck.width, ck.height));
       }
     }
-    fr.mask = MaskImage();
-    if (!f.mask.empty()) {
+    if (f.mask.empty()) {
+      fr.mask = MaskImage();
+    } else {
       if (mask_kind_ == MaskKind::kPng) {
         TELEMESH_ASSIGN_OR_RETURN(fr.mask, ReadMaskPng(f.mask));
       } else {
         // JPEG masks are lossy: threshold at half intensity (the artefacts stay far from 128).
-        TELEMESH_ASSIGN_OR_RETURN(ColorImage m, ReadColorImage(f.mask));
-        fr.mask = MaskImage(m.width(), m.height());
+        TELEMESH_RETURN_IF_ERROR(ReadColorImageInto(f.mask, mask_scratch_));
+        const ColorImage& m = mask_scratch_;
+        fr.mask.Resize(m.width(), m.height());
         for (std::size_t p = 0; p < m.size(); ++p) fr.mask.data()[p] = m.data()[p].r >= 128 ? 255 : 0;
       }
       if (fr.mask.width() != fr.depth.width() || fr.mask.height() != fr.depth.height()) {
@@ -104,6 +107,7 @@ class FileListSource final : public IndexedSource {
   std::vector<FrameFiles> frames_;
   MaskKind mask_kind_;
   std::size_t next_ = 0;
+  mutable ColorImage mask_scratch_;  // decoded JPEG mask, reused (Read is logically const)
 };
 
 bool IsFile(const fs::path& p) {

@@ -31,6 +31,12 @@ Expected<ColorImage> DecodePngRgb(std::span<const std::uint8_t> bytes);
 // 8-bit single-channel PNG (masks, labels); RGB input is refused.
 Expected<Image<std::uint8_t>> DecodePngGray8(std::span<const std::uint8_t> bytes);
 
+// The same decoders into a caller's image, reusing its allocation when it is big enough (per-frame buffers,
+// PITFALLS.md: first touch of fresh memory is expensive here). On error `out` holds unspecified pixels.
+Status DecodePngGray16Into(std::span<const std::uint8_t> bytes, Image<std::uint16_t>& out);
+Status DecodePngRgbInto(std::span<const std::uint8_t> bytes, ColorImage& out);
+Status DecodeJpegInto(std::span<const std::uint8_t> bytes, ColorImage& out);
+
 // zlib level 0-9; 1 is fast enough for live recording.
 Expected<std::vector<std::uint8_t>> EncodePng(ImageView<const std::uint16_t> image, int level = 6);
 Expected<std::vector<std::uint8_t>> EncodePng(ImageView<const std::uint8_t> image, int level = 6);
@@ -45,6 +51,9 @@ Expected<std::vector<std::uint8_t>> EncodeJpeg(ImageView<const Rgb8> image, int 
 Expected<Image<std::uint16_t>> ReadDepthPng(const std::filesystem::path& path);
 Expected<ColorImage> ReadColorImage(const std::filesystem::path& path);
 Expected<Image<std::uint8_t>> ReadMaskPng(const std::filesystem::path& path);
+// File helpers that reuse `out`'s allocation; errors name the file.
+Status ReadDepthPngInto(const std::filesystem::path& path, Image<std::uint16_t>& out);
+Status ReadColorImageInto(const std::filesystem::path& path, ColorImage& out);
 Status WriteDepthPng(const std::filesystem::path& path, ImageView<const std::uint16_t> image, int level = 6);
 Status WriteMaskPng(const std::filesystem::path& path, ImageView<const std::uint8_t> image, int level = 6);
 Status WriteColorImage(const std::filesystem::path& path, ImageView<const Rgb8> image, int jpeg_quality = 90);

@@ -47,6 +47,28 @@ Expected<Image<std::uint8_t>> ReadMaskPng(const fs::path& path) {
   return Named(path, DecodePngGray8(bytes));
 }
 
+namespace {
+
+Status NamedStatus(const fs::path& path, Status st) {
+  if (!st) return Unexpected(st.error().WithContext(path.string()));
+  return {};
+}
+
+}  // namespace
+
+Status ReadDepthPngInto(const fs::path& path, Image<std::uint16_t>& out) {
+  TELEMESH_ASSIGN_OR_RETURN(auto bytes, ReadFileBytes(path));
+  return NamedStatus(path, DecodePngGray16Into(bytes, out));
+}
+
+Status ReadColorImageInto(const fs::path& path, ColorImage& out) {
+  TELEMESH_ASSIGN_OR_RETURN(auto bytes, ReadFileBytes(path));
+  const std::string ext = LowerExtension(path);
+  const bool jpeg = ext == ".jpg" || ext == ".jpeg" ||
+                    (ext != ".png" && bytes.size() >= 2 && bytes[0] == 0xFF && bytes[1] == 0xD8);
+  return NamedStatus(path, jpeg ? DecodeJpegInto(bytes, out) : DecodePngRgbInto(bytes, out));
+}
+
 Status WriteDepthPng(const fs::path& path, ImageView<const std::uint16_t> image, int level) {
   return Write(path, EncodePng(image, level));
 }

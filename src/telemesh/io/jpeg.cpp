@@ -20,7 +20,7 @@ struct TjHandle {
 
 }  // namespace
 
-Expected<ColorImage> DecodeJpeg(std::span<const std::uint8_t> bytes) {
+Status DecodeJpegInto(std::span<const std::uint8_t> bytes, ColorImage& image) {
   if (bytes.size() < 4 || bytes[0] != 0xFF || bytes[1] != 0xD8) {
     return MakeError(ErrorCode::kCorrupt, "not a JPEG file (no SOI marker)");
   }
@@ -31,7 +31,10 @@ Expected<ColorImage> DecodeJpeg(std::span<const std::uint8_t> bytes) {
                           &colorspace) != 0) {
     return MakeError(ErrorCode::kCorrupt, fmt::format("bad JPEG header: {}", tjGetErrorStr2(tj.h)));
   }
-  TELEMESH_ASSIGN_OR_RETURN(ColorImage image, ColorImage::Allocate(width, height));
+  if (width <= 0 || height <= 0 || static_cast<std::int64_t>(width) * height > kMaxImagePixels) {
+    return MakeError(ErrorCode::kOutOfRange, fmt::format("JPEG of {} x {} pixels exceeds the limit of 2^28 pixels", width, height));
+  }
+  image.Resize(width, height);  // keeps the allocation when it is big enough (per-frame reuse)
   if (tjDecompress2(tj.h, bytes.data(), static_cast<unsigned long>(bytes.size()),
                     reinterpret_cast<unsigned char*>(image.data()), width, width * 3, height, TJPF_RGB,
                     TJFLAG_ACCURATEDCT) != 0) {
@@ -40,6 +43,12 @@ Expected<ColorImage> DecodeJpeg(std::span<const std::uint8_t> bytes) {
       return MakeError(ErrorCode::kCorrupt, fmt::format("bad JPEG data: {}", tjGetErrorStr2(tj.h)));
     }
   }
+  return {};
+}
+
+Expected<ColorImage> DecodeJpeg(std::span<const std::uint8_t> bytes) {
+  ColorImage image;
+  TELEMESH_RETURN_IF_ERROR(DecodeJpegInto(bytes, image));
   return image;
 }
 

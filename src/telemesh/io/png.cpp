@@ -64,9 +64,10 @@ bool ReadRows(png_structp png, png_bytep* rows) {
   return true;
 }
 
-}  // namespace
-
-Expected<DecodedPng> DecodePng(std::span<const std::uint8_t> bytes) {
+// DecodePng, writing 16-bit gray or 8-bit RGB into `reuse16` / `reuse_rgb` when given (their allocations are kept
+// when big enough: per-frame buffers are reused, see PITFALLS.md), else into the result.
+Expected<DecodedPng> DecodePngImpl(std::span<const std::uint8_t> bytes, Image<std::uint16_t>* reuse16,
+                                   ColorImage* reuse_rgb) {
   if (bytes.size() < 8 || png_sig_cmp(bytes.data(), 0, 8) != 0) {
     return MakeError(ErrorCode::kCorrupt, "not a PNG file (bad signature)");
   }
@@ -100,16 +101,18 @@ Expected<DecodedPng> DecodePng(std::span<const std::uint8_t> bytes) {
   std::vector<std::uint16_t> rgb16;  // 16-bit RGB, reduced to 8 bits after decoding
   if (h.channels == 1 && h.bit_depth == 16) {
     out.channels = 1;
-    out.gray16 = Image<std::uint16_t>(width, height);
-    for (int y = 0; y < height; ++y) rows[static_cast<std::size_t>(y)] = reinterpret_cast<png_bytep>(&out.gray16(0, y));
+    Image<std::uint16_t>& dst = reuse16 ? *reuse16 : out.gray16;
+    dst.Resize(width, height);
+    for (int y = 0; y < height; ++y) rows[static_cast<std::size_t>(y)] = reinterpret_cast<png_bytep>(&dst(0, y));
   } else if (h.channels == 1 && h.bit_depth == 8) {
     out.channels = 1;
     out.gray8 = Image<std::uint8_t>(width, height);
     for (int y = 0; y < height; ++y) rows[static_cast<std::size_t>(y)] = &out.gray8(0, y);
   } else if (h.channels == 3 && h.bit_depth == 8) {
     out.channels = 3;
-    out.rgb8 = ColorImage(width, height);
-    for (int y = 0; y < height; ++y) rows[static_cast<std::size_t>(y)] = reinterpret_cast<png_bytep>(&out.rgb8(0, y));
+    ColorImage& dst = reuse_rgb ? *reuse_rgb : out.rgb8;
+    dst.Resize(width, height);
+    for (int y = 0; y < height; ++y) rows[static_cast<std::size_t>(y)] = reinterpret_cast<png_bytep>(&dst(0, y));
   } else if (h.channels == 3 && h.bit_depth == 16) {
     out.channels = 3;
     out.bit_depth = 8;
@@ -132,6 +135,36 @@ Expected<DecodedPng> DecodePng(std::span<const std::uint8_t> bytes) {
     for (std::size_t i = 0; i < rgb16.size(); ++i) dst[i] = static_cast<std::uint8_t>(rgb16[i] >> 8);
   }
   return out;
+}
+
+}  // namespace
+
+Expected<DecodedPng> DecodePng(std::span<const std::uint8_t> bytes) { return DecodePngImpl(bytes, nullptr, nullptr); }
+
+Status DecodePngGray16Into(std::span<const std::uint8_t> bytes, Image<std::uint16_t>& out) {
+  TELEMESH_ASSIGN_OR_RETURN(DecodedPng png, DecodePngImpl(bytes, &out, nullptr));
+  if (png.channels != 1 || png.bit_depth != 16) {
+    return MakeError(ErrorCode::kUnsupported,
+                     fmt::format("expected a 16-bit gray PNG, found {} channel(s) at {} bits", png.channels,
+                                 png.bit_depth));
+  }
+  return {};
+}
+
+Status DecodePngRgbInto(std::span<const std::uint8_t> bytes, ColorImage& out) {
+  TELEMESH_ASSIGN_OR_RETURN(DecodedPng png, DecodePngImpl(bytes, nullptr, &out));
+  if (png.channels == 3 && png.rgb8.empty()) return {};  // decoded in place (8-bit RGB)
+  if (png.channels == 3) {
+    out = std::move(png.rgb8);  // 16-bit RGB reduced to 8 bits
+    return {};
+  }
+  if (png.bit_depth != 8) return MakeError(ErrorCode::kUnsupported, "expected a colour PNG, found 16-bit gray");
+  out.Resize(png.gray8.width(), png.gray8.height());
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    const std::uint8_t g = png.gray8.data()[i];
+    out.data()[i] = {g, g, g};
+  }
+  return {};
 }
 
 Expected<Image<std::uint16_t>> DecodePngGray16(std::span<const std::uint8_t> bytes) {
