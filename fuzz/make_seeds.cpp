@@ -84,6 +84,9 @@ int main(int argc, char** argv) {
   put_text("trajectory/redwood.log", "0 0 1\n1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n");
   put_text("trajectory/kitti.txt", "1 0 0 0 0 1 0 0 0 0 1 0\n");
   ColorImage tex(4, 4, Rgb8{200, 100, 50});
+  ColorImage photo(16, 8);
+  for (std::size_t i = 0; i < photo.size(); ++i) photo.data()[i] = {static_cast<std::uint8_t>(i * 3), 40, static_cast<std::uint8_t>(255 - i)};
+  put("jpeg/photo.jpg", io::EncodeJpeg(photo.view(), 80));
   put("glb/textured.glb", io::EncodeGlb(m, &tex));
   TriangleMesh pts = m;
   pts.triangles.clear();
