@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "telemesh/io/azure_kinect.hpp"
 #include "telemesh/io/datasets.hpp"
 #include "telemesh/io/file.hpp"
 #include "telemesh/io/image_codec.hpp"
@@ -76,7 +77,7 @@ struct DepthAccumulator {
   }
 };
 
-Status SampleDepth(FrameSource& src, int samples, PathInfo& info) {
+Status SampleDepth(FrameSource& src, int samples, PathInfo& info, bool skip_bad = false) {
   if (samples <= 0 || src.size() <= 0) return {};
   DepthAccumulator acc;
   const auto n = static_cast<std::size_t>(src.size());
@@ -86,10 +87,13 @@ Status SampleDepth(FrameSource& src, int samples, PathInfo& info) {
   auto* rig = dynamic_cast<RigFolderSource*>(&src);
   for (std::size_t s = 0; s < k; ++s) {
     const std::size_t i = k == 1 ? 0 : s * (n - 1) / (k - 1);
-    if (indexed) {
-      TELEMESH_RETURN_IF_ERROR(indexed->Read(i, set));
-    } else if (rig) {
-      TELEMESH_RETURN_IF_ERROR(rig->Read(i, set));
+    if (indexed || rig) {
+      const Status st = indexed ? indexed->Read(i, set) : rig->Read(i, set);
+      if (!st) {
+        if (!skip_bad) return st;
+        info.notes.push_back(fmt::format("depth sample skipped a bad frame: {}", st.error().message));
+        continue;
+      }
     } else {
       TELEMESH_ASSIGN_OR_RETURN(bool more, src.Next(set));
       if (!more) break;
@@ -111,7 +115,7 @@ Expected<PathInfo> DescribeSource(const fs::path& path, const DescribeOptions& o
   info.format = s.meta.format;
   info.rig = s.source->rig();
   info.notes = s.meta.notes;
-  TELEMESH_RETURN_IF_ERROR(SampleDepth(*s.source, opt.depth_sample_frames, info));
+  TELEMESH_RETURN_IF_ERROR(SampleDepth(*s.source, opt.depth_sample_frames, info, opt.skip_bad));
   info.meta = std::move(s.meta);
   // has_color / has_masks come from the file lists, which load_color=false emptied: ask again cheaply.
   if (opt.source.load_color || opt.source.load_masks) {
@@ -220,10 +224,25 @@ Expected<PathInfo> DescribeFile(const fs::path& path, const DescribeOptions& opt
     return info;
   }
   if (ext == ".mkv") {
-    info.kind = "unsupported";
-    info.format = "matroska";
-    info.notes.push_back("Azure Kinect .mkv recordings are not read by this build yet (FFmpeg reader not built)");
-    return info;
+    if (!AzureKinectMkvSupported()) {
+      info.kind = "unsupported";
+      info.format = "matroska";
+      info.notes.push_back("Azure Kinect .mkv recordings need FFmpeg (libavformat-dev), which this build lacks");
+      return info;
+    }
+    return DescribeSource(path, opt);
+  }
+  if (ext == ".json" && name == "calibration.json") {
+    // An Azure Kinect factory calibration: report it for the modes of the recording beside it, if any.
+    TELEMESH_ASSIGN_OR_RETURN(std::string text, ReadFileText(path, 1 << 24));
+    if (text.find("CalibrationInformation") != std::string::npos) {
+      TELEMESH_ASSIGN_OR_RETURN(SensorCalibration cal, ParseAzureKinectCalibration(text, 640, 576, 1280, 720, path.string()));
+      info.kind = "camera";
+      info.format = "azure-kinect-calibration";
+      info.rig.sensors.push_back(cal);
+      info.notes.push_back("Azure Kinect factory calibration, shown for depth NFOV unbinned (640 x 576) and colour 720p");
+      return info;
+    }
   }
   if (ext == ".json") {
     TELEMESH_ASSIGN_OR_RETURN(std::string text, ReadFileText(path, 1 << 24));
