@@ -177,8 +177,10 @@ void RegisterInfo(CLI::App& app) {
   auto args = std::make_shared<Args>();
   sub->add_option("path", args->path, "dataset folder, rig folder, or file (.pcd .ply .obj .glb .bin .png ...)")->required();
   sub->add_flag("--json", args->json, "print JSON instead of text");
-  sub->add_option("--format", args->format, "force the RGB-D source format (tum, 7scenes, redwood, ...)");
-  sub->add_option("--depth-frames", args->depth_frames, "frames sampled for the depth range (0: none)")->check(CLI::Range(0, 100000));
+  sub->add_option("--format", args->format, "force the RGB-D source format (tum, 7scenes, redwood, ...; default: detected)");
+  sub->add_option("--depth-frames", args->depth_frames, "frames sampled for the depth range (0: none)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 100000));
   sub->add_flag("--verify", args->verify, "read and decode every frame of an RGB-D source");
   sub->add_flag("--skip-bad", args->skip_bad, "with --verify: report frames that fail to read and carry on");
   sub->add_flag("--realtime", args->realtime, "with --verify: read at the recorded frame rate");

@@ -243,8 +243,9 @@ Status RigFolderSource::Read(std::size_t i, FrameSet& out) const {
 
 Expected<bool> RigFolderSource::Next(FrameSet& out) {
   if (next_ >= frame_starts_.size()) return false;
-  TELEMESH_RETURN_IF_ERROR(Read(next_, out));
-  ++next_;
+  // Advance first: a frame that fails to read is reported once, and the next call moves on (--skip-bad).
+  const std::size_t i = next_++;
+  TELEMESH_RETURN_IF_ERROR(Read(i, out));
   return true;
 }
 
