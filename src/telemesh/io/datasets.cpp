@@ -110,14 +110,6 @@ class FileListSource final : public IndexedSource {
   mutable ColorImage mask_scratch_;  // decoded JPEG mask, reused (Read is logically const)
 };
 
-bool IsFile(const fs::path& p) {
-  std::error_code ec;
-  return fs::is_regular_file(p, ec);
-}
-bool IsDir(const fs::path& p) {
-  std::error_code ec;
-  return fs::is_directory(p, ec);
-}
 
 Expected<std::vector<std::string>> ListNames(const fs::path& dir) {
   std::error_code ec;

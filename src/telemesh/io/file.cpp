@@ -12,15 +12,18 @@ namespace fs = std::filesystem;
 namespace {
 
 Error IoError(const fs::path& path, std::string_view what) {
-  return Error{ErrorCode::kIo, fmt::format("{}: {}: {}", path.string(), what, std::strerror(errno))};
+  return Error{ErrorCode::kIo,
+               fmt::format("{}: {}: {}", path.string(), what, std::strerror(errno))};
 }
 
 template <typename Container>
 Expected<Container> ReadWhole(const fs::path& path, std::uint64_t max_bytes) {
   std::error_code ec;
-  if (!fs::exists(path, ec)) return MakeError(ErrorCode::kNotFound, fmt::format("{}: no such file", path.string()));
+  if (!fs::exists(path, ec))
+    return MakeError(ErrorCode::kNotFound, fmt::format("{}: no such file", path.string()));
   if (fs::is_directory(path, ec)) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("{}: is a folder, not a file", path.string()));
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("{}: is a folder, not a file", path.string()));
   }
   std::FILE* f = std::fopen(path.c_str(), "rb");
   if (!f) return Unexpected(IoError(path, "cannot open"));
@@ -31,8 +34,8 @@ Expected<Container> ReadWhole(const fs::path& path, std::uint64_t max_bytes) {
     if (n == 0) break;
     if (out.size() + n > max_bytes) {
       std::fclose(f);
-      return MakeError(ErrorCode::kOutOfRange,
-                       fmt::format("{}: larger than the limit of {} bytes", path.string(), max_bytes));
+      return MakeError(ErrorCode::kOutOfRange, fmt::format("{}: larger than the limit of {} bytes",
+                                                           path.string(), max_bytes));
     }
     out.insert(out.end(), buf, buf + n);
   }
@@ -56,8 +59,8 @@ Status WriteFileAtomic(const fs::path& path, std::span<const std::uint8_t> bytes
   std::error_code ec;
   if (path.has_parent_path()) fs::create_directories(path.parent_path(), ec);
   if (ec) {
-    return MakeError(ErrorCode::kIo, fmt::format("{}: cannot create folder: {}", path.parent_path().string(),
-                                                 ec.message()));
+    return MakeError(ErrorCode::kIo, fmt::format("{}: cannot create folder: {}",
+                                                 path.parent_path().string(), ec.message()));
   }
   const fs::path tmp = path.string() + ".tmp";
   std::FILE* f = std::fopen(tmp.c_str(), "wb");
@@ -69,12 +72,25 @@ Status WriteFileAtomic(const fs::path& path, std::span<const std::uint8_t> bytes
     return Unexpected(IoError(tmp, "write failed"));
   }
   fs::rename(tmp, path, ec);
-  if (ec) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot rename into place: {}", path.string(), ec.message()));
+  if (ec)
+    return MakeError(ErrorCode::kIo,
+                     fmt::format("{}: cannot rename into place: {}", path.string(), ec.message()));
   return {};
 }
 
 Status WriteFileAtomic(const fs::path& path, std::string_view text) {
-  return WriteFileAtomic(path, std::span(reinterpret_cast<const std::uint8_t*>(text.data()), text.size()));
+  return WriteFileAtomic(
+      path, std::span(reinterpret_cast<const std::uint8_t*>(text.data()), text.size()));
+}
+
+bool IsFile(const fs::path& path) {
+  std::error_code ec;
+  return fs::is_regular_file(path, ec);
+}
+
+bool IsDir(const fs::path& path) {
+  std::error_code ec;
+  return fs::is_directory(path, ec);
 }
 
 }  // namespace telemesh::io

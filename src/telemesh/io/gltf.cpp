@@ -251,10 +251,7 @@ Expected<GltfMesh> DecodeGlb(std::span<const std::uint8_t> bytes) {
 }
 
 Expected<GltfMesh> ReadGlb(const std::filesystem::path& path) {
-  TELEMESH_ASSIGN_OR_RETURN(auto bytes, ReadFileBytes(path));
-  auto g = DecodeGlb(bytes);
-  if (!g) return Unexpected(g.error().WithContext(path.string()));
-  return g;
+  return DecodeFile(path, [](std::span<const std::uint8_t> bytes) { return DecodeGlb(bytes); });
 }
 
 }  // namespace telemesh::io

@@ -388,17 +388,11 @@ Expected<PcdCloud> DecodePcd(std::span<const std::uint8_t> bytes) {
 }
 
 Expected<PcdCloud> ReadPcd(const std::filesystem::path& path) {
-  TELEMESH_ASSIGN_OR_RETURN(auto bytes, ReadFileBytes(path));
-  auto c = DecodePcd(bytes);
-  if (!c) return Unexpected(c.error().WithContext(path.string()));
-  return c;
+  return DecodeFile(path, [](std::span<const std::uint8_t> bytes) { return DecodePcd(bytes); });
 }
 
 Expected<PcdHeader> ReadPcdHeader(const std::filesystem::path& path) {
-  TELEMESH_ASSIGN_OR_RETURN(auto bytes, ReadFileBytes(path));
-  auto h = ParsePcdHeader(bytes);
-  if (!h) return Unexpected(h.error().WithContext(path.string()));
-  return h;
+  return DecodeFile(path, [](std::span<const std::uint8_t> bytes) { return ParsePcdHeader(bytes); });
 }
 
 // ------------------------------------------------------------------------------------------------ writer

@@ -534,17 +534,11 @@ Expected<PlyData> DecodePly(std::span<const std::uint8_t> bytes) {
 }
 
 Expected<PlyData> ReadPly(const std::filesystem::path& path) {
-  TELEMESH_ASSIGN_OR_RETURN(auto bytes, ReadFileBytes(path));
-  auto d = DecodePly(bytes);
-  if (!d) return Unexpected(d.error().WithContext(path.string()));
-  return d;
+  return DecodeFile(path, [](std::span<const std::uint8_t> bytes) { return DecodePly(bytes); });
 }
 
 Expected<PlyHeader> ReadPlyHeader(const std::filesystem::path& path) {
-  TELEMESH_ASSIGN_OR_RETURN(auto bytes, ReadFileBytes(path));
-  auto h = ParsePlyHeader(bytes);
-  if (!h) return Unexpected(h.error().WithContext(path.string()));
-  return h;
+  return DecodeFile(path, [](std::span<const std::uint8_t> bytes) { return ParsePlyHeader(bytes); });
 }
 
 PointCloud PlyToCloud(const PlyData& ply) {

@@ -1,3 +1,4 @@
+#include "telemesh/io/file.hpp"
 #include "telemesh/io/source.hpp"
 
 #include <algorithm>
@@ -13,14 +14,6 @@ namespace telemesh::io {
 namespace fs = std::filesystem;
 namespace {
 
-bool IsFile(const fs::path& p) {
-  std::error_code ec;
-  return fs::is_regular_file(p, ec);
-}
-bool IsDir(const fs::path& p) {
-  std::error_code ec;
-  return fs::is_directory(p, ec);
-}
 
 std::string Lower(std::string s) {
   std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
