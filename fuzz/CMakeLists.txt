@@ -17,4 +17,5 @@ add_executable(fuzz_make_seeds make_seeds.cpp)
 target_link_libraries(fuzz_make_seeds PRIVATE telemesh::io)
 
 # `scripts/build --fuzz` builds this target: every fuzzer and what it needs, nothing else.
-add_custom_target(fuzzers DEPENDS fuzz_ply fuzz_pcd fuzz_png_depth fuzz_rig_json fuzz_opencv_xml fuzz_trajectory)
+get_property(_fuzzers GLOBAL PROPERTY TELEMESH_FUZZERS)
+add_custom_target(fuzzers DEPENDS ${_fuzzers})
