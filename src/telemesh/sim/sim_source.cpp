@@ -1,7 +1,7 @@
 #include "telemesh/sim/sim_source.hpp"
 
-#include <charconv>
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <cstdlib>
 
@@ -15,7 +15,8 @@ Expected<double> ParseNumber(std::string_view key, std::string_view value) {
   char* end = nullptr;
   const double v = std::strtod(s.c_str(), &end);
   if (s.empty() || end != s.c_str() + s.size() || !std::isfinite(v)) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("sim url: {}={} is not a number", key, value));
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("sim url: {}={} is not a number", key, value));
   }
   return v;
 }
@@ -23,26 +24,14 @@ Expected<double> ParseNumber(std::string_view key, std::string_view value) {
 Expected<bool> ParseBool(std::string_view key, std::string_view value) {
   if (value == "1" || value == "true" || value == "on") return true;
   if (value == "0" || value == "false" || value == "off") return false;
-  return MakeError(ErrorCode::kInvalidArgument, fmt::format("sim url: {}={} is not 0 or 1", key, value));
+  return MakeError(ErrorCode::kInvalidArgument,
+                   fmt::format("sim url: {}={} is not 0 or 1", key, value));
 }
 
-}  // namespace
-
-Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames) {
-  constexpr std::string_view kScheme = "sim://";
-  if (url.substr(0, kScheme.size()) != kScheme) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("'{}' does not start with sim://", url));
-  }
-  std::string_view rest = url.substr(kScheme.size());
-  const std::size_t q = rest.find('?');
-  const std::string_view scene = rest.substr(0, q);
-  if (scene != "studio") {
-    return MakeError(ErrorCode::kUnsupported,
-                     fmt::format("sim url: scene '{}' is not a studio (sim://room opens the room; terrain is not built)", scene));
-  }
-  StudioConfig c;
-  if (frames) *frames = -1;
-  std::string_view query = q == std::string_view::npos ? std::string_view() : rest.substr(q + 1);
+// Splits a query "k1=v1&k2=v2" and calls on_item(key, value) for each pair, stopping at the first
+// error.
+template <typename Item>
+Status ForEachQueryItem(std::string_view query, Item&& on_item) {
   while (!query.empty()) {
     const std::size_t amp = query.find('&');
     const std::string_view item = query.substr(0, amp);
@@ -50,51 +39,82 @@ Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames) {
     if (item.empty()) continue;
     const std::size_t eq = item.find('=');
     if (eq == std::string_view::npos) {
-      return MakeError(ErrorCode::kInvalidArgument, fmt::format("sim url: '{}' is not key=value", item));
+      return MakeError(ErrorCode::kInvalidArgument,
+                       fmt::format("sim url: '{}' is not key=value", item));
     }
     const std::string_view key = item.substr(0, eq), value = item.substr(eq + 1);
-    if (key == "rig") {
-      c.rig = std::string(value);
-    } else if (key == "profile") {
-      c.profile = std::string(value);
-    } else if (key == "motion") {
-      TELEMESH_ASSIGN_OR_RETURN(c.motion, ParseMotion(value));
-    } else if (key == "color") {
-      TELEMESH_ASSIGN_OR_RETURN(c.color, ParseColorMode(value));
-    } else if (key == "noise") {
-      TELEMESH_ASSIGN_OR_RETURN(c.noise, ParseBool(key, value));
-    } else if (key == "distortion") {
-      TELEMESH_ASSIGN_OR_RETURN(c.distortion, ParseBool(key, value));
-    } else {
-      TELEMESH_ASSIGN_OR_RETURN(const double v, ParseNumber(key, value));
-      if (key == "seed" && v >= 0) {
-        c.seed = static_cast<std::uint64_t>(v);
-      } else if (key == "people") {
-        c.people = static_cast<int>(v);
-      } else if (key == "height") {
-        c.height_m = v;
-      } else if (key == "fps") {
-        c.fps = v;
-      } else if (key == "jitter_ms") {
-        c.jitter_ms = v;
-      } else if (key == "offset_ms") {
-        c.offset_ms = v;
-      } else if (key == "perturb_rot_deg") {
-        c.perturb_rot_deg = v;
-      } else if (key == "perturb_trans_m") {
-        c.perturb_trans_m = v;
-      } else if (key == "frames") {
-        if (frames) *frames = static_cast<std::int64_t>(v);
-      } else {
-        return MakeError(ErrorCode::kInvalidArgument, fmt::format("sim url: unknown key '{}'", key));
-      }
-    }
+    TELEMESH_RETURN_IF_ERROR(on_item(key, value));
   }
+  return {};
+}
+
+}  // namespace
+
+Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames) {
+  constexpr std::string_view kScheme = "sim://";
+  if (url.substr(0, kScheme.size()) != kScheme) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("'{}' does not start with sim://", url));
+  }
+  std::string_view rest = url.substr(kScheme.size());
+  const std::size_t q = rest.find('?');
+  const std::string_view scene = rest.substr(0, q);
+  if (scene != "studio") {
+    return MakeError(
+        ErrorCode::kUnsupported,
+        fmt::format(
+            "sim url: scene '{}' is not a studio (sim://room opens the room; terrain is not built)",
+            scene));
+  }
+  StudioConfig c;
+  if (frames) *frames = -1;
+  std::string_view query = q == std::string_view::npos ? std::string_view() : rest.substr(q + 1);
+  TELEMESH_RETURN_IF_ERROR(
+      ForEachQueryItem(query, [&](std::string_view key, std::string_view value) -> Status {
+        if (key == "rig") {
+          c.rig = std::string(value);
+        } else if (key == "profile") {
+          c.profile = std::string(value);
+        } else if (key == "motion") {
+          TELEMESH_ASSIGN_OR_RETURN(c.motion, ParseMotion(value));
+        } else if (key == "color") {
+          TELEMESH_ASSIGN_OR_RETURN(c.color, ParseColorMode(value));
+        } else if (key == "noise") {
+          TELEMESH_ASSIGN_OR_RETURN(c.noise, ParseBool(key, value));
+        } else if (key == "distortion") {
+          TELEMESH_ASSIGN_OR_RETURN(c.distortion, ParseBool(key, value));
+        } else {
+          TELEMESH_ASSIGN_OR_RETURN(const double v, ParseNumber(key, value));
+          if (key == "seed" && v >= 0) {
+            c.seed = static_cast<std::uint64_t>(v);
+          } else if (key == "people") {
+            c.people = static_cast<int>(v);
+          } else if (key == "height") {
+            c.height_m = v;
+          } else if (key == "fps") {
+            c.fps = v;
+          } else if (key == "jitter_ms") {
+            c.jitter_ms = v;
+          } else if (key == "offset_ms") {
+            c.offset_ms = v;
+          } else if (key == "perturb_rot_deg") {
+            c.perturb_rot_deg = v;
+          } else if (key == "perturb_trans_m") {
+            c.perturb_trans_m = v;
+          } else if (key == "frames") {
+            if (frames) *frames = static_cast<std::int64_t>(v);
+          } else {
+            return MakeError(ErrorCode::kInvalidArgument,
+                             fmt::format("sim url: unknown key '{}'", key));
+          }
+        }
+        return {};
+      }));
   return c;
 }
 
-Expected<std::unique_ptr<SimSource>> SimSource::Create(const StudioConfig& config, std::int64_t frames,
-                                                       const Parallel& pool) {
+Expected<std::unique_ptr<SimSource>> SimSource::Create(const StudioConfig& config,
+                                                       std::int64_t frames, const Parallel& pool) {
   std::unique_ptr<SimSource> s(new SimSource());
   TELEMESH_ASSIGN_OR_RETURN(s->studio_, Studio::Create(config, pool));
   s->frames_ = frames < 0 ? -1 : frames;
@@ -111,11 +131,12 @@ Expected<bool> SimSource::Next(FrameSet& out) {
 
 std::string SimSource::Describe() const {
   const StudioConfig& c = studio_->config();
-  return fmt::format("simulated studio, rig {}, {} sensors, profile {}, motion {}, seed {}", c.rig, rig().size(),
-                     c.profile, MotionName(c.motion), c.seed);
+  return fmt::format("simulated studio, rig {}, {} sensors, profile {}, motion {}, seed {}", c.rig,
+                     rig().size(), c.profile, MotionName(c.motion), c.seed);
 }
 
-Expected<std::unique_ptr<RoomSource>> RoomSource::Create(const RoomScanConfig& config, std::int64_t frames,
+Expected<std::unique_ptr<RoomSource>> RoomSource::Create(const RoomScanConfig& config,
+                                                         std::int64_t frames,
                                                          const Parallel& pool) {
   std::unique_ptr<RoomSource> s(new RoomSource());
   TELEMESH_ASSIGN_OR_RETURN(s->scan_, RoomScan::Create(config, pool));
@@ -145,40 +166,37 @@ Expected<bool> RoomSource::Next(FrameSet& out) {
 }
 
 std::string RoomSource::Describe() const {
-  return fmt::format("simulated room scan, hand-held {}, seed {}", scan_->config().profile, scan_->config().seed);
+  return fmt::format("simulated room scan, hand-held {}, seed {}", scan_->config().profile,
+                     scan_->config().seed);
 }
 
 namespace {
 
-Expected<std::unique_ptr<FrameSource>> OpenRoomSource(std::string_view query, const Parallel& pool) {
+Expected<std::unique_ptr<FrameSource>> OpenRoomSource(std::string_view query,
+                                                      const Parallel& pool) {
   RoomScanConfig c;
   std::int64_t frames = -1;
-  while (!query.empty()) {
-    const std::size_t amp = query.find('&');
-    const std::string_view item = query.substr(0, amp);
-    query = amp == std::string_view::npos ? std::string_view() : query.substr(amp + 1);
-    if (item.empty()) continue;
-    const std::size_t eq = item.find('=');
-    if (eq == std::string_view::npos) {
-      return MakeError(ErrorCode::kInvalidArgument, fmt::format("sim url: '{}' is not key=value", item));
-    }
-    const std::string_view key = item.substr(0, eq), value = item.substr(eq + 1);
-    if (key == "profile") {
-      c.profile = std::string(value);
-    } else if (key == "noise") {
-      TELEMESH_ASSIGN_OR_RETURN(c.noise, ParseBool(key, value));
-    } else if (key == "distortion") {
-      TELEMESH_ASSIGN_OR_RETURN(c.distortion, ParseBool(key, value));
-    } else if (key == "seed" || key == "fps" || key == "frames") {
-      TELEMESH_ASSIGN_OR_RETURN(const double v, ParseNumber(key, value));
-      if (key == "seed") c.seed = static_cast<std::uint64_t>(std::max(0.0, v));
-      if (key == "fps") c.fps = v;
-      if (key == "frames") frames = static_cast<std::int64_t>(v);
-    } else {
-      return MakeError(ErrorCode::kInvalidArgument, fmt::format("sim url: unknown key '{}' for the room", key));
-    }
-  }
-  TELEMESH_ASSIGN_OR_RETURN(std::unique_ptr<RoomSource> source, RoomSource::Create(c, frames, pool));
+  TELEMESH_RETURN_IF_ERROR(
+      ForEachQueryItem(query, [&](std::string_view key, std::string_view value) -> Status {
+        if (key == "profile") {
+          c.profile = std::string(value);
+        } else if (key == "noise") {
+          TELEMESH_ASSIGN_OR_RETURN(c.noise, ParseBool(key, value));
+        } else if (key == "distortion") {
+          TELEMESH_ASSIGN_OR_RETURN(c.distortion, ParseBool(key, value));
+        } else if (key == "seed" || key == "fps" || key == "frames") {
+          TELEMESH_ASSIGN_OR_RETURN(const double v, ParseNumber(key, value));
+          if (key == "seed") c.seed = static_cast<std::uint64_t>(std::max(0.0, v));
+          if (key == "fps") c.fps = v;
+          if (key == "frames") frames = static_cast<std::int64_t>(v);
+        } else {
+          return MakeError(ErrorCode::kInvalidArgument,
+                           fmt::format("sim url: unknown key '{}' for the room", key));
+        }
+        return {};
+      }));
+  TELEMESH_ASSIGN_OR_RETURN(std::unique_ptr<RoomSource> source,
+                            RoomSource::Create(c, frames, pool));
   return std::unique_ptr<FrameSource>(std::move(source));
 }
 
@@ -190,7 +208,8 @@ Expected<std::unique_ptr<FrameSource>> OpenSimSource(std::string_view url, const
   }
   std::int64_t frames = -1;
   TELEMESH_ASSIGN_OR_RETURN(StudioConfig config, ParseSimUrl(url, &frames));
-  TELEMESH_ASSIGN_OR_RETURN(std::unique_ptr<SimSource> source, SimSource::Create(config, frames, pool));
+  TELEMESH_ASSIGN_OR_RETURN(std::unique_ptr<SimSource> source,
+                            SimSource::Create(config, frames, pool));
   return std::unique_ptr<FrameSource>(std::move(source));
 }
 
