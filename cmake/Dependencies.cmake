@@ -9,6 +9,7 @@ find_package(PNG REQUIRED)
 find_package(JPEG REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(Threads REQUIRED)
+find_package(meshoptimizer REQUIRED)  # meshing: decimation
 
 if(TELEMESH_TESTS AND NOT TELEMESH_FUZZ)
   find_package(GTest REQUIRED)

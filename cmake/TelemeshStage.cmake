@@ -35,6 +35,7 @@ function(telemesh_add_test name)
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} telemesh_test_support GTest::gtest GTest::gmock GTest::gtest_main)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
                        PROPERTIES LABELS unit ENVIRONMENT "TELEMESH_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+  set_property(GLOBAL APPEND PROPERTY TELEMESH_UNIT_TESTS ${name})
 endfunction()
 
 # telemesh_add_bench(NAME SOURCES ... LIBS ...): one Google Benchmark executable.

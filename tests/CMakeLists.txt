@@ -14,3 +14,7 @@ foreach(dir IN LISTS _test_dirs)
     add_subdirectory(${dir})
   endif()
 endforeach()
+
+# Every GoogleTest executable, and nothing else: the sanitizer pass of scripts/test builds only this.
+get_property(_unit_tests GLOBAL PROPERTY TELEMESH_UNIT_TESTS)
+add_custom_target(unit_tests DEPENDS ${_unit_tests})

@@ -1,0 +1,245 @@
+#include "telemesh/fusion/point_volume.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <fmt/format.h>
+
+namespace telemesh::fusion {
+namespace {
+
+int FloorDiv(int a, int b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
+
+// A block-aligned dense box of voxels: voxel (i, j, k) of the box is global voxel origin + (i, j, k).
+struct DenseBox {
+  int ox = 0, oy = 0, oz = 0;
+  int nx = 0, ny = 0, nz = 0;
+  std::size_t size() const {
+    return static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny) *
+           static_cast<std::size_t>(nz);
+  }
+  std::size_t Index(int i, int j, int k) const {
+    return (static_cast<std::size_t>(k) * static_cast<std::size_t>(ny) +
+            static_cast<std::size_t>(j)) *
+               static_cast<std::size_t>(nx) +
+           static_cast<std::size_t>(i);
+  }
+};
+
+Expected<DenseBox> BoxAround(std::span<const Eigen::Vector3f> points, float voxel_m, int margin) {
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max());
+  Eigen::Vector3f hi = Eigen::Vector3f::Constant(std::numeric_limits<float>::lowest());
+  for (std::size_t n = 0; n < points.size(); ++n) {
+    const Eigen::Vector3f& p = points[n];
+    if (!p.allFinite()) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       fmt::format("point volume: point {} is not finite ({}, {}, {})", n, p.x(),
+                                   p.y(), p.z()));
+    }
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  const float extent = (hi - lo).maxCoeff() / voxel_m;
+  if (extent > 1e6f) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("point volume: the points span {:.1f} m, too wide for {} m voxels",
+                                 (hi - lo).maxCoeff(), voxel_m));
+  }
+  DenseBox box;
+  const auto axis = [&](float a, float b, int& origin, int& n) {
+    const int first = static_cast<int>(std::floor(a / voxel_m + 0.5f)) - margin;
+    const int last = static_cast<int>(std::floor(b / voxel_m + 0.5f)) + margin;
+    origin = FloorDiv(first, kBlockSide) * kBlockSide;
+    n = (FloorDiv(last, kBlockSide) + 1) * kBlockSide - origin;
+  };
+  axis(lo.x(), hi.x(), box.ox, box.nx);
+  axis(lo.y(), hi.y(), box.oy, box.ny);
+  axis(lo.z(), hi.z(), box.oz, box.nz);
+  const auto voxels = static_cast<std::int64_t>(box.size());
+  if (voxels > kMaxDenseVoxels) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("point volume: the points' box is {}x{}x{} voxels of {} m ({:.2f} x "
+                                 "{:.2f} x {:.2f} m), more than the {} voxels allowed; use a larger "
+                                 "voxel or crop the points",
+                                 box.nx, box.ny, box.nz, voxel_m, hi.x() - lo.x(), hi.y() - lo.y(),
+                                 hi.z() - lo.z(), kMaxDenseVoxels));
+  }
+  return box;
+}
+
+// One [1 2 1]/4 pass along axis `a` (0 x, 1 y, 2 z) from `in` to `out`; the box's outer layer is
+// treated as zero beyond.
+void BlurAxis(const DenseBox& box, const std::vector<float>& in, std::vector<float>& out, int a) {
+  const std::ptrdiff_t stride =
+      a == 0 ? 1 : (a == 1 ? box.nx : static_cast<std::ptrdiff_t>(box.nx) * box.ny);
+  const int n = a == 0 ? box.nx : (a == 1 ? box.ny : box.nz);
+  for (int k = 0; k < box.nz; ++k) {
+    for (int j = 0; j < box.ny; ++j) {
+      for (int i = 0; i < box.nx; ++i) {
+        const int c = a == 0 ? i : (a == 1 ? j : k);
+        const std::size_t idx = box.Index(i, j, k);
+        const float prev = c > 0 ? in[static_cast<std::size_t>(static_cast<std::ptrdiff_t>(idx) - stride)] : 0.0f;
+        const float next =
+            c + 1 < n ? in[static_cast<std::size_t>(static_cast<std::ptrdiff_t>(idx) + stride)] : 0.0f;
+        out[idx] = 0.25f * prev + 0.5f * in[idx] + 0.25f * next;
+      }
+    }
+  }
+}
+
+// Copies every block of the box in which `active(index)` holds for some voxel into the volume,
+// with tsdf from `tsdf(index)` and weight from `weight(index)`.
+template <typename Active, typename Tsdf, typename Weight>
+std::vector<BlockIndex> CopyBlocks(const DenseBox& box, TsdfVolume& volume, Active active,
+                                   Tsdf tsdf, Weight weight) {
+  std::vector<BlockIndex> written;
+  for (int bz = 0; bz < box.nz / kBlockSide; ++bz) {
+    for (int by = 0; by < box.ny / kBlockSide; ++by) {
+      for (int bx = 0; bx < box.nx / kBlockSide; ++bx) {
+        bool any = false;
+        for (int z = 0; z < kBlockSide && !any; ++z) {
+          for (int y = 0; y < kBlockSide && !any; ++y) {
+            const std::size_t row =
+                box.Index(bx * kBlockSide, by * kBlockSide + y, bz * kBlockSide + z);
+            for (int x = 0; x < kBlockSide; ++x) {
+              if (active(row + static_cast<std::size_t>(x))) {
+                any = true;
+                break;
+              }
+            }
+          }
+        }
+        if (!any) continue;
+        const BlockIndex b{box.ox / kBlockSide + bx, box.oy / kBlockSide + by,
+                           box.oz / kBlockSide + bz};
+        TsdfBlock& block = volume.Allocate(b);
+        for (int z = 0; z < kBlockSide; ++z) {
+          for (int y = 0; y < kBlockSide; ++y) {
+            const std::size_t row =
+                box.Index(bx * kBlockSide, by * kBlockSide + y, bz * kBlockSide + z);
+            for (int x = 0; x < kBlockSide; ++x) {
+              TsdfVoxel& v =
+                  block.voxels[static_cast<std::size_t>((z * kBlockSide + y) * kBlockSide + x)];
+              v.tsdf = tsdf(row + static_cast<std::size_t>(x));
+              v.weight = weight(row + static_cast<std::size_t>(x));
+            }
+          }
+        }
+        written.push_back(b);
+      }
+    }
+  }
+  std::sort(written.begin(), written.end());
+  return written;
+}
+
+}  // namespace
+
+Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const Eigen::Vector3f> points,
+                                                       const OccupancyConfig& config,
+                                                       TsdfVolume& volume,
+                                                       PointVolumeScratch& scratch) {
+  volume.Clear();
+  if (points.empty()) return std::vector<BlockIndex>{};
+  const float voxel = volume.config().voxel_m;
+  TELEMESH_ASSIGN_OR_RETURN(DenseBox box, BoxAround(points, voxel, config.smoothing_passes + 2));
+  std::vector<float>& f = scratch.field;
+  std::vector<float>& tmp = scratch.weight_or_dist;
+  f.assign(box.size(), 0.0f);
+  const float inv = 1.0f / voxel;
+  for (const Eigen::Vector3f& p : points) {
+    const int i = static_cast<int>(std::floor(p.x() * inv + 0.5f)) - box.ox;
+    const int j = static_cast<int>(std::floor(p.y() * inv + 0.5f)) - box.oy;
+    const int k = static_cast<int>(std::floor(p.z() * inv + 0.5f)) - box.oz;
+    f[box.Index(i, j, k)] = 1.0f;
+  }
+  if (config.smoothing_passes > 0) {
+    tmp.resize(box.size());
+    for (int pass = 0; pass < config.smoothing_passes; ++pass) {
+      BlurAxis(box, f, tmp, 0);
+      BlurAxis(box, tmp, f, 1);
+      BlurAxis(box, f, tmp, 2);
+      f.swap(tmp);
+    }
+  }
+  const float iso = config.iso;
+  if (config.smoothing_passes == 0) {
+    // Raw occupancy has no support around occupied voxels: activate the blocks next to them too,
+    // through a one-voxel dilation into the second buffer.
+    tmp.assign(box.size(), 0.0f);
+    for (int k = 1; k + 1 < box.nz; ++k) {
+      for (int j = 1; j + 1 < box.ny; ++j) {
+        for (int i = 1; i + 1 < box.nx; ++i) {
+          if (f[box.Index(i, j, k)] <= 0) continue;
+          for (int dz = -1; dz <= 1; ++dz)
+            for (int dy = -1; dy <= 1; ++dy)
+              for (int dx = -1; dx <= 1; ++dx) tmp[box.Index(i + dx, j + dy, k + dz)] = 1.0f;
+        }
+      }
+    }
+    return CopyBlocks(
+        box, volume, [&](std::size_t idx) { return tmp[idx] > 0; },
+        [&](std::size_t idx) { return std::clamp(iso - f[idx], -1.0f, 1.0f); },
+        [](std::size_t) { return 1.0f; });
+  }
+  return CopyBlocks(
+      box, volume, [&](std::size_t idx) { return f[idx] > 0; },
+      [&](std::size_t idx) { return std::clamp(iso - f[idx], -1.0f, 1.0f); },
+      [](std::size_t) { return 1.0f; });
+}
+
+Expected<std::vector<BlockIndex>> BuildHoppeVolume(std::span<const Eigen::Vector3f> points,
+                                                   std::span<const Eigen::Vector3f> normals,
+                                                   const HoppeConfig& config, TsdfVolume& volume,
+                                                   PointVolumeScratch& scratch) {
+  volume.Clear();
+  if (normals.size() != points.size()) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("hoppe volume: {} normals for {} points", normals.size(),
+                                 points.size()));
+  }
+  if (points.empty()) return std::vector<BlockIndex>{};
+  const float voxel = volume.config().voxel_m;
+  const int band = std::max(1, config.band_voxels);
+  TELEMESH_ASSIGN_OR_RETURN(DenseBox box, BoxAround(points, voxel, band + 1));
+  std::vector<float>& sd = scratch.field;
+  std::vector<float>& d2 = scratch.weight_or_dist;
+  const float kFar = std::numeric_limits<float>::infinity();
+  sd.assign(box.size(), 0.0f);
+  d2.assign(box.size(), kFar);
+  const float inv = 1.0f / voxel;
+  const float max_tangential2 = std::pow(config.max_tangential * voxel, 2.0f);
+  for (std::size_t n = 0; n < points.size(); ++n) {
+    const Eigen::Vector3f& p = points[n];
+    const Eigen::Vector3f& nrm = normals[n];
+    const int ci = static_cast<int>(std::floor(p.x() * inv + 0.5f));
+    const int cj = static_cast<int>(std::floor(p.y() * inv + 0.5f));
+    const int ck = static_cast<int>(std::floor(p.z() * inv + 0.5f));
+    for (int k = ck - band; k <= ck + band; ++k) {
+      for (int j = cj - band; j <= cj + band; ++j) {
+        for (int i = ci - band; i <= ci + band; ++i) {
+          const Eigen::Vector3f x(static_cast<float>(i) * voxel, static_cast<float>(j) * voxel,
+                                  static_cast<float>(k) * voxel);
+          const Eigen::Vector3f diff = x - p;
+          const float dist2 = diff.squaredNorm();
+          const std::size_t idx = box.Index(i - box.ox, j - box.oy, k - box.oz);
+          if (dist2 >= d2[idx]) continue;
+          const float along = nrm.dot(diff);
+          if (dist2 - along * along > max_tangential2) continue;
+          d2[idx] = dist2;
+          sd[idx] = along;
+        }
+      }
+    }
+  }
+  const float inv_trunc = 1.0f / volume.config().truncation_m;
+  return CopyBlocks(
+      box, volume, [&](std::size_t idx) { return d2[idx] < kFar; },
+      [&](std::size_t idx) {
+        return d2[idx] < kFar ? std::clamp(sd[idx] * inv_trunc, -1.0f, 1.0f) : 1.0f;
+      },
+      [&](std::size_t idx) { return d2[idx] < kFar ? 1.0f : 0.0f; });
+}
+
+}  // namespace telemesh::fusion

@@ -1,0 +1,59 @@
+// Volumes built from point clouds instead of depth images, for the `occupancy` (seed 002) and `hoppe`
+// (seed 000, Hoppe et al. 1992) surface methods. Both stage the field in a dense grid over the
+// points' box (fast: no hashing per point), then copy the touched 8^3 blocks into a TsdfVolume, so
+// the same marching cubes meshes every method.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "telemesh/core/expected.hpp"
+#include "telemesh/core/parallel.hpp"
+#include "telemesh/fusion/tsdf_volume.hpp"
+
+namespace telemesh::fusion {
+
+struct OccupancyConfig {
+  // Binomial [1 2 1]/4 blur passes per axis over the 0/1 occupancy: 0 gives seed 002's raw
+  // occupancy (a voxel staircase); 1-2 give a smooth surface.
+  int smoothing_passes = 1;
+  float iso = 0.3f;  // the surface is where the blurred occupancy crosses this level
+};
+
+struct HoppeConfig {
+  int band_voxels = 2;            // each point writes the voxels within this many voxels of it
+  float max_tangential = 1.5f;    // in voxels: farther from the point along its tangent plane is
+                                  // beyond the sampled surface (Hoppe's rho + delta test)
+};
+
+// Dense staging buffers, reused between frames.
+struct PointVolumeScratch {
+  std::vector<float> field;
+  std::vector<float> weight_or_dist;  // occupancy: blur temp; hoppe: squared distance to nearest
+};
+
+// The largest staging grid accepted (voxels); a box larger than this is refused with an error that
+// gives its size, so a stray far point cannot allocate gigabytes.
+inline constexpr std::int64_t kMaxDenseVoxels = std::int64_t{1} << 27;
+
+// Clears `volume` and fills it with the occupancy field of `points` (world coordinates, voxel size
+// from the volume's config): tsdf = iso - blurred occupancy (negative inside), weight 1 wherever
+// the field is non-zero. Returns the blocks written.
+Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const Eigen::Vector3f> points,
+                                                       const OccupancyConfig& config,
+                                                       TsdfVolume& volume,
+                                                       PointVolumeScratch& scratch);
+
+// Clears `volume` and fills it with the signed distance to the tangent plane of the nearest point
+// (points with unit normals pointing out of the surface), divided by the volume's truncation, only
+// in the band around the points; voxels outside it stay unobserved, so marching cubes makes no
+// surface away from the data. Returns the blocks written.
+Expected<std::vector<BlockIndex>> BuildHoppeVolume(std::span<const Eigen::Vector3f> points,
+                                                   std::span<const Eigen::Vector3f> normals,
+                                                   const HoppeConfig& config, TsdfVolume& volume,
+                                                   PointVolumeScratch& scratch);
+
+}  // namespace telemesh::fusion

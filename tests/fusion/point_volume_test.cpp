@@ -1,0 +1,145 @@
+#include "telemesh/fusion/point_volume.hpp"
+
+#include <cmath>
+#include <numbers>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "telemesh/meshing/marching_cubes.hpp"
+
+namespace telemesh::fusion {
+namespace {
+
+// Points on a sphere with outward normals, about `spacing` apart (a Fibonacci lattice).
+void SampleSphere(float radius, float spacing, const Eigen::Vector3f& centre,
+                  std::vector<Eigen::Vector3f>& points, std::vector<Eigen::Vector3f>& normals) {
+  const auto n = static_cast<int>(4 * std::numbers::pi * radius * radius / (spacing * spacing));
+  const double golden = std::numbers::pi * (3.0 - std::sqrt(5.0));
+  for (int i = 0; i < n; ++i) {
+    const double z = 1.0 - 2.0 * (i + 0.5) / n;
+    const double r = std::sqrt(1.0 - z * z);
+    const Eigen::Vector3f d(static_cast<float>(r * std::cos(golden * i)),
+                            static_cast<float>(r * std::sin(golden * i)), static_cast<float>(z));
+    points.push_back(centre + radius * d);
+    normals.push_back(d);
+  }
+}
+
+struct RadialError {
+  double mean_abs = 0;
+  double max_abs = 0;
+};
+
+RadialError Radial(const TriangleMesh& mesh, const Eigen::Vector3f& centre, float radius) {
+  RadialError e;
+  for (const auto& p : mesh.positions) {
+    const double d = std::abs((p - centre).norm() - radius);
+    e.mean_abs += d;
+    e.max_abs = std::max(e.max_abs, d);
+  }
+  e.mean_abs /= static_cast<double>(std::max<std::size_t>(1, mesh.positions.size()));
+  return e;
+}
+
+const Eigen::Vector3f kCentre(0.13f, -0.41f, 1.7f);
+constexpr float kRadius = 0.25f;
+
+TEST(OccupancyVolume, MeshesTheSampledSurfaceWithinAboutAVoxel) {
+  std::vector<Eigen::Vector3f> points, normals;
+  SampleSphere(kRadius, 0.004f, kCentre, points, normals);
+  Parallel pool(2);
+  for (float voxel : {0.01f, 0.005f}) {
+    TsdfVolume volume({.voxel_m = voxel, .truncation_m = 4 * voxel});
+    PointVolumeScratch scratch;
+    auto blocks = BuildOccupancyVolume(points, {}, volume, scratch);
+    ASSERT_TRUE(blocks.has_value()) << blocks.error().message;
+    EXPECT_EQ(blocks->size(), volume.num_blocks());
+    const TriangleMesh mesh = meshing::ExtractMesh(volume, pool, *blocks, {.colors = false});
+    ASSERT_GT(mesh.num_triangles(), 1000u);
+    const RadialError e = Radial(mesh, kCentre, kRadius);
+    EXPECT_LT(e.max_abs, 1.7 * voxel) << "voxel " << voxel;
+    EXPECT_LT(e.mean_abs, 1.1 * voxel) << "voxel " << voxel;  // both sheets of the shell sit about a voxel off
+  }
+}
+
+TEST(OccupancyVolume, SmoothingRemovesTheStaircase) {
+  std::vector<Eigen::Vector3f> points, normals;
+  SampleSphere(kRadius, 0.003f, kCentre, points, normals);
+  Parallel pool(2);
+  // Area relative to the thin shell the occupancy encloses: a staircase surface has far more area
+  // than the smooth one (the L1 vs L2 length of a diagonal).
+  double area[2];
+  for (int passes : {0, 2}) {
+    TsdfVolume volume({.voxel_m = 0.01f, .truncation_m = 0.04f});
+    PointVolumeScratch scratch;
+    auto blocks =
+        BuildOccupancyVolume(points, {.smoothing_passes = passes, .iso = 0.2f}, volume, scratch);
+    ASSERT_TRUE(blocks.has_value());
+    area[passes ? 1 : 0] = meshing::ExtractMesh(volume, pool, *blocks, {.colors = false}).Area();
+  }
+  const double sphere = 4 * std::numbers::pi * kRadius * kRadius;
+  // Two sheets (outside and inside of the shell) in both cases; raw occupancy adds > 10 %.
+  EXPECT_NEAR(area[1] / (2 * sphere), 1.0, 0.1);
+  EXPECT_GT(area[0], area[1] * 1.1);
+}
+
+TEST(HoppeVolume, SignedDistanceToTangentPlanesIsSubVoxelAccurate) {
+  std::vector<Eigen::Vector3f> points, normals;
+  SampleSphere(kRadius, 0.004f, kCentre, points, normals);
+  Parallel pool(2);
+  for (float voxel : {0.01f, 0.005f}) {
+    TsdfVolume volume({.voxel_m = voxel, .truncation_m = 3 * voxel});
+    PointVolumeScratch scratch;
+    auto blocks = BuildHoppeVolume(points, normals, {}, volume, scratch);
+    ASSERT_TRUE(blocks.has_value()) << blocks.error().message;
+    const TriangleMesh mesh = meshing::ExtractMesh(volume, pool, *blocks, {.colors = false});
+    const RadialError e = Radial(mesh, kCentre, kRadius);
+    EXPECT_LT(e.mean_abs, 0.1 * voxel) << "voxel " << voxel;
+    EXPECT_LT(e.max_abs, 0.5 * voxel) << "voxel " << voxel;
+    // One sheet, closed: its area is the sphere's.
+    EXPECT_NEAR(mesh.Area() / (4 * std::numbers::pi * kRadius * kRadius), 1.0, 0.03);
+  }
+}
+
+TEST(HoppeVolume, NoSurfaceBeyondTheSampledPatch) {
+  // A flat square patch: the mesh must not extend more than a voxel past its edges.
+  std::vector<Eigen::Vector3f> points, normals;
+  for (int i = 0; i <= 100; ++i) {
+    for (int j = 0; j <= 100; ++j) {
+      points.push_back({0.003f * static_cast<float>(i), 0.003f * static_cast<float>(j), 1.0f});
+      normals.push_back({0, 0, -1});
+    }
+  }
+  Parallel pool(1);
+  TsdfVolume volume({.voxel_m = 0.01f, .truncation_m = 0.03f});
+  PointVolumeScratch scratch;
+  auto blocks = BuildHoppeVolume(points, normals, {}, volume, scratch);
+  ASSERT_TRUE(blocks.has_value());
+  const TriangleMesh mesh = meshing::ExtractMesh(volume, pool, *blocks, {.colors = false});
+  ASSERT_GT(mesh.num_triangles(), 100u);
+  const Aabb box = mesh.Bounds();
+  EXPECT_GT(box.min.x(), -0.011f);
+  EXPECT_LT(box.max.x(), 0.311f);
+  EXPECT_NEAR(box.min.z(), 1.0f, 1e-3f);
+  EXPECT_NEAR(box.max.z(), 1.0f, 1e-3f);
+  EXPECT_NEAR(mesh.Area(), 0.09, 0.02);
+}
+
+TEST(PointVolumes, RefuseHugeBoxesAndMismatchedNormals) {
+  std::vector<Eigen::Vector3f> points = {{0, 0, 0}, {100, 100, 0}};
+  TsdfVolume volume({.voxel_m = 0.005f, .truncation_m = 0.02f});
+  PointVolumeScratch scratch;
+  auto occ = BuildOccupancyVolume(points, {}, volume, scratch);
+  ASSERT_FALSE(occ.has_value());
+  EXPECT_NE(occ.error().message.find("voxels allowed"), std::string::npos) << occ.error().message;
+  std::vector<Eigen::Vector3f> normals = {{0, 0, 1}};
+  auto hop = BuildHoppeVolume(points, normals, {}, volume, scratch);
+  ASSERT_FALSE(hop.has_value());
+  EXPECT_NE(hop.error().message.find("1 normals for 2 points"), std::string::npos);
+  points[1].x() = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_FALSE(BuildOccupancyVolume(points, {}, volume, scratch).has_value());
+}
+
+}  // namespace
+}  // namespace telemesh::fusion
