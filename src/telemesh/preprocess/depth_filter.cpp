@@ -2,8 +2,209 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
+
+#include <fmt/format.h>
 
 namespace telemesh::preprocess {
+namespace {
+
+constexpr int kMaxRadius = 8;
+
+// exp(-t) for t in [0, kExpRange), sampled kExpSteps per unit; beyond it the weight is 0.
+constexpr int kExpSteps = 32;
+constexpr int kExpRange = 9;
+struct ExpTable {
+  std::array<float, kExpSteps * kExpRange> w;
+  ExpTable() {
+    for (std::size_t i = 0; i < w.size(); ++i) {
+      w[i] = std::exp(-(static_cast<float>(i) + 0.5f) / kExpSteps);
+    }
+  }
+  float operator()(float t) const {
+    const auto i = static_cast<std::size_t>(t * kExpSteps);
+    return i < w.size() ? w[i] : 0.0f;
+  }
+};
+const ExpTable& Exp() {
+  static const ExpTable table;
+  return table;
+}
+
+// Spatial Gaussian weights of a (2 r + 1)^2 window, row-major.
+std::array<float, (2 * kMaxRadius + 1) * (2 * kMaxRadius + 1)> SpatialWeights(int r, float sigma) {
+  std::array<float, (2 * kMaxRadius + 1) * (2 * kMaxRadius + 1)> w{};
+  const int side = 2 * r + 1;
+  for (int dy = -r; dy <= r; ++dy) {
+    for (int dx = -r; dx <= r; ++dx) {
+      w[static_cast<std::size_t>((dy + r) * side + dx + r)] =
+          std::exp(-static_cast<float>(dx * dx + dy * dy) / (2 * sigma * sigma));
+    }
+  }
+  return w;
+}
+
+// The shared body of the bilateral and joint bilateral filters; Guide is a no-op for the plain one.
+template <bool kJoint>
+void Bilateral(DepthImage& depth, const ColorImage* guide, const BilateralConfig& config,
+               Image<std::uint16_t>& scratch, const Parallel& pool) {
+  const int w = depth.width(), h = depth.height();
+  const int r = std::clamp(config.radius, 1, kMaxRadius);
+  const int side = 2 * r + 1;
+  const auto spatial = SpatialWeights(r, config.sigma_px);
+  const ExpTable& ex = Exp();
+  scratch = depth.raw;
+  const float to_m = 1.0f / depth.units_per_m;
+  const float inv_color = 1.0f / (2 * config.sigma_color * config.sigma_color);
+  pool.For(0, h, 8, [&](std::int64_t y0, std::int64_t y1) {
+    for (int y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+      for (int x = 0; x < w; ++x) {
+        const std::uint16_t c = scratch(x, y);
+        if (c == 0) continue;
+        const float z = static_cast<float>(c) * to_m;
+        const float sigma_raw = std::max(config.sigma_depth_m * z * z * depth.units_per_m, 0.5f);
+        const float inv_range = 1.0f / (2 * sigma_raw * sigma_raw);
+        Rgb8 cc{};
+        if constexpr (kJoint) cc = (*guide)(x, y);
+        float sum = 0, wsum = 0;
+        for (int dy = -r; dy <= r; ++dy) {
+          const int yy = y + dy;
+          if (yy < 0 || yy >= h) continue;
+          for (int dx = -r; dx <= r; ++dx) {
+            const int xx = x + dx;
+            if (xx < 0 || xx >= w) continue;
+            const std::uint16_t n = scratch(xx, yy);
+            if (n == 0) continue;
+            const float diff = static_cast<float>(n) - static_cast<float>(c);
+            float t = diff * diff * inv_range;
+            if constexpr (kJoint) {
+              const Rgb8 nc = (*guide)(xx, yy);
+              const float dr = static_cast<float>(nc.r) - static_cast<float>(cc.r);
+              const float dg = static_cast<float>(nc.g) - static_cast<float>(cc.g);
+              const float db = static_cast<float>(nc.b) - static_cast<float>(cc.b);
+              t += (dr * dr + dg * dg + db * db) * inv_color;
+            }
+            const float wt = spatial[static_cast<std::size_t>((dy + r) * side + dx + r)] * ex(t);
+            sum += wt * static_cast<float>(n);
+            wsum += wt;
+          }
+        }
+        // wsum > 0: the centre pixel always votes with weight spatial(0) * exp(0).
+        depth.raw(x, y) = static_cast<std::uint16_t>(std::lround(sum / wsum));
+      }
+    }
+  });
+}
+
+}  // namespace
+
+std::int64_t GateDepth(DepthImage& depth, float min_m, float max_m) {
+  const auto lo = static_cast<std::uint32_t>(std::max(0.0f, min_m * depth.units_per_m));
+  const std::uint32_t hi = max_m > 0 ? static_cast<std::uint32_t>(max_m * depth.units_per_m)
+                                     : std::uint32_t{0xFFFF};
+  std::int64_t removed = 0;
+  for (std::uint16_t& d : depth.raw.pixels()) {
+    if (d != 0 && (d < lo || d > hi)) {
+      d = 0;
+      ++removed;
+    }
+  }
+  return removed;
+}
+
+std::int64_t FillHoles(DepthImage& depth, const HoleFillConfig& config,
+                       Image<std::uint16_t>& scratch, const Parallel& pool) {
+  const int w = depth.width(), h = depth.height();
+  const int r = std::clamp(config.radius, 1, kMaxRadius);
+  const int side = 2 * r + 1;
+  const auto spatial = SpatialWeights(r, config.sigma_px);
+  const float spread = config.max_spread_m * depth.units_per_m;
+  scratch = depth.raw;
+  return pool.Reduce(
+      0, h, 8, std::int64_t{0},
+      [&](std::int64_t y0, std::int64_t y1, std::int64_t filled) {
+        for (int y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+          for (int x = 0; x < w; ++x) {
+            if (scratch(x, y) != 0) continue;
+            int valid = 0;
+            std::uint16_t nearest = 0xFFFF;
+            for (int dy = -r; dy <= r; ++dy) {
+              for (int dx = -r; dx <= r; ++dx) {
+                if (!scratch.Contains(x + dx, y + dy)) continue;
+                const std::uint16_t n = scratch(x + dx, y + dy);
+                if (n == 0) continue;
+                ++valid;
+                nearest = std::min(nearest, n);
+              }
+            }
+            if (valid < config.min_valid) continue;
+            float sum = 0, wsum = 0;
+            for (int dy = -r; dy <= r; ++dy) {
+              for (int dx = -r; dx <= r; ++dx) {
+                if (!scratch.Contains(x + dx, y + dy)) continue;
+                const std::uint16_t n = scratch(x + dx, y + dy);
+                if (n == 0 || (spread > 0 && static_cast<float>(n - nearest) > spread)) continue;
+                const float wt = spatial[static_cast<std::size_t>((dy + r) * side + dx + r)];
+                sum += wt * static_cast<float>(n);
+                wsum += wt;
+              }
+            }
+            depth.raw(x, y) = static_cast<std::uint16_t>(std::lround(sum / wsum));
+            ++filled;
+          }
+        }
+        return filled;
+      },
+      [](std::int64_t a, std::int64_t b) { return a + b; });
+}
+
+void BilateralFilter(DepthImage& depth, const BilateralConfig& config,
+                     Image<std::uint16_t>& scratch, const Parallel& pool) {
+  Bilateral<false>(depth, nullptr, config, scratch, pool);
+}
+
+Status JointBilateralFilter(DepthImage& depth, const ColorImage& guide,
+                            const BilateralConfig& config, Image<std::uint16_t>& scratch,
+                            const Parallel& pool) {
+  if (guide.width() != depth.width() || guide.height() != depth.height()) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("joint bilateral filter: the guide image is {}x{} but the depth "
+                                 "image is {}x{}; register the colour to depth first",
+                                 guide.width(), guide.height(), depth.width(), depth.height()));
+  }
+  Bilateral<true>(depth, &guide, config, scratch, pool);
+  return {};
+}
+
+void TemporalMedian::Apply(DepthImage& depth) {
+  Image<std::uint16_t>& cur = depth.raw;
+  if (frames_seen_ > 0 && (history_[0].width() != cur.width() ||
+                           history_[0].height() != cur.height())) {
+    frames_seen_ = 0;
+  }
+  if (frames_seen_ < 2) {
+    history_[static_cast<std::size_t>(frames_seen_)] = cur;
+    ++frames_seen_;
+    oldest_ = 0;
+    return;
+  }
+  Image<std::uint16_t>& a = history_[static_cast<std::size_t>(oldest_)];
+  const Image<std::uint16_t>& b = history_[static_cast<std::size_t>(1 - oldest_)];
+  std::uint16_t* c = cur.data();
+  std::uint16_t* pa = a.data();
+  const std::uint16_t* pb = b.data();
+  for (std::size_t i = 0; i < cur.size(); ++i) {
+    const std::uint16_t newest = c[i], older = pa[i], middle = pb[i];
+    pa[i] = newest;  // the oldest slot takes the raw newest frame
+    const int valid = (newest != 0) + (older != 0) + (middle != 0);
+    if (valid == 3) {
+      c[i] = std::max(std::min(newest, older), std::min(std::max(newest, older), middle));
+    } else if (valid == 2 && newest == 0) {
+      c[i] = static_cast<std::uint16_t>((older + middle + 1) / 2);  // a one-frame dropout
+    }
+  }
+  oldest_ = 1 - oldest_;
+}
 
 std::int64_t RemoveFlyingPixels(DepthImage& depth, const FlyingPixelConfig& config,
                                 Image<std::uint16_t>& scratch) {
