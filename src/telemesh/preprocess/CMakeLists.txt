@@ -1,1 +1,1 @@
-telemesh_add_stage(preprocess SOURCES depth_filter.cpp DEPENDS core PRIVATE_LIBS fmt::fmt)
+telemesh_add_stage(preprocess SOURCES depth_filter.cpp segmentation.cpp DEPENDS core PRIVATE_LIBS fmt::fmt)
