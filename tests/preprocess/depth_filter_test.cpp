@@ -24,7 +24,14 @@ TEST(FlyingPixels, EdgePixelsGoSurfacesStay) {
   for (int x = 41; x < 59; ++x)
     for (int y = 0; y < 48; ++y)
       ASSERT_NE(d.raw(x, y), 0) << x << "," << y;  // no step inside the slant is an edge
-  EXPECT_GT(removed, 20);
+  EXPECT_EQ(removed, 24);  // the flying column and the square's four corners (ambiguous diagonally)
+  // The square's own border and the background beside it are surfaces ending, not flying.
+  for (int y = 11; y < 29; ++y) {
+    EXPECT_EQ(d.raw(10, y), 1000) << y;
+    EXPECT_EQ(d.raw(29, y), 1000) << y;
+    EXPECT_EQ(d.raw(9, y), 3000) << y;
+    EXPECT_EQ(d.raw(31, y), 3000) << y;
+  }
 }
 
 TEST(FlyingPixels, HolesAreNotEdges) {

@@ -20,7 +20,9 @@ struct OccupancyConfig {
   // Binomial [1 2 1]/4 blur passes per axis over the 0/1 occupancy: 0 gives seed 002's raw
   // occupancy (a voxel staircase); 1-2 give a smooth surface.
   int smoothing_passes = 1;
-  float iso = 0.3f;  // the surface is where the blurred occupancy crosses this level
+  // The surface is where the blurred occupancy crosses this level. On the studio at 1 cm, 0.3
+  // puts both sheets of the shell 1 cm off (F@1cm 0.54), 0.4 gives 0.84, 0.5 opens holes.
+  float iso = 0.4f;
 };
 
 struct HoppeConfig {

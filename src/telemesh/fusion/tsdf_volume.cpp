@@ -145,6 +145,7 @@ std::vector<BlockIndex> TsdfVolume::Integrate(const DepthFrameInput& frame, cons
       frame.color && frame.color->width() == width && frame.color->height() == height ? frame.color
                                                                                       : nullptr;
   const float max_w = config_.max_weight;
+  const bool carve = frame.carve_masked;
   const Eigen::Vector3f step_x = T_cam_world.R.col(0) * config_.voxel_m;
   const Eigen::Vector3f step_y = T_cam_world.R.col(1) * config_.voxel_m;
   const Eigen::Vector3f step_z = T_cam_world.R.col(2) * config_.voxel_m;
@@ -167,8 +168,9 @@ std::vector<BlockIndex> TsdfVolume::Integrate(const DepthFrameInput& frame, cons
             const int u = static_cast<int>(fu + 0.5f), v = static_cast<int>(fv + 0.5f);
             if (u >= width || v >= height) continue;
             const float d = static_cast<float>(depth.raw(u, v)) * to_m;
-            if (d < min_z || d > max_z || (mask && (*mask)(u, v) == 0)) continue;
+            if (d < min_z || d > max_z) continue;
             const float sdf = d - p.z();
+            if (mask && (*mask)(u, v) == 0 && (!carve || sdf < trunc)) continue;
             if (sdf < -trunc) continue;
             const float tsdf = std::min(1.0f, sdf / trunc);
             const float w = noise_weight ? DepthNoiseWeight(d) : 1.0f;

@@ -73,7 +73,12 @@ struct DepthFrameInput {
   const ColorImage* color = nullptr;  // may be null
   PinholeIntrinsics intrinsics;
   Transform3d T_world_cam;
-  const MaskImage* mask = nullptr;  // may be null; 0 = ignore the pixel
+  const MaskImage* mask = nullptr;  // may be null; 0 = not this surface (see carve_masked)
+  // With a mask: a pixel the mask rejects still says the space in front of its depth is empty, so
+  // voxels farther than the truncation in front of it are updated as free space (+1). This closes
+  // the surface along the person's silhouette instead of leaving a truncation-wide fringe open.
+  // Without it, rejected pixels are ignored.
+  bool carve_masked = false;
 };
 
 class TsdfVolume {

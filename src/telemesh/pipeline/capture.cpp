@@ -1,6 +1,10 @@
 #include "telemesh/pipeline/capture.hpp"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
+
+#include <fmt/format.h>
 
 namespace telemesh::pipeline {
 namespace {
@@ -14,12 +18,27 @@ fusion::TsdfConfig TsdfFor(const CaptureConfig& c) {
   fusion::TsdfConfig t;
   t.voxel_m = c.voxel_m;
   t.truncation_m = c.truncation_voxels * c.voxel_m;
-  t.max_depth_m = c.max_depth_m;
+  t.max_depth_m = c.depth.max_depth_m > 0 ? c.depth.max_depth_m : 10.0f;
+  t.min_depth_m = c.depth.min_depth_m;
   t.weighting = c.weighting;
   return t;
 }
 
+constexpr std::string_view kMethodNames[] = {"tsdf", "occupancy", "hoppe", "organized"};
+
 }  // namespace
+
+Expected<SurfaceMethod> ParseSurfaceMethod(std::string_view name) {
+  for (std::size_t i = 0; i < std::size(kMethodNames); ++i) {
+    if (name == kMethodNames[i]) return static_cast<SurfaceMethod>(i);
+  }
+  return MakeError(ErrorCode::kInvalidArgument,
+                   fmt::format("method: '{}' is not one of tsdf, occupancy, hoppe, organized", name));
+}
+
+std::string_view SurfaceMethodName(SurfaceMethod m) {
+  return kMethodNames[static_cast<std::size_t>(m)];
+}
 
 CapturePipeline::CapturePipeline(const Rig& rig, const CaptureConfig& config)
     : rig_(rig), config_(config), volume_(TsdfFor(config)) {
@@ -29,51 +48,311 @@ CapturePipeline::CapturePipeline(const Rig& rig, const CaptureConfig& config)
     Sensor& s = sensors_[i];
     s.ideal = cam.intrinsics;  // same size and focal length, distortion removed
     if (!cam.distortion.IsZero()) s.map = BuildUndistortMap(cam, s.ideal);
+    s.background = preprocess::BackgroundModel(config.segmentation.background_config);
   }
+}
+
+void CapturePipeline::CleanDepth(const RGBDFrame& f, Sensor& s, const Parallel& pool,
+                                 CaptureResult& out) {
+  if (!s.map.src_x.empty()) {
+    // Nearest-neighbour resampling keeps depth edges sharp (no blend of foreground and background).
+    RemapNearest(f.depth.raw.view(), s.map, s.undistorted.raw);
+  } else {
+    s.undistorted.raw = f.depth.raw;  // into a reused buffer: the filters below edit it
+  }
+  s.undistorted.units_per_m = f.depth.units_per_m;
+  const DepthCleanupConfig& c = config_.depth;
+  const SensorCalibration& cal = rig_.sensors[f.sensor_id];
+  const float lo = std::max(c.min_depth_m, static_cast<float>(cal.min_depth_m));
+  const float hi = cal.max_depth_m > 0 && c.max_depth_m > 0
+                       ? std::min(c.max_depth_m, static_cast<float>(cal.max_depth_m))
+                       : std::max(c.max_depth_m, static_cast<float>(cal.max_depth_m));
+  preprocess::GateDepth(s.undistorted, lo, hi);
+  if (c.temporal_median) s.median.Apply(s.undistorted);
+  if (c.fill_holes) preprocess::FillHoles(s.undistorted, c.holes, s.scratch, pool);
+  if (c.bilateral) preprocess::BilateralFilter(s.undistorted, c.bilateral_config, s.scratch, pool);
+  if (c.remove_flying_pixels) {
+    out.flying_pixels_removed += preprocess::RemoveFlyingPixels(s.undistorted, c.flying, s.scratch);
+  }
+}
+
+const MaskImage* CapturePipeline::Segment(const RGBDFrame& f, std::size_t sensor,
+                                          const Transform3d& T_world_cam, CaptureResult& out,
+                                          bool& empty) {
+  const SegmentationConfig& c = config_.segmentation;
+  Sensor& s = sensors_[sensor];
+  const DepthImage& depth = s.undistorted;
+  MaskImage* mask = nullptr;
+  empty = false;
+  if (c.use_masks && !f.mask.empty()) {
+    if (!s.map.src_x.empty()) {
+      RemapNearest(f.mask.view(), s.map, s.mask);
+    } else {
+      s.mask = f.mask;
+    }
+    mask = &s.mask;
+  }
+  if (c.z_max_m > 0) {
+    if (mask == nullptr) {
+      preprocess::ThresholdMask(depth, c.z_max_m, s.mask);
+      mask = &s.mask;
+    } else {
+      const auto z_max = static_cast<std::uint32_t>(c.z_max_m * depth.units_per_m);
+      for (std::size_t i = 0; i < depth.raw.size(); ++i) {
+        if (depth.raw.data()[i] >= z_max) s.mask.data()[i] = 0;
+      }
+    }
+  }
+  if (c.background && s.background.frames() > 0) {
+    if (mask == nullptr) s.mask.Resize(0, 0);  // Apply starts from "everything"
+    auto fg = s.background.Apply(depth, s.mask);
+    if (fg) {
+      mask = &s.mask;
+    } else {
+      out.warnings.push_back(fmt::format("camera {}: background model not applied: {}",
+                                         rig_.sensors[sensor].name, fg.error().message));
+    }
+  }
+  if (c.remove_floor) {
+    const Eigen::Vector3f up = (T_world_cam.R.transpose() * c.up_world).cast<float>();
+    preprocess::FloorConfig floor = c.floor;
+    floor.up_in_camera = up.normalized();
+    static const MaskImage kNoMask;
+    auto plane = preprocess::FitFloorPlane(depth, s.ideal, mask ? *mask : kNoMask, floor);
+    if (plane) {
+      if (mask == nullptr) {
+        s.mask.Resize(0, 0);
+        mask = &s.mask;
+      }
+      preprocess::RemovePlane(depth, s.ideal, *plane, floor.inlier_m, s.mask);
+    }
+  }
+  if (c.components) {
+    if (mask == nullptr) {
+      s.mask.Resize(depth.width(), depth.height());
+      s.mask.Fill(1);
+      mask = &s.mask;
+    }
+    const int people =
+        preprocess::LabelPeople(depth, *mask, c.component_config, s.body, component_scratch_);
+    out.people = std::max(out.people, people);
+    preprocess::BodyIndexToMask(s.body, s.mask);
+  }
+  if (mask != nullptr) {
+    bool any = false;
+    const std::uint8_t* m = mask->data();
+    const std::uint16_t* d = depth.raw.data();
+    for (std::size_t i = 0; i < mask->size() && !any; ++i) any = m[i] != 0 && d[i] != 0;
+    if (!any) {
+      empty = true;
+      out.warnings.push_back(fmt::format(
+          "camera {}: the mask keeps no valid depth in this frame; it is left out",
+          rig_.sensors[sensor].name));
+    }
+  }
+  return mask;
+}
+
+void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
+                                   const Transform3d& T_world_cam) {
+  const DepthImage& depth = s.undistorted;
+  const int w = depth.width(), h = depth.height();
+  const PinholeIntrinsics& k = s.ideal;
+  const Eigen::Matrix3f R = T_world_cam.R.cast<float>();
+  const Eigen::Vector3f t = T_world_cam.t.cast<float>();
+  const float to_m = 1.0f / depth.units_per_m;
+  const bool normals = config_.method == SurfaceMethod::kHoppe;
+  const auto point = [&](int x, int y, std::uint16_t d) {
+    const float z = static_cast<float>(d) * to_m;
+    return Eigen::Vector3f(static_cast<float>((x - k.cx) / k.fx) * z,
+                           static_cast<float>((y - k.cy) / k.fy) * z, z);
+  };
+  const auto valid = [&](int x, int y) {
+    return x >= 0 && y >= 0 && x < w && y < h && depth.raw(x, y) != 0 &&
+           (mask == nullptr || (*mask)(x, y) != 0);
+  };
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      if (!valid(x, y)) continue;
+      const std::uint16_t d = depth.raw(x, y);
+      const Eigen::Vector3f p = point(x, y, d);
+      if (!normals) {
+        points_.push_back(R * p + t);
+        continue;
+      }
+      // Normal from the depth grid's neighbours (an organized image's nearest neighbours), from
+      // central differences where both sides exist, oriented towards the camera.
+      const int xl = valid(x - 1, y) ? x - 1 : x, xr = valid(x + 1, y) ? x + 1 : x;
+      const int yu = valid(x, y - 1) ? y - 1 : y, yd = valid(x, y + 1) ? y + 1 : y;
+      if (xl == xr || yu == yd) continue;
+      const Eigen::Vector3f dx = point(xr, y, depth.raw(xr, y)) - point(xl, y, depth.raw(xl, y));
+      const Eigen::Vector3f dy = point(x, yd, depth.raw(x, yd)) - point(x, yu, depth.raw(x, yu));
+      Eigen::Vector3f n = dy.cross(dx);
+      const float len = n.norm();
+      if (len < 1e-12f) continue;
+      n /= len;
+      if (n.dot(p) > 0) n = -n;
+      // Grazing samples (a normal almost across the line of sight) are edges, not surface.
+      if (-n.dot(p) < 0.2f * p.norm()) continue;
+      points_.push_back(R * p + t);
+      normals_.push_back(R * n);
+    }
+  }
+}
+
+void CapturePipeline::CropPointsToRobustBox() {
+  if (config_.point_box_margin_m < 0 || points_.size() < 100) return;
+  // Percentiles on a subsample: a few thousand points pin them down well enough.
+  const std::size_t step = std::max<std::size_t>(1, points_.size() / 4096);
+  Eigen::Vector3f lo, hi;
+  for (int a = 0; a < 3; ++a) {
+    axis_scratch_.clear();
+    for (std::size_t i = 0; i < points_.size(); i += step) axis_scratch_.push_back(points_[i][a]);
+    const std::size_t n = axis_scratch_.size();
+    const std::size_t i_lo = n / 100, i_hi = n - 1 - n / 100;
+    std::nth_element(axis_scratch_.begin(), axis_scratch_.begin() + static_cast<std::ptrdiff_t>(i_lo),
+                     axis_scratch_.end());
+    lo[a] = axis_scratch_[i_lo] - config_.point_box_margin_m;
+    std::nth_element(axis_scratch_.begin(), axis_scratch_.begin() + static_cast<std::ptrdiff_t>(i_hi),
+                     axis_scratch_.end());
+    hi[a] = axis_scratch_[i_hi] + config_.point_box_margin_m;
+  }
+  const bool with_normals = !normals_.empty();
+  std::size_t kept = 0;
+  for (std::size_t i = 0; i < points_.size(); ++i) {
+    const Eigen::Vector3f& p = points_[i];
+    if ((p.array() < lo.array()).any() || (p.array() > hi.array()).any()) continue;
+    points_[kept] = p;
+    if (with_normals) normals_[kept] = normals_[i];
+    ++kept;
+  }
+  points_.resize(kept);
+  if (with_normals) normals_.resize(kept);
+}
+
+Status CapturePipeline::LearnBackground(const FrameSet& set) {
+  const Parallel serial(1);
+  CaptureResult ignored;
+  for (const RGBDFrame& f : set.frames) {
+    if (f.sensor_id >= sensors_.size() || f.depth.raw.empty()) continue;
+    Sensor& s = sensors_[f.sensor_id];
+    CleanDepth(f, s, serial, ignored);
+    TELEMESH_RETURN_IF_ERROR(s.background.Learn(s.undistorted));
+  }
+  return {};
 }
 
 CaptureResult CapturePipeline::Process(const FrameSet& set, const Parallel& pool,
                                        const Transform3d& T_world_rig) {
   CaptureResult out;
-  volume_.Clear();
+  const SurfaceMethod method = config_.method;
+  if (method != SurfaceMethod::kOrganized) volume_.Clear();
+  points_.clear();
+  normals_.clear();
+  seen_.assign(sensors_.size(), 0);
   for (const RGBDFrame& f : set.frames) {
-    if (f.sensor_id >= sensors_.size() || f.depth.raw.empty()) continue;
+    if (f.sensor_id >= sensors_.size()) {
+      out.warnings.push_back(fmt::format("frame for sensor {}: the rig has only {} sensors",
+                                         f.sensor_id, sensors_.size()));
+      continue;
+    }
     const SensorCalibration& cal = rig_.sensors[f.sensor_id];
+    if (f.depth.raw.empty()) {
+      out.warnings.push_back(fmt::format("camera {}: empty depth image", cal.name));
+      continue;
+    }
+    if (f.depth.width() != cal.depth_camera.intrinsics.width ||
+        f.depth.height() != cal.depth_camera.intrinsics.height) {
+      out.warnings.push_back(fmt::format("camera {}: depth is {}x{} but its calibration is {}x{}",
+                                         cal.name, f.depth.width(), f.depth.height(),
+                                         cal.depth_camera.intrinsics.width,
+                                         cal.depth_camera.intrinsics.height));
+      continue;
+    }
+    seen_[f.sensor_id] = 1;
+    const double skew_ms = std::abs(static_cast<double>(f.t_capture_ns - set.t_ns)) * 1e-6;
+    if (set.t_ns != 0 && skew_ms > config_.sync_tolerance_ms) {
+      out.warnings.push_back(fmt::format(
+          "camera {}: captured {:.1f} ms from the frame set's time (tolerance {:.1f} ms)",
+          cal.name, skew_ms, config_.sync_tolerance_ms));
+    }
     Sensor& s = sensors_[f.sensor_id];
-    const bool masked = config_.use_masks && !f.mask.empty();
+    const Transform3d T_world_cam = T_world_rig * cal.T_rig_depth;
 
     auto t0 = Clock::now();
-    const MaskImage* mask = masked ? &f.mask : nullptr;
-    if (!s.map.src_x.empty()) {
-      // Nearest-neighbour resampling keeps depth edges sharp (no blend of foreground and
-      // background).
-      RemapNearest(f.depth.raw.view(), s.map, s.undistorted.raw);
-      if (masked) {
-        RemapNearest(f.mask.view(), s.map, s.mask);
-        mask = &s.mask;
-      }
-    } else {
-      s.undistorted.raw = f.depth.raw;  // into a reused buffer: the filter below edits it
-    }
-    s.undistorted.units_per_m = f.depth.units_per_m;
-    if (config_.remove_flying_pixels) {
-      out.flying_pixels_removed +=
-          preprocess::RemoveFlyingPixels(s.undistorted, config_.flying, s.scratch);
-    }
-    const DepthImage* depth = &s.undistorted;
+    CleanDepth(f, s, pool, out);
     auto t1 = Clock::now();
-    (void)volume_.Integrate({depth, nullptr, s.ideal, T_world_rig * cal.T_rig_depth, mask}, pool);
+    bool empty = false;
+    const MaskImage* mask = Segment(f, f.sensor_id, T_world_cam, out, empty);
     auto t2 = Clock::now();
     out.times.undistort_ms += Ms(t0, t1);
-    out.times.fuse_ms += Ms(t1, t2);
+    out.times.segment_ms += Ms(t1, t2);
+    if (empty) continue;
+    switch (method) {
+      case SurfaceMethod::kTsdf:
+        (void)volume_.Integrate({.depth = &s.undistorted,
+                                 .intrinsics = s.ideal,
+                                 .T_world_cam = T_world_cam,
+                                 .mask = mask,
+                                 .carve_masked = config_.carve_background},
+                                pool);
+        break;
+      case SurfaceMethod::kOrganized:
+        meshing::AppendDepthGridMesh(s.undistorted, s.ideal, T_world_cam, mask, config_.organized,
+                                     static_cast<std::uint8_t>(f.sensor_id), out.mesh,
+                                     organized_scratch_);
+        break;
+      case SurfaceMethod::kOccupancy:
+      case SurfaceMethod::kHoppe:
+        AppendPoints(s, mask, T_world_cam);
+        break;
+    }
+    out.times.fuse_ms += Ms(t2, Clock::now());
     ++out.cameras_used;
   }
-  const auto t0 = Clock::now();
-  meshing::MarchingCubesConfig mc;
-  mc.colors = false;
-  out.mesh = meshing::ExtractMesh(volume_, pool, {}, mc);
-  out.times.mesh_ms = Ms(t0, Clock::now());
-  out.blocks = volume_.num_blocks();
+  for (std::size_t i = 0; i < sensors_.size(); ++i) {
+    if (!seen_[i]) {
+      out.warnings.push_back(
+          fmt::format("camera {}: no frame in this set; meshing without it", rig_.sensors[i].name));
+    }
+  }
+  const auto t_volume = Clock::now();
+  if (method == SurfaceMethod::kOccupancy || method == SurfaceMethod::kHoppe) {
+    CropPointsToRobustBox();
+    out.points = points_.size();
+    auto built = method == SurfaceMethod::kOccupancy
+                     ? fusion::BuildOccupancyVolume(points_, config_.occupancy, volume_,
+                                                    point_scratch_)
+                     : fusion::BuildHoppeVolume(points_, normals_, config_.hoppe, volume_,
+                                                point_scratch_);
+    if (!built) {
+      out.warnings.push_back(fmt::format("{}: {}", SurfaceMethodName(method), built.error().message));
+    }
+  }
+  const auto t_mesh = Clock::now();
+  out.times.fuse_ms += Ms(t_volume, t_mesh);
+  if (method != SurfaceMethod::kOrganized) {
+    meshing::MarchingCubesConfig mc;
+    mc.colors = false;
+    mc.normals = false;
+    out.mesh = meshing::ExtractMesh(volume_, pool, {}, mc);
+    out.blocks = volume_.num_blocks();
+  }
+  const auto t_clean = Clock::now();
+  out.times.mesh_ms = Ms(t_mesh, t_clean);
+  const CleanupConfig& c = config_.cleanup;
+  if (c.min_component_triangles > 0) {
+    out.components = meshing::RemoveSmallComponents(out.mesh, c.min_component_triangles,
+                                                    mesh_scratch_);
+  }
+  if (c.taubin_iterations > 0) {
+    meshing::TaubinSmooth(out.mesh, {.iterations = c.taubin_iterations}, mesh_scratch_);
+  }
+  if (c.target_triangles > 0) {
+    meshing::Decimate(out.mesh, {.target_triangles = c.target_triangles}, mesh_scratch_);
+  }
+  out.mesh.ComputeVertexNormals();
+  out.times.cleanup_ms = Ms(t_clean, Clock::now());
   return out;
 }
 

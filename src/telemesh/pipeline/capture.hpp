@@ -1,70 +1,157 @@
-// The telepresence capture job, frame by frame: undistort each camera's depth, drop flying pixels,
-// fuse every camera of a frame set into a fresh TSDF (only foreground pixels when the frames carry
-// masks), and mesh it. Later stages (texture, codec, transport) attach to the mesh this returns.
-// Per-stage times are part of the result.
+// The telepresence capture job, frame by frame (issue 6): for each camera of a frame set, undistort
+// the depth, clean it (range gate, temporal median, hole filling, bilateral, flying pixels), find
+// the people (dataset masks, z_max, a learned background, the floor plane, connected components),
+// then build a surface from every camera with the chosen method — tsdf (default), occupancy
+// (seed 002), hoppe (seed 000) or organized (seed 001) — and clean the mesh (small components,
+// Taubin smoothing, decimation). Per-stage times and warnings are part of the result. Texture,
+// codec and transport attach to the mesh this returns.
 #pragma once
 
 #include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
 #include <vector>
 
 #include "telemesh/core/camera.hpp"
 #include "telemesh/core/frame.hpp"
 #include "telemesh/core/geometry.hpp"
 #include "telemesh/core/parallel.hpp"
+#include "telemesh/fusion/point_volume.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
+#include "telemesh/meshing/cleanup.hpp"
 #include "telemesh/meshing/marching_cubes.hpp"
+#include "telemesh/meshing/organized.hpp"
 #include "telemesh/preprocess/depth_filter.hpp"
+#include "telemesh/preprocess/segmentation.hpp"
 
 namespace telemesh::pipeline {
 
-struct CaptureConfig {
-  float voxel_m = 0.01f;
-  float truncation_voxels = 4.0f;
-  bool use_masks = true;  // fuse only pixels the frame's mask marks as foreground, when it has one
+enum class SurfaceMethod : std::uint8_t { kTsdf, kOccupancy, kHoppe, kOrganized };
+// "tsdf", "occupancy", "hoppe", "organized"; kInvalidArgument naming the choices otherwise.
+Expected<SurfaceMethod> ParseSurfaceMethod(std::string_view name);
+std::string_view SurfaceMethodName(SurfaceMethod m);
+
+struct DepthCleanupConfig {
+  float min_depth_m = 0.3f;  // range gate; the sensor's own range applies too
   float max_depth_m = 4.5f;
-  fusion::TsdfWeighting weighting = fusion::TsdfWeighting::kDepthNoise;
+  bool temporal_median = false;
+  bool fill_holes = false;
+  preprocess::HoleFillConfig holes;
+  bool bilateral = false;
+  preprocess::BilateralConfig bilateral_config;
   bool remove_flying_pixels = true;
   preprocess::FlyingPixelConfig flying;
 };
 
+struct SegmentationConfig {
+  bool use_masks = true;  // a frame's own mask (datasets, the simulator's body index) when it has one
+  float z_max_m = 0.0f;   // seed 002: keep only what is nearer; 0 = off
+  bool background = true;  // apply the learned background model once LearnBackground has run
+  preprocess::BackgroundModel::Config background_config;
+  bool remove_floor = false;
+  Eigen::Vector3d up_world = Eigen::Vector3d::UnitZ();  // for the floor's orientation
+  preprocess::FloorConfig floor;
+  bool components = false;  // keep only people-sized depth-connected components (body index)
+  preprocess::ComponentConfig component_config;
+};
+
+struct CleanupConfig {
+  std::size_t min_component_triangles = 50;  // 0 = keep every component
+  int taubin_iterations = 0;                 // 0 = no smoothing
+  std::size_t target_triangles = 0;          // 0 = no decimation
+};
+
+struct CaptureConfig {
+  SurfaceMethod method = SurfaceMethod::kTsdf;
+  float voxel_m = 0.01f;
+  float truncation_voxels = 4.0f;
+  fusion::TsdfWeighting weighting = fusion::TsdfWeighting::kDepthNoise;
+  bool carve_background = true;  // tsdf: masked-out pixels carve free space (fusion/tsdf_volume.hpp)
+  fusion::OccupancyConfig occupancy;
+  fusion::HoppeConfig hoppe;
+  meshing::OrganizedConfig organized;
+  // occupancy / hoppe: drop points outside the robust box of the frame's points (the 1st to 99th
+  // percentile per axis, grown by this margin). Mask pixels on a silhouette often carry the
+  // background's depth; one of them metres away would make the dense staging grid huge.
+  float point_box_margin_m = 0.15f;  // < 0 = keep every point
+  DepthCleanupConfig depth;
+  SegmentationConfig segmentation;
+  CleanupConfig cleanup;
+  // A camera whose capture time is farther than this from the frame set's is used, with a warning.
+  double sync_tolerance_ms = 20.0;
+};
+
 struct StageTimes {
-  double undistort_ms = 0;
-  double fuse_ms = 0;
-  double mesh_ms = 0;
-  double total_ms() const { return undistort_ms + fuse_ms + mesh_ms; }
+  double undistort_ms = 0;   // undistortion and depth clean-up
+  double segment_ms = 0;     // masks, background, floor, components
+  double fuse_ms = 0;        // the method's volume (or grid triangulation) from every camera
+  double mesh_ms = 0;        // marching cubes
+  double cleanup_ms = 0;     // components, smoothing, decimation, normals
+  double total_ms() const { return undistort_ms + segment_ms + fuse_ms + mesh_ms + cleanup_ms; }
 };
 
 struct CaptureResult {
-  TriangleMesh mesh;  // world (rig) coordinates
+  TriangleMesh mesh;  // world (rig) coordinates, with vertex normals
   StageTimes times;
   std::size_t cameras_used = 0;
   std::size_t blocks = 0;
+  std::size_t points = 0;  // points fed to occupancy / hoppe
   std::int64_t flying_pixels_removed = 0;
+  int people = -1;  // people found by the components step (-1 = step off)
+  meshing::ComponentStats components;
+  // Problems that did not stop the frame ("camera back: no frame in this set"); empty when none.
+  std::vector<std::string> warnings;
 };
 
-// Holds per-sensor undistortion maps and buffers, so each frame allocates little. Thread-safety:
-// one Process at a time; it runs in parallel on the pool it is given.
+// Holds per-sensor undistortion maps, filters' state and buffers, so each frame allocates little.
+// Thread-safety: one Process at a time; it runs in parallel on the pool it is given.
 class CapturePipeline {
  public:
   CapturePipeline(const Rig& rig, const CaptureConfig& config);
 
-  // Reconstructs one frame set. Frames of sensors missing from the set are simply not fused;
-  // T_world_rig is the rig's pose (identity for a fixed rig).
+  const CaptureConfig& config() const { return config_; }
+
+  // Adds a frame set of the empty scene (or of the scene before anyone enters) to each camera's
+  // background model; Process removes that background afterwards.
+  Status LearnBackground(const FrameSet& set);
+
+  // Reconstructs one frame set. Cameras missing from the set, out of sync or with an empty mask
+  // are reported in `warnings`; the others still make the mesh. T_world_rig is the rig's pose
+  // (identity for a fixed rig).
   CaptureResult Process(const FrameSet& set, const Parallel& pool,
                         const Transform3d& T_world_rig = Transform3d::Identity());
 
  private:
   struct Sensor {
-    PinholeIntrinsics ideal;  // the undistorted depth camera the TSDF sees
+    PinholeIntrinsics ideal;  // the undistorted depth camera every method sees
     UndistortMap map;         // empty when the depth camera has no distortion
     DepthImage undistorted;
     MaskImage mask;
     Image<std::uint16_t> scratch;
+    preprocess::TemporalMedian median;
+    preprocess::BackgroundModel background;
+    BodyIndexImage body;
   };
+  // Undistorts and cleans frame f's depth into its sensor's buffer.
+  void CleanDepth(const RGBDFrame& f, Sensor& s, const Parallel& pool, CaptureResult& out);
+  // The mask to use (nullptr = every pixel); empty = true when it keeps no valid depth.
+  const MaskImage* Segment(const RGBDFrame& f, std::size_t sensor, const Transform3d& T_world_cam,
+                           CaptureResult& out, bool& empty);
+  void AppendPoints(const Sensor& s, const MaskImage* mask, const Transform3d& T_world_cam);
+  void CropPointsToRobustBox();
+
   Rig rig_;
   CaptureConfig config_;
   std::vector<Sensor> sensors_;
   fusion::TsdfVolume volume_;
+  fusion::PointVolumeScratch point_scratch_;
+  meshing::OrganizedScratch organized_scratch_;
+  meshing::MeshScratch mesh_scratch_;
+  preprocess::ComponentScratch component_scratch_;
+  std::vector<Eigen::Vector3f> points_, normals_;
+  std::vector<float> axis_scratch_;
+  std::vector<std::uint8_t> seen_;
 };
 
 }  // namespace telemesh::pipeline

@@ -16,14 +16,16 @@ namespace telemesh::preprocess {
 struct FlyingPixelConfig {
   float relative_jump =
       0.03f;  // a neighbour this much nearer or farther (as a fraction of depth) is an edge
-  float min_jump_m = 0.02f;    // never call a jump below this an edge (sensor noise)
-  int min_far_neighbours = 1;  // how many of the 8 neighbours must jump for the pixel to go
+  float min_jump_m = 0.02f;  // never call a jump below this an edge (sensor noise)
 };
 
 // Removes pixels at depth discontinuities (set to 0), where time-of-flight and stereo sensors
-// report "flying" depths between the foreground and the background (Lindner et al. 2010; the edge
-// test of KinectFusion's preprocessing). `scratch` is reused between calls. Returns the number of
-// pixels removed.
+// report "flying" depths between the foreground and the background (Lindner et al. 2010). A pixel
+// flies when it jumps from both of its neighbours along one of the four lines through it
+// (horizontal, vertical, two diagonals): a mixed depth between two surfaces. A silhouette pixel
+// continues its own surface on one side, so it stays — removing every pixel with one far
+// neighbour erased the grazing sides of a person, the surface a front/back rig sees least of.
+// `scratch` is reused between calls. Returns the number of pixels removed.
 std::int64_t RemoveFlyingPixels(DepthImage& depth, const FlyingPixelConfig& config,
                                 Image<std::uint16_t>& scratch);
 

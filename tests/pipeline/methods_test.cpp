@@ -1,0 +1,108 @@
+// Every surface method on the simulated studio (Kinect v2 front/back, noise on, wave), against the
+// person's exact surface: the part the cameras see, and where the mesh lies.
+#include <gtest/gtest.h>
+
+#include "telemesh/eval/surface_metrics.hpp"
+#include "telemesh/eval/visibility.hpp"
+#include "telemesh/pipeline/capture.hpp"
+#include "telemesh/sim/studio.hpp"
+
+namespace telemesh::pipeline {
+namespace {
+
+struct Expect {
+  SurfaceMethod method;
+  float voxel_m;
+  double max_accuracy_median_m;  // prediction -> truth
+  double min_fscore_1cm_visible;
+};
+
+class StudioMethods : public ::testing::TestWithParam<Expect> {
+ protected:
+  static void SetUpTestSuite() {
+    pool_ = new Parallel(2);
+    auto studio = sim::Studio::Create({}, *pool_);
+    ASSERT_TRUE(studio.has_value()) << studio.error().message;
+    studio_ = studio->release();
+    set_ = new FrameSet;
+    truth_ = new sim::StudioTruth;
+    ASSERT_TRUE(studio_->Render(30, *pool_, *set_, truth_).has_value());
+    const TriangleMesh& person = studio_->scene().people[0].posed;
+    std::vector<eval::ReferenceView> views;
+    for (std::size_t i = 0; i < studio_->true_rig().size(); ++i) {
+      views.push_back({&studio_->true_rig().sensors[i].depth_camera, truth_->T_world_depth[i],
+                       &truth_->views[i].depth, &truth_->views[i].labels, 0});
+    }
+    visible_ = new TriangleMesh(eval::VisibleSubmesh(person, views));
+  }
+  static void TearDownTestSuite() {
+    delete visible_;
+    delete truth_;
+    delete set_;
+    delete studio_;
+    delete pool_;
+  }
+  static Parallel* pool_;
+  static sim::Studio* studio_;
+  static FrameSet* set_;
+  static sim::StudioTruth* truth_;
+  static TriangleMesh* visible_;
+};
+Parallel* StudioMethods::pool_ = nullptr;
+sim::Studio* StudioMethods::studio_ = nullptr;
+FrameSet* StudioMethods::set_ = nullptr;
+sim::StudioTruth* StudioMethods::truth_ = nullptr;
+TriangleMesh* StudioMethods::visible_ = nullptr;
+
+TEST_P(StudioMethods, MeshLiesOnThePersonAndCoversWhatTheCamerasSee) {
+  const Expect& e = GetParam();
+  CaptureConfig config;
+  config.method = e.method;
+  config.voxel_m = e.voxel_m;
+  if (e.method == SurfaceMethod::kOccupancy) config.cleanup.taubin_iterations = 5;
+  CapturePipeline pipeline(studio_->rig(), config);
+  const CaptureResult r = pipeline.Process(*set_, *pool_);
+  EXPECT_EQ(r.cameras_used, 2u);
+  EXPECT_TRUE(r.warnings.empty()) << r.warnings.front();
+  ASSERT_GT(r.mesh.num_triangles(), 5000u);
+  ASSERT_TRUE(r.mesh.Validate().has_value());
+  const TriangleMesh& person = studio_->scene().people[0].posed;
+  const eval::SurfaceMetricsConfig mc{.samples = 40000, .seed = 3, .thresholds_m = {0.005, 0.01}};
+  const eval::SurfaceMetrics all = eval::CompareMeshes(r.mesh, person, mc, *pool_);
+  const eval::SurfaceMetrics seen = eval::CompareMeshes(r.mesh, *visible_, mc, *pool_);
+  EXPECT_LT(all.accuracy_median_m, e.max_accuracy_median_m) << SurfaceMethodName(e.method);
+  EXPECT_GT(seen.scores[1].fscore, e.min_fscore_1cm_visible) << SurfaceMethodName(e.method);
+  // The visible part is most of the person but not all of it (the sides between the cameras).
+  EXPECT_LT(visible_->Area(), 0.97 * person.Area());
+  EXPECT_GT(visible_->Area(), 0.6 * person.Area());
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    AllMethods, StudioMethods,
+    // Measured on this frame (2026-12-12): tsdf 1.3 mm / 0.91 and 1.4 mm / 0.95, occupancy
+    // 7.7 mm / 0.84, hoppe 1.4 mm / 0.98, organized 1.3 mm / 0.97.
+    ::testing::Values(Expect{SurfaceMethod::kTsdf, 0.01f, 0.003, 0.88},
+                      Expect{SurfaceMethod::kTsdf, 0.005f, 0.003, 0.93},
+                      Expect{SurfaceMethod::kOccupancy, 0.01f, 0.009, 0.8},
+                      Expect{SurfaceMethod::kHoppe, 0.01f, 0.003, 0.95},
+                      Expect{SurfaceMethod::kOrganized, 0.01f, 0.003, 0.94}),
+    [](const ::testing::TestParamInfo<Expect>& p) {
+      return std::string(SurfaceMethodName(p.param.method)) + "_" +
+             std::to_string(static_cast<int>(p.param.voxel_m * 1000 + 0.5f)) + "mm";
+    });
+
+TEST(Capture, MethodNamesRoundTripAndBadNamesAreNamed) {
+  for (SurfaceMethod m : {SurfaceMethod::kTsdf, SurfaceMethod::kOccupancy, SurfaceMethod::kHoppe,
+                          SurfaceMethod::kOrganized}) {
+    auto parsed = ParseSurfaceMethod(SurfaceMethodName(m));
+    ASSERT_TRUE(parsed.has_value());
+    EXPECT_EQ(*parsed, m);
+  }
+  auto bad = ParseSurfaceMethod("poisson");
+  ASSERT_FALSE(bad.has_value());
+  EXPECT_EQ(bad.error().message,
+            "method: 'poisson' is not one of tsdf, occupancy, hoppe, organized");
+}
+
+}  // namespace
+}  // namespace telemesh::pipeline
