@@ -8,13 +8,13 @@
 #include <spdlog/spdlog.h>
 
 #include "bench.hpp"
+#include "capture_options.hpp"
 #include "cli.hpp"
 #include "mesh_preview.hpp"
+#include "open_source.hpp"
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/ply.hpp"
-#include "telemesh/io/source.hpp"
 #include "telemesh/pipeline/capture.hpp"
-#include "telemesh/sim/sim_source.hpp"
 
 namespace telemesh::app {
 namespace {
@@ -25,7 +25,7 @@ struct DemoOptions {
   int frames = 0;  // 0 = run until interrupted
   int port = 8080;
   std::string source = "sim://studio?rig=front-back&motion=wave&profile=kinect-v2";
-  float voxel_m = 0.01f;
+  CaptureOptions capture;
   std::string mesh_out;
   std::string preview;
   bool realtime = true;
@@ -33,12 +33,6 @@ struct DemoOptions {
 
 volatile std::sig_atomic_t g_stop = 0;
 void OnSignal(int) { g_stop = 1; }
-
-Expected<std::unique_ptr<FrameSource>> OpenAnySource(const std::string& spec,
-                                                     const Parallel& pool) {
-  if (spec.rfind("sim://", 0) == 0) return sim::OpenSimSource(spec, pool);
-  return io::OpenSource(spec);
-}
 
 int RunDemo(const DemoOptions& opt) {
   spdlog::warn(
@@ -51,9 +45,9 @@ int RunDemo(const DemoOptions& opt) {
   auto source = OpenAnySource(opt.source, pool);
   if (!source) return Fail(source.error());
   spdlog::info("demo: {}", (*source)->Describe());
-  pipeline::CaptureConfig cfg;
-  cfg.voxel_m = opt.voxel_m;
-  pipeline::CapturePipeline capture((*source)->rig(), cfg);
+  auto cfg = ToCaptureConfig(opt.capture);
+  if (!cfg) return Fail(cfg.error());
+  pipeline::CapturePipeline capture((*source)->rig(), *cfg);
 
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
@@ -108,7 +102,7 @@ int RunDemo(const DemoOptions& opt) {
   }
   if (!opt.preview.empty()) {
     // The simulator's world is z-up; datasets come in camera-style frames (y down).
-    const bool sim = opt.source.rfind("sim://", 0) == 0;
+    const bool sim = IsSimSource(opt.source);
     const ColorImage picture =
         RenderMeshPreview(last.mesh, sim ? Eigen::Vector3f(0, 0, 1) : Eigen::Vector3f(0, -1, 0));
     if (auto st = io::WriteColorImage(opt.preview, picture.view()); !st) return Fail(st.error());
@@ -133,9 +127,7 @@ void RegisterDemo(CLI::App& app) {
   sub->add_option("--source", opt->source,
                   "Frame source: a sim:// URL (docs/simulator.md) or a dataset folder")
       ->default_val(opt->source);
-  sub->add_option("--voxel", opt->voxel_m, "TSDF voxel size in metres")
-      ->default_val(0.01f)
-      ->check(CLI::Range(0.002f, 0.05f));
+  AddCaptureOptions(sub, opt->capture);
   sub->add_option("--mesh-out", opt->mesh_out,
                   "Write the last frame's mesh to this PLY file (default: none)");
   sub->add_option(

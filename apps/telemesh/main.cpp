@@ -95,6 +95,7 @@ int main(int argc, char** argv) {
   RegisterInfo(app);
   RegisterBench(app);
   RegisterEval(app);
+  RegisterReconstruct(app);
   RegisterNotBuilt(app);
 
   try {

@@ -59,7 +59,8 @@ TEST(OccupancyVolume, MeshesTheSampledSurfaceWithinAboutAVoxel) {
     ASSERT_GT(mesh.num_triangles(), 1000u);
     const RadialError e = Radial(mesh, kCentre, kRadius);
     EXPECT_LT(e.max_abs, 1.7 * voxel) << "voxel " << voxel;
-    EXPECT_LT(e.mean_abs, 1.1 * voxel) << "voxel " << voxel;  // both sheets of the shell sit about a voxel off
+    EXPECT_LT(e.mean_abs, 1.1 * voxel)
+        << "voxel " << voxel;  // both sheets of the shell sit about a voxel off
   }
 }
 

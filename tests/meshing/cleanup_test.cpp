@@ -17,10 +17,10 @@ TriangleMesh UvSphere(float radius, int rings, int segments, Eigen::Vector3f cen
     const double theta = std::numbers::pi * r / rings;
     for (int s = 0; s < segments; ++s) {
       const double phi = 2 * std::numbers::pi * s / segments;
-      m.positions.push_back(centre + radius * Eigen::Vector3f(
-                                                  static_cast<float>(std::sin(theta) * std::cos(phi)),
-                                                  static_cast<float>(std::sin(theta) * std::sin(phi)),
-                                                  static_cast<float>(std::cos(theta))));
+      m.positions.push_back(
+          centre + radius * Eigen::Vector3f(static_cast<float>(std::sin(theta) * std::cos(phi)),
+                                            static_cast<float>(std::sin(theta) * std::sin(phi)),
+                                            static_cast<float>(std::cos(theta))));
     }
   }
   m.positions.push_back(centre + Eigen::Vector3f(0, 0, -radius));
@@ -55,7 +55,7 @@ TEST(RemoveSmallComponents, DropsIslandsAndKeepsAttributesAligned) {
   TriangleMesh mesh = UvSphere(1.0f, 20, 40);
   const std::size_t big_triangles = mesh.num_triangles();
   Append(mesh, UvSphere(0.05f, 3, 4, {3, 0, 0}));  // 16 triangles, far away
-  mesh.positions.push_back({9, 9, 9});               // an unreferenced vertex
+  mesh.positions.push_back({9, 9, 9});             // an unreferenced vertex
   mesh.colors.resize(mesh.positions.size());
   for (std::size_t v = 0; v < mesh.positions.size(); ++v) {
     mesh.colors[v] = {static_cast<std::uint8_t>(mesh.positions[v].x() > 2 ? 200 : 10), 0, 0};
@@ -91,7 +91,8 @@ TEST(TaubinSmooth, RemovesNoiseWithoutShrinking) {
   mean_radius /= static_cast<double>(mesh.positions.size());
   EXPECT_NEAR(mean_radius, 1.0, 0.005);  // plain Laplacian smoothing would shrink it far more
 
-  // The same number of plain Laplacian steps shrinks the sphere: Taubin's mu step is what prevents it.
+  // The same number of plain Laplacian steps shrinks the sphere: Taubin's mu step is what prevents
+  // it.
   TriangleMesh laplace = UvSphere(1.0f, 40, 80);
   TaubinSmooth(laplace, {.iterations = 20, .lambda = 0.5f, .mu = 0.0f}, scratch);
   double laplace_radius = 0;

@@ -90,6 +90,31 @@ TEST(Capture, AMissingCameraFusesTheOthers) {
   for (const auto& p : r.mesh.positions) front += p.z() < -0.1f;
   EXPECT_EQ(front, 0);
   EXPECT_GT(r.mesh.num_triangles(), 500u);
+  ASSERT_EQ(r.warnings.size(), 1u);
+  EXPECT_EQ(r.warnings[0], "camera front: no frame in this set; meshing without it");
+}
+
+TEST(Capture, OutOfSyncCamerasAndEmptyMasksAreReportedAndTheRestIsMeshed) {
+  const Rig rig = FrontBack(false);
+  FrameSet set;
+  set.t_ns = 1'000'000'000;
+  set.frames = {Render(rig, 0, 0.3), Render(rig, 1, 0.3)};
+  set.frames[0].t_capture_ns = set.t_ns + 5'000'000;   // 5 ms: within the tolerance
+  set.frames[1].t_capture_ns = set.t_ns + 45'000'000;  // 45 ms: beyond it, still used
+  CapturePipeline pipeline(rig, {});
+  CaptureResult r = pipeline.Process(set, Parallel(2));
+  EXPECT_EQ(r.cameras_used, 2u);
+  ASSERT_EQ(r.warnings.size(), 1u);
+  EXPECT_EQ(r.warnings[0],
+            "camera back: captured 45.0 ms from the frame set's time (tolerance 20.0 ms)");
+  set.frames[1].t_capture_ns = set.t_ns;
+  set.frames[0].mask.Fill(0);  // the person left camera front's view
+  r = pipeline.Process(set, Parallel(2));
+  EXPECT_EQ(r.cameras_used, 1u);
+  ASSERT_EQ(r.warnings.size(), 1u);
+  EXPECT_EQ(r.warnings[0],
+            "camera front: the mask keeps no valid depth in this frame; it is left out");
+  EXPECT_GT(r.mesh.num_triangles(), 500u);
 }
 
 }  // namespace

@@ -78,8 +78,8 @@ TEST(FillHoles, EdgeGuardKeepsSilhouettesFreeOfFlyingDepths) {
     }
     return flying;
   };
-  EXPECT_EQ(run(0.03f), 0);   // every filled pixel takes one surface's depth
-  EXPECT_EQ(run(0.0f), 16);   // the published average puts every one between the surfaces
+  EXPECT_EQ(run(0.03f), 0);  // every filled pixel takes one surface's depth
+  EXPECT_EQ(run(0.0f), 16);  // the published average puts every one between the surfaces
 }
 
 TEST(FillHoles, LeavesLargeHolesAlone) {

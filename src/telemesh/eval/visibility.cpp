@@ -9,8 +9,9 @@ TriangleMesh VisibleSubmesh(const TriangleMesh& mesh, std::span<const ReferenceV
   TriangleMesh out;
   out.positions = mesh.positions;
   for (const Triangle& t : mesh.triangles) {
-    const Eigen::Vector3d c = ((mesh.positions[t[0]] + mesh.positions[t[1]] +
-                                mesh.positions[t[2]]) / 3.0f).cast<double>();
+    const Eigen::Vector3d c =
+        ((mesh.positions[t[0]] + mesh.positions[t[1]] + mesh.positions[t[2]]) / 3.0f)
+            .cast<double>();
     for (const ReferenceView& v : views) {
       const Eigen::Vector3d p = v.T_world_cam.Inverse() * c;
       if (p.z() <= 0) continue;

@@ -11,7 +11,8 @@ namespace {
 
 int FloorDiv(int a, int b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
 
-// A block-aligned dense box of voxels: voxel (i, j, k) of the box is global voxel origin + (i, j, k).
+// A block-aligned dense box of voxels: voxel (i, j, k) of the box is global voxel origin + (i, j,
+// k).
 struct DenseBox {
   int ox = 0, oy = 0, oz = 0;
   int nx = 0, ny = 0, nz = 0;
@@ -33,9 +34,9 @@ Expected<DenseBox> BoxAround(std::span<const Eigen::Vector3f> points, float voxe
   for (std::size_t n = 0; n < points.size(); ++n) {
     const Eigen::Vector3f& p = points[n];
     if (!p.allFinite()) {
-      return MakeError(ErrorCode::kInvalidArgument,
-                       fmt::format("point volume: point {} is not finite ({}, {}, {})", n, p.x(),
-                                   p.y(), p.z()));
+      return MakeError(
+          ErrorCode::kInvalidArgument,
+          fmt::format("point volume: point {} is not finite ({}, {}, {})", n, p.x(), p.y(), p.z()));
     }
     lo = lo.cwiseMin(p);
     hi = hi.cwiseMax(p);
@@ -58,12 +59,13 @@ Expected<DenseBox> BoxAround(std::span<const Eigen::Vector3f> points, float voxe
   axis(lo.z(), hi.z(), box.oz, box.nz);
   const auto voxels = static_cast<std::int64_t>(box.size());
   if (voxels > kMaxDenseVoxels) {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     fmt::format("point volume: the points' box is {}x{}x{} voxels of {} m ({:.2f} x "
-                                 "{:.2f} x {:.2f} m), more than the {} voxels allowed; use a larger "
-                                 "voxel or crop the points",
-                                 box.nx, box.ny, box.nz, voxel_m, hi.x() - lo.x(), hi.y() - lo.y(),
-                                 hi.z() - lo.z(), kMaxDenseVoxels));
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        fmt::format("point volume: the points' box is {}x{}x{} voxels of {} m ({:.2f} x "
+                    "{:.2f} x {:.2f} m), more than the {} voxels allowed; use a larger "
+                    "voxel or crop the points",
+                    box.nx, box.ny, box.nz, voxel_m, hi.x() - lo.x(), hi.y() - lo.y(),
+                    hi.z() - lo.z(), kMaxDenseVoxels));
   }
   return box;
 }
@@ -79,9 +81,11 @@ void BlurAxis(const DenseBox& box, const std::vector<float>& in, std::vector<flo
       for (int i = 0; i < box.nx; ++i) {
         const int c = a == 0 ? i : (a == 1 ? j : k);
         const std::size_t idx = box.Index(i, j, k);
-        const float prev = c > 0 ? in[static_cast<std::size_t>(static_cast<std::ptrdiff_t>(idx) - stride)] : 0.0f;
+        const float prev =
+            c > 0 ? in[static_cast<std::size_t>(static_cast<std::ptrdiff_t>(idx) - stride)] : 0.0f;
         const float next =
-            c + 1 < n ? in[static_cast<std::size_t>(static_cast<std::ptrdiff_t>(idx) + stride)] : 0.0f;
+            c + 1 < n ? in[static_cast<std::size_t>(static_cast<std::ptrdiff_t>(idx) + stride)]
+                      : 0.0f;
         out[idx] = 0.25f * prev + 0.5f * in[idx] + 0.25f * next;
       }
     }
@@ -195,9 +199,9 @@ Expected<std::vector<BlockIndex>> BuildHoppeVolume(std::span<const Eigen::Vector
                                                    PointVolumeScratch& scratch) {
   volume.Clear();
   if (normals.size() != points.size()) {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     fmt::format("hoppe volume: {} normals for {} points", normals.size(),
-                                 points.size()));
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        fmt::format("hoppe volume: {} normals for {} points", normals.size(), points.size()));
   }
   if (points.empty()) return std::vector<BlockIndex>{};
   const float voxel = volume.config().voxel_m;

@@ -1,7 +1,7 @@
-// Volumes built from point clouds instead of depth images, for the `occupancy` (seed 002) and `hoppe`
-// (seed 000, Hoppe et al. 1992) surface methods. Both stage the field in a dense grid over the
-// points' box (fast: no hashing per point), then copy the touched 8^3 blocks into a TsdfVolume, so
-// the same marching cubes meshes every method.
+// Volumes built from point clouds instead of depth images, for the `occupancy` (seed 002) and
+// `hoppe` (seed 000, Hoppe et al. 1992) surface methods. Both stage the field in a dense grid over
+// the points' box (fast: no hashing per point), then copy the touched 8^3 blocks into a TsdfVolume,
+// so the same marching cubes meshes every method.
 #pragma once
 
 #include <cstdint>
@@ -26,9 +26,9 @@ struct OccupancyConfig {
 };
 
 struct HoppeConfig {
-  int band_voxels = 2;            // each point writes the voxels within this many voxels of it
-  float max_tangential = 1.5f;    // in voxels: farther from the point along its tangent plane is
-                                  // beyond the sampled surface (Hoppe's rho + delta test)
+  int band_voxels = 2;          // each point writes the voxels within this many voxels of it
+  float max_tangential = 1.5f;  // in voxels: farther from the point along its tangent plane is
+                                // beyond the sampled surface (Hoppe's rho + delta test)
 };
 
 // Dense staging buffers, reused between frames.

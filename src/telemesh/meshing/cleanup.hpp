@@ -21,13 +21,13 @@ struct ComponentStats {
 // Reusable buffers for the functions below, so a per-frame mesh clean-up allocates nothing once
 // warm. One scratch per thread.
 struct MeshScratch {
-  std::vector<std::uint32_t> parent;        // union-find over vertices
-  std::vector<std::uint32_t> count;         // triangles per component root
-  std::vector<std::uint32_t> remap;         // old vertex -> new vertex
-  std::vector<std::uint32_t> offsets;       // CSR vertex adjacency
+  std::vector<std::uint32_t> parent;   // union-find over vertices
+  std::vector<std::uint32_t> count;    // triangles per component root
+  std::vector<std::uint32_t> remap;    // old vertex -> new vertex
+  std::vector<std::uint32_t> offsets;  // CSR vertex adjacency
   std::vector<std::uint32_t> neighbours;
-  std::vector<Eigen::Vector3f> delta;       // smoothing displacement
-  std::vector<std::uint32_t> indices;       // flat index buffers for meshoptimizer
+  std::vector<Eigen::Vector3f> delta;  // smoothing displacement
+  std::vector<std::uint32_t> indices;  // flat index buffers for meshoptimizer
   std::vector<std::uint32_t> simplified;
 };
 
@@ -40,9 +40,9 @@ ComponentStats RemoveSmallComponents(TriangleMesh& mesh, std::size_t min_triangl
 std::size_t RemoveUnreferencedVertices(TriangleMesh& mesh, MeshScratch& scratch);
 
 struct TaubinConfig {
-  int iterations = 5;    // each is one lambda step and one mu step
-  float lambda = 0.5f;   // 0 < lambda < -mu
-  float mu = -0.53f;     // pass-band k_PB = 1/lambda + 1/mu = 0.113
+  int iterations = 5;   // each is one lambda step and one mu step
+  float lambda = 0.5f;  // 0 < lambda < -mu
+  float mu = -0.53f;    // pass-band k_PB = 1/lambda + 1/mu = 0.113
 };
 
 // Taubin lambda|mu smoothing with uniform (umbrella) weights; boundary vertices move along with the

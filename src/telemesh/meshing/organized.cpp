@@ -71,9 +71,11 @@ void AppendDepthGridMesh(const DepthImage& depth, const PinholeIntrinsics& k,
           !e_main || (e_anti && std::abs(static_cast<int>(d10) - static_cast<int>(d01)) <=
                                     std::abs(static_cast<int>(d00) - static_cast<int>(d11)));
       if (anti_first && e_anti) {
-        if (e_top && e_left) mesh.triangles.push_back({vertex(gx, gy), vertex(gx, gy + 1), vertex(gx + 1, gy)});
+        if (e_top && e_left)
+          mesh.triangles.push_back({vertex(gx, gy), vertex(gx, gy + 1), vertex(gx + 1, gy)});
         if (e_right && e_bottom)
-          mesh.triangles.push_back({vertex(gx + 1, gy), vertex(gx, gy + 1), vertex(gx + 1, gy + 1)});
+          mesh.triangles.push_back(
+              {vertex(gx + 1, gy), vertex(gx, gy + 1), vertex(gx + 1, gy + 1)});
       } else if (e_main) {
         if (e_left && e_bottom)
           mesh.triangles.push_back({vertex(gx, gy), vertex(gx, gy + 1), vertex(gx + 1, gy + 1)});

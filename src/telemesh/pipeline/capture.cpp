@@ -32,8 +32,9 @@ Expected<SurfaceMethod> ParseSurfaceMethod(std::string_view name) {
   for (std::size_t i = 0; i < std::size(kMethodNames); ++i) {
     if (name == kMethodNames[i]) return static_cast<SurfaceMethod>(i);
   }
-  return MakeError(ErrorCode::kInvalidArgument,
-                   fmt::format("method: '{}' is not one of tsdf, occupancy, hoppe, organized", name));
+  return MakeError(
+      ErrorCode::kInvalidArgument,
+      fmt::format("method: '{}' is not one of tsdf, occupancy, hoppe, organized", name));
 }
 
 std::string_view SurfaceMethodName(SurfaceMethod m) {
@@ -145,9 +146,9 @@ const MaskImage* CapturePipeline::Segment(const RGBDFrame& f, std::size_t sensor
     for (std::size_t i = 0; i < mask->size() && !any; ++i) any = m[i] != 0 && d[i] != 0;
     if (!any) {
       empty = true;
-      out.warnings.push_back(fmt::format(
-          "camera {}: the mask keeps no valid depth in this frame; it is left out",
-          rig_.sensors[sensor].name));
+      out.warnings.push_back(
+          fmt::format("camera {}: the mask keeps no valid depth in this frame; it is left out",
+                      rig_.sensors[sensor].name));
     }
   }
   return mask;
@@ -210,10 +211,12 @@ void CapturePipeline::CropPointsToRobustBox() {
     for (std::size_t i = 0; i < points_.size(); i += step) axis_scratch_.push_back(points_[i][a]);
     const std::size_t n = axis_scratch_.size();
     const std::size_t i_lo = n / 100, i_hi = n - 1 - n / 100;
-    std::nth_element(axis_scratch_.begin(), axis_scratch_.begin() + static_cast<std::ptrdiff_t>(i_lo),
+    std::nth_element(axis_scratch_.begin(),
+                     axis_scratch_.begin() + static_cast<std::ptrdiff_t>(i_lo),
                      axis_scratch_.end());
     lo[a] = axis_scratch_[i_lo] - config_.point_box_margin_m;
-    std::nth_element(axis_scratch_.begin(), axis_scratch_.begin() + static_cast<std::ptrdiff_t>(i_hi),
+    std::nth_element(axis_scratch_.begin(),
+                     axis_scratch_.begin() + static_cast<std::ptrdiff_t>(i_hi),
                      axis_scratch_.end());
     hi[a] = axis_scratch_[i_hi] + config_.point_box_margin_m;
   }
@@ -242,13 +245,36 @@ Status CapturePipeline::LearnBackground(const FrameSet& set) {
   return {};
 }
 
+void CapturePipeline::Restart() {
+  if (config_.method != SurfaceMethod::kOrganized) volume_.Clear();
+  points_.clear();
+  normals_.clear();
+}
+
 CaptureResult CapturePipeline::Process(const FrameSet& set, const Parallel& pool,
                                        const Transform3d& T_world_rig) {
   CaptureResult out;
+  Restart();
+  FuseCameras(set, pool, T_world_rig, out);
+  FinishMesh(pool, out);
+  return out;
+}
+
+void CapturePipeline::Accumulate(const FrameSet& set, const Parallel& pool,
+                                 const Transform3d& T_world_rig, CaptureResult& stats) {
+  FuseCameras(set, pool, T_world_rig, stats);
+}
+
+CaptureResult CapturePipeline::MeshAccumulated(const Parallel& pool) {
+  CaptureResult out;
+  FinishMesh(pool, out);
+  Restart();
+  return out;
+}
+
+void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
+                                  const Transform3d& T_world_rig, CaptureResult& out) {
   const SurfaceMethod method = config_.method;
-  if (method != SurfaceMethod::kOrganized) volume_.Clear();
-  points_.clear();
-  normals_.clear();
   seen_.assign(sensors_.size(), 0);
   for (const RGBDFrame& f : set.frames) {
     if (f.sensor_id >= sensors_.size()) {
@@ -263,18 +289,17 @@ CaptureResult CapturePipeline::Process(const FrameSet& set, const Parallel& pool
     }
     if (f.depth.width() != cal.depth_camera.intrinsics.width ||
         f.depth.height() != cal.depth_camera.intrinsics.height) {
-      out.warnings.push_back(fmt::format("camera {}: depth is {}x{} but its calibration is {}x{}",
-                                         cal.name, f.depth.width(), f.depth.height(),
-                                         cal.depth_camera.intrinsics.width,
-                                         cal.depth_camera.intrinsics.height));
+      out.warnings.push_back(fmt::format(
+          "camera {}: depth is {}x{} but its calibration is {}x{}", cal.name, f.depth.width(),
+          f.depth.height(), cal.depth_camera.intrinsics.width, cal.depth_camera.intrinsics.height));
       continue;
     }
     seen_[f.sensor_id] = 1;
     const double skew_ms = std::abs(static_cast<double>(f.t_capture_ns - set.t_ns)) * 1e-6;
     if (set.t_ns != 0 && skew_ms > config_.sync_tolerance_ms) {
       out.warnings.push_back(fmt::format(
-          "camera {}: captured {:.1f} ms from the frame set's time (tolerance {:.1f} ms)",
-          cal.name, skew_ms, config_.sync_tolerance_ms));
+          "camera {}: captured {:.1f} ms from the frame set's time (tolerance {:.1f} ms)", cal.name,
+          skew_ms, config_.sync_tolerance_ms));
     }
     Sensor& s = sensors_[f.sensor_id];
     const Transform3d T_world_cam = T_world_rig * cal.T_rig_depth;
@@ -316,17 +341,21 @@ CaptureResult CapturePipeline::Process(const FrameSet& set, const Parallel& pool
           fmt::format("camera {}: no frame in this set; meshing without it", rig_.sensors[i].name));
     }
   }
+}
+
+void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out) {
+  const SurfaceMethod method = config_.method;
   const auto t_volume = Clock::now();
   if (method == SurfaceMethod::kOccupancy || method == SurfaceMethod::kHoppe) {
     CropPointsToRobustBox();
     out.points = points_.size();
-    auto built = method == SurfaceMethod::kOccupancy
-                     ? fusion::BuildOccupancyVolume(points_, config_.occupancy, volume_,
-                                                    point_scratch_)
-                     : fusion::BuildHoppeVolume(points_, normals_, config_.hoppe, volume_,
-                                                point_scratch_);
+    auto built =
+        method == SurfaceMethod::kOccupancy
+            ? fusion::BuildOccupancyVolume(points_, config_.occupancy, volume_, point_scratch_)
+            : fusion::BuildHoppeVolume(points_, normals_, config_.hoppe, volume_, point_scratch_);
     if (!built) {
-      out.warnings.push_back(fmt::format("{}: {}", SurfaceMethodName(method), built.error().message));
+      out.warnings.push_back(
+          fmt::format("{}: {}", SurfaceMethodName(method), built.error().message));
     }
   }
   const auto t_mesh = Clock::now();
@@ -342,18 +371,21 @@ CaptureResult CapturePipeline::Process(const FrameSet& set, const Parallel& pool
   out.times.mesh_ms = Ms(t_mesh, t_clean);
   const CleanupConfig& c = config_.cleanup;
   if (c.min_component_triangles > 0) {
-    out.components = meshing::RemoveSmallComponents(out.mesh, c.min_component_triangles,
-                                                    mesh_scratch_);
+    out.components =
+        meshing::RemoveSmallComponents(out.mesh, c.min_component_triangles, mesh_scratch_);
   }
   if (c.taubin_iterations > 0) {
     meshing::TaubinSmooth(out.mesh, {.iterations = c.taubin_iterations}, mesh_scratch_);
   }
   if (c.target_triangles > 0) {
-    meshing::Decimate(out.mesh, {.target_triangles = c.target_triangles}, mesh_scratch_);
+    // Open borders stay unlocked: a person mesh has many, and locking them stalls the budget.
+    meshing::Decimate(
+        out.mesh,
+        {.target_triangles = c.target_triangles, .max_error = 0.02f, .lock_border = false},
+        mesh_scratch_);
   }
   out.mesh.ComputeVertexNormals();
   out.times.cleanup_ms = Ms(t_clean, Clock::now());
-  return out;
 }
 
 }  // namespace telemesh::pipeline

@@ -45,8 +45,9 @@ struct DepthCleanupConfig {
 };
 
 struct SegmentationConfig {
-  bool use_masks = true;  // a frame's own mask (datasets, the simulator's body index) when it has one
-  float z_max_m = 0.0f;   // seed 002: keep only what is nearer; 0 = off
+  bool use_masks =
+      true;  // a frame's own mask (datasets, the simulator's body index) when it has one
+  float z_max_m = 0.0f;    // seed 002: keep only what is nearer; 0 = off
   bool background = true;  // apply the learned background model once LearnBackground has run
   preprocess::BackgroundModel::Config background_config;
   bool remove_floor = false;
@@ -67,7 +68,8 @@ struct CaptureConfig {
   float voxel_m = 0.01f;
   float truncation_voxels = 4.0f;
   fusion::TsdfWeighting weighting = fusion::TsdfWeighting::kDepthNoise;
-  bool carve_background = true;  // tsdf: masked-out pixels carve free space (fusion/tsdf_volume.hpp)
+  bool carve_background =
+      true;  // tsdf: masked-out pixels carve free space (fusion/tsdf_volume.hpp)
   fusion::OccupancyConfig occupancy;
   fusion::HoppeConfig hoppe;
   meshing::OrganizedConfig organized;
@@ -83,11 +85,11 @@ struct CaptureConfig {
 };
 
 struct StageTimes {
-  double undistort_ms = 0;   // undistortion and depth clean-up
-  double segment_ms = 0;     // masks, background, floor, components
-  double fuse_ms = 0;        // the method's volume (or grid triangulation) from every camera
-  double mesh_ms = 0;        // marching cubes
-  double cleanup_ms = 0;     // components, smoothing, decimation, normals
+  double undistort_ms = 0;  // undistortion and depth clean-up
+  double segment_ms = 0;    // masks, background, floor, components
+  double fuse_ms = 0;       // the method's volume (or grid triangulation) from every camera
+  double mesh_ms = 0;       // marching cubes
+  double cleanup_ms = 0;    // components, smoothing, decimation, normals
   double total_ms() const { return undistort_ms + segment_ms + fuse_ms + mesh_ms + cleanup_ms; }
 };
 
@@ -122,6 +124,13 @@ class CapturePipeline {
   CaptureResult Process(const FrameSet& set, const Parallel& pool,
                         const Transform3d& T_world_rig = Transform3d::Identity());
 
+  // A static scene seen over many frame sets (reconstruct --static): Accumulate fuses each set at
+  // its rig pose into the same volume (or point set), adding its times and warnings to `stats`;
+  // MeshAccumulated meshes everything so far and starts over.
+  void Accumulate(const FrameSet& set, const Parallel& pool, const Transform3d& T_world_rig,
+                  CaptureResult& stats);
+  CaptureResult MeshAccumulated(const Parallel& pool);
+
  private:
   struct Sensor {
     PinholeIntrinsics ideal;  // the undistorted depth camera every method sees
@@ -140,6 +149,10 @@ class CapturePipeline {
                            CaptureResult& out, bool& empty);
   void AppendPoints(const Sensor& s, const MaskImage* mask, const Transform3d& T_world_cam);
   void CropPointsToRobustBox();
+  void FuseCameras(const FrameSet& set, const Parallel& pool, const Transform3d& T_world_rig,
+                   CaptureResult& out);
+  void FinishMesh(const Parallel& pool, CaptureResult& out);
+  void Restart();
 
   Rig rig_;
   CaptureConfig config_;

@@ -100,8 +100,8 @@ void Bilateral(DepthImage& depth, const ColorImage* guide, const BilateralConfig
 
 std::int64_t GateDepth(DepthImage& depth, float min_m, float max_m) {
   const auto lo = static_cast<std::uint32_t>(std::max(0.0f, min_m * depth.units_per_m));
-  const std::uint32_t hi = max_m > 0 ? static_cast<std::uint32_t>(max_m * depth.units_per_m)
-                                     : std::uint32_t{0xFFFF};
+  const std::uint32_t hi =
+      max_m > 0 ? static_cast<std::uint32_t>(max_m * depth.units_per_m) : std::uint32_t{0xFFFF};
   std::int64_t removed = 0;
   for (std::uint16_t& d : depth.raw.pixels()) {
     if (d != 0 && (d < lo || d > hi)) {
@@ -178,8 +178,8 @@ Status JointBilateralFilter(DepthImage& depth, const ColorImage& guide,
 
 void TemporalMedian::Apply(DepthImage& depth) {
   Image<std::uint16_t>& cur = depth.raw;
-  if (frames_seen_ > 0 && (history_[0].width() != cur.width() ||
-                           history_[0].height() != cur.height())) {
+  if (frames_seen_ > 0 &&
+      (history_[0].width() != cur.width() || history_[0].height() != cur.height())) {
     frames_seen_ = 0;
   }
   if (frames_seen_ < 2) {

@@ -29,13 +29,14 @@ struct FlyingPixelConfig {
 std::int64_t RemoveFlyingPixels(DepthImage& depth, const FlyingPixelConfig& config,
                                 Image<std::uint16_t>& scratch);
 
-// Zeroes pixels nearer than min_m or farther than max_m (max_m <= 0: no far limit). Returns how many.
+// Zeroes pixels nearer than min_m or farther than max_m (max_m <= 0: no far limit). Returns how
+// many.
 std::int64_t GateDepth(DepthImage& depth, float min_m, float max_m);
 
 struct HoleFillConfig {
-  int radius = 2;           // window (2 r + 1)^2 around each hole pixel
-  int min_valid = 4;        // m of eq. 1: fill only when at least this many neighbours are valid
-  float sigma_px = 1.5f;    // Gaussian spatial weight w(x_l, y_l)
+  int radius = 2;         // window (2 r + 1)^2 around each hole pixel
+  int min_valid = 4;      // m of eq. 1: fill only when at least this many neighbours are valid
+  float sigma_px = 1.5f;  // Gaussian spatial weight w(x_l, y_l)
   // Improvement on eq. 1: average only the neighbours within this distance of the nearest one, so a
   // hole on a silhouette takes the foreground's depth instead of a flying mix of both surfaces.
   // 0 = the published, unguarded average.

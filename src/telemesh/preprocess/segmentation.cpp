@@ -5,8 +5,8 @@
 #include <numbers>
 #include <random>
 
-#include <Eigen/Eigenvalues>
 #include <fmt/format.h>
+#include <Eigen/Eigenvalues>
 
 namespace telemesh::preprocess {
 namespace {
@@ -76,8 +76,8 @@ Expected<std::int64_t> BackgroundModel::Apply(const DepthImage& depth, MaskImage
   EnsureMask(depth, mask, 1);
   const float scale = depth.units_per_m / units_per_m_;  // model units -> frame units
   const float margin = config_.min_margin_m * depth.units_per_m;
-  const auto min_count =
-      static_cast<std::uint16_t>(std::ceil(config_.min_valid_fraction * static_cast<float>(frames_)));
+  const auto min_count = static_cast<std::uint16_t>(
+      std::ceil(config_.min_valid_fraction * static_cast<float>(frames_)));
   std::int64_t fg = 0;
   const std::uint16_t* d = depth.raw.data();
   std::uint8_t* m = mask.data();
@@ -98,8 +98,8 @@ Expected<std::int64_t> BackgroundModel::Apply(const DepthImage& depth, MaskImage
 }
 
 std::pair<float, float> BackgroundModel::At(int x, int y) const {
-  const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(width_) +
-                        static_cast<std::size_t>(x);
+  const std::size_t i =
+      static_cast<std::size_t>(y) * static_cast<std::size_t>(width_) + static_cast<std::size_t>(x);
   if (count_[i] == 0) return {0.0f, 0.0f};
   const float sigma = count_[i] > 1 ? std::sqrt(m2_[i] / static_cast<float>(count_[i] - 1)) : 0;
   return {mean_[i] / units_per_m_, sigma / units_per_m_};

@@ -29,8 +29,8 @@ std::int64_t ThresholdMask(const DepthImage& depth, float z_max_m, MaskImage& ma
 class BackgroundModel {
  public:
   struct Config {
-    float k_sigma = 4.0f;        // foreground when nearer than mean - k sigma - min_margin_m
-    float min_margin_m = 0.03f;  // never closer than this to the background (quantization)
+    float k_sigma = 4.0f;             // foreground when nearer than mean - k sigma - min_margin_m
+    float min_margin_m = 0.03f;       // never closer than this to the background (quantization)
     float min_valid_fraction = 0.5f;  // a pixel valid in fewer learning frames has no background
   };
 
@@ -62,14 +62,14 @@ struct Plane {
 };
 
 struct FloorConfig {
-  float inlier_m = 0.02f;     // points within this of the plane are floor
+  float inlier_m = 0.02f;  // points within this of the plane are floor
   int iterations = 200;
-  int sample_stride = 4;      // RANSAC fits on every n-th pixel per axis
+  int sample_stride = 4;  // RANSAC fits on every n-th pixel per axis
   // When set (unit, camera frame), only planes whose normal is within max_tilt_deg of it count —
   // the floor, not a wall or a table top that happens to be larger.
   std::optional<Eigen::Vector3f> up_in_camera;
   float max_tilt_deg = 15.0f;
-  std::uint64_t seed = 1;     // RANSAC is deterministic for a seed
+  std::uint64_t seed = 1;  // RANSAC is deterministic for a seed
 };
 
 // RANSAC plane fit on the back-projected pixels (undistorted depth, pinhole intrinsics) that the
