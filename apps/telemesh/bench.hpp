@@ -70,13 +70,10 @@ nlohmann::json MachineInfo(int threads);
 double PeakRssMb();
 // The source tree this binary was built from (for the peer runners in bench/peers/).
 std::string SourceDir();
-// Peak resident memory of this process so far, in MiB (VmHWM).
-double PeakRssMb();
-// The folder holding bench/peers/ (the source tree this binary was built from).
-std::string SourceDir();
 
 // Suites, one file each (bench_<suite>.cpp). Return an exit code.
 int RunBenchSim(const BenchOptions& options, BenchReport& report);
 int RunBenchFusion(const BenchOptions& options, BenchReport& report);
+int RunBenchTelepresence(const BenchOptions& options, BenchReport& report);
 
 }  // namespace telemesh::app

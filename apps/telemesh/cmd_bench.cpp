@@ -19,7 +19,7 @@ struct Suite {
 constexpr Suite kSuites[] = {
     {"sim", RunBenchSim, ""},
     {"fusion", RunBenchFusion, ""},
-    {"telepresence", nullptr, "issue 6 (telepresence capture)"},
+    {"telepresence", RunBenchTelepresence, ""},
     {"codec", nullptr, "the codec issue (not filed yet)"},
     {"stream", nullptr, "the streaming issue (not filed yet)"},
     {"scan", nullptr, "the scene-scanning issue (not filed yet)"},
