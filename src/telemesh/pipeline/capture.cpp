@@ -256,7 +256,7 @@ CaptureResult CapturePipeline::Process(const FrameSet& set, const Parallel& pool
   CaptureResult out;
   Restart();
   FuseCameras(set, pool, T_world_rig, out);
-  FinishMesh(pool, out);
+  FinishMesh(pool, out, true);
   return out;
 }
 
@@ -267,7 +267,7 @@ void CapturePipeline::Accumulate(const FrameSet& set, const Parallel& pool,
 
 CaptureResult CapturePipeline::MeshAccumulated(const Parallel& pool) {
   CaptureResult out;
-  FinishMesh(pool, out);
+  FinishMesh(pool, out, false);  // the frames' colour images are gone by now
   Restart();
   return out;
 }
@@ -276,6 +276,7 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
                                   const Transform3d& T_world_rig, CaptureResult& out) {
   const SurfaceMethod method = config_.method;
   seen_.assign(sensors_.size(), 0);
+  color_views_.clear();
   for (const RGBDFrame& f : set.frames) {
     if (f.sensor_id >= sensors_.size()) {
       out.warnings.push_back(fmt::format("frame for sensor {}: the rig has only {} sensors",
@@ -334,6 +335,16 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
     }
     out.times.fuse_ms += Ms(t2, Clock::now());
     ++out.cameras_used;
+    if (config_.vertex_colors && !f.color.empty() &&
+        f.color.width() == cal.color_camera.intrinsics.width &&
+        f.color.height() == cal.color_camera.intrinsics.height) {
+      color_views_.push_back({.color = &f.color,
+                              .color_camera = &cal.color_camera,
+                              .T_world_color = T_world_cam * cal.T_color_depth.Inverse(),
+                              .depth = &s.undistorted,
+                              .depth_intrinsics = s.ideal,
+                              .T_world_depth = T_world_cam});
+    }
   }
   for (std::size_t i = 0; i < sensors_.size(); ++i) {
     if (!seen_[i]) {
@@ -343,7 +354,7 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
   }
 }
 
-void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out) {
+void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool texture) {
   const SurfaceMethod method = config_.method;
   const auto t_volume = Clock::now();
   if (method == SurfaceMethod::kOccupancy || method == SurfaceMethod::kHoppe) {
@@ -385,7 +396,12 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out) {
         mesh_scratch_);
   }
   out.mesh.ComputeVertexNormals();
-  out.times.cleanup_ms = Ms(t_clean, Clock::now());
+  const auto t_texture = Clock::now();
+  out.times.cleanup_ms = Ms(t_clean, t_texture);
+  if (texture && !color_views_.empty() && !out.mesh.empty()) {
+    texture::ColorVertices(out.mesh, color_views_, config_.vertex_color, pool);
+    out.times.texture_ms = Ms(t_texture, Clock::now());
+  }
 }
 
 }  // namespace telemesh::pipeline

@@ -24,6 +24,7 @@
 #include "telemesh/meshing/organized.hpp"
 #include "telemesh/preprocess/depth_filter.hpp"
 #include "telemesh/preprocess/segmentation.hpp"
+#include "telemesh/texture/vertex_color.hpp"
 
 namespace telemesh::pipeline {
 
@@ -80,6 +81,9 @@ struct CaptureConfig {
   DepthCleanupConfig depth;
   SegmentationConfig segmentation;
   CleanupConfig cleanup;
+  // Per-vertex colour from the frames' colour images, when they have them.
+  bool vertex_colors = true;
+  texture::VertexColorConfig vertex_color;
   // A camera whose capture time is farther than this from the frame set's is used, with a warning.
   double sync_tolerance_ms = 20.0;
 };
@@ -90,7 +94,10 @@ struct StageTimes {
   double fuse_ms = 0;       // the method's volume (or grid triangulation) from every camera
   double mesh_ms = 0;       // marching cubes
   double cleanup_ms = 0;    // components, smoothing, decimation, normals
-  double total_ms() const { return undistort_ms + segment_ms + fuse_ms + mesh_ms + cleanup_ms; }
+  double texture_ms = 0;    // per-vertex colour
+  double total_ms() const {
+    return undistort_ms + segment_ms + fuse_ms + mesh_ms + cleanup_ms + texture_ms;
+  }
 };
 
 struct CaptureResult {
@@ -151,7 +158,7 @@ class CapturePipeline {
   void CropPointsToRobustBox();
   void FuseCameras(const FrameSet& set, const Parallel& pool, const Transform3d& T_world_rig,
                    CaptureResult& out);
-  void FinishMesh(const Parallel& pool, CaptureResult& out);
+  void FinishMesh(const Parallel& pool, CaptureResult& out, bool texture);
   void Restart();
 
   Rig rig_;
@@ -164,6 +171,7 @@ class CapturePipeline {
   preprocess::ComponentScratch component_scratch_;
   std::vector<Eigen::Vector3f> points_, normals_;
   std::vector<float> axis_scratch_;
+  std::vector<texture::ColorView> color_views_;  // of the frame set being processed
   std::vector<std::uint8_t> seen_;
 };
 

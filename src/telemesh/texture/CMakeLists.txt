@@ -1,0 +1,1 @@
+telemesh_add_stage(texture SOURCES vertex_color.cpp DEPENDS core)
