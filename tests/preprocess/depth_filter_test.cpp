@@ -16,7 +16,7 @@ TEST(FlyingPixels, EdgePixelsGoSurfacesStay) {
   for (int x = 40; x < 60; ++x)
     for (int y = 0; y < 48; ++y) d.raw(x, y) = static_cast<std::uint16_t>(2000 + 5 * x);
   Image<std::uint16_t> scratch;
-  const std::int64_t removed = RemoveFlyingPixels(d, {}, scratch);
+  const std::int64_t removed = RemoveFlyingPixels(d, {}, scratch, Parallel(2));
   for (int y = 10; y < 30; ++y) EXPECT_EQ(d.raw(30, y), 0) << y;  // the flying column is gone
   EXPECT_EQ(d.raw(20, 20), 1000);                                 // inside the square stays
   EXPECT_EQ(d.raw(5, 5), 3000);                                   // the background stays
@@ -38,7 +38,7 @@ TEST(FlyingPixels, HolesAreNotEdges) {
   DepthImage d{Image<std::uint16_t>(16, 16, 1500), 1000.0f};
   d.raw(8, 8) = 0;
   Image<std::uint16_t> scratch;
-  EXPECT_EQ(RemoveFlyingPixels(d, {}, scratch), 0);
+  EXPECT_EQ(RemoveFlyingPixels(d, {}, scratch, Parallel(2)), 0);
   EXPECT_EQ(d.raw(7, 8), 1500);
 }
 

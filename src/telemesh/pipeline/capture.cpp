@@ -73,7 +73,7 @@ void CapturePipeline::CleanDepth(const RGBDFrame& f, Sensor& s, const Parallel& 
   if (c.fill_holes) preprocess::FillHoles(s.undistorted, c.holes, s.scratch, pool);
   if (c.bilateral) preprocess::BilateralFilter(s.undistorted, c.bilateral_config, s.scratch, pool);
   if (c.remove_flying_pixels) {
-    out.flying_pixels_removed += preprocess::RemoveFlyingPixels(s.undistorted, c.flying, s.scratch);
+    out.flying_pixels_removed += preprocess::RemoveFlyingPixels(s.undistorted, c.flying, s.scratch, pool);
   }
 }
 

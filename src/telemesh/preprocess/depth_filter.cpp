@@ -207,33 +207,41 @@ void TemporalMedian::Apply(DepthImage& depth) {
 }
 
 std::int64_t RemoveFlyingPixels(DepthImage& depth, const FlyingPixelConfig& config,
-                                Image<std::uint16_t>& scratch) {
+                                Image<std::uint16_t>& scratch, const Parallel& pool) {
   const int w = depth.width(), h = depth.height();
   scratch = depth.raw;  // the test reads the unfiltered image, so removal does not cascade
   const float min_jump = config.min_jump_m * depth.units_per_m;
-  constexpr int kLines[4][2] = {{1, 0}, {0, 1}, {1, 1}, {1, -1}};
-  std::int64_t removed = 0;
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      const std::uint16_t d = scratch(x, y);
-      if (d == 0) continue;
-      const float limit = std::max(min_jump, config.relative_jump * static_cast<float>(d));
-      // A missing neighbour does not make an edge: holes are common inside surfaces.
-      const auto far = [&](int xx, int yy) {
-        if (!scratch.Contains(xx, yy)) return false;
-        const std::uint16_t n = scratch(xx, yy);
-        return n != 0 && std::abs(static_cast<float>(n) - static_cast<float>(d)) > limit;
-      };
-      for (const auto& line : kLines) {
-        if (far(x + line[0], y + line[1]) && far(x - line[0], y - line[1])) {
-          depth.raw(x, y) = 0;
-          ++removed;
-          break;
+  const float rel = config.relative_jump;
+  return pool.Reduce(
+      0, h, 16, std::int64_t{0},
+      [&](std::int64_t y0, std::int64_t y1, std::int64_t removed) {
+        for (int y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+          // Rows above and below; at the image border the missing row reads as holes (0), and a
+          // missing neighbour does not make an edge: holes are common inside surfaces.
+          const std::uint16_t* up = y > 0 ? scratch.Row(y - 1).data() : nullptr;
+          const std::uint16_t* row = scratch.Row(y).data();
+          const std::uint16_t* down = y + 1 < h ? scratch.Row(y + 1).data() : nullptr;
+          std::uint16_t* out = depth.raw.Row(y).data();
+          for (int x = 0; x < w; ++x) {
+            const std::uint16_t d = row[x];
+            if (d == 0) continue;
+            const float limit = std::max(min_jump, rel * static_cast<float>(d));
+            const auto far = [&](const std::uint16_t* r, int xx) {
+              if (r == nullptr || xx < 0 || xx >= w) return false;
+              const std::uint16_t n = r[xx];
+              return n != 0 && std::abs(static_cast<float>(n) - static_cast<float>(d)) > limit;
+            };
+            // Both neighbours along one of the four lines through the pixel jump away from it.
+            if ((far(row, x - 1) && far(row, x + 1)) || (far(up, x) && far(down, x)) ||
+                (far(up, x - 1) && far(down, x + 1)) || (far(up, x + 1) && far(down, x - 1))) {
+              out[x] = 0;
+              ++removed;
+            }
+          }
         }
-      }
-    }
-  }
-  return removed;
+        return removed;
+      },
+      [](std::int64_t a, std::int64_t b) { return a + b; });
 }
 
 }  // namespace telemesh::preprocess

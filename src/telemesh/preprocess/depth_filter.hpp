@@ -27,7 +27,7 @@ struct FlyingPixelConfig {
 // neighbour erased the grazing sides of a person, the surface a front/back rig sees least of.
 // `scratch` is reused between calls. Returns the number of pixels removed.
 std::int64_t RemoveFlyingPixels(DepthImage& depth, const FlyingPixelConfig& config,
-                                Image<std::uint16_t>& scratch);
+                                Image<std::uint16_t>& scratch, const Parallel& pool);
 
 // Zeroes pixels nearer than min_m or farther than max_m (max_m <= 0: no far limit). Returns how
 // many.
