@@ -14,7 +14,6 @@ struct NotBuiltCommand {
 constexpr NotBuiltCommand kNotBuilt[] = {
     {"reconstruct", "reconstruct a textured mesh per frame from RGB-D input",
      "issue 6 (telepresence capture)"},
-    {"calibrate", "refine a rig's extrinsics from a capture", "issue 6 (telepresence capture)"},
     {"stream", "capture and send meshes to a relay", "the streaming issue (not filed yet)"},
     {"serve", "run the relay server and the web viewer",
      "the streaming and viewer issues (not filed yet)"},

@@ -95,6 +95,7 @@ int main(int argc, char** argv) {
   RegisterInfo(app);
   RegisterBench(app);
   RegisterEval(app);
+  RegisterCalibrate(app);
   RegisterNotBuilt(app);
 
   try {

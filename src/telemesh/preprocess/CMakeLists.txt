@@ -1,1 +1,1 @@
-telemesh_add_stage(preprocess SOURCES depth_filter.cpp DEPENDS core)
+telemesh_add_stage(preprocess SOURCES depth_filter.cpp points.cpp DEPENDS core)

@@ -1,0 +1,209 @@
+// telemesh calibrate INPUT --out rig.json: refines a rig's extrinsics from a capture by multi-view
+// point-to-plane ICP (seed 000 Algorithm 1; docs/calibration.md) and reports the residuals.
+#include <cstdio>
+#include <numbers>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "cli.hpp"
+#include "telemesh/io/rig_json.hpp"
+#include "telemesh/io/source.hpp"
+#include "telemesh/registration/rig_calibration.hpp"
+#include "telemesh/sim/sim_source.hpp"
+
+namespace telemesh::app {
+namespace {
+
+struct CalibrateArgs {
+  std::string input, out, json, truth, method = "robust";
+  int frames = 1, first = 0, every = 10;
+  registration::RigCalibrationConfig cfg;
+};
+
+Expected<std::unique_ptr<FrameSource>> Open(const std::string& spec) {
+  if (spec.rfind("sim://", 0) == 0) return sim::OpenSimSource(spec, Pool());
+  io::SourceOptions so;
+  so.load_color = false;
+  return io::OpenSource(spec, so);
+}
+
+// Pose of camera i relative to the reference camera.
+Transform3d Relative(const Rig& rig, std::size_t ref, std::size_t i) {
+  return rig.sensors[ref].T_rig_depth.Inverse() * rig.sensors[i].T_rig_depth;
+}
+
+nlohmann::json ResidualJson(const registration::AlignmentResiduals& r) {
+  return {{"rms_mm", 1000 * r.rms_m},
+          {"mean_abs_mm", 1000 * r.mean_abs_m},
+          {"inlier_fraction", r.inlier_fraction},
+          {"pairs", r.correspondences}};
+}
+
+int Run(CalibrateArgs& a) {
+  a.cfg.method = a.method == "published" ? registration::CalibrationMethod::kPublished
+                                         : registration::CalibrationMethod::kRobust;
+  auto source = Open(a.input);
+  if (!source) return Fail(source.error());
+  const Rig& rig = (*source)->rig();
+  if (rig.size() < 2) {
+    return Fail(Error{ErrorCode::kInvalidArgument,
+                          fmt::format("{}: the rig has {} camera(s); calibration needs two or more",
+                                      a.input, rig.size())});
+  }
+  if (a.cfg.reference < 0 || static_cast<std::size_t>(a.cfg.reference) >= rig.size()) {
+    return Fail(Error{ErrorCode::kInvalidArgument,
+                          fmt::format("--reference {}: the rig has cameras 0 to {}",
+                                      a.cfg.reference, rig.size() - 1)});
+  }
+  std::optional<Rig> truth;
+  if (!a.truth.empty()) {
+    auto t = io::ReadRigJson(a.truth);
+    if (!t) return Fail(t.error());
+    if (t->size() != rig.size()) {
+      return Fail(Error{ErrorCode::kInvalidArgument,
+                            fmt::format("--truth {}: {} cameras, the input has {}", a.truth,
+                                        t->size(), rig.size())});
+    }
+    truth = std::move(*t);
+  }
+
+  registration::RigCalibrator calibrator(rig, a.cfg);
+  FrameSet set;
+  int used = 0;
+  for (std::int64_t index = 0; used < a.frames; ++index) {
+    auto more = (*source)->Next(set);
+    if (!more) return Fail(more.error());
+    if (!*more) break;
+    if (index < a.first || (index - a.first) % a.every != 0) continue;
+    calibrator.Add(set, Pool());
+    ++used;
+  }
+  if (used == 0) {
+    return Fail(Error{ErrorCode::kInvalidArgument,
+                          fmt::format("{}: no frame set at --first {}", a.input, a.first)});
+  }
+  const registration::RigCalibrator::Solution s = calibrator.Solve(Pool());
+  if (!a.out.empty()) {
+    if (Status st = io::WriteRigJson(a.out, s.rig); !st) return Fail(st.error());
+  }
+
+  const auto ref = static_cast<std::size_t>(a.cfg.reference);
+  auto truth_error = [&](const Rig& r, std::size_t i) {
+    const Transform3d e = Relative(r, ref, i), t = Relative(*truth, ref, i);
+    return std::pair{RotationAngleRad(e, t) * 180.0 / std::numbers::pi, TranslationDistance(e, t)};
+  };
+  nlohmann::json cams = nlohmann::json::array();
+  for (std::size_t i = 0; i < rig.size(); ++i) {
+    const registration::CameraResiduals& c = s.result.cameras[i];
+    nlohmann::json j = {{"name", rig.sensors[i].name},
+                        {"points", s.points[i]},
+                        {"before", ResidualJson(c.before)},
+                        {"after", ResidualJson(c.after)},
+                        {"correction_rot_deg", c.correction_rot_deg},
+                        {"correction_trans_mm", 1000 * c.correction_trans_m}};
+    if (truth && i != ref) {
+      const auto [rb, tb] = truth_error(rig, i);
+      const auto [ra, ta] = truth_error(s.rig, i);
+      j["truth_error_before"] = {{"rot_deg", rb}, {"trans_mm", 1000 * tb}};
+      j["truth_error_after"] = {{"rot_deg", ra}, {"trans_mm", 1000 * ta}};
+    }
+    cams.push_back(std::move(j));
+  }
+  const nlohmann::json doc = {{"input", a.input},
+                              {"out", a.out},
+                              {"method", a.method},
+                              {"frames", used},
+                              {"rounds", s.result.rounds},
+                              {"converged", s.result.converged},
+                              {"round_error_mm", [&] {
+                                 std::vector<double> v;
+                                 for (double e : s.result.round_error) v.push_back(1000 * e);
+                                 return v;
+                               }()},
+                              {"cameras", cams}};
+  if (!a.json.empty()) return WriteJson(doc, a.json);
+  std::printf("%s: %d frame set(s), method %s, %d round(s), %s\n", a.input.c_str(), used,
+              a.method.c_str(), s.result.rounds,
+              s.result.converged ? "converged (tau rule)" : "stopped at --max-rounds");
+  for (std::size_t i = 0; i < rig.size(); ++i) {
+    const registration::CameraResiduals& c = s.result.cameras[i];
+    std::printf(
+        "camera %zu (%s): %zu points; residual %.2f mm RMS, %.1f %% paired -> %.2f mm, %.1f %%; "
+        "correction %.3f deg, %.1f mm\n",
+        i, rig.sensors[i].name.c_str(), s.points[i], 1000 * c.before.rms_m,
+        100 * c.before.inlier_fraction, 1000 * c.after.rms_m, 100 * c.after.inlier_fraction,
+        c.correction_rot_deg, 1000 * c.correction_trans_m);
+    if (truth && i != ref) {
+      const auto [rb, tb] = truth_error(rig, i);
+      const auto [ra, ta] = truth_error(s.rig, i);
+      std::printf("  against --truth (relative to camera %zu): %.3f deg, %.1f mm -> %.3f deg, %.1f mm\n",
+                  ref, rb, 1000 * tb, ra, 1000 * ta);
+    }
+  }
+  if (!a.out.empty()) std::printf("wrote %s\n", a.out.c_str());
+  return kExitOk;
+}
+
+}  // namespace
+
+void RegisterCalibrate(CLI::App& app) {
+  auto a = std::make_shared<CalibrateArgs>();
+  CLI::App* sub = app.add_subcommand(
+      "calibrate",
+      "Refine a rig's extrinsics from a capture by multi-view point-to-plane ICP (seed 000 "
+      "Algorithm 1) and report residuals");
+  sub->add_option("input", a->input,
+                  "Capture: a rig folder or any dataset folder, or a sim:// URL")
+      ->required();
+  sub->add_option("--out", a->out, "Write the refined rig.json here (default: none)");
+  sub->add_option("--frames", a->frames, "Frame sets to use")
+      ->default_val(a->frames)
+      ->check(CLI::Range(1, 1000));
+  sub->add_option("--first", a->first, "Index of the first frame set used")
+      ->default_val(a->first)
+      ->check(CLI::NonNegativeNumber);
+  sub->add_option("--every", a->every, "Step between the frame sets used")
+      ->default_val(a->every)
+      ->check(CLI::PositiveNumber);
+  sub->add_option("--method", a->method,
+                  "robust (reference fixed, Tukey kernel, coarse to fine) or published (seed 000)")
+      ->default_val(a->method)
+      ->check(CLI::IsMember({"robust", "published"}));
+  sub->add_option("--voxel", a->cfg.voxel_m, "Voxel size of the downsampled clouds, metres (0: none)")
+      ->default_val(a->cfg.voxel_m)
+      ->check(CLI::NonNegativeNumber);
+  sub->add_option("--stride", a->cfg.stride, "Use every n-th depth pixel in x and y")
+      ->default_val(a->cfg.stride)
+      ->check(CLI::Range(1, 64));
+  sub->add_option("--tau", a->cfg.tau, "Stop when the summed mean error changes by less than this fraction")
+      ->default_val(a->cfg.tau)
+      ->check(CLI::PositiveNumber);
+  sub->add_option("--max-rounds", a->cfg.max_rounds, "Rounds of Algorithm 1 at most")
+      ->default_val(a->cfg.max_rounds)
+      ->check(CLI::Range(1, 1000));
+  sub->add_option("--max-iterations", a->cfg.max_iterations, "ICP iterations per camera and round")
+      ->default_val(a->cfg.max_iterations)
+      ->check(CLI::Range(1, 1000));
+  sub->add_option("--max-distance", a->cfg.max_distance_m,
+                  "First (published: only) correspondence distance, metres")
+      ->default_val(a->cfg.max_distance_m)
+      ->check(CLI::PositiveNumber);
+  sub->add_option("--min-distance", a->cfg.min_distance_m,
+                  "Last correspondence distance of the robust method, metres")
+      ->default_val(a->cfg.min_distance_m)
+      ->check(CLI::PositiveNumber);
+  sub->add_option("--reference", a->cfg.reference, "Camera held fixed (robust method)")
+      ->default_val(a->cfg.reference)
+      ->check(CLI::NonNegativeNumber);
+  sub->add_flag("--background-only", a->cfg.background_only,
+                "Use only pixels the mask calls background (leave out moving people; default: off)");
+  sub->add_option("--truth", a->truth,
+                  "A true rig.json (e.g. the simulator's gt/rig.json): report the error against it "
+                  "(default: none)");
+  sub->add_option("--json", a->json,
+                  "Write the report as JSON to this file ('-' = stdout; default: text)");
+  OnRun(sub, [a] { return Run(*a); });
+}
+
+}  // namespace telemesh::app

@@ -1,0 +1,1 @@
+telemesh_add_bench(bench_preprocess SOURCES points_bench.cpp LIBS telemesh::preprocess)

@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# telemesh calibrate on a simulated miscalibrated rig: the refined rig.json is within 0.5 deg / 5 mm
+# of the simulator's true rig (relative pose of camera 1 to camera 0), the report has residuals
+# before and after, and bad input fails with a message.
+set -u
+bin=$1 src=$2
+source "$(dirname "$0")/lib.sh"
+d=$(mktemp -d); trap 'rm -rf "$d"' EXIT
+
+expect_rc 0 "simulate a front-back kinect-v2 rig off by 5 deg / 5 cm" -- \
+  "$bin" simulate studio --frames 1 --color none --perturb-rot-deg 5 --perturb-trans-m 0.05 \
+  --no-gt-images --gt-mesh-every 0 --no-progress --out "$d/rig"
+expect_rc 0 "calibrate writes a refined rig" -- \
+  "$bin" calibrate "$d/rig" --out "$d/refined.json" --truth "$d/rig/gt/rig.json" --json "$d/report.json"
+python3 - "$d" <<'PY' && pass "refined rig within 0.5 deg / 5 mm of the truth, residuals fall" || fail "calibration accuracy (see above)"
+import json, math, sys
+d = sys.argv[1]
+def rig(path):
+    return {s["name"]: s for s in json.load(open(path))["sensors"]}
+def T(s):
+    m = s["T_rig_depth"]
+    return [m[0:4], m[4:8], m[8:12]] if isinstance(m[0], (int, float)) else m
+def rel(r):
+    names = sorted(r)
+    a, b = T(r[names[0]]), T(r[names[1]])
+    Ra = [row[:3] for row in a]; ta = [row[3] for row in a]
+    Rb = [row[:3] for row in b]; tb = [row[3] for row in b]
+    R = [[sum(Ra[k][i] * Rb[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+    t = [sum(Ra[k][i] * (tb[k] - ta[k]) for k in range(3)) for i in range(3)]
+    return R, t
+def err(x, y):
+    (R1, t1), (R2, t2) = x, y
+    tr = sum(R1[k][i] * R2[k][i] for i in range(3) for k in range(3))
+    ang = math.degrees(math.acos(max(-1.0, min(1.0, (tr - 1) / 2))))
+    return ang, math.dist(t1, t2)
+truth = rel(rig(f"{d}/rig/gt/rig.json"))
+before = err(rel(rig(f"{d}/rig/rig.json")), truth)
+after = err(rel(rig(f"{d}/refined.json")), truth)
+rep = json.load(open(f"{d}/report.json"))
+cam = rep["cameras"][1]
+print(f"before {before[0]:.3f} deg {1000*before[1]:.1f} mm, after {after[0]:.3f} deg {1000*after[1]:.2f} mm, "
+      f"rounds {rep['rounds']}, report after {cam['truth_error_after']}")
+ok = before[0] > 2 and after[0] < 0.5 and after[1] < 0.005
+ok = ok and cam["after"]["rms_mm"] < cam["before"]["rms_mm"] and rep["converged"]
+ok = ok and abs(cam["truth_error_after"]["rot_deg"] - after[0]) < 1e-3
+sys.exit(0 if ok else 1)
+PY
+expect_rc 0 "text report" -- "$bin" calibrate "$d/rig" --max-rounds 2 --truth "$d/rig/gt/rig.json"
+expect_contains "residual" "text report names the residuals"
+expect_contains "against --truth" "text report compares with the truth"
+expect_rc 1 "a reference camera the rig lacks fails" -- "$bin" calibrate "$d/rig" --reference 5
+expect_contains "--reference 5" "and names the option and value"
+expect_rc 1 "a missing input fails" -- "$bin" calibrate "$d/none"
+expect_rc 2 "an unknown method is a usage error" -- "$bin" calibrate "$d/rig" --method magic
+finish
