@@ -48,22 +48,22 @@ int Run(CalibrateArgs& a) {
   const Rig& rig = (*source)->rig();
   if (rig.size() < 2) {
     return Fail(Error{ErrorCode::kInvalidArgument,
-                          fmt::format("{}: the rig has {} camera(s); calibration needs two or more",
-                                      a.input, rig.size())});
+                      fmt::format("{}: the rig has {} camera(s); calibration needs two or more",
+                                  a.input, rig.size())});
   }
   if (a.cfg.reference < 0 || static_cast<std::size_t>(a.cfg.reference) >= rig.size()) {
     return Fail(Error{ErrorCode::kInvalidArgument,
-                          fmt::format("--reference {}: the rig has cameras 0 to {}",
-                                      a.cfg.reference, rig.size() - 1)});
+                      fmt::format("--reference {}: the rig has cameras 0 to {}", a.cfg.reference,
+                                  rig.size() - 1)});
   }
   std::optional<Rig> truth;
   if (!a.truth.empty()) {
     auto t = io::ReadRigJson(a.truth);
     if (!t) return Fail(t.error());
     if (t->size() != rig.size()) {
-      return Fail(Error{ErrorCode::kInvalidArgument,
-                            fmt::format("--truth {}: {} cameras, the input has {}", a.truth,
-                                        t->size(), rig.size())});
+      return Fail(Error{
+          ErrorCode::kInvalidArgument,
+          fmt::format("--truth {}: {} cameras, the input has {}", a.truth, t->size(), rig.size())});
     }
     truth = std::move(*t);
   }
@@ -81,7 +81,7 @@ int Run(CalibrateArgs& a) {
   }
   if (used == 0) {
     return Fail(Error{ErrorCode::kInvalidArgument,
-                          fmt::format("{}: no frame set at --first {}", a.input, a.first)});
+                      fmt::format("{}: no frame set at --first {}", a.input, a.first)});
   }
   const registration::RigCalibrator::Solution s = calibrator.Solve(Pool());
   if (!a.out.empty()) {
@@ -116,7 +116,8 @@ int Run(CalibrateArgs& a) {
                               {"frames", used},
                               {"rounds", s.result.rounds},
                               {"converged", s.result.converged},
-                              {"round_error_mm", [&] {
+                              {"round_error_mm",
+                               [&] {
                                  std::vector<double> v;
                                  for (double e : s.result.round_error) v.push_back(1000 * e);
                                  return v;
@@ -137,8 +138,9 @@ int Run(CalibrateArgs& a) {
     if (truth && i != ref) {
       const auto [rb, tb] = truth_error(rig, i);
       const auto [ra, ta] = truth_error(s.rig, i);
-      std::printf("  against --truth (relative to camera %zu): %.3f deg, %.1f mm -> %.3f deg, %.1f mm\n",
-                  ref, rb, 1000 * tb, ra, 1000 * ta);
+      std::printf(
+          "  against --truth (relative to camera %zu): %.3f deg, %.1f mm -> %.3f deg, %.1f mm\n",
+          ref, rb, 1000 * tb, ra, 1000 * ta);
     }
   }
   if (!a.out.empty()) std::printf("wrote %s\n", a.out.c_str());
@@ -153,8 +155,7 @@ void RegisterCalibrate(CLI::App& app) {
       "calibrate",
       "Refine a rig's extrinsics from a capture by multi-view point-to-plane ICP (seed 000 "
       "Algorithm 1) and report residuals");
-  sub->add_option("input", a->input,
-                  "Capture: a rig folder or any dataset folder, or a sim:// URL")
+  sub->add_option("input", a->input, "Capture: a rig folder or any dataset folder, or a sim:// URL")
       ->required();
   sub->add_option("--out", a->out, "Write the refined rig.json here (default: none)");
   sub->add_option("--frames", a->frames, "Frame sets to use")
@@ -170,13 +171,15 @@ void RegisterCalibrate(CLI::App& app) {
                   "robust (reference fixed, Tukey kernel, coarse to fine) or published (seed 000)")
       ->default_val(a->method)
       ->check(CLI::IsMember({"robust", "published"}));
-  sub->add_option("--voxel", a->cfg.voxel_m, "Voxel size of the downsampled clouds, metres (0: none)")
+  sub->add_option("--voxel", a->cfg.voxel_m,
+                  "Voxel size of the downsampled clouds, metres (0: none)")
       ->default_val(a->cfg.voxel_m)
       ->check(CLI::NonNegativeNumber);
   sub->add_option("--stride", a->cfg.stride, "Use every n-th depth pixel in x and y")
       ->default_val(a->cfg.stride)
       ->check(CLI::Range(1, 64));
-  sub->add_option("--tau", a->cfg.tau, "Stop when the summed mean error changes by less than this fraction")
+  sub->add_option("--tau", a->cfg.tau,
+                  "Stop when the summed mean error changes by less than this fraction")
       ->default_val(a->cfg.tau)
       ->check(CLI::PositiveNumber);
   sub->add_option("--max-rounds", a->cfg.max_rounds, "Rounds of Algorithm 1 at most")
@@ -196,8 +199,14 @@ void RegisterCalibrate(CLI::App& app) {
   sub->add_option("--reference", a->cfg.reference, "Camera held fixed (robust method)")
       ->default_val(a->cfg.reference)
       ->check(CLI::NonNegativeNumber);
-  sub->add_flag("--background-only", a->cfg.background_only,
-                "Use only pixels the mask calls background (leave out moving people; default: off)");
+  sub->add_option("--prior", a->cfg.prior_ratio,
+                  "Robust method: pull towards the believed extrinsics, as a fraction of the "
+                  "strongest constraint (0: none)")
+      ->default_val(a->cfg.prior_ratio)
+      ->check(CLI::NonNegativeNumber);
+  sub->add_flag(
+      "--background-only", a->cfg.background_only,
+      "Use only pixels the mask calls background (leave out moving people; default: off)");
   sub->add_option("--truth", a->truth,
                   "A true rig.json (e.g. the simulator's gt/rig.json): report the error against it "
                   "(default: none)");

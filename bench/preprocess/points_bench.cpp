@@ -31,13 +31,15 @@ const Frame& KinectFrame() {
       for (int x = 0; x < 512; ++x) {
         const double dx = x - 256.0, dy = y - 212.0;
         const double wall = 3000 + 2 * dx;
-        const double ball = dx * dx + dy * dy < 80 * 80 ? 1500 - std::sqrt(80 * 80 - dx * dx - dy * dy) : 1e9;
+        const double ball =
+            dx * dx + dy * dy < 80 * 80 ? 1500 - std::sqrt(80 * 80 - dx * dx - dy * dy) : 1e9;
         r.frame.depth.raw(x, y) = static_cast<std::uint16_t>(std::min(wall, ball));
       }
     r.frame.color = ColorImage(1920, 1080);
     for (int y = 0; y < 1080; ++y)
       for (int x = 0; x < 1920; ++x)
-        r.frame.color(x, y) = {static_cast<std::uint8_t>(x & 255), static_cast<std::uint8_t>(y & 255), 128};
+        r.frame.color(x, y) = {static_cast<std::uint8_t>(x & 255),
+                               static_cast<std::uint8_t>(y & 255), 128};
     return r;
   }();
   return f;

@@ -64,12 +64,13 @@ TEST(PointExtraction, DistortedDepthBackProjectsOntoTheTrueSurfaceWithNormals) {
       dist.push_back(c.distance);
       if (labels[c.triangle] != kBodyIndexNone || cloud.normals[k].isZero()) continue;
       const Triangle& t = mesh.triangles[c.triangle];
-      Eigen::Vector3f n =
-          (mesh.positions[t[1]] - mesh.positions[t[0]]).cross(mesh.positions[t[2]] - mesh.positions[t[0]]);
+      Eigen::Vector3f n = (mesh.positions[t[1]] - mesh.positions[t[0]])
+                              .cross(mesh.positions[t[2]] - mesh.positions[t[0]]);
       n.normalize();
       if (n.dot(eye - cloud.positions[k]) < 0) n = -n;
-      angle_room.push_back(std::acos(std::clamp(static_cast<double>(n.dot(cloud.normals[k])), -1.0, 1.0)) *
-                           180.0 / std::numbers::pi);
+      angle_room.push_back(
+          std::acos(std::clamp(static_cast<double>(n.dot(cloud.normals[k])), -1.0, 1.0)) * 180.0 /
+          std::numbers::pi);
       // Every normal faces its camera.
       EXPECT_GT(cloud.normals[k].dot(eye - cloud.positions[k]), 0.0f);
     }
@@ -109,7 +110,9 @@ TEST(PointExtraction, StrideAndMaskKeepTheRightPixels) {
 
 // A smooth colour pattern painted on the plane z = 2 m of the depth camera's frame.
 Rgb8 Pattern(const Eigen::Vector3d& X) {
-  auto ch = [](double v) { return static_cast<std::uint8_t>(std::lround(128 + 100 * std::sin(v))); };
+  auto ch = [](double v) {
+    return static_cast<std::uint8_t>(std::lround(128 + 100 * std::sin(v)));
+  };
   return {ch(12 * X.x()), ch(14 * X.y()), ch(9 * (X.x() + X.y()))};
 }
 
@@ -173,8 +176,9 @@ TEST(PointExtraction, ColourRegistrationSamplesTheTexelThroughTheExtrinsics) {
     for (std::size_t k = 0; k < cloud.size(); ++k) {
       if (cloud.colors[k] == Rgb8{}) continue;  // outside the colour view
       const Rgb8 want = Pattern(cloud.positions[k].cast<double>());
-      e.push_back(std::max({std::abs(want.r - cloud.colors[k].r), std::abs(want.g - cloud.colors[k].g),
-                            std::abs(want.b - cloud.colors[k].b)}));
+      e.push_back(
+          std::max({std::abs(want.r - cloud.colors[k].r), std::abs(want.g - cloud.colors[k].g),
+                    std::abs(want.b - cloud.colors[k].b)}));
     }
     return e;
   };

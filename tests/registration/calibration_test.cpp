@@ -38,8 +38,9 @@ const Capture& StudioCapture() {
     EXPECT_TRUE(studio) << studio.error().ToString();
     c.truth = (*studio)->true_rig();
     c.believed = c.truth;
-    const Transform3d delta = Transform3d::FromAxisAngle(
-        Eigen::Vector3d(0.3, 0.8, -0.5), 5.0 * kDeg, 0.05 * Eigen::Vector3d(1, -1, 0.5).normalized());
+    const Transform3d delta =
+        Transform3d::FromAxisAngle(Eigen::Vector3d(0.3, 0.8, -0.5), 5.0 * kDeg,
+                                   0.05 * Eigen::Vector3d(1, -1, 0.5).normalized());
     c.believed.sensors[1].T_rig_depth = c.truth.sensors[1].T_rig_depth * delta;
     c.sets.resize(3);
     for (int i = 0; i < 3; ++i) EXPECT_TRUE((*studio)->Render(i * 10, pool, c.sets[i]));
@@ -58,7 +59,8 @@ std::pair<double, double> RelativeError(const Rig& estimate, const Rig& truth) {
 // Tilt error of camera 1: the angle by which its error rotation tips the world's vertical (the
 // part of the rotation the shared floor observes), degrees.
 double TiltError(const Rig& estimate, const Rig& truth) {
-  const Eigen::Matrix3d E = estimate.sensors[1].T_rig_depth.R * truth.sensors[1].T_rig_depth.R.transpose();
+  const Eigen::Matrix3d E =
+      estimate.sensors[1].T_rig_depth.R * truth.sensors[1].T_rig_depth.R.transpose();
   return std::acos(std::min(1.0, (E * Eigen::Vector3d::UnitZ()).z())) / kDeg;
 }
 
@@ -74,7 +76,8 @@ TEST(RigCalibration, DoesNotDriftFromTheTrueRig) {
   const Capture& c = StudioCapture();
   const RigCalibrator::Solution s = Calibrate(c.truth, {}, 1);
   const auto [rot, trans] = RelativeError(s.rig, c.truth);
-  std::printf("from the true rig: %.3f deg, %.2f mm after %d rounds\n", rot, 1000 * trans, s.result.rounds);
+  std::printf("from the true rig: %.3f deg, %.2f mm after %d rounds\n", rot, 1000 * trans,
+              s.result.rounds);
   // A correct rig stays inside the tolerance (0.5 deg / 5 mm).
   EXPECT_LT(rot, 0.3);
   EXPECT_LT(trans, 0.005);
@@ -90,8 +93,9 @@ TEST(RigCalibration, FromFiveDegreesAndFiveCentimetresTheTiltIsCorrected) {
   const RigCalibrator::Solution s = Calibrate(c.believed, {}, 1);
   const auto [rot, trans] = RelativeError(s.rig, c.truth);
   const double tilt = TiltError(s.rig, c.truth);
-  std::printf("robust, 1 frame: %.3f deg (tilt %.3f -> %.3f), %.2f mm after %d rounds (%zu + %zu points)\n",
-              rot, tilt0, tilt, 1000 * trans, s.result.rounds, s.points[0], s.points[1]);
+  std::printf(
+      "robust, 1 frame: %.3f deg (tilt %.3f -> %.3f), %.2f mm after %d rounds (%zu + %zu points)\n",
+      rot, tilt0, tilt, 1000 * trans, s.result.rounds, s.points[0], s.points[1]);
   EXPECT_LT(tilt, tilt0 / 3);
   EXPECT_LT(rot, rot0);
   EXPECT_LT(trans, trans0);

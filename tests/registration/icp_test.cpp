@@ -29,7 +29,8 @@ PointCloud CornerScene(double step_m) {
   const Eigen::Vector3d centre(0.2, 0.1, 0.3);
   for (double th = 0.05; th < M_PI; th += step_m / 0.3)
     for (double ph = 0; ph < 2 * M_PI; ph += step_m / (0.3 * std::sin(th))) {
-      const Eigen::Vector3d n(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), std::cos(th));
+      const Eigen::Vector3d n(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph),
+                              std::cos(th));
       add(centre + 0.3 * n, n);
     }
   for (double a = 0; a <= 0.4; a += step_m)
@@ -57,7 +58,8 @@ TEST(NearestNeighbors, AgreesWithBruteForce) {
     float best = 1e9f;
     std::uint32_t best_i = 0;
     for (std::size_t i = 0; i < c.size(); ++i)
-      if ((c.positions[i] - p).squaredNorm() < best) best = (c.positions[i] - p).squaredNorm(), best_i = static_cast<std::uint32_t>(i);
+      if ((c.positions[i] - p).squaredNorm() < best)
+        best = (c.positions[i] - p).squaredNorm(), best_i = static_cast<std::uint32_t>(i);
     std::uint32_t i = 0;
     float d2 = 0;
     ASSERT_TRUE(nn.Nearest(p, 1e9f, i, d2));
@@ -90,8 +92,8 @@ TEST(Icp, RecoversARigidMotionOfACopy) {
   const PointCloud target = CornerScene(0.02);
   NearestNeighbors nn;
   nn.Build(target.positions);
-  const Transform3d T_true =
-      Transform3d::FromAxisAngle(Eigen::Vector3d(0.3, -0.5, 1.0), 4.0 * M_PI / 180, {0.04, -0.03, 0.02});
+  const Transform3d T_true = Transform3d::FromAxisAngle(Eigen::Vector3d(0.3, -0.5, 1.0),
+                                                        4.0 * M_PI / 180, {0.04, -0.03, 0.02});
   // source = target seen from the moved frame: T_true * source = target.
   const PointCloud source = Moved(target, T_true.Inverse());
   IcpConfig cfg;
@@ -110,11 +112,11 @@ TEST(Icp, RobustKernelIgnoresThirtyPercentOutliers) {
   const PointCloud target = CornerScene(0.02);
   NearestNeighbors nn;
   nn.Build(target.positions);
-  const Transform3d T_true =
-      Transform3d::FromAxisAngle(Eigen::Vector3d(1, 0.2, -0.4), 2.0 * M_PI / 180, {0.02, 0.01, -0.02});
+  const Transform3d T_true = Transform3d::FromAxisAngle(Eigen::Vector3d(1, 0.2, -0.4),
+                                                        2.0 * M_PI / 180, {0.02, 0.01, -0.02});
   PointCloud source = Moved(target, T_true.Inverse());
-  // 30 % of the source points pushed 2-8 cm off the surface, all to the same side (a bias that least
-  // squares follows).
+  // 30 % of the source points pushed 2-8 cm off the surface, all to the same side (a bias that
+  // least squares follows).
   std::mt19937 rng(7);
   std::uniform_real_distribution<float> u(0.02f, 0.08f);
   std::size_t outliers = 0;
@@ -128,7 +130,8 @@ TEST(Icp, RobustKernelIgnoresThirtyPercentOutliers) {
   IcpConfig cfg;
   cfg.min_distance_m = cfg.max_distance_m = 0.1;  // the distance gate alone cannot reject them
   cfg.max_normal_angle_deg = 180;
-  const IcpResult robust = AlignPointToPlane(source, target, nn, Transform3d::Identity(), cfg, pool);
+  const IcpResult robust =
+      AlignPointToPlane(source, target, nn, Transform3d::Identity(), cfg, pool);
   EXPECT_LT(RotErr(robust.T_target_source, T_true), 1e-3);
   EXPECT_LT(TransErr(robust.T_target_source, T_true), 1e-3);
   cfg.kernel = RobustKernel::kNone;
@@ -149,8 +152,10 @@ TEST(MultiView, AlgorithmOneStopsByTheTauRule) {
       Transform3d::FromAxisAngle(Eigen::Vector3d(0, 0, 1), 0.8, {1.0, 0.5, 0.3}),
       Transform3d::FromAxisAngle(Eigen::Vector3d(0, 0, 1), -0.8, {-0.5, 1.0, 0.2})};
   std::vector<Transform3d> initial = truth;
-  initial[1] = truth[1] * Transform3d::FromAxisAngle(Eigen::Vector3d(1, 1, 0), 0.05, {0.03, -0.02, 0.01});
-  initial[2] = truth[2] * Transform3d::FromAxisAngle(Eigen::Vector3d(0, 1, 1), -0.04, {-0.02, 0.02, 0.03});
+  initial[1] =
+      truth[1] * Transform3d::FromAxisAngle(Eigen::Vector3d(1, 1, 0), 0.05, {0.03, -0.02, 0.01});
+  initial[2] =
+      truth[2] * Transform3d::FromAxisAngle(Eigen::Vector3d(0, 1, 1), -0.04, {-0.02, 0.02, 0.03});
   std::mt19937 rng(11);
   std::normal_distribution<float> noise(0.0f, 0.002f);
   std::vector<PointCloud> clouds;
@@ -176,7 +181,8 @@ TEST(MultiView, AlgorithmOneStopsByTheTauRule) {
       EXPECT_LT(v, cfg.tau);
     }
   }
-  // The relative poses are right (every camera moves in the published algorithm: compare to camera 0).
+  // The relative poses are right (every camera moves in the published algorithm: compare to camera
+  // 0).
   for (int i = 1; i < 3; ++i) {
     const Transform3d rel = r.T_world_cam[0].Inverse() * r.T_world_cam[i];
     EXPECT_LT(RotErr(rel, truth[i]), 0.2 * M_PI / 180) << i;

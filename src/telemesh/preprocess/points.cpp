@@ -2,15 +2,16 @@
 
 #include <algorithm>
 #include <atomic>
-#include <cstring>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 namespace telemesh::preprocess {
 namespace {
 
 constexpr std::int64_t kRowGrain = 8;
-constexpr std::uint32_t kInfBits = 0x7f800000u;  // +inf as float bits: positive floats order as ints
+constexpr std::uint32_t kInfBits =
+    0x7f800000u;  // +inf as float bits: positive floats order as ints
 
 std::uint32_t FloatBits(float f) {
   std::uint32_t u;
@@ -41,8 +42,10 @@ Rgb8 SampleBilinear(const ColorImage& image, float x, float y) {
   const float ax = x - static_cast<float>(x0), ay = y - static_cast<float>(y0);
   const Rgb8 a = image(x0, y0), b = image(x1, y0), c = image(x0, y1), d = image(x1, y1);
   auto mix = [&](std::uint8_t va, std::uint8_t vb, std::uint8_t vc, std::uint8_t vd) {
-    const float top = static_cast<float>(va) + ax * (static_cast<float>(vb) - static_cast<float>(va));
-    const float bot = static_cast<float>(vc) + ax * (static_cast<float>(vd) - static_cast<float>(vc));
+    const float top =
+        static_cast<float>(va) + ax * (static_cast<float>(vb) - static_cast<float>(va));
+    const float bot =
+        static_cast<float>(vc) + ax * (static_cast<float>(vd) - static_cast<float>(vc));
     return static_cast<std::uint8_t>(std::clamp(top + ay * (bot - top) + 0.5f, 0.0f, 255.0f));
   };
   return {mix(a.r, b.r, c.r, d.r), mix(a.g, b.g, c.g, d.g), mix(a.b, b.b, c.b, d.b)};
@@ -54,13 +57,14 @@ PointExtractor::PointExtractor(const SensorCalibration& sensor)
   const CameraModel& c = sensor.color_camera;
   const Transform3d& T = sensor.T_color_depth;
   color_registered_ = c.intrinsics.width == d.intrinsics.width &&
-                      c.intrinsics.height == d.intrinsics.height && c.intrinsics.fx == d.intrinsics.fx &&
-                      c.intrinsics.fy == d.intrinsics.fy && c.intrinsics.cx == d.intrinsics.cx &&
-                      c.intrinsics.cy == d.intrinsics.cy && c.distortion.k1 == d.distortion.k1 &&
-                      c.distortion.k2 == d.distortion.k2 && c.distortion.k3 == d.distortion.k3 &&
-                      c.distortion.p1 == d.distortion.p1 && c.distortion.p2 == d.distortion.p2 &&
-                      c.distortion.k4 == d.distortion.k4 && c.distortion.k5 == d.distortion.k5 &&
-                      c.distortion.k6 == d.distortion.k6 && T.R.isIdentity(0) && T.t.isZero(0);
+                      c.intrinsics.height == d.intrinsics.height &&
+                      c.intrinsics.fx == d.intrinsics.fx && c.intrinsics.fy == d.intrinsics.fy &&
+                      c.intrinsics.cx == d.intrinsics.cx && c.intrinsics.cy == d.intrinsics.cy &&
+                      c.distortion.k1 == d.distortion.k1 && c.distortion.k2 == d.distortion.k2 &&
+                      c.distortion.k3 == d.distortion.k3 && c.distortion.p1 == d.distortion.p1 &&
+                      c.distortion.p2 == d.distortion.p2 && c.distortion.k4 == d.distortion.k4 &&
+                      c.distortion.k5 == d.distortion.k5 && c.distortion.k6 == d.distortion.k6 &&
+                      T.R.isIdentity(0) && T.t.isZero(0);
 }
 
 void PointExtractor::Extract(const RGBDFrame& frame, const Transform3f& T_out_depth,
@@ -88,9 +92,9 @@ void PointExtractor::Extract(const RGBDFrame& frame, const Transform3f& T_out_de
       for (int x = 0; x < w; ++x) {
         const float z = static_cast<float>(row[x]) * inv_units;
         const Eigen::Vector2f& r = rays_[base + static_cast<std::size_t>(x)];
-        grid_[base + static_cast<std::size_t>(x)] =
-            (z > 0 && z >= z_min && z <= z_max) ? Eigen::Vector3f(r.x() * z, r.y() * z, z)
-                                                : Eigen::Vector3f::Zero();
+        grid_[base + static_cast<std::size_t>(x)] = (z > 0 && z >= z_min && z <= z_max)
+                                                        ? Eigen::Vector3f(r.x() * z, r.y() * z, z)
+                                                        : Eigen::Vector3f::Zero();
       }
     }
   });
@@ -183,7 +187,8 @@ void PointExtractor::Extract(const RGBDFrame& frame, const Transform3f& T_out_de
   if (color_registered_ && frame.color.width() == w && frame.color.height() == h) {
     pool.For(0, n_pts, kPointGrain, [&](std::int64_t a, std::int64_t b) {
       for (std::int64_t k = a; k < b; ++k)
-        out.colors[static_cast<std::size_t>(k)] = frame.color.data()[pixel_[static_cast<std::size_t>(k)]];
+        out.colors[static_cast<std::size_t>(k)] =
+            frame.color.data()[pixel_[static_cast<std::size_t>(k)]];
     });
     return;
   }

@@ -112,7 +112,8 @@ AlignmentResiduals Summarize(const IcpScratch& s, std::size_t n) {
     out.rms_m = std::sqrt(sum2 / c);
     out.mean_abs_m = sum1 / c;
   }
-  out.inlier_fraction = n > 0 ? static_cast<double>(out.correspondences) / static_cast<double>(n) : 0;
+  out.inlier_fraction =
+      n > 0 ? static_cast<double>(out.correspondences) / static_cast<double>(n) : 0;
   return out;
 }
 
@@ -136,7 +137,8 @@ void NearestNeighbors::Build(std::span<const Eigen::Vector3f> points) {
   impl_->tree.reset();
   impl_->cloud.points.assign(points.begin(), points.end());
   if (points.empty()) return;
-  impl_->tree = std::make_unique<Tree>(3, impl_->cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+  impl_->tree =
+      std::make_unique<Tree>(3, impl_->cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
 }
 
 std::size_t NearestNeighbors::size() const { return impl_->cloud.points.size(); }
@@ -259,7 +261,8 @@ IcpResult AlignPointToPlane(const PointCloud& source, const PointCloud& target,
       // A prior pulling the pose to prior_center (stiffness prior_ratio * the largest eigenvalue
       // of H): directions the data constrain well are decided by the data, weak ones stay at the
       // believed pose instead of wandering with the noise.
-      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> e0(ne.H, Eigen::EigenvaluesOnly);
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> e0(ne.H,
+                                                                          Eigen::EigenvaluesOnly);
       const double p = config.prior_ratio * e0.eigenvalues()(5);
       const Eigen::AngleAxisd aa(T.R * center.R.transpose());
       Eigen::Matrix<double, 6, 1> dev;

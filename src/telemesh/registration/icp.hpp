@@ -29,8 +29,7 @@ class NearestNeighbors {
   std::size_t size() const;
   // The nearest point to q closer than sqrt(max_dist2): its index and squared distance. False if
   // none.
-  bool Nearest(const Eigen::Vector3f& q, float max_dist2, std::uint32_t& index,
-               float& dist2) const;
+  bool Nearest(const Eigen::Vector3f& q, float max_dist2, std::uint32_t& index, float& dist2) const;
 
  private:
   struct Impl;
@@ -55,16 +54,17 @@ struct IcpConfig {
   // and 1.345 (Huber) give 95 % efficiency on Gaussian residuals.
   double kernel_sigmas = 4.685;
   double min_sigma_m = 1e-5;
-  double kernel_min_fraction = 0.0;  // threshold >= this * current correspondence distance          // floor of sigma (noise-free data has MAD 0)
+  double kernel_min_fraction = 0.0;  // threshold >= this * current correspondence distance // floor
+                                     // of sigma (noise-free data has MAD 0)
   // Directions of the update whose Gauss–Newton eigenvalue is below this fraction of the largest
   // are left out (degenerate geometry, e.g. only a floor in common).
   double degenerate_ratio = 1e-3;
   // Stiffness of a prior towards the believed pose (prior_center, else `initial`), as a fraction of
   // the largest Gauss–Newton eigenvalue; 0 = none.
   double prior_ratio = 0.0;
-  double max_normal_angle_deg = 60;   // reject pairs whose normals disagree more (if both have them)
-  double stop_rotation_rad = 1e-7;    // converged when an update is smaller than both ...
-  double stop_translation_m = 1e-7;   // ... once the distance has reached min_distance_m
+  double max_normal_angle_deg = 60;  // reject pairs whose normals disagree more (if both have them)
+  double stop_rotation_rad = 1e-7;   // converged when an update is smaller than both ...
+  double stop_translation_m = 1e-7;  // ... once the distance has reached min_distance_m
 };
 
 struct IcpResult {
@@ -72,9 +72,9 @@ struct IcpResult {
   int iterations = 0;
   bool converged = false;
   // At the final pose and min_distance_m: over the source points with a correspondence.
-  double rms_m = 0;               // point-to-plane RMS
-  double mean_abs_m = 0;          // mean |point-to-plane residual| (seed 000's "average error")
-  double inlier_fraction = 0;     // source points with a correspondence / source points
+  double rms_m = 0;            // point-to-plane RMS
+  double mean_abs_m = 0;       // mean |point-to-plane residual| (seed 000's "average error")
+  double inlier_fraction = 0;  // source points with a correspondence / source points
   std::size_t correspondences = 0;
 };
 
@@ -91,7 +91,7 @@ AlignmentResiduals EvaluateAlignment(const PointCloud& source, const PointCloud&
 
 // Reused buffers of one ICP (per-point residuals and pairs).
 struct IcpScratch {
-  std::vector<float> residual;        // NaN = no correspondence
+  std::vector<float> residual;  // NaN = no correspondence
   std::vector<std::uint32_t> match;
   std::vector<float> sorted;
 };

@@ -14,10 +14,10 @@
 namespace telemesh::registration {
 
 struct MultiViewConfig {
-  IcpConfig icp;          // the ICP each camera runs against the others, every round
-  double tau = 0.01;      // stop when |e - e_prev| / e_prev < tau (seed 000: 0.01)
-  int max_rounds = 20;    // stop anyway after this many rounds
-  int reference = -1;     // camera held fixed (the gauge); -1: every camera moves, as published
+  IcpConfig icp;        // the ICP each camera runs against the others, every round
+  double tau = 0.01;    // stop when |e - e_prev| / e_prev < tau (seed 000: 0.01)
+  int max_rounds = 20;  // stop anyway after this many rounds
+  int reference = -1;   // camera held fixed (the gauge); -1: every camera moves, as published
   double residual_distance_m = 0.03;  // pair distance for the before/after residual reports
 };
 
@@ -30,9 +30,9 @@ struct CameraResiduals {
 struct MultiViewResult {
   std::vector<Transform3d> T_world_cam;  // refined poses
   std::vector<CameraResiduals> cameras;
-  std::vector<double> round_error;       // e of each round: sum over cameras of ICP mean |r|
+  std::vector<double> round_error;  // e of each round: sum over cameras of ICP mean |r|
   int rounds = 0;
-  bool converged = false;                // stopped by the tau rule (not by max_rounds)
+  bool converged = false;  // stopped by the tau rule (not by max_rounds)
 };
 
 // clouds[i]: camera i's points and normals in its own frame (normals required); T_world_cam[i]:

@@ -23,18 +23,18 @@ enum class CalibrationMethod : std::uint8_t {
 
 struct RigCalibrationConfig {
   CalibrationMethod method = CalibrationMethod::kRobust;
-  double voxel_m = 0.02;       // downsampling of each camera's cloud (0 = none)
-  int stride = 2;              // pixel subsampling before downsampling
+  double voxel_m = 0.02;         // downsampling of each camera's cloud (0 = none)
+  int stride = 2;                // pixel subsampling before downsampling
   double max_distance_m = 0.15;  // first correspondence distance (the published method keeps it)
   double min_distance_m = 0.02;  // last correspondence distance (robust method)
   double tau = 0.01;
   int max_rounds = 20;
-  int max_iterations = 40;     // ICP iterations per camera and round
-  int reference = 0;           // camera held fixed by the robust method
+  int max_iterations = 40;  // ICP iterations per camera and round
+  int reference = 0;        // camera held fixed by the robust method
   // Robust method: stiffness of the prior towards the believed extrinsics (IcpConfig::prior_ratio);
   // keeps the directions the overlap does not constrain where the rig file put them.
   double prior_ratio = 0.003;
-  bool background_only = false;  // only mask-0 pixels (leave out moving people)
+  bool background_only = false;      // only mask-0 pixels (leave out moving people)
   bool remove_flying_pixels = true;  // preprocess::RemoveFlyingPixels before extraction
 };
 
@@ -46,7 +46,8 @@ class RigCalibrator {
  public:
   RigCalibrator(const Rig& rig, const RigCalibrationConfig& config);
   // With a multi-view configuration of one's own (instead of ToMultiViewConfig(config)).
-  RigCalibrator(const Rig& rig, const RigCalibrationConfig& config, const MultiViewConfig& multi_view);
+  RigCalibrator(const Rig& rig, const RigCalibrationConfig& config,
+                const MultiViewConfig& multi_view);
 
   // Adds the points of every frame in `set` (in each camera's own frame) to its camera's cloud.
   void Add(const FrameSet& set, const Parallel& pool);
@@ -54,8 +55,8 @@ class RigCalibrator {
   std::size_t points(std::size_t camera) const { return clouds_[camera].size(); }
 
   struct Solution {
-    Rig rig;                  // the input rig with refined T_rig_depth
-    MultiViewResult result;   // residuals before / after, corrections, rounds
+    Rig rig;                          // the input rig with refined T_rig_depth
+    MultiViewResult result;           // residuals before / after, corrections, rounds
     std::vector<std::size_t> points;  // per camera, after downsampling
   };
   // Downsamples each camera's cloud and runs Algorithm 1 from the rig's extrinsics.
