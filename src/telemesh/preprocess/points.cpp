@@ -31,6 +31,28 @@ bool SameSurface(float z, float zn, float rel, float min_jump) {
   return zn > 0 && std::abs(zn - z) < std::max(min_jump, rel * z);
 }
 
+// CameraModel::Project in float for the per-point loop (the same OpenCV Brown–Conrady form as
+// CameraModel::Distort); w and h are the image's right and bottom edges (width - 0.5).
+struct ColourLens {
+  float fx, fy, cx, cy, k1, k2, p1, p2, k3, k4, k5, k6, w, h;
+  static ColourLens From(const CameraModel& c) {
+    auto f = [](double v) { return static_cast<float>(v); };
+    const Distortion& d = c.distortion;
+    const PinholeIntrinsics& k = c.intrinsics;
+    return {f(k.fx), f(k.fy), f(k.cx), f(k.cy), f(d.k1), f(d.k2),          f(d.p1),
+            f(d.p2), f(d.k3), f(d.k4), f(d.k5), f(d.k6), f(k.width - 0.5), f(k.height - 0.5)};
+  }
+  Eigen::Vector2f Project(const Eigen::Vector3f& p) const {
+    const float iz = 1.0f / p.z();
+    const float x = p.x() * iz, y = p.y() * iz;
+    const float r2 = x * x + y * y, r4 = r2 * r2, r6 = r4 * r2;
+    const float radial = (1 + k1 * r2 + k2 * r4 + k3 * r6) / (1 + k4 * r2 + k5 * r4 + k6 * r6);
+    const float xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x);
+    const float yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y;
+    return {fx * xd + cx, fy * yd + cy};
+  }
+};
+
 }  // namespace
 
 Rgb8 SampleBilinear(const ColorImage& image, float x, float y) {
@@ -199,15 +221,16 @@ void PointExtractor::Extract(const RGBDFrame& frame, const Transform3f& T_out_de
   const Transform3f T_color_depth = sensor_.T_color_depth.cast<float>();
   color_px_.resize(total);
   color_z_.resize(total);
+  const ColourLens lens = ColourLens::From(cc);
   pool.For(0, n_pts, kPointGrain, [&](std::int64_t a, std::int64_t b) {
     for (std::int64_t kk = a; kk < b; ++kk) {
       const auto k = static_cast<std::size_t>(kk);
       const Eigen::Vector3f pc = T_color_depth * grid_[pixel_[k]];
       color_z_[k] = 0;
       if (pc.z() <= 0) continue;
-      const Eigen::Vector2d px = cc.Project(pc.cast<double>());
-      if (!cc.InImage(px)) continue;
-      color_px_[k] = px.cast<float>();
+      const Eigen::Vector2f px = lens.Project(pc);
+      if (!(px.x() >= -0.5f && px.y() >= -0.5f && px.x() < lens.w && px.y() < lens.h)) continue;
+      color_px_[k] = px;
       color_z_[k] = pc.z();
     }
   });
