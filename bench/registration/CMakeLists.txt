@@ -1,0 +1,1 @@
+telemesh_add_bench(bench_registration SOURCES icp_bench.cpp LIBS telemesh::registration)
