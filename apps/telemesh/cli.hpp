@@ -52,6 +52,7 @@ void RegisterInfo(CLI::App& app);
 void RegisterBench(CLI::App& app);
 void RegisterEval(CLI::App& app);
 void RegisterReconstruct(CLI::App& app);
+void RegisterCalibrate(CLI::App& app);
 // The subcommands not built yet (cmd_not_built.cpp).
 void RegisterNotBuilt(CLI::App& app);
 

@@ -12,7 +12,6 @@ struct NotBuiltCommand {
 };
 
 constexpr NotBuiltCommand kNotBuilt[] = {
-    {"calibrate", "refine a rig's extrinsics from a capture", "issue 6 (telepresence capture)"},
     {"stream", "capture and send meshes to a relay", "the streaming issue (not filed yet)"},
     {"serve", "run the relay server and the web viewer",
      "the streaming and viewer issues (not filed yet)"},
