@@ -1,5 +1,7 @@
 // telemesh bench sim: how fast the virtual studio renders, per sensor profile. One "frame" is one camera's depth
-// image (with noise) plus its colour image; the front-back rig renders two per frame set.
+// image (with noise) plus its colour image; the front-back rig renders two per frame set. Then the robots' HDL-32E
+// (one revolution per frame: revolutions_per_s) and the fleet's real-time factor (3 robots: Lidar, three 640x480
+// cameras at 10 Hz and the IMU truth, computed but not written).
 #include <chrono>
 #include <ctime>
 #include <fstream>
@@ -11,6 +13,7 @@
 
 #include "bench.hpp"
 #include "cli.hpp"
+#include "telemesh/sim/fleet.hpp"
 #include "telemesh/sim/studio.hpp"
 
 namespace telemesh::app {
@@ -42,6 +45,53 @@ double LoadAverage() {
   double load = -1;
   if (f) f >> load;
   return f ? load : -1.0;
+}
+
+// The HDL-32E on the terrain (one revolution = 69,440 rays against the BVH), and the fleet's real-time factor.
+int RunBenchLidar(const BenchOptions& options, BenchReport& report) {
+  sim::FleetConfig cfg;
+  cfg.robots = 3;
+  auto fleet = sim::Fleet::Create(cfg, Pool());
+  if (!fleet) return Fail(fleet.error());
+  sim::Fleet& f = **fleet;
+  const int revs = options.repetitions > 0 ? options.repetitions : (options.quick ? 10 : 50);
+  io::LidarScan scan;
+  std::vector<double> ms;
+  std::size_t points = 0;
+  f.Scan(0, 0, Pool(), scan);  // warm-up
+  const double cpu0 = ProcessCpuMs();
+  for (int i = 0; i < revs; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    f.Scan(i % 3, i + 1, Pool(), scan);
+    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    points += scan.cloud.size();
+  }
+  const double cpu_ms = (ProcessCpuMs() - cpu0) / revs;
+  const std::string name = "hdl-32e";
+  const double median = Summarize(ms).median;
+  report.AddFrameTimes(name, "telemesh", ms);
+  report.Add(name, "telemesh", "revolutions_per_s", 1000.0 / median, "1/s");
+  report.Add(name, "telemesh", "cpu_ms_per_revolution", cpu_ms, "ms");
+  report.Add(name, "telemesh", "points_per_revolution", static_cast<double>(points) / revs, "points");
+  spdlog::info("bench sim: hdl-32e: {:.2f} ms per revolution (wall, median, {} threads), {:.2f} ms CPU, {:.0f} "
+               "points", median, Pool().threads(), cpu_ms, static_cast<double>(points) / revs);
+  // Fleet: 3 robots, each step = one revolution + 3 camera images per robot + 20 IMU truth samples.
+  const int steps = options.quick ? 5 : 20;
+  ColorImage image;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int k = 0; k < steps; ++k) {
+    for (int r = 0; r < cfg.robots; ++r) {
+      f.Scan(r, k, Pool(), scan);
+      for (int c = 0; c < sim::kFleetCameras; ++c) f.RenderCamera(r, c, k * 0.1, Pool(), image);
+      Eigen::Vector3d a, w;
+      for (int i = 0; i < 20; ++i) f.ImuTruth(r, k * 0.1 + i * 0.005, a, w);
+    }
+  }
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double factor = steps * 0.1 / wall_s;
+  report.Add("fleet 3 robots", "telemesh", "real_time_factor", factor, "x");
+  spdlog::info("bench sim: fleet of 3 robots: {:.2f}x real time (Lidar + 3 cameras at 10 Hz, not written)", factor);
+  return kExitOk;
 }
 
 }  // namespace
@@ -85,7 +135,7 @@ int RunBenchSim(const BenchOptions& options, BenchReport& report) {
     spdlog::info("bench sim: {}: {:.2f} ms per camera frame (wall, median), {:.2f} ms CPU", name,
                  Summarize(ms).median, cpu_ms);
   }
-  return kExitOk;
+  return RunBenchLidar(options, report);
 }
 
 }  // namespace telemesh::app

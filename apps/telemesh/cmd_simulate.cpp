@@ -1,6 +1,6 @@
-// telemesh simulate studio|room: render the virtual studio (a moving person seen by an RGB-D rig) to a rig folder
-// with its ground truth, or a hand-held scan of the furnished room to a TUM sequence (docs/simulator.md). The terrain
-// scene and robot fleet (issue 3) are not built yet.
+// telemesh simulate studio|room|fleet|terrain: render the virtual studio (a moving person seen by an RGB-D rig) to
+// a rig folder with its ground truth, a hand-held scan of the furnished room to a TUM sequence, or robots driving
+// on the terrain (HDL-32E Lidar, three cameras, IMU-GPS) to fleet logs (docs/simulator.md, docs/formats.md).
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -11,6 +11,7 @@
 #include "cli.hpp"
 #include "progress.hpp"
 #include "telemesh/io/image_codec.hpp"
+#include "telemesh/sim/fleet.hpp"
 #include "telemesh/sim/preview.hpp"
 #include "telemesh/sim/room_scan.hpp"
 #include "telemesh/sim/studio.hpp"
@@ -43,7 +44,52 @@ struct SimulateArgs {
   std::string out;
   std::string preview;
   bool no_progress = false;
+  int robots = 3;
+  double seconds = 60.0;
+  double camera_hz = 10.0;
+  double speed_mps = 8.0;
 };
+
+// simulate fleet / terrain: robots driving on the terrain's road, written as fleet logs.
+int RunFleet(const SimulateArgs& a, int robots) {
+  sim::FleetConfig c;
+  c.robots = robots;
+  c.seconds = a.seconds;
+  c.seed = a.seed;
+  c.camera_hz = a.camera_hz;
+  c.speed_mps = a.speed_mps;
+  if (a.no_noise) {
+    c.lidar_noise = {false, false};
+    c.nav.imu.accel_noise_density = c.nav.imu.accel_bias_walk = c.nav.imu.accel_bias_initial = 0.0;
+    c.nav.imu.gyro_noise_density = c.nav.imu.gyro_bias_walk = c.nav.imu.gyro_bias_initial = 0.0;
+    c.nav.gps.horizontal_sigma_m = c.nav.gps.vertical_sigma_m = 0.0;
+    c.nav.gps.bias_horizontal_m = c.nav.gps.bias_vertical_m = 0.0;
+    c.nav.ins.roll_pitch_sigma_deg = c.nav.ins.yaw_sigma_deg = 0.0;
+  }
+  auto fleet = sim::Fleet::Create(c, Pool());
+  if (!fleet) return Fail(fleet.error());
+  sim::Fleet& f = **fleet;
+  spdlog::info("simulate: terrain ({} triangles, road {:.0f} m), {} robot(s), {} s, seed {}",
+               f.terrain().geometry.triangles.size(), f.terrain().road_length_m, robots, a.seconds, a.seed);
+  if (!a.preview.empty()) {
+    ColorImage sheet;
+    sim::FleetPreview(f, Pool(), sheet);
+    if (Status st = io::WriteColorImage(a.preview, sheet.view()); !st) return Fail(st.error());
+    spdlog::info("simulate: preview written to {}", a.preview);
+  }
+  if (a.out.empty()) return kExitOk;
+  auto writer = sim::FleetWriter::Create(a.out, f);
+  if (!writer) return Fail(writer.error());
+  Progress progress("simulate fleet", writer->steps(), !a.no_progress);
+  for (std::int64_t k = 0; k < writer->steps(); ++k) {
+    if (Status st = writer->WriteStep(k, Pool()); !st) return Fail(st.error());
+    progress.Update(k + 1);
+  }
+  progress.Finish();
+  if (Status st = writer->Close(); !st) return Fail(st.error());
+  spdlog::info("simulate: wrote {} Lidar revolutions per robot to {}", writer->steps(), a.out);
+  return kExitOk;
+}
 
 // simulate room: a hand-held camera scanning the furnished room, written as a TUM RGB-D sequence.
 int RunRoom(const SimulateArgs& a) {
@@ -100,8 +146,11 @@ int Run(const SimulateArgs& a) {
     return Fail(Error{ErrorCode::kInvalidArgument, "simulate: give --out DIR, --preview FILE, or both"});
   }
   if (a.scene == "room") return RunRoom(a);
+  if (a.scene == "fleet") return RunFleet(a, a.robots);
+  if (a.scene == "terrain") return RunFleet(a, 1);
   if (a.scene != "studio") {
-    return NotBuilt(fmt::format("simulate {}", a.scene), "the terrain scene and fleet of issue 3 (studio and room are built)");
+    return Fail(Error{ErrorCode::kInvalidArgument,
+                      fmt::format("simulate: scene '{}' is not studio, room, fleet or terrain", a.scene)});
   }
   sim::StudioConfig c;
   c.rig = a.rig;
@@ -169,9 +218,11 @@ int Run(const SimulateArgs& a) {
 void RegisterSimulate(CLI::App& app) {
   auto a = std::make_shared<SimulateArgs>();
   CLI::App* sub = app.add_subcommand(
-      "simulate", "Render the virtual studio (an animated person seen by an RGB-D rig) with exact ground truth");
+      "simulate", "Render the virtual studio (people seen by an RGB-D rig), a room scan, or Lidar robots on a terrain, with exact "
+      "ground truth");
   sub->add_option("scene", a->scene,
-                  "Scene: studio (people seen by a rig), room (hand-held scan, TUM layout); terrain is not built yet")
+                  "Scene: studio (people seen by a rig), room (hand-held scan, TUM layout), fleet (robots on the terrain: "
+                  "Lidar, cameras, IMU-GPS logs), terrain (fleet with one robot)")
       ->default_val("studio");
   sub->add_option("--rig", a->rig, "Rig preset (front-back, ring3, ring4, desk) or a rig.json file")
       ->default_val(a->rig);
@@ -181,8 +232,10 @@ void RegisterSimulate(CLI::App& app) {
   sub->add_option("--frames", a->frames, "Frame sets to render")->default_val(a->frames)->check(CLI::Range(1, 1000000));
   sub->add_option("--seed", a->seed, "Seed of every random draw (same seed: byte-identical output)")
       ->default_val(a->seed);
-  sub->add_option("--out", a->out, "Output folder: rig folder (rig.json, frames.csv, images) plus gt/ (default: none)");
-  sub->add_option("--preview", a->preview, "Write a contact sheet of frame 0 (depth and colour per camera), PNG or JPEG by extension (default: none)");
+  sub->add_option("--out", a->out, "Output folder: rig folder (rig.json, frames.csv, images) plus gt/; room: TUM sequence; fleet: fleet logs "
+                  "(default: none)");
+  sub->add_option("--preview", a->preview, "Write a contact sheet of frame 0 (depth and colour per camera; fleet: top view, Lidar sweep, robot 0's "
+                  "cameras), PNG or JPEG by extension (default: none)");
   sub->add_option("--people", a->people, "People in the studio (1 or 2)")->default_val(a->people)->check(CLI::Range(1, 2));
   sub->add_option("--height", a->height_m, "Height of the first person in metres")->default_val(a->height_m)
       ->check(CLI::Range(1.6, 1.9));
@@ -200,13 +253,22 @@ void RegisterSimulate(CLI::App& app) {
       ->default_val(a->perturb_rot_deg);
   sub->add_option("--perturb-trans-m", a->perturb_trans_m, "Translation error of the written extrinsics, metres")
       ->default_val(a->perturb_trans_m);
-  sub->add_flag("--no-noise", a->no_noise, "Exact depth and colour (only range gating and quantization)");
+  sub->add_flag("--no-noise", a->no_noise,
+                "Exact depth and colour (only range gating and quantization); fleet: exact Lidar ranges, no dropouts, "
+                "no IMU/GPS/INS errors");
   sub->add_flag("--no-distortion", a->no_distortion, "Ideal pinhole depth cameras (presets)");
   sub->add_flag("--no-room", a->no_room, "Leave out the room: people in empty space");
   sub->add_option("--gt-mesh-every", a->gt_mesh_every, "Write the people's GT meshes every n-th frame (0: never)")
       ->default_val(a->gt_mesh_every)->check(CLI::NonNegativeNumber);
   sub->add_flag("--no-gt-images", a->no_gt_images, "Skip gt/ noise-free depth and body-index images");
   sub->add_flag("--no-progress", a->no_progress, "No progress bar");
+  sub->add_option("--robots", a->robots, "fleet: robots on the road")->default_val(a->robots)->check(CLI::Range(1, 16));
+  sub->add_option("--seconds", a->seconds, "fleet, terrain: simulated time in seconds")->default_val(a->seconds)
+      ->check(CLI::Range(0.1, 86400.0));
+  sub->add_option("--camera-hz", a->camera_hz, "fleet, terrain: frame rate of the three robot cameras (0: none)")
+      ->default_val(a->camera_hz)->check(CLI::Range(0.0, 30.0));
+  sub->add_option("--speed", a->speed_mps, "fleet, terrain: mean driving speed in m/s")->default_val(a->speed_mps)
+      ->check(CLI::Range(0.5, 30.0));
   OnRun(sub, [a] { return Run(*a); });
 }
 

@@ -9,6 +9,14 @@
 
 namespace telemesh::io {
 
+void LidarScan::Clear() {
+  cloud.Clear();
+  intensity.clear();
+  ring.clear();
+  azimuth_deg.clear();
+  time_s.clear();
+}
+
 Expected<LidarScan> DecodeLidarBin(std::span<const std::uint8_t> bytes, LidarBinLayout layout) {
   const std::size_t floats = layout == LidarBinLayout::kKitti ? 4 : 5;
   const std::size_t stride = floats * sizeof(float);
@@ -61,6 +69,72 @@ Status WriteKittiBin(const std::filesystem::path& path, const LidarScan& scan) {
     std::memcpy(out.data() + i * 16, v, 16);
   }
   return WriteFileAtomic(path, out);
+}
+
+Expected<std::vector<std::uint8_t>> EncodeLidarPcd(const LidarScan& scan) {
+  const std::size_t n = scan.cloud.size();
+  const auto check = [n](std::size_t size, const char* what) -> Status {
+    if (size != 0 && size != n) {
+      return MakeError(ErrorCode::kInvalidArgument, fmt::format("Lidar PCD: {} {} values for {} points", size, what, n));
+    }
+    return {};
+  };
+  TELEMESH_RETURN_IF_ERROR(check(scan.intensity.size(), "intensity"));
+  TELEMESH_RETURN_IF_ERROR(check(scan.ring.size(), "ring"));
+  TELEMESH_RETURN_IF_ERROR(check(scan.azimuth_deg.size(), "azimuth"));
+  TELEMESH_RETURN_IF_ERROR(check(scan.time_s.size(), "t"));
+  TELEMESH_RETURN_IF_ERROR(check(scan.cloud.labels.size(), "label"));
+  std::string fields = "x y z", sizes = "4 4 4", types = "F F F", counts = "1 1 1";
+  std::size_t stride = 12;
+  const auto add = [&](bool present, const char* name, char type, int size) {
+    if (!present) return;
+    fields.append(" ").append(name);
+    sizes.append(" ").append(std::to_string(size));
+    types.append(" ").push_back(type);
+    counts.append(" 1");
+    stride += static_cast<std::size_t>(size);
+  };
+  add(!scan.intensity.empty(), "intensity", 'F', 4);
+  add(!scan.ring.empty(), "ring", 'U', 2);
+  add(!scan.azimuth_deg.empty(), "azimuth", 'F', 4);
+  add(!scan.time_s.empty(), "t", 'F', 4);
+  add(!scan.cloud.labels.empty(), "label", 'U', 1);
+  const std::string header = fmt::format(
+      "# .PCD v0.7 - Point Cloud Data file format (telemesh Lidar scan)\nVERSION 0.7\nFIELDS {}\nSIZE {}\n"
+      "TYPE {}\nCOUNT {}\nWIDTH {}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {}\nDATA binary\n",
+      fields, sizes, types, counts, n, n);
+  std::vector<std::uint8_t> out(header.size() + n * stride);
+  std::memcpy(out.data(), header.data(), header.size());
+  std::uint8_t* p = out.data() + header.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    std::memcpy(p, scan.cloud.positions[i].data(), 12);
+    p += 12;
+    if (!scan.intensity.empty()) {
+      std::memcpy(p, &scan.intensity[i], 4);
+      p += 4;
+    }
+    if (!scan.ring.empty()) {
+      const auto r = static_cast<std::uint16_t>(scan.ring[i]);
+      std::memcpy(p, &r, 2);
+      p += 2;
+    }
+    if (!scan.azimuth_deg.empty()) {
+      std::memcpy(p, &scan.azimuth_deg[i], 4);
+      p += 4;
+    }
+    if (!scan.time_s.empty()) {
+      std::memcpy(p, &scan.time_s[i], 4);
+      p += 4;
+    }
+    if (!scan.cloud.labels.empty()) *p++ = scan.cloud.labels[i];
+  }
+  return out;
+}
+
+Status WriteLidarPcd(const std::filesystem::path& path, const LidarScan& scan) {
+  auto bytes = EncodeLidarPcd(scan);
+  if (!bytes) return Unexpected(bytes.error().WithContext(path.string()));
+  return WriteFileAtomic(path, *bytes);
 }
 
 }  // namespace telemesh::io

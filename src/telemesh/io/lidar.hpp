@@ -13,9 +13,13 @@
 namespace telemesh::io {
 
 struct LidarScan {
-  PointCloud cloud;                // positions only
+  PointCloud cloud;                // positions; labels (per-point class) or empty
   std::vector<float> intensity;    // KITTI reflectance 0-1, nuScenes intensity 0-255
   std::vector<std::uint8_t> ring;  // laser index (nuScenes), or empty
+  std::vector<float> azimuth_deg;  // firing azimuth, or empty
+  std::vector<float> time_s;       // firing time relative to the scan's start, or empty
+
+  void Clear();
 };
 
 enum class LidarBinLayout { kKitti, kNuscenes };  // 4 or 5 float32 per point
@@ -27,5 +31,11 @@ Expected<LidarScan> ReadLidarBin(const std::filesystem::path& path);
 LidarBinLayout LidarLayoutForPath(const std::filesystem::path& path);
 // KITTI layout (x y z intensity); intensity is 0 where the scan has none.
 Status WriteKittiBin(const std::filesystem::path& path, const LidarScan& scan);
+
+// Binary PCD (readable by PCL, Open3D and io::ReadPcd) with the fields the scan has, in this order: x y z (F4),
+// intensity (F4), ring (U2), azimuth (F4, degrees), t (F4, seconds), label (U1). Precondition checked: every
+// attribute empty or one per point.
+Expected<std::vector<std::uint8_t>> EncodeLidarPcd(const LidarScan& scan);
+Status WriteLidarPcd(const std::filesystem::path& path, const LidarScan& scan);
 
 }  // namespace telemesh::io

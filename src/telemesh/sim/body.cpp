@@ -194,6 +194,37 @@ Eigen::Vector3f Albedo(Material material, const Eigen::Vector3f& p, std::uint8_t
     case Material::kWood: return Vector3f(0.50f, 0.33f, 0.19f) * (1.0f + 0.3f * CellNoise(p, 0.004f, 0.004f, 0.04f, 13));
     case Material::kFabric: return Vector3f(0.35f, 0.45f, 0.32f) * (1.0f + 0.3f * grain_at());
     case Material::kMetal: return Vector3f(0.55f, 0.56f, 0.58f) * (1.0f + 0.1f * grain_at());
+    case Material::kTerrain: {
+      const float d = std::abs(p.z());  // distance to the road centre line
+      if (d < 3.5f) {
+        if (d > 3.15f && d < 3.3f) return Vector3f(0.85f, 0.85f, 0.82f);  // edge line
+        if (d < 0.07f && Fract(p.x() * 0.1f + p.y() * 0.07f) < 0.6f) return Vector3f(0.8f, 0.7f, 0.2f);
+        return Vector3f(0.13f, 0.13f, 0.14f) * (1.0f + 0.35f * CellNoise(p, 0.04f, 0.04f, 100.0f, 21));
+      }
+      if (d < 4.6f) return Vector3f(0.45f, 0.41f, 0.35f) * (1.0f + 0.4f * CellNoise(p, 0.05f, 0.05f, 100.0f, 23));
+      const float patch = CellNoise(p, 7.0f, 5.0f, 1000.0f, 25);
+      return Vector3f(0.22f + 0.2f * patch, 0.38f + 0.1f * patch, 0.12f) *
+             (1.0f + 0.3f * CellNoise(p, 0.08f, 0.08f, 1000.0f, 27));
+    }
+    case Material::kFacade: {  // plaster in one of four tones, windows 2.5 m apart on 3 m storeys
+      static const Vector3f kTones[4] = {{0.78f, 0.72f, 0.62f}, {0.62f, 0.60f, 0.58f}, {0.70f, 0.45f, 0.35f},
+                                         {0.85f, 0.84f, 0.80f}};
+      const float u = Fract(p.x() / 2.5f), v = Fract(p.y() / 3.0f);
+      if (p.y() > 0.8f && u > 0.3f && u < 0.7f && v > 0.3f && v < 0.8f) return Vector3f(0.10f, 0.13f, 0.17f);
+      return kTones[style & 3] * (1.0f + 0.08f * CellNoise(p, 0.02f, 0.02f, 100.0f, 29));
+    }
+    case Material::kRoof: return Vector3f(0.30f, 0.27f, 0.26f) * (1.0f + 0.3f * CellNoise(p, 0.1f, 0.1f, 0.1f, 31));
+    case Material::kBark: return Vector3f(0.30f, 0.22f, 0.15f) * (1.0f + 0.4f * CellNoise(p, 0.02f, 0.02f, 0.1f, 33));
+    case Material::kLeaves: {
+      const Vector3f base = style & 1 ? Vector3f(0.16f, 0.34f, 0.10f) : Vector3f(0.24f, 0.42f, 0.14f);
+      return base * (1.0f + 0.5f * CellNoise(p, 0.12f, 0.12f, 0.12f, 35));
+    }
+    case Material::kCarPaint: {
+      static const Vector3f kPaints[6] = {{0.70f, 0.08f, 0.06f}, {0.08f, 0.20f, 0.55f}, {0.85f, 0.85f, 0.85f},
+                                          {0.08f, 0.08f, 0.09f}, {0.50f, 0.52f, 0.55f}, {0.80f, 0.65f, 0.10f}};
+      return kPaints[style % 6];
+    }
+    case Material::kGlass: return Vector3f(0.07f, 0.09f, 0.11f);
   }
   return Vector3f::Constant(0.5f);
 }
@@ -210,6 +241,13 @@ float MaterialLuminance(Material material) {
     case Material::kWood: return 0.36f;
     case Material::kFabric: return 0.42f;
     case Material::kMetal: return 0.56f;
+    case Material::kTerrain: return 0.3f;
+    case Material::kFacade: return 0.6f;
+    case Material::kRoof: return 0.27f;
+    case Material::kBark: return 0.22f;
+    case Material::kLeaves: return 0.3f;
+    case Material::kCarPaint: return 0.4f;
+    case Material::kGlass: return 0.09f;
   }
   return 0.5f;
 }

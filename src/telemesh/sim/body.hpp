@@ -26,7 +26,12 @@ enum Bone : std::uint8_t {
 };
 
 // Surface materials; they choose the procedural texture and the albedo that drives time-of-flight dropouts.
-enum class Material : std::uint8_t { kSkin, kHair, kShirt, kTrousers, kShoes, kFloor, kWall, kWood, kFabric, kMetal };
+enum class Material : std::uint8_t {
+  kSkin, kHair, kShirt, kTrousers, kShoes, kFloor, kWall, kWood, kFabric, kMetal,
+  // Outdoor (terrain scene). kTerrain reads its texture position as (x, y, signed distance to the road centre):
+  // asphalt with edge lines, a gravel shoulder, then grass. kFacade reads (along the wall, height, wall id).
+  kTerrain, kFacade, kRoof, kBark, kLeaves, kCarPaint, kGlass
+};
 
 // Shape of one person. Lengths scale with height; the rest pose stands at the origin, feet on z = 0, facing -y,
 // z up, left side at +x.
