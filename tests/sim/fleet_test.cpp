@@ -74,8 +74,9 @@ TEST(Fleet, RobotsDriveSmoothlyInTheirLaneFromDistinctStarts) {
       const double t = i * 0.1;
       const Transform3d T = fleet.PoseAt(r, t), T1 = fleet.PoseAt(r, t + 0.1);
       const double speed = (T1.t - T.t).norm() / 0.1;
-      EXPECT_GT(speed, 0.6 * c.speed_mps);  // the curve parameter runs evenly, not the arc length
-      EXPECT_LT(speed, 1.6 * c.speed_mps);
+      // +-15 % around the mean on the centre line; the lane 1.75 m off it adds +-3 % in the bends.
+      EXPECT_GT(speed, 0.8 * c.speed_mps);
+      EXPECT_LT(speed, 1.2 * c.speed_mps);
       if (prev_speed > 0) {
         EXPECT_LT(std::abs(speed - prev_speed), 0.3);  // < 3 m/s^2 along the path
       }
@@ -111,6 +112,40 @@ TEST(Fleet, ImuTruthIsConsistentWithThePoses) {
     const Vector3d acc = (fleet.PoseAt(0, t + h).t - 2 * fleet.PoseAt(0, t).t + fleet.PoseAt(0, t - h).t) / (h * h);
     EXPECT_LT((fleet.PoseAt(0, t).R * a + GravityEnu() - acc).norm(), 0.01) << t;
     EXPECT_NEAR(a.z(), 9.8, 2.0);  // mostly gravity: hills add at most ~1.5 m/s^2 at 8 m/s
+  }
+}
+
+// The front camera sees the road below the horizon (dark asphalt ahead of the robot) and sky above it; the side
+// cameras see the terrain's ground and sky too.
+TEST(Fleet, CamerasSeeRoadGroundAndSky) {
+  FleetConfig c;
+  c.robots = 1;
+  const Parallel pool(2);
+  auto f = Fleet::Create(c, pool);
+  ASSERT_TRUE(f);
+  ColorImage img;
+  (*f)->RenderCamera(0, 0, 2.0, pool, img);
+  ASSERT_EQ(img.width(), 640);
+  ASSERT_EQ(img.height(), 480);
+  const auto at = [&](int x, int y) { return img.data()[static_cast<std::ptrdiff_t>(y) * 640 + x]; };
+  // Road straight ahead at the bottom: grey (r = g = b within a few levels) and dark.
+  int road = 0, sky = 0;
+  for (int x = 280; x < 360; ++x) {
+    const Rgb8 p = at(x, 470);
+    if (std::abs(p.r - p.b) < 12 && p.r < 90) ++road;
+    const Rgb8 q = at(x, 5);
+    if (q.b > q.r + 10 && q.b > 180) ++sky;
+  }
+  EXPECT_GT(road, 70);
+  EXPECT_GT(sky, 70);
+  for (int cam = 1; cam < kFleetCameras; ++cam) {
+    (*f)->RenderCamera(0, cam, 2.0, pool, img);
+    int green_or_grey = 0;
+    for (int x = 0; x < 640; x += 8) {
+      const Rgb8 p = at(x, 475);
+      if (p.b < 170) ++green_or_grey;  // grass, gravel or asphalt: darker than the sky's blue (>= 210)
+    }
+    EXPECT_GT(green_or_grey, 70) << cam;
   }
 }
 

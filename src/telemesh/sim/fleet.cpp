@@ -88,11 +88,9 @@ Expected<std::unique_ptr<Fleet>> Fleet::Create(const FleetConfig& config, const 
     f->T_base_cam_[static_cast<std::size_t>(c)] =
         Transform3d::FromRt(R, Vector3d(0.25 * std::cos(yaws[c]), 0.25 * std::sin(yaws[c]), 1.6));
   }
-  const double omega = config.speed_mps * kTwoPi / f->terrain_.road_length_m;
   for (int k = 0; k < config.robots; ++k) {
     const std::uint64_t h = Mix64(StreamKey(config.seed, -11, static_cast<std::uint32_t>(k), 0xF1EEu));
-    f->u0_.push_back(kTwoPi * k / config.robots + 0.05 * (Uniform01(h) - 0.5));
-    f->omega_.push_back(omega);
+    f->s0_.push_back(f->terrain_.road_length_m * (k + 0.05 * (Uniform01(h) - 0.5)) / config.robots);
     f->phase_.push_back(kTwoPi * Uniform01(Mix64(h)));
   }
   return f;
@@ -101,8 +99,9 @@ Expected<std::unique_ptr<Fleet>> Fleet::Create(const FleetConfig& config, const 
 Vector3d Fleet::PathPoint(int robot, double t) const {
   const auto r = static_cast<std::size_t>(robot);
   const double w = kTwoPi / kSpeedPeriod;
-  // du/dt = omega (1 + swing cos(w t + phase)): the speed varies smoothly around its mean.
-  const double u = u0_[r] + omega_[r] * (t + kSpeedSwing / w * (std::sin(w * t + phase_[r]) - std::sin(phase_[r])));
+  // ds/dt = v (1 + swing cos(w t + phase)) along the centre line: the speed varies smoothly around its mean.
+  const double s = s0_[r] + config_.speed_mps * (t + kSpeedSwing / w * (std::sin(w * t + phase_[r]) - std::sin(phase_[r])));
+  const double u = terrain_.RoadParameter(s);
   const Vector3d c = terrain_.RoadCentre(u);
   const Vector3d d = terrain_.RoadCentre(u + 1e-5) - terrain_.RoadCentre(u - 1e-5);
   const Eigen::Vector2d left = Eigen::Vector2d(-d.y(), d.x()).normalized();
@@ -148,19 +147,18 @@ void Fleet::Scan(int robot, std::int64_t index, const Parallel& pool, io::LidarS
 void Fleet::RenderCamera(int robot, int cam, double t, const Parallel& pool, ColorImage& out) {
   const Transform3d T_world_cam = PoseAt(robot, t) * T_base_cam(cam);
   ViewRenderer& r = renderers_[static_cast<std::size_t>(cam)];
-  r.RenderDepth(terrain_.geometry, camera_, T_world_cam, pool, depth_);
-  r.ShadeColor(terrain_.geometry, lighting_, 0.0f, 0, pool, out);
-  // Sky where nothing is hit: a gradient from a hazy horizon to blue by the ray's elevation.
+  r.RenderColor(terrain_.geometry, camera_, T_world_cam, lighting_, 0.0f, 0, pool, out);
+  // Sky where nothing is hit (the renderer's black background: every outdoor albedo is shaded to at least 5 grey
+  // levels, so black means no surface): a gradient from a hazy horizon to blue by the ray's elevation.
   const PinholeIntrinsics& k = camera_.intrinsics;
   const Eigen::Vector3f row2 = T_world_cam.R.row(2).cast<float>();
   const auto fx = static_cast<float>(k.fx), fy = static_cast<float>(k.fy);
   const auto cx = static_cast<float>(k.cx), cy = static_cast<float>(k.cy);
   pool.For(0, k.height, 16, [&](std::int64_t y0, std::int64_t y1) {
     for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
-      const float* depth = depth_.depth.data() + static_cast<std::ptrdiff_t>(y) * k.width;
       Rgb8* row = out.data() + static_cast<std::ptrdiff_t>(y) * k.width;
       for (int x = 0; x < k.width; ++x) {
-        if (depth[x] > 0.0f) continue;
+        if (row[x].r != 0 || row[x].g != 0 || row[x].b != 0) continue;
         const Eigen::Vector3f ray((static_cast<float>(x) - cx) / fx, (static_cast<float>(y) - cy) / fy, 1.0f);
         const float up = std::clamp(2.0f * row2.dot(ray) / ray.norm(), 0.0f, 1.0f);
         row[x] = {static_cast<std::uint8_t>(205.0f - 95.0f * up), static_cast<std::uint8_t>(215.0f - 65.0f * up),

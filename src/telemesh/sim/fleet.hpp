@@ -72,10 +72,9 @@ class Fleet {
   CameraModel camera_;
   Transform3d T_base_lidar_;
   std::array<Transform3d, kFleetCameras> T_base_cam_;
-  std::vector<double> u0_, omega_, phase_;
+  std::vector<double> s0_, phase_;  // start (arc length on the centre line) and speed phase per robot
   std::vector<Transform3d> sweep_poses_;
   std::array<ViewRenderer, kFleetCameras> renderers_;
-  DepthView depth_;
   Lighting lighting_;
 };
 

@@ -172,6 +172,21 @@ Vector3d TerrainScene::RoadCentre(double u) const {
   return {x, y, Hills(x, y)};
 }
 
+double TerrainScene::RoadParameter(double s_m) const {
+  const double theta = kTwoPi * s_m / road_length_m;
+  double u = theta + arc_cos[0];
+  // cos(k theta), sin(k theta) by the angle-addition recurrence.
+  const double c1 = std::cos(theta), s1 = std::sin(theta);
+  double ck = c1, sk = s1;
+  for (std::size_t k = 1; k < arc_cos.size(); ++k) {
+    u += arc_cos[k] * ck + arc_sin[k] * sk;
+    const double cn = ck * c1 - sk * s1;
+    sk = sk * c1 + ck * s1;
+    ck = cn;
+  }
+  return u;
+}
+
 double TerrainScene::RoadDistance(double x, double y, double* u_nearest) const {
   const Vector2d p(x, y);
   double best = std::numeric_limits<double>::infinity(), best_signed = best, best_u = 0;
@@ -244,10 +259,39 @@ Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel&
     s.centre_u[static_cast<std::size_t>(i)] = u;
     s.centre_line[static_cast<std::size_t>(i)] = s.RoadCentre(u).head<2>();
   }
-  for (int i = 0; i < kCentreSamples; ++i) {
-    s.road_length_m +=
-        (s.centre_line[static_cast<std::size_t>((i + 1) % kCentreSamples)] - s.centre_line[static_cast<std::size_t>(i)])
-            .norm();
+
+  // Arc length parametrization: exact u(s) on a dense table, then the Fourier series of its periodic part.
+  {
+    constexpr int kDense = 16384, kUniform = 4096, kHarmonics = 40;
+    std::vector<double> arc(kDense + 1, 0.0);
+    Vector2d prev = s.RoadCentre(0.0).head<2>();
+    for (int i = 1; i <= kDense; ++i) {
+      const Vector2d p = s.RoadCentre(kTwoPi * i / kDense).head<2>();
+      arc[static_cast<std::size_t>(i)] = arc[static_cast<std::size_t>(i - 1)] + (p - prev).norm();
+      prev = p;
+    }
+    const double length = arc.back();
+    std::vector<double> residual(kUniform);
+    for (int j = 0, i = 0; j < kUniform; ++j) {
+      const double target = length * j / kUniform;
+      while (i + 1 < kDense && arc[static_cast<std::size_t>(i + 1)] < target) ++i;
+      const double a0 = arc[static_cast<std::size_t>(i)], a1 = arc[static_cast<std::size_t>(i + 1)];
+      const double u = kTwoPi * (i + (target - a0) / (a1 - a0)) / kDense;
+      residual[static_cast<std::size_t>(j)] = u - kTwoPi * j / kUniform;
+    }
+    s.arc_cos.assign(kHarmonics, 0.0);
+    s.arc_sin.assign(kHarmonics, 0.0);
+    for (int k = 0; k < kHarmonics; ++k) {
+      double a = 0, b = 0;
+      for (int j = 0; j < kUniform; ++j) {
+        const double phase = kTwoPi * k * j / kUniform;
+        a += residual[static_cast<std::size_t>(j)] * std::cos(phase);
+        b += residual[static_cast<std::size_t>(j)] * std::sin(phase);
+      }
+      s.arc_cos[static_cast<std::size_t>(k)] = (k == 0 ? 1.0 : 2.0) * a / kUniform;
+      s.arc_sin[static_cast<std::size_t>(k)] = (k == 0 ? 0.0 : 2.0) * b / kUniform;
+    }
+    s.road_length_m = length;
   }
 
   // Heightfield: natural hills, levelled across the road (flat within 6 m of the centre, blended out by 14 m).

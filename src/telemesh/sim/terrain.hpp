@@ -41,6 +41,9 @@ struct TerrainScene {
   double Hills(double x, double y) const;
   // The road centre line as a smooth closed curve of the parameter u in [0, 2 pi): x, y and the road surface height.
   Eigen::Vector3d RoadCentre(double u) const;
+  // The curve parameter u at arc length s along the centre line (periodic in road_length_m): a Fourier series fitted
+  // to the exact arc length, smooth in s, so that a path driven at ds/dt = v has speed v (to ~1e-4).
+  double RoadParameter(double s_m) const;
   // Ground height of the mesh at (x, y) (the triangle under the point), NaN outside the square.
   double GroundHeight(double x, double y) const;
   // Signed horizontal distance from (x, y) to the road centre line (positive on the left of increasing u) and
@@ -53,6 +56,7 @@ struct TerrainScene {
   int grid_n = 0;  // cells per side
   std::vector<Eigen::Vector2d> centre_line;  // dense polyline of the centre (for distances)
   std::vector<double> centre_u;
+  std::vector<double> arc_cos, arc_sin;  // Fourier coefficients of u(s) - 2 pi s / L, harmonics 0..n-1
 };
 
 Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel& pool);
