@@ -1,5 +1,5 @@
-// The terrain scene and the robot fleet: labelled deterministic geometry, smooth trajectories on the road, IMU
-// truth consistent with the poses, and byte-identical logs for the same seed.
+// The terrain scene and the robot fleet: labelled deterministic geometry, smooth trajectories on
+// the road, IMU truth consistent with the poses, and byte-identical logs for the same seed.
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -34,9 +34,9 @@ TEST(Terrain, SeededSceneHasEveryClassAndALevelRoad) {
   std::map<int, int> count;
   for (const std::uint8_t l : g.labels) ++count[l];
   EXPECT_EQ(count[1], 2 * a->grid_n * a->grid_n);
-  EXPECT_GT(count[2], 24 * 10);  // at least two dozen buildings of 10 triangles
+  EXPECT_GT(count[2], 24 * 10);   // at least two dozen buildings of 10 triangles
   EXPECT_GT(count[3], 100 * 92);  // at least 100 trees (crown 80 + trunk 12)
-  EXPECT_GT(count[4], 8 * 20);   // at least 8 cars (two boxes)
+  EXPECT_GT(count[4], 8 * 20);    // at least 8 cars (two boxes)
   EXPECT_EQ(count[0], 0);
   // The mesh is level across the road: centre and both lane edges at the centre line's height.
   double worst = 0, rise = 0;
@@ -68,7 +68,8 @@ TEST(Fleet, RobotsDriveSmoothlyInTheirLaneFromDistinctStarts) {
   ASSERT_TRUE(f) << f.error().ToString();
   const Fleet& fleet = **f;
   for (int r = 0; r < 3; ++r) {
-    for (int q = r + 1; q < 3; ++q) EXPECT_GT((fleet.PoseAt(r, 0).t - fleet.PoseAt(q, 0).t).norm(), 50.0);
+    for (int q = r + 1; q < 3; ++q)
+      EXPECT_GT((fleet.PoseAt(r, 0).t - fleet.PoseAt(q, 0).t).norm(), 50.0);
     double prev_speed = -1;
     for (int i = 0; i < 600; ++i) {
       const double t = i * 0.1;
@@ -88,8 +89,8 @@ TEST(Fleet, RobotsDriveSmoothlyInTheirLaneFromDistinctStarts) {
   }
 }
 
-// The IMU truth integrates back to the poses: gyro over 0.1 s gives the rotation, and the specific force plus gravity
-// gives the second difference of position.
+// The IMU truth integrates back to the poses: gyro over 0.1 s gives the rotation, and the specific
+// force plus gravity gives the second difference of position.
 TEST(Fleet, ImuTruthIsConsistentWithThePoses) {
   FleetConfig c;
   c.robots = 1;
@@ -102,21 +103,23 @@ TEST(Fleet, ImuTruthIsConsistentWithThePoses) {
     for (int k = 0; k < 20; ++k) {
       Vector3d a, w;
       fleet.ImuTruth(0, t + (k + 0.5) * dt, a, w);
-      R = R * Eigen::AngleAxisd(w.norm() * dt, w.norm() > 0 ? Vector3d(w.normalized()) : Vector3d::UnitZ());
+      R = R * Eigen::AngleAxisd(w.norm() * dt,
+                                w.norm() > 0 ? Vector3d(w.normalized()) : Vector3d::UnitZ());
     }
     const Eigen::AngleAxisd err(R.transpose() * fleet.PoseAt(0, t + 0.1).R);
     EXPECT_LT(err.angle(), 1e-4) << t;
     Vector3d a, w;
     fleet.ImuTruth(0, t, a, w);
     const double h = 0.05;
-    const Vector3d acc = (fleet.PoseAt(0, t + h).t - 2 * fleet.PoseAt(0, t).t + fleet.PoseAt(0, t - h).t) / (h * h);
+    const Vector3d acc =
+        (fleet.PoseAt(0, t + h).t - 2 * fleet.PoseAt(0, t).t + fleet.PoseAt(0, t - h).t) / (h * h);
     EXPECT_LT((fleet.PoseAt(0, t).R * a + GravityEnu() - acc).norm(), 0.01) << t;
     EXPECT_NEAR(a.z(), 9.8, 2.0);  // mostly gravity: hills add at most ~1.5 m/s^2 at 8 m/s
   }
 }
 
-// The front camera sees the road below the horizon (dark asphalt ahead of the robot) and sky above it; the side
-// cameras see the terrain's ground and sky too.
+// The front camera sees the road below the horizon (dark asphalt ahead of the robot) and sky above
+// it; the side cameras see the terrain's ground and sky too.
 TEST(Fleet, CamerasSeeRoadGroundAndSky) {
   FleetConfig c;
   c.robots = 1;
@@ -127,7 +130,9 @@ TEST(Fleet, CamerasSeeRoadGroundAndSky) {
   (*f)->RenderCamera(0, 0, 2.0, pool, img);
   ASSERT_EQ(img.width(), 640);
   ASSERT_EQ(img.height(), 480);
-  const auto at = [&](int x, int y) { return img.data()[static_cast<std::ptrdiff_t>(y) * 640 + x]; };
+  const auto at = [&](int x, int y) {
+    return img.data()[static_cast<std::ptrdiff_t>(y) * 640 + x];
+  };
   // Road straight ahead at the bottom: grey (r = g = b within a few levels) and dark.
   int road = 0, sky = 0;
   for (int x = 280; x < 360; ++x) {
@@ -143,7 +148,8 @@ TEST(Fleet, CamerasSeeRoadGroundAndSky) {
     int green_or_grey = 0;
     for (int x = 0; x < 640; x += 8) {
       const Rgb8 p = at(x, 475);
-      if (p.b < 170) ++green_or_grey;  // grass, gravel or asphalt: darker than the sky's blue (>= 210)
+      if (p.b < 170)
+        ++green_or_grey;  // grass, gravel or asphalt: darker than the sky's blue (>= 210)
     }
     EXPECT_GT(green_or_grey, 70) << cam;
   }
@@ -185,15 +191,17 @@ TEST(Fleet, SameSeedGivesByteIdenticalLogsThatReadBack) {
   }
   EXPECT_NE(fa.at("robot_0/lidar/000000.pcd"), fc.at("robot_0/lidar/000000.pcd"));
   // 2 revolutions, 2 x 3 camera images, 40 IMU and 1 GPS sample per robot; files read back.
-  for (const char* f : {"fleet.json", "gt/terrain.ply", "robot_1/lidar/000001.pcd", "robot_1/cam2/000001.jpg",
-                        "robot_0/imu.csv", "robot_0/gps.csv", "robot_0/frames.csv", "robot_0/groundtruth.txt"}) {
+  for (const char* f :
+       {"fleet.json", "gt/terrain.ply", "robot_1/lidar/000001.pcd", "robot_1/cam2/000001.jpg",
+        "robot_0/imu.csv", "robot_0/gps.csv", "robot_0/frames.csv", "robot_0/groundtruth.txt"}) {
     EXPECT_TRUE(fa.count(f)) << f;
   }
   auto pcd = io::ReadPcd(a.path() / "robot_0/lidar/000001.pcd");
   ASSERT_TRUE(pcd) << pcd.error().ToString();
   EXPECT_GT(pcd->cloud.size(), 30000u);
   EXPECT_EQ(pcd->cloud.labels.size(), pcd->cloud.size());
-  EXPECT_EQ(pcd->fields, (std::vector<std::string>{"x", "y", "z", "intensity", "ring", "azimuth", "t", "label"}));
+  EXPECT_EQ(pcd->fields, (std::vector<std::string>{"x", "y", "z", "intensity", "ring", "azimuth",
+                                                   "t", "label"}));
   auto ply = io::ReadPly(a.path() / "gt/terrain.ply");
   ASSERT_TRUE(ply) << ply.error().ToString();
   EXPECT_GT(ply->mesh.num_triangles(), 80000u);

@@ -1,5 +1,5 @@
-// The HDL-32E simulation: beam table and point count, range noise against its specification, exact noise-free
-// points on the mesh, and labels that agree with the geometry they hit.
+// The HDL-32E simulation: beam table and point count, range noise against its specification, exact
+// noise-free points on the mesh, and labels that agree with the geometry they hit.
 #include <cmath>
 #include <numbers>
 #include <set>
@@ -30,13 +30,15 @@ TEST(Lidar, UnknownModelIsAnErrorNamingTheChoices) {
   EXPECT_NE(m.error().message.find("vlp-64"), std::string::npos);
 }
 
-// Inside a closed 40 m box every ray returns: 2170 azimuth steps x 32 beams, each ring at its table elevation.
+// Inside a closed 40 m box every ray returns: 2170 azimuth steps x 32 beams, each ring at its table
+// elevation.
 TEST(Lidar, BeamElevationsAndPointsPerRevolution) {
   const LidarModel m = Hdl32();
   ASSERT_EQ(m.elevation_deg.size(), 32u);
   EXPECT_NEAR(m.elevation_deg.front(), -30.67, 1e-4);
   EXPECT_NEAR(m.elevation_deg.back(), 10.67, 1e-4);
-  for (std::size_t r = 1; r < 32; ++r) EXPECT_NEAR(m.elevation_deg[r] - m.elevation_deg[r - 1], 1.3335, 5e-4);
+  for (std::size_t r = 1; r < 32; ++r)
+    EXPECT_NEAR(m.elevation_deg[r] - m.elevation_deg[r - 1], 1.3335, 5e-4);
   SceneGeometry box;
   Aabb b;
   b.Extend(Eigen::Vector3f(-20, -20, -5));
@@ -44,7 +46,8 @@ TEST(Lidar, BeamElevationsAndPointsPerRevolution) {
   box.AddBox(b, Material::kWall, true, 1);
   Bvh bvh;
   bvh.Build(box.positions, box.triangles);
-  const std::vector<Transform3d> poses(static_cast<std::size_t>(m.azimuth_steps), Transform3d::Identity());
+  const std::vector<Transform3d> poses(static_cast<std::size_t>(m.azimuth_steps),
+                                       Transform3d::Identity());
   io::LidarScan scan;
   CastRevolution(m, box, bvh, poses, {false, false}, 1, Parallel(2), scan);
   ASSERT_EQ(scan.cloud.size(), 2170u * 32u);
@@ -66,15 +69,18 @@ TEST(Lidar, BeamElevationsAndPointsPerRevolution) {
   for (std::size_t r = 0; r < 32; ++r) EXPECT_LT(max_err[r], 1e-3) << "ring " << r;
 }
 
-// Range noise on flat ground at known range (the sensor 1.9 m above an infinite-looking plane): sigma within 10 %.
+// Range noise on flat ground at known range (the sensor 1.9 m above an infinite-looking plane):
+// sigma within 10 %.
 TEST(Lidar, RangeNoiseMatchesItsSigmaOnFlatGround) {
   const LidarModel m = Hdl32();
   SceneGeometry ground;
-  ground.AddTiledQuad({-150, -150, 0}, {150, -150, 0}, {150, 150, 0}, {-150, 150, 0}, Material::kWall, 10.0f);
+  ground.AddTiledQuad({-150, -150, 0}, {150, -150, 0}, {150, 150, 0}, {-150, 150, 0},
+                      Material::kWall, 10.0f);
   Bvh bvh;
   bvh.Build(ground.positions, ground.triangles);
-  const std::vector<Transform3d> poses(static_cast<std::size_t>(m.azimuth_steps),
-                                       Transform3d::FromRt(Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0, 1.9)));
+  const std::vector<Transform3d> poses(
+      static_cast<std::size_t>(m.azimuth_steps),
+      Transform3d::FromRt(Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0, 1.9)));
   io::LidarScan scan;
   CastRevolution(m, ground, bvh, poses, {true, false}, 7, Parallel(2), scan);
   ASSERT_GT(scan.cloud.size(), 40000u);
@@ -112,8 +118,9 @@ class FleetLidar : public ::testing::Test {
 };
 Fleet* FleetLidar::fleet_ = nullptr;
 
-// Noise-free points, moved to the world with the pose of their own firing time, lie on the scene mesh within 1 mm;
-// the hit triangle's label agrees with the closest triangle's, and ground points sit on the heightfield.
+// Noise-free points, moved to the world with the pose of their own firing time, lie on the scene
+// mesh within 1 mm; the hit triangle's label agrees with the closest triangle's, and ground points
+// sit on the heightfield.
 TEST_F(FleetLidar, NoiseFreePointsLieOnTheMeshAndLabelsAgreeWithGeometry) {
   ASSERT_NE(fleet_, nullptr);
   const Parallel pool(2);
@@ -145,7 +152,8 @@ TEST_F(FleetLidar, NoiseFreePointsLieOnTheMeshAndLabelsAgreeWithGeometry) {
     if (label == static_cast<std::uint8_t>(TerrainClass::kGround)) {
       EXPECT_NEAR(p.z(), terrain.GroundHeight(p.x(), p.y()), 1e-3) << i;
     } else {
-      EXPECT_GT(p.z(), terrain.GroundHeight(p.x(), p.y()) - 0.6) << i;  // objects stand on the ground
+      EXPECT_GT(p.z(), terrain.GroundHeight(p.x(), p.y()) - 0.6)
+          << i;  // objects stand on the ground
     }
   }
   EXPECT_LT(worst, 1e-3);
@@ -155,8 +163,8 @@ TEST_F(FleetLidar, NoiseFreePointsLieOnTheMeshAndLabelsAgreeWithGeometry) {
   EXPECT_GT(per_class[2] + per_class[3] + per_class[4], 50);
 }
 
-// Motion during the sweep: a robot at ~8 m/s moves ~0.8 m in one revolution; without the per-step poses the
-// first and last azimuths would not close up.
+// Motion during the sweep: a robot at ~8 m/s moves ~0.8 m in one revolution; without the per-step
+// poses the first and last azimuths would not close up.
 TEST_F(FleetLidar, RobotsMoveAtDrivingSpeedDuringASweep) {
   ASSERT_NE(fleet_, nullptr);
   const double t0 = 0.5;

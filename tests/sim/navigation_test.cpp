@@ -1,5 +1,5 @@
-// IMU, GPS and INS error processes against their parameters, over long runs (each statistic from >= 10^4
-// independent draws, so the thresholds of 10-15 % sit many standard errors away).
+// IMU, GPS and INS error processes against their parameters, over long runs (each statistic from >=
+// 10^4 independent draws, so the thresholds of 10-15 % sit many standard errors away).
 #include <cmath>
 #include <numbers>
 #include <vector>
@@ -28,7 +28,8 @@ NavNoise Silent() {
   NavNoise n;
   n.imu.accel_noise_density = n.imu.accel_bias_walk = n.imu.accel_bias_initial = 0;
   n.imu.gyro_noise_density = n.imu.gyro_bias_walk = n.imu.gyro_bias_initial = 0;
-  n.gps.horizontal_sigma_m = n.gps.vertical_sigma_m = n.gps.bias_horizontal_m = n.gps.bias_vertical_m = 0;
+  n.gps.horizontal_sigma_m = n.gps.vertical_sigma_m = n.gps.bias_horizontal_m =
+      n.gps.bias_vertical_m = 0;
   n.ins.roll_pitch_sigma_deg = n.ins.yaw_sigma_deg = 0;
   return n;
 }
@@ -58,7 +59,8 @@ TEST(Navigation, ImuWhiteNoiseSigmaMatchesTheDensity) {
   }
 }
 
-// Bias random walk: increments over 1 s have sigma q * sqrt(1 s) (white noise switched off to see the bias alone).
+// Bias random walk: increments over 1 s have sigma q * sqrt(1 s) (white noise switched off to see
+// the bias alone).
 TEST(Navigation, ImuBiasRandomWalkMatchesItsParameter) {
   NavNoise noise = Silent();
   noise.imu.accel_bias_walk = 3e-4;
@@ -69,7 +71,8 @@ TEST(Navigation, ImuBiasRandomWalkMatchesItsParameter) {
   Vector3d a0 = e.accel_bias(), g0 = e.gyro_bias();
   Moments ia[3], ig[3];
   for (int sec = 0; sec < 20000; ++sec) {
-    for (int i = 0; i < per_s; ++i) e.NextImu(Vector3d::Zero(), Vector3d::Zero(), Eigen::Quaterniond::Identity(), s);
+    for (int i = 0; i < per_s; ++i)
+      e.NextImu(Vector3d::Zero(), Vector3d::Zero(), Eigen::Quaterniond::Identity(), s);
     for (int a = 0; a < 3; ++a) {
       ia[a].Add(e.accel_bias()[a] - a0[a]);
       ig[a].Add(e.gyro_bias()[a] - g0[a]);
@@ -83,15 +86,16 @@ TEST(Navigation, ImuBiasRandomWalkMatchesItsParameter) {
   }
 }
 
-// GPS: white sigma from first differences (the 60 s drift barely moves in 0.2 s), total error sigma over a long
-// run = sqrt(white^2 + drift^2), and the drift's correlation exp(-dt/tau) at lag tau.
+// GPS: white sigma from first differences (the 60 s drift barely moves in 0.2 s), total error sigma
+// over a long run = sqrt(white^2 + drift^2), and the drift's correlation exp(-dt/tau) at lag tau.
 TEST(Navigation, GpsNoiseAndDriftMatchTheirParameters) {
   const NavNoise noise;
   NavErrors e(noise, 3);
   const double rate = noise.gps.rate_hz;
   const int n = static_cast<int>(40000 * rate);  // 40,000 s: ~660 drift correlation times
   std::vector<Vector3d> err(static_cast<std::size_t>(n));
-  for (int i = 0; i < n; ++i) err[static_cast<std::size_t>(i)] = e.NextGps(Vector3d(10, 20, 3)) - Vector3d(10, 20, 3);
+  for (int i = 0; i < n; ++i)
+    err[static_cast<std::size_t>(i)] = e.NextGps(Vector3d(10, 20, 3)) - Vector3d(10, 20, 3);
   Moments white[3], total[3];
   for (std::size_t i = 1; i < err.size(); ++i)
     for (int a = 0; a < 3; ++a) white[a].Add((err[i][a] - err[i - 1][a]) / std::sqrt(2.0));
@@ -136,7 +140,8 @@ TEST(Navigation, InsAttitudeErrorMatchesItsSigma) {
 
 TEST(Navigation, EnuToGeodeticUsesTheEllipsoidRadii) {
   const Vector3d origin(48.0, 11.0, 500.0);
-  const Vector3d north = EnuToGeodetic({0, 1000, 0}, origin), east = EnuToGeodetic({1000, 0, 0}, origin);
+  const Vector3d north = EnuToGeodetic({0, 1000, 0}, origin),
+                 east = EnuToGeodetic({1000, 0, 0}, origin);
   // One degree of latitude at 48 N is 111,200 m; of longitude 74,600 m (WGS84 tables).
   EXPECT_NEAR(1000.0 / (north.x() - 48.0), 111200.0, 100.0);
   EXPECT_NEAR(1000.0 / (east.y() - 11.0), 74600.0, 100.0);

@@ -108,7 +108,8 @@ void Bvh::Build(const std::vector<Vector3f>& positions, const std::vector<Triang
         left.Extend(bins[static_cast<std::size_t>(b - 1)]);
         left_n += counts[static_cast<std::size_t>(b - 1)];
         if (left_n == 0 || left_n == count) continue;
-        const float cost = HalfArea(left) * static_cast<float>(left_n) + right_cost[static_cast<std::size_t>(b)];
+        const float cost =
+            HalfArea(left) * static_cast<float>(left_n) + right_cost[static_cast<std::size_t>(b)];
         if (cost < best) {
           best = cost;
           best_split = b;
@@ -127,7 +128,9 @@ void Bvh::Build(const std::vector<Vector3f>& positions, const std::vector<Triang
     }
     if (mid == task.begin || mid == task.end) {
       std::nth_element(items.begin() + task.begin, items.begin() + mid, items.begin() + task.end,
-                       [axis](const BuildItem& a, const BuildItem& b) { return a.centroid[axis] < b.centroid[axis]; });
+                       [axis](const BuildItem& a, const BuildItem& b) {
+                         return a.centroid[axis] < b.centroid[axis];
+                       });
     }
     const auto left_index = static_cast<std::uint32_t>(nodes_.size());
     nodes_.push_back({});
@@ -141,7 +144,8 @@ void Bvh::Build(const std::vector<Vector3f>& positions, const std::vector<Triang
     stack.push_back({right_index, mid, task.end, task.depth + 1});
     stack.push_back({left_index, task.begin, mid, task.depth + 1});
   }
-  // Left children must directly follow their parent for the traversal: rebuild the layout depth first.
+  // Left children must directly follow their parent for the traversal: rebuild the layout depth
+  // first.
   std::vector<Node> ordered;
   ordered.reserve(nodes_.size());
   struct Move {
@@ -157,8 +161,9 @@ void Bvh::Build(const std::vector<Vector3f>& positions, const std::vector<Triang
     if (m.is_right) ordered[m.parent_slot].first = slot;
     const Node& src = nodes_[m.src];
     if (src.count == 0) {
-      todo.push_back({src.first, slot, true});       // right, placed after the whole left subtree
-      todo.push_back({src.first - 1, slot, false});  // left (allocated just before the right), placed next
+      todo.push_back({src.first, slot, true});  // right, placed after the whole left subtree
+      todo.push_back(
+          {src.first - 1, slot, false});  // left (allocated just before the right), placed next
     }
   }
   nodes_ = std::move(ordered);
@@ -222,7 +227,8 @@ RayHit Bvh::Intersect(const Vector3f& origin, const Vector3f& dir, float t_min, 
       std::uint32_t near = node + 1, far = nd.first;
       if (neg[nd.axis]) std::swap(near, far);
       const float tn = enter(nodes_[near]), tf = enter(nodes_[far]);
-      const bool hn = tn != std::numeric_limits<float>::infinity(), hf = tf != std::numeric_limits<float>::infinity();
+      const bool hn = tn != std::numeric_limits<float>::infinity(),
+                 hf = tf != std::numeric_limits<float>::infinity();
       if (hn && hf) {
         if (tf < tn) std::swap(near, far);
         if (sp < 64) stack[sp++] = far;

@@ -25,10 +25,12 @@ constexpr double kSpeedPeriod = 37.0;  // ...with this period, seconds
 
 nlohmann::json PoseJson(const Transform3d& T) {
   const Eigen::Quaterniond q(T.R);
-  return {{"translation", {T.t.x(), T.t.y(), T.t.z()}}, {"rotation_xyzw", {q.x(), q.y(), q.z(), q.w()}}};
+  return {{"translation", {T.t.x(), T.t.y(), T.t.z()}},
+          {"rotation_xyzw", {q.x(), q.y(), q.z(), q.w()}}};
 }
 
-// Camera frames (x right, y down, z forward) in base_link (x forward, y left, z up), turned by `yaw` about z.
+// Camera frames (x right, y down, z forward) in base_link (x forward, y left, z up), turned by
+// `yaw` about z.
 Matrix3d CameraRotation(double yaw) {
   Matrix3d R_front;
   R_front << 0, 0, 1, -1, 0, 0, 0, -1, 0;
@@ -48,31 +50,41 @@ const char* Fleet::CameraName(int cam) {
 
 Rgb8 TerrainClassColor(std::uint8_t label) {
   switch (label) {
-    case 1: return {150, 120, 90};   // ground
-    case 2: return {220, 60, 50};    // building
-    case 3: return {60, 200, 70};    // vegetation
-    case 4: return {60, 120, 240};   // vehicle
-    default: return {200, 200, 200};
+    case 1:
+      return {150, 120, 90};  // ground
+    case 2:
+      return {220, 60, 50};  // building
+    case 3:
+      return {60, 200, 70};  // vegetation
+    case 4:
+      return {60, 120, 240};  // vehicle
+    default:
+      return {200, 200, 200};
   }
 }
 
 Expected<std::unique_ptr<Fleet>> Fleet::Create(const FleetConfig& config, const Parallel& pool) {
   if (config.robots < 1 || config.robots > 16) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("fleet robots: {} is not 1-16", config.robots));
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("fleet robots: {} is not 1-16", config.robots));
   }
   if (!(config.seconds > 0.0 && config.seconds <= 86400.0)) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("fleet seconds: {} is not in (0, 86400]", config.seconds));
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("fleet seconds: {} is not in (0, 86400]", config.seconds));
   }
   if (!(config.camera_hz >= 0.0 && config.camera_hz <= 30.0)) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("fleet camera_hz: {} is not 0-30", config.camera_hz));
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("fleet camera_hz: {} is not 0-30", config.camera_hz));
   }
   if (!(config.speed_mps > 0.0 && config.speed_mps <= 30.0)) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("fleet speed_mps: {} is not in (0, 30]", config.speed_mps));
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("fleet speed_mps: {} is not in (0, 30]", config.speed_mps));
   }
-  if (!(config.nav.imu.rate_hz >= 1.0 && config.nav.imu.rate_hz <= 2000.0 && config.nav.gps.rate_hz >= 0.1 &&
-        config.nav.gps.rate_hz <= 100.0)) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("fleet rates: IMU {} Hz (1-2000), GPS {} Hz (0.1-100)",
-                                                              config.nav.imu.rate_hz, config.nav.gps.rate_hz));
+  if (!(config.nav.imu.rate_hz >= 1.0 && config.nav.imu.rate_hz <= 2000.0 &&
+        config.nav.gps.rate_hz >= 0.1 && config.nav.gps.rate_hz <= 100.0)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("fleet rates: IMU {} Hz (1-2000), GPS {} Hz (0.1-100)",
+                                 config.nav.imu.rate_hz, config.nav.gps.rate_hz));
   }
   auto f = std::unique_ptr<Fleet>(new Fleet());
   f->config_ = config;
@@ -80,7 +92,8 @@ Expected<std::unique_ptr<Fleet>> Fleet::Create(const FleetConfig& config, const 
   TELEMESH_ASSIGN_OR_RETURN(f->lidar_, LidarModelByName(config.lidar));
   TELEMESH_ASSIGN_OR_RETURN(f->terrain_, BuildTerrain(f->config_.terrain, pool));
   f->bvh_.Build(f->terrain_.geometry.positions, f->terrain_.geometry.triangles);
-  f->camera_.intrinsics = PinholeIntrinsics::FromFov(640, 480, 90.0, 2.0 * std::atan(0.75) * 180.0 / std::numbers::pi);
+  f->camera_.intrinsics =
+      PinholeIntrinsics::FromFov(640, 480, 90.0, 2.0 * std::atan(0.75) * 180.0 / std::numbers::pi);
   f->T_base_lidar_ = Transform3d::FromRt(Matrix3d::Identity(), Vector3d(0.0, 0.0, 1.9));
   const double yaws[kFleetCameras] = {0.0, std::numbers::pi / 2, -std::numbers::pi / 2};
   for (int c = 0; c < kFleetCameras; ++c) {
@@ -89,7 +102,8 @@ Expected<std::unique_ptr<Fleet>> Fleet::Create(const FleetConfig& config, const 
         Transform3d::FromRt(R, Vector3d(0.25 * std::cos(yaws[c]), 0.25 * std::sin(yaws[c]), 1.6));
   }
   for (int k = 0; k < config.robots; ++k) {
-    const std::uint64_t h = Mix64(StreamKey(config.seed, -11, static_cast<std::uint32_t>(k), 0xF1EEu));
+    const std::uint64_t h =
+        Mix64(StreamKey(config.seed, -11, static_cast<std::uint32_t>(k), 0xF1EEu));
     f->s0_.push_back(f->terrain_.road_length_m * (k + 0.05 * (Uniform01(h) - 0.5)) / config.robots);
     f->phase_.push_back(kTwoPi * Uniform01(Mix64(h)));
   }
@@ -99,13 +113,17 @@ Expected<std::unique_ptr<Fleet>> Fleet::Create(const FleetConfig& config, const 
 Vector3d Fleet::PathPoint(int robot, double t) const {
   const auto r = static_cast<std::size_t>(robot);
   const double w = kTwoPi / kSpeedPeriod;
-  // ds/dt = v (1 + swing cos(w t + phase)) along the centre line: the speed varies smoothly around its mean.
-  const double s = s0_[r] + config_.speed_mps * (t + kSpeedSwing / w * (std::sin(w * t + phase_[r]) - std::sin(phase_[r])));
+  // ds/dt = v (1 + swing cos(w t + phase)) along the centre line: the speed varies smoothly around
+  // its mean.
+  const double s =
+      s0_[r] + config_.speed_mps *
+                   (t + kSpeedSwing / w * (std::sin(w * t + phase_[r]) - std::sin(phase_[r])));
   const double u = terrain_.RoadParameter(s);
   const Vector3d c = terrain_.RoadCentre(u);
   const Vector3d d = terrain_.RoadCentre(u + 1e-5) - terrain_.RoadCentre(u - 1e-5);
   const Eigen::Vector2d left = Eigen::Vector2d(-d.y(), d.x()).normalized();
-  const double lateral = kLane + 0.2 * std::sin(0.4 * t + phase_[r]);  // gentle weaving within the lane
+  const double lateral =
+      kLane + 0.2 * std::sin(0.4 * t + phase_[r]);  // gentle weaving within the lane
   return {c.x() + lateral * left.x(), c.y() + lateral * left.y(), c.z()};
 }
 
@@ -123,14 +141,16 @@ Transform3d Fleet::PoseAt(int robot, double t) const {
 
 void Fleet::ImuTruth(int robot, double t, Vector3d& accel, Vector3d& gyro) const {
   constexpr double h = 1e-2;
-  const Vector3d a_world = (PathPoint(robot, t + h) - 2.0 * PathPoint(robot, t) + PathPoint(robot, t - h)) / (h * h);
+  const Vector3d a_world =
+      (PathPoint(robot, t + h) - 2.0 * PathPoint(robot, t) + PathPoint(robot, t - h)) / (h * h);
   const Transform3d T = PoseAt(robot, t);
   accel = T.R.transpose() * (a_world - GravityEnu());
   const Eigen::AngleAxisd step(PoseAt(robot, t - h).R.transpose() * PoseAt(robot, t + h).R);
   gyro = step.axis() * (step.angle() / (2.0 * h));
 }
 
-void Fleet::Scan(int robot, std::int64_t index, const Parallel& pool, io::LidarScan& out, LidarTruth* truth) {
+void Fleet::Scan(int robot, std::int64_t index, const Parallel& pool, io::LidarScan& out,
+                 LidarTruth* truth) {
   const auto steps = static_cast<std::size_t>(lidar_.azimuth_steps);
   sweep_poses_.resize(steps);
   const double t0 = static_cast<double>(index) / lidar_.rate_hz;
@@ -140,16 +160,19 @@ void Fleet::Scan(int robot, std::int64_t index, const Parallel& pool, io::LidarS
           PoseAt(robot, t0 + static_cast<double>(s) * lidar_.cycle_s) * T_base_lidar_;
     }
   });
-  const std::uint64_t key = StreamKey(config_.seed, index, static_cast<std::uint32_t>(robot), 0x11DA5u);
-  CastRevolution(lidar_, terrain_.geometry, bvh_, sweep_poses_, config_.lidar_noise, key, pool, out, truth);
+  const std::uint64_t key =
+      StreamKey(config_.seed, index, static_cast<std::uint32_t>(robot), 0x11DA5u);
+  CastRevolution(lidar_, terrain_.geometry, bvh_, sweep_poses_, config_.lidar_noise, key, pool, out,
+                 truth);
 }
 
 void Fleet::RenderCamera(int robot, int cam, double t, const Parallel& pool, ColorImage& out) {
   const Transform3d T_world_cam = PoseAt(robot, t) * T_base_cam(cam);
   ViewRenderer& r = renderers_[static_cast<std::size_t>(cam)];
   r.RenderColor(terrain_.geometry, camera_, T_world_cam, lighting_, 0.0f, 0, pool, out);
-  // Sky where nothing is hit (the renderer's black background: every outdoor albedo is shaded to at least 5 grey
-  // levels, so black means no surface): a gradient from a hazy horizon to blue by the ray's elevation.
+  // Sky where nothing is hit (the renderer's black background: every outdoor albedo is shaded to at
+  // least 5 grey levels, so black means no surface): a gradient from a hazy horizon to blue by the
+  // ray's elevation.
   const PinholeIntrinsics& k = camera_.intrinsics;
   const Eigen::Vector3f row2 = T_world_cam.R.row(2).cast<float>();
   const auto fx = static_cast<float>(k.fx), fy = static_cast<float>(k.fy);
@@ -159,9 +182,11 @@ void Fleet::RenderCamera(int robot, int cam, double t, const Parallel& pool, Col
       Rgb8* row = out.data() + static_cast<std::ptrdiff_t>(y) * k.width;
       for (int x = 0; x < k.width; ++x) {
         if (row[x].r != 0 || row[x].g != 0 || row[x].b != 0) continue;
-        const Eigen::Vector3f ray((static_cast<float>(x) - cx) / fx, (static_cast<float>(y) - cy) / fy, 1.0f);
+        const Eigen::Vector3f ray((static_cast<float>(x) - cx) / fx,
+                                  (static_cast<float>(y) - cy) / fy, 1.0f);
         const float up = std::clamp(2.0f * row2.dot(ray) / ray.norm(), 0.0f, 1.0f);
-        row[x] = {static_cast<std::uint8_t>(205.0f - 95.0f * up), static_cast<std::uint8_t>(215.0f - 65.0f * up),
+        row[x] = {static_cast<std::uint8_t>(205.0f - 95.0f * up),
+                  static_cast<std::uint8_t>(215.0f - 65.0f * up),
                   static_cast<std::uint8_t>(230.0f - 20.0f * up)};
       }
     }
@@ -214,44 +239,72 @@ Expected<FleetWriter> FleetWriter::Create(const std::filesystem::path& dir, Flee
   }
   const NavNoise& n = c.nav;
   nlohmann::json robots = nlohmann::json::array();
-  for (int r = 0; r < c.robots; ++r) robots.push_back({{"id", r}, {"folder", fmt::format("robot_{}", r)}});
+  for (int r = 0; r < c.robots; ++r)
+    robots.push_back({{"id", r}, {"folder", fmt::format("robot_{}", r)}});
   nlohmann::json doc = {
       {"format", "telemesh-fleet"},
       {"version", 1},
       {"seed", c.seed},
       {"seconds", c.seconds},
       {"world_frame", "ENU (x east, y north, z up), metres"},
-      {"origin", {{"lat_deg", c.origin_lat_lon_alt.x()}, {"lon_deg", c.origin_lat_lon_alt.y()},
-                  {"alt_m", c.origin_lat_lon_alt.z()}}},
-      {"scene", {{"name", "terrain"}, {"size_m", fleet.terrain().config.size_m},
-                 {"cell_m", fleet.terrain().config.cell_m}, {"road_length_m", fleet.terrain().road_length_m},
-                 {"mesh", "gt/terrain.ply"},
-                 {"labels", {{"0", "unlabelled"}, {"1", "ground"}, {"2", "building"}, {"3", "vegetation"},
-                             {"4", "vehicle"}}}}},
+      {"origin",
+       {{"lat_deg", c.origin_lat_lon_alt.x()},
+        {"lon_deg", c.origin_lat_lon_alt.y()},
+        {"alt_m", c.origin_lat_lon_alt.z()}}},
+      {"scene",
+       {{"name", "terrain"},
+        {"size_m", fleet.terrain().config.size_m},
+        {"cell_m", fleet.terrain().config.cell_m},
+        {"road_length_m", fleet.terrain().road_length_m},
+        {"mesh", "gt/terrain.ply"},
+        {"labels",
+         {{"0", "unlabelled"},
+          {"1", "ground"},
+          {"2", "building"},
+          {"3", "vegetation"},
+          {"4", "vehicle"}}}}},
       {"base_link", "x forward, y left, z up, on the road surface"},
-      {"lidar", {{"model", L.name}, {"folder", "lidar"}, {"rate_hz", L.rate_hz}, {"azimuth_steps", L.azimuth_steps},
-                 {"elevation_deg", L.elevation_deg}, {"min_range_m", L.min_range_m}, {"max_range_m", L.max_range_m},
-                 {"range_sigma_m", c.lidar_noise.range ? L.range_sigma_m : 0.0f},
-                 {"dropout", c.lidar_noise.dropouts ? L.dropout : 0.0f},
-                 {"fields", {"x", "y", "z", "intensity", "ring", "azimuth", "t", "label"}},
-                 {"T_base_lidar", PoseJson(fleet.T_base_lidar())}}},
+      {"lidar",
+       {{"model", L.name},
+        {"folder", "lidar"},
+        {"rate_hz", L.rate_hz},
+        {"azimuth_steps", L.azimuth_steps},
+        {"elevation_deg", L.elevation_deg},
+        {"min_range_m", L.min_range_m},
+        {"max_range_m", L.max_range_m},
+        {"range_sigma_m", c.lidar_noise.range ? L.range_sigma_m : 0.0f},
+        {"dropout", c.lidar_noise.dropouts ? L.dropout : 0.0f},
+        {"fields", {"x", "y", "z", "intensity", "ring", "azimuth", "t", "label"}},
+        {"T_base_lidar", PoseJson(fleet.T_base_lidar())}}},
       {"cameras", cams},
-      {"imu", {{"rate_hz", n.imu.rate_hz}, {"accel_noise_density", n.imu.accel_noise_density},
-               {"accel_bias_walk", n.imu.accel_bias_walk}, {"accel_bias_initial", n.imu.accel_bias_initial},
-               {"gyro_noise_density", n.imu.gyro_noise_density}, {"gyro_bias_walk", n.imu.gyro_bias_walk},
-               {"gyro_bias_initial", n.imu.gyro_bias_initial}, {"T_base_imu", PoseJson(Transform3d::Identity())}}},
-      {"gps", {{"rate_hz", n.gps.rate_hz}, {"horizontal_sigma_m", n.gps.horizontal_sigma_m},
-               {"vertical_sigma_m", n.gps.vertical_sigma_m}, {"bias_horizontal_m", n.gps.bias_horizontal_m},
-               {"bias_vertical_m", n.gps.bias_vertical_m}, {"bias_tau_s", n.gps.bias_tau_s},
-               {"antenna_in_base", {0.0, 0.0, 0.0}}}},
-      {"ins", {{"roll_pitch_sigma_deg", n.ins.roll_pitch_sigma_deg}, {"yaw_sigma_deg", n.ins.yaw_sigma_deg},
-               {"tau_s", n.ins.tau_s}}},
+      {"imu",
+       {{"rate_hz", n.imu.rate_hz},
+        {"accel_noise_density", n.imu.accel_noise_density},
+        {"accel_bias_walk", n.imu.accel_bias_walk},
+        {"accel_bias_initial", n.imu.accel_bias_initial},
+        {"gyro_noise_density", n.imu.gyro_noise_density},
+        {"gyro_bias_walk", n.imu.gyro_bias_walk},
+        {"gyro_bias_initial", n.imu.gyro_bias_initial},
+        {"T_base_imu", PoseJson(Transform3d::Identity())}}},
+      {"gps",
+       {{"rate_hz", n.gps.rate_hz},
+        {"horizontal_sigma_m", n.gps.horizontal_sigma_m},
+        {"vertical_sigma_m", n.gps.vertical_sigma_m},
+        {"bias_horizontal_m", n.gps.bias_horizontal_m},
+        {"bias_vertical_m", n.gps.bias_vertical_m},
+        {"bias_tau_s", n.gps.bias_tau_s},
+        {"antenna_in_base", {0.0, 0.0, 0.0}}}},
+      {"ins",
+       {{"roll_pitch_sigma_deg", n.ins.roll_pitch_sigma_deg},
+        {"yaw_sigma_deg", n.ins.yaw_sigma_deg},
+        {"tau_s", n.ins.tau_s}}},
       {"robots", robots},
   };
   TELEMESH_RETURN_IF_ERROR(io::WriteFileAtomic(dir / "fleet.json", doc.dump(2) + "\n"));
   TELEMESH_RETURN_IF_ERROR(WriteLabelledPly(dir / "gt" / "terrain.ply", fleet.terrain().geometry));
   for (int r = 0; r < c.robots; ++r) {
-    auto log = std::make_unique<RobotLog>(c.nav, StreamKey(c.seed, -13, static_cast<std::uint32_t>(r), 0x1A1Au));
+    auto log = std::make_unique<RobotLog>(
+        c.nav, StreamKey(c.seed, -13, static_cast<std::uint32_t>(r), 0x1A1Au));
     log->dir = dir / fmt::format("robot_{}", r);
     for (const char* sub : {"lidar", "cam0", "cam1", "cam2"}) {
       if (c.camera_hz <= 0.0 && sub[0] == 'c') continue;
@@ -261,7 +314,8 @@ Expected<FleetWriter> FleetWriter::Create(const std::filesystem::path& dir, Flee
     log->frames = std::fopen((log->dir / "frames.csv").c_str(), "wb");
     log->imu = std::fopen((log->dir / "imu.csv").c_str(), "wb");
     log->gps = std::fopen((log->dir / "gps.csv").c_str(), "wb");
-    if (log->frames == nullptr || log->imu == nullptr || log->gps == nullptr) return Io(log->dir, "open the CSV files");
+    if (log->frames == nullptr || log->imu == nullptr || log->gps == nullptr)
+      return Io(log->dir, "open the CSV files");
     std::fputs("t_s,sensor,file\n", log->frames);
     std::fputs("t_s,ax,ay,az,gx,gy,gz,qx,qy,qz,qw\n", log->imu);
     std::fputs("t_s,lat_deg,lon_deg,alt_m,east_m,north_m,up_m\n", log->gps);
@@ -274,7 +328,9 @@ Status FleetWriter::WriteStep(std::int64_t step, const Parallel& pool) {
   Fleet& f = *fleet_;
   const FleetConfig& c = f.config();
   const double t1 = static_cast<double>(step + 1) / f.lidar().rate_hz;
-  const auto before = [&](std::int64_t n, double rate) { return static_cast<double>(n) / rate < t1 - 1e-9; };
+  const auto before = [&](std::int64_t n, double rate) {
+    return static_cast<double>(n) / rate < t1 - 1e-9;
+  };
   for (int r = 0; r < c.robots; ++r) {
     RobotLog& log = *robots_[static_cast<std::size_t>(r)];
     const double t0 = static_cast<double>(step) / f.lidar().rate_hz;
@@ -298,17 +354,18 @@ Status FleetWriter::WriteStep(std::int64_t step, const Parallel& pool) {
       f.ImuTruth(r, t, accel, gyro);
       const Transform3d T = f.PoseAt(r, t);
       log.nav.NextImu(accel, gyro, Eigen::Quaterniond(T.R), s);
-      fmt::print(log.imu, "{:.9f},{:.6f},{:.6f},{:.6f},{:.7f},{:.7f},{:.7f},{:.9f},{:.9f},{:.9f},{:.9f}\n", t,
-                 s.accel.x(), s.accel.y(), s.accel.z(), s.gyro.x(), s.gyro.y(), s.gyro.z(), s.q_world_base.x(),
-                 s.q_world_base.y(), s.q_world_base.z(), s.q_world_base.w());
+      fmt::print(log.imu,
+                 "{:.9f},{:.6f},{:.6f},{:.6f},{:.7f},{:.7f},{:.7f},{:.9f},{:.9f},{:.9f},{:.9f}\n",
+                 t, s.accel.x(), s.accel.y(), s.accel.z(), s.gyro.x(), s.gyro.y(), s.gyro.z(),
+                 s.q_world_base.x(), s.q_world_base.y(), s.q_world_base.z(), s.q_world_base.w());
       log.truth.push_back({static_cast<std::int64_t>(std::llround(t * 1e9)), T});
     }
     for (; before(log.gps_n, c.nav.gps.rate_hz); ++log.gps_n) {
       const double t = static_cast<double>(log.gps_n) / c.nav.gps.rate_hz;
       const Vector3d enu = log.nav.NextGps(f.PoseAt(r, t).t);
       const Vector3d geo = EnuToGeodetic(enu, c.origin_lat_lon_alt);
-      fmt::print(log.gps, "{:.9f},{:.9f},{:.9f},{:.4f},{:.4f},{:.4f},{:.4f}\n", t, geo.x(), geo.y(), geo.z(), enu.x(),
-                 enu.y(), enu.z());
+      fmt::print(log.gps, "{:.9f},{:.9f},{:.9f},{:.4f},{:.4f},{:.4f},{:.4f}\n", t, geo.x(), geo.y(),
+                 geo.z(), enu.x(), enu.y(), enu.z());
     }
   }
   return {};
@@ -333,9 +390,11 @@ void FleetPreview(Fleet& fleet, const Parallel& pool, ColorImage& out) {
   out.Resize(kW, kH);
   std::fill(out.data(), out.data() + static_cast<std::ptrdiff_t>(kW) * kH, Rgb8{30, 30, 34});
   const auto put = [&](int x, int y, Rgb8 c) {
-    if (x >= 0 && y >= 0 && x < kW && y < kH) out.data()[static_cast<std::ptrdiff_t>(y) * kW + x] = c;
+    if (x >= 0 && y >= 0 && x < kW && y < kH)
+      out.data()[static_cast<std::ptrdiff_t>(y) * kW + x] = c;
   };
-  // Top view: a pinhole camera 700 m above the centre looking down (near-orthographic), x east to the right.
+  // Top view: a pinhole camera 700 m above the centre looking down (near-orthographic), x east to
+  // the right.
   const double half = 0.5 * fleet.terrain().config.size_m;
   CameraModel top;
   const double fov = 2.0 * std::atan(half * 1.02 / 700.0) * 180.0 / std::numbers::pi;
@@ -347,7 +406,8 @@ void FleetPreview(Fleet& fleet, const Parallel& pool, ColorImage& out) {
   ColorImage view;
   renderer.RenderColor(fleet.terrain().geometry, top, T_world_top, Lighting{}, 0.0f, 0, pool, view);
   for (int y = 0; y < kTop; ++y)
-    for (int x = 0; x < kTop; ++x) put(x, y, view.data()[static_cast<std::ptrdiff_t>(y) * kTop + x]);
+    for (int x = 0; x < kTop; ++x)
+      put(x, y, view.data()[static_cast<std::ptrdiff_t>(y) * kTop + x]);
   const Transform3d T_top_world = T_world_top.Inverse();
   const auto project = [&](const Vector3d& p_world, int& u, int& v) {
     const Vector3d p = T_top_world * p_world;

@@ -1,5 +1,6 @@
-// Robots driving on the terrain's road, each with an HDL-32E Lidar, three 640x480 colour cameras (front, left,
-// right) and an IMU-GPS, and the writer of their logs (docs/formats.md, "Fleet logs").
+// Robots driving on the terrain's road, each with an HDL-32E Lidar, three 640x480 colour cameras
+// (front, left, right) and an IMU-GPS, and the writer of their logs (docs/formats.md, "Fleet
+// logs").
 #pragma once
 
 #include <array>
@@ -25,15 +26,15 @@
 namespace telemesh::sim {
 
 struct FleetConfig {
-  int robots = 3;                // 1-16
+  int robots = 3;  // 1-16
   double seconds = 60.0;
   std::uint64_t seed = 1;
-  double camera_hz = 10.0;       // 0: no camera images
-  double speed_mps = 8.0;        // mean driving speed (each robot varies it by +-15 %, smoothly)
+  double camera_hz = 10.0;  // 0: no camera images
+  double speed_mps = 8.0;   // mean driving speed (each robot varies it by +-15 %, smoothly)
   std::string lidar = "hdl-32e";
   LidarNoise lidar_noise;
   NavNoise nav;
-  TerrainConfig terrain;         // its seed is replaced by `seed`
+  TerrainConfig terrain;                                        // its seed is replaced by `seed`
   Eigen::Vector3d origin_lat_lon_alt{48.1372, 11.5755, 519.0};  // of the world (ENU) origin
 };
 
@@ -43,13 +44,15 @@ class Fleet {
  public:
   static Expected<std::unique_ptr<Fleet>> Create(const FleetConfig& config, const Parallel& pool);
 
-  // base_link of robot k in the world (ENU) at time t: on the road's right lane, x forward, z up. Smooth in t.
+  // base_link of robot k in the world (ENU) at time t: on the road's right lane, x forward, z up.
+  // Smooth in t.
   Transform3d PoseAt(int robot, double t_s) const;
   // The true specific force and angular rate in base_link at time t (from the pose's derivatives).
   void ImuTruth(int robot, double t_s, Eigen::Vector3d& accel, Eigen::Vector3d& gyro) const;
 
   // Lidar revolution `index` of robot k (starting at index / rate); see CastRevolution.
-  void Scan(int robot, std::int64_t index, const Parallel& pool, io::LidarScan& out, LidarTruth* truth = nullptr);
+  void Scan(int robot, std::int64_t index, const Parallel& pool, io::LidarScan& out,
+            LidarTruth* truth = nullptr);
   // Camera `cam` of robot k at time t: noise-free colour, sky where nothing is hit.
   void RenderCamera(int robot, int cam, double t_s, const Parallel& pool, ColorImage& out);
 
@@ -59,7 +62,9 @@ class Fleet {
   const Bvh& bvh() const { return bvh_; }
   const CameraModel& camera() const { return camera_; }
   const Transform3d& T_base_lidar() const { return T_base_lidar_; }
-  const Transform3d& T_base_cam(int cam) const { return T_base_cam_[static_cast<std::size_t>(cam)]; }
+  const Transform3d& T_base_cam(int cam) const {
+    return T_base_cam_[static_cast<std::size_t>(cam)];
+  }
   static const char* CameraName(int cam);
 
  private:
@@ -72,14 +77,16 @@ class Fleet {
   CameraModel camera_;
   Transform3d T_base_lidar_;
   std::array<Transform3d, kFleetCameras> T_base_cam_;
-  std::vector<double> s0_, phase_;  // start (arc length on the centre line) and speed phase per robot
+  std::vector<double> s0_,
+      phase_;  // start (arc length on the centre line) and speed phase per robot
   std::vector<Transform3d> sweep_poses_;
   std::array<ViewRenderer, kFleetCameras> renderers_;
   Lighting lighting_;
 };
 
-// Writes `DIR/fleet.json`, `DIR/gt/terrain.ply` on Create, then robot logs step by step (one step = one Lidar
-// revolution: the scans, camera images, IMU and GPS samples of that tenth of a second, for every robot).
+// Writes `DIR/fleet.json`, `DIR/gt/terrain.ply` on Create, then robot logs step by step (one step =
+// one Lidar revolution: the scans, camera images, IMU and GPS samples of that tenth of a second,
+// for every robot).
 class FleetWriter {
  public:
   static Expected<FleetWriter> Create(const std::filesystem::path& dir, Fleet& fleet);
@@ -102,8 +109,8 @@ class FleetWriter {
   ColorImage image_;
 };
 
-// Contact sheet: a top view of the terrain with every robot's path and robot 0's first sweep coloured by label, a
-// bird's-eye of that sweep, and robot 0's three camera images at t = 0.
+// Contact sheet: a top view of the terrain with every robot's path and robot 0's first sweep
+// coloured by label, a bird's-eye of that sweep, and robot 0's three camera images at t = 0.
 void FleetPreview(Fleet& fleet, const Parallel& pool, ColorImage& out);
 
 // Colour of a TerrainClass label in previews.

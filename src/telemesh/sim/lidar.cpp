@@ -20,25 +20,31 @@ constexpr float kDegToRad = std::numbers::pi_v<float> / 180.0f;
 
 Expected<LidarModel> LidarModelByName(std::string_view name) {
   if (name != "hdl-32e") {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("lidar: '{}' is not a Lidar model (hdl-32e)", name));
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("lidar: '{}' is not a Lidar model (hdl-32e)", name));
   }
   LidarModel m;
-  // Velodyne HDL-32E user manual: 32 lasers from -30.67 to +10.67 degrees in 1.33 degree steps; the lasers fire
-  // interleaved (laser 0 at -30.67, laser 1 at -9.33, laser 2 at -29.33, ...).
+  // Velodyne HDL-32E user manual: 32 lasers from -30.67 to +10.67 degrees in 1.33 degree steps; the
+  // lasers fire interleaved (laser 0 at -30.67, laser 1 at -9.33, laser 2 at -29.33, ...).
   m.elevation_deg.resize(32);
   for (int r = 0; r < 32; ++r) {
-    m.elevation_deg[static_cast<std::size_t>(r)] = -30.67f + static_cast<float>(r) * (41.34f / 31.0f);
+    m.elevation_deg[static_cast<std::size_t>(r)] =
+        -30.67f + static_cast<float>(r) * (41.34f / 31.0f);
   }
   m.fire_order.resize(32);
-  for (int k = 0; k < 32; ++k) m.fire_order[static_cast<std::size_t>(k)] = static_cast<std::uint8_t>(k % 2 == 0 ? k / 2 : 16 + k / 2);
+  for (int k = 0; k < 32; ++k)
+    m.fire_order[static_cast<std::size_t>(k)] =
+        static_cast<std::uint8_t>(k % 2 == 0 ? k / 2 : 16 + k / 2);
   return m;
 }
 
 void CastRevolution(const LidarModel& model, const SceneGeometry& scene, const Bvh& bvh,
-                    std::span<const Transform3d> T_world_lidar, const LidarNoise& noise, std::uint64_t noise_key,
-                    const Parallel& pool, io::LidarScan& out, LidarTruth* truth) {
+                    std::span<const Transform3d> T_world_lidar, const LidarNoise& noise,
+                    std::uint64_t noise_key, const Parallel& pool, io::LidarScan& out,
+                    LidarTruth* truth) {
   const std::size_t beams = model.elevation_deg.size();
-  const std::size_t steps = std::min(static_cast<std::size_t>(model.azimuth_steps), T_world_lidar.size());
+  const std::size_t steps =
+      std::min(static_cast<std::size_t>(model.azimuth_steps), T_world_lidar.size());
   const std::size_t slots = steps * beams;
   out.cloud.positions.resize(slots);
   out.cloud.normals.clear();
@@ -74,14 +80,18 @@ void CastRevolution(const LidarModel& model, const SceneGeometry& scene, const B
         if (!hit.hit()) continue;
         const Triangle& tri = scene.triangles[hit.triangle];
         const Vector3f& p0 = scene.positions[tri[0]];
-        const Vector3f n = (scene.positions[tri[1]] - p0).cross(scene.positions[tri[2]] - p0).normalized();
+        const Vector3f n =
+            (scene.positions[tri[1]] - p0).cross(scene.positions[tri[2]] - p0).normalized();
         const float cos_inc = std::abs(n.dot(dir_w));
         const float b0 = 1.0f - hit.b1 - hit.b2;
-        const Vector3f tex =
-            b0 * scene.texture[tri[0]] + hit.b1 * scene.texture[tri[1]] + hit.b2 * scene.texture[tri[2]];
-        const Vector3f albedo = Albedo(scene.materials[hit.triangle], tex, scene.styles[hit.triangle]);
-        const float reflectance = std::clamp(0.2126f * albedo.x() + 0.7152f * albedo.y() + 0.0722f * albedo.z(), 0.0f, 1.0f);
-        const std::uint64_t h = Mix64(noise_key ^ (static_cast<std::uint64_t>(slot) * 0x9E3779B97F4A7C15ull));
+        const Vector3f tex = b0 * scene.texture[tri[0]] + hit.b1 * scene.texture[tri[1]] +
+                             hit.b2 * scene.texture[tri[2]];
+        const Vector3f albedo =
+            Albedo(scene.materials[hit.triangle], tex, scene.styles[hit.triangle]);
+        const float reflectance = std::clamp(
+            0.2126f * albedo.x() + 0.7152f * albedo.y() + 0.0722f * albedo.z(), 0.0f, 1.0f);
+        const std::uint64_t h =
+            Mix64(noise_key ^ (static_cast<std::uint64_t>(slot) * 0x9E3779B97F4A7C15ull));
         if (noise.dropouts) {
           const float received = reflectance * cos_inc * (max_r / hit.t) * (max_r / hit.t);
           if (received < model.detect_reflectance) continue;
@@ -90,7 +100,8 @@ void CastRevolution(const LidarModel& model, const SceneGeometry& scene, const B
         const float r = noise.range ? hit.t + model.range_sigma_m * Gauss(h) : hit.t;
         out.cloud.positions[slot] = d * r;
         out.cloud.labels[slot] = scene.labels[hit.triangle];
-        out.intensity[slot] = std::round(std::min(255.0f, 255.0f * reflectance * (0.3f + 0.7f * cos_inc)));
+        out.intensity[slot] =
+            std::round(std::min(255.0f, 255.0f * reflectance * (0.3f + 0.7f * cos_inc)));
         out.ring[slot] = static_cast<std::uint8_t>(ring);
         out.azimuth_deg[slot] = az_deg;
         out.time_s[slot] = static_cast<float>(static_cast<double>(s) * model.cycle_s +

@@ -1,6 +1,7 @@
-// IMU, GPS and INS attitude of the simulated robots: the true motion plus the error processes of a MEMS IMU and a
-// single-frequency GPS receiver (white noise, bias random walks, first-order Gauss–Markov drifts). Every draw is a
-// function of the key and the sample index, so runs are byte-identical.
+// IMU, GPS and INS attitude of the simulated robots: the true motion plus the error processes of a
+// MEMS IMU and a single-frequency GPS receiver (white noise, bias random walks, first-order
+// Gauss–Markov drifts). Every draw is a function of the key and the sample index, so runs are
+// byte-identical.
 #pragma once
 
 #include <cstdint>
@@ -12,12 +13,14 @@ namespace telemesh::sim {
 
 struct ImuNoise {
   double rate_hz = 200.0;
-  double accel_noise_density = 2.0e-3;   // white, m/s^2/sqrt(Hz): one sample's sigma is this * sqrt(rate)
-  double accel_bias_walk = 3.0e-4;       // bias random walk, m/s^3/sqrt(Hz): the bias moves this * sqrt(dt) per step
-  double accel_bias_initial = 0.03;      // initial bias sigma per axis, m/s^2
-  double gyro_noise_density = 1.7e-4;    // rad/s/sqrt(Hz)
-  double gyro_bias_walk = 2.0e-5;        // rad/s^2/sqrt(Hz)
-  double gyro_bias_initial = 5.0e-4;     // rad/s
+  double accel_noise_density =
+      2.0e-3;  // white, m/s^2/sqrt(Hz): one sample's sigma is this * sqrt(rate)
+  double accel_bias_walk =
+      3.0e-4;  // bias random walk, m/s^3/sqrt(Hz): the bias moves this * sqrt(dt) per step
+  double accel_bias_initial = 0.03;    // initial bias sigma per axis, m/s^2
+  double gyro_noise_density = 1.7e-4;  // rad/s/sqrt(Hz)
+  double gyro_bias_walk = 2.0e-5;      // rad/s^2/sqrt(Hz)
+  double gyro_bias_initial = 5.0e-4;   // rad/s
 };
 
 struct GpsNoise {
@@ -29,8 +32,8 @@ struct GpsNoise {
   double bias_tau_s = 60.0;         // its correlation time
 };
 
-// INS attitude (the orientation an IMU-GPS unit reports): truth rotated by a small error whose roll, pitch and
-// yaw angles are Gauss–Markov processes.
+// INS attitude (the orientation an IMU-GPS unit reports): truth rotated by a small error whose
+// roll, pitch and yaw angles are Gauss–Markov processes.
 struct InsNoise {
   double roll_pitch_sigma_deg = 0.15;
   double yaw_sigma_deg = 0.4;
@@ -44,12 +47,13 @@ struct NavNoise {
 };
 
 struct ImuSample {
-  Eigen::Vector3d accel;  // specific force in base_link, m/s^2 (at rest: +9.81 up)
-  Eigen::Vector3d gyro;   // angular rate in base_link, rad/s
+  Eigen::Vector3d accel;            // specific force in base_link, m/s^2 (at rest: +9.81 up)
+  Eigen::Vector3d gyro;             // angular rate in base_link, rad/s
   Eigen::Quaterniond q_world_base;  // INS attitude
 };
 
-// Sequential error processes of one robot. NextImu and NextGps each advance their own stream by one sample.
+// Sequential error processes of one robot. NextImu and NextGps each advance their own stream by one
+// sample.
 class NavErrors {
  public:
   NavErrors(const NavNoise& noise, std::uint64_t key);
@@ -75,8 +79,10 @@ class NavErrors {
 // The gravity vector of the local ENU frame, m/s^2.
 inline Eigen::Vector3d GravityEnu() { return {0.0, 0.0, -9.80665}; }
 
-// Small-area conversion of ENU metres to WGS84 latitude, longitude (degrees) and height around an origin: the
-// tangent plane with the ellipsoid's meridian and prime-vertical radii at the origin (under 2 mm off within 300 m).
-Eigen::Vector3d EnuToGeodetic(const Eigen::Vector3d& enu, const Eigen::Vector3d& origin_lat_lon_alt);
+// Small-area conversion of ENU metres to WGS84 latitude, longitude (degrees) and height around an
+// origin: the tangent plane with the ellipsoid's meridian and prime-vertical radii at the origin
+// (under 2 mm off within 300 m).
+Eigen::Vector3d EnuToGeodetic(const Eigen::Vector3d& enu,
+                              const Eigen::Vector3d& origin_lat_lon_alt);
 
 }  // namespace telemesh::sim

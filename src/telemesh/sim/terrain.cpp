@@ -25,7 +25,8 @@ class Draws {
  public:
   Draws(std::uint64_t seed, std::uint32_t stream) : key_(StreamKey(seed, -7, 0xA11u, stream)) {}
   double Uniform(double lo, double hi) {
-    const double u = static_cast<double>(Mix64(key_ ^ (n_++ * 0x9E3779B97F4A7C15ull)) >> 11) * 0x1.0p-53;
+    const double u =
+        static_cast<double>(Mix64(key_ ^ (n_++ * 0x9E3779B97F4A7C15ull)) >> 11) * 0x1.0p-53;
     return lo + (hi - lo) * u;
   }
 
@@ -46,14 +47,17 @@ struct Footprint {
   double radius;
 };
 
-// An oriented box standing on the ground: centre (x, y) of its footprint, half extents along its axes, yaw, base and
-// top heights. Walls get facade texture coordinates (along the wall, height above the base, wall index).
-void AddOrientedBox(SceneGeometry& g, const Vector2d& c, double hx, double hy, double yaw, double z0, double z1,
-                    Material wall, Material top, std::uint8_t label, std::uint8_t style, bool facade_uv) {
+// An oriented box standing on the ground: centre (x, y) of its footprint, half extents along its
+// axes, yaw, base and top heights. Walls get facade texture coordinates (along the wall, height
+// above the base, wall index).
+void AddOrientedBox(SceneGeometry& g, const Vector2d& c, double hx, double hy, double yaw,
+                    double z0, double z1, Material wall, Material top, std::uint8_t label,
+                    std::uint8_t style, bool facade_uv) {
   const Vector2d ax(std::cos(yaw), std::sin(yaw)), ay(-std::sin(yaw), std::cos(yaw));
-  Vector2d corner[4] = {c - hx * ax - hy * ay, c + hx * ax - hy * ay, c + hx * ax + hy * ay, c - hx * ax + hy * ay};
-  const auto add_quad = [&](const Vector3d& p0, const Vector3d& p1, const Vector3d& p2, const Vector3d& p3,
-                            Material m, const Vector3f* uv) {
+  Vector2d corner[4] = {c - hx * ax - hy * ay, c + hx * ax - hy * ay, c + hx * ax + hy * ay,
+                        c - hx * ax + hy * ay};
+  const auto add_quad = [&](const Vector3d& p0, const Vector3d& p1, const Vector3d& p2,
+                            const Vector3d& p3, Material m, const Vector3f* uv) {
     const auto base = static_cast<std::uint32_t>(g.positions.size());
     const Vector3f n = F((p1 - p0).cross(p2 - p0).normalized());
     const Vector3d ps[4] = {p0, p1, p2, p3};
@@ -84,20 +88,25 @@ void AddOrientedBox(SceneGeometry& g, const Vector2d& c, double hx, double hy, d
            {corner[2].x(), corner[2].y(), z1}, {corner[3].x(), corner[3].y(), z1}, top, nullptr);
 }
 
-// Icosphere (subdivided once: 80 triangles) scaled into an ellipsoid, with smooth normals: a tree crown.
+// Icosphere (subdivided once: 80 triangles) scaled into an ellipsoid, with smooth normals: a tree
+// crown.
 void AddCrown(SceneGeometry& g, const Vector3d& centre, double rx, double rz, std::uint8_t style) {
   const double t = (1.0 + std::sqrt(5.0)) / 2.0;
-  std::vector<Vector3d> v = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
-                             {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
-  std::vector<Triangle> f = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
-                             {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
-                             {3, 8, 9},  {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
+  std::vector<Vector3d> v = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0},
+                             {0, -1, t}, {0, 1, t}, {0, -1, -t}, {0, 1, -t},
+                             {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+  std::vector<Triangle> f = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11},
+                             {1, 5, 9},  {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8},
+                             {3, 9, 4},  {3, 4, 2},  {3, 2, 6},   {3, 6, 8},  {3, 8, 9},
+                             {4, 9, 5},  {2, 4, 11}, {6, 2, 10},  {8, 6, 7},  {9, 8, 1}};
   for (Vector3d& p : v) p.normalize();
   std::vector<Triangle> sub;
   for (const Triangle& tri : f) {
     std::uint32_t m[3];
     for (int e = 0; e < 3; ++e) {
-      v.push_back((v[tri[static_cast<std::size_t>(e)]] + v[tri[static_cast<std::size_t>((e + 1) % 3)]]).normalized());
+      v.push_back(
+          (v[tri[static_cast<std::size_t>(e)]] + v[tri[static_cast<std::size_t>((e + 1) % 3)]])
+              .normalized());
       m[e] = static_cast<std::uint32_t>(v.size() - 1);
     }
     sub.push_back({tri[0], m[0], m[2]});
@@ -151,23 +160,31 @@ void AddTrunk(SceneGeometry& g, const Vector3d& foot, double r, double h) {
 
 std::string_view TerrainClassName(std::uint8_t label) {
   switch (label) {
-    case 0: return "unlabelled";
-    case 1: return "ground";
-    case 2: return "building";
-    case 3: return "vegetation";
-    case 4: return "vehicle";
-    default: return "unknown";
+    case 0:
+      return "unlabelled";
+    case 1:
+      return "ground";
+    case 2:
+      return "building";
+    case 3:
+      return "vegetation";
+    case 4:
+      return "vehicle";
+    default:
+      return "unknown";
   }
 }
 
 double TerrainScene::Hills(double x, double y) const {
   double h = 0;
-  for (int i = 0; i < 4; ++i) h += hill_amp[i] * std::sin(hill_k[i][0] * x + hill_k[i][1] * y + hill_phase[i]);
+  for (int i = 0; i < 4; ++i)
+    h += hill_amp[i] * std::sin(hill_k[i][0] * x + hill_k[i][1] * y + hill_phase[i]);
   return h;
 }
 
 Vector3d TerrainScene::RoadCentre(double u) const {
-  const double r = 95.0 + 18.0 * std::sin(2.0 * u + road_phase[0]) + 10.0 * std::sin(3.0 * u + road_phase[1]);
+  const double r =
+      95.0 + 18.0 * std::sin(2.0 * u + road_phase[0]) + 10.0 * std::sin(3.0 * u + road_phase[1]);
   const double x = r * std::cos(u), y = r * std::sin(u);
   return {x, y, Hills(x, y)};
 }
@@ -213,32 +230,41 @@ double TerrainScene::RoadDistance(double x, double y, double* u_nearest) const {
 double TerrainScene::GroundHeight(double x, double y) const {
   const double half = 0.5 * config.size_m, cell = config.cell_m;
   const double gx = (x + half) / cell, gy = (y + half) / cell;
-  if (!(gx >= 0 && gy >= 0 && gx <= grid_n && gy <= grid_n)) return std::numeric_limits<double>::quiet_NaN();
-  const int i = std::min(grid_n - 1, static_cast<int>(gx)), j = std::min(grid_n - 1, static_cast<int>(gy));
+  if (!(gx >= 0 && gy >= 0 && gx <= grid_n && gy <= grid_n))
+    return std::numeric_limits<double>::quiet_NaN();
+  const int i = std::min(grid_n - 1, static_cast<int>(gx)),
+            j = std::min(grid_n - 1, static_cast<int>(gy));
   const double fx = gx - i, fy = gy - j;
   const auto z = [&](int a, int b) {
-    return static_cast<double>(geometry.positions[static_cast<std::size_t>(b) * static_cast<std::size_t>(grid_n + 1) +
-                                                  static_cast<std::size_t>(a)]
-                                   .z());
+    return static_cast<double>(
+        geometry
+            .positions[static_cast<std::size_t>(b) * static_cast<std::size_t>(grid_n + 1) +
+                       static_cast<std::size_t>(a)]
+            .z());
   };
   // Cells are split along the diagonal (i, j) - (i + 1, j + 1).
-  if (fx >= fy) return z(i, j) + fx * (z(i + 1, j) - z(i, j)) + fy * (z(i + 1, j + 1) - z(i + 1, j));
+  if (fx >= fy)
+    return z(i, j) + fx * (z(i + 1, j) - z(i, j)) + fy * (z(i + 1, j + 1) - z(i + 1, j));
   return z(i, j) + fy * (z(i, j + 1) - z(i, j)) + fx * (z(i + 1, j + 1) - z(i, j + 1));
 }
 
 Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel& pool) {
   if (!(config.size_m >= 280.0f && config.size_m <= 2000.0f)) {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     fmt::format("terrain size_m: {} is outside 280-2000 m (the road loop needs 280 m)", config.size_m));
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        fmt::format("terrain size_m: {} is outside 280-2000 m (the road loop needs 280 m)",
+                    config.size_m));
   }
   if (!(config.cell_m >= 0.25f && config.cell_m <= 5.0f)) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("terrain cell_m: {} is outside 0.25-5 m", config.cell_m));
-  }
-  if (config.buildings < 0 || config.trees < 0 || config.parked_cars < 0 || config.buildings > 500 ||
-      config.trees > 5000 || config.parked_cars > 500) {
     return MakeError(ErrorCode::kInvalidArgument,
-                     fmt::format("terrain objects: {} buildings, {} trees, {} cars (each 0-500, trees 0-5000)",
-                                 config.buildings, config.trees, config.parked_cars));
+                     fmt::format("terrain cell_m: {} is outside 0.25-5 m", config.cell_m));
+  }
+  if (config.buildings < 0 || config.trees < 0 || config.parked_cars < 0 ||
+      config.buildings > 500 || config.trees > 5000 || config.parked_cars > 500) {
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        fmt::format("terrain objects: {} buildings, {} trees, {} cars (each 0-500, trees 0-5000)",
+                    config.buildings, config.trees, config.parked_cars));
   }
   TerrainScene s;
   s.config = config;
@@ -260,7 +286,8 @@ Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel&
     s.centre_line[static_cast<std::size_t>(i)] = s.RoadCentre(u).head<2>();
   }
 
-  // Arc length parametrization: exact u(s) on a dense table, then the Fourier series of its periodic part.
+  // Arc length parametrization: exact u(s) on a dense table, then the Fourier series of its
+  // periodic part.
   {
     constexpr int kDense = 16384, kUniform = 4096, kHarmonics = 40;
     std::vector<double> arc(kDense + 1, 0.0);
@@ -294,7 +321,8 @@ Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel&
     s.road_length_m = length;
   }
 
-  // Heightfield: natural hills, levelled across the road (flat within 6 m of the centre, blended out by 14 m).
+  // Heightfield: natural hills, levelled across the road (flat within 6 m of the centre, blended
+  // out by 14 m).
   SceneGeometry& g = s.geometry;
   const int n = static_cast<int>(std::lround(config.size_m / config.cell_m));
   s.grid_n = n;
@@ -312,7 +340,8 @@ Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel&
         const double d = s.RoadDistance(x, y, &u);
         const double w = 1.0 - SmoothStep(6.0, 14.0, std::abs(d));
         const double z = (1.0 - w) * s.Hills(x, y) + w * s.RoadCentre(u).z();
-        const std::size_t k = static_cast<std::size_t>(j) * static_cast<std::size_t>(n + 1) + static_cast<std::size_t>(i);
+        const std::size_t k = static_cast<std::size_t>(j) * static_cast<std::size_t>(n + 1) +
+                              static_cast<std::size_t>(i);
         g.positions[k] = F(Vector3d(x, y, z));
         g.texture[k] = F(Vector3d(x, y, d));
       }
@@ -333,8 +362,10 @@ Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel&
   }
   for (int j = 0; j < n; ++j) {
     for (int i = 0; i < n; ++i) {
-      const auto a = static_cast<std::uint32_t>(at(i, j)), b = static_cast<std::uint32_t>(at(i + 1, j));
-      const auto c = static_cast<std::uint32_t>(at(i + 1, j + 1)), d = static_cast<std::uint32_t>(at(i, j + 1));
+      const auto a = static_cast<std::uint32_t>(at(i, j)),
+                 b = static_cast<std::uint32_t>(at(i + 1, j));
+      const auto c = static_cast<std::uint32_t>(at(i + 1, j + 1)),
+                 d = static_cast<std::uint32_t>(at(i, j + 1));
       g.triangles.push_back({a, b, c});
       g.triangles.push_back({a, c, d});
     }
@@ -367,7 +398,8 @@ Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel&
   Draws place(config.seed, 2);
   for (int b = 0, tries = 0; b < config.buildings && tries < 40 * config.buildings + 40; ++tries) {
     const double u = place.Uniform(0.0, kTwoPi), side = place.Uniform(0.0, 1.0) < 0.5 ? -1.0 : 1.0;
-    const double hx = place.Uniform(5.0, 11.0), hy = place.Uniform(4.0, 8.0), height = place.Uniform(6.0, 24.0);
+    const double hx = place.Uniform(5.0, 11.0), hy = place.Uniform(4.0, 8.0),
+                 height = place.Uniform(6.0, 24.0);
     const double setback = place.Uniform(16.0, 34.0) + hy;
     const Vector3d c3 = s.RoadCentre(u);
     const double yaw = road_yaw(u);
@@ -383,7 +415,8 @@ Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel&
     taken.push_back({c, r});
     ++b;
   }
-  for (int k = 0, tries = 0; k < config.parked_cars && tries < 40 * config.parked_cars + 40; ++tries) {
+  for (int k = 0, tries = 0; k < config.parked_cars && tries < 40 * config.parked_cars + 40;
+       ++tries) {
     const double u = place.Uniform(0.0, kTwoPi);
     const double yaw = road_yaw(u);
     const Vector2d normal(-std::sin(yaw), std::cos(yaw));
@@ -393,11 +426,13 @@ Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel&
     const double z0 = ground_min(c, 2.0) - 0.05;
     const auto style = static_cast<std::uint8_t>(place.Uniform(0.0, 6.0));
     const double car_yaw = yaw + (side > 0 ? std::numbers::pi : 0.0);
-    AddOrientedBox(g, c, 2.25, 0.9, car_yaw, z0, z0 + 0.95, Material::kCarPaint, Material::kCarPaint,
-                   static_cast<std::uint8_t>(TerrainClass::kVehicle), style, false);
+    AddOrientedBox(g, c, 2.25, 0.9, car_yaw, z0, z0 + 0.95, Material::kCarPaint,
+                   Material::kCarPaint, static_cast<std::uint8_t>(TerrainClass::kVehicle), style,
+                   false);
     const Vector2d back(std::cos(car_yaw), std::sin(car_yaw));
     AddOrientedBox(g, c - 0.3 * back, 1.2, 0.78, car_yaw, z0 + 0.95, z0 + 1.45, Material::kGlass,
-                   Material::kCarPaint, static_cast<std::uint8_t>(TerrainClass::kVehicle), style, false);
+                   Material::kCarPaint, static_cast<std::uint8_t>(TerrainClass::kVehicle), style,
+                   false);
     taken.push_back({c, 2.5});
     ++k;
   }
@@ -424,8 +459,10 @@ Status WriteLabelledPly(const std::filesystem::path& path, const SceneGeometry& 
   TriangleMesh colours;
   SceneToMesh(g, colours);
   const std::string header = fmt::format(
-      "ply\nformat binary_little_endian 1.0\ncomment telemesh terrain: label 1 ground, 2 building, 3 vegetation, "
-      "4 vehicle\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\n"
+      "ply\nformat binary_little_endian 1.0\ncomment telemesh terrain: label 1 ground, 2 building, "
+      "3 vegetation, "
+      "4 vehicle\nelement vertex {}\nproperty float x\nproperty float y\nproperty float "
+      "z\nproperty uchar red\n"
       "property uchar green\nproperty uchar blue\nproperty uchar label\nelement face {}\n"
       "property list uchar uint vertex_indices\nproperty uchar label\nend_header\n",
       nv, nt);
