@@ -163,15 +163,65 @@ TEST_F(FleetLidar, NoiseFreePointsLieOnTheMeshAndLabelsAgreeWithGeometry) {
   EXPECT_GT(per_class[2] + per_class[3] + per_class[4], 50);
 }
 
-// Motion during the sweep: a robot at ~8 m/s moves ~0.8 m in one revolution; without the per-step
-// poses the first and last azimuths would not close up.
-TEST_F(FleetLidar, RobotsMoveAtDrivingSpeedDuringASweep) {
+// Motion during the sweep: the robot moves ~0.8 m in a revolution. The same sweep cast from the
+// start pose alone and read back with the per-point time (as a consumer deskews) lands far off the
+// mesh: the per-step poses matter, and the on-mesh test above would catch their loss.
+TEST_F(FleetLidar, SweepIsCastFromThePoseOfEachFiringTime) {
   ASSERT_NE(fleet_, nullptr);
+  const Parallel pool(2);
   const double t0 = 0.5;
-  const Transform3d a = fleet_->PoseAt(0, t0), b = fleet_->PoseAt(0, t0 + 0.1);
-  const double moved = (a.t - b.t).norm();
+  const double moved = (fleet_->PoseAt(0, t0).t - fleet_->PoseAt(0, t0 + 0.1).t).norm();
   EXPECT_GT(moved, 0.5);
   EXPECT_LT(moved, 1.2);
+  const std::vector<Transform3d> frozen(static_cast<std::size_t>(fleet_->lidar().azimuth_steps),
+                                        fleet_->PoseAt(0, t0) * fleet_->T_base_lidar());
+  io::LidarScan scan;
+  CastRevolution(fleet_->lidar(), fleet_->terrain().geometry, fleet_->bvh(), frozen, {false, false},
+                 1, pool, scan);
+  TriangleMesh mesh;
+  mesh.positions = fleet_->terrain().geometry.positions;
+  mesh.triangles = fleet_->terrain().geometry.triangles;
+  const eval::TriangleBvh closest(mesh);
+  double late_worst = 0;
+  for (std::size_t i = 0; i < scan.cloud.size(); i += 5) {
+    if (scan.time_s[i] < 0.09f) continue;
+    const Transform3d T = fleet_->PoseAt(0, t0 + scan.time_s[i]) * fleet_->T_base_lidar();
+    const Eigen::Vector3d p = T * scan.cloud.positions[i].cast<double>();
+    late_worst =
+        std::max(late_worst, static_cast<double>(closest.Closest(p.cast<float>()).distance));
+  }
+  EXPECT_GT(late_worst, 0.1);
+}
+
+// Dropouts: on a bright plane only the random 1 % is lost; on a dark (glass-like) one the grazing
+// beam fades out.
+TEST(Lidar, DropoutsFollowReflectanceAndTheRandomRate) {
+  const LidarModel m = Hdl32();
+  const std::vector<Transform3d> poses(
+      static_cast<std::size_t>(m.azimuth_steps),
+      Transform3d::FromRt(Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0, 1.9)));
+  for (const Material material : {Material::kWall, Material::kGlass}) {
+    SceneGeometry ground;
+    ground.AddTiledQuad({-150, -150, 0}, {150, -150, 0}, {150, 150, 0}, {-150, 150, 0}, material,
+                        10.0f);
+    Bvh bvh;
+    bvh.Build(ground.positions, ground.triangles);
+    io::LidarScan clean, noisy;
+    CastRevolution(m, ground, bvh, poses, {false, false}, 3, Parallel(2), clean);
+    CastRevolution(m, ground, bvh, poses, {false, true}, 3, Parallel(2), noisy);
+    ASSERT_EQ(clean.cloud.size(), 2170u * 23u);  // rings 0-22 look down; ring 23 is level
+    std::vector<int> per_ring(32, 0);
+    for (const std::uint8_t r : noisy.ring) ++per_ring[r];
+    if (material == Material::kWall) {
+      const double lost =
+          1.0 - static_cast<double>(noisy.cloud.size()) / static_cast<double>(clean.cloud.size());
+      EXPECT_NEAR(lost, m.dropout, 0.2 * m.dropout);
+      EXPECT_GT(per_ring[22], 2000);
+    } else {
+      EXPECT_EQ(per_ring[22], 0);     // -1.33 deg: 82 m at grazing incidence on a dark surface
+      EXPECT_GT(per_ring[21], 2000);  // -2.67 deg: 41 m, still returns
+    }
+  }
 }
 
 }  // namespace

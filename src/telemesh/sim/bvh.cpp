@@ -11,6 +11,9 @@ using Eigen::Vector3f;
 
 constexpr int kBins = 12;
 constexpr int kLeafMax = 4;
+// Barycentric slack: a ray through a shared edge or vertex must not slip between the two triangles
+// (float rounding can put it just outside both); the nearer of any overlapping hits wins.
+constexpr float kEdgeTol = 1e-6f;
 
 float HalfArea(const Aabb& b) {
   if (b.Empty()) return 0.0f;
@@ -211,10 +214,10 @@ RayHit Bvh::Intersect(const Vector3f& origin, const Vector3f& dir, float t_min, 
         const float inv_det = 1.0f / det;
         const Vector3f s = origin - tr.v0;
         const float b1 = s.dot(p) * inv_det;
-        if (b1 < 0.0f || b1 > 1.0f) continue;
+        if (b1 < -kEdgeTol || b1 > 1.0f + kEdgeTol) continue;
         const Vector3f q = s.cross(tr.e1);
         const float b2 = dir.dot(q) * inv_det;
-        if (b2 < 0.0f || b1 + b2 > 1.0f) continue;
+        if (b2 < -kEdgeTol || b1 + b2 > 1.0f + kEdgeTol) continue;
         const float t = tr.e2.dot(q) * inv_det;
         if (t > t_min && t < best.t) {
           best.t = t;

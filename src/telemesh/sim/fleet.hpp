@@ -40,6 +40,9 @@ struct FleetConfig {
 
 inline constexpr int kFleetCameras = 3;  // front, left, right
 
+// Thread-safety: Scan and RenderCamera reuse buffers of the object (one call at a time); they
+// parallelize internally on `pool`. PoseAt and ImuTruth are const and may be called from any
+// thread.
 class Fleet {
  public:
   static Expected<std::unique_ptr<Fleet>> Create(const FleetConfig& config, const Parallel& pool);
