@@ -80,6 +80,9 @@ int RunFleet(const SimulateArgs& a, int robots) {
   if (a.out.empty()) return kExitOk;
   auto writer = sim::FleetWriter::Create(a.out, f);
   if (!writer) return Fail(writer.error());
+  // About 1.6 MB per revolution and 70 kB per image (docs/formats.md): say what the run will take on disk.
+  const double gb = static_cast<double>(writer->steps() * robots) * (1.6e6 + 3 * 7e4 * a.camera_hz / 10.0) * 1e-9;
+  spdlog::info("simulate: writing about {:.1f} GB to {}", gb, a.out);
   Progress progress("simulate fleet", writer->steps(), !a.no_progress);
   for (std::int64_t k = 0; k < writer->steps(); ++k) {
     if (Status st = writer->WriteStep(k, Pool()); !st) return Fail(st.error());

@@ -63,7 +63,8 @@ Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames) {
     return MakeError(
         ErrorCode::kUnsupported,
         fmt::format(
-            "sim url: scene '{}' is not a studio (sim://room opens the room; terrain is not built)",
+            "sim url: scene '{}' is not a studio (sim://room opens the room; the terrain's robots are "
+            "written to files by `telemesh simulate fleet`, not streamed)",
             scene));
   }
   StudioConfig c;
