@@ -2,7 +2,9 @@
 // front/back, noise on, wave) for every surface method at 5 mm and 1 cm, against the person's exact
 // surface (whole, and the part the cameras see); and one ZED Mini upper body (seed 002's setting)
 // with the occupancy method. Median over the frames; the published seed figures go beside ours.
+#include <algorithm>
 #include <chrono>
+#include <filesystem>
 #include <memory>
 
 #include <fmt/format.h>
@@ -12,6 +14,8 @@
 #include "cli.hpp"
 #include "progress.hpp"
 #include "telemesh/eval/surface_metrics.hpp"
+#include "telemesh/eval/triangle_bvh.hpp"
+#include "telemesh/io/source.hpp"
 #include "telemesh/eval/visibility.hpp"
 #include "telemesh/pipeline/capture.hpp"
 #include "telemesh/sim/studio.hpp"
@@ -139,6 +143,94 @@ void RunCase(const std::string& case_name, const Capture& capture,
              1000 * sum_seen.completeness_mean_m / n, "mm", variant);
 }
 
+// The real person (uva_kinect_person_360, one Kinect, the subject turning): frames k and k + 50 as
+// a front/back rig through their poses; the masked points of frame k + 25 (a side view neither
+// camera saw) against each method's mesh.
+int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport& report) {
+  const std::filesystem::path dir =
+      std::filesystem::path(options.data_dir) / "uva_kinect_person_360";
+  auto source = io::OpenSource(dir);
+  if (!source) {
+    spdlog::warn("bench telepresence: real-person case skipped: {}", source.error().message);
+    return kExitOk;
+  }
+  std::vector<FrameSet> all;
+  FrameSet set;
+  while (all.size() < 100) {
+    auto more = (*source)->Next(set);
+    if (!more) return Fail(more.error());
+    if (!*more) break;
+    if (!set.T_world_rig_gt || set.frames.empty()) continue;
+    all.push_back(set);
+  }
+  const SensorCalibration& cam = (*source)->rig().sensors.at(0);
+  const std::vector<std::size_t> starts = options.quick ? std::vector<std::size_t>{0}
+                                                        : std::vector<std::size_t>{0, 10, 20};
+  report.input()["real_person"] = {{"dataset", "uva_kinect_person_360"},
+                                   {"rig_frames", "k, k+50"},
+                                   {"held_out", "k+25"},
+                                   {"k", starts}};
+  const std::vector<MethodCase> cases = {
+      {pipeline::SurfaceMethod::kTsdf, 0.01f},      {pipeline::SurfaceMethod::kTsdf, 0.005f},
+      {pipeline::SurfaceMethod::kOccupancy, 0.01f}, {pipeline::SurfaceMethod::kHoppe, 0.01f},
+      {pipeline::SurfaceMethod::kHoppe, 0.005f},    {pipeline::SurfaceMethod::kOrganized, 0.01f},
+  };
+  for (const MethodCase& c : cases) {
+    double median_sum = 0, p90_sum = 0;
+    std::size_t runs = 0;
+    for (std::size_t k : starts) {
+      if (k + 50 >= all.size()) continue;
+      Rig rig;
+      FrameSet pair;
+      for (std::size_t j : {k, k + 50}) {
+        SensorCalibration s = cam;
+        s.name = fmt::format("frame{}", j);
+        s.T_rig_depth = *all[j].T_world_rig_gt * cam.T_rig_depth;
+        rig.sensors.push_back(s);
+        RGBDFrame f = all[j].frames[0];
+        f.sensor_id = static_cast<std::uint32_t>(rig.sensors.size() - 1);
+        f.t_capture_ns = 0;
+        pair.frames.push_back(std::move(f));
+      }
+      pipeline::CaptureConfig config;
+      config.method = c.method;
+      config.voxel_m = c.voxel_m;
+      pipeline::CapturePipeline pipe(rig, config);
+      const pipeline::CaptureResult r = pipe.Process(pair, pool);
+      if (r.mesh.empty()) continue;
+      // The held-out view's masked points in the world.
+      const RGBDFrame& held = all[k + 25].frames[0];
+      const Transform3f T = (*all[k + 25].T_world_rig_gt * cam.T_rig_depth).cast<float>();
+      std::vector<Eigen::Vector3f> pts;
+      for (int y = 0; y < held.depth.height(); ++y) {
+        for (int x = 0; x < held.depth.width(); ++x) {
+          if (held.depth.raw(x, y) == 0 || held.mask.empty() || held.mask(x, y) == 0) continue;
+          const Eigen::Vector3d p = cam.depth_camera.Unproject({x, y}, held.depth.MetresAt(x, y));
+          pts.push_back(T * p.cast<float>());
+        }
+      }
+      const eval::TriangleBvh bvh(r.mesh);
+      std::vector<float> d = eval::DistancesToSurface(pts, bvh, pool);
+      if (d.empty()) continue;
+      std::sort(d.begin(), d.end());
+      median_sum += d[d.size() / 2];
+      p90_sum += d[d.size() * 9 / 10];
+      ++runs;
+    }
+    if (runs == 0) continue;
+    const std::string name =
+        c.method == pipeline::SurfaceMethod::kOrganized
+            ? "uva-person/organized"
+            : fmt::format("uva-person/{}mm", static_cast<int>(c.voxel_m * 1000 + 0.5f));
+    const std::string variant(pipeline::SurfaceMethodName(c.method));
+    report.Add(name, "telemesh", "heldout_median_mm", 1000 * median_sum / static_cast<double>(runs),
+               "mm", variant);
+    report.Add(name, "telemesh", "heldout_p90_mm", 1000 * p90_sum / static_cast<double>(runs), "mm",
+               variant);
+  }
+  return kExitOk;
+}
+
 void AddPublished(BenchReport& report) {
   // Seed 000 Table 1: the whole pipeline on two Kinect v2 (its own hardware).
   report.Add({"seed-000-table-1", "seed-000", "ms_per_frame", 27, "ms", true, "hoppe"});
@@ -204,6 +296,7 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
     progress.Update(++done);
   }
   progress.Finish();
+  if (const int rc = RunRealPerson(options, pool, report); rc != kExitOk) return rc;
   AddPublished(report);
   report.Add("all", "telemesh", "peak_rss_mb", PeakRssMb(), "MiB");
   return kExitOk;
