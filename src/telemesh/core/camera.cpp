@@ -35,6 +35,18 @@ void RemapWith(const UndistortMap& map, Image<T>& dst, Sample sample) {
 
 template <typename T>
 void RemapNearestImpl(ImageView<const T> src, const UndistortMap& map, Image<T>& dst) {
+  if (!map.nearest.empty() && src.width() == map.src_width && src.height() == map.src_height &&
+      src.stride() == src.width()) {
+    // A gather through the precomputed table: no rounding per pixel.
+    dst.Resize(map.width, map.height);
+    const T* in = src.data();
+    T* out = dst.data();
+    const std::int32_t* idx = map.nearest.data();
+    for (std::size_t i = 0, n = map.nearest.size(); i < n; ++i) {
+      out[i] = idx[i] >= 0 ? in[idx[i]] : T{};
+    }
+    return;
+  }
   RemapWith(map, dst, [&](float sx, float sy) -> T {
     const int x = static_cast<int>(std::lround(sx));
     const int y = static_cast<int>(std::lround(sy));
@@ -143,6 +155,16 @@ UndistortMap BuildUndistortMap(const CameraModel& camera, const PinholeIntrinsic
       map.src_x[i] = static_cast<float>(k.fx * xd.x() + k.cx);
       map.src_y[i] = static_cast<float>(k.fy * xd.y() + k.cy);
     }
+  }
+  map.src_width = k.width;
+  map.src_height = k.height;
+  map.nearest.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const int x = static_cast<int>(std::lround(map.src_x[i]));
+    const int y = static_cast<int>(std::lround(map.src_y[i]));
+    map.nearest[i] = x >= 0 && y >= 0 && x < k.width && y < k.height
+                         ? static_cast<std::int32_t>(y * k.width + x)
+                         : -1;
   }
   return map;
 }

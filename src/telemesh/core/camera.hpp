@@ -64,6 +64,11 @@ struct UndistortMap {
   int width = 0, height = 0;
   std::vector<float> src_x,
       src_y;  // row-major, width*height each; positions outside the source are kept as is
+  // For nearest-neighbour remapping: the packed index (y * src_width + x) of the nearest source
+  // pixel, or -1 outside the source. BuildUndistortMap fills it; a map without it (or a source of
+  // another size or stride) is remapped from src_x / src_y instead.
+  int src_width = 0, src_height = 0;
+  std::vector<std::int32_t> nearest;
 };
 UndistortMap BuildUndistortMap(const CameraModel& camera, const PinholeIntrinsics& target);
 
