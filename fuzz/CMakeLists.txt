@@ -4,6 +4,7 @@
 telemesh_add_fuzzer(fuzz_ply SOURCES fuzz_ply.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_pcd SOURCES fuzz_pcd.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_png_depth SOURCES fuzz_png_depth.cpp LIBS telemesh::io)
+telemesh_add_fuzzer(fuzz_depth_zstd SOURCES fuzz_depth_zstd.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_rig_json SOURCES fuzz_rig_json.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_opencv_xml SOURCES fuzz_opencv_xml.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_trajectory SOURCES fuzz_trajectory.cpp LIBS telemesh::io)

@@ -1,9 +1,10 @@
 // Writes the seed corpora for the fuzzers with telemesh's own writers (never copies of shared data):
-//   fuzz_make_seeds OUT_DIR  ->  OUT_DIR/{ply,pcd,png_depth,rig_json,opencv_xml,trajectory}/...
+//   fuzz_make_seeds OUT_DIR  ->  OUT_DIR/{ply,pcd,png_depth,depth_zstd,rig_json,opencv_xml,trajectory}/...
 #include <cmath>
 #include <cstdio>
 #include <string>
 
+#include "telemesh/io/depth_zstd.hpp"
 #include "telemesh/io/file.hpp"
 #include "telemesh/io/gltf.hpp"
 #include "telemesh/io/image_codec.hpp"
@@ -57,6 +58,10 @@ int main(int argc, char** argv) {
   for (std::size_t i = 0; i < depth.size(); ++i) depth.data()[i] = static_cast<std::uint16_t>(500 + i * 13);
   put("png_depth/depth.png", io::EncodePng(depth.view(), 6));
   put("png_depth/gray8.png", io::EncodePng(Image<std::uint8_t>(4, 4, 7).view(), 1));
+  put("depth_zstd/predicted.depth.zst", io::EncodeDepthZstd(depth.view(), 1000.0f));
+  io::DepthZstdOptions plain;
+  plain.predict = false;
+  put("depth_zstd/plain.depth.zst", io::EncodeDepthZstd(depth.view(), 5000.0f, plain));
   Rig rig;
   SensorCalibration s;
   s.name = "cam0";

@@ -51,6 +51,8 @@ void RegisterSimulate(CLI::App& app);
 void RegisterInfo(CLI::App& app);
 void RegisterBench(CLI::App& app);
 void RegisterEval(CLI::App& app);
+void RegisterRecord(CLI::App& app);
+void RegisterReplay(CLI::App& app);
 // The subcommands not built yet (cmd_not_built.cpp).
 void RegisterNotBuilt(CLI::App& app);
 

@@ -95,6 +95,8 @@ int main(int argc, char** argv) {
   RegisterInfo(app);
   RegisterBench(app);
   RegisterEval(app);
+  RegisterRecord(app);
+  RegisterReplay(app);
   RegisterNotBuilt(app);
 
   try {

@@ -53,6 +53,44 @@ TEST(AzureKinect, RecordingDecodesToTheExtractedImages) {
   EXPECT_FALSE(*end);
 }
 
+TEST(AzureKinect, IrTrackMatchesExtractedAndImuSamplesArePlausible) {
+  TELEMESH_REQUIRE_DATA(dir, "azure_kinect_1frame_pyk4a");
+  if (!AzureKinectMkvSupported()) GTEST_SKIP() << "built without FFmpeg (libavformat-dev)";
+  auto s = AzureKinectSource::Open(dir / "recording.mkv", {});
+  ASSERT_TRUE(s) << s.error().message;
+  EXPECT_TRUE((*s)->has_ir());
+  FrameSet set;
+  auto more = (*s)->Next(set);
+  ASSERT_TRUE(more) << more.error().message;
+  ASSERT_TRUE(*more);
+  auto ir = ReadDepthPng(dir / "extracted" / "ir_640x576.png");
+  ASSERT_TRUE(ir);
+  EXPECT_EQ((*s)->ir(), *ir);
+  // SOURCE.md: one IMU block. The device sat on a table: the accelerometer reads gravity, the gyro almost nothing.
+  const std::vector<ImuSample>& imu = (*s)->imu();
+  ASSERT_FALSE(imu.empty());
+  for (const ImuSample& m : imu) {
+    EXPECT_NEAR(m.acc_m_s2.norm(), 9.81, 0.5);
+    EXPECT_LT(m.gyro_rad_s.norm(), 0.1);
+    EXPECT_GT(m.acc_t_ns, 0);
+    EXPECT_GT(m.gyro_t_ns, 0);
+  }
+  auto end = (*s)->Next(set);
+  ASSERT_TRUE(end);
+  EXPECT_FALSE(*end);
+}
+
+TEST(AzureKinect, ImuBlockOfAWrongSizeIsAnError) {
+  std::vector<std::uint8_t> b(41, 0);
+  auto r = ParseAzureKinectImuBlock(b, "x.mkv");
+  ASSERT_FALSE(r);
+  EXPECT_THAT(r.error().message, HasSubstr("x.mkv: IMU block of 41 bytes"));
+  b.resize(80);
+  auto ok = ParseAzureKinectImuBlock(b, "x.mkv");
+  ASSERT_TRUE(ok);
+  EXPECT_EQ(ok->size(), 2u);
+}
+
 TEST(BadInput, TruncatedOrGarbageMkvNamesTheFile) {
   TELEMESH_REQUIRE_DATA(dir, "azure_kinect_1frame_pyk4a");
   if (!AzureKinectMkvSupported()) GTEST_SKIP() << "built without FFmpeg (libavformat-dev)";

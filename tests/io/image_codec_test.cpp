@@ -1,5 +1,6 @@
 #include "telemesh/io/image_codec.hpp"
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -75,7 +76,8 @@ TEST(Png, CorruptInputIsAnErrorNotACrash) {
   for (int i = 16; i < 24; ++i) huge[static_cast<std::size_t>(i)] = 0x3B;
   auto h = DecodePng(huge);
   ASSERT_FALSE(h);
-  EXPECT_EQ(h.error().code, ErrorCode::kCorrupt);
+  EXPECT_EQ(h.error().code, ErrorCode::kOutOfRange);
+  EXPECT_THAT(h.error().message, ::testing::HasSubstr("PNG header says 993737531 x 993737531 pixels"));
   // 8-bit file where depth is expected.
   auto gray8 = *EncodePng(Image<std::uint8_t>(4, 4).view());
   EXPECT_EQ(DecodePngGray16(gray8).error().message, "expected a 16-bit gray PNG, found 1 channel(s) at 8 bits");

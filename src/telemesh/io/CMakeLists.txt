@@ -2,17 +2,26 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
 find_package(liblzf REQUIRED)       # Debian liblzf-dev: PCD binary_compressed
 find_package(TinyGLTF REQUIRED)     # Debian libtinygltf-dev: GLB writer and reader
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)  # Debian libzstd-dev: .depth.zst
 
 # Optional: FFmpeg's demuxer for Azure Kinect .mkv recordings (Debian libavformat-dev, libavcodec-dev).
 pkg_check_modules(FFMPEG QUIET IMPORTED_TARGET libavformat libavcodec libavutil)
 
+# Optional: OpenNI2 devices and .oni recordings (Debian libopenni2-dev).
+pkg_check_modules(OPENNI2 QUIET IMPORTED_TARGET libopenni2)
+
 telemesh_add_stage(io
-  SOURCES file.cpp image_file.cpp jpeg.cpp ply.cpp png.cpp rig_folder.cpp rig_json.cpp
-          azure_kinect.cpp datasets.cpp replay.cpp gltf.cpp info.cpp lidar.cpp obj.cpp pcd.cpp source.cpp trajectory.cpp
+  SOURCES depth_zstd.cpp file.cpp image_file.cpp jpeg.cpp ply.cpp png.cpp rig_folder.cpp rig_json.cpp
+          azure_kinect.cpp datasets.cpp replay.cpp gltf.cpp info.cpp lidar.cpp obj.cpp openni2.cpp pcd.cpp source.cpp trajectory.cpp
   DEPENDS core
-  PRIVATE_LIBS PNG::PNG PkgConfig::TURBOJPEG nlohmann_json::nlohmann_json liblzf::liblzf TinyGLTF::TinyGLTF)
+  PRIVATE_LIBS PNG::PNG PkgConfig::TURBOJPEG nlohmann_json::nlohmann_json liblzf::liblzf TinyGLTF::TinyGLTF PkgConfig::ZSTD)
 if(FFMPEG_FOUND)
   target_compile_definitions(telemesh_io PRIVATE TELEMESH_HAVE_FFMPEG)
   target_link_libraries(telemesh_io PRIVATE PkgConfig::FFMPEG)
   telemesh_add_feature(azure-kinect-mkv)
+endif()
+if(OPENNI2_FOUND)
+  target_compile_definitions(telemesh_io PRIVATE TELEMESH_HAVE_OPENNI2)
+  target_link_libraries(telemesh_io PRIVATE PkgConfig::OPENNI2)
+  telemesh_add_feature(openni2)
 endif()

@@ -124,14 +124,59 @@ Expected<SensorCalibration> ParseAzureKinectCalibration(std::string_view text, i
   return s;
 }
 
+Expected<std::vector<ImuSample>> ParseAzureKinectImuBlock(std::span<const std::uint8_t> bytes,
+                                                         std::string_view source_name) {
+  constexpr std::size_t kSample = 40;
+  if (bytes.empty() || bytes.size() % kSample != 0) {
+    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: IMU block of {} bytes is not a whole number of {}-byte "
+                                                      "samples", source_name, bytes.size(), kSample));
+  }
+  std::vector<ImuSample> out(bytes.size() / kSample);
+  auto u64 = [](const std::uint8_t* p) {
+    std::uint64_t v = 0;
+    for (int i = 7; i >= 0; --i) v = (v << 8) | p[i];
+    return v;
+  };
+  auto f32 = [](const std::uint8_t* p) {
+    float v;
+    std::memcpy(&v, p, 4);  // little-endian, as k4arecorder writes it on x86 and ARM
+    return v;
+  };
+  for (std::size_t k = 0; k < out.size(); ++k) {
+    const std::uint8_t* p = bytes.data() + k * kSample;
+    ImuSample& s = out[k];
+    s.acc_t_ns = static_cast<std::int64_t>(u64(p));
+    s.acc_m_s2 = {f32(p + 8), f32(p + 12), f32(p + 16)};
+    s.gyro_t_ns = static_cast<std::int64_t>(u64(p + 20));
+    s.gyro_rad_s = {f32(p + 28), f32(p + 32), f32(p + 36)};
+  }
+  return out;
+}
+
 #ifndef TELEMESH_HAVE_FFMPEG
+
+struct AzureKinectSource::Impl {
+  Rig rig;
+  Image<std::uint16_t> ir;
+  std::vector<ImuSample> imu;
+};
 
 bool AzureKinectMkvSupported() { return false; }
 
-Expected<OpenedSource> OpenAzureKinectMkv(const std::filesystem::path& path, const SourceOptions&) {
+Expected<std::unique_ptr<AzureKinectSource>> AzureKinectSource::Open(const std::filesystem::path& path,
+                                                                     const SourceOptions&, SourceMeta*) {
   return MakeError(ErrorCode::kUnsupported,
                    fmt::format("{}: Azure Kinect .mkv needs FFmpeg (libavformat-dev), which this build lacks", path.string()));
 }
+AzureKinectSource::AzureKinectSource(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+AzureKinectSource::~AzureKinectSource() = default;
+const Rig& AzureKinectSource::rig() const { return impl_->rig; }
+Expected<bool> AzureKinectSource::Next(FrameSet&) { return false; }
+std::int64_t AzureKinectSource::size() const { return 0; }
+std::string AzureKinectSource::Describe() const { return "Azure Kinect recording (not built)"; }
+bool AzureKinectSource::has_ir() const { return false; }
+const Image<std::uint16_t>& AzureKinectSource::ir() const { return impl_->ir; }
+const std::vector<ImuSample>& AzureKinectSource::imu() const { return impl_->imu; }
 
 #else
 
@@ -153,7 +198,7 @@ std::string AvError(int rc) {
 }
 
 struct Tracks {
-  int color = -1, depth = -1;
+  int color = -1, depth = -1, ir = -1, imu = -1;
   std::string calibration;
 };
 
@@ -171,6 +216,8 @@ Expected<FormatPtr> OpenMkv(const std::filesystem::path& path, Tracks& tracks) {
     const std::string t = title ? title->value : "";
     if (t == "COLOR" && s->codecpar->codec_id == AV_CODEC_ID_MJPEG) tracks.color = static_cast<int>(i);
     if (t == "DEPTH") tracks.depth = static_cast<int>(i);
+    if (t == "IR") tracks.ir = static_cast<int>(i);
+    if (t == "IMU") tracks.imu = static_cast<int>(i);
     if (s->codecpar->codec_type == AVMEDIA_TYPE_ATTACHMENT && file && std::string_view(file->value) == "calibration.json" &&
         s->codecpar->extradata && s->codecpar->extradata_size > 0) {
       tracks.calibration.assign(reinterpret_cast<const char*>(s->codecpar->extradata),
@@ -182,116 +229,149 @@ Expected<FormatPtr> OpenMkv(const std::filesystem::path& path, Tracks& tracks) {
   return f;
 }
 
-class AzureKinectSource final : public FrameSource {
- public:
-  AzureKinectSource(std::filesystem::path path, FormatPtr f, Tracks tracks, Rig rig, std::int64_t frames, bool color)
-      : path_(std::move(path)), f_(std::move(f)), tracks_(tracks), rig_(std::move(rig)), frames_(frames),
-        load_color_(color), pkt_(av_packet_alloc()) {}
-
-  const Rig& rig() const override { return rig_; }
-  std::int64_t size() const override { return frames_; }
-  std::string Describe() const override { return fmt::format("Azure Kinect recording {}, {} captures", path_.string(), frames_); }
-
-  Expected<bool> Next(FrameSet& out) override {
-    // k4arecorder writes the tracks of one capture with the same timestamp: collect packets until the depth of
-    // the next capture begins.
-    while (true) {
-      const int rc = av_read_frame(f_.get(), pkt_.get());
-      if (rc == AVERROR_EOF) break;
-      if (rc < 0) return MakeError(ErrorCode::kCorrupt, fmt::format("{}: {}", path_.string(), AvError(rc)));
-      const AVStream* s = f_->streams[pkt_->stream_index];
-      const std::int64_t t_ns = av_rescale_q(pkt_->pts, s->time_base, AVRational{1, 1'000'000'000});
-      const bool is_depth = pkt_->stream_index == tracks_.depth;
-      if ((pkt_->flags & AV_PKT_FLAG_CORRUPT) && (is_depth || pkt_->stream_index == tracks_.color)) {
-        av_packet_unref(pkt_.get());
-        return MakeError(ErrorCode::kCorrupt, fmt::format("{}: packet at {} ns is corrupt or truncated", path_.string(), t_ns));
-      }
-      const bool is_color = pkt_->stream_index == tracks_.color && load_color_;
-      if (is_depth) {
-        if (have_depth_) {
-          // A new capture began: emit the pending one, keep this depth for the next call.
-          Pending next{std::vector<std::uint8_t>(pkt_->data, pkt_->data + pkt_->size), t_ns};
-          av_packet_unref(pkt_.get());
-          TELEMESH_RETURN_IF_ERROR(Emit(out));
-          depth_ = std::move(next);
-          have_depth_ = true;
-          return true;
-        }
-        depth_ = {std::vector<std::uint8_t>(pkt_->data, pkt_->data + pkt_->size), t_ns};
-        have_depth_ = true;
-      } else if (is_color) {
-        color_ = {std::vector<std::uint8_t>(pkt_->data, pkt_->data + pkt_->size), t_ns};
-        have_color_ = true;
-      }
-      av_packet_unref(pkt_.get());
-    }
-    if (!have_depth_) return false;
-    TELEMESH_RETURN_IF_ERROR(Emit(out));
-    return true;
-  }
-
- private:
-  struct Pending {
-    std::vector<std::uint8_t> bytes;
-    std::int64_t t_ns = 0;
-  };
-
-  Status Emit(FrameSet& out) {
-    const SensorCalibration& cal = rig_.sensors[0];
-    const int w = cal.depth_camera.intrinsics.width, h = cal.depth_camera.intrinsics.height;
-    const std::size_t need = static_cast<std::size_t>(w) * static_cast<std::size_t>(h) * 2;
-    if (depth_.bytes.size() != need) {
-      return MakeError(ErrorCode::kCorrupt, fmt::format("{}: depth packet at {} ns has {} bytes, {} x {} b16g needs {}",
-                                                        path_.string(), depth_.t_ns, depth_.bytes.size(), w, h, need));
-    }
-    out.index = index_++;
-    out.t_ns = depth_.t_ns;
-    out.T_world_rig_gt.reset();
-    out.frames.resize(1);
-    RGBDFrame& f = out.frames[0];
-    f.sensor_id = 0;
-    f.t_capture_ns = depth_.t_ns;
-    f.depth.units_per_m = 1000.0f;
-    f.depth.raw = Image<std::uint16_t>(w, h);
-    for (std::size_t i = 0; i < static_cast<std::size_t>(w) * static_cast<std::size_t>(h); ++i) {
-      // b16g: big-endian 16-bit depth in millimetres.
-      f.depth.raw.data()[i] = static_cast<std::uint16_t>((depth_.bytes[2 * i] << 8) | depth_.bytes[2 * i + 1]);
-    }
-    f.color = ColorImage();
-    f.mask = MaskImage();
-    // Colour of the same capture: the same timestamp within half a frame at 30 Hz.
-    if (have_color_ && std::llabs(color_.t_ns - depth_.t_ns) <= 16'666'667) {
-      auto img = DecodeJpeg(color_.bytes);
-      if (!img) return Unexpected(img.error().WithContext(fmt::format("{}: colour at {} ns", path_.string(), color_.t_ns)));
-      f.color = std::move(*img);
-      const PinholeIntrinsics& ck = cal.color_camera.intrinsics;
-      if (f.color.width() != ck.width || f.color.height() != ck.height) {
-        return MakeError(ErrorCode::kCorrupt, fmt::format("{}: colour is {} x {}, the track says {} x {}", path_.string(),
-                                                          f.color.width(), f.color.height(), ck.width, ck.height));
-      }
-      have_color_ = false;
-    }
-    have_depth_ = false;
-    return {};
-  }
-
-  std::filesystem::path path_;
-  FormatPtr f_;
-  Tracks tracks_;
-  Rig rig_;
-  std::int64_t frames_;
-  bool load_color_;
-  PacketPtr pkt_;
-  Pending depth_, color_;
-  bool have_depth_ = false, have_color_ = false;
-  std::int64_t index_ = 0;
+struct Pending {
+  std::vector<std::uint8_t> bytes;
+  std::int64_t t_ns = 0;
 };
+
+// b16g: big-endian 16-bit pixels, exactly width x height x 2 bytes.
+Status DecodeB16g(const Pending& p, int w, int h, const char* what, const std::filesystem::path& path,
+                  Image<std::uint16_t>& out) {
+  const std::size_t n = static_cast<std::size_t>(w) * static_cast<std::size_t>(h);
+  if (p.bytes.size() != 2 * n) {
+    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: {} packet at {} ns has {} bytes, {} x {} b16g needs {}",
+                                                      path.string(), what, p.t_ns, p.bytes.size(), w, h, 2 * n));
+  }
+  out.Resize(w, h);
+  for (std::size_t i = 0; i < n; ++i) {
+    out.data()[i] = static_cast<std::uint16_t>((p.bytes[2 * i] << 8) | p.bytes[2 * i + 1]);
+  }
+  return {};
+}
 
 }  // namespace
 
+struct AzureKinectSource::Impl {
+  std::filesystem::path path;
+  FormatPtr f;
+  Tracks tracks;
+  Rig rig;
+  std::int64_t frames = 0;
+  bool load_color = true;
+  PacketPtr pkt{av_packet_alloc()};
+  Pending depth, color, ir_bytes;
+  bool have_depth = false, have_color = false, have_ir = false;
+  std::int64_t index = 0;
+  Image<std::uint16_t> ir;
+  std::vector<ImuSample> imu;
+
+  Status Emit(FrameSet& out) {
+    const SensorCalibration& cal = rig.sensors[0];
+    const int w = cal.depth_camera.intrinsics.width, h = cal.depth_camera.intrinsics.height;
+    out.index = index++;
+    out.t_ns = depth.t_ns;
+    out.T_world_rig_gt.reset();
+    out.frames.resize(1);
+    RGBDFrame& fr = out.frames[0];
+    fr.sensor_id = 0;
+    fr.t_capture_ns = depth.t_ns;
+    fr.depth.units_per_m = 1000.0f;
+    TELEMESH_RETURN_IF_ERROR(DecodeB16g(depth, w, h, "depth", path, fr.depth.raw));
+    fr.color = ColorImage();
+    fr.mask = MaskImage();
+    // IR and colour of the same capture: the same timestamp within half a frame at 30 Hz.
+    ir = Image<std::uint16_t>();
+    if (have_ir && std::llabs(ir_bytes.t_ns - depth.t_ns) <= 16'666'667) {
+      TELEMESH_RETURN_IF_ERROR(DecodeB16g(ir_bytes, w, h, "IR", path, ir));
+      have_ir = false;
+    }
+    if (have_color && std::llabs(color.t_ns - depth.t_ns) <= 16'666'667) {
+      auto img = DecodeJpeg(color.bytes);
+      if (!img) return Unexpected(img.error().WithContext(fmt::format("{}: colour at {} ns", path.string(), color.t_ns)));
+      fr.color = std::move(*img);
+      const PinholeIntrinsics& ck = cal.color_camera.intrinsics;
+      if (fr.color.width() != ck.width || fr.color.height() != ck.height) {
+        return MakeError(ErrorCode::kCorrupt, fmt::format("{}: colour is {} x {}, the track says {} x {}", path.string(),
+                                                          fr.color.width(), fr.color.height(), ck.width, ck.height));
+      }
+      have_color = false;
+    }
+    have_depth = false;
+    return {};
+  }
+};
+
+AzureKinectSource::AzureKinectSource(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+AzureKinectSource::~AzureKinectSource() = default;
+const Rig& AzureKinectSource::rig() const { return impl_->rig; }
+std::int64_t AzureKinectSource::size() const { return impl_->frames; }
+std::string AzureKinectSource::Describe() const {
+  return fmt::format("Azure Kinect recording {}, {} captures", impl_->path.string(), impl_->frames);
+}
+bool AzureKinectSource::has_ir() const { return impl_->tracks.ir >= 0; }
+const Image<std::uint16_t>& AzureKinectSource::ir() const { return impl_->ir; }
+const std::vector<ImuSample>& AzureKinectSource::imu() const { return impl_->imu; }
+
+Expected<bool> AzureKinectSource::Next(FrameSet& out) {
+  Impl& m = *impl_;
+  std::vector<ImuSample> imu;  // the samples of this capture, handed over when it is emitted
+  // k4arecorder writes the tracks of one capture with the same timestamp: collect packets until the depth of
+  // the next capture begins.
+  while (true) {
+    const int rc = av_read_frame(m.f.get(), m.pkt.get());
+    if (rc == AVERROR_EOF) break;
+    if (rc < 0) return MakeError(ErrorCode::kCorrupt, fmt::format("{}: {}", m.path.string(), AvError(rc)));
+    const AVPacket& p = *m.pkt;
+    const AVStream* s = m.f->streams[p.stream_index];
+    const std::int64_t t_ns = av_rescale_q(p.pts, s->time_base, AVRational{1, 1'000'000'000});
+    const bool is_depth = p.stream_index == m.tracks.depth;
+    const bool is_color = p.stream_index == m.tracks.color && m.load_color;
+    const bool is_ir = p.stream_index == m.tracks.ir;
+    if ((p.flags & AV_PKT_FLAG_CORRUPT) && (is_depth || is_color || is_ir)) {
+      av_packet_unref(m.pkt.get());
+      return MakeError(ErrorCode::kCorrupt, fmt::format("{}: packet at {} ns is corrupt or truncated", m.path.string(), t_ns));
+    }
+    Pending bytes{std::vector<std::uint8_t>(p.data, p.data + p.size), t_ns};
+    if (p.stream_index == m.tracks.imu) {
+      auto block = ParseAzureKinectImuBlock(bytes.bytes, m.path.string());
+      av_packet_unref(m.pkt.get());
+      if (!block) return Unexpected(std::move(block).error());
+      imu.insert(imu.end(), block->begin(), block->end());
+      continue;
+    }
+    av_packet_unref(m.pkt.get());
+    if (is_depth) {
+      if (m.have_depth) {
+        // A new capture began: emit the pending one, keep this depth for the next call.
+        TELEMESH_RETURN_IF_ERROR(m.Emit(out));
+        m.imu = std::move(imu);
+        m.depth = std::move(bytes);
+        m.have_depth = true;
+        return true;
+      }
+      m.depth = std::move(bytes);
+      m.have_depth = true;
+    } else if (is_color) {
+      m.color = std::move(bytes);
+      m.have_color = true;
+    } else if (is_ir) {
+      m.ir_bytes = std::move(bytes);
+      m.have_ir = true;
+    }
+  }
+  if (!m.have_depth) {
+    m.imu = std::move(imu);
+    return false;
+  }
+  TELEMESH_RETURN_IF_ERROR(m.Emit(out));
+  m.imu = std::move(imu);
+  return true;
+}
+
 bool AzureKinectMkvSupported() { return true; }
 
-Expected<OpenedSource> OpenAzureKinectMkv(const std::filesystem::path& path, const SourceOptions& opt) {
+Expected<std::unique_ptr<AzureKinectSource>> AzureKinectSource::Open(const std::filesystem::path& path,
+                                                                     const SourceOptions& opt, SourceMeta* meta_out) {
   Tracks tracks;
   TELEMESH_ASSIGN_OR_RETURN(FormatPtr f, OpenMkv(path, tracks));
   const AVCodecParameters* dp = f->streams[tracks.depth]->codecpar;
@@ -304,6 +384,7 @@ Expected<OpenedSource> OpenAzureKinectMkv(const std::filesystem::path& path, con
   // Count the captures (depth packets) and their time span with one pass over the packet index.
   SourceMeta meta;
   meta.format = "azure-kinect-mkv";
+  std::int64_t imu_bytes = 0;
   {
     Tracks again;
     TELEMESH_ASSIGN_OR_RETURN(FormatPtr scan, OpenMkv(path, again));
@@ -322,6 +403,7 @@ Expected<OpenedSource> OpenAzureKinectMkv(const std::filesystem::path& path, con
         ++meta.frames;
       }
       if (pkt->stream_index == again.color) meta.has_color = true;
+      if (pkt->stream_index == again.imu) imu_bytes += pkt->size;
       av_packet_unref(pkt.get());
     }
   }
@@ -332,15 +414,26 @@ Expected<OpenedSource> OpenAzureKinectMkv(const std::filesystem::path& path, con
   meta.notes.push_back(fmt::format("depth mode {} x {}, colour {} x {}; intrinsics from the factory calibration "
                                    "(Azure Kinect SDK mode conversion)", dp->width, dp->height, cw, ch));
   meta.notes.push_back("colour is not registered to depth: T_color_depth holds the factory extrinsics");
-  Rig rig;
-  rig.sensors.push_back(cal);
-  TELEMESH_RETURN_IF_ERROR(rig.Validate());
-  OpenedSource out;
-  out.meta = std::move(meta);
-  out.source = std::make_unique<AzureKinectSource>(path, std::move(f), tracks, std::move(rig), out.meta.frames, opt.load_color);
-  return out;
+  meta.notes.push_back(fmt::format("IR track: {}; IMU track: {}", tracks.ir >= 0 ? "yes (16-bit)" : "no",
+                                   tracks.imu >= 0 ? fmt::format("{} samples", imu_bytes / 40) : "no"));
+  auto impl = std::make_unique<Impl>();
+  impl->path = path;
+  impl->f = std::move(f);
+  impl->tracks = tracks;
+  impl->rig.sensors.push_back(cal);
+  TELEMESH_RETURN_IF_ERROR(impl->rig.Validate());
+  impl->frames = meta.frames;
+  impl->load_color = opt.load_color;
+  if (meta_out) *meta_out = std::move(meta);
+  return std::unique_ptr<AzureKinectSource>(new AzureKinectSource(std::move(impl)));
 }
 
 #endif
+
+Expected<OpenedSource> OpenAzureKinectMkv(const std::filesystem::path& path, const SourceOptions& options) {
+  OpenedSource out;
+  TELEMESH_ASSIGN_OR_RETURN(out.source, AzureKinectSource::Open(path, options, &out.meta));
+  return out;
+}
 
 }  // namespace telemesh::io

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "telemesh/io/azure_kinect.hpp"
+#include "telemesh/io/depth_zstd.hpp"
 #include "telemesh/io/datasets.hpp"
 #include "telemesh/io/file.hpp"
 #include "telemesh/io/image_codec.hpp"
@@ -221,6 +222,22 @@ Expected<PathInfo> DescribeFile(const fs::path& path, const DescribeOptions& opt
     info.width = img.width();
     info.height = img.height();
     info.bit_depth = 8;
+    return info;
+  }
+  if (ext == ".oni") return DescribeSource(path, opt);  // errors clearly without OpenNI2 in the build
+  if (name.ends_with(".depth.zst")) {
+    DepthZstdHeader hd;
+    TELEMESH_ASSIGN_OR_RETURN(Image<std::uint16_t> depth, ReadDepthZstd(path, &hd));
+    info.kind = "depth_image";
+    info.format = "depth-zstd";
+    info.width = depth.width();
+    info.height = depth.height();
+    info.bit_depth = 16;
+    DepthAccumulator acc;
+    acc.Add(DepthImage{std::move(depth), hd.units_per_m});
+    info.depth = acc.Stats();
+    info.notes.push_back(fmt::format("depth scale {} units/m{}", hd.units_per_m,
+                                     hd.predicted ? ", median-predicted" : ""));
     return info;
   }
   if (ext == ".mkv") {

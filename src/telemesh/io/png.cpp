@@ -71,6 +71,19 @@ Expected<DecodedPng> DecodePngImpl(std::span<const std::uint8_t> bytes, Image<st
   if (bytes.size() < 8 || png_sig_cmp(bytes.data(), 0, 8) != 0) {
     return MakeError(ErrorCode::kCorrupt, "not a PNG file (bad signature)");
   }
+  // Name an absurd size before libpng refuses it with a generic message: IHDR is the first chunk, its width and
+  // height the big-endian words at bytes 16 and 20.
+  if (bytes.size() >= 24 && std::memcmp(bytes.data() + 12, "IHDR", 4) == 0) {
+    auto be32 = [&](std::size_t o) {
+      return (std::uint32_t{bytes[o]} << 24) | (std::uint32_t{bytes[o + 1]} << 16) |
+             (std::uint32_t{bytes[o + 2]} << 8) | std::uint32_t{bytes[o + 3]};
+    };
+    const std::uint32_t hw = be32(16), hh = be32(20);
+    if (hw > (1u << 16) || hh > (1u << 16)) {
+      return MakeError(ErrorCode::kOutOfRange,
+                       fmt::format("PNG header says {} x {} pixels, more than 65536 per side", hw, hh));
+    }
+  }
   ReadState state{bytes.data(), bytes.size(), 0, {0}};
   png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, &state, ErrorCallback, WarningCallback);
   if (!png) return MakeError(ErrorCode::kInternal, "libpng could not start");

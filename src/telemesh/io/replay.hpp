@@ -20,7 +20,7 @@ struct RecordStats {
 };
 
 // Reads `source` to its end (or `max_frame_sets`, -1 = all) and writes every frame set into a rig folder at `dir`.
-// Ground-truth poses are not part of the rig folder and are dropped.
+// Ground-truth poses (FrameSet::T_world_rig_gt) go to the folder's groundtruth.txt.
 Expected<RecordStats> RecordToRigFolder(FrameSource& source, const std::filesystem::path& dir,
                                         const RigFolderWriteOptions& options = {}, std::int64_t max_frame_sets = -1);
 

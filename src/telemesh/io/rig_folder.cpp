@@ -6,9 +6,11 @@
 
 #include <fmt/format.h>
 
+#include "telemesh/io/depth_zstd.hpp"
 #include "telemesh/io/file.hpp"
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/rig_json.hpp"
+#include "telemesh/io/trajectory.hpp"
 
 namespace telemesh::io {
 namespace fs = std::filesystem;
@@ -39,6 +41,8 @@ bool ParseInt(std::string_view s, T& out) {
   return r.ec == std::errc() && r.ptr == s.data() + s.size();
 }
 
+bool IsZstdDepth(std::string_view p) { return p.ends_with(".zst"); }
+
 bool SafeRelativePath(std::string_view p) {
   if (p.empty() || p.front() == '/') return false;
   return p.find("..") == std::string_view::npos;
@@ -54,6 +58,10 @@ Expected<RigFolderWriter> RigFolderWriter::Create(const fs::path& dir, const Rig
   if (options.color_extension != ".jpg" && options.color_extension != ".png") {
     return MakeError(ErrorCode::kInvalidArgument,
                      fmt::format("colour extension '{}' is not .jpg or .png", options.color_extension));
+  }
+  if (options.depth_format != "png" && options.depth_format != "zstd") {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("depth format '{}' is not png or zstd", options.depth_format));
   }
   std::error_code ec;
   fs::create_directories(dir, ec);
@@ -72,8 +80,10 @@ Expected<RigFolderWriter> RigFolderWriter::Create(const fs::path& dir, const Rig
 }
 
 RigFolderWriter::RigFolderWriter(RigFolderWriter&& o) noexcept
-    : dir_(std::move(o.dir_)), rig_(std::move(o.rig_)), options_(std::move(o.options_)), index_(o.index_) {
+    : dir_(std::move(o.dir_)), rig_(std::move(o.rig_)), options_(std::move(o.options_)), index_(o.index_),
+      gt_(o.gt_), image_bytes_(o.image_bytes_) {
   o.index_ = nullptr;
+  o.gt_ = nullptr;
 }
 
 RigFolderWriter& RigFolderWriter::operator=(RigFolderWriter&& o) noexcept {
@@ -83,12 +93,21 @@ RigFolderWriter& RigFolderWriter::operator=(RigFolderWriter&& o) noexcept {
     rig_ = std::move(o.rig_);
     options_ = std::move(o.options_);
     index_ = o.index_;
+    gt_ = o.gt_;
+    image_bytes_ = o.image_bytes_;
     o.index_ = nullptr;
+    o.gt_ = nullptr;
   }
   return *this;
 }
 
 RigFolderWriter::~RigFolderWriter() { (void)Close(); }
+
+void RigFolderWriter::Count(const fs::path& file) {
+  std::error_code ec;
+  const std::uintmax_t n = fs::file_size(file, ec);
+  if (!ec) image_bytes_ += n;
+}
 
 Status RigFolderWriter::Write(std::int64_t frame_index, const RGBDFrame& frame) {
   if (!index_) return MakeError(ErrorCode::kInvalidArgument, fmt::format("{}: writer is closed", dir_.string()));
@@ -99,16 +118,28 @@ Status RigFolderWriter::Write(std::int64_t frame_index, const RGBDFrame& frame) 
   }
   if (frame_index < 0) return MakeError(ErrorCode::kInvalidArgument, fmt::format("frame index {} < 0", frame_index));
   const std::string& name = rig_.sensors[frame.sensor_id].name;
-  const std::string depth = ImagePath(name, "depth", frame_index, ".png");
-  TELEMESH_RETURN_IF_ERROR(WriteDepthPng(dir_ / depth, frame.depth.raw.view(), options_.png_level));
+  std::string depth;
+  if (options_.depth_format == "zstd") {
+    depth = ImagePath(name, "depth", frame_index, ".depth.zst");
+    DepthZstdOptions zo;
+    zo.level = options_.zstd_level;
+    TELEMESH_RETURN_IF_ERROR(
+        WriteDepthZstd(dir_ / depth, frame.depth.raw.view(), rig_.sensors[frame.sensor_id].depth_units_per_m, zo));
+  } else {
+    depth = ImagePath(name, "depth", frame_index, ".png");
+    TELEMESH_RETURN_IF_ERROR(WriteDepthPng(dir_ / depth, frame.depth.raw.view(), options_.png_level));
+  }
+  Count(dir_ / depth);
   std::string color, mask;
   if (!frame.color.empty()) {
     color = ImagePath(name, "color", frame_index, options_.color_extension);
     TELEMESH_RETURN_IF_ERROR(WriteColorImage(dir_ / color, frame.color.view(), options_.jpeg_quality));
+    Count(dir_ / color);
   }
   if (!frame.mask.empty()) {
     mask = ImagePath(name, "mask", frame_index, ".png");
     TELEMESH_RETURN_IF_ERROR(WriteMaskPng(dir_ / mask, frame.mask.view(), options_.png_level));
+    Count(dir_ / mask);
   }
   std::fprintf(index_, "%lld,%u,%lld,%s,%s,%s\n", static_cast<long long>(frame_index), frame.sensor_id,
                static_cast<long long>(frame.t_capture_ns), depth.c_str(), color.c_str(), mask.c_str());
@@ -120,12 +151,32 @@ Status RigFolderWriter::Write(std::int64_t frame_index, const RGBDFrame& frame) 
 
 Status RigFolderWriter::Write(const FrameSet& set) {
   for (const RGBDFrame& f : set.frames) TELEMESH_RETURN_IF_ERROR(Write(set.index, f));
+  if (!set.T_world_rig_gt || set.frames.empty()) return {};
+  // The reader keys poses by the frame set's time, which is that of its lowest sensor id.
+  const RGBDFrame* first = &set.frames.front();
+  for (const RGBDFrame& f : set.frames) {
+    if (f.sensor_id < first->sensor_id) first = &f;
+  }
+  std::string text = FormatTumTrajectory({TimedPose{first->t_capture_ns, *set.T_world_rig_gt}});
+  if (!gt_) {
+    const fs::path path = dir_ / "groundtruth.txt";
+    gt_ = std::fopen(path.c_str(), "wb");
+    if (!gt_) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot create", path.string()));
+  } else {
+    text.erase(0, text.find('\n') + 1);  // the comment line once, at the top
+  }
+  if (std::fputs(text.c_str(), gt_) < 0 || std::fflush(gt_) != 0) {
+    return MakeError(ErrorCode::kIo, fmt::format("{}: cannot append to groundtruth.txt", dir_.string()));
+  }
   return {};
 }
 
 Status RigFolderWriter::Close() {
+  bool ok = true;
+  if (gt_) ok = std::fclose(gt_) == 0;
+  gt_ = nullptr;
   if (!index_) return {};
-  const bool ok = std::fclose(index_) == 0;
+  ok = std::fclose(index_) == 0 && ok;
   index_ = nullptr;
   if (!ok) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot close frames.csv", dir_.string()));
   return {};
@@ -189,6 +240,22 @@ Expected<std::unique_ptr<RigFolderSource>> RigFolderSource::Open(const fs::path&
     }
     src->frame_starts_.push_back(i);
   }
+  // Ground truth (optional): one pose per frame set, matched by the set's time exactly (the writer's 9 decimals
+  // are nanoseconds).
+  const fs::path gt_path = dir / "groundtruth.txt";
+  src->gt_.assign(src->frame_starts_.size(), std::nullopt);
+  if (IsFile(gt_path)) {
+    TELEMESH_ASSIGN_OR_RETURN(std::vector<TimedPose> poses, ReadTumTrajectory(gt_path));
+    for (std::size_t k = 0; k < src->frame_starts_.size(); ++k) {
+      const std::int64_t t = src->entries_[src->frame_starts_[k]].t_capture_ns;
+      auto it = std::lower_bound(poses.begin(), poses.end(), t,
+                                 [](const TimedPose& p, std::int64_t v) { return p.t_ns < v; });
+      if (it != poses.end() && it->t_ns == t) {
+        src->gt_[k] = it->T_world_cam;
+        ++src->gt_frames_;
+      }
+    }
+  }
   return src;
 }
 
@@ -201,14 +268,24 @@ Status RigFolderSource::Read(std::size_t i, FrameSet& out) const {
   out.frames.resize(end - begin);
   out.index = entries_[begin].frame_index;
   out.t_ns = entries_[begin].t_capture_ns;
-  out.T_world_rig_gt.reset();
+  out.T_world_rig_gt = gt_[i];
   for (std::size_t k = begin; k < end; ++k) {
     const RigFolderEntry& e = entries_[k];
     RGBDFrame& f = out.frames[k - begin];
     const SensorCalibration& cal = rig_.sensors[e.sensor_id];
     f.sensor_id = e.sensor_id;
     f.t_capture_ns = e.t_capture_ns;
-    TELEMESH_ASSIGN_OR_RETURN(f.depth.raw, ReadDepthPng(dir_ / e.depth));
+    if (IsZstdDepth(e.depth)) {
+      DepthZstdHeader hd;
+      TELEMESH_ASSIGN_OR_RETURN(f.depth.raw, ReadDepthZstd(dir_ / e.depth, &hd));
+      if (hd.units_per_m != cal.depth_units_per_m) {
+        return MakeError(ErrorCode::kCorrupt,
+                         fmt::format("{}: depth scale {} units/m but rig.json says {} for sensor {}",
+                                     (dir_ / e.depth).string(), hd.units_per_m, cal.depth_units_per_m, cal.name));
+      }
+    } else {
+      TELEMESH_ASSIGN_OR_RETURN(f.depth.raw, ReadDepthPng(dir_ / e.depth));
+    }
     f.depth.units_per_m = cal.depth_units_per_m;
     const PinholeIntrinsics& dk = cal.depth_camera.intrinsics;
     if (f.depth.width() != dk.width || f.depth.height() != dk.height) {

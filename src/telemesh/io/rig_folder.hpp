@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -15,13 +16,16 @@
 namespace telemesh::io {
 
 struct RigFolderWriteOptions {
+  std::string depth_format = "png";      // "png" (16-bit gray PNG) or "zstd" (.depth.zst, io/depth_zstd.hpp)
   std::string color_extension = ".jpg";  // ".jpg" or ".png"
   int jpeg_quality = 90;
   int png_level = 1;                     // zlib level for depth and masks (1: fast enough for live recording)
+  int zstd_level = 3;                    // with depth_format "zstd"
 };
 
 // Writes frames into a rig folder. Create() writes rig.json at once; each Write() writes the images of one frame
-// and appends its line to frames.csv (flushed, so a crash loses at most the frame being written).
+// and appends its line to frames.csv (flushed, so a crash loses at most the frame being written). A frame set with
+// a ground-truth pose also appends it to groundtruth.txt (TUM: the set's time, T_world_rig).
 class RigFolderWriter {
  public:
   static Expected<RigFolderWriter> Create(const std::filesystem::path& dir, const Rig& rig,
@@ -32,17 +36,23 @@ class RigFolderWriter {
 
   // Writes frame `frame_index` of sensor frame.sensor_id (depth, colour if present, mask if present).
   Status Write(std::int64_t frame_index, const RGBDFrame& frame);
+  // Writes every frame of the set at set.index, and its T_world_rig_gt if it has one.
   Status Write(const FrameSet& set);
   // Flushes and closes frames.csv.
   Status Close();
   const std::filesystem::path& dir() const { return dir_; }
+  // Bytes of the image files written so far (not rig.json, frames.csv or groundtruth.txt).
+  std::uint64_t image_bytes() const { return image_bytes_; }
 
  private:
   RigFolderWriter() = default;
+  void Count(const std::filesystem::path& file);
   std::filesystem::path dir_;
   Rig rig_;
   RigFolderWriteOptions options_;
   std::FILE* index_ = nullptr;
+  std::FILE* gt_ = nullptr;  // groundtruth.txt, opened at the first pose
+  std::uint64_t image_bytes_ = 0;
 };
 
 // One line of frames.csv.
@@ -68,11 +78,15 @@ class RigFolderSource final : public FrameSource {
   Status Read(std::size_t i, FrameSet& out) const;
   const std::vector<RigFolderEntry>& entries() const { return entries_; }
   const std::filesystem::path& dir() const { return dir_; }
+  // Frame sets that have a pose in groundtruth.txt (0 without the file).
+  std::int64_t frames_with_ground_truth() const { return gt_frames_; }
 
  private:
   std::filesystem::path dir_;
   Rig rig_;
-  std::vector<RigFolderEntry> entries_;     // sorted by (frame_index, sensor_id)
+  std::vector<RigFolderEntry> entries_;
+  std::vector<std::optional<Transform3d>> gt_;  // per frame set, from groundtruth.txt
+  std::int64_t gt_frames_ = 0;
   std::vector<std::size_t> frame_starts_;   // index into entries_ of each frame set's first entry
   std::size_t next_ = 0;
 };

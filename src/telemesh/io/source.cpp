@@ -7,6 +7,7 @@
 
 #include "telemesh/io/azure_kinect.hpp"
 #include "telemesh/io/datasets.hpp"
+#include "telemesh/io/openni2.hpp"
 #include "telemesh/io/pcd.hpp"
 #include "telemesh/io/rig_folder.hpp"
 
@@ -33,9 +34,7 @@ Expected<Detected> Detect(const fs::path& path, int depth) {
     const std::string name = Lower(path.filename().string());
     if (name.ends_with(".pcd")) return Detected{"pcd-organized", path};
     if (name.ends_with(".mkv")) return Detected{"azure-kinect-mkv", path};
-    if (name.ends_with(".oni")) {
-      return MakeError(ErrorCode::kUnsupported, fmt::format("{}: OpenNI2 .oni recordings are not supported by this build", path.string()));
-    }
+    if (name.ends_with(".oni")) return Detected{"openni2", path};
     return MakeError(ErrorCode::kUnsupported, fmt::format("{}: not an RGB-D source (no known format for this file)", path.string()));
   }
   if (IsFile(path / "rig.json") && IsFile(path / "frames.csv")) return Detected{"rig-folder", path};
@@ -72,6 +71,8 @@ SourceMeta RigFolderMeta(const RigFolderSource& src) {
   SourceMeta m;
   m.format = "rig-folder";
   m.frames = src.size();
+  m.frames_with_ground_truth = src.frames_with_ground_truth();
+  m.has_ground_truth = m.frames_with_ground_truth > 0;
   bool first = true;
   for (const RigFolderEntry& e : src.entries()) {
     if (!e.color.empty()) m.has_color = true;
@@ -99,6 +100,7 @@ Expected<OpenedSource> OpenDetected(const Detected& d, const SourceOptions& opti
   if (f == "redwood") return OpenRedwoodFolder(d.path, options);
   if (f == "opencv-xml") return OpenOpenCvXmlFolder(d.path, options);
   if (f == "azure-kinect-mkv") return OpenAzureKinectMkv(d.path, options);
+  if (f == "openni2") return OpenOpenNi2(d.path.string(), true, options);
   return OpenOrganizedPcd(d.path, options);
 }
 
@@ -107,16 +109,24 @@ Expected<OpenedSource> OpenDetected(const Detected& d, const SourceOptions& opti
 const std::vector<std::string>& SourceFormats() {
   static const std::vector<std::string> formats = {"rig-folder", "tum",        "icl-nuim", "icl-nuim-poses",
                                                    "7scenes",    "redwood",    "opencv-xml", "pcd-organized",
-                                                   "azure-kinect-mkv"};
+                                                   "azure-kinect-mkv", "openni2"};
   return formats;
 }
 
+// "openni2://[URI]" names a live device, "oni://FILE" a recording.
+constexpr std::string_view kOpenNi2Url = "openni2://", kOniUrl = "oni://";
+
 Expected<std::string> DetectSourceFormat(const fs::path& path) {
+  const std::string p = path.string();
+  if (p.starts_with(kOpenNi2Url) || p.starts_with(kOniUrl)) return std::string("openni2");
   TELEMESH_ASSIGN_OR_RETURN(Detected d, Detect(path, 0));
   return d.format;
 }
 
 Expected<OpenedSource> OpenSourceWithMeta(const fs::path& path, const SourceOptions& options) {
+  const std::string p = path.string();
+  if (p.starts_with(kOpenNi2Url)) return OpenOpenNi2(p.substr(kOpenNi2Url.size()), false, options);
+  if (p.starts_with(kOniUrl)) return OpenOpenNi2(p.substr(kOniUrl.size()), true, options);
   Detected d{options.format, path};
   if (d.format.empty()) {
     TELEMESH_ASSIGN_OR_RETURN(d, Detect(path, 0));
