@@ -19,7 +19,7 @@ namespace telemesh::io {
 inline constexpr std::size_t kDepthZstdHeaderBytes = 20;
 
 struct DepthZstdOptions {
-  int level = 3;        // zstd level 1-19 (3: zstd's default, fast enough for live recording)
+  int level = 1;        // zstd level 1-19 (1: as small as 3 on sensor depth here, and faster)
   bool predict = true;  // value table + median prediction of ranks + byte planes before zstd
 };
 

@@ -31,12 +31,19 @@ Expected<OpenedSource> OpenOpenNi2(const std::string& uri, bool is_file, const S
 
 namespace {
 
+// OpenNI2's last error, without the tabs and newlines it wraps around it.
+std::string OniError() {
+  std::string e = openni::OpenNI::getExtendedError();
+  const auto b = e.find_first_not_of(" \t\r\n");
+  const auto l = e.find_last_not_of(" \t\r\n");
+  return b == std::string::npos ? std::string("no details") : e.substr(b, l - b + 1);
+}
+
 // OpenNI2 keeps process-wide state: initialize once, never shut down while a source may live.
 Status InitOnce() {
   static const openni::Status rc = openni::OpenNI::initialize();
   if (rc != openni::STATUS_OK) {
-    return MakeError(ErrorCode::kIo, fmt::format("openni2: cannot initialize: {}",
-                                                 openni::OpenNI::getExtendedError()));
+    return MakeError(ErrorCode::kIo, fmt::format("openni2: cannot initialize: {}", OniError()));
   }
   return {};
 }
@@ -67,7 +74,7 @@ class OpenNi2Source final : public FrameSource {
     TELEMESH_RETURN_IF_ERROR(InitOnce());
     const char* uri = is_file_ || !name_.empty() ? name_.c_str() : openni::ANY_DEVICE;
     if (device_.open(uri) != openni::STATUS_OK) {
-      const std::string why = openni::OpenNI::getExtendedError();
+      const std::string why = OniError();
       if (is_file_) {
         return MakeError(
             ErrorCode::kCorrupt,
@@ -79,8 +86,7 @@ class OpenNi2Source final : public FrameSource {
     }
     if (depth_.create(device_, openni::SENSOR_DEPTH) != openni::STATUS_OK) {
       return MakeError(ErrorCode::kUnsupported,
-                       fmt::format("{}: openni2: no depth stream: {}", Label(),
-                                   openni::OpenNI::getExtendedError()));
+                       fmt::format("{}: openni2: no depth stream: {}", Label(), OniError()));
     }
     has_color_ = device_.hasSensor(openni::SENSOR_COLOR) &&
                  color_.create(device_, openni::SENSOR_COLOR) == openni::STATUS_OK;
@@ -97,7 +103,7 @@ class OpenNi2Source final : public FrameSource {
     if (depth_.start() != openni::STATUS_OK ||
         (has_color_ && color_.start() != openni::STATUS_OK)) {
       return MakeError(ErrorCode::kIo, fmt::format("{}: openni2: cannot start the streams: {}",
-                                                   Label(), openni::OpenNI::getExtendedError()));
+                                                   Label(), OniError()));
     }
     const openni::VideoMode dm = depth_.getVideoMode();
     SensorCalibration s;
@@ -132,7 +138,7 @@ class OpenNi2Source final : public FrameSource {
     if (depth_.readFrame(&d) != openni::STATUS_OK || !d.isValid()) {
       if (is_file_) return false;
       return MakeError(ErrorCode::kIo, fmt::format("{}: openni2: cannot read a depth frame: {}",
-                                                   Label(), openni::OpenNI::getExtendedError()));
+                                                   Label(), OniError()));
     }
     const SensorCalibration& cal = rig_.sensors[0];
     const int w = d.getWidth(), h = d.getHeight();

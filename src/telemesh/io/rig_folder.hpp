@@ -20,7 +20,7 @@ struct RigFolderWriteOptions {
   std::string color_extension = ".jpg";  // ".jpg" or ".png"
   int jpeg_quality = 90;
   int png_level = 1;                     // zlib level for depth and masks (1: fast enough for live recording)
-  int zstd_level = 3;                    // with depth_format "zstd"
+  int zstd_level = 1;                    // with depth_format "zstd"
 };
 
 // Writes frames into a rig folder. Create() writes rig.json at once; each Write() writes the images of one frame
