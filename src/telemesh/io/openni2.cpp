@@ -97,7 +97,7 @@ class OpenNi2Source final : public FrameSource {
     }
     if (openni::PlaybackControl* pc = device_.getPlaybackControl()) {
       pc->setRepeatEnabled(false);
-      pc->setSpeed(-1.0f);  // as fast as we read; ReplaySource paces it when asked
+      pc->setSpeed(-1.0f);  // "manual": one frame per read, none dropped; ReplaySource paces it
       frames_ = pc->getNumberOfFrames(depth_);
     }
     if (depth_.start() != openni::STATUS_OK ||
