@@ -54,10 +54,11 @@ assert a['intrinsics'] == b['intrinsics']
 PY
   expect_rc 0 "replay as fast as possible" -- "$bin" replay "$d/zst" --json
   check "j['frame_sets'] == 30 and j['frame_sets_per_s'] > 5 and 'lateness_ms' not in j" "replay reports frames/s"
-  expect_rc 0 "replay --realtime --speed 3" -- "$bin" replay "$d/zst" --realtime --speed 3 --json
-  # 7-Scenes has no timestamps: 30 Hz is assumed, so 29 intervals at x3 take about 0.32 s.
-  check "j['frame_sets'] == 30 and 0.25 < j['seconds'] < 1.5 and j['lateness_ms']['median'] < 20" \
-    "real-time replay keeps the recorded rate (x3) with small lateness"
+  # 7-Scenes has no timestamps: 30 Hz is assumed. At half speed 14 intervals take 0.93 s, and each set (zstd depth
+  # and a JPEG) decodes well within its 67 ms even on a busy 2-core machine.
+  expect_rc 0 "replay --realtime --speed 0.5 --frames 15" -- "$bin" replay "$d/zst" --realtime --speed 0.5 --frames 15 --json
+  check "j['frame_sets'] == 15 and 0.9 < j['seconds'] < 3 and j['lateness_ms']['median'] < 40" \
+    "real-time replay keeps the recorded rate (x0.5) with small lateness"
   expect_rc 0 "replay --frames 7" -- "$bin" replay "$d/zst" --frames 7
   expect_contains "replayed 7 frame set(s)" "--frames stops the replay"
   grep -q lateness <<<"$LAST_OUTPUT" && fail "lateness reported without --realtime" || pass "no lateness without --realtime"

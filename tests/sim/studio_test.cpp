@@ -57,9 +57,9 @@ TEST(Studio, SameSeedGivesByteIdenticalOutputForAnyThreadCount) {
     if (Bytes(e.path()) != Bytes(c.path() / rel)) ++differ_from_other_seed;
     ++files;
   }
-  // rig.json, frames.csv, gt/{rig.json,studio.json,poses.csv}, 2 cameras x 2 frames x (depth, colour, mask, gt
-  // depth, gt body index), 2 meshes.
-  EXPECT_EQ(files, 5u + 2 * 2 * 5 + 2);
+  // rig.json, frames.csv, groundtruth.txt, gt/{rig.json,studio.json,poses.csv}, 2 cameras x 2 frames x (depth,
+  // colour, mask, gt depth, gt body index), 2 meshes.
+  EXPECT_EQ(files, 6u + 2 * 2 * 5 + 2);
   EXPECT_GT(differ_from_other_seed, 10u);
 }
 
