@@ -29,6 +29,18 @@ expect_rc 0 "info on the simulator recording" -- "$bin" info "$d/sim" --json --d
 check "j['format'] == 'rig-folder' and j['has_ground_truth'] and j['frames_with_ground_truth'] == 4" \
   "the simulator's ground-truth poses are kept (groundtruth.txt)"
 
+mkv=$data/azure_kinect_1frame_pyk4a/recording.mkv
+if [[ -f "$mkv" ]] && "$bin" --version | grep -q azure-kinect-mkv; then
+  expect_rc 0 "record the Azure Kinect .mkv" -- "$bin" record "$mkv" --out "$d/mkv" --depth zstd --json
+  check "j['frame_sets'] == 1 and j['bad_frames'] == []" "its one capture is recorded"
+  expect_rc 0 "info on the .mkv recording" -- "$bin" info "$d/mkv" --json --depth-frames 1
+  # SOURCE.md: depth 165-3690 mm, 76 % valid; colour 1280 x 720.
+  check "abs(j['depth_range']['min_m'] - 0.165) < 1e-9 and abs(j['depth_range']['max_m'] - 3.69) < 1e-9 and j['sensors'][0]['color']['width'] == 1280" \
+    "the recording keeps the capture's depth and the colour size"
+else
+  echo "skip .mkv recording: no sample or no FFmpeg in this build"
+fi
+
 if [[ -d "$seven" ]]; then
   expect_rc 0 "record 7-Scenes, 30 frames, zstd depth" -- "$bin" record "$seven" --out "$d/zst" --frames 30 --depth zstd --json
   check "j['frame_sets'] == 30 and j['depth_format'] == 'zstd' and j['mb_per_s'] > 0" "30 frames recorded with MB/s"
