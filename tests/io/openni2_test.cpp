@@ -8,6 +8,13 @@
 #include "telemesh/io/openni2.hpp"
 #include "telemesh/io/source.hpp"
 
+// OpenNI2's device drivers (loaded by OpenNI::initialize) keep small allocations from device
+// enumeration until the process ends; they are not telemesh's, so LeakSanitizer (the ASan pass of
+// scripts/test) is told to ignore them.
+extern "C" const char* __lsan_default_suppressions() {
+  return "leak:libPS1080\nleak:libPSLink\nleak:libOpenNI2\nleak:libOniFile\nleak:libDummyDevice\n";
+}
+
 namespace telemesh::io {
 namespace {
 using ::testing::HasSubstr;

@@ -39,7 +39,8 @@ std::string OniError() {
   return b == std::string::npos ? std::string("no details") : e.substr(b, l - b + 1);
 }
 
-// OpenNI2 keeps process-wide state: initialize once, never shut down while a source may live.
+// OpenNI2 keeps process-wide state: initialize once, never shut down (shutting down unloads the
+// drivers, which keep what they allocated while enumerating devices until the process ends).
 Status InitOnce() {
   static const openni::Status rc = openni::OpenNI::initialize();
   if (rc != openni::STATUS_OK) {
