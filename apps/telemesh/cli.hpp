@@ -53,6 +53,8 @@ void RegisterBench(CLI::App& app);
 void RegisterEval(CLI::App& app);
 void RegisterReconstruct(CLI::App& app);
 void RegisterCalibrate(CLI::App& app);
+void RegisterRecord(CLI::App& app);
+void RegisterReplay(CLI::App& app);
 // The subcommands not built yet (cmd_not_built.cpp).
 void RegisterNotBuilt(CLI::App& app);
 

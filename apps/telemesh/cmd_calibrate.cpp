@@ -7,10 +7,10 @@
 #include <spdlog/spdlog.h>
 
 #include "cli.hpp"
+#include "open_source.hpp"
 #include "telemesh/io/rig_json.hpp"
 #include "telemesh/io/source.hpp"
 #include "telemesh/registration/rig_calibration.hpp"
-#include "telemesh/sim/sim_source.hpp"
 
 namespace telemesh::app {
 namespace {
@@ -22,10 +22,9 @@ struct CalibrateArgs {
 };
 
 Expected<std::unique_ptr<FrameSource>> Open(const std::string& spec) {
-  if (spec.rfind("sim://", 0) == 0) return sim::OpenSimSource(spec, Pool());
   io::SourceOptions so;
   so.load_color = false;
-  return io::OpenSource(spec, so);
+  return OpenAnySource(spec, Pool(), so);
 }
 
 // Pose of camera i relative to the reference camera.

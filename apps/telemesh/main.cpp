@@ -97,6 +97,8 @@ int main(int argc, char** argv) {
   RegisterEval(app);
   RegisterReconstruct(app);
   RegisterCalibrate(app);
+  RegisterRecord(app);
+  RegisterReplay(app);
   RegisterNotBuilt(app);
 
   try {
