@@ -163,10 +163,9 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
   const Eigen::Vector3f t = T_world_cam.t.cast<float>();
   const float to_m = 1.0f / depth.units_per_m;
   const bool normals = config_.method == SurfaceMethod::kHoppe;
+  const PinholeF kf = PinholeF::From(k);
   const auto point = [&](int x, int y, std::uint16_t d) {
-    const float z = static_cast<float>(d) * to_m;
-    return Eigen::Vector3f(static_cast<float>((x - k.cx) / k.fx) * z,
-                           static_cast<float>((y - k.cy) / k.fy) * z, z);
+    return kf.Unproject(static_cast<float>(x), static_cast<float>(y), static_cast<float>(d) * to_m);
   };
   const auto valid = [&](int x, int y) {
     return x >= 0 && y >= 0 && x < w && y < h && depth.raw(x, y) != 0 &&

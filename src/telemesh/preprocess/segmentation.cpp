@@ -11,8 +11,8 @@
 namespace telemesh::preprocess {
 namespace {
 
-Eigen::Vector3f BackProject(const PinholeIntrinsics& k, int x, int y, float z) {
-  return {static_cast<float>((x - k.cx) / k.fx) * z, static_cast<float>((y - k.cy) / k.fy) * z, z};
+Eigen::Vector3f BackProject(const PinholeF& k, int x, int y, float z) {
+  return k.Unproject(static_cast<float>(x), static_cast<float>(y), z);
 }
 
 void EnsureMask(const DepthImage& depth, MaskImage& mask, std::uint8_t fill) {
@@ -105,8 +105,9 @@ std::pair<float, float> BackgroundModel::At(int x, int y) const {
   return {mean_[i] / units_per_m_, sigma / units_per_m_};
 }
 
-Expected<Plane> FitFloorPlane(const DepthImage& depth, const PinholeIntrinsics& k,
+Expected<Plane> FitFloorPlane(const DepthImage& depth, const PinholeIntrinsics& intrinsics,
                               const MaskImage& mask, const FloorConfig& config) {
+  const PinholeF k = PinholeF::From(intrinsics);
   std::vector<Eigen::Vector3f> pts;
   const int stride = std::max(1, config.sample_stride);
   const bool masked = !mask.empty();
@@ -179,8 +180,9 @@ Expected<Plane> FitFloorPlane(const DepthImage& depth, const PinholeIntrinsics& 
   return Plane{normal, d};
 }
 
-std::int64_t RemovePlane(const DepthImage& depth, const PinholeIntrinsics& k, const Plane& plane,
-                         float inlier_m, MaskImage& mask) {
+std::int64_t RemovePlane(const DepthImage& depth, const PinholeIntrinsics& intrinsics,
+                         const Plane& plane, float inlier_m, MaskImage& mask) {
+  const PinholeF k = PinholeF::From(intrinsics);
   EnsureMask(depth, mask, 1);
   std::int64_t removed = 0;
   for (int y = 0; y < depth.height(); ++y) {
