@@ -80,9 +80,10 @@ TEST(OccupancyVolume, SmoothingRemovesTheStaircase) {
     area[passes ? 1 : 0] = meshing::ExtractMesh(volume, pool, *blocks, {.colors = false}).Area();
   }
   const double sphere = 4 * std::numbers::pi * kRadius * kRadius;
-  // Two sheets (outside and inside of the shell) in both cases; raw occupancy adds > 10 %.
+  // Two sheets (outside and inside of the shell) in both cases; raw occupancy adds about 9 % (the
+  // asymptotic decider joins diagonal voxels, which cuts the staircase's corners somewhat).
   EXPECT_NEAR(area[1] / (2 * sphere), 1.0, 0.1);
-  EXPECT_GT(area[0], area[1] * 1.1);
+  EXPECT_GT(area[0], area[1] * 1.05);
 }
 
 TEST(HoppeVolume, SignedDistanceToTangentPlanesIsSubVoxelAccurate) {

@@ -4,6 +4,7 @@
 
 #include <map>
 #include <random>
+#include <set>
 
 namespace telemesh::meshing {
 namespace {
@@ -122,6 +123,54 @@ TEST(MarchingCubes, RandomFieldHasNoCracks) {
     }
   }
   EXPECT_GT(boundary, 0);
+}
+
+// f = (x - 7.5)(y - 7.5) - c is bilinear in every cube, so the surface's true topology on each face
+// is the bilinear one. With c > 0 the voxels around the saddle at (7.5, 7.5) are ambiguous on their
+// z faces and the saddle value f = -c is inside: the inside corners must be joined. The fixed
+// "apart" rule cuts them off instead, and its triangles then pass through the inside, |f| ~ 0.11
+// at their centroids, where the right ones stay near the level set.
+double MaxFieldAtCentroids(const TriangleMesh& m, float c) {
+  double worst = 0;
+  for (const Triangle& t : m.triangles) {
+    const Eigen::Vector3f g = (m.positions[t[0]] + m.positions[t[1]] + m.positions[t[2]]) / 3.0f;
+    worst = std::max(worst, std::abs(double((g.x() - 7.5f) * (g.y() - 7.5f) - c)));
+  }
+  return worst;
+}
+
+TEST(MarchingCubes, AsymptoticDeciderFollowsTheSaddle) {
+  for (const float c : {0.1f, -0.1f}) {
+    TsdfVolume vol = VolumeFrom(2, 1.0f, [c](const Eigen::Vector3f& p) {
+      return ((p.x() - 7.5f) * (p.y() - 7.5f) - c) / 64.0f;
+    });
+    MarchingCubesConfig decided, fixed;
+    fixed.asymptotic_decider = false;
+    const TriangleMesh a = ExtractMesh(vol, Parallel(2), {}, decided);
+    const TriangleMesh b = ExtractMesh(vol, Parallel(2), {}, fixed);
+    ASSERT_GT(a.num_triangles(), 100u);
+    EXPECT_LT(MaxFieldAtCentroids(a, c), 0.06) << "c = " << c;
+    if (c > 0) {
+      EXPECT_GT(MaxFieldAtCentroids(b, c), 0.09) << "the fixed rule should be wrong here";
+    } else {
+      EXPECT_LT(MaxFieldAtCentroids(b, c), 0.06) << "the fixed rule is right for c < 0";
+    }
+  }
+}
+
+TEST(MarchingCubes, JoinedCasesCoverTheSameEdges) {
+  // Joining a face's inside corners changes how crossings connect, never which edges are crossed.
+  for (int mask = 1; mask < 255; ++mask) {
+    std::set<int> ref;
+    const McCase& base = MarchingCubesTable()[static_cast<std::size_t>(mask)];
+    for (std::size_t i = 0; i < 37 && base[i] >= 0; ++i) ref.insert(base[i]);
+    for (int joined = 1; joined < 64; ++joined) {
+      std::set<int> got;
+      const McCase& cs = MarchingCubesCase(mask, static_cast<std::uint8_t>(joined));
+      for (std::size_t i = 0; i < 37 && cs[i] >= 0; ++i) got.insert(cs[i]);
+      ASSERT_EQ(got, ref) << "mask " << mask << " joined " << joined;
+    }
+  }
 }
 
 TEST(MarchingCubes, SubsetOfBlocksIsClosedAcrossItsNeighbours) {

@@ -26,14 +26,11 @@ int EdgeId(int a, int b) {
   return axis * 4 + k;
 }
 
-// Builds the table: on each face, walking its corners counter-clockwise seen from outside, pair
-// every outside-to-inside crossing with the next inside-to-outside crossing; the directed segments
-// chain into closed loops around the inside corners; each loop is fanned into triangles.
-std::array<McCase, 256> BuildTable() {
-  struct Face {
-    std::array<int, 4> corners;
-  };
-  std::vector<Face> faces;
+// The cube's six faces, each with its corners in counter-clockwise order seen from outside; face
+// 2 * axis + side is the one at offset `side` along `axis`.
+using McFaceList = std::array<std::array<int, 4>, 6>;
+McFaceList BuildFaces() {
+  McFaceList faces{};
   for (int axis = 0; axis < 3; ++axis) {
     for (int side = 0; side < 2; ++side) {
       std::vector<int> cs;
@@ -48,64 +45,135 @@ std::array<McCase, 256> BuildTable() {
         const Eigen::Vector3d pb = CornerOffset(b).cast<double>() - center;
         return std::atan2(pa.dot(v), pa.dot(u)) < std::atan2(pb.dot(v), pb.dot(u));
       });
-      faces.push_back({{cs[0], cs[1], cs[2], cs[3]}});
+      faces[static_cast<std::size_t>(2 * axis + side)] = {cs[0], cs[1], cs[2], cs[3]};
     }
   }
-  std::array<McCase, 256> table{};
-  for (int mask = 0; mask < 256; ++mask) {
-    auto inside = [&](int c) { return ((mask >> c) & 1) != 0; };
-    std::array<int, 12> next;
-    next.fill(-1);
-    for (const Face& f : faces) {
-      std::array<int, 4> type{};  // 0 none, 1 out->in, 2 in->out, for the edge from corner k to k+1
-      for (int k = 0; k < 4; ++k) {
-        const bool a = inside(f.corners[k]), b = inside(f.corners[(k + 1) % 4]);
-        type[k] = a == b ? 0 : (b ? 1 : 2);
-      }
-      for (int k = 0; k < 4; ++k) {
-        if (type[k] != 1) continue;
-        for (int j = 1; j < 4; ++j) {
-          const int m = (k + j) % 4;
-          if (type[m] == 2) {
-            next[EdgeId(f.corners[k], f.corners[(k + 1) % 4])] =
-                EdgeId(f.corners[m], f.corners[(m + 1) % 4]);
-            break;
-          }
+  return faces;
+}
+
+const McFaceList& Faces() {
+  static const McFaceList faces = BuildFaces();
+  return faces;
+}
+
+// Bit f set when face f is ambiguous under `mask`: its inside corners are diagonal.
+std::uint8_t AmbiguousFaces(int mask) {
+  std::uint8_t bits = 0;
+  for (std::size_t f = 0; f < 6; ++f) {
+    const auto& c = Faces()[f];
+    const bool a = ((mask >> c[0]) & 1) != 0, b = ((mask >> c[1]) & 1) != 0;
+    const bool cc = ((mask >> c[2]) & 1) != 0, d = ((mask >> c[3]) & 1) != 0;
+    if (a == cc && b == d && a != b) bits = static_cast<std::uint8_t>(bits | (1u << f));
+  }
+  return bits;
+}
+
+// One case: on each face, walking its corners counter-clockwise seen from outside, pair every
+// outside-to-inside crossing with an inside-to-outside crossing — the next one, which cuts the
+// inside corners off each other, or, on an ambiguous face whose bit is set in `joined`, the
+// previous one, which joins the two inside corners by a band across the face. The directed
+// segments chain into closed loops; each loop is fanned into triangles. Both cubes sharing a face
+// make the same choice for it, so the surface has no cracks.
+McCase BuildCase(int mask, std::uint8_t joined) {
+  auto inside = [&](int c) { return ((mask >> c) & 1) != 0; };
+  std::array<int, 12> next;
+  next.fill(-1);
+  for (std::size_t fi = 0; fi < 6; ++fi) {
+    const auto& f = Faces()[fi];
+    const bool join = ((joined >> fi) & 1) != 0;
+    std::array<int, 4> type{};  // 0 none, 1 out->in, 2 in->out, for the edge from corner k to k+1
+    for (int k = 0; k < 4; ++k) {
+      const bool a = inside(f[static_cast<std::size_t>(k)]);
+      const bool b = inside(f[static_cast<std::size_t>((k + 1) % 4)]);
+      type[static_cast<std::size_t>(k)] = a == b ? 0 : (b ? 1 : 2);
+    }
+    for (int k = 0; k < 4; ++k) {
+      if (type[static_cast<std::size_t>(k)] != 1) continue;
+      for (int j = 1; j < 4; ++j) {
+        const int m = join ? (k + 4 - j) % 4 : (k + j) % 4;
+        if (type[static_cast<std::size_t>(m)] == 2) {
+          next[static_cast<std::size_t>(
+              EdgeId(f[static_cast<std::size_t>(k)], f[static_cast<std::size_t>((k + 1) % 4)]))] =
+              EdgeId(f[static_cast<std::size_t>(m)], f[static_cast<std::size_t>((m + 1) % 4)]);
+          break;
         }
       }
     }
-    McCase& out = table[mask];
-    out.fill(-1);
-    int n = 0;
-    std::array<bool, 12> used{};
-    for (int start = 0; start < 12; ++start) {
-      if (next[start] < 0 || used[start]) continue;
-      std::vector<int> loop;
-      for (int e = start; !used[e]; e = next[e]) {
-        used[e] = true;
-        loop.push_back(e);
-      }
-      for (std::size_t i = 1; i + 1 < loop.size(); ++i) {
-        out[n++] = static_cast<std::int8_t>(loop[0]);
-        out[n++] = static_cast<std::int8_t>(loop[i]);
-        out[n++] = static_cast<std::int8_t>(loop[i + 1]);
-      }
+  }
+  McCase out;
+  out.fill(-1);
+  std::size_t n = 0;
+  std::array<bool, 12> used{};
+  for (int start = 0; start < 12; ++start) {
+    if (next[static_cast<std::size_t>(start)] < 0 || used[static_cast<std::size_t>(start)])
+      continue;
+    std::array<int, 12> loop{};
+    std::size_t len = 0;
+    for (int e = start; !used[static_cast<std::size_t>(e)]; e = next[static_cast<std::size_t>(e)]) {
+      used[static_cast<std::size_t>(e)] = true;
+      loop[len++] = e;
+    }
+    for (std::size_t i = 1; i + 1 < len; ++i) {
+      out[n++] = static_cast<std::int8_t>(loop[0]);
+      out[n++] = static_cast<std::int8_t>(loop[i]);
+      out[n++] = static_cast<std::int8_t>(loop[i + 1]);
     }
   }
-  // Orientation: for corner 0 alone inside, the normal must point away from corner 0. Flip every
-  // case if not. (Eigen expressions must not escape the lambda: they would refer to its
-  // temporaries.)
+  return out;
+}
+
+// Every (mask, joined faces) case, indexed mask * 64 + joined, oriented so that for corner 0 alone
+// inside the normal points away from corner 0. (Eigen expressions must not escape the lambda: they
+// would refer to its temporaries.)
+std::vector<McCase> BuildTable() {
+  std::vector<McCase> table(256 * 64);
+  for (int mask = 0; mask < 256; ++mask) {
+    const std::uint8_t amb = AmbiguousFaces(mask);
+    for (int joined = 0; joined < 64; ++joined) {
+      // Bits of faces that are not ambiguous change nothing; build each distinct case once.
+      const auto j = static_cast<std::uint8_t>(joined & amb);
+      table[static_cast<std::size_t>(mask * 64 + joined)] =
+          j == joined ? BuildCase(mask, j) : table[static_cast<std::size_t>(mask * 64 + j)];
+    }
+  }
   auto mid = [](int e) -> Eigen::Vector3d {
     const auto c = McEdgeCorners(e);
     return 0.5 * (CornerOffset(c[0]) + CornerOffset(c[1])).cast<double>();
   };
-  const McCase& one = table[1];
+  const McCase& one = table[64];
   const Eigen::Vector3d a = mid(one[0]), b = mid(one[1]), c = mid(one[2]);
   if ((b - a).cross(c - a).dot(Eigen::Vector3d::Ones()) < 0) {
     for (McCase& t : table)
-      for (int i = 0; i + 2 < 37 && t[i] >= 0; i += 3) std::swap(t[i + 1], t[i + 2]);
+      for (std::size_t i = 0; i + 2 < 37 && t[i] >= 0; i += 3) std::swap(t[i + 1], t[i + 2]);
   }
   return table;
+}
+
+const std::vector<McCase>& FullTable() {
+  static const std::vector<McCase> table = BuildTable();
+  return table;
+}
+
+std::array<std::uint8_t, 256> BuildAmbiguity() {
+  std::array<std::uint8_t, 256> a{};
+  for (int m = 0; m < 256; ++m) a[static_cast<std::size_t>(m)] = AmbiguousFaces(m);
+  return a;
+}
+
+// The faces (of those ambiguous under `mask`) on which the bilinear interpolant of the four corner
+// values joins the inside corners: its saddle value (f0 f2 - f1 f3) / (f0 + f2 - f1 - f3), corners
+// in cyclic order, is inside (negative). This is Nielson and Hamann's asymptotic decider.
+std::uint8_t JoinedFaces(std::uint8_t ambiguous, const float* value) {
+  std::uint8_t joined = 0;
+  for (std::size_t f = 0; f < 6; ++f) {
+    if (((ambiguous >> f) & 1) == 0) continue;
+    const auto& c = Faces()[f];
+    const float f0 = value[c[0]], f1 = value[c[1]], f2 = value[c[2]], f3 = value[c[3]];
+    const float den = f0 + f2 - f1 - f3;
+    // den is never 0 here: the diagonal pairs have opposite signs.
+    if ((f0 * f2 - f1 * f3) / den < 0) joined = static_cast<std::uint8_t>(joined | (1u << f));
+  }
+  return joined;
 }
 
 // Neighbourhood of one block: itself and the 7 blocks at +x, +y, +z and their combinations.
@@ -146,13 +214,22 @@ std::array<int, 2> McEdgeCorners(int e) {
 }
 
 const std::array<McCase, 256>& MarchingCubesTable() {
-  static const std::array<McCase, 256> table = BuildTable();
+  static const std::array<McCase, 256> table = [] {
+    std::array<McCase, 256> t{};
+    for (std::size_t m = 0; m < 256; ++m) t[m] = FullTable()[m * 64];
+    return t;
+  }();
   return table;
+}
+
+const McCase& MarchingCubesCase(int mask, std::uint8_t joined_faces) {
+  return FullTable()[static_cast<std::size_t>(mask * 64 + (joined_faces & 63))];
 }
 
 TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
                          std::span<const BlockIndex> blocks, const MarchingCubesConfig& config) {
-  const auto& table = MarchingCubesTable();
+  const std::vector<McCase>& table = FullTable();
+  static const std::array<std::uint8_t, 256> ambiguity = BuildAmbiguity();
   std::vector<BlockIndex> list;
   if (blocks.empty()) {
     for (std::size_t i = 0; i < volume.num_blocks(); ++i) list.push_back(volume.block(i).index);
@@ -271,13 +348,19 @@ TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
           for (int x = 0; x < kBlockSide; ++x) {
             int mask = 0;
             bool ok = true;
+            float value[8];
             for (int c = 0; c < 8 && ok; ++c) {
               const TsdfVoxel* v = h.Voxel(x + (c & 1), y + ((c >> 1) & 1), z + ((c >> 2) & 1));
               ok = valid(v);
-              if (ok && v->tsdf < 0) mask |= 1 << c;
+              if (!ok) break;
+              value[c] = v->tsdf;
+              if (v->tsdf < 0) mask |= 1 << c;
             }
             if (!ok || mask == 0 || mask == 255) continue;
-            const McCase& cs = table[static_cast<std::size_t>(mask)];
+            const std::uint8_t amb = ambiguity[static_cast<std::size_t>(mask)];
+            const std::uint8_t joined =
+                amb != 0 && config.asymptotic_decider ? JoinedFaces(amb, value) : 0;
+            const McCase& cs = table[static_cast<std::size_t>(mask * 64 + joined)];
             for (int t = 0; t + 2 < 37 && cs[static_cast<std::size_t>(t)] >= 0; t += 3) {
               std::int64_t ids[3];
               bool complete = true;

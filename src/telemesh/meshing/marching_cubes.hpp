@@ -1,8 +1,10 @@
 // Marching cubes (Lorensen & Cline 1987) over a sparse TSDF volume, with vertices shared between
 // cubes and across block boundaries, so the mesh is watertight and indexed. The case table is
-// generated from the cube's faces with one rule for ambiguous faces (inside corners are kept
-// apart), applied identically by both cubes that share a face — so no cracks appear where the
-// classic table would leave them.
+// generated from the cube's faces. On an ambiguous face (inside corners on a diagonal) the
+// asymptotic decider (Nielson & Hamann 1991) picks the topology the bilinear interpolant of the
+// face has — inside corners joined or apart — from the face's four values alone, so both cubes
+// sharing the face agree: no cracks, and the face topology of the trilinear field. (Ambiguity in
+// a cube's interior, MC33's tunnels, is not resolved: loops stay separate.)
 #pragma once
 
 #include <array>
@@ -19,6 +21,8 @@ struct MarchingCubesConfig {
   float min_weight = 0.0f;  // a cube is meshed only if all 8 corners have weight > min_weight
   bool colors = true;       // interpolate voxel colours onto vertices
   bool normals = true;      // area-weighted vertex normals
+  // false: every ambiguous face keeps its inside corners apart (one fixed rule, still crack-free)
+  bool asymptotic_decider = true;
 };
 
 // The mesh of the whole volume (blocks empty = every block), or of the listed blocks only (e.g. the
@@ -33,7 +37,12 @@ TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
 // triangles as triples of edge ids (edge 4 a + k runs along axis a from the k-th corner whose bit a
 // is 0), terminated by -1.
 using McCase = std::array<std::int8_t, 37>;
+// MarchingCubesTable() is the table with every ambiguous face's inside corners apart;
+// MarchingCubesCase(mask, joined_faces) the case with the inside corners of the faces in
+// `joined_faces` joined (bit 2 * axis + side: the face at offset `side` along `axis`; bits of faces
+// that are not ambiguous are ignored).
 const std::array<McCase, 256>& MarchingCubesTable();
+const McCase& MarchingCubesCase(int mask, std::uint8_t joined_faces);
 // The two corners of edge e.
 std::array<int, 2> McEdgeCorners(int e);
 
