@@ -7,6 +7,14 @@ void AddCaptureOptions(CLI::App* sub, CaptureOptions& o) {
                   "Surface method: tsdf, occupancy (seed 002), hoppe (seed 000) or organized "
                   "(seed 001)")
       ->default_val(o.method);
+  sub->add_option("--hoppe-normals", o.hoppe_normals,
+                  "hoppe: point normals from the depth grid (grid), or k-nearest-neighbour planes "
+                  "oriented by a spanning tree as Hoppe (knn-tree) or towards the camera "
+                  "(knn-sensor)")
+      ->default_val(o.hoppe_normals);
+  sub->add_option("--knn", o.knn, "Neighbours per point for --hoppe-normals knn-*")
+      ->default_val(o.knn)
+      ->check(CLI::Range(3, 64));
   sub->add_option("--voxel", o.voxel_m, "Voxel size in metres (tsdf, occupancy, hoppe)")
       ->default_val(o.voxel_m)
       ->check(CLI::Range(0.002f, 0.05f));
@@ -52,6 +60,10 @@ Expected<pipeline::CaptureConfig> ToCaptureConfig(const CaptureOptions& o) {
   auto method = pipeline::ParseSurfaceMethod(o.method);
   if (!method) return MakeError(method.error().code, "--" + method.error().message);
   c.method = *method;
+  auto normals = pipeline::ParseHoppeNormals(o.hoppe_normals);
+  if (!normals) return MakeError(normals.error().code, "--" + normals.error().message);
+  c.hoppe_normals = *normals;
+  c.tangent_planes.k = o.knn;
   c.voxel_m = o.voxel_m;
   c.truncation_voxels = o.truncation_voxels;
   c.segmentation.z_max_m = o.z_max_m;

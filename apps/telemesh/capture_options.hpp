@@ -13,6 +13,8 @@ namespace telemesh::app {
 
 struct CaptureOptions {
   std::string method = "tsdf";
+  std::string hoppe_normals = "grid";
+  int knn = 10;
   float voxel_m = 0.01f;
   float truncation_voxels = 4.0f;
   float z_max_m = 0.0f;
@@ -30,7 +32,8 @@ struct CaptureOptions {
   double sync_tolerance_ms = 20.0;
 };
 
-// Adds --method, --voxel, --truncation, --z-max, --no-masks, --remove-floor, --components,
+// Adds --method, --hoppe-normals, --knn, --voxel, --truncation, --z-max, --no-masks,
+// --remove-floor, --components,
 // --fill-holes, --bilateral, --temporal-median, --no-flying-filter, --background-frames,
 // --min-component, --taubin, --target-triangles, --sync-tolerance-ms.
 void AddCaptureOptions(CLI::App* sub, CaptureOptions& options);

@@ -2,6 +2,8 @@
 // person's exact surface: the part the cameras see, and where the mesh lies.
 #include <gtest/gtest.h>
 
+#include <cstdio>
+
 #include "telemesh/eval/surface_metrics.hpp"
 #include "telemesh/eval/visibility.hpp"
 #include "telemesh/pipeline/capture.hpp"
@@ -15,6 +17,7 @@ struct Expect {
   float voxel_m;
   double max_accuracy_median_m;  // prediction -> truth
   double min_fscore_1cm_visible;
+  HoppeNormals normals = HoppeNormals::kGrid;
 };
 
 class StudioMethods : public ::testing::TestWithParam<Expect> {
@@ -59,6 +62,7 @@ TEST_P(StudioMethods, MeshLiesOnThePersonAndCoversWhatTheCamerasSee) {
   CaptureConfig config;
   config.method = e.method;
   config.voxel_m = e.voxel_m;
+  config.hoppe_normals = e.normals;
   if (e.method == SurfaceMethod::kOccupancy) config.cleanup.taubin_iterations = 5;
   CapturePipeline pipeline(studio_->rig(), config);
   const CaptureResult r = pipeline.Process(*set_, *pool_);
@@ -70,6 +74,9 @@ TEST_P(StudioMethods, MeshLiesOnThePersonAndCoversWhatTheCamerasSee) {
   const eval::SurfaceMetricsConfig mc{.samples = 40000, .seed = 3, .thresholds_m = {0.005, 0.01}};
   const eval::SurfaceMetrics all = eval::CompareMeshes(r.mesh, person, mc, *pool_);
   const eval::SurfaceMetrics seen = eval::CompareMeshes(r.mesh, *visible_, mc, *pool_);
+  std::printf("measured %s: accuracy median %.2f mm, visible F@1cm %.3f, %zu triangles\n",
+              std::string(SurfaceMethodName(e.method)).c_str(), all.accuracy_median_m * 1000,
+              seen.scores[1].fscore, r.mesh.num_triangles());
   EXPECT_LT(all.accuracy_median_m, e.max_accuracy_median_m) << SurfaceMethodName(e.method);
   EXPECT_GT(seen.scores[1].fscore, e.min_fscore_1cm_visible) << SurfaceMethodName(e.method);
   // The visible part is most of the person but not all of it (the sides between the cameras).
@@ -80,14 +87,21 @@ TEST_P(StudioMethods, MeshLiesOnThePersonAndCoversWhatTheCamerasSee) {
 INSTANTIATE_TEST_SUITE_P(
     AllMethods, StudioMethods,
     // Measured on this frame (2026-12-12): tsdf 1.3 mm / 0.91 and 1.4 mm / 0.95, occupancy
-    // 7.7 mm / 0.84, hoppe 1.4 mm / 0.98, organized 1.3 mm / 0.97.
+    // 7.7 mm / 0.84, hoppe 1.4 mm / 0.98, organized 1.3 mm / 0.97; hoppe with knn planes
+    // (centroids average the noise) 0.72 mm / 0.975 oriented by the tree, 0.76 mm / 0.956 towards
+    // the sensor.
     ::testing::Values(Expect{SurfaceMethod::kTsdf, 0.01f, 0.003, 0.88},
                       Expect{SurfaceMethod::kTsdf, 0.005f, 0.003, 0.93},
                       Expect{SurfaceMethod::kOccupancy, 0.01f, 0.009, 0.8},
                       Expect{SurfaceMethod::kHoppe, 0.01f, 0.003, 0.95},
-                      Expect{SurfaceMethod::kOrganized, 0.01f, 0.003, 0.94}),
+                      Expect{SurfaceMethod::kOrganized, 0.01f, 0.003, 0.94},
+                      Expect{SurfaceMethod::kHoppe, 0.01f, 0.0015, 0.95, HoppeNormals::kKnnTree},
+                      Expect{SurfaceMethod::kHoppe, 0.01f, 0.0015, 0.93, HoppeNormals::kKnnSensor}),
     [](const ::testing::TestParamInfo<Expect>& p) {
-      return std::string(SurfaceMethodName(p.param.method)) + "_" +
+      const char* normals = p.param.normals == HoppeNormals::kKnnTree     ? "_knn_tree"
+                            : p.param.normals == HoppeNormals::kKnnSensor ? "_knn_sensor"
+                                                                          : "";
+      return std::string(SurfaceMethodName(p.param.method)).append(normals) + "_" +
              std::to_string(static_cast<int>(p.param.voxel_m * 1000 + 0.5f)) + "mm";
     });
 

@@ -25,6 +25,7 @@ fusion::TsdfConfig TsdfFor(const CaptureConfig& c) {
 }
 
 constexpr std::string_view kMethodNames[] = {"tsdf", "occupancy", "hoppe", "organized"};
+constexpr std::string_view kHoppeNormalNames[] = {"grid", "knn-tree", "knn-sensor"};
 
 }  // namespace
 
@@ -39,6 +40,19 @@ Expected<SurfaceMethod> ParseSurfaceMethod(std::string_view name) {
 
 std::string_view SurfaceMethodName(SurfaceMethod m) {
   return kMethodNames[static_cast<std::size_t>(m)];
+}
+
+Expected<HoppeNormals> ParseHoppeNormals(std::string_view name) {
+  for (std::size_t i = 0; i < std::size(kHoppeNormalNames); ++i) {
+    if (name == kHoppeNormalNames[i]) return static_cast<HoppeNormals>(i);
+  }
+  return MakeError(
+      ErrorCode::kInvalidArgument,
+      fmt::format("hoppe normals: '{}' is not one of grid, knn-tree, knn-sensor", name));
+}
+
+std::string_view HoppeNormalsName(HoppeNormals n) {
+  return kHoppeNormalNames[static_cast<std::size_t>(n)];
 }
 
 CapturePipeline::CapturePipeline(const Rig& rig, const CaptureConfig& config)
@@ -73,7 +87,8 @@ void CapturePipeline::CleanDepth(const RGBDFrame& f, Sensor& s, const Parallel& 
   if (c.fill_holes) preprocess::FillHoles(s.undistorted, c.holes, s.scratch, pool);
   if (c.bilateral) preprocess::BilateralFilter(s.undistorted, c.bilateral_config, s.scratch, pool);
   if (c.remove_flying_pixels) {
-    out.flying_pixels_removed += preprocess::RemoveFlyingPixels(s.undistorted, c.flying, s.scratch, pool);
+    out.flying_pixels_removed +=
+        preprocess::RemoveFlyingPixels(s.undistorted, c.flying, s.scratch, pool);
   }
 }
 
@@ -162,7 +177,9 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
   const Eigen::Matrix3f R = T_world_cam.R.cast<float>();
   const Eigen::Vector3f t = T_world_cam.t.cast<float>();
   const float to_m = 1.0f / depth.units_per_m;
-  const bool normals = config_.method == SurfaceMethod::kHoppe;
+  const bool hoppe = config_.method == SurfaceMethod::kHoppe;
+  const bool normals = hoppe && config_.hoppe_normals == HoppeNormals::kGrid;
+  const bool view_rays = hoppe && config_.hoppe_normals == HoppeNormals::kKnnSensor;
   const PinholeF kf = PinholeF::From(k);
   const auto point = [&](int x, int y, std::uint16_t d) {
     return kf.Unproject(static_cast<float>(x), static_cast<float>(y), static_cast<float>(d) * to_m);
@@ -178,6 +195,7 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
       const Eigen::Vector3f p = point(x, y, d);
       if (!normals) {
         points_.push_back(R * p + t);
+        if (view_rays) normals_.push_back(-(R * p).normalized());
         continue;
       }
       // Normal from the depth grid's neighbours (an organized image's nearest neighbours), from
@@ -359,13 +377,31 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
   if (method == SurfaceMethod::kOccupancy || method == SurfaceMethod::kHoppe) {
     CropPointsToRobustBox();
     out.points = points_.size();
-    auto built =
-        method == SurfaceMethod::kOccupancy
-            ? fusion::BuildOccupancyVolume(points_, config_.occupancy, volume_, point_scratch_)
-            : fusion::BuildHoppeVolume(points_, normals_, config_.hoppe, volume_, point_scratch_);
-    if (!built) {
-      out.warnings.push_back(
-          fmt::format("{}: {}", SurfaceMethodName(method), built.error().message));
+    std::string error;
+    const auto note = [&error](const auto& result) {
+      if (!result) error = result.error().message;
+      return result.has_value();
+    };
+    if (method == SurfaceMethod::kOccupancy) {
+      note(fusion::BuildOccupancyVolume(points_, config_.occupancy, volume_, point_scratch_));
+    } else if (config_.hoppe_normals == HoppeNormals::kGrid) {
+      note(fusion::BuildHoppeVolume(points_, normals_, config_.hoppe, volume_, point_scratch_));
+    } else if (note(preprocess::EstimateTangentPlanes(points_, config_.tangent_planes, pool,
+                                                      tangent_scratch_, plane_centres_,
+                                                      plane_normals_))) {
+      if (config_.hoppe_normals == HoppeNormals::kKnnTree) {
+        preprocess::OrientNormalsByTree(
+            points_, plane_normals_, config_.segmentation.up_world.cast<float>(), tangent_scratch_);
+      } else {
+        for (std::size_t i = 0; i < plane_normals_.size(); ++i) {
+          if (plane_normals_[i].dot(normals_[i]) < 0) plane_normals_[i] = -plane_normals_[i];
+        }
+      }
+      note(fusion::BuildHoppeVolume(plane_centres_, plane_normals_, config_.hoppe, volume_,
+                                    point_scratch_));
+    }
+    if (!error.empty()) {
+      out.warnings.push_back(fmt::format("{}: {}", SurfaceMethodName(method), error));
     }
   }
   const auto t_mesh = Clock::now();

@@ -23,6 +23,7 @@
 #include "telemesh/meshing/marching_cubes.hpp"
 #include "telemesh/meshing/organized.hpp"
 #include "telemesh/preprocess/depth_filter.hpp"
+#include "telemesh/preprocess/normals.hpp"
 #include "telemesh/preprocess/segmentation.hpp"
 #include "telemesh/texture/vertex_color.hpp"
 
@@ -32,6 +33,15 @@ enum class SurfaceMethod : std::uint8_t { kTsdf, kOccupancy, kHoppe, kOrganized 
 // "tsdf", "occupancy", "hoppe", "organized"; kInvalidArgument naming the choices otherwise.
 Expected<SurfaceMethod> ParseSurfaceMethod(std::string_view name);
 std::string_view SurfaceMethodName(SurfaceMethod m);
+
+// Where the hoppe method's point normals come from. kGrid: the depth image's neighbours, turned
+// towards the camera (fast, and the default). kKnnTree: Hoppe et al. as seed 000 has it — planes
+// fitted to the k nearest neighbours, oriented by a minimum spanning tree. kKnnSensor: the same
+// planes, each turned towards the camera that measured the point.
+enum class HoppeNormals : std::uint8_t { kGrid, kKnnTree, kKnnSensor };
+// "grid", "knn-tree", "knn-sensor"; kInvalidArgument naming the choices otherwise.
+Expected<HoppeNormals> ParseHoppeNormals(std::string_view name);
+std::string_view HoppeNormalsName(HoppeNormals n);
 
 struct DepthCleanupConfig {
   float min_depth_m = 0.3f;  // range gate; the sensor's own range applies too
@@ -73,6 +83,8 @@ struct CaptureConfig {
       true;  // tsdf: masked-out pixels carve free space (fusion/tsdf_volume.hpp)
   fusion::OccupancyConfig occupancy;
   fusion::HoppeConfig hoppe;
+  HoppeNormals hoppe_normals = HoppeNormals::kGrid;
+  preprocess::TangentPlaneConfig tangent_planes;  // k for the knn normals
   meshing::OrganizedConfig organized;
   // occupancy / hoppe: drop points outside the robust box of the frame's points (the 1st to 99th
   // percentile per axis, grown by this margin). Mask pixels on a silhouette often carry the
@@ -169,7 +181,9 @@ class CapturePipeline {
   meshing::OrganizedScratch organized_scratch_;
   meshing::MeshScratch mesh_scratch_;
   preprocess::ComponentScratch component_scratch_;
-  std::vector<Eigen::Vector3f> points_, normals_;
+  std::vector<Eigen::Vector3f> points_, normals_;  // normals_: kKnnSensor keeps view rays there
+  preprocess::TangentPlaneScratch tangent_scratch_;
+  std::vector<Eigen::Vector3f> plane_centres_, plane_normals_;
   std::vector<float> axis_scratch_;
   std::vector<texture::ColorView> color_views_;  // of the frame set being processed
   std::vector<std::uint8_t> seen_;

@@ -1,1 +1,1 @@
-telemesh_add_stage(preprocess SOURCES depth_filter.cpp segmentation.cpp points.cpp DEPENDS core PRIVATE_LIBS fmt::fmt)
+telemesh_add_stage(preprocess SOURCES depth_filter.cpp segmentation.cpp points.cpp normals.cpp DEPENDS core PRIVATE_LIBS fmt::fmt)
