@@ -34,6 +34,8 @@ void AddCaptureOptions(CLI::App* sub, CaptureOptions& o) {
   sub->add_flag("--bilateral", o.bilateral, "Bilateral-filter the depth");
   sub->add_flag("--temporal-median", o.temporal_median, "3-frame temporal median of the depth");
   sub->add_flag("--no-flying-filter", o.no_flying_filter, "Keep flying pixels at depth edges");
+  sub->add_flag("--no-stitch", o.no_stitch,
+                "organized: leave the gap between the cameras' meshes open (seed 001 as published)");
   sub->add_option("--background-frames", o.background_frames,
                   "Learn the background from the first N frames (an empty scene) and remove it")
       ->default_val(o.background_frames)
@@ -74,6 +76,7 @@ Expected<pipeline::CaptureConfig> ToCaptureConfig(const CaptureOptions& o) {
   c.depth.bilateral = o.bilateral;
   c.depth.temporal_median = o.temporal_median;
   c.depth.remove_flying_pixels = !o.no_flying_filter;
+  c.stitch = !o.no_stitch;
   c.cleanup.min_component_triangles = static_cast<std::size_t>(o.min_component_triangles);
   c.cleanup.taubin_iterations = o.taubin;
   c.cleanup.target_triangles = static_cast<std::size_t>(o.target_triangles);

@@ -25,6 +25,7 @@ struct CaptureOptions {
   bool bilateral = false;
   bool temporal_median = false;
   bool no_flying_filter = false;
+  bool no_stitch = false;
   int background_frames = 0;
   int min_component_triangles = 50;
   int taubin = 0;
@@ -34,7 +35,7 @@ struct CaptureOptions {
 
 // Adds --method, --hoppe-normals, --knn, --voxel, --truncation, --z-max, --no-masks,
 // --remove-floor, --components,
-// --fill-holes, --bilateral, --temporal-median, --no-flying-filter, --background-frames,
+// --fill-holes, --bilateral, --temporal-median, --no-flying-filter, --no-stitch, --background-frames,
 // --min-component, --taubin, --target-triangles, --sync-tolerance-ms.
 void AddCaptureOptions(CLI::App* sub, CaptureOptions& options);
 // kInvalidArgument naming the option for a bad --method.

@@ -6,6 +6,7 @@
 
 #include "telemesh/eval/surface_metrics.hpp"
 #include "telemesh/eval/visibility.hpp"
+#include "telemesh/meshing/stitch.hpp"
 #include "telemesh/pipeline/capture.hpp"
 #include "telemesh/sim/studio.hpp"
 
@@ -82,6 +83,38 @@ TEST_P(StudioMethods, MeshLiesOnThePersonAndCoversWhatTheCamerasSee) {
   // The visible part is most of the person but not all of it (the sides between the cameras).
   EXPECT_LT(visible_->Area(), 0.97 * person.Area());
   EXPECT_GT(visible_->Area(), 0.6 * person.Area());
+}
+
+TEST_F(StudioMethods, StitchingClosesTheOrganizedFrontBackGap) {
+  // Seed 001's front/back gap: the sides of the person, seen by neither camera or only at grazing
+  // angles, are left open between the two cameras' meshes. Zipping their borders bridges it.
+  const TriangleMesh& person = studio_->scene().people[0].posed;
+  const eval::SurfaceMetricsConfig mc{.samples = 40000, .seed = 3, .thresholds_m = {0.005, 0.01}};
+  eval::SurfaceMetrics m[2];
+  std::size_t open[2];
+  for (const bool stitch : {false, true}) {
+    CaptureConfig config;
+    config.method = SurfaceMethod::kOrganized;
+    config.stitch = stitch;
+    CapturePipeline pipeline(studio_->rig(), config);
+    const CaptureResult r = pipeline.Process(*set_, *pool_);
+    ASSERT_TRUE(r.mesh.Validate().has_value());
+    m[stitch] = eval::CompareMeshes(r.mesh, person, mc, *pool_);
+    meshing::StitchScratch scratch;
+    open[stitch] = meshing::CountBoundaryEdges(r.mesh, scratch);
+  }
+  std::printf(
+      "organized whole-person F@1cm %.3f -> %.3f, completeness %.3f -> %.3f, accuracy "
+      "median %.2f -> %.2f mm, open edges %zu -> %zu\n",
+      m[0].scores[1].fscore, m[1].scores[1].fscore, m[0].scores[1].recall, m[1].scores[1].recall,
+      m[0].accuracy_median_m * 1000, m[1].accuracy_median_m * 1000, open[0], open[1]);
+  // Measured (2026-12-12): F@1cm 0.918 -> 0.972, completeness 0.849 -> 0.952, accuracy median
+  // 1.30 -> 1.50 mm, open edges 3506 -> 3013 (most open edges are the masks' holes and the outline
+  // of hands and head, not the gap).
+  EXPECT_GT(m[1].scores[1].recall, m[0].scores[1].recall + 0.05);
+  EXPECT_GT(m[1].scores[1].fscore, m[0].scores[1].fscore + 0.03);
+  EXPECT_LT(m[1].accuracy_median_m, 0.002);
+  EXPECT_LT(static_cast<double>(open[1]), 0.9 * static_cast<double>(open[0]));
 }
 
 INSTANTIATE_TEST_SUITE_P(

@@ -412,6 +412,8 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
     mc.normals = false;
     out.mesh = meshing::ExtractMesh(volume_, pool, {}, mc);
     out.blocks = volume_.num_blocks();
+  } else if (config_.stitch) {
+    meshing::StitchCameraBoundaries(out.mesh, config_.stitch_config, stitch_scratch_);
   }
   const auto t_clean = Clock::now();
   out.times.mesh_ms = Ms(t_mesh, t_clean);

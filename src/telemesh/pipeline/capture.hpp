@@ -22,6 +22,7 @@
 #include "telemesh/meshing/cleanup.hpp"
 #include "telemesh/meshing/marching_cubes.hpp"
 #include "telemesh/meshing/organized.hpp"
+#include "telemesh/meshing/stitch.hpp"
 #include "telemesh/preprocess/depth_filter.hpp"
 #include "telemesh/preprocess/normals.hpp"
 #include "telemesh/preprocess/segmentation.hpp"
@@ -86,6 +87,10 @@ struct CaptureConfig {
   HoppeNormals hoppe_normals = HoppeNormals::kGrid;
   preprocess::TangentPlaneConfig tangent_planes;  // k for the knn normals
   meshing::OrganizedConfig organized;
+  // organized: zip the cameras' meshes together across the gap between them (seed 001's
+  // front/back gap; meshing/stitch.hpp).
+  bool stitch = true;
+  meshing::StitchConfig stitch_config;
   // occupancy / hoppe: drop points outside the robust box of the frame's points (the 1st to 99th
   // percentile per axis, grown by this margin). Mask pixels on a silhouette often carry the
   // background's depth; one of them metres away would make the dense staging grid huge.
@@ -104,7 +109,7 @@ struct StageTimes {
   double undistort_ms = 0;  // undistortion and depth clean-up
   double segment_ms = 0;    // masks, background, floor, components
   double fuse_ms = 0;       // the method's volume (or grid triangulation) from every camera
-  double mesh_ms = 0;       // marching cubes
+  double mesh_ms = 0;       // marching cubes (organized: stitching the cameras' meshes)
   double cleanup_ms = 0;    // components, smoothing, decimation, normals
   double texture_ms = 0;    // per-vertex colour
   double total_ms() const {
@@ -179,6 +184,7 @@ class CapturePipeline {
   fusion::TsdfVolume volume_;
   fusion::PointVolumeScratch point_scratch_;
   meshing::OrganizedScratch organized_scratch_;
+  meshing::StitchScratch stitch_scratch_;
   meshing::MeshScratch mesh_scratch_;
   preprocess::ComponentScratch component_scratch_;
   std::vector<Eigen::Vector3f> points_, normals_;  // normals_: kKnnSensor keeps view rays there
