@@ -170,7 +170,7 @@ const MaskImage* CapturePipeline::Segment(const RGBDFrame& f, std::size_t sensor
 }
 
 void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
-                                   const Transform3d& T_world_cam) {
+                                   const Transform3d& T_world_cam, const Parallel& pool) {
   const DepthImage& depth = s.undistorted;
   const int w = depth.width(), h = depth.height();
   const PinholeIntrinsics& k = s.ideal;
@@ -188,34 +188,58 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
     return x >= 0 && y >= 0 && x < w && y < h && depth.raw(x, y) != 0 &&
            (mask == nullptr || (*mask)(x, y) != 0);
   };
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      if (!valid(x, y)) continue;
-      const std::uint16_t d = depth.raw(x, y);
-      const Eigen::Vector3f p = point(x, y, d);
-      if (!normals) {
-        points_.push_back(R * p + t);
-        if (view_rays) normals_.push_back(-(R * p).normalized());
-        continue;
-      }
-      // Normal from the depth grid's neighbours (an organized image's nearest neighbours), from
-      // central differences where both sides exist, oriented towards the camera.
-      const int xl = valid(x - 1, y) ? x - 1 : x, xr = valid(x + 1, y) ? x + 1 : x;
-      const int yu = valid(x, y - 1) ? y - 1 : y, yd = valid(x, y + 1) ? y + 1 : y;
-      if (xl == xr || yu == yd) continue;
-      const Eigen::Vector3f dx = point(xr, y, depth.raw(xr, y)) - point(xl, y, depth.raw(xl, y));
-      const Eigen::Vector3f dy = point(x, yd, depth.raw(x, yd)) - point(x, yu, depth.raw(x, yu));
-      Eigen::Vector3f n = dy.cross(dx);
-      const float len = n.norm();
-      if (len < 1e-12f) continue;
-      n /= len;
-      if (n.dot(p) > 0) n = -n;
-      // Grazing samples (a normal almost across the line of sight) are edges, not surface.
-      if (-n.dot(p) < 0.2f * p.norm()) continue;
-      points_.push_back(R * p + t);
-      normals_.push_back(R * n);
+  // The point of pixel (x, y) in the camera frame and its normal (or view ray); false if the pixel
+  // gives none.
+  const auto sample = [&](int x, int y, Eigen::Vector3f& p, Eigen::Vector3f& n) {
+    if (!valid(x, y)) return false;
+    p = point(x, y, depth.raw(x, y));
+    if (!normals) {
+      if (view_rays) n = -p.normalized();
+      return true;
     }
-  }
+    // Normal from the depth grid's neighbours (an organized image's nearest neighbours), from
+    // central differences where both sides exist, oriented towards the camera.
+    const int xl = valid(x - 1, y) ? x - 1 : x, xr = valid(x + 1, y) ? x + 1 : x;
+    const int yu = valid(x, y - 1) ? y - 1 : y, yd = valid(x, y + 1) ? y + 1 : y;
+    if (xl == xr || yu == yd) return false;
+    const Eigen::Vector3f dx = point(xr, y, depth.raw(xr, y)) - point(xl, y, depth.raw(xl, y));
+    const Eigen::Vector3f dy = point(x, yd, depth.raw(x, yd)) - point(x, yu, depth.raw(x, yu));
+    n = dy.cross(dx);
+    const float len = n.norm();
+    if (len < 1e-12f) return false;
+    n /= len;
+    if (n.dot(p) > 0) n = -n;
+    // Grazing samples (a normal almost across the line of sight) are edges, not surface.
+    return -n.dot(p) >= 0.2f * p.norm();
+  };
+  // Two passes over the rows in parallel: count each row's points, then write them at their
+  // offsets, so the order is the serial one (row-major) whatever the thread count.
+  row_count_.assign(static_cast<std::size_t>(h) + 1, 0);
+  pool.For(0, h, 16, [&](std::int64_t y0, std::int64_t y1) {
+    Eigen::Vector3f p, n;
+    for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+      std::uint32_t count = 0;
+      for (int x = 0; x < w; ++x) count += sample(x, y, p, n) ? 1 : 0;
+      row_count_[static_cast<std::size_t>(y) + 1] = count;
+    }
+  });
+  for (std::size_t y = 0; y < static_cast<std::size_t>(h); ++y) row_count_[y + 1] += row_count_[y];
+  const std::size_t base = points_.size();
+  points_.resize(base + row_count_.back());
+  const bool with_normals = normals || view_rays;
+  if (with_normals) normals_.resize(points_.size());
+  pool.For(0, h, 16, [&](std::int64_t y0, std::int64_t y1) {
+    Eigen::Vector3f p, n;
+    for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+      std::size_t at = base + row_count_[static_cast<std::size_t>(y)];
+      for (int x = 0; x < w; ++x) {
+        if (!sample(x, y, p, n)) continue;
+        points_[at] = R * p + t;
+        if (with_normals) normals_[at] = R * n;
+        ++at;
+      }
+    }
+  });
 }
 
 void CapturePipeline::CropPointsToRobustBox() {
@@ -347,7 +371,7 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
         break;
       case SurfaceMethod::kOccupancy:
       case SurfaceMethod::kHoppe:
-        AppendPoints(s, mask, T_world_cam);
+        AppendPoints(s, mask, T_world_cam, pool);
         break;
     }
     out.times.fuse_ms += Ms(t2, Clock::now());

@@ -171,7 +171,8 @@ class CapturePipeline {
   // The mask to use (nullptr = every pixel); empty = true when it keeps no valid depth.
   const MaskImage* Segment(const RGBDFrame& f, std::size_t sensor, const Transform3d& T_world_cam,
                            CaptureResult& out, bool& empty);
-  void AppendPoints(const Sensor& s, const MaskImage* mask, const Transform3d& T_world_cam);
+  void AppendPoints(const Sensor& s, const MaskImage* mask, const Transform3d& T_world_cam,
+                    const Parallel& pool);
   void CropPointsToRobustBox();
   void FuseCameras(const FrameSet& set, const Parallel& pool, const Transform3d& T_world_rig,
                    CaptureResult& out);
@@ -191,6 +192,7 @@ class CapturePipeline {
   preprocess::TangentPlaneScratch tangent_scratch_;
   std::vector<Eigen::Vector3f> plane_centres_, plane_normals_;
   std::vector<float> axis_scratch_;
+  std::vector<std::uint32_t> row_count_;         // AppendPoints: points per row, then offsets
   std::vector<texture::ColorView> color_views_;  // of the frame set being processed
   std::vector<std::uint8_t> seen_;
 };

@@ -210,8 +210,15 @@ std::int64_t RemoveFlyingPixels(DepthImage& depth, const FlyingPixelConfig& conf
                                 Image<std::uint16_t>& scratch, const Parallel& pool) {
   const int w = depth.width(), h = depth.height();
   scratch = depth.raw;  // the test reads the unfiltered image, so removal does not cascade
-  const float min_jump = config.min_jump_m * depth.units_per_m;
-  const float rel = config.relative_jump;
+  // |n - d| is an integer, so |n - d| > max(min_jump, rel * d) exactly when it exceeds the
+  // floor of that limit: the test runs in integers.
+  const auto min_jump =
+      static_cast<std::int32_t>(std::floor(std::max(0.0f, config.min_jump_m * depth.units_per_m)));
+  const float rel = std::max(0.0f, config.relative_jump);
+  // The interior's 16-bit form: rel in 1/65536 steps, so its limit may be one unit below the
+  // float one (0.03 of 2000 mm: 59 instead of 60).
+  const auto min_jump16 = static_cast<std::uint16_t>(std::min(min_jump, std::int32_t{65535}));
+  const auto rel_q16 = static_cast<std::uint32_t>(std::lround(std::min(rel, 0.99998f) * 65536.0f));
   return pool.Reduce(
       0, h, 16, std::int64_t{0},
       [&](std::int64_t y0, std::int64_t y1, std::int64_t removed) {
@@ -222,22 +229,58 @@ std::int64_t RemoveFlyingPixels(DepthImage& depth, const FlyingPixelConfig& conf
           const std::uint16_t* row = scratch.Row(y).data();
           const std::uint16_t* down = y + 1 < h ? scratch.Row(y + 1).data() : nullptr;
           std::uint16_t* out = depth.raw.Row(y).data();
-          for (int x = 0; x < w; ++x) {
-            const std::uint16_t d = row[x];
-            if (d == 0) continue;
-            const float limit = std::max(min_jump, rel * static_cast<float>(d));
-            const auto far = [&](const std::uint16_t* r, int xx) {
-              if (r == nullptr || xx < 0 || xx >= w) return false;
-              const std::uint16_t n = r[xx];
-              return n != 0 && std::abs(static_cast<float>(n) - static_cast<float>(d)) > limit;
-            };
-            // Both neighbours along one of the four lines through the pixel jump away from it.
-            if ((far(row, x - 1) && far(row, x + 1)) || (far(up, x) && far(down, x)) ||
-                (far(up, x - 1) && far(down, x + 1)) || (far(up, x + 1) && far(down, x - 1))) {
+          const auto limit_of = [&](std::int32_t d) {
+            return std::max(min_jump, static_cast<std::int32_t>(static_cast<float>(d) * rel));
+          };
+          const auto far = [](std::int32_t n, std::int32_t d, std::int32_t limit) -> bool {
+            return (n != 0) & (std::abs(n - d) > limit);
+          };
+          // Border pixels (first and last column, first and last row): bounds-checked.
+          const auto at = [&](const std::uint16_t* r, int xx) -> std::int32_t {
+            return r == nullptr || xx < 0 || xx >= w ? 0 : r[xx];
+          };
+          const auto test_checked = [&](int x) -> bool {
+            const std::int32_t d = row[x];
+            if (d == 0) return false;
+            const std::int32_t l = limit_of(d);
+            return (far(at(row, x - 1), d, l) & far(at(row, x + 1), d, l)) |
+                   (far(at(up, x), d, l) & far(at(down, x), d, l)) |
+                   (far(at(up, x - 1), d, l) & far(at(down, x + 1), d, l)) |
+                   (far(at(up, x + 1), d, l) & far(at(down, x - 1), d, l));
+          };
+          if (up == nullptr || down == nullptr || w < 3) {
+            for (int x = 0; x < w; ++x) {
+              if (test_checked(x)) {
+                out[x] = 0;
+                ++removed;
+              }
+            }
+            continue;
+          }
+          for (int x : {0, w - 1}) {
+            if (test_checked(x)) {
               out[x] = 0;
               ++removed;
             }
           }
+          // Interior: branch-free 16-bit arithmetic, so the compiler vectorizes it 8 pixels wide.
+          std::int64_t row_removed = 0;
+          for (int x = 1; x < w - 1; ++x) {
+            const std::uint16_t d = row[x];
+            const auto scaled = static_cast<std::uint16_t>((std::uint32_t{d} * rel_q16) >> 16);
+            const std::uint16_t l = std::max(min_jump16, scaled);
+            const auto far16 = [d, l](std::uint16_t n) -> bool {
+              const auto diff = static_cast<std::uint16_t>(n > d ? n - d : d - n);
+              return (n != 0) & (diff > l);
+            };
+            const bool fly =
+                (d != 0) &
+                ((far16(row[x - 1]) & far16(row[x + 1])) | (far16(up[x]) & far16(down[x])) |
+                 (far16(up[x - 1]) & far16(down[x + 1])) | (far16(up[x + 1]) & far16(down[x - 1])));
+            out[x] = fly ? std::uint16_t{0} : d;
+            row_removed += fly;
+          }
+          removed += row_removed;
         }
         return removed;
       },
