@@ -37,12 +37,19 @@ void BM_Integrate(benchmark::State& state) {
   cfg.truncation_m = 4 * voxel;
   fusion::TsdfVolume volume(cfg);
   const Parallel pool(threads);
-  const fusion::DepthFrameInput frame{&depth, nullptr, kIntrinsics, Transform3d::Identity(), nullptr};
-  (void)volume.Integrate(frame, pool);  // allocate the blocks once: the steady state re-integrates them
+  const fusion::DepthFrameInput frame{&depth, nullptr, kIntrinsics, Transform3d::Identity(),
+                                      nullptr};
+  (void)volume.Integrate(frame,
+                         pool);  // allocate the blocks once: the steady state re-integrates them
   for (auto _ : state) benchmark::DoNotOptimize(volume.Integrate(frame, pool).size());
   state.counters["blocks"] = static_cast<double>(volume.num_blocks());
 }
-BENCHMARK(BM_Integrate)->Args({10, 1})->Args({10, 2})->Args({5, 1})->Args({5, 2})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Integrate)
+    ->Args({10, 1})
+    ->Args({10, 2})
+    ->Args({5, 1})
+    ->Args({5, 2})
+    ->Unit(benchmark::kMillisecond);
 
 void BM_ExtractMesh(benchmark::State& state) {
   const float voxel = static_cast<float>(state.range(0)) * 1e-3f;
@@ -53,9 +60,12 @@ void BM_ExtractMesh(benchmark::State& state) {
   fusion::TsdfVolume volume(cfg);
   const Parallel pool(static_cast<int>(state.range(1)));
   (void)volume.Integrate({&depth, nullptr, kIntrinsics, Transform3d::Identity(), nullptr}, pool);
-  std::size_t triangles = 0;
-  for (auto _ : state) triangles = meshing::ExtractMesh(volume, pool).num_triangles();
-  state.counters["triangles"] = static_cast<double>(triangles);
+  // Per-frame use keeps one scratch and one output mesh: after the first frame nothing is
+  // allocated.
+  meshing::ExtractScratch scratch;
+  TriangleMesh mesh;
+  for (auto _ : state) meshing::ExtractMesh(volume, pool, {}, {}, scratch, mesh);
+  state.counters["triangles"] = static_cast<double>(mesh.num_triangles());
 }
 BENCHMARK(BM_ExtractMesh)->Args({10, 2})->Args({5, 2})->Unit(benchmark::kMillisecond);
 

@@ -176,31 +176,6 @@ std::uint8_t JoinedFaces(std::uint8_t ambiguous, const float* value) {
   return joined;
 }
 
-// Neighbourhood of one block: itself and the 7 blocks at +x, +y, +z and their combinations.
-struct Neighbourhood {
-  std::array<const TsdfBlock*, 8> blocks{};
-  const TsdfVoxel* Voxel(int x, int y, int z) const {
-    const int bi =
-        (x >= kBlockSide ? 1 : 0) | (y >= kBlockSide ? 2 : 0) | (z >= kBlockSide ? 4 : 0);
-    const TsdfBlock* b = blocks[static_cast<std::size_t>(bi)];
-    if (!b) return nullptr;
-    x &= kBlockSide - 1;
-    y &= kBlockSide - 1;
-    z &= kBlockSide - 1;
-    return &b->voxels[static_cast<std::size_t>((z * kBlockSide + y) * kBlockSide + x)];
-  }
-};
-
-// Per block: the vertex on each edge owned by its voxels (edges from voxel (x, y, z) towards
-// +axis), as an index into the block's own vertex list, or -1.
-struct BlockVertices {
-  std::vector<std::int32_t> edge_vertex;  // kBlockVoxels * 3
-  std::vector<Eigen::Vector3f> positions;
-  std::vector<Rgb8> colors;
-  std::vector<Triangle> triangles;  // local vertex ids first, global after the offsets are known
-  std::uint32_t offset = 0;
-};
-
 }  // namespace
 
 std::array<int, 2> McEdgeCorners(int e) {
@@ -226,11 +201,43 @@ const McCase& MarchingCubesCase(int mask, std::uint8_t joined_faces) {
   return FullTable()[static_cast<std::size_t>(mask * 64 + (joined_faces & 63))];
 }
 
+// Per block, reused between calls: the corner values of its 9^3 voxels (its own and the first
+// layer of its +x/+y/+z neighbours), the vertex on each edge its voxels own, the cubes that make
+// triangles, and the slots of the neighbours that own the other edges.
+struct ExtractScratch::Block {
+  std::array<float, 729> value;
+  std::array<std::uint8_t, 729> ok;
+  std::array<std::int32_t, fusion::kBlockVoxels * 3> edge_vertex;  // local vertex id or -1
+  std::array<std::int32_t, 8> owner;  // slot in the list of the block at +(c & 1, c >> 1 & 1, ...)
+  std::vector<std::uint16_t> active_cube;  // voxel index of the cubes with a surface
+  std::vector<std::uint8_t> active_case;   // their corner mask
+  std::vector<std::uint8_t> active_joined;
+  std::vector<Eigen::Vector3f> positions;
+  std::vector<Rgb8> colors;
+  std::vector<Triangle> triangles;
+  std::uint32_t offset = 0;
+};
+
+ExtractScratch::ExtractScratch() = default;
+ExtractScratch::~ExtractScratch() = default;
+ExtractScratch::ExtractScratch(ExtractScratch&&) noexcept = default;
+ExtractScratch& ExtractScratch::operator=(ExtractScratch&&) noexcept = default;
+
 TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
                          std::span<const BlockIndex> blocks, const MarchingCubesConfig& config) {
+  ExtractScratch scratch;
+  TriangleMesh mesh;
+  ExtractMesh(volume, pool, blocks, config, scratch, mesh);
+  return mesh;
+}
+
+void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
+                 std::span<const BlockIndex> blocks, const MarchingCubesConfig& config,
+                 ExtractScratch& scratch, TriangleMesh& mesh) {
   const std::vector<McCase>& table = FullTable();
   static const std::array<std::uint8_t, 256> ambiguity = BuildAmbiguity();
-  std::vector<BlockIndex> list;
+  std::vector<BlockIndex>& list = scratch.list;
+  list.clear();
   if (blocks.empty()) {
     for (std::size_t i = 0; i < volume.num_blocks(); ++i) list.push_back(volume.block(i).index);
   } else {
@@ -253,147 +260,177 @@ TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
     std::sort(list.begin(), list.end());
     list.erase(std::unique(list.begin(), list.end()), list.end());
   }
-  std::vector<Neighbourhood> hoods(list.size());
-  std::vector<BlockVertices> per_block(list.size());
-  std::unordered_map<std::uint64_t, std::uint32_t> slot;  // block key -> position in `list`
+  if (scratch.blocks.size() < list.size()) scratch.blocks.resize(list.size());
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    if (!scratch.blocks[i]) scratch.blocks[i] = std::make_unique<ExtractScratch::Block>();
+  }
+  std::unordered_map<std::uint64_t, std::uint32_t>& slot = scratch.slot;  // key -> list position
+  slot.clear();
   slot.reserve(list.size() * 2);
   for (std::size_t i = 0; i < list.size(); ++i)
     slot.emplace(fusion::BlockKey(list[i]), static_cast<std::uint32_t>(i));
 
   const float min_w = config.min_weight;
   const float voxel_m = volume.config().voxel_m;
-  auto valid = [min_w](const TsdfVoxel* v) { return v && v->weight > min_w; };
+  const bool decide = config.asymptotic_decider;
+  constexpr int S = kBlockSide;
+  constexpr int C = kBlockSide + 1;  // corner cache side
+  const auto ci = [](int x, int y, int z) { return static_cast<std::size_t>((z * C + y) * C + x); };
 
-  // Pass 1: vertices on the edges each block owns.
-  pool.For(0, static_cast<std::int64_t>(list.size()), 8, [&](std::int64_t b, std::int64_t e) {
+  // Pass 1, per block: the corner cache, the vertices on the edges the block owns, the cubes that
+  // make triangles.
+  pool.For(0, static_cast<std::int64_t>(list.size()), 4, [&](std::int64_t b, std::int64_t e) {
     for (std::int64_t i = b; i < e; ++i) {
       const BlockIndex bi = list[static_cast<std::size_t>(i)];
-      Neighbourhood& h = hoods[static_cast<std::size_t>(i)];
+      ExtractScratch::Block& bv = *scratch.blocks[static_cast<std::size_t>(i)];
+      std::array<const TsdfBlock*, 8> hood{};
       for (int c = 0; c < 8; ++c) {
-        h.blocks[static_cast<std::size_t>(c)] =
-            volume.Find({bi.x + (c & 1), bi.y + ((c >> 1) & 1), bi.z + ((c >> 2) & 1)});
+        const BlockIndex nb{bi.x + (c & 1), bi.y + ((c >> 1) & 1), bi.z + ((c >> 2) & 1)};
+        hood[static_cast<std::size_t>(c)] = volume.Find(nb);
+        const auto it = c == 0 ? slot.end() : slot.find(fusion::BlockKey(nb));
+        bv.owner[static_cast<std::size_t>(c)] =
+            c == 0 ? static_cast<std::int32_t>(i)
+                   : (it == slot.end() ? -1 : static_cast<std::int32_t>(it->second));
       }
-      BlockVertices& bv = per_block[static_cast<std::size_t>(i)];
-      bv.edge_vertex.assign(static_cast<std::size_t>(fusion::kBlockVoxels) * 3, -1);
-      for (int z = 0; z < kBlockSide; ++z) {
-        for (int y = 0; y < kBlockSide; ++y) {
-          for (int x = 0; x < kBlockSide; ++x) {
-            const TsdfVoxel* v0 = h.Voxel(x, y, z);
-            if (!valid(v0)) continue;
+      for (int z = 0; z < C; ++z)
+        for (int y = 0; y < C; ++y)
+          for (int x = 0; x < C; ++x) {
+            const int nb = (x >= S ? 1 : 0) | (y >= S ? 2 : 0) | (z >= S ? 4 : 0);
+            const TsdfBlock* blk = hood[static_cast<std::size_t>(nb)];
+            const std::size_t k = ci(x, y, z);
+            if (blk == nullptr) {
+              bv.ok[k] = 0;
+              continue;
+            }
+            const TsdfVoxel& v = blk->voxels[static_cast<std::size_t>(
+                (((z & (S - 1)) * S) + (y & (S - 1))) * S + (x & (S - 1)))];
+            bv.ok[k] = v.weight > min_w ? 1 : 0;
+            bv.value[k] = v.tsdf;
+          }
+      bv.positions.clear();
+      bv.colors.clear();
+      bv.triangles.clear();
+      bv.active_cube.clear();
+      bv.active_case.clear();
+      bv.active_joined.clear();
+      bv.edge_vertex.fill(-1);
+      const TsdfBlock* self = hood[0];
+      for (int z = 0; z < S; ++z) {
+        for (int y = 0; y < S; ++y) {
+          for (int x = 0; x < S; ++x) {
+            const std::size_t k0 = ci(x, y, z);
+            if (!bv.ok[k0]) continue;
+            const float f0 = bv.value[k0];
             for (int axis = 0; axis < 3; ++axis) {
-              const TsdfVoxel* v1 = h.Voxel(x + (axis == 0), y + (axis == 1), z + (axis == 2));
-              if (!valid(v1) || (v0->tsdf < 0) == (v1->tsdf < 0)) continue;
+              const std::size_t k1 = ci(x + (axis == 0), y + (axis == 1), z + (axis == 2));
+              if (!bv.ok[k1] || (f0 < 0) == (bv.value[k1] < 0)) continue;
+              const float f1 = bv.value[k1];
               // Linear interpolation of the zero crossing between the two voxel centres.
-              const float t = v0->tsdf / (v0->tsdf - v1->tsdf);
-              Eigen::Vector3f p = volume.VoxelCenter(bi.x * kBlockSide + x, bi.y * kBlockSide + y,
-                                                     bi.z * kBlockSide + z);
+              const float t = f0 / (f0 - f1);
+              Eigen::Vector3f p = volume.VoxelCenter(bi.x * S + x, bi.y * S + y, bi.z * S + z);
               p[axis] += t * voxel_m;
-              bv.edge_vertex[static_cast<std::size_t>(((z * kBlockSide + y) * kBlockSide + x) * 3 +
-                                                      axis)] =
+              bv.edge_vertex[static_cast<std::size_t>(((z * S + y) * S + x) * 3 + axis)] =
                   static_cast<std::int32_t>(bv.positions.size());
               bv.positions.push_back(p);
               if (config.colors) {
+                const int x1 = x + (axis == 0), y1 = y + (axis == 1), z1 = z + (axis == 2);
+                const int nb1 = (x1 >= S ? 1 : 0) | (y1 >= S ? 2 : 0) | (z1 >= S ? 4 : 0);
+                const Rgb8 c0 = self->voxels[static_cast<std::size_t>((z * S + y) * S + x)].color;
+                const Rgb8 c1 =
+                    hood[static_cast<std::size_t>(nb1)]
+                        ->voxels[static_cast<std::size_t>(
+                            (((z1 & (S - 1)) * S) + (y1 & (S - 1))) * S + (x1 & (S - 1)))]
+                        .color;
                 auto lerp = [t](std::uint8_t a, std::uint8_t c) {
                   return static_cast<std::uint8_t>(
                       static_cast<float>(a) + t * (static_cast<float>(c) - static_cast<float>(a)) +
                       0.5f);
                 };
-                bv.colors.push_back({lerp(v0->color.r, v1->color.r), lerp(v0->color.g, v1->color.g),
-                                     lerp(v0->color.b, v1->color.b)});
+                bv.colors.push_back({lerp(c0.r, c1.r), lerp(c0.g, c1.g), lerp(c0.b, c1.b)});
               }
             }
+            // The cube whose lowest corner is this voxel.
+            int mask = 0;
+            bool all = true;
+            float value[8];
+            for (int c = 0; c < 8 && all; ++c) {
+              const std::size_t k = ci(x + (c & 1), y + ((c >> 1) & 1), z + ((c >> 2) & 1));
+              all = bv.ok[k] != 0;
+              value[c] = bv.value[k];
+              if (value[c] < 0) mask |= 1 << c;
+            }
+            if (!all || mask == 0 || mask == 255) continue;
+            const std::uint8_t amb = ambiguity[static_cast<std::size_t>(mask)];
+            bv.active_cube.push_back(static_cast<std::uint16_t>((z * S + y) * S + x));
+            bv.active_case.push_back(static_cast<std::uint8_t>(mask));
+            bv.active_joined.push_back(amb != 0 && decide ? JoinedFaces(amb, value) : 0);
           }
         }
       }
     }
   });
   std::uint32_t total = 0;
-  for (BlockVertices& bv : per_block) {
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    ExtractScratch::Block& bv = *scratch.blocks[i];
     bv.offset = total;
     total += static_cast<std::uint32_t>(bv.positions.size());
   }
 
-  // Pass 2: triangles of the cubes whose lowest corner lies in each block, with global vertex ids.
-  pool.For(0, static_cast<std::int64_t>(list.size()), 8, [&](std::int64_t b, std::int64_t e) {
+  // Pass 2: triangles of each block's active cubes, with global vertex ids.
+  pool.For(0, static_cast<std::int64_t>(list.size()), 4, [&](std::int64_t b, std::int64_t e) {
     for (std::int64_t i = b; i < e; ++i) {
-      const BlockIndex bi = list[static_cast<std::size_t>(i)];
-      const Neighbourhood& h = hoods[static_cast<std::size_t>(i)];
-      BlockVertices& bv = per_block[static_cast<std::size_t>(i)];
+      ExtractScratch::Block& bv = *scratch.blocks[static_cast<std::size_t>(i)];
       // The vertex of cube edge `edge` of the cube at local (x, y, z), looked up in the block that
       // owns it.
       auto vertex_of = [&](int x, int y, int z, int edge) -> std::int64_t {
         const auto corners = McEdgeCorners(edge);
         const int axis = edge / 4;
         const Eigen::Vector3i c = CornerOffset(corners[0]);
-        int gx = x + c.x(), gy = y + c.y(), gz = z + c.z();
-        const int nb =
-            (gx >= kBlockSide ? 1 : 0) | (gy >= kBlockSide ? 2 : 0) | (gz >= kBlockSide ? 4 : 0);
-        std::size_t owner = static_cast<std::size_t>(i);
-        if (nb != 0) {
-          const auto it = slot.find(
-              fusion::BlockKey({bi.x + (nb & 1), bi.y + ((nb >> 1) & 1), bi.z + ((nb >> 2) & 1)}));
-          if (it == slot.end()) return -1;
-          owner = it->second;
-        }
-        gx &= kBlockSide - 1;
-        gy &= kBlockSide - 1;
-        gz &= kBlockSide - 1;
-        const BlockVertices& ob = per_block[owner];
+        const int gx = x + c.x(), gy = y + c.y(), gz = z + c.z();
+        const int nb = (gx >= S ? 1 : 0) | (gy >= S ? 2 : 0) | (gz >= S ? 4 : 0);
+        const std::int32_t owner = bv.owner[static_cast<std::size_t>(nb)];
+        if (owner < 0) return -1;
+        const ExtractScratch::Block& ob = *scratch.blocks[static_cast<std::size_t>(owner)];
         const std::int32_t local = ob.edge_vertex[static_cast<std::size_t>(
-            ((gz * kBlockSide + gy) * kBlockSide + gx) * 3 + axis)];
+            ((((gz & (S - 1)) * S) + (gy & (S - 1))) * S + (gx & (S - 1))) * 3 + axis)];
         return local < 0 ? -1 : static_cast<std::int64_t>(ob.offset) + local;
       };
-      for (int z = 0; z < kBlockSide; ++z) {
-        for (int y = 0; y < kBlockSide; ++y) {
-          for (int x = 0; x < kBlockSide; ++x) {
-            int mask = 0;
-            bool ok = true;
-            float value[8];
-            for (int c = 0; c < 8 && ok; ++c) {
-              const TsdfVoxel* v = h.Voxel(x + (c & 1), y + ((c >> 1) & 1), z + ((c >> 2) & 1));
-              ok = valid(v);
-              if (!ok) break;
-              value[c] = v->tsdf;
-              if (v->tsdf < 0) mask |= 1 << c;
-            }
-            if (!ok || mask == 0 || mask == 255) continue;
-            const std::uint8_t amb = ambiguity[static_cast<std::size_t>(mask)];
-            const std::uint8_t joined =
-                amb != 0 && config.asymptotic_decider ? JoinedFaces(amb, value) : 0;
-            const McCase& cs = table[static_cast<std::size_t>(mask * 64 + joined)];
-            for (int t = 0; t + 2 < 37 && cs[static_cast<std::size_t>(t)] >= 0; t += 3) {
-              std::int64_t ids[3];
-              bool complete = true;
-              for (int k = 0; k < 3; ++k) {
-                ids[k] = vertex_of(x, y, z, cs[static_cast<std::size_t>(t + k)]);
-                complete = complete && ids[k] >= 0;
-              }
-              if (!complete || ids[0] == ids[1] || ids[1] == ids[2] || ids[0] == ids[2]) continue;
-              // The table orients triangles towards the outside of the inside (negative) corners;
-              // the observed free space is positive, so that is already the side the surface faces.
-              bv.triangles.push_back({static_cast<std::uint32_t>(ids[0]),
-                                      static_cast<std::uint32_t>(ids[1]),
-                                      static_cast<std::uint32_t>(ids[2])});
-            }
+      for (std::size_t a = 0; a < bv.active_cube.size(); ++a) {
+        const int v = bv.active_cube[a];
+        const int x = v % S, y = (v / S) % S, z = v / (S * S);
+        const McCase& cs =
+            table[static_cast<std::size_t>(bv.active_case[a]) * 64 + bv.active_joined[a]];
+        for (int t = 0; t + 2 < 37 && cs[static_cast<std::size_t>(t)] >= 0; t += 3) {
+          std::int64_t ids[3];
+          bool complete = true;
+          for (int k = 0; k < 3; ++k) {
+            ids[k] = vertex_of(x, y, z, cs[static_cast<std::size_t>(t + k)]);
+            complete = complete && ids[k] >= 0;
           }
+          if (!complete || ids[0] == ids[1] || ids[1] == ids[2] || ids[0] == ids[2]) continue;
+          // The table orients triangles towards the outside of the inside (negative) corners;
+          // the observed free space is positive, so that is already the side the surface faces.
+          bv.triangles.push_back({static_cast<std::uint32_t>(ids[0]),
+                                  static_cast<std::uint32_t>(ids[1]),
+                                  static_cast<std::uint32_t>(ids[2])});
         }
       }
     }
   });
 
-  TriangleMesh mesh;
+  mesh.Clear();
   mesh.positions.reserve(total);
   if (config.colors) mesh.colors.reserve(total);
   std::size_t tris = 0;
-  for (const BlockVertices& bv : per_block) tris += bv.triangles.size();
+  for (std::size_t i = 0; i < list.size(); ++i) tris += scratch.blocks[i]->triangles.size();
   mesh.triangles.reserve(tris);
-  for (const BlockVertices& bv : per_block) {
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    const ExtractScratch::Block& bv = *scratch.blocks[i];
     mesh.positions.insert(mesh.positions.end(), bv.positions.begin(), bv.positions.end());
     if (config.colors) mesh.colors.insert(mesh.colors.end(), bv.colors.begin(), bv.colors.end());
     mesh.triangles.insert(mesh.triangles.end(), bv.triangles.begin(), bv.triangles.end());
   }
   if (config.normals) mesh.ComputeVertexNormals();
-  return mesh;
 }
 
 }  // namespace telemesh::meshing

@@ -9,7 +9,10 @@
 
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <span>
+#include <unordered_map>
+#include <vector>
 
 #include "telemesh/core/geometry.hpp"
 #include "telemesh/core/parallel.hpp"
@@ -25,12 +28,30 @@ struct MarchingCubesConfig {
   bool asymptotic_decider = true;
 };
 
+// Buffers of ExtractMesh, reused between calls (per-frame meshing allocates nothing once warm).
+class ExtractScratch {
+ public:
+  ExtractScratch();
+  ~ExtractScratch();
+  ExtractScratch(ExtractScratch&&) noexcept;
+  ExtractScratch& operator=(ExtractScratch&&) noexcept;
+
+  struct Block;
+  std::vector<fusion::BlockIndex> list;
+  std::vector<std::unique_ptr<Block>> blocks;
+  std::unordered_map<std::uint64_t, std::uint32_t> slot;
+};
+
 // The mesh of the whole volume (blocks empty = every block), or of the listed blocks only (e.g. the
 // dirty blocks Integrate returned) and their existing neighbours, so the listed region's surface is
 // closed. Triangles face the positive (observed, free-space) side.
 TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
                          std::span<const fusion::BlockIndex> blocks = {},
                          const MarchingCubesConfig& config = {});
+// The same into `mesh` (cleared), with buffers from `scratch`.
+void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
+                 std::span<const fusion::BlockIndex> blocks, const MarchingCubesConfig& config,
+                 ExtractScratch& scratch, TriangleMesh& mesh);
 
 // The case table, exposed for tests: for each of the 256 corner-sign masks (bit i set = corner i
 // inside, i.e. tsdf < 0; corner i is at offset (i & 1, (i >> 1) & 1, (i >> 2) & 1)), up to 12

@@ -434,7 +434,7 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
     meshing::MarchingCubesConfig mc;
     mc.colors = false;
     mc.normals = false;
-    out.mesh = meshing::ExtractMesh(volume_, pool, {}, mc);
+    meshing::ExtractMesh(volume_, pool, {}, mc, extract_scratch_, out.mesh);
     out.blocks = volume_.num_blocks();
   } else if (config_.stitch) {
     meshing::StitchCameraBoundaries(out.mesh, config_.stitch_config, stitch_scratch_);

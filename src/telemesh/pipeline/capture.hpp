@@ -186,6 +186,7 @@ class CapturePipeline {
   fusion::PointVolumeScratch point_scratch_;
   meshing::OrganizedScratch organized_scratch_;
   meshing::StitchScratch stitch_scratch_;
+  meshing::ExtractScratch extract_scratch_;
   meshing::MeshScratch mesh_scratch_;
   preprocess::ComponentScratch component_scratch_;
   std::vector<Eigen::Vector3f> points_, normals_;  // normals_: kKnnSensor keeps view rays there
