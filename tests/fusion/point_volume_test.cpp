@@ -52,7 +52,7 @@ TEST(OccupancyVolume, MeshesTheSampledSurfaceWithinAboutAVoxel) {
   for (float voxel : {0.01f, 0.005f}) {
     TsdfVolume volume({.voxel_m = voxel, .truncation_m = 4 * voxel});
     PointVolumeScratch scratch;
-    auto blocks = BuildOccupancyVolume(points, {}, volume, scratch);
+    auto blocks = BuildOccupancyVolume(points, {}, volume, scratch, Parallel(2));
     ASSERT_TRUE(blocks.has_value()) << blocks.error().message;
     EXPECT_EQ(blocks->size(), volume.num_blocks());
     const TriangleMesh mesh = meshing::ExtractMesh(volume, pool, *blocks, {.colors = false});
@@ -74,8 +74,8 @@ TEST(OccupancyVolume, SmoothingRemovesTheStaircase) {
   for (int passes : {0, 2}) {
     TsdfVolume volume({.voxel_m = 0.01f, .truncation_m = 0.04f});
     PointVolumeScratch scratch;
-    auto blocks =
-        BuildOccupancyVolume(points, {.smoothing_passes = passes, .iso = 0.2f}, volume, scratch);
+    auto blocks = BuildOccupancyVolume(points, {.smoothing_passes = passes, .iso = 0.2f}, volume,
+                                       scratch, pool);
     ASSERT_TRUE(blocks.has_value());
     area[passes ? 1 : 0] = meshing::ExtractMesh(volume, pool, *blocks, {.colors = false}).Area();
   }
@@ -132,7 +132,7 @@ TEST(PointVolumes, RefuseHugeBoxesAndMismatchedNormals) {
   std::vector<Eigen::Vector3f> points = {{0, 0, 0}, {100, 100, 0}};
   TsdfVolume volume({.voxel_m = 0.005f, .truncation_m = 0.02f});
   PointVolumeScratch scratch;
-  auto occ = BuildOccupancyVolume(points, {}, volume, scratch);
+  auto occ = BuildOccupancyVolume(points, {}, volume, scratch, Parallel(2));
   ASSERT_FALSE(occ.has_value());
   EXPECT_NE(occ.error().message.find("voxels allowed"), std::string::npos) << occ.error().message;
   std::vector<Eigen::Vector3f> normals = {{0, 0, 1}};
@@ -140,7 +140,7 @@ TEST(PointVolumes, RefuseHugeBoxesAndMismatchedNormals) {
   ASSERT_FALSE(hop.has_value());
   EXPECT_NE(hop.error().message.find("1 normals for 2 points"), std::string::npos);
   points[1].x() = std::numeric_limits<float>::quiet_NaN();
-  EXPECT_FALSE(BuildOccupancyVolume(points, {}, volume, scratch).has_value());
+  EXPECT_FALSE(BuildOccupancyVolume(points, {}, volume, scratch, Parallel(2)).has_value());
 }
 
 }  // namespace

@@ -71,25 +71,42 @@ Expected<DenseBox> BoxAround(std::span<const Eigen::Vector3f> points, float voxe
 }
 
 // One [1 2 1]/4 pass along axis `a` (0 x, 1 y, 2 z) from `in` to `out`; the box's outer layer is
-// treated as zero beyond.
-void BlurAxis(const DenseBox& box, const std::vector<float>& in, std::vector<float>& out, int a) {
+// treated as zero beyond. Slabs of z run in parallel; each row's interior is branch-free.
+void BlurAxis(const DenseBox& box, const std::vector<float>& in, std::vector<float>& out, int a,
+              const Parallel& pool) {
   const std::ptrdiff_t stride =
       a == 0 ? 1 : (a == 1 ? box.nx : static_cast<std::ptrdiff_t>(box.nx) * box.ny);
   const int n = a == 0 ? box.nx : (a == 1 ? box.ny : box.nz);
-  for (int k = 0; k < box.nz; ++k) {
-    for (int j = 0; j < box.ny; ++j) {
-      for (int i = 0; i < box.nx; ++i) {
-        const int c = a == 0 ? i : (a == 1 ? j : k);
-        const std::size_t idx = box.Index(i, j, k);
-        const float prev =
-            c > 0 ? in[static_cast<std::size_t>(static_cast<std::ptrdiff_t>(idx) - stride)] : 0.0f;
-        const float next =
-            c + 1 < n ? in[static_cast<std::size_t>(static_cast<std::ptrdiff_t>(idx) + stride)]
-                      : 0.0f;
-        out[idx] = 0.25f * prev + 0.5f * in[idx] + 0.25f * next;
+  pool.For(0, box.nz, 2, [&](std::int64_t k0, std::int64_t k1) {
+    for (auto k = static_cast<int>(k0); k < static_cast<int>(k1); ++k) {
+      for (int j = 0; j < box.ny; ++j) {
+        const std::size_t row = box.Index(0, j, k);
+        const float* src = in.data() + row;
+        float* dst = out.data() + row;
+        // Along y or z a whole row shares one position c on the axis: both neighbours exist
+        // unless c is at the box's border.
+        if (a != 0) {
+          const int c = a == 1 ? j : k;
+          const float* prev = c > 0 ? src - stride : nullptr;
+          const float* next = c + 1 < n ? src + stride : nullptr;
+          if (prev != nullptr && next != nullptr) {
+            for (int i = 0; i < box.nx; ++i)
+              dst[i] = 0.25f * prev[i] + 0.5f * src[i] + 0.25f * next[i];
+          } else {
+            for (int i = 0; i < box.nx; ++i)
+              dst[i] =
+                  0.5f * src[i] + 0.25f * (prev ? prev[i] : 0.0f) + 0.25f * (next ? next[i] : 0.0f);
+          }
+          continue;
+        }
+        const int nx = box.nx;
+        dst[0] = 0.5f * src[0] + 0.25f * (nx > 1 ? src[1] : 0.0f);
+        for (int i = 1; i + 1 < nx; ++i)
+          dst[i] = 0.25f * src[i - 1] + 0.5f * src[i] + 0.25f * src[i + 1];
+        if (nx > 1) dst[nx - 1] = 0.25f * src[nx - 2] + 0.5f * src[nx - 1];
       }
     }
-  }
+  });
 }
 
 // Copies every block of the box in which `active(index)` holds for some voxel into the volume,
@@ -143,7 +160,8 @@ std::vector<BlockIndex> CopyBlocks(const DenseBox& box, TsdfVolume& volume, Acti
 Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const Eigen::Vector3f> points,
                                                        const OccupancyConfig& config,
                                                        TsdfVolume& volume,
-                                                       PointVolumeScratch& scratch) {
+                                                       PointVolumeScratch& scratch,
+                                                       const Parallel& pool) {
   volume.Clear();
   if (points.empty()) return std::vector<BlockIndex>{};
   const float voxel = volume.config().voxel_m;
@@ -161,9 +179,9 @@ Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const Eigen::Ve
   if (config.smoothing_passes > 0) {
     tmp.resize(box.size());
     for (int pass = 0; pass < config.smoothing_passes; ++pass) {
-      BlurAxis(box, f, tmp, 0);
-      BlurAxis(box, tmp, f, 1);
-      BlurAxis(box, f, tmp, 2);
+      BlurAxis(box, f, tmp, 0, pool);
+      BlurAxis(box, tmp, f, 1, pool);
+      BlurAxis(box, f, tmp, 2, pool);
       f.swap(tmp);
     }
   }

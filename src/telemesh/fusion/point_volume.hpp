@@ -43,11 +43,12 @@ inline constexpr std::int64_t kMaxDenseVoxels = std::int64_t{1} << 27;
 
 // Clears `volume` and fills it with the occupancy field of `points` (world coordinates, voxel size
 // from the volume's config): tsdf = iso - blurred occupancy (negative inside), weight 1 wherever
-// the field is non-zero. Returns the blocks written.
+// the field is non-zero; the blur runs on `pool`. Returns the blocks written.
 Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const Eigen::Vector3f> points,
                                                        const OccupancyConfig& config,
                                                        TsdfVolume& volume,
-                                                       PointVolumeScratch& scratch);
+                                                       PointVolumeScratch& scratch,
+                                                       const Parallel& pool);
 
 // Clears `volume` and fills it with the signed distance to the tangent plane of the nearest point
 // (points with unit normals pointing out of the surface), divided by the volume's truncation, only

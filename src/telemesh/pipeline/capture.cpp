@@ -407,7 +407,7 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
       return result.has_value();
     };
     if (method == SurfaceMethod::kOccupancy) {
-      note(fusion::BuildOccupancyVolume(points_, config_.occupancy, volume_, point_scratch_));
+      note(fusion::BuildOccupancyVolume(points_, config_.occupancy, volume_, point_scratch_, pool));
     } else if (config_.hoppe_normals == HoppeNormals::kGrid) {
       note(fusion::BuildHoppeVolume(points_, normals_, config_.hoppe, volume_, point_scratch_));
     } else if (note(preprocess::EstimateTangentPlanes(points_, config_.tangent_planes, pool,
