@@ -193,10 +193,6 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
   const auto sample = [&](int x, int y, Eigen::Vector3f& p, Eigen::Vector3f& n) {
     if (!valid(x, y)) return false;
     p = point(x, y, depth.raw(x, y));
-    if (!normals) {
-      if (view_rays) n = -p.normalized();
-      return true;
-    }
     // Normal from the depth grid's neighbours (an organized image's nearest neighbours), from
     // central differences where both sides exist, oriented towards the camera.
     const int xl = valid(x - 1, y) ? x - 1 : x, xr = valid(x + 1, y) ? x + 1 : x;
@@ -213,13 +209,24 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
     return -n.dot(p) >= 0.2f * p.norm();
   };
   // Two passes over the rows in parallel: count each row's points, then write them at their
-  // offsets, so the order is the serial one (row-major) whatever the thread count.
+  // offsets, so the order is the serial one (row-major) whatever the thread count. Without grid
+  // normals a pixel's validity is all the count needs.
+  const auto keep = [&](const std::uint16_t* d, const std::uint8_t* m, int x) {
+    return (d[x] != 0) & (m == nullptr || m[x] != 0);
+  };
+  const auto mask_row = [&](int y) { return mask ? mask->Row(y).data() : nullptr; };
   row_count_.assign(static_cast<std::size_t>(h) + 1, 0);
   pool.For(0, h, 16, [&](std::int64_t y0, std::int64_t y1) {
     Eigen::Vector3f p, n;
     for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
       std::uint32_t count = 0;
-      for (int x = 0; x < w; ++x) count += sample(x, y, p, n) ? 1 : 0;
+      if (normals) {
+        for (int x = 0; x < w; ++x) count += sample(x, y, p, n) ? 1 : 0;
+      } else {
+        const std::uint16_t* d = depth.raw.Row(y).data();
+        const std::uint8_t* m = mask_row(y);
+        for (int x = 0; x < w; ++x) count += keep(d, m, x) ? 1 : 0;
+      }
       row_count_[static_cast<std::size_t>(y) + 1] = count;
     }
   });
@@ -232,10 +239,23 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
     Eigen::Vector3f p, n;
     for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
       std::size_t at = base + row_count_[static_cast<std::size_t>(y)];
+      if (normals) {
+        for (int x = 0; x < w; ++x) {
+          if (!sample(x, y, p, n)) continue;
+          points_[at] = R * p + t;
+          normals_[at] = R * n;
+          ++at;
+        }
+        continue;
+      }
+      const std::uint16_t* d = depth.raw.Row(y).data();
+      const std::uint8_t* m = mask_row(y);
       for (int x = 0; x < w; ++x) {
-        if (!sample(x, y, p, n)) continue;
-        points_[at] = R * p + t;
-        if (with_normals) normals_[at] = R * n;
+        if (!keep(d, m, x)) continue;
+        const Eigen::Vector3f pc = point(x, y, d[x]);
+        const Eigen::Vector3f pw = R * pc;
+        points_[at] = pw + t;
+        if (view_rays) normals_[at] = -pw.normalized();
         ++at;
       }
     }
