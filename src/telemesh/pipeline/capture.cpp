@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 namespace telemesh::pipeline {
 namespace {
@@ -27,15 +28,21 @@ fusion::TsdfConfig TsdfFor(const CaptureConfig& c) {
 constexpr std::string_view kMethodNames[] = {"tsdf", "occupancy", "hoppe", "organized"};
 constexpr std::string_view kHoppeNormalNames[] = {"grid", "knn-tree", "knn-sensor"};
 
+// The enum value whose name is `name`, or kInvalidArgument naming `what` and the choices.
+template <typename Enum, std::size_t N>
+Expected<Enum> ParseChoice(std::string_view name, const std::string_view (&names)[N],
+                           std::string_view what) {
+  for (std::size_t i = 0; i < N; ++i) {
+    if (name == names[i]) return static_cast<Enum>(i);
+  }
+  return MakeError(ErrorCode::kInvalidArgument,
+                   fmt::format("{}: '{}' is not one of {}", what, name, fmt::join(names, ", ")));
+}
+
 }  // namespace
 
 Expected<SurfaceMethod> ParseSurfaceMethod(std::string_view name) {
-  for (std::size_t i = 0; i < std::size(kMethodNames); ++i) {
-    if (name == kMethodNames[i]) return static_cast<SurfaceMethod>(i);
-  }
-  return MakeError(
-      ErrorCode::kInvalidArgument,
-      fmt::format("method: '{}' is not one of tsdf, occupancy, hoppe, organized", name));
+  return ParseChoice<SurfaceMethod>(name, kMethodNames, "method");
 }
 
 std::string_view SurfaceMethodName(SurfaceMethod m) {
@@ -43,12 +50,7 @@ std::string_view SurfaceMethodName(SurfaceMethod m) {
 }
 
 Expected<HoppeNormals> ParseHoppeNormals(std::string_view name) {
-  for (std::size_t i = 0; i < std::size(kHoppeNormalNames); ++i) {
-    if (name == kHoppeNormalNames[i]) return static_cast<HoppeNormals>(i);
-  }
-  return MakeError(
-      ErrorCode::kInvalidArgument,
-      fmt::format("hoppe normals: '{}' is not one of grid, knn-tree, knn-sensor", name));
+  return ParseChoice<HoppeNormals>(name, kHoppeNormalNames, "hoppe-normals");
 }
 
 std::string_view HoppeNormalsName(HoppeNormals n) {

@@ -40,7 +40,7 @@ std::string_view SurfaceMethodName(SurfaceMethod m);
 // fitted to the k nearest neighbours, oriented by a minimum spanning tree. kKnnSensor: the same
 // planes, each turned towards the camera that measured the point.
 enum class HoppeNormals : std::uint8_t { kGrid, kKnnTree, kKnnSensor };
-// "grid", "knn-tree", "knn-sensor"; kInvalidArgument naming the choices otherwise.
+// "grid", "knn-tree", "knn-sensor"; kInvalidArgument ("hoppe-normals: ...") naming the choices.
 Expected<HoppeNormals> ParseHoppeNormals(std::string_view name);
 std::string_view HoppeNormalsName(HoppeNormals n);
 
