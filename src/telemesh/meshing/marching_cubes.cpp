@@ -216,6 +216,7 @@ struct ExtractScratch::Block {
   std::vector<Rgb8> colors;
   std::vector<Triangle> triangles;
   std::uint32_t offset = 0;
+  bool has_vertices = false;  // false: edge_vertex is stale, every entry reads as -1
 };
 
 ExtractScratch::ExtractScratch() = default;
@@ -292,27 +293,42 @@ void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
             c == 0 ? static_cast<std::int32_t>(i)
                    : (it == slot.end() ? -1 : static_cast<std::int32_t>(it->second));
       }
+      // The block's own 8^3 voxels row by row, then the +x/+y/+z layer from the neighbours. A
+      // block whose valid corners all have one sign has no surface: it is skipped after this.
+      bool any_inside = false, any_outside = false;
+      const auto put = [&](std::size_t k, const TsdfBlock* blk, int x, int y, int z) {
+        if (blk == nullptr) {
+          bv.ok[k] = 0;
+          return;
+        }
+        const TsdfVoxel& v = blk->voxels[static_cast<std::size_t>(
+            (((z & (S - 1)) * S) + (y & (S - 1))) * S + (x & (S - 1)))];
+        const bool ok = v.weight > min_w;
+        bv.ok[k] = ok ? 1 : 0;
+        bv.value[k] = v.tsdf;
+        any_inside |= ok & (v.tsdf < 0);
+        any_outside |= ok & (v.tsdf >= 0);
+      };
       for (int z = 0; z < C; ++z)
-        for (int y = 0; y < C; ++y)
-          for (int x = 0; x < C; ++x) {
-            const int nb = (x >= S ? 1 : 0) | (y >= S ? 2 : 0) | (z >= S ? 4 : 0);
-            const TsdfBlock* blk = hood[static_cast<std::size_t>(nb)];
-            const std::size_t k = ci(x, y, z);
-            if (blk == nullptr) {
-              bv.ok[k] = 0;
-              continue;
+        for (int y = 0; y < C; ++y) {
+          if (z < S && y < S) {
+            for (int x = 0; x < S; ++x) put(ci(x, y, z), hood[0], x, y, z);
+            put(ci(S, y, z), hood[1], S, y, z);
+          } else {
+            for (int x = 0; x < C; ++x) {
+              const int nb = (x >= S ? 1 : 0) | (y >= S ? 2 : 0) | (z >= S ? 4 : 0);
+              put(ci(x, y, z), hood[static_cast<std::size_t>(nb)], x, y, z);
             }
-            const TsdfVoxel& v = blk->voxels[static_cast<std::size_t>(
-                (((z & (S - 1)) * S) + (y & (S - 1))) * S + (x & (S - 1)))];
-            bv.ok[k] = v.weight > min_w ? 1 : 0;
-            bv.value[k] = v.tsdf;
           }
+        }
       bv.positions.clear();
       bv.colors.clear();
       bv.triangles.clear();
       bv.active_cube.clear();
       bv.active_case.clear();
       bv.active_joined.clear();
+      bv.has_vertices = any_inside && any_outside;
+      if (!bv.has_vertices) continue;
       bv.edge_vertex.fill(-1);
       const TsdfBlock* self = hood[0];
       for (int z = 0; z < S; ++z) {
@@ -391,6 +407,7 @@ void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
         const std::int32_t owner = bv.owner[static_cast<std::size_t>(nb)];
         if (owner < 0) return -1;
         const ExtractScratch::Block& ob = *scratch.blocks[static_cast<std::size_t>(owner)];
+        if (!ob.has_vertices) return -1;
         const std::int32_t local = ob.edge_vertex[static_cast<std::size_t>(
             ((((gz & (S - 1)) * S) + (gy & (S - 1))) * S + (gx & (S - 1))) * 3 + axis)];
         return local < 0 ? -1 : static_cast<std::int64_t>(ob.offset) + local;
