@@ -120,12 +120,13 @@ TEST_F(StudioMethods, StitchingClosesTheOrganizedFrontBackGap) {
 INSTANTIATE_TEST_SUITE_P(
     AllMethods, StudioMethods,
     // Measured on this frame (2026-12-12): tsdf 1.3 mm / 0.91 and 1.4 mm / 0.95, occupancy
-    // 7.7 mm / 0.84, hoppe 1.4 mm / 0.98, organized 1.3 mm / 0.97; hoppe with knn planes
-    // (centroids average the noise) 0.72 mm / 0.975 oriented by the tree, 0.76 mm / 0.956 towards
-    // the sensor.
+    // 7.7 mm / 0.84 (at 5 mm, blurred for the sparse points, 5.1 mm / 0.84), hoppe 1.4 mm / 0.98,
+    // organized 1.3 mm / 0.97; hoppe with knn planes (centroids average the noise) 0.72 mm / 0.975
+    // oriented by the tree, 0.76 mm / 0.956 towards the sensor.
     ::testing::Values(Expect{SurfaceMethod::kTsdf, 0.01f, 0.003, 0.88},
                       Expect{SurfaceMethod::kTsdf, 0.005f, 0.003, 0.93},
                       Expect{SurfaceMethod::kOccupancy, 0.01f, 0.009, 0.8},
+                      Expect{SurfaceMethod::kOccupancy, 0.005f, 0.008, 0.8},
                       Expect{SurfaceMethod::kHoppe, 0.01f, 0.003, 0.95},
                       Expect{SurfaceMethod::kOrganized, 0.01f, 0.003, 0.94},
                       Expect{SurfaceMethod::kHoppe, 0.01f, 0.0015, 0.95, HoppeNormals::kKnnTree},

@@ -262,6 +262,19 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
       }
     }
   });
+  // This camera's point spacing: the median over a few of its points of distance / focal length.
+  const std::size_t added = points_.size() - base;
+  if (added > 0) {
+    const Eigen::Vector3f centre = t;
+    const std::size_t step = std::max<std::size_t>(1, added / 63);
+    axis_scratch_.clear();
+    for (std::size_t i = base; i < points_.size(); i += step) {
+      axis_scratch_.push_back((points_[i] - centre).norm() / kf.fx);
+    }
+    const auto mid = axis_scratch_.begin() + static_cast<std::ptrdiff_t>(axis_scratch_.size() / 2);
+    std::nth_element(axis_scratch_.begin(), mid, axis_scratch_.end());
+    point_spacing_m_ = std::max(point_spacing_m_, *mid);
+  }
 }
 
 void CapturePipeline::CropPointsToRobustBox() {
@@ -312,6 +325,7 @@ void CapturePipeline::Restart() {
   if (config_.method != SurfaceMethod::kOrganized) volume_.Clear();
   points_.clear();
   normals_.clear();
+  point_spacing_m_ = 0;
 }
 
 CaptureResult CapturePipeline::Process(const FrameSet& set, const Parallel& pool,
@@ -429,7 +443,11 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
       return result.has_value();
     };
     if (method == SurfaceMethod::kOccupancy) {
-      note(fusion::BuildOccupancyVolume(points_, config_.occupancy, volume_, point_scratch_, pool));
+      const bool sparse =
+          config_.adapt_occupancy && point_spacing_m_ > 0.8f * volume_.config().voxel_m;
+      note(fusion::BuildOccupancyVolume(points_,
+                                        sparse ? config_.sparse_occupancy : config_.occupancy,
+                                        volume_, point_scratch_, pool));
     } else if (config_.hoppe_normals == HoppeNormals::kGrid) {
       note(fusion::BuildHoppeVolume(points_, normals_, config_.hoppe, volume_, point_scratch_));
     } else if (note(preprocess::EstimateTangentPlanes(points_, config_.tangent_planes, pool,

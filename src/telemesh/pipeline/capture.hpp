@@ -83,6 +83,12 @@ struct CaptureConfig {
   bool carve_background =
       true;  // tsdf: masked-out pixels carve free space (fusion/tsdf_volume.hpp)
   fusion::OccupancyConfig occupancy;
+  // occupancy: when the cameras' point spacing (depth / focal length at the points) is above 0.8 of
+  // the voxel, the occupancy shell breaks into fragments; blur it with `sparse_occupancy` instead.
+  // Studio at 5 mm (Kinect v2 at 2 m, 5.5 mm spacing): visible F@1cm 0.13 with the default, 0.84
+  // with 3 passes at level 0.15 (both sheets then sit ~5 mm off the surface).
+  bool adapt_occupancy = true;
+  fusion::OccupancyConfig sparse_occupancy{.smoothing_passes = 3, .iso = 0.15f};
   fusion::HoppeConfig hoppe;
   HoppeNormals hoppe_normals = HoppeNormals::kGrid;
   preprocess::TangentPlaneConfig tangent_planes;  // k for the knn normals
@@ -194,6 +200,7 @@ class CapturePipeline {
   std::vector<Eigen::Vector3f> plane_centres_, plane_normals_;
   std::vector<float> axis_scratch_;
   std::vector<std::uint32_t> row_count_;         // AppendPoints: points per row, then offsets
+  float point_spacing_m_ = 0;                    // the largest of the cameras' median point spacing
   std::vector<texture::ColorView> color_views_;  // of the frame set being processed
   std::vector<std::uint8_t> seen_;
 };
