@@ -5,3 +5,19 @@ foreach(dir IN LISTS _bench_dirs)
     add_subdirectory(${dir})
   endif()
 endforeach()
+
+# The PCL peer of `telemesh bench telepresence --peers` (bench/peers/pcl_mesh.cpp), only where PCL is installed
+# (scripts/setup --peers); nothing else needs it. It lands beside the telemesh binary, which runs it from there.
+find_package(PCL 1.10 QUIET COMPONENTS common search kdtree features surface)
+if(PCL_FOUND)
+  add_executable(telemesh_pcl_mesh ${CMAKE_CURRENT_SOURCE_DIR}/peers/pcl_mesh.cpp)
+  target_include_directories(telemesh_pcl_mesh SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+  target_compile_definitions(telemesh_pcl_mesh PRIVATE ${PCL_DEFINITIONS})
+  target_compile_options(telemesh_pcl_mesh PRIVATE ${TELEMESH_WARNINGS})
+  target_link_libraries(telemesh_pcl_mesh PRIVATE ${PCL_LIBRARIES} telemesh::io telemesh::core
+                        nlohmann_json::nlohmann_json)
+  set_target_properties(telemesh_pcl_mesh PROPERTIES RUNTIME_OUTPUT_DIRECTORY $<TARGET_FILE_DIR:telemesh>)
+  message(STATUS "PCL ${PCL_VERSION}: building the PCL peer (telemesh_pcl_mesh)")
+else()
+  message(STATUS "PCL not found: bench telepresence --peers skips the PCL peer")
+endif()

@@ -2,9 +2,17 @@
 // front/back, noise on, wave) for every surface method at 5 mm and 1 cm, against the person's exact
 // surface (whole, and the part the cameras see); and one ZED Mini upper body (seed 002's setting)
 // with the occupancy method. Median over the frames; the published seed figures go beside ours.
+// With --peers, Open3D's ScalableTSDFVolume and PCL's OrganizedFastMesh / MarchingCubesHoppe mesh
+// exactly the depth our pipeline fused (bench/peers/), scored with the same metrics.
+#include <unistd.h>
+
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <limits>
+#include <map>
 #include <memory>
 
 #include <fmt/format.h>
@@ -15,19 +23,27 @@
 #include "progress.hpp"
 #include "telemesh/eval/surface_metrics.hpp"
 #include "telemesh/eval/triangle_bvh.hpp"
-#include "telemesh/io/source.hpp"
 #include "telemesh/eval/visibility.hpp"
+#include "telemesh/io/image_codec.hpp"
+#include "telemesh/io/ply.hpp"
+#include "telemesh/io/source.hpp"
 #include "telemesh/pipeline/capture.hpp"
 #include "telemesh/sim/studio.hpp"
 
 namespace telemesh::app {
 namespace {
 
+namespace fs = std::filesystem;
+
+// glibc settings under which the peers allocate fastest here (PITFALLS.md); peers run both ways.
+constexpr const char* kMallocTuned =
+    "MALLOC_TRIM_THRESHOLD_=68719476736 MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TOP_PAD_=268435456";
+
 struct Capture {
   std::vector<FrameSet> sets;
-  std::vector<TriangleMesh> truth;    // the person's exact surface, for evaluated frames
-  std::vector<TriangleMesh> visible;  // its part some camera sees
-  std::vector<std::size_t> evaluated; // indices into sets
+  std::vector<TriangleMesh> truth;     // the person's exact surface, for evaluated frames
+  std::vector<TriangleMesh> visible;   // its part some camera sees
+  std::vector<std::size_t> evaluated;  // indices into sets
   Rig rig;
 };
 
@@ -71,18 +87,68 @@ struct MethodCase {
   float voxel_m;
 };
 
-void RunCase(const std::string& case_name, const Capture& capture,
-             const pipeline::CaptureConfig& config, const Parallel& pool, BenchReport& report,
-             bool accuracy) {
+std::string VoxelName(float voxel_m) {
+  return fmt::format("{}mm", static_cast<int>(voxel_m * 1000 + 0.5f));
+}
+
+// Scores against the ground truth, summed over the evaluated frames (an empty mesh scores 0).
+struct ScoreSum {
+  eval::SurfaceMetrics all, seen;
+  double f5 = 0, f10 = 0, f5_seen = 0, f10_seen = 0;
+  std::size_t n = 0;
+
+  void Add(const TriangleMesh& mesh, const TriangleMesh& truth, const TriangleMesh& visible,
+           const Parallel& pool) {
+    ++n;
+    if (mesh.empty() || mesh.triangles.empty()) return;
+    const eval::SurfaceMetricsConfig mc{
+        .samples = 100000, .seed = 1, .thresholds_m = {0.005, 0.01}};
+    const auto a = eval::CompareMeshes(mesh, truth, mc, pool);
+    const auto v = eval::CompareMeshes(mesh, visible, mc, pool);
+    all.accuracy_mean_m += a.accuracy_mean_m;
+    all.accuracy_median_m += a.accuracy_median_m;
+    all.completeness_mean_m += a.completeness_mean_m;
+    all.chamfer_m += a.chamfer_m;
+    seen.completeness_mean_m += v.completeness_mean_m;
+    seen.chamfer_m += v.chamfer_m;
+    f5 += a.scores[0].fscore;
+    f10 += a.scores[1].fscore;
+    f5_seen += v.scores[0].fscore;
+    f10_seen += v.scores[1].fscore;
+  }
+
+  void Report(BenchReport& report, const std::string& case_name, const std::string& system,
+              const std::string& variant) const {
+    if (n == 0) return;
+    const auto k = static_cast<double>(n);
+    report.Add(case_name, system, "fscore_5mm", f5 / k, "", variant);
+    report.Add(case_name, system, "fscore_1cm", f10 / k, "", variant);
+    report.Add(case_name, system, "chamfer_mm", 1000 * all.chamfer_m / k, "mm", variant);
+    report.Add(case_name, system, "accuracy_mm", 1000 * all.accuracy_mean_m / k, "mm", variant);
+    report.Add(case_name, system, "accuracy_median_mm", 1000 * all.accuracy_median_m / k, "mm",
+               variant);
+    report.Add(case_name, system, "completeness_mm", 1000 * all.completeness_mean_m / k, "mm",
+               variant);
+    report.Add(case_name, system, "fscore_5mm_visible", f5_seen / k, "", variant);
+    report.Add(case_name, system, "fscore_1cm_visible", f10_seen / k, "", variant);
+    report.Add(case_name, system, "chamfer_mm_visible", 1000 * seen.chamfer_m / k, "mm", variant);
+    report.Add(case_name, system, "completeness_mm_visible", 1000 * seen.completeness_mean_m / k,
+               "mm", variant);
+  }
+};
+
+// Runs the pipeline on every frame set; returns the median of fusion plus mesh extraction (the
+// part the peers do) in ms.
+double RunCase(const std::string& case_name, const Capture& capture,
+               const pipeline::CaptureConfig& config, const Parallel& pool, BenchReport& report,
+               bool accuracy) {
   pipeline::CapturePipeline pipe(capture.rig, config);
   for (std::size_t i = 0; i < std::min<std::size_t>(3, capture.sets.size()); ++i) {
     (void)pipe.Process(capture.sets[i], pool);  // warm-up: buffers, pools, TBB's threads
   }
-  std::vector<double> total, undistort, segment, fuse, mesh, cleanup, triangles, points;
-  eval::SurfaceMetrics sum_all, sum_seen;
-  double f5 = 0, f10 = 0, f5_seen = 0, f10_seen = 0;
-  std::size_t evaluated = 0, next_eval = 0;
-  const eval::SurfaceMetricsConfig mc{.samples = 100000, .seed = 1, .thresholds_m = {0.005, 0.01}};
+  std::vector<double> total, undistort, segment, fuse, mesh, fuse_mesh, cleanup, triangles, points;
+  ScoreSum scores;
+  std::size_t next_eval = 0;
   for (std::size_t i = 0; i < capture.sets.size(); ++i) {
     const pipeline::CaptureResult r = pipe.Process(capture.sets[i], pool);
     total.push_back(r.times.total_ms());
@@ -90,27 +156,14 @@ void RunCase(const std::string& case_name, const Capture& capture,
     segment.push_back(r.times.segment_ms);
     fuse.push_back(r.times.fuse_ms);
     mesh.push_back(r.times.mesh_ms);
+    fuse_mesh.push_back(r.times.fuse_ms + r.times.mesh_ms);
     cleanup.push_back(r.times.cleanup_ms);
     triangles.push_back(static_cast<double>(r.mesh.num_triangles()));
     points.push_back(static_cast<double>(r.points));
     if (!accuracy || next_eval >= capture.evaluated.size() || capture.evaluated[next_eval] != i) {
       continue;
     }
-    if (!r.mesh.empty()) {
-      const auto all = eval::CompareMeshes(r.mesh, capture.truth[next_eval], mc, pool);
-      const auto seen = eval::CompareMeshes(r.mesh, capture.visible[next_eval], mc, pool);
-      sum_all.accuracy_mean_m += all.accuracy_mean_m;
-      sum_all.accuracy_median_m += all.accuracy_median_m;
-      sum_all.completeness_mean_m += all.completeness_mean_m;
-      sum_all.chamfer_m += all.chamfer_m;
-      sum_seen.completeness_mean_m += seen.completeness_mean_m;
-      sum_seen.chamfer_m += seen.chamfer_m;
-      f5 += all.scores[0].fscore;
-      f10 += all.scores[1].fscore;
-      f5_seen += seen.scores[0].fscore;
-      f10_seen += seen.scores[1].fscore;
-    }
-    ++evaluated;  // an empty mesh scores 0
+    scores.Add(r.mesh, capture.truth[next_eval], capture.visible[next_eval], pool);
     ++next_eval;
   }
   const std::string variant(pipeline::SurfaceMethodName(config.method));
@@ -119,28 +172,295 @@ void RunCase(const std::string& case_name, const Capture& capture,
   report.Add(case_name, "telemesh", "segment_ms", Summarize(segment).median, "ms", variant);
   report.Add(case_name, "telemesh", "fuse_ms", Summarize(fuse).median, "ms", variant);
   report.Add(case_name, "telemesh", "mesh_ms", Summarize(mesh).median, "ms", variant);
+  const double fuse_mesh_ms = Summarize(fuse_mesh).median;
+  report.Add(case_name, "telemesh", "fuse_mesh_ms", fuse_mesh_ms, "ms", variant);
   report.Add(case_name, "telemesh", "cleanup_ms", Summarize(cleanup).median, "ms", variant);
   report.Add(case_name, "telemesh", "triangles", Summarize(triangles).median, "", variant);
   if (Summarize(points).median > 0) {
     report.Add(case_name, "telemesh", "points", Summarize(points).median, "", variant);
   }
-  if (evaluated == 0) return;
-  const auto n = static_cast<double>(evaluated);
-  report.Add(case_name, "telemesh", "fscore_5mm", f5 / n, "", variant);
-  report.Add(case_name, "telemesh", "fscore_1cm", f10 / n, "", variant);
-  report.Add(case_name, "telemesh", "chamfer_mm", 1000 * sum_all.chamfer_m / n, "mm", variant);
-  report.Add(case_name, "telemesh", "accuracy_mm", 1000 * sum_all.accuracy_mean_m / n, "mm",
-             variant);
-  report.Add(case_name, "telemesh", "accuracy_median_mm", 1000 * sum_all.accuracy_median_m / n,
-             "mm", variant);
-  report.Add(case_name, "telemesh", "completeness_mm", 1000 * sum_all.completeness_mean_m / n,
-             "mm", variant);
-  report.Add(case_name, "telemesh", "fscore_5mm_visible", f5_seen / n, "", variant);
-  report.Add(case_name, "telemesh", "fscore_1cm_visible", f10_seen / n, "", variant);
-  report.Add(case_name, "telemesh", "chamfer_mm_visible", 1000 * sum_seen.chamfer_m / n, "mm",
-             variant);
-  report.Add(case_name, "telemesh", "completeness_mm_visible",
-             1000 * sum_seen.completeness_mean_m / n, "mm", variant);
+  scores.Report(report, case_name, "telemesh", variant);
+  return fuse_mesh_ms;
+}
+
+// --- Peers (bench/peers/): they get exactly the depth our pipeline fused. ---
+
+// Writes each camera's input as CapturePipeline::LastInput leaves it after processing `set` (the
+// undistorted, cleaned depth with the pixels outside the mask zeroed, the ideal intrinsics, the
+// camera-to-world pose) as DIR/set<index>_cam<k>.png and one line of `list` (the format
+// bench/peers/open3d_capture.py documents). T_world_rig is the identity (a fixed rig).
+Status ExportSet(pipeline::CapturePipeline& pipe, const Rig& rig, const FrameSet& set,
+                 std::size_t index, const Parallel& pool, const fs::path& dir, std::ostream& list) {
+  (void)pipe.Process(set, pool);
+  Image<std::uint16_t> masked;
+  for (const RGBDFrame& f : set.frames) {
+    if (f.sensor_id >= rig.size()) continue;
+    const auto in = pipe.LastInput(f.sensor_id);
+    masked = in.depth.raw;
+    if (in.mask.size() == masked.size()) {
+      for (std::size_t i = 0; i < masked.size(); ++i) {
+        if (in.mask.data()[i] == 0) masked.data()[i] = 0;
+      }
+    }
+    const fs::path png = dir / fmt::format("set{:04d}_cam{}.png", index, f.sensor_id);
+    TELEMESH_RETURN_IF_ERROR(io::WriteDepthPng(png, masked.view(), 1));
+    const PinholeIntrinsics& k = in.intrinsics;
+    std::string line =
+        fmt::format("{} {} {} {:.9g} {:.9g} {:.9g} {:.9g} {} {} {:.9g}", index, f.sensor_id,
+                    png.string(), k.fx, k.fy, k.cx, k.cy, k.width, k.height, in.depth.units_per_m);
+    const Eigen::Matrix4d T = rig.sensors[f.sensor_id].T_rig_depth.ToMatrix();
+    for (int r = 0; r < 4; ++r) {
+      for (int c = 0; c < 4; ++c) line.append(fmt::format(" {:.17g}", T(r, c)));
+    }
+    list << line << '\n';
+  }
+  if (!list) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot write", dir.string()));
+  return {};
+}
+
+struct PeerRun {
+  std::vector<std::size_t> sets;
+  std::vector<double> fuse_ms, mesh_ms, triangles;
+  std::map<std::size_t, fs::path> meshes;
+  nlohmann::json json;
+  bool ok = false;
+};
+
+// Runs a peer's command line (stderr into `log`) and reads the JSON object it prints.
+PeerRun RunPeer(const std::string& command, bool tuned_malloc, const fs::path& log) {
+  const std::string cmd = fmt::format("{}{} 2>{}", tuned_malloc ? kMallocTuned : "",
+                                      tuned_malloc ? " " + command : command, log.string());
+  PeerRun run;
+  std::string out;
+  if (FILE* p = popen(cmd.c_str(), "r")) {
+    char buf[1 << 14];
+    while (std::fgets(buf, sizeof buf, p)) out += buf;
+    if (pclose(p) != 0) return run;
+  } else {
+    return run;
+  }
+  run.json = nlohmann::json::parse(out, nullptr, false);
+  const nlohmann::json& j = run.json;
+  if (j.is_discarded() || !j.contains("sets") || !j.contains("fuse_ms") || !j.contains("mesh_ms"))
+    return run;
+  run.sets = j["sets"].get<std::vector<std::size_t>>();
+  run.fuse_ms = j["fuse_ms"].get<std::vector<double>>();
+  run.mesh_ms = j["mesh_ms"].get<std::vector<double>>();
+  run.triangles = j["triangles"].get<std::vector<double>>();
+  for (const auto& [k, v] : j["meshes"].items()) {
+    run.meshes[static_cast<std::size_t>(std::stoul(k))] = v.get<std::string>();
+  }
+  run.ok = !run.sets.empty() && run.fuse_ms.size() == run.sets.size() &&
+           run.mesh_ms.size() == run.sets.size();
+  return run;
+}
+
+void WarnPeerFailed(const std::string& what, const fs::path& log) {
+  std::string tail;
+  if (std::ifstream in(log); in) {
+    std::string line;
+    while (std::getline(in, line)) {
+      if (!line.empty()) tail = line;
+    }
+  }
+  spdlog::warn("bench telepresence: {} did not run ({}); scripts/setup --peers installs the peers",
+               what, tail.empty() ? "no message" : tail);
+}
+
+// Records a peer's times like ours; returns its median fusion plus mesh extraction in ms.
+double ReportPeerTimes(BenchReport& report, const std::string& case_name, const std::string& system,
+                       const std::string& variant, const PeerRun& run) {
+  std::vector<double> total;
+  for (std::size_t i = 0; i < run.sets.size(); ++i)
+    total.push_back(run.fuse_ms[i] + run.mesh_ms[i]);
+  report.AddFrameTimes(case_name, system, total, variant);
+  report.Add(case_name, system, "fuse_ms", Summarize(run.fuse_ms).median, "ms", variant);
+  report.Add(case_name, system, "mesh_ms", Summarize(run.mesh_ms).median, "ms", variant);
+  const double fuse_mesh_ms = Summarize(total).median;
+  report.Add(case_name, system, "fuse_mesh_ms", fuse_mesh_ms, "ms", variant);
+  report.Add(case_name, system, "triangles", Summarize(run.triangles).median, "", variant);
+  return fuse_mesh_ms;
+}
+
+// Scores the meshes a peer wrote for the evaluated frame sets.
+void ScorePeer(BenchReport& report, const std::string& case_name, const std::string& system,
+               const std::string& variant, const PeerRun& run, const Capture& capture,
+               const Parallel& pool) {
+  ScoreSum scores;
+  for (std::size_t e = 0; e < capture.evaluated.size(); ++e) {
+    auto it = run.meshes.find(capture.evaluated[e]);
+    if (it == run.meshes.end()) continue;  // not run (a time limit)
+    auto ply = io::ReadPly(it->second);
+    if (!ply) {
+      spdlog::warn("bench telepresence: {}: {}", system, ply.error().message);
+      continue;
+    }
+    scores.Add(ply->mesh, capture.truth[e], capture.visible[e], pool);
+  }
+  scores.Report(report, case_name, system, variant);
+}
+
+std::string JoinSets(const std::vector<std::size_t>& sets) {
+  std::string s;
+  for (std::size_t i : sets) s.append(s.empty() ? "" : ",").append(std::to_string(i));
+  return s;
+}
+
+// The PCL peer lands beside this binary (bench/CMakeLists.txt) where PCL was found at build time.
+fs::path PclPeerPath() {
+  std::error_code ec;
+  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
+  return ec ? fs::path() : self.parent_path() / "telemesh_pcl_mesh";
+}
+
+std::string Open3dCommand(const fs::path& list, float voxel_m, const pipeline::CaptureConfig& c,
+                          int threads, const std::string& save, const fs::path& mesh_dir) {
+  return fmt::format(
+      "OMP_NUM_THREADS={} /usr/bin/python3 {}/bench/peers/open3d_capture.py --list {} --voxel {} "
+      "--trunc {} --depth-max {} --volume legacy --warmup 3{}",
+      threads, SourceDir(), list.string(), voxel_m, c.truncation_voxels * voxel_m,
+      c.depth.max_depth_m,
+      save.empty() ? std::string()
+                   : fmt::format(" --save-sets {} --mesh-dir {}", save, mesh_dir.string()));
+}
+
+// Open3D ScalableTSDFVolume (fresh per frame set) at both voxels, both malloc settings, and the
+// PCL peer's OrganizedFastMesh and MarchingCubesHoppe, on the studio frames. `ours` holds our
+// fusion-plus-extraction medians by "method/voxel" for the speed ratios.
+void RunStudioPeers(const Capture& capture, const std::map<std::string, double>& ours, bool quick,
+                    const Parallel& pool, BenchReport& report) {
+  const fs::path dir = fs::temp_directory_path() / fmt::format("telemesh-bench-peers-{}", getpid());
+  std::error_code ec;
+  fs::create_directories(dir / "meshes", ec);
+  const fs::path list_path = dir / "cameras.txt";
+  spdlog::info("bench telepresence: exporting the fused depth of {} frame sets for the peers",
+               capture.sets.size());
+  {
+    pipeline::CaptureConfig config;  // depth clean-up and masks are the same for every method
+    pipeline::CapturePipeline pipe(capture.rig, config);
+    std::ofstream list(list_path);
+    list << "# set camera depth_png fx fy cx cy width height units_per_m T_world_cam(4x4)\n";
+    for (std::size_t i = 0; i < capture.sets.size(); ++i) {
+      if (auto st = ExportSet(pipe, capture.rig, capture.sets[i], i, pool, dir, list); !st) {
+        spdlog::warn("bench telepresence: peers skipped: {}", st.error().message);
+        fs::remove_all(dir, ec);
+        return;
+      }
+    }
+  }
+  const std::string evaluated = JoinSets(capture.evaluated);
+  const pipeline::CaptureConfig defaults;
+  report.config()["peers"] = {
+      {"input", "the depth telemesh fused: undistorted, cleaned, pixels outside the mask zeroed"},
+      {"truncation_voxels", defaults.truncation_voxels},
+      {"max_depth_m", defaults.depth.max_depth_m},
+      {"malloc_tuned", kMallocTuned}};
+
+  // Open3D: a fresh ScalableTSDFVolume per frame set.
+  for (float voxel : {0.01f, 0.005f}) {
+    const std::string case_name = "studio/" + VoxelName(voxel);
+    double best = std::numeric_limits<double>::infinity();
+    for (bool tuned : {false, true}) {
+      const std::string variant = tuned ? "ScalableTSDFVolume, tuned malloc" : "ScalableTSDFVolume";
+      spdlog::info("bench telepresence: {} open3d {}", case_name, variant);
+      const fs::path meshes = dir / "meshes" / fmt::format("open3d-{}", VoxelName(voxel));
+      fs::create_directories(meshes, ec);
+      const PeerRun run = RunPeer(
+          Open3dCommand(list_path, voxel, defaults, pool.threads(), tuned ? "" : evaluated, meshes),
+          tuned, dir / "open3d.log");
+      if (!run.ok) {
+        WarnPeerFailed("Open3D", dir / "open3d.log");
+        break;
+      }
+      best = std::min(best, ReportPeerTimes(report, case_name, "open3d", variant, run));
+      if (!tuned) ScorePeer(report, case_name, "open3d", variant, run, capture, pool);
+    }
+    auto it = ours.find("tsdf/" + VoxelName(voxel));
+    if (std::isfinite(best) && it != ours.end() && it->second > 0) {
+      report.Add(case_name, "telemesh", "speedup_vs_open3d", best / it->second, "x", "tsdf");
+    }
+  }
+
+  // PCL: OrganizedFastMesh on every frame set, MarchingCubesHoppe on the evaluated ones.
+  const fs::path pcl = PclPeerPath();
+  if (pcl.empty() || !fs::exists(pcl)) {
+    spdlog::warn(
+        "bench telepresence: PCL peer skipped: {} not built (libpcl-dev was not found at build "
+        "time; scripts/setup --peers installs it)",
+        pcl.empty() ? std::string("telemesh_pcl_mesh") : pcl.string());
+    fs::remove_all(dir, ec);
+    return;
+  }
+  const auto speedup = [&](const std::string& case_name, const std::string& key, double theirs) {
+    auto it = ours.find(key);
+    if (std::isfinite(theirs) && it != ours.end() && it->second > 0) {
+      report.Add(case_name, "telemesh", "speedup_vs_pcl", theirs / it->second, "x",
+                 key.substr(0, key.find('/')));
+    }
+  };
+  {
+    double best = std::numeric_limits<double>::infinity();
+    for (bool tuned : {false, true}) {
+      const std::string variant = tuned ? "OrganizedFastMesh, tuned malloc" : "OrganizedFastMesh";
+      spdlog::info("bench telepresence: studio/organized pcl {}", variant);
+      const fs::path meshes = dir / "meshes" / "pcl-ofm";
+      fs::create_directories(meshes, ec);
+      const std::string cmd = fmt::format(
+          "{} --list {} --method ofm --angle-deg {} --warmup 3{}", pcl.string(), list_path.string(),
+          pipeline::CaptureConfig{}.organized.min_edge_angle_deg,
+          tuned ? std::string()
+                : fmt::format(" --save-sets {} --mesh-dir {}", evaluated, meshes.string()));
+      const PeerRun run = RunPeer(cmd, tuned, dir / "pcl.log");
+      if (!run.ok) {
+        WarnPeerFailed("PCL OrganizedFastMesh", dir / "pcl.log");
+        break;
+      }
+      best = std::min(best, ReportPeerTimes(report, "studio/organized", "pcl", variant, run));
+      if (!tuned) ScorePeer(report, "studio/organized", "pcl", variant, run, capture, pool);
+    }
+    speedup("studio/organized", "organized/10mm", best);
+  }
+  const std::size_t hoppe_points = 20000;
+  const double hoppe_limit_s = quick ? 10 : 60;
+  report.config()["peers"]["pcl_hoppe"] = {
+      {"points", hoppe_points},
+      {"time_limit_s", hoppe_limit_s},
+      {"normals", "NormalEstimation, 12 nearest neighbours, oriented to the camera"},
+      {"distance_ignore_voxels", 3}};
+  for (float voxel : {0.01f, 0.005f}) {
+    const std::string case_name = "studio/" + VoxelName(voxel);
+    double best = std::numeric_limits<double>::infinity();
+    for (bool tuned : {false, true}) {
+      const std::string variant = tuned ? "MarchingCubesHoppe, tuned malloc" : "MarchingCubesHoppe";
+      spdlog::info("bench telepresence: {} pcl {} ({} points, {} s limit)", case_name, variant,
+                   hoppe_points, hoppe_limit_s);
+      const fs::path meshes = dir / "meshes" / fmt::format("pcl-hoppe-{}", VoxelName(voxel));
+      fs::create_directories(meshes, ec);
+      const std::string cmd = fmt::format(
+          "{} --list {} --method hoppe --voxel {} --points {} --time-limit {} --warmup 0 --sets "
+          "{}{}",
+          pcl.string(), list_path.string(), voxel, hoppe_points, hoppe_limit_s, evaluated,
+          tuned ? std::string()
+                : fmt::format(" --save-sets {} --mesh-dir {}", evaluated, meshes.string()));
+      const PeerRun run = RunPeer(cmd, tuned, dir / "pcl.log");
+      if (!run.ok) {
+        WarnPeerFailed("PCL MarchingCubesHoppe", dir / "pcl.log");
+        break;
+      }
+      best = std::min(best, ReportPeerTimes(report, case_name, "pcl", variant, run));
+      if (run.json.contains("points")) {
+        report.Add(case_name, "pcl", "points",
+                   Summarize(run.json["points"].get<std::vector<double>>()).median, "", variant);
+        report.Add(case_name, "pcl", "full_points",
+                   Summarize(run.json["full_points"].get<std::vector<double>>()).median, "",
+                   variant);
+      }
+      report.Add(case_name, "pcl", "frames_run", static_cast<double>(run.sets.size()), "", variant);
+      if (!tuned) ScorePeer(report, case_name, "pcl", variant, run, capture, pool);
+    }
+    speedup(case_name, "hoppe/" + VoxelName(voxel), best);
+  }
+  fs::remove_all(dir, ec);
 }
 
 // The real person (uva_kinect_person_360, one Kinect, the subject turning): frames k and k + 50 as
@@ -164,70 +484,174 @@ int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport
     all.push_back(set);
   }
   const SensorCalibration& cam = (*source)->rig().sensors.at(0);
-  const std::vector<std::size_t> starts = options.quick ? std::vector<std::size_t>{0}
-                                                        : std::vector<std::size_t>{0, 10, 20};
+  const std::vector<std::size_t> starts =
+      options.quick ? std::vector<std::size_t>{0} : std::vector<std::size_t>{0, 10, 20};
   report.input()["real_person"] = {{"dataset", "uva_kinect_person_360"},
                                    {"rig_frames", "k, k+50"},
                                    {"held_out", "k+25"},
                                    {"k", starts}};
-  const std::vector<MethodCase> cases = {
-      {pipeline::SurfaceMethod::kTsdf, 0.01f},      {pipeline::SurfaceMethod::kTsdf, 0.005f},
-      {pipeline::SurfaceMethod::kOccupancy, 0.01f}, {pipeline::SurfaceMethod::kHoppe, 0.01f},
-      {pipeline::SurfaceMethod::kHoppe, 0.005f},    {pipeline::SurfaceMethod::kOrganized, 0.01f},
+  // Per k: the front/back rig of frames k and k + 50, and the held-out view's masked points in the
+  // world.
+  struct Pair {
+    std::size_t k = 0;
+    Rig rig;
+    FrameSet set;
+    std::vector<Eigen::Vector3f> held_out;
   };
-  for (const MethodCase& c : cases) {
+  std::vector<Pair> pairs;
+  for (std::size_t k : starts) {
+    if (k + 50 >= all.size()) continue;
+    Pair& p = pairs.emplace_back();
+    p.k = k;
+    for (std::size_t j : {k, k + 50}) {
+      SensorCalibration s = cam;
+      s.name = fmt::format("frame{}", j);
+      s.T_rig_depth = *all[j].T_world_rig_gt * cam.T_rig_depth;
+      p.rig.sensors.push_back(s);
+      RGBDFrame f = all[j].frames[0];
+      f.sensor_id = static_cast<std::uint32_t>(p.rig.sensors.size() - 1);
+      f.t_capture_ns = 0;
+      p.set.frames.push_back(std::move(f));
+    }
+    const RGBDFrame& held = all[k + 25].frames[0];
+    const Transform3f T = (*all[k + 25].T_world_rig_gt * cam.T_rig_depth).cast<float>();
+    for (int y = 0; y < held.depth.height(); ++y) {
+      for (int x = 0; x < held.depth.width(); ++x) {
+        if (held.depth.raw(x, y) == 0 || held.mask.empty() || held.mask(x, y) == 0) continue;
+        const Eigen::Vector3d q = cam.depth_camera.Unproject({x, y}, held.depth.MetresAt(x, y));
+        p.held_out.push_back(T * q.cast<float>());
+      }
+    }
+  }
+  // Median and p90 of the held-out points' distances to a mesh, summed over the pairs.
+  struct HeldOut {
     double median_sum = 0, p90_sum = 0;
     std::size_t runs = 0;
-    for (std::size_t k : starts) {
-      if (k + 50 >= all.size()) continue;
-      Rig rig;
-      FrameSet pair;
-      for (std::size_t j : {k, k + 50}) {
-        SensorCalibration s = cam;
-        s.name = fmt::format("frame{}", j);
-        s.T_rig_depth = *all[j].T_world_rig_gt * cam.T_rig_depth;
-        rig.sensors.push_back(s);
-        RGBDFrame f = all[j].frames[0];
-        f.sensor_id = static_cast<std::uint32_t>(rig.sensors.size() - 1);
-        f.t_capture_ns = 0;
-        pair.frames.push_back(std::move(f));
-      }
-      pipeline::CaptureConfig config;
-      config.method = c.method;
-      config.voxel_m = c.voxel_m;
-      pipeline::CapturePipeline pipe(rig, config);
-      const pipeline::CaptureResult r = pipe.Process(pair, pool);
-      if (r.mesh.empty()) continue;
-      // The held-out view's masked points in the world.
-      const RGBDFrame& held = all[k + 25].frames[0];
-      const Transform3f T = (*all[k + 25].T_world_rig_gt * cam.T_rig_depth).cast<float>();
-      std::vector<Eigen::Vector3f> pts;
-      for (int y = 0; y < held.depth.height(); ++y) {
-        for (int x = 0; x < held.depth.width(); ++x) {
-          if (held.depth.raw(x, y) == 0 || held.mask.empty() || held.mask(x, y) == 0) continue;
-          const Eigen::Vector3d p = cam.depth_camera.Unproject({x, y}, held.depth.MetresAt(x, y));
-          pts.push_back(T * p.cast<float>());
-        }
-      }
-      const eval::TriangleBvh bvh(r.mesh);
+    void Add(const TriangleMesh& mesh, const std::vector<Eigen::Vector3f>& pts,
+             const Parallel& pool) {
+      if (mesh.empty() || mesh.triangles.empty()) return;
+      const eval::TriangleBvh bvh(mesh);
       std::vector<float> d = eval::DistancesToSurface(pts, bvh, pool);
-      if (d.empty()) continue;
+      if (d.empty()) return;
       std::sort(d.begin(), d.end());
       median_sum += d[d.size() / 2];
       p90_sum += d[d.size() * 9 / 10];
       ++runs;
     }
-    if (runs == 0) continue;
-    const std::string name =
-        c.method == pipeline::SurfaceMethod::kOrganized
-            ? "uva-person/organized"
-            : fmt::format("uva-person/{}mm", static_cast<int>(c.voxel_m * 1000 + 0.5f));
+    void Report(BenchReport& report, const std::string& name, const std::string& system,
+                const std::string& variant) const {
+      if (runs == 0) return;
+      const auto n = static_cast<double>(runs);
+      report.Add(name, system, "heldout_median_mm", 1000 * median_sum / n, "mm", variant);
+      report.Add(name, system, "heldout_p90_mm", 1000 * p90_sum / n, "mm", variant);
+    }
+  };
+
+  const std::vector<MethodCase> cases = {
+      {pipeline::SurfaceMethod::kTsdf, 0.01f},      {pipeline::SurfaceMethod::kTsdf, 0.005f},
+      {pipeline::SurfaceMethod::kOccupancy, 0.01f}, {pipeline::SurfaceMethod::kHoppe, 0.01f},
+      {pipeline::SurfaceMethod::kHoppe, 0.005f},    {pipeline::SurfaceMethod::kOrganized, 0.01f},
+  };
+  std::map<std::string, double> ours;  // fusion + extraction, median over the pairs, by case
+  for (const MethodCase& c : cases) {
+    HeldOut held;
+    std::vector<double> fuse_mesh;
+    for (const Pair& p : pairs) {
+      pipeline::CaptureConfig config;
+      config.method = c.method;
+      config.voxel_m = c.voxel_m;
+      pipeline::CapturePipeline pipe(p.rig, config);
+      (void)pipe.Process(p.set, pool);  // warm-up, so that the time is not the first touch
+      const pipeline::CaptureResult r = pipe.Process(p.set, pool);
+      fuse_mesh.push_back(r.times.fuse_ms + r.times.mesh_ms);
+      held.Add(r.mesh, p.held_out, pool);
+    }
+    if (held.runs == 0) continue;
+    const std::string name = c.method == pipeline::SurfaceMethod::kOrganized
+                                 ? "uva-person/organized"
+                                 : "uva-person/" + VoxelName(c.voxel_m);
     const std::string variant(pipeline::SurfaceMethodName(c.method));
-    report.Add(name, "telemesh", "heldout_median_mm", 1000 * median_sum / static_cast<double>(runs),
-               "mm", variant);
-    report.Add(name, "telemesh", "heldout_p90_mm", 1000 * p90_sum / static_cast<double>(runs), "mm",
-               variant);
+    held.Report(report, name, "telemesh", variant);
+    ours[name + "/" + variant] = Summarize(fuse_mesh).median;
+    report.Add(name, "telemesh", "fuse_mesh_ms", Summarize(fuse_mesh).median, "ms", variant);
   }
+  if (!options.peers || pairs.empty()) return kExitOk;
+
+  // Peers on the same pairs: each gets the depth our pipeline fused for the pair.
+  const fs::path tmp =
+      fs::temp_directory_path() / fmt::format("telemesh-bench-peers-uva-{}", getpid());
+  std::error_code ec;
+  fs::create_directories(tmp, ec);
+  const fs::path list_path = tmp / "cameras.txt";
+  std::vector<std::size_t> ks;
+  {
+    std::ofstream list(list_path);
+    list << "# set camera depth_png fx fy cx cy width height units_per_m T_world_cam(4x4)\n";
+    for (const Pair& p : pairs) {
+      pipeline::CapturePipeline pipe(p.rig, pipeline::CaptureConfig{});
+      if (auto st = ExportSet(pipe, p.rig, p.set, p.k, pool, tmp, list); !st) {
+        spdlog::warn("bench telepresence: real-person peers skipped: {}", st.error().message);
+        fs::remove_all(tmp, ec);
+        return kExitOk;
+      }
+      ks.push_back(p.k);
+    }
+  }
+  const auto held_out_of = [&](const PeerRun& run, HeldOut& held) {
+    for (const Pair& p : pairs) {
+      auto it = run.meshes.find(p.k);
+      if (it == run.meshes.end()) continue;
+      auto ply = io::ReadPly(it->second);
+      if (ply) held.Add(ply->mesh, p.held_out, pool);
+    }
+  };
+  const pipeline::CaptureConfig defaults;
+  for (float voxel : {0.01f, 0.005f}) {
+    const std::string name = "uva-person/" + VoxelName(voxel);
+    double best = std::numeric_limits<double>::infinity();
+    for (bool tuned : {false, true}) {
+      const std::string variant = tuned ? "ScalableTSDFVolume, tuned malloc" : "ScalableTSDFVolume";
+      const fs::path meshes = tmp / fmt::format("open3d-{}", VoxelName(voxel));
+      fs::create_directories(meshes, ec);
+      // No warm-up set to spare: each pair is its own frame set; the first runs twice.
+      std::string cmd = Open3dCommand(list_path, voxel, defaults, pool.threads(),
+                                      tuned ? "" : JoinSets(ks), meshes);
+      cmd.replace(cmd.find("--warmup 3"), 10, "--warmup 1");
+      const PeerRun run = RunPeer(cmd, tuned, tmp / "open3d.log");
+      if (!run.ok) {
+        WarnPeerFailed("Open3D", tmp / "open3d.log");
+        break;
+      }
+      best = std::min(best, ReportPeerTimes(report, name, "open3d", variant, run));
+      if (tuned) continue;
+      HeldOut held;
+      held_out_of(run, held);
+      held.Report(report, name, "open3d", variant);
+    }
+    auto it = ours.find(name + "/tsdf");
+    if (std::isfinite(best) && it != ours.end() && it->second > 0) {
+      report.Add(name, "telemesh", "speedup_vs_open3d", best / it->second, "x", "tsdf");
+    }
+  }
+  const fs::path pcl = PclPeerPath();
+  if (!pcl.empty() && fs::exists(pcl)) {
+    const fs::path meshes = tmp / "pcl-ofm";
+    fs::create_directories(meshes, ec);
+    const PeerRun run =
+        RunPeer(fmt::format("{} --list {} --method ofm --angle-deg {} --warmup 1 --save-sets {} "
+                            "--mesh-dir {}",
+                            pcl.string(), list_path.string(), defaults.organized.min_edge_angle_deg,
+                            JoinSets(ks), meshes.string()),
+                false, tmp / "pcl.log");
+    if (run.ok) {
+      HeldOut held;
+      held_out_of(run, held);
+      held.Report(report, "uva-person/organized", "pcl", "OrganizedFastMesh");
+    } else {
+      WarnPeerFailed("PCL OrganizedFastMesh", tmp / "pcl.log");
+    }
+  }
+  fs::remove_all(tmp, ec);
   return kExitOk;
 }
 
@@ -254,9 +678,10 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
                frames);
   auto capture = RenderStudio(studio, frames, eval_every, pool);
   if (!capture) return Fail(capture.error());
-  report.input()["studio"] = {{"profile", studio.profile}, {"rig", studio.rig},
-                              {"motion", "wave"},          {"noise", studio.noise},
-                              {"frames", frames},          {"evaluated_frames", capture->evaluated.size()}};
+  report.input()["studio"] = {
+      {"profile", studio.profile}, {"rig", studio.rig},
+      {"motion", "wave"},          {"noise", studio.noise},
+      {"frames", frames},          {"evaluated_frames", capture->evaluated.size()}};
 
   const std::vector<MethodCase> cases = {
       {pipeline::SurfaceMethod::kTsdf, 0.01f},      {pipeline::SurfaceMethod::kTsdf, 0.005f},
@@ -266,6 +691,7 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
   };
   Progress progress("bench telepresence", static_cast<std::int64_t>(cases.size()) + 2);
   std::int64_t done = 0;
+  std::map<std::string, double> ours;  // fusion + extraction by "method/voxel", for the peers
   for (const MethodCase& c : cases) {
     pipeline::CaptureConfig config;
     config.method = c.method;
@@ -275,9 +701,11 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
         c.method == pipeline::SurfaceMethod::kOrganized
             ? "studio/organized"
             : fmt::format("studio/{}mm", static_cast<int>(c.voxel_m * 1000 + 0.5f));
-    RunCase(name, *capture, config, pool, report, true);
+    ours[fmt::format("{}/{}", pipeline::SurfaceMethodName(c.method), VoxelName(c.voxel_m))] =
+        RunCase(name, *capture, config, pool, report, true);
     progress.Update(++done);
   }
+  if (options.peers) RunStudioPeers(*capture, ours, options.quick, pool, report);
 
   // Seed 002's setting: one ZED Mini 0.8 m in front of an upper body, occupancy, speed only.
   sim::StudioConfig desk;
@@ -286,7 +714,8 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
   desk.color = sim::ColorMode::kNone;
   auto upper = RenderStudio(desk, options.quick ? 12 : 100, 0, pool);
   if (!upper) return Fail(upper.error());
-  report.input()["desk"] = {{"profile", desk.profile}, {"rig", desk.rig}, {"frames", upper->sets.size()}};
+  report.input()["desk"] = {
+      {"profile", desk.profile}, {"rig", desk.rig}, {"frames", upper->sets.size()}};
   for (float voxel : {0.01f, 0.005f}) {
     pipeline::CaptureConfig config;
     config.method = pipeline::SurfaceMethod::kOccupancy;

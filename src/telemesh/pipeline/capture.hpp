@@ -138,6 +138,19 @@ class CapturePipeline {
                   CaptureResult& stats);
   CaptureResult MeshAccumulated(const Parallel& pool);
 
+  // Camera `sensor`'s input as the last Process left it: the undistorted, cleaned depth, the mask
+  // built for it (empty when its frame had none and no segmentation step made one) and the ideal
+  // intrinsics every method used. Benchmarks hand exactly this to peers (Open3D, PCL).
+  struct CameraInput {
+    const DepthImage& depth;
+    const MaskImage& mask;
+    const PinholeIntrinsics& intrinsics;
+  };
+  CameraInput LastInput(std::size_t sensor) const {
+    const Sensor& s = sensors_.at(sensor);
+    return {s.undistorted, s.mask, s.ideal};
+  }
+
  private:
   struct Sensor {
     PinholeIntrinsics ideal;  // the undistorted depth camera every method sees
