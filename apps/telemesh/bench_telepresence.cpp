@@ -27,6 +27,7 @@
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/ply.hpp"
 #include "telemesh/io/source.hpp"
+#include "telemesh/meshing/cleanup.hpp"
 #include "telemesh/pipeline/capture.hpp"
 #include "telemesh/sim/studio.hpp"
 
@@ -282,11 +283,22 @@ double ReportPeerTimes(BenchReport& report, const std::string& case_name, const 
   return fuse_mesh_ms;
 }
 
-// Scores the meshes a peer wrote for the evaluated frame sets.
+// Our mesh clean-up's first step (components under CleanupConfig::min_component_triangles go),
+// applied to a peer's mesh so that both are scored after the same post-processing: stray pixels at
+// a silhouette otherwise leave fragments metres away that our pipeline drops.
+constexpr const char* kPeerCleaned = ", small components removed";
+TriangleMesh CleanedCopy(TriangleMesh mesh) {
+  meshing::MeshScratch scratch;
+  (void)meshing::RemoveSmallComponents(mesh, pipeline::CleanupConfig{}.min_component_triangles,
+                                       scratch);
+  return mesh;
+}
+
+// Scores the meshes a peer wrote for the evaluated frame sets, as extracted and cleaned.
 void ScorePeer(BenchReport& report, const std::string& case_name, const std::string& system,
                const std::string& variant, const PeerRun& run, const Capture& capture,
                const Parallel& pool) {
-  ScoreSum scores;
+  ScoreSum raw, cleaned;
   for (std::size_t e = 0; e < capture.evaluated.size(); ++e) {
     auto it = run.meshes.find(capture.evaluated[e]);
     if (it == run.meshes.end()) continue;  // not run (a time limit)
@@ -295,9 +307,11 @@ void ScorePeer(BenchReport& report, const std::string& case_name, const std::str
       spdlog::warn("bench telepresence: {}: {}", system, ply.error().message);
       continue;
     }
-    scores.Add(ply->mesh, capture.truth[e], capture.visible[e], pool);
+    raw.Add(ply->mesh, capture.truth[e], capture.visible[e], pool);
+    cleaned.Add(CleanedCopy(std::move(ply->mesh)), capture.truth[e], capture.visible[e], pool);
   }
-  scores.Report(report, case_name, system, variant);
+  raw.Report(report, case_name, system, variant);
+  cleaned.Report(report, case_name, system, variant + kPeerCleaned);
 }
 
 std::string JoinSets(const std::vector<std::size_t>& sets) {
@@ -597,13 +611,20 @@ int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport
       ks.push_back(p.k);
     }
   }
-  const auto held_out_of = [&](const PeerRun& run, HeldOut& held) {
+  // A peer's held-out distances, as extracted and cleaned like ours (kPeerCleaned).
+  const auto held_out_of = [&](const PeerRun& run, const std::string& name,
+                               const std::string& system, const std::string& variant) {
+    HeldOut raw, cleaned;
     for (const Pair& p : pairs) {
       auto it = run.meshes.find(p.k);
       if (it == run.meshes.end()) continue;
       auto ply = io::ReadPly(it->second);
-      if (ply) held.Add(ply->mesh, p.held_out, pool);
+      if (!ply) continue;
+      raw.Add(ply->mesh, p.held_out, pool);
+      cleaned.Add(CleanedCopy(std::move(ply->mesh)), p.held_out, pool);
     }
+    raw.Report(report, name, system, variant);
+    cleaned.Report(report, name, system, variant + kPeerCleaned);
   };
   const pipeline::CaptureConfig defaults;
   for (float voxel : {0.01f, 0.005f}) {
@@ -624,9 +645,7 @@ int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport
       }
       best = std::min(best, ReportPeerTimes(report, name, "open3d", variant, run));
       if (tuned) continue;
-      HeldOut held;
-      held_out_of(run, held);
-      held.Report(report, name, "open3d", variant);
+      held_out_of(run, name, "open3d", variant);
     }
     auto it = ours.find(name + "/tsdf");
     if (std::isfinite(best) && it != ours.end() && it->second > 0) {
@@ -644,9 +663,7 @@ int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport
                             JoinSets(ks), meshes.string()),
                 false, tmp / "pcl.log");
     if (run.ok) {
-      HeldOut held;
-      held_out_of(run, held);
-      held.Report(report, "uva-person/organized", "pcl", "OrganizedFastMesh");
+      held_out_of(run, "uva-person/organized", "pcl", "OrganizedFastMesh");
     } else {
       WarnPeerFailed("PCL OrganizedFastMesh", tmp / "pcl.log");
     }

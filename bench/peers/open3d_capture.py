@@ -121,12 +121,13 @@ def main():
     loaded = [(n, [peer.load(c) for c in cams]) for n, cams in sets.items()]
     for _, cams in loaded[:a.warmup]:
         peer.run(cams)
-    out = {'volume': a.volume, 'sets': [], 'integrate_ms': [], 'extract_ms': [], 'triangles': [], 'meshes': {}}
+    # fuse_ms: integration of every camera of the set; mesh_ms: extraction (telemesh's names).
+    out = {'volume': a.volume, 'sets': [], 'fuse_ms': [], 'mesh_ms': [], 'triangles': [], 'meshes': {}}
     for n, cams in loaded:
         integrate_ms, extract_ms, mesh = peer.run(cams)
         out['sets'].append(n)
-        out['integrate_ms'].append(integrate_ms)
-        out['extract_ms'].append(extract_ms)
+        out['fuse_ms'].append(integrate_ms)
+        out['mesh_ms'].append(extract_ms)
         out['triangles'].append(len(mesh.triangles))
         if n in save:
             path = os.path.join(a.mesh_dir, f'set_{n}.ply')

@@ -8,7 +8,8 @@
 //                   cameras' meshes merged in the world frame: telemesh's `organized` method.
 //   --method hoppe  MarchingCubesHoppe on a subsample of the cameras' points (at most --points),
 //                   normals from PCL's k-nearest-neighbour NormalEstimation oriented to each
-//                   camera, a grid of --voxel cells over the points' box: telemesh's `hoppe`.
+//                   camera, cropped to the robust box telemesh's pipeline uses, a grid of --voxel
+//                   cells over that box: telemesh's `hoppe`.
 //
 // fuse_ms per set: ofm: back-projection into a reused cloud, triangulation and the world merge;
 // hoppe: subsampling and normals. mesh_ms: hoppe: marching cubes (0 for ofm). Sets after the
@@ -56,7 +57,7 @@ struct Camera {
 
 struct Options {
   std::string list, method, mesh_dir;
-  float voxel = 0.01f, angle_deg = 10.0f, time_limit_s = 60.0f;
+  float voxel = 0.01f, angle_deg = 10.0f, time_limit_s = 60.0f, box_margin_m = 0.15f;
   std::size_t points = 20000;
   int warmup = 3, knn = 12;
   std::set<int> sets, save;
@@ -66,7 +67,8 @@ int Usage(const std::string& why) {
   std::fprintf(
       stderr,
       "pcl_mesh: %s\nusage: telemesh_pcl_mesh --list LIST --method ofm|hoppe [--voxel 0.01] "
-      "[--points 20000] [--knn 12] [--angle-deg 10] [--time-limit 60] [--warmup 3] "
+      "[--points 20000] [--knn 12] [--angle-deg 10] [--time-limit 60] [--box-margin 0.15] "
+      "[--warmup 3] "
       "[--sets a,b] [--save-sets a,b --mesh-dir DIR]\n",
       why.c_str());
   return 2;
@@ -122,7 +124,7 @@ bool ReadList(const std::string& path, std::map<int, std::vector<Camera>>& sets)
 
 struct SetResult {
   double fuse_ms = 0, mesh_ms = 0;
-  std::size_t points = 0, full_points = 0;
+  std::size_t points = 0, full_points = 0, grid_cells = 0;
   telemesh::TriangleMesh mesh;
 };
 
@@ -230,6 +232,7 @@ class HoppePeer {
         all->push_back(q);
       }
     }
+    CropToRobustBox(*all);
     r.points = all->size();
     const auto t1 = Clock::now();
     r.fuse_ms = Ms(t0, t1);
@@ -247,6 +250,8 @@ class HoppePeer {
       return std::max(2, static_cast<int>(std::ceil(extent[a] / o_.voxel)) + 2);
     };
     mc.setGridResolution(cells(0), cells(1), cells(2));
+    r.grid_cells = static_cast<std::size_t>(cells(0)) * static_cast<std::size_t>(cells(1)) *
+                   static_cast<std::size_t>(cells(2));
     mc.setPercentageExtendGrid(2.0f * o_.voxel / std::max(extent.maxCoeff(), 1e-3f));
     mc.setDistanceIgnore(3.0f * o_.voxel);  // the field only near the points (as telemesh's band)
     pcl::PointCloud<pcl::PointNormal> verts;
@@ -263,8 +268,36 @@ class HoppePeer {
     }
   }
 
+  // As telemesh's pipeline does before its hoppe volume: drop points outside the 1st to 99th
+  // percentile box per axis grown by --box-margin (mask pixels on a silhouette that carry the
+  // background's depth would otherwise make the grid metres deep).
+  void CropToRobustBox(pcl::PointCloud<pcl::PointNormal>& cloud) {
+    if (o_.box_margin_m < 0 || cloud.size() < 100) return;
+    const std::size_t step = std::max<std::size_t>(1, cloud.size() / 4096);
+    Eigen::Vector3f lo, hi;
+    for (int a = 0; a < 3; ++a) {
+      axis_.clear();
+      for (std::size_t i = 0; i < cloud.size(); i += step) axis_.push_back(cloud[i].data[a]);
+      const std::size_t n = axis_.size(), i_lo = n / 100, i_hi = n - 1 - n / 100;
+      std::nth_element(axis_.begin(), axis_.begin() + static_cast<std::ptrdiff_t>(i_lo),
+                       axis_.end());
+      lo[a] = axis_[i_lo] - o_.box_margin_m;
+      std::nth_element(axis_.begin(), axis_.begin() + static_cast<std::ptrdiff_t>(i_hi),
+                       axis_.end());
+      hi[a] = axis_[i_hi] + o_.box_margin_m;
+    }
+    std::size_t kept = 0;
+    for (std::size_t i = 0; i < cloud.size(); ++i) {
+      const Eigen::Vector3f p = cloud[i].getVector3fMap();
+      if ((p.array() < lo.array()).any() || (p.array() > hi.array()).any()) continue;
+      cloud[kept++] = cloud[i];
+    }
+    cloud.resize(kept);
+  }
+
  private:
   const Options& o_;
+  std::vector<float> axis_;
 };
 
 }  // namespace
@@ -331,7 +364,7 @@ int main(int argc, char** argv) {
   }
   nlohmann::json out = {{"method", o.method}, {"voxel", o.voxel}};
   std::vector<int> done;
-  std::vector<double> fuse_ms, mesh_ms, triangles, points, full_points;
+  std::vector<double> fuse_ms, mesh_ms, triangles, points, full_points, grid_cells;
   nlohmann::json meshes = nlohmann::json::object();
   const auto start = Clock::now();
   for (const auto& [n, cams] : sets) {
@@ -343,6 +376,7 @@ int main(int argc, char** argv) {
     triangles.push_back(static_cast<double>(r.mesh.num_triangles()));
     points.push_back(static_cast<double>(r.points));
     full_points.push_back(static_cast<double>(r.full_points));
+    grid_cells.push_back(static_cast<double>(r.grid_cells));
     if (o.save.count(n)) {
       const std::string path = o.mesh_dir + "/set_" + std::to_string(n) + ".ply";
       if (auto st = telemesh::io::WritePly(path, r.mesh); !st) {
@@ -361,6 +395,7 @@ int main(int argc, char** argv) {
   if (o.method == "hoppe") {
     out["points"] = points;
     out["full_points"] = full_points;
+    out["grid_cells"] = grid_cells;
     out["time_limit_s"] = o.time_limit_s;
   }
   std::printf("%s\n", out.dump().c_str());
