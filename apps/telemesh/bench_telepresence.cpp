@@ -2,18 +2,22 @@
 // front/back, noise on, wave) for every surface method at 5 mm and 1 cm, against the person's exact
 // surface (whole, and the part the cameras see); and one ZED Mini upper body (seed 002's setting)
 // with the occupancy method. Median over the frames; the published seed figures go beside ours.
-// With --peers, Open3D's ScalableTSDFVolume and PCL's OrganizedFastMesh / MarchingCubesHoppe mesh
-// exactly the depth our pipeline fused (bench/peers/), scored with the same metrics.
+// With --peers, Open3D's ScalableTSDFVolume and VoxelBlockGrid and PCL's OrganizedFastMesh /
+// MarchingCubesHoppe mesh exactly the depth our pipeline fused (bench/peers/), scored with the same
+// metrics (docs/telepresence.md, "Peers").
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <limits>
 #include <map>
 #include <memory>
+#include <unordered_map>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -287,7 +291,32 @@ double ReportPeerTimes(BenchReport& report, const std::string& case_name, const 
 // applied to a peer's mesh so that both are scored after the same post-processing: stray pixels at
 // a silhouette otherwise leave fragments metres away that our pipeline drops.
 constexpr const char* kPeerCleaned = ", small components removed";
+// PCL's marching cubes gives every triangle its own three vertices, so equal positions (to a
+// micrometre) are welded first, or every triangle would be a component of its own.
 TriangleMesh CleanedCopy(TriangleMesh mesh) {
+  struct KeyHash {
+    std::size_t operator()(const std::array<std::int64_t, 3>& k) const {
+      return std::hash<std::int64_t>()(k[0] * 73856093 ^ k[1] * 19349663 ^ k[2] * 83492791);
+    }
+  };
+  std::unordered_map<std::array<std::int64_t, 3>, std::uint32_t, KeyHash> index;
+  std::vector<std::uint32_t> remap(mesh.positions.size());
+  std::vector<Eigen::Vector3f> welded;
+  for (std::size_t i = 0; i < mesh.positions.size(); ++i) {
+    const Eigen::Vector3f& p = mesh.positions[i];
+    const std::array<std::int64_t, 3> key = {std::llround(1e6 * static_cast<double>(p.x())),
+                                             std::llround(1e6 * static_cast<double>(p.y())),
+                                             std::llround(1e6 * static_cast<double>(p.z()))};
+    auto [it, added] = index.emplace(key, static_cast<std::uint32_t>(welded.size()));
+    if (added) welded.push_back(p);
+    remap[i] = it->second;
+  }
+  TriangleMesh out;
+  out.positions = std::move(welded);
+  for (Triangle t : mesh.triangles) {
+    out.triangles.push_back({remap[t[0]], remap[t[1]], remap[t[2]]});
+  }
+  mesh = std::move(out);
   meshing::MeshScratch scratch;
   (void)meshing::RemoveSmallComponents(mesh, pipeline::CleanupConfig{}.min_component_triangles,
                                        scratch);
@@ -328,12 +357,13 @@ fs::path PclPeerPath() {
 }
 
 std::string Open3dCommand(const fs::path& list, float voxel_m, const pipeline::CaptureConfig& c,
-                          int threads, const std::string& save, const fs::path& mesh_dir) {
+                          int threads, const std::string& save, const fs::path& mesh_dir,
+                          const char* volume = "legacy") {
   return fmt::format(
       "OMP_NUM_THREADS={} /usr/bin/python3 {}/bench/peers/open3d_capture.py --list {} --voxel {} "
-      "--trunc {} --depth-max {} --volume legacy --warmup 3{}",
+      "--trunc {} --depth-max {} --volume {} --warmup 3{}",
       threads, SourceDir(), list.string(), voxel_m, c.truncation_voxels * voxel_m,
-      c.depth.max_depth_m,
+      c.depth.max_depth_m, volume,
       save.empty() ? std::string()
                    : fmt::format(" --save-sets {} --mesh-dir {}", save, mesh_dir.string()));
 }
@@ -364,34 +394,50 @@ void RunStudioPeers(const Capture& capture, const std::map<std::string, double>&
   }
   const std::string evaluated = JoinSets(capture.evaluated);
   const pipeline::CaptureConfig defaults;
-  report.config()["peers"] = {
+  report.config()["peer_setup"] = {
       {"input", "the depth telemesh fused: undistorted, cleaned, pixels outside the mask zeroed"},
       {"truncation_voxels", defaults.truncation_voxels},
       {"max_depth_m", defaults.depth.max_depth_m},
-      {"malloc_tuned", kMallocTuned}};
+      {"malloc_tuned", kMallocTuned},
+      {"omp_threads", pool.threads()}};
 
-  // Open3D: a fresh ScalableTSDFVolume per frame set.
+  // Open3D: a fresh volume per frame set, each volume in its own process (PITFALLS.md): the legacy
+  // ScalableTSDFVolume, and VoxelBlockGrid as shipped and with the half-pixel shift corrected.
+  struct Volume {
+    const char* arg;
+    const char* name;
+    const char* ratio;  // speed-up metric on our tsdf row
+  };
   for (float voxel : {0.01f, 0.005f}) {
     const std::string case_name = "studio/" + VoxelName(voxel);
-    double best = std::numeric_limits<double>::infinity();
-    for (bool tuned : {false, true}) {
-      const std::string variant = tuned ? "ScalableTSDFVolume, tuned malloc" : "ScalableTSDFVolume";
-      spdlog::info("bench telepresence: {} open3d {}", case_name, variant);
-      const fs::path meshes = dir / "meshes" / fmt::format("open3d-{}", VoxelName(voxel));
-      fs::create_directories(meshes, ec);
-      const PeerRun run = RunPeer(
-          Open3dCommand(list_path, voxel, defaults, pool.threads(), tuned ? "" : evaluated, meshes),
-          tuned, dir / "open3d.log");
-      if (!run.ok) {
-        WarnPeerFailed("Open3D", dir / "open3d.log");
-        break;
+    std::map<std::string, double> best;  // by ratio metric
+    for (const Volume v :
+         {Volume{"legacy", "ScalableTSDFVolume", "speedup_vs_open3d"},
+          Volume{"vbg", "VoxelBlockGrid", "speedup_vs_open3d_vbg"},
+          Volume{"vbg-centred", "VoxelBlockGrid (cx, cy + 0.5)", "speedup_vs_open3d_vbg"}}) {
+      for (bool tuned : {false, true}) {
+        const std::string variant = fmt::format("{}{}", v.name, tuned ? ", tuned malloc" : "");
+        spdlog::info("bench telepresence: {} open3d {}", case_name, variant);
+        const fs::path meshes =
+            dir / "meshes" / fmt::format("open3d-{}-{}", v.arg, VoxelName(voxel));
+        fs::create_directories(meshes, ec);
+        const PeerRun run = RunPeer(Open3dCommand(list_path, voxel, defaults, pool.threads(),
+                                                  tuned ? "" : evaluated, meshes, v.arg),
+                                    tuned, dir / "open3d.log");
+        if (!run.ok) {
+          WarnPeerFailed(fmt::format("Open3D {}", v.name), dir / "open3d.log");
+          break;
+        }
+        const double t = ReportPeerTimes(report, case_name, "open3d", variant, run);
+        auto [it, added] = best.emplace(v.ratio, t);
+        if (!added) it->second = std::min(it->second, t);
+        if (!tuned) ScorePeer(report, case_name, "open3d", variant, run, capture, pool);
       }
-      best = std::min(best, ReportPeerTimes(report, case_name, "open3d", variant, run));
-      if (!tuned) ScorePeer(report, case_name, "open3d", variant, run, capture, pool);
     }
     auto it = ours.find("tsdf/" + VoxelName(voxel));
-    if (std::isfinite(best) && it != ours.end() && it->second > 0) {
-      report.Add(case_name, "telemesh", "speedup_vs_open3d", best / it->second, "x", "tsdf");
+    if (it == ours.end() || !(it->second > 0)) continue;
+    for (const auto& [metric, theirs] : best) {
+      report.Add(case_name, "telemesh", metric, theirs / it->second, "x", "tsdf");
     }
   }
 
@@ -435,8 +481,8 @@ void RunStudioPeers(const Capture& capture, const std::map<std::string, double>&
     speedup("studio/organized", "organized/10mm", best);
   }
   const std::size_t hoppe_points = 20000;
-  const double hoppe_limit_s = quick ? 10 : 60;
-  report.config()["peers"]["pcl_hoppe"] = {
+  const double hoppe_limit_s = quick ? 0 : 60;  // at least one frame set runs
+  report.config()["peer_setup"]["pcl_hoppe"] = {
       {"points", hoppe_points},
       {"time_limit_s", hoppe_limit_s},
       {"normals", "NormalEstimation, 12 nearest neighbours, oriented to the camera"},

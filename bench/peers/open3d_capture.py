@@ -90,14 +90,16 @@ class BlockGrid:
         o3c = self.o3c
         vbg = o3d.t.geometry.VoxelBlockGrid(attr_names=('tsdf', 'weight'), attr_dtypes=(o3c.float32, o3c.float32),
                                             attr_channels=((1), (1)), voxel_size=self.a.voxel, block_resolution=8,
-                                            block_count=40000, device=self.dev)
+                                            block_count=10000, device=self.dev)
         mult = self.a.trunc / self.a.voxel
         t0 = time.perf_counter()
         for depth, K, E, scale in cams:
             coords = vbg.compute_unique_block_coordinates(depth, K, E, scale, self.a.depth_max, mult)
             vbg.integrate(coords, depth, K, E, scale, self.a.depth_max, mult)
         t1 = time.perf_counter()
-        mesh = vbg.extract_triangle_mesh().to_legacy()
+        # The default weight threshold (3) needs three observations of a voxel; a frame set has one per
+        # camera, and the legacy volume extracts wherever the weight is above 0.
+        mesh = vbg.extract_triangle_mesh(weight_threshold=0.5).to_legacy()
         t2 = time.perf_counter()
         return 1000 * (t1 - t0), 1000 * (t2 - t1), mesh
 
