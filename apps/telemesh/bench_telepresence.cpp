@@ -261,15 +261,18 @@ PeerRun RunPeer(const std::string& command, bool tuned_malloc, const fs::path& l
 }
 
 void WarnPeerFailed(const std::string& what, const fs::path& log) {
-  std::string tail;
+  std::string last;  // the last line of its stderr that says something (not just "Aborted")
   if (std::ifstream in(log); in) {
     std::string line;
     while (std::getline(in, line)) {
-      if (!line.empty()) tail = line;
+      if (!line.empty() && line != "Aborted" && line.find("core dumped") == std::string::npos) {
+        last = line.substr(0, 300);
+      }
     }
   }
-  spdlog::warn("bench telepresence: {} did not run ({}); scripts/setup --peers installs the peers",
-               what, tail.empty() ? "no message" : tail);
+  spdlog::warn(
+      "bench telepresence: {} did not run or failed: {} (scripts/setup --peers installs it)", what,
+      last.empty() ? "no message" : last);
 }
 
 // Records a peer's times like ours; returns its median fusion plus mesh extraction in ms.
