@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 namespace telemesh::pipeline {
 namespace {
@@ -115,6 +117,40 @@ TEST(Capture, OutOfSyncCamerasAndEmptyMasksAreReportedAndTheRestIsMeshed) {
   EXPECT_EQ(r.warnings[0],
             "camera front: the mask keeps no valid depth in this frame; it is left out");
   EXPECT_GT(r.mesh.num_triangles(), 500u);
+}
+
+// LastInput (what benchmarks hand to peers) is the undistorted, masked depth the methods fused: in
+// the ideal intrinsics it back-projects onto the sphere, and it keeps nearly every masked pixel.
+TEST(Capture, LastInputIsTheUndistortedDepthTheMethodsFused) {
+  const Rig rig = FrontBack(true);
+  FrameSet set;
+  set.frames = {Render(rig, 0, 0.3), Render(rig, 1, 0.3)};
+  CapturePipeline pipeline(rig, CaptureConfig{});
+  const Parallel pool(2);
+  (void)pipeline.Process(set, pool);
+  for (std::uint32_t i = 0; i < 2; ++i) {
+    const auto in = pipeline.LastInput(i);
+    ASSERT_EQ(in.depth.width(), in.intrinsics.width);
+    ASSERT_EQ(in.mask.size(), in.depth.raw.size());
+    std::size_t raw_valid = 0;
+    for (std::uint16_t d : set.frames[i].depth.raw.pixels()) raw_valid += d != 0;
+    std::vector<double> off;  // distance of each back-projected pixel from the sphere
+    const Transform3d& T = rig.sensors[i].T_rig_depth;
+    for (int y = 0; y < in.depth.height(); ++y) {
+      for (int x = 0; x < in.depth.width(); ++x) {
+        if (in.depth.raw(x, y) == 0 || in.mask(x, y) == 0) continue;
+        const double z = in.depth.MetresAt(x, y);
+        const Eigen::Vector3d p((x - in.intrinsics.cx) * z / in.intrinsics.fx,
+                                (y - in.intrinsics.cy) * z / in.intrinsics.fy, z);
+        off.push_back(std::abs((T * p).norm() - 0.3));
+      }
+    }
+    EXPECT_GT(static_cast<double>(off.size()), 0.9 * static_cast<double>(raw_valid));
+    EXPECT_LT(static_cast<double>(off.size()), 1.1 * static_cast<double>(raw_valid));
+    std::sort(off.begin(), off.end());
+    ASSERT_FALSE(off.empty());
+    EXPECT_LT(off[off.size() * 9 / 10], 0.003) << "camera " << i;
+  }
 }
 
 }  // namespace
