@@ -90,7 +90,28 @@ Expected<Capture> RenderStudio(const sim::StudioConfig& config, int frames, int 
 struct MethodCase {
   pipeline::SurfaceMethod method;
   float voxel_m;
+  pipeline::HoppeNormals normals = pipeline::HoppeNormals::kGrid;
+  bool stitch = true;
+  void Apply(pipeline::CaptureConfig& config) const {
+    config.method = method;
+    config.voxel_m = voxel_m;
+    config.hoppe_normals = normals;
+    config.stitch = stitch;
+  }
 };
+
+// The method, and what differs from its defaults: "hoppe-knn-tree", "organized-no-stitch".
+std::string VariantName(const pipeline::CaptureConfig& config) {
+  std::string name(pipeline::SurfaceMethodName(config.method));
+  if (config.method == pipeline::SurfaceMethod::kHoppe &&
+      config.hoppe_normals != pipeline::HoppeNormals::kGrid) {
+    name.append("-").append(pipeline::HoppeNormalsName(config.hoppe_normals));
+  }
+  if (config.method == pipeline::SurfaceMethod::kOrganized && !config.stitch) {
+    name.append("-no-stitch");
+  }
+  return name;
+}
 
 std::string VoxelName(float voxel_m) {
   return fmt::format("{}mm", static_cast<int>(voxel_m * 1000 + 0.5f));
@@ -171,7 +192,7 @@ double RunCase(const std::string& case_name, const Capture& capture,
     scores.Add(r.mesh, capture.truth[next_eval], capture.visible[next_eval], pool);
     ++next_eval;
   }
-  const std::string variant(pipeline::SurfaceMethodName(config.method));
+  const std::string variant = VariantName(config);
   report.AddFrameTimes(case_name, "telemesh", total, variant);
   report.Add(case_name, "telemesh", "undistort_ms", Summarize(undistort).median, "ms", variant);
   report.Add(case_name, "telemesh", "segment_ms", Summarize(segment).median, "ms", variant);
@@ -611,9 +632,14 @@ int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport
   };
 
   const std::vector<MethodCase> cases = {
-      {pipeline::SurfaceMethod::kTsdf, 0.01f},      {pipeline::SurfaceMethod::kTsdf, 0.005f},
-      {pipeline::SurfaceMethod::kOccupancy, 0.01f}, {pipeline::SurfaceMethod::kHoppe, 0.01f},
-      {pipeline::SurfaceMethod::kHoppe, 0.005f},    {pipeline::SurfaceMethod::kOrganized, 0.01f},
+      {pipeline::SurfaceMethod::kTsdf, 0.01f},
+      {pipeline::SurfaceMethod::kTsdf, 0.005f},
+      {pipeline::SurfaceMethod::kOccupancy, 0.01f},
+      {pipeline::SurfaceMethod::kHoppe, 0.01f},
+      {pipeline::SurfaceMethod::kHoppe, 0.005f},
+      {pipeline::SurfaceMethod::kOrganized, 0.01f},
+      {pipeline::SurfaceMethod::kHoppe, 0.01f, pipeline::HoppeNormals::kKnnTree},
+      {pipeline::SurfaceMethod::kOrganized, 0.01f, pipeline::HoppeNormals::kGrid, false},
   };
   std::map<std::string, double> ours;  // fusion + extraction, median over the pairs, by case
   for (const MethodCase& c : cases) {
@@ -621,8 +647,7 @@ int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport
     std::vector<double> fuse_mesh;
     for (const Pair& p : pairs) {
       pipeline::CaptureConfig config;
-      config.method = c.method;
-      config.voxel_m = c.voxel_m;
+      c.Apply(config);
       pipeline::CapturePipeline pipe(p.rig, config);
       (void)pipe.Process(p.set, pool);  // warm-up, so that the time is not the first touch
       const pipeline::CaptureResult r = pipe.Process(p.set, pool);
@@ -633,7 +658,9 @@ int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport
     const std::string name = c.method == pipeline::SurfaceMethod::kOrganized
                                  ? "uva-person/organized"
                                  : "uva-person/" + VoxelName(c.voxel_m);
-    const std::string variant(pipeline::SurfaceMethodName(c.method));
+    pipeline::CaptureConfig applied;
+    c.Apply(applied);
+    const std::string variant = VariantName(applied);
     held.Report(report, name, "telemesh", variant);
     ours[name + "/" + variant] = Summarize(fuse_mesh).median;
     report.Add(name, "telemesh", "fuse_mesh_ms", Summarize(fuse_mesh).median, "ms", variant);
@@ -750,24 +777,28 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
       {"frames", frames},          {"evaluated_frames", capture->evaluated.size()}};
 
   const std::vector<MethodCase> cases = {
-      {pipeline::SurfaceMethod::kTsdf, 0.01f},      {pipeline::SurfaceMethod::kTsdf, 0.005f},
-      {pipeline::SurfaceMethod::kOccupancy, 0.01f}, {pipeline::SurfaceMethod::kOccupancy, 0.005f},
-      {pipeline::SurfaceMethod::kHoppe, 0.01f},     {pipeline::SurfaceMethod::kHoppe, 0.005f},
+      {pipeline::SurfaceMethod::kTsdf, 0.01f},
+      {pipeline::SurfaceMethod::kTsdf, 0.005f},
+      {pipeline::SurfaceMethod::kOccupancy, 0.01f},
+      {pipeline::SurfaceMethod::kOccupancy, 0.005f},
+      {pipeline::SurfaceMethod::kHoppe, 0.01f},
+      {pipeline::SurfaceMethod::kHoppe, 0.005f},
       {pipeline::SurfaceMethod::kOrganized, 0.01f},
+      {pipeline::SurfaceMethod::kHoppe, 0.01f, pipeline::HoppeNormals::kKnnTree},
+      {pipeline::SurfaceMethod::kOrganized, 0.01f, pipeline::HoppeNormals::kGrid, false},
   };
   Progress progress("bench telepresence", static_cast<std::int64_t>(cases.size()) + 2);
   std::int64_t done = 0;
   std::map<std::string, double> ours;  // fusion + extraction by "method/voxel", for the peers
   for (const MethodCase& c : cases) {
     pipeline::CaptureConfig config;
-    config.method = c.method;
-    config.voxel_m = c.voxel_m;
+    c.Apply(config);
     if (c.method == pipeline::SurfaceMethod::kOccupancy) config.cleanup.taubin_iterations = 5;
     const std::string name =
         c.method == pipeline::SurfaceMethod::kOrganized
             ? "studio/organized"
             : fmt::format("studio/{}mm", static_cast<int>(c.voxel_m * 1000 + 0.5f));
-    ours[fmt::format("{}/{}", pipeline::SurfaceMethodName(c.method), VoxelName(c.voxel_m))] =
+    ours[fmt::format("{}/{}", VariantName(config), VoxelName(c.voxel_m))] =
         RunCase(name, *capture, config, pool, report, true);
     progress.Update(++done);
   }

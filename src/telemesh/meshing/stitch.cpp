@@ -36,13 +36,19 @@ bool HasHalfEdge(const StitchScratch& s, std::uint32_t a, std::uint32_t b) {
   return false;
 }
 
-std::uint64_t CellKey(const Eigen::Vector3f& p, float inv_cell, int dx, int dy, int dz) {
+// Cameras whose borders are zipped: the camera is the key's top 4 bits.
+constexpr std::uint8_t kMaxCameras = 16;
+
+// The grid cell of `p` offset by (dx, dy, dz), of camera `cam`: cam | x | y | z, 4 + 3 x 20 bits,
+// so the cells of one camera along z are contiguous in key order.
+std::uint64_t CellKey(std::uint8_t cam, const Eigen::Vector3f& p, float inv_cell, int dx, int dy,
+                      int dz) {
   auto c = [&](float v, int d) {
     return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(v * inv_cell)) + d +
-                                      (1 << 20)) &
-           0x1FFFFF;
+                                      (1 << 19)) &
+           0xFFFFF;
   };
-  return (c(p.x(), dx) << 42) | (c(p.y(), dy) << 21) | c(p.z(), dz);
+  return (std::uint64_t{cam} << 60) | (c(p.x(), dx) << 40) | (c(p.y(), dy) << 20) | c(p.z(), dz);
 }
 
 Eigen::Vector3f Normal(const Eigen::Vector3f& a, const Eigen::Vector3f& b,
@@ -75,6 +81,7 @@ std::size_t StitchCameraBoundaries(TriangleMesh& mesh, const StitchConfig& confi
   s.boundary_tri.assign(n, kNone);
   s.cells.clear();
   const float inv_cell = 1.0f / config.max_gap_m;
+  std::uint8_t last_camera = 0;
   for (std::uint32_t a = 0; a < n; ++a) {
     for (std::uint32_t i = s.start[a]; i < s.start[a + 1]; ++i) {
       const std::uint32_t b = s.half_to[i];
@@ -82,7 +89,10 @@ std::size_t StitchCameraBoundaries(TriangleMesh& mesh, const StitchConfig& confi
       if (s.boundary_next[a] == kNone) {
         s.boundary_next[a] = b;
         s.boundary_tri[a] = s.half_tri[i];
-        s.cells.emplace_back(CellKey(p[a], inv_cell, 0, 0, 0), a);
+        if (cam[a] < kMaxCameras) {
+          s.cells.emplace_back(CellKey(cam[a], p[a], inv_cell, 0, 0, 0), a);
+          last_camera = std::max(last_camera, cam[a]);
+        }
       }
     }
   }
@@ -93,14 +103,15 @@ std::size_t StitchCameraBoundaries(TriangleMesh& mesh, const StitchConfig& confi
   const float max_gap2 = config.max_gap_m * config.max_gap_m;
   for (const auto& [key, v] : s.cells) {
     float best = max_gap2;
-    for (int dz = -1; dz <= 1; ++dz)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dx = -1; dx <= 1; ++dx) {
-          const std::uint64_t k = CellKey(p[v], inv_cell, dx, dy, dz);
-          auto it = std::lower_bound(s.cells.begin(), s.cells.end(), std::make_pair(k, 0u));
-          for (; it != s.cells.end() && it->first == k; ++it) {
+    // Each higher camera's cells around p: 3 x 3 runs of 3 cells contiguous along z.
+    for (auto other = static_cast<std::uint8_t>(cam[v] + 1); other <= last_camera; ++other) {
+      for (int dx = -1; dx <= 1; ++dx)
+        for (int dy = -1; dy <= 1; ++dy) {
+          const std::uint64_t lo = CellKey(other, p[v], inv_cell, dx, dy, -1);
+          const std::uint64_t hi = CellKey(other, p[v], inv_cell, dx, dy, 1);
+          auto it = std::lower_bound(s.cells.begin(), s.cells.end(), std::make_pair(lo, 0u));
+          for (; it != s.cells.end() && it->first <= hi; ++it) {
             const std::uint32_t u = it->second;
-            if (cam[u] <= cam[v]) continue;
             const float d2 = (p[u] - p[v]).squaredNorm();
             if (d2 < best) {
               best = d2;
@@ -108,6 +119,7 @@ std::size_t StitchCameraBoundaries(TriangleMesh& mesh, const StitchConfig& confi
             }
           }
         }
+    }
   }
 
   // Zip: each border edge a -> b whose ends found partners on the same camera.
