@@ -8,6 +8,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "telemesh/core/parallel.hpp"
+
 namespace telemesh::app {
 
 struct BenchOptions {
@@ -75,5 +77,9 @@ std::string SourceDir();
 int RunBenchSim(const BenchOptions& options, BenchReport& report);
 int RunBenchFusion(const BenchOptions& options, BenchReport& report);
 int RunBenchTelepresence(const BenchOptions& options, BenchReport& report);
+// The texture modes on the studio from held-out views (bench_telepresence_texture.cpp); part of
+// the telepresence suite.
+int RunBenchTelepresenceTexture(const BenchOptions& options, const Parallel& pool,
+                                BenchReport& report);
 
 }  // namespace telemesh::app

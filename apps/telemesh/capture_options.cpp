@@ -47,6 +47,17 @@ void AddCaptureOptions(CLI::App* sub, CaptureOptions& o) {
       ->check(CLI::NonNegativeNumber);
 }
 
+void AddTextureOptions(CLI::App* sub, CaptureOptions& o) {
+  sub->add_option("--texture", o.texture,
+                  "Texture: vertex (per-vertex colour), views (best-view UVs into the cameras' "
+                  "tiled images), atlas (baked atlas) or none")
+      ->default_val(o.texture);
+  sub->add_option("--atlas-size", o.atlas_size,
+                  "Side of the baked atlas in pixels (--texture atlas)")
+      ->default_val(o.atlas_size)
+      ->check(CLI::Range(16, 16384));
+}
+
 Expected<pipeline::CaptureConfig> ToCaptureConfig(const CaptureOptions& o) {
   pipeline::CaptureConfig c;
   auto method = pipeline::ParseSurfaceMethod(o.method);
@@ -66,6 +77,10 @@ Expected<pipeline::CaptureConfig> ToCaptureConfig(const CaptureOptions& o) {
   c.cleanup.taubin_iterations = o.taubin;
   c.cleanup.target_triangles = static_cast<std::size_t>(o.target_triangles);
   c.sync_tolerance_ms = o.sync_tolerance_ms;
+  auto texture = texture::ParseTextureMode(o.texture);
+  if (!texture) return MakeError(texture.error().code, "--" + texture.error().message);
+  c.texture.mode = *texture;
+  c.texture.atlas.size_px = o.atlas_size;
   return c;
 }
 

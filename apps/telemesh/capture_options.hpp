@@ -28,13 +28,17 @@ struct CaptureOptions {
   int taubin = 0;
   int target_triangles = 0;
   double sync_tolerance_ms = 20.0;
+  std::string texture = "vertex";
+  int atlas_size = 2048;
 };
 
 // Adds --method, --voxel, --truncation, --z-max, --no-masks, --remove-floor, --components,
 // --fill-holes, --bilateral, --temporal-median, --no-flying-filter, --background-frames,
 // --min-component, --taubin, --target-triangles, --sync-tolerance-ms.
 void AddCaptureOptions(CLI::App* sub, CaptureOptions& options);
-// kInvalidArgument naming the option for a bad --method.
+// Adds --texture and --atlas-size (commands that write textured meshes).
+void AddTextureOptions(CLI::App* sub, CaptureOptions& options);
+// kInvalidArgument naming the option for a bad --method or --texture.
 Expected<pipeline::CaptureConfig> ToCaptureConfig(const CaptureOptions& options);
 
 }  // namespace telemesh::app

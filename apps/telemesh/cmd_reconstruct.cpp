@@ -65,17 +65,21 @@ Expected<FrameRange> ParseRange(const std::string& text) {
   return r;
 }
 
+// glb and obj carry the texture (views: the cameras' tiled images; atlas: the baked atlas); ply
+// keeps the uvs but has no place for the image.
 Status WriteMesh(const std::filesystem::path& path, const std::string& format,
-                 const TriangleMesh& mesh) {
-  if (format == "glb") return io::WriteGlb(path, mesh);
-  if (format == "obj") return io::WriteObj(path, mesh);
+                 const TriangleMesh& mesh, const ColorImage& texture) {
+  const ColorImage* tex = texture.empty() ? nullptr : &texture;
+  if (format == "glb") return io::WriteGlb(path, mesh, tex);
+  if (format == "obj") return io::WriteObj(path, mesh, tex);
   return io::WritePly(path, mesh);
 }
 
 nlohmann::json TimesJson(const pipeline::StageTimes& t) {
   return {{"undistort_ms", t.undistort_ms}, {"segment_ms", t.segment_ms},
           {"fuse_ms", t.fuse_ms},           {"mesh_ms", t.mesh_ms},
-          {"cleanup_ms", t.cleanup_ms},     {"total_ms", t.total_ms()}};
+          {"cleanup_ms", t.cleanup_ms},     {"texture_ms", t.texture_ms},
+          {"total_ms", t.total_ms()}};
 }
 
 int RunReconstruct(const ReconstructArgs& a) {
@@ -140,7 +144,8 @@ int RunReconstruct(const ReconstructArgs& a) {
       for (const std::string& w : last.warnings) spdlog::warn("frame {}: {}", i, w);
       warnings += last.warnings.size();
       const auto path = out_dir / fmt::format("mesh_{:06d}.{}", i, a.format);
-      if (auto st = WriteMesh(path, a.format, last.mesh); !st) return Fail(st.error());
+      if (auto st = WriteMesh(path, a.format, last.mesh, last.texture); !st)
+        return Fail(st.error());
       total_ms.push_back(last.times.total_ms());
       frames.push_back({{"frame", i},
                         {"file", path.filename().string()},
@@ -161,6 +166,7 @@ int RunReconstruct(const ReconstructArgs& a) {
   }
   nlohmann::json stats = {{"input", a.input},
                           {"method", a.capture.method},
+                          {"texture", a.capture.texture},
                           {"voxel_m", a.capture.voxel_m},
                           {"frames", done},
                           {"static", a.is_static}};
@@ -177,7 +183,7 @@ int RunReconstruct(const ReconstructArgs& a) {
     last.times.segment_ms += accumulated.times.segment_ms;
     last.times.fuse_ms += accumulated.times.fuse_ms;
     const auto path = out_dir / fmt::format("mesh.{}", a.format);
-    if (auto st = WriteMesh(path, a.format, last.mesh); !st) return Fail(st.error());
+    if (auto st = WriteMesh(path, a.format, last.mesh, last.texture); !st) return Fail(st.error());
     stats["mesh"] = {{"file", path.filename().string()},
                      {"vertices", last.mesh.num_vertices()},
                      {"triangles", last.mesh.num_triangles()},
@@ -222,6 +228,7 @@ void RegisterReconstruct(CLI::App& app) {
                 "Fuse every frame set at its ground-truth pose into one mesh of a static scene");
   sub->add_flag("--no-progress", a->no_progress, "No progress bar");
   AddCaptureOptions(sub, a->capture);
+  AddTextureOptions(sub, a->capture);
   OnRun(sub, [a] { return RunReconstruct(*a); });
 }
 

@@ -1,1 +1,2 @@
-telemesh_add_test(texture_test SOURCES vertex_color_test.cpp LIBS telemesh::texture)
+telemesh_add_test(texture_test SOURCES vertex_color_test.cpp texture_test.cpp studio_texture_test.cpp
+  LIBS telemesh::texture telemesh::pipeline telemesh::sim telemesh::eval telemesh::io)

@@ -13,7 +13,8 @@ TriangleMesh Plane() {
   const int n = 40;
   for (int j = 0; j <= n; ++j)
     for (int i = 0; i <= n; ++i) {
-      m.positions.push_back({-0.5f + static_cast<float>(i) / n, -0.5f + static_cast<float>(j) / n, 2.0f});
+      m.positions.push_back(
+          {-0.5f + static_cast<float>(i) / n, -0.5f + static_cast<float>(j) / n, 2.0f});
       m.normals.push_back({0, 0, -1});
     }
   for (int j = 0; j < n; ++j)
@@ -44,7 +45,8 @@ void RenderPlane(const CameraModel& cam, const Transform3d& T_world_cam, ColorIm
       const double t = (2.0 - T_world_cam.t.z()) / ray.z();
       const Eigen::Vector3d p = T_world_cam.t + t * ray;
       color(u, v) = p.x() > 0 ? right : left;
-      depth.raw(u, v) = static_cast<std::uint16_t>(std::lround((T_world_cam.Inverse() * p).z() * 1000));
+      depth.raw(u, v) =
+          static_cast<std::uint16_t>(std::lround((T_world_cam.Inverse() * p).z() * 1000));
     }
 }
 

@@ -35,4 +35,36 @@ Expected<double> Psnr(ImageView<const Rgb8> a, ImageView<const Rgb8> b,
   return 10.0 * std::log10(255.0 * 255.0 / (se / static_cast<double>(n)));
 }
 
+void BoxDownsample(ImageView<const Rgb8> in, int factor, ColorImage& out) {
+  const int w = in.width() / factor, h = in.height() / factor;
+  out.Resize(w, h);
+  const int area = factor * factor;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      int r = 0, g = 0, b = 0;
+      for (int j = 0; j < factor; ++j)
+        for (int i = 0; i < factor; ++i) {
+          const Rgb8 p = in(x * factor + i, y * factor + j);
+          r += p.r;
+          g += p.g;
+          b += p.b;
+        }
+      out(x, y) = {static_cast<std::uint8_t>((r + area / 2) / area),
+                   static_cast<std::uint8_t>((g + area / 2) / area),
+                   static_cast<std::uint8_t>((b + area / 2) / area)};
+    }
+}
+
+void BoxDownsampleMask(ImageView<const std::uint8_t> mask, int factor, MaskImage& mask_out) {
+  const int w = mask.width() / factor, h = mask.height() / factor;
+  mask_out.Resize(w, h);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      bool all = true;
+      for (int j = 0; j < factor && all; ++j)
+        for (int i = 0; i < factor && all; ++i) all = mask(x * factor + i, y * factor + j) != 0;
+      mask_out(x, y) = all ? 255 : 0;
+    }
+}
+
 }  // namespace telemesh::eval

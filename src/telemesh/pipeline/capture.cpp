@@ -342,7 +342,8 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
                               .T_world_color = T_world_cam * cal.T_color_depth.Inverse(),
                               .depth = &s.undistorted,
                               .depth_intrinsics = s.ideal,
-                              .T_world_depth = T_world_cam});
+                              .T_world_depth = T_world_cam,
+                              .camera_index = static_cast<std::uint8_t>(f.sensor_id)});
     }
   }
   for (std::size_t i = 0; i < sensors_.size(); ++i) {
@@ -398,7 +399,12 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
   const auto t_texture = Clock::now();
   out.times.cleanup_ms = Ms(t_clean, t_texture);
   if (texture && !color_views_.empty() && !out.mesh.empty()) {
-    texture::ColorVertices(out.mesh, color_views_, config_.vertex_color, pool);
+    std::vector<PinholeIntrinsics> tiles;
+    for (const SensorCalibration& s : rig_.sensors) tiles.push_back(s.color_camera.intrinsics);
+    out.texturing = texture::ApplyTexture(out.mesh, color_views_, config_.texture,
+                                          config_.vertex_color, texture::MakeTileLayout(tiles),
+                                          pool, out.texture);
+    if (!out.texturing.warning.empty()) out.warnings.push_back(out.texturing.warning);
     out.times.texture_ms = Ms(t_texture, Clock::now());
   }
 }

@@ -24,7 +24,7 @@
 #include "telemesh/meshing/organized.hpp"
 #include "telemesh/preprocess/depth_filter.hpp"
 #include "telemesh/preprocess/segmentation.hpp"
-#include "telemesh/texture/vertex_color.hpp"
+#include "telemesh/texture/texture.hpp"
 
 namespace telemesh::pipeline {
 
@@ -81,9 +81,10 @@ struct CaptureConfig {
   DepthCleanupConfig depth;
   SegmentationConfig segmentation;
   CleanupConfig cleanup;
-  // Per-vertex colour from the frames' colour images, when they have them.
+  // Colour from the frames' colour images, when they have them (false: no colour views at all).
   bool vertex_colors = true;
-  texture::VertexColorConfig vertex_color;
+  texture::VertexColorConfig vertex_color;  // visibility and weights, for every texture mode
+  texture::TextureConfig texture;           // vertex (default), views, atlas or none
   // A camera whose capture time is farther than this from the frame set's is used, with a warning.
   double sync_tolerance_ms = 20.0;
 };
@@ -94,7 +95,7 @@ struct StageTimes {
   double fuse_ms = 0;       // the method's volume (or grid triangulation) from every camera
   double mesh_ms = 0;       // marching cubes
   double cleanup_ms = 0;    // components, smoothing, decimation, normals
-  double texture_ms = 0;    // per-vertex colour
+  double texture_ms = 0;    // texture (per-vertex colour, best-view UVs or the atlas)
   double total_ms() const {
     return undistort_ms + segment_ms + fuse_ms + mesh_ms + cleanup_ms + texture_ms;
   }
@@ -102,6 +103,9 @@ struct StageTimes {
 
 struct CaptureResult {
   TriangleMesh mesh;  // world (rig) coordinates, with vertex normals
+  // views: the cameras' tiled colour images; atlas: the baked atlas; empty otherwise.
+  ColorImage texture;
+  texture::TextureResult texturing;
   StageTimes times;
   std::size_t cameras_used = 0;
   std::size_t blocks = 0;

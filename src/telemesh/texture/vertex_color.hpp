@@ -18,12 +18,18 @@ namespace telemesh::texture {
 
 // One camera as the texture step sees it.
 struct ColorView {
-  const ColorImage* color = nullptr;      // in the colour camera
+  const ColorImage* color = nullptr;  // in the colour camera
   const CameraModel* color_camera = nullptr;
   Transform3d T_world_color;
-  const DepthImage* depth = nullptr;      // undistorted depth for the visibility test, or null
-  PinholeIntrinsics depth_intrinsics;     // of `depth` (pinhole: it is undistorted)
+  const DepthImage* depth = nullptr;   // undistorted depth for the visibility test, or null
+  PinholeIntrinsics depth_intrinsics;  // of `depth` (pinhole: it is undistorted)
   Transform3d T_world_depth;
+  // Per-channel gain applied to this view's samples (seam blending: per-camera colour correction,
+  // see EstimateViewGains in texture.hpp). (1, 1, 1) = as captured.
+  Eigen::Vector3f gain = Eigen::Vector3f::Ones();
+  // The camera's index in the rig: what TriangleMesh::source_camera stores and which tile of the
+  // tiled texture holds it. kNoCamera = its position in the span of views.
+  std::uint8_t camera_index = kNoCamera;
 };
 
 struct VertexColorConfig {

@@ -1,0 +1,57 @@
+// Internal to the texture stage: one view's sample of a surface point, with the visibility test and
+// the weights of per-vertex colour, shared by every texture mode so that vertex colours, the
+// best-view choice and the baked atlas agree on who sees what.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <span>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "telemesh/texture/vertex_color.hpp"
+
+namespace telemesh::texture::detail {
+
+struct PreparedView {
+  Transform3f T_color_world, T_depth_world;
+  Eigen::Vector3f centre;  // colour camera centre in the world
+  PinholeF depth_k;
+};
+void PrepareViews(std::span<const ColorView> views, std::vector<PreparedView>& out);
+
+// Bilinear sample of an RGB image at (u, v) with pixel centres at integers, clamped to the image.
+Eigen::Vector3f Bilinear(const ColorImage& img, float u, float v);
+
+struct ViewSample {
+  Eigen::Vector2d pixel{0, 0};  // in the colour image (valid when in_image)
+  float weight = 0;             // cos^power / dist^2, cos clamped at 0
+  bool in_image = false;        // in front of the camera and inside its colour image
+  bool visible = false;         // in_image, cos >= min_cos and the depth test passes
+};
+ViewSample SampleView(const ColorView& view, const PreparedView& prep, const Eigen::Vector3f& p,
+                      const Eigen::Vector3f& n, const VertexColorConfig& config);
+
+// Weighted blend of every view that sees (p, n), gains applied. Returns true when some view saw
+// it; otherwise `rgb` is the blend of the views it projects into regardless of visibility, or grey.
+bool BlendColor(std::span<const ColorView> views, std::span<const PreparedView> prep,
+                const Eigen::Vector3f& p, const Eigen::Vector3f& n, const VertexColorConfig& config,
+                Eigen::Vector3f& rgb);
+
+// Seed 000 §2.5: each triangle's camera (index into `views`), the one that sees all three corners
+// (visible by SampleView) with the best cos^power / dist^2 of the face normal at the centroid; a
+// triangle no camera sees whole takes the best camera all three corners project into (or 0).
+// Returns the number of triangles some camera sees whole.
+std::size_t ChooseViews(const TriangleMesh& mesh, std::span<const ColorView> views,
+                        std::span<const PreparedView> prep, const VertexColorConfig& config,
+                        const Parallel& pool, std::vector<std::uint8_t>& choice);
+
+inline Rgb8 ToRgb8(const Eigen::Vector3f& c) {
+  const auto q = [](float x) {
+    return static_cast<std::uint8_t>(std::lround(std::clamp(x, 0.0f, 255.0f)));
+  };
+  return {q(c.x()), q(c.y()), q(c.z())};
+}
+
+}  // namespace telemesh::texture::detail

@@ -1,0 +1,202 @@
+// The texture modes on one simulated studio frame (kinect-v2, front/back, noise on, native
+// colour, tsdf 1 cm): receiver-side UVs equal the sender's, the GLB keeps the texture, and the
+// textured mesh seen from a held-out camera looks like the simulator's image of that view.
+#include <cmath>
+#include <numbers>
+
+#include <gtest/gtest.h>
+
+#include "telemesh/eval/image_metrics.hpp"
+#include "telemesh/io/gltf.hpp"
+#include "telemesh/io/rig_json.hpp"
+#include "telemesh/pipeline/capture.hpp"
+#include "telemesh/sim/render.hpp"
+#include "telemesh/sim/rig_preset.hpp"
+#include "telemesh/sim/studio.hpp"
+#include "telemesh/texture/render.hpp"
+
+namespace telemesh::texture {
+namespace {
+
+class StudioTexture : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    pool_ = new Parallel(2);
+    auto studio = sim::Studio::Create({}, *pool_);
+    ASSERT_TRUE(studio.has_value()) << studio.error().message;
+    studio_ = studio->release();
+    set_ = new FrameSet;
+    ASSERT_TRUE(studio_->Render(30, *pool_, *set_).has_value());
+  }
+  static void TearDownTestSuite() {
+    delete set_;
+    delete studio_;
+    delete pool_;
+  }
+  static pipeline::CaptureResult Run(TextureMode mode, bool gains = true) {
+    pipeline::CaptureConfig config;
+    config.voxel_m = 0.01f;
+    config.texture.mode = mode;
+    config.texture.gain_correction = gains;
+    pipeline::CapturePipeline pipe(studio_->rig(), config);
+    return pipe.Process(*set_, *pool_);
+  }
+  // PSNR of the mesh rendered from a camera `deg` degrees round from the front one, against the
+  // simulator's noise-free image, on the person's pixels the mesh covers; and that coverage.
+  static std::pair<double, double> HeldOutPsnr(const pipeline::CaptureResult& r, double deg,
+                                               int ss = 3) {
+    const double a = deg * std::numbers::pi / 180.0;
+    CameraModel cam;
+    cam.intrinsics = PinholeIntrinsics::FromFov(960 * ss, 540 * ss, 84.0, 53.0);
+    const Transform3d T = sim::LookAt({2.1 * std::sin(a), -2.1 * std::cos(a), 1.1}, {0, 0, 1.0});
+    sim::ViewRenderer renderer;
+    sim::DepthView depth;
+    ColorImage truth, rendered;
+    MaskImage covered;
+    renderer.RenderDepth(studio_->scene().geometry, cam, T, *pool_, depth);
+    renderer.RenderColor(studio_->scene().geometry, cam, T, sim::Lighting{}, 0.0f, 0, *pool_,
+                         truth);
+    RenderMesh(r.mesh, &r.texture, cam.intrinsics, T, rendered, covered);
+    std::size_t person = 0, both = 0;
+    for (std::size_t p = 0; p < covered.size(); ++p) {
+      const bool is_person = depth.labels.data()[p] != kBodyIndexNone;
+      person += is_person;
+      covered.data()[p] = is_person && covered.data()[p] != 0 ? 255 : 0;
+      both += covered.data()[p] != 0;
+    }
+    ColorImage ra, rb;
+    MaskImage m;
+    eval::BoxDownsample(rendered.view(), ss, ra);
+    eval::BoxDownsample(truth.view(), ss, rb);
+    eval::BoxDownsampleMask(covered.view(), ss, m);
+    auto db = eval::Psnr(ra.view(), rb.view(), m.view());
+    EXPECT_TRUE(db.has_value());
+    return {db.value_or(0.0),
+            static_cast<double>(both) / static_cast<double>(std::max<std::size_t>(person, 1))};
+  }
+  static Parallel* pool_;
+  static sim::Studio* studio_;
+  static FrameSet* set_;
+};
+Parallel* StudioTexture::pool_ = nullptr;
+sim::Studio* StudioTexture::studio_ = nullptr;
+FrameSet* StudioTexture::set_ = nullptr;
+
+TEST_F(StudioTexture, ReceiverUvsEqualSenderUvs) {
+  const pipeline::CaptureResult r = Run(TextureMode::kViews);
+  ASSERT_FALSE(r.mesh.empty());
+  ASSERT_EQ(r.texturing.mode, TextureMode::kViews);
+  ASSERT_EQ(r.mesh.uvs.size(), r.mesh.positions.size());
+  // Both cameras texture part of the person.
+  EXPECT_GT(r.texturing.views.triangles_per_camera[0], r.mesh.num_triangles() / 5);
+  EXPECT_GT(r.texturing.views.triangles_per_camera[1], r.mesh.num_triangles() / 5);
+  EXPECT_LT(r.texturing.views.vertices_added, r.mesh.num_vertices() / 10);
+  // The receiver has the mesh with its camera indices and the rig as rig.json carries it.
+  TriangleMesh received = r.mesh;
+  received.uvs.clear();
+  auto rig = io::ParseRigJson(io::RigToJson(studio_->rig()));
+  ASSERT_TRUE(rig.has_value()) << rig.error().message;
+  ASSERT_TRUE(ComputeReceiverUvs(received, UvCamerasFromRig(*rig)).has_value());
+  ASSERT_EQ(received.uvs.size(), r.mesh.uvs.size());
+  float worst = 0;
+  for (std::size_t i = 0; i < received.uvs.size(); ++i) {
+    worst = std::max(worst, (received.uvs[i] - r.mesh.uvs[i]).cwiseAbs().maxCoeff());
+  }
+  EXPECT_LE(worst, 1e-5f);
+  // And the tiled texture is as large as the receiver's layout says.
+  std::vector<PinholeIntrinsics> sizes;
+  for (const SensorCalibration& s : rig->sensors) sizes.push_back(s.color_camera.intrinsics);
+  const TileLayout layout = MakeTileLayout(sizes);
+  EXPECT_EQ(r.texture.width(), layout.width());
+  EXPECT_EQ(r.texture.height(), layout.height());
+}
+
+TEST_F(StudioTexture, GlbKeepsTheAtlasAndUvs) {
+  const pipeline::CaptureResult r = Run(TextureMode::kAtlas);
+  ASSERT_EQ(r.texturing.mode, TextureMode::kAtlas) << r.texturing.warning;
+  ASSERT_EQ(r.texture.width(), 2048);
+  auto bytes = io::EncodeGlb(r.mesh, &r.texture);
+  ASSERT_TRUE(bytes.has_value()) << bytes.error().message;
+  auto back = io::DecodeGlb(*bytes);
+  ASSERT_TRUE(back.has_value()) << back.error().message;
+  EXPECT_TRUE(back->texture == r.texture);
+  ASSERT_EQ(back->mesh.uvs.size(), r.mesh.uvs.size());
+  EXPECT_EQ(back->mesh.triangles, r.mesh.triangles);
+  for (std::size_t i = 0; i < r.mesh.uvs.size(); ++i) {
+    ASSERT_EQ(back->mesh.uvs[i], r.mesh.uvs[i]) << i;
+  }
+}
+
+TEST_F(StudioTexture, HeldOutViewsLookLikeTheScene) {
+  const pipeline::CaptureResult vertex = Run(TextureMode::kVertex);
+  const pipeline::CaptureResult views = Run(TextureMode::kViews);
+  const pipeline::CaptureResult atlas = Run(TextureMode::kAtlas);
+  for (const double deg : {45.0, 90.0}) {
+    const auto [pv, cover] = HeldOutPsnr(vertex, deg);
+    const auto [pw, cover_w] = HeldOutPsnr(views, deg);
+    const auto [pa, cover_a] = HeldOutPsnr(atlas, deg);
+    std::printf(
+        "held-out %g deg: PSNR vertex %.2f dB, views %.2f dB, atlas %.2f dB; coverage %.3f; "
+        "texture ms %.1f %.1f %.1f\n",
+        deg, pv, pw, pa, cover, vertex.times.texture_ms, views.times.texture_ms,
+        atlas.times.texture_ms);
+    // Measured here: 45 deg 21.5 / 23.1 / 23.1 dB, 90 deg (the seam, grazing for both cameras)
+    // 20.2 / 20.7 / 20.8 dB; coverage 0.89 and 0.65.
+    EXPECT_GT(cover, deg < 60 ? 0.85 : 0.55) << deg;
+    EXPECT_NEAR(cover_a, cover, 0.01) << deg;  // same surface
+    EXPECT_NEAR(cover_w, cover, 0.01) << deg;
+    EXPECT_GT(pa, deg < 60 ? 22.0 : 19.5) << deg;
+    EXPECT_GT(pw, deg < 60 ? 22.0 : 19.5) << deg;
+    EXPECT_GT(pa, pv + 0.3) << deg;  // image texture beats per-vertex colour at 1 cm
+  }
+}
+
+TEST_F(StudioTexture, GainCorrectionRecoversAnExposureMismatch) {
+  // Camera 1 as if its exposure and white balance differed (x 1.25, 1.1, 0.9).
+  FrameSet original = *set_;
+  for (RGBDFrame& f : set_->frames) {
+    if (f.sensor_id != 1) continue;
+    for (Rgb8& p : f.color.pixels()) {
+      p = {static_cast<std::uint8_t>(std::min(255.0f, std::round(p.r * 1.25f))),
+           static_cast<std::uint8_t>(std::min(255.0f, std::round(p.g * 1.1f))),
+           static_cast<std::uint8_t>(std::min(255.0f, std::round(p.b * 0.9f)))};
+    }
+  }
+  const pipeline::CaptureResult plain = Run(TextureMode::kViews, false);
+  const pipeline::CaptureResult corrected = Run(TextureMode::kViews, true);
+  const pipeline::CaptureResult atlas = Run(TextureMode::kAtlas, true);
+  *set_ = std::move(original);
+  ASSERT_EQ(corrected.texturing.gains.size(), 2u);
+  const Eigen::Vector3f ratio =
+      corrected.texturing.gains[1].cwiseQuotient(corrected.texturing.gains[0]);
+  std::printf("gain ratio %.3f %.3f %.3f\n", ratio.x(), ratio.y(), ratio.z());
+  EXPECT_NEAR(ratio.x(), 1 / 1.25f, 0.03f);
+  EXPECT_NEAR(ratio.y(), 1 / 1.1f, 0.06f);
+  EXPECT_NEAR(ratio.z(), 1 / 0.9f, 0.1f);
+  // The systematic colour jump across seams, for the record: on this rig the seams lie in the band
+  // neither camera sees well, where misregistration dominates it (measured here: 5.7 grey levels
+  // with matched cameras, 6.3 mismatched, 7.9 mismatched with gains).
+  const double step_plain = SeamStep(plain.mesh, plain.texture);
+  const double step_corrected = SeamStep(corrected.mesh, corrected.texture);
+  const pipeline::CaptureResult matched = Run(TextureMode::kViews, false);
+  const double step_matched = SeamStep(matched.mesh, matched.texture);
+  std::printf(
+      "seam bias: matched cameras %.2f, mismatched %.2f, mismatched with gains %.2f grey "
+      "levels; texture ms without gains %.1f, with %.1f\n",
+      step_matched, step_plain, step_corrected, plain.times.texture_ms, corrected.times.texture_ms);
+  EXPECT_GT(step_matched, 0.0);
+  EXPECT_LT(step_corrected, 20.0);
+  for (const double deg : {45.0, 90.0}) {
+    // Against the simulator's absolute colours the gains cannot win much: they move both cameras
+    // halfway. They must not lose either.
+    const double p0 = HeldOutPsnr(plain, deg).first, p1 = HeldOutPsnr(corrected, deg).first;
+    const double pa = HeldOutPsnr(atlas, deg).first;
+    std::printf(
+        "exposure mismatch, held-out %g deg: views %.2f dB, with gains %.2f dB, atlas %.2f dB\n",
+        deg, p0, p1, pa);
+    EXPECT_GT(p1, p0 - 0.3) << deg;
+  }
+}
+
+}  // namespace
+}  // namespace telemesh::texture
