@@ -3,7 +3,9 @@
 // native colour) is reconstructed with tsdf at 1 cm and textured in every mode; each mesh is
 // rendered from two held-out virtual cameras (45 and 90 degrees round from the front camera, the
 // second looking straight at the front/back seam) and compared with the simulator's noise-free
-// colour image of the same view, on the person's pixels the mesh covers (PSNR). The same is done
+// colour image of the same view, on the person's pixels the mesh covers (PSNR). Both are rendered
+// at 3x the size and box-filtered down: point-sampled renders of the studio's fine procedural
+// textures alias differently and cost 3 dB that no texture could win back. The same is done
 // with camera 1's colour scaled by (1.25, 1.1, 0.9), as a camera with another exposure and white
 // balance would see it, to show what the per-camera gain correction buys.
 #include <cmath>
@@ -24,6 +26,8 @@
 
 namespace telemesh::app {
 namespace {
+
+constexpr int kSuper = 3;  // supersampling of the held-out renders
 
 struct HeldOut {
   std::string name;
@@ -67,7 +71,7 @@ int RunBenchTelepresenceTexture(const BenchOptions& options, const Parallel& poo
     const double a = deg * std::numbers::pi / 180.0;
     HeldOut h;
     h.name = fmt::format("heldout-{}deg", static_cast<int>(deg));
-    h.camera.intrinsics = PinholeIntrinsics::FromFov(960, 540, 84.0, 53.0);
+    h.camera.intrinsics = PinholeIntrinsics::FromFov(960 * kSuper, 540 * kSuper, 84.0, 53.0);
     h.T_world_cam = sim::LookAt({2.1 * std::sin(a), -2.1 * std::cos(a), 1.1}, {0, 0, 1.0});
     views.push_back(std::move(h));
   }
@@ -93,19 +97,23 @@ int RunBenchTelepresenceTexture(const BenchOptions& options, const Parallel& poo
   sim::ViewRenderer renderer;
   sim::DepthView depth;
   FrameSet set;
-  ColorImage rendered;
+  ColorImage rendered, small;
   MaskImage covered, mask;
+  // [experiment][variant] seam bias (views variants only; texture::SeamStep).
+  std::vector<std::vector<double>> seam(2, std::vector<double>(variants.size(), 0));
   for (int i = 0; i < frames; ++i) {
     const std::int64_t index = 15 + 9 * i;  // spread over the wave
     if (auto st = (*studio)->Render(index, pool, set); !st) return Fail(st.error());
     for (HeldOut& h : views) {
       renderer.RenderDepth((*studio)->scene().geometry, h.camera, h.T_world_cam, pool, depth);
       renderer.RenderColor((*studio)->scene().geometry, h.camera, h.T_world_cam, sim::Lighting{},
-                           0.0f, 0, pool, h.color);
-      h.person.Resize(depth.labels.width(), depth.labels.height());
-      for (std::size_t p = 0; p < h.person.size(); ++p) {
-        h.person.data()[p] = depth.labels.data()[p] == kBodyIndexNone ? 0 : 255;
+                           0.0f, 0, pool, rendered);
+      eval::BoxDownsample(rendered.view(), kSuper, h.color);
+      mask.Resize(depth.labels.width(), depth.labels.height());
+      for (std::size_t p = 0; p < mask.size(); ++p) {
+        mask.data()[p] = depth.labels.data()[p] == kBodyIndexNone ? 0 : 255;
       }
+      eval::BoxDownsampleMask(mask.view(), kSuper, h.person);
     }
     for (int experiment = 0; experiment < 2; ++experiment) {
       if (experiment == 1) MismatchExposure(set);
@@ -115,11 +123,14 @@ int RunBenchTelepresenceTexture(const BenchOptions& options, const Parallel& poo
           texture_ms[v].push_back(r.times.texture_ms);
           if (v == 0) triangles.push_back(static_cast<double>(r.mesh.num_triangles()));
         }
+        seam[static_cast<std::size_t>(experiment)][v] += texture::SeamStep(r.mesh, r.texture);
         for (std::size_t k = 0; k < views.size(); ++k) {
           const HeldOut& h = views[k];
           texture::RenderMesh(r.mesh, &r.texture, h.camera.intrinsics, h.T_world_cam, rendered,
                               covered);
-          mask.Resize(covered.width(), covered.height());
+          eval::BoxDownsample(rendered.view(), kSuper, small);
+          eval::BoxDownsampleMask(covered.view(), kSuper, mask);
+          covered = mask;
           std::size_t on = 0, person = 0;
           for (std::size_t p = 0; p < mask.size(); ++p) {
             const bool both = covered.data()[p] != 0 && h.person.data()[p] != 0;
@@ -127,7 +138,7 @@ int RunBenchTelepresenceTexture(const BenchOptions& options, const Parallel& poo
             on += both;
             person += h.person.data()[p] != 0;
           }
-          auto db = eval::Psnr(rendered.view(), h.color.view(), mask.view());
+          auto db = eval::Psnr(small.view(), h.color.view(), mask.view());
           if (!db) return Fail(db.error());
           psnr[static_cast<std::size_t>(experiment)][v][k] += *db;
           if (experiment == 0 && v == 0 && person > 0) {
@@ -151,6 +162,12 @@ int RunBenchTelepresenceTexture(const BenchOptions& options, const Parallel& poo
     const std::string& variant = variants[v].name;
     report.Add("studio-texture/10mm", "telemesh", "texture_ms", Summarize(texture_ms[v]).median,
                "ms", variant);
+    if (variants[v].mode == texture::TextureMode::kViews) {
+      report.Add("studio-texture/10mm", "telemesh", "texture_seam_bias", seam[0][v] / n, "",
+                 variant);
+      report.Add("studio-texture-exposure/10mm", "telemesh", "texture_seam_bias", seam[1][v] / n,
+                 "", variant);
+    }
     for (std::size_t k = 0; k < views.size(); ++k) {
       report.Add(fmt::format("studio-texture/10mm/{}", views[k].name), "telemesh",
                  "texture_psnr_db", psnr[0][v][k] / n, "dB", variant);

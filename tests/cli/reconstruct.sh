@@ -23,6 +23,29 @@ PY
 done
 expect_rc 0 "glb output" -- "$bin" reconstruct "$sim" --frames 3 --format glb --out "$d/glb" --no-progress
 [[ -s $d/glb/mesh_000003.glb ]] && pass "frame 3 only, as GLB" || fail "no $d/glb/mesh_000003.glb"
+# Textured output: the baked atlas and the cameras' tiled images travel inside the GLB.
+for t in atlas views; do
+  expect_rc 0 "--texture $t --format glb" -- "$bin" reconstruct "$sim" --frames 0:1 --texture $t --format glb --out "$d/tex-$t" --no-progress
+  expect_rc 0 "info on the $t GLB" -- "$bin" info "$d/tex-$t/mesh_000000.glb"
+  expect_contains "texture " "$t: telemesh info sees a texture"
+done
+python3 - "$d" <<'PY' && pass "atlas 2048 x 2048, views 3840 x 1080, texture_ms in the stats" || fail "texture outputs"
+import json, os, sys
+d = sys.argv[1]
+for t, size in (("atlas", "2048 x 2048"), ("views", "3840 x 1080")):
+    s = json.load(open(os.path.join(d, "tex-" + t, "stats.json")))
+    assert s["texture"] == t, s
+    f = s["per_frame"][0]
+    assert f["times"]["texture_ms"] > 0, f
+    assert os.path.getsize(os.path.join(d, "tex-" + t, f["file"])) > 100000
+PY
+expect_rc 0 "--texture atlas --format obj" -- "$bin" reconstruct "$sim" --frames 0:1 --texture atlas --atlas-size 1536 --format obj --out "$d/tex-obj" --no-progress
+[[ -s $d/tex-obj/mesh_000000.obj && -s $d/tex-obj/mesh_000000.mtl && -s $d/tex-obj/mesh_000000.png ]] \
+  && pass "OBJ with its .mtl and atlas PNG" || fail "OBJ texture files missing"
+expect_rc 0 "--atlas-size too small" -- "$bin" reconstruct "$sim" --frames 0:1 --texture atlas --atlas-size 512 --out "$d/tex-small" --no-progress
+expect_contains "do not fit a 512 px atlas" "a too small atlas falls back with a warning naming the sizes"
+expect_rc 1 "unknown texture" -- "$bin" reconstruct "$sim" --texture uv --out "$d/x"
+expect_contains "--texture: 'uv' is not one of vertex, views, atlas, none" "names the texture mode"
 expect_rc 0 "decimation" -- "$bin" reconstruct "$sim" --frames 0:1 --target-triangles 3000 --out "$d/dec" --no-progress
 python3 -c "import json,sys; t=json.load(open('$d/dec/stats.json'))['per_frame'][0]['triangles']; sys.exit(0 if 1500 < t <= 3000 else 1)" \
   && pass "--target-triangles 3000 keeps at most 3000" || fail "decimation missed its budget"
