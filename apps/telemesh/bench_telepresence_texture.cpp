@@ -7,7 +7,8 @@
 // at 3x the size and box-filtered down: point-sampled renders of the studio's fine procedural
 // textures alias differently and cost 3 dB that no texture could win back. The same is done
 // with camera 1's colour scaled by (1.25, 1.1, 0.9), as a camera with another exposure and white
-// balance would see it, to show what the per-camera gain correction buys.
+// balance would see it, to show what the per-camera gain correction buys; and all of it again on
+// the ring3 rig.
 #include <cmath>
 #include <memory>
 #include <numbers>
@@ -56,15 +57,15 @@ void MismatchExposure(FrameSet& set) {
   }
 }
 
-}  // namespace
-
-int RunBenchTelepresenceTexture(const BenchOptions& options, const Parallel& pool,
-                                BenchReport& report) {
+// Every variant on `rig`; cases are named <prefix>/10mm[/<view>] and <prefix>-exposure/...
+int RunRig(const BenchOptions& options, const Parallel& pool, const std::string& rig,
+           const std::string& prefix, BenchReport& report) {
   const int frames = options.quick ? 2 : 10;
-  sim::StudioConfig config;  // kinect-v2, front-back, wave, noise on, native colour
+  sim::StudioConfig config;  // kinect-v2, wave, noise on, native colour
+  config.rig = rig;
   auto studio = sim::Studio::Create(config, pool);
   if (!studio) return Fail(studio.error());
-  spdlog::info("bench telepresence: texture modes on {} studio frame sets", frames);
+  spdlog::info("bench telepresence: texture modes on {} studio frame sets ({})", frames, rig);
 
   std::vector<HeldOut> views;
   for (const double deg : {45.0, 90.0}) {
@@ -149,39 +150,49 @@ int RunBenchTelepresenceTexture(const BenchOptions& options, const Parallel& poo
     }
     ++evaluated;
   }
-  report.input()["texture"] = {{"profile", config.profile},
-                               {"rig", config.rig},
-                               {"motion", "wave"},
-                               {"frames", evaluated},
-                               {"method", "tsdf"},
-                               {"voxel_m", 0.01},
-                               {"heldout", "960x540, 84x53 deg, 2.1 m, at 45 and 90 deg"},
-                               {"exposure_mismatch", "camera 1 colour x (1.25, 1.1, 0.9)"}};
+  report.input()[prefix] = {{"profile", config.profile},
+                            {"rig", config.rig},
+                            {"motion", "wave"},
+                            {"frames", evaluated},
+                            {"method", "tsdf"},
+                            {"voxel_m", 0.01},
+                            {"heldout", "960x540, 84x53 deg, 2.1 m, at 45 and 90 deg"},
+                            {"exposure_mismatch", "camera 1 colour x (1.25, 1.1, 0.9)"}};
   const double n = evaluated;
   for (std::size_t v = 0; v < variants.size(); ++v) {
     const std::string& variant = variants[v].name;
-    report.Add("studio-texture/10mm", "telemesh", "texture_ms", Summarize(texture_ms[v]).median,
-               "ms", variant);
+    report.Add(prefix + "/10mm", "telemesh", "texture_ms", Summarize(texture_ms[v]).median, "ms",
+               variant);
     if (variants[v].mode == texture::TextureMode::kViews) {
-      report.Add("studio-texture/10mm", "telemesh", "texture_seam_bias", seam[0][v] / n, "",
+      report.Add(prefix + "/10mm", "telemesh", "texture_seam_bias", seam[0][v] / n, "", variant);
+      report.Add(prefix + "-exposure/10mm", "telemesh", "texture_seam_bias", seam[1][v] / n, "",
                  variant);
-      report.Add("studio-texture-exposure/10mm", "telemesh", "texture_seam_bias", seam[1][v] / n,
-                 "", variant);
     }
     for (std::size_t k = 0; k < views.size(); ++k) {
-      report.Add(fmt::format("studio-texture/10mm/{}", views[k].name), "telemesh",
-                 "texture_psnr_db", psnr[0][v][k] / n, "dB", variant);
-      report.Add(fmt::format("studio-texture-exposure/10mm/{}", views[k].name), "telemesh",
+      report.Add(fmt::format("{}/10mm/{}", prefix, views[k].name), "telemesh", "texture_psnr_db",
+                 psnr[0][v][k] / n, "dB", variant);
+      report.Add(fmt::format("{}-exposure/10mm/{}", prefix, views[k].name), "telemesh",
                  "texture_psnr_db", psnr[1][v][k] / n, "dB", variant);
     }
   }
   for (std::size_t k = 0; k < views.size(); ++k) {
-    report.Add(fmt::format("studio-texture/10mm/{}", views[k].name), "telemesh", "texture_coverage",
+    report.Add(fmt::format("{}/10mm/{}", prefix, views[k].name), "telemesh", "texture_coverage",
                coverage[k] / n, "", "vertex");
   }
-  report.Add("studio-texture/10mm", "telemesh", "triangles", Summarize(triangles).median, "",
-             "vertex");
+  report.Add(prefix + "/10mm", "telemesh", "triangles", Summarize(triangles).median, "", "vertex");
   return kExitOk;
+}
+
+}  // namespace
+
+int RunBenchTelepresenceTexture(const BenchOptions& options, const Parallel& pool,
+                                BenchReport& report) {
+  // front-back: seed 001's rig, whose cameras share almost no surface; ring3: three cameras that
+  // overlap, where the gain estimate has shared vertices to work on.
+  if (const int rc = RunRig(options, pool, "front-back", "studio-texture", report); rc != kExitOk) {
+    return rc;
+  }
+  return RunRig(options, pool, "ring3", "studio-texture-ring3", report);
 }
 
 }  // namespace telemesh::app

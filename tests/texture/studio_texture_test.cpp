@@ -151,10 +151,9 @@ TEST_F(StudioTexture, HeldOutViewsLookLikeTheScene) {
   }
 }
 
-TEST_F(StudioTexture, GainCorrectionRecoversAnExposureMismatch) {
-  // Camera 1 as if its exposure and white balance differed (x 1.25, 1.1, 0.9).
-  FrameSet original = *set_;
-  for (RGBDFrame& f : set_->frames) {
+// Camera 1 as if its exposure and white balance differed (x 1.25, 1.1, 0.9).
+void MismatchExposure(FrameSet& set) {
+  for (RGBDFrame& f : set.frames) {
     if (f.sensor_id != 1) continue;
     for (Rgb8& p : f.color.pixels()) {
       p = {static_cast<std::uint8_t>(std::min(255.0f, std::round(p.r * 1.25f))),
@@ -162,40 +161,56 @@ TEST_F(StudioTexture, GainCorrectionRecoversAnExposureMismatch) {
            static_cast<std::uint8_t>(std::min(255.0f, std::round(p.b * 0.9f)))};
     }
   }
-  const pipeline::CaptureResult plain = Run(TextureMode::kViews, false);
-  const pipeline::CaptureResult corrected = Run(TextureMode::kViews, true);
-  const pipeline::CaptureResult atlas = Run(TextureMode::kAtlas, true);
+}
+
+TEST_F(StudioTexture, GainsAreOnesWithoutSharedSurface) {
+  // Front and back cameras share almost no surface: no estimate, no harm.
+  FrameSet original = *set_;
+  MismatchExposure(*set_);
+  const pipeline::CaptureResult r = Run(TextureMode::kViews, true);
   *set_ = std::move(original);
-  ASSERT_EQ(corrected.texturing.gains.size(), 2u);
+  ASSERT_EQ(r.texturing.gains.size(), 2u);
+  for (const Eigen::Vector3f& g : r.texturing.gains) {
+    EXPECT_LT((g - Eigen::Vector3f::Ones()).cwiseAbs().maxCoeff(), 1e-6f);
+  }
+}
+
+TEST(StudioTextureRing3, GainCorrectionRecoversAnExposureMismatch) {
+  const Parallel pool(2);
+  sim::StudioConfig config;
+  config.rig = "ring3";
+  auto studio = sim::Studio::Create(config, pool);
+  ASSERT_TRUE(studio.has_value()) << studio.error().message;
+  FrameSet set;
+  ASSERT_TRUE((*studio)->Render(30, pool, set).has_value());
+  MismatchExposure(set);
+  const auto run = [&](TextureMode mode, bool gains) {
+    pipeline::CaptureConfig c;
+    c.voxel_m = 0.01f;
+    c.texture.mode = mode;
+    c.texture.gain_correction = gains;
+    pipeline::CapturePipeline pipe((*studio)->rig(), c);
+    return pipe.Process(set, pool);
+  };
+  const pipeline::CaptureResult plain = run(TextureMode::kViews, false);
+  const pipeline::CaptureResult corrected = run(TextureMode::kViews, true);
+  ASSERT_EQ(corrected.texturing.gains.size(), 3u);
   const Eigen::Vector3f ratio =
       corrected.texturing.gains[1].cwiseQuotient(corrected.texturing.gains[0]);
-  std::printf("gain ratio %.3f %.3f %.3f\n", ratio.x(), ratio.y(), ratio.z());
-  EXPECT_NEAR(ratio.x(), 1 / 1.25f, 0.03f);
-  EXPECT_NEAR(ratio.y(), 1 / 1.1f, 0.06f);
-  EXPECT_NEAR(ratio.z(), 1 / 0.9f, 0.1f);
-  // The systematic colour jump across seams, for the record: on this rig the seams lie in the band
-  // neither camera sees well, where misregistration dominates it (measured here: 5.7 grey levels
-  // with matched cameras, 6.3 mismatched, 7.9 mismatched with gains).
+  const Eigen::Vector3f ratio2 =
+      corrected.texturing.gains[2].cwiseQuotient(corrected.texturing.gains[0]);
+  std::printf("ring3 gain ratios 1/0 %.3f %.3f %.3f, 2/0 %.3f %.3f %.3f\n", ratio.x(), ratio.y(),
+              ratio.z(), ratio2.x(), ratio2.y(), ratio2.z());
+  EXPECT_NEAR(ratio.x(), 1 / 1.25f, 0.04f);
+  EXPECT_NEAR(ratio.y(), 1 / 1.1f, 0.04f);
+  EXPECT_NEAR(ratio.z(), 1 / 0.9f, 0.04f);
+  EXPECT_NEAR(ratio2.x(), 1.0f, 0.04f);
+  // The seams between camera 1 and the others: their systematic step shrinks.
   const double step_plain = SeamStep(plain.mesh, plain.texture);
   const double step_corrected = SeamStep(corrected.mesh, corrected.texture);
-  const pipeline::CaptureResult matched = Run(TextureMode::kViews, false);
-  const double step_matched = SeamStep(matched.mesh, matched.texture);
-  std::printf(
-      "seam bias: matched cameras %.2f, mismatched %.2f, mismatched with gains %.2f grey "
-      "levels; texture ms without gains %.1f, with %.1f\n",
-      step_matched, step_plain, step_corrected, plain.times.texture_ms, corrected.times.texture_ms);
-  EXPECT_GT(step_matched, 0.0);
-  EXPECT_LT(step_corrected, 20.0);
-  for (const double deg : {45.0, 90.0}) {
-    // Against the simulator's absolute colours the gains cannot win much: they move both cameras
-    // halfway. They must not lose either.
-    const double p0 = HeldOutPsnr(plain, deg).first, p1 = HeldOutPsnr(corrected, deg).first;
-    const double pa = HeldOutPsnr(atlas, deg).first;
-    std::printf(
-        "exposure mismatch, held-out %g deg: views %.2f dB, with gains %.2f dB, atlas %.2f dB\n",
-        deg, p0, p1, pa);
-    EXPECT_GT(p1, p0 - 0.3) << deg;
-  }
+  std::printf("ring3 seam bias: mismatched %.2f, with gains %.2f grey levels\n", step_plain,
+              step_corrected);
+  EXPECT_LT(step_corrected, step_plain);
 }
 
 }  // namespace

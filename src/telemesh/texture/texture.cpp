@@ -40,6 +40,7 @@ std::vector<Eigen::Vector3f> EstimateViewGains(const TriangleMesh& mesh,
                                                const Parallel& pool) {
   const std::size_t nc = views.size();
   std::vector<Eigen::Vector3f> gains(nc, Eigen::Vector3f::Ones());
+  static_cast<void>(pool);  // serial: 20k samples take a few ms
   if (nc < 2 || mesh.normals.size() != mesh.positions.size()) return gains;
   std::vector<detail::PreparedView> prep;
   detail::PrepareViews(views, prep);
@@ -52,9 +53,9 @@ std::vector<Eigen::Vector3f> EstimateViewGains(const TriangleMesh& mesh,
     ratios[a * nc + b].push_back(r);
   };
   const auto sample = [&](std::size_t k, const Eigen::Vector3f& p, const Eigen::Vector3f& n,
-                          Eigen::Vector3f& rgb, bool strict) {
+                          Eigen::Vector3f& rgb) {
     const detail::ViewSample vs = detail::SampleView(views[k], prep[k], p, n, visibility);
-    if (strict ? !vs.visible : (!vs.in_image || vs.weight <= 0)) return false;
+    if (!vs.visible) return false;
     rgb = detail::Bilinear(*views[k].color, static_cast<float>(vs.pixel.x()),
                            static_cast<float>(vs.pixel.y()));
     return true;
@@ -65,58 +66,12 @@ std::vector<Eigen::Vector3f> EstimateViewGains(const TriangleMesh& mesh,
   std::vector<std::uint8_t> vis(nc);
   for (std::size_t i = 0; i < mesh.positions.size(); i += step) {
     for (std::size_t k = 0; k < nc; ++k) {
-      vis[k] = sample(k, mesh.positions[i], mesh.normals[i], rgb[k], true);
+      vis[k] = sample(k, mesh.positions[i], mesh.normals[i], rgb[k]);
     }
     for (std::size_t a = 0; a < nc; ++a)
       for (std::size_t b = a + 1; b < nc; ++b) {
         if (vis[a] && vis[b]) add(a, b, rgb[a], rgb[b]);
       }
-  }
-  // Seams: across each edge whose two triangles took different views, view a's colour at its
-  // triangle's centroid against view b's at the other's (a voxel apart, the same surface colour
-  // on average). A front/back rig has almost no surface both cameras see, and its seams lie where
-  // neither camera's depth passes the visibility test (silhouettes lose their depth to the flying
-  // pixel filter), so here a sample only has to face the camera; the median below discards the
-  // ones that hit the background.
-  std::vector<std::uint8_t> choice;
-  detail::ChooseViews(mesh, views, prep, visibility, pool, choice);
-  struct Edge {
-    std::uint32_t a, b, t;
-    bool operator<(const Edge& o) const {
-      return a != o.a ? a < o.a : (b != o.b ? b < o.b : t < o.t);
-    }
-  };
-  std::vector<Edge> edges;
-  edges.reserve(3 * mesh.triangles.size());
-  for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
-    const Triangle& tri = mesh.triangles[t];
-    for (std::size_t e = 0; e < 3; ++e) {
-      const std::uint32_t u = tri[e], w = tri[(e + 1) % 3];
-      edges.push_back({std::min(u, w), std::max(u, w), static_cast<std::uint32_t>(t)});
-    }
-  }
-  std::sort(edges.begin(), edges.end());
-  const auto at_centroid = [&](std::size_t k, std::uint32_t t, Eigen::Vector3f& c) {
-    const Triangle& tri = mesh.triangles[t];
-    const Eigen::Vector3f p =
-        (mesh.positions[tri[0]] + mesh.positions[tri[1]] + mesh.positions[tri[2]]) / 3.0f;
-    const Eigen::Vector3f n =
-        (mesh.normals[tri[0]] + mesh.normals[tri[1]] + mesh.normals[tri[2]]).normalized();
-    return sample(k, p, n, c, false);
-  };
-  for (std::size_t i = 0; i + 1 < edges.size(); ++i) {
-    const Edge& e1 = edges[i];
-    const Edge& e2 = edges[i + 1];
-    if (e1.a != e2.a || e1.b != e2.b) continue;
-    std::size_t ka = choice[e1.t], kb = choice[e2.t];
-    std::uint32_t ta = e1.t, tb = e2.t;
-    if (ka == kb) continue;
-    if (ka > kb) {
-      std::swap(ka, kb);
-      std::swap(ta, tb);
-    }
-    Eigen::Vector3f ca, cb;
-    if (at_centroid(ka, ta, ca) && at_centroid(kb, tb, cb)) add(ka, kb, ca, cb);
   }
   // Minimize sum_pairs n_ab (x_a - x_b + d_ab)^2 + mu sum_c x_c^2 per channel, x = log gain and
   // d_ab the median log ratio (robust to samples that hit the background at a silhouette): a

@@ -28,11 +28,11 @@ struct TextureConfig {
   AtlasConfig atlas;
 };
 
-// Per-channel gain of each view (mean 0 in log) that best equalizes the views' colours where two
-// meet: least squares on the log ratio of two views' mean colours over the vertices both see and
-// over the seams of the best-view choice (each edge between triangles that took different views:
-// one view's colour on one side against the other's on the other). Pairs with fewer than 50 such
-// samples are ignored. Ones for fewer than two views.
+// Per-channel gain of each view (mean 0 in log) that best equalizes the views' colours on the
+// vertices two views both see (visible by the depth test): least squares on the median log ratio
+// of each pair's colours, over pairs with at least 50 shared vertices; ones where no pair has
+// (a front/back rig shares almost nothing; estimates from its seams, tried first, were biased by
+// samples that hit the background and made matched cameras worse).
 std::vector<Eigen::Vector3f> EstimateViewGains(const TriangleMesh& mesh,
                                                std::span<const ColorView> views,
                                                const VertexColorConfig& visibility,

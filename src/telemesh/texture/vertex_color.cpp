@@ -42,7 +42,9 @@ ViewSample SampleView(const ColorView& v, const PreparedView& pr, const Eigen::V
   s.pixel = v.color_camera->Project(pc.cast<double>());
   if (!v.color_camera->InImage(s.pixel)) return s;
   s.in_image = true;
-  s.weight = std::pow(std::max(cos, 0.0f), config.angle_power) / std::max(dist * dist, 1e-12f);
+  const float c = std::max(cos, 0.0f);
+  const float shade = config.angle_power == 2.0f ? c * c : std::pow(c, config.angle_power);
+  s.weight = shade / std::max(dist * dist, 1e-12f);
   if (cos < config.min_cos) return s;
   if (v.depth != nullptr) {  // visibility: the depth camera must measure this point
     const Eigen::Vector3f pd = pr.T_depth_world * p;
