@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include "support/test_data.hpp"
 #include "telemesh/eval/image_metrics.hpp"
 #include "telemesh/io/gltf.hpp"
 #include "telemesh/io/rig_json.hpp"
@@ -115,9 +116,10 @@ TEST_F(StudioTexture, GlbKeepsTheAtlasAndUvs) {
   const pipeline::CaptureResult r = Run(TextureMode::kAtlas);
   ASSERT_EQ(r.texturing.mode, TextureMode::kAtlas) << r.texturing.warning;
   ASSERT_EQ(r.texture.width(), 2048);
-  auto bytes = io::EncodeGlb(r.mesh, &r.texture);
-  ASSERT_TRUE(bytes.has_value()) << bytes.error().message;
-  auto back = io::DecodeGlb(*bytes);
+  telemesh::testing::ScratchDir tmp;
+  const auto path = tmp.path() / "atlas.glb";
+  ASSERT_TRUE(io::WriteGlb(path, r.mesh, &r.texture).has_value());
+  auto back = io::ReadGlb(path);
   ASSERT_TRUE(back.has_value()) << back.error().message;
   EXPECT_TRUE(back->texture == r.texture);
   ASSERT_EQ(back->mesh.uvs.size(), r.mesh.uvs.size());
