@@ -3,7 +3,9 @@
 // so that bilinear filtering and the first mip levels never mix neighbouring patches. Every texel —
 // gutters included, which take the colour of the nearest point of their triangle — is the blend of
 // the views that see that surface point, with the visibility test and weights of per-vertex colour
-// (vertex_color.hpp), so seams between cameras blend per texel rather than jump per triangle.
+// (vertex_color.hpp), so seams between cameras blend per texel rather than jump per triangle. A
+// texel interpolates its triangle's corner projections rather than projecting its own point
+// (affine to far below a pixel over a voxel-sized triangle; twice as fast).
 #pragma once
 
 #include <span>
