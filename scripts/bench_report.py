@@ -111,9 +111,8 @@ def make_plots(doc, img_dir):
             continue
         cases = list(OrderedDict.fromkeys(r['case'] for r in rows))
         systems = list(OrderedDict.fromkeys(label(r) for r in rows))
-        fig, axes = plt.subplots(1, len(metrics), figsize=(6 * len(metrics), 0.5 + 0.45 * len(systems) * len(cases)),
-                                 squeeze=False)
-        for ax, metric in zip(axes[0], metrics):
+        bars = {}
+        for metric in metrics:
             names, values = [], []
             for c in cases:
                 for s in systems:
@@ -121,13 +120,24 @@ def make_plots(doc, img_dir):
                     if v:
                         names.append(f'{c}: {s}')
                         values.append(v[0])
+            bars[metric] = (names, values)
+        tallest = max(len(n) for n, _ in bars.values())
+        fig, axes = plt.subplots(1, len(metrics), figsize=(6 * len(metrics), 0.8 + 0.22 * tallest), squeeze=False)
+        for ax, metric in zip(axes[0], metrics):
+            names, values = bars[metric]
             colors = ['tab:blue' if n.split(': ', 1)[1].startswith('telemesh') else 'tab:gray' for n in names]
             ax.barh(range(len(values)), values, color=colors)
             ax.set_yticks(range(len(values)))
             ax.set_yticklabels(names, fontsize=7)
             ax.invert_yaxis()
+            positive = [v for v in values if v > 0]
+            # Times spanning orders of magnitude (a peer taking seconds beside milliseconds) need a log axis.
+            log = kind == 'time' and positive and max(positive) / min(positive) > 100
+            if log:
+                ax.set_xscale('log')
             unit = next((r.get('unit') for r in rows if r['metric'] == metric), '')
-            ax.set_xlabel(f'{metric} ({unit})' if unit else metric)
+            xlabel = f'{metric} ({unit})' if unit else metric
+            ax.set_xlabel(xlabel + (', log scale' if log else ''))
             for i, v in enumerate(values):
                 ax.text(v, i, f' {fmt(v)}', va='center', fontsize=7)
         m = doc['machine']
