@@ -3,6 +3,7 @@
 // "config", "results": [{"case", "system", "metric", "value", "unit"}]}; extend it, never rename.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -72,6 +73,9 @@ nlohmann::json MachineInfo(int threads);
 double PeakRssMb();
 // The source tree this binary was built from (for the peer runners in bench/peers/).
 std::string SourceDir();
+// Runs a peer's shell command and returns what it printed on stdout; nullopt if it could not start
+// or exited non-zero.
+std::optional<std::string> RunCapture(const std::string& command);
 
 // Suites, one file each (bench_<suite>.cpp). Return an exit code.
 int RunBenchSim(const BenchOptions& options, BenchReport& report);

@@ -120,13 +120,9 @@ PeerRun RunOpen3d(const fs::path& frame_list, const Frames& frames, float voxel_
       kTruncationVoxels * voxel_m, frames.depth[0].units_per_m, kMaxDepthM, volume,
       mesh_out.string());
   PeerRun run;
-  std::string out;
-  if (FILE* p = popen(cmd.c_str(), "r")) {
-    char buf[1 << 14];
-    while (std::fgets(buf, sizeof buf, p)) out += buf;
-    if (pclose(p) != 0) return run;
-  }
-  const auto j = nlohmann::json::parse(out, nullptr, false);
+  const std::optional<std::string> out = RunCapture(cmd);
+  if (!out) return run;
+  const auto j = nlohmann::json::parse(*out, nullptr, false);
   if (j.is_discarded() || !j.contains("ms_per_frame")) return run;
   run.integrate_ms = j["ms_per_frame"].get<std::vector<double>>();
   run.extract_ms = j["extract_ms"].get<double>();

@@ -116,4 +116,14 @@ double PeakRssMb() {
 
 std::string SourceDir() { return TELEMESH_SOURCE_DIR; }
 
+std::optional<std::string> RunCapture(const std::string& command) {
+  FILE* p = popen(command.c_str(), "r");
+  if (p == nullptr) return std::nullopt;
+  std::string out;
+  char buf[1 << 14];
+  while (std::fgets(buf, sizeof buf, p)) out += buf;
+  if (pclose(p) != 0) return std::nullopt;
+  return out;
+}
+
 }  // namespace telemesh::app

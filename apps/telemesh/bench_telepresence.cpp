@@ -257,15 +257,9 @@ PeerRun RunPeer(const std::string& command, bool tuned_malloc, const fs::path& l
   const std::string cmd = fmt::format("{}{} 2>{}", tuned_malloc ? kMallocTuned : "",
                                       tuned_malloc ? " " + command : command, log.string());
   PeerRun run;
-  std::string out;
-  if (FILE* p = popen(cmd.c_str(), "r")) {
-    char buf[1 << 14];
-    while (std::fgets(buf, sizeof buf, p)) out += buf;
-    if (pclose(p) != 0) return run;
-  } else {
-    return run;
-  }
-  run.json = nlohmann::json::parse(out, nullptr, false);
+  const std::optional<std::string> out = RunCapture(cmd);
+  if (!out) return run;
+  run.json = nlohmann::json::parse(*out, nullptr, false);
   const nlohmann::json& j = run.json;
   if (j.is_discarded() || !j.contains("sets") || !j.contains("fuse_ms") || !j.contains("mesh_ms"))
     return run;
