@@ -19,8 +19,8 @@ using testing::Plane;
 using testing::RenderPlane;
 
 Eigen::Vector3f Texel(const ColorImage& img, const Eigen::Vector2f& uv) {
-  return detail::Bilinear(img, uv.x() * static_cast<float>(img.width()) - 0.5f,
-                          uv.y() * static_cast<float>(img.height()) - 0.5f);
+  return SampleBilinear(img, uv.x() * static_cast<float>(img.width()) - 0.5f,
+                        uv.y() * static_cast<float>(img.height()) - 0.5f);
 }
 
 TEST(ViewUv, LandsOnTheProjectedPixelOfItsTile) {
@@ -73,7 +73,7 @@ TEST(TextureFromViews, TexelAtEachUvIsTheCameraPixel) {
     const Eigen::Vector2d px = cam.Project(T.Inverse() * mesh.positions[i].cast<double>());
     if (!cam.InImage(px)) continue;
     const Eigen::Vector3f expected =
-        detail::Bilinear(img, static_cast<float>(px.x()), static_cast<float>(px.y()));
+        SampleBilinear(img, static_cast<float>(px.x()), static_cast<float>(px.y()));
     worst = std::max(worst, static_cast<double>((Texel(texture, mesh.uvs[i]) - expected).norm()));
   }
   EXPECT_LT(worst, 0.5);

@@ -4,51 +4,14 @@
 
 #include <gtest/gtest.h>
 
+#include "plane_scene.hpp"
+
 namespace telemesh::texture {
 namespace {
 
-// A 1 m x 1 m grid of vertices on the plane z = 2 (normals towards -z, facing the cameras).
-TriangleMesh Plane() {
-  TriangleMesh m;
-  const int n = 40;
-  for (int j = 0; j <= n; ++j)
-    for (int i = 0; i <= n; ++i) {
-      m.positions.push_back(
-          {-0.5f + static_cast<float>(i) / n, -0.5f + static_cast<float>(j) / n, 2.0f});
-      m.normals.push_back({0, 0, -1});
-    }
-  for (int j = 0; j < n; ++j)
-    for (int i = 0; i < n; ++i) {
-      const auto a = static_cast<std::uint32_t>(j * (n + 1) + i);
-      m.triangles.push_back({a, a + n + 1, a + 1});
-      m.triangles.push_back({a + 1, a + n + 1, a + n + 2});
-    }
-  return m;
-}
-
-CameraModel Camera() {
-  CameraModel c;
-  c.intrinsics = PinholeIntrinsics::FromFov(320, 240, 60, 45);
-  return c;
-}
-
-// The colour image a camera at `T_world_cam` sees of the plane, coloured by x > 0 (red) or not
-// (blue), and its depth.
-void RenderPlane(const CameraModel& cam, const Transform3d& T_world_cam, ColorImage& color,
-                 DepthImage& depth, Rgb8 left, Rgb8 right) {
-  const PinholeIntrinsics& k = cam.intrinsics;
-  color = ColorImage(k.width, k.height);
-  depth.raw = Image<std::uint16_t>(k.width, k.height, 0);
-  for (int v = 0; v < k.height; ++v)
-    for (int u = 0; u < k.width; ++u) {
-      const Eigen::Vector3d ray = T_world_cam.R * cam.Unproject({u, v}, 1.0);
-      const double t = (2.0 - T_world_cam.t.z()) / ray.z();
-      const Eigen::Vector3d p = T_world_cam.t + t * ray;
-      color(u, v) = p.x() > 0 ? right : left;
-      depth.raw(u, v) =
-          static_cast<std::uint16_t>(std::lround((T_world_cam.Inverse() * p).z() * 1000));
-    }
-}
+using testing::Camera;
+using testing::Plane;
+using testing::RenderPlane;
 
 TEST(ColorVertices, TakesTheColourAtEachVertex) {
   TriangleMesh mesh = Plane();

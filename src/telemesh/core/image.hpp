@@ -12,6 +12,8 @@
 #include <type_traits>
 #include <vector>
 
+#include <Eigen/Core>
+
 #include "telemesh/core/expected.hpp"
 
 namespace telemesh {
@@ -151,6 +153,10 @@ Expected<Image<T>> Image<T>::Allocate(std::int64_t width, std::int64_t height, T
 }
 
 using ColorImage = Image<Rgb8>;
+
+// Bilinear sample of a colour image at (x, y), pixel centres at integers, clamped to the border, as
+// floats 0..255. Precondition: the image is not empty.
+Eigen::Vector3f SampleBilinear(const ColorImage& image, float x, float y);
 using MaskImage = Image<std::uint8_t>;  // 0 = background, anything else = foreground
 // Body index as the Kinect SDK gives it: 0-5 = the person seen there, kBodyIndexNone = background.
 using BodyIndexImage = Image<std::uint8_t>;

@@ -55,22 +55,12 @@ struct ColourLens {
 
 }  // namespace
 
-Rgb8 SampleBilinear(const ColorImage& image, float x, float y) {
-  const int w = image.width(), h = image.height();
-  x = std::clamp(x, 0.0f, static_cast<float>(w - 1));
-  y = std::clamp(y, 0.0f, static_cast<float>(h - 1));
-  const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
-  const int x1 = std::min(x0 + 1, w - 1), y1 = std::min(y0 + 1, h - 1);
-  const float ax = x - static_cast<float>(x0), ay = y - static_cast<float>(y0);
-  const Rgb8 a = image(x0, y0), b = image(x1, y0), c = image(x0, y1), d = image(x1, y1);
-  auto mix = [&](std::uint8_t va, std::uint8_t vb, std::uint8_t vc, std::uint8_t vd) {
-    const float top =
-        static_cast<float>(va) + ax * (static_cast<float>(vb) - static_cast<float>(va));
-    const float bot =
-        static_cast<float>(vc) + ax * (static_cast<float>(vd) - static_cast<float>(vc));
-    return static_cast<std::uint8_t>(std::clamp(top + ay * (bot - top) + 0.5f, 0.0f, 255.0f));
+Rgb8 SampleBilinearRgb8(const ColorImage& image, float x, float y) {
+  const Eigen::Vector3f c = SampleBilinear(image, x, y);
+  const auto q = [](float v) {
+    return static_cast<std::uint8_t>(std::clamp(v + 0.5f, 0.0f, 255.0f));
   };
-  return {mix(a.r, b.r, c.r, d.r), mix(a.g, b.g, c.g, d.g), mix(a.b, b.b, c.b, d.b)};
+  return {q(c.x()), q(c.y()), q(c.z())};
 }
 
 PointExtractor::PointExtractor(const SensorCalibration& sensor)
@@ -273,7 +263,7 @@ void PointExtractor::Extract(const RGBDFrame& frame, const Transform3f& T_out_de
     for (std::int64_t kk = a; kk < b; ++kk) {
       const auto k = static_cast<std::size_t>(kk);
       out.colors[k] = color_z_[k] > 0
-                          ? SampleBilinear(frame.color, color_px_[k].x(), color_px_[k].y())
+                          ? SampleBilinearRgb8(frame.color, color_px_[k].x(), color_px_[k].y())
                           : Rgb8{};
     }
   });

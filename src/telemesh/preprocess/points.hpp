@@ -67,8 +67,7 @@ class PointExtractor {
   std::vector<std::uint32_t> pixel_;
 };
 
-// Bilinear sample of a colour image at a sub-pixel position (pixel centres at integers), clamped
-// to the border. Precondition: the image is not empty.
-Rgb8 SampleBilinear(const ColorImage& image, float x, float y);
+// core's SampleBilinear rounded to 8 bits. Precondition: the image is not empty.
+Rgb8 SampleBilinearRgb8(const ColorImage& image, float x, float y);
 
 }  // namespace telemesh::preprocess

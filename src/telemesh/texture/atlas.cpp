@@ -91,7 +91,7 @@ bool BlendAt(std::span<const ColorView> views, std::span<const CornerView> corne
       continue;
     }
     const float w = b[0] * cv.w[0] + b[1] * cv.w[1] + b[2] * cv.w[2];
-    const Eigen::Vector3f c = detail::Bilinear(*v.color, px.x(), px.y()).cwiseProduct(v.gain);
+    const Eigen::Vector3f c = SampleBilinear(*v.color, px.x(), px.y()).cwiseProduct(v.gain);
     fallback += (w + 1e-6f) * c;
     fallback_w += w + 1e-6f;
     if (b[0] * cv.cos[0] + b[1] * cv.cos[1] + b[2] * cv.cos[2] < config.min_cos) continue;

@@ -67,7 +67,7 @@ void RenderMesh(const TriangleMesh& mesh, const ColorImage* texture, const Pinho
         if (textured) {
           const Eigen::Vector2f uv =
               c0 * mesh.uvs[tri[0]] + c1 * mesh.uvs[tri[1]] + c2 * mesh.uvs[tri[2]];
-          rgb = detail::Bilinear(*texture, uv.x() * tw - 0.5f, uv.y() * th - 0.5f);
+          rgb = SampleBilinear(*texture, uv.x() * tw - 0.5f, uv.y() * th - 0.5f);
         } else if (colored) {
           const auto f = [&](std::uint32_t v) {
             const Rgb8 c = mesh.colors[v];

@@ -21,9 +21,6 @@ struct PreparedView {
 };
 void PrepareViews(std::span<const ColorView> views, std::vector<PreparedView>& out);
 
-// Bilinear sample of an RGB image at (u, v) with pixel centres at integers, clamped to the image.
-Eigen::Vector3f Bilinear(const ColorImage& img, float u, float v);
-
 struct ViewSample {
   Eigen::Vector2d pixel{0, 0};  // in the colour image (valid when in_image)
   float weight = 0;             // cos^power / dist^2, cos clamped at 0

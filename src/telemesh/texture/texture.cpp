@@ -56,8 +56,8 @@ std::vector<Eigen::Vector3f> EstimateViewGains(const TriangleMesh& mesh,
                           Eigen::Vector3f& rgb) {
     const detail::ViewSample vs = detail::SampleView(views[k], prep[k], p, n, visibility);
     if (!vs.visible) return false;
-    rgb = detail::Bilinear(*views[k].color, static_cast<float>(vs.pixel.x()),
-                           static_cast<float>(vs.pixel.y()));
+    rgb = SampleBilinear(*views[k].color, static_cast<float>(vs.pixel.x()),
+                         static_cast<float>(vs.pixel.y()));
     return true;
   };
   // Vertices two views both see.
@@ -137,8 +137,8 @@ double SeamStep(const TriangleMesh& mesh, const ColorImage& texture) {
   const auto texel = [&](std::uint32_t t) {
     const Triangle& tri = mesh.triangles[t];
     const Eigen::Vector2f uv = (mesh.uvs[tri[0]] + mesh.uvs[tri[1]] + mesh.uvs[tri[2]]) / 3.0f;
-    return detail::Bilinear(texture, uv.x() * static_cast<float>(texture.width()) - 0.5f,
-                            uv.y() * static_cast<float>(texture.height()) - 0.5f);
+    return SampleBilinear(texture, uv.x() * static_cast<float>(texture.width()) - 0.5f,
+                          uv.y() * static_cast<float>(texture.height()) - 0.5f);
   };
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   std::size_t n = 0;

@@ -17,20 +17,6 @@ void PrepareViews(std::span<const ColorView> views, std::vector<PreparedView>& o
   }
 }
 
-Eigen::Vector3f Bilinear(const ColorImage& img, float u, float v) {
-  const int x0 = std::clamp(static_cast<int>(std::floor(u)), 0, img.width() - 1);
-  const int y0 = std::clamp(static_cast<int>(std::floor(v)), 0, img.height() - 1);
-  const int x1 = std::min(x0 + 1, img.width() - 1), y1 = std::min(y0 + 1, img.height() - 1);
-  const float ax = std::clamp(u - static_cast<float>(x0), 0.0f, 1.0f);
-  const float ay = std::clamp(v - static_cast<float>(y0), 0.0f, 1.0f);
-  const auto c = [&](int x, int y) {
-    const Rgb8 p = img(x, y);
-    return Eigen::Vector3f(p.r, p.g, p.b);
-  };
-  return (1 - ay) * ((1 - ax) * c(x0, y0) + ax * c(x1, y0)) +
-         ay * ((1 - ax) * c(x0, y1) + ax * c(x1, y1));
-}
-
 ViewSample SampleView(const ColorView& v, const PreparedView& pr, const Eigen::Vector3f& p,
                       const Eigen::Vector3f& n, const VertexColorConfig& config) {
   ViewSample s;
@@ -69,7 +55,7 @@ bool BlendColor(std::span<const ColorView> views, std::span<const PreparedView> 
     const ViewSample s = SampleView(v, prep[k], p, n, config);
     if (!s.in_image) continue;
     const Eigen::Vector3f c =
-        Bilinear(*v.color, static_cast<float>(s.pixel.x()), static_cast<float>(s.pixel.y()))
+        SampleBilinear(*v.color, static_cast<float>(s.pixel.x()), static_cast<float>(s.pixel.y()))
             .cwiseProduct(v.gain);
     fallback += (s.weight + 1e-6f) * c;
     fallback_w += s.weight + 1e-6f;
