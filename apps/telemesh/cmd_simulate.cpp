@@ -30,6 +30,7 @@ struct SimulateArgs {
   std::int64_t frames = 300;
   std::uint64_t seed = 1;
   int people = 1;
+  double ball_radius_m = 0.0;
   double height_m = 1.75;
   double fps = 30.0;
   double jitter_ms = 0.0;
@@ -175,6 +176,7 @@ int Run(const SimulateArgs& a) {
   c.perturb_rot_deg = a.perturb_rot_deg;
   c.perturb_trans_m = a.perturb_trans_m;
   c.room = !a.no_room;
+  c.ball_radius_m = a.ball_radius_m;
   auto studio = sim::Studio::Create(c, Pool());
   if (!studio) return Fail(studio.error());
   sim::Studio& s = **studio;
@@ -239,7 +241,14 @@ void RegisterSimulate(CLI::App& app) {
                   "(default: none)");
   sub->add_option("--preview", a->preview, "Write a contact sheet of frame 0 (depth and colour per camera; fleet: top view, Lidar sweep, robot 0's "
                   "cameras), PNG or JPEG by extension (default: none)");
-  sub->add_option("--people", a->people, "People in the studio (1 or 2)")->default_val(a->people)->check(CLI::Range(1, 2));
+  sub->add_option("--people", a->people, "People in the studio (0: empty, e.g. a calibration-ball capture; 1 or 2)")
+      ->default_val(a->people)
+      ->check(CLI::Range(0, 2));
+  sub->add_option("--ball-radius", a->ball_radius_m,
+                  "Carry a calibration ball of this radius (metres) through the studio, for `calibrate --target "
+                  "ball` (0: none)")
+      ->default_val(a->ball_radius_m)
+      ->check(CLI::Range(0.0, 0.5));
   sub->add_option("--height", a->height_m, "Height of the first person in metres")->default_val(a->height_m)
       ->check(CLI::Range(1.6, 1.9));
   sub->add_option("--color", a->color, "Colour: native (own camera), registered (in the depth camera), none")

@@ -17,21 +17,6 @@ std::vector<TimedPose> Circle(int n) {
   return poses;
 }
 
-TEST(Trajectory, UmeyamaRecoversASimilarity) {
-  const Transform3d T = Transform3d::FromAxisAngle({1, 2, 3}, 0.7, {0.5, -1, 2});
-  std::vector<Eigen::Vector3d> src, dst;
-  std::mt19937 rng(1);
-  std::normal_distribution<double> g(0, 1);
-  for (int i = 0; i < 50; ++i) {
-    src.emplace_back(g(rng), g(rng), g(rng));
-    dst.push_back(2.5 * (T.R * src.back()) + T.t);
-  }
-  const SimilarityTransform s = Umeyama(src, dst, true);
-  EXPECT_NEAR(s.s, 2.5, 1e-12);
-  EXPECT_LT((s.R - T.R).cwiseAbs().maxCoeff(), 1e-12);
-  EXPECT_LT((s.t - T.t).norm(), 1e-12);
-}
-
 TEST(Trajectory, RigidlyMovedCopyHasZeroErrorAfterAlignment) {
   const auto ref = Circle(100);
   const Transform3d offset = Transform3d::FromAxisAngle({0, 1, 0}, 0.4, {3, 2, 1});

@@ -7,6 +7,7 @@
 
 #include <Eigen/Core>
 
+#include "telemesh/core/alignment.hpp"
 #include "telemesh/core/expected.hpp"
 #include "telemesh/core/transform.hpp"
 
@@ -33,16 +34,6 @@ struct TrajectoryMetrics {
   Transform3d T_ref_est;  // the alignment applied to the estimate
   double scale = 1;       // similarity scale (1 unless kSimilarity)
 };
-
-// Least-squares R, t, s with dst ~ s R src + t (Umeyama 1991). Precondition: equal sizes >= 3, not
-// collinear.
-struct SimilarityTransform {
-  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
-  Eigen::Vector3d t = Eigen::Vector3d::Zero();
-  double s = 1;
-};
-SimilarityTransform Umeyama(std::span<const Eigen::Vector3d> src,
-                            std::span<const Eigen::Vector3d> dst, bool with_scale);
 
 // Errors: fewer than 3 matched poses (kInvalidArgument, naming the counts).
 Expected<TrajectoryMetrics> CompareTrajectories(std::span<const TimedPose> estimate,

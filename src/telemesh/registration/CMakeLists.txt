@@ -1,1 +1,1 @@
-telemesh_add_stage(registration SOURCES icp.cpp multi_view.cpp rig_calibration.cpp DEPENDS core preprocess)
+telemesh_add_stage(registration SOURCES ball_target.cpp icp.cpp multi_view.cpp rig_calibration.cpp DEPENDS core preprocess)

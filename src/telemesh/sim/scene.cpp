@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <unordered_map>
 
 #include <fmt/format.h>
 
@@ -70,6 +71,55 @@ void SceneGeometry::AddBox(const Aabb& box, Material material, bool inward, std:
 
 namespace {
 
+// A geodesic sphere: the icosahedron subdivided four times (5120 triangles; edges of 0.06 radius),
+// appended as the scene's calibration ball with label none and a matte white paint.
+void AddBall(double radius_m, StudioScene& scene) {
+  const float g = (1.0f + std::sqrt(5.0f)) / 2.0f;
+  std::vector<Vector3f> v = {{-1, g, 0}, {1, g, 0}, {-1, -g, 0}, {1, -g, 0}, {0, -1, g}, {0, 1, g},
+                             {0, -1, -g}, {0, 1, -g}, {g, 0, -1}, {g, 0, 1}, {-g, 0, -1}, {-g, 0, 1}};
+  std::vector<Triangle> t = {{0, 11, 5}, {0, 5, 1}, {0, 1, 7},   {0, 7, 10}, {0, 10, 11},
+                             {1, 5, 9},  {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8},
+                             {3, 9, 4},  {3, 4, 2},  {3, 2, 6},   {3, 6, 8},  {3, 8, 9},
+                             {4, 9, 5},  {2, 4, 11}, {6, 2, 10},  {8, 6, 7},  {9, 8, 1}};
+  for (Vector3f& p : v) p.normalize();
+  for (int level = 0; level < 4; ++level) {
+    std::unordered_map<std::uint64_t, std::uint32_t> midpoint;
+    const auto mid = [&](std::uint32_t a, std::uint32_t b) {
+      const std::uint64_t key = (std::uint64_t{std::min(a, b)} << 32) | std::max(a, b);
+      const auto [it, inserted] = midpoint.try_emplace(key, static_cast<std::uint32_t>(v.size()));
+      if (inserted) v.push_back((v[a] + v[b]).normalized());
+      return it->second;
+    };
+    std::vector<Triangle> finer;
+    finer.reserve(t.size() * 4);
+    for (const Triangle& f : t) {
+      const std::uint32_t ab = mid(f[0], f[1]), bc = mid(f[1], f[2]), ca = mid(f[2], f[0]);
+      finer.push_back({f[0], ab, ca});
+      finer.push_back({f[1], bc, ab});
+      finer.push_back({f[2], ca, bc});
+      finer.push_back({ab, bc, ca});
+    }
+    t = std::move(finer);
+  }
+  SceneGeometry& geo = scene.geometry;
+  scene.ball.radius_m = radius_m;
+  scene.ball.first_vertex = geo.positions.size();
+  scene.ball.directions = v;
+  const auto base = static_cast<std::uint32_t>(scene.ball.first_vertex);
+  const auto r = static_cast<float>(radius_m);
+  for (const Vector3f& d : v) {
+    geo.positions.push_back(r * d);  // placed by PoseStudio
+    geo.normals.push_back(d);
+    geo.texture.push_back(r * d);
+  }
+  for (const Triangle& f : t) {
+    geo.triangles.push_back({f[0] + base, f[1] + base, f[2] + base});
+    geo.labels.push_back(kBodyIndexNone);
+    geo.materials.push_back(Material::kWall);
+    geo.styles.push_back(0);
+  }
+}
+
 Aabb Box(float x0, float y0, float z0, float x1, float y1, float z1) {
   Aabb b;
   b.Extend(Vector3f(x0, y0, z0));
@@ -119,8 +169,12 @@ void SceneToMesh(const SceneGeometry& g, TriangleMesh& out) {
 }
 
 Expected<StudioScene> BuildStudioScene(const StudioSceneConfig& config, const Parallel& pool) {
-  if (config.people < 1 || config.people > 2) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("people: {} is not 1 or 2", config.people));
+  if (config.people < 0 || config.people > 2) {
+    return MakeError(ErrorCode::kInvalidArgument, fmt::format("people: {} is not 0, 1 or 2", config.people));
+  }
+  if (!(config.ball_radius_m >= 0 && config.ball_radius_m <= 0.5)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("ball radius: {} m is outside [0, 0.5]", config.ball_radius_m));
   }
   StudioScene scene;
   if (config.room) AddStudioRoom(scene.geometry);
@@ -154,7 +208,16 @@ Expected<StudioScene> BuildStudioScene(const StudioSceneConfig& config, const Pa
     }
     scene.people.push_back(std::move(person));
   }
+  if (config.ball_radius_m > 0) AddBall(config.ball_radius_m, scene);
   return scene;
+}
+
+Eigen::Vector3d BallCentre(const StudioScene& scene, double t_s) {
+  constexpr double kTwoPi = 2.0 * 3.14159265358979323846;
+  const Eigen::Vector3d subject = scene.subject.cast<double>();
+  return subject + Eigen::Vector3d(0.5 * std::sin(kTwoPi * 0.29 * t_s),
+                                   0.3 * std::sin(kTwoPi * 0.37 * t_s + 1.0),
+                                   1.1 + 0.4 * std::sin(kTwoPi * 0.23 * t_s + 2.0));
 }
 
 void PoseStudio(StudioScene& scene, double t_s, const Parallel& pool) {
@@ -166,6 +229,13 @@ void PoseStudio(StudioScene& scene, double t_s, const Parallel& pool) {
               scene.geometry.positions.begin() + static_cast<std::ptrdiff_t>(person.first_vertex));
     std::copy(person.posed.normals.begin(), person.posed.normals.end(),
               scene.geometry.normals.begin() + static_cast<std::ptrdiff_t>(person.first_vertex));
+  }
+  if (scene.ball.radius_m > 0) {
+    const Vector3f c = BallCentre(scene, t_s).cast<float>();
+    const auto r = static_cast<float>(scene.ball.radius_m);
+    for (std::size_t i = 0; i < scene.ball.directions.size(); ++i) {
+      scene.geometry.positions[scene.ball.first_vertex + i] = c + r * scene.ball.directions[i];
+    }
   }
   scene.posed_t_s = t_s;
 }

@@ -41,11 +41,14 @@ struct SceneGeometry {
 
 // What the studio contains.
 struct StudioSceneConfig {
-  int people = 1;                 // 1 or 2
+  int people = 1;                 // 0 (an empty studio), 1 or 2
   Motion motion = Motion::kWave;  // every person's motion (the second is phase-shifted)
   double height_m = 1.75;         // first person; the second is 0.1 m shorter
   double body_voxel_m = 0.01;     // rest-pose meshing step
   bool room = true;               // floor, walls and furniture as background clutter
+  // > 0: a calibration ball of this radius is carried through the capture volume (its carrier is not
+  // drawn), for `telemesh calibrate --target ball`. 0: none.
+  double ball_radius_m = 0.0;
 };
 
 struct Person {
@@ -57,9 +60,18 @@ struct Person {
   std::size_t first_vertex = 0;
 };
 
+// The calibration ball: a sphere (geodesic, smooth normals, matte white) whose centre follows
+// BallCentre(t). `directions` are its vertices on the unit sphere.
+struct CalibrationBall {
+  double radius_m = 0.0;  // 0: no ball
+  std::size_t first_vertex = 0;
+  std::vector<Eigen::Vector3f> directions;
+};
+
 struct StudioScene {
   SceneGeometry geometry;
   std::vector<Person> people;
+  CalibrationBall ball;
   Eigen::Vector3f subject{0.0f, 0.0f, 0.0f};  // floor point the rigs aim at (the first person's stand)
   double posed_t_s = -1.0;
 };
@@ -68,6 +80,12 @@ struct StudioScene {
 // the subject standing at the origin, and the people. The second person stands 1.3 m to the subject's left,
 // 0.2 m in front, turned by 17 degrees (clear of every preset camera and of the first person's walking circle).
 Expected<StudioScene> BuildStudioScene(const StudioSceneConfig& config, const Parallel& pool);
+
+// Centre of the calibration ball at time t (seconds): a Lissajous path through the volume every
+// preset rig sees (x +-0.5 m, y +-0.3 m about the subject, 0.7 to 1.5 m above the floor;
+// incommensurate 0.29, 0.37, 0.23 Hz, at most 0.9 m/s), so a few seconds of frames spread the
+// ball's positions over the whole volume.
+Eigen::Vector3d BallCentre(const StudioScene& scene, double t_s);
 
 // Adds the studio's furnished room (all of it static) to `g`.
 void AddStudioRoom(SceneGeometry& g);

@@ -90,6 +90,8 @@ Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames) {
             c.seed = static_cast<std::uint64_t>(v);
           } else if (key == "people") {
             c.people = static_cast<int>(v);
+          } else if (key == "ball_radius") {
+            c.ball_radius_m = v;
           } else if (key == "height") {
             c.height_m = v;
           } else if (key == "fps") {

@@ -70,6 +70,7 @@ Expected<std::unique_ptr<Studio>> Studio::Create(const StudioConfig& config, con
   sc.height_m = config.height_m;
   sc.body_voxel_m = config.body_voxel_m;
   sc.room = config.room;
+  sc.ball_radius_m = config.ball_radius_m;
   TELEMESH_ASSIGN_OR_RETURN(s->scene_, BuildStudioScene(sc, pool));
   const std::size_t n = s->true_rig_.size();
   s->depth_renderers_.resize(n);

@@ -26,7 +26,7 @@ struct StudioConfig {
   std::string rig = "front-back";    // a preset (front-back, ring3, ring4, desk) or a rig.json path
   std::string profile = "kinect-v2"; // sensor profile (noise model, ranges; intrinsics unless a rig file says)
   Motion motion = Motion::kWave;
-  int people = 1;                    // 1 or 2
+  int people = 1;                    // 0 (an empty studio: background, calibration ball), 1 or 2
   double height_m = 1.75;            // the first person's height
   std::uint64_t seed = 1;
   bool noise = true;                 // false: exact depth, only range gating and quantization
@@ -39,6 +39,7 @@ struct StudioConfig {
   double perturb_trans_m = 0.0;
   double body_voxel_m = 0.01;
   bool room = true;
+  double ball_radius_m = 0.0;        // > 0: a calibration ball moves through the volume (sim/scene.hpp)
 };
 
 // Ground truth of one frame set (reused between frames).

@@ -32,7 +32,7 @@ Expected<StudioWriter> StudioWriter::Create(const fs::path& dir, const Studio& s
   const StudioConfig& c = studio.config();
   nlohmann::json doc = {
       {"scene", "studio"}, {"rig", c.rig}, {"profile", c.profile}, {"motion", std::string(MotionName(c.motion))},
-      {"people", c.people}, {"height_m", c.height_m}, {"seed", c.seed}, {"noise", c.noise},
+      {"people", c.people}, {"ball_radius_m", c.ball_radius_m}, {"height_m", c.height_m}, {"seed", c.seed}, {"noise", c.noise},
       {"distortion", c.distortion}, {"color", ColorModeName(c.color)}, {"fps", c.fps}, {"jitter_ms", c.jitter_ms},
       {"offset_ms", c.offset_ms}, {"perturb_rot_deg", c.perturb_rot_deg}, {"perturb_trans_m", c.perturb_trans_m},
       {"gt_depth_units_per_m", kGtDepthUnitsPerM}, {"world", "metres, z up, floor at z = 0, subject at the origin facing -y"}};
