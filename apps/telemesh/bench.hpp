@@ -85,5 +85,9 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report);
 // the telepresence suite.
 int RunBenchTelepresenceTexture(const BenchOptions& options, const Parallel& pool,
                                 BenchReport& report);
+// `telemesh calibrate`'s acceptance on the studio: the calibration ball against ICP on the scene
+// (bench_telepresence_calibration.cpp); part of the telepresence suite.
+int RunBenchTelepresenceCalibration(const BenchOptions& options, const Parallel& pool,
+                                    BenchReport& report);
 
 }  // namespace telemesh::app

@@ -818,6 +818,7 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
   progress.Finish();
   if (const int rc = RunRealPerson(options, pool, report); rc != kExitOk) return rc;
   if (const int rc = RunBenchTelepresenceTexture(options, pool, report); rc != kExitOk) return rc;
+  if (const int rc = RunBenchTelepresenceCalibration(options, pool, report); rc != kExitOk) return rc;
   AddPublished(report);
   report.Add("all", "telemesh", "peak_rss_mb", PeakRssMb(), "MiB");
   return kExitOk;

@@ -1,5 +1,6 @@
 // telemesh calibrate INPUT --out rig.json: refines a rig's extrinsics from a capture by multi-view
-// point-to-plane ICP (seed 000 Algorithm 1; docs/calibration.md) and reports the residuals.
+// point-to-plane ICP (seed 000 Algorithm 1), or solves them from a calibration ball's centres
+// (--target ball); docs/calibration.md. Reports the residuals.
 #include <cstdio>
 #include <numbers>
 
@@ -8,17 +9,20 @@
 
 #include "cli.hpp"
 #include "open_source.hpp"
+#include "progress.hpp"
 #include "telemesh/io/rig_json.hpp"
 #include "telemesh/io/source.hpp"
+#include "telemesh/registration/ball_target.hpp"
 #include "telemesh/registration/rig_calibration.hpp"
 
 namespace telemesh::app {
 namespace {
 
 struct CalibrateArgs {
-  std::string input, out, json, truth, method = "robust";
-  int frames = 1, first = 0, every = 10;
+  std::string input, out, json, truth, method = "robust", target = "scene";
+  int frames = 0, first = 0, every = 0;  // 0: the target's default (ICP: 1 set, every 10th; ball: all)
   registration::RigCalibrationConfig cfg;
+  registration::BallTargetConfig ball;
 };
 
 Expected<std::unique_ptr<FrameSource>> Open(const std::string& spec) {
@@ -37,6 +41,76 @@ nlohmann::json ResidualJson(const registration::AlignmentResiduals& r) {
           {"mean_abs_mm", 1000 * r.mean_abs_m},
           {"inlier_fraction", r.inlier_fraction},
           {"pairs", r.correspondences}};
+}
+
+// --target ball: solve from the ball's centres and report per camera what was found and kept.
+template <typename TruthError>
+int ReportBall(const CalibrateArgs& a, const Rig& rig, const std::optional<Rig>& truth, int used,
+               const registration::BallCalibrator& calibrator, const TruthError& truth_error) {
+  auto solved = calibrator.Solve(Pool());
+  if (!solved) {
+    return Fail(Error{solved.error().code, fmt::format("{}: {}", a.input, solved.error().message)});
+  }
+  const registration::BallCalibrator::Solution& s = *solved;
+  for (const std::string& w : s.warnings) spdlog::warn("calibrate: {}", w);
+  if (!a.out.empty()) {
+    if (Status st = io::WriteRigJson(a.out, s.rig); !st) return Fail(st.error());
+  }
+  const auto ref = static_cast<std::size_t>(a.cfg.reference);
+  nlohmann::json cams = nlohmann::json::array();
+  for (std::size_t i = 0; i < rig.size(); ++i) {
+    const auto& c = s.cameras[i];
+    nlohmann::json j = {{"name", rig.sensors[i].name},
+                        {"ball_detections", c.detections},
+                        {"ball_used", c.used},
+                        {"ball_fit_rms_mm", 1000 * c.mean_fit_rms_m},
+                        {"ball_free_radius_mm", 1000 * c.mean_free_radius_m},
+                        {"centre_rms_before_mm", 1000 * c.rms_before_m},
+                        {"centre_rms_after_mm", 1000 * c.rms_after_m},
+                        {"correction_rot_deg", c.correction_rot_deg},
+                        {"correction_trans_mm", 1000 * c.correction_trans_m}};
+    if (truth && i != ref) {
+      const auto [rb, tb] = truth_error(rig, i);
+      const auto [ra, ta] = truth_error(s.rig, i);
+      j["truth_error_before"] = {{"rot_deg", rb}, {"trans_mm", 1000 * tb}};
+      j["truth_error_after"] = {{"rot_deg", ra}, {"trans_mm", 1000 * ta}};
+    }
+    cams.push_back(std::move(j));
+  }
+  const nlohmann::json doc = {
+      {"input", a.input},
+      {"out", a.out},
+      {"target", "ball"},
+      {"ball_radius_m", a.ball.radius_m},
+      {"frames", used},
+      {"skipped_skew", s.skipped_skew},
+      {"ball_positions", s.ball_positions},
+      {"spread_m", {s.spread_m[0], s.spread_m[1], s.spread_m[2]}},
+      {"warnings", s.warnings},
+      {"cameras", cams}};
+  if (!a.json.empty()) return WriteJson(doc, a.json);
+  std::printf("%s: %d frame set(s) (%d skipped for capture-time spread), ball of radius %.1f mm at %d "
+              "positions seen by two or more cameras, spread %.2f / %.2f / %.2f m\n",
+              a.input.c_str(), used, s.skipped_skew, 1000 * a.ball.radius_m, s.ball_positions,
+              s.spread_m[0], s.spread_m[1], s.spread_m[2]);
+  for (std::size_t i = 0; i < rig.size(); ++i) {
+    const auto& c = s.cameras[i];
+    std::printf(
+        "camera %zu (%s): ball found %d times, %d kept (fit %.2f mm RMS, free radius %.1f mm); "
+        "centres disagree %.2f mm RMS -> %.2f mm; correction %.3f deg, %.1f mm\n",
+        i, rig.sensors[i].name.c_str(), c.detections, c.used, 1000 * c.mean_fit_rms_m,
+        1000 * c.mean_free_radius_m, 1000 * c.rms_before_m, 1000 * c.rms_after_m,
+        c.correction_rot_deg, 1000 * c.correction_trans_m);
+    if (truth && i != ref) {
+      const auto [rb, tb] = truth_error(rig, i);
+      const auto [ra, ta] = truth_error(s.rig, i);
+      std::printf(
+          "  against --truth (relative to camera %zu): %.3f deg, %.1f mm -> %.3f deg, %.2f mm\n", ref,
+          rb, 1000 * tb, ra, 1000 * ta);
+    }
+  }
+  if (!a.out.empty()) std::printf("wrote %s\n", a.out.c_str());
+  return kExitOk;
 }
 
 int Run(CalibrateArgs& a) {
@@ -67,31 +141,45 @@ int Run(CalibrateArgs& a) {
     truth = std::move(*t);
   }
 
+  const bool ball = a.target == "ball";
+  const int frames = a.frames > 0 ? a.frames : ball ? 1000 : 1;
+  const int every = a.every > 0 ? a.every : ball ? 1 : 10;
   registration::RigCalibrator calibrator(rig, a.cfg);
+  a.ball.reference = a.cfg.reference;
+  registration::BallCalibrator ball_calibrator(rig, a.ball);
   FrameSet set;
   int used = 0;
-  for (std::int64_t index = 0; used < a.frames; ++index) {
-    auto more = (*source)->Next(set);
-    if (!more) return Fail(more.error());
-    if (!*more) break;
-    if (index < a.first || (index - a.first) % a.every != 0) continue;
-    calibrator.Add(set, Pool());
-    ++used;
+  {
+    Progress progress("calibrate: reading frame sets", a.frames, frames > 1);
+    for (std::int64_t index = 0; used < frames; ++index) {
+      auto more = (*source)->Next(set);
+      if (!more) return Fail(more.error());
+      if (!*more) break;
+      if (index < a.first || (index - a.first) % every != 0) continue;
+      if (ball) {
+        ball_calibrator.Add(set);
+      } else {
+        calibrator.Add(set, Pool());
+      }
+      progress.Update(++used);
+    }
+    progress.Finish();
   }
   if (used == 0) {
     return Fail(Error{ErrorCode::kInvalidArgument,
                       fmt::format("{}: no frame set at --first {}", a.input, a.first)});
   }
-  const registration::RigCalibrator::Solution s = calibrator.Solve(Pool());
-  if (!a.out.empty()) {
-    if (Status st = io::WriteRigJson(a.out, s.rig); !st) return Fail(st.error());
-  }
-
   const auto ref = static_cast<std::size_t>(a.cfg.reference);
   auto truth_error = [&](const Rig& r, std::size_t i) {
     const Transform3d e = Relative(r, ref, i), t = Relative(*truth, ref, i);
     return std::pair{RotationAngleRad(e, t) * 180.0 / std::numbers::pi, TranslationDistance(e, t)};
   };
+  if (ball) return ReportBall(a, rig, truth, used, ball_calibrator, truth_error);
+  const registration::RigCalibrator::Solution s = calibrator.Solve(Pool());
+  if (!a.out.empty()) {
+    if (Status st = io::WriteRigJson(a.out, s.rig); !st) return Fail(st.error());
+  }
+
   nlohmann::json cams = nlohmann::json::array();
   for (std::size_t i = 0; i < rig.size(); ++i) {
     const registration::CameraResiduals& c = s.result.cameras[i];
@@ -153,19 +241,32 @@ void RegisterCalibrate(CLI::App& app) {
   CLI::App* sub = app.add_subcommand(
       "calibrate",
       "Refine a rig's extrinsics from a capture by multi-view point-to-plane ICP (seed 000 "
-      "Algorithm 1) and report residuals");
+      "Algorithm 1), or solve them from a ball carried through the volume (--target ball), and "
+      "report residuals");
   sub->add_option("input", a->input, "Capture: a rig folder or any dataset folder, or a sim:// URL")
       ->required();
   sub->add_option("--out", a->out, "Write the refined rig.json here (default: none)");
-  sub->add_option("--frames", a->frames, "Frame sets to use")
+  sub->add_option("--target", a->target,
+                  "scene: align the scene itself by ICP; ball: a ball carried through the volume "
+                  "(docs/calibration.md)")
+      ->default_val(a->target)
+      ->check(CLI::IsMember({"scene", "ball"}));
+  sub->add_option("--ball-radius", a->ball.radius_m,
+                  "The ball's radius in metres, for --target ball (measure it: an error of e moves "
+                  "facing cameras about 2.6 e apart)")
+      ->default_val(a->ball.radius_m)
+      ->check(CLI::Range(0.02, 0.5));
+  sub->add_option("--frames", a->frames,
+                  "Frame sets to use (0: 1 for ICP, all for --target ball, up to 1000)")
       ->default_val(a->frames)
-      ->check(CLI::Range(1, 1000));
+      ->check(CLI::Range(0, 1000));
   sub->add_option("--first", a->first, "Index of the first frame set used")
       ->default_val(a->first)
       ->check(CLI::NonNegativeNumber);
-  sub->add_option("--every", a->every, "Step between the frame sets used")
+  sub->add_option("--every", a->every,
+                  "Step between the frame sets used (0: 10 for ICP, 1 for --target ball)")
       ->default_val(a->every)
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::NonNegativeNumber);
   sub->add_option("--method", a->method,
                   "robust (reference fixed, Tukey kernel, coarse to fine) or published (seed 000)")
       ->default_val(a->method)
