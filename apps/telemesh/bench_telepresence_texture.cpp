@@ -42,6 +42,7 @@ struct Variant {
   std::string name;
   texture::TextureMode mode;
   bool gains;
+  float seam_weight = texture::VertexColorConfig{}.seam_weight;
 };
 
 // Camera 1 as if its exposure and white balance differed from camera 0's.
@@ -79,6 +80,8 @@ int RunRig(const BenchOptions& options, const Parallel& pool, const std::string&
   const std::vector<Variant> variants = {{"vertex", texture::TextureMode::kVertex, false},
                                          {"views-nogain", texture::TextureMode::kViews, false},
                                          {"views", texture::TextureMode::kViews, true},
+                                         // seed 000: each triangle its own best view
+                                         {"views-noseam", texture::TextureMode::kViews, true, 0.0f},
                                          {"atlas-nogain", texture::TextureMode::kAtlas, false},
                                          {"atlas", texture::TextureMode::kAtlas, true}};
   std::vector<std::unique_ptr<pipeline::CapturePipeline>> pipes;
@@ -87,12 +90,13 @@ int RunRig(const BenchOptions& options, const Parallel& pool, const std::string&
     c.voxel_m = 0.01f;
     c.texture.mode = v.mode;
     c.texture.gain_correction = v.gains;
+    c.vertex_color.seam_weight = v.seam_weight;
     pipes.push_back(std::make_unique<pipeline::CapturePipeline>((*studio)->rig(), c));
   }
   // [experiment][variant][view] PSNR sums; [variant] texture ms.
   std::vector<std::vector<std::vector<double>>> psnr(
       2, std::vector<std::vector<double>>(variants.size(), std::vector<double>(views.size(), 0)));
-  std::vector<std::vector<double>> texture_ms(variants.size());
+  std::vector<std::vector<double>> texture_ms(variants.size()), split(variants.size());
   std::vector<double> coverage(views.size(), 0), triangles;
   int evaluated = 0;
   sim::ViewRenderer renderer;
@@ -122,6 +126,7 @@ int RunRig(const BenchOptions& options, const Parallel& pool, const std::string&
         const pipeline::CaptureResult r = pipes[v]->Process(set, pool);
         if (experiment == 0) {
           texture_ms[v].push_back(r.times.texture_ms);
+          split[v].push_back(static_cast<double>(r.texturing.views.vertices_added));
           if (v == 0) triangles.push_back(static_cast<double>(r.mesh.num_triangles()));
         }
         seam[static_cast<std::size_t>(experiment)][v] += texture::SeamStep(r.mesh, r.texture);
@@ -165,6 +170,8 @@ int RunRig(const BenchOptions& options, const Parallel& pool, const std::string&
                variant);
     if (variants[v].mode == texture::TextureMode::kViews) {
       report.Add(prefix + "/10mm", "telemesh", "texture_seam_bias", seam[0][v] / n, "", variant);
+      report.Add(prefix + "/10mm", "telemesh", "texture_split_vertices", Summarize(split[v]).median,
+                 "vertices", variant);
       report.Add(prefix + "-exposure/10mm", "telemesh", "texture_seam_bias", seam[1][v] / n, "",
                  variant);
     }

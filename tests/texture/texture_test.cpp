@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
+
 #include "plane_scene.hpp"
 #include "telemesh/eval/image_metrics.hpp"
 #include "telemesh/texture/render.hpp"
@@ -108,6 +110,50 @@ TEST(TextureFromViews, BestViewIsTheFrontalOne) {
   EXPECT_EQ(frontal, both);
   EXPECT_EQ(stats.triangles_per_camera[1], mesh.triangles.size());
   EXPECT_EQ(stats.vertices_added, 0u);
+}
+
+// Two cameras 20 degrees either side of a bumpy plane see each triangle about equally well, so
+// per-triangle best views flip back and forth with the bumps; the seam term of the choice keeps
+// the views in patches (fewer split vertices: less to stream, fewer seams to see), and every
+// triangle still takes a view that sees it whole.
+TEST(TextureFromViews, SeamWeightKeepsViewsInPatches) {
+  const CameraModel cam = Camera();
+  const Transform3d A = Transform3d::FromAxisAngle({0, 1, 0}, 0.349, {-0.684, 0, 0.121});
+  const Transform3d B = Transform3d::FromAxisAngle({0, 1, 0}, -0.349, {0.684, 0, 0.121});
+  ColorImage ca, cb;
+  DepthImage da, db;
+  RenderPlane(cam, A, ca, da, {0, 255, 0}, {0, 255, 0});
+  RenderPlane(cam, B, cb, db, {100, 100, 100}, {100, 100, 100});
+  const ColorView views[] = {{&ca, &cam, A, &da, cam.intrinsics, A},
+                             {&cb, &cam, B, &db, cam.intrinsics, B}};
+  const auto run = [&](float seam_weight, std::size_t& seen_whole) {
+    TriangleMesh mesh = Plane();
+    std::uint32_t h = 12345;
+    for (Eigen::Vector3f& p : mesh.positions) {  // +-3 mm bumps, inside the depth tolerance
+      h = h * 1664525u + 1013904223u;
+      p.z() += 0.006f * (static_cast<float>(h >> 8) / 16777216.0f - 0.5f);
+    }
+    mesh.normals.clear();
+    VertexColorConfig config;
+    config.seam_weight = seam_weight;
+    ColorImage texture;
+    const ViewTextureStats stats = TextureFromViews(mesh, views, {}, config, Parallel(2), texture);
+    seen_whole = 0;
+    for (const Triangle& t : mesh.triangles) {
+      const std::uint8_t k = mesh.source_camera[t[0]];
+      const Transform3d& T = k == 0 ? A : B;
+      bool sees = true;
+      for (std::uint32_t v : t) sees = sees && cam.InImage(cam.Project(T.Inverse() * mesh.positions[v].cast<double>()));
+      seen_whole += sees;
+    }
+    EXPECT_EQ(seen_whole, mesh.triangles.size()) << "seam weight " << seam_weight;
+    return stats.vertices_added;
+  };
+  std::size_t whole0 = 0, whole1 = 0;
+  const std::size_t flips = run(0.0f, whole0), patches = run(0.5f, whole1);
+  std::printf("split vertices: %zu per-triangle best view, %zu with the seam term\n", flips, patches);
+  EXPECT_GT(flips, 200u);  // the bumps do make the best view flip
+  EXPECT_LT(patches * 3, flips);
 }
 
 TEST(TextureFromViews, SplitsVerticesOnlyWhereTheCameraChanges) {

@@ -38,11 +38,16 @@ bool BlendColor(std::span<const ColorView> views, std::span<const PreparedView> 
 
 // Seed 000 §2.5: each triangle's camera (index into `views`), the one that sees all three corners
 // (visible by SampleView) with the best cos^power / dist^2 of the face normal at the centroid; a
-// triangle no camera sees whole takes the best camera all three corners project into (or 0).
-// Returns the number of triangles some camera sees whole.
+// triangle no camera sees whole takes the best camera all three corners project into (or 0). With
+// config.seam_weight > 0 the choice is then smoothed (SmoothViewChoice). Returns the number of
+// triangles some camera sees whole.
 std::size_t ChooseViews(const TriangleMesh& mesh, std::span<const ColorView> views,
                         std::span<const PreparedView> prep, const VertexColorConfig& config,
                         const Parallel& pool, std::vector<std::uint8_t>& choice);
+// The smoothing step of ChooseViews (config.seam_weight > 0): `scores` holds, per triangle and
+// view, the view's score where it sees all three corners and <= 0 elsewhere.
+void SmoothViewChoice(const TriangleMesh& mesh, std::span<const float> scores, std::size_t nc,
+                      float seam_weight, std::vector<std::uint8_t>& choice);
 
 inline Rgb8 ToRgb8(const Eigen::Vector3f& c) {
   const auto q = [](float x) {

@@ -36,6 +36,10 @@ struct VertexColorConfig {
   float depth_tolerance_m = 0.02f;  // visible if within this of the depth the camera measured
   float min_cos = 0.1f;             // views more grazing than this (about 84 degrees) do not vote
   float angle_power = 2.0f;         // weight = cos^power / z^2
+  // Best-view textures (view_texture.hpp): weight of a seam against view quality when each
+  // triangle's camera is chosen (a Potts term over the triangles sharing its corners; 0 = every
+  // triangle takes its own best view, as seed 000 does).
+  float seam_weight = 0.5f;
 };
 
 // Fills mesh.colors (and needs mesh.normals: computes them when absent). Vertices no view sees

@@ -1,7 +1,9 @@
 #include "telemesh/texture/view_texture.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <limits>
 
 #include <fmt/format.h>
 
@@ -34,8 +36,11 @@ std::size_t ChooseViews(const TriangleMesh& mesh, std::span<const ColorView> vie
     }
   });
 
-  // Seed 000 §2.5: the texture is assigned per triangle, from the view that sees it best.
+  // Seed 000 §2.5: the texture is assigned per triangle, from the view that sees it best. The
+  // scores of every view that sees the whole triangle are kept for the smoothing below.
   choice.assign(nt, 0);
+  const bool smooth = config.seam_weight > 0 && nc > 1;
+  std::vector<float> scores(smooth ? nt * nc : 0, -1.0f);
   const std::size_t seen_count = pool.Reduce(
       0, static_cast<std::int64_t>(nt), 2048, std::size_t{0},
       [&](std::int64_t b, std::int64_t e, std::size_t count) {
@@ -55,9 +60,12 @@ std::size_t ChooseViews(const TriangleMesh& mesh, std::span<const ColorView> vie
             const float d2 = std::max(ray.squaredNorm(), 1e-12f);
             const float cos = std::max(fn.dot(ray) / std::sqrt(d2), 0.0f);
             const float score = std::pow(cos, config.angle_power) / d2;
-            if (s0 == 1 && s1 == 1 && s2 == 1 && score > best) {
-              best = score;
-              pick = k;
+            if (s0 == 1 && s1 == 1 && s2 == 1) {
+              if (smooth) scores[t * nc + k] = score;
+              if (score > best) {
+                best = score;
+                pick = k;
+              }
             }
             if (score > best_fallback) {
               best_fallback = score;
@@ -74,7 +82,64 @@ std::size_t ChooseViews(const TriangleMesh& mesh, std::span<const ColorView> vie
         return count;
       },
       [](std::size_t x, std::size_t y) { return x + y; });
+  if (smooth) SmoothViewChoice(mesh, scores, nc, config.seam_weight, choice);
   return seen_count;
+}
+
+void SmoothViewChoice(const TriangleMesh& mesh, std::span<const float> scores, std::size_t nc,
+                      float seam_weight, std::vector<std::uint8_t>& choice) {
+  // A Potts labelling (Lempitsky & Ivanov 2007; Waechter et al. 2014 solve it by graph cuts) by
+  // iterated conditional modes: each triangle seen whole by two or more views takes the view that
+  // minimizes (1 - score / best score) + seam_weight * (the fraction of the triangles sharing its
+  // corners that use another view). Three sweeps; triangles only one view sees keep it.
+  const std::size_t nv = mesh.positions.size(), nt = mesh.triangles.size();
+  std::vector<std::uint32_t> start(nv + 1, 0), around;
+  for (const Triangle& tri : mesh.triangles)
+    for (const std::uint32_t v : tri) ++start[v + 1];
+  for (std::size_t v = 0; v < nv; ++v) start[v + 1] += start[v];
+  around.resize(start[nv]);
+  std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
+  for (std::size_t t = 0; t < nt; ++t)
+    for (const std::uint32_t v : mesh.triangles[t]) around[fill[v]++] = static_cast<std::uint32_t>(t);
+  std::vector<std::uint32_t> open;  // triangles with a choice to make
+  for (std::size_t t = 0; t < nt; ++t) {
+    int views = 0;
+    for (std::size_t k = 0; k < nc; ++k) views += scores[t * nc + k] > 0;
+    if (views >= 2) open.push_back(static_cast<std::uint32_t>(t));
+  }
+  std::array<float, 256> other{};
+  for (int sweep = 0; sweep < 3; ++sweep) {
+    bool changed = false;
+    for (const std::uint32_t t : open) {
+      float best_score = 0;
+      for (std::size_t k = 0; k < nc; ++k) best_score = std::max(best_score, scores[t * nc + k]);
+      // How many neighbours use each view.
+      std::fill(other.begin(), other.begin() + static_cast<std::ptrdiff_t>(nc), 0.0f);
+      float neighbours = 0;
+      for (const std::uint32_t v : mesh.triangles[t]) {
+        for (std::uint32_t i = start[v]; i < start[v + 1]; ++i) {
+          if (around[i] == t) continue;
+          other[choice[around[i]]] += 1;
+          neighbours += 1;
+        }
+      }
+      std::uint8_t pick = choice[t];
+      float pick_cost = std::numeric_limits<float>::max();
+      for (std::size_t k = 0; k < nc; ++k) {
+        const float s = scores[t * nc + k];
+        if (s <= 0) continue;
+        const float seam = neighbours > 0 ? (neighbours - other[k]) / neighbours : 0.0f;
+        const float cost = (1.0f - s / best_score) + seam_weight * seam;
+        if (cost < pick_cost) {
+          pick_cost = cost;
+          pick = static_cast<std::uint8_t>(k);
+        }
+      }
+      changed = changed || pick != choice[t];
+      choice[t] = pick;
+    }
+    if (!changed) break;
+  }
 }
 
 }  // namespace detail
