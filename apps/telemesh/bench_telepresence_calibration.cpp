@@ -21,7 +21,8 @@ namespace {
 std::pair<double, double> WorstRelativeError(const Rig& estimate, const Rig& truth) {
   double rot = 0, trans = 0;
   for (std::size_t i = 1; i < truth.size(); ++i) {
-    const Transform3d e = estimate.sensors[0].T_rig_depth.Inverse() * estimate.sensors[i].T_rig_depth;
+    const Transform3d e =
+        estimate.sensors[0].T_rig_depth.Inverse() * estimate.sensors[i].T_rig_depth;
     const Transform3d t = truth.sensors[0].T_rig_depth.Inverse() * truth.sensors[i].T_rig_depth;
     rot = std::max(rot, RotationAngleRad(e, t) * 180.0 / std::numbers::pi);
     trans = std::max(trans, TranslationDistance(e, t));

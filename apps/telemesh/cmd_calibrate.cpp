@@ -20,7 +20,8 @@ namespace {
 
 struct CalibrateArgs {
   std::string input, out, json, truth, method = "robust", target = "scene";
-  int frames = 0, first = 0, every = 0;  // 0: the target's default (ICP: 1 set, every 10th; ball: all)
+  int frames = 0, first = 0,
+      every = 0;  // 0: the target's default (ICP: 1 set, every 10th; ball: all)
   registration::RigCalibrationConfig cfg;
   registration::BallTargetConfig ball;
 };
@@ -36,6 +37,38 @@ Transform3d Relative(const Rig& rig, std::size_t ref, std::size_t i) {
   return rig.sensors[ref].T_rig_depth.Inverse() * rig.sensors[i].T_rig_depth;
 }
 
+// Camera i's pose relative to the reference camera against the truth, before and after.
+struct TruthError {
+  double rot_before_deg, trans_before_m, rot_after_deg, trans_after_m;
+};
+TruthError CompareWithTruth(const Rig& before, const Rig& after, const Rig& truth, std::size_t ref,
+                            std::size_t i) {
+  const auto error = [&](const Rig& r) {
+    const Transform3d e = Relative(r, ref, i), t = Relative(truth, ref, i);
+    return std::pair{RotationAngleRad(e, t) * 180.0 / std::numbers::pi, TranslationDistance(e, t)};
+  };
+  const auto [rb, tb] = error(before);
+  const auto [ra, ta] = error(after);
+  return {rb, tb, ra, ta};
+}
+
+// Adds truth_error_before / _after to a camera's JSON and prints the text line (json null: text).
+void ReportTruth(const Rig& before, const Rig& after, const std::optional<Rig>& truth,
+                 std::size_t ref, std::size_t i, nlohmann::json* j) {
+  if (!truth || i == ref) return;
+  const TruthError e = CompareWithTruth(before, after, *truth, ref, i);
+  if (j) {
+    (*j)["truth_error_before"] = {{"rot_deg", e.rot_before_deg},
+                                  {"trans_mm", 1000 * e.trans_before_m}};
+    (*j)["truth_error_after"] = {{"rot_deg", e.rot_after_deg},
+                                 {"trans_mm", 1000 * e.trans_after_m}};
+    return;
+  }
+  std::printf(
+      "  against --truth (relative to camera %zu): %.3f deg, %.1f mm -> %.3f deg, %.2f mm\n", ref,
+      e.rot_before_deg, 1000 * e.trans_before_m, e.rot_after_deg, 1000 * e.trans_after_m);
+}
+
 nlohmann::json ResidualJson(const registration::AlignmentResiduals& r) {
   return {{"rms_mm", 1000 * r.rms_m},
           {"mean_abs_mm", 1000 * r.mean_abs_m},
@@ -44,9 +77,8 @@ nlohmann::json ResidualJson(const registration::AlignmentResiduals& r) {
 }
 
 // --target ball: solve from the ball's centres and report per camera what was found and kept.
-template <typename TruthError>
 int ReportBall(const CalibrateArgs& a, const Rig& rig, const std::optional<Rig>& truth, int used,
-               const registration::BallCalibrator& calibrator, const TruthError& truth_error) {
+               const registration::BallCalibrator& calibrator) {
   auto solved = calibrator.Solve(Pool());
   if (!solved) {
     return Fail(Error{solved.error().code, fmt::format("{}: {}", a.input, solved.error().message)});
@@ -69,30 +101,25 @@ int ReportBall(const CalibrateArgs& a, const Rig& rig, const std::optional<Rig>&
                         {"centre_rms_after_mm", 1000 * c.rms_after_m},
                         {"correction_rot_deg", c.correction_rot_deg},
                         {"correction_trans_mm", 1000 * c.correction_trans_m}};
-    if (truth && i != ref) {
-      const auto [rb, tb] = truth_error(rig, i);
-      const auto [ra, ta] = truth_error(s.rig, i);
-      j["truth_error_before"] = {{"rot_deg", rb}, {"trans_mm", 1000 * tb}};
-      j["truth_error_after"] = {{"rot_deg", ra}, {"trans_mm", 1000 * ta}};
-    }
+    ReportTruth(rig, s.rig, truth, ref, i, &j);
     cams.push_back(std::move(j));
   }
-  const nlohmann::json doc = {
-      {"input", a.input},
-      {"out", a.out},
-      {"target", "ball"},
-      {"ball_radius_m", a.ball.radius_m},
-      {"frames", used},
-      {"skipped_skew", s.skipped_skew},
-      {"ball_positions", s.ball_positions},
-      {"spread_m", {s.spread_m[0], s.spread_m[1], s.spread_m[2]}},
-      {"warnings", s.warnings},
-      {"cameras", cams}};
+  const nlohmann::json doc = {{"input", a.input},
+                              {"out", a.out},
+                              {"target", "ball"},
+                              {"ball_radius_m", a.ball.radius_m},
+                              {"frames", used},
+                              {"skipped_skew", s.skipped_skew},
+                              {"ball_positions", s.ball_positions},
+                              {"spread_m", {s.spread_m[0], s.spread_m[1], s.spread_m[2]}},
+                              {"warnings", s.warnings},
+                              {"cameras", cams}};
   if (!a.json.empty()) return WriteJson(doc, a.json);
-  std::printf("%s: %d frame set(s) (%d skipped for capture-time spread), ball of radius %.1f mm at %d "
-              "positions seen by two or more cameras, spread %.2f / %.2f / %.2f m\n",
-              a.input.c_str(), used, s.skipped_skew, 1000 * a.ball.radius_m, s.ball_positions,
-              s.spread_m[0], s.spread_m[1], s.spread_m[2]);
+  std::printf(
+      "%s: %d frame set(s) (%d skipped for capture-time spread), ball of radius %.1f mm at %d "
+      "positions seen by two or more cameras, spread %.2f / %.2f / %.2f m\n",
+      a.input.c_str(), used, s.skipped_skew, 1000 * a.ball.radius_m, s.ball_positions,
+      s.spread_m[0], s.spread_m[1], s.spread_m[2]);
   for (std::size_t i = 0; i < rig.size(); ++i) {
     const auto& c = s.cameras[i];
     std::printf(
@@ -101,13 +128,7 @@ int ReportBall(const CalibrateArgs& a, const Rig& rig, const std::optional<Rig>&
         i, rig.sensors[i].name.c_str(), c.detections, c.used, 1000 * c.mean_fit_rms_m,
         1000 * c.mean_free_radius_m, 1000 * c.rms_before_m, 1000 * c.rms_after_m,
         c.correction_rot_deg, 1000 * c.correction_trans_m);
-    if (truth && i != ref) {
-      const auto [rb, tb] = truth_error(rig, i);
-      const auto [ra, ta] = truth_error(s.rig, i);
-      std::printf(
-          "  against --truth (relative to camera %zu): %.3f deg, %.1f mm -> %.3f deg, %.2f mm\n", ref,
-          rb, 1000 * tb, ra, 1000 * ta);
-    }
+    ReportTruth(rig, s.rig, truth, ref, i, nullptr);
   }
   if (!a.out.empty()) std::printf("wrote %s\n", a.out.c_str());
   return kExitOk;
@@ -170,11 +191,7 @@ int Run(CalibrateArgs& a) {
                       fmt::format("{}: no frame set at --first {}", a.input, a.first)});
   }
   const auto ref = static_cast<std::size_t>(a.cfg.reference);
-  auto truth_error = [&](const Rig& r, std::size_t i) {
-    const Transform3d e = Relative(r, ref, i), t = Relative(*truth, ref, i);
-    return std::pair{RotationAngleRad(e, t) * 180.0 / std::numbers::pi, TranslationDistance(e, t)};
-  };
-  if (ball) return ReportBall(a, rig, truth, used, ball_calibrator, truth_error);
+  if (ball) return ReportBall(a, rig, truth, used, ball_calibrator);
   const registration::RigCalibrator::Solution s = calibrator.Solve(Pool());
   if (!a.out.empty()) {
     if (Status st = io::WriteRigJson(a.out, s.rig); !st) return Fail(st.error());
@@ -189,12 +206,7 @@ int Run(CalibrateArgs& a) {
                         {"after", ResidualJson(c.after)},
                         {"correction_rot_deg", c.correction_rot_deg},
                         {"correction_trans_mm", 1000 * c.correction_trans_m}};
-    if (truth && i != ref) {
-      const auto [rb, tb] = truth_error(rig, i);
-      const auto [ra, ta] = truth_error(s.rig, i);
-      j["truth_error_before"] = {{"rot_deg", rb}, {"trans_mm", 1000 * tb}};
-      j["truth_error_after"] = {{"rot_deg", ra}, {"trans_mm", 1000 * ta}};
-    }
+    ReportTruth(rig, s.rig, truth, ref, i, &j);
     cams.push_back(std::move(j));
   }
   const nlohmann::json doc = {{"input", a.input},
@@ -222,13 +234,7 @@ int Run(CalibrateArgs& a) {
         i, rig.sensors[i].name.c_str(), s.points[i], 1000 * c.before.rms_m,
         100 * c.before.inlier_fraction, 1000 * c.after.rms_m, 100 * c.after.inlier_fraction,
         c.correction_rot_deg, 1000 * c.correction_trans_m);
-    if (truth && i != ref) {
-      const auto [rb, tb] = truth_error(rig, i);
-      const auto [ra, ta] = truth_error(s.rig, i);
-      std::printf(
-          "  against --truth (relative to camera %zu): %.3f deg, %.1f mm -> %.3f deg, %.1f mm\n",
-          ref, rb, 1000 * tb, ra, 1000 * ta);
-    }
+    ReportTruth(rig, s.rig, truth, ref, i, nullptr);
   }
   if (!a.out.empty()) std::printf("wrote %s\n", a.out.c_str());
   return kExitOk;

@@ -4,17 +4,15 @@
 #include "telemesh/registration/ball_target.hpp"
 
 #include <cmath>
-#include <numbers>
 
 #include <gtest/gtest.h>
 
+#include "rig_error.hpp"
 #include "telemesh/core/camera.hpp"
 #include "telemesh/sim/studio.hpp"
 
 namespace telemesh::registration {
 namespace {
-
-constexpr double kDeg = std::numbers::pi / 180.0;
 
 struct BallCapture {
   Rig truth, believed;
@@ -39,17 +37,13 @@ BallCapture Render(const std::string& rig, int frames, int every) {
   c.sets.resize(static_cast<std::size_t>(frames));
   for (int i = 0; i < frames; ++i) {
     EXPECT_TRUE((*studio)->Render(i * every, pool, c.sets[static_cast<std::size_t>(i)]));
-    c.centres.push_back(sim::BallCentre((*studio)->scene(), static_cast<double>((*studio)->FrameTimeNs(i * every)) * 1e-9));
+    c.centres.push_back(sim::BallCentre(
+        (*studio)->scene(), static_cast<double>((*studio)->FrameTimeNs(i * every)) * 1e-9));
   }
   return c;
 }
 
-// Error of camera i relative to camera 0, degrees and metres.
-std::pair<double, double> RelativeError(const Rig& estimate, const Rig& truth, std::size_t i) {
-  const Transform3d e = estimate.sensors[0].T_rig_depth.Inverse() * estimate.sensors[i].T_rig_depth;
-  const Transform3d t = truth.sensors[0].T_rig_depth.Inverse() * truth.sensors[i].T_rig_depth;
-  return {RotationAngleRad(e, t) / kDeg, TranslationDistance(e, t)};
-}
+using testing::RelativeError;
 
 TEST(BallTarget, DetectsTheBallCentreToAFewMillimetres) {
   const BallCapture c = Render("front-back", 40, 3);
@@ -68,14 +62,15 @@ TEST(BallTarget, DetectsTheBallCentreToAFewMillimetres) {
         v[k] = d == 0 ? 0x10000u : d;
       }
       std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-      background.data()[i] = v[v.size() / 2] >= 0x10000u ? 0 : static_cast<std::uint16_t>(v[v.size() / 2]);
+      background.data()[i] =
+          v[v.size() / 2] >= 0x10000u ? 0 : static_cast<std::uint16_t>(v[v.size() / 2]);
     }
     BallScratch scratch;
     int found = 0;
     double worst = 0, sum = 0;
     for (std::size_t k = 0; k < c.sets.size(); ++k) {
-      const auto d = DetectBall(c.sets[k].frames[cam].depth, background, rays, s.depth_camera.intrinsics,
-                                config, scratch);
+      const auto d = DetectBall(c.sets[k].frames[cam].depth, background, rays,
+                                s.depth_camera.intrinsics, config, scratch);
       if (!d) continue;
       ++found;
       const Eigen::Vector3d truth_cam = s.T_rig_depth.Inverse() * c.centres[k];
@@ -84,8 +79,9 @@ TEST(BallTarget, DetectsTheBallCentreToAFewMillimetres) {
       sum += e;
       EXPECT_NEAR(d->free_radius_m, 0.10, 0.02);
     }
-    std::printf("camera %zu: ball found in %d of %zu frames, centre error mean %.2f mm, worst %.2f mm\n",
-                cam, found, c.sets.size(), 1000 * sum / std::max(found, 1), 1000 * worst);
+    std::printf(
+        "camera %zu: ball found in %d of %zu frames, centre error mean %.2f mm, worst %.2f mm\n",
+        cam, found, c.sets.size(), 1000 * sum / std::max(found, 1), 1000 * worst);
     EXPECT_GE(found, 30) << "camera " << cam;
     EXPECT_LT(sum / std::max(found, 1), 0.003) << "camera " << cam;
     EXPECT_LT(worst, 0.008) << "camera " << cam;
@@ -101,15 +97,18 @@ TEST(BallTarget, CalibratesTheFrontBackRigFromFiveDegreesAndFiveCentimetres) {
   auto solution = calibrator.Solve(Parallel(2));
   ASSERT_TRUE(solution) << solution.error().ToString();
   const auto [rot, trans] = RelativeError(solution->rig, c.truth, 1);
-  std::printf("front-back: %.3f deg / %.1f mm -> %.3f deg / %.2f mm; %d positions; rms %.2f -> %.2f mm\n",
-              rot0, 1000 * trans0, rot, 1000 * trans, solution->ball_positions,
-              1000 * solution->cameras[1].rms_before_m, 1000 * solution->cameras[1].rms_after_m);
+  std::printf(
+      "front-back: %.3f deg / %.1f mm -> %.3f deg / %.2f mm; %d positions; rms %.2f -> %.2f mm\n",
+      rot0, 1000 * trans0, rot, 1000 * trans, solution->ball_positions,
+      1000 * solution->cameras[1].rms_before_m, 1000 * solution->cameras[1].rms_after_m);
   EXPECT_LT(rot, 0.5);
   EXPECT_LT(trans, 0.005);
   EXPECT_GE(solution->ball_positions, 60);
   EXPECT_LT(solution->cameras[1].rms_after_m, solution->cameras[1].rms_before_m / 10);
   // The reference camera keeps its believed pose (the gauge).
-  EXPECT_EQ(TranslationDistance(solution->rig.sensors[0].T_rig_depth, c.believed.sensors[0].T_rig_depth), 0.0);
+  EXPECT_EQ(
+      TranslationDistance(solution->rig.sensors[0].T_rig_depth, c.believed.sensors[0].T_rig_depth),
+      0.0);
 }
 
 TEST(BallTarget, CalibratesTheRingOfThree) {
@@ -121,8 +120,8 @@ TEST(BallTarget, CalibratesTheRingOfThree) {
   for (std::size_t i = 1; i < 3; ++i) {
     const auto [rot0, trans0] = RelativeError(c.believed, c.truth, i);
     const auto [rot, trans] = RelativeError(solution->rig, c.truth, i);
-    std::printf("ring3 camera %zu: %.3f deg / %.1f mm -> %.3f deg / %.2f mm\n", i, rot0, 1000 * trans0, rot,
-                1000 * trans);
+    std::printf("ring3 camera %zu: %.3f deg / %.1f mm -> %.3f deg / %.2f mm\n", i, rot0,
+                1000 * trans0, rot, 1000 * trans);
     EXPECT_LT(rot, 0.5) << "camera " << i;
     EXPECT_LT(trans, 0.005) << "camera " << i;
   }
@@ -143,7 +142,8 @@ TEST(BallTarget, ACaptureWithoutTheBallFailsNamingTheCamera) {
   }
   auto solution = calibrator.Solve(pool);
   ASSERT_FALSE(solution);
-  EXPECT_NE(solution.error().message.find("camera 1 (cam1)"), std::string::npos) << solution.error().message;
+  EXPECT_NE(solution.error().message.find("camera 1 (cam1)"), std::string::npos)
+      << solution.error().message;
 }
 
 }  // namespace

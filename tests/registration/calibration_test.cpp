@@ -14,6 +14,7 @@
 
 #include <gtest/gtest.h>
 
+#include "rig_error.hpp"
 #include "telemesh/sim/studio.hpp"
 
 namespace telemesh::registration {
@@ -49,12 +50,7 @@ const Capture& StudioCapture() {
   return capture;
 }
 
-// Error of camera 1 relative to camera 0 (the gauge every method shares), degrees and metres.
-std::pair<double, double> RelativeError(const Rig& estimate, const Rig& truth) {
-  const Transform3d e = estimate.sensors[0].T_rig_depth.Inverse() * estimate.sensors[1].T_rig_depth;
-  const Transform3d t = truth.sensors[0].T_rig_depth.Inverse() * truth.sensors[1].T_rig_depth;
-  return {RotationAngleRad(e, t) / kDeg, TranslationDistance(e, t)};
-}
+using testing::RelativeError;
 
 // Tilt error of camera 1: the angle by which its error rotation tips the world's vertical (the
 // part of the rotation the shared floor observes), degrees.

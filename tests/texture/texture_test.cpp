@@ -143,7 +143,8 @@ TEST(TextureFromViews, SeamWeightKeepsViewsInPatches) {
       const std::uint8_t k = mesh.source_camera[t[0]];
       const Transform3d& T = k == 0 ? A : B;
       bool sees = true;
-      for (std::uint32_t v : t) sees = sees && cam.InImage(cam.Project(T.Inverse() * mesh.positions[v].cast<double>()));
+      for (std::uint32_t v : t)
+        sees = sees && cam.InImage(cam.Project(T.Inverse() * mesh.positions[v].cast<double>()));
       seen_whole += sees;
     }
     EXPECT_EQ(seen_whole, mesh.triangles.size()) << "seam weight " << seam_weight;
@@ -151,7 +152,8 @@ TEST(TextureFromViews, SeamWeightKeepsViewsInPatches) {
   };
   std::size_t whole0 = 0, whole1 = 0;
   const std::size_t flips = run(0.0f, whole0), patches = run(0.5f, whole1);
-  std::printf("split vertices: %zu per-triangle best view, %zu with the seam term\n", flips, patches);
+  std::printf("split vertices: %zu per-triangle best view, %zu with the seam term\n", flips,
+              patches);
   EXPECT_GT(flips, 200u);  // the bumps do make the best view flip
   EXPECT_LT(patches * 3, flips);
 }

@@ -4,9 +4,9 @@
 #include <cmath>
 #include <numbers>
 
+#include <fmt/format.h>
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
-#include <fmt/format.h>
 
 #include "telemesh/core/alignment.hpp"
 #include "telemesh/core/camera.hpp"
@@ -131,7 +131,8 @@ std::optional<BallDetection> DetectBall(const DepthImage& depth,
     ++next;
     if (s.pixels.size() < 30) continue;
     // Plausible size: the blob against the disc the ball would cover at its median depth.
-    std::nth_element(s.pixels.begin(), s.pixels.begin() + static_cast<std::ptrdiff_t>(s.pixels.size() / 2),
+    std::nth_element(s.pixels.begin(),
+                     s.pixels.begin() + static_cast<std::ptrdiff_t>(s.pixels.size() / 2),
                      s.pixels.end(), [&](std::uint32_t a, std::uint32_t b) { return d[a] < d[b]; });
     const double z_mid = d[s.pixels[s.pixels.size() / 2]] * to_m + 0.5 * R;  // ~ centre depth
     const double disc_px = std::numbers::pi * (f * R / z_mid) * (f * R / z_mid);
@@ -159,8 +160,11 @@ std::optional<BallDetection> DetectBall(const DepthImage& depth,
     const double free_r = FreeRadius(s.points, s.weights);
     if (std::abs(free_r - R) > config.radius_tolerance * R) continue;
     if (!best || rms < best->rms_m) {
-      best = BallDetection{
-          .centre = c, .rms_m = rms, .free_radius_m = free_r, .points = inliers, .coverage = coverage};
+      best = BallDetection{.centre = c,
+                           .rms_m = rms,
+                           .free_radius_m = free_r,
+                           .points = inliers,
+                           .coverage = coverage};
     }
   }
   return best;
@@ -171,7 +175,8 @@ BallCalibrator::BallCalibrator(const Rig& rig, const BallTargetConfig& config)
   rays_.resize(rig.size());
   depth_.resize(rig.size());
   present_.resize(rig.size());
-  for (std::size_t i = 0; i < rig.size(); ++i) rays_[i] = BuildRayTable(rig.sensors[i].depth_camera);
+  for (std::size_t i = 0; i < rig.size(); ++i)
+    rays_[i] = BuildRayTable(rig.sensors[i].depth_camera);
 }
 
 void BallCalibrator::Add(const FrameSet& set) {
@@ -195,7 +200,8 @@ void BallCalibrator::Add(const FrameSet& set) {
   for (const RGBDFrame& f : set.frames) {
     if (f.sensor_id >= rig_.size() || f.depth.raw.empty()) continue;
     const CameraModel& cam = rig_.sensors[f.sensor_id].depth_camera;
-    if (f.depth.width() != cam.intrinsics.width || f.depth.height() != cam.intrinsics.height) continue;
+    if (f.depth.width() != cam.intrinsics.width || f.depth.height() != cam.intrinsics.height)
+      continue;
     depth_[f.sensor_id].back() = f.depth.raw;
     present_[f.sensor_id].back() = 1;
   }
@@ -218,8 +224,8 @@ Expected<BallCalibrator::Solution> BallCalibrator::Solve(const Parallel& pool) c
   // 1. Background per camera: the per-pixel median of evenly spread frame sets, with "nothing
   // there" (0) counted as farthest. The ball moves, so most frames see the background at a pixel.
   // 2. The ball in every frame of every camera.
-  std::vector<std::vector<std::optional<BallDetection>>> det(cams,
-                                                             std::vector<std::optional<BallDetection>>(sets));
+  std::vector<std::vector<std::optional<BallDetection>>> det(
+      cams, std::vector<std::optional<BallDetection>>(sets));
   pool.For(0, static_cast<std::int64_t>(cams), 1, [&](std::int64_t cb, std::int64_t ce) {
     for (auto c = static_cast<std::size_t>(cb); c < static_cast<std::size_t>(ce); ++c) {
       std::vector<std::size_t> have;
@@ -227,8 +233,8 @@ Expected<BallCalibrator::Solution> BallCalibrator::Solve(const Parallel& pool) c
         if (present_[c][k]) have.push_back(k);
       if (have.empty()) continue;
       const int W = depth_[c][have[0]].width(), H = depth_[c][have[0]].height();
-      const std::size_t m = std::min<std::size_t>(have.size(),
-                                                  static_cast<std::size_t>(std::max(1, config_.background_frames)));
+      const std::size_t m = std::min<std::size_t>(
+          have.size(), static_cast<std::size_t>(std::max(1, config_.background_frames)));
       std::vector<std::size_t> pick(m);
       for (std::size_t j = 0; j < m; ++j) pick[j] = have[j * have.size() / m];
       Image<std::uint16_t> background(W, H);
@@ -238,7 +244,8 @@ Expected<BallCalibrator::Solution> BallCalibrator::Solve(const Parallel& pool) c
           const std::uint16_t v = depth_[c][pick[j]].data()[i];
           values[j] = v == 0 ? 0x10000u : v;
         }
-        std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(m / 2), values.end());
+        std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(m / 2),
+                         values.end());
         const std::uint32_t med = values[m / 2];
         background.data()[i] = med >= 0x10000u ? 0 : static_cast<std::uint16_t>(med);
       }
@@ -302,12 +309,13 @@ Expected<BallCalibrator::Solution> BallCalibrator::Solve(const Parallel& pool) c
       }
     }
     if (pick_shared < 4) {
-      return MakeError(ErrorCode::kInvalidArgument,
-                       fmt::format("camera {} ({}): the ball was found in {} frame set(s) it shares with "
-                                   "the cameras already solved ({} detections of its own); 4 or more "
-                                   "are needed: carry the ball where both see it",
-                                   pick, rig_.sensors[pick].name, std::max(pick_shared, 0),
-                                   out.cameras[pick].detections));
+      return MakeError(
+          ErrorCode::kInvalidArgument,
+          fmt::format("camera {} ({}): the ball was found in {} frame set(s) it shares with "
+                      "the cameras already solved ({} detections of its own); 4 or more "
+                      "are needed: carry the ball where both see it",
+                      pick, rig_.sensors[pick].name, std::max(pick_shared, 0),
+                      out.cameras[pick].detections));
     }
     std::vector<Vector3d> src, dst;
     std::vector<std::size_t> at;
@@ -346,10 +354,11 @@ Expected<BallCalibrator::Solution> BallCalibrator::Solve(const Parallel& pool) c
       }
     }
     if (best_count < 4) {
-      return MakeError(ErrorCode::kInvalidArgument,
-                       fmt::format("camera {} ({}): its {} ball centres agree with the other cameras' "
-                                   "in fewer than 4 frame sets (within {} m)",
-                                   pick, rig_.sensors[pick].name, src.size(), config_.pair_inlier_m));
+      return MakeError(
+          ErrorCode::kInvalidArgument,
+          fmt::format("camera {} ({}): its {} ball centres agree with the other cameras' "
+                      "in fewer than 4 frame sets (within {} m)",
+                      pick, rig_.sensors[pick].name, src.size(), config_.pair_inlier_m));
     }
     std::vector<Vector3d> s_in, d_in;
     for (std::size_t i = 0; i < src.size(); ++i) {
@@ -399,7 +408,8 @@ Expected<BallCalibrator::Solution> BallCalibrator::Solve(const Parallel& pool) c
       for (std::size_t k = 0; k < sets; ++k)
         if (ok[c][k] && seen[k] >= 2) res.push_back((T[c] * det[c][k]->centre - X[k]).norm());
     if (res.empty()) break;
-    std::nth_element(res.begin(), res.begin() + static_cast<std::ptrdiff_t>(res.size() / 2), res.end());
+    std::nth_element(res.begin(), res.begin() + static_cast<std::ptrdiff_t>(res.size() / 2),
+                     res.end());
     const double cut = std::max(0.003, 4 * 1.4826 * res[res.size() / 2]);
     bool dropped = false;
     for (std::size_t c = 0; c < cams; ++c) {
@@ -430,11 +440,12 @@ Expected<BallCalibrator::Solution> BallCalibrator::Solve(const Parallel& pool) c
     out.spread_m = eig.eigenvalues().reverse().cwiseMax(0.0).cwiseSqrt();
   }
   if (out.spread_m[1] < 0.05) {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     fmt::format("the ball's {} kept positions lie near a line (spread {:.3f} m, {:.3f} "
-                                 "m, {:.3f} m along their axes); move it through the whole volume, up, "
-                                 "down and sideways",
-                                 kept.size(), out.spread_m[0], out.spread_m[1], out.spread_m[2]));
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        fmt::format("the ball's {} kept positions lie near a line (spread {:.3f} m, {:.3f} "
+                    "m, {:.3f} m along their axes); move it through the whole volume, up, "
+                    "down and sideways",
+                    kept.size(), out.spread_m[0], out.spread_m[1], out.spread_m[2]));
   }
   if (out.spread_m[2] < 0.05) {
     out.warnings.push_back(fmt::format(
@@ -472,11 +483,13 @@ Expected<BallCalibrator::Solution> BallCalibrator::Solve(const Parallel& pool) c
     r.correction_rot_deg =
         RotationAngleRad(out.rig.sensors[c].T_rig_depth, rig_.sensors[c].T_rig_depth) * 180.0 /
         std::numbers::pi;
-    r.correction_trans_m = TranslationDistance(out.rig.sensors[c].T_rig_depth, rig_.sensors[c].T_rig_depth);
+    r.correction_trans_m =
+        TranslationDistance(out.rig.sensors[c].T_rig_depth, rig_.sensors[c].T_rig_depth);
     if (r.used < 10) {
-      out.warnings.push_back(fmt::format("camera {} ({}): only {} ball positions kept; 30 or more give a "
-                                         "sub-millimetre solution",
-                                         c, rig_.sensors[c].name, r.used));
+      out.warnings.push_back(
+          fmt::format("camera {} ({}): only {} ball positions kept; 30 or more give a "
+                      "sub-millimetre solution",
+                      c, rig_.sensors[c].name, r.used));
     }
   }
   return out;

@@ -31,7 +31,7 @@ struct BallTargetConfig {
   double inlier_m = 0.01;      // Tukey cut-off of the sphere-fit residual |p - c| - R
   double max_rms_m = 0.006;    // a fit worse than this (inliers' RMS) is not the ball
   double radius_tolerance = 0.25;  // the radius fitted freely must be within this fraction of R
-  double max_skew_ms = 4.0;  // frame sets whose cameras are further apart in time are skipped
+  double max_skew_ms = 4.0;        // frame sets whose cameras are further apart in time are skipped
   double pair_inlier_m = 0.02;     // RANSAC threshold on the centres' disagreement between cameras
   int reference = 0;               // camera whose believed pose is kept (the gauge)
 };
@@ -39,10 +39,10 @@ struct BallTargetConfig {
 // The ball as one camera saw it in one frame.
 struct BallDetection {
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // in the depth camera's frame, metres
-  double rms_m = 0;        // residual RMS of the inliers of the fixed-radius fit
+  double rms_m = 0;          // residual RMS of the inliers of the fixed-radius fit
   double free_radius_m = 0;  // radius of an unconstrained fit (a check on the target and depth)
-  int points = 0;          // inliers used
-  double coverage = 0;     // blob pixels / pixels of the full disc
+  int points = 0;            // inliers used
+  double coverage = 0;       // blob pixels / pixels of the full disc
 };
 
 // Scratch of DetectBall, reused between frames.
@@ -58,7 +58,8 @@ struct BallScratch {
 // there), depth-connected blobs, a robust fixed-radius sphere fit per blob of plausible size; the
 // best-fitting blob wins. `rays` is the camera's ray table (core/camera.hpp BuildRayTable), so
 // distorted depth back-projects exactly. Empty if no blob passes every test.
-std::optional<BallDetection> DetectBall(const DepthImage& depth, const Image<std::uint16_t>& background,
+std::optional<BallDetection> DetectBall(const DepthImage& depth,
+                                        const Image<std::uint16_t>& background,
                                         const std::vector<Eigen::Vector2f>& rays,
                                         const PinholeIntrinsics& intrinsics,
                                         const BallTargetConfig& config, BallScratch& scratch);
@@ -86,9 +87,9 @@ class BallCalibrator {
   struct Solution {
     Rig rig;  // the input rig with solved T_rig_depth (the reference camera's kept)
     std::vector<CameraReport> cameras;
-    int frame_sets = 0;         // frame sets added
-    int skipped_skew = 0;       // of those, skipped for their capture-time spread
-    int ball_positions = 0;     // frame sets seen by two or more cameras and kept
+    int frame_sets = 0;      // frame sets added
+    int skipped_skew = 0;    // of those, skipped for their capture-time spread
+    int ball_positions = 0;  // frame sets seen by two or more cameras and kept
     Eigen::Vector3d spread_m = Eigen::Vector3d::Zero();  // std. dev. of those positions along
                                                          // their principal axes, largest first
     std::vector<std::string> warnings;

@@ -100,7 +100,8 @@ void SmoothViewChoice(const TriangleMesh& mesh, std::span<const float> scores, s
   around.resize(start[nv]);
   std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
   for (std::size_t t = 0; t < nt; ++t)
-    for (const std::uint32_t v : mesh.triangles[t]) around[fill[v]++] = static_cast<std::uint32_t>(t);
+    for (const std::uint32_t v : mesh.triangles[t])
+      around[fill[v]++] = static_cast<std::uint32_t>(t);
   std::vector<std::uint32_t> open;  // triangles with a choice to make
   for (std::size_t t = 0; t < nt; ++t) {
     int views = 0;
