@@ -798,7 +798,9 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
   }
   if (options.peers) RunStudioPeers(*capture, ours, options.quick, pool, report);
 
-  // Seed 002's setting: one ZED Mini 0.8 m in front of an upper body, occupancy, speed only.
+  // Seed 002's setting: one ZED Mini placed as a webcam on a monitor (1.15 m in front, at eye
+  // level, head to hips in view: about 105K foreground points, seed 002 Table I), occupancy, speed
+  // only.
   sim::StudioConfig desk;
   desk.rig = "desk";
   desk.profile = "zed-mini";
@@ -806,7 +808,12 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
   auto upper = RenderStudio(desk, options.quick ? 12 : 100, 0, pool);
   if (!upper) return Fail(upper.error());
   report.input()["desk"] = {
-      {"profile", desk.profile}, {"rig", desk.rig}, {"frames", upper->sets.size()}};
+      {"profile", desk.profile},
+      {"rig", desk.rig},
+      {"frames", upper->sets.size()},
+      {"scene", "one 1.75 m person waving, the camera as a webcam on a monitor: 1.15 m in front, "
+                "1.6 m high, aimed at 1.45 m (head to hips; ~105K foreground points as seed 002 "
+                "Table I)"}};
   for (float voxel : {0.01f, 0.005f}) {
     pipeline::CaptureConfig config;
     config.method = pipeline::SurfaceMethod::kOccupancy;

@@ -1,5 +1,5 @@
 // Rig presets' geometry (seed 001: front and back at 2.1 m, 1.1 m high, looking at the subject; seed 002: desk at
-// 0.8 m) and extrinsic perturbation.
+// 1.15 m) and extrinsic perturbation.
 #include <cmath>
 
 #include <gtest/gtest.h>
@@ -44,7 +44,7 @@ TEST(RigPreset, RingsAndDesk) {
       EXPECT_GT(T.R.col(2).dot(-T.t), 0.0) << name;
     }
   }
-  EXPECT_NEAR(std::hypot((*RigPresetPoses("desk"))[0].t.x(), (*RigPresetPoses("desk"))[0].t.y()), 0.8, 1e-9);
+  EXPECT_NEAR(std::hypot((*RigPresetPoses("desk"))[0].t.x(), (*RigPresetPoses("desk"))[0].t.y()), 1.15, 1e-9);
   EXPECT_FALSE(RigPresetPoses("ring5"));
 }
 

@@ -136,7 +136,7 @@ TEST(SimSource, UrlOpensALiveSourceThatReusesBuffers) {
   EXPECT_EQ(set.frames[0].depth.raw.data(), buffer);
   EXPECT_EQ(set.frames[0].t_capture_ns, 33333333);
   EXPECT_FALSE(*(*source)->Next(set));
-  // The desk camera sees the upper body at 0.5 - 1 m.
+  // The desk camera (a webcam on a monitor, 1.15 m away) sees the upper body: about 105K pixels.
   std::size_t person = 0;
   for (std::uint8_t m : set.frames[0].mask.pixels()) person += m == 1 ? 1 : 0;
   EXPECT_GT(person, 100000u);

@@ -40,7 +40,11 @@ Expected<std::vector<Transform3d>> RigPresetPoses(std::string_view preset) {
       poses.push_back(LookAt({2.2 * std::cos(a), 2.2 * std::sin(a), 1.3}, {0, 0, 0.95}));
     }
   } else if (preset == "desk") {
-    poses.push_back(LookAt({0, -0.8, 1.45}, {0, 0, 1.3}));
+    // A webcam on top of the monitor: at eye level (1.6 m for the 1.75 m subject), 1.15 m in front,
+    // tilted 7 degrees down so the frame holds the head with room above it and the body to the
+    // hips. The ZED Mini (1280 x 720, 90 x 60 degrees) then sees about 105K foreground points, as
+    // in seed 002 Table I (0.8 m and 1.45 m high filled the frame: 214K).
+    poses.push_back(LookAt({0, -1.15, 1.6}, {0, 0, 1.45}));
   } else {
     return MakeError(ErrorCode::kInvalidArgument,
                      fmt::format("rig '{}' is neither a preset (front-back, ring3, ring4, desk) nor a rig.json file",

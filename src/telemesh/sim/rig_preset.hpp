@@ -20,7 +20,8 @@ Transform3d LookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& target);
 // T_world_depth of each camera of a preset, the subject standing at the origin facing -y:
 //   front-back: seed 001 — two cameras 2.1 m in front of and behind the subject, 1.1 m high, looking level at it;
 //   ring3 / ring4: 3 / 4 cameras evenly on a 2.2 m circle, 1.3 m high, aimed at 0.95 m on the subject's axis;
-//   desk: seed 002 — one camera 0.8 m in front of the upper body, 1.45 m high, aimed at 1.3 m.
+//   desk: seed 002 — one camera as a webcam on a monitor: 1.15 m in front, 1.6 m high (eye level),
+//         aimed at 1.45 m (head to hips in view; ~105K foreground points on a ZED Mini).
 // kInvalidArgument naming the presets otherwise.
 Expected<std::vector<Transform3d>> RigPresetPoses(std::string_view preset);
 bool IsRigPreset(std::string_view name);
