@@ -1,6 +1,9 @@
 #include "telemesh/fusion/point_volume.hpp"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <map>
 #include <numbers>
 #include <random>
 
@@ -84,6 +87,71 @@ TEST(OccupancyVolume, SmoothingRemovesTheStaircase) {
   // asymptotic decider joins diagonal voxels, which cuts the staircase's corners somewhat).
   EXPECT_NEAR(area[1] / (2 * sphere), 1.0, 0.1);
   EXPECT_GT(area[0], area[1] * 1.05);
+}
+
+// One blur pass is staged block-sparse (a scatter of the [1 2 1]^3 / 64 kernel per occupied
+// voxel): every voxel of every block must hold exactly iso minus that blur of the 0/1 occupancy,
+// computed here by brute force, and the blocks must be exactly those the blur reaches. Twice with
+// the same scratch and different points: the staging starts from zero every call.
+TEST(OccupancyVolume, OnePassIsTheExactBinomialBlurInSparseBlocks) {
+  PointVolumeScratch scratch;
+  for (int call = 0; call < 2; ++call) {
+    std::vector<Eigen::Vector3f> points, normals;
+    const Eigen::Vector3f centre =
+        kCentre + Eigen::Vector3f(0.037f * static_cast<float>(call), 0, 0);
+    SampleSphere(kRadius * (call == 0 ? 1.0f : 0.6f), 0.004f, centre, points, normals);
+    std::mt19937 rng(7 + static_cast<unsigned>(call));
+    std::uniform_real_distribution<float> u(-0.4f, 0.4f);
+    for (int i = 0; i < 50; ++i) points.push_back(centre + Eigen::Vector3f(u(rng), u(rng), u(rng)));
+    const float voxel = 0.01f, iso = 0.4f;
+    TsdfVolume volume({.voxel_m = voxel, .truncation_m = 4 * voxel});
+    auto blocks = BuildOccupancyVolume(points, {.smoothing_passes = 1, .iso = iso}, volume, scratch,
+                                       Parallel(2));
+    ASSERT_TRUE(blocks.has_value()) << blocks.error().message;
+    // The reference: occupied voxels, then the separable kernel summed over their neighbours.
+    std::map<std::array<int, 3>, float> field;
+    std::map<std::array<int, 3>, bool> occupied;
+    const float inv = 1.0f / voxel;  // as the volume quantizes
+    for (const Eigen::Vector3f& p : points) {
+      occupied[{static_cast<int>(std::floor(p.x() * inv + 0.5f)),
+                static_cast<int>(std::floor(p.y() * inv + 0.5f)),
+                static_cast<int>(std::floor(p.z() * inv + 0.5f))}] = true;
+    }
+    const float kernel[3] = {0.25f, 0.5f, 0.25f};
+    for (const auto& [v, unused] : occupied) {
+      for (int dz = -1; dz <= 1; ++dz)
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dx = -1; dx <= 1; ++dx)
+            field[{v[0] + dx, v[1] + dy, v[2] + dz}] +=
+                kernel[dx + 1] * kernel[dy + 1] * kernel[dz + 1];
+    }
+    const auto block_of = [](int v) { return v >= 0 ? v / kBlockSide : -((-v + 7) / kBlockSide); };
+    std::vector<BlockIndex> want;
+    for (const auto& [v, f] : field)
+      want.push_back({block_of(v[0]), block_of(v[1]), block_of(v[2])});
+    std::sort(want.begin(), want.end());
+    want.erase(std::unique(want.begin(), want.end()), want.end());
+    ASSERT_EQ(*blocks, want);
+    ASSERT_EQ(volume.num_blocks(), want.size());
+    std::size_t mismatched = 0, inside = 0;
+    for (const BlockIndex& b : want) {
+      const TsdfBlock* block = volume.Find(b);
+      ASSERT_NE(block, nullptr);
+      for (int z = 0; z < kBlockSide; ++z)
+        for (int y = 0; y < kBlockSide; ++y)
+          for (int x = 0; x < kBlockSide; ++x) {
+            const auto it =
+                field.find({b.x * kBlockSide + x, b.y * kBlockSide + y, b.z * kBlockSide + z});
+            const float f = it == field.end() ? 0.0f : it->second;
+            const TsdfVoxel& v =
+                block->voxels[static_cast<std::size_t>((z * kBlockSide + y) * kBlockSide + x)];
+            mismatched += v.tsdf != std::clamp(iso - f, -1.0f, 1.0f) || v.weight != 1.0f;
+            inside += v.tsdf < 0;
+          }
+    }
+    EXPECT_EQ(mismatched, 0u) << "call " << call;
+    EXPECT_GT(inside, 1000u);  // the shell is there: the comparison is not of empty blocks
+  }
 }
 
 TEST(HoppeVolume, SignedDistanceToTangentPlanesIsSubVoxelAccurate) {

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <vector>
 
+#include <fmt/format.h>
+
 namespace telemesh::pipeline {
 namespace {
 
@@ -150,6 +152,49 @@ TEST(Capture, LastInputIsTheUndistortedDepthTheMethodsFused) {
     std::sort(off.begin(), off.end());
     ASSERT_FALSE(off.empty());
     EXPECT_LT(off[off.size() * 9 / 10], 0.003) << "camera " << i;
+  }
+}
+
+// Cleaning only the foreground's box (the default for occupancy, hoppe and organized when masks or
+// z_max select the person) gives the same mesh as cleaning the whole image, bit for bit, and so
+// do 1 and 2 threads. The sphere stands before a 3.5 m wall, so the silhouette has flying-pixel
+// edges and the wall outside the box is what the box leaves out.
+TEST(Capture, ForegroundBoxCleanupGivesTheMeshOfTheWholeImage) {
+  const Rig rig = FrontBack(false);
+  FrameSet set;
+  set.frames = {Render(rig, 0, 0.3), Render(rig, 1, 0.3)};
+  for (RGBDFrame& f : set.frames) {
+    for (std::uint16_t& d : f.depth.raw.pixels()) d = d == 0 ? 3500 : d;
+  }
+  for (const SurfaceMethod method :
+       {SurfaceMethod::kOccupancy, SurfaceMethod::kHoppe, SurfaceMethod::kOrganized}) {
+    for (const bool z_max : {false, true}) {
+      TriangleMesh meshes[3];
+      std::size_t nonzero[3] = {0, 0, 0};
+      int run = 0;
+      for (const auto& [box, threads] :
+           {std::pair{false, 2}, std::pair{true, 2}, std::pair{true, 1}}) {
+        CaptureConfig cfg;
+        cfg.method = method;
+        cfg.depth.foreground_box = box;
+        cfg.segmentation.use_masks = !z_max;  // z_max alone selects the sphere (seed 002)
+        cfg.segmentation.z_max_m = z_max ? 3.0f : 0.0f;
+        CapturePipeline pipeline(rig, cfg);
+        CaptureResult r = pipeline.Process(set, Parallel(threads));
+        ASSERT_TRUE(r.warnings.empty()) << r.warnings.front();
+        for (std::uint16_t d : pipeline.LastInput(0).depth.raw.pixels()) nonzero[run] += d != 0;
+        meshes[run++] = std::move(r.mesh);
+      }
+      const std::string what =
+          fmt::format("{}, {}", SurfaceMethodName(method), z_max ? "z_max" : "masks");
+      ASSERT_GT(meshes[0].num_triangles(), 1000u) << what;
+      for (int i = 1; i < 3; ++i) {
+        EXPECT_EQ(meshes[i].positions, meshes[0].positions) << what << ", run " << i;
+        EXPECT_EQ(meshes[i].triangles, meshes[0].triangles) << what << ", run " << i;
+      }
+      // The box path ran: the wall outside the sphere's box is no longer in the cleaned depth.
+      EXPECT_LT(nonzero[1], nonzero[0] / 2) << what;
+    }
   }
 }
 

@@ -11,6 +11,13 @@ namespace {
 
 int FloorDiv(int a, int b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
 
+// std::floor for |t| < 2^31, as a truncation and one compare (std::floor is a slow sequence
+// without SSE4.1): the nearest voxel of each point, exactly as floor(t) gives it.
+inline int FloorToInt(float t) {
+  const int i = static_cast<int>(t);
+  return i - (static_cast<float>(i) > t ? 1 : 0);
+}
+
 // A block-aligned dense box of voxels: voxel (i, j, k) of the box is global voxel origin + (i, j,
 // k).
 struct DenseBox {
@@ -155,6 +162,117 @@ std::vector<BlockIndex> CopyBlocks(const DenseBox& box, TsdfVolume& volume, Acti
   return written;
 }
 
+// One blur pass as a scatter (see BuildOccupancyVolume): the [1 2 1] / 4 kernel per axis.
+constexpr float kBinomial[3] = {0.25f, 0.5f, 0.25f};
+
+Expected<std::vector<BlockIndex>> OccupancyOnePass(std::span<const Eigen::Vector3f> points,
+                                                   const DenseBox& box, float iso,
+                                                   TsdfVolume& volume,
+                                                   PointVolumeScratch& scratch) {
+  constexpr int kB = kBlockSide;
+  constexpr auto kVoxels = static_cast<std::size_t>(kBlockVoxels);
+  const int nbx = box.nx / kB, nby = box.ny / kB, nbz = box.nz / kB;
+  std::vector<std::int32_t>& block_slot = scratch.block_slot;
+  std::vector<float>& slots = scratch.slots;
+  std::vector<std::uint8_t>& occupied = scratch.occupied;
+  std::vector<std::int32_t>& slot_block = scratch.slot_block;
+  block_slot.assign(
+      static_cast<std::size_t>(nbx) * static_cast<std::size_t>(nby) * static_cast<std::size_t>(nbz),
+      -1);
+  slot_block.clear();
+  // The slot of box block (bx, by, bz), taken on first use. Slots beyond the buffers' size are
+  // appended as zeros; used ones are zeroed again below, so every slot starts at zero.
+  const auto slot_of = [&](int bx, int by, int bz) -> std::size_t {
+    const auto b = static_cast<std::size_t>((bz * nby + by) * nbx + bx);
+    std::int32_t& s = block_slot[b];
+    if (s < 0) {
+      s = static_cast<std::int32_t>(slot_block.size());
+      slot_block.push_back(static_cast<std::int32_t>(b));
+      const std::size_t need = slot_block.size() * kVoxels;
+      if (slots.size() < need) {
+        slots.resize(need, 0.0f);
+        occupied.resize(need, 0);
+      }
+    }
+    return static_cast<std::size_t>(s) * kVoxels;
+  };
+  const auto local = [](int x, int y, int z) {
+    return static_cast<std::size_t>((z * kB + y) * kB + x);
+  };
+  const float inv = 1.0f / volume.config().voxel_m;
+  for (const Eigen::Vector3f& p : points) {
+    // Box voxel (i, j, k) >= 0; the box's margin keeps its 27 neighbours inside the box.
+    const int i = FloorToInt(p.x() * inv + 0.5f) - box.ox;
+    const int j = FloorToInt(p.y() * inv + 0.5f) - box.oy;
+    const int k = FloorToInt(p.z() * inv + 0.5f) - box.oz;
+    const int bx = i >> 3, by = j >> 3, bz = k >> 3;  // kBlockSide = 8
+    const int x = i & 7, y = j & 7, z = k & 7;
+    const std::size_t base = slot_of(bx, by, bz);
+    std::uint8_t& occ = occupied[base + local(x, y, z)];
+    if (occ != 0) continue;  // occupancy is 0/1: a voxel counts once
+    occ = 1;
+    if (x >= 1 && x < kB - 1 && y >= 1 && y < kB - 1 && z >= 1 && z < kB - 1) {
+      float* f = slots.data() + base;  // all 27 neighbours in this block
+      for (int dz = -1; dz <= 1; ++dz) {
+        for (int dy = -1; dy <= 1; ++dy) {
+          const float wyz = kBinomial[dy + 1] * kBinomial[dz + 1];
+          float* row = f + local(x, y + dy, z + dz);
+          row[-1] += 0.25f * wyz;
+          row[0] += 0.5f * wyz;
+          row[1] += 0.25f * wyz;
+        }
+      }
+      continue;
+    }
+    // On a block's face: the neighbours span up to 2 x 2 x 2 blocks. Per axis and offset d, the
+    // neighbour's block step (-1, 0, 1) and its coordinate in that block.
+    int step[3][3], at[3][3];
+    const int c[3] = {x, y, z};
+    for (int a = 0; a < 3; ++a) {
+      for (int d = -1; d <= 1; ++d) {
+        const int v = c[a] + d;
+        step[a][d + 1] = v < 0 ? -1 : (v >= kB ? 1 : 0);
+        at[a][d + 1] = v & 7;
+      }
+    }
+    std::size_t near[3][3][3];  // slot base by block step + 1 (only the steps that occur)
+    for (int sz = z == 0 ? -1 : 0; sz <= (z == kB - 1 ? 1 : 0); ++sz) {
+      for (int sy = y == 0 ? -1 : 0; sy <= (y == kB - 1 ? 1 : 0); ++sy) {
+        for (int sx = x == 0 ? -1 : 0; sx <= (x == kB - 1 ? 1 : 0); ++sx) {
+          near[sz + 1][sy + 1][sx + 1] = slot_of(bx + sx, by + sy, bz + sz);
+        }
+      }
+    }
+    for (int dz = 0; dz < 3; ++dz) {
+      for (int dy = 0; dy < 3; ++dy) {
+        const float wyz = kBinomial[dy] * kBinomial[dz];
+        for (int dx = 0; dx < 3; ++dx) {
+          const std::size_t s = near[step[2][dz] + 1][step[1][dy] + 1][step[0][dx] + 1];
+          slots[s + local(at[0][dx], at[1][dy], at[2][dz])] += kBinomial[dx] * wyz;
+        }
+      }
+    }
+  }
+  std::vector<BlockIndex> written;
+  written.reserve(slot_block.size());
+  for (std::size_t s = 0; s < slot_block.size(); ++s) {
+    const int b = slot_block[s];
+    const BlockIndex index{box.ox / kB + b % nbx, box.oy / kB + (b / nbx) % nby,
+                           box.oz / kB + b / (nbx * nby)};
+    TsdfBlock& block = volume.Allocate(index);
+    float* f = slots.data() + s * kVoxels;
+    for (std::size_t v = 0; v < kVoxels; ++v) {
+      block.voxels[v].tsdf = std::clamp(iso - f[v], -1.0f, 1.0f);
+      block.voxels[v].weight = 1.0f;
+    }
+    std::fill(f, f + kVoxels, 0.0f);
+    std::fill_n(occupied.data() + s * kVoxels, kVoxels, std::uint8_t{0});
+    written.push_back(index);
+  }
+  std::sort(written.begin(), written.end());
+  return written;
+}
+
 }  // namespace
 
 Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const Eigen::Vector3f> points,
@@ -166,14 +284,16 @@ Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const Eigen::Ve
   if (points.empty()) return std::vector<BlockIndex>{};
   const float voxel = volume.config().voxel_m;
   TELEMESH_ASSIGN_OR_RETURN(DenseBox box, BoxAround(points, voxel, config.smoothing_passes + 2));
+  if (config.smoothing_passes == 1)
+    return OccupancyOnePass(points, box, config.iso, volume, scratch);
   std::vector<float>& f = scratch.field;
   std::vector<float>& tmp = scratch.weight_or_dist;
   f.assign(box.size(), 0.0f);
   const float inv = 1.0f / voxel;
   for (const Eigen::Vector3f& p : points) {
-    const int i = static_cast<int>(std::floor(p.x() * inv + 0.5f)) - box.ox;
-    const int j = static_cast<int>(std::floor(p.y() * inv + 0.5f)) - box.oy;
-    const int k = static_cast<int>(std::floor(p.z() * inv + 0.5f)) - box.oz;
+    const int i = FloorToInt(p.x() * inv + 0.5f) - box.ox;
+    const int j = FloorToInt(p.y() * inv + 0.5f) - box.oy;
+    const int k = FloorToInt(p.z() * inv + 0.5f) - box.oz;
     f[box.Index(i, j, k)] = 1.0f;
   }
   if (config.smoothing_passes > 0) {

@@ -31,10 +31,17 @@ struct HoppeConfig {
                                 // beyond the sampled surface (Hoppe's rho + delta test)
 };
 
-// Dense staging buffers, reused between frames.
+// Staging buffers, reused between frames.
 struct PointVolumeScratch {
   std::vector<float> field;
   std::vector<float> weight_or_dist;  // occupancy: blur temp; hoppe: squared distance to nearest
+  // Occupancy with one blur pass: the blurred field only in the blocks it reaches. block_slot maps
+  // each block of the points' box to its slot (-1: none); slot s holds 8^3 voxels at
+  // slots[512 s], zero again after each call, and slot_block its block of the box.
+  std::vector<std::int32_t> block_slot;
+  std::vector<float> slots;
+  std::vector<std::uint8_t> occupied;
+  std::vector<std::int32_t> slot_block;
 };
 
 // The largest staging grid accepted (voxels); a box larger than this is refused with an error that
@@ -42,8 +49,11 @@ struct PointVolumeScratch {
 inline constexpr std::int64_t kMaxDenseVoxels = std::int64_t{1} << 27;
 
 // Clears `volume` and fills it with the occupancy field of `points` (world coordinates, voxel size
-// from the volume's config): tsdf = iso - blurred occupancy (negative inside), weight 1 wherever
-// the field is non-zero; the blur runs on `pool`. Returns the blocks written.
+// from the volume's config): tsdf = iso - blurred occupancy (negative inside), weight 1 in every
+// block where the field is non-zero; the blur runs on `pool`. With one pass (the default) each
+// occupied voxel adds the [1 2 1]^3 / 64 kernel to its 27 neighbours in block-sparse staging, the
+// same values the dense separable blur gives (sums of powers of two: exact in float), without a
+// dense grid of the points' box. Returns the blocks written, sorted.
 Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const Eigen::Vector3f> points,
                                                        const OccupancyConfig& config,
                                                        TsdfVolume& volume,

@@ -69,21 +69,68 @@ CapturePipeline::CapturePipeline(const Rig& rig, const CaptureConfig& config)
   }
 }
 
-void CapturePipeline::CleanDepth(const RGBDFrame& f, Sensor& s, const Parallel& pool,
-                                 CaptureResult& out) {
-  if (!s.map.src_x.empty()) {
-    // Nearest-neighbour resampling keeps depth edges sharp (no blend of foreground and background).
-    RemapNearest(f.depth.raw.view(), s.map, s.undistorted.raw);
-  } else {
-    s.undistorted.raw = f.depth.raw;  // into a reused buffer: the filters below edit it
+preprocess::PixelBox CapturePipeline::ForegroundBox(const RGBDFrame& f, const Sensor& s,
+                                                    const DepthImage& depth,
+                                                    preprocess::RawRange gate) const {
+  const preprocess::PixelBox whole{0, 0, depth.width(), depth.height()};
+  const SegmentationConfig& c = config_.segmentation;
+  // Only the frame's mask and z_max may select the pixels, and only a method that reads nothing
+  // else: tsdf carves free space along the masked-out pixels, and the background model, the floor
+  // fit and the components read the whole image.
+  if (config_.method == SurfaceMethod::kTsdf || c.remove_floor || c.components ||
+      (c.background && s.background.frames() > 0)) {
+    return whole;
   }
-  s.undistorted.units_per_m = f.depth.units_per_m;
+  if (c.use_masks && !f.mask.empty()) {
+    // A distorted camera's mask is resampled later (Segment); its box is not this one.
+    if (!s.map.src_x.empty() || f.mask.width() != depth.width() ||
+        f.mask.height() != depth.height()) {
+      return whole;
+    }
+    return preprocess::NonZeroBox(f.mask);
+  }
+  if (c.z_max_m > 0) {
+    // Segment keeps d < z_max (ThresholdMask).
+    const auto z_max = static_cast<std::uint32_t>(c.z_max_m * depth.units_per_m);
+    if (z_max <= gate.lo) return {};
+    gate.hi = static_cast<std::uint16_t>(std::min<std::uint32_t>(gate.hi, z_max - 1));
+    return preprocess::DepthRangeBox(depth, gate);
+  }
+  return whole;
+}
+
+void CapturePipeline::CleanDepth(const RGBDFrame& f, Sensor& s, const Parallel& pool,
+                                 CaptureResult& out, bool foreground_only) {
   const DepthCleanupConfig& c = config_.depth;
   const SensorCalibration& cal = rig_.sensors[f.sensor_id];
   const float lo = std::max(c.min_depth_m, static_cast<float>(cal.min_depth_m));
   const float hi = cal.max_depth_m > 0 && c.max_depth_m > 0
                        ? std::min(c.max_depth_m, static_cast<float>(cal.max_depth_m))
                        : std::max(c.max_depth_m, static_cast<float>(cal.max_depth_m));
+  const DepthImage* in = &f.depth;
+  if (!s.map.src_x.empty()) {
+    // Nearest-neighbour resampling keeps depth edges sharp (no blend of foreground and background).
+    RemapNearest(f.depth.raw.view(), s.map, s.undistorted.raw);
+    s.undistorted.units_per_m = f.depth.units_per_m;
+    in = &s.undistorted;
+  }
+  s.roi = {0, 0, f.depth.width(), f.depth.height()};
+  if (!c.temporal_median && !c.fill_holes && !c.bilateral) {
+    // The default clean-up (gate, flying pixels) in one pass from the frame into the sensor's
+    // buffer, and only over the foreground's box when nothing else is read: on the ZED Mini desk
+    // frame the box is a third of the image.
+    if (foreground_only && c.foreground_box) {
+      s.roi = ForegroundBox(f, s, *in, preprocess::GateRange(in->units_per_m, lo, hi));
+    }
+    out.flying_pixels_removed += preprocess::GateAndRemoveFlyingPixels(
+        *in, lo, hi, c.remove_flying_pixels ? &c.flying : nullptr, s.roi, s.undistorted, s.scratch,
+        pool);
+    return;
+  }
+  if (in == &f.depth) {
+    s.undistorted.raw = f.depth.raw;  // into a reused buffer: the filters below edit it
+    s.undistorted.units_per_m = f.depth.units_per_m;
+  }
   preprocess::GateDepth(s.undistorted, lo, hi);
   if (c.temporal_median) s.median.Apply(s.undistorted);
   if (c.fill_holes) preprocess::FillHoles(s.undistorted, c.holes, s.scratch, pool);
@@ -217,17 +264,20 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
     return (d[x] != 0) & (m == nullptr || m[x] != 0);
   };
   const auto mask_row = [&](int y) { return mask ? mask->Row(y).data() : nullptr; };
+  // Depth is 0 outside the box CleanDepth cleaned: only its pixels can give points.
+  const int x0 = std::max(s.roi.x0, 0), x1 = std::min(s.roi.x1, w);
+  const int y0 = std::max(s.roi.y0, 0), y1 = std::min(s.roi.y1, h);
   row_count_.assign(static_cast<std::size_t>(h) + 1, 0);
-  pool.For(0, h, 16, [&](std::int64_t y0, std::int64_t y1) {
+  pool.For(y0, std::max(y0, y1), 16, [&](std::int64_t ya, std::int64_t yb) {
     Eigen::Vector3f p, n;
-    for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+    for (auto y = static_cast<int>(ya); y < static_cast<int>(yb); ++y) {
       std::uint32_t count = 0;
       if (normals) {
-        for (int x = 0; x < w; ++x) count += sample(x, y, p, n) ? 1 : 0;
+        for (int x = x0; x < x1; ++x) count += sample(x, y, p, n) ? 1 : 0;
       } else {
         const std::uint16_t* d = depth.raw.Row(y).data();
         const std::uint8_t* m = mask_row(y);
-        for (int x = 0; x < w; ++x) count += keep(d, m, x) ? 1 : 0;
+        for (int x = x0; x < x1; ++x) count += keep(d, m, x) ? 1 : 0;
       }
       row_count_[static_cast<std::size_t>(y) + 1] = count;
     }
@@ -237,12 +287,12 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
   points_.resize(base + row_count_.back());
   const bool with_normals = normals || view_rays;
   if (with_normals) normals_.resize(points_.size());
-  pool.For(0, h, 16, [&](std::int64_t y0, std::int64_t y1) {
+  pool.For(y0, std::max(y0, y1), 16, [&](std::int64_t ya, std::int64_t yb) {
     Eigen::Vector3f p, n;
-    for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+    for (auto y = static_cast<int>(ya); y < static_cast<int>(yb); ++y) {
       std::size_t at = base + row_count_[static_cast<std::size_t>(y)];
       if (normals) {
-        for (int x = 0; x < w; ++x) {
+        for (int x = x0; x < x1; ++x) {
           if (!sample(x, y, p, n)) continue;
           points_[at] = R * p + t;
           normals_[at] = R * n;
@@ -252,7 +302,7 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
       }
       const std::uint16_t* d = depth.raw.Row(y).data();
       const std::uint8_t* m = mask_row(y);
-      for (int x = 0; x < w; ++x) {
+      for (int x = x0; x < x1; ++x) {
         if (!keep(d, m, x)) continue;
         const Eigen::Vector3f pc = point(x, y, d[x]);
         const Eigen::Vector3f pw = R * pc;
@@ -315,7 +365,7 @@ Status CapturePipeline::LearnBackground(const FrameSet& set) {
   for (const RGBDFrame& f : set.frames) {
     if (f.sensor_id >= sensors_.size() || f.depth.raw.empty()) continue;
     Sensor& s = sensors_[f.sensor_id];
-    CleanDepth(f, s, serial, ignored);
+    CleanDepth(f, s, serial, ignored, false);  // the model learns the whole image
     TELEMESH_RETURN_IF_ERROR(s.background.Learn(s.undistorted));
   }
   return {};
@@ -383,7 +433,7 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
     const Transform3d T_world_cam = T_world_rig * cal.T_rig_depth;
 
     auto t0 = Clock::now();
-    CleanDepth(f, s, pool, out);
+    CleanDepth(f, s, pool, out, true);
     auto t1 = Clock::now();
     bool empty = false;
     const MaskImage* mask = Segment(f, f.sensor_id, T_world_cam, out, empty);

@@ -54,6 +54,10 @@ struct DepthCleanupConfig {
   preprocess::BilateralConfig bilateral_config;
   bool remove_flying_pixels = true;
   preprocess::FlyingPixelConfig flying;
+  // Clean only the box of the foreground when only the frame's mask or z_max selects it and the
+  // method reads nothing else (occupancy, hoppe, organized); depth outside the box is then 0. The
+  // mesh is the same either way (tests/pipeline/capture_test.cpp); false cleans the whole image.
+  bool foreground_box = true;
 };
 
 struct SegmentationConfig {
@@ -188,9 +192,17 @@ class CapturePipeline {
     preprocess::TemporalMedian median;
     preprocess::BackgroundModel background;
     BodyIndexImage body;
+    // The pixels CleanDepth cleaned (the foreground's box or the whole image); depth is 0 outside.
+    preprocess::PixelBox roi;
   };
-  // Undistorts and cleans frame f's depth into its sensor's buffer.
-  void CleanDepth(const RGBDFrame& f, Sensor& s, const Parallel& pool, CaptureResult& out);
+  // The box of the pixels the segmentation can keep when only the frame's mask or z_max selects
+  // them and the method reads nothing else; the whole image otherwise. `gate`: CleanDepth's range.
+  preprocess::PixelBox ForegroundBox(const RGBDFrame& f, const Sensor& s, const DepthImage& depth,
+                                     preprocess::RawRange gate) const;
+  // Undistorts and cleans frame f's depth into its sensor's buffer; with foreground_only, only
+  // inside ForegroundBox (zero outside).
+  void CleanDepth(const RGBDFrame& f, Sensor& s, const Parallel& pool, CaptureResult& out,
+                  bool foreground_only);
   // The mask to use (nullptr = every pixel); empty = true when it keeps no valid depth.
   const MaskImage* Segment(const RGBDFrame& f, std::size_t sensor, const Transform3d& T_world_cam,
                            CaptureResult& out, bool& empty);

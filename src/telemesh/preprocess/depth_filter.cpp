@@ -206,78 +206,90 @@ void TemporalMedian::Apply(DepthImage& depth) {
   oldest_ = 1 - oldest_;
 }
 
-std::int64_t RemoveFlyingPixels(DepthImage& depth, const FlyingPixelConfig& config,
-                                Image<std::uint16_t>& scratch, const Parallel& pool) {
-  const int w = depth.width(), h = depth.height();
-  scratch = depth.raw;  // the test reads the unfiltered image, so removal does not cascade
-  // |n - d| is an integer, so |n - d| > max(min_jump, rel * d) exactly when it exceeds the
-  // floor of that limit: the test runs in integers.
-  const auto min_jump =
-      static_cast<std::int32_t>(std::floor(std::max(0.0f, config.min_jump_m * depth.units_per_m)));
-  const float rel = std::max(0.0f, config.relative_jump);
+namespace {
+
+// The flying-pixel test's limits in raw units.
+struct FlyLimits {
+  std::int32_t min_jump = 0;
+  float rel = 0;
   // The interior's 16-bit form: rel in 1/65536 steps, so its limit may be one unit below the
   // float one (0.03 of 2000 mm: 59 instead of 60).
-  const auto min_jump16 = static_cast<std::uint16_t>(std::min(min_jump, std::int32_t{65535}));
-  const auto rel_q16 = static_cast<std::uint32_t>(std::lround(std::min(rel, 0.99998f) * 65536.0f));
+  std::uint16_t min_jump16 = 0;
+  std::uint32_t rel_q16 = 0;
+};
+
+FlyLimits MakeFlyLimits(const FlyingPixelConfig& config, float units_per_m) {
+  FlyLimits l;
+  // |n - d| is an integer, so |n - d| > max(min_jump, rel * d) exactly when it exceeds the
+  // floor of that limit: the test runs in integers.
+  l.min_jump =
+      static_cast<std::int32_t>(std::floor(std::max(0.0f, config.min_jump_m * units_per_m)));
+  l.rel = std::max(0.0f, config.relative_jump);
+  l.min_jump16 = static_cast<std::uint16_t>(std::min(l.min_jump, std::int32_t{65535}));
+  l.rel_q16 = static_cast<std::uint32_t>(std::lround(std::min(l.rel, 0.99998f) * 65536.0f));
+  return l;
+}
+
+// The flying-pixel test of every pixel of `box` in a w x h image, reading `src`: the image's
+// pixels over the box grown by one (clipped to the image), src(0, 0) being image pixel (ox, oy).
+// Writes each pixel of the box (0 if it flies, else its depth) to `out` and returns how many flew.
+std::int64_t FlyBox(const Image<std::uint16_t>& src, int ox, int oy, int w, int h,
+                    const PixelBox& box, const FlyLimits& lim, Image<std::uint16_t>& out,
+                    const Parallel& pool) {
   return pool.Reduce(
-      0, h, 16, std::int64_t{0},
+      box.y0, box.y1, 16, std::int64_t{0},
       [&](std::int64_t y0, std::int64_t y1, std::int64_t removed) {
         for (int y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
           // Rows above and below; at the image border the missing row reads as holes (0), and a
-          // missing neighbour does not make an edge: holes are common inside surfaces.
-          const std::uint16_t* up = y > 0 ? scratch.Row(y - 1).data() : nullptr;
-          const std::uint16_t* row = scratch.Row(y).data();
-          const std::uint16_t* down = y + 1 < h ? scratch.Row(y + 1).data() : nullptr;
-          std::uint16_t* out = depth.raw.Row(y).data();
+          // missing neighbour does not make an edge: holes are common inside surfaces. Index i of
+          // a row is image column ox + i.
+          const std::uint16_t* up = y > 0 ? src.Row(y - 1 - oy).data() : nullptr;
+          const std::uint16_t* row = src.Row(y - oy).data();
+          const std::uint16_t* down = y + 1 < h ? src.Row(y + 1 - oy).data() : nullptr;
+          std::uint16_t* dst = out.Row(y).data() + ox;
           const auto limit_of = [&](std::int32_t d) {
-            return std::max(min_jump, static_cast<std::int32_t>(static_cast<float>(d) * rel));
+            return std::max(lim.min_jump,
+                            static_cast<std::int32_t>(static_cast<float>(d) * lim.rel));
           };
           const auto far = [](std::int32_t n, std::int32_t d, std::int32_t limit) -> bool {
             return (n != 0) & (std::abs(n - d) > limit);
           };
           // Border pixels (first and last column, first and last row): bounds-checked.
-          const auto at = [&](const std::uint16_t* r, int xx) -> std::int32_t {
-            return r == nullptr || xx < 0 || xx >= w ? 0 : r[xx];
+          const auto at = [&](const std::uint16_t* r, int i) -> std::int32_t {
+            return r == nullptr || ox + i < 0 || ox + i >= w ? 0 : r[i];
           };
-          const auto test_checked = [&](int x) -> bool {
-            const std::int32_t d = row[x];
-            if (d == 0) return false;
+          const auto checked = [&](int i) {
+            const std::int32_t d = row[i];
             const std::int32_t l = limit_of(d);
-            return (far(at(row, x - 1), d, l) & far(at(row, x + 1), d, l)) |
-                   (far(at(up, x), d, l) & far(at(down, x), d, l)) |
-                   (far(at(up, x - 1), d, l) & far(at(down, x + 1), d, l)) |
-                   (far(at(up, x + 1), d, l) & far(at(down, x - 1), d, l));
+            const bool fly = d != 0 && ((far(at(row, i - 1), d, l) & far(at(row, i + 1), d, l)) |
+                                        (far(at(up, i), d, l) & far(at(down, i), d, l)) |
+                                        (far(at(up, i - 1), d, l) & far(at(down, i + 1), d, l)) |
+                                        (far(at(up, i + 1), d, l) & far(at(down, i - 1), d, l)));
+            dst[i] = fly ? std::uint16_t{0} : row[i];
+            removed += fly;
           };
+          int i0 = box.x0 - ox, i1 = box.x1 - ox;
           if (up == nullptr || down == nullptr || w < 3) {
-            for (int x = 0; x < w; ++x) {
-              if (test_checked(x)) {
-                out[x] = 0;
-                ++removed;
-              }
-            }
+            for (int i = i0; i < i1; ++i) checked(i);
             continue;
           }
-          for (int x : {0, w - 1}) {
-            if (test_checked(x)) {
-              out[x] = 0;
-              ++removed;
-            }
-          }
+          if (box.x0 == 0) checked(i0++);
+          if (box.x1 == w && i1 > i0) checked(--i1);
           // Interior: branch-free 16-bit arithmetic, so the compiler vectorizes it 8 pixels wide.
           std::int64_t row_removed = 0;
-          for (int x = 1; x < w - 1; ++x) {
-            const std::uint16_t d = row[x];
-            const auto scaled = static_cast<std::uint16_t>((std::uint32_t{d} * rel_q16) >> 16);
-            const std::uint16_t l = std::max(min_jump16, scaled);
+          for (int i = i0; i < i1; ++i) {
+            const std::uint16_t d = row[i];
+            const auto scaled = static_cast<std::uint16_t>((std::uint32_t{d} * lim.rel_q16) >> 16);
+            const std::uint16_t l = std::max(lim.min_jump16, scaled);
             const auto far16 = [d, l](std::uint16_t n) -> bool {
               const auto diff = static_cast<std::uint16_t>(n > d ? n - d : d - n);
               return (n != 0) & (diff > l);
             };
             const bool fly =
                 (d != 0) &
-                ((far16(row[x - 1]) & far16(row[x + 1])) | (far16(up[x]) & far16(down[x])) |
-                 (far16(up[x - 1]) & far16(down[x + 1])) | (far16(up[x + 1]) & far16(down[x - 1])));
-            out[x] = fly ? std::uint16_t{0} : d;
+                ((far16(row[i - 1]) & far16(row[i + 1])) | (far16(up[i]) & far16(down[i])) |
+                 (far16(up[i - 1]) & far16(down[i + 1])) | (far16(up[i + 1]) & far16(down[i - 1])));
+            dst[i] = fly ? std::uint16_t{0} : d;
             row_removed += fly;
           }
           removed += row_removed;
@@ -285,6 +297,140 @@ std::int64_t RemoveFlyingPixels(DepthImage& depth, const FlyingPixelConfig& conf
         return removed;
       },
       [](std::int64_t a, std::int64_t b) { return a + b; });
+}
+
+PixelBox Clip(const PixelBox& b, int w, int h) {
+  PixelBox c{std::max(b.x0, 0), std::max(b.y0, 0), std::min(b.x1, w), std::min(b.y1, h)};
+  if (c.empty()) c = {};
+  return c;
+}
+
+}  // namespace
+
+std::int64_t RemoveFlyingPixels(DepthImage& depth, const FlyingPixelConfig& config,
+                                Image<std::uint16_t>& scratch, const Parallel& pool) {
+  const int w = depth.width(), h = depth.height();
+  scratch = depth.raw;  // the test reads the unfiltered image, so removal does not cascade
+  return FlyBox(scratch, 0, 0, w, h, {0, 0, w, h}, MakeFlyLimits(config, depth.units_per_m),
+                depth.raw, pool);
+}
+
+RawRange GateRange(float units_per_m, float min_m, float max_m) {
+  // As GateDepth: keep lo <= d <= hi (d != 0).
+  const float lo = std::max(1.0f, std::floor(std::max(0.0f, min_m * units_per_m)));
+  const float hi = max_m > 0 ? std::floor(max_m * units_per_m) : 65535.0f;
+  if (lo > 65535.0f || hi < lo) return {0xFFFF, 0};  // keeps nothing
+  return {static_cast<std::uint16_t>(lo), static_cast<std::uint16_t>(std::min(hi, 65535.0f))};
+}
+
+namespace {
+
+// The box of the pixels where keep(pixel) holds. any(r, n) tells whether it holds for one of n
+// pixels with a branch-free OR (vectorized); only the columns outside the box so far are searched,
+// and only when `any` finds a hit there.
+template <typename T, typename Any, typename Keep>
+PixelBox BoxOf(const Image<T>& image, Any any, Keep keep) {
+  const int w = image.width(), h = image.height();
+  PixelBox b{w, h, 0, 0};
+  for (int y = 0; y < h; ++y) {
+    const T* r = image.Row(y).data();
+    if (!any(r, w)) continue;
+    b.y0 = std::min(b.y0, y);
+    b.y1 = y + 1;
+    if (b.x0 > 0 && any(r, b.x0)) {
+      for (int x = 0; x < b.x0; ++x) {
+        if (keep(r[x])) {
+          b.x0 = x;
+          break;
+        }
+      }
+    }
+    if (b.x1 < w && any(r + b.x1, w - b.x1)) {
+      for (int x = w - 1; x >= b.x1; --x) {
+        if (keep(r[x])) {
+          b.x1 = x + 1;
+          break;
+        }
+      }
+    }
+  }
+  return b.empty() ? PixelBox{} : b;
+}
+
+}  // namespace
+
+PixelBox NonZeroBox(const MaskImage& mask) {
+  return BoxOf(
+      mask,
+      [](const std::uint8_t* r, int w) {
+        std::uint8_t any = 0;
+        for (int x = 0; x < w; ++x) any |= r[x];
+        return any != 0;
+      },
+      [](std::uint8_t m) { return m != 0; });
+}
+
+PixelBox DepthRangeBox(const DepthImage& depth, RawRange range) {
+  const std::uint16_t lo = std::max<std::uint16_t>(range.lo, 1), hi = range.hi;
+  // d - lo <= hi - lo in unsigned 16-bit arithmetic is lo <= d <= hi in one compare.
+  const auto span = static_cast<std::uint16_t>(hi - lo);
+  const auto keep = [lo, span](std::uint16_t d) {
+    return static_cast<std::uint16_t>(d - lo) <= span;
+  };
+  if (hi < lo) return {};
+  return BoxOf(
+      depth.raw,
+      [keep](const std::uint16_t* r, int w) {
+        std::uint16_t any = 0;
+        for (int x = 0; x < w; ++x) any |= static_cast<std::uint16_t>(keep(r[x]));
+        return any != 0;
+      },
+      keep);
+}
+
+std::int64_t GateAndRemoveFlyingPixels(const DepthImage& in, float min_m, float max_m,
+                                       const FlyingPixelConfig* flying, PixelBox box,
+                                       DepthImage& out, Image<std::uint16_t>& scratch,
+                                       const Parallel& pool) {
+  const int w = in.width(), h = in.height();
+  const float units = in.units_per_m;
+  box = Clip(box, w, h);
+  // The gated pixels the test reads: the box grown by one, clipped (only the box without the test).
+  const int grow = flying != nullptr ? 1 : 0;
+  const PixelBox g = box.empty()
+                         ? PixelBox{}
+                         : Clip({box.x0 - grow, box.y0 - grow, box.x1 + grow, box.y1 + grow}, w, h);
+  const RawRange keep = GateRange(units, min_m, max_m);
+  scratch.Resize(g.x1 - g.x0, g.y1 - g.y0);
+  pool.For(g.y0, g.y1, 16, [&](std::int64_t y0, std::int64_t y1) {
+    for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+      const std::uint16_t* src = in.raw.Row(y).data() + g.x0;
+      std::uint16_t* dst = scratch.Row(y - g.y0).data();
+      for (int i = 0; i < g.x1 - g.x0; ++i) {
+        const std::uint16_t d = src[i];
+        dst[i] = (d >= keep.lo) & (d <= keep.hi) ? d : std::uint16_t{0};
+      }
+    }
+  });
+  // `in` is read for the last time above, so `out` may be `in`.
+  if (&out != &in) out.raw.Resize(w, h);
+  out.units_per_m = units;
+  pool.For(0, h, 32, [&](std::int64_t y0, std::int64_t y1) {
+    for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+      std::uint16_t* r = out.raw.Row(y).data();
+      if (y < box.y0 || y >= box.y1) {
+        std::fill(r, r + w, std::uint16_t{0});
+        continue;
+      }
+      std::fill(r, r + box.x0, std::uint16_t{0});
+      std::fill(r + box.x1, r + w, std::uint16_t{0});
+      if (flying == nullptr) {
+        std::copy_n(scratch.Row(y - g.y0).data() + (box.x0 - g.x0), box.x1 - box.x0, r + box.x0);
+      }
+    }
+  });
+  if (flying == nullptr || box.empty()) return 0;
+  return FlyBox(scratch, g.x0, g.y0, w, h, box, MakeFlyLimits(*flying, units), out.raw, pool);
 }
 
 }  // namespace telemesh::preprocess

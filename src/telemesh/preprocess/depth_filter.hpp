@@ -33,6 +33,35 @@ std::int64_t RemoveFlyingPixels(DepthImage& depth, const FlyingPixelConfig& conf
 // many.
 std::int64_t GateDepth(DepthImage& depth, float min_m, float max_m);
 
+// A rectangle of pixels, [x0, x1) x [y0, y1).
+struct PixelBox {
+  int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  bool empty() const { return x1 <= x0 || y1 <= y0; }
+  std::int64_t area() const { return empty() ? 0 : std::int64_t{x1 - x0} * std::int64_t{y1 - y0}; }
+};
+
+// The raw depth range [lo, hi] that GateDepth(depth, min_m, max_m) keeps (lo >= 1).
+struct RawRange {
+  std::uint16_t lo = 1, hi = 0xFFFF;
+};
+RawRange GateRange(float units_per_m, float min_m, float max_m);
+
+// The bounding box of the mask's non-zero pixels, or of the pixels whose raw depth lies in
+// `range`; an empty box when there are none.
+PixelBox NonZeroBox(const MaskImage& mask);
+PixelBox DepthRangeBox(const DepthImage& depth, RawRange range);
+
+// GateDepth and then RemoveFlyingPixels (`flying` == nullptr: the gate alone) in one pass from
+// `in` into `out`, only inside `box` (clipped to the image): `out` is 0 outside it. Inside the box
+// `out` is bit for bit what the two steps give on the whole image: neighbours just outside the box
+// are read from `in`. So a caller that uses only the pixels of a foreground (a mask, a z_max gate)
+// cleans just that foreground's box, with no copy of the whole image. `in` and `out` may be the
+// same image. Returns the flying pixels removed (in the box).
+std::int64_t GateAndRemoveFlyingPixels(const DepthImage& in, float min_m, float max_m,
+                                       const FlyingPixelConfig* flying, PixelBox box,
+                                       DepthImage& out, Image<std::uint16_t>& scratch,
+                                       const Parallel& pool);
+
 struct HoleFillConfig {
   int radius = 2;         // window (2 r + 1)^2 around each hole pixel
   int min_valid = 4;      // m of eq. 1: fill only when at least this many neighbours are valid
