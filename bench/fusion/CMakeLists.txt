@@ -1,1 +1,2 @@
-telemesh_add_bench(bench_fusion SOURCES tsdf_bench.cpp LIBS telemesh::fusion telemesh::meshing)
+telemesh_add_bench(bench_fusion SOURCES tsdf_bench.cpp occupancy_bench.cpp LIBS telemesh::fusion telemesh::meshing
+                   telemesh::preprocess telemesh::sim)

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include <fmt/format.h>
@@ -200,55 +201,86 @@ Expected<std::vector<BlockIndex>> OccupancyOnePass(std::span<const Eigen::Vector
     return static_cast<std::size_t>((z * kB + y) * kB + x);
   };
   const float inv = 1.0f / volume.config().voxel_m;
-  for (const Eigen::Vector3f& p : points) {
+  // Pass 1: mark the occupied voxels (0/1: a voxel counts once however many points it holds).
+  // Branch-free per point but for a block's first point, which the row order makes rare.
+  // Locals only in this loop: a byte store may alias anything, so values reached through
+  // references would be reloaded after every store.
+  std::uint8_t* occ = occupied.data();
+  const std::int32_t* slot_of_block = block_slot.data();
+  const Eigen::Vector3f* pts = points.data();
+  const std::size_t num_points = points.size();
+  const int ox = box.ox, oy = box.oy, oz = box.oz;
+  for (std::size_t n = 0; n < num_points; ++n) {
     // Box voxel (i, j, k) >= 0; the box's margin keeps its 27 neighbours inside the box.
-    const int i = FloorToInt(p.x() * inv + 0.5f) - box.ox;
-    const int j = FloorToInt(p.y() * inv + 0.5f) - box.oy;
-    const int k = FloorToInt(p.z() * inv + 0.5f) - box.oz;
-    const int bx = i >> 3, by = j >> 3, bz = k >> 3;  // kBlockSide = 8
-    const int x = i & 7, y = j & 7, z = k & 7;
-    const std::size_t base = slot_of(bx, by, bz);
-    std::uint8_t& occ = occupied[base + local(x, y, z)];
-    if (occ != 0) continue;  // occupancy is 0/1: a voxel counts once
-    occ = 1;
-    if (x >= 1 && x < kB - 1 && y >= 1 && y < kB - 1 && z >= 1 && z < kB - 1) {
-      float* f = slots.data() + base;  // all 27 neighbours in this block
-      for (int dz = -1; dz <= 1; ++dz) {
-        for (int dy = -1; dy <= 1; ++dy) {
-          const float wyz = kBinomial[dy + 1] * kBinomial[dz + 1];
-          float* row = f + local(x, y + dy, z + dz);
-          row[-1] += 0.25f * wyz;
-          row[0] += 0.5f * wyz;
-          row[1] += 0.25f * wyz;
+    const float px = pts[n].x(), py = pts[n].y(), pz = pts[n].z();
+    const int i = FloorToInt(px * inv + 0.5f) - ox;
+    const int j = FloorToInt(py * inv + 0.5f) - oy;
+    const int k = FloorToInt(pz * inv + 0.5f) - oz;
+    const int bx = i >> 3, by = j >> 3, bz = k >> 3;  // kB = 8
+    std::int32_t slot = slot_of_block[(bz * nby + by) * nbx + bx];
+    if (slot < 0) {
+      slot = static_cast<std::int32_t>(slot_of(bx, by, bz) / kVoxels);
+      occ = occupied.data();  // the buffers may have grown
+    }
+    occ[static_cast<std::size_t>(slot) * kVoxels + local(i & 7, j & 7, k & 7)] = 1;
+  }
+  // Pass 2: each occupied voxel adds the kernel to its 27 neighbours, block by block. Slots the
+  // scatter opens have no occupied voxel, so only the first `marked` slots are read.
+  const std::size_t marked = slot_block.size();
+  for (std::size_t slot = 0; slot < marked; ++slot) {
+    const int b = slot_block[slot];
+    const int bx = b % nbx, by = (b / nbx) % nby, bz = b / (nbx * nby);
+    const std::size_t base = slot * kVoxels;
+    for (int v = 0; v < kB * kB * kB; ++v) {
+      if ((v & 7) == 0) {
+        std::uint64_t row8;  // a voxel row of 8 flags at once: most rows are empty
+        std::memcpy(&row8, occupied.data() + base + static_cast<std::size_t>(v), sizeof(row8));
+        if (row8 == 0) {
+          v += 7;
+          continue;
         }
       }
-      continue;
-    }
-    // On a block's face: the neighbours span up to 2 x 2 x 2 blocks. Per axis and offset d, the
-    // neighbour's block step (-1, 0, 1) and its coordinate in that block.
-    int step[3][3], at[3][3];
-    const int c[3] = {x, y, z};
-    for (int a = 0; a < 3; ++a) {
-      for (int d = -1; d <= 1; ++d) {
-        const int v = c[a] + d;
-        step[a][d + 1] = v < 0 ? -1 : (v >= kB ? 1 : 0);
-        at[a][d + 1] = v & 7;
+      if (occupied[base + static_cast<std::size_t>(v)] == 0) continue;
+      const int x = v & 7, y = (v >> 3) & 7, z = v >> 6;
+      if (x >= 1 && x < kB - 1 && y >= 1 && y < kB - 1 && z >= 1 && z < kB - 1) {
+        float* f = slots.data() + base;  // all 27 neighbours in this block
+        for (int dz = -1; dz <= 1; ++dz) {
+          for (int dy = -1; dy <= 1; ++dy) {
+            const float wyz = kBinomial[dy + 1] * kBinomial[dz + 1];
+            float* row = f + local(x, y + dy, z + dz);
+            row[-1] += 0.25f * wyz;
+            row[0] += 0.5f * wyz;
+            row[1] += 0.25f * wyz;
+          }
+        }
+        continue;
       }
-    }
-    std::size_t near[3][3][3];  // slot base by block step + 1 (only the steps that occur)
-    for (int sz = z == 0 ? -1 : 0; sz <= (z == kB - 1 ? 1 : 0); ++sz) {
-      for (int sy = y == 0 ? -1 : 0; sy <= (y == kB - 1 ? 1 : 0); ++sy) {
-        for (int sx = x == 0 ? -1 : 0; sx <= (x == kB - 1 ? 1 : 0); ++sx) {
-          near[sz + 1][sy + 1][sx + 1] = slot_of(bx + sx, by + sy, bz + sz);
+      // On a block's face: the neighbours span up to 2 x 2 x 2 blocks. Per axis and offset d,
+      // the neighbour's block step (-1, 0, 1) and its coordinate in that block.
+      int step[3][3], at[3][3];
+      const int c[3] = {x, y, z};
+      for (int a = 0; a < 3; ++a) {
+        for (int d = -1; d <= 1; ++d) {
+          const int w = c[a] + d;
+          step[a][d + 1] = w < 0 ? -1 : (w >= kB ? 1 : 0);
+          at[a][d + 1] = w & 7;
         }
       }
-    }
-    for (int dz = 0; dz < 3; ++dz) {
-      for (int dy = 0; dy < 3; ++dy) {
-        const float wyz = kBinomial[dy] * kBinomial[dz];
-        for (int dx = 0; dx < 3; ++dx) {
-          const std::size_t s = near[step[2][dz] + 1][step[1][dy] + 1][step[0][dx] + 1];
-          slots[s + local(at[0][dx], at[1][dy], at[2][dz])] += kBinomial[dx] * wyz;
+      std::size_t near[3][3][3];  // slot base by block step + 1 (only the steps that occur)
+      for (int sz = z == 0 ? -1 : 0; sz <= (z == kB - 1 ? 1 : 0); ++sz) {
+        for (int sy = y == 0 ? -1 : 0; sy <= (y == kB - 1 ? 1 : 0); ++sy) {
+          for (int sx = x == 0 ? -1 : 0; sx <= (x == kB - 1 ? 1 : 0); ++sx) {
+            near[sz + 1][sy + 1][sx + 1] = slot_of(bx + sx, by + sy, bz + sz);
+          }
+        }
+      }
+      for (int dz = 0; dz < 3; ++dz) {
+        for (int dy = 0; dy < 3; ++dy) {
+          const float wyz = kBinomial[dy] * kBinomial[dz];
+          for (int dx = 0; dx < 3; ++dx) {
+            const std::size_t t = near[step[2][dz] + 1][step[1][dy] + 1][step[0][dx] + 1];
+            slots[t + local(at[0][dx], at[1][dy], at[2][dz])] += kBinomial[dx] * wyz;
+          }
         }
       }
     }

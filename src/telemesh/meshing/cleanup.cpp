@@ -117,8 +117,11 @@ ComponentStats RemoveSmallComponents(TriangleMesh& mesh, std::size_t min_triangl
     Unite(s.parent, t[0], t[1]);
     Unite(s.parent, t[1], t[2]);
   }
+  // Unite keeps parent[v] <= v, so one pass in vertex order leaves every vertex pointing at its
+  // root (its parent's entry is final by then): no root search per triangle below.
+  for (std::size_t v = 0; v < n; ++v) s.parent[v] = s.parent[s.parent[v]];
   s.count.assign(n, 0);
-  for (const Triangle& t : mesh.triangles) ++s.count[FindRoot(s.parent, t[0])];
+  for (const Triangle& t : mesh.triangles) ++s.count[s.parent[t[0]]];
   for (std::size_t v = 0; v < n; ++v) {
     if (s.parent[v] == v && s.count[v] > 0) {
       ++stats.components;
@@ -128,7 +131,7 @@ ComponentStats RemoveSmallComponents(TriangleMesh& mesh, std::size_t min_triangl
   if (stats.removed_components == 0) return stats;
   std::size_t write = 0;
   for (const Triangle& t : mesh.triangles) {
-    if (s.count[FindRoot(s.parent, t[0])] >= min_triangles) mesh.triangles[write++] = t;
+    if (s.count[s.parent[t[0]]] >= min_triangles) mesh.triangles[write++] = t;
   }
   stats.removed_triangles = mesh.triangles.size() - write;
   mesh.triangles.resize(write);
