@@ -230,8 +230,19 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
   const bool normals = hoppe && config_.hoppe_normals == HoppeNormals::kGrid;
   const bool view_rays = hoppe && config_.hoppe_normals == HoppeNormals::kKnnSensor;
   const PinholeF kf = PinholeF::From(k);
-  const auto point = [&](int x, int y, std::uint16_t d) {
-    return kf.Unproject(static_cast<float>(x), static_cast<float>(y), static_cast<float>(d) * to_m);
+  // PinholeF::Unproject's (u - cx) / fx and (v - cy) / fy, once per column and row: the same
+  // floats, without two divisions per pixel.
+  ray_x_.resize(static_cast<std::size_t>(w));
+  ray_y_.resize(static_cast<std::size_t>(h));
+  for (int x = 0; x < w; ++x)
+    ray_x_[static_cast<std::size_t>(x)] = (static_cast<float>(x) - kf.cx) / kf.fx;
+  for (int y = 0; y < h; ++y)
+    ray_y_[static_cast<std::size_t>(y)] = (static_cast<float>(y) - kf.cy) / kf.fy;
+  const float* rx = ray_x_.data();
+  const float* ry = ray_y_.data();
+  const auto point = [rx, ry, to_m](int x, int y, std::uint16_t d) {
+    const float z = static_cast<float>(d) * to_m;
+    return Eigen::Vector3f(rx[x] * z, ry[y] * z, z);
   };
   const auto valid = [&](int x, int y) {
     return x >= 0 && y >= 0 && x < w && y < h && depth.raw(x, y) != 0 &&

@@ -229,6 +229,7 @@ class CapturePipeline {
   std::vector<Eigen::Vector3f> plane_centres_, plane_normals_;
   std::vector<float> axis_scratch_;
   std::vector<std::uint32_t> row_count_;         // AppendPoints: points per row, then offsets
+  std::vector<float> ray_x_, ray_y_;             // AppendPoints: (x - cx) / fx, (y - cy) / fy
   float point_spacing_m_ = 0;                    // the largest of the cameras' median point spacing
   std::vector<texture::ColorView> color_views_;  // of the frame set being processed
   std::vector<std::uint8_t> seen_;
