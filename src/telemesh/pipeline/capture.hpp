@@ -137,6 +137,7 @@ struct CaptureResult {
   std::size_t cameras_used = 0;
   std::size_t blocks = 0;
   std::size_t points = 0;  // points fed to occupancy / hoppe
+  // Flying pixels removed, within the box each camera's clean-up covered (DepthCleanupConfig).
   std::int64_t flying_pixels_removed = 0;
   int people = -1;  // people found by the components step (-1 = step off)
   meshing::ComponentStats components;
