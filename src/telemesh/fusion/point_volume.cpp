@@ -168,8 +168,8 @@ constexpr float kBinomial[3] = {0.25f, 0.5f, 0.25f};
 
 Expected<std::vector<BlockIndex>> OccupancyOnePass(std::span<const Eigen::Vector3f> points,
                                                    const DenseBox& box, float iso,
-                                                   TsdfVolume& volume,
-                                                   PointVolumeScratch& scratch) {
+                                                   TsdfVolume& volume, PointVolumeScratch& scratch,
+                                                   const Parallel& pool) {
   constexpr int kB = kBlockSide;
   constexpr auto kVoxels = static_cast<std::size_t>(kBlockVoxels);
   const int nbx = box.nx / kB, nby = box.ny / kB, nbz = box.nz / kB;
@@ -203,26 +203,40 @@ Expected<std::vector<BlockIndex>> OccupancyOnePass(std::span<const Eigen::Vector
   const float inv = 1.0f / volume.config().voxel_m;
   // Pass 1: mark the occupied voxels (0/1: a voxel counts once however many points it holds).
   // Branch-free per point but for a block's first point, which the row order makes rare.
+  // Each point's block of the box and voxel in it, (block << 9) | voxel (the box has at most
+  // 2^27 voxels), quantized in parallel: the bulk of the per-point work.
+  std::vector<std::uint32_t>& code = scratch.voxel_code;
+  code.resize(points.size());
+  pool.For(0, static_cast<std::int64_t>(points.size()), 8192,
+           [&](std::int64_t n0, std::int64_t n1) {
+             const int ox = box.ox, oy = box.oy, oz = box.oz;
+             for (auto n = static_cast<std::size_t>(n0); n < static_cast<std::size_t>(n1); ++n) {
+               // Box voxel (i, j, k) >= 0; the box's margin keeps its 27 neighbours inside the box.
+               const Eigen::Vector3f& p = points[n];
+               const int i = FloorToInt(p.x() * inv + 0.5f) - ox;
+               const int j = FloorToInt(p.y() * inv + 0.5f) - oy;
+               const int k = FloorToInt(p.z() * inv + 0.5f) - oz;
+               const int b = ((k >> 3) * nby + (j >> 3)) * nbx + (i >> 3);  // kB = 8
+               code[n] = (static_cast<std::uint32_t>(b) << 9) |
+                         static_cast<std::uint32_t>(local(i & 7, j & 7, k & 7));
+             }
+           });
   // Locals only in this loop: a byte store may alias anything, so values reached through
   // references would be reloaded after every store.
   std::uint8_t* occ = occupied.data();
   const std::int32_t* slot_of_block = block_slot.data();
-  const Eigen::Vector3f* pts = points.data();
+  const std::uint32_t* codes = code.data();
   const std::size_t num_points = points.size();
-  const int ox = box.ox, oy = box.oy, oz = box.oz;
   for (std::size_t n = 0; n < num_points; ++n) {
-    // Box voxel (i, j, k) >= 0; the box's margin keeps its 27 neighbours inside the box.
-    const float px = pts[n].x(), py = pts[n].y(), pz = pts[n].z();
-    const int i = FloorToInt(px * inv + 0.5f) - ox;
-    const int j = FloorToInt(py * inv + 0.5f) - oy;
-    const int k = FloorToInt(pz * inv + 0.5f) - oz;
-    const int bx = i >> 3, by = j >> 3, bz = k >> 3;  // kB = 8
-    std::int32_t slot = slot_of_block[(bz * nby + by) * nbx + bx];
+    const std::uint32_t c = codes[n];
+    std::int32_t slot = slot_of_block[c >> 9];
     if (slot < 0) {
-      slot = static_cast<std::int32_t>(slot_of(bx, by, bz) / kVoxels);
+      const auto b = static_cast<int>(c >> 9);
+      slot =
+          static_cast<std::int32_t>(slot_of(b % nbx, (b / nbx) % nby, b / (nbx * nby)) / kVoxels);
       occ = occupied.data();  // the buffers may have grown
     }
-    occ[static_cast<std::size_t>(slot) * kVoxels + local(i & 7, j & 7, k & 7)] = 1;
+    occ[static_cast<std::size_t>(slot) * kVoxels + (c & 511u)] = 1;
   }
   // Pass 2: each occupied voxel adds the kernel to its 27 neighbours, block by block. Slots the
   // scatter opens have no occupied voxel, so only the first `marked` slots are read.
@@ -317,7 +331,7 @@ Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const Eigen::Ve
   const float voxel = volume.config().voxel_m;
   TELEMESH_ASSIGN_OR_RETURN(DenseBox box, BoxAround(points, voxel, config.smoothing_passes + 2));
   if (config.smoothing_passes == 1)
-    return OccupancyOnePass(points, box, config.iso, volume, scratch);
+    return OccupancyOnePass(points, box, config.iso, volume, scratch, pool);
   std::vector<float>& f = scratch.field;
   std::vector<float>& tmp = scratch.weight_or_dist;
   f.assign(box.size(), 0.0f);

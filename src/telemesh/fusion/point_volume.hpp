@@ -42,6 +42,7 @@ struct PointVolumeScratch {
   std::vector<float> slots;
   std::vector<std::uint8_t> occupied;
   std::vector<std::int32_t> slot_block;
+  std::vector<std::uint32_t> voxel_code;  // per point: (block of the box << 9) | voxel in it
 };
 
 // The largest staging grid accepted (voxels); a box larger than this is refused with an error that
