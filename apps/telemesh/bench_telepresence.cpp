@@ -811,9 +811,10 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
       {"profile", desk.profile},
       {"rig", desk.rig},
       {"frames", upper->sets.size()},
-      {"scene", "one 1.75 m person waving, the camera as a webcam on a monitor: 1.15 m in front, "
-                "1.6 m high, aimed at 1.45 m (head to hips; ~105K foreground points as seed 002 "
-                "Table I)"}};
+      {"scene",
+       "one 1.75 m person waving, the camera as a webcam on a monitor: 1.15 m in front, "
+       "1.6 m high, aimed at 1.45 m (head to hips; ~105K foreground points as seed 002 "
+       "Table I)"}};
   for (float voxel : {0.01f, 0.005f}) {
     pipeline::CaptureConfig config;
     config.method = pipeline::SurfaceMethod::kOccupancy;
