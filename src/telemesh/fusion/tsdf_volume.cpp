@@ -1,5 +1,7 @@
 #include "telemesh/fusion/tsdf_volume.hpp"
 
+#include "telemesh/fusion/band_blocks.hpp"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -15,6 +17,10 @@ BlockIndex BlockOf(const Eigen::Vector3f& p, float inv_block_m) {
           static_cast<std::int32_t>(std::floor(p.z() * inv_block_m))};
 }
 
+}  // namespace
+
+namespace internal {
+
 BlockIndex IndexFromKey(std::uint64_t key) {
   const auto part = [&](int shift) {
     return static_cast<std::int32_t>(static_cast<std::int64_t>((key >> shift) & 0x1FFFFF) -
@@ -23,15 +29,64 @@ BlockIndex IndexFromKey(std::uint64_t key) {
   return {part(42), part(21), part(0)};
 }
 
-// Kinect axial noise, Nguyen, Izadi, Lovell 2012, eq. 5 (metres): sigma_z = 0.0012 + 0.0019 (z -
-// 0.4)^2.
-float DepthNoiseWeight(float z) {
-  const float sigma = 0.0012f + 0.0019f * (z - 0.4f) * (z - 0.4f);
-  constexpr float kSigmaAt1m = 0.0012f + 0.0019f * 0.36f;
-  return (kSigmaAt1m * kSigmaAt1m) / (sigma * sigma);
+void BandBlockKeys(const DepthFrameInput& frame, const TsdfConfig& config, const Parallel& pool,
+                   std::vector<std::vector<std::uint64_t>>& chunk_keys,
+                   std::vector<std::uint64_t>& keys_out) {
+  const DepthImage& depth = *frame.depth;
+  const int width = depth.width(), height = depth.height();
+  const PinholeF K = PinholeF::From(frame.intrinsics);
+  const Transform3f T_world_cam = frame.T_world_cam.cast<float>();
+  const float to_m = 1.0f / depth.units_per_m;
+  const float trunc = config.truncation_m;
+  const float block_m = config.voxel_m * static_cast<float>(kBlockSide);
+  const float inv_block_m = 1.0f / block_m;
+  const float min_z = config.min_depth_m, max_z = config.max_depth_m;
+  const MaskImage* mask = frame.mask && !frame.mask->empty() ? frame.mask : nullptr;
+  const int stride = std::max(1, config.allocation_stride);
+  const int chunks = std::max(1, pool.threads() * 4);
+  chunk_keys.resize(static_cast<std::size_t>(chunks));
+  pool.For(0, chunks, 1, [&](std::int64_t cb, std::int64_t ce) {
+    for (std::int64_t c = cb; c < ce; ++c) {
+      std::vector<std::uint64_t>& keys = chunk_keys[static_cast<std::size_t>(c)];
+      keys.clear();
+      // Neighbouring pixels hit the same few blocks: a small direct-mapped table of recent keys
+      // drops most repeats before they reach the sort below.
+      std::array<std::uint64_t, 1024> recent;
+      recent.fill(~std::uint64_t{0});
+      const int v0 = static_cast<int>(c * height / chunks),
+                v1 = static_cast<int>((c + 1) * height / chunks);
+      for (int v = v0 - v0 % stride + (v0 % stride ? stride : 0); v < v1; v += stride) {
+        const std::uint16_t* row = depth.raw.Row(v).data();
+        for (int u = 0; u < width; u += stride) {
+          const float z = static_cast<float>(row[u]) * to_m;
+          if (z < min_z || z > max_z || (mask && (*mask)(u, v) == 0)) continue;
+          // Along the ray in the world: p(s) = origin + s * dir, one multiply-add per axis per
+          // sample.
+          const Eigen::Vector3f dir =
+              T_world_cam.R * Eigen::Vector3f((static_cast<float>(u) - K.cx) / K.fx,
+                                              (static_cast<float>(v) - K.cy) / K.fy, 1.0f);
+          const float s_end = z + trunc;
+          for (float s = std::max(z - trunc, 1e-3f);; s += 0.5f * block_m) {
+            const float si = std::min(s, s_end);
+            const std::uint64_t key = BlockKey(BlockOf(T_world_cam.t + si * dir, inv_block_m));
+            std::uint64_t& slot = recent[(key * 0x9E3779B97F4A7C15ull) >> 54];
+            if (slot != key) {
+              slot = key;
+              keys.push_back(key);
+            }
+            if (si >= s_end) break;
+          }
+        }
+      }
+    }
+  });
+  keys_out.clear();
+  for (const auto& keys : chunk_keys) keys_out.insert(keys_out.end(), keys.begin(), keys.end());
+  std::sort(keys_out.begin(), keys_out.end());
+  keys_out.erase(std::unique(keys_out.begin(), keys_out.end()), keys_out.end());
 }
 
-}  // namespace
+}  // namespace internal
 
 std::uint64_t BlockKey(BlockIndex b) {
   const auto part = [](std::int32_t v) {
@@ -76,65 +131,19 @@ std::vector<BlockIndex> TsdfVolume::Integrate(const DepthFrameInput& frame, cons
   const DepthImage& depth = *frame.depth;
   const int width = depth.width(), height = depth.height();
   const PinholeF K = PinholeF::From(frame.intrinsics);
-  const Transform3f T_world_cam = frame.T_world_cam.cast<float>();
   const Transform3f T_cam_world = frame.T_world_cam.Inverse().cast<float>();
   const float to_m = 1.0f / depth.units_per_m;
   const float trunc = config_.truncation_m;
-  const float block_m = config_.voxel_m * static_cast<float>(kBlockSide);
-  const float inv_block_m = 1.0f / block_m;
   const float min_z = config_.min_depth_m, max_z = config_.max_depth_m;
   const MaskImage* mask = frame.mask && !frame.mask->empty() ? frame.mask : nullptr;
 
-  // 1. Blocks the frame touches: the truncation band along each pixel's ray, sampled at half a
-  // block.
-  const int stride = std::max(1, config_.allocation_stride);
-  const int chunks = std::max(1, pool.threads() * 4);
-  scratch_keys_.resize(static_cast<std::size_t>(chunks));
-  pool.For(0, chunks, 1, [&](std::int64_t cb, std::int64_t ce) {
-    for (std::int64_t c = cb; c < ce; ++c) {
-      std::vector<std::uint64_t>& keys = scratch_keys_[static_cast<std::size_t>(c)];
-      keys.clear();
-      // Neighbouring pixels hit the same few blocks: a small direct-mapped table of recent keys
-      // drops most repeats before they reach the sort below.
-      std::array<std::uint64_t, 1024> recent;
-      recent.fill(~std::uint64_t{0});
-      const int v0 = static_cast<int>(c * height / chunks),
-                v1 = static_cast<int>((c + 1) * height / chunks);
-      for (int v = v0 - v0 % stride + (v0 % stride ? stride : 0); v < v1; v += stride) {
-        const std::uint16_t* row = depth.raw.Row(v).data();
-        for (int u = 0; u < width; u += stride) {
-          const float z = static_cast<float>(row[u]) * to_m;
-          if (z < min_z || z > max_z || (mask && (*mask)(u, v) == 0)) continue;
-          // Along the ray in the world: p(s) = origin + s * dir, one multiply-add per axis per
-          // sample.
-          const Eigen::Vector3f dir =
-              T_world_cam.R * Eigen::Vector3f((static_cast<float>(u) - K.cx) / K.fx,
-                                              (static_cast<float>(v) - K.cy) / K.fy, 1.0f);
-          const float s_end = z + trunc;
-          for (float s = std::max(z - trunc, 1e-3f);; s += 0.5f * block_m) {
-            const float si = std::min(s, s_end);
-            const std::uint64_t key = BlockKey(BlockOf(T_world_cam.t + si * dir, inv_block_m));
-            std::uint64_t& slot = recent[(key * 0x9E3779B97F4A7C15ull) >> 54];
-            if (slot != key) {
-              slot = key;
-              keys.push_back(key);
-            }
-            if (si >= s_end) break;
-          }
-        }
-      }
-    }
-  });
-  merged_keys_.clear();
-  for (const auto& keys : scratch_keys_)
-    merged_keys_.insert(merged_keys_.end(), keys.begin(), keys.end());
-  std::sort(merged_keys_.begin(), merged_keys_.end());
-  merged_keys_.erase(std::unique(merged_keys_.begin(), merged_keys_.end()), merged_keys_.end());
+  // 1. Blocks the frame touches.
+  internal::BandBlockKeys(frame, config_, pool, scratch_keys_, merged_keys_);
 
   std::vector<std::uint32_t> ids(merged_keys_.size());
   std::vector<BlockIndex> touched(merged_keys_.size());
   for (std::size_t i = 0; i < merged_keys_.size(); ++i) {
-    touched[i] = IndexFromKey(merged_keys_[i]);
+    touched[i] = internal::IndexFromKey(merged_keys_[i]);
     ids[i] = FindOrAllocate(touched[i]);
   }
 
@@ -173,7 +182,7 @@ std::vector<BlockIndex> TsdfVolume::Integrate(const DepthFrameInput& frame, cons
             if (mask && (*mask)(u, v) == 0 && (!carve || sdf < trunc)) continue;
             if (sdf < -trunc) continue;
             const float tsdf = std::min(1.0f, sdf / trunc);
-            const float w = noise_weight ? DepthNoiseWeight(d) : 1.0f;
+            const float w = noise_weight ? internal::DepthNoiseWeight(d) : 1.0f;
             const float w_old = voxel->weight, w_sum = w_old + w;
             voxel->tsdf = (voxel->tsdf * w_old + tsdf * w) / w_sum;
             if (color) {

@@ -224,6 +224,192 @@ ExtractScratch::~ExtractScratch() = default;
 ExtractScratch::ExtractScratch(ExtractScratch&&) noexcept = default;
 ExtractScratch& ExtractScratch::operator=(ExtractScratch&&) noexcept = default;
 
+namespace {
+
+constexpr int S = kBlockSide;
+constexpr int C = kBlockSide + 1;  // corner cache side
+constexpr std::size_t Ci(int x, int y, int z) {
+  return static_cast<std::size_t>((z * C + y) * C + x);
+}
+
+// Cube edge e as the offset of its lower corner and its axis (McEdgeCorners, without the loop).
+struct EdgeStep {
+  std::int8_t dx, dy, dz, axis;
+};
+const std::array<EdgeStep, 12>& EdgeSteps() {
+  static const std::array<EdgeStep, 12> steps = [] {
+    std::array<EdgeStep, 12> s{};
+    for (int e = 0; e < 12; ++e) {
+      const int c = McEdgeCorners(e)[0];
+      s[static_cast<std::size_t>(e)] = {
+          static_cast<std::int8_t>(c & 1), static_cast<std::int8_t>((c >> 1) & 1),
+          static_cast<std::int8_t>((c >> 2) & 1), static_cast<std::int8_t>(e / 4)};
+    }
+    return s;
+  }();
+  return steps;
+}
+
+// Offsets in the corner cache of the 8 corners of the cube at the cache origin.
+constexpr std::array<std::size_t, 8> kCornerOffset = {Ci(0, 0, 0), Ci(1, 0, 0), Ci(0, 1, 0),
+                                                      Ci(1, 1, 0), Ci(0, 0, 1), Ci(1, 0, 1),
+                                                      Ci(0, 1, 1), Ci(1, 1, 1)};
+
+// Pass 1 for one block whose corner cache (value, ok) is filled and has both signs: the vertices on
+// the edges the block owns, and the cubes that make triangles. color(x, y, z, axis, t) gives the
+// colour of the vertex at t along the edge from voxel (x, y, z); it is called only with colours on.
+template <typename ColorOf>
+void BlockSurface(ExtractScratch::Block& bv, BlockIndex bi, float voxel_m, bool decide, bool colors,
+                  ColorOf&& color) {
+  static const std::array<std::uint8_t, 256> ambiguity = BuildAmbiguity();
+  bv.edge_vertex.fill(-1);
+  // Sign codes of the cache: bit 0 = observed, bit 1 = inside (tsdf < 0).
+  std::array<std::uint8_t, 729> code;
+  for (std::size_t k = 0; k < code.size(); ++k) {
+    code[k] = static_cast<std::uint8_t>(bv.ok[k] | ((bv.ok[k] & (bv.value[k] < 0 ? 1 : 0)) << 1));
+  }
+  const float x0 = static_cast<float>(bi.x * S) * voxel_m;
+  const float y0 = static_cast<float>(bi.y * S) * voxel_m;
+  const float z0 = static_cast<float>(bi.z * S) * voxel_m;
+  for (int z = 0; z < S; ++z) {
+    for (int y = 0; y < S; ++y) {
+      for (int x = 0; x < S; ++x) {
+        const std::size_t k0 = Ci(x, y, z);
+        const std::uint8_t c0 = code[k0];
+        if (c0 == 0) continue;
+        const float f0 = bv.value[k0];
+        constexpr std::array<std::size_t, 3> kAxisStep = {1, C, C * C};
+        for (int axis = 0; axis < 3; ++axis) {
+          const std::size_t k1 = k0 + kAxisStep[static_cast<std::size_t>(axis)];
+          // Both observed, signs differ: codes 1 and 3.
+          if ((code[k1] & 1) == 0 || code[k1] == c0) continue;
+          const float f1 = bv.value[k1];
+          // Linear interpolation of the zero crossing between the two voxel centres.
+          const float t = f0 / (f0 - f1);
+          Eigen::Vector3f p(x0 + static_cast<float>(x) * voxel_m,
+                            y0 + static_cast<float>(y) * voxel_m,
+                            z0 + static_cast<float>(z) * voxel_m);
+          p[axis] += t * voxel_m;
+          bv.edge_vertex[static_cast<std::size_t>(((z * S + y) * S + x) * 3 + axis)] =
+              static_cast<std::int32_t>(bv.positions.size());
+          bv.positions.push_back(p);
+          if (colors) bv.colors.push_back(color(x, y, z, axis, t));
+        }
+        // The cube whose lowest corner is this voxel: all 8 corners observed, both signs.
+        int mask = 0, all = 1;
+        for (int c = 0; c < 8; ++c) {
+          const std::uint8_t cc = code[k0 + kCornerOffset[static_cast<std::size_t>(c)]];
+          all &= cc;
+          mask |= (cc >> 1) << c;
+        }
+        if (!all || mask == 0 || mask == 255) continue;
+        const std::uint8_t amb = ambiguity[static_cast<std::size_t>(mask)];
+        std::uint8_t joined = 0;
+        if (amb != 0 && decide) {
+          float value[8];
+          for (int c = 0; c < 8; ++c)
+            value[c] = bv.value[k0 + kCornerOffset[static_cast<std::size_t>(c)]];
+          joined = JoinedFaces(amb, value);
+        }
+        bv.active_cube.push_back(static_cast<std::uint16_t>((z * S + y) * S + x));
+        bv.active_case.push_back(static_cast<std::uint8_t>(mask));
+        bv.active_joined.push_back(joined);
+      }
+    }
+  }
+}
+
+void ResetBlock(ExtractScratch::Block& bv) {
+  bv.positions.clear();
+  bv.colors.clear();
+  bv.triangles.clear();
+  bv.active_cube.clear();
+  bv.active_case.clear();
+  bv.active_joined.clear();
+}
+
+// Pass 2 and the gather: triangles of each block's active cubes with global vertex ids, then the
+// blocks' vertices and triangles appended in list order.
+void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, bool colors,
+                  bool normals, TriangleMesh& mesh) {
+  const std::vector<McCase>& table = FullTable();
+  const std::array<EdgeStep, 12>& steps = EdgeSteps();
+  std::uint32_t total = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    ExtractScratch::Block& bv = *scratch.blocks[i];
+    bv.offset = total;
+    total += static_cast<std::uint32_t>(bv.positions.size());
+  }
+  pool.For(0, static_cast<std::int64_t>(n), 4, [&](std::int64_t b, std::int64_t e) {
+    for (std::int64_t i = b; i < e; ++i) {
+      ExtractScratch::Block& bv = *scratch.blocks[static_cast<std::size_t>(i)];
+      // The owners of the 8 neighbour cells, resolved once per block.
+      std::array<const ExtractScratch::Block*, 8> owner{};
+      for (std::size_t c = 0; c < 8; ++c) {
+        const std::int32_t o = bv.owner[c];
+        const ExtractScratch::Block* ob =
+            o < 0 ? nullptr : scratch.blocks[static_cast<std::size_t>(o)].get();
+        owner[c] = ob != nullptr && ob->has_vertices ? ob : nullptr;
+      }
+      // The vertex of cube edge `edge` of the cube at local (x, y, z), looked up in the block
+      // that owns it.
+      auto vertex_of = [&](int x, int y, int z, int edge) -> std::int64_t {
+        const EdgeStep& st = steps[static_cast<std::size_t>(edge)];
+        const int gx = x + st.dx, gy = y + st.dy, gz = z + st.dz;
+        const int nb = (gx >> 3) | ((gy >> 3) << 1) | ((gz >> 3) << 2);
+        const ExtractScratch::Block* ob = owner[static_cast<std::size_t>(nb)];
+        if (ob == nullptr) return -1;
+        const std::int32_t local = ob->edge_vertex[static_cast<std::size_t>(
+            ((((gz & (S - 1)) * S) + (gy & (S - 1))) * S + (gx & (S - 1))) * 3 + st.axis)];
+        return local < 0 ? -1 : static_cast<std::int64_t>(ob->offset) + local;
+      };
+      for (std::size_t a = 0; a < bv.active_cube.size(); ++a) {
+        const int v = bv.active_cube[a];
+        const int x = v % S, y = (v / S) % S, z = v / (S * S);
+        const McCase& cs =
+            table[static_cast<std::size_t>(bv.active_case[a]) * 64 + bv.active_joined[a]];
+        for (int t = 0; t + 2 < 37 && cs[static_cast<std::size_t>(t)] >= 0; t += 3) {
+          std::int64_t ids[3];
+          bool complete = true;
+          for (int k = 0; k < 3; ++k) {
+            ids[k] = vertex_of(x, y, z, cs[static_cast<std::size_t>(t + k)]);
+            complete = complete && ids[k] >= 0;
+          }
+          if (!complete || ids[0] == ids[1] || ids[1] == ids[2] || ids[0] == ids[2]) continue;
+          // The table orients triangles towards the outside of the inside (negative) corners;
+          // the observed free space is positive, so that is already the side the surface faces.
+          bv.triangles.push_back({static_cast<std::uint32_t>(ids[0]),
+                                  static_cast<std::uint32_t>(ids[1]),
+                                  static_cast<std::uint32_t>(ids[2])});
+        }
+      }
+    }
+  });
+
+  mesh.Clear();
+  mesh.positions.reserve(total);
+  if (colors) mesh.colors.reserve(total);
+  std::size_t tris = 0;
+  for (std::size_t i = 0; i < n; ++i) tris += scratch.blocks[i]->triangles.size();
+  mesh.triangles.reserve(tris);
+  for (std::size_t i = 0; i < n; ++i) {
+    const ExtractScratch::Block& bv = *scratch.blocks[i];
+    mesh.positions.insert(mesh.positions.end(), bv.positions.begin(), bv.positions.end());
+    if (colors) mesh.colors.insert(mesh.colors.end(), bv.colors.begin(), bv.colors.end());
+    mesh.triangles.insert(mesh.triangles.end(), bv.triangles.begin(), bv.triangles.end());
+  }
+  if (normals) mesh.ComputeVertexNormals();
+}
+
+void EnsureBlocks(ExtractScratch& scratch, std::size_t n) {
+  if (scratch.blocks.size() < n) scratch.blocks.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!scratch.blocks[i]) scratch.blocks[i] = std::make_unique<ExtractScratch::Block>();
+  }
+}
+
+}  // namespace
+
 TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
                          std::span<const BlockIndex> blocks, const MarchingCubesConfig& config) {
   ExtractScratch scratch;
@@ -235,8 +421,6 @@ TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
 void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
                  std::span<const BlockIndex> blocks, const MarchingCubesConfig& config,
                  ExtractScratch& scratch, TriangleMesh& mesh) {
-  const std::vector<McCase>& table = FullTable();
-  static const std::array<std::uint8_t, 256> ambiguity = BuildAmbiguity();
   std::vector<BlockIndex>& list = scratch.list;
   list.clear();
   if (blocks.empty()) {
@@ -261,10 +445,7 @@ void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
     std::sort(list.begin(), list.end());
     list.erase(std::unique(list.begin(), list.end()), list.end());
   }
-  if (scratch.blocks.size() < list.size()) scratch.blocks.resize(list.size());
-  for (std::size_t i = 0; i < list.size(); ++i) {
-    if (!scratch.blocks[i]) scratch.blocks[i] = std::make_unique<ExtractScratch::Block>();
-  }
+  EnsureBlocks(scratch, list.size());
   std::unordered_map<std::uint64_t, std::uint32_t>& slot = scratch.slot;  // key -> list position
   slot.clear();
   slot.reserve(list.size() * 2);
@@ -273,10 +454,6 @@ void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
 
   const float min_w = config.min_weight;
   const float voxel_m = volume.config().voxel_m;
-  const bool decide = config.asymptotic_decider;
-  constexpr int S = kBlockSide;
-  constexpr int C = kBlockSide + 1;  // corner cache side
-  const auto ci = [](int x, int y, int z) { return static_cast<std::size_t>((z * C + y) * C + x); };
 
   // Pass 1, per block: the corner cache, the vertices on the edges the block owns, the cubes that
   // make triangles.
@@ -312,142 +489,94 @@ void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
       for (int z = 0; z < C; ++z)
         for (int y = 0; y < C; ++y) {
           if (z < S && y < S) {
-            for (int x = 0; x < S; ++x) put(ci(x, y, z), hood[0], x, y, z);
-            put(ci(S, y, z), hood[1], S, y, z);
+            for (int x = 0; x < S; ++x) put(Ci(x, y, z), hood[0], x, y, z);
+            put(Ci(S, y, z), hood[1], S, y, z);
           } else {
             for (int x = 0; x < C; ++x) {
               const int nb = (x >= S ? 1 : 0) | (y >= S ? 2 : 0) | (z >= S ? 4 : 0);
-              put(ci(x, y, z), hood[static_cast<std::size_t>(nb)], x, y, z);
+              put(Ci(x, y, z), hood[static_cast<std::size_t>(nb)], x, y, z);
             }
           }
         }
-      bv.positions.clear();
-      bv.colors.clear();
-      bv.triangles.clear();
-      bv.active_cube.clear();
-      bv.active_case.clear();
-      bv.active_joined.clear();
+      ResetBlock(bv);
       bv.has_vertices = any_inside && any_outside;
       if (!bv.has_vertices) continue;
-      bv.edge_vertex.fill(-1);
-      const TsdfBlock* self = hood[0];
-      for (int z = 0; z < S; ++z) {
-        for (int y = 0; y < S; ++y) {
-          for (int x = 0; x < S; ++x) {
-            const std::size_t k0 = ci(x, y, z);
-            if (!bv.ok[k0]) continue;
-            const float f0 = bv.value[k0];
-            for (int axis = 0; axis < 3; ++axis) {
-              const std::size_t k1 = ci(x + (axis == 0), y + (axis == 1), z + (axis == 2));
-              if (!bv.ok[k1] || (f0 < 0) == (bv.value[k1] < 0)) continue;
-              const float f1 = bv.value[k1];
-              // Linear interpolation of the zero crossing between the two voxel centres.
-              const float t = f0 / (f0 - f1);
-              Eigen::Vector3f p = volume.VoxelCenter(bi.x * S + x, bi.y * S + y, bi.z * S + z);
-              p[axis] += t * voxel_m;
-              bv.edge_vertex[static_cast<std::size_t>(((z * S + y) * S + x) * 3 + axis)] =
-                  static_cast<std::int32_t>(bv.positions.size());
-              bv.positions.push_back(p);
-              if (config.colors) {
-                const int x1 = x + (axis == 0), y1 = y + (axis == 1), z1 = z + (axis == 2);
-                const int nb1 = (x1 >= S ? 1 : 0) | (y1 >= S ? 2 : 0) | (z1 >= S ? 4 : 0);
-                const Rgb8 c0 = self->voxels[static_cast<std::size_t>((z * S + y) * S + x)].color;
-                const Rgb8 c1 =
-                    hood[static_cast<std::size_t>(nb1)]
-                        ->voxels[static_cast<std::size_t>(
-                            (((z1 & (S - 1)) * S) + (y1 & (S - 1))) * S + (x1 & (S - 1)))]
-                        .color;
-                auto lerp = [t](std::uint8_t a, std::uint8_t c) {
-                  return static_cast<std::uint8_t>(
-                      static_cast<float>(a) + t * (static_cast<float>(c) - static_cast<float>(a)) +
-                      0.5f);
-                };
-                bv.colors.push_back({lerp(c0.r, c1.r), lerp(c0.g, c1.g), lerp(c0.b, c1.b)});
-              }
-            }
-            // The cube whose lowest corner is this voxel.
-            int mask = 0;
-            bool all = true;
-            float value[8];
-            for (int c = 0; c < 8 && all; ++c) {
-              const std::size_t k = ci(x + (c & 1), y + ((c >> 1) & 1), z + ((c >> 2) & 1));
-              all = bv.ok[k] != 0;
-              value[c] = bv.value[k];
-              if (value[c] < 0) mask |= 1 << c;
-            }
-            if (!all || mask == 0 || mask == 255) continue;
-            const std::uint8_t amb = ambiguity[static_cast<std::size_t>(mask)];
-            bv.active_cube.push_back(static_cast<std::uint16_t>((z * S + y) * S + x));
-            bv.active_case.push_back(static_cast<std::uint8_t>(mask));
-            bv.active_joined.push_back(amb != 0 && decide ? JoinedFaces(amb, value) : 0);
-          }
-        }
-      }
+      BlockSurface(
+          bv, bi, voxel_m, config.asymptotic_decider, config.colors,
+          [&](int x, int y, int z, int axis, float t) -> Rgb8 {
+            const int x1 = x + (axis == 0), y1 = y + (axis == 1), z1 = z + (axis == 2);
+            const int nb1 = (x1 >= S ? 1 : 0) | (y1 >= S ? 2 : 0) | (z1 >= S ? 4 : 0);
+            const Rgb8 c0 = hood[0]->voxels[static_cast<std::size_t>((z * S + y) * S + x)].color;
+            const Rgb8 c1 = hood[static_cast<std::size_t>(nb1)]
+                                ->voxels[static_cast<std::size_t>(
+                                    (((z1 & (S - 1)) * S) + (y1 & (S - 1))) * S + (x1 & (S - 1)))]
+                                .color;
+            auto lerp = [t](std::uint8_t a, std::uint8_t c) {
+              return static_cast<std::uint8_t>(static_cast<float>(a) +
+                                               t * (static_cast<float>(c) - static_cast<float>(a)) +
+                                               0.5f);
+            };
+            return {lerp(c0.r, c1.r), lerp(c0.g, c1.g), lerp(c0.b, c1.b)};
+          });
     }
   });
-  std::uint32_t total = 0;
-  for (std::size_t i = 0; i < list.size(); ++i) {
-    ExtractScratch::Block& bv = *scratch.blocks[i];
-    bv.offset = total;
-    total += static_cast<std::uint32_t>(bv.positions.size());
-  }
+  AssembleMesh(scratch, list.size(), pool, config.colors, config.normals, mesh);
+}
 
-  // Pass 2: triangles of each block's active cubes, with global vertex ids.
-  pool.For(0, static_cast<std::int64_t>(list.size()), 4, [&](std::int64_t b, std::int64_t e) {
+void ExtractMesh(const fusion::FrameTsdf& volume, const Parallel& pool,
+                 const MarchingCubesConfig& config, ExtractScratch& scratch, TriangleMesh& mesh) {
+  const std::size_t n = volume.num_blocks();
+  EnsureBlocks(scratch, n);
+  const float voxel_m = volume.config().voxel_m;
+  constexpr float kObserved = 1.0f;  // every observed tsdf is <= 1; kUnobserved is above
+  static_assert(fusion::FrameTsdfBlock::kUnobserved > kObserved);
+  pool.For(0, static_cast<std::int64_t>(n), 4, [&](std::int64_t b, std::int64_t e) {
     for (std::int64_t i = b; i < e; ++i) {
+      const fusion::FrameTsdfBlock& self = volume.block(static_cast<std::size_t>(i));
+      const BlockIndex bi = self.index;
       ExtractScratch::Block& bv = *scratch.blocks[static_cast<std::size_t>(i)];
-      // The vertex of cube edge `edge` of the cube at local (x, y, z), looked up in the block that
-      // owns it.
-      auto vertex_of = [&](int x, int y, int z, int edge) -> std::int64_t {
-        const auto corners = McEdgeCorners(edge);
-        const int axis = edge / 4;
-        const Eigen::Vector3i c = CornerOffset(corners[0]);
-        const int gx = x + c.x(), gy = y + c.y(), gz = z + c.z();
-        const int nb = (gx >= S ? 1 : 0) | (gy >= S ? 2 : 0) | (gz >= S ? 4 : 0);
-        const std::int32_t owner = bv.owner[static_cast<std::size_t>(nb)];
-        if (owner < 0) return -1;
-        const ExtractScratch::Block& ob = *scratch.blocks[static_cast<std::size_t>(owner)];
-        if (!ob.has_vertices) return -1;
-        const std::int32_t local = ob.edge_vertex[static_cast<std::size_t>(
-            ((((gz & (S - 1)) * S) + (gy & (S - 1))) * S + (gx & (S - 1))) * 3 + axis)];
-        return local < 0 ? -1 : static_cast<std::int64_t>(ob.offset) + local;
+      std::array<const float*, 8> hood{};
+      hood[0] = self.tsdf.data();
+      bv.owner[0] = static_cast<std::int32_t>(i);
+      for (int c = 1; c < 8; ++c) {
+        const std::int32_t o =
+            volume.Find({bi.x + (c & 1), bi.y + ((c >> 1) & 1), bi.z + ((c >> 2) & 1)});
+        bv.owner[static_cast<std::size_t>(c)] = o;
+        hood[static_cast<std::size_t>(c)] =
+            o < 0 ? nullptr : volume.block(static_cast<std::size_t>(o)).tsdf.data();
+      }
+      // The own 8^3 values, then the +x/+y/+z layer from the neighbours (unobserved where a
+      // neighbour is missing).
+      int inside = 0, outside = 0;
+      const auto put = [&](std::size_t k, float v) {
+        const int ok = v <= kObserved ? 1 : 0;
+        bv.value[k] = v;
+        bv.ok[k] = static_cast<std::uint8_t>(ok);
+        inside |= ok & (v < 0 ? 1 : 0);
+        outside |= ok & (v >= 0 ? 1 : 0);
       };
-      for (std::size_t a = 0; a < bv.active_cube.size(); ++a) {
-        const int v = bv.active_cube[a];
-        const int x = v % S, y = (v / S) % S, z = v / (S * S);
-        const McCase& cs =
-            table[static_cast<std::size_t>(bv.active_case[a]) * 64 + bv.active_joined[a]];
-        for (int t = 0; t + 2 < 37 && cs[static_cast<std::size_t>(t)] >= 0; t += 3) {
-          std::int64_t ids[3];
-          bool complete = true;
-          for (int k = 0; k < 3; ++k) {
-            ids[k] = vertex_of(x, y, z, cs[static_cast<std::size_t>(t + k)]);
-            complete = complete && ids[k] >= 0;
+      for (int z = 0; z < C; ++z) {
+        for (int y = 0; y < C; ++y) {
+          const int nb_yz = (y >= S ? 2 : 0) | (z >= S ? 4 : 0);
+          const float* row = hood[static_cast<std::size_t>(nb_yz)];
+          const float* next = hood[static_cast<std::size_t>(nb_yz | 1)];
+          const std::size_t src = static_cast<std::size_t>(((z & (S - 1)) * S + (y & (S - 1))) * S);
+          const std::size_t k = Ci(0, y, z);
+          for (int x = 0; x < S; ++x) {
+            put(k + static_cast<std::size_t>(x),
+                row ? row[src + static_cast<std::size_t>(x)] : fusion::FrameTsdfBlock::kUnobserved);
           }
-          if (!complete || ids[0] == ids[1] || ids[1] == ids[2] || ids[0] == ids[2]) continue;
-          // The table orients triangles towards the outside of the inside (negative) corners;
-          // the observed free space is positive, so that is already the side the surface faces.
-          bv.triangles.push_back({static_cast<std::uint32_t>(ids[0]),
-                                  static_cast<std::uint32_t>(ids[1]),
-                                  static_cast<std::uint32_t>(ids[2])});
+          put(k + S, next ? next[src] : fusion::FrameTsdfBlock::kUnobserved);
         }
       }
+      ResetBlock(bv);
+      bv.has_vertices = inside != 0 && outside != 0;
+      if (!bv.has_vertices) continue;
+      BlockSurface(bv, bi, voxel_m, config.asymptotic_decider, false,
+                   [](int, int, int, int, float) { return Rgb8{}; });
     }
   });
-
-  mesh.Clear();
-  mesh.positions.reserve(total);
-  if (config.colors) mesh.colors.reserve(total);
-  std::size_t tris = 0;
-  for (std::size_t i = 0; i < list.size(); ++i) tris += scratch.blocks[i]->triangles.size();
-  mesh.triangles.reserve(tris);
-  for (std::size_t i = 0; i < list.size(); ++i) {
-    const ExtractScratch::Block& bv = *scratch.blocks[i];
-    mesh.positions.insert(mesh.positions.end(), bv.positions.begin(), bv.positions.end());
-    if (config.colors) mesh.colors.insert(mesh.colors.end(), bv.colors.begin(), bv.colors.end());
-    mesh.triangles.insert(mesh.triangles.end(), bv.triangles.begin(), bv.triangles.end());
-  }
-  if (config.normals) mesh.ComputeVertexNormals();
+  AssembleMesh(scratch, n, pool, false, config.normals, mesh);
 }
 
 }  // namespace telemesh::meshing

@@ -16,6 +16,7 @@
 
 #include "telemesh/core/geometry.hpp"
 #include "telemesh/core/parallel.hpp"
+#include "telemesh/fusion/frame_tsdf.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 
 namespace telemesh::meshing {
@@ -52,6 +53,11 @@ TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
 void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
                  std::span<const fusion::BlockIndex> blocks, const MarchingCubesConfig& config,
                  ExtractScratch& scratch, TriangleMesh& mesh);
+
+// The mesh of a per-frame volume (fusion/frame_tsdf.hpp), every block, read in its own layout: a
+// cube is meshed where all 8 corners are observed (min_weight and colors do not apply).
+void ExtractMesh(const fusion::FrameTsdf& volume, const Parallel& pool,
+                 const MarchingCubesConfig& config, ExtractScratch& scratch, TriangleMesh& mesh);
 
 // The case table, exposed for tests: for each of the 256 corner-sign masks (bit i set = corner i
 // inside, i.e. tsdf < 0; corner i is at offset (i & 1, (i >> 1) & 1, (i >> 2) & 1)), up to 12
