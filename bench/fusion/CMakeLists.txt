@@ -1,1 +1,1 @@
-telemesh_add_bench(bench_fusion SOURCES tsdf_bench.cpp LIBS telemesh::fusion telemesh::meshing)
+telemesh_add_bench(bench_fusion SOURCES tsdf_bench.cpp frame_tsdf_bench.cpp LIBS telemesh::fusion telemesh::meshing)

@@ -47,7 +47,7 @@ void ProjectBlock(const View& view, const Eigen::Vector3f& corner, float voxel_m
       const Eigen::Vector3f row = origin + static_cast<float>(y) * sy + static_cast<float>(z) * sz;
       for (int x = 0; x < kBlockSide; ++x, ++voxel) {
         const float fxs = static_cast<float>(x);
-        const float pz = row.z() + fxs * sz.z();
+        const float pz = row.z() + fxs * sx.z();
         if (pz <= min_z) continue;
         const float px = row.x() + fxs * sx.x(), py = row.y() + fxs * sx.y();
         const float inv_z = 1.0f / pz;

@@ -1,0 +1,127 @@
+// Per-frame fusion and meshing of a two-camera frame set (front-back, 512x424 like the Kinect v2 of
+// the telepresence studio): a sphere of a person's surface area, the wall behind masked out and
+// carving free space. Per-camera TsdfVolume::Integrate + ExtractMesh against FrameTsdf::Fuse +
+// ExtractMesh on its own layout.
+#include <benchmark/benchmark.h>
+
+#include <array>
+#include <cmath>
+
+#include "telemesh/fusion/frame_tsdf.hpp"
+#include "telemesh/fusion/tsdf_volume.hpp"
+#include "telemesh/meshing/marching_cubes.hpp"
+
+namespace telemesh {
+namespace {
+
+const PinholeIntrinsics kIntrinsics = PinholeIntrinsics::FromFov(512, 424, 70.6, 60.0);
+
+struct Camera {
+  DepthImage depth;
+  MaskImage mask;
+  Transform3d T_world_cam;
+};
+
+// Camera at `eye` on the z axis looking at the origin; sphere at `centre` (world), wall at 4 m.
+Camera Render(double eye_z, const Eigen::Vector3d& centre, double r) {
+  const PinholeIntrinsics& k = kIntrinsics;
+  Camera cam{DepthImage{Image<std::uint16_t>(k.width, k.height, 0), 1000.0f},
+             MaskImage(k.width, k.height, 0), Transform3d::Identity()};
+  const Eigen::Matrix3d R = eye_z < 0 ? Eigen::Matrix3d::Identity()
+                                      : Eigen::Vector3d(-1, 1, -1).asDiagonal().toDenseMatrix();
+  cam.T_world_cam = Transform3d::FromRt(R, Eigen::Vector3d(0, 0, eye_z));
+  const Eigen::Vector3d c = R.transpose() * (centre - Eigen::Vector3d(0, 0, eye_z));
+  for (int v = 0; v < k.height; ++v)
+    for (int u = 0; u < k.width; ++u) {
+      const Eigen::Vector3d ray((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
+      double z = 4.0;
+      const double a = ray.squaredNorm(), b = -2 * ray.dot(c), cc = c.squaredNorm() - r * r;
+      const double disc = b * b - 4 * a * cc;
+      if (disc >= 0) {
+        z = (-b - std::sqrt(disc)) / (2 * a);
+        cam.mask(u, v) = 1;
+      }
+      cam.depth.raw(u, v) = static_cast<std::uint16_t>(std::lround(z * 1000));
+    }
+  return cam;
+}
+
+const std::array<Camera, 2>& Cameras() {
+  static const std::array<Camera, 2> cams = {Render(-2.2, {0.05, 0.0, 0.1}, 0.4),
+                                             Render(2.2, {0.05, 0.0, 0.1}, 0.4)};
+  return cams;
+}
+
+fusion::TsdfConfig Config(std::int64_t voxel_mm) {
+  fusion::TsdfConfig cfg;
+  cfg.voxel_m = static_cast<float>(voxel_mm) * 1e-3f;
+  cfg.truncation_m = 4 * cfg.voxel_m;
+  cfg.weighting = fusion::TsdfWeighting::kDepthNoise;
+  return cfg;
+}
+
+std::array<fusion::DepthFrameInput, 2> Inputs() {
+  std::array<fusion::DepthFrameInput, 2> in{};
+  for (std::size_t c = 0; c < 2; ++c) {
+    in[c] = {.depth = &Cameras()[c].depth,
+             .intrinsics = kIntrinsics,
+             .T_world_cam = Cameras()[c].T_world_cam,
+             .mask = &Cameras()[c].mask,
+             .carve_masked = true};
+  }
+  return in;
+}
+
+meshing::MarchingCubesConfig NoExtras() {
+  meshing::MarchingCubesConfig mc;
+  mc.colors = false;
+  mc.normals = false;
+  return mc;
+}
+
+// What CapturePipeline did before FrameTsdf: clear, integrate camera by camera.
+void BM_PerCameraFuse(benchmark::State& state) {
+  fusion::TsdfVolume volume(Config(state.range(0)));
+  const Parallel pool(static_cast<int>(state.range(1)));
+  const auto in = Inputs();
+  for (auto _ : state) {
+    volume.Clear();
+    for (const auto& f : in) benchmark::DoNotOptimize(volume.Integrate(f, pool).size());
+  }
+  state.counters["blocks"] = static_cast<double>(volume.num_blocks());
+}
+BENCHMARK(BM_PerCameraFuse)->Args({10, 2})->Args({5, 2})->Unit(benchmark::kMillisecond);
+
+void BM_PerCameraMesh(benchmark::State& state) {
+  fusion::TsdfVolume volume(Config(state.range(0)));
+  const Parallel pool(static_cast<int>(state.range(1)));
+  for (const auto& f : Inputs()) (void)volume.Integrate(f, pool);
+  meshing::ExtractScratch scratch;
+  TriangleMesh mesh;
+  for (auto _ : state) meshing::ExtractMesh(volume, pool, {}, NoExtras(), scratch, mesh);
+  state.counters["triangles"] = static_cast<double>(mesh.num_triangles());
+}
+BENCHMARK(BM_PerCameraMesh)->Args({10, 2})->Args({5, 2})->Unit(benchmark::kMillisecond);
+
+void BM_FrameFuse(benchmark::State& state) {
+  fusion::FrameTsdf volume(Config(state.range(0)));
+  const Parallel pool(static_cast<int>(state.range(1)));
+  const auto in = Inputs();
+  for (auto _ : state) benchmark::DoNotOptimize(volume.Fuse(in, pool).has_value());
+  state.counters["blocks"] = static_cast<double>(volume.num_blocks());
+}
+BENCHMARK(BM_FrameFuse)->Args({10, 1})->Args({10, 2})->Args({5, 2})->Unit(benchmark::kMillisecond);
+
+void BM_FrameMesh(benchmark::State& state) {
+  fusion::FrameTsdf volume(Config(state.range(0)));
+  const Parallel pool(static_cast<int>(state.range(1)));
+  (void)volume.Fuse(Inputs(), pool);
+  meshing::ExtractScratch scratch;
+  TriangleMesh mesh;
+  for (auto _ : state) meshing::ExtractMesh(volume, pool, NoExtras(), scratch, mesh);
+  state.counters["triangles"] = static_cast<double>(mesh.num_triangles());
+}
+BENCHMARK(BM_FrameMesh)->Args({10, 1})->Args({10, 2})->Args({5, 2})->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace telemesh

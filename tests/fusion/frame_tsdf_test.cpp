@@ -1,0 +1,172 @@
+#include "telemesh/fusion/frame_tsdf.hpp"
+
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cmath>
+#include <map>
+#include <utility>
+
+#include "telemesh/fusion/tsdf_volume.hpp"
+#include "telemesh/meshing/marching_cubes.hpp"
+
+namespace telemesh::fusion {
+namespace {
+
+PinholeIntrinsics KinectV2() { return PinholeIntrinsics::FromFov(512, 424, 70.6, 60.0); }
+
+struct View {
+  DepthImage depth;
+  MaskImage mask;
+  Transform3d T_world_cam;
+};
+
+// A camera on the z axis at `eye_z` looking at the origin, seeing a sphere (world centre c, radius
+// r) in front of a wall 4 m away; the mask keeps the sphere.
+View Render(double eye_z, const Eigen::Vector3d& c_world, double r) {
+  const PinholeIntrinsics k = KinectV2();
+  View view{DepthImage{Image<std::uint16_t>(k.width, k.height, 0), 1000.0f},
+            MaskImage(k.width, k.height, 0), Transform3d::Identity()};
+  const Eigen::Matrix3d R = eye_z < 0 ? Eigen::Matrix3d::Identity()
+                                      : Eigen::Matrix3d(Eigen::Vector3d(-1, 1, -1).asDiagonal());
+  view.T_world_cam = Transform3d::FromRt(R, Eigen::Vector3d(0, 0, eye_z));
+  const Eigen::Vector3d c = R.transpose() * (c_world - Eigen::Vector3d(0, 0, eye_z));
+  for (int v = 0; v < k.height; ++v)
+    for (int u = 0; u < k.width; ++u) {
+      const Eigen::Vector3d ray((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
+      double z = 4.0;
+      const double a = ray.squaredNorm(), b = -2 * ray.dot(c), cc = c.squaredNorm() - r * r;
+      const double disc = b * b - 4 * a * cc;
+      if (disc >= 0) {
+        z = (-b - std::sqrt(disc)) / (2 * a);
+        view.mask(u, v) = 1;
+      }
+      view.depth.raw(u, v) = static_cast<std::uint16_t>(std::lround(z * 1000.0));
+    }
+  return view;
+}
+
+const Eigen::Vector3d kCentre(0.05, -0.02, 0.1);
+constexpr double kRadius = 0.35;
+
+const std::array<View, 2>& FrontBack() {
+  static const std::array<View, 2> views = {Render(-2.0, kCentre, kRadius),
+                                            Render(2.0, kCentre, kRadius)};
+  return views;
+}
+
+std::array<DepthFrameInput, 2> Inputs(bool carve) {
+  std::array<DepthFrameInput, 2> in{};
+  for (std::size_t c = 0; c < 2; ++c) {
+    const View& v = FrontBack()[c];
+    in[c] = {.depth = &v.depth,
+             .intrinsics = KinectV2(),
+             .T_world_cam = v.T_world_cam,
+             .mask = &v.mask,
+             .carve_masked = carve};
+  }
+  return in;
+}
+
+TsdfConfig Config(float voxel) {
+  TsdfConfig cfg;
+  cfg.voxel_m = voxel;
+  cfg.truncation_m = 4 * voxel;
+  cfg.weighting = TsdfWeighting::kDepthNoise;
+  return cfg;
+}
+
+// The per-frame volume holds the same blocks and voxel values as integrating the cameras one by
+// one into a TsdfVolume.
+TEST(FrameTsdf, MatchesPerCameraIntegration) {
+  const Parallel pool(2);
+  for (float voxel : {0.01f, 0.005f}) {
+    for (bool carve : {false, true}) {
+      TsdfVolume reference(Config(voxel));
+      for (const auto& f : Inputs(carve)) (void)reference.Integrate(f, pool);
+      FrameTsdf frame(Config(voxel));
+      ASSERT_TRUE(frame.Fuse(Inputs(carve), pool).has_value());
+      ASSERT_EQ(frame.num_blocks(), reference.num_blocks()) << voxel;
+      std::size_t observed = 0, mismatched = 0;
+      double worst = 0;
+      for (std::size_t i = 0; i < reference.num_blocks(); ++i) {
+        const TsdfBlock& rb = reference.block(i);
+        const std::int32_t j = frame.Find(rb.index);
+        ASSERT_GE(j, 0);
+        const FrameTsdfBlock& fb = frame.block(static_cast<std::size_t>(j));
+        ASSERT_EQ(fb.index, rb.index);
+        for (std::size_t v = 0; v < kBlockVoxels; ++v) {
+          const bool seen = rb.voxels[v].weight > 0;
+          const bool frame_seen = fb.tsdf[v] <= 1.0f;
+          if (seen != frame_seen) {
+            ++mismatched;
+            continue;
+          }
+          if (!seen) continue;
+          ++observed;
+          worst = std::max(worst, static_cast<double>(std::abs(fb.tsdf[v] - rb.voxels[v].tsdf)));
+        }
+      }
+      EXPECT_GT(observed, 50000u) << voxel;
+      EXPECT_EQ(mismatched, 0u) << voxel << " carve " << carve;
+      EXPECT_LT(worst, 1e-4) << voxel << " carve " << carve;
+    }
+  }
+}
+
+// Every edge of the mesh is shared by at most two triangles, traversed once each way (watertight
+// across blocks, consistently oriented), and the vertices lie on the sphere.
+TEST(FrameTsdf, MeshIsManifoldOrientedAndOnTheSphere) {
+  const Parallel pool(2);
+  for (float voxel : {0.01f, 0.005f}) {
+    FrameTsdf frame(Config(voxel));
+    ASSERT_TRUE(frame.Fuse(Inputs(true), pool).has_value());
+    meshing::ExtractScratch scratch;
+    TriangleMesh mesh;
+    meshing::ExtractMesh(frame, pool, {}, scratch, mesh);
+    ASSERT_GT(mesh.num_triangles(), 5000u);
+    std::map<std::pair<std::uint32_t, std::uint32_t>, int> directed;
+    for (const Triangle& t : mesh.triangles) {
+      for (int k = 0; k < 3; ++k) ++directed[{t[k], t[(k + 1) % 3]}];
+    }
+    std::size_t repeated = 0, border = 0;
+    for (const auto& [e, n] : directed) {
+      repeated += n > 1 ? 1 : 0;
+      border += directed.count({e.second, e.first}) == 0 ? 1 : 0;
+    }
+    EXPECT_EQ(repeated, 0u) << voxel;
+    // Open edges only along the rim, which the front and back cameras both see at grazing angles.
+    EXPECT_LT(static_cast<double>(border), 0.08 * static_cast<double>(directed.size())) << voxel;
+    double sum = 0;
+    const Eigen::Vector3f c = kCentre.cast<float>();
+    for (const auto& p : mesh.positions) sum += std::abs((p - c).norm() - kRadius);
+    EXPECT_LT(sum / static_cast<double>(mesh.num_vertices()), 0.25 * voxel) << voxel;
+    // The same triangles as marching cubes over the per-camera volume (the fields agree).
+    TsdfVolume reference(Config(voxel));
+    for (const auto& f : Inputs(true)) (void)reference.Integrate(f, pool);
+    meshing::MarchingCubesConfig mc;
+    mc.colors = false;
+    const TriangleMesh expected = meshing::ExtractMesh(reference, pool, {}, mc);
+    EXPECT_NEAR(static_cast<double>(mesh.num_triangles()),
+                static_cast<double>(expected.num_triangles()),
+                0.002 * static_cast<double>(expected.num_triangles()))
+        << voxel;
+  }
+}
+
+TEST(FrameTsdf, RejectsBadFrameSets) {
+  FrameTsdf frame;
+  const Parallel pool(1);
+  std::vector<DepthFrameInput> many(FrameTsdf::kMaxCameras + 1, Inputs(true)[0]);
+  const Status too_many = frame.Fuse(many, pool);
+  ASSERT_FALSE(too_many.has_value());
+  EXPECT_NE(too_many.error().message.find("65 frames"), std::string::npos);
+  std::array<DepthFrameInput, 1> none{};
+  const Status no_depth = frame.Fuse(none, pool);
+  ASSERT_FALSE(no_depth.has_value());
+  EXPECT_NE(no_depth.error().message.find("frame 0"), std::string::npos);
+  EXPECT_EQ(frame.num_blocks(), 0u);
+}
+
+}  // namespace
+}  // namespace telemesh::fusion
