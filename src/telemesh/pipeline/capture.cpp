@@ -58,7 +58,7 @@ std::string_view HoppeNormalsName(HoppeNormals n) {
 }
 
 CapturePipeline::CapturePipeline(const Rig& rig, const CaptureConfig& config)
-    : rig_(rig), config_(config), volume_(TsdfFor(config)) {
+    : rig_(rig), config_(config), volume_(TsdfFor(config)), frame_volume_(TsdfFor(config)) {
   sensors_.resize(rig.size());
   for (std::size_t i = 0; i < rig.size(); ++i) {
     const CameraModel& cam = rig.sensors[i].depth_camera;
@@ -332,8 +332,10 @@ CaptureResult CapturePipeline::Process(const FrameSet& set, const Parallel& pool
                                        const Transform3d& T_world_rig) {
   CaptureResult out;
   Restart();
+  per_frame_ = config_.method == SurfaceMethod::kTsdf;
   FuseCameras(set, pool, T_world_rig, out);
   FinishMesh(pool, out, true);
+  per_frame_ = false;
   return out;
 }
 
@@ -354,6 +356,7 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
   const SurfaceMethod method = config_.method;
   seen_.assign(sensors_.size(), 0);
   color_views_.clear();
+  frame_inputs_.clear();
   for (const RGBDFrame& f : set.frames) {
     if (f.sensor_id >= sensors_.size()) {
       out.warnings.push_back(fmt::format("frame for sensor {}: the rig has only {} sensors",
@@ -392,14 +395,27 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
     out.times.segment_ms += Ms(t1, t2);
     if (empty) continue;
     switch (method) {
-      case SurfaceMethod::kTsdf:
-        (void)volume_.Integrate({.depth = &s.undistorted,
-                                 .intrinsics = s.ideal,
-                                 .T_world_cam = T_world_cam,
-                                 .mask = mask,
-                                 .carve_masked = config_.carve_background},
-                                pool);
+      case SurfaceMethod::kTsdf: {
+        const fusion::DepthFrameInput input{.depth = &s.undistorted,
+                                            .intrinsics = s.ideal,
+                                            .T_world_cam = T_world_cam,
+                                            .mask = mask,
+                                            .carve_masked = config_.carve_background};
+        if (!per_frame_) {
+          (void)volume_.Integrate(input, pool);
+          break;
+        }
+        // Fused with the others after the loop. A second frame of the same sensor has replaced
+        // the first one's buffers: it takes the first one's place.
+        const auto same = std::find_if(frame_inputs_.begin(), frame_inputs_.end(),
+                                       [&](const auto& in) { return in.depth == input.depth; });
+        if (same != frame_inputs_.end()) {
+          *same = input;
+        } else {
+          frame_inputs_.push_back(input);
+        }
         break;
+      }
       case SurfaceMethod::kOrganized:
         meshing::AppendDepthGridMesh(s.undistorted, s.ideal, T_world_cam, mask, config_.organized,
                                      static_cast<std::uint8_t>(f.sensor_id), out.mesh,
@@ -423,6 +439,12 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
                               .T_world_depth = T_world_cam,
                               .camera_index = static_cast<std::uint8_t>(f.sensor_id)});
     }
+  }
+  if (per_frame_) {
+    const auto t_fuse = Clock::now();
+    const Status fused = frame_volume_.Fuse(frame_inputs_, pool);
+    if (!fused) out.warnings.push_back(fmt::format("tsdf: {}", fused.error().message));
+    out.times.fuse_ms += Ms(t_fuse, Clock::now());
   }
   for (std::size_t i = 0; i < sensors_.size(); ++i) {
     if (!seen_[i]) {
@@ -475,8 +497,13 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
     meshing::MarchingCubesConfig mc;
     mc.colors = false;
     mc.normals = false;
-    meshing::ExtractMesh(volume_, pool, {}, mc, extract_scratch_, out.mesh);
-    out.blocks = volume_.num_blocks();
+    if (per_frame_) {
+      meshing::ExtractMesh(frame_volume_, pool, mc, extract_scratch_, out.mesh);
+      out.blocks = frame_volume_.num_blocks();
+    } else {
+      meshing::ExtractMesh(volume_, pool, {}, mc, extract_scratch_, out.mesh);
+      out.blocks = volume_.num_blocks();
+    }
   } else if (config_.stitch) {
     meshing::StitchCameraBoundaries(out.mesh, config_.stitch_config, stitch_scratch_);
   }

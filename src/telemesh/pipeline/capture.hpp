@@ -17,6 +17,7 @@
 #include "telemesh/core/frame.hpp"
 #include "telemesh/core/geometry.hpp"
 #include "telemesh/core/parallel.hpp"
+#include "telemesh/fusion/frame_tsdf.hpp"
 #include "telemesh/fusion/point_volume.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 #include "telemesh/meshing/cleanup.hpp"
@@ -206,6 +207,10 @@ class CapturePipeline {
   CaptureConfig config_;
   std::vector<Sensor> sensors_;
   fusion::TsdfVolume volume_;
+  // tsdf in Process: the frame set's cameras fused at once into a per-frame volume (per_frame_).
+  fusion::FrameTsdf frame_volume_;
+  std::vector<fusion::DepthFrameInput> frame_inputs_;
+  bool per_frame_ = false;
   fusion::PointVolumeScratch point_scratch_;
   meshing::OrganizedScratch organized_scratch_;
   meshing::StitchScratch stitch_scratch_;
