@@ -1,14 +1,89 @@
 // Internal to fusion: the blocks a depth frame's truncation band touches, shared by TsdfVolume and
-// FrameTsdf.
+// FrameTsdf so that both allocate exactly the same blocks.
 #pragma once
 
+#include <algorithm>
+#include <array>
 #include <cstdint>
 #include <vector>
+
+#include <Eigen/Core>
 
 #include "telemesh/core/parallel.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 
 namespace telemesh::fusion::internal {
+
+inline constexpr std::int64_t kKeyOffset = std::int64_t{1} << 20;
+
+// BlockKey, inline for the hot loops.
+inline std::uint64_t PackKey(std::int32_t x, std::int32_t y, std::int32_t z) {
+  const auto part = [](std::int32_t v) {
+    return static_cast<std::uint64_t>(static_cast<std::int64_t>(v) + kKeyOffset) & 0x1FFFFF;
+  };
+  return (part(x) << 42) | (part(y) << 21) | part(z);
+}
+
+// floor(f) for |f| < 2^31, without a libm call or SSE4.1.
+inline std::int32_t FloorInt(float f) {
+  const auto i = static_cast<std::int32_t>(f);
+  return i - (f < static_cast<float>(i) ? 1 : 0);
+}
+
+// Neighbouring pixels hit the same few blocks: a small direct-mapped table of recent keys drops
+// most repeats before they reach the sort.
+struct RecentKeys {
+  std::array<std::uint64_t, 1024> slot;
+  RecentKeys() { slot.fill(~std::uint64_t{0}); }
+  void Add(std::uint64_t key, std::vector<std::uint64_t>& keys) {
+    std::uint64_t& s = slot[(key * 0x9E3779B97F4A7C15ull) >> 54];
+    if (s != key) {
+      s = key;
+      keys.push_back(key);
+    }
+  }
+};
+
+// Marches pixel rays through the truncation band, sampled at half a block, in block units.
+class BandMarcher {
+ public:
+  BandMarcher(const DepthFrameInput& frame, const TsdfConfig& config)
+      : K_(PinholeF::From(frame.intrinsics)),
+        trunc_(config.truncation_m),
+        half_block_m_(0.5f * config.voxel_m * static_cast<float>(kBlockSide)) {
+    const Transform3f T_world_cam = frame.T_world_cam.cast<float>();
+    const float inv_block_m = 1.0f / (config.voxel_m * static_cast<float>(kBlockSide));
+    inv_fx_ = 1.0f / K_.fx;
+    inv_fy_ = 1.0f / K_.fy;
+    col0_ = T_world_cam.R.col(0) * inv_block_m;
+    col1_ = T_world_cam.R.col(1) * inv_block_m;
+    col2_ = T_world_cam.R.col(2) * inv_block_m;
+    origin_ = T_world_cam.t * inv_block_m;
+  }
+  // The part of the rays of row v shared by its pixels.
+  Eigen::Vector3f RowDir(int v) const {
+    return col1_ * ((static_cast<float>(v) - K_.cy) * inv_fy_) + col2_;
+  }
+  // The blocks along the band [z - trunc, z + trunc] of pixel (u, v) (row_dir = RowDir(v)), depth
+  // z in metres: p(s) = origin + s * dir, one multiply-add per axis per sample.
+  void March(int u, const Eigen::Vector3f& row_dir, float z, RecentKeys& recent,
+             std::vector<std::uint64_t>& keys) const {
+    const Eigen::Vector3f dir = col0_ * ((static_cast<float>(u) - K_.cx) * inv_fx_) + row_dir;
+    const float s_end = z + trunc_;
+    for (float s = std::max(z - trunc_, 1e-3f);; s += half_block_m_) {
+      const float si = std::min(s, s_end);
+      recent.Add(PackKey(FloorInt(origin_.x() + si * dir.x()), FloorInt(origin_.y() + si * dir.y()),
+                         FloorInt(origin_.z() + si * dir.z())),
+                 keys);
+      if (si >= s_end) break;
+    }
+  }
+
+ private:
+  PinholeF K_;
+  float trunc_, half_block_m_, inv_fx_ = 0, inv_fy_ = 0;
+  Eigen::Vector3f col0_, col1_, col2_, origin_;
+};
 
 // The sorted, unique keys (BlockKey) of the blocks within the truncation band along the ray of
 // every valid pixel the mask keeps (every stride-th pixel per axis), sampled at half a block.
@@ -16,6 +91,10 @@ namespace telemesh::fusion::internal {
 void BandBlockKeys(const DepthFrameInput& frame, const TsdfConfig& config, const Parallel& pool,
                    std::vector<std::vector<std::uint64_t>>& chunk_keys,
                    std::vector<std::uint64_t>& keys);
+
+// The chunks' keys, sorted and unique.
+void SortUnique(const std::vector<std::vector<std::uint64_t>>& chunk_keys,
+                std::vector<std::uint64_t>& keys);
 
 // The block index of a key made by BlockKey.
 BlockIndex IndexFromKey(std::uint64_t key);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstring>
 
 #include <fmt/format.h>
 
@@ -25,39 +26,62 @@ struct View {
   int width, height;
 };
 
-// Projects the voxels of the block with lowest voxel centre `corner` (world) into `view` and calls
-// update(voxel, d, t) for each voxel the camera observes: t the truncated sdf in [-1, 1], d the
-// pixel's depth. Projective sdf along the optical axis, as TsdfVolume::Integrate (and Open3D).
-template <typename Update>
+// Four lanes, half a row of a block along x: GCC/clang vector extensions the size of an SSE2
+// register (the x86-64 baseline, no dispatch needed), with no per-voxel branches.
+using F4 = float __attribute__((vector_size(16)));
+using I4 = std::int32_t __attribute__((vector_size(16)));
+constexpr F4 kLanes = {0, 1, 2, 3};
+constexpr int kLaneCount = 4;
+using U16x4 = std::uint16_t __attribute__((vector_size(8)));
+using U8x4 = std::uint8_t __attribute__((vector_size(4)));
+
+F4 Splat(float v) { return F4{} + v; }
+F4 Select(I4 mask, F4 a, F4 b) {
+  return reinterpret_cast<F4>((reinterpret_cast<I4>(a) & mask) | (reinterpret_cast<I4>(b) & ~mask));
+}
+
+// Projects the voxels of the block with lowest voxel centre `corner` (world) into `view`, row by
+// row, and calls row(first_voxel, observed, t, d): per lane, whether the camera observes the voxel,
+// its truncated sdf in [-1, 1] and the pixel's depth. Projective sdf along the optical axis, as
+// TsdfVolume::Integrate (and Open3D) measure it, with the same nearest pixel and the same tests.
+template <typename Row>
 void ProjectBlock(const View& view, const Eigen::Vector3f& corner, float voxel_m,
-                  const TsdfConfig& config, Update&& update) {
+                  const TsdfConfig& config, Row&& row_fn) {
   const Eigen::Vector3f origin = view.T_cam_world * corner;
   const Eigen::Vector3f sx = view.T_cam_world.R.col(0) * voxel_m;
   const Eigen::Vector3f sy = view.T_cam_world.R.col(1) * voxel_m;
   const Eigen::Vector3f sz = view.T_cam_world.R.col(2) * voxel_m;
+  const F4 lane_x = kLanes * sx.x(), lane_y = kLanes * sx.y(), lane_z = kLanes * sx.z();
   const float trunc = config.truncation_m, inv_trunc = 1.0f / config.truncation_m;
   const float min_z = config.min_depth_m;
   const float fx = view.K.fx, fy = view.K.fy;
   // +0.5: a pixel's centre is at its integer coordinate, so floor(f + 0.5) is the nearest pixel.
   const float cx = view.K.cx + 0.5f, cy = view.K.cy + 0.5f;
   const auto w = static_cast<float>(view.width), h = static_cast<float>(view.height);
-  int voxel = 0;
+  const float* depth = view.depth_m;
   for (int z = 0; z < kBlockSide; ++z) {
     for (int y = 0; y < kBlockSide; ++y) {
-      const Eigen::Vector3f row = origin + static_cast<float>(y) * sy + static_cast<float>(z) * sz;
-      for (int x = 0; x < kBlockSide; ++x, ++voxel) {
-        const float fxs = static_cast<float>(x);
-        const float pz = row.z() + fxs * sx.z();
-        if (pz <= min_z) continue;
-        const float px = row.x() + fxs * sx.x(), py = row.y() + fxs * sx.y();
-        const float inv_z = 1.0f / pz;
-        const float fu = fx * px * inv_z + cx, fv = fy * py * inv_z + cy;
-        if (!(fu >= 0 && fv >= 0 && fu < w && fv < h)) continue;
-        const float d = view.depth_m[static_cast<int>(fv) * view.width + static_cast<int>(fu)];
-        if (d == 0) continue;
-        const float ad = std::abs(d), sdf = ad - pz;
-        if (sdf < -trunc || (d < 0 && sdf < trunc)) continue;
-        update(voxel, ad, std::min(1.0f, sdf * inv_trunc));
+      for (int x0 = 0; x0 < kBlockSide; x0 += kLaneCount) {
+        const Eigen::Vector3f r = origin + static_cast<float>(y) * sy + static_cast<float>(z) * sz +
+                                  static_cast<float>(x0) * sx;
+        const F4 pz = r.z() + lane_z;
+        const F4 px = r.x() + lane_x, py = r.y() + lane_y;
+        I4 ok = pz > min_z;
+        const F4 inv_z = Splat(1.0f) / Select(ok, pz, Splat(1.0f));
+        const F4 fu = fx * px * inv_z + cx, fv = fy * py * inv_z + cy;
+        ok &= (fu >= 0.0f) & (fv >= 0.0f) & (fu < w) & (fv < h);
+        const I4 iu = __builtin_convertvector(Select(ok, fu, F4{}), I4);
+        const I4 iv = __builtin_convertvector(Select(ok, fv, F4{}), I4);
+        F4 d;
+        for (int k = 0; k < kLaneCount; ++k) d[k] = depth[iv[k] * view.width + iu[k]];
+        d = Select(ok, d, F4{});
+        const F4 ad = reinterpret_cast<F4>(reinterpret_cast<I4>(d) & 0x7FFFFFFF);
+        const F4 sdf = ad - pz;
+        // Observed: valid depth, not beyond the band behind the surface, and a pixel that only
+        // carves (negative) counts only in free space beyond the band in front.
+        const I4 seen = (d != 0.0f) & (sdf >= -trunc) & ((d > 0.0f) | (sdf >= trunc));
+        const F4 t = sdf * inv_trunc;
+        row_fn((z * kBlockSide + y) * kBlockSide + x0, seen, Select(t < 1.0f, t, Splat(1.0f)), ad);
       }
     }
   }
@@ -120,41 +144,75 @@ Status FrameTsdf::Fuse(std::span<const DepthFrameInput> frames, const Parallel& 
   const float min_z = config_.min_depth_m, max_z = config_.max_depth_m;
   const float voxel_m = config_.voxel_m;
 
-  // 1. Per camera: the blocks of its band (as Integrate allocates them), and its depth in metres
-  // with the mask folded in, so the voxel loop reads one value per pixel.
+  // 1. Per camera, one pass over its rows: the depth in metres with the mask folded in (so the
+  // voxel loop reads one value per pixel), and the blocks along the band of every pixel it keeps,
+  // marched as TsdfVolume::Integrate allocates them.
   depth_m_.resize(frames.size());
-  std::size_t key_bound = 0;
   std::array<std::size_t, kMaxCameras> key_counts{};
   keys_.clear();
-  std::vector<std::uint64_t>& camera_keys = camera_keys_;
+  const int stride = std::max(1, config_.allocation_stride);
+  const int chunks = std::max(1, pool.threads() * 4);
+  chunk_keys_.resize(static_cast<std::size_t>(chunks));
   for (std::size_t c = 0; c < frames.size(); ++c) {
-    internal::BandBlockKeys(frames[c], config_, pool, chunk_keys_, camera_keys);
-    keys_.insert(keys_.end(), camera_keys.begin(), camera_keys.end());
-    key_counts[c] = camera_keys.size();
-    key_bound += camera_keys.size();
-
     const DepthFrameInput& f = frames[c];
     const DepthImage& depth = *f.depth;
     const int width = depth.width(), height = depth.height();
     const MaskImage* mask = f.mask && !f.mask->empty() ? f.mask : nullptr;
     const float to_m = 1.0f / depth.units_per_m;
+    const float rejected = f.carve_masked ? -1.0f : 0.0f;  // the sign of a masked-out pixel
     std::vector<float>& out = depth_m_[c];
     out.resize(static_cast<std::size_t>(width) * static_cast<std::size_t>(height));
-    const bool carve = f.carve_masked;
-    pool.For(0, height, 16, [&](std::int64_t vb, std::int64_t ve) {
-      for (auto v = static_cast<int>(vb); v < static_cast<int>(ve); ++v) {
-        const std::uint16_t* row = depth.raw.Row(v).data();
-        const std::uint8_t* m = mask ? mask->Row(v).data() : nullptr;
-        float* o = out.data() + static_cast<std::size_t>(v) * static_cast<std::size_t>(width);
-        for (int u = 0; u < width; ++u) {
-          const float d = static_cast<float>(row[u]) * to_m;
-          const bool valid = d >= min_z && d <= max_z;
-          const bool keep = m == nullptr || m[u] != 0;
-          o[u] = !valid ? 0.0f : keep ? d : carve ? -d : 0.0f;
+    const internal::BandMarcher marcher(f, config_);
+    pool.For(0, chunks, 1, [&](std::int64_t cb, std::int64_t ce) {
+      for (std::int64_t chunk = cb; chunk < ce; ++chunk) {
+        std::vector<std::uint64_t>& keys = chunk_keys_[static_cast<std::size_t>(chunk)];
+        keys.clear();
+        internal::RecentKeys recent;
+        const int v0 = static_cast<int>(chunk * height / chunks),
+                  v1 = static_cast<int>((chunk + 1) * height / chunks);
+        for (int v = v0; v < v1; ++v) {
+          const std::uint16_t* row = depth.raw.Row(v).data();
+          const std::uint8_t* m = mask ? mask->Row(v).data() : nullptr;
+          float* o = out.data() + static_cast<std::size_t>(v) * static_cast<std::size_t>(width);
+          const bool march_row = v % stride == 0;
+          const Eigen::Vector3f row_dir = marcher.RowDir(v);
+          const auto march = [&](int u) {
+            if (u % stride == 0) marcher.March(u, row_dir, o[u], recent, keys);
+          };
+          int u = 0;
+          for (; u + kLaneCount <= width; u += kLaneCount) {
+            U16x4 raw;
+            std::memcpy(&raw, row + u, sizeof(raw));
+            const F4 d = __builtin_convertvector(raw, F4) * to_m;
+            F4 sign = Splat(1.0f);
+            if (m != nullptr) {
+              U8x4 keep;
+              std::memcpy(&keep, m + u, sizeof(keep));
+              sign = Select(__builtin_convertvector(keep, I4) != 0, sign, Splat(rejected));
+            }
+            const F4 value = Select((d >= min_z) & (d <= max_z), d * sign, F4{});
+            std::memcpy(o + u, &value, sizeof(value));
+            if (!march_row) continue;
+            const I4 kept = value > 0.0f;
+            if ((kept[0] | kept[1] | kept[2] | kept[3]) == 0) continue;
+            for (int k = 0; k < kLaneCount; ++k) {
+              if (kept[k] != 0) march(u + k);
+            }
+          }
+          for (; u < width; ++u) {
+            const float d = static_cast<float>(row[u]) * to_m;
+            const float sign = m == nullptr || m[u] != 0 ? 1.0f : rejected;
+            o[u] = d >= min_z && d <= max_z ? d * sign : 0.0f;
+            if (march_row && o[u] > 0) march(u);
+          }
         }
       }
     });
+    internal::SortUnique(chunk_keys_, camera_keys_);
+    keys_.insert(keys_.end(), camera_keys_.begin(), camera_keys_.end());
+    key_counts[c] = camera_keys_.size();
   }
+  const std::size_t key_bound = keys_.size();
 
   // 2. The union of the bands, with the cameras that touch each block.
   int bits = 4;
@@ -187,26 +245,41 @@ Status FrameTsdf::Fuse(std::span<const DepthFrameInput> frames, const Parallel& 
                                    static_cast<float>(block.index.y * kBlockSide) * voxel_m,
                                    static_cast<float>(block.index.z * kBlockSide) * voxel_m);
       std::uint64_t cams = cameras_[i];
-      block.tsdf.fill(FrameTsdfBlock::kUnobserved);
-      if (std::popcount(cams) == 1) {
+      float* out = block.tsdf.data();
+      if ((cams & (cams - 1)) == 0) {
         // One camera: its value is the average, whatever its weight.
         ProjectBlock(views[static_cast<std::size_t>(std::countr_zero(cams))], corner, voxel_m,
-                     config_,
-                     [&](int v, float, float t) { block.tsdf[static_cast<std::size_t>(v)] = t; });
+                     config_, [&](int v, I4 seen, F4 t, F4) {
+                       const F4 value = Select(seen, t, Splat(FrameTsdfBlock::kUnobserved));
+                       std::memcpy(out + v, &value, sizeof(value));
+                     });
         continue;
       }
       sum_wt.fill(0.0f);
       sum_w.fill(0.0f);
       for (; cams != 0; cams &= cams - 1) {
         const View& view = views[static_cast<std::size_t>(std::countr_zero(cams))];
-        ProjectBlock(view, corner, voxel_m, config_, [&](int v, float d, float t) {
-          const float w = noise_weight ? internal::DepthNoiseWeight(d) : 1.0f;
-          sum_wt[static_cast<std::size_t>(v)] += w * t;
-          sum_w[static_cast<std::size_t>(v)] += w;
+        ProjectBlock(view, corner, voxel_m, config_, [&](int v, I4 seen, F4 t, F4 d) {
+          F4 w = Splat(1.0f);
+          if (noise_weight) {
+            // internal::DepthNoiseWeight, per lane.
+            const F4 dz = d - 0.4f;
+            const F4 sigma = 0.0012f + 0.0019f * dz * dz;
+            constexpr float kSigmaAt1m = 0.0012f + 0.0019f * 0.36f;
+            w = (kSigmaAt1m * kSigmaAt1m) / (sigma * sigma);
+          }
+          w = Select(seen, w, F4{});
+          F4 swt, sw;
+          std::memcpy(&swt, sum_wt.data() + v, sizeof(swt));
+          std::memcpy(&sw, sum_w.data() + v, sizeof(sw));
+          swt += w * t;
+          sw += w;
+          std::memcpy(sum_wt.data() + v, &swt, sizeof(swt));
+          std::memcpy(sum_w.data() + v, &sw, sizeof(sw));
         });
       }
       for (std::size_t v = 0; v < kBlockVoxels; ++v) {
-        if (sum_w[v] > 0) block.tsdf[v] = sum_wt[v] / sum_w[v];
+        out[v] = sum_w[v] > 0 ? sum_wt[v] / sum_w[v] : FrameTsdfBlock::kUnobserved;
       }
     }
   });

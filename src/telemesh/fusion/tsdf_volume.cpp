@@ -7,18 +7,6 @@
 #include <cmath>
 
 namespace telemesh::fusion {
-namespace {
-
-constexpr std::int64_t kKeyOffset = std::int64_t{1} << 20;
-
-BlockIndex BlockOf(const Eigen::Vector3f& p, float inv_block_m) {
-  return {static_cast<std::int32_t>(std::floor(p.x() * inv_block_m)),
-          static_cast<std::int32_t>(std::floor(p.y() * inv_block_m)),
-          static_cast<std::int32_t>(std::floor(p.z() * inv_block_m))};
-}
-
-}  // namespace
-
 namespace internal {
 
 BlockIndex IndexFromKey(std::uint64_t key) {
@@ -29,71 +17,51 @@ BlockIndex IndexFromKey(std::uint64_t key) {
   return {part(42), part(21), part(0)};
 }
 
+void SortUnique(const std::vector<std::vector<std::uint64_t>>& chunk_keys,
+                std::vector<std::uint64_t>& keys) {
+  keys.clear();
+  for (const auto& k : chunk_keys) keys.insert(keys.end(), k.begin(), k.end());
+  std::sort(keys.begin(), keys.end());
+  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+}
+
 void BandBlockKeys(const DepthFrameInput& frame, const TsdfConfig& config, const Parallel& pool,
                    std::vector<std::vector<std::uint64_t>>& chunk_keys,
                    std::vector<std::uint64_t>& keys_out) {
   const DepthImage& depth = *frame.depth;
   const int width = depth.width(), height = depth.height();
-  const PinholeF K = PinholeF::From(frame.intrinsics);
-  const Transform3f T_world_cam = frame.T_world_cam.cast<float>();
   const float to_m = 1.0f / depth.units_per_m;
-  const float trunc = config.truncation_m;
-  const float block_m = config.voxel_m * static_cast<float>(kBlockSide);
-  const float inv_block_m = 1.0f / block_m;
   const float min_z = config.min_depth_m, max_z = config.max_depth_m;
   const MaskImage* mask = frame.mask && !frame.mask->empty() ? frame.mask : nullptr;
   const int stride = std::max(1, config.allocation_stride);
+  const BandMarcher marcher(frame, config);
   const int chunks = std::max(1, pool.threads() * 4);
   chunk_keys.resize(static_cast<std::size_t>(chunks));
   pool.For(0, chunks, 1, [&](std::int64_t cb, std::int64_t ce) {
     for (std::int64_t c = cb; c < ce; ++c) {
       std::vector<std::uint64_t>& keys = chunk_keys[static_cast<std::size_t>(c)];
       keys.clear();
-      // Neighbouring pixels hit the same few blocks: a small direct-mapped table of recent keys
-      // drops most repeats before they reach the sort below.
-      std::array<std::uint64_t, 1024> recent;
-      recent.fill(~std::uint64_t{0});
+      RecentKeys recent;
       const int v0 = static_cast<int>(c * height / chunks),
                 v1 = static_cast<int>((c + 1) * height / chunks);
       for (int v = v0 - v0 % stride + (v0 % stride ? stride : 0); v < v1; v += stride) {
         const std::uint16_t* row = depth.raw.Row(v).data();
+        const std::uint8_t* row_mask = mask ? mask->Row(v).data() : nullptr;
+        const Eigen::Vector3f row_dir = marcher.RowDir(v);
         for (int u = 0; u < width; u += stride) {
           const float z = static_cast<float>(row[u]) * to_m;
-          if (z < min_z || z > max_z || (mask && (*mask)(u, v) == 0)) continue;
-          // Along the ray in the world: p(s) = origin + s * dir, one multiply-add per axis per
-          // sample.
-          const Eigen::Vector3f dir =
-              T_world_cam.R * Eigen::Vector3f((static_cast<float>(u) - K.cx) / K.fx,
-                                              (static_cast<float>(v) - K.cy) / K.fy, 1.0f);
-          const float s_end = z + trunc;
-          for (float s = std::max(z - trunc, 1e-3f);; s += 0.5f * block_m) {
-            const float si = std::min(s, s_end);
-            const std::uint64_t key = BlockKey(BlockOf(T_world_cam.t + si * dir, inv_block_m));
-            std::uint64_t& slot = recent[(key * 0x9E3779B97F4A7C15ull) >> 54];
-            if (slot != key) {
-              slot = key;
-              keys.push_back(key);
-            }
-            if (si >= s_end) break;
-          }
+          if (z < min_z || z > max_z || (row_mask && row_mask[u] == 0)) continue;
+          marcher.March(u, row_dir, z, recent, keys);
         }
       }
     }
   });
-  keys_out.clear();
-  for (const auto& keys : chunk_keys) keys_out.insert(keys_out.end(), keys.begin(), keys.end());
-  std::sort(keys_out.begin(), keys_out.end());
-  keys_out.erase(std::unique(keys_out.begin(), keys_out.end()), keys_out.end());
+  SortUnique(chunk_keys, keys_out);
 }
 
 }  // namespace internal
 
-std::uint64_t BlockKey(BlockIndex b) {
-  const auto part = [](std::int32_t v) {
-    return static_cast<std::uint64_t>(static_cast<std::int64_t>(v) + kKeyOffset) & 0x1FFFFF;
-  };
-  return (part(b.x) << 42) | (part(b.y) << 21) | part(b.z);
-}
+std::uint64_t BlockKey(BlockIndex b) { return internal::PackKey(b.x, b.y, b.z); }
 
 TsdfVolume::TsdfVolume(const TsdfConfig& config) : config_(config) {}
 
