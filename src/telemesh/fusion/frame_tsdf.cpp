@@ -183,7 +183,7 @@ Status FrameTsdf::Fuse(std::span<const DepthFrameInput> frames, const Parallel& 
           for (; u + kLaneCount <= width; u += kLaneCount) {
             U16x4 raw;
             std::memcpy(&raw, row + u, sizeof(raw));
-            const F4 d = __builtin_convertvector(raw, F4) * to_m;
+            const F4 d = __builtin_convertvector(__builtin_convertvector(raw, I4), F4) * to_m;
             F4 sign = Splat(1.0f);
             if (m != nullptr) {
               U8x4 keep;

@@ -1,7 +1,9 @@
 #include "telemesh/meshing/marching_cubes.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -206,7 +208,9 @@ const McCase& MarchingCubesCase(int mask, std::uint8_t joined_faces) {
 // triangles, and the slots of the neighbours that own the other edges.
 struct ExtractScratch::Block {
   std::array<float, 729> value;
-  std::array<std::uint8_t, 729> ok;
+  std::array<std::uint8_t, 729> ok;  // TsdfVolume path only; BlockSurface reads the bit rows
+  // Per cache row (y, z), row y + 9 z: bit x set when corner (x, y, z) is observed / inside.
+  std::array<std::uint16_t, 81> observed_bits, inside_bits;
   std::array<std::int32_t, fusion::kBlockVoxels * 3> edge_vertex;  // local vertex id or -1
   std::array<std::int32_t, 8> owner;  // slot in the list of the block at +(c & 1, c >> 1 & 1, ...)
   std::vector<std::uint16_t> active_cube;  // voxel index of the cubes with a surface
@@ -255,35 +259,61 @@ constexpr std::array<std::size_t, 8> kCornerOffset = {Ci(0, 0, 0), Ci(1, 0, 0), 
                                                       Ci(1, 1, 0), Ci(0, 0, 1), Ci(1, 0, 1),
                                                       Ci(0, 1, 1), Ci(1, 1, 1)};
 
-// Pass 1 for one block whose corner cache (value, ok) is filled and has both signs: the vertices on
-// the edges the block owns, and the cubes that make triangles. color(x, y, z, axis, t) gives the
-// colour of the vertex at t along the edge from voxel (x, y, z); it is called only with colours on.
+// The bit rows of a cache filled as value and ok.
+void BitsFromOk(ExtractScratch::Block& bv) {
+  for (int r = 0; r < C * C; ++r) {
+    std::uint16_t ok = 0, in = 0;
+    for (int x = 0; x < C; ++x) {
+      const std::size_t k = static_cast<std::size_t>(r * C + x);
+      const int o = bv.ok[k] != 0 ? 1 : 0;
+      ok = static_cast<std::uint16_t>(ok | (o << x));
+      in = static_cast<std::uint16_t>(in | ((o & (bv.value[k] < 0 ? 1 : 0)) << x));
+    }
+    bv.observed_bits[static_cast<std::size_t>(r)] = ok;
+    bv.inside_bits[static_cast<std::size_t>(r)] = in;
+  }
+}
+
+// Pass 1 for one block whose corner cache (value and the bit rows) is filled and has both signs:
+// the vertices on the edges the block owns, and the cubes that make triangles. Crossed edges and
+// active cubes come eight at a time from the bit rows, so the cost follows the surface, not the
+// block's volume. color(x, y, z, axis, t) gives the colour of the vertex at t along the edge from
+// voxel (x, y, z); it is called only with colours on.
 template <typename ColorOf>
 void BlockSurface(ExtractScratch::Block& bv, BlockIndex bi, float voxel_m, bool decide, bool colors,
                   ColorOf&& color) {
   static const std::array<std::uint8_t, 256> ambiguity = BuildAmbiguity();
   bv.edge_vertex.fill(-1);
-  // Sign codes of the cache: bit 0 = observed, bit 1 = inside (tsdf < 0).
-  std::array<std::uint8_t, 729> code;
-  for (std::size_t k = 0; k < code.size(); ++k) {
-    code[k] = static_cast<std::uint8_t>(bv.ok[k] | ((bv.ok[k] & (bv.value[k] < 0 ? 1 : 0)) << 1));
-  }
   const float x0 = static_cast<float>(bi.x * S) * voxel_m;
   const float y0 = static_cast<float>(bi.y * S) * voxel_m;
   const float z0 = static_cast<float>(bi.z * S) * voxel_m;
+  const auto& ok = bv.observed_bits;
+  const auto& in = bv.inside_bits;
+  const auto row = [](int y, int z) { return static_cast<std::size_t>(z * C + y); };
   for (int z = 0; z < S; ++z) {
     for (int y = 0; y < S; ++y) {
-      for (int x = 0; x < S; ++x) {
+      const unsigned ok00 = ok[row(y, z)], ok10 = ok[row(y + 1, z)], ok01 = ok[row(y, z + 1)],
+                     ok11 = ok[row(y + 1, z + 1)];
+      const unsigned in00 = in[row(y, z)], in10 = in[row(y + 1, z)], in01 = in[row(y, z + 1)],
+                     in11 = in[row(y + 1, z + 1)];
+      // Edges from voxel x along +x, +y, +z with both ends observed and a sign change.
+      const unsigned ex = ok00 & (ok00 >> 1) & (in00 ^ (in00 >> 1)) & 0xFFu;
+      const unsigned ey = ok00 & ok10 & (in00 ^ in10) & 0xFFu;
+      const unsigned ez = ok00 & ok01 & (in00 ^ in01) & 0xFFu;
+      // Cubes with all 8 corners observed, some inside and some not.
+      const unsigned all_ok = ok00 & ok10 & ok01 & ok11, any_in = in00 | in10 | in01 | in11,
+                     all_in = in00 & in10 & in01 & in11;
+      const unsigned active =
+          all_ok & (all_ok >> 1) & (any_in | (any_in >> 1)) & ~(all_in & (all_in >> 1)) & 0xFFu;
+      const std::array<unsigned, 3> crossed = {ex, ey, ez};
+      for (unsigned bits = ex | ey | ez; bits != 0; bits &= bits - 1) {
+        const int x = std::countr_zero(bits);
         const std::size_t k0 = Ci(x, y, z);
-        const std::uint8_t c0 = code[k0];
-        if (c0 == 0) continue;
         const float f0 = bv.value[k0];
         constexpr std::array<std::size_t, 3> kAxisStep = {1, C, C * C};
         for (int axis = 0; axis < 3; ++axis) {
-          const std::size_t k1 = k0 + kAxisStep[static_cast<std::size_t>(axis)];
-          // Both observed, signs differ: codes 1 and 3.
-          if ((code[k1] & 1) == 0 || code[k1] == c0) continue;
-          const float f1 = bv.value[k1];
+          if (((crossed[static_cast<std::size_t>(axis)] >> x) & 1u) == 0) continue;
+          const float f1 = bv.value[k0 + kAxisStep[static_cast<std::size_t>(axis)]];
           // Linear interpolation of the zero crossing between the two voxel centres.
           const float t = f0 / (f0 - f1);
           Eigen::Vector3f p(x0 + static_cast<float>(x) * voxel_m,
@@ -295,17 +325,16 @@ void BlockSurface(ExtractScratch::Block& bv, BlockIndex bi, float voxel_m, bool 
           bv.positions.push_back(p);
           if (colors) bv.colors.push_back(color(x, y, z, axis, t));
         }
-        // The cube whose lowest corner is this voxel: all 8 corners observed, both signs.
-        int mask = 0, all = 1;
-        for (int c = 0; c < 8; ++c) {
-          const std::uint8_t cc = code[k0 + kCornerOffset[static_cast<std::size_t>(c)]];
-          all &= cc;
-          mask |= (cc >> 1) << c;
-        }
-        if (!all || mask == 0 || mask == 255) continue;
+      }
+      for (unsigned bits = active; bits != 0; bits &= bits - 1) {
+        const int x = std::countr_zero(bits);
+        // Corner c = dx + 2 dy + 4 dz: two bits (dx = 0, 1) from each of the four rows.
+        const int mask = static_cast<int>(((in00 >> x) & 3u) | (((in10 >> x) & 3u) << 2) |
+                                          (((in01 >> x) & 3u) << 4) | (((in11 >> x) & 3u) << 6));
         const std::uint8_t amb = ambiguity[static_cast<std::size_t>(mask)];
         std::uint8_t joined = 0;
         if (amb != 0 && decide) {
+          const std::size_t k0 = Ci(x, y, z);
           float value[8];
           for (int c = 0; c < 8; ++c)
             value[c] = bv.value[k0 + kCornerOffset[static_cast<std::size_t>(c)]];
@@ -501,6 +530,7 @@ void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
       ResetBlock(bv);
       bv.has_vertices = any_inside && any_outside;
       if (!bv.has_vertices) continue;
+      BitsFromOk(bv);
       BlockSurface(
           bv, bi, voxel_m, config.asymptotic_decider, config.colors,
           [&](int x, int y, int z, int axis, float t) -> Rgb8 {
@@ -546,31 +576,34 @@ void ExtractMesh(const fusion::FrameTsdf& volume, const Parallel& pool,
             o < 0 ? nullptr : volume.block(static_cast<std::size_t>(o)).tsdf.data();
       }
       // The own 8^3 values, then the +x/+y/+z layer from the neighbours (unobserved where a
-      // neighbour is missing).
-      int inside = 0, outside = 0;
-      const auto put = [&](std::size_t k, float v) {
-        const int ok = v <= kObserved ? 1 : 0;
-        bv.value[k] = v;
-        bv.ok[k] = static_cast<std::uint8_t>(ok);
-        inside |= ok & (v < 0 ? 1 : 0);
-        outside |= ok & (v >= 0 ? 1 : 0);
-      };
+      // neighbour is missing), with the bit rows.
+      unsigned any_in = 0, any_out = 0;
       for (int z = 0; z < C; ++z) {
         for (int y = 0; y < C; ++y) {
           const int nb_yz = (y >= S ? 2 : 0) | (z >= S ? 4 : 0);
-          const float* row = hood[static_cast<std::size_t>(nb_yz)];
+          const float* src = hood[static_cast<std::size_t>(nb_yz)];
           const float* next = hood[static_cast<std::size_t>(nb_yz | 1)];
-          const std::size_t src = static_cast<std::size_t>(((z & (S - 1)) * S + (y & (S - 1))) * S);
-          const std::size_t k = Ci(0, y, z);
-          for (int x = 0; x < S; ++x) {
-            put(k + static_cast<std::size_t>(x),
-                row ? row[src + static_cast<std::size_t>(x)] : fusion::FrameTsdfBlock::kUnobserved);
+          const auto offset = static_cast<std::size_t>(((z & (S - 1)) * S + (y & (S - 1))) * S);
+          float* dst = bv.value.data() + Ci(0, y, z);
+          if (src != nullptr) {
+            std::memcpy(dst, src + offset, S * sizeof(float));
+          } else {
+            std::fill(dst, dst + S, fusion::FrameTsdfBlock::kUnobserved);
           }
-          put(k + S, next ? next[src] : fusion::FrameTsdfBlock::kUnobserved);
+          dst[S] = next != nullptr ? next[offset] : fusion::FrameTsdfBlock::kUnobserved;
+          unsigned ok = 0, in = 0;
+          for (int x = 0; x < C; ++x) {
+            ok |= (dst[x] <= kObserved ? 1u : 0u) << x;
+            in |= (dst[x] < 0 ? 1u : 0u) << x;  // negative values are observed
+          }
+          bv.observed_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(ok);
+          bv.inside_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(in);
+          any_in |= in;
+          any_out |= ok & ~in;
         }
       }
       ResetBlock(bv);
-      bv.has_vertices = inside != 0 && outside != 0;
+      bv.has_vertices = any_in != 0 && any_out != 0;
       if (!bv.has_vertices) continue;
       BlockSurface(bv, bi, voxel_m, config.asymptotic_decider, false,
                    [](int, int, int, int, float) { return Rgb8{}; });
