@@ -6,6 +6,10 @@
 #include <cstring>
 #include <vector>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include <Eigen/Geometry>
 
 namespace telemesh::meshing {
@@ -211,7 +215,10 @@ struct ExtractScratch::Block {
   std::array<std::uint8_t, 729> ok;  // TsdfVolume path only; BlockSurface reads the bit rows
   // Per cache row (y, z), row y + 9 z: bit x set when corner (x, y, z) is observed / inside.
   std::array<std::uint16_t, 81> observed_bits, inside_bits;
-  std::array<std::int32_t, fusion::kBlockVoxels * 3> edge_vertex;  // local vertex id or -1
+  // Per own row (y, z), row y + 8 z, and axis: bit x set when edge_vertex of (x, y, z, axis) holds
+  // a vertex (the rest of edge_vertex is stale, so it is never cleared).
+  std::array<std::array<std::uint8_t, 3>, fusion::kBlockSide * fusion::kBlockSide> edge_bits;
+  std::array<std::int32_t, fusion::kBlockVoxels * 3> edge_vertex;  // local vertex id (edge_bits)
   std::array<std::int32_t, 8> owner;  // slot in the list of the block at +(c & 1, c >> 1 & 1, ...)
   std::vector<std::uint16_t> active_cube;  // voxel index of the cubes with a surface
   std::vector<std::uint8_t> active_case;   // their corner mask
@@ -283,7 +290,6 @@ template <typename ColorOf>
 void BlockSurface(ExtractScratch::Block& bv, BlockIndex bi, float voxel_m, bool decide, bool colors,
                   ColorOf&& color) {
   static const std::array<std::uint8_t, 256> ambiguity = BuildAmbiguity();
-  bv.edge_vertex.fill(-1);
   const float x0 = static_cast<float>(bi.x * S) * voxel_m;
   const float y0 = static_cast<float>(bi.y * S) * voxel_m;
   const float z0 = static_cast<float>(bi.z * S) * voxel_m;
@@ -306,6 +312,9 @@ void BlockSurface(ExtractScratch::Block& bv, BlockIndex bi, float voxel_m, bool 
       const unsigned active =
           all_ok & (all_ok >> 1) & (any_in | (any_in >> 1)) & ~(all_in & (all_in >> 1)) & 0xFFu;
       const std::array<unsigned, 3> crossed = {ex, ey, ez};
+      bv.edge_bits[static_cast<std::size_t>(z * S + y)] = {static_cast<std::uint8_t>(ex),
+                                                           static_cast<std::uint8_t>(ey),
+                                                           static_cast<std::uint8_t>(ez)};
       for (unsigned bits = ex | ey | ez; bits != 0; bits &= bits - 1) {
         const int x = std::countr_zero(bits);
         const std::size_t k0 = Ci(x, y, z);
@@ -348,6 +357,27 @@ void BlockSurface(ExtractScratch::Block& bv, BlockIndex bi, float voxel_m, bool 
   }
 }
 
+// Bits x of the nine values v[x]: observed (v <= observed_max) and inside (v < 0; negative values
+// are observed).
+void RowBits(const float* v, float observed_max, unsigned& ok, unsigned& in) {
+#if defined(__SSE2__)
+  const __m128 lo = _mm_loadu_ps(v), hi = _mm_loadu_ps(v + 4);
+  const __m128 top = _mm_set1_ps(observed_max), zero = _mm_setzero_ps();
+  ok = static_cast<unsigned>(_mm_movemask_ps(_mm_cmple_ps(lo, top)) |
+                             (_mm_movemask_ps(_mm_cmple_ps(hi, top)) << 4));
+  in = static_cast<unsigned>(_mm_movemask_ps(_mm_cmplt_ps(lo, zero)) |
+                             (_mm_movemask_ps(_mm_cmplt_ps(hi, zero)) << 4));
+  ok |= (v[8] <= observed_max ? 1u : 0u) << 8;
+  in |= (v[8] < 0 ? 1u : 0u) << 8;
+#else
+  ok = in = 0;
+  for (int x = 0; x < 9; ++x) {
+    ok |= (v[x] <= observed_max ? 1u : 0u) << x;
+    in |= (v[x] < 0 ? 1u : 0u) << x;
+  }
+#endif
+}
+
 void ResetBlock(ExtractScratch::Block& bv) {
   bv.positions.clear();
   bv.colors.clear();
@@ -388,9 +418,12 @@ void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, 
         const int nb = (gx >> 3) | ((gy >> 3) << 1) | ((gz >> 3) << 2);
         const ExtractScratch::Block* ob = owner[static_cast<std::size_t>(nb)];
         if (ob == nullptr) return -1;
-        const std::int32_t local = ob->edge_vertex[static_cast<std::size_t>(
-            ((((gz & (S - 1)) * S) + (gy & (S - 1))) * S + (gx & (S - 1))) * 3 + st.axis)];
-        return local < 0 ? -1 : static_cast<std::int64_t>(ob->offset) + local;
+        const int lx = gx & (S - 1), ly = gy & (S - 1), lz = gz & (S - 1);
+        const std::size_t r = static_cast<std::size_t>(lz * S + ly);
+        if (((ob->edge_bits[r][static_cast<std::size_t>(st.axis)] >> lx) & 1) == 0) return -1;
+        return static_cast<std::int64_t>(ob->offset) +
+               ob->edge_vertex[(r * S + static_cast<std::size_t>(lx)) * 3 +
+                               static_cast<std::size_t>(st.axis)];
       };
       for (std::size_t a = 0; a < bv.active_cube.size(); ++a) {
         const int v = bv.active_cube[a];
@@ -592,10 +625,7 @@ void ExtractMesh(const fusion::FrameTsdf& volume, const Parallel& pool,
           }
           dst[S] = next != nullptr ? next[offset] : fusion::FrameTsdfBlock::kUnobserved;
           unsigned ok = 0, in = 0;
-          for (int x = 0; x < C; ++x) {
-            ok |= (dst[x] <= kObserved ? 1u : 0u) << x;
-            in |= (dst[x] < 0 ? 1u : 0u) << x;  // negative values are observed
-          }
+          RowBits(dst, kObserved, ok, in);
           bv.observed_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(ok);
           bv.inside_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(in);
           any_in |= in;
