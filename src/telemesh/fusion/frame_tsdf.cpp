@@ -5,6 +5,10 @@
 #include <cmath>
 #include <cstring>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include <fmt/format.h>
 
 #include "telemesh/fusion/band_blocks.hpp"
@@ -32,8 +36,6 @@ using F4 = float __attribute__((vector_size(16)));
 using I4 = std::int32_t __attribute__((vector_size(16)));
 constexpr F4 kLanes = {0, 1, 2, 3};
 constexpr int kLaneCount = 4;
-using U16x4 = std::uint16_t __attribute__((vector_size(8)));
-using U8x4 = std::uint8_t __attribute__((vector_size(4)));
 
 F4 Splat(float v) { return F4{} + v; }
 F4 Select(I4 mask, F4 a, F4 b) {
@@ -70,10 +72,16 @@ void ProjectBlock(const View& view, const Eigen::Vector3f& corner, float voxel_m
         const F4 inv_z = Splat(1.0f) / Select(ok, pz, Splat(1.0f));
         const F4 fu = fx * px * inv_z + cx, fv = fy * py * inv_z + cy;
         ok &= (fu >= 0.0f) & (fv >= 0.0f) & (fu < w) & (fv < h);
-        const I4 iu = __builtin_convertvector(Select(ok, fu, F4{}), I4);
-        const I4 iv = __builtin_convertvector(Select(ok, fv, F4{}), I4);
-        F4 d;
-        for (int k = 0; k < kLaneCount; ++k) d[k] = depth[iv[k] * view.width + iu[k]];
+        // The pixel index row * width + column, exact in float below kMaxPixels (SSE2 has no
+        // 32-bit integer multiply); lanes the camera does not see read pixel 0 and are dropped.
+        const F4 column =
+            __builtin_convertvector(__builtin_convertvector(Select(ok, fu, F4{}), I4), F4);
+        const F4 line =
+            __builtin_convertvector(__builtin_convertvector(Select(ok, fv, F4{}), I4), F4);
+        const I4 index = __builtin_convertvector(line * w + column, I4);
+        std::array<std::int32_t, 4> at;
+        std::memcpy(at.data(), &index, sizeof(at));
+        F4 d = {depth[at[0]], depth[at[1]], depth[at[2]], depth[at[3]]};
         d = Select(ok, d, F4{});
         const F4 ad = reinterpret_cast<F4>(reinterpret_cast<I4>(d) & 0x7FFFFFFF);
         const F4 sdf = ad - pz;
@@ -140,6 +148,12 @@ Status FrameTsdf::Fuse(std::span<const DepthFrameInput> frames, const Parallel& 
       return MakeError(ErrorCode::kInvalidArgument,
                        fmt::format("FrameTsdf::Fuse: frame {} has no depth image", c));
     }
+    const DepthImage& d = *frames[c].depth;
+    if (static_cast<std::int64_t>(d.width()) * d.height() >= kMaxPixels) {
+      return MakeError(ErrorCode::kOutOfRange,
+                       fmt::format("FrameTsdf::Fuse: frame {} depth is {}x{}, over {} pixels", c,
+                                   d.width(), d.height(), kMaxPixels));
+    }
   }
   const float min_z = config_.min_depth_m, max_z = config_.max_depth_m;
   const float voxel_m = config_.voxel_m;
@@ -180,25 +194,37 @@ Status FrameTsdf::Fuse(std::span<const DepthFrameInput> frames, const Parallel& 
             if (u % stride == 0) marcher.March(u, row_dir, o[u], recent, keys);
           };
           int u = 0;
-          for (; u + kLaneCount <= width; u += kLaneCount) {
-            U16x4 raw;
-            std::memcpy(&raw, row + u, sizeof(raw));
-            const F4 d = __builtin_convertvector(__builtin_convertvector(raw, I4), F4) * to_m;
-            F4 sign = Splat(1.0f);
+#if defined(__SSE2__)
+          // Eight pixels at a time: depth to metres, the mask's sign, the depth range.
+          const __m128 scale = _mm_set1_ps(to_m), lo_z = _mm_set1_ps(min_z),
+                       hi_z = _mm_set1_ps(max_z), reject = _mm_set1_ps(rejected),
+                       zero = _mm_setzero_ps();
+          const __m128i zero_i = _mm_setzero_si128();
+          for (; u + 8 <= width; u += 8) {
+            const __m128i raw = _mm_loadu_si128(reinterpret_cast<const __m128i*>(row + u));
+            __m128 d[2] = {_mm_mul_ps(_mm_cvtepi32_ps(_mm_unpacklo_epi16(raw, zero_i)), scale),
+                           _mm_mul_ps(_mm_cvtepi32_ps(_mm_unpackhi_epi16(raw, zero_i)), scale)};
+            __m128 drop[2] = {zero, zero};  // all ones where the mask rejects
             if (m != nullptr) {
-              U8x4 keep;
-              std::memcpy(&keep, m + u, sizeof(keep));
-              sign = Select(__builtin_convertvector(keep, I4) != 0, sign, Splat(rejected));
+              const __m128i m16 = _mm_unpacklo_epi8(
+                  _mm_loadl_epi64(reinterpret_cast<const __m128i*>(m + u)), zero_i);
+              drop[0] = _mm_castsi128_ps(_mm_cmpeq_epi32(_mm_unpacklo_epi16(m16, zero_i), zero_i));
+              drop[1] = _mm_castsi128_ps(_mm_cmpeq_epi32(_mm_unpackhi_epi16(m16, zero_i), zero_i));
             }
-            const F4 value = Select((d >= min_z) & (d <= max_z), d * sign, F4{});
-            std::memcpy(o + u, &value, sizeof(value));
+            int kept = 0;
+            for (std::size_t h = 0; h < 2; ++h) {
+              const __m128 valid = _mm_and_ps(_mm_cmpge_ps(d[h], lo_z), _mm_cmple_ps(d[h], hi_z));
+              const __m128 signed_d = _mm_or_ps(_mm_andnot_ps(drop[h], d[h]),
+                                                _mm_and_ps(drop[h], _mm_mul_ps(d[h], reject)));
+              const __m128 value = _mm_and_ps(valid, signed_d);
+              _mm_storeu_ps(o + u + 4 * static_cast<int>(h), value);
+              kept |= _mm_movemask_ps(_mm_cmpgt_ps(value, zero)) << (4 * h);
+            }
             if (!march_row) continue;
-            const I4 kept = value > 0.0f;
-            if ((kept[0] | kept[1] | kept[2] | kept[3]) == 0) continue;
-            for (int k = 0; k < kLaneCount; ++k) {
-              if (kept[k] != 0) march(u + k);
-            }
+            for (; kept != 0; kept &= kept - 1)
+              march(u + std::countr_zero(static_cast<unsigned>(kept)));
           }
+#endif
           for (; u < width; ++u) {
             const float d = static_cast<float>(row[u]) * to_m;
             const float sign = m == nullptr || m[u] != 0 ? 1.0f : rejected;

@@ -34,10 +34,12 @@ class FrameTsdf {
 
   const TsdfConfig& config() const { return config_; }
   // Replaces the volume by the fusion of `frames` (one frame set; colour images are ignored).
-  // kInvalidArgument for more than kMaxCameras frames or a frame without depth. Runs on `pool`;
+  // kInvalidArgument for more than kMaxCameras frames or a frame without depth, kOutOfRange for a
+  // depth image of kMaxPixels or more (pixel indices are exact in float). Runs on `pool`;
   // one Fuse at a time. Allocates nothing once the buffers have grown to the scene.
   Status Fuse(std::span<const DepthFrameInput> frames, const Parallel& pool);
   static constexpr std::size_t kMaxCameras = 64;
+  static constexpr std::int64_t kMaxPixels = std::int64_t{1} << 24;
 
   std::size_t num_blocks() const { return num_blocks_; }
   // Block i, i < num_blocks(), valid until the next Fuse.
