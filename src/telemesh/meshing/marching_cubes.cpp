@@ -261,6 +261,20 @@ const std::array<EdgeStep, 12>& EdgeSteps() {
   return steps;
 }
 
+// Cube edge e's entry in edge_vertex relative to the entry (axis 0) of the cube's own voxel, when
+// the whole cube is inside one block.
+const std::array<std::int32_t, 12>& LocalEdgeSteps() {
+  static const std::array<std::int32_t, 12> steps = [] {
+    std::array<std::int32_t, 12> s{};
+    for (std::size_t e = 0; e < 12; ++e) {
+      const EdgeStep& st = EdgeSteps()[e];
+      s[e] = ((st.dz * S + st.dy) * S + st.dx) * 3 + st.axis;
+    }
+    return s;
+  }();
+  return steps;
+}
+
 // Offsets in the corner cache of the 8 corners of the cube at the cache origin.
 constexpr std::array<std::size_t, 8> kCornerOffset = {Ci(0, 0, 0), Ci(1, 0, 0), Ci(0, 1, 0),
                                                       Ci(1, 1, 0), Ci(0, 0, 1), Ci(1, 0, 1),
@@ -425,11 +439,29 @@ void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, 
                ob->edge_vertex[(r * S + static_cast<std::size_t>(lx)) * 3 +
                                static_cast<std::size_t>(st.axis)];
       };
+      // A cube inside the block (x, y, z < 7) finds every edge vertex in the block itself, at a
+      // fixed offset from its own; its crossed edges were all given vertices in pass 1 (its
+      // corners are all observed), so no lookup is checked.
+      const std::array<std::int32_t, 12>& local_step = LocalEdgeSteps();
+      const auto offset = static_cast<std::int64_t>(bv.offset);
       for (std::size_t a = 0; a < bv.active_cube.size(); ++a) {
         const int v = bv.active_cube[a];
         const int x = v % S, y = (v / S) % S, z = v / (S * S);
         const McCase& cs =
             table[static_cast<std::size_t>(bv.active_case[a]) * 64 + bv.active_joined[a]];
+        if (x < S - 1 && y < S - 1 && z < S - 1) {
+          const std::int32_t* base = bv.edge_vertex.data() + v * 3;
+          for (std::size_t t = 0; t + 2 < 37 && cs[t] >= 0; t += 3) {
+            bv.triangles.push_back(
+                {static_cast<std::uint32_t>(offset +
+                                            base[local_step[static_cast<std::size_t>(cs[t])]]),
+                 static_cast<std::uint32_t>(offset +
+                                            base[local_step[static_cast<std::size_t>(cs[t + 1])]]),
+                 static_cast<std::uint32_t>(
+                     offset + base[local_step[static_cast<std::size_t>(cs[t + 2])]])});
+          }
+          continue;
+        }
         for (int t = 0; t + 2 < 37 && cs[static_cast<std::size_t>(t)] >= 0; t += 3) {
           std::int64_t ids[3];
           bool complete = true;
