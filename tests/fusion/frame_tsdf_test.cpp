@@ -127,7 +127,7 @@ TEST(FrameTsdf, MeshIsManifoldOrientedAndOnTheSphere) {
     ASSERT_GT(mesh.num_triangles(), 5000u);
     std::map<std::pair<std::uint32_t, std::uint32_t>, int> directed;
     for (const Triangle& t : mesh.triangles) {
-      for (int k = 0; k < 3; ++k) ++directed[{t[k], t[(k + 1) % 3]}];
+      for (std::size_t k = 0; k < 3; ++k) ++directed[{t[k], t[(k + 1) % 3]}];
     }
     std::size_t repeated = 0, border = 0;
     for (const auto& [e, n] : directed) {
