@@ -166,6 +166,18 @@ TEST(FrameTsdf, RejectsBadFrameSets) {
   ASSERT_FALSE(no_depth.has_value());
   EXPECT_NE(no_depth.error().message.find("frame 0"), std::string::npos);
   EXPECT_EQ(frame.num_blocks(), 0u);
+  // A mask of another size than its depth image, after a good frame set: nothing stale is left.
+  ASSERT_TRUE(frame.Fuse(Inputs(true), pool).has_value());
+  ASSERT_GT(frame.num_blocks(), 0u);
+  const BlockIndex kept = frame.block(0).index;
+  const MaskImage small(16, 16, 1);
+  std::array<DepthFrameInput, 1> bad_mask = {Inputs(true)[0]};
+  bad_mask[0].mask = &small;
+  const Status wrong_size = frame.Fuse(bad_mask, pool);
+  ASSERT_FALSE(wrong_size.has_value());
+  EXPECT_NE(wrong_size.error().message.find("mask is 16x16"), std::string::npos);
+  EXPECT_EQ(frame.num_blocks(), 0u);
+  EXPECT_EQ(frame.Find(kept), -1);
 }
 
 }  // namespace

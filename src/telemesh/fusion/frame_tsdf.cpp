@@ -138,6 +138,7 @@ std::size_t FrameTsdf::MemoryBytes() const {
 
 Status FrameTsdf::Fuse(std::span<const DepthFrameInput> frames, const Parallel& pool) {
   num_blocks_ = 0;
+  table_bits_ = 0;  // Find answers -1 until the new index is built
   if (frames.size() > kMaxCameras) {
     return MakeError(ErrorCode::kInvalidArgument,
                      fmt::format("FrameTsdf::Fuse: {} frames, at most {} per frame set",
@@ -149,6 +150,12 @@ Status FrameTsdf::Fuse(std::span<const DepthFrameInput> frames, const Parallel& 
                        fmt::format("FrameTsdf::Fuse: frame {} has no depth image", c));
     }
     const DepthImage& d = *frames[c].depth;
+    const MaskImage* m = frames[c].mask;
+    if (m != nullptr && !m->empty() && (m->width() != d.width() || m->height() != d.height())) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       fmt::format("FrameTsdf::Fuse: frame {} mask is {}x{} but its depth {}x{}", c,
+                                   m->width(), m->height(), d.width(), d.height()));
+    }
     if (static_cast<std::int64_t>(d.width()) * d.height() >= kMaxPixels) {
       return MakeError(ErrorCode::kOutOfRange,
                        fmt::format("FrameTsdf::Fuse: frame {} depth is {}x{}, over {} pixels", c,

@@ -34,7 +34,8 @@ class FrameTsdf {
 
   const TsdfConfig& config() const { return config_; }
   // Replaces the volume by the fusion of `frames` (one frame set; colour images are ignored).
-  // kInvalidArgument for more than kMaxCameras frames or a frame without depth, kOutOfRange for a
+  // kInvalidArgument for more than kMaxCameras frames, a frame without depth or with a mask of
+  // another size, kOutOfRange for a
   // depth image of kMaxPixels or more (pixel indices are exact in float). Runs on `pool`;
   // one Fuse at a time. Allocates nothing once the buffers have grown to the scene.
   Status Fuse(std::span<const DepthFrameInput> frames, const Parallel& pool);
