@@ -1,2 +1,2 @@
-telemesh_add_bench(bench_fusion SOURCES tsdf_bench.cpp occupancy_bench.cpp LIBS telemesh::fusion telemesh::meshing
-                   telemesh::preprocess telemesh::sim)
+telemesh_add_bench(bench_fusion SOURCES tsdf_bench.cpp frame_tsdf_bench.cpp occupancy_bench.cpp LIBS telemesh::fusion
+                   telemesh::meshing telemesh::preprocess telemesh::sim)

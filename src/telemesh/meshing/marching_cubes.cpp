@@ -1,8 +1,14 @@
 #include "telemesh/meshing/marching_cubes.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstring>
 #include <vector>
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include <Eigen/Geometry>
 
@@ -206,8 +212,13 @@ const McCase& MarchingCubesCase(int mask, std::uint8_t joined_faces) {
 // triangles, and the slots of the neighbours that own the other edges.
 struct ExtractScratch::Block {
   std::array<float, 729> value;
-  std::array<std::uint8_t, 729> ok;
-  std::array<std::int32_t, fusion::kBlockVoxels * 3> edge_vertex;  // local vertex id or -1
+  std::array<std::uint8_t, 729> ok;  // TsdfVolume path only; BlockSurface reads the bit rows
+  // Per cache row (y, z), row y + 9 z: bit x set when corner (x, y, z) is observed / inside.
+  std::array<std::uint16_t, 81> observed_bits, inside_bits;
+  // Per own row (y, z), row y + 8 z, and axis: bit x set when edge_vertex of (x, y, z, axis) holds
+  // a vertex (the rest of edge_vertex is stale, so it is never cleared).
+  std::array<std::array<std::uint8_t, 3>, fusion::kBlockSide * fusion::kBlockSide> edge_bits;
+  std::array<std::int32_t, fusion::kBlockVoxels * 3> edge_vertex;  // local vertex id (edge_bits)
   std::array<std::int32_t, 8> owner;  // slot in the list of the block at +(c & 1, c >> 1 & 1, ...)
   std::vector<std::uint16_t> active_cube;  // voxel index of the cubes with a surface
   std::vector<std::uint8_t> active_case;   // their corner mask
@@ -224,6 +235,275 @@ ExtractScratch::~ExtractScratch() = default;
 ExtractScratch::ExtractScratch(ExtractScratch&&) noexcept = default;
 ExtractScratch& ExtractScratch::operator=(ExtractScratch&&) noexcept = default;
 
+namespace {
+
+constexpr int S = kBlockSide;
+constexpr int C = kBlockSide + 1;  // corner cache side
+constexpr std::size_t Ci(int x, int y, int z) {
+  return static_cast<std::size_t>((z * C + y) * C + x);
+}
+
+// Cube edge e as the offset of its lower corner and its axis (McEdgeCorners, without the loop).
+struct EdgeStep {
+  std::int8_t dx, dy, dz, axis;
+};
+const std::array<EdgeStep, 12>& EdgeSteps() {
+  static const std::array<EdgeStep, 12> steps = [] {
+    std::array<EdgeStep, 12> s{};
+    for (int e = 0; e < 12; ++e) {
+      const int c = McEdgeCorners(e)[0];
+      s[static_cast<std::size_t>(e)] = {
+          static_cast<std::int8_t>(c & 1), static_cast<std::int8_t>((c >> 1) & 1),
+          static_cast<std::int8_t>((c >> 2) & 1), static_cast<std::int8_t>(e / 4)};
+    }
+    return s;
+  }();
+  return steps;
+}
+
+// Cube edge e's entry in edge_vertex relative to the entry (axis 0) of the cube's own voxel, when
+// the whole cube is inside one block.
+const std::array<std::int32_t, 12>& LocalEdgeSteps() {
+  static const std::array<std::int32_t, 12> steps = [] {
+    std::array<std::int32_t, 12> s{};
+    for (std::size_t e = 0; e < 12; ++e) {
+      const EdgeStep& st = EdgeSteps()[e];
+      s[e] = ((st.dz * S + st.dy) * S + st.dx) * 3 + st.axis;
+    }
+    return s;
+  }();
+  return steps;
+}
+
+// Offsets in the corner cache of the 8 corners of the cube at the cache origin.
+constexpr std::array<std::size_t, 8> kCornerOffset = {Ci(0, 0, 0), Ci(1, 0, 0), Ci(0, 1, 0),
+                                                      Ci(1, 1, 0), Ci(0, 0, 1), Ci(1, 0, 1),
+                                                      Ci(0, 1, 1), Ci(1, 1, 1)};
+
+// The bit rows of a cache filled as value and ok.
+void BitsFromOk(ExtractScratch::Block& bv) {
+  for (int r = 0; r < C * C; ++r) {
+    std::uint16_t ok = 0, in = 0;
+    for (int x = 0; x < C; ++x) {
+      const std::size_t k = static_cast<std::size_t>(r * C + x);
+      const int o = bv.ok[k] != 0 ? 1 : 0;
+      ok = static_cast<std::uint16_t>(ok | (o << x));
+      in = static_cast<std::uint16_t>(in | ((o & (bv.value[k] < 0 ? 1 : 0)) << x));
+    }
+    bv.observed_bits[static_cast<std::size_t>(r)] = ok;
+    bv.inside_bits[static_cast<std::size_t>(r)] = in;
+  }
+}
+
+// Pass 1 for one block whose corner cache (value and the bit rows) is filled and has both signs:
+// the vertices on the edges the block owns, and the cubes that make triangles. Crossed edges and
+// active cubes come eight at a time from the bit rows, so the cost follows the surface, not the
+// block's volume. color(x, y, z, axis, t) gives the colour of the vertex at t along the edge from
+// voxel (x, y, z); it is called only with colours on.
+template <typename ColorOf>
+void BlockSurface(ExtractScratch::Block& bv, BlockIndex bi, float voxel_m, bool decide, bool colors,
+                  ColorOf&& color) {
+  static const std::array<std::uint8_t, 256> ambiguity = BuildAmbiguity();
+  const float x0 = static_cast<float>(bi.x * S) * voxel_m;
+  const float y0 = static_cast<float>(bi.y * S) * voxel_m;
+  const float z0 = static_cast<float>(bi.z * S) * voxel_m;
+  const auto& ok = bv.observed_bits;
+  const auto& in = bv.inside_bits;
+  const auto row = [](int y, int z) { return static_cast<std::size_t>(z * C + y); };
+  for (int z = 0; z < S; ++z) {
+    for (int y = 0; y < S; ++y) {
+      const unsigned ok00 = ok[row(y, z)], ok10 = ok[row(y + 1, z)], ok01 = ok[row(y, z + 1)],
+                     ok11 = ok[row(y + 1, z + 1)];
+      const unsigned in00 = in[row(y, z)], in10 = in[row(y + 1, z)], in01 = in[row(y, z + 1)],
+                     in11 = in[row(y + 1, z + 1)];
+      // Edges from voxel x along +x, +y, +z with both ends observed and a sign change.
+      const unsigned ex = ok00 & (ok00 >> 1) & (in00 ^ (in00 >> 1)) & 0xFFu;
+      const unsigned ey = ok00 & ok10 & (in00 ^ in10) & 0xFFu;
+      const unsigned ez = ok00 & ok01 & (in00 ^ in01) & 0xFFu;
+      // Cubes with all 8 corners observed, some inside and some not.
+      const unsigned all_ok = ok00 & ok10 & ok01 & ok11, any_in = in00 | in10 | in01 | in11,
+                     all_in = in00 & in10 & in01 & in11;
+      const unsigned active =
+          all_ok & (all_ok >> 1) & (any_in | (any_in >> 1)) & ~(all_in & (all_in >> 1)) & 0xFFu;
+      const std::array<unsigned, 3> crossed = {ex, ey, ez};
+      bv.edge_bits[static_cast<std::size_t>(z * S + y)] = {static_cast<std::uint8_t>(ex),
+                                                           static_cast<std::uint8_t>(ey),
+                                                           static_cast<std::uint8_t>(ez)};
+      for (unsigned bits = ex | ey | ez; bits != 0; bits &= bits - 1) {
+        const int x = std::countr_zero(bits);
+        const std::size_t k0 = Ci(x, y, z);
+        const float f0 = bv.value[k0];
+        constexpr std::array<std::size_t, 3> kAxisStep = {1, C, C * C};
+        for (int axis = 0; axis < 3; ++axis) {
+          if (((crossed[static_cast<std::size_t>(axis)] >> x) & 1u) == 0) continue;
+          const float f1 = bv.value[k0 + kAxisStep[static_cast<std::size_t>(axis)]];
+          // Linear interpolation of the zero crossing between the two voxel centres.
+          const float t = f0 / (f0 - f1);
+          Eigen::Vector3f p(x0 + static_cast<float>(x) * voxel_m,
+                            y0 + static_cast<float>(y) * voxel_m,
+                            z0 + static_cast<float>(z) * voxel_m);
+          p[axis] += t * voxel_m;
+          bv.edge_vertex[static_cast<std::size_t>(((z * S + y) * S + x) * 3 + axis)] =
+              static_cast<std::int32_t>(bv.positions.size());
+          bv.positions.push_back(p);
+          if (colors) bv.colors.push_back(color(x, y, z, axis, t));
+        }
+      }
+      for (unsigned bits = active; bits != 0; bits &= bits - 1) {
+        const int x = std::countr_zero(bits);
+        // Corner c = dx + 2 dy + 4 dz: two bits (dx = 0, 1) from each of the four rows.
+        const int mask = static_cast<int>(((in00 >> x) & 3u) | (((in10 >> x) & 3u) << 2) |
+                                          (((in01 >> x) & 3u) << 4) | (((in11 >> x) & 3u) << 6));
+        const std::uint8_t amb = ambiguity[static_cast<std::size_t>(mask)];
+        std::uint8_t joined = 0;
+        if (amb != 0 && decide) {
+          const std::size_t k0 = Ci(x, y, z);
+          float value[8];
+          for (int c = 0; c < 8; ++c)
+            value[c] = bv.value[k0 + kCornerOffset[static_cast<std::size_t>(c)]];
+          joined = JoinedFaces(amb, value);
+        }
+        bv.active_cube.push_back(static_cast<std::uint16_t>((z * S + y) * S + x));
+        bv.active_case.push_back(static_cast<std::uint8_t>(mask));
+        bv.active_joined.push_back(joined);
+      }
+    }
+  }
+}
+
+// Bits x of the nine values v[x]: observed (v <= observed_max) and inside (v < 0; negative values
+// are observed).
+void RowBits(const float* v, float observed_max, unsigned& ok, unsigned& in) {
+#if defined(__SSE2__)
+  const __m128 lo = _mm_loadu_ps(v), hi = _mm_loadu_ps(v + 4);
+  const __m128 top = _mm_set1_ps(observed_max), zero = _mm_setzero_ps();
+  ok = static_cast<unsigned>(_mm_movemask_ps(_mm_cmple_ps(lo, top)) |
+                             (_mm_movemask_ps(_mm_cmple_ps(hi, top)) << 4));
+  in = static_cast<unsigned>(_mm_movemask_ps(_mm_cmplt_ps(lo, zero)) |
+                             (_mm_movemask_ps(_mm_cmplt_ps(hi, zero)) << 4));
+  ok |= (v[8] <= observed_max ? 1u : 0u) << 8;
+  in |= (v[8] < 0 ? 1u : 0u) << 8;
+#else
+  ok = in = 0;
+  for (int x = 0; x < 9; ++x) {
+    ok |= (v[x] <= observed_max ? 1u : 0u) << x;
+    in |= (v[x] < 0 ? 1u : 0u) << x;
+  }
+#endif
+}
+
+void ResetBlock(ExtractScratch::Block& bv) {
+  bv.positions.clear();
+  bv.colors.clear();
+  bv.triangles.clear();
+  bv.active_cube.clear();
+  bv.active_case.clear();
+  bv.active_joined.clear();
+}
+
+// Pass 2 and the gather: triangles of each block's active cubes with global vertex ids, then the
+// blocks' vertices and triangles appended in list order.
+void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, bool colors,
+                  bool normals, TriangleMesh& mesh) {
+  const std::vector<McCase>& table = FullTable();
+  const std::array<EdgeStep, 12>& steps = EdgeSteps();
+  std::uint32_t total = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    ExtractScratch::Block& bv = *scratch.blocks[i];
+    bv.offset = total;
+    total += static_cast<std::uint32_t>(bv.positions.size());
+  }
+  pool.For(0, static_cast<std::int64_t>(n), 4, [&](std::int64_t b, std::int64_t e) {
+    for (std::int64_t i = b; i < e; ++i) {
+      ExtractScratch::Block& bv = *scratch.blocks[static_cast<std::size_t>(i)];
+      // The owners of the 8 neighbour cells, resolved once per block.
+      std::array<const ExtractScratch::Block*, 8> owner{};
+      for (std::size_t c = 0; c < 8; ++c) {
+        const std::int32_t o = bv.owner[c];
+        const ExtractScratch::Block* ob =
+            o < 0 ? nullptr : scratch.blocks[static_cast<std::size_t>(o)].get();
+        owner[c] = ob != nullptr && ob->has_vertices ? ob : nullptr;
+      }
+      // The vertex of cube edge `edge` of the cube at local (x, y, z), looked up in the block
+      // that owns it.
+      auto vertex_of = [&](int x, int y, int z, int edge) -> std::int64_t {
+        const EdgeStep& st = steps[static_cast<std::size_t>(edge)];
+        const int gx = x + st.dx, gy = y + st.dy, gz = z + st.dz;
+        const int nb = (gx >> 3) | ((gy >> 3) << 1) | ((gz >> 3) << 2);
+        const ExtractScratch::Block* ob = owner[static_cast<std::size_t>(nb)];
+        if (ob == nullptr) return -1;
+        const int lx = gx & (S - 1), ly = gy & (S - 1), lz = gz & (S - 1);
+        const std::size_t r = static_cast<std::size_t>(lz * S + ly);
+        if (((ob->edge_bits[r][static_cast<std::size_t>(st.axis)] >> lx) & 1) == 0) return -1;
+        return static_cast<std::int64_t>(ob->offset) +
+               ob->edge_vertex[(r * S + static_cast<std::size_t>(lx)) * 3 +
+                               static_cast<std::size_t>(st.axis)];
+      };
+      // A cube inside the block (x, y, z < 7) finds every edge vertex in the block itself, at a
+      // fixed offset from its own; its crossed edges were all given vertices in pass 1 (its
+      // corners are all observed), so no lookup is checked.
+      const std::array<std::int32_t, 12>& local_step = LocalEdgeSteps();
+      const auto offset = static_cast<std::int64_t>(bv.offset);
+      for (std::size_t a = 0; a < bv.active_cube.size(); ++a) {
+        const int v = bv.active_cube[a];
+        const int x = v % S, y = (v / S) % S, z = v / (S * S);
+        const McCase& cs =
+            table[static_cast<std::size_t>(bv.active_case[a]) * 64 + bv.active_joined[a]];
+        if (x < S - 1 && y < S - 1 && z < S - 1) {
+          const std::int32_t* base = bv.edge_vertex.data() + v * 3;
+          for (std::size_t t = 0; t + 2 < 37 && cs[t] >= 0; t += 3) {
+            bv.triangles.push_back(
+                {static_cast<std::uint32_t>(offset +
+                                            base[local_step[static_cast<std::size_t>(cs[t])]]),
+                 static_cast<std::uint32_t>(offset +
+                                            base[local_step[static_cast<std::size_t>(cs[t + 1])]]),
+                 static_cast<std::uint32_t>(
+                     offset + base[local_step[static_cast<std::size_t>(cs[t + 2])]])});
+          }
+          continue;
+        }
+        for (int t = 0; t + 2 < 37 && cs[static_cast<std::size_t>(t)] >= 0; t += 3) {
+          std::int64_t ids[3];
+          bool complete = true;
+          for (int k = 0; k < 3; ++k) {
+            ids[k] = vertex_of(x, y, z, cs[static_cast<std::size_t>(t + k)]);
+            complete = complete && ids[k] >= 0;
+          }
+          if (!complete || ids[0] == ids[1] || ids[1] == ids[2] || ids[0] == ids[2]) continue;
+          // The table orients triangles towards the outside of the inside (negative) corners;
+          // the observed free space is positive, so that is already the side the surface faces.
+          bv.triangles.push_back({static_cast<std::uint32_t>(ids[0]),
+                                  static_cast<std::uint32_t>(ids[1]),
+                                  static_cast<std::uint32_t>(ids[2])});
+        }
+      }
+    }
+  });
+
+  mesh.Clear();
+  mesh.positions.reserve(total);
+  if (colors) mesh.colors.reserve(total);
+  std::size_t tris = 0;
+  for (std::size_t i = 0; i < n; ++i) tris += scratch.blocks[i]->triangles.size();
+  mesh.triangles.reserve(tris);
+  for (std::size_t i = 0; i < n; ++i) {
+    const ExtractScratch::Block& bv = *scratch.blocks[i];
+    mesh.positions.insert(mesh.positions.end(), bv.positions.begin(), bv.positions.end());
+    if (colors) mesh.colors.insert(mesh.colors.end(), bv.colors.begin(), bv.colors.end());
+    mesh.triangles.insert(mesh.triangles.end(), bv.triangles.begin(), bv.triangles.end());
+  }
+  if (normals) mesh.ComputeVertexNormals();
+}
+
+void EnsureBlocks(ExtractScratch& scratch, std::size_t n) {
+  if (scratch.blocks.size() < n) scratch.blocks.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!scratch.blocks[i]) scratch.blocks[i] = std::make_unique<ExtractScratch::Block>();
+  }
+}
+
+}  // namespace
+
 TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
                          std::span<const BlockIndex> blocks, const MarchingCubesConfig& config) {
   ExtractScratch scratch;
@@ -235,8 +515,6 @@ TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
 void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
                  std::span<const BlockIndex> blocks, const MarchingCubesConfig& config,
                  ExtractScratch& scratch, TriangleMesh& mesh) {
-  const std::vector<McCase>& table = FullTable();
-  static const std::array<std::uint8_t, 256> ambiguity = BuildAmbiguity();
   std::vector<BlockIndex>& list = scratch.list;
   list.clear();
   if (blocks.empty()) {
@@ -261,10 +539,7 @@ void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
     std::sort(list.begin(), list.end());
     list.erase(std::unique(list.begin(), list.end()), list.end());
   }
-  if (scratch.blocks.size() < list.size()) scratch.blocks.resize(list.size());
-  for (std::size_t i = 0; i < list.size(); ++i) {
-    if (!scratch.blocks[i]) scratch.blocks[i] = std::make_unique<ExtractScratch::Block>();
-  }
+  EnsureBlocks(scratch, list.size());
   std::unordered_map<std::uint64_t, std::uint32_t>& slot = scratch.slot;  // key -> list position
   slot.clear();
   slot.reserve(list.size() * 2);
@@ -273,10 +548,6 @@ void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
 
   const float min_w = config.min_weight;
   const float voxel_m = volume.config().voxel_m;
-  const bool decide = config.asymptotic_decider;
-  constexpr int S = kBlockSide;
-  constexpr int C = kBlockSide + 1;  // corner cache side
-  const auto ci = [](int x, int y, int z) { return static_cast<std::size_t>((z * C + y) * C + x); };
 
   // Pass 1, per block: the corner cache, the vertices on the edges the block owns, the cubes that
   // make triangles.
@@ -312,142 +583,95 @@ void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
       for (int z = 0; z < C; ++z)
         for (int y = 0; y < C; ++y) {
           if (z < S && y < S) {
-            for (int x = 0; x < S; ++x) put(ci(x, y, z), hood[0], x, y, z);
-            put(ci(S, y, z), hood[1], S, y, z);
+            for (int x = 0; x < S; ++x) put(Ci(x, y, z), hood[0], x, y, z);
+            put(Ci(S, y, z), hood[1], S, y, z);
           } else {
             for (int x = 0; x < C; ++x) {
               const int nb = (x >= S ? 1 : 0) | (y >= S ? 2 : 0) | (z >= S ? 4 : 0);
-              put(ci(x, y, z), hood[static_cast<std::size_t>(nb)], x, y, z);
+              put(Ci(x, y, z), hood[static_cast<std::size_t>(nb)], x, y, z);
             }
           }
         }
-      bv.positions.clear();
-      bv.colors.clear();
-      bv.triangles.clear();
-      bv.active_cube.clear();
-      bv.active_case.clear();
-      bv.active_joined.clear();
+      ResetBlock(bv);
       bv.has_vertices = any_inside && any_outside;
       if (!bv.has_vertices) continue;
-      bv.edge_vertex.fill(-1);
-      const TsdfBlock* self = hood[0];
-      for (int z = 0; z < S; ++z) {
-        for (int y = 0; y < S; ++y) {
-          for (int x = 0; x < S; ++x) {
-            const std::size_t k0 = ci(x, y, z);
-            if (!bv.ok[k0]) continue;
-            const float f0 = bv.value[k0];
-            for (int axis = 0; axis < 3; ++axis) {
-              const std::size_t k1 = ci(x + (axis == 0), y + (axis == 1), z + (axis == 2));
-              if (!bv.ok[k1] || (f0 < 0) == (bv.value[k1] < 0)) continue;
-              const float f1 = bv.value[k1];
-              // Linear interpolation of the zero crossing between the two voxel centres.
-              const float t = f0 / (f0 - f1);
-              Eigen::Vector3f p = volume.VoxelCenter(bi.x * S + x, bi.y * S + y, bi.z * S + z);
-              p[axis] += t * voxel_m;
-              bv.edge_vertex[static_cast<std::size_t>(((z * S + y) * S + x) * 3 + axis)] =
-                  static_cast<std::int32_t>(bv.positions.size());
-              bv.positions.push_back(p);
-              if (config.colors) {
-                const int x1 = x + (axis == 0), y1 = y + (axis == 1), z1 = z + (axis == 2);
-                const int nb1 = (x1 >= S ? 1 : 0) | (y1 >= S ? 2 : 0) | (z1 >= S ? 4 : 0);
-                const Rgb8 c0 = self->voxels[static_cast<std::size_t>((z * S + y) * S + x)].color;
-                const Rgb8 c1 =
-                    hood[static_cast<std::size_t>(nb1)]
-                        ->voxels[static_cast<std::size_t>(
-                            (((z1 & (S - 1)) * S) + (y1 & (S - 1))) * S + (x1 & (S - 1)))]
-                        .color;
-                auto lerp = [t](std::uint8_t a, std::uint8_t c) {
-                  return static_cast<std::uint8_t>(
-                      static_cast<float>(a) + t * (static_cast<float>(c) - static_cast<float>(a)) +
-                      0.5f);
-                };
-                bv.colors.push_back({lerp(c0.r, c1.r), lerp(c0.g, c1.g), lerp(c0.b, c1.b)});
-              }
-            }
-            // The cube whose lowest corner is this voxel.
-            int mask = 0;
-            bool all = true;
-            float value[8];
-            for (int c = 0; c < 8 && all; ++c) {
-              const std::size_t k = ci(x + (c & 1), y + ((c >> 1) & 1), z + ((c >> 2) & 1));
-              all = bv.ok[k] != 0;
-              value[c] = bv.value[k];
-              if (value[c] < 0) mask |= 1 << c;
-            }
-            if (!all || mask == 0 || mask == 255) continue;
-            const std::uint8_t amb = ambiguity[static_cast<std::size_t>(mask)];
-            bv.active_cube.push_back(static_cast<std::uint16_t>((z * S + y) * S + x));
-            bv.active_case.push_back(static_cast<std::uint8_t>(mask));
-            bv.active_joined.push_back(amb != 0 && decide ? JoinedFaces(amb, value) : 0);
-          }
-        }
-      }
+      BitsFromOk(bv);
+      BlockSurface(
+          bv, bi, voxel_m, config.asymptotic_decider, config.colors,
+          [&](int x, int y, int z, int axis, float t) -> Rgb8 {
+            const int x1 = x + (axis == 0), y1 = y + (axis == 1), z1 = z + (axis == 2);
+            const int nb1 = (x1 >= S ? 1 : 0) | (y1 >= S ? 2 : 0) | (z1 >= S ? 4 : 0);
+            const Rgb8 c0 = hood[0]->voxels[static_cast<std::size_t>((z * S + y) * S + x)].color;
+            const Rgb8 c1 = hood[static_cast<std::size_t>(nb1)]
+                                ->voxels[static_cast<std::size_t>(
+                                    (((z1 & (S - 1)) * S) + (y1 & (S - 1))) * S + (x1 & (S - 1)))]
+                                .color;
+            auto lerp = [t](std::uint8_t a, std::uint8_t c) {
+              return static_cast<std::uint8_t>(static_cast<float>(a) +
+                                               t * (static_cast<float>(c) - static_cast<float>(a)) +
+                                               0.5f);
+            };
+            return {lerp(c0.r, c1.r), lerp(c0.g, c1.g), lerp(c0.b, c1.b)};
+          });
     }
   });
-  std::uint32_t total = 0;
-  for (std::size_t i = 0; i < list.size(); ++i) {
-    ExtractScratch::Block& bv = *scratch.blocks[i];
-    bv.offset = total;
-    total += static_cast<std::uint32_t>(bv.positions.size());
-  }
+  AssembleMesh(scratch, list.size(), pool, config.colors, config.normals, mesh);
+}
 
-  // Pass 2: triangles of each block's active cubes, with global vertex ids.
-  pool.For(0, static_cast<std::int64_t>(list.size()), 4, [&](std::int64_t b, std::int64_t e) {
+void ExtractMesh(const fusion::FrameTsdf& volume, const Parallel& pool,
+                 const MarchingCubesConfig& config, ExtractScratch& scratch, TriangleMesh& mesh) {
+  const std::size_t n = volume.num_blocks();
+  EnsureBlocks(scratch, n);
+  const float voxel_m = volume.config().voxel_m;
+  constexpr float kObserved = 1.0f;  // every observed tsdf is <= 1; kUnobserved is above
+  static_assert(fusion::FrameTsdfBlock::kUnobserved > kObserved);
+  pool.For(0, static_cast<std::int64_t>(n), 4, [&](std::int64_t b, std::int64_t e) {
     for (std::int64_t i = b; i < e; ++i) {
+      const fusion::FrameTsdfBlock& self = volume.block(static_cast<std::size_t>(i));
+      const BlockIndex bi = self.index;
       ExtractScratch::Block& bv = *scratch.blocks[static_cast<std::size_t>(i)];
-      // The vertex of cube edge `edge` of the cube at local (x, y, z), looked up in the block that
-      // owns it.
-      auto vertex_of = [&](int x, int y, int z, int edge) -> std::int64_t {
-        const auto corners = McEdgeCorners(edge);
-        const int axis = edge / 4;
-        const Eigen::Vector3i c = CornerOffset(corners[0]);
-        const int gx = x + c.x(), gy = y + c.y(), gz = z + c.z();
-        const int nb = (gx >= S ? 1 : 0) | (gy >= S ? 2 : 0) | (gz >= S ? 4 : 0);
-        const std::int32_t owner = bv.owner[static_cast<std::size_t>(nb)];
-        if (owner < 0) return -1;
-        const ExtractScratch::Block& ob = *scratch.blocks[static_cast<std::size_t>(owner)];
-        if (!ob.has_vertices) return -1;
-        const std::int32_t local = ob.edge_vertex[static_cast<std::size_t>(
-            ((((gz & (S - 1)) * S) + (gy & (S - 1))) * S + (gx & (S - 1))) * 3 + axis)];
-        return local < 0 ? -1 : static_cast<std::int64_t>(ob.offset) + local;
-      };
-      for (std::size_t a = 0; a < bv.active_cube.size(); ++a) {
-        const int v = bv.active_cube[a];
-        const int x = v % S, y = (v / S) % S, z = v / (S * S);
-        const McCase& cs =
-            table[static_cast<std::size_t>(bv.active_case[a]) * 64 + bv.active_joined[a]];
-        for (int t = 0; t + 2 < 37 && cs[static_cast<std::size_t>(t)] >= 0; t += 3) {
-          std::int64_t ids[3];
-          bool complete = true;
-          for (int k = 0; k < 3; ++k) {
-            ids[k] = vertex_of(x, y, z, cs[static_cast<std::size_t>(t + k)]);
-            complete = complete && ids[k] >= 0;
+      std::array<const float*, 8> hood{};
+      hood[0] = self.tsdf.data();
+      bv.owner[0] = static_cast<std::int32_t>(i);
+      for (int c = 1; c < 8; ++c) {
+        const std::int32_t o =
+            volume.Find({bi.x + (c & 1), bi.y + ((c >> 1) & 1), bi.z + ((c >> 2) & 1)});
+        bv.owner[static_cast<std::size_t>(c)] = o;
+        hood[static_cast<std::size_t>(c)] =
+            o < 0 ? nullptr : volume.block(static_cast<std::size_t>(o)).tsdf.data();
+      }
+      // The own 8^3 values, then the +x/+y/+z layer from the neighbours (unobserved where a
+      // neighbour is missing), with the bit rows.
+      unsigned any_in = 0, any_out = 0;
+      for (int z = 0; z < C; ++z) {
+        for (int y = 0; y < C; ++y) {
+          const int nb_yz = (y >= S ? 2 : 0) | (z >= S ? 4 : 0);
+          const float* src = hood[static_cast<std::size_t>(nb_yz)];
+          const float* next = hood[static_cast<std::size_t>(nb_yz | 1)];
+          const auto offset = static_cast<std::size_t>(((z & (S - 1)) * S + (y & (S - 1))) * S);
+          float* dst = bv.value.data() + Ci(0, y, z);
+          if (src != nullptr) {
+            std::memcpy(dst, src + offset, S * sizeof(float));
+          } else {
+            std::fill(dst, dst + S, fusion::FrameTsdfBlock::kUnobserved);
           }
-          if (!complete || ids[0] == ids[1] || ids[1] == ids[2] || ids[0] == ids[2]) continue;
-          // The table orients triangles towards the outside of the inside (negative) corners;
-          // the observed free space is positive, so that is already the side the surface faces.
-          bv.triangles.push_back({static_cast<std::uint32_t>(ids[0]),
-                                  static_cast<std::uint32_t>(ids[1]),
-                                  static_cast<std::uint32_t>(ids[2])});
+          dst[S] = next != nullptr ? next[offset] : fusion::FrameTsdfBlock::kUnobserved;
+          unsigned ok = 0, in = 0;
+          RowBits(dst, kObserved, ok, in);
+          bv.observed_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(ok);
+          bv.inside_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(in);
+          any_in |= in;
+          any_out |= ok & ~in;
         }
       }
+      ResetBlock(bv);
+      bv.has_vertices = any_in != 0 && any_out != 0;
+      if (!bv.has_vertices) continue;
+      BlockSurface(bv, bi, voxel_m, config.asymptotic_decider, false,
+                   [](int, int, int, int, float) { return Rgb8{}; });
     }
   });
-
-  mesh.Clear();
-  mesh.positions.reserve(total);
-  if (config.colors) mesh.colors.reserve(total);
-  std::size_t tris = 0;
-  for (std::size_t i = 0; i < list.size(); ++i) tris += scratch.blocks[i]->triangles.size();
-  mesh.triangles.reserve(tris);
-  for (std::size_t i = 0; i < list.size(); ++i) {
-    const ExtractScratch::Block& bv = *scratch.blocks[i];
-    mesh.positions.insert(mesh.positions.end(), bv.positions.begin(), bv.positions.end());
-    if (config.colors) mesh.colors.insert(mesh.colors.end(), bv.colors.begin(), bv.colors.end());
-    mesh.triangles.insert(mesh.triangles.end(), bv.triangles.begin(), bv.triangles.end());
-  }
-  if (config.normals) mesh.ComputeVertexNormals();
+  AssembleMesh(scratch, n, pool, false, config.normals, mesh);
 }
 
 }  // namespace telemesh::meshing
