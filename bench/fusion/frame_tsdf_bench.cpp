@@ -7,6 +7,7 @@
 #include <array>
 #include <cmath>
 
+#include "support/sphere_view.hpp"
 #include "telemesh/fusion/frame_tsdf.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 #include "telemesh/meshing/marching_cubes.hpp"
@@ -14,36 +15,11 @@
 namespace telemesh {
 namespace {
 
-const PinholeIntrinsics kIntrinsics = PinholeIntrinsics::FromFov(512, 424, 70.6, 60.0);
+const PinholeIntrinsics kIntrinsics = testing::KinectV2Depth();
 
-struct Camera {
-  DepthImage depth;
-  MaskImage mask;
-  Transform3d T_world_cam;
-};
-
-// Camera at `eye` on the z axis looking at the origin; sphere at `centre` (world), wall at 4 m.
+using Camera = testing::SphereView;
 Camera Render(double eye_z, const Eigen::Vector3d& centre, double r) {
-  const PinholeIntrinsics& k = kIntrinsics;
-  Camera cam{DepthImage{Image<std::uint16_t>(k.width, k.height, 0), 1000.0f},
-             MaskImage(k.width, k.height, 0), Transform3d::Identity()};
-  const Eigen::Matrix3d R = eye_z < 0 ? Eigen::Matrix3d::Identity()
-                                      : Eigen::Vector3d(-1, 1, -1).asDiagonal().toDenseMatrix();
-  cam.T_world_cam = Transform3d::FromRt(R, Eigen::Vector3d(0, 0, eye_z));
-  const Eigen::Vector3d c = R.transpose() * (centre - Eigen::Vector3d(0, 0, eye_z));
-  for (int v = 0; v < k.height; ++v)
-    for (int u = 0; u < k.width; ++u) {
-      const Eigen::Vector3d ray((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
-      double z = 4.0;
-      const double a = ray.squaredNorm(), b = -2 * ray.dot(c), cc = c.squaredNorm() - r * r;
-      const double disc = b * b - 4 * a * cc;
-      if (disc >= 0) {
-        z = (-b - std::sqrt(disc)) / (2 * a);
-        cam.mask(u, v) = 1;
-      }
-      cam.depth.raw(u, v) = static_cast<std::uint16_t>(std::lround(z * 1000));
-    }
-  return cam;
+  return testing::RenderSphereView(kIntrinsics, eye_z, centre, r);
 }
 
 const std::array<Camera, 2>& Cameras() {

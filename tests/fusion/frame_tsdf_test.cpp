@@ -7,43 +7,18 @@
 #include <map>
 #include <utility>
 
+#include "support/sphere_view.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 #include "telemesh/meshing/marching_cubes.hpp"
 
 namespace telemesh::fusion {
 namespace {
 
-PinholeIntrinsics KinectV2() { return PinholeIntrinsics::FromFov(512, 424, 70.6, 60.0); }
-
-struct View {
-  DepthImage depth;
-  MaskImage mask;
-  Transform3d T_world_cam;
-};
-
-// A camera on the z axis at `eye_z` looking at the origin, seeing a sphere (world centre c, radius
-// r) in front of a wall 4 m away; the mask keeps the sphere.
+using testing::RenderSphereView;
+using View = testing::SphereView;
+PinholeIntrinsics KinectV2() { return testing::KinectV2Depth(); }
 View Render(double eye_z, const Eigen::Vector3d& c_world, double r) {
-  const PinholeIntrinsics k = KinectV2();
-  View view{DepthImage{Image<std::uint16_t>(k.width, k.height, 0), 1000.0f},
-            MaskImage(k.width, k.height, 0), Transform3d::Identity()};
-  const Eigen::Matrix3d R = eye_z < 0 ? Eigen::Matrix3d::Identity()
-                                      : Eigen::Matrix3d(Eigen::Vector3d(-1, 1, -1).asDiagonal());
-  view.T_world_cam = Transform3d::FromRt(R, Eigen::Vector3d(0, 0, eye_z));
-  const Eigen::Vector3d c = R.transpose() * (c_world - Eigen::Vector3d(0, 0, eye_z));
-  for (int v = 0; v < k.height; ++v)
-    for (int u = 0; u < k.width; ++u) {
-      const Eigen::Vector3d ray((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
-      double z = 4.0;
-      const double a = ray.squaredNorm(), b = -2 * ray.dot(c), cc = c.squaredNorm() - r * r;
-      const double disc = b * b - 4 * a * cc;
-      if (disc >= 0) {
-        z = (-b - std::sqrt(disc)) / (2 * a);
-        view.mask(u, v) = 1;
-      }
-      view.depth.raw(u, v) = static_cast<std::uint16_t>(std::lround(z * 1000.0));
-    }
-  return view;
+  return RenderSphereView(KinectV2(), eye_z, c_world, r);
 }
 
 const Eigen::Vector3d kCentre(0.05, -0.02, 0.1);

@@ -53,18 +53,10 @@ TEST(BallTarget, DetectsTheBallCentreToAFewMillimetres) {
   for (std::size_t cam = 0; cam < c.truth.size(); ++cam) {
     const SensorCalibration& s = c.truth.sensors[cam];
     const auto rays = BuildRayTable(s.depth_camera);
-    const int W = s.depth_camera.intrinsics.width, H = s.depth_camera.intrinsics.height;
-    Image<std::uint16_t> background(W, H);
-    std::vector<std::uint32_t> v(c.sets.size());
-    for (std::size_t i = 0; i < background.size(); ++i) {
-      for (std::size_t k = 0; k < c.sets.size(); ++k) {
-        const std::uint16_t d = c.sets[k].frames[cam].depth.raw.data()[i];
-        v[k] = d == 0 ? 0x10000u : d;
-      }
-      std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-      background.data()[i] =
-          v[v.size() / 2] >= 0x10000u ? 0 : static_cast<std::uint16_t>(v[v.size() / 2]);
-    }
+    std::vector<const Image<std::uint16_t>*> frames;
+    for (const FrameSet& set : c.sets) frames.push_back(&set.frames[cam].depth.raw);
+    Image<std::uint16_t> background;
+    MedianBackground(frames, background);
     BallScratch scratch;
     int found = 0;
     double worst = 0, sum = 0;

@@ -81,6 +81,27 @@ bool FitSphere(const std::vector<Vector3d>& p, double radius, double cut, Vector
 
 }  // namespace
 
+void MedianBackground(std::span<const Image<std::uint16_t>* const> frames,
+                      Image<std::uint16_t>& out) {
+  if (frames.empty()) {
+    out = Image<std::uint16_t>();
+    return;
+  }
+  out.Resize(frames[0]->width(), frames[0]->height());
+  const std::size_t m = frames.size();
+  std::vector<std::uint32_t> values(m);
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    for (std::size_t j = 0; j < m; ++j) {
+      const std::uint16_t v = frames[j]->data()[i];
+      values[j] = v == 0 ? 0x10000u : v;  // no depth sorts as farthest
+    }
+    std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(m / 2),
+                     values.end());
+    const std::uint32_t median = values[m / 2];
+    out.data()[i] = median >= 0x10000u ? 0 : static_cast<std::uint16_t>(median);
+  }
+}
+
 std::optional<BallDetection> DetectBall(const DepthImage& depth,
                                         const Image<std::uint16_t>& background,
                                         const std::vector<Eigen::Vector2f>& rays,
@@ -202,7 +223,7 @@ void BallCalibrator::Add(const FrameSet& set) {
     const CameraModel& cam = rig_.sensors[f.sensor_id].depth_camera;
     if (f.depth.width() != cam.intrinsics.width || f.depth.height() != cam.intrinsics.height)
       continue;
-    depth_[f.sensor_id].back() = f.depth.raw;
+    depth_[f.sensor_id].back() = f.depth;
     present_[f.sensor_id].back() = 1;
   }
   sets_.push_back(static_cast<int>(set.index));
@@ -232,30 +253,16 @@ Expected<BallCalibrator::Solution> BallCalibrator::Solve(const Parallel& pool) c
       for (std::size_t k = 0; k < sets; ++k)
         if (present_[c][k]) have.push_back(k);
       if (have.empty()) continue;
-      const int W = depth_[c][have[0]].width(), H = depth_[c][have[0]].height();
       const std::size_t m = std::min<std::size_t>(
           have.size(), static_cast<std::size_t>(std::max(1, config_.background_frames)));
-      std::vector<std::size_t> pick(m);
-      for (std::size_t j = 0; j < m; ++j) pick[j] = have[j * have.size() / m];
-      Image<std::uint16_t> background(W, H);
-      std::vector<std::uint32_t> values(m);
-      for (std::size_t i = 0; i < background.size(); ++i) {
-        for (std::size_t j = 0; j < m; ++j) {
-          const std::uint16_t v = depth_[c][pick[j]].data()[i];
-          values[j] = v == 0 ? 0x10000u : v;
-        }
-        std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(m / 2),
-                         values.end());
-        const std::uint32_t med = values[m / 2];
-        background.data()[i] = med >= 0x10000u ? 0 : static_cast<std::uint16_t>(med);
-      }
+      std::vector<const Image<std::uint16_t>*> pick(m);
+      for (std::size_t j = 0; j < m; ++j) pick[j] = &depth_[c][have[j * have.size() / m]].raw;
+      Image<std::uint16_t> background;
+      MedianBackground(pick, background);
       BallScratch scratch;
-      DepthImage frame;
-      frame.units_per_m = rig_.sensors[c].depth_units_per_m;
       for (const std::size_t k : have) {
-        frame.raw = depth_[c][k];
-        det[c][k] = DetectBall(frame, background, rays_[c], rig_.sensors[c].depth_camera.intrinsics,
-                               config_, scratch);
+        det[c][k] = DetectBall(depth_[c][k], background, rays_[c],
+                               rig_.sensors[c].depth_camera.intrinsics, config_, scratch);
       }
     }
   });

@@ -9,6 +9,7 @@
 
 #include <cstdint>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -53,6 +54,11 @@ struct BallScratch {
   std::vector<Eigen::Vector3d> points;
   std::vector<double> weights;
 };
+
+// The per-pixel median of `frames` (all the size of the first), with "no depth" (0) counted as
+// farthest: the background wherever a moving target is absent in most of them. `out` is resized.
+void MedianBackground(std::span<const Image<std::uint16_t>* const> frames,
+                      Image<std::uint16_t>& out);
 
 // Finds the ball in one depth image: foreground against `background` (same size; 0 = nothing
 // there), depth-connected blobs, a robust fixed-radius sphere fit per blob of plausible size; the
@@ -103,8 +109,8 @@ class BallCalibrator {
   Rig rig_;
   BallTargetConfig config_;
   std::vector<std::vector<Eigen::Vector2f>> rays_;
-  std::vector<std::vector<Image<std::uint16_t>>> depth_;  // [camera][kept set]
-  std::vector<std::vector<std::uint8_t>> present_;        // [camera][kept set]
+  std::vector<std::vector<DepthImage>> depth_;      // [camera][kept set]
+  std::vector<std::vector<std::uint8_t>> present_;  // [camera][kept set]
   int skipped_skew_ = 0;
   std::vector<int> sets_;  // frame-set index of each kept set
 };
