@@ -175,8 +175,9 @@ double RunCase(const std::string& case_name, const Capture& capture,
   std::vector<double> total, undistort, segment, fuse, mesh, fuse_mesh, cleanup, triangles, points;
   ScoreSum scores;
   std::size_t next_eval = 0;
+  pipeline::CaptureResult r;  // reused, as a live loop does
   for (std::size_t i = 0; i < capture.sets.size(); ++i) {
-    const pipeline::CaptureResult r = pipe.Process(capture.sets[i], pool);
+    pipe.Process(capture.sets[i], pool, r);
     total.push_back(r.times.total_ms());
     undistort.push_back(r.times.undistort_ms);
     segment.push_back(r.times.segment_ms);
@@ -826,7 +827,8 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
   progress.Finish();
   if (const int rc = RunRealPerson(options, pool, report); rc != kExitOk) return rc;
   if (const int rc = RunBenchTelepresenceTexture(options, pool, report); rc != kExitOk) return rc;
-  if (const int rc = RunBenchTelepresenceCalibration(options, pool, report); rc != kExitOk) return rc;
+  if (const int rc = RunBenchTelepresenceCalibration(options, pool, report); rc != kExitOk)
+    return rc;
   AddPublished(report);
   report.Add("all", "telemesh", "peak_rss_mb", PeakRssMb(), "MiB");
   return kExitOk;

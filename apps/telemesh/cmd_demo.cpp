@@ -63,7 +63,7 @@ int RunDemo(const DemoOptions& opt) {
     if (!more) return Fail(more.error());
     if (!*more) break;
     const auto t1 = Clock::now();
-    last = capture.Process(set, pool, set.T_world_rig_gt.value_or(Transform3d::Identity()));
+    capture.Process(set, pool, last, set.T_world_rig_gt.value_or(Transform3d::Identity()));
     const double read = std::chrono::duration<double, std::milli>(t1 - t0).count();
     read_ms.push_back(read);
     undistort_ms.push_back(last.times.undistort_ms);

@@ -140,7 +140,7 @@ int RunReconstruct(const ReconstructArgs& a) {
       if (!set.T_world_rig_gt) ++without_pose;
       capture.Accumulate(set, pool, T_world_rig, accumulated);
     } else {
-      last = capture.Process(set, pool, T_world_rig);
+      capture.Process(set, pool, last, T_world_rig);
       for (const std::string& w : last.warnings) spdlog::warn("frame {}: {}", i, w);
       warnings += last.warnings.size();
       const auto path = out_dir / fmt::format("mesh_{:06d}.{}", i, a.format);

@@ -50,8 +50,9 @@ void BM_DeskOccupancy(benchmark::State& state) {
   for (const FrameSet& set : desk.sets) (void)pipeline.Process(set, pool);  // first touch
   StageTimes sum;
   std::size_t points = 0, triangles = 0, frame = 0;
+  CaptureResult r;  // reused, as a live loop does
   for (auto _ : state) {
-    const CaptureResult r = pipeline.Process(desk.sets[frame++ % desk.sets.size()], pool);
+    pipeline.Process(desk.sets[frame++ % desk.sets.size()], pool, r);
     sum.undistort_ms += r.times.undistort_ms;
     sum.segment_ms += r.times.segment_ms;
     sum.fuse_ms += r.times.fuse_ms;

@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include "support/sphere_view.hpp"
 #include "telemesh/meshing/marching_cubes.hpp"
 
 namespace telemesh::fusion {
@@ -194,6 +195,115 @@ TEST(HoppeVolume, NoSurfaceBeyondTheSampledPatch) {
   EXPECT_NEAR(box.min.z(), 1.0f, 1e-3f);
   EXPECT_NEAR(box.max.z(), 1.0f, 1e-3f);
   EXPECT_NEAR(mesh.Area(), 0.09, 0.02);
+}
+
+// The pixels of a view as world points, computed independently of the volume's folded form.
+void ViewPoints(const testing::SphereView& v, const PinholeIntrinsics& k,
+                std::vector<Eigen::Vector3f>& points) {
+  const PinholeF kf = PinholeF::From(k);
+  const Transform3f T = v.T_world_cam.cast<float>();
+  for (int y = 0; y < k.height; ++y)
+    for (int x = 0; x < k.width; ++x) {
+      if (v.depth.raw(x, y) == 0 || v.mask(x, y) == 0) continue;
+      const float z = static_cast<float>(v.depth.raw(x, y)) / v.depth.units_per_m;
+      points.push_back(T.R * kf.Unproject(static_cast<float>(x), static_cast<float>(y), z) + T.t);
+    }
+}
+
+// Voxels whose tsdf differs between two volumes, and voxels inside either (tsdf < 0).
+std::pair<std::size_t, std::size_t> CompareVolumes(const TsdfVolume& a, const TsdfVolume& b) {
+  std::size_t differ = 0, inside = 0;
+  const TsdfBlock empty{};
+  std::vector<BlockIndex> all;
+  for (std::size_t i = 0; i < a.num_blocks(); ++i) all.push_back(a.block(i).index);
+  for (std::size_t i = 0; i < b.num_blocks(); ++i) all.push_back(b.block(i).index);
+  std::sort(all.begin(), all.end());
+  all.erase(std::unique(all.begin(), all.end()), all.end());
+  for (const BlockIndex& index : all) {
+    const TsdfBlock* ba = a.Find(index);
+    const TsdfBlock* bb = b.Find(index);
+    for (int v = 0; v < kBlockVoxels; ++v) {
+      const auto at = static_cast<std::size_t>(v);
+      const float ta = ba ? ba->voxels[at].tsdf : empty.voxels[at].tsdf;
+      const float tb = bb ? bb->voxels[at].tsdf : empty.voxels[at].tsdf;
+      // A block one volume lacks reads as all "outside" (iso - 0 > 0) in the other's terms.
+      differ += (ba != nullptr) == (bb != nullptr) ? ta != tb : (ba ? ta : tb) < 0.4f;
+      inside += (ba && ta < 0) || (bb && tb < 0);
+    }
+  }
+  return {differ, inside};
+}
+
+TEST(OccupancyVolume, FromDepthViewsIsThePointsVolume) {
+  const PinholeIntrinsics k = testing::KinectV2Depth();
+  const Eigen::Vector3d centre(0.05, -0.02, 0.1);
+  // Millimetre depth from a camera at a whole number of centimetres would put many points exactly
+  // on 1 cm voxel borders, where either side is right: the cameras sit off the grid.
+  const testing::SphereView front = testing::RenderSphereView(k, -1.20037, centre, 0.3);
+  const testing::SphereView back = testing::RenderSphereView(k, 1.30071, centre, 0.3);
+  std::vector<Eigen::Vector3f> points;
+  ViewPoints(front, k, points);
+  ViewPoints(back, k, points);
+  ASSERT_GT(points.size(), 20000u);
+  const std::vector<OccupancyView> views = {
+      {.depth = &front.depth,
+       .mask = &front.mask,
+       .intrinsics = k,
+       .T_world_cam = front.T_world_cam},
+      {.depth = &back.depth, .mask = &back.mask, .intrinsics = k, .T_world_cam = back.T_world_cam}};
+  const Parallel pool(2);
+  PointVolumeScratch scratch_points, scratch_views;
+  for (float voxel : {0.01f, 0.005f}) {
+    // A crop box that cuts the sphere at x = 0.15: about a third of it is left out.
+    const CropBox crop{{-1, -1, -1}, {0.15f, 1, 1}};
+    TsdfVolume from_points({.voxel_m = voxel, .truncation_m = 4 * voxel});
+    TsdfVolume from_views({.voxel_m = voxel, .truncation_m = 4 * voxel});
+    for (int call = 0; call < 2; ++call) {  // the second call reuses the scratch
+      auto a = BuildOccupancyVolume(points, {}, from_points, scratch_points, pool, &crop);
+      auto b = BuildOccupancyVolume(std::span<const OccupancyView>(views), {}, from_views,
+                                    scratch_views, pool, &crop);
+      ASSERT_TRUE(a.has_value() && b.has_value());
+      EXPECT_EQ(scratch_points.points_used, scratch_views.points_used);
+      EXPECT_LT(scratch_points.points_used, points.size() * 9 / 10);
+      EXPECT_GT(scratch_points.points_used, points.size() / 2);
+      const auto [differ, inside] = CompareVolumes(from_points, from_views);
+      EXPECT_GT(inside, voxel < 0.008f ? 12000u : 3000u);
+      // Only voxels a rounding away from a point may differ.
+      EXPECT_LE(differ, inside / 1000) << "voxel " << voxel << ": " << differ << " of " << inside;
+      // Nothing beyond the crop box but the blur's reach.
+      for (std::size_t i = 0; i < from_views.num_blocks(); ++i) {
+        const TsdfBlock& block = from_views.block(i);
+        for (int v = 0; v < kBlockVoxels; ++v) {
+          if (block.voxels[static_cast<std::size_t>(v)].tsdf >= 0.4f) continue;
+          const float x = static_cast<float>(block.index.x * kBlockSide + v % kBlockSide) * voxel;
+          ASSERT_LE(x, crop.hi.x() + 2 * voxel);
+        }
+      }
+    }
+  }
+  // A pixel box keeps the pixels inside it only; a mask of another size is refused.
+  std::vector<OccupancyView> half = views;
+  half[0].x1 = k.width / 2;
+  half[0].y1 = k.height;
+  half[1].x1 = 1;  // one column: nothing of the back view
+  half[1].y1 = 1;
+  TsdfVolume volume({.voxel_m = 0.01f, .truncation_m = 0.04f});
+  const CropBox all{{-1, -1, -1.5f}, {1, 1, 1.5f}};
+  ASSERT_TRUE(BuildOccupancyVolume(std::span<const OccupancyView>(half), {}, volume, scratch_views,
+                                   pool, &all)
+                  .has_value());
+  std::size_t left = 0;
+  for (int y = 0; y < k.height; ++y)
+    for (int x = 0; x < k.width / 2; ++x)
+      left += front.depth.raw(x, y) != 0 && front.mask(x, y) != 0;
+  EXPECT_EQ(scratch_views.points_used, left);
+  const MaskImage small(10, 10, 1);
+  half[0].mask = &small;
+  auto bad = BuildOccupancyVolume(std::span<const OccupancyView>(half), {}, volume, scratch_views,
+                                  pool, &all);
+  ASSERT_FALSE(bad.has_value());
+  EXPECT_NE(bad.error().message.find("view 0: mask is 10x10, depth 512x424"), std::string::npos)
+      << bad.error().message;
 }
 
 TEST(PointVolumes, RefuseHugeBoxesAndMismatchedNormals) {

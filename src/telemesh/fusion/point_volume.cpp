@@ -1,6 +1,8 @@
 #include "telemesh/fusion/point_volume.hpp"
 
 #include <algorithm>
+#include <atomic>
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -36,9 +38,25 @@ struct DenseBox {
   }
 };
 
-Expected<DenseBox> BoxAround(std::span<const Eigen::Vector3f> points, float voxel_m, int margin) {
+// The box around `points`, or the crop box when there is one (its points are the ones used).
+Expected<DenseBox> BoxAround(std::span<const Eigen::Vector3f> points, float voxel_m, int margin,
+                             const CropBox* crop) {
   Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max());
   Eigen::Vector3f hi = Eigen::Vector3f::Constant(std::numeric_limits<float>::lowest());
+  if (crop != nullptr) {
+    if (!crop->lo.allFinite() || !crop->hi.allFinite() ||
+        (crop->hi.array() < crop->lo.array()).any()) {
+      return MakeError(
+          ErrorCode::kInvalidArgument,
+          fmt::format("point volume: the crop box ({}, {}, {}) - ({}, {}, {}) is empty "
+                      "or not finite",
+                      crop->lo.x(), crop->lo.y(), crop->lo.z(), crop->hi.x(), crop->hi.y(),
+                      crop->hi.z()));
+    }
+    lo = crop->lo;
+    hi = crop->hi;
+    points = {};
+  }
   for (std::size_t n = 0; n < points.size(); ++n) {
     const Eigen::Vector3f& p = points[n];
     if (!p.allFinite()) {
@@ -163,158 +181,211 @@ std::vector<BlockIndex> CopyBlocks(const DenseBox& box, TsdfVolume& volume, Acti
   return written;
 }
 
-// One blur pass as a scatter (see BuildOccupancyVolume): the [1 2 1] / 4 kernel per axis.
-constexpr float kBinomial[3] = {0.25f, 0.5f, 0.25f};
+// One blur pass (see BuildOccupancyVolume), in integers: occupancy 0/1 blurred by [1 2 1] per axis
+// sums to 0..64 in a byte, and tsdf = iso - sum / 64 is exactly what the float kernel gives.
+//
+// 1. Every point sets its voxel's byte in a grid of the box laid out block by block (512 bytes
+//    per 8^3 block) and its block's flag (VoxelMarker): in parallel, with relaxed atomic byte
+//    stores (all store 1). The grid and the flags are all zero between calls: only what was set
+//    is cleared again.
+// 2. The candidates are the flagged blocks and the neighbours their voxels reach; each one gathers
+//    its 10^3 neighbourhood and blurs it, in parallel, and a block whose sums are all zero is
+//    dropped.
+// 3. The surviving blocks are allocated (serially: the volume's index) and written in parallel.
 
-Expected<std::vector<BlockIndex>> OccupancyOnePass(std::span<const Eigen::Vector3f> points,
-                                                   const DenseBox& box, float iso,
-                                                   TsdfVolume& volume, PointVolumeScratch& scratch,
-                                                   const Parallel& pool) {
+// Step 1 for one point. Copied into each chunk's loop: its members are then locals, which a byte
+// store cannot alias (values reached through references would be reloaded after every store).
+class VoxelMarker {
+ public:
+  VoxelMarker(const DenseBox& box, float inv_voxel, const CropBox* crop,
+              PointVolumeScratch& scratch)
+      : inv_(inv_voxel),
+        ox_(box.ox),
+        oy_(box.oy),
+        oz_(box.oz),
+        nbx_(box.nx / kBlockSide),
+        nby_(box.ny / kBlockSide) {
+    const std::size_t num_blocks = box.size() / static_cast<std::size_t>(kBlockVoxels);
+    if (scratch.occupied.size() < box.size()) scratch.occupied.resize(box.size(), 0);
+    if (scratch.block_flag.size() < num_blocks) scratch.block_flag.resize(num_blocks, 0);
+    grid_ = scratch.occupied.data();
+    flag_ = scratch.block_flag.data();
+    if (crop != nullptr) {
+      lx_ = crop->lo.x(), ly_ = crop->lo.y(), lz_ = crop->lo.z();
+      hx_ = crop->hi.x(), hy_ = crop->hi.y(), hz_ = crop->hi.z();
+    }
+  }
+  // 1 if the point is inside the crop box (and marked), else 0.
+  int Mark(float x, float y, float z) const {
+    // Written so that a NaN coordinate fails too.
+    if (!(x >= lx_ && y >= ly_ && z >= lz_ && x <= hx_ && y <= hy_ && z <= hz_)) return 0;
+    // Box voxel (i, j, k) >= 0; the box's margin keeps its 27 neighbours inside the box.
+    const int i = FloorToInt(x * inv_ + 0.5f) - ox_;
+    const int j = FloorToInt(y * inv_ + 0.5f) - oy_;
+    const int k = FloorToInt(z * inv_ + 0.5f) - oz_;
+    const auto b = static_cast<std::size_t>(((k >> 3) * nby_ + (j >> 3)) * nbx_ + (i >> 3));
+    std::uint8_t& byte = grid_[b * static_cast<std::size_t>(kBlockVoxels) +
+                               static_cast<std::size_t>((((k & 7) * 8) + (j & 7)) * 8 + (i & 7))];
+    // Most points share a voxel with the one before: a load, and a store only when new.
+    if (byte == 0) {
+      std::atomic_ref<std::uint8_t>(byte).store(1, std::memory_order_relaxed);
+      if (flag_[b] == 0)
+        std::atomic_ref<std::uint8_t>(flag_[b]).store(1, std::memory_order_relaxed);
+    }
+    return 1;
+  }
+
+ private:
+  float lx_ = std::numeric_limits<float>::lowest(), ly_ = lx_, lz_ = lx_;
+  float hx_ = std::numeric_limits<float>::max(), hy_ = hx_, hz_ = hx_;
+  float inv_;
+  int ox_, oy_, oz_, nbx_, nby_;
+  std::uint8_t* grid_ = nullptr;
+  std::uint8_t* flag_ = nullptr;
+};
+
+std::size_t MarkPoints(std::span<const Eigen::Vector3f> points, const VoxelMarker& marker,
+                       const Parallel& pool) {
+  return static_cast<std::size_t>(pool.Reduce(
+      0, static_cast<std::int64_t>(points.size()), 8192, std::int64_t{0},
+      [&](std::int64_t n0, std::int64_t n1, std::int64_t used) {
+        const VoxelMarker m = marker;
+        const Eigen::Vector3f* const p = points.data();
+        for (auto n = n0; n < n1; ++n) used += m.Mark(p[n].x(), p[n].y(), p[n].z());
+        return used;
+      },
+      [](std::int64_t a, std::int64_t b) { return a + b; }));
+}
+
+// Steps 2 and 3, after marking.
+std::vector<BlockIndex> FinishOnePass(const DenseBox& box, float iso, TsdfVolume& volume,
+                                      PointVolumeScratch& scratch, const Parallel& pool) {
   constexpr int kB = kBlockSide;
   constexpr auto kVoxels = static_cast<std::size_t>(kBlockVoxels);
   const int nbx = box.nx / kB, nby = box.ny / kB, nbz = box.nz / kB;
-  std::vector<std::int32_t>& block_slot = scratch.block_slot;
-  std::vector<float>& slots = scratch.slots;
-  std::vector<std::uint8_t>& occupied = scratch.occupied;
-  std::vector<std::int32_t>& slot_block = scratch.slot_block;
-  block_slot.assign(
-      static_cast<std::size_t>(nbx) * static_cast<std::size_t>(nby) * static_cast<std::size_t>(nbz),
-      -1);
-  slot_block.clear();
-  // The slot of box block (bx, by, bz), taken on first use. Slots beyond the buffers' size are
-  // appended as zeros; used ones are zeroed again below, so every slot starts at zero.
-  const auto slot_of = [&](int bx, int by, int bz) -> std::size_t {
-    const auto b = static_cast<std::size_t>((bz * nby + by) * nbx + bx);
-    std::int32_t& s = block_slot[b];
-    if (s < 0) {
-      s = static_cast<std::int32_t>(slot_block.size());
-      slot_block.push_back(static_cast<std::int32_t>(b));
-      const std::size_t need = slot_block.size() * kVoxels;
-      if (slots.size() < need) {
-        slots.resize(need, 0.0f);
-        occupied.resize(need, 0);
-      }
-    }
-    return static_cast<std::size_t>(s) * kVoxels;
-  };
-  const auto local = [](int x, int y, int z) {
-    return static_cast<std::size_t>((z * kB + y) * kB + x);
-  };
-  const float inv = 1.0f / volume.config().voxel_m;
-  // Pass 1: mark the occupied voxels (0/1: a voxel counts once however many points it holds).
-  // Branch-free per point but for a block's first point, which the row order makes rare.
-  // Each point's block of the box and voxel in it, (block << 9) | voxel (the box has at most
-  // 2^27 voxels), quantized in parallel: the bulk of the per-point work.
-  std::vector<std::uint32_t>& code = scratch.voxel_code;
-  code.resize(points.size());
-  pool.For(0, static_cast<std::int64_t>(points.size()), 8192,
-           [&](std::int64_t n0, std::int64_t n1) {
-             const int ox = box.ox, oy = box.oy, oz = box.oz;
-             for (auto n = static_cast<std::size_t>(n0); n < static_cast<std::size_t>(n1); ++n) {
-               // Box voxel (i, j, k) >= 0; the box's margin keeps its 27 neighbours inside the box.
-               const Eigen::Vector3f& p = points[n];
-               const int i = FloorToInt(p.x() * inv + 0.5f) - ox;
-               const int j = FloorToInt(p.y() * inv + 0.5f) - oy;
-               const int k = FloorToInt(p.z() * inv + 0.5f) - oz;
-               const int b = ((k >> 3) * nby + (j >> 3)) * nbx + (i >> 3);  // kB = 8
-               code[n] = (static_cast<std::uint32_t>(b) << 9) |
-                         static_cast<std::uint32_t>(local(i & 7, j & 7, k & 7));
-             }
-           });
-  // Locals only in this loop: a byte store may alias anything, so values reached through
-  // references would be reloaded after every store.
-  std::uint8_t* occ = occupied.data();
-  const std::int32_t* slot_of_block = block_slot.data();
-  const std::uint32_t* codes = code.data();
-  const std::size_t num_points = points.size();
-  for (std::size_t n = 0; n < num_points; ++n) {
-    const std::uint32_t c = codes[n];
-    std::int32_t slot = slot_of_block[c >> 9];
-    if (slot < 0) {
-      const auto b = static_cast<int>(c >> 9);
-      slot =
-          static_cast<std::int32_t>(slot_of(b % nbx, (b / nbx) % nby, b / (nbx * nby)) / kVoxels);
-      occ = occupied.data();  // the buffers may have grown
-    }
-    occ[static_cast<std::size_t>(slot) * kVoxels + (c & 511u)] = 1;
-  }
-  // Pass 2: each occupied voxel adds the kernel to its 27 neighbours, block by block. Slots the
-  // scatter opens have no occupied voxel, so only the first `marked` slots are read.
-  const std::size_t marked = slot_block.size();
-  for (std::size_t slot = 0; slot < marked; ++slot) {
-    const int b = slot_block[slot];
-    const int bx = b % nbx, by = (b / nbx) % nby, bz = b / (nbx * nby);
-    const std::size_t base = slot * kVoxels;
-    for (int v = 0; v < kB * kB * kB; ++v) {
-      if ((v & 7) == 0) {
-        std::uint64_t row8;  // a voxel row of 8 flags at once: most rows are empty
-        std::memcpy(&row8, occupied.data() + base + static_cast<std::size_t>(v), sizeof(row8));
-        if (row8 == 0) {
-          v += 7;
-          continue;
+  std::uint8_t* const occ = scratch.occupied.data();
+  std::uint8_t* const marked = scratch.block_flag.data();
+  // Candidates: each flagged block and the neighbours its occupied voxels reach (by the extent of
+  // its voxels: a voxel on the block's +x face reaches the +x neighbour), each once (flag bit 2).
+  std::vector<std::int32_t>& candidates = scratch.candidates;
+  candidates.clear();
+  for (int bz = 0; bz < nbz; ++bz) {
+    for (int by = 0; by < nby; ++by) {
+      for (int bx = 0; bx < nbx; ++bx) {
+        const auto b = static_cast<std::size_t>((bz * nby + by) * nbx + bx);
+        if ((marked[b] & 1) == 0) continue;
+        // The extent of the occupied voxels: rows (y, z) of 8 bytes, x from the row's bits.
+        int x_lo = kB, x_hi = -1, y_lo = kB, y_hi = -1, z_lo = kB, z_hi = -1;
+        const std::uint8_t* g = occ + b * kVoxels;
+        for (int r = 0; r < kB * kB; ++r) {
+          std::uint64_t row;
+          std::memcpy(&row, g + r * kB, sizeof(row));
+          if (row == 0) continue;
+          const int y = r & 7, z = r >> 3;
+          y_lo = std::min(y_lo, y);
+          y_hi = std::max(y_hi, y);
+          z_lo = std::min(z_lo, z);
+          z_hi = std::max(z_hi, z);
+          // Bytes are 0 or 1: byte x is bit 8 x (little-endian).
+          x_lo = std::min(x_lo, std::countr_zero(row) >> 3);
+          x_hi = std::max(x_hi, 7 - (std::countl_zero(row) >> 3));
         }
-      }
-      if (occupied[base + static_cast<std::size_t>(v)] == 0) continue;
-      const int x = v & 7, y = (v >> 3) & 7, z = v >> 6;
-      if (x >= 1 && x < kB - 1 && y >= 1 && y < kB - 1 && z >= 1 && z < kB - 1) {
-        float* f = slots.data() + base;  // all 27 neighbours in this block
-        for (int dz = -1; dz <= 1; ++dz) {
-          for (int dy = -1; dy <= 1; ++dy) {
-            const float wyz = kBinomial[dy + 1] * kBinomial[dz + 1];
-            float* row = f + local(x, y + dy, z + dz);
-            row[-1] += 0.25f * wyz;
-            row[0] += 0.5f * wyz;
-            row[1] += 0.25f * wyz;
-          }
-        }
-        continue;
-      }
-      // On a block's face: the neighbours span up to 2 x 2 x 2 blocks. Per axis and offset d,
-      // the neighbour's block step (-1, 0, 1) and its coordinate in that block.
-      int step[3][3], at[3][3];
-      const int c[3] = {x, y, z};
-      for (int a = 0; a < 3; ++a) {
-        for (int d = -1; d <= 1; ++d) {
-          const int w = c[a] + d;
-          step[a][d + 1] = w < 0 ? -1 : (w >= kB ? 1 : 0);
-          at[a][d + 1] = w & 7;
-        }
-      }
-      std::size_t near[3][3][3];  // slot base by block step + 1 (only the steps that occur)
-      for (int sz = z == 0 ? -1 : 0; sz <= (z == kB - 1 ? 1 : 0); ++sz) {
-        for (int sy = y == 0 ? -1 : 0; sy <= (y == kB - 1 ? 1 : 0); ++sy) {
-          for (int sx = x == 0 ? -1 : 0; sx <= (x == kB - 1 ? 1 : 0); ++sx) {
-            near[sz + 1][sy + 1][sx + 1] = slot_of(bx + sx, by + sy, bz + sz);
-          }
-        }
-      }
-      for (int dz = 0; dz < 3; ++dz) {
-        for (int dy = 0; dy < 3; ++dy) {
-          const float wyz = kBinomial[dy] * kBinomial[dz];
-          for (int dx = 0; dx < 3; ++dx) {
-            const std::size_t t = near[step[2][dz] + 1][step[1][dy] + 1][step[0][dx] + 1];
-            slots[t + local(at[0][dx], at[1][dy], at[2][dz])] += kBinomial[dx] * wyz;
+        const int sx0 = bx - (x_lo == 0 ? 1 : 0), sx1 = bx + (x_hi == kB - 1 ? 1 : 0);
+        const int sy0 = by - (y_lo == 0 ? 1 : 0), sy1 = by + (y_hi == kB - 1 ? 1 : 0);
+        const int sz0 = bz - (z_lo == 0 ? 1 : 0), sz1 = bz + (z_hi == kB - 1 ? 1 : 0);
+        for (int sz = std::max(sz0, 0); sz <= std::min(sz1, nbz - 1); ++sz) {
+          for (int sy = std::max(sy0, 0); sy <= std::min(sy1, nby - 1); ++sy) {
+            for (int sx = std::max(sx0, 0); sx <= std::min(sx1, nbx - 1); ++sx) {
+              const auto c = static_cast<std::size_t>((sz * nby + sy) * nbx + sx);
+              if ((marked[c] & 2) != 0) continue;
+              marked[c] |= 2;
+              candidates.push_back(static_cast<std::int32_t>(c));
+            }
           }
         }
       }
     }
   }
+  std::sort(candidates.begin(), candidates.end());
+  const std::size_t num_candidates = candidates.size();
+  std::vector<std::uint8_t>& sums = scratch.sums;
+  if (sums.size() < num_candidates * kVoxels) sums.resize(num_candidates * kVoxels);
+  std::vector<std::uint8_t>& nonzero = scratch.nonzero;
+  nonzero.assign(num_candidates, 0);
+  pool.For(0, static_cast<std::int64_t>(num_candidates), 8, [&](std::int64_t c0, std::int64_t c1) {
+    // The 10^3 neighbourhood (z, y, x), then the x, y and z passes.
+    alignas(16) std::uint8_t pad[10][10][10];
+    alignas(16) std::uint8_t px[10][10][8];
+    alignas(16) std::uint8_t py[10][8][8];
+    for (auto c = static_cast<std::size_t>(c0); c < static_cast<std::size_t>(c1); ++c) {
+      const int b = candidates[c];
+      const int bx = b % nbx, by = (b / nbx) % nby, bz = b / (nbx * nby);
+      for (int z = 0; z < 10; ++z) {
+        const int gz = bz * kB + z - 1;  // box voxel
+        for (int y = 0; y < 10; ++y) {
+          const int gy = by * kB + y - 1;
+          std::uint8_t* row = pad[z][y];
+          std::memset(row, 0, 10);
+          if (gz < 0 || gy < 0 || gz >= box.nz || gy >= box.ny) continue;
+          const std::size_t block_row =
+              static_cast<std::size_t>(((gz >> 3) * nby + (gy >> 3)) * nbx + bx);
+          const std::size_t in_block = static_cast<std::size_t>(((gz & 7) * kB + (gy & 7)) * kB);
+          std::memcpy(row + 1, occ + block_row * kVoxels + in_block, 8);
+          if (bx > 0) row[0] = occ[(block_row - 1) * kVoxels + in_block + 7];
+          if (bx + 1 < nbx) row[9] = occ[(block_row + 1) * kVoxels + in_block];
+        }
+      }
+      for (int z = 0; z < 10; ++z)
+        for (int y = 0; y < 10; ++y)
+          for (int x = 0; x < 8; ++x)
+            px[z][y][x] =
+                static_cast<std::uint8_t>(pad[z][y][x] + 2 * pad[z][y][x + 1] + pad[z][y][x + 2]);
+      for (int z = 0; z < 10; ++z)
+        for (int y = 0; y < 8; ++y)
+          for (int x = 0; x < 8; ++x)
+            py[z][y][x] =
+                static_cast<std::uint8_t>(px[z][y][x] + 2 * px[z][y + 1][x] + px[z][y + 2][x]);
+      std::uint8_t* out = sums.data() + c * kVoxels;
+      std::uint8_t any = 0;
+      for (int z = 0; z < 8; ++z)
+        for (int y = 0; y < 8; ++y)
+          for (int x = 0; x < 8; ++x) {
+            const auto v =
+                static_cast<std::uint8_t>(py[z][y][x] + 2 * py[z + 1][y][x] + py[z + 2][y][x]);
+            out[(z * kB + y) * kB + x] = v;
+            any |= v;
+          }
+      nonzero[c] = any != 0 ? 1 : 0;
+    }
+  });
   std::vector<BlockIndex> written;
-  written.reserve(slot_block.size());
-  for (std::size_t s = 0; s < slot_block.size(); ++s) {
-    const int b = slot_block[s];
+  std::vector<TsdfBlock*>& blocks = scratch.blocks;
+  std::vector<std::int32_t>& source = scratch.block_source;
+  blocks.clear();
+  source.clear();
+  written.reserve(num_candidates);
+  for (std::size_t c = 0; c < num_candidates; ++c) {
+    const int b = candidates[c];
+    if ((marked[b] & 1) != 0) std::memset(occ + static_cast<std::size_t>(b) * kVoxels, 0, kVoxels);
+    marked[b] = 0;
+    if (nonzero[c] == 0) continue;
     const BlockIndex index{box.ox / kB + b % nbx, box.oy / kB + (b / nbx) % nby,
                            box.oz / kB + b / (nbx * nby)};
-    TsdfBlock& block = volume.Allocate(index);
-    float* f = slots.data() + s * kVoxels;
-    for (std::size_t v = 0; v < kVoxels; ++v) {
-      block.voxels[v].tsdf = std::clamp(iso - f[v], -1.0f, 1.0f);
-      block.voxels[v].weight = 1.0f;
-    }
-    std::fill(f, f + kVoxels, 0.0f);
-    std::fill_n(occupied.data() + s * kVoxels, kVoxels, std::uint8_t{0});
+    blocks.push_back(&volume.AllocateForOverwrite(index));
+    source.push_back(static_cast<std::int32_t>(c));
     written.push_back(index);
   }
+  // tsdf = iso - sum / 64 (exact: sum / 64 is a float without rounding), and the grid cleared.
+  float level[65];
+  for (int v = 0; v <= 64; ++v)
+    level[v] = std::clamp(iso - static_cast<float>(v) / 64.0f, -1.0f, 1.0f);
+  pool.For(0, static_cast<std::int64_t>(blocks.size()), 8, [&](std::int64_t s0, std::int64_t s1) {
+    for (auto s = static_cast<std::size_t>(s0); s < static_cast<std::size_t>(s1); ++s) {
+      const std::uint8_t* in = sums.data() + static_cast<std::size_t>(source[s]) * kVoxels;
+      TsdfVoxel* voxels = blocks[s]->voxels.data();
+      for (std::size_t v = 0; v < kVoxels; ++v) voxels[v] = {level[in[v]], 1.0f, {}, 0};
+    }
+  });
   std::sort(written.begin(), written.end());
   return written;
 }
@@ -325,18 +396,28 @@ Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const Eigen::Ve
                                                        const OccupancyConfig& config,
                                                        TsdfVolume& volume,
                                                        PointVolumeScratch& scratch,
-                                                       const Parallel& pool) {
+                                                       const Parallel& pool, const CropBox* crop) {
   volume.Clear();
+  scratch.points_used = 0;
   if (points.empty()) return std::vector<BlockIndex>{};
   const float voxel = volume.config().voxel_m;
-  TELEMESH_ASSIGN_OR_RETURN(DenseBox box, BoxAround(points, voxel, config.smoothing_passes + 2));
-  if (config.smoothing_passes == 1)
-    return OccupancyOnePass(points, box, config.iso, volume, scratch, pool);
+  TELEMESH_ASSIGN_OR_RETURN(DenseBox box,
+                            BoxAround(points, voxel, config.smoothing_passes + 2, crop));
+  if (config.smoothing_passes == 1) {
+    const VoxelMarker marker(box, 1.0f / voxel, crop, scratch);
+    scratch.points_used = MarkPoints(points, marker, pool);
+    return FinishOnePass(box, config.iso, volume, scratch, pool);
+  }
   std::vector<float>& f = scratch.field;
   std::vector<float>& tmp = scratch.weight_or_dist;
   f.assign(box.size(), 0.0f);
   const float inv = 1.0f / voxel;
   for (const Eigen::Vector3f& p : points) {
+    if (crop != nullptr &&
+        !((p.array() >= crop->lo.array()).all() && (p.array() <= crop->hi.array()).all())) {
+      continue;
+    }
+    ++scratch.points_used;
     const int i = FloorToInt(p.x() * inv + 0.5f) - box.ox;
     const int j = FloorToInt(p.y() * inv + 0.5f) - box.oy;
     const int k = FloorToInt(p.z() * inv + 0.5f) - box.oz;
@@ -377,6 +458,259 @@ Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const Eigen::Ve
       [](std::size_t) { return 1.0f; });
 }
 
+namespace {
+
+// A view's pixel box, clipped to its image.
+void ViewBox(const OccupancyView& view, int& x0, int& y0, int& x1, int& y1) {
+  const int w = view.depth->width(), h = view.depth->height();
+  if (view.x1 <= view.x0 || view.y1 <= view.y0) {
+    x0 = y0 = 0;
+    x1 = w;
+    y1 = h;
+    return;
+  }
+  x0 = std::clamp(view.x0, 0, w);
+  x1 = std::clamp(view.x1, 0, w);
+  y0 = std::clamp(view.y0, 0, h);
+  y1 = std::clamp(view.y1, 0, h);
+}
+
+// Calls point(x, y, z) with the world position of every valid pixel of `view`'s rows [r0, r1)
+// of its box, as the capture pipeline back-projects them (per-column and per-row ray slopes).
+template <typename Point>
+void ForEachViewPoint(const OccupancyView& view, const float* ray_x, const float* ray_y, int x0,
+                      int x1, int r0, int r1, Point&& point) {
+  const DepthImage& depth = *view.depth;
+  const Eigen::Matrix3f R = view.T_world_cam.R.cast<float>();
+  const Eigen::Vector3f t = view.T_world_cam.t.cast<float>();
+  const float to_m = 1.0f / depth.units_per_m;
+  for (int y = r0; y < r1; ++y) {
+    const std::uint16_t* d = depth.raw.Row(y).data();
+    const std::uint8_t* m = view.mask != nullptr ? view.mask->Row(y).data() : nullptr;
+    const float ry = ray_y[y];
+    for (int x = x0; x < x1; ++x) {
+      if (d[x] == 0 || (m != nullptr && m[x] == 0)) continue;
+      const float z = static_cast<float>(d[x]) * to_m;
+      const Eigen::Vector3f pc(ray_x[x] * z, ry * z, z);
+      const Eigen::Vector3f pw = R * pc;
+      const Eigen::Vector3f p = pw + t;
+      point(p.x(), p.y(), p.z());
+    }
+  }
+}
+
+// Four lanes: GCC/clang vector extensions the size of an SSE2 register (the x86-64 baseline).
+using F4 = float __attribute__((vector_size(16)));
+using I4 = std::int32_t __attribute__((vector_size(16)));
+using U16x4 = std::uint16_t __attribute__((vector_size(8)));
+using U8x4 = std::uint8_t __attribute__((vector_size(4)));
+
+// Marks the valid pixels of rows [r0, r1) of a view, four pixels at a time. A pixel's voxel
+// coordinates are d * (column[x] + row[y]) + origin: the ray table, rotation, metres per depth
+// unit and 1 / voxel folded into per-column and per-row vectors, so a pixel costs a multiply-add
+// per axis. Inside the crop box every coordinate is at least the box's margin, so truncation is
+// the floor. Returns the pixels inside the crop box.
+class ViewMarker {
+ public:
+  ViewMarker(const OccupancyView& view, const DenseBox& box, const CropBox& crop, float inv_voxel,
+             PointVolumeScratch& scratch)
+      : grid_(scratch.occupied.data()),
+        flag_(scratch.block_flag.data()),
+        nbx_(box.nx / kBlockSide),
+        nby_(box.ny / kBlockSide) {
+    const DepthImage& depth = *view.depth;
+    const PinholeF k = PinholeF::From(view.intrinsics);
+    const Eigen::Matrix3f R = view.T_world_cam.R.cast<float>() * (inv_voxel / depth.units_per_m);
+    const Eigen::Vector3f origin(static_cast<float>(box.ox), static_cast<float>(box.oy),
+                                 static_cast<float>(box.oz));
+    t_ = view.T_world_cam.t.cast<float>() * inv_voxel + Eigen::Vector3f::Constant(0.5f) - origin;
+    lo_ = crop.lo * inv_voxel + Eigen::Vector3f::Constant(0.5f) - origin;
+    hi_ = crop.hi * inv_voxel + Eigen::Vector3f::Constant(0.5f) - origin;
+    const auto w = static_cast<std::size_t>(depth.width());
+    const auto h = static_cast<std::size_t>(depth.height());
+    // Padded to whole lanes: the last group of a row reads up to 3 columns past its end.
+    for (std::vector<float>* c : {&scratch.column_x, &scratch.column_y, &scratch.column_z})
+      c->assign(w + 4, 0.0f);
+    scratch.row_dir.resize(h);
+    for (std::size_t x = 0; x < w; ++x) {
+      const float rx = (static_cast<float>(x) - k.cx) / k.fx;
+      scratch.column_x[x] = R(0, 0) * rx;
+      scratch.column_y[x] = R(1, 0) * rx;
+      scratch.column_z[x] = R(2, 0) * rx;
+    }
+    for (std::size_t y = 0; y < h; ++y) {
+      const float ry = (static_cast<float>(y) - k.cy) / k.fy;
+      scratch.row_dir[y] = R.col(1) * ry + R.col(2);
+    }
+    column_x_ = scratch.column_x.data();
+    column_y_ = scratch.column_y.data();
+    column_z_ = scratch.column_z.data();
+    row_dir_ = scratch.row_dir.data();
+    raw_ = depth.raw.data();
+    mask_ = view.mask != nullptr ? view.mask->data() : nullptr;
+    width_ = w;
+  }
+
+  std::int64_t MarkRows(int x0, int x1, int r0, int r1) const {
+    // Locals only: a byte store may alias anything, so members would be reloaded after each.
+    std::uint8_t* const grid = grid_;
+    std::uint8_t* const flag = flag_;
+    const int nbx = nbx_, nby = nby_;
+    const F4 tx = Splat(t_.x()), ty = Splat(t_.y()), tz = Splat(t_.z());
+    const F4 lx = Splat(lo_.x()), ly = Splat(lo_.y()), lz = Splat(lo_.z());
+    const F4 hx = Splat(hi_.x()), hy = Splat(hi_.y()), hz = Splat(hi_.z());
+    const float* const cx = column_x_;
+    const float* const cy = column_y_;
+    const float* const cz = column_z_;
+    std::int64_t used = 0;
+    const auto mark = [&](int i, int j, int k) {
+      const auto b = static_cast<std::size_t>(((k >> 3) * nby + (j >> 3)) * nbx + (i >> 3));
+      std::uint8_t& byte = grid[b * static_cast<std::size_t>(kBlockVoxels) +
+                                static_cast<std::size_t>((((k & 7) * 8) + (j & 7)) * 8 + (i & 7))];
+      if (byte == 0) {
+        std::atomic_ref<std::uint8_t>(byte).store(1, std::memory_order_relaxed);
+        if (flag[b] == 0)
+          std::atomic_ref<std::uint8_t>(flag[b]).store(1, std::memory_order_relaxed);
+      }
+    };
+    for (int y = r0; y < r1; ++y) {
+      const std::uint16_t* d = raw_ + static_cast<std::size_t>(y) * width_;
+      const std::uint8_t* m =
+          mask_ != nullptr ? mask_ + static_cast<std::size_t>(y) * width_ : nullptr;
+      const Eigen::Vector3f& row = row_dir_[y];
+      const F4 rx = Splat(row.x()), ry = Splat(row.y()), rz = Splat(row.z());
+      const auto group = [&](int x, I4 depth, I4 keep) {
+        F4 ax, ay, az;
+        std::memcpy(&ax, cx + x, sizeof(ax));
+        std::memcpy(&ay, cy + x, sizeof(ay));
+        std::memcpy(&az, cz + x, sizeof(az));
+        const F4 z = __builtin_convertvector(depth, F4);
+        const F4 vx = z * (ax + rx) + tx;
+        const F4 vy = z * (ay + ry) + ty;
+        const F4 vz = z * (az + rz) + tz;
+        const I4 inside =
+            keep & (vx >= lx) & (vy >= ly) & (vz >= lz) & (vx <= hx) & (vy <= hy) & (vz <= hz);
+        const I4 i = __builtin_convertvector(vx, I4);
+        const I4 j = __builtin_convertvector(vy, I4);
+        const I4 k = __builtin_convertvector(vz, I4);
+        for (int l = 0; l < 4; ++l) {
+          if (inside[l] == 0) continue;
+          mark(i[l], j[l], k[l]);
+          ++used;
+        }
+      };
+      int x = x0;
+      for (; x + 4 <= x1; x += 4) {
+        std::uint64_t d4;
+        std::memcpy(&d4, d + x, sizeof(d4));
+        if (d4 == 0) continue;  // holes, and the gated background
+        U16x4 dv;
+        std::memcpy(&dv, &d4, sizeof(dv));
+        const I4 depth = __builtin_convertvector(dv, I4);
+        I4 keep = depth != 0;
+        if (m != nullptr) {
+          std::uint32_t m4;
+          std::memcpy(&m4, m + x, sizeof(m4));
+          if (m4 == 0) continue;
+          U8x4 mv;
+          std::memcpy(&mv, &m4, sizeof(mv));
+          keep &= __builtin_convertvector(mv, I4) != 0;
+        }
+        group(x, depth, keep);
+      }
+      if (x < x1) {
+        I4 depth{}, keep{};
+        for (int l = 0; x + l < x1; ++l) {
+          depth[l] = d[x + l];
+          keep[l] = (d[x + l] != 0) & (m == nullptr || m[x + l] != 0) ? -1 : 0;
+        }
+        group(x, depth, keep);
+      }
+    }
+    return used;
+  }
+
+ private:
+  static F4 Splat(float v) { return F4{} + v; }
+
+  std::uint8_t* grid_;
+  std::uint8_t* flag_;
+  int nbx_, nby_;
+  Eigen::Vector3f t_, lo_, hi_;
+  const float* column_x_ = nullptr;
+  const float* column_y_ = nullptr;
+  const float* column_z_ = nullptr;
+  const Eigen::Vector3f* row_dir_ = nullptr;
+  const std::uint16_t* raw_ = nullptr;
+  const std::uint8_t* mask_ = nullptr;
+  std::size_t width_ = 0;
+};
+
+void RayTables(const OccupancyView& view, PointVolumeScratch& scratch) {
+  const PinholeF k = PinholeF::From(view.intrinsics);
+  scratch.ray_x.resize(static_cast<std::size_t>(view.depth->width()));
+  scratch.ray_y.resize(static_cast<std::size_t>(view.depth->height()));
+  for (std::size_t x = 0; x < scratch.ray_x.size(); ++x)
+    scratch.ray_x[x] = (static_cast<float>(x) - k.cx) / k.fx;
+  for (std::size_t y = 0; y < scratch.ray_y.size(); ++y)
+    scratch.ray_y[y] = (static_cast<float>(y) - k.cy) / k.fy;
+}
+
+}  // namespace
+
+Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const OccupancyView> views,
+                                                       const OccupancyConfig& config,
+                                                       TsdfVolume& volume,
+                                                       PointVolumeScratch& scratch,
+                                                       const Parallel& pool, const CropBox* crop) {
+  for (std::size_t v = 0; v < views.size(); ++v) {
+    const OccupancyView& view = views[v];
+    if (view.depth == nullptr || view.depth->raw.empty()) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       fmt::format("occupancy volume: view {} has no depth image", v));
+    }
+    if (view.mask != nullptr && (view.mask->width() != view.depth->width() ||
+                                 view.mask->height() != view.depth->height())) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       fmt::format("occupancy volume: view {}: mask is {}x{}, depth {}x{}", v,
+                                   view.mask->width(), view.mask->height(), view.depth->width(),
+                                   view.depth->height()));
+    }
+  }
+  if (config.smoothing_passes != 1 || crop == nullptr) {
+    // The points' own box (or the dense blur) needs every point first.
+    std::vector<Eigen::Vector3f>& points = scratch.points;
+    points.clear();
+    for (const OccupancyView& view : views) {
+      RayTables(view, scratch);
+      int x0, y0, x1, y1;
+      ViewBox(view, x0, y0, x1, y1);
+      ForEachViewPoint(view, scratch.ray_x.data(), scratch.ray_y.data(), x0, x1, y0, y1,
+                       [&](float x, float y, float z) { points.emplace_back(x, y, z); });
+    }
+    return BuildOccupancyVolume(std::span<const Eigen::Vector3f>(points), config, volume, scratch,
+                                pool, crop);
+  }
+  volume.Clear();
+  const float voxel = volume.config().voxel_m;
+  TELEMESH_ASSIGN_OR_RETURN(DenseBox box, BoxAround({}, voxel, config.smoothing_passes + 2, crop));
+  const VoxelMarker grids(box, 1.0f / voxel, crop, scratch);  // sizes the grid and the flags
+  std::size_t used = 0;
+  for (const OccupancyView& view : views) {
+    const ViewMarker marker(view, box, *crop, 1.0f / voxel, scratch);
+    int x0, y0, x1, y1;
+    ViewBox(view, x0, y0, x1, y1);
+    used += static_cast<std::size_t>(pool.Reduce(
+        y0, std::max(y0, y1), 16, std::int64_t{0},
+        [&](std::int64_t r0, std::int64_t r1, std::int64_t n) {
+          return n + marker.MarkRows(x0, x1, static_cast<int>(r0), static_cast<int>(r1));
+        },
+        [](std::int64_t a, std::int64_t b) { return a + b; }));
+  }
+  scratch.points_used = used;
+  return FinishOnePass(box, config.iso, volume, scratch, pool);
+}
+
 Expected<std::vector<BlockIndex>> BuildHoppeVolume(std::span<const Eigen::Vector3f> points,
                                                    std::span<const Eigen::Vector3f> normals,
                                                    const HoppeConfig& config, TsdfVolume& volume,
@@ -390,7 +724,7 @@ Expected<std::vector<BlockIndex>> BuildHoppeVolume(std::span<const Eigen::Vector
   if (points.empty()) return std::vector<BlockIndex>{};
   const float voxel = volume.config().voxel_m;
   const int band = std::max(1, config.band_voxels);
-  TELEMESH_ASSIGN_OR_RETURN(DenseBox box, BoxAround(points, voxel, band + 1));
+  TELEMESH_ASSIGN_OR_RETURN(DenseBox box, BoxAround(points, voxel, band + 1, nullptr));
   std::vector<float>& sd = scratch.field;
   std::vector<float>& d2 = scratch.weight_or_dist;
   const float kFar = std::numeric_limits<float>::infinity();

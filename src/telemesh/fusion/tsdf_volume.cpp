@@ -70,13 +70,13 @@ const TsdfBlock* TsdfVolume::Find(BlockIndex index) const {
   return it == index_.end() ? nullptr : &block(it->second);
 }
 
-std::uint32_t TsdfVolume::FindOrAllocate(BlockIndex index) {
+std::uint32_t TsdfVolume::FindOrAllocate(BlockIndex index, bool reset) {
   const auto [it, inserted] =
       index_.try_emplace(BlockKey(index), static_cast<std::uint32_t>(num_blocks_));
   if (inserted) {
     if (num_blocks_ == slabs_.size() * kSlabBlocks) {
       slabs_.push_back(std::make_unique<TsdfBlock[]>(kSlabBlocks));
-    } else if (num_blocks_ < slabs_.size() * kSlabBlocks && reused_) {
+    } else if (num_blocks_ < slabs_.size() * kSlabBlocks && reused_ && reset) {
       Block(num_blocks_).voxels.fill(TsdfVoxel{});  // a block from before Clear(): already paged in
     }
     Block(num_blocks_++).index = index;

@@ -99,6 +99,11 @@ class TsdfVolume {
   // The block at `index`, allocated with unobserved voxels if needed (for loading volumes and for
   // tests). References to blocks stay valid until Clear().
   TsdfBlock& Allocate(BlockIndex index) { return Block(FindOrAllocate(index)); }
+  // As Allocate, but a new block's voxels are left as they are (a block reused after Clear() keeps
+  // old values): for callers that write every voxel.
+  TsdfBlock& AllocateForOverwrite(BlockIndex index) {
+    return Block(FindOrAllocate(index, /*reset=*/false));
+  }
   // World position of the centre of global voxel (i, j, k) (block * 8 + local).
   Eigen::Vector3f VoxelCenter(int i, int j, int k) const {
     return {static_cast<float>(i) * config_.voxel_m, static_cast<float>(j) * config_.voxel_m,
@@ -115,7 +120,7 @@ class TsdfVolume {
   // copied on every vector reallocation, and the page faults of the copy, were a tenth of
   // integration time).
   static constexpr std::size_t kSlabBlocks = 256;
-  std::uint32_t FindOrAllocate(BlockIndex index);
+  std::uint32_t FindOrAllocate(BlockIndex index, bool reset = true);
   TsdfBlock& Block(std::size_t i) { return slabs_[i / kSlabBlocks][i % kSlabBlocks]; }
 
   TsdfConfig config_;

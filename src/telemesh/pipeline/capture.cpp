@@ -219,7 +219,8 @@ const MaskImage* CapturePipeline::Segment(const RGBDFrame& f, std::size_t sensor
 }
 
 void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
-                                   const Transform3d& T_world_cam, const Parallel& pool) {
+                                   const Transform3d& T_world_cam, const Parallel& pool,
+                                   int stride) {
   const DepthImage& depth = s.undistorted;
   const int w = depth.width(), h = depth.height();
   const PinholeIntrinsics& k = s.ideal;
@@ -229,6 +230,7 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
   const bool hoppe = config_.method == SurfaceMethod::kHoppe;
   const bool normals = hoppe && config_.hoppe_normals == HoppeNormals::kGrid;
   const bool view_rays = hoppe && config_.hoppe_normals == HoppeNormals::kKnnSensor;
+  const int pixel_step = normals ? 1 : std::max(stride, 1);  // grid normals need every pixel
   const PinholeF kf = PinholeF::From(k);
   // PinholeF::Unproject's (u - cx) / fx and (v - cy) / fy, once per column and row: the same
   // floats, without two divisions per pixel.
@@ -285,10 +287,10 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
       std::uint32_t count = 0;
       if (normals) {
         for (int x = x0; x < x1; ++x) count += sample(x, y, p, n) ? 1 : 0;
-      } else {
+      } else if ((y - y0) % pixel_step == 0) {
         const std::uint16_t* d = depth.raw.Row(y).data();
         const std::uint8_t* m = mask_row(y);
-        for (int x = x0; x < x1; ++x) count += keep(d, m, x) ? 1 : 0;
+        for (int x = x0; x < x1; x += pixel_step) count += keep(d, m, x) ? 1 : 0;
       }
       row_count_[static_cast<std::size_t>(y) + 1] = count;
     }
@@ -311,9 +313,10 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
         }
         continue;
       }
+      if ((y - y0) % pixel_step != 0) continue;
       const std::uint16_t* d = depth.raw.Row(y).data();
       const std::uint8_t* m = mask_row(y);
-      for (int x = x0; x < x1; ++x) {
+      for (int x = x0; x < x1; x += pixel_step) {
         if (!keep(d, m, x)) continue;
         const Eigen::Vector3f pc = point(x, y, d[x]);
         const Eigen::Vector3f pw = R * pc;
@@ -338,11 +341,10 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
   }
 }
 
-void CapturePipeline::CropPointsToRobustBox() {
-  if (config_.point_box_margin_m < 0 || points_.size() < 100) return;
+bool CapturePipeline::RobustPointBox(fusion::CropBox& box) {
+  if (config_.point_box_margin_m < 0 || points_.size() < 100) return false;
   // Percentiles on a subsample: a few thousand points pin them down well enough.
   const std::size_t step = std::max<std::size_t>(1, points_.size() / 4096);
-  Eigen::Vector3f lo, hi;
   for (int a = 0; a < 3; ++a) {
     axis_scratch_.clear();
     for (std::size_t i = 0; i < points_.size(); i += step) axis_scratch_.push_back(points_[i][a]);
@@ -351,17 +353,21 @@ void CapturePipeline::CropPointsToRobustBox() {
     std::nth_element(axis_scratch_.begin(),
                      axis_scratch_.begin() + static_cast<std::ptrdiff_t>(i_lo),
                      axis_scratch_.end());
-    lo[a] = axis_scratch_[i_lo] - config_.point_box_margin_m;
+    box.lo[a] = axis_scratch_[i_lo] - config_.point_box_margin_m;
     std::nth_element(axis_scratch_.begin(),
                      axis_scratch_.begin() + static_cast<std::ptrdiff_t>(i_hi),
                      axis_scratch_.end());
-    hi[a] = axis_scratch_[i_hi] + config_.point_box_margin_m;
+    box.hi[a] = axis_scratch_[i_hi] + config_.point_box_margin_m;
   }
+  return true;
+}
+
+void CapturePipeline::CropPoints(const fusion::CropBox& box) {
   const bool with_normals = !normals_.empty();
   std::size_t kept = 0;
   for (std::size_t i = 0; i < points_.size(); ++i) {
     const Eigen::Vector3f& p = points_[i];
-    if ((p.array() < lo.array()).any() || (p.array() > hi.array()).any()) continue;
+    if ((p.array() < box.lo.array()).any() || (p.array() > box.hi.array()).any()) continue;
     points_[kept] = p;
     if (with_normals) normals_[kept] = normals_[i];
     ++kept;
@@ -392,12 +398,26 @@ void CapturePipeline::Restart() {
 CaptureResult CapturePipeline::Process(const FrameSet& set, const Parallel& pool,
                                        const Transform3d& T_world_rig) {
   CaptureResult out;
+  Process(set, pool, out, T_world_rig);
+  return out;
+}
+
+void CapturePipeline::Process(const FrameSet& set, const Parallel& pool, CaptureResult& out,
+                              const Transform3d& T_world_rig) {
+  out.mesh.Clear();
+  out.texture.Resize(0, 0);  // keeps its memory
+  out.texturing = {};
+  out.times = {};
+  out.cameras_used = out.blocks = out.points = 0;
+  out.flying_pixels_removed = 0;
+  out.people = -1;
+  out.components = {};
+  out.warnings.clear();
   Restart();
-  per_frame_ = config_.method == SurfaceMethod::kTsdf;
+  per_frame_ = true;
   FuseCameras(set, pool, T_world_rig, out);
   FinishMesh(pool, out, true);
   per_frame_ = false;
-  return out;
 }
 
 void CapturePipeline::Accumulate(const FrameSet& set, const Parallel& pool,
@@ -418,6 +438,7 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
   seen_.assign(sensors_.size(), 0);
   color_views_.clear();
   frame_inputs_.clear();
+  occupancy_views_.clear();
   for (const RGBDFrame& f : set.frames) {
     if (f.sensor_id >= sensors_.size()) {
       out.warnings.push_back(fmt::format("frame for sensor {}: the rig has only {} sensors",
@@ -483,6 +504,22 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
                                      organized_scratch_);
         break;
       case SurfaceMethod::kOccupancy:
+        if (per_frame_) {
+          // Quantized straight from the depth in FinishMesh; a sample of the points gives the
+          // crop box and the point spacing.
+          occupancy_views_.push_back({.depth = &s.undistorted,
+                                      .mask = mask,
+                                      .intrinsics = s.ideal,
+                                      .T_world_cam = T_world_cam,
+                                      .x0 = s.roi.x0,
+                                      .y0 = s.roi.y0,
+                                      .x1 = s.roi.x1,
+                                      .y1 = s.roi.y1});
+          AppendPoints(s, mask, T_world_cam, pool, kOccupancySampleStride);
+          break;
+        }
+        AppendPoints(s, mask, T_world_cam, pool);
+        break;
       case SurfaceMethod::kHoppe:
         AppendPoints(s, mask, T_world_cam, pool);
         break;
@@ -501,7 +538,7 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
                               .camera_index = static_cast<std::uint8_t>(f.sensor_id)});
     }
   }
-  if (per_frame_) {
+  if (per_frame_ && method == SurfaceMethod::kTsdf) {
     const auto t_fuse = Clock::now();
     const Status fused = frame_volume_.Fuse(frame_inputs_, pool);
     if (!fused) out.warnings.push_back(fmt::format("tsdf: {}", fused.error().message));
@@ -519,7 +556,11 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
   const SurfaceMethod method = config_.method;
   const auto t_volume = Clock::now();
   if (method == SurfaceMethod::kOccupancy || method == SurfaceMethod::kHoppe) {
-    CropPointsToRobustBox();
+    // Occupancy leaves the points outside the box out as it quantizes them; hoppe's passes need
+    // them gone first.
+    fusion::CropBox box;
+    const bool crop = RobustPointBox(box);
+    if (crop && method == SurfaceMethod::kHoppe) CropPoints(box);
     out.points = points_.size();
     std::string error;
     const auto note = [&error](const auto& result) {
@@ -529,9 +570,17 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
     if (method == SurfaceMethod::kOccupancy) {
       const bool sparse =
           config_.adapt_occupancy && point_spacing_m_ > 0.8f * volume_.config().voxel_m;
-      note(fusion::BuildOccupancyVolume(points_,
-                                        sparse ? config_.sparse_occupancy : config_.occupancy,
-                                        volume_, point_scratch_, pool));
+      const fusion::OccupancyConfig& occupancy =
+          sparse ? config_.sparse_occupancy : config_.occupancy;
+      if (per_frame_) {
+        note(fusion::BuildOccupancyVolume(std::span<const fusion::OccupancyView>(occupancy_views_),
+                                          occupancy, volume_, point_scratch_, pool,
+                                          crop ? &box : nullptr));
+      } else {
+        note(fusion::BuildOccupancyVolume(points_, occupancy, volume_, point_scratch_, pool,
+                                          crop ? &box : nullptr));
+      }
+      out.points = point_scratch_.points_used;
     } else if (config_.hoppe_normals == HoppeNormals::kGrid) {
       note(fusion::BuildHoppeVolume(points_, normals_, config_.hoppe, volume_, point_scratch_));
     } else if (note(preprocess::EstimateTangentPlanes(points_, config_.tangent_planes, pool,
@@ -558,7 +607,7 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
     meshing::MarchingCubesConfig mc;
     mc.colors = false;
     mc.normals = false;
-    if (per_frame_) {
+    if (per_frame_ && method == SurfaceMethod::kTsdf) {
       meshing::ExtractMesh(frame_volume_, pool, mc, extract_scratch_, out.mesh);
       out.blocks = frame_volume_.num_blocks();
     } else {
@@ -591,9 +640,9 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
   if (texture && !color_views_.empty() && !out.mesh.empty()) {
     std::vector<PinholeIntrinsics> tiles;
     for (const SensorCalibration& s : rig_.sensors) tiles.push_back(s.color_camera.intrinsics);
-    out.texturing = texture::ApplyTexture(out.mesh, color_views_, config_.texture,
-                                          config_.vertex_color, texture::MakeTileLayout(tiles),
-                                          pool, out.texture);
+    out.texturing =
+        texture::ApplyTexture(out.mesh, color_views_, config_.texture, config_.vertex_color,
+                              texture::MakeTileLayout(tiles), pool, out.texture);
     if (!out.texturing.warning.empty()) out.warnings.push_back(out.texturing.warning);
     out.times.texture_ms = Ms(t_texture, Clock::now());
   }

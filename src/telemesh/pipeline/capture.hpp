@@ -163,6 +163,10 @@ class CapturePipeline {
   // (identity for a fixed rig).
   CaptureResult Process(const FrameSet& set, const Parallel& pool,
                         const Transform3d& T_world_rig = Transform3d::Identity());
+  // The same into `out`, whose buffers (mesh, texture, warnings) are reused: a live loop that
+  // keeps one result allocates nothing per frame once they have grown.
+  void Process(const FrameSet& set, const Parallel& pool, CaptureResult& out,
+               const Transform3d& T_world_rig = Transform3d::Identity());
 
   // A static scene seen over many frame sets (reconstruct --static): Accumulate fuses each set at
   // its rig pose into the same volume (or point set), adding its times and warnings to `stats`;
@@ -208,9 +212,17 @@ class CapturePipeline {
   // The mask to use (nullptr = every pixel); empty = true when it keeps no valid depth.
   const MaskImage* Segment(const RGBDFrame& f, std::size_t sensor, const Transform3d& T_world_cam,
                            CaptureResult& out, bool& empty);
+  // Appends the camera's valid pixels as world points (with normals or view rays for hoppe);
+  // stride n > 1 takes every n-th row and column only (not with grid normals).
   void AppendPoints(const Sensor& s, const MaskImage* mask, const Transform3d& T_world_cam,
-                    const Parallel& pool);
-  void CropPointsToRobustBox();
+                    const Parallel& pool, int stride = 1);
+  // occupancy in Process: every 4th row and column of each camera is enough for the crop box's
+  // percentiles and the point spacing; the volume reads the depth itself (occupancy_views_).
+  static constexpr int kOccupancySampleStride = 4;
+  // The 1st to 99th percentile box of the points per axis, grown by point_box_margin_m; false
+  // when cropping is off or there are too few points.
+  bool RobustPointBox(fusion::CropBox& box);
+  void CropPoints(const fusion::CropBox& box);
   void FuseCameras(const FrameSet& set, const Parallel& pool, const Transform3d& T_world_rig,
                    CaptureResult& out);
   void FinishMesh(const Parallel& pool, CaptureResult& out, bool texture);
@@ -220,10 +232,11 @@ class CapturePipeline {
   CaptureConfig config_;
   std::vector<Sensor> sensors_;
   fusion::TsdfVolume volume_;
-  // tsdf in Process: the frame set's cameras fused at once into a per-frame volume (per_frame_).
+  // tsdf in Process: the frame set's cameras fused at once into a per-frame volume.
   fusion::FrameTsdf frame_volume_;
   std::vector<fusion::DepthFrameInput> frame_inputs_;
-  bool per_frame_ = false;
+  std::vector<fusion::OccupancyView> occupancy_views_;
+  bool per_frame_ = false;  // in Process (not Accumulate)
   fusion::PointVolumeScratch point_scratch_;
   meshing::OrganizedScratch organized_scratch_;
   meshing::StitchScratch stitch_scratch_;
