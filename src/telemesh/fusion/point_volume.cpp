@@ -4,6 +4,7 @@
 #include <atomic>
 #include <bit>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <limits>
 
@@ -313,10 +314,13 @@ std::vector<BlockIndex> FinishOnePass(const DenseBox& box, float iso, TsdfVolume
   std::vector<std::uint8_t>& nonzero = scratch.nonzero;
   nonzero.assign(num_candidates, 0);
   pool.For(0, static_cast<std::int64_t>(num_candidates), 8, [&](std::int64_t c0, std::int64_t c1) {
-    // The 10^3 neighbourhood (z, y, x), then the x, y and z passes.
-    alignas(16) std::uint8_t pad[10][10][10];
-    alignas(16) std::uint8_t px[10][10][8];
-    alignas(16) std::uint8_t py[10][8][8];
+    static_assert(std::endian::native == std::endian::little, "rows are read as 64-bit words");
+    // A row of 8 voxels is a 64-bit word, byte x at bits 8 x (little-endian), and every pass
+    // adds bytes within words: the sums (at most 4, 16, then 64) never carry into the next byte.
+    // rows[z][y] covers z, y in [-1, 8] around the block; the x pass folds in the neighbouring
+    // blocks' end bytes.
+    std::uint64_t px[10][10];
+    std::uint64_t py[10][8];
     for (auto c = static_cast<std::size_t>(c0); c < static_cast<std::size_t>(c1); ++c) {
       const int b = candidates[c];
       const int bx = b % nbx, by = (b / nbx) % nby, bz = b / (nbx * nby);
@@ -324,37 +328,32 @@ std::vector<BlockIndex> FinishOnePass(const DenseBox& box, float iso, TsdfVolume
         const int gz = bz * kB + z - 1;  // box voxel
         for (int y = 0; y < 10; ++y) {
           const int gy = by * kB + y - 1;
-          std::uint8_t* row = pad[z][y];
-          std::memset(row, 0, 10);
-          if (gz < 0 || gy < 0 || gz >= box.nz || gy >= box.ny) continue;
+          if (gz < 0 || gy < 0 || gz >= box.nz || gy >= box.ny) {
+            px[z][y] = 0;
+            continue;
+          }
           const std::size_t block_row =
               static_cast<std::size_t>(((gz >> 3) * nby + (gy >> 3)) * nbx + bx);
-          const std::size_t in_block = static_cast<std::size_t>(((gz & 7) * kB + (gy & 7)) * kB);
-          std::memcpy(row + 1, occ + block_row * kVoxels + in_block, 8);
-          if (bx > 0) row[0] = occ[(block_row - 1) * kVoxels + in_block + 7];
-          if (bx + 1 < nbx) row[9] = occ[(block_row + 1) * kVoxels + in_block];
+          const std::uint8_t* row =
+              occ + block_row * kVoxels + static_cast<std::size_t>(((gz & 7) * kB + (gy & 7)) * kB);
+          std::uint64_t r;
+          std::memcpy(&r, row, sizeof(r));
+          const std::uint64_t left = bx > 0 ? row[-static_cast<std::ptrdiff_t>(kVoxels) + 7] : 0;
+          const std::uint64_t right = bx + 1 < nbx ? row[kVoxels] : 0;
+          px[z][y] = ((r << 8) | left) + 2 * r + ((r >> 8) | (right << 56));
         }
       }
       for (int z = 0; z < 10; ++z)
-        for (int y = 0; y < 10; ++y)
-          for (int x = 0; x < 8; ++x)
-            px[z][y][x] =
-                static_cast<std::uint8_t>(pad[z][y][x] + 2 * pad[z][y][x + 1] + pad[z][y][x + 2]);
-      for (int z = 0; z < 10; ++z)
-        for (int y = 0; y < 8; ++y)
-          for (int x = 0; x < 8; ++x)
-            py[z][y][x] =
-                static_cast<std::uint8_t>(px[z][y][x] + 2 * px[z][y + 1][x] + px[z][y + 2][x]);
+        for (int y = 0; y < 8; ++y) py[z][y] = px[z][y] + 2 * px[z][y + 1] + px[z][y + 2];
       std::uint8_t* out = sums.data() + c * kVoxels;
-      std::uint8_t any = 0;
-      for (int z = 0; z < 8; ++z)
-        for (int y = 0; y < 8; ++y)
-          for (int x = 0; x < 8; ++x) {
-            const auto v =
-                static_cast<std::uint8_t>(py[z][y][x] + 2 * py[z + 1][y][x] + py[z + 2][y][x]);
-            out[(z * kB + y) * kB + x] = v;
-            any |= v;
-          }
+      std::uint64_t any = 0;
+      for (int z = 0; z < 8; ++z) {
+        for (int y = 0; y < 8; ++y) {
+          const std::uint64_t v = py[z][y] + 2 * py[z + 1][y] + py[z + 2][y];
+          std::memcpy(out + (z * kB + y) * kB, &v, sizeof(v));
+          any |= v;
+        }
+      }
       nonzero[c] = any != 0 ? 1 : 0;
     }
   });
@@ -499,152 +498,167 @@ void ForEachViewPoint(const OccupancyView& view, const float* ray_x, const float
   }
 }
 
-// Four lanes: GCC/clang vector extensions the size of an SSE2 register (the x86-64 baseline).
-using F4 = float __attribute__((vector_size(16)));
-using I4 = std::int32_t __attribute__((vector_size(16)));
-using U16x4 = std::uint16_t __attribute__((vector_size(8)));
-using U8x4 = std::uint8_t __attribute__((vector_size(4)));
-
-// Marks the valid pixels of rows [r0, r1) of a view, four pixels at a time. A pixel's voxel
-// coordinates are d * (column[x] + row[y]) + origin: the ray table, rotation, metres per depth
-// unit and 1 / voxel folded into per-column and per-row vectors, so a pixel costs a multiply-add
-// per axis. Inside the crop box every coordinate is at least the box's margin, so truncation is
-// the floor. Returns the pixels inside the crop box.
-class ViewMarker {
- public:
-  ViewMarker(const OccupancyView& view, const DenseBox& box, const CropBox& crop, float inv_voxel,
-             PointVolumeScratch& scratch)
-      : grid_(scratch.occupied.data()),
-        flag_(scratch.block_flag.data()),
-        nbx_(box.nx / kBlockSide),
-        nby_(box.ny / kBlockSide) {
-    const DepthImage& depth = *view.depth;
-    const PinholeF k = PinholeF::From(view.intrinsics);
-    const Eigen::Matrix3f R = view.T_world_cam.R.cast<float>() * (inv_voxel / depth.units_per_m);
-    const Eigen::Vector3f origin(static_cast<float>(box.ox), static_cast<float>(box.oy),
-                                 static_cast<float>(box.oz));
-    t_ = view.T_world_cam.t.cast<float>() * inv_voxel + Eigen::Vector3f::Constant(0.5f) - origin;
-    lo_ = crop.lo * inv_voxel + Eigen::Vector3f::Constant(0.5f) - origin;
-    hi_ = crop.hi * inv_voxel + Eigen::Vector3f::Constant(0.5f) - origin;
-    const auto w = static_cast<std::size_t>(depth.width());
-    const auto h = static_cast<std::size_t>(depth.height());
-    // Padded to whole lanes: the last group of a row reads up to 3 columns past its end.
-    for (std::vector<float>* c : {&scratch.column_x, &scratch.column_y, &scratch.column_z})
-      c->assign(w + 4, 0.0f);
-    scratch.row_dir.resize(h);
-    for (std::size_t x = 0; x < w; ++x) {
-      const float rx = (static_cast<float>(x) - k.cx) / k.fx;
-      scratch.column_x[x] = R(0, 0) * rx;
-      scratch.column_y[x] = R(1, 0) * rx;
-      scratch.column_z[x] = R(2, 0) * rx;
-    }
-    for (std::size_t y = 0; y < h; ++y) {
-      const float ry = (static_cast<float>(y) - k.cy) / k.fy;
-      scratch.row_dir[y] = R.col(1) * ry + R.col(2);
-    }
-    column_x_ = scratch.column_x.data();
-    column_y_ = scratch.column_y.data();
-    column_z_ = scratch.column_z.data();
-    row_dir_ = scratch.row_dir.data();
-    raw_ = depth.raw.data();
-    mask_ = view.mask != nullptr ? view.mask->data() : nullptr;
-    width_ = w;
-  }
-
-  std::int64_t MarkRows(int x0, int x1, int r0, int r1) const {
-    // Locals only: a byte store may alias anything, so members would be reloaded after each.
-    std::uint8_t* const grid = grid_;
-    std::uint8_t* const flag = flag_;
-    const int nbx = nbx_, nby = nby_;
-    const F4 tx = Splat(t_.x()), ty = Splat(t_.y()), tz = Splat(t_.z());
-    const F4 lx = Splat(lo_.x()), ly = Splat(lo_.y()), lz = Splat(lo_.z());
-    const F4 hx = Splat(hi_.x()), hy = Splat(hi_.y()), hz = Splat(hi_.z());
-    const float* const cx = column_x_;
-    const float* const cy = column_y_;
-    const float* const cz = column_z_;
-    std::int64_t used = 0;
-    const auto mark = [&](int i, int j, int k) {
-      const auto b = static_cast<std::size_t>(((k >> 3) * nby + (j >> 3)) * nbx + (i >> 3));
-      std::uint8_t& byte = grid[b * static_cast<std::size_t>(kBlockVoxels) +
-                                static_cast<std::size_t>((((k & 7) * 8) + (j & 7)) * 8 + (i & 7))];
-      if (byte == 0) {
-        std::atomic_ref<std::uint8_t>(byte).store(1, std::memory_order_relaxed);
-        if (flag[b] == 0)
-          std::atomic_ref<std::uint8_t>(flag[b]).store(1, std::memory_order_relaxed);
-      }
-    };
-    for (int y = r0; y < r1; ++y) {
-      const std::uint16_t* d = raw_ + static_cast<std::size_t>(y) * width_;
-      const std::uint8_t* m =
-          mask_ != nullptr ? mask_ + static_cast<std::size_t>(y) * width_ : nullptr;
-      const Eigen::Vector3f& row = row_dir_[y];
-      const F4 rx = Splat(row.x()), ry = Splat(row.y()), rz = Splat(row.z());
-      const auto group = [&](int x, I4 depth, I4 keep) {
-        F4 ax, ay, az;
-        std::memcpy(&ax, cx + x, sizeof(ax));
-        std::memcpy(&ay, cy + x, sizeof(ay));
-        std::memcpy(&az, cz + x, sizeof(az));
-        const F4 z = __builtin_convertvector(depth, F4);
-        const F4 vx = z * (ax + rx) + tx;
-        const F4 vy = z * (ay + ry) + ty;
-        const F4 vz = z * (az + rz) + tz;
-        const I4 inside =
-            keep & (vx >= lx) & (vy >= ly) & (vz >= lz) & (vx <= hx) & (vy <= hy) & (vz <= hz);
-        const I4 i = __builtin_convertvector(vx, I4);
-        const I4 j = __builtin_convertvector(vy, I4);
-        const I4 k = __builtin_convertvector(vz, I4);
-        for (int l = 0; l < 4; ++l) {
-          if (inside[l] == 0) continue;
-          mark(i[l], j[l], k[l]);
-          ++used;
-        }
-      };
-      int x = x0;
-      for (; x + 4 <= x1; x += 4) {
-        std::uint64_t d4;
-        std::memcpy(&d4, d + x, sizeof(d4));
-        if (d4 == 0) continue;  // holes, and the gated background
-        U16x4 dv;
-        std::memcpy(&dv, &d4, sizeof(dv));
-        const I4 depth = __builtin_convertvector(dv, I4);
-        I4 keep = depth != 0;
-        if (m != nullptr) {
-          std::uint32_t m4;
-          std::memcpy(&m4, m + x, sizeof(m4));
-          if (m4 == 0) continue;
-          U8x4 mv;
-          std::memcpy(&mv, &m4, sizeof(mv));
-          keep &= __builtin_convertvector(mv, I4) != 0;
-        }
-        group(x, depth, keep);
-      }
-      if (x < x1) {
-        I4 depth{}, keep{};
-        for (int l = 0; x + l < x1; ++l) {
-          depth[l] = d[x + l];
-          keep[l] = (d[x + l] != 0) & (m == nullptr || m[x + l] != 0) ? -1 : 0;
-        }
-        group(x, depth, keep);
-      }
-    }
-    return used;
-  }
-
- private:
-  static F4 Splat(float v) { return F4{} + v; }
-
-  std::uint8_t* grid_;
-  std::uint8_t* flag_;
-  int nbx_, nby_;
-  Eigen::Vector3f t_, lo_, hi_;
-  const float* column_x_ = nullptr;
-  const float* column_y_ = nullptr;
-  const float* column_z_ = nullptr;
-  const Eigen::Vector3f* row_dir_ = nullptr;
-  const std::uint16_t* raw_ = nullptr;
-  const std::uint8_t* mask_ = nullptr;
-  std::size_t width_ = 0;
+// Marking a view's pixels, eight at a time. A pixel's voxel coordinates are d * (column[x] +
+// row[y]) + origin: the ray table, rotation, metres per depth unit and 1 / voxel folded into
+// per-column and per-row vectors, so a pixel costs a multiply-add per axis. Inside the crop box
+// every coordinate is at least the box's margin, so truncation is the floor.
+struct ViewMarking {
+  std::uint8_t* grid;
+  std::uint8_t* flag;
+  int nbx, nby;
+  Eigen::Vector3f t, lo, hi;  // voxel coordinates of the camera centre and of the crop box
+  const float* column_x;
+  const float* column_y;
+  const float* column_z;
+  const Eigen::Vector3f* row_dir;
+  const std::uint16_t* raw;
+  const std::uint8_t* mask;  // may be null
+  std::size_t width;
 };
+
+ViewMarking PrepareViewMarking(const OccupancyView& view, const DenseBox& box, const CropBox& crop,
+                               float inv_voxel, PointVolumeScratch& scratch) {
+  const DepthImage& depth = *view.depth;
+  const PinholeF k = PinholeF::From(view.intrinsics);
+  const Eigen::Matrix3f R = view.T_world_cam.R.cast<float>() * (inv_voxel / depth.units_per_m);
+  const Eigen::Vector3f origin(static_cast<float>(box.ox), static_cast<float>(box.oy),
+                               static_cast<float>(box.oz));
+  const Eigen::Vector3f half = Eigen::Vector3f::Constant(0.5f);
+  const auto w = static_cast<std::size_t>(depth.width());
+  const auto h = static_cast<std::size_t>(depth.height());
+  // Padded to whole groups: the last group of a row reads up to 7 columns past its end.
+  for (std::vector<float>* c : {&scratch.column_x, &scratch.column_y, &scratch.column_z})
+    c->assign(w + 8, 0.0f);
+  scratch.row_dir.resize(h);
+  for (std::size_t x = 0; x < w; ++x) {
+    const float rx = (static_cast<float>(x) - k.cx) / k.fx;
+    scratch.column_x[x] = R(0, 0) * rx;
+    scratch.column_y[x] = R(1, 0) * rx;
+    scratch.column_z[x] = R(2, 0) * rx;
+  }
+  for (std::size_t y = 0; y < h; ++y) {
+    const float ry = (static_cast<float>(y) - k.cy) / k.fy;
+    scratch.row_dir[y] = R.col(1) * ry + R.col(2);
+  }
+  return {.grid = scratch.occupied.data(),
+          .flag = scratch.block_flag.data(),
+          .nbx = box.nx / kBlockSide,
+          .nby = box.ny / kBlockSide,
+          .t = view.T_world_cam.t.cast<float>() * inv_voxel + half - origin,
+          .lo = crop.lo * inv_voxel + half - origin,
+          .hi = crop.hi * inv_voxel + half - origin,
+          .column_x = scratch.column_x.data(),
+          .column_y = scratch.column_y.data(),
+          .column_z = scratch.column_z.data(),
+          .row_dir = scratch.row_dir.data(),
+          .raw = depth.raw.data(),
+          .mask = view.mask != nullptr ? view.mask->data() : nullptr,
+          .width = w};
+}
+
+// Eight lanes (GCC/clang vector extensions): one AVX2 register, or two SSE2 ones in the baseline
+// build. Only used inside MarkViewRows's body, never across a call (their ABI differs by ISA).
+using F8 = float __attribute__((vector_size(32)));
+using I8 = std::int32_t __attribute__((vector_size(32)));
+using U16x8 = std::uint16_t __attribute__((vector_size(16)));
+using U8x8 = std::uint8_t __attribute__((vector_size(8)));
+
+// Rows [r0, r1), columns [x0, x1) of a view; returns the pixels inside the crop box. Inlined
+// into a baseline and an AVX2 copy (MarkViewRows picks one per CPU).
+[[gnu::always_inline]] inline std::int64_t MarkViewRowsBody(const ViewMarking& p, int x0, int x1,
+                                                            int r0, int r1) {
+  // Locals only: a byte store may alias anything, so values reached through `p` would be
+  // reloaded after every store.
+  std::uint8_t* const grid = p.grid;
+  std::uint8_t* const flag = p.flag;
+  const F8 tx = F8{} + p.t.x(), ty = F8{} + p.t.y(), tz = F8{} + p.t.z();
+  const F8 lx = F8{} + p.lo.x(), ly = F8{} + p.lo.y(), lz = F8{} + p.lo.z();
+  const F8 hx = F8{} + p.hi.x(), hy = F8{} + p.hi.y(), hz = F8{} + p.hi.z();
+  const I8 nbx = I8{} + p.nbx, nby = I8{} + p.nby;
+  const float* const cx = p.column_x;
+  const float* const cy = p.column_y;
+  const float* const cz = p.column_z;
+  const std::uint16_t* const raw = p.raw;
+  const std::uint8_t* const mask = p.mask;
+  const std::size_t width = p.width;
+  I8 used{};
+  for (int y = r0; y < r1; ++y) {
+    const std::uint16_t* d = raw + static_cast<std::size_t>(y) * width;
+    const std::uint8_t* m = mask != nullptr ? mask + static_cast<std::size_t>(y) * width : nullptr;
+    const Eigen::Vector3f& row = p.row_dir[y];
+    const F8 rx = F8{} + row.x(), ry = F8{} + row.y(), rz = F8{} + row.z();
+    for (int x = x0; x < x1; x += 8) {
+      U16x8 dv{};
+      U8x8 mv{};
+      if (x + 8 <= x1) {
+        std::memcpy(&dv, d + x, sizeof(dv));
+        if (m != nullptr) std::memcpy(&mv, m + x, sizeof(mv));
+      } else {
+        for (int l = 0; x + l < x1; ++l) {
+          dv[l] = d[x + l];
+          if (m != nullptr) mv[l] = m[x + l];
+        }
+      }
+      std::uint64_t any_depth[2], any_mask;
+      std::memcpy(any_depth, &dv, sizeof(dv));
+      std::memcpy(&any_mask, &mv, sizeof(mv));
+      if ((any_depth[0] | any_depth[1]) == 0) continue;  // holes, the gated background
+      if (m != nullptr && any_mask == 0) continue;
+      const I8 depth = __builtin_convertvector(dv, I8);
+      I8 keep = depth != 0;
+      if (m != nullptr) keep &= __builtin_convertvector(mv, I8) != 0;
+      F8 ax, ay, az;
+      std::memcpy(&ax, cx + x, sizeof(ax));
+      std::memcpy(&ay, cy + x, sizeof(ay));
+      std::memcpy(&az, cz + x, sizeof(az));
+      const F8 z = __builtin_convertvector(depth, F8);
+      const F8 vx = z * (ax + rx) + tx;
+      const F8 vy = z * (ay + ry) + ty;
+      const F8 vz = z * (az + rz) + tz;
+      const I8 inside =
+          keep & (vx >= lx) & (vy >= ly) & (vz >= lz) & (vx <= hx) & (vy <= hy) & (vz <= hz);
+      used -= inside;
+      // Lanes outside read voxel 0 of the box (always in range) and are skipped.
+      const I8 i = __builtin_convertvector(vx, I8) & inside;
+      const I8 j = __builtin_convertvector(vy, I8) & inside;
+      const I8 k = __builtin_convertvector(vz, I8) & inside;
+      const I8 block = ((k >> 3) * nby + (j >> 3)) * nbx + (i >> 3);
+      const I8 at = (block << 9) | ((k & 7) << 6) | ((j & 7) << 3) | (i & 7);
+      for (int l = 0; l < 8; ++l) {
+        if (inside[l] == 0) continue;
+        std::uint8_t& byte = grid[static_cast<std::uint32_t>(at[l])];
+        // Most points share a voxel with the one before: a load, and a store only when new.
+        if (byte != 0) continue;
+        std::atomic_ref<std::uint8_t>(byte).store(1, std::memory_order_relaxed);
+        std::uint8_t& b = flag[static_cast<std::uint32_t>(block[l])];
+        if (b == 0) std::atomic_ref<std::uint8_t>(b).store(1, std::memory_order_relaxed);
+      }
+    }
+  }
+  std::int64_t total = 0;
+  for (int l = 0; l < 8; ++l) total += used[l];
+  return total;
+}
+
+std::int64_t MarkViewRowsBaseline(const ViewMarking& p, int x0, int x1, int r0, int r1) {
+  return MarkViewRowsBody(p, x0, x1, r0, r1);
+}
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+[[gnu::target("avx2")]] std::int64_t MarkViewRowsAvx2(const ViewMarking& p, int x0, int x1, int r0,
+                                                      int r1) {
+  return MarkViewRowsBody(p, x0, x1, r0, r1);
+}
+#endif
+
+std::int64_t MarkViewRows(const ViewMarking& p, int x0, int x1, int r0, int r1) {
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+  static const bool avx2 =
+      __builtin_cpu_supports("avx2") && std::getenv("TELEMESH_NO_AVX2") == nullptr;
+  if (avx2) return MarkViewRowsAvx2(p, x0, x1, r0, r1);
+#endif
+  return MarkViewRowsBaseline(p, x0, x1, r0, r1);
+}
 
 void RayTables(const OccupancyView& view, PointVolumeScratch& scratch) {
   const PinholeF k = PinholeF::From(view.intrinsics);
@@ -697,13 +711,13 @@ Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const Occupancy
   const VoxelMarker grids(box, 1.0f / voxel, crop, scratch);  // sizes the grid and the flags
   std::size_t used = 0;
   for (const OccupancyView& view : views) {
-    const ViewMarker marker(view, box, *crop, 1.0f / voxel, scratch);
+    const ViewMarking marking = PrepareViewMarking(view, box, *crop, 1.0f / voxel, scratch);
     int x0, y0, x1, y1;
     ViewBox(view, x0, y0, x1, y1);
     used += static_cast<std::size_t>(pool.Reduce(
         y0, std::max(y0, y1), 16, std::int64_t{0},
         [&](std::int64_t r0, std::int64_t r1, std::int64_t n) {
-          return n + marker.MarkRows(x0, x1, static_cast<int>(r0), static_cast<int>(r1));
+          return n + MarkViewRows(marking, x0, x1, static_cast<int>(r0), static_cast<int>(r1));
         },
         [](std::int64_t a, std::int64_t b) { return a + b; }));
   }
