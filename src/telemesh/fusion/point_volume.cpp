@@ -4,11 +4,12 @@
 #include <atomic>
 #include <bit>
 #include <cmath>
-#include <cstdlib>
 #include <cstring>
 #include <limits>
 
 #include <fmt/format.h>
+
+#include "telemesh/core/cpu.hpp"
 
 namespace telemesh::fusion {
 namespace {
@@ -653,9 +654,7 @@ std::int64_t MarkViewRowsBaseline(const ViewMarking& p, int x0, int x1, int r0, 
 
 std::int64_t MarkViewRows(const ViewMarking& p, int x0, int x1, int r0, int r1) {
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-  static const bool avx2 =
-      __builtin_cpu_supports("avx2") && std::getenv("TELEMESH_NO_AVX2") == nullptr;
-  if (avx2) return MarkViewRowsAvx2(p, x0, x1, r0, r1);
+  if (HasAvx2()) return MarkViewRowsAvx2(p, x0, x1, r0, r1);
 #endif
   return MarkViewRowsBaseline(p, x0, x1, r0, r1);
 }

@@ -6,6 +6,8 @@
 
 #include <fmt/format.h>
 
+#include "telemesh/core/cpu.hpp"
+
 namespace telemesh::preprocess {
 namespace {
 
@@ -233,6 +235,60 @@ FlyLimits MakeFlyLimits(const FlyingPixelConfig& config, float units_per_m) {
 // The flying-pixel test of every pixel of `box` in a w x h image, reading `src`: the image's
 // pixels over the box grown by one (clipped to the image), src(0, 0) being image pixel (ox, oy).
 // Writes each pixel of the box (0 if it flies, else its depth) to `out` and returns how many flew.
+// The interior of a row, [i0, i1) with both neighbours on every side: branch-free 16-bit
+// arithmetic that the compiler vectorizes (8 pixels wide in the baseline build, 16 in the AVX2
+// copy FlyRowInterior picks on CPUs that have it).
+[[gnu::always_inline]] inline std::int64_t FlyRowInteriorBody(const std::uint16_t* up,
+                                                              const std::uint16_t* row,
+                                                              const std::uint16_t* down,
+                                                              std::uint16_t* dst, int i0, int i1,
+                                                              const FlyLimits& lim) {
+  const std::uint32_t rel_q16 = lim.rel_q16;
+  const std::uint16_t min_jump = lim.min_jump16;
+  std::int64_t removed = 0;
+  for (int i = i0; i < i1; ++i) {
+    const std::uint16_t d = row[i];
+    const auto scaled = static_cast<std::uint16_t>((std::uint32_t{d} * rel_q16) >> 16);
+    const std::uint16_t l = std::max(min_jump, scaled);
+    const auto far16 = [d, l](std::uint16_t n) -> bool {
+      const auto diff = static_cast<std::uint16_t>(n > d ? n - d : d - n);
+      return (n != 0) & (diff > l);
+    };
+    const bool fly =
+        (d != 0) &
+        ((far16(row[i - 1]) & far16(row[i + 1])) | (far16(up[i]) & far16(down[i])) |
+         (far16(up[i - 1]) & far16(down[i + 1])) | (far16(up[i + 1]) & far16(down[i - 1])));
+    dst[i] = fly ? std::uint16_t{0} : d;
+    removed += fly;
+  }
+  return removed;
+}
+
+std::int64_t FlyRowInteriorBaseline(const std::uint16_t* up, const std::uint16_t* row,
+                                    const std::uint16_t* down, std::uint16_t* dst, int i0, int i1,
+                                    const FlyLimits& lim) {
+  return FlyRowInteriorBody(up, row, down, dst, i0, i1, lim);
+}
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+[[gnu::target("avx2")]] std::int64_t FlyRowInteriorAvx2(const std::uint16_t* up,
+                                                        const std::uint16_t* row,
+                                                        const std::uint16_t* down,
+                                                        std::uint16_t* dst, int i0, int i1,
+                                                        const FlyLimits& lim) {
+  return FlyRowInteriorBody(up, row, down, dst, i0, i1, lim);
+}
+#endif
+
+std::int64_t FlyRowInterior(const std::uint16_t* up, const std::uint16_t* row,
+                            const std::uint16_t* down, std::uint16_t* dst, int i0, int i1,
+                            const FlyLimits& lim) {
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+  if (HasAvx2()) return FlyRowInteriorAvx2(up, row, down, dst, i0, i1, lim);
+#endif
+  return FlyRowInteriorBaseline(up, row, down, dst, i0, i1, lim);
+}
+
 std::int64_t FlyBox(const Image<std::uint16_t>& src, int ox, int oy, int w, int h,
                     const PixelBox& box, const FlyLimits& lim, Image<std::uint16_t>& out,
                     const Parallel& pool) {
@@ -275,24 +331,7 @@ std::int64_t FlyBox(const Image<std::uint16_t>& src, int ox, int oy, int w, int 
           }
           if (box.x0 == 0) checked(i0++);
           if (box.x1 == w && i1 > i0) checked(--i1);
-          // Interior: branch-free 16-bit arithmetic, so the compiler vectorizes it 8 pixels wide.
-          std::int64_t row_removed = 0;
-          for (int i = i0; i < i1; ++i) {
-            const std::uint16_t d = row[i];
-            const auto scaled = static_cast<std::uint16_t>((std::uint32_t{d} * lim.rel_q16) >> 16);
-            const std::uint16_t l = std::max(lim.min_jump16, scaled);
-            const auto far16 = [d, l](std::uint16_t n) -> bool {
-              const auto diff = static_cast<std::uint16_t>(n > d ? n - d : d - n);
-              return (n != 0) & (diff > l);
-            };
-            const bool fly =
-                (d != 0) &
-                ((far16(row[i - 1]) & far16(row[i + 1])) | (far16(up[i]) & far16(down[i])) |
-                 (far16(up[i - 1]) & far16(down[i + 1])) | (far16(up[i + 1]) & far16(down[i - 1])));
-            dst[i] = fly ? std::uint16_t{0} : d;
-            row_removed += fly;
-          }
-          removed += row_removed;
+          removed += FlyRowInterior(up, row, down, dst, i0, i1, lim);
         }
         return removed;
       },
