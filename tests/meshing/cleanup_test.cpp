@@ -76,6 +76,27 @@ TEST(RemoveSmallComponents, DropsIslandsAndKeepsAttributesAligned) {
   EXPECT_EQ(again.removed_triangles, 0u);
 }
 
+TEST(ComputeVertexNormals, InParallelMatchesTheSerialOneAndPointsOutOfASphere) {
+  const TriangleMesh sphere = UvSphere(0.5f, 90, 120);  // 21,360 triangles: the parallel path
+  ASSERT_GT(sphere.num_triangles(), 8192u);
+  TriangleMesh serial = sphere, parallel = sphere;
+  serial.ComputeVertexNormals();
+  MeshScratch scratch;
+  for (int threads : {2, 3}) {
+    ComputeVertexNormals(parallel, scratch, Parallel(threads));
+    ASSERT_EQ(parallel.normals.size(), serial.normals.size());
+    double worst = 0, worst_radial = 0;
+    for (std::size_t v = 0; v < serial.normals.size(); ++v) {
+      worst =
+          std::max(worst, static_cast<double>((parallel.normals[v] - serial.normals[v]).norm()));
+      const Eigen::Vector3f radial = sphere.positions[v].normalized();
+      worst_radial = std::max(worst_radial, 1.0 - radial.dot(parallel.normals[v]));
+    }
+    EXPECT_LT(worst, 1e-5) << threads << " threads";
+    EXPECT_LT(worst_radial, 1e-3) << threads << " threads";  // outward, along the radius
+  }
+}
+
 TEST(TaubinSmooth, RemovesNoiseWithoutShrinking) {
   TriangleMesh mesh = UvSphere(1.0f, 40, 80);
   std::mt19937 rng(7);

@@ -634,7 +634,7 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
         {.target_triangles = c.target_triangles, .max_error = 0.02f, .lock_border = false},
         mesh_scratch_);
   }
-  out.mesh.ComputeVertexNormals();
+  meshing::ComputeVertexNormals(out.mesh, mesh_scratch_, pool);
   const auto t_texture = Clock::now();
   out.times.cleanup_ms = Ms(t_clean, t_texture);
   if (texture && !color_views_.empty() && !out.mesh.empty()) {
