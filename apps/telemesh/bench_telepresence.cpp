@@ -92,15 +92,18 @@ struct MethodCase {
   float voxel_m;
   pipeline::HoppeNormals normals = pipeline::HoppeNormals::kGrid;
   bool stitch = true;
+  bool remove_components = true;  // false: every component kept, as the peers' raw meshes
   void Apply(pipeline::CaptureConfig& config) const {
     config.method = method;
     config.voxel_m = voxel_m;
     config.hoppe_normals = normals;
     config.stitch = stitch;
+    if (!remove_components) config.cleanup.min_component_triangles = 0;
   }
 };
 
-// The method, and what differs from its defaults: "hoppe-knn-tree", "organized-no-stitch".
+// The method, and what differs from its defaults: "hoppe-knn-tree", "organized-no-stitch",
+// "tsdf-all-components".
 std::string VariantName(const pipeline::CaptureConfig& config) {
   std::string name(pipeline::SurfaceMethodName(config.method));
   if (config.method == pipeline::SurfaceMethod::kHoppe &&
@@ -110,6 +113,7 @@ std::string VariantName(const pipeline::CaptureConfig& config) {
   if (config.method == pipeline::SurfaceMethod::kOrganized && !config.stitch) {
     name.append("-no-stitch");
   }
+  if (config.cleanup.min_component_triangles == 0) name.append("-all-components");
   return name;
 }
 
@@ -635,6 +639,10 @@ int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport
       {pipeline::SurfaceMethod::kOrganized, 0.01f},
       {pipeline::SurfaceMethod::kHoppe, 0.01f, pipeline::HoppeNormals::kKnnTree},
       {pipeline::SurfaceMethod::kOrganized, 0.01f, pipeline::HoppeNormals::kGrid, false},
+      // Like for like with the peers' raw meshes (their "small components removed" rows are
+      // the other pair).
+      {pipeline::SurfaceMethod::kTsdf, 0.01f, pipeline::HoppeNormals::kGrid, true, false},
+      {pipeline::SurfaceMethod::kTsdf, 0.005f, pipeline::HoppeNormals::kGrid, true, false},
   };
   std::map<std::string, double> ours;  // fusion + extraction, median over the pairs, by case
   for (const MethodCase& c : cases) {
@@ -781,6 +789,10 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
       {pipeline::SurfaceMethod::kOrganized, 0.01f},
       {pipeline::SurfaceMethod::kHoppe, 0.01f, pipeline::HoppeNormals::kKnnTree},
       {pipeline::SurfaceMethod::kOrganized, 0.01f, pipeline::HoppeNormals::kGrid, false},
+      // Like for like with the peers' raw meshes (their "small components removed" rows are
+      // the other pair).
+      {pipeline::SurfaceMethod::kTsdf, 0.01f, pipeline::HoppeNormals::kGrid, true, false},
+      {pipeline::SurfaceMethod::kTsdf, 0.005f, pipeline::HoppeNormals::kGrid, true, false},
   };
   Progress progress("bench telepresence", static_cast<std::int64_t>(cases.size()) + 2);
   std::int64_t done = 0;
