@@ -107,8 +107,7 @@ std::size_t RemoveUnreferencedVertices(TriangleMesh& mesh, MeshScratch& s) {
   return n - next;
 }
 
-ComponentStats RemoveSmallComponents(TriangleMesh& mesh, std::size_t min_triangles,
-                                     MeshScratch& s) {
+ComponentStats FindComponents(const TriangleMesh& mesh, std::size_t min_triangles, MeshScratch& s) {
   ComponentStats stats;
   const std::size_t n = mesh.num_vertices();
   s.parent.resize(n);
@@ -128,6 +127,11 @@ ComponentStats RemoveSmallComponents(TriangleMesh& mesh, std::size_t min_triangl
       if (s.count[v] < min_triangles) ++stats.removed_components;
     }
   }
+  return stats;
+}
+
+ComponentStats DropSmallComponents(TriangleMesh& mesh, std::size_t min_triangles,
+                                   ComponentStats stats, MeshScratch& s) {
   if (stats.removed_components == 0) return stats;
   std::size_t write = 0;
   for (const Triangle& t : mesh.triangles) {
@@ -137,6 +141,11 @@ ComponentStats RemoveSmallComponents(TriangleMesh& mesh, std::size_t min_triangl
   mesh.triangles.resize(write);
   RemoveUnreferencedVertices(mesh, s);
   return stats;
+}
+
+ComponentStats RemoveSmallComponents(TriangleMesh& mesh, std::size_t min_triangles,
+                                     MeshScratch& s) {
+  return DropSmallComponents(mesh, min_triangles, FindComponents(mesh, min_triangles, s), s);
 }
 
 void ComputeVertexNormals(TriangleMesh& mesh, MeshScratch& s, const Parallel& pool) {

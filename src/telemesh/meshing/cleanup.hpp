@@ -42,6 +42,13 @@ void ComputeVertexNormals(TriangleMesh& mesh, MeshScratch& scratch, const Parall
 // `min_triangles` triangles, and the vertices only they used.
 ComponentStats RemoveSmallComponents(TriangleMesh& mesh, std::size_t min_triangles,
                                      MeshScratch& scratch);
+// Its two steps: FindComponents labels the components in `scratch` and counts them (it reads the
+// mesh only, so other work on the mesh's attributes may run beside it); DropSmallComponents then
+// removes those under the limit, with their vertices.
+ComponentStats FindComponents(const TriangleMesh& mesh, std::size_t min_triangles,
+                              MeshScratch& scratch);
+ComponentStats DropSmallComponents(TriangleMesh& mesh, std::size_t min_triangles,
+                                   ComponentStats found, MeshScratch& scratch);
 
 // Drops vertices no triangle uses, keeping every per-vertex attribute aligned. Returns how many.
 std::size_t RemoveUnreferencedVertices(TriangleMesh& mesh, MeshScratch& scratch);

@@ -620,21 +620,39 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
   const auto t_clean = Clock::now();
   out.times.mesh_ms = Ms(t_mesh, t_clean);
   const CleanupConfig& c = config_.cleanup;
-  if (c.min_component_triangles > 0) {
+  const bool reshape = c.taubin_iterations > 0 || c.target_triangles > 0;
+  if (c.min_component_triangles > 0 && !reshape) {
+    // Normals depend only on each vertex's own triangles, all in one component: found beside the
+    // components (two tasks), then compacted with the vertices that stay.
+    meshing::ComponentStats found;
+    pool.For(0, 2, 1, [&](std::int64_t t0, std::int64_t t1) {
+      for (std::int64_t task = t0; task < t1; ++task) {
+        if (task == 0) {
+          found = meshing::FindComponents(out.mesh, c.min_component_triangles, mesh_scratch_);
+        } else {
+          out.mesh.ComputeVertexNormals();
+        }
+      }
+    });
     out.components =
-        meshing::RemoveSmallComponents(out.mesh, c.min_component_triangles, mesh_scratch_);
+        meshing::DropSmallComponents(out.mesh, c.min_component_triangles, found, mesh_scratch_);
+  } else {
+    if (c.min_component_triangles > 0) {
+      out.components =
+          meshing::RemoveSmallComponents(out.mesh, c.min_component_triangles, mesh_scratch_);
+    }
+    if (c.taubin_iterations > 0) {
+      meshing::TaubinSmooth(out.mesh, {.iterations = c.taubin_iterations}, mesh_scratch_);
+    }
+    if (c.target_triangles > 0) {
+      // Open borders stay unlocked: a person mesh has many, and locking them stalls the budget.
+      meshing::Decimate(
+          out.mesh,
+          {.target_triangles = c.target_triangles, .max_error = 0.02f, .lock_border = false},
+          mesh_scratch_);
+    }
+    meshing::ComputeVertexNormals(out.mesh, mesh_scratch_, pool);
   }
-  if (c.taubin_iterations > 0) {
-    meshing::TaubinSmooth(out.mesh, {.iterations = c.taubin_iterations}, mesh_scratch_);
-  }
-  if (c.target_triangles > 0) {
-    // Open borders stay unlocked: a person mesh has many, and locking them stalls the budget.
-    meshing::Decimate(
-        out.mesh,
-        {.target_triangles = c.target_triangles, .max_error = 0.02f, .lock_border = false},
-        mesh_scratch_);
-  }
-  meshing::ComputeVertexNormals(out.mesh, mesh_scratch_, pool);
   const auto t_texture = Clock::now();
   out.times.cleanup_ms = Ms(t_clean, t_texture);
   if (texture && !color_views_.empty() && !out.mesh.empty()) {
