@@ -216,9 +216,10 @@ class CapturePipeline {
   // stride n > 1 takes every n-th row and column only (not with grid normals).
   void AppendPoints(const Sensor& s, const MaskImage* mask, const Transform3d& T_world_cam,
                     const Parallel& pool, int stride = 1);
-  // occupancy in Process: every 4th row and column of each camera is enough for the crop box's
-  // percentiles and the point spacing; the volume reads the depth itself (occupancy_views_).
-  static constexpr int kOccupancySampleStride = 4;
+  // occupancy in Process: every 8th row and column of each camera is enough for the crop box's
+  // percentiles and the point spacing (1,600 points of the desk frame's 105K); the volume reads
+  // the depth itself (occupancy_views_).
+  static constexpr int kOccupancySampleStride = 8;
   // The 1st to 99th percentile box of the points per axis, grown by point_box_margin_m; false
   // when cropping is off or there are too few points.
   bool RobustPointBox(fusion::CropBox& box);
