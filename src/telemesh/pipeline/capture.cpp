@@ -147,15 +147,24 @@ const MaskImage* CapturePipeline::Segment(const RGBDFrame& f, std::size_t sensor
   const SegmentationConfig& c = config_.segmentation;
   Sensor& s = sensors_[sensor];
   const DepthImage& depth = s.undistorted;
-  MaskImage* mask = nullptr;
+  const MaskImage* mask = nullptr;
+  s.used_mask = nullptr;
   empty = false;
+  // The frame's own mask is used in place when no later step edits it (a copy of a 1280 x 720
+  // mask is a tenth of the ZED Mini desk frame's segmentation time).
+  const bool edited = c.z_max_m > 0 || (c.background && s.background.frames() > 0) ||
+                      c.remove_floor || c.components;
   if (c.use_masks && !f.mask.empty()) {
     if (!s.map.src_x.empty()) {
       RemapNearest(f.mask.view(), s.map, s.mask);
-    } else {
+      mask = &s.mask;
+    } else if (edited) {
       s.mask = f.mask;
+      mask = &s.mask;
+    } else {
+      mask = &f.mask;
+      s.used_mask = mask;
     }
-    mask = &s.mask;
   }
   if (c.z_max_m > 0) {
     if (mask == nullptr) {

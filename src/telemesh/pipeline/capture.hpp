@@ -176,8 +176,9 @@ class CapturePipeline {
   CaptureResult MeshAccumulated(const Parallel& pool);
 
   // Camera `sensor`'s input as the last Process left it: the undistorted, cleaned depth, the mask
-  // built for it (empty when its frame had none and no segmentation step made one) and the ideal
-  // intrinsics every method used. Benchmarks hand exactly this to peers (Open3D, PCL).
+  // built for it (empty when its frame had none and no segmentation step made one; the frame's own
+  // mask when no step edited it, valid while that frame set lives) and the ideal intrinsics every
+  // method used. Benchmarks hand exactly this to peers (Open3D, PCL).
   struct CameraInput {
     const DepthImage& depth;
     const MaskImage& mask;
@@ -185,7 +186,7 @@ class CapturePipeline {
   };
   CameraInput LastInput(std::size_t sensor) const {
     const Sensor& s = sensors_.at(sensor);
-    return {s.undistorted, s.mask, s.ideal};
+    return {s.undistorted, s.used_mask != nullptr ? *s.used_mask : s.mask, s.ideal};
   }
 
  private:
@@ -194,6 +195,7 @@ class CapturePipeline {
     UndistortMap map;         // empty when the depth camera has no distortion
     DepthImage undistorted;
     MaskImage mask;
+    const MaskImage* used_mask = nullptr;  // the last Segment's mask when it was not `mask`
     Image<std::uint16_t> scratch;
     preprocess::TemporalMedian median;
     preprocess::BackgroundModel background;
