@@ -13,25 +13,35 @@
 namespace telemesh::fusion {
 namespace {
 
-const std::vector<Eigen::Vector3f>& UpperBodyPoints() {
-  static const std::vector<Eigen::Vector3f> points = [] {
+// The desk frame, its sensor, and its foreground points.
+struct DeskFrame {
+  FrameSet set;
+  SensorCalibration sensor;
+  std::vector<Eigen::Vector3f> points;
+};
+
+const DeskFrame& Desk() {
+  static const DeskFrame desk = [] {
+    DeskFrame d;
     const Parallel pool(2);
     sim::StudioConfig config;
     config.rig = "desk";
     config.profile = "zed-mini";
     config.color = sim::ColorMode::kNone;
     auto studio = sim::Studio::Create(config, pool);
-    FrameSet set;
-    if (!studio || !(*studio)->Render(0, pool, set)) return std::vector<Eigen::Vector3f>{};
-    const SensorCalibration& sensor = (*studio)->rig().sensors[0];
-    preprocess::PointExtractor extractor(sensor);
+    if (!studio || !(*studio)->Render(0, pool, d.set)) return d;
+    d.sensor = (*studio)->rig().sensors[0];
+    preprocess::PointExtractor extractor(d.sensor);
     PointCloud cloud;
-    extractor.Extract(set.frames[0], sensor.T_rig_depth.cast<float>(),
+    extractor.Extract(d.set.frames[0], d.sensor.T_rig_depth.cast<float>(),
                       {.foreground_only = true, .normals = false, .colors = false}, pool, cloud);
-    return cloud.positions;
+    d.points = std::move(cloud.positions);
+    return d;
   }();
-  return points;
+  return desk;
 }
+
+const std::vector<Eigen::Vector3f>& UpperBodyPoints() { return Desk().points; }
 
 // Arguments: voxel (mm), blur passes.
 void BM_BuildOccupancyVolume(benchmark::State& state) {
@@ -55,6 +65,41 @@ BENCHMARK(BM_BuildOccupancyVolume)
     ->Args({5, 1})
     ->Args({5, 2})
     ->Unit(benchmark::kMillisecond);
+
+// The same occupancy straight from the depth image (the capture pipeline's path): the frame's
+// mask, the ZED Mini's pinhole (it has no distortion) and a crop box around the points, as the
+// pipeline's robust box gives. Argument: voxel (mm).
+void BM_OccupancyFromDepth(benchmark::State& state) {
+  const DeskFrame& desk = Desk();
+  if (desk.points.empty()) {
+    state.SkipWithError("the desk studio did not render");
+    return;
+  }
+  const float voxel = static_cast<float>(state.range(0)) * 0.001f;
+  TsdfVolume volume({.voxel_m = voxel, .truncation_m = 4 * voxel});
+  PointVolumeScratch scratch;
+  const Parallel pool(2);
+  const RGBDFrame& frame = desk.set.frames[0];
+  const OccupancyView view{.depth = &frame.depth,
+                           .mask = &frame.mask,
+                           .intrinsics = desk.sensor.depth_camera.intrinsics,
+                           .T_world_cam = desk.sensor.T_rig_depth};
+  CropBox crop{Eigen::Vector3f::Constant(1e9f), Eigen::Vector3f::Constant(-1e9f)};
+  for (const Eigen::Vector3f& p : desk.points) {
+    crop.lo = crop.lo.cwiseMin(p - Eigen::Vector3f::Constant(0.05f));
+    crop.hi = crop.hi.cwiseMax(p + Eigen::Vector3f::Constant(0.05f));
+  }
+  std::size_t blocks = 0;
+  for (auto _ : state) {
+    auto written = BuildOccupancyVolume(std::span<const OccupancyView>(&view, 1), {}, volume,
+                                        scratch, pool, &crop);
+    blocks = written ? written->size() : 0;
+    benchmark::DoNotOptimize(blocks);
+  }
+  state.counters["blocks"] = static_cast<double>(blocks);
+  state.counters["points"] = static_cast<double>(scratch.points_used);
+}
+BENCHMARK(BM_OccupancyFromDepth)->Arg(10)->Arg(5)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace telemesh::fusion
