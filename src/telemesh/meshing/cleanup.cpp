@@ -10,20 +10,6 @@ namespace {
 
 constexpr std::uint32_t kUnused = std::numeric_limits<std::uint32_t>::max();
 
-std::uint32_t FindRoot(std::vector<std::uint32_t>& parent, std::uint32_t v) {
-  while (parent[v] != v) {
-    parent[v] = parent[parent[v]];  // path halving
-    v = parent[v];
-  }
-  return v;
-}
-
-void Unite(std::vector<std::uint32_t>& parent, std::uint32_t a, std::uint32_t b) {
-  a = FindRoot(parent, a);
-  b = FindRoot(parent, b);
-  if (a != b) parent[std::max(a, b)] = std::min(a, b);
-}
-
 template <typename T>
 void CompactAttribute(std::vector<T>& values, const std::vector<std::uint32_t>& remap) {
   if (values.empty()) return;
@@ -111,12 +97,24 @@ ComponentStats FindComponents(const TriangleMesh& mesh, std::size_t min_triangle
   ComponentStats stats;
   const std::size_t n = mesh.num_vertices();
   s.parent.resize(n);
-  for (std::size_t v = 0; v < n; ++v) s.parent[v] = static_cast<std::uint32_t>(v);
+  std::uint32_t* const parent = s.parent.data();
+  for (std::size_t v = 0; v < n; ++v) parent[v] = static_cast<std::uint32_t>(v);
+  const auto root = [parent](std::uint32_t v) {
+    while (parent[v] != v) {
+      parent[v] = parent[parent[v]];  // path halving
+      v = parent[v];
+    }
+    return v;
+  };
   for (const Triangle& t : mesh.triangles) {
-    Unite(s.parent, t[0], t[1]);
-    Unite(s.parent, t[1], t[2]);
+    // The triangle's three roots joined under the smallest (parent[v] <= v stays true).
+    const std::uint32_t a = root(t[0]), b = root(t[1]), c = root(t[2]);
+    const std::uint32_t m = std::min({a, b, c});
+    parent[a] = m;
+    parent[b] = m;
+    parent[c] = m;
   }
-  // Unite keeps parent[v] <= v, so one pass in vertex order leaves every vertex pointing at its
+  // Joining keeps parent[v] <= v, so one pass in vertex order leaves every vertex pointing at its
   // root (its parent's entry is final by then): no root search per triangle below.
   for (std::size_t v = 0; v < n; ++v) s.parent[v] = s.parent[s.parent[v]];
   s.count.assign(n, 0);
