@@ -119,6 +119,20 @@ TEST(Capture, OutOfSyncCamerasAndEmptyMasksAreReportedAndTheRestIsMeshed) {
   EXPECT_EQ(r.warnings[0],
             "camera front: the mask keeps no valid depth in this frame; it is left out");
   EXPECT_GT(r.mesh.num_triangles(), 500u);
+  // A mask of another size than its depth is named and ignored, for every method.
+  set.frames[0].mask = MaskImage(10, 12, 1);
+  for (SurfaceMethod method : {SurfaceMethod::kTsdf, SurfaceMethod::kOccupancy,
+                               SurfaceMethod::kHoppe, SurfaceMethod::kOrganized}) {
+    CaptureConfig config;
+    config.method = method;
+    CapturePipeline other(rig, config);
+    r = other.Process(set, Parallel(2));
+    ASSERT_FALSE(r.warnings.empty());
+    EXPECT_NE(r.warnings[0].find("camera front: mask is 10x12 but depth is"), std::string::npos)
+        << r.warnings[0];
+    EXPECT_EQ(r.cameras_used, 2u);
+    EXPECT_GT(r.mesh.num_triangles(), 500u);
+  }
 }
 
 // LastInput (what benchmarks hand to peers) is the undistorted, masked depth the methods fused: in

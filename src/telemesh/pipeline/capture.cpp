@@ -154,7 +154,13 @@ const MaskImage* CapturePipeline::Segment(const RGBDFrame& f, std::size_t sensor
   // mask is a tenth of the ZED Mini desk frame's segmentation time).
   const bool edited = c.z_max_m > 0 || (c.background && s.background.frames() > 0) ||
                       c.remove_floor || c.components;
-  if (c.use_masks && !f.mask.empty()) {
+  const bool mask_fits = f.mask.width() == f.depth.width() && f.mask.height() == f.depth.height();
+  if (c.use_masks && !f.mask.empty() && !mask_fits) {
+    out.warnings.push_back(fmt::format("camera {}: mask is {}x{} but depth is {}x{}; mask ignored",
+                                       rig_.sensors[sensor].name, f.mask.width(), f.mask.height(),
+                                       f.depth.width(), f.depth.height()));
+  }
+  if (c.use_masks && !f.mask.empty() && mask_fits) {
     if (!s.map.src_x.empty()) {
       RemapNearest(f.mask.view(), s.map, s.mask);
       mask = &s.mask;
@@ -213,10 +219,14 @@ const MaskImage* CapturePipeline::Segment(const RGBDFrame& f, std::size_t sensor
     preprocess::BodyIndexToMask(s.body, s.mask);
   }
   if (mask != nullptr) {
+    // Depth is 0 outside the box CleanDepth cleaned: only its pixels can be valid.
     bool any = false;
-    const std::uint8_t* m = mask->data();
-    const std::uint16_t* d = depth.raw.data();
-    for (std::size_t i = 0; i < mask->size() && !any; ++i) any = m[i] != 0 && d[i] != 0;
+    const int x0 = std::max(s.roi.x0, 0), x1 = std::min(s.roi.x1, depth.width());
+    for (int y = std::max(s.roi.y0, 0); y < std::min(s.roi.y1, depth.height()) && !any; ++y) {
+      const std::uint8_t* m = mask->Row(y).data();
+      const std::uint16_t* d = depth.raw.Row(y).data();
+      for (int x = x0; x < x1; ++x) any |= (m[x] != 0) & (d[x] != 0);
+    }
     if (!any) {
       empty = true;
       out.warnings.push_back(
