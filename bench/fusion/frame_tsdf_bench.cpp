@@ -79,14 +79,23 @@ void BM_PerCameraMesh(benchmark::State& state) {
 }
 BENCHMARK(BM_PerCameraMesh)->Args({10, 2})->Args({5, 2})->Unit(benchmark::kMillisecond);
 
+// Args: voxel mm, threads, kernel (0 SSE2, 1 AVX2; AVX2 falls back to SSE2 on a CPU without it,
+// the "avx2" counter says which ran).
 void BM_FrameFuse(benchmark::State& state) {
   fusion::FrameTsdf volume(Config(state.range(0)));
+  volume.set_kernel(state.range(2) != 0 ? fusion::FrameTsdfKernel::kAvx2
+                                        : fusion::FrameTsdfKernel::kSse2);
   const Parallel pool(static_cast<int>(state.range(1)));
   const auto in = Inputs();
   for (auto _ : state) benchmark::DoNotOptimize(volume.Fuse(in, pool).has_value());
   state.counters["blocks"] = static_cast<double>(volume.num_blocks());
+  state.counters["avx2"] = volume.kernel() == fusion::FrameTsdfKernel::kAvx2 ? 1 : 0;
 }
-BENCHMARK(BM_FrameFuse)->Args({10, 1})->Args({10, 2})->Args({5, 2})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_FrameFuse)
+    ->ArgsProduct({{10}, {1, 2}, {0, 1}})
+    ->Args({5, 2, 0})
+    ->Args({5, 2, 1})
+    ->Unit(benchmark::kMillisecond);
 
 void BM_FrameMesh(benchmark::State& state) {
   fusion::FrameTsdf volume(Config(state.range(0)));
@@ -99,5 +108,25 @@ void BM_FrameMesh(benchmark::State& state) {
 }
 BENCHMARK(BM_FrameMesh)->Args({10, 1})->Args({10, 2})->Args({5, 2})->Unit(benchmark::kMillisecond);
 
+}  // namespace
+}  // namespace telemesh
+
+namespace telemesh {
+namespace {
+// As CapturePipeline does: a fresh output mesh per frame set (the caller keeps the last one).
+void BM_FrameMeshFresh(benchmark::State& state) {
+  fusion::FrameTsdf volume(Config(state.range(0)));
+  const Parallel pool(static_cast<int>(state.range(1)));
+  (void)volume.Fuse(Inputs(), pool);
+  meshing::ExtractScratch scratch;
+  std::size_t triangles = 0;
+  for (auto _ : state) {
+    TriangleMesh mesh;
+    meshing::ExtractMesh(volume, pool, NoExtras(), scratch, mesh);
+    triangles = mesh.num_triangles();
+  }
+  state.counters["triangles"] = static_cast<double>(triangles);
+}
+BENCHMARK(BM_FrameMeshFresh)->Args({10, 2})->Args({5, 2})->Unit(benchmark::kMillisecond);
 }  // namespace
 }  // namespace telemesh

@@ -8,6 +8,7 @@
 #include <utility>
 
 #include "support/sphere_view.hpp"
+#include "telemesh/core/cpu_features.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 #include "telemesh/meshing/marching_cubes.hpp"
 
@@ -126,6 +127,37 @@ TEST(FrameTsdf, MeshIsManifoldOrientedAndOnTheSphere) {
                 static_cast<double>(expected.num_triangles()),
                 0.002 * static_cast<double>(expected.num_triangles()))
         << voxel;
+  }
+}
+
+// The AVX2 kernel runs the SSE2 kernel's float operations in the same order (no FMA): the same
+// blocks and bit-identical voxels.
+TEST(FrameTsdf, Avx2KernelMatchesSse2) {
+  if (!CpuHasAvx2()) GTEST_SKIP() << "this CPU has no AVX2: only the SSE2 kernel runs";
+  const Parallel pool(2);
+  for (float voxel : {0.01f, 0.005f}) {
+    for (bool carve : {false, true}) {
+      FrameTsdf sse2(Config(voxel)), avx2(Config(voxel));
+      sse2.set_kernel(FrameTsdfKernel::kSse2);
+      avx2.set_kernel(FrameTsdfKernel::kAvx2);
+      ASSERT_EQ(sse2.kernel(), FrameTsdfKernel::kSse2);
+      ASSERT_EQ(avx2.kernel(), FrameTsdfKernel::kAvx2);
+      ASSERT_TRUE(sse2.Fuse(Inputs(carve), pool).has_value());
+      ASSERT_TRUE(avx2.Fuse(Inputs(carve), pool).has_value());
+      ASSERT_EQ(avx2.num_blocks(), sse2.num_blocks());
+      std::size_t observed = 0, different = 0;
+      for (std::size_t i = 0; i < sse2.num_blocks(); ++i) {
+        const FrameTsdfBlock& a = sse2.block(i);
+        const FrameTsdfBlock& b = avx2.block(i);
+        ASSERT_EQ(a.index, b.index);
+        for (std::size_t v = 0; v < kBlockVoxels; ++v) {
+          observed += a.tsdf[v] <= 1.0f ? 1 : 0;
+          different += a.tsdf[v] != b.tsdf[v] ? 1 : 0;
+        }
+      }
+      EXPECT_GT(observed, 50000u) << voxel;
+      EXPECT_EQ(different, 0u) << voxel << " carve " << carve;
+    }
   }
 }
 

@@ -8,9 +8,16 @@
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#define TELEMESH_FRAME_TSDF_AVX2 1
+#else
+#define TELEMESH_FRAME_TSDF_AVX2 0
+#endif
 
 #include <fmt/format.h>
 
+#include "telemesh/core/cpu_features.hpp"
 #include "telemesh/fusion/band_blocks.hpp"
 
 namespace telemesh::fusion {
@@ -46,6 +53,7 @@ F4 Select(I4 mask, F4 a, F4 b) {
 // row, and calls row(first_voxel, observed, t, d): per lane, whether the camera observes the voxel,
 // its truncated sdf in [-1, 1] and the pixel's depth. Projective sdf along the optical axis, as
 // TsdfVolume::Integrate (and Open3D) measure it, with the same nearest pixel and the same tests.
+// Voxel x of a row is at row_start + x * step_x, in the same float operations as the AVX2 kernel.
 template <typename Row>
 void ProjectBlock(const View& view, const Eigen::Vector3f& corner, float voxel_m,
                   const TsdfConfig& config, Row&& row_fn) {
@@ -53,7 +61,14 @@ void ProjectBlock(const View& view, const Eigen::Vector3f& corner, float voxel_m
   const Eigen::Vector3f sx = view.T_cam_world.R.col(0) * voxel_m;
   const Eigen::Vector3f sy = view.T_cam_world.R.col(1) * voxel_m;
   const Eigen::Vector3f sz = view.T_cam_world.R.col(2) * voxel_m;
-  const F4 lane_x = kLanes * sx.x(), lane_y = kLanes * sx.y(), lane_z = kLanes * sx.z();
+  constexpr int kHalves = kBlockSide / kLaneCount;
+  std::array<F4, kHalves> lane_x, lane_y, lane_z;
+  for (int h = 0; h < kHalves; ++h) {
+    const F4 x = kLanes + static_cast<float>(h * kLaneCount);
+    lane_x[static_cast<std::size_t>(h)] = x * sx.x();
+    lane_y[static_cast<std::size_t>(h)] = x * sx.y();
+    lane_z[static_cast<std::size_t>(h)] = x * sx.z();
+  }
   const float trunc = config.truncation_m, inv_trunc = 1.0f / config.truncation_m;
   const float min_z = config.min_depth_m;
   const float fx = view.K.fx, fy = view.K.fy;
@@ -63,11 +78,11 @@ void ProjectBlock(const View& view, const Eigen::Vector3f& corner, float voxel_m
   const float* depth = view.depth_m;
   for (int z = 0; z < kBlockSide; ++z) {
     for (int y = 0; y < kBlockSide; ++y) {
-      for (int x0 = 0; x0 < kBlockSide; x0 += kLaneCount) {
-        const Eigen::Vector3f r = origin + static_cast<float>(y) * sy + static_cast<float>(z) * sz +
-                                  static_cast<float>(x0) * sx;
-        const F4 pz = r.z() + lane_z;
-        const F4 px = r.x() + lane_x, py = r.y() + lane_y;
+      const Eigen::Vector3f r = origin + static_cast<float>(y) * sy + static_cast<float>(z) * sz;
+      for (int half = 0; half < kHalves; ++half) {
+        const auto hs = static_cast<std::size_t>(half);
+        const F4 pz = r.z() + lane_z[hs];
+        const F4 px = r.x() + lane_x[hs], py = r.y() + lane_y[hs];
         I4 ok = pz > min_z;
         const F4 inv_z = Splat(1.0f) / Select(ok, pz, Splat(1.0f));
         const F4 fu = fx * px * inv_z + cx, fv = fy * py * inv_z + cy;
@@ -89,15 +104,210 @@ void ProjectBlock(const View& view, const Eigen::Vector3f& corner, float voxel_m
         // carves (negative) counts only in free space beyond the band in front.
         const I4 seen = (d != 0.0f) & (sdf >= -trunc) & ((d > 0.0f) | (sdf >= trunc));
         const F4 t = sdf * inv_trunc;
-        row_fn((z * kBlockSide + y) * kBlockSide + x0, seen, Select(t < 1.0f, t, Splat(1.0f)), ad);
+        row_fn((z * kBlockSide + y) * kBlockSide + half * kLaneCount, seen,
+               Select(t < 1.0f, t, Splat(1.0f)), ad);
       }
     }
   }
 }
 
+// What the voxel loop reads: the cameras, the blocks and which cameras touch each.
+struct FuseJob {
+  const View* views;
+  const TsdfConfig* config;
+  FrameTsdfBlock* blocks;
+  const std::uint64_t* cameras;
+  bool noise_weight;
+};
+
+Eigen::Vector3f BlockCorner(BlockIndex index, float voxel_m) {
+  return {static_cast<float>(index.x * kBlockSide) * voxel_m,
+          static_cast<float>(index.y * kBlockSide) * voxel_m,
+          static_cast<float>(index.z * kBlockSide) * voxel_m};
+}
+
+// Blocks [b, e) with SSE2 lanes: each camera whose band touches a block projects its voxels, and
+// the weighted average of their truncated sdfs is the voxel's value (Curless & Levoy 1996,
+// eq. 1-2).
+void FuseBlocksSse2(const FuseJob& job, std::size_t b, std::size_t e) {
+  const float voxel_m = job.config->voxel_m;
+  std::array<float, kBlockVoxels> sum_wt, sum_w;
+  for (std::size_t i = b; i < e; ++i) {
+    FrameTsdfBlock& block = job.blocks[i];
+    const Eigen::Vector3f corner = BlockCorner(block.index, voxel_m);
+    std::uint64_t cams = job.cameras[i];
+    float* out = block.tsdf.data();
+    if ((cams & (cams - 1)) == 0) {
+      // One camera: its value is the average, whatever its weight.
+      ProjectBlock(job.views[std::countr_zero(cams)], corner, voxel_m, *job.config,
+                   [&](int v, I4 seen, F4 t, F4) {
+                     const F4 value = Select(seen, t, Splat(FrameTsdfBlock::kUnobserved));
+                     std::memcpy(out + v, &value, sizeof(value));
+                   });
+      continue;
+    }
+    sum_wt.fill(0.0f);
+    sum_w.fill(0.0f);
+    for (; cams != 0; cams &= cams - 1) {
+      const View& view = job.views[std::countr_zero(cams)];
+      ProjectBlock(view, corner, voxel_m, *job.config, [&](int v, I4 seen, F4 t, F4 d) {
+        F4 w = Splat(1.0f);
+        if (job.noise_weight) {
+          // internal::DepthNoiseWeight, per lane.
+          const F4 dz = d - 0.4f;
+          const F4 sigma = 0.0012f + 0.0019f * dz * dz;
+          constexpr float kSigmaAt1m = 0.0012f + 0.0019f * 0.36f;
+          w = (kSigmaAt1m * kSigmaAt1m) / (sigma * sigma);
+        }
+        w = Select(seen, w, F4{});
+        F4 swt, sw;
+        std::memcpy(&swt, sum_wt.data() + v, sizeof(swt));
+        std::memcpy(&sw, sum_w.data() + v, sizeof(sw));
+        swt += w * t;
+        sw += w;
+        std::memcpy(sum_wt.data() + v, &swt, sizeof(swt));
+        std::memcpy(sum_w.data() + v, &sw, sizeof(sw));
+      });
+    }
+    for (std::size_t v = 0; v < kBlockVoxels; ++v) {
+      out[v] = sum_w[v] > 0 ? sum_wt[v] / sum_w[v] : FrameTsdfBlock::kUnobserved;
+    }
+  }
+}
+
+#if TELEMESH_FRAME_TSDF_AVX2
+// The same with a whole row of a block (8 voxels) in one AVX2 register, every camera of the block
+// accumulated in registers row by row. The operations and their order are ProjectBlock's and
+// FuseBlocksSse2's (no FMA), so the volume is bit-identical.
+struct Avx2Camera {
+  __m256 lane_x, lane_y, lane_z;  // voxel x of a row: row start + x * step_x
+  __m256 fx, fy, cx, cy, width, height;
+  __m256i width_i;
+  const float* depth;
+};
+
+struct Avx2Row {
+  __m256 seen, t, d;
+};
+
+__attribute__((target("avx2"))) inline void ProjectRowAvx2(const Avx2Camera& cam,
+                                                           const Eigen::Vector3f& r,
+                                                           const TsdfConfig& config, Avx2Row& out) {
+  const __m256 one = _mm256_set1_ps(1.0f), zero = _mm256_setzero_ps();
+  const __m256 pz = _mm256_add_ps(_mm256_set1_ps(r.z()), cam.lane_z);
+  const __m256 px = _mm256_add_ps(_mm256_set1_ps(r.x()), cam.lane_x);
+  const __m256 py = _mm256_add_ps(_mm256_set1_ps(r.y()), cam.lane_y);
+  __m256 ok = _mm256_cmp_ps(pz, _mm256_set1_ps(config.min_depth_m), _CMP_GT_OQ);
+  const __m256 inv_z = _mm256_div_ps(one, _mm256_blendv_ps(one, pz, ok));
+  const __m256 fu = _mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(cam.fx, px), inv_z), cam.cx);
+  const __m256 fv = _mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(cam.fy, py), inv_z), cam.cy);
+  ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps(fu, zero, _CMP_GE_OQ),
+                                                     _mm256_cmp_ps(fv, zero, _CMP_GE_OQ)),
+                                       _mm256_and_ps(_mm256_cmp_ps(fu, cam.width, _CMP_LT_OQ),
+                                                     _mm256_cmp_ps(fv, cam.height, _CMP_LT_OQ))));
+  // Truncation of the non-negative coordinates is their floor; lanes not seen read pixel 0.
+  const __m256i column = _mm256_cvttps_epi32(_mm256_and_ps(ok, fu));
+  const __m256i line = _mm256_cvttps_epi32(_mm256_and_ps(ok, fv));
+  const __m256i index = _mm256_add_epi32(_mm256_mullo_epi32(line, cam.width_i), column);
+  const __m256 d = _mm256_and_ps(ok, _mm256_i32gather_ps(cam.depth, index, 4));
+  const __m256 ad = _mm256_and_ps(d, _mm256_castsi256_ps(_mm256_set1_epi32(0x7FFFFFFF)));
+  const __m256 sdf = _mm256_sub_ps(ad, pz);
+  const __m256 trunc = _mm256_set1_ps(config.truncation_m);
+  const __m256 neg_trunc = _mm256_set1_ps(-config.truncation_m);
+  out.seen = _mm256_and_ps(
+      _mm256_and_ps(_mm256_cmp_ps(d, zero, _CMP_NEQ_UQ), _mm256_cmp_ps(sdf, neg_trunc, _CMP_GE_OQ)),
+      _mm256_or_ps(_mm256_cmp_ps(d, zero, _CMP_GT_OQ), _mm256_cmp_ps(sdf, trunc, _CMP_GE_OQ)));
+  out.t = _mm256_min_ps(_mm256_mul_ps(sdf, _mm256_set1_ps(1.0f / config.truncation_m)), one);
+  out.d = ad;
+}
+
+__attribute__((target("avx2"))) void FuseBlocksAvx2(const FuseJob& job, std::size_t num_views,
+                                                    std::size_t b, std::size_t e) {
+  const TsdfConfig& config = *job.config;
+  const float voxel_m = config.voxel_m;
+  std::array<Avx2Camera, FrameTsdf::kMaxCameras> cams;
+  std::array<Eigen::Vector3f, FrameTsdf::kMaxCameras> step_y, step_z;
+  const __m256 lanes = _mm256_setr_ps(0, 1, 2, 3, 4, 5, 6, 7);
+  for (std::size_t c = 0; c < num_views; ++c) {
+    const View& v = job.views[c];
+    const Eigen::Vector3f sx = v.T_cam_world.R.col(0) * voxel_m;
+    step_y[c] = v.T_cam_world.R.col(1) * voxel_m;
+    step_z[c] = v.T_cam_world.R.col(2) * voxel_m;
+    cams[c] = {_mm256_mul_ps(lanes, _mm256_set1_ps(sx.x())),
+               _mm256_mul_ps(lanes, _mm256_set1_ps(sx.y())),
+               _mm256_mul_ps(lanes, _mm256_set1_ps(sx.z())),
+               _mm256_set1_ps(v.K.fx),
+               _mm256_set1_ps(v.K.fy),
+               _mm256_set1_ps(v.K.cx + 0.5f),
+               _mm256_set1_ps(v.K.cy + 0.5f),
+               _mm256_set1_ps(static_cast<float>(v.width)),
+               _mm256_set1_ps(static_cast<float>(v.height)),
+               _mm256_set1_epi32(v.width),
+               v.depth_m};
+  }
+  const __m256 unobserved = _mm256_set1_ps(FrameTsdfBlock::kUnobserved);
+  const __m256 zero = _mm256_setzero_ps();
+  std::array<std::uint8_t, FrameTsdf::kMaxCameras> block_cams;
+  std::array<Eigen::Vector3f, FrameTsdf::kMaxCameras> origin;
+  for (std::size_t i = b; i < e; ++i) {
+    FrameTsdfBlock& block = job.blocks[i];
+    const Eigen::Vector3f corner = BlockCorner(block.index, voxel_m);
+    std::size_t n = 0;
+    for (std::uint64_t m = job.cameras[i]; m != 0; m &= m - 1) {
+      const auto c = static_cast<std::uint8_t>(std::countr_zero(m));
+      block_cams[n] = c;
+      origin[n++] = job.views[c].T_cam_world * corner;
+    }
+    float* out = block.tsdf.data();
+    for (int z = 0; z < kBlockSide; ++z) {
+      for (int y = 0; y < kBlockSide; ++y) {
+        float* row = out + (z * kBlockSide + y) * kBlockSide;
+        Avx2Row p;
+        if (n == 1) {
+          const std::size_t c = block_cams[0];
+          const Eigen::Vector3f r =
+              origin[0] + static_cast<float>(y) * step_y[c] + static_cast<float>(z) * step_z[c];
+          ProjectRowAvx2(cams[c], r, config, p);
+          _mm256_storeu_ps(row, _mm256_blendv_ps(unobserved, p.t, p.seen));
+          continue;
+        }
+        __m256 swt = zero, sw = zero;
+        for (std::size_t k = 0; k < n; ++k) {
+          const std::size_t c = block_cams[k];
+          const Eigen::Vector3f r =
+              origin[k] + static_cast<float>(y) * step_y[c] + static_cast<float>(z) * step_z[c];
+          ProjectRowAvx2(cams[c], r, config, p);
+          __m256 w = _mm256_set1_ps(1.0f);
+          if (job.noise_weight) {
+            // internal::DepthNoiseWeight, per lane.
+            const __m256 dz = _mm256_sub_ps(p.d, _mm256_set1_ps(0.4f));
+            const __m256 sigma =
+                _mm256_add_ps(_mm256_set1_ps(0.0012f),
+                              _mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(0.0019f), dz), dz));
+            constexpr float kSigmaAt1m = 0.0012f + 0.0019f * 0.36f;
+            w = _mm256_div_ps(_mm256_set1_ps(kSigmaAt1m * kSigmaAt1m), _mm256_mul_ps(sigma, sigma));
+          }
+          w = _mm256_and_ps(p.seen, w);
+          swt = _mm256_add_ps(swt, _mm256_mul_ps(w, p.t));
+          sw = _mm256_add_ps(sw, w);
+        }
+        _mm256_storeu_ps(row, _mm256_blendv_ps(unobserved, _mm256_div_ps(swt, sw),
+                                               _mm256_cmp_ps(sw, zero, _CMP_GT_OQ)));
+      }
+    }
+  }
+}
+#endif
+
 }  // namespace
 
 FrameTsdf::FrameTsdf(const TsdfConfig& config) : config_(config) {}
+
+FrameTsdfKernel FrameTsdf::kernel() const {
+  return kernel_ != FrameTsdfKernel::kSse2 && TELEMESH_FRAME_TSDF_AVX2 != 0 && CpuHasAvx2()
+             ? FrameTsdfKernel::kAvx2
+             : FrameTsdfKernel::kSse2;
+}
 
 std::int32_t FrameTsdf::Find(BlockIndex index) const {
   if (table_bits_ == 0) return -1;
@@ -163,7 +373,6 @@ Status FrameTsdf::Fuse(std::span<const DepthFrameInput> frames, const Parallel& 
     }
   }
   const float min_z = config_.min_depth_m, max_z = config_.max_depth_m;
-  const float voxel_m = config_.voxel_m;
 
   // 1. Per camera, one pass over its rows: the depth in metres with the mask folded in (so the
   // voxel loop reads one value per pixel), and the blocks along the band of every pixel it keeps,
@@ -262,59 +471,23 @@ Status FrameTsdf::Fuse(std::span<const DepthFrameInput> frames, const Parallel& 
     }
   }
 
-  // 3. Every block once: each camera whose band touches it projects its voxels, and the weighted
-  // average of their truncated sdfs is the voxel's value (Curless & Levoy 1996, eq. 1-2).
+  // 3. Every block once, in the kernel chosen for this CPU.
   std::array<View, kMaxCameras> views{};
   for (std::size_t c = 0; c < frames.size(); ++c) {
     views[c] = {PinholeF::From(frames[c].intrinsics), frames[c].T_world_cam.Inverse().cast<float>(),
                 depth_m_[c].data(), frames[c].depth->width(), frames[c].depth->height()};
   }
-  const bool noise_weight = config_.weighting == TsdfWeighting::kDepthNoise;
+  const FuseJob job{views.data(), &config_, blocks_.data(), cameras_.data(),
+                    config_.weighting == TsdfWeighting::kDepthNoise};
+  const bool avx2 = kernel() == FrameTsdfKernel::kAvx2;
   pool.For(0, static_cast<std::int64_t>(num_blocks_), 4, [&](std::int64_t b, std::int64_t e) {
-    std::array<float, kBlockVoxels> sum_wt, sum_w;
-    for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
-      FrameTsdfBlock& block = blocks_[i];
-      const Eigen::Vector3f corner(static_cast<float>(block.index.x * kBlockSide) * voxel_m,
-                                   static_cast<float>(block.index.y * kBlockSide) * voxel_m,
-                                   static_cast<float>(block.index.z * kBlockSide) * voxel_m);
-      std::uint64_t cams = cameras_[i];
-      float* out = block.tsdf.data();
-      if ((cams & (cams - 1)) == 0) {
-        // One camera: its value is the average, whatever its weight.
-        ProjectBlock(views[static_cast<std::size_t>(std::countr_zero(cams))], corner, voxel_m,
-                     config_, [&](int v, I4 seen, F4 t, F4) {
-                       const F4 value = Select(seen, t, Splat(FrameTsdfBlock::kUnobserved));
-                       std::memcpy(out + v, &value, sizeof(value));
-                     });
-        continue;
-      }
-      sum_wt.fill(0.0f);
-      sum_w.fill(0.0f);
-      for (; cams != 0; cams &= cams - 1) {
-        const View& view = views[static_cast<std::size_t>(std::countr_zero(cams))];
-        ProjectBlock(view, corner, voxel_m, config_, [&](int v, I4 seen, F4 t, F4 d) {
-          F4 w = Splat(1.0f);
-          if (noise_weight) {
-            // internal::DepthNoiseWeight, per lane.
-            const F4 dz = d - 0.4f;
-            const F4 sigma = 0.0012f + 0.0019f * dz * dz;
-            constexpr float kSigmaAt1m = 0.0012f + 0.0019f * 0.36f;
-            w = (kSigmaAt1m * kSigmaAt1m) / (sigma * sigma);
-          }
-          w = Select(seen, w, F4{});
-          F4 swt, sw;
-          std::memcpy(&swt, sum_wt.data() + v, sizeof(swt));
-          std::memcpy(&sw, sum_w.data() + v, sizeof(sw));
-          swt += w * t;
-          sw += w;
-          std::memcpy(sum_wt.data() + v, &swt, sizeof(swt));
-          std::memcpy(sum_w.data() + v, &sw, sizeof(sw));
-        });
-      }
-      for (std::size_t v = 0; v < kBlockVoxels; ++v) {
-        out[v] = sum_w[v] > 0 ? sum_wt[v] / sum_w[v] : FrameTsdfBlock::kUnobserved;
-      }
+#if TELEMESH_FRAME_TSDF_AVX2
+    if (avx2) {
+      FuseBlocksAvx2(job, frames.size(), static_cast<std::size_t>(b), static_cast<std::size_t>(e));
+      return;
     }
+#endif
+    FuseBlocksSse2(job, static_cast<std::size_t>(b), static_cast<std::size_t>(e));
   });
   return {};
 }

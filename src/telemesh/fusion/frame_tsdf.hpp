@@ -5,7 +5,9 @@
 // blocks its own band touches, as a sequence of TsdfVolume::Integrate calls would, and the
 // weighted average of the cameras' observations is formed in registers, so the surface is the one
 // per-camera integration gives (within float rounding). Marching cubes reads this layout directly
-// (meshing/marching_cubes.hpp).
+// (meshing/marching_cubes.hpp). The voxel loop runs a row of a block (8 voxels) in two SSE2 halves,
+// or in one AVX2 register where the CPU has AVX2 (chosen at run time, core/cpu_features.hpp; no
+// FMA, so both give bit-identical volumes); set_kernel forces one for tests and benchmarks.
 #pragma once
 
 #include <array>
@@ -26,6 +28,10 @@ struct FrameTsdfBlock {
   std::array<float, kBlockVoxels> tsdf;  // x fastest, then y, then z
 };
 
+// The voxel loop's instruction set: kAuto picks AVX2 where CpuHasAvx2(), else SSE2; kAvx2 falls
+// back to SSE2 on a CPU without it.
+enum class FrameTsdfKernel { kAuto, kSse2, kAvx2 };
+
 class FrameTsdf {
  public:
   // Uses voxel_m, truncation_m, min/max_depth_m, weighting and allocation_stride of `config`
@@ -33,6 +39,9 @@ class FrameTsdf {
   explicit FrameTsdf(const TsdfConfig& config = {});
 
   const TsdfConfig& config() const { return config_; }
+  void set_kernel(FrameTsdfKernel kernel) { kernel_ = kernel; }
+  // The kernel the next Fuse runs (kSse2 or kAvx2).
+  FrameTsdfKernel kernel() const;
   // Replaces the volume by the fusion of `frames` (one frame set; colour images are ignored).
   // kInvalidArgument for more than kMaxCameras frames, a frame without depth or with a mask of
   // another size, kOutOfRange for a
@@ -54,6 +63,7 @@ class FrameTsdf {
   std::int32_t FindOrInsert(std::uint64_t key);
 
   TsdfConfig config_;
+  FrameTsdfKernel kernel_ = FrameTsdfKernel::kAuto;
   std::vector<FrameTsdfBlock> blocks_;
   std::vector<std::uint64_t> cameras_;  // per block: bit c set = camera c's band touches it
   std::size_t num_blocks_ = 0;
