@@ -295,6 +295,67 @@ void BitsFromOk(ExtractScratch::Block& bv) {
   }
 }
 
+// Per row y of layer z of a block, bit x set: the edges from voxel (x, y, z) along +x, +y, +z with
+// both ends observed and a sign change, and the cubes with all 8 corners observed, some inside
+// and some not.
+struct RowMasks {
+  std::array<std::uint16_t, kBlockSide> ex, ey, ez, active;
+};
+
+// The masks of layer z from the bit rows (row y + 9 z), all eight rows at once; bit y of the
+// result set when row y has any.
+unsigned LayerMasks(const std::uint16_t* ok, const std::uint16_t* in, int z, RowMasks& m) {
+  const auto r0 = static_cast<std::size_t>(z * C), r1 = static_cast<std::size_t>((z + 1) * C);
+#if defined(__SSE2__)
+  const auto load = [](const std::uint16_t* p) {
+    return _mm_loadu_si128(reinterpret_cast<const __m128i*>(p));
+  };
+  const __m128i ok00 = load(ok + r0), ok10 = load(ok + r0 + 1), ok01 = load(ok + r1),
+                ok11 = load(ok + r1 + 1);
+  const __m128i in00 = load(in + r0), in10 = load(in + r0 + 1), in01 = load(in + r1),
+                in11 = load(in + r1 + 1);
+  const __m128i low = _mm_set1_epi16(0xFF);
+  const __m128i ok_lo = _mm_and_si128(ok00, low);
+  const __m128i ex = _mm_and_si128(_mm_and_si128(ok_lo, _mm_srli_epi16(ok00, 1)),
+                                   _mm_xor_si128(in00, _mm_srli_epi16(in00, 1)));
+  const __m128i ey = _mm_and_si128(_mm_and_si128(ok_lo, ok10), _mm_xor_si128(in00, in10));
+  const __m128i ez = _mm_and_si128(_mm_and_si128(ok_lo, ok01), _mm_xor_si128(in00, in01));
+  const __m128i all_ok = _mm_and_si128(_mm_and_si128(ok00, ok10), _mm_and_si128(ok01, ok11));
+  const __m128i any_in = _mm_or_si128(_mm_or_si128(in00, in10), _mm_or_si128(in01, in11));
+  const __m128i all_in = _mm_and_si128(_mm_and_si128(in00, in10), _mm_and_si128(in01, in11));
+  const __m128i active = _mm_andnot_si128(
+      _mm_and_si128(all_in, _mm_srli_epi16(all_in, 1)),
+      _mm_and_si128(_mm_and_si128(_mm_and_si128(all_ok, low), _mm_srli_epi16(all_ok, 1)),
+                    _mm_or_si128(any_in, _mm_srli_epi16(any_in, 1))));
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(m.ex.data()), ex);
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(m.ey.data()), ey);
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(m.ez.data()), ez);
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(m.active.data()), active);
+  const __m128i any = _mm_or_si128(_mm_or_si128(ex, ey), _mm_or_si128(ez, active));
+  // One bit per row: pack the 16-bit lanes' "non-empty" flags to bytes, then take their signs.
+  const __m128i full =
+      _mm_andnot_si128(_mm_cmpeq_epi16(any, _mm_setzero_si128()), _mm_set1_epi16(-1));
+  return static_cast<unsigned>(_mm_movemask_epi8(_mm_packs_epi16(full, _mm_setzero_si128())));
+#else
+  unsigned rows = 0;
+  for (std::size_t y = 0; y < static_cast<std::size_t>(kBlockSide); ++y) {
+    const unsigned ok00 = ok[r0 + y], ok10 = ok[r0 + y + 1], ok01 = ok[r1 + y],
+                   ok11 = ok[r1 + y + 1];
+    const unsigned in00 = in[r0 + y], in10 = in[r0 + y + 1], in01 = in[r1 + y],
+                   in11 = in[r1 + y + 1];
+    const unsigned all_ok = ok00 & ok10 & ok01 & ok11, any_in = in00 | in10 | in01 | in11,
+                   all_in = in00 & in10 & in01 & in11;
+    m.ex[y] = static_cast<std::uint16_t>(ok00 & (ok00 >> 1) & (in00 ^ (in00 >> 1)) & 0xFFu);
+    m.ey[y] = static_cast<std::uint16_t>(ok00 & ok10 & (in00 ^ in10) & 0xFFu);
+    m.ez[y] = static_cast<std::uint16_t>(ok00 & ok01 & (in00 ^ in01) & 0xFFu);
+    m.active[y] = static_cast<std::uint16_t>(all_ok & (all_ok >> 1) & (any_in | (any_in >> 1)) &
+                                             ~(all_in & (all_in >> 1)) & 0xFFu);
+    if ((m.ex[y] | m.ey[y] | m.ez[y] | m.active[y]) != 0) rows |= 1u << y;
+  }
+  return rows;
+#endif
+}
+
 // Pass 1 for one block whose corner cache (value and the bit rows) is filled and has both signs:
 // the vertices on the edges the block owns, and the cubes that make triangles. Crossed edges and
 // active cubes come eight at a time from the bit rows, so the cost follows the surface, not the
@@ -311,24 +372,21 @@ void BlockSurface(ExtractScratch::Block& bv, BlockIndex bi, float voxel_m, bool 
   const auto& in = bv.inside_bits;
   const auto row = [](int y, int z) { return static_cast<std::size_t>(z * C + y); };
   for (int z = 0; z < S; ++z) {
-    for (int y = 0; y < S; ++y) {
-      const unsigned ok00 = ok[row(y, z)], ok10 = ok[row(y + 1, z)], ok01 = ok[row(y, z + 1)],
-                     ok11 = ok[row(y + 1, z + 1)];
+    RowMasks masks;
+    const unsigned layer_rows = LayerMasks(ok.data(), in.data(), z, masks);
+    for (std::size_t y = 0; y < static_cast<std::size_t>(S); ++y) {
+      bv.edge_bits[static_cast<std::size_t>(z * S) + y] = {static_cast<std::uint8_t>(masks.ex[y]),
+                                                           static_cast<std::uint8_t>(masks.ey[y]),
+                                                           static_cast<std::uint8_t>(masks.ez[y])};
+    }
+    for (unsigned rows = layer_rows; rows != 0; rows &= rows - 1) {
+      const int y = std::countr_zero(rows);
+      const auto ys = static_cast<std::size_t>(y);
       const unsigned in00 = in[row(y, z)], in10 = in[row(y + 1, z)], in01 = in[row(y, z + 1)],
                      in11 = in[row(y + 1, z + 1)];
-      // Edges from voxel x along +x, +y, +z with both ends observed and a sign change.
-      const unsigned ex = ok00 & (ok00 >> 1) & (in00 ^ (in00 >> 1)) & 0xFFu;
-      const unsigned ey = ok00 & ok10 & (in00 ^ in10) & 0xFFu;
-      const unsigned ez = ok00 & ok01 & (in00 ^ in01) & 0xFFu;
-      // Cubes with all 8 corners observed, some inside and some not.
-      const unsigned all_ok = ok00 & ok10 & ok01 & ok11, any_in = in00 | in10 | in01 | in11,
-                     all_in = in00 & in10 & in01 & in11;
-      const unsigned active =
-          all_ok & (all_ok >> 1) & (any_in | (any_in >> 1)) & ~(all_in & (all_in >> 1)) & 0xFFu;
+      const unsigned ex = masks.ex[ys], ey = masks.ey[ys], ez = masks.ez[ys];
+      const unsigned active = masks.active[ys];
       const std::array<unsigned, 3> crossed = {ex, ey, ez};
-      bv.edge_bits[static_cast<std::size_t>(z * S + y)] = {static_cast<std::uint8_t>(ex),
-                                                           static_cast<std::uint8_t>(ey),
-                                                           static_cast<std::uint8_t>(ez)};
       for (unsigned bits = ex | ey | ez; bits != 0; bits &= bits - 1) {
         const int x = std::countr_zero(bits);
         const std::size_t k0 = Ci(x, y, z);
