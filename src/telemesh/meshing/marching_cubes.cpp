@@ -701,25 +701,34 @@ void ExtractMesh(const fusion::FrameTsdf& volume, const Parallel& pool,
       // The own 8^3 values, then the +x/+y/+z layer from the neighbours (unobserved where a
       // neighbour is missing), with the bit rows.
       unsigned any_in = 0, any_out = 0;
+      const auto put_row = [&](int y, int z, const float* src, const float* next,
+                               std::size_t offset) {
+        float* dst = bv.value.data() + Ci(0, y, z);
+        if (src != nullptr) {
+          std::memcpy(dst, src + offset, S * sizeof(float));
+        } else {
+          std::fill(dst, dst + S, fusion::FrameTsdfBlock::kUnobserved);
+        }
+        dst[S] = next != nullptr ? next[offset] : fusion::FrameTsdfBlock::kUnobserved;
+        unsigned ok = 0, in = 0;
+        RowBits(dst, kObserved, ok, in);
+        bv.observed_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(ok);
+        bv.inside_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(in);
+        any_in |= in;
+        any_out |= ok & ~in;
+      };
+      // The block's own rows (y, z < 8) first, their +x ends from hood[1].
+      for (int z = 0; z < S; ++z) {
+        for (int y = 0; y < S; ++y) {
+          put_row(y, z, hood[0], hood[1], static_cast<std::size_t>((z * S + y) * S));
+        }
+      }
       for (int z = 0; z < C; ++z) {
-        for (int y = 0; y < C; ++y) {
+        for (int y = z < S ? S : 0; y < C; ++y) {
           const int nb_yz = (y >= S ? 2 : 0) | (z >= S ? 4 : 0);
-          const float* src = hood[static_cast<std::size_t>(nb_yz)];
-          const float* next = hood[static_cast<std::size_t>(nb_yz | 1)];
-          const auto offset = static_cast<std::size_t>(((z & (S - 1)) * S + (y & (S - 1))) * S);
-          float* dst = bv.value.data() + Ci(0, y, z);
-          if (src != nullptr) {
-            std::memcpy(dst, src + offset, S * sizeof(float));
-          } else {
-            std::fill(dst, dst + S, fusion::FrameTsdfBlock::kUnobserved);
-          }
-          dst[S] = next != nullptr ? next[offset] : fusion::FrameTsdfBlock::kUnobserved;
-          unsigned ok = 0, in = 0;
-          RowBits(dst, kObserved, ok, in);
-          bv.observed_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(ok);
-          bv.inside_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(in);
-          any_in |= in;
-          any_out |= ok & ~in;
+          put_row(y, z, hood[static_cast<std::size_t>(nb_yz)],
+                  hood[static_cast<std::size_t>(nb_yz | 1)],
+                  static_cast<std::size_t>(((z & (S - 1)) * S + (y & (S - 1))) * S));
         }
       }
       ResetBlock(bv);
