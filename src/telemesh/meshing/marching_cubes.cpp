@@ -275,6 +275,32 @@ const std::array<std::int32_t, 12>& LocalEdgeSteps() {
   return steps;
 }
 
+// Where cube edge e's vertex lives for a cube on the block's +x/+y/+z faces: class c has bit a
+// set when the cube's coordinate along axis a is kBlockSide - 1. The vertex is in the block at
+// neighbour `nb` (ExtractScratch::Block::owner), at edge_vertex entry 3 v + delta for the cube
+// at voxel v, on axis `axis`.
+struct EdgeHome {
+  std::int32_t delta;
+  std::uint8_t nb, axis;
+};
+const std::array<std::array<EdgeHome, 12>, 8>& EdgeHomes() {
+  static const std::array<std::array<EdgeHome, 12>, 8> homes = [] {
+    std::array<std::array<EdgeHome, 12>, 8> h{};
+    for (int c = 0; c < 8; ++c) {
+      for (std::size_t e = 0; e < 12; ++e) {
+        const EdgeStep& st = EdgeSteps()[e];
+        const int bx = st.dx & c & 1, by = st.dy & (c >> 1) & 1, bz = st.dz & (c >> 2) & 1;
+        h[static_cast<std::size_t>(c)][e] = {
+            LocalEdgeSteps()[e] - 3 * S * (bx + S * by + S * S * bz),
+            static_cast<std::uint8_t>(bx | (by << 1) | (bz << 2)),
+            static_cast<std::uint8_t>(st.axis)};
+      }
+    }
+    return h;
+  }();
+  return homes;
+}
+
 // Offsets in the corner cache of the 8 corners of the cube at the cache origin.
 constexpr std::array<std::size_t, 8> kCornerOffset = {Ci(0, 0, 0), Ci(1, 0, 0), Ci(0, 1, 0),
                                                       Ci(1, 1, 0), Ci(0, 0, 1), Ci(1, 0, 1),
@@ -464,7 +490,6 @@ void ResetBlock(ExtractScratch::Block& bv) {
 void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, bool colors,
                   bool normals, TriangleMesh& mesh) {
   const std::vector<McCase>& table = FullTable();
-  const std::array<EdgeStep, 12>& steps = EdgeSteps();
   std::uint32_t total = 0;
   for (std::size_t i = 0; i < n; ++i) {
     ExtractScratch::Block& bv = *scratch.blocks[i];
@@ -482,21 +507,7 @@ void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, 
             o < 0 ? nullptr : scratch.blocks[static_cast<std::size_t>(o)].get();
         owner[c] = ob != nullptr && ob->has_vertices ? ob : nullptr;
       }
-      // The vertex of cube edge `edge` of the cube at local (x, y, z), looked up in the block
-      // that owns it.
-      auto vertex_of = [&](int x, int y, int z, int edge) -> std::int64_t {
-        const EdgeStep& st = steps[static_cast<std::size_t>(edge)];
-        const int gx = x + st.dx, gy = y + st.dy, gz = z + st.dz;
-        const int nb = (gx >> 3) | ((gy >> 3) << 1) | ((gz >> 3) << 2);
-        const ExtractScratch::Block* ob = owner[static_cast<std::size_t>(nb)];
-        if (ob == nullptr) return -1;
-        const int lx = gx & (S - 1), ly = gy & (S - 1), lz = gz & (S - 1);
-        const std::size_t r = static_cast<std::size_t>(lz * S + ly);
-        if (((ob->edge_bits[r][static_cast<std::size_t>(st.axis)] >> lx) & 1) == 0) return -1;
-        return static_cast<std::int64_t>(ob->offset) +
-               ob->edge_vertex[(r * S + static_cast<std::size_t>(lx)) * 3 +
-                               static_cast<std::size_t>(st.axis)];
-      };
+      const std::array<std::array<EdgeHome, 12>, 8>& homes = EdgeHomes();
       // A cube inside the block (x, y, z < 7) finds every edge vertex in the block itself, at a
       // fixed offset from its own; its crossed edges were all given vertices in pass 1 (its
       // corners are all observed), so no lookup is checked.
@@ -520,11 +531,24 @@ void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, 
           }
           continue;
         }
+        // On a +x/+y/+z face: some edges are the neighbours' (missing when the neighbour is not
+        // listed or has no vertex there).
+        const std::array<EdgeHome, 12>& home = homes[static_cast<std::size_t>(
+            (x == S - 1 ? 1 : 0) | (y == S - 1 ? 2 : 0) | (z == S - 1 ? 4 : 0))];
+        const auto vertex_of = [&](int edge) -> std::int64_t {
+          const EdgeHome& h = home[static_cast<std::size_t>(edge)];
+          const ExtractScratch::Block* ob = owner[h.nb];
+          if (ob == nullptr) return -1;
+          const auto entry = static_cast<std::uint32_t>(v * 3 + h.delta);
+          const std::uint32_t voxel = entry / 3;
+          if (((ob->edge_bits[voxel >> 3][h.axis] >> (voxel & 7u)) & 1u) == 0) return -1;
+          return static_cast<std::int64_t>(ob->offset) + ob->edge_vertex[entry];
+        };
         for (int t = 0; t + 2 < 37 && cs[static_cast<std::size_t>(t)] >= 0; t += 3) {
           std::int64_t ids[3];
           bool complete = true;
           for (int k = 0; k < 3; ++k) {
-            ids[k] = vertex_of(x, y, z, cs[static_cast<std::size_t>(t + k)]);
+            ids[k] = vertex_of(cs[static_cast<std::size_t>(t + k)]);
             complete = complete && ids[k] >= 0;
           }
           if (!complete || ids[0] == ids[1] || ids[1] == ids[2] || ids[0] == ids[2]) continue;
