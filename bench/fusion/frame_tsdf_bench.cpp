@@ -6,11 +6,14 @@
 
 #include <array>
 #include <cmath>
+#include <vector>
 
 #include "support/sphere_view.hpp"
 #include "telemesh/fusion/frame_tsdf.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 #include "telemesh/meshing/marching_cubes.hpp"
+#include "telemesh/preprocess/depth_filter.hpp"
+#include "telemesh/sim/studio.hpp"
 
 namespace telemesh {
 namespace {
@@ -108,11 +111,6 @@ void BM_FrameMesh(benchmark::State& state) {
 }
 BENCHMARK(BM_FrameMesh)->Args({10, 1})->Args({10, 2})->Args({5, 2})->Unit(benchmark::kMillisecond);
 
-}  // namespace
-}  // namespace telemesh
-
-namespace telemesh {
-namespace {
 // As CapturePipeline does: a fresh output mesh per frame set (the caller keeps the last one).
 void BM_FrameMeshFresh(benchmark::State& state) {
   fusion::FrameTsdf volume(Config(state.range(0)));
@@ -128,5 +126,74 @@ void BM_FrameMeshFresh(benchmark::State& state) {
   state.counters["triangles"] = static_cast<double>(triangles);
 }
 BENCHMARK(BM_FrameMeshFresh)->Args({10, 2})->Args({5, 2})->Unit(benchmark::kMillisecond);
+
+// Frame set 6 of the simulated studio of `bench telepresence` (kinect-v2, front-back, wave, noise),
+// without lens distortion so the rendered depth is already the ideal pinhole image the pipeline
+// fuses, flying pixels removed, and the body index as the mask (the pipeline's segmentation
+// differs at the edges).
+struct StudioSet {
+  FrameSet set;
+  Rig rig;
+};
+const StudioSet& Studio() {
+  static const StudioSet studio = [] {
+    StudioSet s;
+    sim::StudioConfig config;
+    config.color = sim::ColorMode::kNone;
+    config.distortion = false;
+    const Parallel pool(2);
+    auto created = sim::Studio::Create(config, pool);
+    if (created && (*created)->Render(6, pool, s.set)) s.rig = (*created)->rig();
+    // The pipeline's default clean-up: pixels at depth edges, which carry the background's depth
+    // into the silhouette, are dropped.
+    Image<std::uint16_t> scratch;
+    for (RGBDFrame& f : s.set.frames) {
+      (void)preprocess::RemoveFlyingPixels(f.depth, {}, scratch, pool);
+    }
+    return s;
+  }();
+  return studio;
+}
+
+std::vector<fusion::DepthFrameInput> StudioInputs() {
+  std::vector<fusion::DepthFrameInput> in;
+  for (const RGBDFrame& f : Studio().set.frames) {
+    const SensorCalibration& cal = Studio().rig.sensors[f.sensor_id];
+    in.push_back({.depth = &f.depth,
+                  .intrinsics = cal.depth_camera.intrinsics,
+                  .T_world_cam = cal.T_rig_depth,
+                  .mask = &f.mask,
+                  .carve_masked = true});
+  }
+  return in;
+}
+
+// Args: voxel mm, threads, kernel (as BM_FrameFuse).
+void BM_StudioFuse(benchmark::State& state) {
+  fusion::FrameTsdf volume(Config(state.range(0)));
+  volume.set_kernel(state.range(2) != 0 ? fusion::FrameTsdfKernel::kAvx2
+                                        : fusion::FrameTsdfKernel::kSse2);
+  const Parallel pool(static_cast<int>(state.range(1)));
+  const auto in = StudioInputs();
+  if (in.empty()) state.SkipWithError("the studio did not render");
+  for (auto _ : state) benchmark::DoNotOptimize(volume.Fuse(in, pool).has_value());
+  state.counters["blocks"] = static_cast<double>(volume.num_blocks());
+  state.counters["avx2"] = volume.kernel() == fusion::FrameTsdfKernel::kAvx2 ? 1 : 0;
+}
+BENCHMARK(BM_StudioFuse)->ArgsProduct({{10, 5}, {1, 2}, {0, 1}})->Unit(benchmark::kMillisecond);
+
+void BM_StudioMesh(benchmark::State& state) {
+  fusion::FrameTsdf volume(Config(state.range(0)));
+  const Parallel pool(static_cast<int>(state.range(1)));
+  const auto in = StudioInputs();
+  if (in.empty()) state.SkipWithError("the studio did not render");
+  (void)volume.Fuse(in, pool);
+  meshing::ExtractScratch scratch;
+  TriangleMesh mesh;
+  for (auto _ : state) meshing::ExtractMesh(volume, pool, NoExtras(), scratch, mesh);
+  state.counters["triangles"] = static_cast<double>(mesh.num_triangles());
+}
+BENCHMARK(BM_StudioMesh)->ArgsProduct({{10, 5}, {1, 2}})->Unit(benchmark::kMillisecond);
+
 }  // namespace
 }  // namespace telemesh

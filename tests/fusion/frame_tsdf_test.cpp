@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <map>
@@ -9,6 +10,7 @@
 
 #include "support/sphere_view.hpp"
 #include "telemesh/core/cpu_features.hpp"
+#include "telemesh/fusion/band_blocks.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 #include "telemesh/meshing/marching_cubes.hpp"
 
@@ -158,6 +160,47 @@ TEST(FrameTsdf, Avx2KernelMatchesSse2) {
       EXPECT_GT(observed, 50000u) << voxel;
       EXPECT_EQ(different, 0u) << voxel << " carve " << carve;
     }
+  }
+}
+
+// BandMarcher::March4 (four pixels in SSE2 lanes, as FrameTsdf marches) finds exactly the blocks
+// March finds pixel by pixel (as TsdfVolume marches), for groups of 1 to 4 pixels.
+TEST(FrameTsdf, FourPixelBandMarchMatchesPerPixel) {
+  for (float voxel : {0.01f, 0.005f}) {
+    const View& view = FrontBack()[0];
+    const DepthFrameInput in = Inputs(true)[0];
+    const internal::BandMarcher marcher(in, Config(voxel));
+    std::size_t group = 1, marched = 0;
+    std::vector<std::uint64_t> one, four;
+    internal::RecentKeys recent_one, recent_four;
+    for (int v = 0; v < view.depth.height(); ++v) {
+      const Eigen::Vector3f row_dir = marcher.RowDir(v);
+      std::array<int, 4> us{};
+      std::array<float, 4> zs{};
+      std::size_t n = 0;
+      for (int u = 0; u < view.depth.width(); ++u) {
+        const float z = static_cast<float>(view.depth.raw(u, v)) / view.depth.units_per_m;
+        if (z <= 0) continue;
+        ++marched;
+        marcher.March(u, row_dir, z, recent_one, one);
+        us[n] = u;
+        zs[n++] = z;
+        if (n == group) {
+          marcher.March4(us.data(), zs.data(), static_cast<int>(n), row_dir, recent_four, four);
+          n = 0;
+          group = group % 4 + 1;
+        }
+      }
+      if (n > 0)
+        marcher.March4(us.data(), zs.data(), static_cast<int>(n), row_dir, recent_four, four);
+    }
+    for (auto* keys : {&one, &four}) {
+      std::sort(keys->begin(), keys->end());
+      keys->erase(std::unique(keys->begin(), keys->end()), keys->end());
+    }
+    EXPECT_GT(marched, 10000u) << voxel;
+    EXPECT_GT(one.size(), 100u) << voxel;
+    EXPECT_EQ(four, one) << voxel;
   }
 }
 

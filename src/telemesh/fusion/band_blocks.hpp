@@ -4,10 +4,15 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cstdint>
 #include <vector>
 
 #include <Eigen/Core>
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "telemesh/core/parallel.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
@@ -77,6 +82,53 @@ class BandMarcher {
                  keys);
       if (si >= s_end) break;
     }
+  }
+  // March for pixels (u[i], depth z[i]), i < n <= 4, of one row: the same samples in the same
+  // float operations (so the same keys), four pixels in SSE2 lanes.
+  void March4(const int* u, const float* z, int n, const Eigen::Vector3f& row_dir,
+              RecentKeys& recent, std::vector<std::uint64_t>& keys) const {
+#if defined(__SSE2__)
+    alignas(16) float a[4], depth[4];
+    for (int i = 0; i < 4; ++i) {
+      const int k = i < n ? i : 0;  // idle lanes repeat pixel 0 and emit nothing
+      a[i] = (static_cast<float>(u[k]) - K_.cx) * inv_fx_;
+      depth[i] = z[k];
+    }
+    const __m128 av = _mm_load_ps(a), zv = _mm_load_ps(depth);
+    const __m128 dx = _mm_add_ps(_mm_mul_ps(_mm_set1_ps(col0_.x()), av), _mm_set1_ps(row_dir.x()));
+    const __m128 dy = _mm_add_ps(_mm_mul_ps(_mm_set1_ps(col0_.y()), av), _mm_set1_ps(row_dir.y()));
+    const __m128 dz = _mm_add_ps(_mm_mul_ps(_mm_set1_ps(col0_.z()), av), _mm_set1_ps(row_dir.z()));
+    const __m128 trunc = _mm_set1_ps(trunc_), s_end = _mm_add_ps(zv, trunc);
+    __m128 s = _mm_max_ps(_mm_sub_ps(zv, trunc), _mm_set1_ps(1e-3f));
+    const __m128 ox = _mm_set1_ps(origin_.x()), oy = _mm_set1_ps(origin_.y()),
+                 oz = _mm_set1_ps(origin_.z()), half = _mm_set1_ps(half_block_m_);
+    const __m128i offset = _mm_set1_epi32(static_cast<std::int32_t>(kKeyOffset)),
+                  bits = _mm_set1_epi32(0x1FFFFF);
+    // floor(f) as FloorInt: truncate, minus one where that rounded up; then PackKey's 21 bits.
+    const auto part = [&](__m128 f) {
+      const __m128i i = _mm_cvttps_epi32(f);
+      const __m128i fl = _mm_add_epi32(i, _mm_castps_si128(_mm_cmplt_ps(f, _mm_cvtepi32_ps(i))));
+      return _mm_and_si128(_mm_add_epi32(fl, offset), bits);
+    };
+    unsigned live = (1u << n) - 1;
+    while (live != 0) {
+      const __m128 si = _mm_min_ps(s, s_end);
+      alignas(16) std::uint32_t px[4], py[4], pz[4];
+      _mm_store_si128(reinterpret_cast<__m128i*>(px), part(_mm_add_ps(ox, _mm_mul_ps(si, dx))));
+      _mm_store_si128(reinterpret_cast<__m128i*>(py), part(_mm_add_ps(oy, _mm_mul_ps(si, dy))));
+      _mm_store_si128(reinterpret_cast<__m128i*>(pz), part(_mm_add_ps(oz, _mm_mul_ps(si, dz))));
+      for (unsigned l = live; l != 0; l &= l - 1) {
+        const int i = std::countr_zero(l);
+        recent.Add((std::uint64_t{px[i]} << 42) | (std::uint64_t{py[i]} << 21) | pz[i], keys);
+      }
+      live &= ~static_cast<unsigned>(_mm_movemask_ps(_mm_cmpge_ps(si, s_end)));
+      s = _mm_add_ps(s, half);
+    }
+#else
+    for (int i = 0; i < n; ++i) {
+      March(u[i], row_dir, z[i], recent, keys);
+    }
+#endif
   }
 
  private:

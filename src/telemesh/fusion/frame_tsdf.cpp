@@ -406,8 +406,17 @@ Status FrameTsdf::Fuse(std::span<const DepthFrameInput> frames, const Parallel& 
           float* o = out.data() + static_cast<std::size_t>(v) * static_cast<std::size_t>(width);
           const bool march_row = v % stride == 0;
           const Eigen::Vector3f row_dir = marcher.RowDir(v);
+          // Pixels to march, four at a time.
+          std::array<int, 4> pending_u;
+          std::array<float, 4> pending_z;
+          int pending = 0;
           const auto march = [&](int u) {
-            if (u % stride == 0) marcher.March(u, row_dir, o[u], recent, keys);
+            if (u % stride != 0) return;
+            pending_u[static_cast<std::size_t>(pending)] = u;
+            pending_z[static_cast<std::size_t>(pending)] = o[u];
+            if (++pending < 4) return;
+            marcher.March4(pending_u.data(), pending_z.data(), 4, row_dir, recent, keys);
+            pending = 0;
           };
           int u = 0;
 #if defined(__SSE2__)
@@ -446,6 +455,9 @@ Status FrameTsdf::Fuse(std::span<const DepthFrameInput> frames, const Parallel& 
             const float sign = m == nullptr || m[u] != 0 ? 1.0f : rejected;
             o[u] = d >= min_z && d <= max_z ? d * sign : 0.0f;
             if (march_row && o[u] > 0) march(u);
+          }
+          if (pending > 0) {
+            marcher.March4(pending_u.data(), pending_z.data(), pending, row_dir, recent, keys);
           }
         }
       }
