@@ -215,9 +215,9 @@ struct ExtractScratch::Block {
   std::array<std::uint8_t, 729> ok;  // TsdfVolume path only; BlockSurface reads the bit rows
   // Per cache row (y, z), row y + 9 z: bit x set when corner (x, y, z) is observed / inside.
   std::array<std::uint16_t, 81> observed_bits, inside_bits;
-  // Per own row (y, z), row y + 8 z, and axis: bit x set when edge_vertex of (x, y, z, axis) holds
+  // Per axis and own row (y, z), row y + 8 z: bit x set when edge_vertex of (x, y, z, axis) holds
   // a vertex (the rest of edge_vertex is stale, so it is never cleared).
-  std::array<std::array<std::uint8_t, 3>, fusion::kBlockSide * fusion::kBlockSide> edge_bits;
+  std::array<std::array<std::uint8_t, fusion::kBlockSide * fusion::kBlockSide>, 3> edge_bits;
   std::array<std::int32_t, fusion::kBlockVoxels * 3> edge_vertex;  // local vertex id (edge_bits)
   std::array<std::int32_t, 8> owner;  // slot in the list of the block at +(c & 1, c >> 1 & 1, ...)
   std::vector<std::uint16_t> active_cube;  // voxel index of the cubes with a surface
@@ -277,8 +277,8 @@ const std::array<std::int32_t, 12>& LocalEdgeSteps() {
 
 // Where cube edge e's vertex lives for a cube on the block's +x/+y/+z faces: class c has bit a
 // set when the cube's coordinate along axis a is kBlockSide - 1. The vertex is in the block at
-// neighbour `nb` (ExtractScratch::Block::owner), at edge_vertex entry 3 v + delta for the cube
-// at voxel v, on axis `axis`.
+// neighbour `nb` (ExtractScratch::Block::owner), on the edge along `axis` from voxel v + delta
+// there for the cube at voxel v.
 struct EdgeHome {
   std::int32_t delta;
   std::uint8_t nb, axis;
@@ -291,7 +291,7 @@ const std::array<std::array<EdgeHome, 12>, 8>& EdgeHomes() {
         const EdgeStep& st = EdgeSteps()[e];
         const int bx = st.dx & c & 1, by = st.dy & (c >> 1) & 1, bz = st.dz & (c >> 2) & 1;
         h[static_cast<std::size_t>(c)][e] = {
-            LocalEdgeSteps()[e] - 3 * S * (bx + S * by + S * S * bz),
+            (st.dz * S + st.dy) * S + st.dx - S * (bx + S * by + S * S * bz),
             static_cast<std::uint8_t>(bx | (by << 1) | (bz << 2)),
             static_cast<std::uint8_t>(st.axis)};
       }
@@ -400,11 +400,23 @@ void BlockSurface(ExtractScratch::Block& bv, BlockIndex bi, float voxel_m, bool 
   for (int z = 0; z < S; ++z) {
     RowMasks masks;
     const unsigned layer_rows = LayerMasks(ok.data(), in.data(), z, masks);
+    const auto layer = static_cast<std::size_t>(z * S);
+#if defined(__SSE2__)
+    const auto put = [&](std::size_t axis, const std::array<std::uint16_t, kBlockSide>& m) {
+      const __m128i bits = _mm_loadu_si128(reinterpret_cast<const __m128i*>(m.data()));
+      _mm_storel_epi64(reinterpret_cast<__m128i*>(bv.edge_bits[axis].data() + layer),
+                       _mm_packus_epi16(bits, _mm_setzero_si128()));
+    };
+    put(0, masks.ex);
+    put(1, masks.ey);
+    put(2, masks.ez);
+#else
     for (std::size_t y = 0; y < static_cast<std::size_t>(S); ++y) {
-      bv.edge_bits[static_cast<std::size_t>(z * S) + y] = {static_cast<std::uint8_t>(masks.ex[y]),
-                                                           static_cast<std::uint8_t>(masks.ey[y]),
-                                                           static_cast<std::uint8_t>(masks.ez[y])};
+      bv.edge_bits[0][layer + y] = static_cast<std::uint8_t>(masks.ex[y]);
+      bv.edge_bits[1][layer + y] = static_cast<std::uint8_t>(masks.ey[y]);
+      bv.edge_bits[2][layer + y] = static_cast<std::uint8_t>(masks.ez[y]);
     }
+#endif
     for (unsigned rows = layer_rows; rows != 0; rows &= rows - 1) {
       const int y = std::countr_zero(rows);
       const auto ys = static_cast<std::size_t>(y);
@@ -539,10 +551,9 @@ void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, 
           const EdgeHome& h = home[static_cast<std::size_t>(edge)];
           const ExtractScratch::Block* ob = owner[h.nb];
           if (ob == nullptr) return -1;
-          const auto entry = static_cast<std::uint32_t>(v * 3 + h.delta);
-          const std::uint32_t voxel = entry / 3;
-          if (((ob->edge_bits[voxel >> 3][h.axis] >> (voxel & 7u)) & 1u) == 0) return -1;
-          return static_cast<std::int64_t>(ob->offset) + ob->edge_vertex[entry];
+          const auto voxel = static_cast<std::uint32_t>(v + h.delta);
+          if (((ob->edge_bits[h.axis][voxel >> 3] >> (voxel & 7u)) & 1u) == 0) return -1;
+          return static_cast<std::int64_t>(ob->offset) + ob->edge_vertex[voxel * 3 + h.axis];
         };
         for (int t = 0; t + 2 < 37 && cs[static_cast<std::size_t>(t)] >= 0; t += 3) {
           std::int64_t ids[3];
