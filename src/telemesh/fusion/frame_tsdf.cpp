@@ -221,6 +221,42 @@ __attribute__((target("avx2"))) inline void ProjectRowAvx2(const Avx2Camera& cam
   out.d = ad;
 }
 
+// Step 1's conversion of depth to metres with the mask's sign and the depth range (the SSE2 loop in
+// Fuse, the same operations) for pixels [0, 16 groups) of a row, sixteen at a time; bit i of
+// kept[g] set when pixel 16 g + i keeps a positive depth.
+__attribute__((target("avx2"))) void ConvertRowAvx2(const std::uint16_t* row, const std::uint8_t* m,
+                                                    float* o, int groups, float to_m, float min_z,
+                                                    float max_z, float rejected,
+                                                    std::uint16_t* kept) {
+  const __m256 scale = _mm256_set1_ps(to_m), lo_z = _mm256_set1_ps(min_z),
+               hi_z = _mm256_set1_ps(max_z), reject = _mm256_set1_ps(rejected),
+               zero = _mm256_setzero_ps();
+  for (int g = 0; g < groups; ++g) {
+    unsigned bits = 0;
+    for (int h = 0; h < 2; ++h) {
+      const int u = 16 * g + 8 * h;
+      const __m256 d = _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_cvtepu16_epi32(_mm_loadu_si128(
+                                         reinterpret_cast<const __m128i*>(row + u)))),
+                                     scale);
+      __m256 drop = zero;  // all ones where the mask rejects
+      if (m != nullptr) {
+        drop = _mm256_castsi256_ps(_mm256_cmpeq_epi32(
+            _mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(m + u))),
+            _mm256_setzero_si256()));
+      }
+      const __m256 valid =
+          _mm256_and_ps(_mm256_cmp_ps(d, lo_z, _CMP_GE_OQ), _mm256_cmp_ps(d, hi_z, _CMP_LE_OQ));
+      const __m256 signed_d =
+          _mm256_or_ps(_mm256_andnot_ps(drop, d), _mm256_and_ps(drop, _mm256_mul_ps(d, reject)));
+      const __m256 value = _mm256_and_ps(valid, signed_d);
+      _mm256_storeu_ps(o + u, value);
+      bits |= static_cast<unsigned>(_mm256_movemask_ps(_mm256_cmp_ps(value, zero, _CMP_GT_OQ)))
+              << (8 * h);
+    }
+    kept[g] = static_cast<std::uint16_t>(bits);
+  }
+}
+
 __attribute__((target("avx2"))) void FuseBlocksAvx2(const FuseJob& job, std::size_t num_views,
                                                     std::size_t b, std::size_t e) {
   const TsdfConfig& config = *job.config;
@@ -374,6 +410,8 @@ Status FrameTsdf::Fuse(std::span<const DepthFrameInput> frames, const Parallel& 
   }
   const float min_z = config_.min_depth_m, max_z = config_.max_depth_m;
 
+  const bool avx2 = kernel() == FrameTsdfKernel::kAvx2;
+
   // 1. Per camera, one pass over its rows: the depth in metres with the mask folded in (so the
   // voxel loop reads one value per pixel), and the blocks along the band of every pixel it keeps,
   // marched as TsdfVolume::Integrate allocates them.
@@ -419,6 +457,21 @@ Status FrameTsdf::Fuse(std::span<const DepthFrameInput> frames, const Parallel& 
             pending = 0;
           };
           int u = 0;
+#if TELEMESH_FRAME_TSDF_AVX2
+          if (avx2) {
+            std::array<std::uint16_t, 64> kept;
+            while (u + 16 <= width) {
+              const int groups = std::min(64, (width - u) / 16);
+              ConvertRowAvx2(row + u, m != nullptr ? m + u : nullptr, o + u, groups, to_m, min_z,
+                             max_z, rejected, kept.data());
+              for (int g = 0; march_row && g < groups; ++g) {
+                for (unsigned k = kept[static_cast<std::size_t>(g)]; k != 0; k &= k - 1)
+                  march(u + 16 * g + std::countr_zero(k));
+              }
+              u += 16 * groups;
+            }
+          }
+#endif
 #if defined(__SSE2__)
           // Eight pixels at a time: depth to metres, the mask's sign, the depth range.
           const __m128 scale = _mm_set1_ps(to_m), lo_z = _mm_set1_ps(min_z),
@@ -491,7 +544,6 @@ Status FrameTsdf::Fuse(std::span<const DepthFrameInput> frames, const Parallel& 
   }
   const FuseJob job{views.data(), &config_, blocks_.data(), cameras_.data(),
                     config_.weighting == TsdfWeighting::kDepthNoise};
-  const bool avx2 = kernel() == FrameTsdfKernel::kAvx2;
   pool.For(0, static_cast<std::int64_t>(num_blocks_), 4, [&](std::int64_t b, std::int64_t e) {
 #if TELEMESH_FRAME_TSDF_AVX2
     if (avx2) {
