@@ -76,9 +76,15 @@ void ProjectBlock(const View& view, const Eigen::Vector3f& corner, float voxel_m
   const float cx = view.K.cx + 0.5f, cy = view.K.cy + 0.5f;
   const auto w = static_cast<float>(view.width), h = static_cast<float>(view.height);
   const float* depth = view.depth_m;
+  // Row (y, z) starts at (origin + y sy) + z sz, the sums formed once per y and z.
+  std::array<Eigen::Vector3f, kBlockSide> at_y;
+  for (int y = 0; y < kBlockSide; ++y) {
+    at_y[static_cast<std::size_t>(y)] = origin + static_cast<float>(y) * sy;
+  }
   for (int z = 0; z < kBlockSide; ++z) {
+    const Eigen::Vector3f at_z = static_cast<float>(z) * sz;
     for (int y = 0; y < kBlockSide; ++y) {
-      const Eigen::Vector3f r = origin + static_cast<float>(y) * sy + static_cast<float>(z) * sz;
+      const Eigen::Vector3f r = at_y[static_cast<std::size_t>(y)] + at_z;
       for (int half = 0; half < kHalves; ++half) {
         const auto hs = static_cast<std::size_t>(half);
         const F4 pz = r.z() + lane_z[hs];
@@ -284,7 +290,9 @@ __attribute__((target("avx2"))) void FuseBlocksAvx2(const FuseJob& job, std::siz
   const __m256 unobserved = _mm256_set1_ps(FrameTsdfBlock::kUnobserved);
   const __m256 zero = _mm256_setzero_ps();
   std::array<std::uint8_t, FrameTsdf::kMaxCameras> block_cams;
-  std::array<Eigen::Vector3f, FrameTsdf::kMaxCameras> origin;
+  // Per camera of the block: row (y, z) starts at at_y[y] + z step_z, as in ProjectBlock.
+  std::array<std::array<Eigen::Vector3f, kBlockSide>, FrameTsdf::kMaxCameras> at_y;
+  std::array<Eigen::Vector3f, FrameTsdf::kMaxCameras> at_z;
   for (std::size_t i = b; i < e; ++i) {
     FrameTsdfBlock& block = job.blocks[i];
     const Eigen::Vector3f corner = BlockCorner(block.index, voxel_m);
@@ -292,27 +300,28 @@ __attribute__((target("avx2"))) void FuseBlocksAvx2(const FuseJob& job, std::siz
     for (std::uint64_t m = job.cameras[i]; m != 0; m &= m - 1) {
       const auto c = static_cast<std::uint8_t>(std::countr_zero(m));
       block_cams[n] = c;
-      origin[n++] = job.views[c].T_cam_world * corner;
+      const Eigen::Vector3f origin = job.views[c].T_cam_world * corner;
+      for (int y = 0; y < kBlockSide; ++y) {
+        at_y[n][static_cast<std::size_t>(y)] = origin + static_cast<float>(y) * step_y[c];
+      }
+      ++n;
     }
     float* out = block.tsdf.data();
     for (int z = 0; z < kBlockSide; ++z) {
+      for (std::size_t k = 0; k < n; ++k) at_z[k] = static_cast<float>(z) * step_z[block_cams[k]];
       for (int y = 0; y < kBlockSide; ++y) {
         float* row = out + (z * kBlockSide + y) * kBlockSide;
         Avx2Row p;
         if (n == 1) {
-          const std::size_t c = block_cams[0];
-          const Eigen::Vector3f r =
-              origin[0] + static_cast<float>(y) * step_y[c] + static_cast<float>(z) * step_z[c];
-          ProjectRowAvx2(cams[c], r, config, p);
+          const Eigen::Vector3f r = at_y[0][static_cast<std::size_t>(y)] + at_z[0];
+          ProjectRowAvx2(cams[block_cams[0]], r, config, p);
           _mm256_storeu_ps(row, _mm256_blendv_ps(unobserved, p.t, p.seen));
           continue;
         }
         __m256 swt = zero, sw = zero;
         for (std::size_t k = 0; k < n; ++k) {
-          const std::size_t c = block_cams[k];
-          const Eigen::Vector3f r =
-              origin[k] + static_cast<float>(y) * step_y[c] + static_cast<float>(z) * step_z[c];
-          ProjectRowAvx2(cams[c], r, config, p);
+          const Eigen::Vector3f r = at_y[k][static_cast<std::size_t>(y)] + at_z[k];
+          ProjectRowAvx2(cams[block_cams[k]], r, config, p);
           __m256 w = _mm256_set1_ps(1.0f);
           if (job.noise_weight) {
             // internal::DepthNoiseWeight, per lane.
