@@ -113,11 +113,21 @@ class BandMarcher {
     unsigned live = (1u << n) - 1;
     while (live != 0) {
       const __m128 si = _mm_min_ps(s, s_end);
+      const __m128i bx = part(_mm_add_ps(ox, _mm_mul_ps(si, dx)));
+      const __m128i by = part(_mm_add_ps(oy, _mm_mul_ps(si, dy)));
+      const __m128i bz = part(_mm_add_ps(oz, _mm_mul_ps(si, dz)));
+      // Neighbouring pixels mostly meet the same block at the same step: a lane whose block is
+      // the one its left neighbour emits in this step adds nothing.
+      const __m128i same = _mm_and_si128(_mm_and_si128(_mm_cmpeq_epi32(bx, _mm_slli_si128(bx, 4)),
+                                                       _mm_cmpeq_epi32(by, _mm_slli_si128(by, 4))),
+                                         _mm_cmpeq_epi32(bz, _mm_slli_si128(bz, 4)));
+      const unsigned repeat =
+          static_cast<unsigned>(_mm_movemask_ps(_mm_castsi128_ps(same))) & (live << 1) & 0xEu;
       alignas(16) std::uint32_t px[4], py[4], pz[4];
-      _mm_store_si128(reinterpret_cast<__m128i*>(px), part(_mm_add_ps(ox, _mm_mul_ps(si, dx))));
-      _mm_store_si128(reinterpret_cast<__m128i*>(py), part(_mm_add_ps(oy, _mm_mul_ps(si, dy))));
-      _mm_store_si128(reinterpret_cast<__m128i*>(pz), part(_mm_add_ps(oz, _mm_mul_ps(si, dz))));
-      for (unsigned l = live; l != 0; l &= l - 1) {
+      _mm_store_si128(reinterpret_cast<__m128i*>(px), bx);
+      _mm_store_si128(reinterpret_cast<__m128i*>(py), by);
+      _mm_store_si128(reinterpret_cast<__m128i*>(pz), bz);
+      for (unsigned l = live & ~repeat; l != 0; l &= l - 1) {
         const int i = std::countr_zero(l);
         recent.Add((std::uint64_t{px[i]} << 42) | (std::uint64_t{py[i]} << 21) | pz[i], keys);
       }
