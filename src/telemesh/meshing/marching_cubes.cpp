@@ -220,9 +220,8 @@ struct ExtractScratch::Block {
   std::array<std::array<std::uint8_t, fusion::kBlockSide * fusion::kBlockSide>, 3> edge_bits;
   std::array<std::int32_t, fusion::kBlockVoxels * 3> edge_vertex;  // local vertex id (edge_bits)
   std::array<std::int32_t, 8> owner;  // slot in the list of the block at +(c & 1, c >> 1 & 1, ...)
-  std::vector<std::uint16_t> active_cube;  // voxel index of the cubes with a surface
-  std::vector<std::uint8_t> active_case;   // their corner mask
-  std::vector<std::uint8_t> active_joined;
+  // The cubes with a surface: voxel index (bits 0-15), corner mask (16-23), joined faces (24-29).
+  std::vector<std::uint32_t> active;
   std::vector<Eigen::Vector3f> positions;
   std::vector<Rgb8> colors;
   std::vector<Triangle> triangles;
@@ -459,9 +458,9 @@ void BlockSurface(ExtractScratch::Block& bv, BlockIndex bi, float voxel_m, bool 
             value[c] = bv.value[k0 + kCornerOffset[static_cast<std::size_t>(c)]];
           joined = JoinedFaces(amb, value);
         }
-        bv.active_cube.push_back(static_cast<std::uint16_t>((z * S + y) * S + x));
-        bv.active_case.push_back(static_cast<std::uint8_t>(mask));
-        bv.active_joined.push_back(joined);
+        bv.active.push_back(static_cast<std::uint32_t>((z * S + y) * S + x) |
+                            (static_cast<std::uint32_t>(mask) << 16) |
+                            (static_cast<std::uint32_t>(joined) << 24));
       }
     }
   }
@@ -492,9 +491,7 @@ void ResetBlock(ExtractScratch::Block& bv) {
   bv.positions.clear();
   bv.colors.clear();
   bv.triangles.clear();
-  bv.active_cube.clear();
-  bv.active_case.clear();
-  bv.active_joined.clear();
+  bv.active.clear();
 }
 
 // Pass 2 and the gather: triangles of each block's active cubes with global vertex ids, then the
@@ -525,11 +522,11 @@ void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, 
       // corners are all observed), so no lookup is checked.
       const std::array<std::int32_t, 12>& local_step = LocalEdgeSteps();
       const auto offset = static_cast<std::int64_t>(bv.offset);
-      for (std::size_t a = 0; a < bv.active_cube.size(); ++a) {
-        const int v = bv.active_cube[a];
+      for (const std::uint32_t cube : bv.active) {
+        const auto v = static_cast<int>(cube & 0xFFFFu);
         const int x = v % S, y = (v / S) % S, z = v / (S * S);
         const McCase& cs =
-            table[static_cast<std::size_t>(bv.active_case[a]) * 64 + bv.active_joined[a]];
+            table[static_cast<std::size_t>((cube >> 16 & 0xFFu) * 64 + (cube >> 24))];
         if (x < S - 1 && y < S - 1 && z < S - 1) {
           const std::int32_t* base = bv.edge_vertex.data() + v * 3;
           for (std::size_t t = 0; t + 2 < 37 && cs[t] >= 0; t += 3) {
