@@ -2,12 +2,15 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <map>
 #include <utility>
 
 #include "support/sphere_view.hpp"
+#include "telemesh/core/cpu_features.hpp"
+#include "telemesh/fusion/band_blocks.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 #include "telemesh/meshing/marching_cubes.hpp"
 
@@ -126,6 +129,78 @@ TEST(FrameTsdf, MeshIsManifoldOrientedAndOnTheSphere) {
                 static_cast<double>(expected.num_triangles()),
                 0.002 * static_cast<double>(expected.num_triangles()))
         << voxel;
+  }
+}
+
+// The AVX2 kernel runs the SSE2 kernel's float operations in the same order (no FMA): the same
+// blocks and bit-identical voxels.
+TEST(FrameTsdf, Avx2KernelMatchesSse2) {
+  if (!CpuHasAvx2()) GTEST_SKIP() << "this CPU has no AVX2: only the SSE2 kernel runs";
+  const Parallel pool(2);
+  for (float voxel : {0.01f, 0.005f}) {
+    for (bool carve : {false, true}) {
+      FrameTsdf sse2(Config(voxel)), avx2(Config(voxel));
+      sse2.set_kernel(FrameTsdfKernel::kSse2);
+      avx2.set_kernel(FrameTsdfKernel::kAvx2);
+      ASSERT_EQ(sse2.kernel(), FrameTsdfKernel::kSse2);
+      ASSERT_EQ(avx2.kernel(), FrameTsdfKernel::kAvx2);
+      ASSERT_TRUE(sse2.Fuse(Inputs(carve), pool).has_value());
+      ASSERT_TRUE(avx2.Fuse(Inputs(carve), pool).has_value());
+      ASSERT_EQ(avx2.num_blocks(), sse2.num_blocks());
+      std::size_t observed = 0, different = 0;
+      for (std::size_t i = 0; i < sse2.num_blocks(); ++i) {
+        const FrameTsdfBlock& a = sse2.block(i);
+        const FrameTsdfBlock& b = avx2.block(i);
+        ASSERT_EQ(a.index, b.index);
+        for (std::size_t v = 0; v < kBlockVoxels; ++v) {
+          observed += a.tsdf[v] <= 1.0f ? 1 : 0;
+          different += a.tsdf[v] != b.tsdf[v] ? 1 : 0;
+        }
+      }
+      EXPECT_GT(observed, 50000u) << voxel;
+      EXPECT_EQ(different, 0u) << voxel << " carve " << carve;
+    }
+  }
+}
+
+// BandMarcher::March4 (four pixels in SSE2 lanes, as FrameTsdf marches) finds exactly the blocks
+// March finds pixel by pixel (as TsdfVolume marches), for groups of 1 to 4 pixels.
+TEST(FrameTsdf, FourPixelBandMarchMatchesPerPixel) {
+  for (float voxel : {0.01f, 0.005f}) {
+    const View& view = FrontBack()[0];
+    const DepthFrameInput in = Inputs(true)[0];
+    const internal::BandMarcher marcher(in, Config(voxel));
+    std::size_t group = 1, marched = 0;
+    std::vector<std::uint64_t> one, four;
+    internal::RecentKeys recent_one, recent_four;
+    for (int v = 0; v < view.depth.height(); ++v) {
+      const Eigen::Vector3f row_dir = marcher.RowDir(v);
+      std::array<int, 4> us{};
+      std::array<float, 4> zs{};
+      std::size_t n = 0;
+      for (int u = 0; u < view.depth.width(); ++u) {
+        const float z = static_cast<float>(view.depth.raw(u, v)) / view.depth.units_per_m;
+        if (z <= 0) continue;
+        ++marched;
+        marcher.March(u, row_dir, z, recent_one, one);
+        us[n] = u;
+        zs[n++] = z;
+        if (n == group) {
+          marcher.March4(us.data(), zs.data(), static_cast<int>(n), row_dir, recent_four, four);
+          n = 0;
+          group = group % 4 + 1;
+        }
+      }
+      if (n > 0)
+        marcher.March4(us.data(), zs.data(), static_cast<int>(n), row_dir, recent_four, four);
+    }
+    for (auto* keys : {&one, &four}) {
+      std::sort(keys->begin(), keys->end());
+      keys->erase(std::unique(keys->begin(), keys->end()), keys->end());
+    }
+    EXPECT_GT(marched, 10000u) << voxel;
+    EXPECT_GT(one.size(), 100u) << voxel;
+    EXPECT_EQ(four, one) << voxel;
   }
 }
 

@@ -215,14 +215,13 @@ struct ExtractScratch::Block {
   std::array<std::uint8_t, 729> ok;  // TsdfVolume path only; BlockSurface reads the bit rows
   // Per cache row (y, z), row y + 9 z: bit x set when corner (x, y, z) is observed / inside.
   std::array<std::uint16_t, 81> observed_bits, inside_bits;
-  // Per own row (y, z), row y + 8 z, and axis: bit x set when edge_vertex of (x, y, z, axis) holds
+  // Per axis and own row (y, z), row y + 8 z: bit x set when edge_vertex of (x, y, z, axis) holds
   // a vertex (the rest of edge_vertex is stale, so it is never cleared).
-  std::array<std::array<std::uint8_t, 3>, fusion::kBlockSide * fusion::kBlockSide> edge_bits;
+  std::array<std::array<std::uint8_t, fusion::kBlockSide * fusion::kBlockSide>, 3> edge_bits;
   std::array<std::int32_t, fusion::kBlockVoxels * 3> edge_vertex;  // local vertex id (edge_bits)
   std::array<std::int32_t, 8> owner;  // slot in the list of the block at +(c & 1, c >> 1 & 1, ...)
-  std::vector<std::uint16_t> active_cube;  // voxel index of the cubes with a surface
-  std::vector<std::uint8_t> active_case;   // their corner mask
-  std::vector<std::uint8_t> active_joined;
+  // The cubes with a surface: voxel index (bits 0-15), corner mask (16-23), joined faces (24-29).
+  std::vector<std::uint32_t> active;
   std::vector<Eigen::Vector3f> positions;
   std::vector<Rgb8> colors;
   std::vector<Triangle> triangles;
@@ -275,6 +274,32 @@ const std::array<std::int32_t, 12>& LocalEdgeSteps() {
   return steps;
 }
 
+// Where cube edge e's vertex lives for a cube on the block's +x/+y/+z faces: class c has bit a
+// set when the cube's coordinate along axis a is kBlockSide - 1. The vertex is in the block at
+// neighbour `nb` (ExtractScratch::Block::owner), on the edge along `axis` from voxel v + delta
+// there for the cube at voxel v.
+struct EdgeHome {
+  std::int32_t delta;
+  std::uint8_t nb, axis;
+};
+const std::array<std::array<EdgeHome, 12>, 8>& EdgeHomes() {
+  static const std::array<std::array<EdgeHome, 12>, 8> homes = [] {
+    std::array<std::array<EdgeHome, 12>, 8> h{};
+    for (int c = 0; c < 8; ++c) {
+      for (std::size_t e = 0; e < 12; ++e) {
+        const EdgeStep& st = EdgeSteps()[e];
+        const int bx = st.dx & c & 1, by = st.dy & (c >> 1) & 1, bz = st.dz & (c >> 2) & 1;
+        h[static_cast<std::size_t>(c)][e] = {
+            (st.dz * S + st.dy) * S + st.dx - S * (bx + S * by + S * S * bz),
+            static_cast<std::uint8_t>(bx | (by << 1) | (bz << 2)),
+            static_cast<std::uint8_t>(st.axis)};
+      }
+    }
+    return h;
+  }();
+  return homes;
+}
+
 // Offsets in the corner cache of the 8 corners of the cube at the cache origin.
 constexpr std::array<std::size_t, 8> kCornerOffset = {Ci(0, 0, 0), Ci(1, 0, 0), Ci(0, 1, 0),
                                                       Ci(1, 1, 0), Ci(0, 0, 1), Ci(1, 0, 1),
@@ -295,6 +320,67 @@ void BitsFromOk(ExtractScratch::Block& bv) {
   }
 }
 
+// Per row y of layer z of a block, bit x set: the edges from voxel (x, y, z) along +x, +y, +z with
+// both ends observed and a sign change, and the cubes with all 8 corners observed, some inside
+// and some not.
+struct RowMasks {
+  std::array<std::uint16_t, kBlockSide> ex, ey, ez, active;
+};
+
+// The masks of layer z from the bit rows (row y + 9 z), all eight rows at once; bit y of the
+// result set when row y has any.
+unsigned LayerMasks(const std::uint16_t* ok, const std::uint16_t* in, int z, RowMasks& m) {
+  const auto r0 = static_cast<std::size_t>(z * C), r1 = static_cast<std::size_t>((z + 1) * C);
+#if defined(__SSE2__)
+  const auto load = [](const std::uint16_t* p) {
+    return _mm_loadu_si128(reinterpret_cast<const __m128i*>(p));
+  };
+  const __m128i ok00 = load(ok + r0), ok10 = load(ok + r0 + 1), ok01 = load(ok + r1),
+                ok11 = load(ok + r1 + 1);
+  const __m128i in00 = load(in + r0), in10 = load(in + r0 + 1), in01 = load(in + r1),
+                in11 = load(in + r1 + 1);
+  const __m128i low = _mm_set1_epi16(0xFF);
+  const __m128i ok_lo = _mm_and_si128(ok00, low);
+  const __m128i ex = _mm_and_si128(_mm_and_si128(ok_lo, _mm_srli_epi16(ok00, 1)),
+                                   _mm_xor_si128(in00, _mm_srli_epi16(in00, 1)));
+  const __m128i ey = _mm_and_si128(_mm_and_si128(ok_lo, ok10), _mm_xor_si128(in00, in10));
+  const __m128i ez = _mm_and_si128(_mm_and_si128(ok_lo, ok01), _mm_xor_si128(in00, in01));
+  const __m128i all_ok = _mm_and_si128(_mm_and_si128(ok00, ok10), _mm_and_si128(ok01, ok11));
+  const __m128i any_in = _mm_or_si128(_mm_or_si128(in00, in10), _mm_or_si128(in01, in11));
+  const __m128i all_in = _mm_and_si128(_mm_and_si128(in00, in10), _mm_and_si128(in01, in11));
+  const __m128i active = _mm_andnot_si128(
+      _mm_and_si128(all_in, _mm_srli_epi16(all_in, 1)),
+      _mm_and_si128(_mm_and_si128(_mm_and_si128(all_ok, low), _mm_srli_epi16(all_ok, 1)),
+                    _mm_or_si128(any_in, _mm_srli_epi16(any_in, 1))));
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(m.ex.data()), ex);
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(m.ey.data()), ey);
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(m.ez.data()), ez);
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(m.active.data()), active);
+  const __m128i any = _mm_or_si128(_mm_or_si128(ex, ey), _mm_or_si128(ez, active));
+  // One bit per row: pack the 16-bit lanes' "non-empty" flags to bytes, then take their signs.
+  const __m128i full =
+      _mm_andnot_si128(_mm_cmpeq_epi16(any, _mm_setzero_si128()), _mm_set1_epi16(-1));
+  return static_cast<unsigned>(_mm_movemask_epi8(_mm_packs_epi16(full, _mm_setzero_si128())));
+#else
+  unsigned rows = 0;
+  for (std::size_t y = 0; y < static_cast<std::size_t>(kBlockSide); ++y) {
+    const unsigned ok00 = ok[r0 + y], ok10 = ok[r0 + y + 1], ok01 = ok[r1 + y],
+                   ok11 = ok[r1 + y + 1];
+    const unsigned in00 = in[r0 + y], in10 = in[r0 + y + 1], in01 = in[r1 + y],
+                   in11 = in[r1 + y + 1];
+    const unsigned all_ok = ok00 & ok10 & ok01 & ok11, any_in = in00 | in10 | in01 | in11,
+                   all_in = in00 & in10 & in01 & in11;
+    m.ex[y] = static_cast<std::uint16_t>(ok00 & (ok00 >> 1) & (in00 ^ (in00 >> 1)) & 0xFFu);
+    m.ey[y] = static_cast<std::uint16_t>(ok00 & ok10 & (in00 ^ in10) & 0xFFu);
+    m.ez[y] = static_cast<std::uint16_t>(ok00 & ok01 & (in00 ^ in01) & 0xFFu);
+    m.active[y] = static_cast<std::uint16_t>(all_ok & (all_ok >> 1) & (any_in | (any_in >> 1)) &
+                                             ~(all_in & (all_in >> 1)) & 0xFFu);
+    if ((m.ex[y] | m.ey[y] | m.ez[y] | m.active[y]) != 0) rows |= 1u << y;
+  }
+  return rows;
+#endif
+}
+
 // Pass 1 for one block whose corner cache (value and the bit rows) is filled and has both signs:
 // the vertices on the edges the block owns, and the cubes that make triangles. Crossed edges and
 // active cubes come eight at a time from the bit rows, so the cost follows the surface, not the
@@ -311,24 +397,33 @@ void BlockSurface(ExtractScratch::Block& bv, BlockIndex bi, float voxel_m, bool 
   const auto& in = bv.inside_bits;
   const auto row = [](int y, int z) { return static_cast<std::size_t>(z * C + y); };
   for (int z = 0; z < S; ++z) {
-    for (int y = 0; y < S; ++y) {
-      const unsigned ok00 = ok[row(y, z)], ok10 = ok[row(y + 1, z)], ok01 = ok[row(y, z + 1)],
-                     ok11 = ok[row(y + 1, z + 1)];
+    RowMasks masks;
+    const unsigned layer_rows = LayerMasks(ok.data(), in.data(), z, masks);
+    const auto layer = static_cast<std::size_t>(z * S);
+#if defined(__SSE2__)
+    const auto put = [&](std::size_t axis, const std::array<std::uint16_t, kBlockSide>& m) {
+      const __m128i bits = _mm_loadu_si128(reinterpret_cast<const __m128i*>(m.data()));
+      _mm_storel_epi64(reinterpret_cast<__m128i*>(bv.edge_bits[axis].data() + layer),
+                       _mm_packus_epi16(bits, _mm_setzero_si128()));
+    };
+    put(0, masks.ex);
+    put(1, masks.ey);
+    put(2, masks.ez);
+#else
+    for (std::size_t y = 0; y < static_cast<std::size_t>(S); ++y) {
+      bv.edge_bits[0][layer + y] = static_cast<std::uint8_t>(masks.ex[y]);
+      bv.edge_bits[1][layer + y] = static_cast<std::uint8_t>(masks.ey[y]);
+      bv.edge_bits[2][layer + y] = static_cast<std::uint8_t>(masks.ez[y]);
+    }
+#endif
+    for (unsigned rows = layer_rows; rows != 0; rows &= rows - 1) {
+      const int y = std::countr_zero(rows);
+      const auto ys = static_cast<std::size_t>(y);
       const unsigned in00 = in[row(y, z)], in10 = in[row(y + 1, z)], in01 = in[row(y, z + 1)],
                      in11 = in[row(y + 1, z + 1)];
-      // Edges from voxel x along +x, +y, +z with both ends observed and a sign change.
-      const unsigned ex = ok00 & (ok00 >> 1) & (in00 ^ (in00 >> 1)) & 0xFFu;
-      const unsigned ey = ok00 & ok10 & (in00 ^ in10) & 0xFFu;
-      const unsigned ez = ok00 & ok01 & (in00 ^ in01) & 0xFFu;
-      // Cubes with all 8 corners observed, some inside and some not.
-      const unsigned all_ok = ok00 & ok10 & ok01 & ok11, any_in = in00 | in10 | in01 | in11,
-                     all_in = in00 & in10 & in01 & in11;
-      const unsigned active =
-          all_ok & (all_ok >> 1) & (any_in | (any_in >> 1)) & ~(all_in & (all_in >> 1)) & 0xFFu;
+      const unsigned ex = masks.ex[ys], ey = masks.ey[ys], ez = masks.ez[ys];
+      const unsigned active = masks.active[ys];
       const std::array<unsigned, 3> crossed = {ex, ey, ez};
-      bv.edge_bits[static_cast<std::size_t>(z * S + y)] = {static_cast<std::uint8_t>(ex),
-                                                           static_cast<std::uint8_t>(ey),
-                                                           static_cast<std::uint8_t>(ez)};
       for (unsigned bits = ex | ey | ez; bits != 0; bits &= bits - 1) {
         const int x = std::countr_zero(bits);
         const std::size_t k0 = Ci(x, y, z);
@@ -363,9 +458,9 @@ void BlockSurface(ExtractScratch::Block& bv, BlockIndex bi, float voxel_m, bool 
             value[c] = bv.value[k0 + kCornerOffset[static_cast<std::size_t>(c)]];
           joined = JoinedFaces(amb, value);
         }
-        bv.active_cube.push_back(static_cast<std::uint16_t>((z * S + y) * S + x));
-        bv.active_case.push_back(static_cast<std::uint8_t>(mask));
-        bv.active_joined.push_back(joined);
+        bv.active.push_back(static_cast<std::uint32_t>((z * S + y) * S + x) |
+                            (static_cast<std::uint32_t>(mask) << 16) |
+                            (static_cast<std::uint32_t>(joined) << 24));
       }
     }
   }
@@ -396,9 +491,7 @@ void ResetBlock(ExtractScratch::Block& bv) {
   bv.positions.clear();
   bv.colors.clear();
   bv.triangles.clear();
-  bv.active_cube.clear();
-  bv.active_case.clear();
-  bv.active_joined.clear();
+  bv.active.clear();
 }
 
 // Pass 2 and the gather: triangles of each block's active cubes with global vertex ids, then the
@@ -406,7 +499,6 @@ void ResetBlock(ExtractScratch::Block& bv) {
 void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, bool colors,
                   bool normals, TriangleMesh& mesh) {
   const std::vector<McCase>& table = FullTable();
-  const std::array<EdgeStep, 12>& steps = EdgeSteps();
   std::uint32_t total = 0;
   for (std::size_t i = 0; i < n; ++i) {
     ExtractScratch::Block& bv = *scratch.blocks[i];
@@ -424,31 +516,17 @@ void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, 
             o < 0 ? nullptr : scratch.blocks[static_cast<std::size_t>(o)].get();
         owner[c] = ob != nullptr && ob->has_vertices ? ob : nullptr;
       }
-      // The vertex of cube edge `edge` of the cube at local (x, y, z), looked up in the block
-      // that owns it.
-      auto vertex_of = [&](int x, int y, int z, int edge) -> std::int64_t {
-        const EdgeStep& st = steps[static_cast<std::size_t>(edge)];
-        const int gx = x + st.dx, gy = y + st.dy, gz = z + st.dz;
-        const int nb = (gx >> 3) | ((gy >> 3) << 1) | ((gz >> 3) << 2);
-        const ExtractScratch::Block* ob = owner[static_cast<std::size_t>(nb)];
-        if (ob == nullptr) return -1;
-        const int lx = gx & (S - 1), ly = gy & (S - 1), lz = gz & (S - 1);
-        const std::size_t r = static_cast<std::size_t>(lz * S + ly);
-        if (((ob->edge_bits[r][static_cast<std::size_t>(st.axis)] >> lx) & 1) == 0) return -1;
-        return static_cast<std::int64_t>(ob->offset) +
-               ob->edge_vertex[(r * S + static_cast<std::size_t>(lx)) * 3 +
-                               static_cast<std::size_t>(st.axis)];
-      };
+      const std::array<std::array<EdgeHome, 12>, 8>& homes = EdgeHomes();
       // A cube inside the block (x, y, z < 7) finds every edge vertex in the block itself, at a
       // fixed offset from its own; its crossed edges were all given vertices in pass 1 (its
       // corners are all observed), so no lookup is checked.
       const std::array<std::int32_t, 12>& local_step = LocalEdgeSteps();
       const auto offset = static_cast<std::int64_t>(bv.offset);
-      for (std::size_t a = 0; a < bv.active_cube.size(); ++a) {
-        const int v = bv.active_cube[a];
+      for (const std::uint32_t cube : bv.active) {
+        const auto v = static_cast<int>(cube & 0xFFFFu);
         const int x = v % S, y = (v / S) % S, z = v / (S * S);
         const McCase& cs =
-            table[static_cast<std::size_t>(bv.active_case[a]) * 64 + bv.active_joined[a]];
+            table[static_cast<std::size_t>((cube >> 16 & 0xFFu) * 64 + (cube >> 24))];
         if (x < S - 1 && y < S - 1 && z < S - 1) {
           const std::int32_t* base = bv.edge_vertex.data() + v * 3;
           for (std::size_t t = 0; t + 2 < 37 && cs[t] >= 0; t += 3) {
@@ -462,11 +540,23 @@ void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, 
           }
           continue;
         }
+        // On a +x/+y/+z face: some edges are the neighbours' (missing when the neighbour is not
+        // listed or has no vertex there).
+        const std::array<EdgeHome, 12>& home = homes[static_cast<std::size_t>(
+            (x == S - 1 ? 1 : 0) | (y == S - 1 ? 2 : 0) | (z == S - 1 ? 4 : 0))];
+        const auto vertex_of = [&](int edge) -> std::int64_t {
+          const EdgeHome& h = home[static_cast<std::size_t>(edge)];
+          const ExtractScratch::Block* ob = owner[h.nb];
+          if (ob == nullptr) return -1;
+          const auto voxel = static_cast<std::uint32_t>(v + h.delta);
+          if (((ob->edge_bits[h.axis][voxel >> 3] >> (voxel & 7u)) & 1u) == 0) return -1;
+          return static_cast<std::int64_t>(ob->offset) + ob->edge_vertex[voxel * 3 + h.axis];
+        };
         for (int t = 0; t + 2 < 37 && cs[static_cast<std::size_t>(t)] >= 0; t += 3) {
           std::int64_t ids[3];
           bool complete = true;
           for (int k = 0; k < 3; ++k) {
-            ids[k] = vertex_of(x, y, z, cs[static_cast<std::size_t>(t + k)]);
+            ids[k] = vertex_of(cs[static_cast<std::size_t>(t + k)]);
             complete = complete && ids[k] >= 0;
           }
           if (!complete || ids[0] == ids[1] || ids[1] == ids[2] || ids[0] == ids[2]) continue;
@@ -643,25 +733,34 @@ void ExtractMesh(const fusion::FrameTsdf& volume, const Parallel& pool,
       // The own 8^3 values, then the +x/+y/+z layer from the neighbours (unobserved where a
       // neighbour is missing), with the bit rows.
       unsigned any_in = 0, any_out = 0;
+      const auto put_row = [&](int y, int z, const float* src, const float* next,
+                               std::size_t offset) {
+        float* dst = bv.value.data() + Ci(0, y, z);
+        if (src != nullptr) {
+          std::memcpy(dst, src + offset, S * sizeof(float));
+        } else {
+          std::fill(dst, dst + S, fusion::FrameTsdfBlock::kUnobserved);
+        }
+        dst[S] = next != nullptr ? next[offset] : fusion::FrameTsdfBlock::kUnobserved;
+        unsigned ok = 0, in = 0;
+        RowBits(dst, kObserved, ok, in);
+        bv.observed_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(ok);
+        bv.inside_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(in);
+        any_in |= in;
+        any_out |= ok & ~in;
+      };
+      // The block's own rows (y, z < 8) first, their +x ends from hood[1].
+      for (int z = 0; z < S; ++z) {
+        for (int y = 0; y < S; ++y) {
+          put_row(y, z, hood[0], hood[1], static_cast<std::size_t>((z * S + y) * S));
+        }
+      }
       for (int z = 0; z < C; ++z) {
-        for (int y = 0; y < C; ++y) {
+        for (int y = z < S ? S : 0; y < C; ++y) {
           const int nb_yz = (y >= S ? 2 : 0) | (z >= S ? 4 : 0);
-          const float* src = hood[static_cast<std::size_t>(nb_yz)];
-          const float* next = hood[static_cast<std::size_t>(nb_yz | 1)];
-          const auto offset = static_cast<std::size_t>(((z & (S - 1)) * S + (y & (S - 1))) * S);
-          float* dst = bv.value.data() + Ci(0, y, z);
-          if (src != nullptr) {
-            std::memcpy(dst, src + offset, S * sizeof(float));
-          } else {
-            std::fill(dst, dst + S, fusion::FrameTsdfBlock::kUnobserved);
-          }
-          dst[S] = next != nullptr ? next[offset] : fusion::FrameTsdfBlock::kUnobserved;
-          unsigned ok = 0, in = 0;
-          RowBits(dst, kObserved, ok, in);
-          bv.observed_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(ok);
-          bv.inside_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(in);
-          any_in |= in;
-          any_out |= ok & ~in;
+          put_row(y, z, hood[static_cast<std::size_t>(nb_yz)],
+                  hood[static_cast<std::size_t>(nb_yz | 1)],
+                  static_cast<std::size_t>(((z & (S - 1)) * S + (y & (S - 1))) * S));
         }
       }
       ResetBlock(bv);
