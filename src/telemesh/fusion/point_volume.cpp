@@ -9,7 +9,7 @@
 
 #include <fmt/format.h>
 
-#include "telemesh/core/cpu.hpp"
+#include "telemesh/core/cpu_features.hpp"
 
 namespace telemesh::fusion {
 namespace {
@@ -654,7 +654,7 @@ std::int64_t MarkViewRowsBaseline(const ViewMarking& p, int x0, int x1, int r0, 
 
 std::int64_t MarkViewRows(const ViewMarking& p, int x0, int x1, int r0, int r1) {
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-  if (HasAvx2()) return MarkViewRowsAvx2(p, x0, x1, r0, r1);
+  if (CpuHasAvx2()) return MarkViewRowsAvx2(p, x0, x1, r0, r1);
 #endif
   return MarkViewRowsBaseline(p, x0, x1, r0, r1);
 }

@@ -6,7 +6,7 @@
 
 #include <fmt/format.h>
 
-#include "telemesh/core/cpu.hpp"
+#include "telemesh/core/cpu_features.hpp"
 
 namespace telemesh::preprocess {
 namespace {
@@ -284,7 +284,7 @@ std::int64_t FlyRowInterior(const std::uint16_t* up, const std::uint16_t* row,
                             const std::uint16_t* down, std::uint16_t* dst, int i0, int i1,
                             const FlyLimits& lim) {
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-  if (HasAvx2()) return FlyRowInteriorAvx2(up, row, down, dst, i0, i1, lim);
+  if (CpuHasAvx2()) return FlyRowInteriorAvx2(up, row, down, dst, i0, i1, lim);
 #endif
   return FlyRowInteriorBaseline(up, row, down, dst, i0, i1, lim);
 }
