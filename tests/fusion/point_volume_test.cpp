@@ -306,6 +306,52 @@ TEST(OccupancyVolume, FromDepthViewsIsThePointsVolume) {
       << bad.error().message;
 }
 
+// The occupancy in a FrameTsdf (the capture pipeline's per-frame layout) meshes as in a
+// TsdfVolume: the same vertices and triangles.
+TEST(OccupancyVolume, InAFrameTsdfMeshesAsInATsdfVolume) {
+  const PinholeIntrinsics k = testing::KinectV2Depth();
+  const testing::SphereView front =
+      testing::RenderSphereView(k, -1.20037, Eigen::Vector3d(0.05, -0.02, 0.1), 0.3);
+  const OccupancyView view{.depth = &front.depth,
+                           .mask = &front.mask,
+                           .intrinsics = k,
+                           .T_world_cam = front.T_world_cam};
+  const CropBox crop{{-1, -1, -1.5f}, {1, 1, 1.5f}};
+  const Parallel pool(2);
+  PointVolumeScratch scratch;
+  const TsdfConfig config{.voxel_m = 0.01f, .truncation_m = 0.04f};
+  TsdfVolume volume(config);
+  FrameTsdf frame(config);
+  auto a = BuildOccupancyVolume(std::span<const OccupancyView>(&view, 1), {}, volume, scratch, pool,
+                                &crop);
+  const std::size_t used = scratch.points_used;
+  auto b = BuildOccupancyVolume(std::span<const OccupancyView>(&view, 1), {}, frame, scratch, pool,
+                                crop);
+  ASSERT_TRUE(a.has_value() && b.has_value());
+  EXPECT_EQ(*a, *b);
+  EXPECT_EQ(scratch.points_used, used);
+  EXPECT_EQ(frame.num_blocks(), volume.num_blocks());
+  meshing::MarchingCubesConfig mc;
+  mc.colors = false;
+  const TriangleMesh from_volume = meshing::ExtractMesh(volume, pool, {}, mc);
+  TriangleMesh from_frame;
+  meshing::ExtractScratch extract;
+  meshing::ExtractMesh(frame, pool, mc, extract, from_frame);
+  ASSERT_GT(from_volume.num_triangles(), 2000u);
+  EXPECT_EQ(from_frame.num_triangles(), from_volume.num_triangles());
+  const auto sorted = [](std::vector<Eigen::Vector3f> p) {
+    std::sort(p.begin(), p.end(), [](const Eigen::Vector3f& u, const Eigen::Vector3f& v) {
+      return std::lexicographical_compare(u.data(), u.data() + 3, v.data(), v.data() + 3);
+    });
+    return p;
+  };
+  EXPECT_EQ(sorted(from_frame.positions), sorted(from_volume.positions));
+  // More blur passes are refused for this layout.
+  EXPECT_FALSE(BuildOccupancyVolume(std::span<const OccupancyView>(&view, 1),
+                                    {.smoothing_passes = 2}, frame, scratch, pool, crop)
+                   .has_value());
+}
+
 TEST(PointVolumes, RefuseHugeBoxesAndMismatchedNormals) {
   std::vector<Eigen::Vector3f> points = {{0, 0, 0}, {100, 100, 0}};
   TsdfVolume volume({.voxel_m = 0.005f, .truncation_m = 0.02f});

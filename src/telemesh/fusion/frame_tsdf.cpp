@@ -382,6 +382,23 @@ std::int32_t FrameTsdf::FindOrInsert(std::uint64_t key) {
   }
 }
 
+void FrameTsdf::Reset(std::size_t max_blocks) {
+  num_blocks_ = 0;
+  int bits = 4;
+  while ((std::size_t{1} << bits) < 2 * max_blocks) ++bits;
+  table_bits_ = bits;
+  table_keys_.assign(std::size_t{1} << bits, kEmptyKey);
+  table_slots_.resize(std::size_t{1} << bits);
+  if (blocks_.size() < max_blocks) {  // FindOrInsert must not move blocks handed out
+    blocks_.resize(max_blocks);
+    cameras_.resize(max_blocks);
+  }
+}
+
+FrameTsdfBlock& FrameTsdf::AddBlock(BlockIndex index) {
+  return blocks_[static_cast<std::size_t>(FindOrInsert(BlockKey(index)))];
+}
+
 std::size_t FrameTsdf::MemoryBytes() const {
   std::size_t bytes = blocks_.capacity() * sizeof(FrameTsdfBlock) +
                       cameras_.capacity() * sizeof(std::uint64_t) +

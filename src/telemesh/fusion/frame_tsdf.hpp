@@ -51,6 +51,14 @@ class FrameTsdf {
   static constexpr std::size_t kMaxCameras = 64;
   static constexpr std::int64_t kMaxPixels = std::int64_t{1} << 24;
 
+  // For volumes built by other means (the occupancy volume, fusion/point_volume.hpp): Reset
+  // empties the volume and makes room for `max_blocks`; AddBlock then appends the block at
+  // `index` (each index once, at most max_blocks of them), whose tsdf the caller writes in full.
+  // Find and marching cubes see the blocks at once; references stay valid until the next Reset or
+  // Fuse.
+  void Reset(std::size_t max_blocks);
+  FrameTsdfBlock& AddBlock(BlockIndex index);
+
   std::size_t num_blocks() const { return num_blocks_; }
   // Block i, i < num_blocks(), valid until the next Fuse.
   const FrameTsdfBlock& block(std::size_t i) const { return blocks_[i]; }

@@ -259,8 +259,25 @@ std::size_t MarkPoints(std::span<const Eigen::Vector3f> points, const VoxelMarke
       [](std::int64_t a, std::int64_t b) { return a + b; }));
 }
 
+// Step 3's block writes, per volume type: a TsdfVolume voxel gets the level and weight 1, a
+// FrameTsdf voxel the level (every value observed).
+void StartBlocks(TsdfVolume&, std::size_t) {}
+void StartBlocks(FrameTsdf& volume, std::size_t n) { volume.Reset(n); }
+void* NewBlock(TsdfVolume& volume, BlockIndex index) { return &volume.AllocateForOverwrite(index); }
+void* NewBlock(FrameTsdf& volume, BlockIndex index) { return &volume.AddBlock(index); }
+void WriteBlock(TsdfVolume&, void* block, const std::uint8_t* sums, const float* level) {
+  TsdfVoxel* voxels = static_cast<TsdfBlock*>(block)->voxels.data();
+  for (std::size_t v = 0; v < static_cast<std::size_t>(kBlockVoxels); ++v)
+    voxels[v] = {level[sums[v]], 1.0f, {}, 0};
+}
+void WriteBlock(FrameTsdf&, void* block, const std::uint8_t* sums, const float* level) {
+  float* tsdf = static_cast<FrameTsdfBlock*>(block)->tsdf.data();
+  for (std::size_t v = 0; v < static_cast<std::size_t>(kBlockVoxels); ++v) tsdf[v] = level[sums[v]];
+}
+
 // Steps 2 and 3, after marking.
-std::vector<BlockIndex> FinishOnePass(const DenseBox& box, float iso, TsdfVolume& volume,
+template <typename Volume>
+std::vector<BlockIndex> FinishOnePass(const DenseBox& box, float iso, Volume& volume,
                                       PointVolumeScratch& scratch, const Parallel& pool) {
   constexpr int kB = kBlockSide;
   constexpr auto kVoxels = static_cast<std::size_t>(kBlockVoxels);
@@ -358,10 +375,9 @@ std::vector<BlockIndex> FinishOnePass(const DenseBox& box, float iso, TsdfVolume
       nonzero[c] = any != 0 ? 1 : 0;
     }
   });
+  // The grid cleared again, and the blocks with a non-zero sum written.
   std::vector<BlockIndex> written;
-  std::vector<TsdfBlock*>& blocks = scratch.blocks;
   std::vector<std::int32_t>& source = scratch.block_source;
-  blocks.clear();
   source.clear();
   written.reserve(num_candidates);
   for (std::size_t c = 0; c < num_candidates; ++c) {
@@ -369,21 +385,22 @@ std::vector<BlockIndex> FinishOnePass(const DenseBox& box, float iso, TsdfVolume
     if ((marked[b] & 1) != 0) std::memset(occ + static_cast<std::size_t>(b) * kVoxels, 0, kVoxels);
     marked[b] = 0;
     if (nonzero[c] == 0) continue;
-    const BlockIndex index{box.ox / kB + b % nbx, box.oy / kB + (b / nbx) % nby,
-                           box.oz / kB + b / (nbx * nby)};
-    blocks.push_back(&volume.AllocateForOverwrite(index));
+    written.push_back(
+        {box.ox / kB + b % nbx, box.oy / kB + (b / nbx) % nby, box.oz / kB + b / (nbx * nby)});
     source.push_back(static_cast<std::int32_t>(c));
-    written.push_back(index);
   }
-  // tsdf = iso - sum / 64 (exact: sum / 64 is a float without rounding), and the grid cleared.
+  std::vector<void*>& blocks = scratch.blocks;
+  blocks.resize(written.size());
+  StartBlocks(volume, written.size());
+  for (std::size_t s = 0; s < written.size(); ++s) blocks[s] = NewBlock(volume, written[s]);
+  // tsdf = iso - sum / 64 (exact: sum / 64 is a float without rounding).
   float level[65];
   for (int v = 0; v <= 64; ++v)
     level[v] = std::clamp(iso - static_cast<float>(v) / 64.0f, -1.0f, 1.0f);
   pool.For(0, static_cast<std::int64_t>(blocks.size()), 8, [&](std::int64_t s0, std::int64_t s1) {
     for (auto s = static_cast<std::size_t>(s0); s < static_cast<std::size_t>(s1); ++s) {
-      const std::uint8_t* in = sums.data() + static_cast<std::size_t>(source[s]) * kVoxels;
-      TsdfVoxel* voxels = blocks[s]->voxels.data();
-      for (std::size_t v = 0; v < kVoxels; ++v) voxels[v] = {level[in[v]], 1.0f, {}, 0};
+      WriteBlock(volume, blocks[s], sums.data() + static_cast<std::size_t>(source[s]) * kVoxels,
+                 level);
     }
   });
   std::sort(written.begin(), written.end());
@@ -671,11 +688,9 @@ void RayTables(const OccupancyView& view, PointVolumeScratch& scratch) {
 
 }  // namespace
 
-Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const OccupancyView> views,
-                                                       const OccupancyConfig& config,
-                                                       TsdfVolume& volume,
-                                                       PointVolumeScratch& scratch,
-                                                       const Parallel& pool, const CropBox* crop) {
+namespace {
+
+Status CheckViews(std::span<const OccupancyView> views) {
   for (std::size_t v = 0; v < views.size(); ++v) {
     const OccupancyView& view = views[v];
     if (view.depth == nullptr || view.depth->raw.empty()) {
@@ -690,6 +705,42 @@ Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const Occupancy
                                    view.depth->height()));
     }
   }
+  return {};
+}
+
+// One blur pass inside `crop`, each pixel quantized as it is back-projected.
+template <typename Volume>
+Expected<std::vector<BlockIndex>> OccupancyFromViews(std::span<const OccupancyView> views,
+                                                     const OccupancyConfig& config, Volume& volume,
+                                                     PointVolumeScratch& scratch,
+                                                     const Parallel& pool, const CropBox& crop) {
+  const float voxel = volume.config().voxel_m;
+  TELEMESH_ASSIGN_OR_RETURN(DenseBox box, BoxAround({}, voxel, config.smoothing_passes + 2, &crop));
+  const VoxelMarker grids(box, 1.0f / voxel, &crop, scratch);  // sizes the grid and the flags
+  std::size_t used = 0;
+  for (const OccupancyView& view : views) {
+    const ViewMarking marking = PrepareViewMarking(view, box, crop, 1.0f / voxel, scratch);
+    int x0, y0, x1, y1;
+    ViewBox(view, x0, y0, x1, y1);
+    used += static_cast<std::size_t>(pool.Reduce(
+        y0, std::max(y0, y1), 16, std::int64_t{0},
+        [&](std::int64_t r0, std::int64_t r1, std::int64_t n) {
+          return n + MarkViewRows(marking, x0, x1, static_cast<int>(r0), static_cast<int>(r1));
+        },
+        [](std::int64_t a, std::int64_t b) { return a + b; }));
+  }
+  scratch.points_used = used;
+  return FinishOnePass(box, config.iso, volume, scratch, pool);
+}
+
+}  // namespace
+
+Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const OccupancyView> views,
+                                                       const OccupancyConfig& config,
+                                                       TsdfVolume& volume,
+                                                       PointVolumeScratch& scratch,
+                                                       const Parallel& pool, const CropBox* crop) {
+  TELEMESH_RETURN_IF_ERROR(CheckViews(views));
   if (config.smoothing_passes != 1 || crop == nullptr) {
     // The points' own box (or the dense blur) needs every point first.
     std::vector<Eigen::Vector3f>& points = scratch.points;
@@ -705,23 +756,23 @@ Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const Occupancy
                                 pool, crop);
   }
   volume.Clear();
-  const float voxel = volume.config().voxel_m;
-  TELEMESH_ASSIGN_OR_RETURN(DenseBox box, BoxAround({}, voxel, config.smoothing_passes + 2, crop));
-  const VoxelMarker grids(box, 1.0f / voxel, crop, scratch);  // sizes the grid and the flags
-  std::size_t used = 0;
-  for (const OccupancyView& view : views) {
-    const ViewMarking marking = PrepareViewMarking(view, box, *crop, 1.0f / voxel, scratch);
-    int x0, y0, x1, y1;
-    ViewBox(view, x0, y0, x1, y1);
-    used += static_cast<std::size_t>(pool.Reduce(
-        y0, std::max(y0, y1), 16, std::int64_t{0},
-        [&](std::int64_t r0, std::int64_t r1, std::int64_t n) {
-          return n + MarkViewRows(marking, x0, x1, static_cast<int>(r0), static_cast<int>(r1));
-        },
-        [](std::int64_t a, std::int64_t b) { return a + b; }));
+  return OccupancyFromViews(views, config, volume, scratch, pool, *crop);
+}
+
+Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const OccupancyView> views,
+                                                       const OccupancyConfig& config,
+                                                       FrameTsdf& volume,
+                                                       PointVolumeScratch& scratch,
+                                                       const Parallel& pool, const CropBox& crop) {
+  volume.Reset(0);
+  scratch.points_used = 0;
+  TELEMESH_RETURN_IF_ERROR(CheckViews(views));
+  if (config.smoothing_passes != 1) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("occupancy volume: a FrameTsdf takes one blur pass, not {}",
+                                 config.smoothing_passes));
   }
-  scratch.points_used = used;
-  return FinishOnePass(box, config.iso, volume, scratch, pool);
+  return OccupancyFromViews(views, config, volume, scratch, pool, crop);
 }
 
 Expected<std::vector<BlockIndex>> BuildHoppeVolume(std::span<const Eigen::Vector3f> points,

@@ -15,6 +15,7 @@
 #include "telemesh/core/image.hpp"
 #include "telemesh/core/parallel.hpp"
 #include "telemesh/core/transform.hpp"
+#include "telemesh/fusion/frame_tsdf.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 
 namespace telemesh::fusion {
@@ -46,7 +47,7 @@ struct PointVolumeScratch {
   std::vector<std::int32_t> candidates;
   std::vector<std::uint8_t> sums;
   std::vector<std::uint8_t> nonzero;
-  std::vector<TsdfBlock*> blocks;
+  std::vector<void*> blocks;  // the blocks written (TsdfBlock or FrameTsdfBlock)
   std::vector<std::int32_t> block_source;
   // After BuildOccupancyVolume: the points it used (those inside the crop box, if one was given).
   std::size_t points_used = 0;
@@ -98,6 +99,15 @@ struct OccupancyView {
 Expected<std::vector<BlockIndex>> BuildOccupancyVolume(
     std::span<const OccupancyView> views, const OccupancyConfig& config, TsdfVolume& volume,
     PointVolumeScratch& scratch, const Parallel& pool, const CropBox* crop = nullptr);
+
+// The same occupancy (one blur pass, inside `crop`) in a FrameTsdf, the layout marching cubes
+// reads fastest: a voxel's tsdf is iso - blurred occupancy, every voxel of a written block
+// observed. kInvalidArgument for more passes (and as above).
+Expected<std::vector<BlockIndex>> BuildOccupancyVolume(std::span<const OccupancyView> views,
+                                                       const OccupancyConfig& config,
+                                                       FrameTsdf& volume,
+                                                       PointVolumeScratch& scratch,
+                                                       const Parallel& pool, const CropBox& crop);
 
 // Clears `volume` and fills it with the signed distance to the tangent plane of the nearest point
 // (points with unit normals pointing out of the surface), divided by the volume's truncation, only

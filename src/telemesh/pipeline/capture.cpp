@@ -574,6 +574,8 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
 void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool texture) {
   const SurfaceMethod method = config_.method;
   const auto t_volume = Clock::now();
+  // The per-frame tsdf, or occupancy in Process, are meshed from frame_volume_.
+  bool mesh_frame_volume = per_frame_ && method == SurfaceMethod::kTsdf;
   if (method == SurfaceMethod::kOccupancy || method == SurfaceMethod::kHoppe) {
     // Occupancy leaves the points outside the box out as it quantizes them; hoppe's passes need
     // them gone first.
@@ -591,9 +593,14 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
           config_.adapt_occupancy && point_spacing_m_ > 0.8f * volume_.config().voxel_m;
       const fusion::OccupancyConfig& occupancy =
           sparse ? config_.sparse_occupancy : config_.occupancy;
-      if (per_frame_) {
-        note(fusion::BuildOccupancyVolume(std::span<const fusion::OccupancyView>(occupancy_views_),
-                                          occupancy, volume_, point_scratch_, pool,
+      const std::span<const fusion::OccupancyView> views(occupancy_views_);
+      if (per_frame_ && crop && occupancy.smoothing_passes == 1) {
+        // Into the per-frame volume's layout, which marching cubes reads fastest.
+        note(fusion::BuildOccupancyVolume(views, occupancy, frame_volume_, point_scratch_, pool,
+                                          box));
+        mesh_frame_volume = true;
+      } else if (per_frame_) {
+        note(fusion::BuildOccupancyVolume(views, occupancy, volume_, point_scratch_, pool,
                                           crop ? &box : nullptr));
       } else {
         note(fusion::BuildOccupancyVolume(points_, occupancy, volume_, point_scratch_, pool,
@@ -626,7 +633,7 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
     meshing::MarchingCubesConfig mc;
     mc.colors = false;
     mc.normals = false;
-    if (per_frame_ && method == SurfaceMethod::kTsdf) {
+    if (mesh_frame_volume) {
       meshing::ExtractMesh(frame_volume_, pool, mc, extract_scratch_, out.mesh);
       out.blocks = frame_volume_.num_blocks();
     } else {
