@@ -1,14 +1,14 @@
 // The occupancy volume (seed 002) from the foreground points of the simulated ZED Mini desk frame
 // (about 105K, seed 002 Table I's count; in image order, as the pipeline hands them over), at 1 cm
-// and 5 mm. One blur pass runs block-sparse (the default); two passes run on the dense grid of the
-// points' box, for comparison. Volume and scratch are reused across iterations, as per frame.
+// and 5 mm. One blur pass runs block by block (the default); two passes run on the dense grid of
+// the points' box, for comparison. Volume and scratch are reused across iterations, as per frame.
 #include <vector>
 
 #include <benchmark/benchmark.h>
 
+#include "support/desk_studio.hpp"
 #include "telemesh/fusion/point_volume.hpp"
 #include "telemesh/preprocess/points.hpp"
-#include "telemesh/sim/studio.hpp"
 
 namespace telemesh::fusion {
 namespace {
@@ -23,18 +23,15 @@ struct DeskFrame {
 const DeskFrame& Desk() {
   static const DeskFrame desk = [] {
     DeskFrame d;
-    const Parallel pool(2);
-    sim::StudioConfig config;
-    config.rig = "desk";
-    config.profile = "zed-mini";
-    config.color = sim::ColorMode::kNone;
-    auto studio = sim::Studio::Create(config, pool);
-    if (!studio || !(*studio)->Render(0, pool, d.set)) return d;
-    d.sensor = (*studio)->rig().sensors[0];
+    testing::DeskCapture capture = testing::RenderDesk(1);
+    if (capture.sets.empty()) return d;
+    d.set = std::move(capture.sets[0]);
+    d.sensor = capture.rig.sensors[0];
     preprocess::PointExtractor extractor(d.sensor);
     PointCloud cloud;
     extractor.Extract(d.set.frames[0], d.sensor.T_rig_depth.cast<float>(),
-                      {.foreground_only = true, .normals = false, .colors = false}, pool, cloud);
+                      {.foreground_only = true, .normals = false, .colors = false}, Parallel(2),
+                      cloud);
     d.points = std::move(cloud.positions);
     return d;
   }();

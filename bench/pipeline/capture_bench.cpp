@@ -4,40 +4,19 @@
 // with the same pipeline (buffers reused, as live). Counters give each stage's mean time (ms).
 #include <benchmark/benchmark.h>
 
+#include "support/desk_studio.hpp"
 #include "telemesh/pipeline/capture.hpp"
-#include "telemesh/sim/studio.hpp"
 
 namespace telemesh::pipeline {
 namespace {
 
-struct Desk {
-  Rig rig;
-  std::vector<FrameSet> sets;
-};
-
-const Desk& DeskFrames() {
-  static const Desk desk = [] {
-    Desk d;
-    const Parallel pool(2);
-    sim::StudioConfig config;
-    config.rig = "desk";
-    config.profile = "zed-mini";
-    config.color = sim::ColorMode::kNone;
-    auto studio = sim::Studio::Create(config, pool);
-    if (!studio) return d;
-    d.rig = (*studio)->rig();
-    for (int i = 0; i < 12; ++i) {
-      FrameSet set;
-      if (!(*studio)->Render(i, pool, set)) return Desk{};
-      d.sets.push_back(std::move(set));
-    }
-    return d;
-  }();
+const testing::DeskCapture& DeskFrames() {
+  static const testing::DeskCapture desk = testing::RenderDesk(12);
   return desk;
 }
 
 void BM_DeskOccupancy(benchmark::State& state) {
-  const Desk& desk = DeskFrames();
+  const testing::DeskCapture& desk = DeskFrames();
   if (desk.sets.empty()) {
     state.SkipWithError("the desk studio did not render");
     return;

@@ -197,6 +197,13 @@ std::vector<BlockIndex> CopyBlocks(const DenseBox& box, TsdfVolume& volume, Acti
 
 // Step 1 for one point. Copied into each chunk's loop: its members are then locals, which a byte
 // store cannot alias (values reached through references would be reloaded after every store).
+// Grows the byte grid and the block flags to the box (new entries zero, as all are between calls).
+void PrepareGrid(const DenseBox& box, PointVolumeScratch& scratch) {
+  const std::size_t num_blocks = box.size() / static_cast<std::size_t>(kBlockVoxels);
+  if (scratch.occupied.size() < box.size()) scratch.occupied.resize(box.size(), 0);
+  if (scratch.block_flag.size() < num_blocks) scratch.block_flag.resize(num_blocks, 0);
+}
+
 class VoxelMarker {
  public:
   VoxelMarker(const DenseBox& box, float inv_voxel, const CropBox* crop,
@@ -207,9 +214,7 @@ class VoxelMarker {
         oz_(box.oz),
         nbx_(box.nx / kBlockSide),
         nby_(box.ny / kBlockSide) {
-    const std::size_t num_blocks = box.size() / static_cast<std::size_t>(kBlockVoxels);
-    if (scratch.occupied.size() < box.size()) scratch.occupied.resize(box.size(), 0);
-    if (scratch.block_flag.size() < num_blocks) scratch.block_flag.resize(num_blocks, 0);
+    PrepareGrid(box, scratch);
     grid_ = scratch.occupied.data();
     flag_ = scratch.block_flag.data();
     if (crop != nullptr) {
@@ -686,10 +691,6 @@ void RayTables(const OccupancyView& view, PointVolumeScratch& scratch) {
     scratch.ray_y[y] = (static_cast<float>(y) - k.cy) / k.fy;
 }
 
-}  // namespace
-
-namespace {
-
 Status CheckViews(std::span<const OccupancyView> views) {
   for (std::size_t v = 0; v < views.size(); ++v) {
     const OccupancyView& view = views[v];
@@ -716,7 +717,7 @@ Expected<std::vector<BlockIndex>> OccupancyFromViews(std::span<const OccupancyVi
                                                      const Parallel& pool, const CropBox& crop) {
   const float voxel = volume.config().voxel_m;
   TELEMESH_ASSIGN_OR_RETURN(DenseBox box, BoxAround({}, voxel, config.smoothing_passes + 2, &crop));
-  const VoxelMarker grids(box, 1.0f / voxel, &crop, scratch);  // sizes the grid and the flags
+  PrepareGrid(box, scratch);
   std::size_t used = 0;
   for (const OccupancyView& view : views) {
     const ViewMarking marking = PrepareViewMarking(view, box, crop, 1.0f / voxel, scratch);

@@ -69,6 +69,11 @@ CapturePipeline::CapturePipeline(const Rig& rig, const CaptureConfig& config)
   }
 }
 
+bool CapturePipeline::WholeImageSegmentation(const Sensor& s) const {
+  const SegmentationConfig& c = config_.segmentation;
+  return c.remove_floor || c.components || (c.background && s.background.frames() > 0);
+}
+
 preprocess::PixelBox CapturePipeline::ForegroundBox(const RGBDFrame& f, const Sensor& s,
                                                     const DepthImage& depth,
                                                     preprocess::RawRange gate) const {
@@ -77,10 +82,7 @@ preprocess::PixelBox CapturePipeline::ForegroundBox(const RGBDFrame& f, const Se
   // Only the frame's mask and z_max may select the pixels, and only a method that reads nothing
   // else: tsdf carves free space along the masked-out pixels, and the background model, the floor
   // fit and the components read the whole image.
-  if (config_.method == SurfaceMethod::kTsdf || c.remove_floor || c.components ||
-      (c.background && s.background.frames() > 0)) {
-    return whole;
-  }
+  if (config_.method == SurfaceMethod::kTsdf || WholeImageSegmentation(s)) return whole;
   if (c.use_masks && !f.mask.empty()) {
     // A distorted camera's mask is resampled later (Segment); its box is not this one.
     if (!s.map.src_x.empty() || f.mask.width() != depth.width() ||
@@ -152,8 +154,7 @@ const MaskImage* CapturePipeline::Segment(const RGBDFrame& f, std::size_t sensor
   empty = false;
   // The frame's own mask is used in place when no later step edits it (a copy of a 1280 x 720
   // mask is a tenth of the ZED Mini desk frame's segmentation time).
-  const bool edited = c.z_max_m > 0 || (c.background && s.background.frames() > 0) ||
-                      c.remove_floor || c.components;
+  const bool edited = c.z_max_m > 0 || WholeImageSegmentation(s);
   const bool mask_fits = f.mask.width() == f.depth.width() && f.mask.height() == f.depth.height();
   if (c.use_masks && !f.mask.empty() && !mask_fits) {
     out.warnings.push_back(fmt::format("camera {}: mask is {}x{} but depth is {}x{}; mask ignored",
@@ -423,15 +424,7 @@ CaptureResult CapturePipeline::Process(const FrameSet& set, const Parallel& pool
 
 void CapturePipeline::Process(const FrameSet& set, const Parallel& pool, CaptureResult& out,
                               const Transform3d& T_world_rig) {
-  out.mesh.Clear();
-  out.texture.Resize(0, 0);  // keeps its memory
-  out.texturing = {};
-  out.times = {};
-  out.cameras_used = out.blocks = out.points = 0;
-  out.flying_pixels_removed = 0;
-  out.people = -1;
-  out.components = {};
-  out.warnings.clear();
+  out.Clear();
   Restart();
   per_frame_ = true;
   FuseCameras(set, pool, T_world_rig, out);

@@ -144,6 +144,19 @@ struct CaptureResult {
   meshing::ComponentStats components;
   // Problems that did not stop the frame ("camera back: no frame in this set"); empty when none.
   std::vector<std::string> warnings;
+
+  // Back to a fresh result, keeping the buffers' memory (mesh, texture, warnings).
+  void Clear() {
+    mesh.Clear();
+    texture.Resize(0, 0);
+    texturing = {};
+    times = {};
+    cameras_used = blocks = points = 0;
+    flying_pixels_removed = 0;
+    people = -1;
+    components = {};
+    warnings.clear();
+  }
 };
 
 // Holds per-sensor undistortion maps, filters' state and buffers, so each frame allocates little.
@@ -207,6 +220,9 @@ class CapturePipeline {
   // them and the method reads nothing else; the whole image otherwise. `gate`: CleanDepth's range.
   preprocess::PixelBox ForegroundBox(const RGBDFrame& f, const Sensor& s, const DepthImage& depth,
                                      preprocess::RawRange gate) const;
+  // Whether a segmentation step reads the whole image and rewrites the mask: the background
+  // model, the floor fit or the components.
+  bool WholeImageSegmentation(const Sensor& s) const;
   // Undistorts and cleans frame f's depth into its sensor's buffer; with foreground_only, only
   // inside ForegroundBox (zero outside).
   void CleanDepth(const RGBDFrame& f, Sensor& s, const Parallel& pool, CaptureResult& out,
