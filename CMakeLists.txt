@@ -30,6 +30,8 @@ if(TELEMESH_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     message(FATAL_ERROR "TELEMESH_FUZZ needs clang (configure with CXX=clang++)")
   endif()
+  # The sanitizer build (scripts/build --asan) is this one build with the unit tests on: the same
+  # ASan+UBSan objects serve the unit tests and the libFuzzer targets, so the tree compiles once.
   add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
@@ -43,7 +45,7 @@ if(NOT TELEMESH_FUZZ)
   add_subdirectory(apps/telemesh)
 endif()
 
-if(TELEMESH_TESTS AND NOT TELEMESH_FUZZ)
+if(TELEMESH_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
@@ -52,4 +54,15 @@ if(TELEMESH_BENCH AND NOT TELEMESH_FUZZ AND NOT TELEMESH_SANITIZE)
 endif()
 if(TELEMESH_FUZZ)
   add_subdirectory(fuzz)
+endif()
+
+# Everything but the unit tests: the program, the micro-benchmarks and the peers (scripts/build --programs; the
+# Release pass of scripts/test, whose unit tests run in the sanitizer build).
+if(TARGET telemesh)
+  get_property(_benches GLOBAL PROPERTY TELEMESH_BENCHES)
+  set(_programs telemesh ${_benches})
+  if(TARGET telemesh_pcl_mesh)
+    list(APPEND _programs telemesh_pcl_mesh)
+  endif()
+  add_custom_target(programs DEPENDS ${_programs})
 endif()

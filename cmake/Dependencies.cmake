@@ -11,7 +11,7 @@ find_package(ZLIB REQUIRED)
 find_package(Threads REQUIRED)
 find_package(meshoptimizer REQUIRED)  # meshing: decimation
 
-if(TELEMESH_TESTS AND NOT TELEMESH_FUZZ)
+if(TELEMESH_TESTS)
   find_package(GTest REQUIRED)
 endif()
 if(TELEMESH_BENCH AND NOT TELEMESH_FUZZ AND NOT TELEMESH_SANITIZE)

@@ -44,6 +44,7 @@ function(telemesh_add_bench name)
   add_executable(${name} ${ARG_SOURCES})
   target_compile_options(${name} PRIVATE ${TELEMESH_WARNINGS})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} benchmark::benchmark benchmark::benchmark_main)
+  set_property(GLOBAL APPEND PROPERTY TELEMESH_BENCHES ${name})
 endfunction()
 
 # telemesh_add_fuzzer(NAME SOURCES ... LIBS ...): one libFuzzer target.

@@ -1,6 +1,6 @@
-# libFuzzer targets for the io decoders (STYLE.md habit 6). Configure with
-#   CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DTELEMESH_FUZZ=ON -DTELEMESH_TESTS=OFF -DTELEMESH_BENCH=OFF
-# and run e.g. build-fuzz/fuzz/fuzz_pcd fuzz/corpus/pcd -max_total_time=60.
+# libFuzzer targets for the decoders (docs/CONTRIBUTING.md, "Errors and untrusted input"). Built by
+#   scripts/build --fuzz (or --asan, with the unit tests) into build-asan/
+# and run e.g. build-asan/fuzz/fuzz_pcd fuzz/corpus/pcd -max_total_time=60.
 telemesh_add_fuzzer(fuzz_ply SOURCES fuzz_ply.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_pcd SOURCES fuzz_pcd.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_png_depth SOURCES fuzz_png_depth.cpp LIBS telemesh::io)

@@ -10,6 +10,10 @@ target_link_libraries(telemesh_test_support PUBLIC telemesh::core GTest::gtest)
 # One folder per stage, mirroring src/telemesh/.
 file(GLOB _test_dirs LIST_DIRECTORIES true ${CMAKE_CURRENT_SOURCE_DIR}/*)
 foreach(dir IN LISTS _test_dirs)
+  # The command-line tests run the program, which the sanitizer build does not have.
+  if(dir MATCHES "/cli$" AND NOT TARGET telemesh)
+    continue()
+  endif()
   if(IS_DIRECTORY ${dir} AND EXISTS ${dir}/CMakeLists.txt)
     add_subdirectory(${dir})
   endif()

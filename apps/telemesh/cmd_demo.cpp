@@ -36,10 +36,8 @@ void OnSignal(int) { g_stop = 1; }
 
 int RunDemo(const DemoOptions& opt) {
   spdlog::warn(
-      "demo: texture, the mesh codec, the relay server and the web viewer on http://127.0.0.1:{} "
-      "are not "
-      "built yet (issue 6 and the streaming and viewer issues); running capture and reconstruction "
-      "only",
+      "demo: the mesh codec, the relay server and the web viewer on http://127.0.0.1:{} are not "
+      "built yet; running capture and reconstruction only",
       opt.port);
   const Parallel& pool = Pool();
   auto source = OpenAnySource(opt.source, pool);

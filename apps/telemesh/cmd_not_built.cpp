@@ -1,5 +1,5 @@
-// The subcommands whose issues have not landed yet: each says so and exits with kExitNotBuilt. An
-// issue that builds one removes its row here and adds its own cmd_<name>.cpp.
+// The subcommands that are planned but not built yet: each says so and exits with kExitNotBuilt.
+// Building one removes its row here and adds its own cmd_<name>.cpp.
 #include "cli.hpp"
 
 namespace telemesh::app {
@@ -12,14 +12,14 @@ struct NotBuiltCommand {
 };
 
 constexpr NotBuiltCommand kNotBuilt[] = {
-    {"stream", "capture and send meshes to a relay", "the streaming issue (not filed yet)"},
+    {"stream", "capture and send meshes to a relay", "the live streaming stage (codec and relay) is planned"},
     {"serve", "run the relay server and the web viewer",
-     "the streaming and viewer issues (not filed yet)"},
-    {"receive", "receive a stream and write or show it", "the streaming issue (not filed yet)"},
+     "the relay and the web viewer are planned"},
+    {"receive", "receive a stream and write or show it", "the live streaming stage (codec and relay) is planned"},
     {"scan", "scan a room with a moving camera into a TSDF map",
-     "the scene-scanning issue (not filed yet)"},
+     "scene scanning is planned"},
     {"fleet", "fleet mapping: ingest, workers and the map store",
-     "the fleet-mapping issue (not filed yet)"},
+     "fleet mapping is planned"},
 };
 
 }  // namespace

@@ -60,25 +60,6 @@ std::string ReadAllError(const fs::path& p) {
   }
 }
 
-struct RunResult {
-  int exit_code = -1;
-  std::string output;
-};
-
-// Runs the built `telemesh` with arguments (stderr folded into the output).
-RunResult RunCli(const std::string& args, bool with_stderr = true) {
-  RunResult r;
-  const std::string cmd = fmt::format("'{}' {} {}", TELEMESH_CLI, args, with_stderr ? "2>&1" : "2>/dev/null");
-  std::FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf;
-  std::size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(p);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
 TEST(BadInput, TruncatedPngNamesTheFile) {
   telemesh::testing::ScratchDir tmp;
   auto png = EncodePng(Image<std::uint16_t>(64, 48, 1234).view());
@@ -253,6 +234,27 @@ TEST(BadInput, TimestampsGoingBackwards) {
   EXPECT_THAT(traj.error().message, HasSubstr("groundtruth.txt:2"));
 }
 
+// The program itself: built beside the Release tests (the sanitizer build has no apps).
+#ifdef TELEMESH_CLI
+struct RunResult {
+  int exit_code = -1;
+  std::string output;
+};
+
+// Runs the built `telemesh` with arguments (stderr folded into the output).
+RunResult RunCli(const std::string& args, bool with_stderr = true) {
+  RunResult r;
+  const std::string cmd = fmt::format("'{}' {} {}", TELEMESH_CLI, args, with_stderr ? "2>&1" : "2>/dev/null");
+  std::FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buf;
+  std::size_t n;
+  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
+  const int status = pclose(p);
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
 TEST(BadInput, InfoExitsNonZeroNamingTheFile) {
   telemesh::testing::ScratchDir tmp;
   const fs::path p = tmp.path() / "cut.pcd";
@@ -299,6 +301,8 @@ TEST(Info, JsonOnAGoodFolderHasTheKeys) {
   EXPECT_NEAR(j["depth_range"]["min_m"].get<double>(), 1.0, 1e-9);
   EXPECT_NEAR(j["depth_range"]["max_m"].get<double>(), 1.002, 1e-9);
 }
+
+#endif  // TELEMESH_CLI
 
 }  // namespace
 }  // namespace telemesh::io

@@ -1,5 +1,8 @@
 #include "telemesh/core/error.hpp"
 
+#include <cstdio>
+#include <cstdlib>
+
 #include <fmt/format.h>
 
 namespace telemesh {
@@ -31,3 +34,18 @@ Error Error::WithContext(std::string_view context) const {
 }
 
 }  // namespace telemesh
+
+namespace telemesh::expected_internal {
+
+void FailAccess(const Error* error) noexcept {
+  // A bug in the caller, reported whatever the build type (a library otherwise never prints).
+  if (error != nullptr) {
+    std::fprintf(stderr, "telemesh: Expected::value() on an error: %s\n", error->ToString().c_str());
+  } else {
+    std::fprintf(stderr, "telemesh: Expected::error() on a value\n");
+  }
+  std::fflush(stderr);
+  std::abort();
+}
+
+}  // namespace telemesh::expected_internal

@@ -1,9 +1,12 @@
 // Expected<T>: a value or an Error, with the interface of C++23 std::expected<T, Error> that
 // telemesh uses. The project keeps its own because the libFuzzer builds use clang 14, which cannot
 // compile GCC 12's <expected>.
+//
+// Reading the value of an Expected that holds an error (or the error of one that holds a value) is a
+// bug in the caller. It is checked in every build type, Release included: the process prints the
+// error it found and aborts, rather than reading the wrong member of the variant.
 #pragma once
 
-#include <cassert>
 #include <type_traits>
 #include <utility>
 #include <variant>
@@ -11,6 +14,13 @@
 #include "telemesh/core/error.hpp"
 
 namespace telemesh {
+
+namespace expected_internal {
+// Prints "Expected::value() on an error: <code>: <message>" (or, with error == nullptr,
+// "Expected::error() on a value") to stderr and aborts. Out of line and cold: the checks that call
+// it cost one predictable branch.
+[[noreturn]] void FailAccess(const Error* error) noexcept;
+}  // namespace expected_internal
 
 // Wraps an Error to construct an Expected<T> in its error state: `return Unexpected(Error{...});`.
 struct Unexpected {
@@ -35,17 +45,18 @@ class [[nodiscard]] Expected {
   bool has_value() const noexcept { return state_.index() == 0; }
   explicit operator bool() const noexcept { return has_value(); }
 
-  // Preconditions: has_value() for value()/*/->, !has_value() for error().
+  // Preconditions: has_value() for value()/*/->, !has_value() for error(); checked in every build
+  // (the process aborts naming the error).
   T& value() & {
-    assert(has_value());
+    CheckValue();
     return *std::get_if<0>(&state_);
   }
   const T& value() const& {
-    assert(has_value());
+    CheckValue();
     return *std::get_if<0>(&state_);
   }
   T&& value() && {
-    assert(has_value());
+    CheckValue();
     return std::move(*std::get_if<0>(&state_));
   }
   T& operator*() & { return value(); }
@@ -54,11 +65,11 @@ class [[nodiscard]] Expected {
   T* operator->() { return &value(); }
   const T* operator->() const { return &value(); }
   const Error& error() const& {
-    assert(!has_value());
+    CheckError();
     return *std::get_if<1>(&state_);
   }
   Error&& error() && {
-    assert(!has_value());
+    CheckError();
     return std::move(*std::get_if<1>(&state_));
   }
 
@@ -68,6 +79,17 @@ class [[nodiscard]] Expected {
   }
 
  private:
+  void CheckValue() const noexcept {
+    if (state_.index() != 0) [[unlikely]] {
+      expected_internal::FailAccess(std::get_if<1>(&state_));
+    }
+  }
+  void CheckError() const noexcept {
+    if (state_.index() != 1) [[unlikely]] {
+      expected_internal::FailAccess(nullptr);
+    }
+  }
+
   std::variant<T, Error> state_;
 };
 
@@ -81,13 +103,21 @@ class [[nodiscard]] Expected<void> {
 
   bool has_value() const noexcept { return ok_; }
   explicit operator bool() const noexcept { return ok_; }
-  void value() const { assert(ok_); }
+  void value() const {
+    if (!ok_) [[unlikely]] {
+      expected_internal::FailAccess(&error_);
+    }
+  }
   const Error& error() const& {
-    assert(!ok_);
+    if (ok_) [[unlikely]] {
+      expected_internal::FailAccess(nullptr);
+    }
     return error_;
   }
   Error&& error() && {
-    assert(!ok_);
+    if (ok_) [[unlikely]] {
+      expected_internal::FailAccess(nullptr);
+    }
     return std::move(error_);
   }
 
