@@ -29,8 +29,13 @@ never presented as measured. `variant` (optional) names the configuration of a s
 `VoxelBlockGrid`). Metric names: `ms_per_frame` (median), `ms_per_frame_p90`, `fps`, `fscore_5mm`, `fscore_1cm`,
 `chamfer_mm`, `accuracy_mm`, `completeness_mm`, `bytes_per_frame`, `mbit_per_s`, `latency_ms`, `ate_rmse_m`,
 `rpe_trans_m`, `precision`, `recall`, `f1`, `peak_rss_mb`, `ratio_vs_<system>` (how many times faster telemesh is
-than that system on the same case; against the peer's fastest variant), and suite-specific ones such as
-`extract_ms`.
+than that system on the same case; against the peer's fastest variant that completed; the telepresence suite's
+`config.ratios` names that variant and `config.peer_failures` the ones that failed), and suite-specific ones such as
+`extract_ms`. Stage times of the capture pipeline (telepresence): `undistort_ms` (all depth clean-up, kept for
+older files) and `depth_cleanup_ms` (the same time, named for it: undistortion, range gate, filters, flying
+pixels), `segment_ms`, `fuse_ms` (the volume from every camera; `organized`: triangulation, also as
+`triangulate_ms`), `mesh_ms` (marching cubes; `organized`: stitching, also as `stitch_ms`), `fuse_mesh_ms`,
+`cleanup_ms`, `texture_ms` and `texture_ms_p90`.
 """
 
 TIME_METRICS = ('ms_per_frame', 'ms_per_frame_p90', 'extract_ms')

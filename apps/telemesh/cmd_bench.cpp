@@ -1,13 +1,22 @@
-// telemesh bench SUITE [--quick] [--json FILE] [--peers]
+// telemesh bench SUITE [--quick] [--json FILE] [--peers]: runs a suite of the harness stage
+// (src/telemesh/harness/) with spdlog for its messages and a progress bar, and prints or writes
+// its report.
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <memory>
 
 #include <spdlog/spdlog.h>
 
 #include "bench.hpp"
+#include "build_info.hpp"
 #include "cli.hpp"
+#include "progress.hpp"
 
 namespace telemesh::app {
+
+std::string SourceDir() { return TELEMESH_SOURCE_DIR; }
+
 namespace {
 
 using SuiteFn = int (*)(const BenchOptions&, BenchReport&);
@@ -16,10 +25,48 @@ struct Suite {
   SuiteFn run;           // nullptr: not built yet
   const char* built_by;  // the issue that builds it, while run is nullptr
 };
+
+// The PCL peer lands beside this binary (bench/CMakeLists.txt) where PCL was found at build time.
+std::string PclPeerPath() {
+  std::error_code ec;
+  const std::filesystem::path self = std::filesystem::read_symlink("/proc/self/exe", ec);
+  return ec ? std::string() : (self.parent_path() / "telemesh_pcl_mesh").string();
+}
+
+// A harness suite with the program's logging and progress.
+template <Status (*Run)(const harness::SuiteContext&, BenchReport&)>
+int RunHarness(const BenchOptions& options, BenchReport& report) {
+  auto bar = std::make_shared<std::unique_ptr<Progress>>();
+  harness::SuiteContext ctx{
+      .options = options,
+      .pool = Pool(),
+      .log =
+          [](harness::LogLevel level, const std::string& message) {
+            if (level == harness::LogLevel::kWarn) {
+              spdlog::warn("{}", message);
+            } else {
+              spdlog::info("{}", message);
+            }
+          },
+      .progress =
+          [bar](const std::string& label, std::int64_t done, std::int64_t total) {
+            if (!*bar) *bar = std::make_unique<Progress>(label, total);
+            (*bar)->Update(done);
+            if (done >= total) {
+              (*bar)->Finish();
+              bar->reset();
+            }
+          }};
+  ctx.options.source_dir = SourceDir();
+  ctx.options.pcl_peer = PclPeerPath();
+  if (Status st = Run(ctx, report); !st) return Fail(st.error());
+  return kExitOk;
+}
+
 constexpr Suite kSuites[] = {
-    {"sim", RunBenchSim, ""},
+    {"sim", RunHarness<harness::RunSimSuite>, ""},
     {"fusion", RunBenchFusion, ""},
-    {"telepresence", RunBenchTelepresence, ""},
+    {"telepresence", RunHarness<harness::RunTelepresenceSuite>, ""},
     {"codec", nullptr, "the codec issue (not filed yet)"},
     {"stream", nullptr, "the streaming issue (not filed yet)"},
     {"scan", nullptr, "the scene-scanning issue (not filed yet)"},
@@ -46,8 +93,14 @@ int Run(const Args& args) {
     report.config()["peers"] = args.options.peers;
     const int rc = s.run(args.options, report);
     if (rc != kExitOk) return rc;
-    report.Print();
-    if (!args.json_path.empty()) return WriteJson(report.ToJson(Pool().threads()), args.json_path);
+    std::fputs(report.Table().c_str(), stdout);
+    if (!args.json_path.empty()) {
+      const int threads = Pool().threads();
+      return WriteJson(
+          report.ToJson(harness::MachineInfo(
+              threads, {.version = kVersion, .git = kGitHash, .build_type = kBuildType})),
+          args.json_path);
+    }
     return kExitOk;
   }
   spdlog::error("bench: unknown suite '{}'", args.suite);

@@ -1,4 +1,5 @@
 #include "telemesh/pipeline/capture.hpp"
+#include "telemesh/pipeline/internal/capture_access.hpp"
 
 #include <gtest/gtest.h>
 
@@ -145,7 +146,7 @@ TEST(Capture, LastInputIsTheUndistortedDepthTheMethodsFused) {
   const Parallel pool(2);
   (void)pipeline.Process(set, pool);
   for (std::uint32_t i = 0; i < 2; ++i) {
-    const auto in = pipeline.LastInput(i);
+    const auto in = internal::LastInput(pipeline, i);
     ASSERT_EQ(in.depth.width(), in.intrinsics.width);
     ASSERT_EQ(in.mask.size(), in.depth.raw.size());
     std::size_t raw_valid = 0;
@@ -196,7 +197,8 @@ TEST(Capture, ForegroundBoxCleanupGivesTheMeshOfTheWholeImage) {
         CapturePipeline pipeline(rig, cfg);
         CaptureResult r = pipeline.Process(set, Parallel(threads));
         ASSERT_TRUE(r.warnings.empty()) << r.warnings.front();
-        for (std::uint16_t d : pipeline.LastInput(0).depth.raw.pixels()) nonzero[run] += d != 0;
+        for (std::uint16_t d : internal::LastInput(pipeline, 0).depth.raw.pixels())
+          nonzero[run] += d != 0;
         meshes[run++] = std::move(r.mesh);
       }
       const std::string what =

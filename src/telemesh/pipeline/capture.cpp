@@ -486,6 +486,7 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
     const MaskImage* mask = Segment(f, f.sensor_id, T_world_cam, out, empty);
     auto t2 = Clock::now();
     out.times.undistort_ms += Ms(t0, t1);
+    out.times.depth_cleanup_ms += Ms(t0, t1);
     out.times.segment_ms += Ms(t1, t2);
     if (empty) continue;
     switch (method) {
@@ -536,7 +537,9 @@ void CapturePipeline::FuseCameras(const FrameSet& set, const Parallel& pool,
         AppendPoints(s, mask, T_world_cam, pool);
         break;
     }
-    out.times.fuse_ms += Ms(t2, Clock::now());
+    const double fuse_ms = Ms(t2, Clock::now());
+    out.times.fuse_ms += fuse_ms;
+    if (method == SurfaceMethod::kOrganized) out.times.triangulate_ms += fuse_ms;
     ++out.cameras_used;
     if (config_.vertex_colors && !f.color.empty() &&
         f.color.width() == cal.color_camera.intrinsics.width &&
@@ -638,6 +641,7 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
   }
   const auto t_clean = Clock::now();
   out.times.mesh_ms = Ms(t_mesh, t_clean);
+  if (method == SurfaceMethod::kOrganized) out.times.stitch_ms = out.times.mesh_ms;
   const CleanupConfig& c = config_.cleanup;
   const bool reshape = c.taubin_iterations > 0 || c.target_triangles > 0;
   if (c.min_component_triangles > 0 && !reshape) {

@@ -31,6 +31,10 @@
 
 namespace telemesh::pipeline {
 
+namespace internal {
+struct CaptureAccess;
+}  // namespace internal
+
 enum class SurfaceMethod : std::uint8_t { kTsdf, kOccupancy, kHoppe, kOrganized };
 // "tsdf", "occupancy", "hoppe", "organized"; kInvalidArgument naming the choices otherwise.
 Expected<SurfaceMethod> ParseSurfaceMethod(std::string_view name);
@@ -117,13 +121,19 @@ struct CaptureConfig {
   double sync_tolerance_ms = 20.0;
 };
 
+// Per-stage wall times of one Process (summed over the cameras). The first six partition the frame
+// (total_ms); the named ones after them say the same time by what the method did.
 struct StageTimes {
-  double undistort_ms = 0;  // undistortion and depth clean-up
+  double undistort_ms = 0;  // undistortion and depth clean-up (= depth_cleanup_ms)
   double segment_ms = 0;    // masks, background, floor, components
   double fuse_ms = 0;       // the method's volume (or grid triangulation) from every camera
   double mesh_ms = 0;       // marching cubes (organized: stitching the cameras' meshes)
   double cleanup_ms = 0;    // components, smoothing, decimation, normals
   double texture_ms = 0;    // texture (per-vertex colour, best-view UVs or the atlas)
+  // Undistortion, range gate, temporal median, hole filling, bilateral, flying pixels.
+  double depth_cleanup_ms = 0;
+  double triangulate_ms = 0;  // organized: every camera's depth-grid mesh (its fuse_ms); else 0
+  double stitch_ms = 0;       // organized: zipping the cameras' meshes (its mesh_ms); else 0
   double total_ms() const {
     return undistort_ms + segment_ms + fuse_ms + mesh_ms + cleanup_ms + texture_ms;
   }
@@ -163,6 +173,9 @@ struct CaptureResult {
 // Thread-safety: one Process at a time; it runs in parallel on the pool it is given.
 class CapturePipeline {
  public:
+  // The benchmark harness reads each camera's last input (pipeline/internal/capture_access.hpp).
+  friend struct internal::CaptureAccess;
+
   CapturePipeline(const Rig& rig, const CaptureConfig& config);
 
   const CaptureConfig& config() const { return config_; }
@@ -187,20 +200,6 @@ class CapturePipeline {
   void Accumulate(const FrameSet& set, const Parallel& pool, const Transform3d& T_world_rig,
                   CaptureResult& stats);
   CaptureResult MeshAccumulated(const Parallel& pool);
-
-  // Camera `sensor`'s input as the last Process left it: the undistorted, cleaned depth, the mask
-  // built for it (empty when its frame had none and no segmentation step made one; the frame's own
-  // mask when no step edited it, valid while that frame set lives) and the ideal intrinsics every
-  // method used. Benchmarks hand exactly this to peers (Open3D, PCL).
-  struct CameraInput {
-    const DepthImage& depth;
-    const MaskImage& mask;
-    const PinholeIntrinsics& intrinsics;
-  };
-  CameraInput LastInput(std::size_t sensor) const {
-    const Sensor& s = sensors_.at(sensor);
-    return {s.undistorted, s.used_mask != nullptr ? *s.used_mask : s.mask, s.ideal};
-  }
 
  private:
   struct Sensor {

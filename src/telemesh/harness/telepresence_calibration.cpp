@@ -1,4 +1,4 @@
-// telemesh bench telepresence, calibration part: the acceptance for `telemesh calibrate`
+// bench telepresence, calibration part: the acceptance for `telemesh calibrate`
 // (from a 5 degree / 5 cm error of the believed rig to within 0.5 degree / 5 mm) on the simulated
 // studio, for the calibration ball (registration/ball_target.hpp) and for ICP on the scene (seed
 // 000 Algorithm 1 as printed, and our robust variant; registration/rig_calibration.hpp). Errors
@@ -8,13 +8,12 @@
 
 #include <fmt/format.h>
 
-#include "bench.hpp"
-#include "cli.hpp"
+#include "telemesh/harness/internal/telepresence.hpp"
 #include "telemesh/registration/ball_target.hpp"
 #include "telemesh/registration/rig_calibration.hpp"
 #include "telemesh/sim/studio.hpp"
 
-namespace telemesh::app {
+namespace telemesh::harness {
 namespace {
 
 // Worst error over cameras 1.. of the pose relative to camera 0: degrees, metres.
@@ -36,8 +35,9 @@ double MsSince(std::chrono::steady_clock::time_point t0) {
 
 }  // namespace
 
-int RunBenchTelepresenceCalibration(const BenchOptions& options, const Parallel& pool,
-                                    BenchReport& report) {
+Status RunTelepresenceCalibration(const SuiteContext& ctx, BenchReport& report) {
+  const SuiteOptions& options = ctx.options;
+  const Parallel& pool = ctx.pool;
   const int frames = options.quick ? 30 : 150;
   for (const std::string rig : {"front-back", "ring3"}) {
     sim::StudioConfig config;
@@ -50,7 +50,7 @@ int RunBenchTelepresenceCalibration(const BenchOptions& options, const Parallel&
     ball.people = 0;
     ball.ball_radius_m = 0.10;
     auto studio = sim::Studio::Create(ball, pool);
-    if (!studio) return Fail(studio.error());
+    if (!studio) return Unexpected(studio.error());
     const Rig truth = (*studio)->true_rig(), believed = (*studio)->rig();
     const std::string name = fmt::format("calibration/{}", rig);
     const auto [rot0, trans0] = WorstRelativeError(believed, truth);
@@ -59,13 +59,13 @@ int RunBenchTelepresenceCalibration(const BenchOptions& options, const Parallel&
     registration::BallCalibrator calibrator(believed, {});
     FrameSet set;
     for (int i = 0; i < frames; ++i) {
-      if (Status s = (*studio)->Render(i, pool, set); !s) return Fail(s.error());
+      TELEMESH_RETURN_IF_ERROR((*studio)->Render(i, pool, set));
       calibrator.Add(set);
     }
     const auto t0 = std::chrono::steady_clock::now();
     auto solved = calibrator.Solve(pool);
     const double ms = MsSince(t0);
-    if (!solved) return Fail(solved.error());
+    if (!solved) return Unexpected(solved.error());
     const auto [rot, trans] = WorstRelativeError(solved->rig, truth);
     report.Add(name, "telemesh (ball)", "rot_error_deg", rot, "deg");
     report.Add(name, "telemesh (ball)", "trans_error_mm", 1000 * trans, "mm");
@@ -77,8 +77,8 @@ int RunBenchTelepresenceCalibration(const BenchOptions& options, const Parallel&
 
     // ICP on the scene with the person, one frame set, both variants.
     auto scene = sim::Studio::Create(config, pool);
-    if (!scene) return Fail(scene.error());
-    if (Status s = (*scene)->Render(0, pool, set); !s) return Fail(s.error());
+    if (!scene) return Unexpected(scene.error());
+    TELEMESH_RETURN_IF_ERROR((*scene)->Render(0, pool, set));
     for (const auto method :
          {registration::CalibrationMethod::kPublished, registration::CalibrationMethod::kRobust}) {
       registration::RigCalibrationConfig rc;
@@ -101,7 +101,7 @@ int RunBenchTelepresenceCalibration(const BenchOptions& options, const Parallel&
                             {"ball", {{"radius_m", 0.10}, {"frame_sets", frames}, {"people", 0}}},
                             {"scene_icp", {{"frame_sets", 1}, {"people", 1}, {"motion", "wave"}}}};
   }
-  return kExitOk;
+  return {};
 }
 
-}  // namespace telemesh::app
+}  // namespace telemesh::harness

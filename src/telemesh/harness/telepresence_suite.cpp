@@ -1,4 +1,4 @@
-// telemesh bench telepresence: the capture pipeline per frame on the simulated studio (Kinect v2
+// bench telepresence: the capture pipeline per frame on the simulated studio (Kinect v2
 // front/back, noise on, wave) for every surface method at 5 mm and 1 cm, against the person's exact
 // surface (whole, and the part the cameras see); and one ZED Mini upper body (seed 002's setting)
 // with the occupancy method. Median over the frames; the published seed figures go beside ours.
@@ -8,84 +8,30 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <array>
-#include <chrono>
 #include <cmath>
-#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <limits>
 #include <map>
-#include <memory>
-#include <unordered_map>
 
 #include <fmt/format.h>
-#include <spdlog/spdlog.h>
 
-#include "bench.hpp"
-#include "cli.hpp"
-#include "progress.hpp"
 #include "telemesh/eval/surface_metrics.hpp"
 #include "telemesh/eval/triangle_bvh.hpp"
-#include "telemesh/eval/visibility.hpp"
-#include "telemesh/io/image_codec.hpp"
+#include "telemesh/harness/internal/telepresence.hpp"
+#include "telemesh/harness/peers.hpp"
+#include "telemesh/harness/scoring.hpp"
+#include "telemesh/harness/studio_truth.hpp"
+#include "telemesh/harness/weld.hpp"
 #include "telemesh/io/ply.hpp"
 #include "telemesh/io/source.hpp"
-#include "telemesh/meshing/cleanup.hpp"
 #include "telemesh/pipeline/capture.hpp"
 #include "telemesh/sim/studio.hpp"
 
-namespace telemesh::app {
+namespace telemesh::harness {
 namespace {
 
 namespace fs = std::filesystem;
-
-// glibc settings under which the peers allocate fastest here (PITFALLS.md); peers run both ways.
-constexpr const char* kMallocTuned =
-    "MALLOC_TRIM_THRESHOLD_=68719476736 MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TOP_PAD_=268435456";
-
-struct Capture {
-  std::vector<FrameSet> sets;
-  std::vector<TriangleMesh> truth;     // the person's exact surface, for evaluated frames
-  std::vector<TriangleMesh> visible;   // its part some camera sees
-  std::vector<std::size_t> evaluated;  // indices into sets
-  Rig rig;
-};
-
-// Renders `frames` frame sets (depth and masks, no colour: texture is not part of the pipeline
-// yet) and the ground truth of every `eval_every`-th.
-Expected<Capture> RenderStudio(const sim::StudioConfig& config, int frames, int eval_every,
-                               const Parallel& pool) {
-  TELEMESH_ASSIGN_OR_RETURN(auto studio, sim::Studio::Create(config, pool));
-  Capture c;
-  c.rig = studio->rig();
-  sim::StudioTruth truth;
-  for (int i = 0; i < frames; ++i) {
-    FrameSet set;
-    const bool eval = eval_every > 0 && i % eval_every == eval_every / 2;
-    TELEMESH_RETURN_IF_ERROR(studio->Render(i, pool, set, eval ? &truth : nullptr));
-    c.sets.push_back(std::move(set));
-    if (!eval) continue;
-    TriangleMesh person;
-    for (const sim::Person& p : studio->scene().people) {
-      const auto base = static_cast<std::uint32_t>(person.positions.size());
-      person.positions.insert(person.positions.end(), p.posed.positions.begin(),
-                              p.posed.positions.end());
-      for (Triangle t : p.posed.triangles) {
-        person.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
-      }
-    }
-    std::vector<eval::ReferenceView> views;
-    for (std::size_t k = 0; k < studio->true_rig().size(); ++k) {
-      views.push_back({&studio->true_rig().sensors[k].depth_camera, truth.T_world_depth[k],
-                       &truth.views[k].depth, nullptr, 0});
-    }
-    c.visible.push_back(eval::VisibleSubmesh(person, views));
-    c.truth.push_back(std::move(person));
-    c.evaluated.push_back(static_cast<std::size_t>(i));
-  }
-  return c;
-}
 
 struct MethodCase {
   pipeline::SurfaceMethod method;
@@ -101,199 +47,6 @@ struct MethodCase {
     if (!remove_components) config.cleanup.min_component_triangles = 0;
   }
 };
-
-// The method, and what differs from its defaults: "hoppe-knn-tree", "organized-no-stitch",
-// "tsdf-all-components".
-std::string VariantName(const pipeline::CaptureConfig& config) {
-  std::string name(pipeline::SurfaceMethodName(config.method));
-  if (config.method == pipeline::SurfaceMethod::kHoppe &&
-      config.hoppe_normals != pipeline::HoppeNormals::kGrid) {
-    name.append("-").append(pipeline::HoppeNormalsName(config.hoppe_normals));
-  }
-  if (config.method == pipeline::SurfaceMethod::kOrganized && !config.stitch) {
-    name.append("-no-stitch");
-  }
-  if (config.cleanup.min_component_triangles == 0) name.append("-all-components");
-  return name;
-}
-
-std::string VoxelName(float voxel_m) {
-  return fmt::format("{}mm", static_cast<int>(voxel_m * 1000 + 0.5f));
-}
-
-// Scores against the ground truth, summed over the evaluated frames (an empty mesh scores 0).
-struct ScoreSum {
-  eval::SurfaceMetrics all, seen;
-  double f5 = 0, f10 = 0, f5_seen = 0, f10_seen = 0;
-  std::size_t n = 0;
-
-  void Add(const TriangleMesh& mesh, const TriangleMesh& truth, const TriangleMesh& visible,
-           const Parallel& pool) {
-    ++n;
-    if (mesh.empty() || mesh.triangles.empty()) return;
-    const eval::SurfaceMetricsConfig mc{
-        .samples = 100000, .seed = 1, .thresholds_m = {0.005, 0.01}};
-    const auto a = eval::CompareMeshes(mesh, truth, mc, pool);
-    const auto v = eval::CompareMeshes(mesh, visible, mc, pool);
-    all.accuracy_mean_m += a.accuracy_mean_m;
-    all.accuracy_median_m += a.accuracy_median_m;
-    all.completeness_mean_m += a.completeness_mean_m;
-    all.chamfer_m += a.chamfer_m;
-    seen.completeness_mean_m += v.completeness_mean_m;
-    seen.chamfer_m += v.chamfer_m;
-    f5 += a.scores[0].fscore;
-    f10 += a.scores[1].fscore;
-    f5_seen += v.scores[0].fscore;
-    f10_seen += v.scores[1].fscore;
-  }
-
-  void Report(BenchReport& report, const std::string& case_name, const std::string& system,
-              const std::string& variant) const {
-    if (n == 0) return;
-    const auto k = static_cast<double>(n);
-    report.Add(case_name, system, "fscore_5mm", f5 / k, "", variant);
-    report.Add(case_name, system, "fscore_1cm", f10 / k, "", variant);
-    report.Add(case_name, system, "chamfer_mm", 1000 * all.chamfer_m / k, "mm", variant);
-    report.Add(case_name, system, "accuracy_mm", 1000 * all.accuracy_mean_m / k, "mm", variant);
-    report.Add(case_name, system, "accuracy_median_mm", 1000 * all.accuracy_median_m / k, "mm",
-               variant);
-    report.Add(case_name, system, "completeness_mm", 1000 * all.completeness_mean_m / k, "mm",
-               variant);
-    report.Add(case_name, system, "fscore_5mm_visible", f5_seen / k, "", variant);
-    report.Add(case_name, system, "fscore_1cm_visible", f10_seen / k, "", variant);
-    report.Add(case_name, system, "chamfer_mm_visible", 1000 * seen.chamfer_m / k, "mm", variant);
-    report.Add(case_name, system, "completeness_mm_visible", 1000 * seen.completeness_mean_m / k,
-               "mm", variant);
-  }
-};
-
-// Runs the pipeline on every frame set; returns the median of fusion plus mesh extraction (the
-// part the peers do) in ms.
-double RunCase(const std::string& case_name, const Capture& capture,
-               const pipeline::CaptureConfig& config, const Parallel& pool, BenchReport& report,
-               bool accuracy) {
-  pipeline::CapturePipeline pipe(capture.rig, config);
-  for (std::size_t i = 0; i < std::min<std::size_t>(3, capture.sets.size()); ++i) {
-    (void)pipe.Process(capture.sets[i], pool);  // warm-up: buffers, pools, TBB's threads
-  }
-  std::vector<double> total, undistort, segment, fuse, mesh, fuse_mesh, cleanup, triangles, points;
-  ScoreSum scores;
-  std::size_t next_eval = 0;
-  pipeline::CaptureResult r;  // reused, as a live loop does
-  for (std::size_t i = 0; i < capture.sets.size(); ++i) {
-    pipe.Process(capture.sets[i], pool, r);
-    total.push_back(r.times.total_ms());
-    undistort.push_back(r.times.undistort_ms);
-    segment.push_back(r.times.segment_ms);
-    fuse.push_back(r.times.fuse_ms);
-    mesh.push_back(r.times.mesh_ms);
-    fuse_mesh.push_back(r.times.fuse_ms + r.times.mesh_ms);
-    cleanup.push_back(r.times.cleanup_ms);
-    triangles.push_back(static_cast<double>(r.mesh.num_triangles()));
-    points.push_back(static_cast<double>(r.points));
-    if (!accuracy || next_eval >= capture.evaluated.size() || capture.evaluated[next_eval] != i) {
-      continue;
-    }
-    scores.Add(r.mesh, capture.truth[next_eval], capture.visible[next_eval], pool);
-    ++next_eval;
-  }
-  const std::string variant = VariantName(config);
-  report.AddFrameTimes(case_name, "telemesh", total, variant);
-  report.Add(case_name, "telemesh", "undistort_ms", Summarize(undistort).median, "ms", variant);
-  report.Add(case_name, "telemesh", "segment_ms", Summarize(segment).median, "ms", variant);
-  report.Add(case_name, "telemesh", "fuse_ms", Summarize(fuse).median, "ms", variant);
-  report.Add(case_name, "telemesh", "mesh_ms", Summarize(mesh).median, "ms", variant);
-  const double fuse_mesh_ms = Summarize(fuse_mesh).median;
-  report.Add(case_name, "telemesh", "fuse_mesh_ms", fuse_mesh_ms, "ms", variant);
-  report.Add(case_name, "telemesh", "cleanup_ms", Summarize(cleanup).median, "ms", variant);
-  report.Add(case_name, "telemesh", "triangles", Summarize(triangles).median, "", variant);
-  if (Summarize(points).median > 0) {
-    report.Add(case_name, "telemesh", "points", Summarize(points).median, "", variant);
-  }
-  scores.Report(report, case_name, "telemesh", variant);
-  return fuse_mesh_ms;
-}
-
-// --- Peers (bench/peers/): they get exactly the depth our pipeline fused. ---
-
-// Writes each camera's input as CapturePipeline::LastInput leaves it after processing `set` (the
-// undistorted, cleaned depth with the pixels outside the mask zeroed, the ideal intrinsics, the
-// camera-to-world pose) as DIR/set<index>_cam<k>.png and one line of `list` (the format
-// bench/peers/open3d_capture.py documents). T_world_rig is the identity (a fixed rig).
-Status ExportSet(pipeline::CapturePipeline& pipe, const Rig& rig, const FrameSet& set,
-                 std::size_t index, const Parallel& pool, const fs::path& dir, std::ostream& list) {
-  (void)pipe.Process(set, pool);
-  Image<std::uint16_t> masked;
-  for (const RGBDFrame& f : set.frames) {
-    if (f.sensor_id >= rig.size()) continue;
-    const auto in = pipe.LastInput(f.sensor_id);
-    masked = in.depth.raw;
-    if (in.mask.size() == masked.size()) {
-      for (std::size_t i = 0; i < masked.size(); ++i) {
-        if (in.mask.data()[i] == 0) masked.data()[i] = 0;
-      }
-    }
-    const fs::path png = dir / fmt::format("set{:04d}_cam{}.png", index, f.sensor_id);
-    TELEMESH_RETURN_IF_ERROR(io::WriteDepthPng(png, masked.view(), 1));
-    const PinholeIntrinsics& k = in.intrinsics;
-    std::string line =
-        fmt::format("{} {} {} {:.9g} {:.9g} {:.9g} {:.9g} {} {} {:.9g}", index, f.sensor_id,
-                    png.string(), k.fx, k.fy, k.cx, k.cy, k.width, k.height, in.depth.units_per_m);
-    const Eigen::Matrix4d T = rig.sensors[f.sensor_id].T_rig_depth.ToMatrix();
-    for (int r = 0; r < 4; ++r) {
-      for (int c = 0; c < 4; ++c) line.append(fmt::format(" {:.17g}", T(r, c)));
-    }
-    list << line << '\n';
-  }
-  if (!list) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot write", dir.string()));
-  return {};
-}
-
-struct PeerRun {
-  std::vector<std::size_t> sets;
-  std::vector<double> fuse_ms, mesh_ms, triangles;
-  std::map<std::size_t, fs::path> meshes;
-  nlohmann::json json;
-  bool ok = false;
-};
-
-// Runs a peer's command line (stderr into `log`) and reads the JSON object it prints.
-PeerRun RunPeer(const std::string& command, bool tuned_malloc, const fs::path& log) {
-  const std::string cmd = fmt::format("{}{} 2>{}", tuned_malloc ? kMallocTuned : "",
-                                      tuned_malloc ? " " + command : command, log.string());
-  PeerRun run;
-  const std::optional<std::string> out = RunCapture(cmd);
-  if (!out) return run;
-  run.json = nlohmann::json::parse(*out, nullptr, false);
-  const nlohmann::json& j = run.json;
-  if (j.is_discarded() || !j.contains("sets") || !j.contains("fuse_ms") || !j.contains("mesh_ms"))
-    return run;
-  run.sets = j["sets"].get<std::vector<std::size_t>>();
-  run.fuse_ms = j["fuse_ms"].get<std::vector<double>>();
-  run.mesh_ms = j["mesh_ms"].get<std::vector<double>>();
-  run.triangles = j["triangles"].get<std::vector<double>>();
-  for (const auto& [k, v] : j["meshes"].items()) {
-    run.meshes[static_cast<std::size_t>(std::stoul(k))] = v.get<std::string>();
-  }
-  run.ok = !run.sets.empty() && run.fuse_ms.size() == run.sets.size() &&
-           run.mesh_ms.size() == run.sets.size();
-  return run;
-}
-
-void WarnPeerFailed(const std::string& what, const fs::path& log) {
-  std::string last;  // the last line of its stderr that says something (not just "Aborted")
-  if (std::ifstream in(log); in) {
-    std::string line;
-    while (std::getline(in, line)) {
-      if (!line.empty() && line != "Aborted" && line.find("core dumped") == std::string::npos) {
-        last = line.substr(0, 300);
-      }
-    }
-  }
-  spdlog::warn(
-      "bench telepresence: {} did not run or failed: {} (scripts/setup --peers installs it)", what,
-      last.empty() ? "no message" : last);
-}
 
 // Records a peer's times like ours; returns its median fusion plus mesh extraction in ms.
 double ReportPeerTimes(BenchReport& report, const std::string& case_name, const std::string& system,
@@ -314,94 +67,54 @@ double ReportPeerTimes(BenchReport& report, const std::string& case_name, const 
 // applied to a peer's mesh so that both are scored after the same post-processing: stray pixels at
 // a silhouette otherwise leave fragments metres away that our pipeline drops.
 constexpr const char* kPeerCleaned = ", small components removed";
-// PCL's marching cubes gives every triangle its own three vertices, so equal positions (to a
-// micrometre) are welded first, or every triangle would be a component of its own.
-TriangleMesh CleanedCopy(TriangleMesh mesh) {
-  struct KeyHash {
-    std::size_t operator()(const std::array<std::int64_t, 3>& k) const {
-      return std::hash<std::int64_t>()(k[0] * 73856093 ^ k[1] * 19349663 ^ k[2] * 83492791);
-    }
-  };
-  std::unordered_map<std::array<std::int64_t, 3>, std::uint32_t, KeyHash> index;
-  std::vector<std::uint32_t> remap(mesh.positions.size());
-  std::vector<Eigen::Vector3f> welded;
-  for (std::size_t i = 0; i < mesh.positions.size(); ++i) {
-    const Eigen::Vector3f& p = mesh.positions[i];
-    const std::array<std::int64_t, 3> key = {std::llround(1e6 * static_cast<double>(p.x())),
-                                             std::llround(1e6 * static_cast<double>(p.y())),
-                                             std::llround(1e6 * static_cast<double>(p.z()))};
-    auto [it, added] = index.emplace(key, static_cast<std::uint32_t>(welded.size()));
-    if (added) welded.push_back(p);
-    remap[i] = it->second;
-  }
-  TriangleMesh out;
-  out.positions = std::move(welded);
-  for (Triangle t : mesh.triangles) {
-    out.triangles.push_back({remap[t[0]], remap[t[1]], remap[t[2]]});
-  }
-  mesh = std::move(out);
-  meshing::MeshScratch scratch;
-  (void)meshing::RemoveSmallComponents(mesh, pipeline::CleanupConfig{}.min_component_triangles,
-                                       scratch);
-  return mesh;
+constexpr std::size_t kMinComponentTriangles = pipeline::CleanupConfig{}.min_component_triangles;
+
+// A peer that did not run: warned, and noted in config.peer_failures.
+void NoteFailure(const SuiteContext& ctx, BenchReport& report, const std::string& case_name,
+                 const std::string& system, const std::string& variant, const Error& error) {
+  WarnPeerFailed(ctx, fmt::format("{} {} ({})", system, variant, case_name), error);
+  nlohmann::json& failures = report.config()["peer_failures"];
+  if (!failures.is_array()) failures = nlohmann::json::array();
+  failures.push_back(
+      {{"case", case_name}, {"system", system}, {"variant", variant}, {"reason", error.message}});
 }
 
 // Scores the meshes a peer wrote for the evaluated frame sets, as extracted and cleaned.
-void ScorePeer(BenchReport& report, const std::string& case_name, const std::string& system,
-               const std::string& variant, const PeerRun& run, const Capture& capture,
-               const Parallel& pool) {
+void ScorePeer(const SuiteContext& ctx, BenchReport& report, const std::string& case_name,
+               const std::string& system, const std::string& variant, const PeerRun& run,
+               const StudioCapture& capture) {
+  const Parallel& pool = ctx.pool;
   ScoreSum raw, cleaned;
   for (std::size_t e = 0; e < capture.evaluated.size(); ++e) {
     auto it = run.meshes.find(capture.evaluated[e]);
     if (it == run.meshes.end()) continue;  // not run (a time limit)
     auto ply = io::ReadPly(it->second);
     if (!ply) {
-      spdlog::warn("bench telepresence: {}: {}", system, ply.error().message);
+      ctx.Warn(fmt::format("bench telepresence: {}: {}", system, ply.error().message));
       continue;
     }
     raw.Add(ply->mesh, capture.truth[e], capture.visible[e], pool);
-    cleaned.Add(CleanedCopy(std::move(ply->mesh)), capture.truth[e], capture.visible[e], pool);
+    cleaned.Add(CleanedCopy(ply->mesh, kMinComponentTriangles), capture.truth[e],
+                capture.visible[e], pool);
   }
   raw.Report(report, case_name, system, variant);
   cleaned.Report(report, case_name, system, variant + kPeerCleaned);
 }
 
-std::string JoinSets(const std::vector<std::size_t>& sets) {
-  std::string s;
-  for (std::size_t i : sets) s.append(s.empty() ? "" : ",").append(std::to_string(i));
-  return s;
-}
-
-// The PCL peer lands beside this binary (bench/CMakeLists.txt) where PCL was found at build time.
-fs::path PclPeerPath() {
-  std::error_code ec;
-  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
-  return ec ? fs::path() : self.parent_path() / "telemesh_pcl_mesh";
-}
-
-std::string Open3dCommand(const fs::path& list, float voxel_m, const pipeline::CaptureConfig& c,
-                          int threads, const std::string& save, const fs::path& mesh_dir,
-                          const char* volume = "legacy") {
-  return fmt::format(
-      "OMP_NUM_THREADS={} /usr/bin/python3 {}/bench/peers/open3d_capture.py --list {} --voxel {} "
-      "--trunc {} --depth-max {} --volume {} --warmup 3{}",
-      threads, SourceDir(), list.string(), voxel_m, c.truncation_voxels * voxel_m,
-      c.depth.max_depth_m, volume,
-      save.empty() ? std::string()
-                   : fmt::format(" --save-sets {} --mesh-dir {}", save, mesh_dir.string()));
-}
-
-// Open3D ScalableTSDFVolume (fresh per frame set) at both voxels, both malloc settings, and the
-// PCL peer's OrganizedFastMesh and MarchingCubesHoppe, on the studio frames. `ours` holds our
-// fusion-plus-extraction medians by "method/voxel" for the speed ratios.
-void RunStudioPeers(const Capture& capture, const std::map<std::string, double>& ours, bool quick,
-                    const Parallel& pool, BenchReport& report) {
+// Open3D ScalableTSDFVolume and VoxelBlockGrid (fresh per frame set) at both voxels, both malloc
+// settings, and the PCL peer's OrganizedFastMesh and MarchingCubesHoppe, on the studio frames.
+// `ours` holds our fusion-plus-extraction medians by "method/voxel" for the speed-ups.
+void RunStudioPeers(const SuiteContext& ctx, const StudioCapture& capture,
+                    const std::map<std::string, double>& ours, BenchReport& report) {
+  const Parallel& pool = ctx.pool;
+  const bool quick = ctx.options.quick;
   const fs::path dir = fs::temp_directory_path() / fmt::format("telemesh-bench-peers-{}", getpid());
   std::error_code ec;
   fs::create_directories(dir / "meshes", ec);
   const fs::path list_path = dir / "cameras.txt";
-  spdlog::info("bench telepresence: exporting the fused depth of {} frame sets for the peers",
-               capture.sets.size());
+  ctx.Info(
+      fmt::format("bench telepresence: exporting the fused depth of {} frame sets for the peers",
+                  capture.sets.size()));
   {
     pipeline::CaptureConfig config;  // depth clean-up and masks are the same for every method
     pipeline::CapturePipeline pipe(capture.rig, config);
@@ -409,7 +122,7 @@ void RunStudioPeers(const Capture& capture, const std::map<std::string, double>&
     list << "# set camera depth_png fx fy cx cy width height units_per_m T_world_cam(4x4)\n";
     for (std::size_t i = 0; i < capture.sets.size(); ++i) {
       if (auto st = ExportSet(pipe, capture.rig, capture.sets[i], i, pool, dir, list); !st) {
-        spdlog::warn("bench telepresence: peers skipped: {}", st.error().message);
+        ctx.Warn(fmt::format("bench telepresence: peers skipped: {}", st.error().message));
         fs::remove_all(dir, ec);
         return;
       }
@@ -440,21 +153,23 @@ void RunStudioPeers(const Capture& capture, const std::map<std::string, double>&
           Volume{"vbg-centred", "VoxelBlockGrid (cx, cy + 0.5)", "speedup_vs_open3d_vbg"}}) {
       for (bool tuned : {false, true}) {
         const std::string variant = fmt::format("{}{}", v.name, tuned ? ", tuned malloc" : "");
-        spdlog::info("bench telepresence: {} open3d {}", case_name, variant);
+        ctx.Info(fmt::format("bench telepresence: {} open3d {}", case_name, variant));
         const fs::path meshes =
             dir / "meshes" / fmt::format("open3d-{}-{}", v.arg, VoxelName(voxel));
         fs::create_directories(meshes, ec);
-        const PeerRun run = RunPeer(Open3dCommand(list_path, voxel, defaults, pool.threads(),
-                                                  tuned ? "" : evaluated, meshes, v.arg),
-                                    tuned, dir / "open3d.log");
-        if (!run.ok) {
-          WarnPeerFailed(fmt::format("Open3D {}", v.name), dir / "open3d.log");
+        const auto peer =
+            RunPeer(Open3dCommand(ctx.options.source_dir, list_path, voxel, defaults,
+                                  pool.threads(), tuned ? "" : evaluated, meshes, v.arg),
+                    tuned, dir / "open3d.log");
+        if (!peer) {
+          NoteFailure(ctx, report, case_name, "open3d", variant, peer.error());
           break;
         }
+        const PeerRun& run = *peer;
         const double t = ReportPeerTimes(report, case_name, "open3d", variant, run);
         auto [it, added] = best.emplace(v.ratio, t);
         if (!added) it->second = std::min(it->second, t);
-        if (!tuned) ScorePeer(report, case_name, "open3d", variant, run, capture, pool);
+        if (!tuned) ScorePeer(ctx, report, case_name, "open3d", variant, run, capture);
       }
     }
     auto it = ours.find("tsdf/" + VoxelName(voxel));
@@ -465,12 +180,12 @@ void RunStudioPeers(const Capture& capture, const std::map<std::string, double>&
   }
 
   // PCL: OrganizedFastMesh on every frame set, MarchingCubesHoppe on the evaluated ones.
-  const fs::path pcl = PclPeerPath();
+  const fs::path pcl = ctx.options.pcl_peer;
   if (pcl.empty() || !fs::exists(pcl)) {
-    spdlog::warn(
+    ctx.Warn(fmt::format(
         "bench telepresence: PCL peer skipped: {} not built (libpcl-dev was not found at build "
         "time; scripts/setup --peers installs it)",
-        pcl.empty() ? std::string("telemesh_pcl_mesh") : pcl.string());
+        pcl.empty() ? std::string("telemesh_pcl_mesh") : pcl.string()));
     fs::remove_all(dir, ec);
     return;
   }
@@ -485,7 +200,7 @@ void RunStudioPeers(const Capture& capture, const std::map<std::string, double>&
     double best = std::numeric_limits<double>::infinity();
     for (bool tuned : {false, true}) {
       const std::string variant = tuned ? "OrganizedFastMesh, tuned malloc" : "OrganizedFastMesh";
-      spdlog::info("bench telepresence: studio/organized pcl {}", variant);
+      ctx.Info(fmt::format("bench telepresence: studio/organized pcl {}", variant));
       const fs::path meshes = dir / "meshes" / "pcl-ofm";
       fs::create_directories(meshes, ec);
       const std::string cmd = fmt::format(
@@ -493,13 +208,14 @@ void RunStudioPeers(const Capture& capture, const std::map<std::string, double>&
           pipeline::CaptureConfig{}.organized.min_edge_angle_deg,
           tuned ? std::string()
                 : fmt::format(" --save-sets {} --mesh-dir {}", evaluated, meshes.string()));
-      const PeerRun run = RunPeer(cmd, tuned, dir / "pcl.log");
-      if (!run.ok) {
-        WarnPeerFailed("PCL OrganizedFastMesh", dir / "pcl.log");
+      const auto peer = RunPeer(cmd, tuned, dir / "pcl.log");
+      if (!peer) {
+        NoteFailure(ctx, report, "studio/organized", "pcl", variant, peer.error());
         break;
       }
+      const PeerRun& run = *peer;
       best = std::min(best, ReportPeerTimes(report, "studio/organized", "pcl", variant, run));
-      if (!tuned) ScorePeer(report, "studio/organized", "pcl", variant, run, capture, pool);
+      if (!tuned) ScorePeer(ctx, report, "studio/organized", "pcl", variant, run, capture);
     }
     speedup("studio/organized", "organized/10mm", best);
   }
@@ -515,8 +231,8 @@ void RunStudioPeers(const Capture& capture, const std::map<std::string, double>&
     double best = std::numeric_limits<double>::infinity();
     for (bool tuned : {false, true}) {
       const std::string variant = tuned ? "MarchingCubesHoppe, tuned malloc" : "MarchingCubesHoppe";
-      spdlog::info("bench telepresence: {} pcl {} ({} points, {} s limit)", case_name, variant,
-                   hoppe_points, hoppe_limit_s);
+      ctx.Info(fmt::format("bench telepresence: {} pcl {} ({} points, {} s limit)", case_name,
+                           variant, hoppe_points, hoppe_limit_s));
       const fs::path meshes = dir / "meshes" / fmt::format("pcl-hoppe-{}", VoxelName(voxel));
       fs::create_directories(meshes, ec);
       const std::string cmd = fmt::format(
@@ -525,11 +241,12 @@ void RunStudioPeers(const Capture& capture, const std::map<std::string, double>&
           pcl.string(), list_path.string(), voxel, hoppe_points, hoppe_limit_s, evaluated,
           tuned ? std::string()
                 : fmt::format(" --save-sets {} --mesh-dir {}", evaluated, meshes.string()));
-      const PeerRun run = RunPeer(cmd, tuned, dir / "pcl.log");
-      if (!run.ok) {
-        WarnPeerFailed("PCL MarchingCubesHoppe", dir / "pcl.log");
+      const auto peer = RunPeer(cmd, tuned, dir / "pcl.log");
+      if (!peer) {
+        NoteFailure(ctx, report, case_name, "pcl", variant, peer.error());
         break;
       }
+      const PeerRun& run = *peer;
       best = std::min(best, ReportPeerTimes(report, case_name, "pcl", variant, run));
       if (run.json.contains("points")) {
         report.Add(case_name, "pcl", "points",
@@ -539,7 +256,7 @@ void RunStudioPeers(const Capture& capture, const std::map<std::string, double>&
                    variant);
       }
       report.Add(case_name, "pcl", "frames_run", static_cast<double>(run.sets.size()), "", variant);
-      if (!tuned) ScorePeer(report, case_name, "pcl", variant, run, capture, pool);
+      if (!tuned) ScorePeer(ctx, report, case_name, "pcl", variant, run, capture);
     }
     speedup(case_name, "hoppe/" + VoxelName(voxel), best);
   }
@@ -549,19 +266,22 @@ void RunStudioPeers(const Capture& capture, const std::map<std::string, double>&
 // The real person (uva_kinect_person_360, one Kinect, the subject turning): frames k and k + 50 as
 // a front/back rig through their poses; the masked points of frame k + 25 (a side view neither
 // camera saw) against each method's mesh.
-int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport& report) {
+Status RunRealPerson(const SuiteContext& ctx, BenchReport& report) {
+  const SuiteOptions& options = ctx.options;
+  const Parallel& pool = ctx.pool;
   const std::filesystem::path dir =
       std::filesystem::path(options.data_dir) / "uva_kinect_person_360";
   auto source = io::OpenSource(dir);
   if (!source) {
-    spdlog::warn("bench telepresence: real-person case skipped: {}", source.error().message);
-    return kExitOk;
+    ctx.Warn(
+        fmt::format("bench telepresence: real-person case skipped: {}", source.error().message));
+    return {};
   }
   std::vector<FrameSet> all;
   FrameSet set;
   while (all.size() < 100) {
     auto more = (*source)->Next(set);
-    if (!more) return Fail(more.error());
+    if (!more) return Unexpected(more.error());
     if (!*more) break;
     if (!set.T_world_rig_gt || set.frames.empty()) continue;
     all.push_back(set);
@@ -668,7 +388,7 @@ int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport
     ours[name + "/" + variant] = Summarize(fuse_mesh).median;
     report.Add(name, "telemesh", "fuse_mesh_ms", Summarize(fuse_mesh).median, "ms", variant);
   }
-  if (!options.peers || pairs.empty()) return kExitOk;
+  if (!options.peers || pairs.empty()) return {};
 
   // Peers on the same pairs: each gets the depth our pipeline fused for the pair.
   const fs::path tmp =
@@ -683,9 +403,10 @@ int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport
     for (const Pair& p : pairs) {
       pipeline::CapturePipeline pipe(p.rig, pipeline::CaptureConfig{});
       if (auto st = ExportSet(pipe, p.rig, p.set, p.k, pool, tmp, list); !st) {
-        spdlog::warn("bench telepresence: real-person peers skipped: {}", st.error().message);
+        ctx.Warn(
+            fmt::format("bench telepresence: real-person peers skipped: {}", st.error().message));
         fs::remove_all(tmp, ec);
-        return kExitOk;
+        return {};
       }
       ks.push_back(p.k);
     }
@@ -700,7 +421,7 @@ int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport
       auto ply = io::ReadPly(it->second);
       if (!ply) continue;
       raw.Add(ply->mesh, p.held_out, pool);
-      cleaned.Add(CleanedCopy(std::move(ply->mesh)), p.held_out, pool);
+      cleaned.Add(CleanedCopy(ply->mesh, kMinComponentTriangles), p.held_out, pool);
     }
     raw.Report(report, name, system, variant);
     cleaned.Report(report, name, system, variant + kPeerCleaned);
@@ -714,14 +435,15 @@ int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport
       const fs::path meshes = tmp / fmt::format("open3d-{}", VoxelName(voxel));
       fs::create_directories(meshes, ec);
       // No warm-up set to spare: each pair is its own frame set; the first runs twice.
-      std::string cmd = Open3dCommand(list_path, voxel, defaults, pool.threads(),
-                                      tuned ? "" : JoinSets(ks), meshes);
+      std::string cmd = Open3dCommand(options.source_dir, list_path, voxel, defaults,
+                                      pool.threads(), tuned ? "" : JoinSets(ks), meshes);
       cmd.replace(cmd.find("--warmup 3"), 10, "--warmup 1");
-      const PeerRun run = RunPeer(cmd, tuned, tmp / "open3d.log");
-      if (!run.ok) {
-        WarnPeerFailed("Open3D", tmp / "open3d.log");
+      const auto peer = RunPeer(cmd, tuned, tmp / "open3d.log");
+      if (!peer) {
+        NoteFailure(ctx, report, name, "open3d", variant, peer.error());
         break;
       }
+      const PeerRun& run = *peer;
       best = std::min(best, ReportPeerTimes(report, name, "open3d", variant, run));
       if (tuned) continue;
       held_out_of(run, name, "open3d", variant);
@@ -731,24 +453,25 @@ int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport
       report.Add(name, "telemesh", "speedup_vs_open3d", best / it->second, "x", "tsdf");
     }
   }
-  const fs::path pcl = PclPeerPath();
+  const fs::path pcl = options.pcl_peer;
   if (!pcl.empty() && fs::exists(pcl)) {
     const fs::path meshes = tmp / "pcl-ofm";
     fs::create_directories(meshes, ec);
-    const PeerRun run =
+    const auto peer =
         RunPeer(fmt::format("{} --list {} --method ofm --angle-deg {} --warmup 1 --save-sets {} "
                             "--mesh-dir {}",
                             pcl.string(), list_path.string(), defaults.organized.min_edge_angle_deg,
                             JoinSets(ks), meshes.string()),
                 false, tmp / "pcl.log");
-    if (run.ok) {
-      held_out_of(run, "uva-person/organized", "pcl", "OrganizedFastMesh");
+    if (peer) {
+      ReportPeerTimes(report, "uva-person/organized", "pcl", "OrganizedFastMesh", *peer);
+      held_out_of(*peer, "uva-person/organized", "pcl", "OrganizedFastMesh");
     } else {
-      WarnPeerFailed("PCL OrganizedFastMesh", tmp / "pcl.log");
+      NoteFailure(ctx, report, "uva-person/organized", "pcl", "OrganizedFastMesh", peer.error());
     }
   }
   fs::remove_all(tmp, ec);
-  return kExitOk;
+  return {};
 }
 
 void AddPublished(BenchReport& report) {
@@ -761,23 +484,44 @@ void AddPublished(BenchReport& report) {
   report.Add({"desk-zed-mini/5mm", "seed-002", "ms_per_frame", 63, "ms", true, "occupancy"});
 }
 
-}  // namespace
+// ratio_vs_<peer> on fuse_mesh_ms (docs/benchmarks.md: against the peer's fastest variant that
+// completed on the case) for our rows of `variants`; config.ratios says which variant each was
+// taken against.
+void AddRatios(BenchReport& report, const std::string& peer,
+               const std::vector<std::string>& variants) {
+  nlohmann::json& notes = report.config()["ratios"];
+  if (!notes.is_array()) notes = nlohmann::json::array();
+  for (const SpeedRatio& r :
+       report.AddSpeedRatios("telemesh", peer, "fuse_mesh_ms", "", variants)) {
+    notes.push_back({{"case", r.case_name},
+                     {"metric", "ratio_vs_" + peer},
+                     {"on", "fuse_mesh_ms"},
+                     {"variant", r.variant},
+                     {"against", peer},
+                     {"against_variant", r.against_variant},
+                     {"ours_ms", r.ours},
+                     {"theirs_ms", r.theirs}});
+  }
+}
 
-int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
-  const Parallel& pool = Pool();
+// The studio (kinect-v2, front-back, wave, noise on, no colour) for every method at both voxels,
+// with its peers; then seed 002's desk setting.
+Status RunStudio(const SuiteContext& ctx, BenchReport& report) {
+  const SuiteOptions& options = ctx.options;
+  const Parallel& pool = ctx.pool;
   const int frames = options.quick ? 12 : 100;
   const int eval_every = options.quick ? 6 : 10;
 
   sim::StudioConfig studio;
-  studio.color = sim::ColorMode::kNone;
-  spdlog::info("bench telepresence: rendering {} studio frame sets (kinect-v2, front-back, wave)",
-               frames);
-  auto capture = RenderStudio(studio, frames, eval_every, pool);
-  if (!capture) return Fail(capture.error());
+  studio.color = sim::ColorMode::kNone;  // the textured cases render colour (telepresence_textured)
+  ctx.Info(fmt::format(
+      "bench telepresence: rendering {} studio frame sets (kinect-v2, front-back, wave)", frames));
+  TELEMESH_ASSIGN_OR_RETURN(const StudioCapture capture,
+                            RenderStudio(studio, frames, eval_every, pool));
   report.input()["studio"] = {
       {"profile", studio.profile}, {"rig", studio.rig},
       {"motion", "wave"},          {"noise", studio.noise},
-      {"frames", frames},          {"evaluated_frames", capture->evaluated.size()}};
+      {"frames", frames},          {"evaluated_frames", capture.evaluated.size()}};
 
   const std::vector<MethodCase> cases = {
       {pipeline::SurfaceMethod::kTsdf, 0.01f},
@@ -794,22 +538,31 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
       {pipeline::SurfaceMethod::kTsdf, 0.01f, pipeline::HoppeNormals::kGrid, true, false},
       {pipeline::SurfaceMethod::kTsdf, 0.005f, pipeline::HoppeNormals::kGrid, true, false},
   };
-  Progress progress("bench telepresence", static_cast<std::int64_t>(cases.size()) + 2);
+  const pipeline::CaptureConfig defaults;
+  report.config()["hoppe_normals"] = {
+      {"hoppe",
+       "depth-grid normals: each pixel's neighbours in its depth image, turned towards "
+       "the camera"},
+      {"hoppe-knn-tree",
+       fmt::format("tangent planes of the {} nearest neighbours (kd-tree), oriented by a minimum "
+                   "spanning tree (Hoppe et al. 1992), like PCL MarchingCubesHoppe with its "
+                   "NormalEstimation",
+                   defaults.tangent_planes.k)}};
+  const std::int64_t steps = static_cast<std::int64_t>(cases.size()) + 2;
   std::int64_t done = 0;
   std::map<std::string, double> ours;  // fusion + extraction by "method/voxel", for the peers
   for (const MethodCase& c : cases) {
     pipeline::CaptureConfig config;
     c.Apply(config);
     if (c.method == pipeline::SurfaceMethod::kOccupancy) config.cleanup.taubin_iterations = 5;
-    const std::string name =
-        c.method == pipeline::SurfaceMethod::kOrganized
-            ? "studio/organized"
-            : fmt::format("studio/{}mm", static_cast<int>(c.voxel_m * 1000 + 0.5f));
+    const std::string name = c.method == pipeline::SurfaceMethod::kOrganized
+                                 ? "studio/organized"
+                                 : "studio/" + VoxelName(c.voxel_m);
     ours[fmt::format("{}/{}", VariantName(config), VoxelName(c.voxel_m))] =
-        RunCase(name, *capture, config, pool, report, true);
-    progress.Update(++done);
+        RunCase(name, capture, config, pool, report, {});
+    ctx.Progress("bench telepresence", ++done, steps);
   }
-  if (options.peers) RunStudioPeers(*capture, ours, options.quick, pool, report);
+  if (options.peers) RunStudioPeers(ctx, capture, ours, report);
 
   // Seed 002's setting: one ZED Mini placed as a webcam on a monitor (1.15 m in front, at eye
   // level, head to hips in view: about 105K foreground points, seed 002 Table I), occupancy, speed
@@ -818,12 +571,12 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
   desk.rig = "desk";
   desk.profile = "zed-mini";
   desk.color = sim::ColorMode::kNone;
-  auto upper = RenderStudio(desk, options.quick ? 12 : 100, 0, pool);
-  if (!upper) return Fail(upper.error());
+  TELEMESH_ASSIGN_OR_RETURN(const StudioCapture upper,
+                            RenderStudio(desk, options.quick ? 12 : 100, 0, pool));
   report.input()["desk"] = {
       {"profile", desk.profile},
       {"rig", desk.rig},
-      {"frames", upper->sets.size()},
+      {"frames", upper.sets.size()},
       {"scene",
        "one 1.75 m person waving, the camera as a webcam on a monitor: 1.15 m in front, "
        "1.6 m high, aimed at 1.45 m (head to hips; ~105K foreground points as seed 002 "
@@ -832,18 +585,30 @@ int RunBenchTelepresence(const BenchOptions& options, BenchReport& report) {
     pipeline::CaptureConfig config;
     config.method = pipeline::SurfaceMethod::kOccupancy;
     config.voxel_m = voxel;
-    RunCase(fmt::format("desk-zed-mini/{}mm", static_cast<int>(voxel * 1000 + 0.5f)), *upper,
-            config, pool, report, false);
-    progress.Update(++done);
+    RunCase("desk-zed-mini/" + VoxelName(voxel), upper, config, pool, report,
+            {.accuracy = false, .texture = false, .variant = ""});
+    ctx.Progress("bench telepresence", ++done, steps);
   }
-  progress.Finish();
-  if (const int rc = RunRealPerson(options, pool, report); rc != kExitOk) return rc;
-  if (const int rc = RunBenchTelepresenceTexture(options, pool, report); rc != kExitOk) return rc;
-  if (const int rc = RunBenchTelepresenceCalibration(options, pool, report); rc != kExitOk)
-    return rc;
-  AddPublished(report);
-  report.Add("all", "telemesh", "peak_rss_mb", PeakRssMb(), "MiB");
-  return kExitOk;
+  return {};
 }
 
-}  // namespace telemesh::app
+}  // namespace
+
+Status RunTelepresenceSuite(const SuiteContext& ctx, BenchReport& report) {
+  TELEMESH_RETURN_IF_ERROR(RunStudio(ctx, report));
+  TELEMESH_RETURN_IF_ERROR(RunRealPerson(ctx, report));
+  TELEMESH_RETURN_IF_ERROR(RunTelepresenceTextured(ctx, report));
+  TELEMESH_RETURN_IF_ERROR(RunTelepresenceTexture(ctx, report));
+  TELEMESH_RETURN_IF_ERROR(RunTelepresenceCalibration(ctx, report));
+  if (ctx.options.peers) {
+    // Volume methods against Open3D's TSDF volumes; the organized and both hoppe rows against
+    // PCL's OrganizedFastMesh and MarchingCubesHoppe (whose time includes its kNN normals).
+    AddRatios(report, "open3d", {"tsdf", "tsdf-all-components"});
+    AddRatios(report, "pcl", {"organized", "organized-no-stitch", "hoppe", "hoppe-knn-tree"});
+  }
+  AddPublished(report);
+  report.Add("all", "telemesh", "peak_rss_mb", PeakRssMb(), "MiB");
+  return {};
+}
+
+}  // namespace telemesh::harness

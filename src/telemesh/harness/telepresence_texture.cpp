@@ -1,4 +1,4 @@
-// telemesh bench telepresence, texture part: how close the textured mesh looks to the scene from
+// bench telepresence, texture part: how close the textured mesh looks to the scene from
 // a camera the capture did not use. The simulated studio (kinect-v2, front-back, noise on, wave,
 // native colour) is reconstructed with tsdf at 1 cm and textured in every mode; each mesh is
 // rendered from two held-out virtual cameras (45 and 90 degrees round from the front camera, the
@@ -14,18 +14,16 @@
 #include <numbers>
 
 #include <fmt/format.h>
-#include <spdlog/spdlog.h>
 
-#include "bench.hpp"
-#include "cli.hpp"
 #include "telemesh/eval/image_metrics.hpp"
+#include "telemesh/harness/internal/telepresence.hpp"
 #include "telemesh/pipeline/capture.hpp"
 #include "telemesh/sim/render.hpp"
 #include "telemesh/sim/rig_preset.hpp"
 #include "telemesh/sim/studio.hpp"
 #include "telemesh/texture/render.hpp"
 
-namespace telemesh::app {
+namespace telemesh::harness {
 namespace {
 
 constexpr int kSuper = 3;  // supersampling of the held-out renders
@@ -59,14 +57,16 @@ void MismatchExposure(FrameSet& set) {
 }
 
 // Every variant on `rig`; cases are named <prefix>/10mm[/<view>] and <prefix>-exposure/...
-int RunRig(const BenchOptions& options, const Parallel& pool, const std::string& rig,
-           const std::string& prefix, BenchReport& report) {
-  const int frames = options.quick ? 2 : 10;
+Status RunRig(const SuiteContext& ctx, const std::string& rig, const std::string& prefix,
+              BenchReport& report) {
+  const Parallel& pool = ctx.pool;
+  const int frames = ctx.options.quick ? 2 : 10;
   sim::StudioConfig config;  // kinect-v2, wave, noise on, native colour
   config.rig = rig;
   auto studio = sim::Studio::Create(config, pool);
-  if (!studio) return Fail(studio.error());
-  spdlog::info("bench telepresence: texture modes on {} studio frame sets ({})", frames, rig);
+  if (!studio) return Unexpected(studio.error());
+  ctx.Info(
+      fmt::format("bench telepresence: texture modes on {} studio frame sets ({})", frames, rig));
 
   std::vector<HeldOut> views;
   for (const double deg : {45.0, 90.0}) {
@@ -108,7 +108,7 @@ int RunRig(const BenchOptions& options, const Parallel& pool, const std::string&
   std::vector<std::vector<double>> seam(2, std::vector<double>(variants.size(), 0));
   for (int i = 0; i < frames; ++i) {
     const std::int64_t index = 15 + 9 * i;  // spread over the wave
-    if (auto st = (*studio)->Render(index, pool, set); !st) return Fail(st.error());
+    TELEMESH_RETURN_IF_ERROR((*studio)->Render(index, pool, set));
     for (HeldOut& h : views) {
       renderer.RenderDepth((*studio)->scene().geometry, h.camera, h.T_world_cam, pool, depth);
       renderer.RenderColor((*studio)->scene().geometry, h.camera, h.T_world_cam, sim::Lighting{},
@@ -145,7 +145,7 @@ int RunRig(const BenchOptions& options, const Parallel& pool, const std::string&
             person += h.person.data()[p] != 0;
           }
           auto db = eval::Psnr(small.view(), h.color.view(), mask.view());
-          if (!db) return Fail(db.error());
+          if (!db) return Unexpected(db.error());
           psnr[static_cast<std::size_t>(experiment)][v][k] += *db;
           if (experiment == 0 && v == 0 && person > 0) {
             coverage[k] += static_cast<double>(on) / static_cast<double>(person);
@@ -187,19 +187,16 @@ int RunRig(const BenchOptions& options, const Parallel& pool, const std::string&
                coverage[k] / n, "", "vertex");
   }
   report.Add(prefix + "/10mm", "telemesh", "triangles", Summarize(triangles).median, "", "vertex");
-  return kExitOk;
+  return {};
 }
 
 }  // namespace
 
-int RunBenchTelepresenceTexture(const BenchOptions& options, const Parallel& pool,
-                                BenchReport& report) {
+Status RunTelepresenceTexture(const SuiteContext& ctx, BenchReport& report) {
   // front-back: seed 001's rig, whose cameras share almost no surface; ring3: three cameras that
   // overlap, where the gain estimate has shared vertices to work on.
-  if (const int rc = RunRig(options, pool, "front-back", "studio-texture", report); rc != kExitOk) {
-    return rc;
-  }
-  return RunRig(options, pool, "ring3", "studio-texture-ring3", report);
+  TELEMESH_RETURN_IF_ERROR(RunRig(ctx, "front-back", "studio-texture", report));
+  return RunRig(ctx, "ring3", "studio-texture-ring3", report);
 }
 
-}  // namespace telemesh::app
+}  // namespace telemesh::harness

@@ -1,17 +1,17 @@
+#include "telemesh/harness/report.hpp"
+
+#include <sys/utsname.h>
+
 #include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <map>
-#include <thread>
 
 #include <fmt/format.h>
-#include <sys/utsname.h>
 
-#include "bench.hpp"
-#include "build_info.hpp"
 #include "telemesh/core/parallel.hpp"
 
-namespace telemesh::app {
+namespace telemesh::harness {
 
 SampleStats Summarize(std::vector<double> samples) {
   SampleStats s;
@@ -42,24 +42,55 @@ void BenchReport::AddFrameTimes(const std::string& case_name, const std::string&
   Add(case_name, system, "fps", s.median > 0 ? 1000.0 / s.median : 0.0, "1/s", variant);
 }
 
-void BenchReport::AddSpeedRatios(const std::string& system, const std::string& other,
-                                 const std::string& metric, const std::string& ratio_suffix) {
-  std::map<std::string, double> mine, theirs;
+std::vector<SpeedRatio> BenchReport::AddSpeedRatios(const std::string& system,
+                                                    const std::string& other,
+                                                    const std::string& metric,
+                                                    const std::string& suffix,
+                                                    const std::vector<std::string>& variants) {
+  struct Best {
+    double value;
+    std::string variant;
+  };
+  std::vector<const BenchRecord*> mine;
+  std::map<std::string, Best> theirs;  // by case: the other system at its best
   for (const BenchRecord& r : results_) {
     if (r.metric != metric || r.published || !(r.value > 0)) continue;
-    if (r.system == system && r.variant.empty()) mine[r.case_name] = r.value;
+    if (r.system == system) {
+      const bool wanted = variants.empty() ? r.variant.empty()
+                                           : std::find(variants.begin(), variants.end(),
+                                                       r.variant) != variants.end();
+      if (wanted) mine.push_back(&r);
+    }
     if (r.system == other) {
-      auto [it, inserted] = theirs.emplace(r.case_name, r.value);
-      if (!inserted) it->second = std::min(it->second, r.value);  // the peer at its best
+      auto [it, inserted] = theirs.emplace(r.case_name, Best{r.value, r.variant});
+      if (!inserted && r.value < it->second.value) it->second = {r.value, r.variant};
     }
   }
-  for (const auto& [c, t] : mine) {
-    auto it = theirs.find(c);
-    if (it != theirs.end()) Add(c, system, "ratio_vs_" + other + ratio_suffix, it->second / t, "x");
+  std::vector<SpeedRatio> written;
+  for (const BenchRecord* r : mine) {
+    auto it = theirs.find(r->case_name);
+    if (it == theirs.end()) continue;
+    written.push_back({r->case_name, r->variant, it->second.variant, r->value, it->second.value,
+                       it->second.value / r->value});
   }
+  for (const SpeedRatio& s : written) {
+    Add(s.case_name, system, "ratio_vs_" + other + suffix, s.ratio, "x", s.variant);
+  }
+  return written;
 }
 
-nlohmann::json BenchReport::ToJson(int threads) const {
+const BenchRecord* BenchReport::Find(const std::string& case_name, const std::string& system,
+                                     const std::string& metric, const std::string& variant) const {
+  for (const BenchRecord& r : results_) {
+    if (r.case_name == case_name && r.system == system && r.metric == metric &&
+        r.variant == variant) {
+      return &r;
+    }
+  }
+  return nullptr;
+}
+
+nlohmann::json BenchReport::ToJson(const nlohmann::json& machine) const {
   nlohmann::json results = nlohmann::json::array();
   for (const BenchRecord& r : results_) {
     nlohmann::json j = {{"case", r.case_name},
@@ -72,23 +103,23 @@ nlohmann::json BenchReport::ToJson(int threads) const {
     results.push_back(std::move(j));
   }
   return {{"suite", suite_},
-          {"machine", MachineInfo(threads)},
+          {"machine", machine},
           {"input", input_},
           {"config", config_},
           {"results", results}};
 }
 
-void BenchReport::Print() const {
-  std::printf("%-16s %-10s %-34s %-22s %12s %s\n", "case", "system", "variant", "metric", "value",
-              "unit");
+std::string BenchReport::Table() const {
+  std::string out = fmt::format("{:<16} {:<10} {:<34} {:<22} {:>12} {}\n", "case", "system",
+                                "variant", "metric", "value", "unit");
   for (const BenchRecord& r : results_) {
-    std::printf("%-16s %-10s %-34s %-22s %12.4g %s%s\n", r.case_name.c_str(), r.system.c_str(),
-                r.variant.c_str(), r.metric.c_str(), r.value, r.unit.c_str(),
-                r.published ? " (published)" : "");
+    out += fmt::format("{:<16} {:<10} {:<34} {:<22} {:>12.4g} {}{}\n", r.case_name, r.system,
+                       r.variant, r.metric, r.value, r.unit, r.published ? " (published)" : "");
   }
+  return out;
 }
 
-nlohmann::json MachineInfo(int threads) {
+nlohmann::json MachineInfo(int threads, const BuildStamp& build) {
   std::string cpu = "unknown";
   std::ifstream info("/proc/cpuinfo");
   for (std::string line; std::getline(info, line);) {
@@ -100,10 +131,13 @@ nlohmann::json MachineInfo(int threads) {
   }
   struct utsname u {};
   uname(&u);
-  return {{"cpu", cpu},          {"cores", HardwareThreads()},
-          {"threads", threads},  {"os", fmt::format("{} {}", u.sysname, u.release)},
-          {"build", kBuildType}, {"version", kVersion},
-          {"git", kGitHash}};
+  return {{"cpu", cpu},
+          {"cores", HardwareThreads()},
+          {"threads", threads},
+          {"os", fmt::format("{} {}", u.sysname, u.release)},
+          {"build", build.build_type},
+          {"version", build.version},
+          {"git", build.git}};
 }
 
 double PeakRssMb() {
@@ -113,8 +147,6 @@ double PeakRssMb() {
   }
   return 0;
 }
-
-std::string SourceDir() { return TELEMESH_SOURCE_DIR; }
 
 std::optional<std::string> RunCapture(const std::string& command) {
   FILE* p = popen(command.c_str(), "r");
@@ -126,4 +158,4 @@ std::optional<std::string> RunCapture(const std::string& command) {
   return out;
 }
 
-}  // namespace telemesh::app
+}  // namespace telemesh::harness
