@@ -136,6 +136,33 @@ TEST(Capture, OutOfSyncCamerasAndEmptyMasksAreReportedAndTheRestIsMeshed) {
   }
 }
 
+// The accurately named stage timers say the same time as the older names they sit beside:
+// depth_cleanup_ms is undistort_ms; for organized, triangulate_ms is fuse_ms and stitch_ms is
+// mesh_ms; the volume methods leave the organized ones at 0.
+TEST(Capture, NamedStageTimersMatchTheOlderNames) {
+  const Rig rig = FrontBack(false);
+  FrameSet set;
+  set.frames = {Render(rig, 0, 0.3), Render(rig, 1, 0.3)};
+  for (SurfaceMethod method : {SurfaceMethod::kTsdf, SurfaceMethod::kOrganized}) {
+    CaptureConfig config;
+    config.method = method;
+    CapturePipeline pipeline(rig, config);
+    const CaptureResult r = pipeline.Process(set, Parallel(2));
+    const StageTimes& t = r.times;
+    EXPECT_GT(t.depth_cleanup_ms, 0.0);
+    EXPECT_EQ(t.depth_cleanup_ms, t.undistort_ms);
+    if (method == SurfaceMethod::kOrganized) {
+      EXPECT_GT(t.triangulate_ms, 0.0);
+      EXPECT_GT(t.stitch_ms, 0.0);
+      EXPECT_NEAR(t.triangulate_ms, t.fuse_ms, 1e-3);  // fuse_ms adds an empty volume step
+      EXPECT_EQ(t.stitch_ms, t.mesh_ms);
+    } else {
+      EXPECT_EQ(t.triangulate_ms, 0.0);
+      EXPECT_EQ(t.stitch_ms, 0.0);
+    }
+  }
+}
+
 // LastInput (what benchmarks hand to peers) is the undistorted, masked depth the methods fused: in
 // the ideal intrinsics it back-projects onto the sphere, and it keeps nearly every masked pixel.
 TEST(Capture, LastInputIsTheUndistortedDepthTheMethodsFused) {
