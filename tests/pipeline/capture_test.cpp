@@ -1,4 +1,5 @@
 #include "telemesh/pipeline/capture.hpp"
+#include "telemesh/pipeline/internal/capture_access.hpp"
 
 #include <gtest/gtest.h>
 
@@ -135,6 +136,33 @@ TEST(Capture, OutOfSyncCamerasAndEmptyMasksAreReportedAndTheRestIsMeshed) {
   }
 }
 
+// The accurately named stage timers say the same time as the older names they sit beside:
+// depth_cleanup_ms is undistort_ms; for organized, triangulate_ms is fuse_ms and stitch_ms is
+// mesh_ms; the volume methods leave the organized ones at 0.
+TEST(Capture, NamedStageTimersMatchTheOlderNames) {
+  const Rig rig = FrontBack(false);
+  FrameSet set;
+  set.frames = {Render(rig, 0, 0.3), Render(rig, 1, 0.3)};
+  for (SurfaceMethod method : {SurfaceMethod::kTsdf, SurfaceMethod::kOrganized}) {
+    CaptureConfig config;
+    config.method = method;
+    CapturePipeline pipeline(rig, config);
+    const CaptureResult r = pipeline.Process(set, Parallel(2));
+    const StageTimes& t = r.times;
+    EXPECT_GT(t.depth_cleanup_ms, 0.0);
+    EXPECT_EQ(t.depth_cleanup_ms, t.undistort_ms);
+    if (method == SurfaceMethod::kOrganized) {
+      EXPECT_GT(t.triangulate_ms, 0.0);
+      EXPECT_GT(t.stitch_ms, 0.0);
+      EXPECT_NEAR(t.triangulate_ms, t.fuse_ms, 1e-3);  // fuse_ms adds an empty volume step
+      EXPECT_EQ(t.stitch_ms, t.mesh_ms);
+    } else {
+      EXPECT_EQ(t.triangulate_ms, 0.0);
+      EXPECT_EQ(t.stitch_ms, 0.0);
+    }
+  }
+}
+
 // LastInput (what benchmarks hand to peers) is the undistorted, masked depth the methods fused: in
 // the ideal intrinsics it back-projects onto the sphere, and it keeps nearly every masked pixel.
 TEST(Capture, LastInputIsTheUndistortedDepthTheMethodsFused) {
@@ -145,7 +173,7 @@ TEST(Capture, LastInputIsTheUndistortedDepthTheMethodsFused) {
   const Parallel pool(2);
   (void)pipeline.Process(set, pool);
   for (std::uint32_t i = 0; i < 2; ++i) {
-    const auto in = pipeline.LastInput(i);
+    const auto in = internal::LastInput(pipeline, i);
     ASSERT_EQ(in.depth.width(), in.intrinsics.width);
     ASSERT_EQ(in.mask.size(), in.depth.raw.size());
     std::size_t raw_valid = 0;
@@ -196,7 +224,8 @@ TEST(Capture, ForegroundBoxCleanupGivesTheMeshOfTheWholeImage) {
         CapturePipeline pipeline(rig, cfg);
         CaptureResult r = pipeline.Process(set, Parallel(threads));
         ASSERT_TRUE(r.warnings.empty()) << r.warnings.front();
-        for (std::uint16_t d : pipeline.LastInput(0).depth.raw.pixels()) nonzero[run] += d != 0;
+        for (std::uint16_t d : internal::LastInput(pipeline, 0).depth.raw.pixels())
+          nonzero[run] += d != 0;
         meshes[run++] = std::move(r.mesh);
       }
       const std::string what =
