@@ -4,6 +4,12 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   # GCC 12 at -O3 reports std::vector<small struct>::resize as writing into a region of size 0 (false positives,
   # GCC bugs 105651 and 106199); the sanitizer build checks real overflows.
   list(APPEND TELEMESH_WARNINGS -Wno-stringop-overflow)
+elseif(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  # clang's -Wconversion also warns on every signed/unsigned mix (GCC's does not); the GCC builds hold the code to
+  # the same -Wconversion, and the clang build (sanitizers, fuzzers) to the rest.
+  # Branch-free `&`/`|` on booleans in the pixel loops is deliberate.
+  list(APPEND TELEMESH_WARNINGS -Wno-sign-conversion -Wno-implicit-int-float-conversion
+       -Wno-bitwise-instead-of-logical)
 endif()
 
 # telemesh_add_stage(NAME SOURCES ... DEPENDS ... [PUBLIC_LIBS ...] [PRIVATE_LIBS ...])

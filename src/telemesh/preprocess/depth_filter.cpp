@@ -447,7 +447,7 @@ std::int64_t GateAndRemoveFlyingPixels(const DepthImage& in, float min_m, float 
       std::uint16_t* dst = scratch.Row(y - g.y0).data();
       for (int i = 0; i < g.x1 - g.x0; ++i) {
         const std::uint16_t d = src[i];
-        dst[i] = (d >= keep.lo) & (d <= keep.hi) ? d : std::uint16_t{0};
+        dst[i] = ((d >= keep.lo) & (d <= keep.hi)) ? d : std::uint16_t{0};
       }
     }
   });

@@ -321,8 +321,8 @@ Expected<BodyModel> BuildBody(const BodyParams& params, const Parallel& pool) {
           const float a = v[e[0]], b = v[e[1]];
           if ((a < 0) == (b < 0)) continue;
           const float t = a / (a - b);
-          const Vector3f pa(float(kCorner[e[0]][0]), float(kCorner[e[0]][1]), float(kCorner[e[0]][2]));
-          const Vector3f pb(float(kCorner[e[1]][0]), float(kCorner[e[1]][1]), float(kCorner[e[1]][2]));
+          const Vector3f pa = Eigen::Vector3i(kCorner[e[0]][0], kCorner[e[0]][1], kCorner[e[0]][2]).cast<float>();
+          const Vector3f pb = Eigen::Vector3i(kCorner[e[1]][0], kCorner[e[1]][1], kCorner[e[1]][2]).cast<float>();
           sum += pa + t * (pb - pa);
           ++n;
         }
