@@ -33,6 +33,24 @@ than that system on the same case; against the peer's fastest variant), and suit
 `extract_ms`.
 """
 
+# What each suite's cases are and what their accuracy is measured against, printed under its configuration.
+SUITE_NOTES = {
+    'fusion': (
+        'Cases: `7scenes_1cm`, `7scenes_5mm` fuse real Kinect v1 frames of 7-Scenes redkitchen on its reference '
+        'poses. 7-Scenes has no ground-truth surface, so its unsuffixed accuracy metrics (`fscore_5mm`, '
+        '`fscore_1cm`, `chamfer_mm`, `accuracy_mm`, `completeness_mm`) are against telemesh\'s own 5 mm fusion of '
+        'the same frames (4 cm truncation), and the same metrics ending in `_vs_open3d_ref` against Open3D\'s '
+        '`ScalableTSDFVolume` with the same settings (only with `--peers`): read them as agreement between systems, '
+        'not as accuracy. `room_1cm`, `room_5mm` (exact depth) and `room-kinect-v1_1cm`, `room-kinect-v1_5mm` '
+        '(the Kinect v1 noise model) fuse the simulator\'s furnished room, seen by a hand-held Kinect v1 on its '
+        'true trajectory, and are scored against ground truth: accuracy and precision from samples of each mesh to '
+        'the room\'s exact triangles, completeness and recall from samples of the part of them some frame saw (the '
+        'room split into 2 cm triangles, cut to those seen by every 10th frame\'s exact depth within 4 m) to the '
+        'mesh. Every system gets the same depth, intrinsics, poses, depth range and truncation; Open3D reads the '
+        'frames as 16-bit PNGs. `ratio_vs_open3d` is against the fastest Open3D variant that completed on the '
+        'case.'),
+}
+
 TIME_METRICS = ('ms_per_frame', 'ms_per_frame_p90', 'extract_ms')
 ACCURACY_METRICS = ('fscore_5mm', 'fscore_1cm', 'chamfer_mm', 'accuracy_mm', 'completeness_mm')
 
@@ -75,6 +93,9 @@ def suite_section(doc, img_dir, page_dir):
         out.append('Input: ' + ', '.join(f'{k} {v}' for k, v in doc['input'].items()) + '.  ')
     if cfg:
         out.append('Configuration: ' + ', '.join(f'{k} {v}' for k, v in cfg.items()) + '.')
+    if suite in SUITE_NOTES:
+        out.append('')
+        out.append(SUITE_NOTES[suite])
     out.append('')
     cases = OrderedDict()
     for r in doc['results']:

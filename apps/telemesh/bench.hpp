@@ -3,13 +3,19 @@
 // "config", "results": [{"case", "system", "metric", "value", "unit"}]}; extend it, never rename.
 #pragma once
 
+#include <filesystem>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "telemesh/core/camera.hpp"
+#include "telemesh/core/geometry.hpp"
+#include "telemesh/core/image.hpp"
 #include "telemesh/core/parallel.hpp"
+#include "telemesh/core/transform.hpp"
 
 namespace telemesh::app {
 
@@ -80,6 +86,34 @@ std::optional<std::string> RunCapture(const std::string& command);
 // Suites, one file each (bench_<suite>.cpp). Return an exit code.
 int RunBenchSim(const BenchOptions& options, BenchReport& report);
 int RunBenchFusion(const BenchOptions& options, BenchReport& report);
+
+// The fusion suite's parts shared by its cases (bench_fusion.cpp).
+struct FusionFrames {
+  std::vector<DepthImage> depth;
+  std::vector<Transform3d> T_world_cam;
+  std::vector<std::string> depth_paths;  // the same depth as 16-bit PNGs, for the peers
+  PinholeIntrinsics intrinsics;
+};
+// A surface to score reconstructions against: accuracy and precision from samples of the
+// prediction to `surface`, completeness and recall from samples of `seen` (the part of `surface`
+// some camera saw, or `surface` itself) to the prediction. Metric names get `suffix` appended.
+struct FusionReference {
+  const TriangleMesh* surface = nullptr;
+  const TriangleMesh* seen = nullptr;
+  std::string suffix;
+};
+// Writes the frame list bench/peers/open3d_tsdf.py reads (a depth PNG and T_world_cam per line).
+bool WriteFusionFrameList(const FusionFrames& frames, const std::filesystem::path& path);
+// One case at one voxel size: telemesh's TsdfVolume and, with options.peers, Open3D's volumes
+// (each with glibc's defaults and tuned malloc), timed and scored against every reference.
+void RunFusionCase(const std::string& case_name, const FusionFrames& frames,
+                   const std::filesystem::path& frame_list, float voxel_m,
+                   std::span<const FusionReference> references, const BenchOptions& options,
+                   const std::filesystem::path& scratch, const Parallel& pool, BenchReport& report);
+// The simulated room with its exact surface, clean and with Kinect v1 noise
+// (bench_fusion_room.cpp); part of the fusion suite.
+int RunBenchFusionRoom(const BenchOptions& options, const Parallel& pool,
+                       const std::filesystem::path& scratch, BenchReport& report);
 int RunBenchTelepresence(const BenchOptions& options, BenchReport& report);
 // The texture modes on the studio from held-out views (bench_telepresence_texture.cpp); part of
 // the telepresence suite.

@@ -1,6 +1,7 @@
 // telemesh bench fusion: TSDF integration and mesh extraction on real Kinect frames (7-Scenes
 // redkitchen, reference poses) for telemesh and Open3D 0.16's two volumes, at 1 cm and 5 mm, with
-// accuracy against a reference fusion.
+// accuracy against a reference fusion by each system (7-Scenes has no ground-truth surface); the
+// simulated room with its exact surface is in bench_fusion_room.cpp.
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -35,16 +36,9 @@ double Ms(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
-struct Frames {
-  std::vector<DepthImage> depth;
-  std::vector<Transform3d> T_world_cam;
-  std::vector<std::string> depth_paths;
-  PinholeIntrinsics intrinsics;
-};
-
-Expected<Frames> LoadFrames(const fs::path& dir, int count) {
+Expected<FusionFrames> LoadFrames(const fs::path& dir, int count) {
   TELEMESH_ASSIGN_OR_RETURN(auto source, io::OpenSource(dir));
-  Frames f;
+  FusionFrames f;
   const SensorCalibration& cam = source->rig().sensors.at(0);
   f.intrinsics = cam.depth_camera.intrinsics;
   FrameSet set;
@@ -68,7 +62,7 @@ struct Fused {
   std::size_t blocks = 0;
 };
 
-Fused FuseTelemesh(const Frames& frames, float voxel_m, const Parallel& pool,
+Fused FuseTelemesh(const FusionFrames& frames, float voxel_m, const Parallel& pool,
                    float truncation_m = 0) {
   fusion::TsdfConfig cfg;
   cfg.voxel_m = voxel_m;
@@ -105,8 +99,8 @@ struct PeerRun {
   bool ok = false;
 };
 
-PeerRun RunOpen3d(const fs::path& frame_list, const Frames& frames, float voxel_m,
-                  const std::string& volume, bool tuned_malloc, int threads,
+PeerRun RunOpen3d(const fs::path& frame_list, const FusionFrames& frames, float voxel_m,
+                  float truncation_m, const std::string& volume, bool tuned_malloc, int threads,
                   const fs::path& mesh_out) {
   const PinholeIntrinsics& k = frames.intrinsics;
   std::string cmd = fmt::format(
@@ -116,9 +110,8 @@ PeerRun RunOpen3d(const fs::path& frame_list, const Frames& frames, float voxel_
       "--volume {} "
       "--mesh-out {} 2>/dev/null",
       tuned_malloc ? std::string(kMallocTuned) + " " : "", threads, SourceDir(),
-      frame_list.string(), k.fx, k.fy, k.cx, k.cy, k.width, k.height, voxel_m,
-      kTruncationVoxels * voxel_m, frames.depth[0].units_per_m, kMaxDepthM, volume,
-      mesh_out.string());
+      frame_list.string(), k.fx, k.fy, k.cx, k.cy, k.width, k.height, voxel_m, truncation_m,
+      frames.depth[0].units_per_m, kMaxDepthM, volume, mesh_out.string());
   PeerRun run;
   const std::optional<std::string> out = RunCapture(cmd);
   if (!out) return run;
@@ -133,19 +126,93 @@ PeerRun RunOpen3d(const fs::path& frame_list, const Frames& frames, float voxel_
 
 void AddAccuracy(BenchReport& report, const std::string& case_name, const std::string& system,
                  const std::string& variant, const TriangleMesh& mesh,
-                 const TriangleMesh& reference, std::size_t samples, const Parallel& pool) {
+                 std::span<const FusionReference> references, std::size_t samples,
+                 const Parallel& pool) {
   if (mesh.triangles.empty()) return;
-  eval::SurfaceMetricsConfig cfg;
-  cfg.samples = samples;
-  const eval::SurfaceMetrics m = eval::CompareMeshes(mesh, reference, cfg, pool);
-  report.Add(case_name, system, "fscore_5mm", m.scores[0].fscore, "", variant);
-  report.Add(case_name, system, "fscore_1cm", m.scores[1].fscore, "", variant);
-  report.Add(case_name, system, "chamfer_mm", 1000 * m.chamfer_m, "mm", variant);
-  report.Add(case_name, system, "accuracy_mm", 1000 * m.accuracy_mean_m, "mm", variant);
-  report.Add(case_name, system, "completeness_mm", 1000 * m.completeness_mean_m, "mm", variant);
+  const std::vector<double> thresholds_m = {0.005, 0.01};
+  const eval::TriangleBvh mesh_bvh(mesh);
+  // Samples of the prediction to the reference, of the reference's seen part to the prediction:
+  // eval::CompareMeshes when both are the same surface (same seeds).
+  const PointCloud mesh_samples = eval::SampleSurface(mesh, samples, 1);
+  for (const FusionReference& ref : references) {
+    const eval::TriangleBvh surface_bvh(*ref.surface);
+    const PointCloud seen_samples = eval::SampleSurface(*ref.seen, samples, 2);
+    const std::vector<float> p2r =
+        eval::DistancesToSurface(mesh_samples.positions, surface_bvh, pool);
+    const std::vector<float> r2p = eval::DistancesToSurface(seen_samples.positions, mesh_bvh, pool);
+    const eval::SurfaceMetrics m = eval::MetricsFromDistances(p2r, r2p, thresholds_m);
+    const std::string& x = ref.suffix;
+    report.Add(case_name, system, "fscore_5mm" + x, m.scores[0].fscore, "", variant);
+    report.Add(case_name, system, "fscore_1cm" + x, m.scores[1].fscore, "", variant);
+    report.Add(case_name, system, "chamfer_mm" + x, 1000 * m.chamfer_m, "mm", variant);
+    report.Add(case_name, system, "accuracy_mm" + x, 1000 * m.accuracy_mean_m, "mm", variant);
+    report.Add(case_name, system, "completeness_mm" + x, 1000 * m.completeness_mean_m, "mm",
+               variant);
+  }
 }
 
 }  // namespace
+
+bool WriteFusionFrameList(const FusionFrames& frames, const fs::path& path) {
+  std::ofstream list(path);
+  for (std::size_t i = 0; i < frames.depth.size(); ++i) {
+    list << frames.depth_paths[i];
+    const Eigen::Matrix4d T = frames.T_world_cam[i].ToMatrix();
+    for (int r = 0; r < 4; ++r)
+      for (int c = 0; c < 4; ++c) list << fmt::format(" {:.17g}", T(r, c));
+    list << "\n";
+  }
+  return static_cast<bool>(list.flush());
+}
+
+void RunFusionCase(const std::string& case_name, const FusionFrames& frames,
+                   const fs::path& frame_list, float voxel,
+                   std::span<const FusionReference> references, const BenchOptions& options,
+                   const fs::path& scratch, const Parallel& pool, BenchReport& report) {
+  const std::size_t samples = options.quick ? 50000 : 200000;
+  spdlog::info("bench fusion: {} telemesh", case_name);
+  const Fused ours = FuseTelemesh(frames, voxel, pool);
+  report.AddFrameTimes(case_name, "telemesh", ours.integrate_ms);
+  report.Add(case_name, "telemesh", "extract_ms", ours.extract_ms, "ms");
+  report.Add(case_name, "telemesh", "triangles", static_cast<double>(ours.mesh.num_triangles()),
+             "");
+  report.Add(case_name, "telemesh", "blocks", static_cast<double>(ours.blocks), "");
+  AddAccuracy(report, case_name, "telemesh", "", ours.mesh, references, samples, pool);
+
+  if (!options.peers) return;
+  struct Variant {
+    const char* volume;
+    const char* name;
+  };
+  for (const Variant v : {Variant{"legacy", "ScalableTSDFVolume"}, Variant{"vbg", "VoxelBlockGrid"},
+                          Variant{"vbg-centred", "VoxelBlockGrid (cx, cy + 0.5)"}}) {
+    for (bool tuned : {false, true}) {
+      const std::string variant = fmt::format("{}{}", v.name, tuned ? ", tuned malloc" : "");
+      spdlog::info("bench fusion: {} open3d {}", case_name, variant);
+      const fs::path mesh_path =
+          scratch / fmt::format("open3d-{}-{}-{}.ply", case_name, v.volume, tuned);
+      const PeerRun run = RunOpen3d(frame_list, frames, voxel, kTruncationVoxels * voxel, v.volume,
+                                    tuned, pool.threads(), mesh_path);
+      if (!run.ok) {
+        spdlog::warn("bench fusion: Open3D {} did not run (scripts/setup --peers installs it)",
+                     v.name);
+        break;
+      }
+      report.AddFrameTimes(case_name, "open3d", run.integrate_ms, variant);
+      report.Add(case_name, "open3d", "extract_ms", run.extract_ms, "ms", variant);
+      if (!tuned) {  // accuracy does not depend on the allocator
+        auto ply = io::ReadPly(run.mesh);
+        if (ply) {
+          report.Add(case_name, "open3d", "triangles",
+                     static_cast<double>(ply->mesh.num_triangles()), "", v.name);
+          AddAccuracy(report, case_name, "open3d", v.name, ply->mesh, references, samples, pool);
+        }
+      }
+      std::error_code ec;
+      fs::remove(mesh_path, ec);
+    }
+  }
+}
 
 int RunBenchFusion(const BenchOptions& options, BenchReport& report) {
   const fs::path dir = fs::path(options.data_dir) / kDataset;
@@ -161,7 +228,6 @@ int RunBenchFusion(const BenchOptions& options, BenchReport& report) {
   // tried: too noisy and holey to serve, F@1cm of every system against it stayed below 0.6.)
   const float reference_voxel = 0.005f;
   constexpr float kReferenceTruncationM = 0.04f;
-  const std::size_t samples = options.quick ? 50000 : 200000;
   const Parallel& pool = Pool();
 
   spdlog::info("bench fusion: loading {} frames of {}", count, kDataset);
@@ -175,74 +241,60 @@ int RunBenchFusion(const BenchOptions& options, BenchReport& report) {
   report.config()["truncation_voxels"] = kTruncationVoxels;
   report.config()["max_depth_m"] = kMaxDepthM;
   report.config()["weighting"] = "constant";
-  report.config()["reference"] =
-      fmt::format("telemesh TSDF at {} mm of the same frames (constant weights, {} cm truncation)",
+  const std::string reference_text =
+      fmt::format("at {} mm of the same frames (constant weights, {} cm truncation)",
                   1000 * reference_voxel, 100 * kReferenceTruncationM);
+  report.config()["reference"] = fmt::format(
+      "7-Scenes has no ground-truth surface: fscore_5mm, fscore_1cm, chamfer_mm, accuracy_mm and "
+      "completeness_mm are against telemesh's TSDF {}, the same metrics with _vs_open3d_ref "
+      "against Open3D's ScalableTSDFVolume {} (with --peers)",
+      reference_text, reference_text);
 
   const fs::path scratch =
       fs::temp_directory_path() / fmt::format("telemesh-bench-fusion-{}", getpid());
   fs::create_directories(scratch);
   const fs::path frame_list = scratch / "frames.txt";
-  {
-    std::ofstream list(frame_list);
-    for (std::size_t i = 0; i < frames->depth.size(); ++i) {
-      list << frames->depth_paths[i];
-      const Eigen::Matrix4d T = frames->T_world_cam[i].ToMatrix();
-      for (int r = 0; r < 4; ++r)
-        for (int c = 0; c < 4; ++c) list << fmt::format(" {:.17g}", T(r, c));
-      list << "\n";
-    }
+  if (!WriteFusionFrameList(*frames, frame_list)) {
+    return Fail(Error{ErrorCode::kIo, fmt::format("{}: cannot write", frame_list.string())});
   }
 
   spdlog::info("bench fusion: reference fusion at {} mm", 1000 * reference_voxel);
-  const Fused reference = FuseTelemesh(*frames, reference_voxel, pool, kReferenceTruncationM);
+  Fused reference = FuseTelemesh(*frames, reference_voxel, pool, kReferenceTruncationM);
+  std::vector<FusionReference> references = {{&reference.mesh, &reference.mesh, ""}};
+  std::optional<TriangleMesh> open3d_reference;
+  if (options.peers) {
+    spdlog::info("bench fusion: Open3D reference fusion at {} mm", 1000 * reference_voxel);
+    const fs::path mesh_path = scratch / "open3d-reference.ply";
+    const PeerRun run = RunOpen3d(frame_list, *frames, reference_voxel, kReferenceTruncationM,
+                                  "legacy", true, pool.threads(), mesh_path);
+    if (run.ok) {
+      auto ply = io::ReadPly(run.mesh);
+      if (ply && !ply->mesh.triangles.empty()) open3d_reference = std::move(ply->mesh);
+    }
+    if (open3d_reference) {
+      references.push_back({&*open3d_reference, &*open3d_reference, "_vs_open3d_ref"});
+    } else {
+      spdlog::warn("bench fusion: no Open3D reference fusion (scripts/setup --peers installs it)");
+    }
+  }
 
   for (float voxel : voxels) {
     const std::string case_name = fmt::format("7scenes_{}", voxel >= 0.0095f ? "1cm" : "5mm");
-    spdlog::info("bench fusion: {} telemesh", case_name);
-    const Fused ours = FuseTelemesh(*frames, voxel, pool);
-    report.AddFrameTimes(case_name, "telemesh", ours.integrate_ms);
-    report.Add(case_name, "telemesh", "extract_ms", ours.extract_ms, "ms");
-    report.Add(case_name, "telemesh", "triangles", static_cast<double>(ours.mesh.num_triangles()),
-               "");
-    report.Add(case_name, "telemesh", "blocks", static_cast<double>(ours.blocks), "");
-    AddAccuracy(report, case_name, "telemesh", "", ours.mesh, reference.mesh, samples, pool);
-
-    if (!options.peers) continue;
-    struct Variant {
-      const char* volume;
-      const char* name;
-    };
-    for (const Variant v :
-         {Variant{"legacy", "ScalableTSDFVolume"}, Variant{"vbg", "VoxelBlockGrid"},
-          Variant{"vbg-centred", "VoxelBlockGrid (cx, cy + 0.5)"}}) {
-      for (bool tuned : {false, true}) {
-        const std::string variant = fmt::format("{}{}", v.name, tuned ? ", tuned malloc" : "");
-        spdlog::info("bench fusion: {} open3d {}", case_name, variant);
-        const fs::path mesh_path =
-            scratch / fmt::format("open3d-{}-{}-{}.ply", case_name, v.volume, tuned);
-        const PeerRun run =
-            RunOpen3d(frame_list, *frames, voxel, v.volume, tuned, pool.threads(), mesh_path);
-        if (!run.ok) {
-          spdlog::warn("bench fusion: Open3D {} did not run (scripts/setup --peers installs it)",
-                       v.name);
-          break;
-        }
-        report.AddFrameTimes(case_name, "open3d", run.integrate_ms, variant);
-        report.Add(case_name, "open3d", "extract_ms", run.extract_ms, "ms", variant);
-        if (!tuned) {  // accuracy does not depend on the allocator
-          auto ply = io::ReadPly(run.mesh);
-          if (ply)
-            AddAccuracy(report, case_name, "open3d", v.name, ply->mesh, reference.mesh, samples,
-                        pool);
-        }
-      }
-    }
+    RunFusionCase(case_name, *frames, frame_list, voxel, references, options, scratch, pool,
+                  report);
+  }
+  *frames = FusionFrames{};  // the room's frames take their place
+  reference = Fused{};
+  open3d_reference.reset();
+  const int room_rc = RunBenchFusionRoom(options, pool, scratch, report);
+  std::error_code ec;
+  if (room_rc != kExitOk) {
+    fs::remove_all(scratch, ec);
+    return room_rc;
   }
   report.AddSpeedRatios("telemesh", "open3d");
   report.AddSpeedRatios("telemesh", "open3d", "extract_ms", "_extract");
   report.Add("all", "telemesh", "peak_rss_mb", PeakRssMb(), "MiB");
-  std::error_code ec;
   fs::remove_all(scratch, ec);
   return kExitOk;
 }

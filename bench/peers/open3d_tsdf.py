@@ -2,8 +2,11 @@
 """Open3D 0.16 TSDF peer for `telemesh bench fusion`: integrates the same depth frames, intrinsics, poses, voxel
 size, truncation and depth range as telemesh, and reports per-frame integration time and mesh extraction time.
 
-Reads a frame list written by telemesh (one line per frame: depth PNG path, then the 16 numbers of the row-major
-camera-to-world matrix) so that both systems get exactly the same input. Prints one JSON object on stdout.
+Reads a frame list written by telemesh (one line per frame: 16-bit depth PNG path, then the 16 numbers of the
+row-major camera-to-world matrix) so that both systems get exactly the same input: 7-Scenes' own PNGs (1000 units
+per metre) or the simulated room's frames, which telemesh renders and writes as PNGs in a scratch folder (TUM's 5000
+units per metre, true poses). Prints one JSON object on stdout; exits non-zero when the list holds no frame or a
+PNG is not a 16-bit image of the given size.
 
   open3d_tsdf.py --frames FRAMES.txt --fx .. --fy .. --cx .. --cy .. --width .. --height .. \
                  --voxel 0.01 --trunc 0.04 --depth-scale 1000 --depth-max 4 --volume legacy|vbg|vbg-centred \
@@ -39,11 +42,18 @@ def main():
             if len(parts) != 17:
                 continue
             frames.append((parts[0], np.array([float(x) for x in parts[1:]]).reshape(4, 4)))
+    if not frames:
+        sys.exit(f'open3d_tsdf: {a.frames}: no frames')
     # Load every frame before timing: both systems are timed on integration alone.
     if a.volume == 'legacy':
         depths = [o3d.io.read_image(p) for p, _ in frames]
+        shapes = [np.asarray(d).shape + (np.asarray(d).dtype,) for d in depths]
     else:
         depths = [o3d.t.io.read_image(p) for p, _ in frames]
+        shapes = [tuple(d.as_tensor().shape[:2]) + (d.as_tensor().numpy().dtype,) for d in depths]
+    for (path, _), shape in zip(frames, shapes):
+        if shape[:2] != (a.height, a.width) or shape[-1] != np.uint16:
+            sys.exit(f'open3d_tsdf: {path}: {shape}, expected a {a.width}x{a.height} 16-bit depth image')
     extrinsics = [np.linalg.inv(T) for _, T in frames]  # Open3D takes world-to-camera
 
     times = []
