@@ -47,7 +47,9 @@ SUITE_NOTES = {
         'the room\'s exact triangles, completeness and recall from samples of the part of them some frame saw (the '
         'room split into 2 cm triangles, cut to those seen by every 10th frame\'s exact depth within 4 m) to the '
         'mesh. Every system gets the same depth, intrinsics, poses, depth range and truncation; Open3D reads the '
-        'frames as 16-bit PNGs. `ratio_vs_open3d` is against the fastest Open3D variant that completed on the '
+        'frames as 16-bit PNGs; each Open3D volume meshes with its own defaults (`VoxelBlockGrid`: voxels of weight >= 3), and '
+        'a variant that aborts (0.16\'s `VoxelBlockGrid` extraction sometimes fails an internal assertion on the noisy '
+        'room) has no records. `ratio_vs_open3d` is against the fastest Open3D variant that completed on the '
         'case.'),
 }
 

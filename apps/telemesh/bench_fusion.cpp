@@ -194,8 +194,10 @@ void RunFusionCase(const std::string& case_name, const FusionFrames& frames,
       const PeerRun run = RunOpen3d(frame_list, frames, voxel, kTruncationVoxels * voxel, v.volume,
                                     tuned, pool.threads(), mesh_path);
       if (!run.ok) {
-        spdlog::warn("bench fusion: Open3D {} did not run (scripts/setup --peers installs it)",
-                     v.name);
+        spdlog::warn(
+            "bench fusion: {}: Open3D {} did not complete (not installed: scripts/setup --peers "
+            "installs it; or it failed: run bench/peers/open3d_tsdf.py by hand to see why)",
+            case_name, v.name);
         break;
       }
       report.AddFrameTimes(case_name, "open3d", run.integrate_ms, variant);
