@@ -1,4 +1,4 @@
-# Warnings that project targets treat as errors (STYLE.md habit 13).
+# Warnings that project targets treat as errors (docs/CONTRIBUTING.md, "Code style").
 set(TELEMESH_WARNINGS -Wall -Wextra -Wpedantic -Wconversion -Wshadow -Werror)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   # GCC 12 at -O3 reports std::vector<small struct>::resize as writing into a region of size 0 (false positives,

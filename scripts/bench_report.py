@@ -177,6 +177,42 @@ def make_plots(doc, img_dir):
         made.append(path)
     return made
 
+# What the machine and the peer libraries do that the figures depend on: measured here, cited by the code's
+# comments as docs/benchmarks.md, "Machine and peer facts".
+FACTS = """## Machine and peer facts
+
+Measured on this machine kind (2 cores, 24 GiB, a virtual machine); the suites are built around them.
+
+- **First touch of memory is expensive.** The first write to a fresh 4 KiB page costs about 10 µs (a 256 MiB buffer:
+  640 ms on first touch, 9 ms on the second pass). telemesh allocates per-frame buffers once and reuses them; a peer
+  that allocates a fresh cloud per frame pays for it (PCL's back-projection: 12 ms into a fresh cloud, 0.35 ms into a
+  reused one).
+- **The allocator.** glibc returns memory to the system and then faults it in again. Every peer is run twice, with
+  glibc's defaults and with `MALLOC_TRIM_THRESHOLD_=68719476736 MALLOC_MMAP_THRESHOLD_=33554432
+  MALLOC_TOP_PAD_=268435456` (variant suffix `, tuned malloc`), and ratios are taken against its faster run (PCL's
+  `OrganizedFastMesh` went from about 98 ms to 19 ms per frame that way, Open3D's legacy integration from 61 to 39 ms).
+- **Ratios** (`ratio_vs_<system>`) are against the peer's fastest variant that completed on the same case; which
+  variant that was, and which variants failed, is in the suite's `config`.
+- **Open3D 0.16 (Debian).** Its `VoxelBlockGrid` shifts surfaces by about half a pixel (2–4 mm at 2–4 m); passing
+  cx and cy + 0.5 removes it, and the suites report it both as shipped and corrected. The legacy volume and
+  `VoxelBlockGrid` run in separate processes: in one process on 2 cores, legacy integration ran about 100× slower
+  after `VoxelBlockGrid` had run. Its tensor RGB-D odometry is not implemented on the CPU for these types (use the
+  legacy odometry). Its `RaycastingScene` leaves Embree's ray mask at 0 (Debian's Embree 3 is built with masks on),
+  so it returns no hits, and `compute_distance` aborts on a mesh with zero-area triangles.
+- **PCL 1.13's `MarchingCubesHoppe`** takes 71–96 s for one 640×480 frame: its peer run gets a subsample and a time
+  limit, and reports both.
+- **Mesh metrics measure to the surface**, not between sample sets: two sets of 200k samples of the same room mesh
+  are 5.8 mm apart in Chamfer (F@1cm 0.92), a floor that hides every real difference. One mesh is sampled and the
+  exact closest point taken on the other's triangles.
+- **Depth discontinuities poison odometry and ICP.** On a synthetic room Open3D's hybrid odometry drifted to 3.7 cm
+  ATE on raw depth and 1.2 mm with the pixels at depth edges removed.
+- **Two cores.** Every figure states its thread count. Only the Release build is benchmarked: the sanitizer build
+  ran the 7-Scenes fusion 5–7× slower.
+- **The machine's limits**, for judging a kernel: a STREAM-style triad reaches 64 GB/s on 2 threads and 34 GB/s on
+  one; two cores of 8-wide AVX2 FMA at 2.1 GHz give about 67 GFLOP/s. A 640×480 TSDF update at 1 cm touches about
+  0.8 M voxels, so its floor is a few tenths of a millisecond.
+"""
+
 
 def gbench_section(path):
     doc = json.load(open(path))
@@ -204,7 +240,7 @@ def main():
              'comes from `telemesh bench SUITE` (Release build) or a Google Benchmark in `bench/`, on the machine '
              'its section names. Peers run on the same frames, intrinsics, poses, voxel size, truncation and '
              'thread count, in the same run; each peer is also run with the allocator settings that suit it best '
-             '(PITFALLS.md) and compared at its better figure.\n', SCHEMA]
+             '(see "Machine and peer facts" below) and compared at its better figure.\n', SCHEMA, FACTS]
     for path in sorted(glob.glob(os.path.join(results, '*.json'))):
         if path.endswith('.gbench.json'):
             continue

@@ -15,7 +15,7 @@ Prints one JSON object on stdout; writes the meshes of the sets named by --save-
                     [--warmup 3] [--save-sets 5,15] [--mesh-dir DIR]
 
 --volume legacy is ScalableTSDFVolume; vbg is VoxelBlockGrid as shipped, vbg-centred passes cx + 0.5 and cy + 0.5,
-which removes the half-pixel shift Open3D 0.16's tensor integration has (PITFALLS.md). Run the legacy volume and
+which removes the half-pixel shift Open3D 0.16's tensor integration has (docs/benchmarks.md, "Machine and peer facts"). Run the legacy volume and
 VoxelBlockGrid in separate processes (legacy integration slows down after VBG ran in the same process).
 """
 import argparse

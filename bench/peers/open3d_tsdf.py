@@ -13,7 +13,7 @@ PNG is not a 16-bit image of the given size.
                  --mesh-out MESH.ply
 
 --volume vbg-centred passes cx + 0.5 and cy + 0.5 to VoxelBlockGrid, which removes the half-pixel shift
-Open3D 0.16's tensor integration has (PITFALLS.md); vbg is the volume as shipped.
+Open3D 0.16's tensor integration has (docs/benchmarks.md, "Machine and peer facts"); vbg is the volume as shipped.
 """
 import argparse
 import json

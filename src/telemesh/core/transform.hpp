@@ -1,4 +1,4 @@
-// Rigid transforms named by their frames (STYLE.md habit 4): `T_world_cam` maps camera coordinates
+// Rigid transforms named by their frames (docs/CONTRIBUTING.md, "Data and settings"): `T_world_cam` maps camera coordinates
 // to world coordinates, and frames chain as `T_world_cam = T_world_rig * T_rig_cam`.
 #pragma once
 

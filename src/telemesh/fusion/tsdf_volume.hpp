@@ -1,7 +1,7 @@
 // A sparse truncated signed distance volume of 8^3-voxel blocks in a hash map (voxel hashing,
 // Niessner et al. 2013), integrated projectively from depth images (Curless & Levoy 1996;
 // KinectFusion, Newcombe et al. 2011). Integration reports the blocks it changed, the contract from
-// fusion to meshing (STYLE.md habit 10).
+// fusion to meshing.
 #pragma once
 
 #include <array>

@@ -137,7 +137,7 @@ void RunStudioPeers(const SuiteContext& ctx, const StudioCapture& capture,
       {"malloc_tuned", kMallocTuned},
       {"omp_threads", pool.threads()}};
 
-  // Open3D: a fresh volume per frame set, each volume in its own process (PITFALLS.md): the legacy
+  // Open3D: a fresh volume per frame set, each volume in its own process (docs/benchmarks.md, "Machine and peer facts"): the legacy
   // ScalableTSDFVolume, and VoxelBlockGrid as shipped and with the half-pixel shift corrected.
   struct Volume {
     const char* arg;

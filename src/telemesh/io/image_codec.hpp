@@ -1,4 +1,4 @@
-// PNG and JPEG in memory and on disk. Decoders distrust their input (STYLE.md habit 6): sizes are checked against
+// PNG and JPEG in memory and on disk. Decoders distrust their input: sizes are checked against
 // kMaxImagePixels before anything is allocated, and every libpng/libjpeg error becomes an Error.
 #pragma once
 
@@ -32,7 +32,7 @@ Expected<ColorImage> DecodePngRgb(std::span<const std::uint8_t> bytes);
 Expected<Image<std::uint8_t>> DecodePngGray8(std::span<const std::uint8_t> bytes);
 
 // The same decoders into a caller's image, reusing its allocation when it is big enough (per-frame buffers,
-// PITFALLS.md: first touch of fresh memory is expensive here). On error `out` holds unspecified pixels.
+// docs/benchmarks.md, "Machine and peer facts": first touch of fresh memory is expensive here). On error `out` holds unspecified pixels.
 Status DecodePngGray16Into(std::span<const std::uint8_t> bytes, Image<std::uint16_t>& out);
 Status DecodePngRgbInto(std::span<const std::uint8_t> bytes, ColorImage& out);
 Status DecodeJpegInto(std::span<const std::uint8_t> bytes, ColorImage& out);

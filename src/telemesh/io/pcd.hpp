@@ -1,5 +1,5 @@
 // PCD (PCL's Point Cloud Data, v0.5-v0.7): ascii, binary and binary_compressed (LZF), organized or not.
-// Decoders distrust their input (STYLE.md habit 6): header sizes are checked against the data before anything is
+// Decoders distrust their input: header sizes are checked against the data before anything is
 // allocated, and every defect is an Error naming the field or line.
 #pragma once
 

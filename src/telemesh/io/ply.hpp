@@ -32,7 +32,7 @@ struct PlyHeader {
 // A decoded PLY. Vertex properties kept: x y z; nx ny nz; red green blue (also r g b, diffuse_*); s t (also u v,
 // texture_u texture_v); camera; label. Faces (vertex_indices or vertex_index) with more than three corners are
 // split into fans. Other elements and properties are skipped. Decoders check every count against the bytes left
-// before allocating (STYLE.md habit 6).
+// before allocating (docs/CONTRIBUTING.md, "Errors and untrusted input").
 struct PlyData {
   PlyFormat format = PlyFormat::kAscii;
   TriangleMesh mesh;                 // triangles empty for a point cloud

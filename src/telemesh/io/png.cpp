@@ -65,7 +65,7 @@ bool ReadRows(png_structp png, png_bytep* rows) {
 }
 
 // DecodePng, writing 16-bit gray or 8-bit RGB into `reuse16` / `reuse_rgb` when given (their allocations are kept
-// when big enough: per-frame buffers are reused, see PITFALLS.md), else into the result.
+// when big enough: per-frame buffers are reused: first touch of memory is expensive here), else into the result.
 Expected<DecodedPng> DecodePngImpl(std::span<const std::uint8_t> bytes, Image<std::uint16_t>* reuse16,
                                    ColorImage* reuse_rgb) {
   if (bytes.size() < 8 || png_sig_cmp(bytes.data(), 0, 8) != 0) {
