@@ -25,8 +25,8 @@
 #include "bench.hpp"
 #include "cli.hpp"
 #include "progress.hpp"
+#include "telemesh/core/bvh.hpp"
 #include "telemesh/eval/surface_metrics.hpp"
-#include "telemesh/eval/triangle_bvh.hpp"
 #include "telemesh/eval/visibility.hpp"
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/ply.hpp"
@@ -613,7 +613,7 @@ int RunRealPerson(const BenchOptions& options, const Parallel& pool, BenchReport
     void Add(const TriangleMesh& mesh, const std::vector<Eigen::Vector3f>& pts,
              const Parallel& pool) {
       if (mesh.empty() || mesh.triangles.empty()) return;
-      const eval::TriangleBvh bvh(mesh);
+      const TriangleBvh bvh(mesh);
       std::vector<float> d = eval::DistancesToSurface(pts, bvh, pool);
       if (d.empty()) return;
       std::sort(d.begin(), d.end());

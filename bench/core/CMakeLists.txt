@@ -1,1 +1,1 @@
-telemesh_add_bench(bench_core SOURCES camera_bench.cpp LIBS telemesh::core)
+telemesh_add_bench(bench_core SOURCES bvh_bench.cpp camera_bench.cpp LIBS telemesh::core)

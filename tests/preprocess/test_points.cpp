@@ -9,7 +9,7 @@
 
 #include <gtest/gtest.h>
 
-#include "telemesh/eval/triangle_bvh.hpp"
+#include "telemesh/core/bvh.hpp"
 #include "telemesh/sim/studio.hpp"
 
 namespace telemesh::preprocess {
@@ -44,7 +44,7 @@ TEST(PointExtraction, DistortedDepthBackProjectsOntoTheTrueSurfaceWithNormals) {
   ASSERT_TRUE((*studio)->Render(0, pool, set, &truth));
   TriangleMesh mesh;
   sim::SceneToMesh((*studio)->scene().geometry, mesh);
-  const eval::TriangleBvh bvh(mesh);
+  const TriangleBvh bvh(mesh);
   const auto& labels = (*studio)->scene().geometry.labels;
   ASSERT_FALSE((*studio)->true_rig().sensors[0].depth_camera.distortion.IsZero());
 
@@ -60,7 +60,7 @@ TEST(PointExtraction, DistortedDepthBackProjectsOntoTheTrueSurfaceWithNormals) {
     std::vector<double> dist, angle_room;
     const Eigen::Vector3f eye = truth.T_world_depth[cam].t.cast<float>();
     for (std::size_t k = 0; k < cloud.size(); k += 7) {
-      const eval::ClosestPoint c = bvh.Closest(cloud.positions[k]);
+      const ClosestPoint c = bvh.Closest(cloud.positions[k]);
       dist.push_back(c.distance);
       if (labels[c.triangle] != kBodyIndexNone || cloud.normals[k].isZero()) continue;
       const Triangle& t = mesh.triangles[c.triangle];

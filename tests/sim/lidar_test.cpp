@@ -7,7 +7,7 @@
 
 #include <gtest/gtest.h>
 
-#include "telemesh/eval/triangle_bvh.hpp"
+#include "telemesh/core/bvh.hpp"
 #include "telemesh/sim/fleet.hpp"
 #include "telemesh/sim/lidar.hpp"
 #include "telemesh/sim/terrain.hpp"
@@ -44,7 +44,7 @@ TEST(Lidar, BeamElevationsAndPointsPerRevolution) {
   b.Extend(Eigen::Vector3f(-20, -20, -5));
   b.Extend(Eigen::Vector3f(20, 20, 15));
   box.AddBox(b, Material::kWall, true, 1);
-  Bvh bvh;
+  TriangleBvh bvh;
   bvh.Build(box.positions, box.triangles);
   const std::vector<Transform3d> poses(static_cast<std::size_t>(m.azimuth_steps),
                                        Transform3d::Identity());
@@ -76,7 +76,7 @@ TEST(Lidar, RangeNoiseMatchesItsSigmaOnFlatGround) {
   SceneGeometry ground;
   ground.AddTiledQuad({-150, -150, 0}, {150, -150, 0}, {150, 150, 0}, {-150, 150, 0},
                       Material::kWall, 10.0f);
-  Bvh bvh;
+  TriangleBvh bvh;
   bvh.Build(ground.positions, ground.triangles);
   const std::vector<Transform3d> poses(
       static_cast<std::size_t>(m.azimuth_steps),
@@ -132,7 +132,7 @@ TEST_F(FleetLidar, NoiseFreePointsLieOnTheMeshAndLabelsAgreeWithGeometry) {
   TriangleMesh mesh;
   mesh.positions = terrain.geometry.positions;
   mesh.triangles = terrain.geometry.triangles;
-  const eval::TriangleBvh closest(mesh);
+  const TriangleBvh closest(mesh);
   const double t0 = 3 / fleet_->lidar().rate_hz;
   double worst = 0;
   int label_mismatch = 0, checked = 0;
@@ -140,7 +140,7 @@ TEST_F(FleetLidar, NoiseFreePointsLieOnTheMeshAndLabelsAgreeWithGeometry) {
   for (std::size_t i = 0; i < scan.cloud.size(); i += 7) {
     const Transform3d T = fleet_->PoseAt(1, t0 + scan.time_s[i]) * fleet_->T_base_lidar();
     const Eigen::Vector3d p = T * scan.cloud.positions[i].cast<double>();
-    const eval::ClosestPoint c = closest.Closest(p.cast<float>());
+    const ClosestPoint c = closest.Closest(p.cast<float>());
     worst = std::max(worst, static_cast<double>(c.distance));
     const std::uint8_t label = scan.cloud.labels[i];
     ASSERT_GE(label, 1);
@@ -181,7 +181,7 @@ TEST_F(FleetLidar, SweepIsCastFromThePoseOfEachFiringTime) {
   TriangleMesh mesh;
   mesh.positions = fleet_->terrain().geometry.positions;
   mesh.triangles = fleet_->terrain().geometry.triangles;
-  const eval::TriangleBvh closest(mesh);
+  const TriangleBvh closest(mesh);
   double late_worst = 0;
   for (std::size_t i = 0; i < scan.cloud.size(); i += 5) {
     if (scan.time_s[i] < 0.09f) continue;
@@ -204,7 +204,7 @@ TEST(Lidar, DropoutsFollowReflectanceAndTheRandomRate) {
     SceneGeometry ground;
     ground.AddTiledQuad({-150, -150, 0}, {150, -150, 0}, {150, 150, 0}, {-150, 150, 0}, material,
                         10.0f);
-    Bvh bvh;
+    TriangleBvh bvh;
     bvh.Build(ground.positions, ground.triangles);
     io::LidarScan clean, noisy;
     CastRevolution(m, ground, bvh, poses, {false, false}, 3, Parallel(2), clean);

@@ -10,9 +10,9 @@
 
 #include <Eigen/Core>
 
+#include "telemesh/core/bvh.hpp"
 #include "telemesh/core/geometry.hpp"
 #include "telemesh/core/parallel.hpp"
-#include "telemesh/eval/triangle_bvh.hpp"
 
 namespace telemesh::eval {
 

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "telemesh/core/bvh.hpp"
 #include "telemesh/core/camera.hpp"
 #include "telemesh/core/expected.hpp"
 #include "telemesh/core/image.hpp"
@@ -17,7 +18,6 @@
 #include "telemesh/core/transform.hpp"
 #include "telemesh/io/lidar.hpp"
 #include "telemesh/io/trajectory.hpp"
-#include "telemesh/sim/bvh.hpp"
 #include "telemesh/sim/lidar.hpp"
 #include "telemesh/sim/navigation.hpp"
 #include "telemesh/sim/render.hpp"
@@ -62,7 +62,7 @@ class Fleet {
   const FleetConfig& config() const { return config_; }
   const TerrainScene& terrain() const { return terrain_; }
   const LidarModel& lidar() const { return lidar_; }
-  const Bvh& bvh() const { return bvh_; }
+  const TriangleBvh& bvh() const { return bvh_; }
   const CameraModel& camera() const { return camera_; }
   const Transform3d& T_base_lidar() const { return T_base_lidar_; }
   const Transform3d& T_base_cam(int cam) const {
@@ -76,7 +76,7 @@ class Fleet {
   FleetConfig config_;
   TerrainScene terrain_;
   LidarModel lidar_;
-  Bvh bvh_;
+  TriangleBvh bvh_;
   CameraModel camera_;
   Transform3d T_base_lidar_;
   std::array<Transform3d, kFleetCameras> T_base_cam_;

@@ -38,7 +38,7 @@ Expected<LidarModel> LidarModelByName(std::string_view name) {
   return m;
 }
 
-void CastRevolution(const LidarModel& model, const SceneGeometry& scene, const Bvh& bvh,
+void CastRevolution(const LidarModel& model, const SceneGeometry& scene, const TriangleBvh& bvh,
                     std::span<const Transform3d> T_world_lidar, const LidarNoise& noise,
                     std::uint64_t noise_key, const Parallel& pool, io::LidarScan& out,
                     LidarTruth* truth) {

@@ -10,11 +10,11 @@
 #include <string_view>
 #include <vector>
 
+#include "telemesh/core/bvh.hpp"
 #include "telemesh/core/expected.hpp"
 #include "telemesh/core/parallel.hpp"
 #include "telemesh/core/transform.hpp"
 #include "telemesh/io/lidar.hpp"
-#include "telemesh/sim/bvh.hpp"
 #include "telemesh/sim/scene.hpp"
 
 namespace telemesh::sim {
@@ -58,7 +58,7 @@ struct LidarNoise {
 // label in cloud.labels. Points without return are left out. Random draws are a function of
 // `noise_key` and (step, ring): the output is independent of thread count. `out` keeps its
 // allocations.
-void CastRevolution(const LidarModel& model, const SceneGeometry& scene, const Bvh& bvh,
+void CastRevolution(const LidarModel& model, const SceneGeometry& scene, const TriangleBvh& bvh,
                     std::span<const Transform3d> T_world_lidar, const LidarNoise& noise,
                     std::uint64_t noise_key, const Parallel& pool, io::LidarScan& out,
                     LidarTruth* truth = nullptr);

@@ -1,19 +1,24 @@
-#include "telemesh/sim/bvh.hpp"
+#include "telemesh/core/bvh.hpp"
 
 #include <algorithm>
 #include <array>
 #include <cmath>
 
-namespace telemesh::sim {
+namespace telemesh {
 namespace {
 
 using Eigen::Vector3f;
 
 constexpr int kBins = 12;
 constexpr int kLeafMax = 4;
+// Below this depth nodes split by the SAH; deeper ones (only on pathological inputs) at the median,
+// which bounds the depth by kMaxSahDepth + 32 and so the traversal stacks below.
+constexpr int kMaxSahDepth = 64;
+constexpr int kStackSize = 128;
 // Barycentric slack: a ray through a shared edge or vertex must not slip between the two triangles
 // (float rounding can put it just outside both); the nearer of any overlapping hits wins.
 constexpr float kEdgeTol = 1e-6f;
+constexpr float kInf = std::numeric_limits<float>::infinity();
 
 float HalfArea(const Aabb& b) {
   if (b.Empty()) return 0.0f;
@@ -27,19 +32,79 @@ struct BuildItem {
   std::uint32_t id;
 };
 
+// Squared distance from p to the box [lo, hi] (0 inside).
+template <class Node>
+float BoxDistanceSquared(const Vector3f& p, const Node& n) {
+  float d2 = 0.0f;
+  for (int k = 0; k < 3; ++k) {
+    const float d = std::max({n.lo[k] - p[k], p[k] - n.hi[k], 0.0f});
+    d2 += d * d;
+  }
+  return d2;
+}
+
 }  // namespace
 
-void Bvh::Build(const std::vector<Vector3f>& positions, const std::vector<Triangle>& triangles) {
+Vector3f ClosestPointOnTriangle(const Vector3f& p, const Vector3f& a, const Vector3f& b,
+                                const Vector3f& c) {
+  // Voronoi regions of the vertices, then the edges, then the face (Ericson 5.1.5).
+  const Vector3f ab = b - a, ac = c - a, ap = p - a;
+  const float d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) return a;
+  const Vector3f bp = p - b;
+  const float d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return b;
+  const float vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+    const float denom = d1 - d3;
+    return denom > 0 ? Vector3f(a + (d1 / denom) * ab) : a;
+  }
+  const Vector3f cp = p - c;
+  const float d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return c;
+  const float vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+    const float denom = d2 - d6;
+    return denom > 0 ? Vector3f(a + (d2 / denom) * ac) : a;
+  }
+  const float va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+    const float denom = (d4 - d3) + (d5 - d6);
+    return denom > 0 ? Vector3f(b + ((d4 - d3) / denom) * (c - b)) : b;
+  }
+  const float sum = va + vb + vc;
+  if (!(sum > 0)) {
+    // Degenerate triangle (collinear corners): the closest of its three edges.
+    auto on_segment = [&](const Vector3f& s, const Vector3f& e) {
+      const Vector3f se = e - s;
+      const float len2 = se.squaredNorm();
+      const float t = len2 > 0 ? std::clamp((p - s).dot(se) / len2, 0.0f, 1.0f) : 0.0f;
+      return Vector3f(s + t * se);
+    };
+    Vector3f best = on_segment(a, b);
+    for (const Vector3f& q : {on_segment(b, c), on_segment(c, a)}) {
+      if ((q - p).squaredNorm() < (best - p).squaredNorm()) best = q;
+    }
+    return best;
+  }
+  const float denom = 1.0f / sum;
+  return a + ab * (vb * denom) + ac * (vc * denom);
+}
+
+void TriangleBvh::Build(std::span<const Vector3f> positions, std::span<const Triangle> triangles) {
   const std::size_t n = triangles.size();
+  nodes_.clear();
+  tris_.clear();
+  ids_.clear();
+  depth_ = 0;
+  if (n == 0) return;
   std::vector<BuildItem> items(n);
   for (std::size_t i = 0; i < n; ++i) {
     Aabb b;
     for (const std::uint32_t v : triangles[i]) b.Extend(positions[v]);
     items[i] = {b, 0.5f * (b.min + b.max), static_cast<std::uint32_t>(i)};
   }
-  nodes_.clear();
   nodes_.reserve(2 * n / kLeafMax + 2);
-  depth_ = 0;
   // Iterative build: each entry is a node to fill with items [begin, end).
   struct Task {
     std::uint32_t node, begin, end;
@@ -78,11 +143,15 @@ void Bvh::Build(const std::vector<Vector3f>& positions, const std::vector<Triang
     if (extent.y() > extent[axis]) axis = 1;
     if (extent.z() > extent[axis]) axis = 2;
     std::uint32_t mid = task.begin + count / 2;
+    bool median = false;
     if (extent[axis] <= 0.0f) {
+      // Coincident centroids: any split is as good; a leaf while its count fits.
       if (count <= 255) {
         make_leaf();
         continue;
       }
+    } else if (task.depth >= kMaxSahDepth) {
+      median = true;
     } else {
       std::array<Aabb, kBins> bins;
       std::array<std::uint32_t, kBins> counts{};
@@ -105,7 +174,7 @@ void Bvh::Build(const std::vector<Vector3f>& positions, const std::vector<Triang
       }
       Aabb left;
       std::uint32_t left_n = 0;
-      float best = std::numeric_limits<float>::infinity();
+      float best = kInf;
       int best_split = -1;
       for (int b = 1; b < kBins; ++b) {
         left.Extend(bins[static_cast<std::size_t>(b - 1)]);
@@ -129,7 +198,8 @@ void Bvh::Build(const std::vector<Vector3f>& positions, const std::vector<Triang
         mid = static_cast<std::uint32_t>(it - items.begin());
       }
     }
-    if (mid == task.begin || mid == task.end) {
+    if (median || mid == task.begin || mid == task.end) {
+      if (mid == task.begin || mid == task.end) mid = task.begin + count / 2;
       std::nth_element(items.begin() + task.begin, items.begin() + mid, items.begin() + task.end,
                        [axis](const BuildItem& a, const BuildItem& b) {
                          return a.centroid[axis] < b.centroid[axis];
@@ -143,11 +213,10 @@ void Bvh::Build(const std::vector<Vector3f>& positions, const std::vector<Triang
     nodes_[task.node].first = right_index;
     nodes_[task.node].count = 0;
     nodes_[task.node].axis = static_cast<std::uint16_t>(axis);
-    (void)left_index;
     stack.push_back({right_index, mid, task.end, task.depth + 1});
     stack.push_back({left_index, task.begin, mid, task.depth + 1});
   }
-  // Left children must directly follow their parent for the traversal: rebuild the layout depth
+  // Left children must directly follow their parent for the traversals: rebuild the layout depth
   // first.
   std::vector<Node> ordered;
   ordered.reserve(nodes_.size());
@@ -164,9 +233,8 @@ void Bvh::Build(const std::vector<Vector3f>& positions, const std::vector<Triang
     if (m.is_right) ordered[m.parent_slot].first = slot;
     const Node& src = nodes_[m.src];
     if (src.count == 0) {
-      todo.push_back({src.first, slot, true});  // right, placed after the whole left subtree
-      todo.push_back(
-          {src.first - 1, slot, false});  // left (allocated just before the right), placed next
+      todo.push_back({src.first, slot, true});       // right, placed after the whole left subtree
+      todo.push_back({src.first - 1, slot, false});  // left (allocated just before the right), next
     }
   }
   nodes_ = std::move(ordered);
@@ -174,15 +242,15 @@ void Bvh::Build(const std::vector<Vector3f>& positions, const std::vector<Triang
   ids_.resize(n);
   for (std::size_t i = 0; i < n; ++i) {
     const Triangle& t = triangles[items[i].id];
-    const Vector3f& a = positions[t[0]];
-    tris_[i] = {a, positions[t[1]] - a, positions[t[2]] - a};
+    tris_[i] = {positions[t[0]], positions[t[1]], positions[t[2]]};
     ids_[i] = items[i].id;
   }
 }
 
-RayHit Bvh::Intersect(const Vector3f& origin, const Vector3f& dir, float t_min, float t_max) const {
+RayHit TriangleBvh::Intersect(const Vector3f& origin, const Vector3f& dir, float t_min,
+                              float t_max) const {
   RayHit best;
-  if (nodes_.empty() || tris_.empty()) return best;
+  if (nodes_.empty()) return best;
   best.t = t_max;
   const float inv[3] = {1.0f / dir.x(), 1.0f / dir.y(), 1.0f / dir.z()};
   const float o[3] = {origin.x(), origin.y(), origin.z()};
@@ -196,29 +264,30 @@ RayHit Bvh::Intersect(const Vector3f& origin, const Vector3f& dir, float t_min, 
       t0 = a > t0 ? a : t0;
       t1 = b < t1 ? b : t1;
     }
-    return t0 <= t1 ? t0 : std::numeric_limits<float>::infinity();
+    return t0 <= t1 ? t0 : kInf;
   };
-  std::uint32_t stack[64];
+  std::uint32_t stack[kStackSize];
   int sp = 0;
   std::uint32_t node = 0;
-  if (enter(nodes_[0]) == std::numeric_limits<float>::infinity()) return RayHit{};
+  if (enter(nodes_[0]) == kInf) return RayHit{};
   for (;;) {
     const Node& nd = nodes_[node];
     if (nd.count > 0) {
       for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i) {
         // Möller & Trumbore 1997.
         const Tri& tr = tris_[i];
-        const Vector3f p = dir.cross(tr.e2);
-        const float det = tr.e1.dot(p);
+        const Vector3f e1 = tr.b - tr.a, e2 = tr.c - tr.a;
+        const Vector3f p = dir.cross(e2);
+        const float det = e1.dot(p);
         if (std::abs(det) < 1e-12f) continue;
         const float inv_det = 1.0f / det;
-        const Vector3f s = origin - tr.v0;
+        const Vector3f s = origin - tr.a;
         const float b1 = s.dot(p) * inv_det;
         if (b1 < -kEdgeTol || b1 > 1.0f + kEdgeTol) continue;
-        const Vector3f q = s.cross(tr.e1);
+        const Vector3f q = s.cross(e1);
         const float b2 = dir.dot(q) * inv_det;
         if (b2 < -kEdgeTol || b1 + b2 > 1.0f + kEdgeTol) continue;
-        const float t = tr.e2.dot(q) * inv_det;
+        const float t = e2.dot(q) * inv_det;
         if (t > t_min && t < best.t) {
           best.t = t;
           best.triangle = ids_[i];
@@ -230,11 +299,10 @@ RayHit Bvh::Intersect(const Vector3f& origin, const Vector3f& dir, float t_min, 
       std::uint32_t near = node + 1, far = nd.first;
       if (neg[nd.axis]) std::swap(near, far);
       const float tn = enter(nodes_[near]), tf = enter(nodes_[far]);
-      const bool hn = tn != std::numeric_limits<float>::infinity(),
-                 hf = tf != std::numeric_limits<float>::infinity();
+      const bool hn = tn != kInf, hf = tf != kInf;
       if (hn && hf) {
         if (tf < tn) std::swap(near, far);
-        if (sp < 64) stack[sp++] = far;
+        if (sp < kStackSize) stack[sp++] = far;
         node = near;
         continue;
       }
@@ -251,7 +319,7 @@ RayHit Bvh::Intersect(const Vector3f& origin, const Vector3f& dir, float t_min, 
     bool found = false;
     while (sp > 0) {
       const std::uint32_t cand = stack[--sp];
-      if (enter(nodes_[cand]) != std::numeric_limits<float>::infinity()) {
+      if (enter(nodes_[cand]) != kInf) {
         node = cand;
         found = true;
         break;
@@ -259,8 +327,53 @@ RayHit Bvh::Intersect(const Vector3f& origin, const Vector3f& dir, float t_min, 
     }
     if (!found) break;
   }
-  if (!best.hit()) best.t = std::numeric_limits<float>::infinity();
+  if (!best.hit()) best.t = kInf;
   return best;
 }
 
-}  // namespace telemesh::sim
+ClosestPoint TriangleBvh::Closest(const Vector3f& p) const { return ClosestWithin(p, kInf); }
+
+ClosestPoint TriangleBvh::ClosestWithin(const Vector3f& p, float max_distance) const {
+  ClosestPoint best;
+  float best_d2 = max_distance == kInf ? kInf : max_distance * max_distance;
+  best.distance = max_distance;
+  if (nodes_.empty()) return best;
+  std::uint32_t stack[kStackSize];
+  int top = 0;
+  stack[top++] = 0;
+  while (top > 0) {
+    const std::uint32_t index = stack[--top];
+    const Node& node = nodes_[index];
+    if (BoxDistanceSquared(p, node) >= best_d2) continue;
+    if (node.count > 0) {
+      for (std::uint32_t i = node.first; i < node.first + node.count; ++i) {
+        const Tri& t = tris_[i];
+        const Vector3f q = ClosestPointOnTriangle(p, t.a, t.b, t.c);
+        const float d2 = (q - p).squaredNorm();
+        if (d2 < best_d2) {
+          best_d2 = d2;
+          best.point = q;
+          best.triangle = ids_[i];
+        }
+      }
+      continue;
+    }
+    // Visit the nearer child first so the bound tightens sooner.
+    const std::uint32_t l = index + 1, r = node.first;
+    const float dl = BoxDistanceSquared(p, nodes_[l]);
+    const float dr = BoxDistanceSquared(p, nodes_[r]);
+    if (dl < dr) {
+      if (dr < best_d2) stack[top++] = r;
+      if (dl < best_d2) stack[top++] = l;
+    } else {
+      if (dl < best_d2) stack[top++] = l;
+      if (dr < best_d2) stack[top++] = r;
+    }
+  }
+  if (best_d2 < kInf && (max_distance == kInf || best_d2 < max_distance * max_distance)) {
+    best.distance = std::sqrt(best_d2);
+  }
+  return best;
+}
+
+}  // namespace telemesh
