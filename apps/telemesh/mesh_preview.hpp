@@ -1,5 +1,5 @@
-// A picture of a mesh for people: shaded views from several sides in one image (a z-buffered
-// rasterizer with Lambert shading; vertex colours when the mesh has them).
+// A picture of a mesh for people: shaded views from several sides in one image (orthographic,
+// z-buffered by core/raster.hpp, Lambert shading; vertex colours when the mesh has them).
 #pragma once
 
 #include "telemesh/core/geometry.hpp"

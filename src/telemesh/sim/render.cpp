@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "telemesh/core/raster.hpp"
 #include "telemesh/sim/random.hpp"
 
 namespace telemesh::sim {
@@ -12,83 +13,26 @@ namespace {
 using Eigen::Vector2f;
 using Eigen::Vector3f;
 
-constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
-constexpr int kBand = 16;          // rows per raster band (bands run in parallel, each owns its rows)
-constexpr float kNear = 0.02f;     // near plane, metres
+constexpr std::uint32_t kNone = kNoTriangle;
+constexpr int kBand = 16;       // rows per raster band (bands run in parallel, each owns its rows)
+constexpr float kNear = 0.02f;  // near plane, metres
 constexpr float kDistortedEps = 1e-3f;
 
 bool SameCamera(const CameraModel& a, const CameraModel& b) {
   const PinholeIntrinsics &p = a.intrinsics, &q = b.intrinsics;
   const Distortion &d = a.distortion, &e = b.distortion;
-  return p.width == q.width && p.height == q.height && p.fx == q.fx && p.fy == q.fy && p.cx == q.cx &&
-         p.cy == q.cy && d.k1 == e.k1 && d.k2 == e.k2 && d.p1 == e.p1 && d.p2 == e.p2 && d.k3 == e.k3 &&
-         d.k4 == e.k4 && d.k5 == e.k5 && d.k6 == e.k6;
+  return p.width == q.width && p.height == q.height && p.fx == q.fx && p.fy == q.fy &&
+         p.cx == q.cx && p.cy == q.cy && d.k1 == e.k1 && d.k2 == e.k2 && d.p1 == e.p1 &&
+         d.p2 == e.p2 && d.k3 == e.k3 && d.k4 == e.k4 && d.k5 == e.k5 && d.k6 == e.k6;
 }
 
-// Screen vertex on the visibility grid: pixel position and 1/z (affine in screen space, so it interpolates
-// linearly with screen barycentrics).
-struct ScreenVertex {
-  double u, v, iz;
-};
-
-struct Grid {
-  int w, h;
-  float* zbuf;
-  std::uint32_t* ids;
-};
-
-// Edge-function rasterization (Pineda 1988) of one triangle into rows [row0, row1) with a z-test on 1/z.
-// Pixel centres at integers; a small tolerance on the barycentrics closes cracks between neighbours (shared
-// pixels are drawn twice and the z-test keeps the nearer, the earlier triangle on exact ties).
-void RasterTriangle(const ScreenVertex& a, const ScreenVertex& b, const ScreenVertex& c, std::uint32_t id, int row0,
-                    int row1, const Grid& g) {
-  const double area = (b.u - a.u) * (c.v - a.v) - (b.v - a.v) * (c.u - a.u);
-  if (std::abs(area) < 1e-12) return;
-  const int x0 = std::max(0, static_cast<int>(std::ceil(std::min({a.u, b.u, c.u}))));
-  const int x1 = std::min(g.w - 1, static_cast<int>(std::floor(std::max({a.u, b.u, c.u}))));
-  const int y0 = std::max(row0, static_cast<int>(std::ceil(std::min({a.v, b.v, c.v}))));
-  const int y1 = std::min(row1 - 1, static_cast<int>(std::floor(std::max({a.v, b.v, c.v}))));
-  if (x0 > x1 || y0 > y1) return;
-  const double inv = 1.0 / area;
-  // Normalized barycentric of vertex a is the edge function of (b, c), and so on: bk = A*x + B*y + C.
-  const double A0 = -(c.v - b.v) * inv, B0 = (c.u - b.u) * inv, C0 = -(A0 * b.u + B0 * b.v);
-  const double A1 = -(a.v - c.v) * inv, B1 = (a.u - c.u) * inv, C1 = -(A1 * c.u + B1 * c.v);
-  const double A2 = -(b.v - a.v) * inv, B2 = (b.u - a.u) * inv, C2 = -(A2 * a.u + B2 * a.v);
-  constexpr double kTol = -1e-7;
-  for (int y = y0; y <= y1; ++y) {
-    // The span of this row where all three barycentrics are >= kTol (solved per edge), widened by a pixel on each
-    // side; the per-pixel test below stays the arbiter, so the span only saves work on large triangles.
-    double lo = x0, hi = x1;
-    const double A[3] = {A0, A1, A2}, R[3] = {B0 * y + C0, B1 * y + C1, B2 * y + C2};
-    for (int k = 0; k < 3 && x1 - x0 > 16; ++k) {
-      if (A[k] > 1e-12) {
-        lo = std::max(lo, (kTol - R[k]) / A[k] - 1.0);
-      } else if (A[k] < -1e-12) {
-        hi = std::min(hi, (kTol - R[k]) / A[k] + 1.0);
-      }
-    }
-    if (lo > hi) continue;
-    const int xs = std::max(x0, static_cast<int>(std::ceil(lo))), xe = std::min(x1, static_cast<int>(std::floor(hi)));
-    double w0 = A0 * xs + B0 * y + C0, w1 = A1 * xs + B1 * y + C1, w2 = A2 * xs + B2 * y + C2;
-    float* zrow = g.zbuf + static_cast<std::ptrdiff_t>(y) * g.w;
-    std::uint32_t* irow = g.ids + static_cast<std::ptrdiff_t>(y) * g.w;
-    for (int x = xs; x <= xe; ++x, w0 += A0, w1 += A1, w2 += A2) {
-      if (w0 < kTol || w1 < kTol || w2 < kTol) continue;
-      const auto iz = static_cast<float>(w0 * a.iz + w1 * b.iz + w2 * c.iz);
-      if (iz > zrow[x]) {
-        zrow[x] = iz;
-        irow[x] = id;
-      }
-    }
-  }
-}
-
-// Möller–Trumbore (1997) ray/triangle intersection for the ray (rx, ry, 1) from the camera centre: t is then the
-// depth z. Returns the barycentrics of v1 and v2.
+// Möller–Trumbore (1997) ray/triangle intersection for the ray (rx, ry, 1) from the camera centre:
+// t is then the depth z. Returns the barycentrics of v1 and v2.
 struct Hit {
   float z, b1, b2;
 };
-inline Hit IntersectRay(const Vector3f& v0, const Vector3f& v1, const Vector3f& v2, float rx, float ry) {
+inline Hit IntersectRay(const Vector3f& v0, const Vector3f& v1, const Vector3f& v2, float rx,
+                        float ry) {
   const Vector3f d(rx, ry, 1.0f);
   const Vector3f e1 = v1 - v0, e2 = v2 - v0;
   const Vector3f p = d.cross(e2);
@@ -104,8 +48,9 @@ inline Hit IntersectRay(const Vector3f& v0, const Vector3f& v1, const Vector3f& 
 
 }  // namespace
 
-// Brown–Conrady distortion (OpenCV form) of normalized coordinates, in float for the vertex loop. Beyond 1.3 times
-// the image's largest radius the polynomial may fold back; there it continues radially with the edge's factor.
+// Brown–Conrady distortion (OpenCV form) of normalized coordinates, in float for the vertex loop.
+// Beyond 1.3 times the image's largest radius the polynomial may fold back; there it continues
+// radially with the edge's factor.
 Vector2f ViewRenderer::LensF::Apply(float x, float y) const {
   if (!on) return {x, y};
   const float r2 = x * x + y * y;
@@ -117,12 +62,15 @@ Vector2f ViewRenderer::LensF::Apply(float x, float y) const {
     return {x * f, y * f};
   }
   const float f = radial(r2);
-  return {x * f + 2.0f * p1 * x * y + p2 * (r2 + 2.0f * x * x), y * f + p1 * (r2 + 2.0f * y * y) + 2.0f * p2 * x * y};
+  return {x * f + 2.0f * p1 * x * y + p2 * (r2 + 2.0f * x * x),
+          y * f + p1 * (r2 + 2.0f * y * y) + 2.0f * p2 * x * y};
 }
 
 namespace {
 
-inline bool Inside(const Hit& h, float eps) { return h.b1 >= -eps && h.b2 >= -eps && h.b1 + h.b2 <= 1.0f + eps; }
+inline bool Inside(const Hit& h, float eps) {
+  return h.b1 >= -eps && h.b2 >= -eps && h.b1 + h.b2 <= 1.0f + eps;
+}
 
 }  // namespace
 
@@ -131,14 +79,22 @@ void ViewRenderer::Prepare(const CameraModel& camera) {
   camera_ = camera;
   rays_ = BuildRayTable(camera);
   ray_inv_norm_.resize(rays_.size());
-  for (std::size_t i = 0; i < rays_.size(); ++i) ray_inv_norm_[i] = 1.0f / std::sqrt(rays_[i].squaredNorm() + 1.0f);
+  for (std::size_t i = 0; i < rays_.size(); ++i)
+    ray_inv_norm_[i] = 1.0f / std::sqrt(rays_[i].squaredNorm() + 1.0f);
   const PinholeIntrinsics& k = camera.intrinsics;
   grid_w_ = k.width;
   grid_h_ = k.height;
   const Distortion& d = camera.distortion;
-  lens_ = {!d.IsZero(), static_cast<float>(d.k1), static_cast<float>(d.k2), static_cast<float>(d.p1),
-           static_cast<float>(d.p2), static_cast<float>(d.k3), static_cast<float>(d.k4), static_cast<float>(d.k5),
-           static_cast<float>(d.k6), 0.0f};
+  lens_ = {!d.IsZero(),
+           static_cast<float>(d.k1),
+           static_cast<float>(d.k2),
+           static_cast<float>(d.p1),
+           static_cast<float>(d.p2),
+           static_cast<float>(d.k3),
+           static_cast<float>(d.k4),
+           static_cast<float>(d.k5),
+           static_cast<float>(d.k6),
+           0.0f};
   float r2 = 0.0f;
   for (const Vector2f& r : rays_) r2 = std::max(r2, r.squaredNorm());
   lens_.r2_max = 1.3f * r2;
@@ -152,7 +108,9 @@ void ViewRenderer::Prepare(const CameraModel& camera) {
 }
 
 void ViewRenderer::EnsureAdjacency(const SceneGeometry& scene) {
-  if (adjacency_triangles_ == scene.triangles.size() && vertex_tri_start_.size() == scene.positions.size() + 1) return;
+  if (adjacency_triangles_ == scene.triangles.size() &&
+      vertex_tri_start_.size() == scene.positions.size() + 1)
+    return;
   const std::size_t nv = scene.positions.size();
   vertex_tri_start_.assign(nv + 1, 0);
   for (const Triangle& t : scene.triangles)
@@ -161,15 +119,19 @@ void ViewRenderer::EnsureAdjacency(const SceneGeometry& scene) {
   vertex_tris_.resize(vertex_tri_start_[nv]);
   std::vector<std::uint32_t> fill(vertex_tri_start_.begin(), vertex_tri_start_.end() - 1);
   for (std::size_t t = 0; t < scene.triangles.size(); ++t)
-    for (const std::uint32_t v : scene.triangles[t]) vertex_tris_[fill[v]++] = static_cast<std::uint32_t>(t);
+    for (const std::uint32_t v : scene.triangles[t])
+      vertex_tris_[fill[v]++] = static_cast<std::uint32_t>(t);
   adjacency_triangles_ = scene.triangles.size();
 }
 
-void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_world_cam, const Parallel& pool) {
+void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_world_cam,
+                             const Parallel& pool) {
   raster_T_world_cam_ = T_world_cam;
   const Transform3f T_cam_world = T_world_cam.Inverse().cast<float>();
-  const auto fx = static_cast<float>(camera_.intrinsics.fx), fy = static_cast<float>(camera_.intrinsics.fy);
-  const auto cx = static_cast<float>(camera_.intrinsics.cx), cy = static_cast<float>(camera_.intrinsics.cy);
+  const auto fx = static_cast<float>(camera_.intrinsics.fx),
+             fy = static_cast<float>(camera_.intrinsics.fy);
+  const auto cx = static_cast<float>(camera_.intrinsics.cx),
+             cy = static_cast<float>(camera_.intrinsics.cy);
   const LensF lens = lens_;
   const std::size_t nv = scene.positions.size();
   cam_.resize(nv);
@@ -187,8 +149,8 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
       }
     }
   });
-  // Triangle setup: cull back faces and triangles outside the grid; record the rows each one covers. Triangles
-  // crossing the near plane are clipped later and conservatively span every row.
+  // Triangle setup: cull back faces and triangles outside the grid; record the rows each one
+  // covers. Triangles crossing the near plane are clipped later and conservatively span every row.
   const std::size_t nt = scene.triangles.size();
   tri_y_.resize(2 * nt);
   planes_.resize(nt);
@@ -219,28 +181,37 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
         tri_y_[2 * t + 1] = gh - 1;
         continue;
       }
-      const float umin = std::min({pa.x(), pb.x(), pc.x()}), umax = std::max({pa.x(), pb.x(), pc.x()});
-      const float vmin = std::min({pa.y(), pb.y(), pc.y()}), vmax = std::max({pa.y(), pb.y(), pc.y()});
-      if (umax < 0.0f || umin > static_cast<float>(gw - 1) || vmax < 0.0f || vmin > static_cast<float>(gh - 1)) continue;
+      const float umin = std::min({pa.x(), pb.x(), pc.x()}),
+                  umax = std::max({pa.x(), pb.x(), pc.x()});
+      const float vmin = std::min({pa.y(), pb.y(), pc.y()}),
+                  vmax = std::max({pa.y(), pb.y(), pc.y()});
+      if (umax < 0.0f || umin > static_cast<float>(gw - 1) || vmax < 0.0f ||
+          vmin > static_cast<float>(gh - 1))
+        continue;
       const int y0 = std::max(0, static_cast<int>(std::ceil(vmin)));
       const int y1 = std::min(gh - 1, static_cast<int>(std::floor(vmax)));
       const int x0 = static_cast<int>(std::ceil(umin)), x1 = static_cast<int>(std::floor(umax));
-      if (y0 > y1 || x0 > x1) {  // covers no pixel centre: not rasterized, but a distorted ray may still hit it
+      if (y0 > y1 ||
+          x0 >
+              x1) {  // covers no pixel centre: not rasterized, but a distorted ray may still hit it
         tri_y_[2 * t] = -2;
         continue;
       }
       tri_y_[2 * t] = y0;
       tri_y_[2 * t + 1] = y1;
-      // Large on screen: its straight edges may stray from the curved (distorted) ones by a fraction of a pixel.
+      // Large on screen: its straight edges may stray from the curved (distorted) ones by a
+      // fraction of a pixel.
       big_[t] = (umax - umin > 8.0f || vmax - vmin > 8.0f) ? 1 : 0;
     }
   });
-  // Static triangles (the room) seen from an unchanged pose give the same visibility every frame: keep their
-  // z-buffer and ids, start each frame from that, and rasterize only the moving ones. Triangles are drawn in index
-  // order either way (static first), so the result is identical to drawing everything.
+  // Static triangles (the room) seen from an unchanged pose give the same visibility every frame:
+  // keep their z-buffer and ids, start each frame from that, and rasterize only the moving ones.
+  // Triangles are drawn in index order either way (static first), so the result is identical to
+  // drawing everything.
   const std::size_t nstatic = std::min(scene.static_triangles, nt);
-  const bool use_static = nstatic > 0 && static_valid_ && static_scene_ == static_cast<const void*>(&scene) &&
-                          static_count_ == nstatic && static_T_.R == T_world_cam.R && static_T_.t == T_world_cam.t;
+  const bool use_static =
+      nstatic > 0 && static_valid_ && static_scene_ == static_cast<const void*>(&scene) &&
+      static_count_ == nstatic && static_T_.R == T_world_cam.R && static_T_.t == T_world_cam.t;
   const bool build_static = nstatic > 0 && !use_static;
   if (build_static) {
     static_zbuf_.resize(zbuf_.size());
@@ -250,9 +221,10 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
   for (std::size_t t = use_static ? nstatic : 0; t < nt; ++t) {
     if (tri_y_[2 * t] < 0) continue;
     const int b0 = tri_y_[2 * t] / kBand, b1 = tri_y_[2 * t + 1] / kBand;
-    for (int b = b0; b <= b1; ++b) bins_[static_cast<std::size_t>(b)].push_back(static_cast<std::uint32_t>(t));
+    for (int b = b0; b <= b1; ++b)
+      bins_[static_cast<std::size_t>(b)].push_back(static_cast<std::uint32_t>(t));
   }
-  const Grid grid{gw, gh, zbuf_.data(), ids_.data()};
+  const VisibilityTarget grid{gw, gh, zbuf_.data(), ids_.data()};
   const double dfx = camera_.intrinsics.fx, dfy = camera_.intrinsics.fy;
   pool.For(0, static_cast<std::int64_t>(bins_.size()), 1, [&](std::int64_t b0, std::int64_t b1) {
     for (auto b = static_cast<int>(b0); b < static_cast<int>(b1); ++b) {
@@ -278,24 +250,19 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
         const Triangle& tri = scene.triangles[t];
         const Vector3f &pa = proj_[tri[0]], &pb = proj_[tri[1]], &pc = proj_[tri[2]];
         if (pa.z() > 0 && pb.z() > 0 && pc.z() > 0) {
-          RasterTriangle({pa.x(), pa.y(), pa.z()}, {pb.x(), pb.y(), pb.z()}, {pc.x(), pc.y(), pc.z()}, t, row0,
-                         row1, grid);
+          RasterTriangle({pa.x(), pa.y(), pa.z()}, {pb.x(), pb.y(), pb.z()},
+                         {pc.x(), pc.y(), pc.z()}, t, row0, row1, grid);
           continue;
         }
         // Sutherland–Hodgman clipping against z = near, then a fan of at most two triangles.
-        Vector3f in[3] = {cam_[tri[0]], cam_[tri[1]], cam_[tri[2]]};
+        const Vector3f in[3] = {cam_[tri[0]], cam_[tri[1]], cam_[tri[2]]};
         Vector3f poly[4];
-        int n = 0;
-        for (int i = 0; i < 3; ++i) {
-          const Vector3f &p = in[i], &q = in[(i + 1) % 3];
-          const bool pin = p.z() >= kNear, qin = q.z() >= kNear;
-          if (pin) poly[n++] = p;
-          if (pin != qin) poly[n++] = p + (q - p) * ((kNear - p.z()) / (q.z() - p.z()));
-        }
+        const int n = ClipNear(in, kNear, poly);
         ScreenVertex s[4];
         for (int i = 0; i < n; ++i) {
           const double iz = 1.0 / poly[i].z();
-          const Vector2f q = lens.Apply(static_cast<float>(poly[i].x() * iz), static_cast<float>(poly[i].y() * iz));
+          const Vector2f q = lens.Apply(static_cast<float>(poly[i].x() * iz),
+                                        static_cast<float>(poly[i].y() * iz));
           s[i] = {dfx * q.x() + camera_.intrinsics.cx, dfy * q.y() + camera_.intrinsics.cy, iz};
         }
         for (int i = 1; i + 1 < n; ++i) RasterTriangle(s[0], s[i], s[i + 1], t, row0, row1, grid);
@@ -311,8 +278,9 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
   }
 }
 
-void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& camera, const Transform3d& T_world_cam,
-                               const Parallel& pool, DepthView& out) {
+void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& camera,
+                               const Transform3d& T_world_cam, const Parallel& pool,
+                               DepthView& out) {
   Prepare(camera);
   if (!camera.distortion.IsZero()) EnsureAdjacency(scene);
   Rasterize(scene, T_world_cam, pool);
@@ -325,7 +293,8 @@ void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& ca
   pool.For(0, h, 8, [&](std::int64_t y0, std::int64_t y1) {
     for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
       for (int x = 0; x < w; ++x) {
-        const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
+        const std::size_t i =
+            static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
         const Vector2f r = rays_[i];
         const int gx = x, gy = y;  // the visibility grid is the image (distorted vertices)
         std::uint32_t id = ids_[i];
@@ -336,29 +305,34 @@ void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& ca
           out.albedo.data()[i] = 0.0f;
           continue;
         }
-        const std::size_t g = static_cast<std::size_t>(gy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(gx);
-        // With distortion the grid drew straight edges where the true ones curve. On small triangles (< 8 px) the
-        // two differ by < 1e-2 px (distortion curvature ~1e-4 / px), so the sampled triangle is the hit. On large
-        // ones, a pixel whose four neighbours hold the same plane is inside; otherwise test exactly.
-        // Neighbours on the same plane (the tiles of a wall) count as the same: the plane gives the same depth.
+        const std::size_t g = static_cast<std::size_t>(gy) * static_cast<std::size_t>(grid_w_) +
+                              static_cast<std::size_t>(gx);
+        // With distortion the grid drew straight edges where the true ones curve. On small
+        // triangles (< 8 px) the two differ by < 1e-2 px (distortion curvature ~1e-4 / px), so the
+        // sampled triangle is the hit. On large ones, a pixel whose four neighbours hold the same
+        // plane is inside; otherwise test exactly. Neighbours on the same plane (the tiles of a
+        // wall) count as the same: the plane gives the same depth.
         const auto same = [&](std::uint32_t other) {
           if (other == id) return true;
           if (other == kNone) return false;
           return (planes_[other] - planes_[id]).cwiseAbs().maxCoeff() < 1e-6f;
         };
-        if (distorted && big_[id] && !(gx > 0 && gy > 0 && gx + 1 < grid_w_ && gy + 1 < grid_h_ && same(ids_[g - 1]) &&
-                           same(ids_[g + 1]) && same(ids_[g - static_cast<std::size_t>(grid_w_)]) &&
-                           same(ids_[g + static_cast<std::size_t>(grid_w_)]))) {
+        if (distorted && big_[id] &&
+            !(gx > 0 && gy > 0 && gx + 1 < grid_w_ && gy + 1 < grid_h_ && same(ids_[g - 1]) &&
+              same(ids_[g + 1]) && same(ids_[g - static_cast<std::size_t>(grid_w_)]) &&
+              same(ids_[g + static_cast<std::size_t>(grid_w_)]))) {
           const Triangle& tri = scene.triangles[id];
           Hit hit = IntersectRay(cam_[tri[0]], cam_[tri[1]], cam_[tri[2]], r.x(), r.y());
           if (!Inside(hit, kDistortedEps)) {
-            // The ray hits a neighbour of the sampled triangle (often one too small to hold a grid sample): try the
-            // triangles around its vertices first, then those seen by the samples around and their neighbours.
-            // If none is hit (not seen here yet), the pixel gets no measurement rather than a wrong depth.
+            // The ray hits a neighbour of the sampled triangle (often one too small to hold a grid
+            // sample): try the triangles around its vertices first, then those seen by the samples
+            // around and their neighbours. If none is hit (not seen here yet), the pixel gets no
+            // measurement rather than a wrong depth.
             std::uint32_t best = kNone;
             float best_z = 0.0f;
             const auto try_triangle = [&](std::uint32_t cand) {
-              if (tri_y_[2 * static_cast<std::size_t>(cand)] == -1) return;  // culled: facing away or off-grid
+              if (tri_y_[2 * static_cast<std::size_t>(cand)] == -1)
+                return;  // culled: facing away or off-grid
               const Triangle& ct = scene.triangles[cand];
               const Hit ch = IntersectRay(cam_[ct[0]], cam_[ct[1]], cam_[ct[2]], r.x(), r.y());
               if (Inside(ch, kDistortedEps) && ch.z > 0 && (best == kNone || ch.z < best_z)) {
@@ -368,7 +342,8 @@ void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& ca
             };
             const auto try_around = [&](std::uint32_t seen) {
               for (const std::uint32_t v : scene.triangles[seen])
-                for (std::uint32_t k = vertex_tri_start_[v]; k < vertex_tri_start_[v + 1]; ++k) try_triangle(vertex_tris_[k]);
+                for (std::uint32_t k = vertex_tri_start_[v]; k < vertex_tri_start_[v + 1]; ++k)
+                  try_triangle(vertex_tris_[k]);
             };
             try_around(id);
             for (int ring = 1; ring <= 2 && best == kNone; ++ring) {
@@ -377,7 +352,9 @@ void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& ca
                   if (std::max(std::abs(dx), std::abs(dy)) != ring) continue;
                   const int qx = gx + dx, qy = gy + dy;
                   if (qx < 0 || qy < 0 || qx >= grid_w_ || qy >= grid_h_) continue;
-                  const std::uint32_t seen = ids_[static_cast<std::size_t>(qy) * static_cast<std::size_t>(grid_w_) + static_cast<std::size_t>(qx)];
+                  const std::uint32_t seen =
+                      ids_[static_cast<std::size_t>(qy) * static_cast<std::size_t>(grid_w_) +
+                           static_cast<std::size_t>(qx)];
                   if (seen == kNone || seen == id) continue;
                   try_triangle(seen);
                   try_around(seen);
@@ -408,8 +385,9 @@ void ViewRenderer::RenderDepth(const SceneGeometry& scene, const CameraModel& ca
   });
 }
 
-void ViewRenderer::RenderColor(const SceneGeometry& scene, const CameraModel& camera, const Transform3d& T_world_cam,
-                               const Lighting& lighting, float noise_dn, std::uint64_t noise_key, const Parallel& pool,
+void ViewRenderer::RenderColor(const SceneGeometry& scene, const CameraModel& camera,
+                               const Transform3d& T_world_cam, const Lighting& lighting,
+                               float noise_dn, std::uint64_t noise_key, const Parallel& pool,
                                ColorImage& out) {
   Prepare(camera);
   Rasterize(scene, T_world_cam, pool);
@@ -422,11 +400,12 @@ void ViewRenderer::ShadeColor(const SceneGeometry& scene, const Lighting& lighti
   const int w = camera.intrinsics.width, h = camera.intrinsics.height;
   out.Resize(w, h);
   const auto same_light = [](const Lighting& a, const Lighting& b) {
-    return a.key_dir == b.key_dir && a.key == b.key && a.fill_dir == b.fill_dir && a.fill == b.fill &&
-           a.ambient == b.ambient;
+    return a.key_dir == b.key_dir && a.key == b.key && a.fill_dir == b.fill_dir &&
+           a.fill == b.fill && a.ambient == b.ambient;
   };
   const bool reuse = color_cache_valid_ && color_cache_scene_ == static_cast<const void*>(&scene) &&
-                     color_cache_T_.R == raster_T_world_cam_.R && color_cache_T_.t == raster_T_world_cam_.t &&
+                     color_cache_T_.R == raster_T_world_cam_.R &&
+                     color_cache_T_.t == raster_T_world_cam_.t &&
                      same_light(color_cache_lighting_, lighting);
   const std::size_t npix = static_cast<std::size_t>(w) * static_cast<std::size_t>(h);
   if (!reuse || color_cache_id_.size() != npix) {
@@ -444,7 +423,8 @@ void ViewRenderer::ShadeColor(const SceneGeometry& scene, const Lighting& lighti
     for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
       Rgb8* row = out.data() + static_cast<std::ptrdiff_t>(y) * w;
       for (int x = 0; x < w; ++x) {
-        const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
+        const std::size_t i =
+            static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
         const Vector2f r = rays_[i];
         std::uint32_t id = ids_[i];
         if (id == kNone) {
@@ -453,10 +433,13 @@ void ViewRenderer::ShadeColor(const SceneGeometry& scene, const Lighting& lighti
         }
         // One hash serves two neighbouring pixels (32 bits each).
         const std::uint64_t hn = noise_dn > 0 ? Mix64(noise_key ^ (i >> 1)) : 0;
-        const float noise = noise_dn > 0 ? noise_dn * Triangular(static_cast<std::uint32_t>(i & 1 ? hn >> 32 : hn)) : 0.0f;
+        const float noise =
+            noise_dn > 0 ? noise_dn * Triangular(static_cast<std::uint32_t>(i & 1 ? hn >> 32 : hn))
+                         : 0.0f;
         const auto q = [noise](std::uint16_t v) {
           // truncation = floor here (the value is >= 0)
-          return static_cast<std::uint8_t>(std::clamp(static_cast<float>(v) * (1.0f / 64.0f) + noise + 0.5f, 0.0f, 255.0f));
+          return static_cast<std::uint8_t>(
+              std::clamp(static_cast<float>(v) * (1.0f / 64.0f) + noise + 0.5f, 0.0f, 255.0f));
         };
         std::array<std::uint16_t, 3>& cached = color_cache_[i];
         if (id < static_tris && color_cache_id_[i] == id) {
@@ -468,7 +451,8 @@ void ViewRenderer::ShadeColor(const SceneGeometry& scene, const Lighting& lighti
         const Eigen::Vector4f &u1 = bary_[2 * id], &u2 = bary_[2 * id + 1];
         const float nd = pl.x() * r.x() + pl.y() * r.y() + pl.z();
         const float t = nd != 0.0f ? pl.w() / nd : 0.0f;
-        // Colour blends at most a pixel's footprint across a silhouette: clamp the barycentrics to the triangle.
+        // Colour blends at most a pixel's footprint across a silhouette: clamp the barycentrics to
+        // the triangle.
         float b1 = std::clamp(t * (u1.x() * r.x() + u1.y() * r.y() + u1.z()) - u1.w(), 0.0f, 1.0f);
         float b2 = std::clamp(t * (u2.x() * r.x() + u2.y() * r.y() + u2.z()) - u2.w(), 0.0f, 1.0f);
         if (b1 + b2 > 1.0f) {
@@ -477,13 +461,19 @@ void ViewRenderer::ShadeColor(const SceneGeometry& scene, const Lighting& lighti
           b2 *= s;
         }
         const float b0 = 1.0f - b1 - b2;
-        const Vector3f p = b0 * scene.texture[tri[0]] + b1 * scene.texture[tri[1]] + b2 * scene.texture[tri[2]];
-        // Interpolated normals are not renormalized: on these small triangles they are unit to within 1e-3.
-        const Vector3f n = b0 * scene.normals[tri[0]] + b1 * scene.normals[tri[1]] + b2 * scene.normals[tri[2]];
+        const Vector3f p =
+            b0 * scene.texture[tri[0]] + b1 * scene.texture[tri[1]] + b2 * scene.texture[tri[2]];
+        // Interpolated normals are not renormalized: on these small triangles they are unit to
+        // within 1e-3.
+        const Vector3f n =
+            b0 * scene.normals[tri[0]] + b1 * scene.normals[tri[1]] + b2 * scene.normals[tri[2]];
         const float shade = lighting.ambient + lighting.key * std::max(0.0f, n.dot(key)) +
                             lighting.fill * std::max(0.0f, n.dot(fill));
-        const Vector3f c = Albedo(scene.materials[id], p, scene.styles[id]) * (shade * 255.0f * 64.0f);
-        const auto fixed = [](float v) { return static_cast<std::uint16_t>(std::clamp(v + 0.5f, 0.0f, 65535.0f)); };
+        const Vector3f c =
+            Albedo(scene.materials[id], p, scene.styles[id]) * (shade * 255.0f * 64.0f);
+        const auto fixed = [](float v) {
+          return static_cast<std::uint16_t>(std::clamp(v + 0.5f, 0.0f, 65535.0f));
+        };
         cached = {fixed(c.x()), fixed(c.y()), fixed(c.z())};
         color_cache_id_[i] = id < static_tris ? id : kNone;
         row[x] = {q(cached[0]), q(cached[1]), q(cached[2])};

@@ -1,13 +1,40 @@
 #include "telemesh/texture/render.hpp"
 
 #include <algorithm>
-#include <cmath>
-#include <limits>
 #include <vector>
 
+#include "telemesh/core/raster.hpp"
 #include "telemesh/texture/sampling.hpp"
 
 namespace telemesh::texture {
+namespace {
+
+constexpr float kNear = 0.05f;  // metres
+
+// Barycentrics (b1, b2) of the point where the ray (rx, ry, 1) from the camera centre meets the
+// plane of v0 v1 v2 (Möller & Trumbore 1997 with the origin at 0): perspective-correct weights of
+// the second and third corner. Clamped to the triangle, since pixels on a silhouette are drawn
+// within the rasterizer's tolerance.
+Eigen::Vector2f RayBarycentrics(const Eigen::Vector3f& v0, const Eigen::Vector3f& v1,
+                                const Eigen::Vector3f& v2, float rx, float ry) {
+  const Eigen::Vector3f d(rx, ry, 1.0f);
+  const Eigen::Vector3f e1 = v1 - v0, e2 = v2 - v0;
+  const Eigen::Vector3f p = d.cross(e2);
+  const float det = e1.dot(p);
+  if (det == 0.0f) return {1.0f / 3.0f, 1.0f / 3.0f};
+  const float inv = 1.0f / det;
+  const Eigen::Vector3f s = -v0;
+  float b1 = std::clamp(s.dot(p) * inv, 0.0f, 1.0f);
+  float b2 = std::clamp(d.dot(s.cross(e1)) * inv, 0.0f, 1.0f);
+  if (b1 + b2 > 1.0f) {
+    const float scale = 1.0f / (b1 + b2);
+    b1 *= scale;
+    b2 *= scale;
+  }
+  return {b1, b2};
+}
+
+}  // namespace
 
 void RenderMesh(const TriangleMesh& mesh, const ColorImage* texture, const PinholeIntrinsics& k,
                 const Transform3d& T_world_cam, ColorImage& color, MaskImage& covered) {
@@ -16,68 +43,41 @@ void RenderMesh(const TriangleMesh& mesh, const ColorImage* texture, const Pinho
   color.Fill({0, 0, 0});
   covered.Resize(w, h);
   covered.Fill(0);
-  std::vector<float> zbuf(static_cast<std::size_t>(w) * static_cast<std::size_t>(h),
-                          std::numeric_limits<float>::max());
+  const Transform3f T_cam_world = T_world_cam.Inverse().cast<float>();
+  std::vector<Eigen::Vector3f> cam(mesh.positions.size());
+  for (std::size_t i = 0; i < cam.size(); ++i) cam[i] = T_cam_world * mesh.positions[i];
+  VisibilityBuffer vis;
+  RasterizePinhole(cam, mesh.triangles, k, kNear, vis);
   const bool textured =
       texture != nullptr && !texture->empty() && mesh.uvs.size() == mesh.positions.size();
   const bool colored = mesh.colors.size() == mesh.positions.size();
-  const Transform3f T_cam_world = T_world_cam.Inverse().cast<float>();
-  const PinholeF pk = PinholeF::From(k);
   const float tw = textured ? static_cast<float>(texture->width()) : 0;
   const float th = textured ? static_cast<float>(texture->height()) : 0;
-  for (const Triangle& tri : mesh.triangles) {
-    Eigen::Vector3f pc[3];
-    Eigen::Vector2f q[3];
-    bool behind = false;
-    for (int i = 0; i < 3; ++i) {
-      pc[i] = T_cam_world * mesh.positions[tri[static_cast<std::size_t>(i)]];
-      if (pc[i].z() < 0.05f) behind = true;
-      q[i] = pk.Project(pc[i]);
-    }
-    if (behind) continue;
-    const float area =
-        (q[1] - q[0]).x() * (q[2] - q[0]).y() - (q[1] - q[0]).y() * (q[2] - q[0]).x();
-    if (std::abs(area) < 1e-12f) continue;
-    const int x0 =
-        std::max(0, static_cast<int>(std::ceil(std::min({q[0].x(), q[1].x(), q[2].x()}))));
-    const int x1 =
-        std::min(w - 1, static_cast<int>(std::floor(std::max({q[0].x(), q[1].x(), q[2].x()}))));
-    const int y0 =
-        std::max(0, static_cast<int>(std::ceil(std::min({q[0].y(), q[1].y(), q[2].y()}))));
-    const int y1 =
-        std::min(h - 1, static_cast<int>(std::floor(std::max({q[0].y(), q[1].y(), q[2].y()}))));
-    for (int y = y0; y <= y1; ++y)
-      for (int x = x0; x <= x1; ++x) {
-        const Eigen::Vector2f p(static_cast<float>(x), static_cast<float>(y));
-        const auto edge = [&](int a, int b) {
-          return ((q[b] - q[a]).x() * (p - q[a]).y() - (q[b] - q[a]).y() * (p - q[a]).x()) / area;
+  const PinholeF pk = PinholeF::From(k);
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const std::uint32_t id = vis.id(x, y);
+      if (id == kNoTriangle) continue;
+      const Triangle& tri = mesh.triangles[id];
+      const Eigen::Vector2f b = RayBarycentrics(cam[tri[0]], cam[tri[1]], cam[tri[2]],
+                                                (static_cast<float>(x) - pk.cx) / pk.fx,
+                                                (static_cast<float>(y) - pk.cy) / pk.fy);
+      const float c0 = 1.0f - b.x() - b.y(), c1 = b.x(), c2 = b.y();
+      Eigen::Vector3f rgb(128, 128, 128);
+      if (textured) {
+        const Eigen::Vector2f uv =
+            c0 * mesh.uvs[tri[0]] + c1 * mesh.uvs[tri[1]] + c2 * mesh.uvs[tri[2]];
+        rgb = SampleBilinear(*texture, uv.x() * tw - 0.5f, uv.y() * th - 0.5f);
+      } else if (colored) {
+        const auto f = [&](std::uint32_t v) {
+          const Rgb8 c = mesh.colors[v];
+          return Eigen::Vector3f(c.r, c.g, c.b);
         };
-        const float b0 = edge(1, 2), b1 = edge(2, 0), b2 = edge(0, 1);
-        if (b0 < 0 || b1 < 0 || b2 < 0) continue;
-        // Perspective-correct weights: screen barycentrics over depth, renormalized.
-        const float i0 = b0 / pc[0].z(), i1 = b1 / pc[1].z(), i2 = b2 / pc[2].z();
-        const float isum = i0 + i1 + i2;
-        const float z = 1.0f / isum;
-        const std::size_t idx =
-            static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
-        if (z >= zbuf[idx]) continue;
-        zbuf[idx] = z;
-        const float c0 = i0 * z, c1 = i1 * z, c2 = i2 * z;
-        Eigen::Vector3f rgb(128, 128, 128);
-        if (textured) {
-          const Eigen::Vector2f uv =
-              c0 * mesh.uvs[tri[0]] + c1 * mesh.uvs[tri[1]] + c2 * mesh.uvs[tri[2]];
-          rgb = SampleBilinear(*texture, uv.x() * tw - 0.5f, uv.y() * th - 0.5f);
-        } else if (colored) {
-          const auto f = [&](std::uint32_t v) {
-            const Rgb8 c = mesh.colors[v];
-            return Eigen::Vector3f(c.r, c.g, c.b);
-          };
-          rgb = c0 * f(tri[0]) + c1 * f(tri[1]) + c2 * f(tri[2]);
-        }
-        color(x, y) = detail::ToRgb8(rgb);
-        covered(x, y) = 255;
+        rgb = c0 * f(tri[0]) + c1 * f(tri[1]) + c2 * f(tri[2]);
       }
+      color(x, y) = detail::ToRgb8(rgb);
+      covered(x, y) = 255;
+    }
   }
 }
 
