@@ -13,6 +13,7 @@
 
 #include "bench.hpp"
 #include "cli.hpp"
+#include "telemesh/core/bvh.hpp"
 #include "telemesh/eval/surface_metrics.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 #include "telemesh/io/ply.hpp"
@@ -130,12 +131,12 @@ void AddAccuracy(BenchReport& report, const std::string& case_name, const std::s
                  const Parallel& pool) {
   if (mesh.triangles.empty()) return;
   const std::vector<double> thresholds_m = {0.005, 0.01};
-  const eval::TriangleBvh mesh_bvh(mesh);
+  const TriangleBvh mesh_bvh(mesh);
   // Samples of the prediction to the reference, of the reference's seen part to the prediction:
   // eval::CompareMeshes when both are the same surface (same seeds).
   const PointCloud mesh_samples = eval::SampleSurface(mesh, samples, 1);
   for (const FusionReference& ref : references) {
-    const eval::TriangleBvh surface_bvh(*ref.surface);
+    const TriangleBvh surface_bvh(*ref.surface);
     const PointCloud seen_samples = eval::SampleSurface(*ref.seen, samples, 2);
     const std::vector<float> p2r =
         eval::DistancesToSurface(mesh_samples.positions, surface_bvh, pool);

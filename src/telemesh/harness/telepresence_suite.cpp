@@ -16,8 +16,8 @@
 
 #include <fmt/format.h>
 
+#include "telemesh/core/bvh.hpp"
 #include "telemesh/eval/surface_metrics.hpp"
-#include "telemesh/eval/triangle_bvh.hpp"
 #include "telemesh/harness/internal/telepresence.hpp"
 #include "telemesh/harness/peers.hpp"
 #include "telemesh/harness/scoring.hpp"
@@ -333,7 +333,7 @@ Status RunRealPerson(const SuiteContext& ctx, BenchReport& report) {
     void Add(const TriangleMesh& mesh, const std::vector<Eigen::Vector3f>& pts,
              const Parallel& pool) {
       if (mesh.empty() || mesh.triangles.empty()) return;
-      const eval::TriangleBvh bvh(mesh);
+      const TriangleBvh bvh(mesh);
       std::vector<float> d = eval::DistancesToSurface(pts, bvh, pool);
       if (d.empty()) return;
       std::sort(d.begin(), d.end());
