@@ -300,6 +300,19 @@ const std::array<std::array<EdgeHome, 12>, 8>& EdgeHomes() {
   return homes;
 }
 
+// How far (in voxels) a vertex is kept from either end of its edge. Where the surface passes
+// through a voxel centre (tsdf exactly 0 there, or so small that f0 / (f0 - f1) rounds the
+// position onto the centre), every crossed edge of that corner would put its vertex on the
+// corner itself: the cube's triangle between those edges has three distinct vertices at one
+// point, zero area and no normal (other tools reject such meshes). With every vertex strictly
+// inside its edge, no three vertices of a cube are collinear (a line meets the boundary of a
+// convex cube at most twice unless it runs along a face, where it meets two edges' interiors at
+// most), so every triangle has area, at least about kEdgeMargin^2 / 2 voxel^2; the case, hence the
+// topology and closedness, is unchanged, and a vertex moves at most kEdgeMargin voxels (0.1 mm at
+// 1 cm). Positions stay distinct from the corner in float while a coordinate is below about
+// kEdgeMargin voxel * 2^23 (800 m at 1 cm).
+constexpr float kEdgeMargin = 0.01f;
+
 // Offsets in the corner cache of the 8 corners of the cube at the cache origin.
 constexpr std::array<std::size_t, 8> kCornerOffset = {Ci(0, 0, 0), Ci(1, 0, 0), Ci(0, 1, 0),
                                                       Ci(1, 1, 0), Ci(0, 0, 1), Ci(1, 0, 1),
@@ -432,8 +445,9 @@ void BlockSurface(ExtractScratch::Block& bv, BlockIndex bi, float voxel_m, bool 
         for (int axis = 0; axis < 3; ++axis) {
           if (((crossed[static_cast<std::size_t>(axis)] >> x) & 1u) == 0) continue;
           const float f1 = bv.value[k0 + kAxisStep[static_cast<std::size_t>(axis)]];
-          // Linear interpolation of the zero crossing between the two voxel centres.
-          const float t = f0 / (f0 - f1);
+          // Linear interpolation of the zero crossing between the two voxel centres, kept
+          // kEdgeMargin off both ends (see there).
+          const float t = std::clamp(f0 / (f0 - f1), kEdgeMargin, 1.0f - kEdgeMargin);
           Eigen::Vector3f p(x0 + static_cast<float>(x) * voxel_m,
                             y0 + static_cast<float>(y) * voxel_m,
                             z0 + static_cast<float>(z) * voxel_m);
@@ -492,6 +506,35 @@ void ResetBlock(ExtractScratch::Block& bv) {
   bv.colors.clear();
   bv.triangles.clear();
   bv.active.clear();
+}
+
+// Pass 1 gives a vertex to every crossed edge with both ends observed, but only cubes with all 8
+// corners observed make triangles, and a cube on a block's +x/+y/+z face drops a triangle whose
+// neighbour vertex is missing: vertices at the edge of the observed region may be used by no
+// triangle. They are dropped here (so every vertex has a normal): a mark per triangle corner, and
+// a remap only when some vertex is unused.
+void DropUnusedVertices(std::vector<std::uint32_t>& remap, bool colors, TriangleMesh& mesh) {
+  const std::size_t n = mesh.positions.size();
+  remap.assign(n, 0);
+  std::uint32_t* const used = remap.data();
+  for (const Triangle& t : mesh.triangles) {
+    used[t[0]] = 1;
+    used[t[1]] = 1;
+    used[t[2]] = 1;
+  }
+  std::uint32_t next = 0;
+  std::size_t v = 0;
+  for (; v < n && used[v] != 0; ++v) used[v] = next++;  // the leading run stays in place
+  if (v == n) return;
+  for (; v < n; ++v) {
+    if (used[v] == 0) continue;
+    mesh.positions[next] = mesh.positions[v];
+    if (colors) mesh.colors[next] = mesh.colors[v];
+    used[v] = next++;
+  }
+  mesh.positions.resize(next);
+  if (colors) mesh.colors.resize(next);
+  for (Triangle& t : mesh.triangles) t = {used[t[0]], used[t[1]], used[t[2]]};
 }
 
 // Pass 2 and the gather: triangles of each block's active cubes with global vertex ids, then the
@@ -582,6 +625,7 @@ void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, 
     if (colors) mesh.colors.insert(mesh.colors.end(), bv.colors.begin(), bv.colors.end());
     mesh.triangles.insert(mesh.triangles.end(), bv.triangles.begin(), bv.triangles.end());
   }
+  DropUnusedVertices(scratch.remap, colors, mesh);
   if (normals) mesh.ComputeVertexNormals();
 }
 

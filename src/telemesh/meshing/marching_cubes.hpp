@@ -41,11 +41,14 @@ class ExtractScratch {
   std::vector<fusion::BlockIndex> list;
   std::vector<std::unique_ptr<Block>> blocks;
   std::unordered_map<std::uint64_t, std::uint32_t> slot;
+  std::vector<std::uint32_t> remap;  // old -> new vertex, dropping vertices no triangle uses
 };
 
 // The mesh of the whole volume (blocks empty = every block), or of the listed blocks only (e.g. the
 // dirty blocks Integrate returned) and their existing neighbours, so the listed region's surface is
-// closed. Triangles face the positive (observed, free-space) side.
+// closed. Triangles face the positive (observed, free-space) side. Every vertex is used by a
+// triangle, and no vertex lies on a voxel centre, so every triangle has non-zero area and (with
+// config.normals) every vertex a unit normal.
 TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
                          std::span<const fusion::BlockIndex> blocks = {},
                          const MarchingCubesConfig& config = {});
