@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include "telemesh/core/mesh_normals.hpp"
+
 namespace telemesh::meshing {
 namespace {
 
@@ -76,6 +78,8 @@ TEST(RemoveSmallComponents, DropsIslandsAndKeepsAttributesAligned) {
   EXPECT_EQ(again.removed_triangles, 0u);
 }
 
+// The pipeline's normals (core's ComputeVertexNormals on a pool) against the serial member: one
+// kernel, so equal but for the grouping of float sums.
 TEST(ComputeVertexNormals, InParallelMatchesTheSerialOneAndPointsOutOfASphere) {
   const TriangleMesh sphere = UvSphere(0.5f, 90, 120);  // 21,360 triangles: the parallel path
   ASSERT_GT(sphere.num_triangles(), 8192u);
@@ -83,7 +87,7 @@ TEST(ComputeVertexNormals, InParallelMatchesTheSerialOneAndPointsOutOfASphere) {
   serial.ComputeVertexNormals();
   MeshScratch scratch;
   for (int threads : {2, 3}) {
-    ComputeVertexNormals(parallel, scratch, Parallel(threads));
+    telemesh::ComputeVertexNormals(parallel, Parallel(threads), scratch.normal_sums);
     ASSERT_EQ(parallel.normals.size(), serial.normals.size());
     double worst = 0, worst_radial = 0;
     for (std::size_t v = 0; v < serial.normals.size(); ++v) {

@@ -1,9 +1,34 @@
 #include "telemesh/core/geometry.hpp"
 
+#include <algorithm>
+
 #include <fmt/format.h>
+
+#include "telemesh/core/mesh_normals.hpp"
+#include "telemesh/core/parallel.hpp"
 
 namespace telemesh {
 namespace {
+
+// The one normal kernel: triangles [t0, t1) add their cross products (twice their area along
+// their normal, so the sum weights faces by area) to `sum` at their vertices.
+void SumFaceNormals(const Eigen::Vector3f* position, const Triangle* triangles, std::size_t t0,
+                    std::size_t t1, Eigen::Vector3f* sum) {
+  for (std::size_t i = t0; i < t1; ++i) {
+    const Triangle& t = triangles[i];
+    const Eigen::Vector3f& a = position[t[0]];
+    const Eigen::Vector3f face = (position[t[1]] - a).cross(position[t[2]] - a);
+    for (std::uint32_t v : t) sum[v] += face;
+  }
+}
+
+Eigen::Vector3f UnitOrZero(const Eigen::Vector3f& sum) {
+  const float len = sum.norm();
+  return len > 0 ? Eigen::Vector3f(sum / len) : Eigen::Vector3f::Zero();
+}
+
+// Below this many triangles the parallel normals take the serial path (splitting costs more).
+constexpr std::size_t kParallelNormalTriangles = 8192;
 
 template <typename V>
 Status CheckAttribute(const char* name, const V& attr, std::size_t n) {
@@ -97,16 +122,8 @@ void TriangleMesh::Transform(const Transform3f& T_a_b) {
 
 void TriangleMesh::ComputeVertexNormals() {
   normals.assign(positions.size(), Eigen::Vector3f::Zero());
-  for (const Triangle& t : triangles) {
-    const Eigen::Vector3f& a = positions[t[0]];
-    // The cross product's length is twice the area: summing it weights each face by its area.
-    const Eigen::Vector3f n = (positions[t[1]] - a).cross(positions[t[2]] - a);
-    for (std::uint32_t v : t) normals[v] += n;
-  }
-  for (auto& n : normals) {
-    const float len = n.norm();
-    n = len > 0 ? Eigen::Vector3f(n / len) : Eigen::Vector3f::Zero();
-  }
+  SumFaceNormals(positions.data(), triangles.data(), 0, triangles.size(), normals.data());
+  for (Eigen::Vector3f& n : normals) n = UnitOrZero(n);
 }
 
 double TriangleMesh::Area() const {
@@ -117,6 +134,33 @@ double TriangleMesh::Area() const {
         0.5 * (positions[t[1]].cast<double>() - a).cross(positions[t[2]].cast<double>() - a).norm();
   }
   return area;
+}
+
+void ComputeVertexNormals(TriangleMesh& mesh, const Parallel& pool,
+                          std::vector<Eigen::Vector3f>& sums) {
+  const std::size_t n = mesh.num_vertices(), num_triangles = mesh.num_triangles();
+  const auto parts = static_cast<std::size_t>(std::max(pool.threads(), 1));
+  if (parts == 1 || num_triangles < kParallelNormalTriangles) {
+    mesh.ComputeVertexNormals();
+    return;
+  }
+  // Part 0 sums into mesh.normals, part p > 0 into sums[(p - 1) n, p n).
+  mesh.normals.assign(n, Eigen::Vector3f::Zero());
+  sums.assign((parts - 1) * n, Eigen::Vector3f::Zero());
+  pool.For(0, static_cast<std::int64_t>(parts), 1, [&](std::int64_t p0, std::int64_t p1) {
+    for (auto p = static_cast<std::size_t>(p0); p < static_cast<std::size_t>(p1); ++p) {
+      SumFaceNormals(mesh.positions.data(), mesh.triangles.data(), num_triangles * p / parts,
+                     num_triangles * (p + 1) / parts,
+                     p == 0 ? mesh.normals.data() : sums.data() + (p - 1) * n);
+    }
+  });
+  pool.For(0, static_cast<std::int64_t>(n), 4096, [&](std::int64_t v0, std::int64_t v1) {
+    for (auto v = static_cast<std::size_t>(v0); v < static_cast<std::size_t>(v1); ++v) {
+      Eigen::Vector3f sum = mesh.normals[v];
+      for (std::size_t p = 1; p < parts; ++p) sum += sums[(p - 1) * n + v];
+      mesh.normals[v] = UnitOrZero(sum);
+    }
+  });
 }
 
 }  // namespace telemesh

@@ -146,41 +146,6 @@ ComponentStats RemoveSmallComponents(TriangleMesh& mesh, std::size_t min_triangl
   return DropSmallComponents(mesh, min_triangles, FindComponents(mesh, min_triangles, s), s);
 }
 
-void ComputeVertexNormals(TriangleMesh& mesh, MeshScratch& s, const Parallel& pool) {
-  const std::size_t n = mesh.num_vertices(), num_triangles = mesh.num_triangles();
-  const auto parts = static_cast<std::size_t>(std::max(pool.threads(), 1));
-  if (parts == 1 || num_triangles < 8192) {
-    mesh.ComputeVertexNormals();
-    return;
-  }
-  // Part 0 sums into mesh.normals, part p > 0 into normal_sums[(p - 1) n, p n).
-  mesh.normals.assign(n, Eigen::Vector3f::Zero());
-  s.normal_sums.assign((parts - 1) * n, Eigen::Vector3f::Zero());
-  const Eigen::Vector3f* const position = mesh.positions.data();
-  const Triangle* const triangles = mesh.triangles.data();
-  pool.For(0, static_cast<std::int64_t>(parts), 1, [&](std::int64_t p0, std::int64_t p1) {
-    for (auto p = static_cast<std::size_t>(p0); p < static_cast<std::size_t>(p1); ++p) {
-      Eigen::Vector3f* sum = p == 0 ? mesh.normals.data() : s.normal_sums.data() + (p - 1) * n;
-      const std::size_t t0 = num_triangles * p / parts, t1 = num_triangles * (p + 1) / parts;
-      for (std::size_t i = t0; i < t1; ++i) {
-        const Triangle& t = triangles[i];
-        const Eigen::Vector3f& a = position[t[0]];
-        // The cross product's length is twice the area: summing it weights faces by area.
-        const Eigen::Vector3f face = (position[t[1]] - a).cross(position[t[2]] - a);
-        for (std::uint32_t v : t) sum[v] += face;
-      }
-    }
-  });
-  pool.For(0, static_cast<std::int64_t>(n), 4096, [&](std::int64_t v0, std::int64_t v1) {
-    for (auto v = static_cast<std::size_t>(v0); v < static_cast<std::size_t>(v1); ++v) {
-      Eigen::Vector3f sum = mesh.normals[v];
-      for (std::size_t p = 1; p < parts; ++p) sum += s.normal_sums[(p - 1) * n + v];
-      const float len = sum.norm();
-      mesh.normals[v] = len > 0 ? Eigen::Vector3f(sum / len) : Eigen::Vector3f::Zero();
-    }
-  });
-}
-
 void TaubinSmooth(TriangleMesh& mesh, const TaubinConfig& config, MeshScratch& s) {
   if (mesh.empty() || config.iterations <= 0) return;
   BuildAdjacency(mesh, s);

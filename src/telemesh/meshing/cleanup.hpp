@@ -30,13 +30,8 @@ struct MeshScratch {
   std::vector<Eigen::Vector3f> delta;  // smoothing displacement
   std::vector<std::uint32_t> indices;  // flat index buffers for meshoptimizer
   std::vector<std::uint32_t> simplified;
-  std::vector<Eigen::Vector3f> normal_sums;  // ComputeVertexNormals: one sum per vertex and part
+  std::vector<Eigen::Vector3f> normal_sums;  // telemesh::ComputeVertexNormals' per-part sums
 };
-
-// TriangleMesh::ComputeVertexNormals on `pool`: the triangles in one contiguous part per thread,
-// each summing into its own buffer, then the parts added in order and normalized per vertex. Equal
-// to the serial one but for float rounding (the sums are grouped differently).
-void ComputeVertexNormals(TriangleMesh& mesh, MeshScratch& scratch, const Parallel& pool);
 
 // Removes every connected component (triangles connected through shared vertices) with fewer than
 // `min_triangles` triangles, and the vertices only they used.

@@ -7,6 +7,9 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include "telemesh/core/mesh_normals.hpp"
+#include "telemesh/preprocess/points.hpp"
+
 namespace telemesh::pipeline {
 namespace {
 
@@ -266,29 +269,18 @@ void CapturePipeline::AppendPoints(const Sensor& s, const MaskImage* mask,
     const float z = static_cast<float>(d) * to_m;
     return Eigen::Vector3f(rx[x] * z, ry[y] * z, z);
   };
-  const auto valid = [&](int x, int y) {
-    return x >= 0 && y >= 0 && x < w && y < h && depth.raw(x, y) != 0 &&
-           (mask == nullptr || (*mask)(x, y) != 0);
+  // The point of pixel (x, y) in the camera frame and its normal; false if the pixel gives none.
+  // The normal follows preprocess::GridNormal's rule (as PointExtractor's), with grazing samples
+  // (a normal almost across the line of sight) dropped: they are edges, not surface.
+  const auto point_at = [&](int x, int y, Eigen::Vector3f& p) {
+    const std::uint16_t d = depth.raw(x, y);
+    if (d == 0 || (mask != nullptr && (*mask)(x, y) == 0)) return false;
+    p = point(x, y, d);
+    return true;
   };
-  // The point of pixel (x, y) in the camera frame and its normal (or view ray); false if the pixel
-  // gives none.
+  constexpr preprocess::GridNormalRule kRule{.min_view_cos = 0.2f};
   const auto sample = [&](int x, int y, Eigen::Vector3f& p, Eigen::Vector3f& n) {
-    if (!valid(x, y)) return false;
-    p = point(x, y, depth.raw(x, y));
-    // Normal from the depth grid's neighbours (an organized image's nearest neighbours), from
-    // central differences where both sides exist, oriented towards the camera.
-    const int xl = valid(x - 1, y) ? x - 1 : x, xr = valid(x + 1, y) ? x + 1 : x;
-    const int yu = valid(x, y - 1) ? y - 1 : y, yd = valid(x, y + 1) ? y + 1 : y;
-    if (xl == xr || yu == yd) return false;
-    const Eigen::Vector3f dx = point(xr, y, depth.raw(xr, y)) - point(xl, y, depth.raw(xl, y));
-    const Eigen::Vector3f dy = point(x, yd, depth.raw(x, yd)) - point(x, yu, depth.raw(x, yu));
-    n = dy.cross(dx);
-    const float len = n.norm();
-    if (len < 1e-12f) return false;
-    n /= len;
-    if (n.dot(p) > 0) n = -n;
-    // Grazing samples (a normal almost across the line of sight) are edges, not surface.
-    return -n.dot(p) >= 0.2f * p.norm();
+    return preprocess::GridNormal(point_at, x, y, w, h, kRule, n) && point_at(x, y, p);
   };
   // Two passes over the rows in parallel: count each row's points, then write them at their
   // offsets, so the order is the serial one (row-major) whatever the thread count. Without grid
@@ -670,7 +662,7 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
           {.target_triangles = c.target_triangles, .max_error = 0.02f, .lock_border = false},
           mesh_scratch_);
     }
-    meshing::ComputeVertexNormals(out.mesh, mesh_scratch_, pool);
+    ComputeVertexNormals(out.mesh, pool, mesh_scratch_.normal_sums);
   }
   const auto t_texture = Clock::now();
   out.times.cleanup_ms = Ms(t_clean, t_texture);

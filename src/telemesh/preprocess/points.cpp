@@ -26,11 +26,6 @@ float BitsFloat(std::uint32_t u) {
   return f;
 }
 
-// Whether two depths on the grid belong to one surface (the depth-discontinuity guard).
-bool SameSurface(float z, float zn, float rel, float min_jump) {
-  return zn > 0 && std::abs(zn - z) < std::max(min_jump, rel * z);
-}
-
 // CameraModel::Project in float for the per-point loop (the same OpenCV Brown–Conrady form as
 // CameraModel::Distort); w and h are the image's right and bottom edges (width - 0.5).
 struct ColourLens {
@@ -111,39 +106,24 @@ void PointExtractor::Extract(const RGBDFrame& frame, const Transform3f& T_out_de
     }
   });
 
-  // Normals: cross product of central differences on the grid; a neighbour across a depth edge is
-  // replaced by the pixel itself (one-sided difference), no neighbour on an axis = no normal.
+  // Normals from the grid (GridNormal's rule); a pixel without one keeps a zero normal.
   const bool want_normals = config.normals || config.drop_without_normal;
   if (want_normals) {
     grid_n_.resize(n_px);
-    const float rel = config.normal_relative_jump, jump = config.normal_min_jump_m;
+    const Eigen::Vector3f* const grid = grid_.data();
+    const auto point = [grid, w](int x, int y, Eigen::Vector3f& p) {
+      p = grid[static_cast<std::size_t>(y) * static_cast<std::size_t>(w) +
+               static_cast<std::size_t>(x)];
+      return p.z() > 0;
+    };
     pool.For(0, h, kRowGrain, [&](std::int64_t y0, std::int64_t y1) {
       for (std::int64_t yy = y0; yy < y1; ++yy) {
         const int y = static_cast<int>(yy);
         if (y % stride != 0) continue;
         for (int x = 0; x < w; x += stride) {
-          const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(w) +
-                                static_cast<std::size_t>(x);
-          Eigen::Vector3f& n = grid_n_[i];
-          n.setZero();
-          const Eigen::Vector3f& p = grid_[i];
-          if (p.z() <= 0) continue;
-          auto pick = [&](bool inside, std::size_t j) -> const Eigen::Vector3f* {
-            return inside && SameSurface(p.z(), grid_[j].z(), rel, jump) ? &grid_[j] : nullptr;
-          };
-          const Eigen::Vector3f* l = pick(x > 0, i - 1);
-          const Eigen::Vector3f* r = pick(x + 1 < w, i + 1);
-          const Eigen::Vector3f* u = pick(y > 0, i - static_cast<std::size_t>(w));
-          const Eigen::Vector3f* d = pick(y + 1 < h, i + static_cast<std::size_t>(w));
-          if ((!l && !r) || (!u && !d)) continue;
-          const Eigen::Vector3f dx = (r ? *r : p) - (l ? *l : p);
-          const Eigen::Vector3f dy = (d ? *d : p) - (u ? *u : p);
-          Eigen::Vector3f c = dx.cross(dy);
-          const float len = c.norm();
-          if (!(len > 0)) continue;
-          c /= len;
-          if (c.dot(p) > 0) c = -c;  // towards the camera
-          n = c;
+          Eigen::Vector3f& n = grid_n_[static_cast<std::size_t>(y) * static_cast<std::size_t>(w) +
+                                       static_cast<std::size_t>(x)];
+          if (!GridNormal(point, x, y, w, h, config.normal_rule, n)) n.setZero();
         }
       }
     });

@@ -4,6 +4,8 @@
 // z-buffer occlusion test.
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -15,16 +17,55 @@
 
 namespace telemesh::preprocess {
 
+// Normals from an organized depth grid, the one rule every depth-grid normal in telemesh follows
+// (PointExtractor here, the pipeline's Hoppe points in pipeline/capture.cpp):
+// - a grid neighbour (left, right, up, down) is used when it has a point and lies on the same
+//   surface: its depth differs from the pixel's by less than max(min_jump_m, relative_jump * z);
+// - on each axis, the central difference of the two neighbours where both are used, the one-sided
+//   difference to the pixel itself where one is, no normal where neither is;
+// - the normal is the unit cross product of the two differences, turned towards the camera;
+// - optionally no normal at grazing incidence: -n . p < min_view_cos |p| (0 keeps every normal).
+struct GridNormalRule {
+  float relative_jump = 0.03f;
+  float min_jump_m = 0.02f;
+  float min_view_cos = 0.0f;
+};
+
+// The normal of pixel (x, y) of a w x h grid under `rule`, in the camera frame; false when the
+// pixel gets none. point(x, y, p) is true and sets p, the pixel's point in the camera frame, when
+// pixel (x, y) (always inside the grid) has one. Inline: it runs per pixel in hot loops.
+template <typename PointAt>
+inline bool GridNormal(const PointAt& point, int x, int y, int w, int h, const GridNormalRule& rule,
+                       Eigen::Vector3f& n) {
+  Eigen::Vector3f p;
+  if (!point(x, y, p)) return false;
+  const float max_jump = std::max(rule.min_jump_m, rule.relative_jump * p.z());
+  const auto pick = [&](bool inside, int xn, int yn, Eigen::Vector3f& q) {
+    return inside && point(xn, yn, q) && std::abs(q.z() - p.z()) < max_jump;
+  };
+  Eigen::Vector3f l, r, u, d;
+  const bool has_l = pick(x > 0, x - 1, y, l), has_r = pick(x + 1 < w, x + 1, y, r);
+  const bool has_u = pick(y > 0, x, y - 1, u), has_d = pick(y + 1 < h, x, y + 1, d);
+  if ((!has_l && !has_r) || (!has_u && !has_d)) return false;
+  const Eigen::Vector3f dx = (has_r ? r : p) - (has_l ? l : p);
+  const Eigen::Vector3f dy = (has_d ? d : p) - (has_u ? u : p);
+  Eigen::Vector3f c = dx.cross(dy);
+  const float len = c.norm();
+  if (!(len > 0)) return false;
+  c /= len;
+  if (c.dot(p) > 0) c = -c;  // towards the camera
+  if (rule.min_view_cos > 0 && -c.dot(p) < rule.min_view_cos * p.norm()) return false;
+  n = c;
+  return true;
+}
+
 struct PointExtractionConfig {
-  int stride = 1;                // keep every stride-th pixel in x and y (1 = every pixel)
-  double min_depth_m = 0.0;      // drop nearer measurements (0 = no gate)
-  double max_depth_m = 0.0;      // drop farther measurements (0 = no gate)
-  bool foreground_only = false;  // keep only pixels whose mask label is non-zero (needs a mask)
-  bool normals = true;           // normals from the depth grid, oriented towards the camera
-  // Two neighbours on the grid belong to the same surface when their depths differ by less than
-  // max(normal_min_jump_m, normal_relative_jump * depth); others are not used for the normal.
-  float normal_relative_jump = 0.03f;
-  float normal_min_jump_m = 0.02f;
+  int stride = 1;                    // keep every stride-th pixel in x and y (1 = every pixel)
+  double min_depth_m = 0.0;          // drop nearer measurements (0 = no gate)
+  double max_depth_m = 0.0;          // drop farther measurements (0 = no gate)
+  bool foreground_only = false;      // keep only pixels whose mask label is non-zero (needs a mask)
+  bool normals = true;               // normals from the depth grid, oriented towards the camera
+  GridNormalRule normal_rule;        // which grid neighbours make a normal (GridNormal above)
   bool drop_without_normal = false;  // drop points whose neighbours give no normal (isolated)
   bool colors = true;                // sample the colour image (when the frame has one)
   bool occlusion_test = false;       // colour only points that are the nearest in the colour view
