@@ -3,3 +3,6 @@ foreach(t cli_basics check_deps eval reconstruct calibrate simulate_fleet record
   add_test(NAME cli.${t} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${t}.sh $<TARGET_FILE:telemesh> ${PROJECT_SOURCE_DIR})
   set_tests_properties(cli.${t} PROPERTIES LABELS "integration" TIMEOUT 300)
 endforeach()
+# The Khronos glTF validator on every GLB variant; exit 77 (skipped) without its npm folder.
+add_test(NAME cli.gltf_validator COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/gltf_validator.sh $<TARGET_FILE:telemesh> ${PROJECT_SOURCE_DIR})
+set_tests_properties(cli.gltf_validator PROPERTIES LABELS "integration" TIMEOUT 600 SKIP_RETURN_CODE 77)

@@ -2,6 +2,8 @@
 // person's exact surface: the part the cameras see, and where the mesh lies.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 
 #include "telemesh/eval/surface_metrics.hpp"
@@ -71,6 +73,24 @@ TEST_P(StudioMethods, MeshLiesOnThePersonAndCoversWhatTheCamerasSee) {
   EXPECT_TRUE(r.warnings.empty()) << r.warnings.front();
   ASSERT_GT(r.mesh.num_triangles(), 5000u);
   ASSERT_TRUE(r.mesh.Validate().has_value());
+  // What other tools need (a GLB validator, a ray-casting scene): every vertex used by a triangle
+  // and with a unit normal, no triangle of zero area.
+  ASSERT_EQ(r.mesh.normals.size(), r.mesh.num_vertices());
+  std::vector<bool> used(r.mesh.num_vertices());
+  std::size_t zero_area = 0;
+  for (const Triangle& t : r.mesh.triangles) {
+    for (std::uint32_t v : t) used[v] = true;
+    const Eigen::Vector3d a = r.mesh.positions[t[0]].cast<double>();
+    const double area2 = (r.mesh.positions[t[1]].cast<double>() - a)
+                             .cross(r.mesh.positions[t[2]].cast<double>() - a)
+                             .norm();
+    zero_area += area2 < 1e-12 ? 1 : 0;  // 0.5 mm^2 / 1e6: far below a voxel's 1e-4 m^2
+  }
+  EXPECT_EQ(std::count(used.begin(), used.end(), false), 0) << "vertices no triangle uses";
+  EXPECT_EQ(zero_area, 0u) << "zero-area triangles";
+  std::size_t non_unit = 0;
+  for (const Eigen::Vector3f& n : r.mesh.normals) non_unit += std::abs(n.norm() - 1) > 1e-4f;
+  EXPECT_EQ(non_unit, 0u) << "normals that are not unit length";
   const TriangleMesh& person = studio_->scene().people[0].posed;
   const eval::SurfaceMetricsConfig mc{.samples = 40000, .seed = 3, .thresholds_m = {0.005, 0.01}};
   const eval::SurfaceMetrics all = eval::CompareMeshes(r.mesh, person, mc, *pool_);
@@ -122,12 +142,14 @@ INSTANTIATE_TEST_SUITE_P(
     // Measured on this frame (2026-12-12): tsdf 1.3 mm / 0.91 and 1.4 mm / 0.95, occupancy
     // 7.7 mm / 0.84 (at 5 mm, blurred for the sparse points, 5.1 mm / 0.84), hoppe 1.4 mm / 0.98,
     // organized 1.3 mm / 0.97; hoppe with knn planes (centroids average the noise) 0.72 mm / 0.975
-    // oriented by the tree, 0.76 mm / 0.956 towards the sensor.
+    // oriented by the tree, 0.76 mm / 0.956 towards the sensor. Hoppe's grid normals under
+    // preprocess::GridNormal's rule (the depth-jump test added): 1.43 mm / 0.980 before, 1.44 mm /
+    // 0.980 after (2026-12-18), held here at 1.6 mm / 0.975.
     ::testing::Values(Expect{SurfaceMethod::kTsdf, 0.01f, 0.003, 0.88},
                       Expect{SurfaceMethod::kTsdf, 0.005f, 0.003, 0.93},
                       Expect{SurfaceMethod::kOccupancy, 0.01f, 0.009, 0.8},
                       Expect{SurfaceMethod::kOccupancy, 0.005f, 0.008, 0.8},
-                      Expect{SurfaceMethod::kHoppe, 0.01f, 0.003, 0.95},
+                      Expect{SurfaceMethod::kHoppe, 0.01f, 0.0016, 0.975},
                       Expect{SurfaceMethod::kOrganized, 0.01f, 0.003, 0.94},
                       Expect{SurfaceMethod::kHoppe, 0.01f, 0.0015, 0.95, HoppeNormals::kKnnTree},
                       Expect{SurfaceMethod::kHoppe, 0.01f, 0.0015, 0.93, HoppeNormals::kKnnSensor}),

@@ -65,7 +65,7 @@ struct PointExtractionConfig {
   double max_depth_m = 0.0;          // drop farther measurements (0 = no gate)
   bool foreground_only = false;      // keep only pixels whose mask label is non-zero (needs a mask)
   bool normals = true;               // normals from the depth grid, oriented towards the camera
-  GridNormalRule normal_rule;        // which grid neighbours make a normal (GridNormal above)
+  GridNormalRule normal_rule = {};   // which grid neighbours make a normal (GridNormal above)
   bool drop_without_normal = false;  // drop points whose neighbours give no normal (isolated)
   bool colors = true;                // sample the colour image (when the frame has one)
   bool occlusion_test = false;       // colour only points that are the nearest in the colour view
