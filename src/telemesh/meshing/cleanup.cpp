@@ -120,9 +120,12 @@ ComponentStats FindComponents(const TriangleMesh& mesh, std::size_t min_triangle
   s.count.assign(n, 0);
   for (const Triangle& t : mesh.triangles) ++s.count[s.parent[t[0]]];
   for (std::size_t v = 0; v < n; ++v) {
-    if (s.parent[v] == v && s.count[v] > 0) {
+    if (s.parent[v] != v) continue;
+    if (s.count[v] > 0) {
       ++stats.components;
       if (s.count[v] < min_triangles) ++stats.removed_components;
+    } else {
+      ++stats.unused_vertices;  // a root that no triangle joined
     }
   }
   return stats;
@@ -130,7 +133,7 @@ ComponentStats FindComponents(const TriangleMesh& mesh, std::size_t min_triangle
 
 ComponentStats DropSmallComponents(TriangleMesh& mesh, std::size_t min_triangles,
                                    ComponentStats stats, MeshScratch& s) {
-  if (stats.removed_components == 0) return stats;
+  if (stats.removed_components == 0 && stats.unused_vertices == 0) return stats;
   std::size_t write = 0;
   for (const Triangle& t : mesh.triangles) {
     if (s.count[s.parent[t[0]]] >= min_triangles) mesh.triangles[write++] = t;

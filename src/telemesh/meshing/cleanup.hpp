@@ -17,6 +17,7 @@ struct ComponentStats {
   std::size_t components = 0;          // before removal
   std::size_t removed_components = 0;  // components with fewer triangles than the limit
   std::size_t removed_triangles = 0;
+  std::size_t unused_vertices = 0;  // vertices no triangle uses (dropped with the small components)
 };
 
 // Reusable buffers for the functions below, so a per-frame mesh clean-up allocates nothing once

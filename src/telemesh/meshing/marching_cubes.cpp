@@ -540,7 +540,7 @@ void DropUnusedVertices(std::vector<std::uint32_t>& remap, bool colors, Triangle
 // Pass 2 and the gather: triangles of each block's active cubes with global vertex ids, then the
 // blocks' vertices and triangles appended in list order.
 void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, bool colors,
-                  bool normals, TriangleMesh& mesh) {
+                  bool normals, bool drop_unused, TriangleMesh& mesh) {
   const std::vector<McCase>& table = FullTable();
   std::uint32_t total = 0;
   for (std::size_t i = 0; i < n; ++i) {
@@ -625,7 +625,7 @@ void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, 
     if (colors) mesh.colors.insert(mesh.colors.end(), bv.colors.begin(), bv.colors.end());
     mesh.triangles.insert(mesh.triangles.end(), bv.triangles.begin(), bv.triangles.end());
   }
-  DropUnusedVertices(scratch.remap, colors, mesh);
+  if (drop_unused) DropUnusedVertices(scratch.remap, colors, mesh);
   if (normals) mesh.ComputeVertexNormals();
 }
 
@@ -749,7 +749,8 @@ void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
           });
     }
   });
-  AssembleMesh(scratch, list.size(), pool, config.colors, config.normals, mesh);
+  AssembleMesh(scratch, list.size(), pool, config.colors, config.normals,
+               config.drop_unused_vertices, mesh);
 }
 
 void ExtractMesh(const fusion::FrameTsdf& volume, const Parallel& pool,
@@ -814,7 +815,7 @@ void ExtractMesh(const fusion::FrameTsdf& volume, const Parallel& pool,
                    [](int, int, int, int, float) { return Rgb8{}; });
     }
   });
-  AssembleMesh(scratch, n, pool, false, config.normals, mesh);
+  AssembleMesh(scratch, n, pool, false, config.normals, config.drop_unused_vertices, mesh);
 }
 
 }  // namespace telemesh::meshing

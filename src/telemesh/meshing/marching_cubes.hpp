@@ -25,6 +25,10 @@ struct MarchingCubesConfig {
   float min_weight = 0.0f;  // a cube is meshed only if all 8 corners have weight > min_weight
   bool colors = true;       // interpolate voxel colours onto vertices
   bool normals = true;      // area-weighted vertex normals
+  // Drop the vertices no triangle uses (at the edge of the observed region). A caller that compacts
+  // the mesh itself afterwards (the capture pipeline's component removal) turns this off and saves
+  // the serial pass.
+  bool drop_unused_vertices = true;
   // false: every ambiguous face keeps its inside corners apart (one fixed rule, still crack-free)
   bool asymptotic_decider = true;
 };

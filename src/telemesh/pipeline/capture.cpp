@@ -617,10 +617,15 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
   }
   const auto t_mesh = Clock::now();
   out.times.fuse_ms += Ms(t_volume, t_mesh);
+  const CleanupConfig& c = config_.cleanup;
+  const bool reshape = c.taubin_iterations > 0 || c.target_triangles > 0;
+  // Component removal without reshaping compacts the mesh (unused vertices go with it).
+  const bool compacts = c.min_component_triangles > 0 && !reshape;
   if (method != SurfaceMethod::kOrganized) {
     meshing::MarchingCubesConfig mc;
     mc.colors = false;
     mc.normals = false;
+    mc.drop_unused_vertices = !compacts;
     if (mesh_frame_volume) {
       meshing::ExtractMesh(frame_volume_, pool, mc, extract_scratch_, out.mesh);
       out.blocks = frame_volume_.num_blocks();
@@ -634,9 +639,7 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
   const auto t_clean = Clock::now();
   out.times.mesh_ms = Ms(t_mesh, t_clean);
   if (method == SurfaceMethod::kOrganized) out.times.stitch_ms = out.times.mesh_ms;
-  const CleanupConfig& c = config_.cleanup;
-  const bool reshape = c.taubin_iterations > 0 || c.target_triangles > 0;
-  if (c.min_component_triangles > 0 && !reshape) {
+  if (compacts) {
     // Normals depend only on each vertex's own triangles, all in one component: found beside the
     // components (two tasks), then compacted with the vertices that stay.
     meshing::ComponentStats found;
