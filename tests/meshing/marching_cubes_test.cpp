@@ -20,9 +20,10 @@ using fusion::BlockIndex;
 using fusion::kBlockSide;
 using fusion::TsdfVolume;
 
-// Fills blocks [0, n)^3 with tsdf = f(voxel centre), weight 1.
+// Fills blocks [0, n)^3 of both volume layouts with tsdf = f(i, j, k) of the
+// global voxel coordinates, weight 1.
 template <typename F>
-TsdfVolume VolumeFrom(int n_blocks, float voxel_m, F f) {
+TsdfVolume VolumeFromLattice(int n_blocks, float voxel_m, F f) {
   fusion::TsdfConfig cfg;
   cfg.voxel_m = voxel_m;
   TsdfVolume vol(cfg);
@@ -34,12 +35,19 @@ TsdfVolume VolumeFrom(int n_blocks, float voxel_m, F f) {
           for (int y = 0; y < kBlockSide; ++y)
             for (int x = 0; x < kBlockSide; ++x) {
               auto& v = b.voxels[static_cast<std::size_t>((z * kBlockSide + y) * kBlockSide + x)];
-              v.tsdf =
-                  f(vol.VoxelCenter(bx * kBlockSide + x, by * kBlockSide + y, bz * kBlockSide + z));
+              v.tsdf = f(bx * kBlockSide + x, by * kBlockSide + y, bz * kBlockSide + z);
               v.weight = 1;
             }
       }
   return vol;
+}
+// Fills blocks [0, n)^3 with tsdf = f(voxel centre), weight 1.
+template <typename F>
+TsdfVolume VolumeFrom(int n_blocks, float voxel_m, F f) {
+  return VolumeFromLattice(n_blocks, voxel_m, [&](int i, int j, int k) {
+    return f(Eigen::Vector3f(static_cast<float>(i), static_cast<float>(j), static_cast<float>(k)) *
+             voxel_m);
+  });
 }
 
 // Undirected edge -> number of triangles using it, and whether the two uses run
@@ -105,27 +113,6 @@ TEST(MarchingCubes, SphereIsClosedOrientedAndOnTheSurface) {
     ASSERT_GT(m.normals[i].dot((m.positions[i] - c).normalized()), 0.9f);
 }
 
-// Fills blocks [0, n)^3 of both volume layouts with tsdf = f(i, j, k) of the
-// global voxel coordinates, weight 1.
-template <typename F>
-TsdfVolume VolumeFromLattice(int n_blocks, float voxel_m, F f) {
-  fusion::TsdfConfig cfg;
-  cfg.voxel_m = voxel_m;
-  TsdfVolume vol(cfg);
-  for (int bz = 0; bz < n_blocks; ++bz)
-    for (int by = 0; by < n_blocks; ++by)
-      for (int bx = 0; bx < n_blocks; ++bx) {
-        fusion::TsdfBlock& b = vol.Allocate({bx, by, bz});
-        for (int z = 0; z < kBlockSide; ++z)
-          for (int y = 0; y < kBlockSide; ++y)
-            for (int x = 0; x < kBlockSide; ++x) {
-              auto& v = b.voxels[static_cast<std::size_t>((z * kBlockSide + y) * kBlockSide + x)];
-              v.tsdf = f(bx * kBlockSide + x, by * kBlockSide + y, bz * kBlockSide + z);
-              v.weight = 1;
-            }
-      }
-  return vol;
-}
 template <typename F>
 void FrameVolumeFromLattice(int n_blocks, F f, fusion::FrameTsdf& vol) {
   vol.Reset(static_cast<std::size_t>(n_blocks * n_blocks * n_blocks));
