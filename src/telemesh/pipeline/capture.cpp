@@ -67,6 +67,9 @@ CapturePipeline::CapturePipeline(const Rig& rig, const CaptureConfig& config)
     if (!cam.distortion.IsZero()) s.map = BuildUndistortMap(cam, s.ideal);
     s.background = preprocess::BackgroundModel(config.segmentation.background_config);
   }
+  std::vector<PinholeIntrinsics> tiles;
+  for (const SensorCalibration& s : rig.sensors) tiles.push_back(s.color_camera.intrinsics);
+  tile_layout_ = texture::MakeTileLayout(tiles);
 }
 
 bool CapturePipeline::WholeImageSegmentation(const Sensor& s) const {
@@ -675,11 +678,9 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
   const auto t_texture = Clock::now();
   out.times.cleanup_ms = Ms(t_clean, t_texture);
   if (texture && !color_views_.empty() && !out.mesh.empty()) {
-    std::vector<PinholeIntrinsics> tiles;
-    for (const SensorCalibration& s : rig_.sensors) tiles.push_back(s.color_camera.intrinsics);
     out.texturing =
         texture::ApplyTexture(out.mesh, color_views_, config_.texture, config_.vertex_color,
-                              texture::MakeTileLayout(tiles), pool, out.texture);
+                              tile_layout_, pool, out.texture, texture_scratch_);
     if (!out.texturing.warning.empty()) out.warnings.push_back(out.texturing.warning);
     out.times.texture_ms = Ms(t_texture, Clock::now());
   }

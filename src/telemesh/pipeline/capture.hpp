@@ -270,6 +270,8 @@ class CapturePipeline {
   std::vector<float> ray_x_, ray_y_;             // AppendPoints: (x - cx) / fx, (y - cy) / fy
   float point_spacing_m_ = 0;                    // the largest of the cameras' median point spacing
   std::vector<texture::ColorView> color_views_;  // of the frame set being processed
+  texture::TileLayout tile_layout_;              // of the rig's colour cameras
+  texture::TextureScratch texture_scratch_;
   std::vector<std::uint8_t> seen_;
 };
 

@@ -11,6 +11,7 @@
 #include <Eigen/Core>
 
 #include "telemesh/texture/vertex_color.hpp"
+#include "telemesh/texture/view_texture.hpp"
 
 namespace telemesh::texture::detail {
 
@@ -36,18 +37,32 @@ bool BlendColor(std::span<const ColorView> views, std::span<const PreparedView> 
                 const Eigen::Vector3f& p, const Eigen::Vector3f& n, const VertexColorConfig& config,
                 Eigen::Vector3f& rgb);
 
-// Seed 000 §2.5: each triangle's camera (index into `views`), the one that sees all three corners
-// (visible by SampleView) with the best cos^power / dist^2 of the face normal at the centroid; a
-// triangle no camera sees whole takes the best camera all three corners project into (or 0). With
-// config.seam_weight > 0 the choice is then smoothed (SmoothViewChoice). Returns the number of
-// triangles some camera sees whole.
-std::size_t ChooseViews(const TriangleMesh& mesh, std::span<const ColorView> views,
-                        std::span<const PreparedView> prep, const VertexColorConfig& config,
-                        const Parallel& pool, std::vector<std::uint8_t>& choice);
+// Per vertex i and view k, seen[i * nc + k] = 1 when SampleView finds it visible, 2 when it is only
+// inside the image, 0 otherwise (resized to nv * nc). Parallel over vertices.
+void ComputeVisibility(const TriangleMesh& mesh, std::span<const ColorView> views,
+                       std::span<const PreparedView> prep, const VertexColorConfig& config,
+                       const Parallel& pool, std::vector<std::uint8_t>& seen);
+
+// Seed 000 §2.5: each triangle's camera (scratch.choice, index into `views`), the one that sees all
+// three corners (scratch.seen, from ComputeVisibility) with the best cos^power / dist^2 of the
+// face normal at the centroid; a triangle no camera sees whole takes the best camera all three
+// corners project into (or 0). With config.seam_weight > 0 the choice is then smoothed
+// (SmoothViewChoice). Returns the number of triangles some camera sees whole.
+std::size_t ChooseViews(const TriangleMesh& mesh, std::span<const PreparedView> prep,
+                        const VertexColorConfig& config, const Parallel& pool,
+                        ViewTextureScratch& scratch);
 // The smoothing step of ChooseViews (config.seam_weight > 0): `scores` holds, per triangle and
 // view, the view's score where it sees all three corners and <= 0 elsewhere.
 void SmoothViewChoice(const TriangleMesh& mesh, std::span<const float> scores, std::size_t nc,
-                      float seam_weight, std::vector<std::uint8_t>& choice);
+                      float seam_weight, std::vector<std::uint8_t>& choice,
+                      ViewTextureScratch& scratch);
+
+// TextureFromViews once scratch.seen holds ComputeVisibility of these views (and prep their
+// PrepareViews): the choice, the split, the UVs and the cropped tiled texture.
+ViewTextureStats TextureFromVisibility(TriangleMesh& mesh, std::span<const ColorView> views,
+                                       std::span<const PreparedView> prep, const TileLayout& layout,
+                                       const VertexColorConfig& config, const Parallel& pool,
+                                       ColorImage& texture, ViewTextureScratch& scratch);
 
 inline Rgb8 ToRgb8(const Eigen::Vector3f& c) {
   const auto q = [](float x) {

@@ -34,43 +34,40 @@ std::string_view TextureModeName(TextureMode mode) {
   return "none";
 }
 
-std::vector<Eigen::Vector3f> EstimateViewGains(const TriangleMesh& mesh,
-                                               std::span<const ColorView> views,
-                                               const VertexColorConfig& visibility,
-                                               const Parallel& pool) {
+namespace {
+
+// EstimateViewGains with the visibility given: visible(i, k, pixel) says whether view k sees
+// vertex i (SampleView's test) and, when it does, where in its colour image.
+template <typename Visible>
+std::vector<Eigen::Vector3f> GainsFrom(const TriangleMesh& mesh, std::span<const ColorView> views,
+                                       Visible&& visible, TextureScratch& scratch) {
   const std::size_t nc = views.size();
   std::vector<Eigen::Vector3f> gains(nc, Eigen::Vector3f::Ones());
-  static_cast<void>(pool);  // serial: 20k samples take a few ms
   if (nc < 2 || mesh.normals.size() != mesh.positions.size()) return gains;
-  std::vector<detail::PreparedView> prep;
-  detail::PrepareViews(views, prep);
   // Per pair (a < b): log(colour_a / colour_b) per sample and channel.
-  std::vector<std::vector<Eigen::Vector3f>> ratios(nc * nc);
-  const auto add = [&](std::size_t a, std::size_t b, const Eigen::Vector3f& ca,
-                       const Eigen::Vector3f& cb) {
-    if (a > b) return;
-    const Eigen::Vector3f r = ((ca.array() + 1.0f) / (cb.array() + 1.0f)).log().matrix();
-    ratios[a * nc + b].push_back(r);
-  };
-  const auto sample = [&](std::size_t k, const Eigen::Vector3f& p, const Eigen::Vector3f& n,
-                          Eigen::Vector3f& rgb) {
-    const detail::ViewSample vs = detail::SampleView(views[k], prep[k], p, n, visibility);
-    if (!vs.visible) return false;
-    rgb = SampleBilinear(*views[k].color, static_cast<float>(vs.pixel.x()),
-                         static_cast<float>(vs.pixel.y()));
-    return true;
-  };
-  // Vertices two views both see.
+  std::vector<std::vector<Eigen::Vector3f>>& ratios = scratch.ratios;
+  ratios.resize(nc * nc);
+  for (auto& r : ratios) r.clear();
+  // Vertices two views both see (serial: 20k samples, of which only the shared ones are read).
   const std::size_t step = std::max<std::size_t>(1, mesh.positions.size() / 20000);
-  std::vector<Eigen::Vector3f> rgb(nc);
-  std::vector<std::uint8_t> vis(nc);
+  std::array<Eigen::Vector3f, 256> rgb;
+  std::array<std::uint8_t, 256> vis{};
+  Eigen::Vector2d px;
   for (std::size_t i = 0; i < mesh.positions.size(); i += step) {
+    std::size_t n_vis = 0;
     for (std::size_t k = 0; k < nc; ++k) {
-      vis[k] = sample(k, mesh.positions[i], mesh.normals[i], rgb[k]);
+      vis[k] = visible(i, k, px);
+      if (!vis[k]) continue;
+      ++n_vis;
+      rgb[k] =
+          SampleBilinear(*views[k].color, static_cast<float>(px.x()), static_cast<float>(px.y()));
     }
+    if (n_vis < 2) continue;
     for (std::size_t a = 0; a < nc; ++a)
       for (std::size_t b = a + 1; b < nc; ++b) {
-        if (vis[a] && vis[b]) add(a, b, rgb[a], rgb[b]);
+        if (!vis[a] || !vis[b]) continue;
+        ratios[a * nc + b].push_back(
+            ((rgb[a].array() + 1.0f) / (rgb[b].array() + 1.0f)).log().matrix());
       }
   }
   // Minimize sum_pairs n_ab (x_a - x_b + d_ab)^2 + mu sum_c x_c^2 per channel, x = log gain and
@@ -79,7 +76,7 @@ std::vector<Eigen::Vector3f> EstimateViewGains(const TriangleMesh& mesh,
   double max_n = 0;
   for (const auto& r : ratios) max_n = std::max(max_n, static_cast<double>(r.size()));
   if (max_n < 50) return gains;
-  std::vector<float> channel;
+  std::vector<float>& channel = scratch.channel;
   for (int ch = 0; ch < 3; ++ch) {
     const auto n_c = static_cast<Eigen::Index>(nc);
     Eigen::MatrixXd L = Eigen::MatrixXd::Identity(n_c, n_c) * (1e-3 * max_n);
@@ -108,6 +105,27 @@ std::vector<Eigen::Vector3f> EstimateViewGains(const TriangleMesh& mesh,
     }
   }
   return gains;
+}
+
+}  // namespace
+
+std::vector<Eigen::Vector3f> EstimateViewGains(const TriangleMesh& mesh,
+                                               std::span<const ColorView> views,
+                                               const VertexColorConfig& visibility,
+                                               const Parallel& pool) {
+  static_cast<void>(pool);  // serial: 20k samples take a few ms
+  std::vector<detail::PreparedView> prep;
+  detail::PrepareViews(views, prep);
+  TextureScratch scratch;
+  return GainsFrom(
+      mesh, views,
+      [&](std::size_t i, std::size_t k, Eigen::Vector2d& px) {
+        const detail::ViewSample vs =
+            detail::SampleView(views[k], prep[k], mesh.positions[i], mesh.normals[i], visibility);
+        px = vs.pixel;
+        return vs.visible;
+      },
+      scratch);
 }
 
 double SeamStep(const TriangleMesh& mesh, const ColorImage& texture) {
@@ -157,20 +175,44 @@ double SeamStep(const TriangleMesh& mesh, const ColorImage& texture) {
 
 TextureResult ApplyTexture(TriangleMesh& mesh, std::span<const ColorView> views,
                            const TextureConfig& config, const VertexColorConfig& visibility,
-                           const TileLayout& layout, const Parallel& pool, ColorImage& image) {
+                           const TileLayout& layout, const Parallel& pool, ColorImage& image,
+                           TextureScratch& scratch) {
   TextureResult out;
-  image = ColorImage();
-  if (config.mode == TextureMode::kNone || views.empty() || mesh.empty()) return out;
-  if (mesh.normals.size() != mesh.positions.size()) mesh.ComputeVertexNormals();
-  std::vector<ColorView> corrected(views.begin(), views.end());
-  if (config.mode != TextureMode::kVertex && config.gain_correction) {
-    out.gains = EstimateViewGains(mesh, views, visibility, pool);
-    for (std::size_t k = 0; k < corrected.size(); ++k) corrected[k].gain = out.gains[k];
+  if (config.mode == TextureMode::kNone || views.empty() || mesh.empty()) {
+    image.Resize(0, 0);
+    return out;
   }
+  if (mesh.normals.size() != mesh.positions.size()) mesh.ComputeVertexNormals();
+  std::vector<ColorView>& corrected = scratch.corrected;
+  corrected.assign(views.begin(), views.end());
   if (config.mode == TextureMode::kViews) {
-    out.views = TextureFromViews(mesh, corrected, layout, visibility, pool, image);
+    // One visibility pass serves the gains and the best-view choice.
+    std::vector<detail::PreparedView> prep;
+    detail::PrepareViews(views, prep);
+    const std::vector<std::uint8_t>& seen = scratch.views.seen;
+    detail::ComputeVisibility(mesh, views, prep, visibility, pool, scratch.views.seen);
+    if (config.gain_correction) {
+      const std::size_t nc = views.size();
+      out.gains = GainsFrom(
+          mesh, views,
+          [&](std::size_t i, std::size_t k, Eigen::Vector2d& px) {
+            if (seen[i * nc + k] != 1) return false;
+            // SampleView's pixel.
+            const Eigen::Vector3f pc = prep[k].T_color_world * mesh.positions[i];
+            px = views[k].color_camera->Project(pc.cast<double>());
+            return true;
+          },
+          scratch);
+      for (std::size_t k = 0; k < corrected.size(); ++k) corrected[k].gain = out.gains[k];
+    }
+    out.views = detail::TextureFromVisibility(mesh, corrected, prep, layout, visibility, pool,
+                                              image, scratch.views);
     out.mode = TextureMode::kViews;
     return out;
+  }
+  if (config.mode == TextureMode::kAtlas && config.gain_correction) {
+    out.gains = EstimateViewGains(mesh, views, visibility, pool);
+    for (std::size_t k = 0; k < corrected.size(); ++k) corrected[k].gain = out.gains[k];
   }
   if (config.mode == TextureMode::kAtlas) {
     auto baked = BakeAtlas(mesh, corrected, visibility, config.atlas, pool, image);
@@ -180,11 +222,18 @@ TextureResult ApplyTexture(TriangleMesh& mesh, std::span<const ColorView> views,
       return out;
     }
     out.warning = fmt::format("{}; per-vertex colour instead", baked.error().message);
-    image = ColorImage();
   }
+  image.Resize(0, 0);
   ColorVertices(mesh, views, visibility, pool);
   out.mode = TextureMode::kVertex;
   return out;
+}
+
+TextureResult ApplyTexture(TriangleMesh& mesh, std::span<const ColorView> views,
+                           const TextureConfig& config, const VertexColorConfig& visibility,
+                           const TileLayout& layout, const Parallel& pool, ColorImage& image) {
+  TextureScratch scratch;
+  return ApplyTexture(mesh, views, config, visibility, layout, pool, image, scratch);
 }
 
 }  // namespace telemesh::texture

@@ -45,6 +45,14 @@ std::vector<Eigen::Vector3f> EstimateViewGains(const TriangleMesh& mesh,
 // detail and misregistration average out; -1 when the mesh has no seams or no views texture.
 double SeamStep(const TriangleMesh& mesh, const ColorImage& texture);
 
+// Buffers ApplyTexture reuses from call to call (one per caller, e.g. the capture pipeline).
+struct TextureScratch {
+  ViewTextureScratch views;
+  std::vector<std::vector<Eigen::Vector3f>> ratios;  // gains: per pair of views, log ratios
+  std::vector<float> channel;
+  std::vector<ColorView> corrected;  // the views with their gains
+};
+
 struct TextureResult {
   TextureMode mode = TextureMode::kNone;  // what was done (atlas falls back to vertex on error)
   std::vector<Eigen::Vector3f> gains;     // per view, when gain correction ran
@@ -54,7 +62,14 @@ struct TextureResult {
 };
 
 // Textures `mesh` from `views` in `config.mode`; `image` receives the texture for views / atlas
-// (emptied otherwise). `layout` is the rig's tile layout (views mode; empty = from the views).
+// (emptied otherwise, keeping its allocation). `layout` is the rig's tile layout (views mode;
+// empty = from the views). In views mode the gains are estimated on the visibility the best-view
+// choice computes anyway (the same gains as EstimateViewGains).
+TextureResult ApplyTexture(TriangleMesh& mesh, std::span<const ColorView> views,
+                           const TextureConfig& config, const VertexColorConfig& visibility,
+                           const TileLayout& layout, const Parallel& pool, ColorImage& image,
+                           TextureScratch& scratch);
+// The same with buffers of its own.
 TextureResult ApplyTexture(TriangleMesh& mesh, std::span<const ColorView> views,
                            const TextureConfig& config, const VertexColorConfig& visibility,
                            const TileLayout& layout, const Parallel& pool, ColorImage& image);

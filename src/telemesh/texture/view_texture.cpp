@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include <fmt/format.h>
@@ -20,32 +21,43 @@ std::size_t CameraIndex(const ColorView& v, std::size_t position) {
 
 namespace detail {
 
-std::size_t ChooseViews(const TriangleMesh& mesh, std::span<const ColorView> views,
-                        std::span<const PreparedView> prep, const VertexColorConfig& config,
-                        const Parallel& pool, std::vector<std::uint8_t>& choice) {
-  const std::size_t nv = mesh.positions.size(), nt = mesh.triangles.size(), nc = views.size();
-  // Per vertex and view: visible by the depth test (1), only inside the image (2), or neither (0).
-  std::vector<std::uint8_t> seen(nv * nc, 0);
+void ComputeVisibility(const TriangleMesh& mesh, std::span<const ColorView> views,
+                       std::span<const PreparedView> prep, const VertexColorConfig& config,
+                       const Parallel& pool, std::vector<std::uint8_t>& seen) {
+  const std::size_t nv = mesh.positions.size(), nc = views.size();
+  seen.resize(nv * nc);
   pool.For(0, static_cast<std::int64_t>(nv), 2048, [&](std::int64_t b, std::int64_t e) {
     for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
       for (std::size_t k = 0; k < nc; ++k) {
-        const detail::ViewSample s =
-            detail::SampleView(views[k], prep[k], mesh.positions[i], mesh.normals[i], config);
+        const ViewSample s =
+            SampleView(views[k], prep[k], mesh.positions[i], mesh.normals[i], config);
         seen[i * nc + k] = s.visible ? 1 : (s.in_image ? 2 : 0);
       }
     }
   });
+}
 
+std::size_t ChooseViews(const TriangleMesh& mesh, std::span<const PreparedView> prep,
+                        const VertexColorConfig& config, const Parallel& pool,
+                        ViewTextureScratch& scratch) {
+  const std::size_t nt = mesh.triangles.size(), nc = prep.size();
+  const std::vector<std::uint8_t>& seen = scratch.seen;
   // Seed 000 §2.5: the texture is assigned per triangle, from the view that sees it best. The
   // scores of every view that sees the whole triangle are kept for the smoothing below.
-  choice.assign(nt, 0);
+  std::vector<std::uint8_t>& choice = scratch.choice;
+  choice.resize(nt);
   const bool smooth = config.seam_weight > 0 && nc > 1;
-  std::vector<float> scores(smooth ? nt * nc : 0, -1.0f);
+  std::vector<float>& scores = scratch.scores;
+  if (smooth) scores.assign(nt * nc, -1.0f);
+  const bool square = config.angle_power == 2.0f;
   const std::size_t seen_count = pool.Reduce(
       0, static_cast<std::int64_t>(nt), 2048, std::size_t{0},
       [&](std::int64_t b, std::int64_t e, std::size_t count) {
         for (auto t = static_cast<std::size_t>(b); t < static_cast<std::size_t>(e); ++t) {
           const Triangle& tri = mesh.triangles[t];
+          const std::uint8_t* s0 = &seen[tri[0] * nc];
+          const std::uint8_t* s1 = &seen[tri[1] * nc];
+          const std::uint8_t* s2 = &seen[tri[2] * nc];
           const Eigen::Vector3f& a = mesh.positions[tri[0]];
           const Eigen::Vector3f ab = mesh.positions[tri[1]] - a, ac = mesh.positions[tri[2]] - a;
           const Eigen::Vector3f fn = ab.cross(ac).normalized();
@@ -53,14 +65,12 @@ std::size_t ChooseViews(const TriangleMesh& mesh, std::span<const ColorView> vie
           float best = -1, best_fallback = -1;
           std::size_t pick = 0, pick_fallback = 0;
           for (std::size_t k = 0; k < nc; ++k) {
-            const std::uint8_t s0 = seen[tri[0] * nc + k], s1 = seen[tri[1] * nc + k],
-                               s2 = seen[tri[2] * nc + k];
-            if (s0 == 0 || s1 == 0 || s2 == 0) continue;
+            if (s0[k] == 0 || s1[k] == 0 || s2[k] == 0) continue;
             const Eigen::Vector3f ray = prep[k].centre - centroid;
             const float d2 = std::max(ray.squaredNorm(), 1e-12f);
             const float cos = std::max(fn.dot(ray) / std::sqrt(d2), 0.0f);
-            const float score = std::pow(cos, config.angle_power) / d2;
-            if (s0 == 1 && s1 == 1 && s2 == 1) {
+            const float score = (square ? cos * cos : std::pow(cos, config.angle_power)) / d2;
+            if (s0[k] == 1 && s1[k] == 1 && s2[k] == 1) {
               if (smooth) scores[t * nc + k] = score;
               if (score > best) {
                 best = score;
@@ -82,32 +92,39 @@ std::size_t ChooseViews(const TriangleMesh& mesh, std::span<const ColorView> vie
         return count;
       },
       [](std::size_t x, std::size_t y) { return x + y; });
-  if (smooth) SmoothViewChoice(mesh, scores, nc, config.seam_weight, choice);
+  if (smooth) SmoothViewChoice(mesh, scores, nc, config.seam_weight, choice, scratch);
   return seen_count;
 }
 
 void SmoothViewChoice(const TriangleMesh& mesh, std::span<const float> scores, std::size_t nc,
-                      float seam_weight, std::vector<std::uint8_t>& choice) {
+                      float seam_weight, std::vector<std::uint8_t>& choice,
+                      ViewTextureScratch& scratch) {
   // A Potts labelling (Lempitsky & Ivanov 2007; Waechter et al. 2014 solve it by graph cuts) by
   // iterated conditional modes: each triangle seen whole by two or more views takes the view that
   // minimizes (1 - score / best score) + seam_weight * (the fraction of the triangles sharing its
   // corners that use another view). Three sweeps; triangles only one view sees keep it.
   const std::size_t nv = mesh.positions.size(), nt = mesh.triangles.size();
-  std::vector<std::uint32_t> start(nv + 1, 0), around;
-  for (const Triangle& tri : mesh.triangles)
-    for (const std::uint32_t v : tri) ++start[v + 1];
-  for (std::size_t v = 0; v < nv; ++v) start[v + 1] += start[v];
-  around.resize(start[nv]);
-  std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
-  for (std::size_t t = 0; t < nt; ++t)
-    for (const std::uint32_t v : mesh.triangles[t])
-      around[fill[v]++] = static_cast<std::uint32_t>(t);
-  std::vector<std::uint32_t> open;  // triangles with a choice to make
+  std::vector<std::uint32_t>& open = scratch.open;  // triangles with a choice to make
+  open.clear();
   for (std::size_t t = 0; t < nt; ++t) {
     int views = 0;
     for (std::size_t k = 0; k < nc; ++k) views += scores[t * nc + k] > 0;
     if (views >= 2) open.push_back(static_cast<std::uint32_t>(t));
   }
+  if (open.empty()) return;
+  // The triangles around each vertex (compressed rows; `around` is filled back to front).
+  std::vector<std::uint32_t>&start = scratch.start, &around = scratch.around;
+  start.assign(nv + 1, 0);
+  for (const Triangle& tri : mesh.triangles)
+    for (const std::uint32_t v : tri) ++start[v + 1];
+  for (std::size_t v = 0; v < nv; ++v) start[v + 1] += start[v];
+  around.resize(start[nv]);
+  for (std::size_t t = nt; t-- > 0;)
+    for (const std::uint32_t v : mesh.triangles[t])
+      around[--start[v + 1]] = static_cast<std::uint32_t>(t);
+  // start[v + 1] now holds the first of v's entries: shift back to start[v].
+  for (std::size_t v = 0; v < nv; ++v) start[v] = start[v + 1];
+  start[nv] = static_cast<std::uint32_t>(around.size());
   std::array<float, 256> other{};
   for (int sweep = 0; sweep < 3; ++sweep) {
     bool changed = false;
@@ -167,13 +184,18 @@ std::vector<UvCamera> UvCamerasFromRig(const Rig& rig, const Transform3d& T_worl
   return out;
 }
 
-Eigen::Vector2f ViewUv(const UvCamera& camera, std::size_t index, const TileLayout& layout,
-                       const Eigen::Vector3f& p_world) {
-  const PinholeIntrinsics& k = camera.color_camera.intrinsics;
-  const Eigen::Vector3d pc = camera.T_world_color.Inverse() * p_world.cast<double>();
+namespace {
+
+// ViewUv with the camera's world-to-colour transform given: the sender and the receiver both call
+// this, so their UVs agree to the last bit for the same pose.
+Eigen::Vector2f ProjectUv(const CameraModel& camera, const Transform3d& T_color_world,
+                          std::size_t index, const TileLayout& layout,
+                          const Eigen::Vector3f& p_world) {
+  const PinholeIntrinsics& k = camera.intrinsics;
+  const Eigen::Vector3d pc = T_color_world * p_world.cast<double>();
   // Seed 002 Algorithm 1: u = x f / z + c (here through the lens distortion), then over the size.
   Eigen::Vector2d px(0, 0);
-  if (pc.z() > 1e-9) px = camera.color_camera.Project(pc);
+  if (pc.z() > 1e-9) px = camera.Project(pc);
   px.x() = std::clamp(px.x(), 0.0, static_cast<double>(k.width - 1));
   px.y() = std::clamp(px.y(), 0.0, static_cast<double>(k.height - 1));
   const int col = static_cast<int>(index) % std::max(layout.columns, 1);
@@ -183,6 +205,60 @@ Eigen::Vector2f ViewUv(const UvCamera& camera, std::size_t index, const TileLayo
   return {static_cast<float>(x / layout.width()), static_cast<float>(y / layout.height())};
 }
 
+// A view's crop as it grows: the box of its vertices' texel positions.
+struct TexelBox {
+  float x0 = std::numeric_limits<float>::max(), y0 = std::numeric_limits<float>::max();
+  float x1 = std::numeric_limits<float>::lowest(), y1 = std::numeric_limits<float>::lowest();
+  void Add(float x, float y) {
+    x0 = std::min(x0, x);
+    y0 = std::min(y0, y);
+    x1 = std::max(x1, x);
+    y1 = std::max(y1, y);
+  }
+  void Add(const TexelBox& o) {
+    x0 = std::min(x0, o.x0);
+    y0 = std::min(y0, o.y0);
+    x1 = std::max(x1, o.x1);
+    y1 = std::max(y1, o.y1);
+  }
+};
+constexpr std::size_t kBoxViews = 8;  // views whose boxes the parallel UV pass keeps
+struct TexelBoxes {
+  std::array<TexelBox, kBoxViews> box;
+};
+
+// The crop of a box of texel positions (tile-relative): the bilinear taps floor(x) and floor(x) +
+// 1 of every position, kCropPadding more on each side, inside a w x h image.
+PixelRect CropOf(const TexelBox& b, int w, int h) {
+  if (b.x1 < b.x0) return {};
+  const auto lo = [](float v) { return static_cast<int>(std::floor(v)) - kCropPadding; };
+  const auto hi = [](float v) { return static_cast<int>(std::floor(v)) + 2 + kCropPadding; };
+  return {std::clamp(lo(b.x0), 0, w), std::clamp(lo(b.y0), 0, h), std::clamp(hi(b.x1), 0, w),
+          std::clamp(hi(b.y1), 0, h)};
+}
+
+// A view's gain as a table per channel, and whether every table is the identity.
+struct GainLut {
+  std::array<std::array<std::uint8_t, 256>, 3> c;
+  bool identity = true;
+};
+
+// out[x] = lut(in[x]) per channel; a plain copy when the tables are the identity.
+void CopyRow(const Rgb8* in, Rgb8* out, int n, const GainLut& lut) {
+  if (lut.identity) {
+    std::memcpy(out, in, static_cast<std::size_t>(n) * sizeof(Rgb8));
+    return;
+  }
+  for (int x = 0; x < n; ++x) out[x] = {lut.c[0][in[x].r], lut.c[1][in[x].g], lut.c[2][in[x].b]};
+}
+
+}  // namespace
+
+Eigen::Vector2f ViewUv(const UvCamera& camera, std::size_t index, const TileLayout& layout,
+                       const Eigen::Vector3f& p_world) {
+  return ProjectUv(camera.color_camera, camera.T_world_color.Inverse(), index, layout, p_world);
+}
+
 Status ComputeReceiverUvs(TriangleMesh& mesh, std::span<const UvCamera> cameras) {
   if (mesh.source_camera.size() != mesh.positions.size()) {
     return MakeError(ErrorCode::kInvalidArgument,
@@ -190,7 +266,11 @@ Status ComputeReceiverUvs(TriangleMesh& mesh, std::span<const UvCamera> cameras)
                                  mesh.source_camera.size(), mesh.positions.size()));
   }
   std::vector<PinholeIntrinsics> sizes;
-  for (const UvCamera& c : cameras) sizes.push_back(c.color_camera.intrinsics);
+  std::vector<Transform3d> T_color_world;
+  for (const UvCamera& c : cameras) {
+    sizes.push_back(c.color_camera.intrinsics);
+    T_color_world.push_back(c.T_world_color.Inverse());
+  }
   const TileLayout layout = MakeTileLayout(sizes);
   mesh.uvs.resize(mesh.positions.size());
   for (std::size_t i = 0; i < mesh.positions.size(); ++i) {
@@ -205,40 +285,43 @@ Status ComputeReceiverUvs(TriangleMesh& mesh, std::span<const UvCamera> cameras)
                                    "cameras",
                                    i, c, cameras.size()));
     }
-    mesh.uvs[i] = ViewUv(cameras[c], c, layout, mesh.positions[i]);
+    mesh.uvs[i] =
+        ProjectUv(cameras[c].color_camera, T_color_world[c], c, layout, mesh.positions[i]);
   }
   return {};
 }
 
-ViewTextureStats TextureFromViews(TriangleMesh& mesh, std::span<const ColorView> views,
-                                  const TileLayout& layout_in, const VertexColorConfig& config,
-                                  const Parallel& pool, ColorImage& texture) {
+namespace detail {
+
+ViewTextureStats TextureFromVisibility(TriangleMesh& mesh, std::span<const ColorView> views,
+                                       std::span<const PreparedView> prep,
+                                       const TileLayout& layout_in, const VertexColorConfig& config,
+                                       const Parallel& pool, ColorImage& texture,
+                                       ViewTextureScratch& scratch) {
   ViewTextureStats stats;
-  if (mesh.normals.size() != mesh.positions.size()) mesh.ComputeVertexNormals();
   const std::size_t nv = mesh.positions.size(), nt = mesh.triangles.size(), nc = views.size();
   if (nc == 0 || nv == 0) return stats;
   std::size_t max_index = 0;
   for (std::size_t k = 0; k < nc; ++k) max_index = std::max(max_index, CameraIndex(views[k], k));
   TileLayout layout = layout_in;
-  if (layout.columns == 0 && nc > 0) {
+  if (layout.columns == 0) {
     std::vector<PinholeIntrinsics> sizes(max_index + 1);
     for (std::size_t k = 0; k < nc; ++k) {
       sizes[CameraIndex(views[k], k)] = views[k].color_camera->intrinsics;
     }
     layout = MakeTileLayout(sizes);
   }
-  std::vector<detail::PreparedView> prep;
-  detail::PrepareViews(views, prep);
+  stats.triangles_seen = ChooseViews(mesh, prep, config, pool, scratch);
+  const std::vector<std::uint8_t>& choice = scratch.choice;
 
-  std::vector<std::uint8_t> choice;
-  stats.triangles_seen = detail::ChooseViews(mesh, views, prep, config, pool, choice);
-
-  // One output vertex per (vertex, camera) pair that some triangle uses.
-  std::vector<std::int32_t> remap(nv * std::max<std::size_t>(nc, 1), -1);
-  std::vector<std::uint32_t> origin;
-  origin.reserve(nv + nv / 4);
-  std::vector<std::uint8_t> origin_view;
-  origin_view.reserve(nv + nv / 4);
+  // One output vertex per (vertex, camera) pair that some triangle uses, numbered in the order
+  // the triangles first reach them (serial, so the numbering does not depend on the threads).
+  std::vector<std::int32_t>& remap = scratch.remap;
+  remap.assign(nv * nc, -1);
+  std::vector<std::uint32_t>& origin = scratch.origin;
+  std::vector<std::uint8_t>& origin_view = scratch.origin_view;
+  origin.clear();
+  origin_view.clear();
   for (std::size_t t = 0; t < nt; ++t) {
     const std::size_t k = choice[t];
     if (const std::size_t index = CameraIndex(views[k], k); index < 8) {
@@ -254,59 +337,139 @@ ViewTextureStats TextureFromViews(TriangleMesh& mesh, std::span<const ColorView>
       v = static_cast<std::uint32_t>(r);
     }
   }
-  stats.vertices_added = origin.size() > nv ? origin.size() - nv : 0;
-  std::vector<Eigen::Vector3f> positions(origin.size()), normals(origin.size());
-  mesh.uvs.resize(origin.size());
-  mesh.source_camera.resize(origin.size());
-  std::vector<UvCamera> cams(nc);
-  for (std::size_t k = 0; k < nc; ++k) cams[k] = {*views[k].color_camera, views[k].T_world_color};
-  for (std::size_t i = 0; i < origin.size(); ++i) {
-    positions[i] = mesh.positions[origin[i]];
-    normals[i] = mesh.normals[origin[i]];
-    const std::size_t k = origin_view[i];
-    const std::size_t index = CameraIndex(views[k], k);
-    mesh.source_camera[i] = static_cast<std::uint8_t>(index);
-    mesh.uvs[i] = ViewUv(cams[k], index, layout, positions[i]);
+  const std::size_t n_out = origin.size();
+  stats.vertices_added = n_out > nv ? n_out - nv : 0;
+
+  // Positions, normals and UVs of the split vertices, and each view's box of texel positions.
+  std::vector<Eigen::Vector3f>&positions = scratch.positions, &normals = scratch.normals;
+  positions.resize(n_out);
+  normals.resize(n_out);
+  mesh.uvs.resize(n_out);
+  mesh.source_camera.resize(n_out);
+  std::vector<Transform3d> T_color_world(nc);
+  for (std::size_t k = 0; k < nc; ++k) T_color_world[k] = views[k].T_world_color.Inverse();
+  const auto tex_w = static_cast<float>(layout.width()),
+             tex_h = static_cast<float>(layout.height());
+  std::array<float, kBoxViews> tile_x{}, tile_y{};
+  for (std::size_t k = 0; k < std::min(nc, kBoxViews); ++k) {
+    const int index = static_cast<int>(CameraIndex(views[k], k));
+    tile_x[k] = static_cast<float>((index % layout.columns) * layout.tile_width);
+    tile_y[k] = static_cast<float>((index / layout.columns) * layout.tile_height);
   }
-  mesh.positions = std::move(positions);
-  mesh.normals = std::move(normals);
+  const TexelBoxes boxes = pool.Reduce(
+      0, static_cast<std::int64_t>(n_out), 4096, TexelBoxes{},
+      [&](std::int64_t b, std::int64_t e, TexelBoxes acc) {
+        for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
+          positions[i] = mesh.positions[origin[i]];
+          normals[i] = mesh.normals[origin[i]];
+          const std::size_t k = origin_view[i];
+          const std::size_t index = CameraIndex(views[k], k);
+          mesh.source_camera[i] = static_cast<std::uint8_t>(index);
+          const Eigen::Vector2f uv =
+              ProjectUv(*views[k].color_camera, T_color_world[k], index, layout, positions[i]);
+          mesh.uvs[i] = uv;
+          // Where a bilinear sampler reads it: u W - 0.5 (pixel centres at integers).
+          if (k < kBoxViews) {
+            acc.box[k].Add(uv.x() * tex_w - 0.5f - tile_x[k], uv.y() * tex_h - 0.5f - tile_y[k]);
+          }
+        }
+        return acc;
+      },
+      [](TexelBoxes a, const TexelBoxes& b) {
+        for (std::size_t k = 0; k < kBoxViews; ++k) a.box[k].Add(b.box[k]);
+        return a;
+      });
+  mesh.positions.swap(positions);
+  mesh.normals.swap(normals);
   mesh.colors.clear();
 
-  // The tiled texture, each view's gain applied through a lookup table per channel.
+  stats.crops.resize(nc);
+  std::vector<TexelBox> large_boxes;
+  if (nc > kBoxViews) {  // the rest of a large rig's boxes, serially
+    large_boxes.resize(nc);
+    for (std::size_t i = 0; i < n_out; ++i) {
+      const std::size_t k = origin_view[i];
+      if (k < kBoxViews) continue;
+      const int index = static_cast<int>(CameraIndex(views[k], k));
+      large_boxes[k].Add(mesh.uvs[i].x() * tex_w - 0.5f -
+                             static_cast<float>((index % layout.columns) * layout.tile_width),
+                         mesh.uvs[i].y() * tex_h - 0.5f -
+                             static_cast<float>((index / layout.columns) * layout.tile_height));
+    }
+  }
+  for (std::size_t k = 0; k < nc; ++k) {
+    const ColorImage& src = *views[k].color;
+    const TexelBox& box = k < kBoxViews ? boxes.box[k] : large_boxes[k];
+    stats.crops[k] = {static_cast<std::uint8_t>(CameraIndex(views[k], k)),
+                      CropOf(box, std::min(src.width(), layout.tile_width),
+                             std::min(src.height(), layout.tile_height))};
+  }
+
+  // The tiled texture: each view's crop through a lookup table per channel (its gain), black
+  // around it. A texture that arrives empty is all black once resized (std::vector value-
+  // initializes the pixels it adds), so only the crops are written; otherwise every pixel is.
+  const bool black = texture.empty();
   texture.Resize(layout.width(), layout.height());
-  bool covered = true;  // every tile filled by an image of its full size
-  std::vector<std::uint8_t> tile_used(static_cast<std::size_t>(layout.columns * layout.rows), 0);
+  std::vector<std::int32_t>& tile_view = scratch.tile_view;
+  tile_view.assign(static_cast<std::size_t>(layout.columns * layout.rows), -1);
   for (std::size_t k = 0; k < nc; ++k) {
     const std::size_t index = CameraIndex(views[k], k);
-    if (index < tile_used.size()) tile_used[index] = 1;
-    covered = covered && views[k].color->width() == layout.tile_width &&
-              views[k].color->height() == layout.tile_height;
+    if (index < tile_view.size()) tile_view[index] = static_cast<std::int32_t>(k);
   }
-  for (std::uint8_t u : tile_used) covered = covered && u;
-  if (!covered) texture.Fill({0, 0, 0});
+  std::vector<GainLut> lut(nc);
   for (std::size_t k = 0; k < nc; ++k) {
-    const ColorView& v = views[k];
-    std::uint8_t lut[3][256];
     for (int c = 0; c < 3; ++c)
       for (int x = 0; x < 256; ++x) {
-        lut[c][x] = static_cast<std::uint8_t>(
-            std::lround(std::clamp(static_cast<float>(x) * v.gain[c], 0.0f, 255.0f)));
+        const auto q = static_cast<std::uint8_t>(
+            std::lround(std::clamp(static_cast<float>(x) * views[k].gain[c], 0.0f, 255.0f)));
+        lut[k].c[static_cast<std::size_t>(c)][static_cast<std::size_t>(x)] = q;
+        lut[k].identity = lut[k].identity && q == x;
       }
-    const int index = static_cast<int>(CameraIndex(v, k));
-    const int x0 = (index % layout.columns) * layout.tile_width;
-    const int y0 = (index / layout.columns) * layout.tile_height;
-    const ColorImage& src = *v.color;
-    const int w = std::min(src.width(), layout.tile_width);
-    const int h = std::min(src.height(), layout.tile_height);
-    pool.For(0, h, 64, [&](std::int64_t b, std::int64_t e) {
-      for (auto y = static_cast<int>(b); y < static_cast<int>(e); ++y) {
-        const Rgb8* in = src.Row(y).data();
-        Rgb8* out = texture.Row(y0 + y).data() + x0;
-        for (int x = 0; x < w; ++x) out[x] = {lut[0][in[x].r], lut[1][in[x].g], lut[2][in[x].b]};
-      }
-    });
   }
+  const int tw = layout.tile_width;
+  pool.For(0, layout.height(), 32, [&](std::int64_t b, std::int64_t e) {
+    for (auto y = static_cast<int>(b); y < static_cast<int>(e); ++y) {
+      Rgb8* row = texture.Row(y).data();
+      const int tile_row = y / layout.tile_height, ty = y - tile_row * layout.tile_height;
+      for (int col = 0; col < layout.columns; ++col) {
+        Rgb8* out = row + col * tw;
+        const std::int32_t k = tile_view[static_cast<std::size_t>(tile_row * layout.columns + col)];
+        const PixelRect r = k >= 0 ? stats.crops[static_cast<std::size_t>(k)].rect : PixelRect{};
+        if (r.empty() || ty < r.y0 || ty >= r.y1) {
+          if (!black) std::fill(out, out + tw, Rgb8{});
+          continue;
+        }
+        if (!black) {
+          std::fill(out, out + r.x0, Rgb8{});
+          std::fill(out + r.x1, out + tw, Rgb8{});
+        }
+        const auto kk = static_cast<std::size_t>(k);
+        CopyRow(views[kk].color->Row(ty).data() + r.x0, out + r.x0, r.width(), lut[kk]);
+      }
+    }
+  });
   return stats;
+}
+
+}  // namespace detail
+
+ViewTextureStats TextureFromViews(TriangleMesh& mesh, std::span<const ColorView> views,
+                                  const TileLayout& layout, const VertexColorConfig& config,
+                                  const Parallel& pool, ColorImage& texture,
+                                  ViewTextureScratch& scratch) {
+  if (mesh.normals.size() != mesh.positions.size()) mesh.ComputeVertexNormals();
+  if (views.empty() || mesh.positions.empty()) return {};
+  std::vector<detail::PreparedView> prep;
+  detail::PrepareViews(views, prep);
+  detail::ComputeVisibility(mesh, views, prep, config, pool, scratch.seen);
+  return detail::TextureFromVisibility(mesh, views, prep, layout, config, pool, texture, scratch);
+}
+
+ViewTextureStats TextureFromViews(TriangleMesh& mesh, std::span<const ColorView> views,
+                                  const TileLayout& layout, const VertexColorConfig& config,
+                                  const Parallel& pool, ColorImage& texture) {
+  ViewTextureScratch scratch;
+  return TextureFromViews(mesh, views, layout, config, pool, texture, scratch);
 }
 
 }  // namespace telemesh::texture

@@ -6,7 +6,9 @@
 //
 // Tiled layout (docs/formats.md): camera k of the rig fills tile (k % columns, k / columns) of a
 // grid of columns = ceil(sqrt(n)) by rows = ceil(n / columns) tiles, each as large as the largest
-// colour image; a smaller image sits at its tile's top-left; tiles of absent cameras are black.
+// colour image; a smaller image sits at its tile's top-left. Each tile holds only the crop of its
+// camera's image that the mesh's UVs reach (ViewTextureStats::crops); the rest of the tile, and
+// the tiles of absent cameras, are black.
 #pragma once
 
 #include <span>
@@ -46,10 +48,46 @@ Eigen::Vector2f ViewUv(const UvCamera& camera, std::size_t index, const TileLayo
 // range, or when source_camera is not one per vertex.
 Status ComputeReceiverUvs(TriangleMesh& mesh, std::span<const UvCamera> cameras);
 
+// Pixels [x0, x1) x [y0, y1) of an image.
+struct PixelRect {
+  int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  bool empty() const { return x1 <= x0 || y1 <= y0; }
+  int width() const { return x1 - x0; }
+  int height() const { return y1 - y0; }
+  friend bool operator==(const PixelRect&, const PixelRect&) = default;
+};
+
+// How far a crop reaches past the bilinear taps of its vertices' pixels.
+inline constexpr int kCropPadding = 1;
+
+// The part of camera `camera`'s colour image (in that image's pixels, not the texture's) that the
+// tiled texture holds: the bounding box of the bilinear taps (floor(x) .. floor(x) + 1 per axis)
+// of every vertex textured from it, at the UV's texel position (u W - 0.5 - tile x, likewise y),
+// grown by kCropPadding and clipped to the image. Every point of its triangles samples inside it.
+struct TextureCrop {
+  std::uint8_t camera = kNoCamera;
+  PixelRect rect;  // empty when no triangle uses the camera
+};
+
 struct ViewTextureStats {
   std::size_t triangles_seen = 0;  // triangles some camera sees at all three corners
   std::size_t vertices_added = 0;  // by splitting vertices shared by triangles of different cameras
   std::size_t triangles_per_camera[8] = {};  // the first eight cameras' shares
+  std::vector<TextureCrop> crops;            // one per view, in the order of the views
+};
+
+// Buffers TextureFromViews reuses from call to call, so that a live loop allocates nothing once
+// they have grown. One per caller; not shared between concurrent calls.
+struct ViewTextureScratch {
+  std::vector<std::uint8_t> seen;    // per vertex and view: 1 visible, 2 only in the image, 0
+  std::vector<std::uint8_t> choice;  // per triangle: index into the views
+  std::vector<float> scores;         // per triangle and view (seam smoothing)
+  std::vector<std::uint32_t> start, around, open;  // triangles around each vertex (smoothing)
+  std::vector<std::int32_t> remap;                 // per vertex and view: the split vertex, or -1
+  std::vector<std::uint32_t> origin;               // per split vertex: the input vertex
+  std::vector<std::uint8_t> origin_view;
+  std::vector<Eigen::Vector3f> positions, normals;  // swapped with the mesh's
+  std::vector<std::int32_t> tile_view;              // per tile: index into the views, or -1
 };
 
 // Sender side: picks each triangle's camera (all three corners pass the depth test of
@@ -59,7 +97,13 @@ struct ViewTextureStats {
 // `texture` with the tiled images, each multiplied by its view's gain. Views with camera_index
 // kNoCamera take their position in `views`. `layout` must be the receiver's (MakeTileLayout of the
 // rig's colour cameras); an empty layout is made from the views. Needs normals (computes them when
-// absent). Precondition: every camera index has a tile in `layout`.
+// absent). Precondition: every camera index has a tile in `layout`. Only each view's crop
+// (ViewTextureStats::crops) is copied; `texture` keeps its allocation when it is large enough.
+ViewTextureStats TextureFromViews(TriangleMesh& mesh, std::span<const ColorView> views,
+                                  const TileLayout& layout, const VertexColorConfig& config,
+                                  const Parallel& pool, ColorImage& texture,
+                                  ViewTextureScratch& scratch);
+// The same with buffers of its own.
 ViewTextureStats TextureFromViews(TriangleMesh& mesh, std::span<const ColorView> views,
                                   const TileLayout& layout, const VertexColorConfig& config,
                                   const Parallel& pool, ColorImage& texture);
