@@ -117,7 +117,9 @@ BENCHMARK(BM_TextureFromViews)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 BENCHMARK(BM_ApplyTexture)
+    ->Args({10, 1})
     ->Args({10, 2})
+    ->Args({5, 1})
     ->Args({5, 2})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();

@@ -243,6 +243,12 @@ struct GainLut {
   bool identity = true;
 };
 
+// n black pixels (a memset: std::fill of 3-byte pixels runs a pixel at a time). Rgb8 is
+// trivially copyable and all-zero bytes are its value {0, 0, 0}.
+void Blacken(Rgb8* out, int n) {
+  if (n > 0) std::memset(static_cast<void*>(out), 0, static_cast<std::size_t>(n) * sizeof(Rgb8));
+}
+
 // out[x] = lut(in[x]) per channel; a plain copy when the tables are the identity.
 void CopyRow(const Rgb8* in, Rgb8* out, int n, const GainLut& lut) {
   if (lut.identity) {
@@ -436,12 +442,12 @@ ViewTextureStats TextureFromVisibility(TriangleMesh& mesh, std::span<const Color
         const std::int32_t k = tile_view[static_cast<std::size_t>(tile_row * layout.columns + col)];
         const PixelRect r = k >= 0 ? stats.crops[static_cast<std::size_t>(k)].rect : PixelRect{};
         if (r.empty() || ty < r.y0 || ty >= r.y1) {
-          if (!black) std::fill(out, out + tw, Rgb8{});
+          if (!black) Blacken(out, tw);
           continue;
         }
         if (!black) {
-          std::fill(out, out + r.x0, Rgb8{});
-          std::fill(out + r.x1, out + tw, Rgb8{});
+          Blacken(out, r.x0);
+          Blacken(out + r.x1, tw - r.x1);
         }
         const auto kk = static_cast<std::size_t>(k);
         CopyRow(views[kk].color->Row(ty).data() + r.x0, out + r.x0, r.width(), lut[kk]);
