@@ -106,6 +106,7 @@ Status RunRig(const SuiteContext& ctx, const std::string& rig, const std::string
   MaskImage covered, mask;
   // [experiment][variant] seam bias (views variants only; texture::SeamStep).
   std::vector<std::vector<double>> seam(2, std::vector<double>(variants.size(), 0));
+  std::vector<pipeline::CaptureResult> results(variants.size());
   for (int i = 0; i < frames; ++i) {
     const std::int64_t index = 15 + 9 * i;  // spread over the wave
     TELEMESH_RETURN_IF_ERROR((*studio)->Render(index, pool, set));
@@ -123,7 +124,8 @@ Status RunRig(const SuiteContext& ctx, const std::string& rig, const std::string
     for (int experiment = 0; experiment < 2; ++experiment) {
       if (experiment == 1) MismatchExposure(set);
       for (std::size_t v = 0; v < variants.size(); ++v) {
-        const pipeline::CaptureResult r = pipes[v]->Process(set, pool);
+        pipeline::CaptureResult& r = results[v];  // reused, as a live loop does
+        pipes[v]->Process(set, pool, r);
         if (experiment == 0) {
           texture_ms[v].push_back(r.times.texture_ms);
           split[v].push_back(static_cast<double>(r.texturing.views.vertices_added));

@@ -155,10 +155,11 @@ struct CaptureResult {
   // Problems that did not stop the frame ("camera back: no frame in this set"); empty when none.
   std::vector<std::string> warnings;
 
-  // Back to a fresh result, keeping the buffers' memory (mesh, texture, warnings).
+  // Back to a fresh result, keeping the buffers' memory (mesh, texture, warnings). The texture
+  // keeps its pixels until the texture step rewrites or empties it: the views mode then clears only
+  // what last frame's crops wrote.
   void Clear() {
     mesh.Clear();
-    texture.Resize(0, 0);
     texturing = {};
     times = {};
     cameras_used = blocks = points = 0;

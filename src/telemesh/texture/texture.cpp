@@ -178,6 +178,8 @@ TextureResult ApplyTexture(TriangleMesh& mesh, std::span<const ColorView> views,
                            const TileLayout& layout, const Parallel& pool, ColorImage& image,
                            TextureScratch& scratch) {
   TextureResult out;
+  // Only the views mode keeps track of what it left in `image` (ViewTextureScratch::last_texture).
+  if (config.mode != TextureMode::kViews) scratch.views.last_texture = nullptr;
   if (config.mode == TextureMode::kNone || views.empty() || mesh.empty()) {
     image.Resize(0, 0);
     return out;

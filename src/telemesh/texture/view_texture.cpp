@@ -413,15 +413,25 @@ ViewTextureStats TextureFromVisibility(TriangleMesh& mesh, std::span<const Color
 
   // The tiled texture: each view's crop through a lookup table per channel (its gain), black
   // around it. A texture that arrives empty is all black once resized (std::vector value-
-  // initializes the pixels it adds), so only the crops are written; otherwise every pixel is.
+  // initializes the pixels it adds), so only the crops are written. One that comes back as this
+  // scratch left it (same pixels, same size) is black outside last frame's crops, so only the
+  // parts of those that this frame's crops do not cover are cleared. Otherwise every pixel is
+  // written.
   const bool black = texture.empty();
+  const std::size_t tiles = static_cast<std::size_t>(layout.columns * layout.rows);
+  const bool reused =
+      !black && texture.width() == layout.width() && texture.height() == layout.height() &&
+      static_cast<const void*>(texture.data()) == scratch.last_texture &&
+      scratch.last_width == layout.width() && scratch.last_height == layout.height() &&
+      scratch.last_tile_crop.size() == tiles;
   texture.Resize(layout.width(), layout.height());
   std::vector<std::int32_t>& tile_view = scratch.tile_view;
-  tile_view.assign(static_cast<std::size_t>(layout.columns * layout.rows), -1);
+  tile_view.assign(tiles, -1);
   for (std::size_t k = 0; k < nc; ++k) {
     const std::size_t index = CameraIndex(views[k], k);
     if (index < tile_view.size()) tile_view[index] = static_cast<std::int32_t>(k);
   }
+  if (!reused) scratch.last_tile_crop.assign(tiles, PixelRect{});
   std::vector<GainLut> lut(nc);
   for (std::size_t k = 0; k < nc; ++k) {
     for (int c = 0; c < 3; ++c)
@@ -441,19 +451,42 @@ ViewTextureStats TextureFromVisibility(TriangleMesh& mesh, std::span<const Color
         Rgb8* out = row + col * tw;
         const std::int32_t k = tile_view[static_cast<std::size_t>(tile_row * layout.columns + col)];
         const PixelRect r = k >= 0 ? stats.crops[static_cast<std::size_t>(k)].rect : PixelRect{};
-        if (r.empty() || ty < r.y0 || ty >= r.y1) {
-          if (!black) Blacken(out, tw);
-          continue;
+        const bool in_crop = !r.empty() && ty >= r.y0 && ty < r.y1;
+        if (reused) {
+          // Clear what last frame's crop wrote on this row outside this frame's.
+          const PixelRect& p =
+              scratch.last_tile_crop[static_cast<std::size_t>(tile_row * layout.columns + col)];
+          if (!p.empty() && ty >= p.y0 && ty < p.y1) {
+            if (!in_crop) {
+              Blacken(out + p.x0, p.width());
+            } else {
+              Blacken(out + p.x0, std::min(p.x1, r.x0) - p.x0);
+              const int from = std::max(p.x0, r.x1);
+              Blacken(out + from, p.x1 - from);
+            }
+          }
+        } else if (!black) {
+          if (!in_crop) {
+            Blacken(out, tw);
+          } else {
+            Blacken(out, r.x0);
+            Blacken(out + r.x1, tw - r.x1);
+          }
         }
-        if (!black) {
-          Blacken(out, r.x0);
-          Blacken(out + r.x1, tw - r.x1);
-        }
+        if (!in_crop) continue;
         const auto kk = static_cast<std::size_t>(k);
         CopyRow(views[kk].color->Row(ty).data() + r.x0, out + r.x0, r.width(), lut[kk]);
       }
     }
   });
+  for (std::size_t t = 0; t < tiles; ++t) {
+    const std::int32_t k = tile_view[t];
+    scratch.last_tile_crop[t] =
+        k >= 0 ? stats.crops[static_cast<std::size_t>(k)].rect : PixelRect{};
+  }
+  scratch.last_texture = texture.data();
+  scratch.last_width = layout.width();
+  scratch.last_height = layout.height();
   return stats;
 }
 

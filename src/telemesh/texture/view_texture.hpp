@@ -88,6 +88,11 @@ struct ViewTextureScratch {
   std::vector<std::uint8_t> origin_view;
   std::vector<Eigen::Vector3f> positions, normals;  // swapped with the mesh's
   std::vector<std::int32_t> tile_view;              // per tile: index into the views, or -1
+  // The texture this scratch wrote last (its pixels' address and size) and each tile's crop in it:
+  // a texture that comes back unchanged is black outside those crops, so only they are cleared.
+  const void* last_texture = nullptr;
+  int last_width = 0, last_height = 0;
+  std::vector<PixelRect> last_tile_crop;  // per tile, in the tile's pixels
 };
 
 // Sender side: picks each triangle's camera (all three corners pass the depth test of
@@ -99,6 +104,9 @@ struct ViewTextureScratch {
 // rig's colour cameras); an empty layout is made from the views. Needs normals (computes them when
 // absent). Precondition: every camera index has a tile in `layout`. Only each view's crop
 // (ViewTextureStats::crops) is copied; `texture` keeps its allocation when it is large enough.
+// With the same scratch, a `texture` that comes back exactly as the last call left it is cleared
+// only where last frame's crops were: callers must not draw into it between calls (or pass
+// another image, which is then rewritten whole).
 ViewTextureStats TextureFromViews(TriangleMesh& mesh, std::span<const ColorView> views,
                                   const TileLayout& layout, const VertexColorConfig& config,
                                   const Parallel& pool, ColorImage& texture,
