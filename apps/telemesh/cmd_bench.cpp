@@ -8,16 +8,20 @@
 
 #include <spdlog/spdlog.h>
 
-#include "bench.hpp"
 #include "build_info.hpp"
 #include "cli.hpp"
 #include "progress.hpp"
+#include "telemesh/harness/report.hpp"
+#include "telemesh/harness/suite.hpp"
 
 namespace telemesh::app {
-
-std::string SourceDir() { return TELEMESH_SOURCE_DIR; }
-
 namespace {
+
+using BenchOptions = harness::SuiteOptions;
+using harness::BenchReport;
+
+// The source tree this binary was built from (for the peer runners in bench/peers/).
+std::string SourceDir() { return TELEMESH_SOURCE_DIR; }
 
 using SuiteFn = int (*)(const BenchOptions&, BenchReport&);
 struct Suite {
@@ -65,7 +69,7 @@ int RunHarness(const BenchOptions& options, BenchReport& report) {
 
 constexpr Suite kSuites[] = {
     {"sim", RunHarness<harness::RunSimSuite>, ""},
-    {"fusion", RunBenchFusion, ""},
+    {"fusion", RunHarness<harness::RunFusionSuite>, ""},
     {"telepresence", RunHarness<harness::RunTelepresenceSuite>, ""},
     {"codec", nullptr, "the codec issue (not filed yet)"},
     {"stream", nullptr, "the streaming issue (not filed yet)"},

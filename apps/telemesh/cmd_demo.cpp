@@ -7,11 +7,11 @@
 
 #include <spdlog/spdlog.h>
 
-#include "bench.hpp"
 #include "capture_options.hpp"
 #include "cli.hpp"
 #include "mesh_preview.hpp"
 #include "open_source.hpp"
+#include "telemesh/harness/report.hpp"
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/ply.hpp"
 #include "telemesh/pipeline/capture.hpp"
@@ -20,6 +20,7 @@ namespace telemesh::app {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+using harness::Summarize;
 
 struct DemoOptions {
   int frames = 0;  // 0 = run until interrupted

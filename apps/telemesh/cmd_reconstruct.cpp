@@ -7,12 +7,12 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
-#include "bench.hpp"
 #include "capture_options.hpp"
 #include "cli.hpp"
 #include "mesh_preview.hpp"
 #include "open_source.hpp"
 #include "progress.hpp"
+#include "telemesh/harness/report.hpp"
 #include "telemesh/io/gltf.hpp"
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/obj.hpp"
@@ -20,6 +20,9 @@
 
 namespace telemesh::app {
 namespace {
+
+using harness::SampleStats;
+using harness::Summarize;
 
 struct ReconstructArgs {
   std::string input;

@@ -49,6 +49,10 @@ struct SuiteContext {
 
 // `bench sim`: the studio's render speed per sensor profile, the HDL-32E, the fleet's real time.
 Status RunSimSuite(const SuiteContext& context, BenchReport& report);
+// `bench fusion`: TSDF integration and mesh extraction on 7-Scenes redkitchen (scored against a
+// reference fusion by telemesh and, with peers, by Open3D) and on the simulated room (scored
+// against its exact surface), for telemesh and, with peers, Open3D's volumes (docs/benchmarks.md).
+Status RunFusionSuite(const SuiteContext& context, BenchReport& report);
 // `bench telepresence`: the capture pipeline on the studio for every surface method and on the
 // real person, the textured whole frame, the texture modes from held-out views and the rig
 // calibration; with peers, Open3D and PCL on the depth the pipeline fused (docs/telepresence.md).

@@ -1,25 +1,27 @@
-// telemesh bench fusion: TSDF integration and mesh extraction on real Kinect frames (7-Scenes
-// redkitchen, reference poses) for telemesh and Open3D 0.16's two volumes, at 1 cm and 5 mm, with
-// accuracy against a reference fusion by each system (7-Scenes has no ground-truth surface); the
-// simulated room with its exact surface is in bench_fusion_room.cpp.
+// bench fusion: TSDF integration and mesh extraction on real Kinect frames (7-Scenes redkitchen,
+// reference poses) for telemesh and Open3D 0.16's two volumes, at 1 cm and 5 mm, with accuracy
+// against a reference fusion by each system (7-Scenes has no ground-truth surface); the simulated
+// room with its exact surface is in fusion_room.cpp.
+#include <unistd.h>
+
+#include <algorithm>
 #include <chrono>
-#include <cstdio>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 
 #include <fmt/format.h>
-#include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
-#include "bench.hpp"
-#include "cli.hpp"
 #include "telemesh/eval/surface_metrics.hpp"
+#include "telemesh/eval/triangle_bvh.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
+#include "telemesh/harness/internal/fusion.hpp"
 #include "telemesh/io/ply.hpp"
 #include "telemesh/io/source.hpp"
 #include "telemesh/meshing/marching_cubes.hpp"
 
-namespace telemesh::app {
+namespace telemesh::harness {
 namespace {
 
 namespace fs = std::filesystem;
@@ -92,16 +94,17 @@ Fused FuseTelemesh(const FusionFrames& frames, float voxel_m, const Parallel& po
   return out;
 }
 
-struct PeerRun {
+struct Open3dRun {
   std::vector<double> integrate_ms;
   double extract_ms = 0;
   fs::path mesh;
   bool ok = false;
 };
 
-PeerRun RunOpen3d(const fs::path& frame_list, const FusionFrames& frames, float voxel_m,
-                  float truncation_m, const std::string& volume, bool tuned_malloc, int threads,
-                  const fs::path& mesh_out) {
+Open3dRun RunOpen3d(const std::string& source_dir, const fs::path& frame_list,
+                    const FusionFrames& frames, float voxel_m, float truncation_m,
+                    const std::string& volume, bool tuned_malloc, int threads,
+                    const fs::path& mesh_out) {
   const PinholeIntrinsics& k = frames.intrinsics;
   std::string cmd = fmt::format(
       "{}OMP_NUM_THREADS={} /usr/bin/python3 {}/bench/peers/open3d_tsdf.py --frames {} --fx {} "
@@ -109,10 +112,10 @@ PeerRun RunOpen3d(const fs::path& frame_list, const FusionFrames& frames, float 
       "--cy {} --width {} --height {} --voxel {} --trunc {} --depth-scale {} --depth-max {} "
       "--volume {} "
       "--mesh-out {} 2>/dev/null",
-      tuned_malloc ? std::string(kMallocTuned) + " " : "", threads, SourceDir(),
-      frame_list.string(), k.fx, k.fy, k.cx, k.cy, k.width, k.height, voxel_m, truncation_m,
-      frames.depth[0].units_per_m, kMaxDepthM, volume, mesh_out.string());
-  PeerRun run;
+      tuned_malloc ? std::string(kMallocTuned) + " " : "", threads, source_dir, frame_list.string(),
+      k.fx, k.fy, k.cx, k.cy, k.width, k.height, voxel_m, truncation_m, frames.depth[0].units_per_m,
+      kMaxDepthM, volume, mesh_out.string());
+  Open3dRun run;
   const std::optional<std::string> out = RunCapture(cmd);
   if (!out) return run;
   const auto j = nlohmann::json::parse(*out, nullptr, false);
@@ -124,10 +127,12 @@ PeerRun RunOpen3d(const fs::path& frame_list, const FusionFrames& frames, float 
   return run;
 }
 
-void AddAccuracy(BenchReport& report, const std::string& case_name, const std::string& system,
-                 const std::string& variant, const TriangleMesh& mesh,
-                 std::span<const FusionReference> references, std::size_t samples,
-                 const Parallel& pool) {
+}  // namespace
+
+void AddFusionAccuracy(BenchReport& report, const std::string& case_name, const std::string& system,
+                       const std::string& variant, const TriangleMesh& mesh,
+                       std::span<const FusionReference> references, std::size_t samples,
+                       const Parallel& pool) {
   if (mesh.triangles.empty()) return;
   const std::vector<double> thresholds_m = {0.005, 0.01};
   const eval::TriangleBvh mesh_bvh(mesh);
@@ -151,9 +156,7 @@ void AddAccuracy(BenchReport& report, const std::string& case_name, const std::s
   }
 }
 
-}  // namespace
-
-bool WriteFusionFrameList(const FusionFrames& frames, const fs::path& path) {
+Status WriteFusionFrameList(const FusionFrames& frames, const fs::path& path) {
   std::ofstream list(path);
   for (std::size_t i = 0; i < frames.depth.size(); ++i) {
     list << frames.depth_paths[i];
@@ -162,22 +165,26 @@ bool WriteFusionFrameList(const FusionFrames& frames, const fs::path& path) {
       for (int c = 0; c < 4; ++c) list << fmt::format(" {:.17g}", T(r, c));
     list << "\n";
   }
-  return static_cast<bool>(list.flush());
+  if (!list.flush())
+    return MakeError(ErrorCode::kIo, fmt::format("{}: cannot write", path.string()));
+  return {};
 }
 
-void RunFusionCase(const std::string& case_name, const FusionFrames& frames,
-                   const fs::path& frame_list, float voxel,
-                   std::span<const FusionReference> references, const BenchOptions& options,
-                   const fs::path& scratch, const Parallel& pool, BenchReport& report) {
+void RunFusionCase(const SuiteContext& ctx, const std::string& case_name,
+                   const FusionFrames& frames, const fs::path& frame_list, float voxel,
+                   std::span<const FusionReference> references, const fs::path& scratch,
+                   BenchReport& report) {
+  const SuiteOptions& options = ctx.options;
+  const Parallel& pool = ctx.pool;
   const std::size_t samples = options.quick ? 50000 : 200000;
-  spdlog::info("bench fusion: {} telemesh", case_name);
+  ctx.Info(fmt::format("bench fusion: {} telemesh", case_name));
   const Fused ours = FuseTelemesh(frames, voxel, pool);
   report.AddFrameTimes(case_name, "telemesh", ours.integrate_ms);
   report.Add(case_name, "telemesh", "extract_ms", ours.extract_ms, "ms");
   report.Add(case_name, "telemesh", "triangles", static_cast<double>(ours.mesh.num_triangles()),
              "");
   report.Add(case_name, "telemesh", "blocks", static_cast<double>(ours.blocks), "");
-  AddAccuracy(report, case_name, "telemesh", "", ours.mesh, references, samples, pool);
+  AddFusionAccuracy(report, case_name, "telemesh", "", ours.mesh, references, samples, pool);
 
   if (!options.peers) return;
   struct Variant {
@@ -188,16 +195,17 @@ void RunFusionCase(const std::string& case_name, const FusionFrames& frames,
                           Variant{"vbg-centred", "VoxelBlockGrid (cx, cy + 0.5)"}}) {
     for (bool tuned : {false, true}) {
       const std::string variant = fmt::format("{}{}", v.name, tuned ? ", tuned malloc" : "");
-      spdlog::info("bench fusion: {} open3d {}", case_name, variant);
+      ctx.Info(fmt::format("bench fusion: {} open3d {}", case_name, variant));
       const fs::path mesh_path =
           scratch / fmt::format("open3d-{}-{}-{}.ply", case_name, v.volume, tuned);
-      const PeerRun run = RunOpen3d(frame_list, frames, voxel, kTruncationVoxels * voxel, v.volume,
-                                    tuned, pool.threads(), mesh_path);
+      const Open3dRun run =
+          RunOpen3d(options.source_dir, frame_list, frames, voxel, kTruncationVoxels * voxel,
+                    v.volume, tuned, pool.threads(), mesh_path);
       if (!run.ok) {
-        spdlog::warn(
+        ctx.Warn(fmt::format(
             "bench fusion: {}: Open3D {} did not complete (not installed: scripts/setup --peers "
             "installs it; or it failed: run bench/peers/open3d_tsdf.py by hand to see why)",
-            case_name, v.name);
+            case_name, v.name));
         break;
       }
       report.AddFrameTimes(case_name, "open3d", run.integrate_ms, variant);
@@ -207,7 +215,8 @@ void RunFusionCase(const std::string& case_name, const FusionFrames& frames,
         if (ply) {
           report.Add(case_name, "open3d", "triangles",
                      static_cast<double>(ply->mesh.num_triangles()), "", v.name);
-          AddAccuracy(report, case_name, "open3d", v.name, ply->mesh, references, samples, pool);
+          AddFusionAccuracy(report, case_name, "open3d", v.name, ply->mesh, references, samples,
+                            pool);
         }
       }
       std::error_code ec;
@@ -216,11 +225,12 @@ void RunFusionCase(const std::string& case_name, const FusionFrames& frames,
   }
 }
 
-int RunBenchFusion(const BenchOptions& options, BenchReport& report) {
+Status RunFusionSuite(const SuiteContext& ctx, BenchReport& report) {
+  const SuiteOptions& options = ctx.options;
   const fs::path dir = fs::path(options.data_dir) / kDataset;
   if (!fs::is_directory(dir)) {
-    return Fail(Error{ErrorCode::kNotFound,
-                      fmt::format("{}: not found (set --data or TELEMESH_DATA)", dir.string())});
+    return MakeError(ErrorCode::kNotFound,
+                     fmt::format("{}: not found (set --data or TELEMESH_DATA)", dir.string()));
   }
   const int count = options.quick ? 50 : 500;
   const std::vector<float> voxels =
@@ -230,16 +240,15 @@ int RunBenchFusion(const BenchOptions& options, BenchReport& report) {
   // tried: too noisy and holey to serve, F@1cm of every system against it stayed below 0.6.)
   const float reference_voxel = 0.005f;
   constexpr float kReferenceTruncationM = 0.04f;
-  const Parallel& pool = Pool();
+  const Parallel& pool = ctx.pool;
 
-  spdlog::info("bench fusion: loading {} frames of {}", count, kDataset);
-  auto frames = LoadFrames(dir, count);
-  if (!frames) return Fail(frames.error());
+  ctx.Info(fmt::format("bench fusion: loading {} frames of {}", count, kDataset));
+  TELEMESH_ASSIGN_OR_RETURN(auto frames, LoadFrames(dir, count));
   report.input() = {
       {"dataset", kDataset},
-      {"frames", frames->depth.size()},
+      {"frames", frames.depth.size()},
       {"poses", "reference (pose.txt)"},
-      {"resolution", fmt::format("{}x{}", frames->intrinsics.width, frames->intrinsics.height)}};
+      {"resolution", fmt::format("{}x{}", frames.intrinsics.width, frames.intrinsics.height)}};
   report.config()["truncation_voxels"] = kTruncationVoxels;
   report.config()["max_depth_m"] = kMaxDepthM;
   report.config()["weighting"] = "constant";
@@ -256,19 +265,18 @@ int RunBenchFusion(const BenchOptions& options, BenchReport& report) {
       fs::temp_directory_path() / fmt::format("telemesh-bench-fusion-{}", getpid());
   fs::create_directories(scratch);
   const fs::path frame_list = scratch / "frames.txt";
-  if (!WriteFusionFrameList(*frames, frame_list)) {
-    return Fail(Error{ErrorCode::kIo, fmt::format("{}: cannot write", frame_list.string())});
-  }
+  TELEMESH_RETURN_IF_ERROR(WriteFusionFrameList(frames, frame_list));
 
-  spdlog::info("bench fusion: reference fusion at {} mm", 1000 * reference_voxel);
-  Fused reference = FuseTelemesh(*frames, reference_voxel, pool, kReferenceTruncationM);
+  ctx.Info(fmt::format("bench fusion: reference fusion at {} mm", 1000 * reference_voxel));
+  Fused reference = FuseTelemesh(frames, reference_voxel, pool, kReferenceTruncationM);
   std::vector<FusionReference> references = {{&reference.mesh, &reference.mesh, ""}};
   std::optional<TriangleMesh> open3d_reference;
   if (options.peers) {
-    spdlog::info("bench fusion: Open3D reference fusion at {} mm", 1000 * reference_voxel);
+    ctx.Info(fmt::format("bench fusion: Open3D reference fusion at {} mm", 1000 * reference_voxel));
     const fs::path mesh_path = scratch / "open3d-reference.ply";
-    const PeerRun run = RunOpen3d(frame_list, *frames, reference_voxel, kReferenceTruncationM,
-                                  "legacy", true, pool.threads(), mesh_path);
+    const Open3dRun run =
+        RunOpen3d(options.source_dir, frame_list, frames, reference_voxel, kReferenceTruncationM,
+                  "legacy", true, pool.threads(), mesh_path);
     if (run.ok) {
       auto ply = io::ReadPly(run.mesh);
       if (ply && !ply->mesh.triangles.empty()) open3d_reference = std::move(ply->mesh);
@@ -276,29 +284,28 @@ int RunBenchFusion(const BenchOptions& options, BenchReport& report) {
     if (open3d_reference) {
       references.push_back({&*open3d_reference, &*open3d_reference, "_vs_open3d_ref"});
     } else {
-      spdlog::warn("bench fusion: no Open3D reference fusion (scripts/setup --peers installs it)");
+      ctx.Warn("bench fusion: no Open3D reference fusion (scripts/setup --peers installs it)");
     }
   }
 
   for (float voxel : voxels) {
     const std::string case_name = fmt::format("7scenes_{}", voxel >= 0.0095f ? "1cm" : "5mm");
-    RunFusionCase(case_name, *frames, frame_list, voxel, references, options, scratch, pool,
-                  report);
+    RunFusionCase(ctx, case_name, frames, frame_list, voxel, references, scratch, report);
   }
-  *frames = FusionFrames{};  // the room's frames take their place
+  frames = FusionFrames{};  // the room's frames take their place
   reference = Fused{};
   open3d_reference.reset();
-  const int room_rc = RunBenchFusionRoom(options, pool, scratch, report);
+  const Status room = RunFusionRoom(ctx, scratch, report);
   std::error_code ec;
-  if (room_rc != kExitOk) {
+  if (!room) {
     fs::remove_all(scratch, ec);
-    return room_rc;
+    return room;
   }
   report.AddSpeedRatios("telemesh", "open3d");
   report.AddSpeedRatios("telemesh", "open3d", "extract_ms", "_extract");
   report.Add("all", "telemesh", "peak_rss_mb", PeakRssMb(), "MiB");
   fs::remove_all(scratch, ec);
-  return kExitOk;
+  return {};
 }
 
-}  // namespace telemesh::app
+}  // namespace telemesh::harness

@@ -1,4 +1,4 @@
-// telemesh bench fusion, the room cases: the simulator's furnished room (sim::RoomScan) seen by a
+// bench fusion, the room cases: the simulator's furnished room (sim::RoomScan) seen by a
 // hand-held Kinect v1 on its true trajectory, once with exact depth and once with the Kinect v1
 // noise model, fused by telemesh and Open3D at 1 cm and 5 mm and scored against the room's exact
 // surface (the one case of the suite with real ground truth).
@@ -8,23 +8,22 @@
 #include <filesystem>
 
 #include <fmt/format.h>
-#include <spdlog/spdlog.h>
 
-#include "bench.hpp"
-#include "cli.hpp"
 #include "telemesh/eval/visibility.hpp"
+#include "telemesh/harness/internal/fusion.hpp"
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/sim/room_scan.hpp"
 #include "telemesh/sim/scene.hpp"
+#include "telemesh/sim/sensor.hpp"
 
-namespace telemesh::app {
+namespace telemesh::harness {
 namespace {
 
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
 constexpr const char* kProfile = "kinect-v1";
-// bench_fusion.cpp fuses depth up to 4 m (Kinect v1's own range ends there too): what lies farther
+// fusion_suite.cpp fuses depth up to 4 m (Kinect v1's own range ends there too): what lies farther
 // is no part of the surface a system could have reconstructed.
 constexpr float kMaxDepthM = 4.0f;
 // The reference views: every n-th fused frame, with its exact depth.
@@ -113,17 +112,17 @@ TriangleMesh SeenSurface(const TriangleMesh& room, const FusionFrames& frames,
 
 }  // namespace
 
-int RunBenchFusionRoom(const BenchOptions& options, const Parallel& pool, const fs::path& scratch,
-                       BenchReport& report) {
+Status RunFusionRoom(const SuiteContext& ctx, const fs::path& scratch, BenchReport& report) {
+  const SuiteOptions& options = ctx.options;
+  const Parallel& pool = ctx.pool;
   // 300 frames at 15 Hz (every second frame of the 30 Hz trajectory): 20 s, half a loop around
   // the room; with the peers this keeps the room's share of the suite to a few minutes.
   const int count = options.quick ? 30 : 300;
   const int stride = options.quick ? 4 : 2;
   const std::vector<float> voxels =
       options.quick ? std::vector<float>{0.01f} : std::vector<float>{0.01f, 0.005f};
-  auto profile = sim::GetSensorProfile(kProfile);
-  if (!profile) return Fail(profile.error());
-  const PinholeIntrinsics& k = profile->depth_camera.intrinsics;
+  TELEMESH_ASSIGN_OR_RETURN(const sim::SensorProfile profile, sim::GetSensorProfile(kProfile));
+  const PinholeIntrinsics& k = profile.depth_camera.intrinsics;
   report.input()["room"] = fmt::format(
       "the simulator's furnished room (sim::RoomScan, seed 1), hand-held {} camera {}x{} on its "
       "true trajectory, {} frames (every {} of 30 Hz), depth lens distortion off; room_*: exact "
@@ -141,46 +140,44 @@ int RunBenchFusionRoom(const BenchOptions& options, const Parallel& pool, const 
     config.seed = 1;
     config.noise = rc.noise;
     config.distortion = false;  // both systems take a pinhole camera
-    auto scan = sim::RoomScan::Create(config, pool);
-    if (!scan) return Fail(scan.error());
+    TELEMESH_ASSIGN_OR_RETURN(auto scan, sim::RoomScan::Create(config, pool));
     const fs::path dir = scratch / rc.name;
     std::error_code ec;
     fs::create_directories(dir, ec);
-    spdlog::info("bench fusion: rendering {} frames of the room ({})", count,
-                 rc.noise ? "Kinect v1 noise" : "exact depth");
+    ctx.Info(fmt::format("bench fusion: rendering {} frames of the room ({})", count,
+                         rc.noise ? "Kinect v1 noise" : "exact depth"));
     const auto t0 = Clock::now();
-    auto frames = RenderFrames(**scan, count, stride, dir, pool);
-    if (!frames) return Fail(frames.error());
-    spdlog::info("bench fusion: rendered in {:.1f} s",
-                 std::chrono::duration<double>(Clock::now() - t0).count());
+    TELEMESH_ASSIGN_OR_RETURN(const FusionFrames frames,
+                              RenderFrames(*scan, count, stride, dir, pool));
+    ctx.Info(fmt::format("bench fusion: rendered in {:.1f} s",
+                         std::chrono::duration<double>(Clock::now() - t0).count()));
     if (!rc.noise) {
       // Ground truth from the exact frames; the noisy scan follows the same trajectory.
-      sim::SceneToMesh((*scan)->scene(), room);
-      seen = SeenSurface(room, *frames, (*scan)->profile().depth_camera);
-      clean_poses = frames->T_world_cam;
-      spdlog::info("bench fusion: room ground truth {} triangles, {} of them seen (2 cm split)",
-                   room.num_triangles(), seen.num_triangles());
+      sim::SceneToMesh(scan->scene(), room);
+      seen = SeenSurface(room, frames, scan->profile().depth_camera);
+      clean_poses = frames.T_world_cam;
+      ctx.Info(
+          fmt::format("bench fusion: room ground truth {} triangles, {} of them seen (2 cm split)",
+                      room.num_triangles(), seen.num_triangles()));
     } else {
       for (std::size_t i = 0; i < clean_poses.size(); ++i) {
-        if (!(frames->T_world_cam[i].t - clean_poses[i].t).isZero(1e-9)) {
-          return Fail(Error{ErrorCode::kInternal,
-                            "bench fusion: the noisy room scan's "
-                            "trajectory differs from the exact one's"});
+        if (!(frames.T_world_cam[i].t - clean_poses[i].t).isZero(1e-9)) {
+          return MakeError(ErrorCode::kInternal,
+                           "bench fusion: the noisy room scan's trajectory differs from the exact "
+                           "one's");
         }
       }
     }
     const fs::path frame_list = dir / "frames.txt";
-    if (!WriteFusionFrameList(*frames, frame_list)) {
-      return Fail(Error{ErrorCode::kIo, fmt::format("{}: cannot write", frame_list.string())});
-    }
+    TELEMESH_RETURN_IF_ERROR(WriteFusionFrameList(frames, frame_list));
     const FusionReference truth[] = {{&room, &seen, ""}};
     for (float voxel : voxels) {
       const std::string case_name = fmt::format("{}_{}", rc.name, voxel >= 0.0095f ? "1cm" : "5mm");
-      RunFusionCase(case_name, *frames, frame_list, voxel, truth, options, scratch, pool, report);
+      RunFusionCase(ctx, case_name, frames, frame_list, voxel, truth, scratch, report);
     }
     fs::remove_all(dir, ec);
   }
-  return kExitOk;
+  return {};
 }
 
-}  // namespace telemesh::app
+}  // namespace telemesh::harness
