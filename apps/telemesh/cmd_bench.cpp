@@ -27,7 +27,7 @@ using SuiteFn = int (*)(const BenchOptions&, BenchReport&);
 struct Suite {
   const char* name;
   SuiteFn run;           // nullptr: not built yet
-  const char* built_by;  // the issue that builds it, while run is nullptr
+  const char* built_by;  // what is missing, while run is nullptr
 };
 
 // The PCL peer lands beside this binary (bench/CMakeLists.txt) where PCL was found at build time.
@@ -71,10 +71,10 @@ constexpr Suite kSuites[] = {
     {"sim", RunHarness<harness::RunSimSuite>, ""},
     {"fusion", RunHarness<harness::RunFusionSuite>, ""},
     {"telepresence", RunHarness<harness::RunTelepresenceSuite>, ""},
-    {"codec", nullptr, "the codec issue (not filed yet)"},
-    {"stream", nullptr, "the streaming issue (not filed yet)"},
-    {"scan", nullptr, "the scene-scanning issue (not filed yet)"},
-    {"fleet", nullptr, "the fleet-mapping issue (not filed yet)"},
+    {"codec", nullptr, "the mesh codec is planned"},
+    {"stream", nullptr, "live streaming is planned"},
+    {"scan", nullptr, "scene scanning is planned"},
+    {"fleet", nullptr, "fleet mapping is planned"},
 };
 
 struct Args {
