@@ -1,4 +1,5 @@
-// GLB reader (tinygltf plus telemesh's accessor checks) on arbitrary bytes: a decoded mesh must validate.
+// GLB reader (tinygltf plus telemesh's accessor checks) on arbitrary bytes: a decoded mesh must
+// validate.
 #include <cstddef>
 #include <cstdint>
 

@@ -1,4 +1,5 @@
-// PCD decoder (ascii, binary, LZF binary_compressed) on arbitrary bytes; a decoded cloud must re-encode.
+// PCD decoder (ascii, binary, LZF binary_compressed) on arbitrary bytes; a decoded cloud must
+// re-encode.
 #include <cstddef>
 #include <cstdint>
 

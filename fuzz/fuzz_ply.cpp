@@ -1,4 +1,5 @@
-// PLY decoder on arbitrary bytes: must return a value or an Error, never crash, leak or allocate absurdly.
+// PLY decoder on arbitrary bytes: must return a value or an Error, never crash, leak or allocate
+// absurdly.
 #include <cstddef>
 #include <cstdint>
 

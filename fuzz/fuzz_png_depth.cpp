@@ -1,5 +1,5 @@
-// 16-bit depth PNG decoder (libpng behind telemesh's limits) on arbitrary bytes, both into a fresh image and into
-// a reused one (the per-frame path of the dataset sources).
+// 16-bit depth PNG decoder (libpng behind telemesh's limits) on arbitrary bytes, both into a fresh
+// image and into a reused one (the per-frame path of the dataset sources).
 #include <cstddef>
 #include <cstdint>
 

@@ -1,5 +1,7 @@
-// Writes the seed corpora for the fuzzers with telemesh's own writers (never copies of shared data):
-//   fuzz_make_seeds OUT_DIR  ->  OUT_DIR/{ply,pcd,png_depth,depth_zstd,rig_json,opencv_xml,trajectory}/...
+// Writes the seed corpora for the fuzzers with telemesh's own writers (never copies of shared
+// data):
+//   fuzz_make_seeds OUT_DIR  ->
+//   OUT_DIR/{ply,pcd,png_depth,depth_zstd,rig_json,opencv_xml,trajectory}/...
 #include <cmath>
 #include <cstdio>
 #include <string>
@@ -44,8 +46,10 @@ int main(int argc, char** argv) {
   c.labels = {1, 2, 3, 4, 5, 6};
   put("ply/cloud.ply", io::EncodePly(c));
   put_text("ply/ascii.ply",
-           "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
-           "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+           "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty "
+           "float z\n"
+           "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 "
+           "0\n3 0 1 2\n");
   io::PcdCloud pcd = io::ToPcd(c);
   pcd.intensity = {0.1f, 0.2f, 0.3f, 0.4f, 0.5f, 0.6f};
   put("pcd/ascii.pcd", io::EncodePcd(pcd, io::PcdEncoding::kAscii));
@@ -55,7 +59,8 @@ int main(int argc, char** argv) {
   pcd.height = 2;
   put("pcd/organized.pcd", io::EncodePcd(pcd, io::PcdEncoding::kBinaryCompressed));
   Image<std::uint16_t> depth(8, 6);
-  for (std::size_t i = 0; i < depth.size(); ++i) depth.data()[i] = static_cast<std::uint16_t>(500 + i * 13);
+  for (std::size_t i = 0; i < depth.size(); ++i)
+    depth.data()[i] = static_cast<std::uint16_t>(500 + i * 13);
   put("png_depth/depth.png", io::EncodePng(depth.view(), 6));
   put("png_depth/gray8.png", io::EncodePng(Image<std::uint8_t>(4, 4, 7).view(), 1));
   put("depth_zstd/predicted.depth.zst", io::EncodeDepthZstd(depth.view(), 1000.0f));
@@ -70,16 +75,21 @@ int main(int argc, char** argv) {
   s.color_camera = s.depth_camera;
   rig.sensors.push_back(s);
   s.name = "cam1";
-  s.T_rig_depth = Transform3d::FromAxisAngle(Eigen::Vector3d::UnitY(), 3.14159, Eigen::Vector3d(0, 0, 3));
+  s.T_rig_depth =
+      Transform3d::FromAxisAngle(Eigen::Vector3d::UnitY(), 3.14159, Eigen::Vector3d(0, 0, 3));
   rig.sensors.push_back(s);
   put_text("rig_json/rig.json", io::RigToJson(rig));
-  put_text("opencv_xml/camera.xml",
-           "<?xml version=\"1.0\"?>\n<opencv_storage>\n<intrinsic type_id=\"opencv-matrix\">\n  <rows>3</rows>\n"
-           "  <cols>3</cols>\n  <dt>f</dt>\n  <data>\n    525. 0. 320. 0. 525. 240. 0. 0. 1.</data></intrinsic>\n"
-           "<R type_id=\"opencv-matrix\">\n  <rows>3</rows>\n  <cols>3</cols>\n  <dt>f</dt>\n  <data>\n"
-           "    1. 0. 0. 0. 1. 0. 0. 0. 1.</data></R>\n<t type_id=\"opencv-matrix\">\n  <rows>3</rows>\n"
-           "  <cols>1</cols>\n  <dt>f</dt>\n  <data>\n    6.26666665e-001 6.26666665e-001 -1.25333369e-001</data></t>\n"
-           "</opencv_storage>\n");
+  put_text(
+      "opencv_xml/camera.xml",
+      "<?xml version=\"1.0\"?>\n<opencv_storage>\n<intrinsic type_id=\"opencv-matrix\">\n  "
+      "<rows>3</rows>\n"
+      "  <cols>3</cols>\n  <dt>f</dt>\n  <data>\n    525. 0. 320. 0. 525. 240. 0. 0. "
+      "1.</data></intrinsic>\n"
+      "<R type_id=\"opencv-matrix\">\n  <rows>3</rows>\n  <cols>3</cols>\n  <dt>f</dt>\n  <data>\n"
+      "    1. 0. 0. 0. 1. 0. 0. 0. 1.</data></R>\n<t type_id=\"opencv-matrix\">\n  <rows>3</rows>\n"
+      "  <cols>1</cols>\n  <dt>f</dt>\n  <data>\n    6.26666665e-001 6.26666665e-001 "
+      "-1.25333369e-001</data></t>\n"
+      "</opencv_storage>\n");
   std::vector<io::TimedPose> poses(3);
   for (int i = 0; i < 3; ++i) {
     poses[static_cast<std::size_t>(i)].t_ns = 1'000'000'000LL + i * 33'333'333LL;
@@ -90,7 +100,8 @@ int main(int argc, char** argv) {
   put_text("trajectory/kitti.txt", "1 0 0 0 0 1 0 0 0 0 1 0\n");
   ColorImage tex(4, 4, Rgb8{200, 100, 50});
   ColorImage photo(16, 8);
-  for (std::size_t i = 0; i < photo.size(); ++i) photo.data()[i] = {static_cast<std::uint8_t>(i * 3), 40, static_cast<std::uint8_t>(255 - i)};
+  for (std::size_t i = 0; i < photo.size(); ++i)
+    photo.data()[i] = {static_cast<std::uint8_t>(i * 3), 40, static_cast<std::uint8_t>(255 - i)};
   put("jpeg/photo.jpg", io::EncodeJpeg(photo.view(), 80));
   put("glb/textured.glb", io::EncodeGlb(m, &tex));
   TriangleMesh pts = m;
@@ -100,11 +111,15 @@ int main(int argc, char** argv) {
   std::error_code ec;
   std::filesystem::create_directories(out / "azure_calibration", ec);
   put_text("azure_calibration/calibration.json",
-           "{\"CalibrationInformation\": {\"Cameras\": [{\"Location\": \"CALIBRATION_CameraLocationD0\", "
-           "\"Intrinsics\": {\"ModelParameters\": [0.51, 0.51, 0.49, 0.49, 1, 0.5, 0.1, 1.2, 0.7, 0.2, 0, 0, 0, 0]}, "
+           "{\"CalibrationInformation\": {\"Cameras\": [{\"Location\": "
+           "\"CALIBRATION_CameraLocationD0\", "
+           "\"Intrinsics\": {\"ModelParameters\": [0.51, 0.51, 0.49, 0.49, 1, 0.5, 0.1, 1.2, 0.7, "
+           "0.2, 0, 0, 0, 0]}, "
            "\"Rt\": {\"Rotation\": [1,0,0,0,1,0,0,0,1], \"Translation\": [0,0,0]}}, {\"Location\": "
-           "\"CALIBRATION_CameraLocationPV0\", \"Intrinsics\": {\"ModelParameters\": [0.5, 0.5, 0.48, 0.64, 0.7, "
-           "-2.8, 1.6, 0.6, -2.7, 1.5, 0, 0, 0, 0]}, \"Rt\": {\"Rotation\": [1,0,0,0,1,0,0,0,1], \"Translation\": "
+           "\"CALIBRATION_CameraLocationPV0\", \"Intrinsics\": {\"ModelParameters\": [0.5, 0.5, "
+           "0.48, 0.64, 0.7, "
+           "-2.8, 1.6, 0.6, -2.7, 1.5, 0, 0, 0, 0]}, \"Rt\": {\"Rotation\": [1,0,0,0,1,0,0,0,1], "
+           "\"Translation\": "
            "[-0.032, 0, 0.004]}}]}}\n");
   if (!ok) std::fprintf(stderr, "fuzz_make_seeds: a writer failed\n");
   return ok ? 0 : 1;

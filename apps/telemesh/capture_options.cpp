@@ -34,8 +34,9 @@ void AddCaptureOptions(CLI::App* sub, CaptureOptions& o) {
   sub->add_flag("--bilateral", o.bilateral, "Bilateral-filter the depth");
   sub->add_flag("--temporal-median", o.temporal_median, "3-frame temporal median of the depth");
   sub->add_flag("--no-flying-filter", o.no_flying_filter, "Keep flying pixels at depth edges");
-  sub->add_flag("--no-stitch", o.no_stitch,
-                "organized: leave the gap between the cameras' meshes open (seed 001 as published)");
+  sub->add_flag(
+      "--no-stitch", o.no_stitch,
+      "organized: leave the gap between the cameras' meshes open (seed 001 as published)");
   sub->add_option("--background-frames", o.background_frames,
                   "Learn the background from the first N frames (an empty scene) and remove it")
       ->default_val(o.background_frames)

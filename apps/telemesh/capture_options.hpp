@@ -37,7 +37,8 @@ struct CaptureOptions {
 
 // Adds --method, --hoppe-normals, --knn, --voxel, --truncation, --z-max, --no-masks,
 // --remove-floor, --components,
-// --fill-holes, --bilateral, --temporal-median, --no-flying-filter, --no-stitch, --background-frames,
+// --fill-holes, --bilateral, --temporal-median, --no-flying-filter, --no-stitch,
+// --background-frames,
 // --min-component, --taubin, --target-triangles, --sync-tolerance-ms.
 void AddCaptureOptions(CLI::App* sub, CaptureOptions& options);
 // Adds --texture and --atlas-size (commands that write textured meshes).

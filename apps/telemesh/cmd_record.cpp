@@ -9,8 +9,8 @@
 #include <spdlog/spdlog.h>
 
 #include "cli.hpp"
-#include "progress.hpp"
 #include "open_source.hpp"
+#include "progress.hpp"
 #include "telemesh/io/replay.hpp"
 
 namespace telemesh::app {

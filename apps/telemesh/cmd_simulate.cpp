@@ -1,6 +1,7 @@
-// telemesh simulate studio|room|fleet|terrain: render the virtual studio (a moving person seen by an RGB-D rig) to
-// a rig folder with its ground truth, a hand-held scan of the furnished room to a TUM sequence, or robots driving
-// on the terrain (HDL-32E Lidar, three cameras, IMU-GPS) to fleet logs (docs/simulator.md, docs/formats.md).
+// telemesh simulate studio|room|fleet|terrain: render the virtual studio (a moving person seen by
+// an RGB-D rig) to a rig folder with its ground truth, a hand-held scan of the furnished room to a
+// TUM sequence, or robots driving on the terrain (HDL-32E Lidar, three cameras, IMU-GPS) to fleet
+// logs (docs/simulator.md, docs/formats.md).
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -71,7 +72,8 @@ int RunFleet(const SimulateArgs& a, int robots) {
   if (!fleet) return Fail(fleet.error());
   sim::Fleet& f = **fleet;
   spdlog::info("simulate: terrain ({} triangles, road {:.0f} m), {} robot(s), {} s, seed {}",
-               f.terrain().geometry.triangles.size(), f.terrain().road_length_m, robots, a.seconds, a.seed);
+               f.terrain().geometry.triangles.size(), f.terrain().road_length_m, robots, a.seconds,
+               a.seed);
   if (!a.preview.empty()) {
     ColorImage sheet;
     sim::FleetPreview(f, Pool(), sheet);
@@ -81,8 +83,10 @@ int RunFleet(const SimulateArgs& a, int robots) {
   if (a.out.empty()) return kExitOk;
   auto writer = sim::FleetWriter::Create(a.out, f);
   if (!writer) return Fail(writer.error());
-  // About 1.6 MB per revolution and 70 kB per image (docs/formats.md): say what the run will take on disk.
-  const double gb = static_cast<double>(writer->steps() * robots) * (1.6e6 + 3 * 7e4 * a.camera_hz / 10.0) * 1e-9;
+  // About 1.6 MB per revolution and 70 kB per image (docs/formats.md): say what the run will take
+  // on disk.
+  const double gb =
+      static_cast<double>(writer->steps() * robots) * (1.6e6 + 3 * 7e4 * a.camera_hz / 10.0) * 1e-9;
   spdlog::info("simulate: writing about {:.1f} GB to {}", gb, a.out);
   Progress progress("simulate fleet", writer->steps(), !a.no_progress);
   for (std::int64_t k = 0; k < writer->steps(); ++k) {
@@ -118,7 +122,8 @@ int RunRoom(const SimulateArgs& a) {
   Progress progress("simulate room", frames, !a.no_progress && frames > 1);
   for (std::int64_t i = 0; i < frames; ++i) {
     Transform3d T_world_cam;
-    if (Status st = (*scan)->Render(i, Pool(), set.frames[0], T_world_cam); !st) return Fail(st.error());
+    if (Status st = (*scan)->Render(i, Pool(), set.frames[0], T_world_cam); !st)
+      return Fail(st.error());
     if (i == 0 && !a.preview.empty()) {
       Rig rig;
       SensorCalibration cal;
@@ -131,7 +136,8 @@ int RunRoom(const SimulateArgs& a) {
       if (Status st = io::WriteColorImage(a.preview, sheet.view()); !st) return Fail(st.error());
     }
     if (writer) {
-      if (Status st = writer->Write(static_cast<double>(i) / a.fps, set.frames[0], T_world_cam); !st) {
+      if (Status st = writer->Write(static_cast<double>(i) / a.fps, set.frames[0], T_world_cam);
+          !st) {
         return Fail(st.error());
       }
     }
@@ -147,14 +153,16 @@ int RunRoom(const SimulateArgs& a) {
 
 int Run(const SimulateArgs& a) {
   if (a.out.empty() && a.preview.empty()) {
-    return Fail(Error{ErrorCode::kInvalidArgument, "simulate: give --out DIR, --preview FILE, or both"});
+    return Fail(
+        Error{ErrorCode::kInvalidArgument, "simulate: give --out DIR, --preview FILE, or both"});
   }
   if (a.scene == "room") return RunRoom(a);
   if (a.scene == "fleet") return RunFleet(a, a.robots);
   if (a.scene == "terrain") return RunFleet(a, 1);
   if (a.scene != "studio") {
-    return Fail(Error{ErrorCode::kInvalidArgument,
-                      fmt::format("simulate: scene '{}' is not studio, room, fleet or terrain", a.scene)});
+    return Fail(
+        Error{ErrorCode::kInvalidArgument,
+              fmt::format("simulate: scene '{}' is not studio, room, fleet or terrain", a.scene)});
   }
   sim::StudioConfig c;
   c.rig = a.rig;
@@ -180,8 +188,8 @@ int Run(const SimulateArgs& a) {
   auto studio = sim::Studio::Create(c, Pool());
   if (!studio) return Fail(studio.error());
   sim::Studio& s = **studio;
-  spdlog::info("simulate: studio, rig {} ({} cameras), profile {}, motion {}, {} frames, seed {}", a.rig,
-               s.rig().size(), a.profile, a.motion, a.frames, a.seed);
+  spdlog::info("simulate: studio, rig {} ({} cameras), profile {}, motion {}, {} frames, seed {}",
+               a.rig, s.rig().size(), a.profile, a.motion, a.frames, a.seed);
 
   std::optional<sim::StudioWriter> writer;
   if (!a.out.empty()) {
@@ -222,64 +230,92 @@ int Run(const SimulateArgs& a) {
 
 void RegisterSimulate(CLI::App& app) {
   auto a = std::make_shared<SimulateArgs>();
-  CLI::App* sub = app.add_subcommand(
-      "simulate", "Render the virtual studio (people seen by an RGB-D rig), a room scan, or Lidar robots on a terrain, with exact "
-      "ground truth");
+  CLI::App* sub = app.add_subcommand("simulate",
+                                     "Render the virtual studio (people seen by an RGB-D rig), a "
+                                     "room scan, or Lidar robots on a terrain, with exact "
+                                     "ground truth");
   sub->add_option("scene", a->scene,
-                  "Scene: studio (people seen by a rig), room (hand-held scan, TUM layout), fleet (robots on the terrain: "
+                  "Scene: studio (people seen by a rig), room (hand-held scan, TUM layout), fleet "
+                  "(robots on the terrain: "
                   "Lidar, cameras, IMU-GPS logs), terrain (fleet with one robot)")
       ->default_val("studio");
   sub->add_option("--rig", a->rig, "Rig preset (front-back, ring3, ring4, desk) or a rig.json file")
       ->default_val(a->rig);
-  sub->add_option("--profile", a->profile, "Sensor profile: kinect-v2, kinect-v1, realsense-d435, zed-mini")
+  sub->add_option("--profile", a->profile,
+                  "Sensor profile: kinect-v2, kinect-v1, realsense-d435, zed-mini")
       ->default_val(a->profile);
-  sub->add_option("--motion", a->motion, "Motion: idle, wave, turn, walk, talk")->default_val(a->motion);
-  sub->add_option("--frames", a->frames, "Frame sets to render")->default_val(a->frames)->check(CLI::Range(1, 1000000));
+  sub->add_option("--motion", a->motion, "Motion: idle, wave, turn, walk, talk")
+      ->default_val(a->motion);
+  sub->add_option("--frames", a->frames, "Frame sets to render")
+      ->default_val(a->frames)
+      ->check(CLI::Range(1, 1000000));
   sub->add_option("--seed", a->seed, "Seed of every random draw (same seed: byte-identical output)")
       ->default_val(a->seed);
-  sub->add_option("--out", a->out, "Output folder: rig folder (rig.json, frames.csv, images) plus gt/; room: TUM sequence; fleet: fleet logs "
+  sub->add_option("--out", a->out,
+                  "Output folder: rig folder (rig.json, frames.csv, images) plus gt/; room: TUM "
+                  "sequence; fleet: fleet logs "
                   "(default: none)");
-  sub->add_option("--preview", a->preview, "Write a contact sheet of frame 0 (depth and colour per camera; fleet: top view, Lidar sweep, robot 0's "
+  sub->add_option("--preview", a->preview,
+                  "Write a contact sheet of frame 0 (depth and colour per camera; fleet: top view, "
+                  "Lidar sweep, robot 0's "
                   "cameras), PNG or JPEG by extension (default: none)");
-  sub->add_option("--people", a->people, "People in the studio (0: empty, e.g. a calibration-ball capture; 1 or 2)")
+  sub->add_option("--people", a->people,
+                  "People in the studio (0: empty, e.g. a calibration-ball capture; 1 or 2)")
       ->default_val(a->people)
       ->check(CLI::Range(0, 2));
   sub->add_option("--ball-radius", a->ball_radius_m,
-                  "Carry a calibration ball of this radius (metres) through the studio, for `calibrate --target "
+                  "Carry a calibration ball of this radius (metres) through the studio, for "
+                  "`calibrate --target "
                   "ball` (0: none)")
       ->default_val(a->ball_radius_m)
       ->check(CLI::Range(0.0, 0.5));
-  sub->add_option("--height", a->height_m, "Height of the first person in metres")->default_val(a->height_m)
+  sub->add_option("--height", a->height_m, "Height of the first person in metres")
+      ->default_val(a->height_m)
       ->check(CLI::Range(1.6, 1.9));
-  sub->add_option("--color", a->color, "Colour: native (own camera), registered (in the depth camera), none")
+  sub->add_option("--color", a->color,
+                  "Colour: native (own camera), registered (in the depth camera), none")
       ->default_val(a->color);
-  sub->add_option("--color-format", a->color_format, "Colour image format: jpg or png")->default_val(a->color_format)
+  sub->add_option("--color-format", a->color_format, "Colour image format: jpg or png")
+      ->default_val(a->color_format)
       ->check(CLI::IsMember({"jpg", "png"}));
   sub->add_option("--fps", a->fps, "Frame rate of every camera")->default_val(a->fps);
-  sub->add_option("--jitter-ms", a->jitter_ms, "Capture time jitter, uniform +-ms per frame and camera")
+  sub->add_option("--jitter-ms", a->jitter_ms,
+                  "Capture time jitter, uniform +-ms per frame and camera")
       ->default_val(a->jitter_ms);
   sub->add_option("--offset-ms", a->offset_ms, "Camera i captures i * offset ms after camera 0")
       ->default_val(a->offset_ms);
-  sub->add_option("--perturb-rot-deg", a->perturb_rot_deg,
-                  "Rotation error of the written extrinsics, degrees (gt/rig.json keeps the true ones)")
+  sub->add_option(
+         "--perturb-rot-deg", a->perturb_rot_deg,
+         "Rotation error of the written extrinsics, degrees (gt/rig.json keeps the true ones)")
       ->default_val(a->perturb_rot_deg);
-  sub->add_option("--perturb-trans-m", a->perturb_trans_m, "Translation error of the written extrinsics, metres")
+  sub->add_option("--perturb-trans-m", a->perturb_trans_m,
+                  "Translation error of the written extrinsics, metres")
       ->default_val(a->perturb_trans_m);
   sub->add_flag("--no-noise", a->no_noise,
-                "Exact depth and colour (only range gating and quantization); fleet: exact Lidar ranges, no dropouts, "
+                "Exact depth and colour (only range gating and quantization); fleet: exact Lidar "
+                "ranges, no dropouts, "
                 "no IMU/GPS/INS errors");
   sub->add_flag("--no-distortion", a->no_distortion, "Ideal pinhole depth cameras (presets)");
   sub->add_flag("--no-room", a->no_room, "Leave out the room: people in empty space");
-  sub->add_option("--gt-mesh-every", a->gt_mesh_every, "Write the people's GT meshes every n-th frame (0: never)")
-      ->default_val(a->gt_mesh_every)->check(CLI::NonNegativeNumber);
-  sub->add_flag("--no-gt-images", a->no_gt_images, "Skip gt/ noise-free depth and body-index images");
+  sub->add_option("--gt-mesh-every", a->gt_mesh_every,
+                  "Write the people's GT meshes every n-th frame (0: never)")
+      ->default_val(a->gt_mesh_every)
+      ->check(CLI::NonNegativeNumber);
+  sub->add_flag("--no-gt-images", a->no_gt_images,
+                "Skip gt/ noise-free depth and body-index images");
   sub->add_flag("--no-progress", a->no_progress, "No progress bar");
-  sub->add_option("--robots", a->robots, "fleet: robots on the road")->default_val(a->robots)->check(CLI::Range(1, 16));
-  sub->add_option("--seconds", a->seconds, "fleet, terrain: simulated time in seconds")->default_val(a->seconds)
+  sub->add_option("--robots", a->robots, "fleet: robots on the road")
+      ->default_val(a->robots)
+      ->check(CLI::Range(1, 16));
+  sub->add_option("--seconds", a->seconds, "fleet, terrain: simulated time in seconds")
+      ->default_val(a->seconds)
       ->check(CLI::Range(0.1, 86400.0));
-  sub->add_option("--camera-hz", a->camera_hz, "fleet, terrain: frame rate of the three robot cameras (0: none)")
-      ->default_val(a->camera_hz)->check(CLI::Range(0.0, 30.0));
-  sub->add_option("--speed", a->speed_mps, "fleet, terrain: mean driving speed in m/s")->default_val(a->speed_mps)
+  sub->add_option("--camera-hz", a->camera_hz,
+                  "fleet, terrain: frame rate of the three robot cameras (0: none)")
+      ->default_val(a->camera_hz)
+      ->check(CLI::Range(0.0, 30.0));
+  sub->add_option("--speed", a->speed_mps, "fleet, terrain: mean driving speed in m/s")
+      ->default_val(a->speed_mps)
       ->check(CLI::Range(0.5, 30.0));
   OnRun(sub, [a] { return Run(*a); });
 }

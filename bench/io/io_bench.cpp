@@ -1,5 +1,5 @@
-// Decoder throughput on synthetic data written by our own writers: 640x480 depth PNG, PCD (binary and LZF
-// binary_compressed, organized 640x480 with colour) and binary PLY.
+// Decoder throughput on synthetic data written by our own writers: 640x480 depth PNG, PCD (binary
+// and LZF binary_compressed, organized 640x480 with colour) and binary PLY.
 #include <benchmark/benchmark.h>
 
 #include <cmath>
@@ -14,7 +14,8 @@ namespace {
 Image<std::uint16_t> DepthRamp() {
   Image<std::uint16_t> d(640, 480);
   for (int y = 0; y < 480; ++y)
-    for (int x = 0; x < 640; ++x) d(x, y) = static_cast<std::uint16_t>(800 + 3 * x + 2 * y + ((x * y) % 7));
+    for (int x = 0; x < 640; ++x)
+      d(x, y) = static_cast<std::uint16_t>(800 + 3 * x + 2 * y + ((x * y) % 7));
   return d;
 }
 
@@ -25,7 +26,8 @@ PcdCloud OrganizedCloud() {
   for (int y = 0; y < 480; ++y) {
     for (int x = 0; x < 640; ++x) {
       const float z = 1.0f + 0.001f * static_cast<float>((x + y) % 500);
-      p.cloud.positions.emplace_back((static_cast<float>(x) - 319.5f) * z / 525.0f, (static_cast<float>(y) - 239.5f) * z / 525.0f, z);
+      p.cloud.positions.emplace_back((static_cast<float>(x) - 319.5f) * z / 525.0f,
+                                     (static_cast<float>(y) - 239.5f) * z / 525.0f, z);
       p.cloud.colors.push_back({static_cast<std::uint8_t>(x), static_cast<std::uint8_t>(y), 128});
     }
   }
@@ -45,7 +47,10 @@ void BM_DecodePcd(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(DecodePcd(bytes));
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()) * 640 * 480);
 }
-BENCHMARK(BM_DecodePcd)->Arg(static_cast<int>(PcdEncoding::kBinary))->Arg(static_cast<int>(PcdEncoding::kBinaryCompressed))->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DecodePcd)
+    ->Arg(static_cast<int>(PcdEncoding::kBinary))
+    ->Arg(static_cast<int>(PcdEncoding::kBinaryCompressed))
+    ->Unit(benchmark::kMillisecond);
 
 void BM_DecodePly(benchmark::State& state) {
   const auto bytes = *EncodePly(OrganizedCloud().cloud);

@@ -1,4 +1,5 @@
-// Google Benchmark of the studio renderer: one frame set of the front-back rig (two cameras) per iteration.
+// Google Benchmark of the studio renderer: one frame set of the front-back rig (two cameras) per
+// iteration.
 #include <benchmark/benchmark.h>
 
 #include "telemesh/sim/studio.hpp"
@@ -28,11 +29,15 @@ void RenderStudio(benchmark::State& state, const char* profile, ColorMode color)
       benchmark::Counter(static_cast<double>(index) * 2.0, benchmark::Counter::kIsRate);
 }
 
-void BM_KinectV2Registered(benchmark::State& s) { RenderStudio(s, "kinect-v2", ColorMode::kRegistered); }
+void BM_KinectV2Registered(benchmark::State& s) {
+  RenderStudio(s, "kinect-v2", ColorMode::kRegistered);
+}
 void BM_KinectV2Native(benchmark::State& s) { RenderStudio(s, "kinect-v2", ColorMode::kNative); }
 void BM_KinectV2DepthOnly(benchmark::State& s) { RenderStudio(s, "kinect-v2", ColorMode::kNone); }
 void BM_KinectV1(benchmark::State& s) { RenderStudio(s, "kinect-v1", ColorMode::kNative); }
-void BM_RealsenseD435(benchmark::State& s) { RenderStudio(s, "realsense-d435", ColorMode::kNative); }
+void BM_RealsenseD435(benchmark::State& s) {
+  RenderStudio(s, "realsense-d435", ColorMode::kNative);
+}
 void BM_ZedMini(benchmark::State& s) { RenderStudio(s, "zed-mini", ColorMode::kNative); }
 
 // Argument: threads.

@@ -71,7 +71,8 @@ TEST(Expected, HoldsMoveOnlyValues) {
 // assert is off) stops with the error's text instead of reading the other member of the variant.
 TEST(ExpectedDeathTest, ValueOfAnErrorAbortsNamingIt) {
   GTEST_FLAG_SET(death_test_style, "threadsafe");
-  EXPECT_DEATH((void)Half(7).value(), "Expected::value\\(\\) on an error: invalid argument: value 7 is odd");
+  EXPECT_DEATH((void)Half(7).value(),
+               "Expected::value\\(\\) on an error: invalid argument: value 7 is odd");
   EXPECT_DEATH((void)*Half(7), "value 7 is odd");
   EXPECT_DEATH((void)CheckBoth(1, -2).value(), "Expected::value\\(\\) on an error: out of range");
   EXPECT_DEATH((void)Half(8).error(), "Expected::error\\(\\) on a value");

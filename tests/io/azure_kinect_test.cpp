@@ -1,5 +1,5 @@
-// Azure Kinect: the sample recording decodes to the depth and colour images of its extracted/ folder, and the
-// factory calibration gives the SDK's mode-specific intrinsics.
+// Azure Kinect: the sample recording decodes to the depth and colour images of its extracted/
+// folder, and the factory calibration gives the SDK's mode-specific intrinsics.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -66,7 +66,8 @@ TEST(AzureKinect, IrTrackMatchesExtractedAndImuSamplesArePlausible) {
   auto ir = ReadDepthPng(dir / "extracted" / "ir_640x576.png");
   ASSERT_TRUE(ir);
   EXPECT_EQ((*s)->ir(), *ir);
-  // SOURCE.md: one IMU block. The device sat on a table: the accelerometer reads gravity, the gyro almost nothing.
+  // SOURCE.md: one IMU block. The device sat on a table: the accelerometer reads gravity, the gyro
+  // almost nothing.
   const std::vector<ImuSample>& imu = (*s)->imu();
   ASSERT_FALSE(imu.empty());
   for (const ImuSample& m : imu) {
@@ -98,7 +99,8 @@ TEST(BadInput, TruncatedOrGarbageMkvNamesTheFile) {
   auto bytes = ReadFileBytes(dir / "recording.mkv");
   ASSERT_TRUE(bytes);
   // Cut inside the depth block: the capture's depth payload is short.
-  std::vector<std::uint8_t> cut(bytes->begin(), bytes->begin() + static_cast<std::ptrdiff_t>(bytes->size() * 2 / 5));
+  std::vector<std::uint8_t> cut(
+      bytes->begin(), bytes->begin() + static_cast<std::ptrdiff_t>(bytes->size() * 2 / 5));
   ASSERT_TRUE(WriteFileAtomic(tmp.path() / "cut.mkv", cut));
   auto s = OpenSource(tmp.path() / "cut.mkv");
   std::string message;
@@ -110,7 +112,8 @@ TEST(BadInput, TruncatedOrGarbageMkvNamesTheFile) {
     if (!r) message = r.error().message;
   }
   EXPECT_THAT(message, HasSubstr("cut.mkv"));
-  ASSERT_TRUE(WriteFileAtomic(tmp.path() / "junk.mkv", std::string_view("this is not a matroska file at all")));
+  ASSERT_TRUE(WriteFileAtomic(tmp.path() / "junk.mkv",
+                              std::string_view("this is not a matroska file at all")));
   auto junk = OpenSource(tmp.path() / "junk.mkv");
   ASSERT_FALSE(junk);
   EXPECT_THAT(junk.error().message, HasSubstr("junk.mkv"));

@@ -1,5 +1,5 @@
-// Bad input, one case per failure the issue lists: each gives an error that names the file and the problem, with
-// no crash and no huge allocation; `telemesh info` exits non-zero on it.
+// Bad input, one case per failure the issue lists: each gives an error that names the file and the
+// problem, with no crash and no huge allocation; `telemesh info` exits non-zero on it.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -32,13 +32,16 @@ std::span<const std::uint8_t> Bytes(const std::string& s) {
 
 // A 7-Scenes folder of `n` 32 x 24 frames written by our own writers.
 void Write7Scenes(const fs::path& d, int n) {
-  ASSERT_TRUE(WriteFileAtomic(d / "camera-intrinsics.txt", std::string_view("30 0 16\n0 30 12\n0 0 1\n")));
+  ASSERT_TRUE(
+      WriteFileAtomic(d / "camera-intrinsics.txt", std::string_view("30 0 16\n0 30 12\n0 0 1\n")));
   for (int i = 0; i < n; ++i) {
     Image<std::uint16_t> depth(32, 24, static_cast<std::uint16_t>(1000 + i));
     ASSERT_TRUE(WriteDepthPng(d / fmt::format("frame-{:06d}.depth.png", i), depth.view()));
-    ASSERT_TRUE(WriteColorImage(d / fmt::format("frame-{:06d}.color.jpg", i), ColorImage(32, 24, Rgb8{9, 9, 9}).view()));
-    ASSERT_TRUE(WriteFileAtomic(d / fmt::format("frame-{:06d}.pose.txt", i),
-                                std::string_view(fmt::format("1 0 0 {}\n0 1 0 0\n0 0 1 0\n0 0 0 1\n", i * 0.01))));
+    ASSERT_TRUE(WriteColorImage(d / fmt::format("frame-{:06d}.color.jpg", i),
+                                ColorImage(32, 24, Rgb8{9, 9, 9}).view()));
+    ASSERT_TRUE(WriteFileAtomic(
+        d / fmt::format("frame-{:06d}.pose.txt", i),
+        std::string_view(fmt::format("1 0 0 {}\n0 1 0 0\n0 0 1 0\n0 0 0 1\n", i * 0.01))));
   }
 }
 
@@ -83,7 +86,8 @@ TEST(BadInput, AbsurdPngSizeIsRefused) {
     }
     return ~c;
   };
-  std::vector<std::uint8_t> b = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n', 0, 0, 0, 13, 'I', 'H', 'D', 'R'};
+  std::vector<std::uint8_t> b = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n',
+                                 0,    0,   0,   13,  'I',  'H',  'D',  'R'};
   const std::uint32_t dim = 1'000'000'000;
   for (int rep = 0; rep < 2; ++rep)
     for (int s = 24; s >= 0; s -= 8) b.push_back(static_cast<std::uint8_t>(dim >> s));
@@ -119,26 +123,31 @@ TEST(BadInput, TruncatedPlyAndAbsurdCounts) {
   ASSERT_FALSE(r);
   EXPECT_THAT(r.error().message, HasSubstr("truncated"));
 
-  const std::string huge = "ply\nformat binary_little_endian 1.0\nelement vertex 200000000\nproperty float x\n"
-                           "property float y\nproperty float z\nend_header\n\x01\x02";
+  const std::string huge =
+      "ply\nformat binary_little_endian 1.0\nelement vertex 200000000\nproperty float x\n"
+      "property float y\nproperty float z\nend_header\n\x01\x02";
   auto h = DecodePly(Bytes(huge));
   ASSERT_FALSE(h);
   EXPECT_THAT(h.error().message, HasSubstr("200000000"));
-  const std::string absurd = "ply\nformat ascii 1.0\nelement vertex 1000000000000000000\nproperty float x\nend_header\n";
+  const std::string absurd =
+      "ply\nformat ascii 1.0\nelement vertex 1000000000000000000\nproperty float x\nend_header\n";
   auto a = DecodePly(Bytes(absurd));
   ASSERT_FALSE(a);
   EXPECT_EQ(a.error().code, ErrorCode::kOutOfRange);
-  const std::string bad_index = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
-                                "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
-                                "0 0 0\n3 0 0 7\n";
+  const std::string bad_index =
+      "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+      "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+      "0 0 0\n3 0 0 7\n";
   auto bi = DecodePly(Bytes(bad_index));
   ASSERT_FALSE(bi);
   EXPECT_THAT(bi.error().message, HasSubstr("vertex index 7"));
-  // fuzz_ply found this: a second vertex element with a partial normal overflowed the first one's arrays.
-  const std::string two = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
-                          "property float z\nproperty float nx\nproperty float ny\nproperty float nz\n"
-                          "element vertex 3\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\n"
-                          "end_header\n0 0 0 0 0 1\n1 1 1 1\n2 2 2 2\n3 3 3 3\n";
+  // fuzz_ply found this: a second vertex element with a partial normal overflowed the first one's
+  // arrays.
+  const std::string two =
+      "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+      "property float z\nproperty float nx\nproperty float ny\nproperty float nz\n"
+      "element vertex 3\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\n"
+      "end_header\n0 0 0 0 0 1\n1 1 1 1\n2 2 2 2\n3 3 3 3\n";
   auto tv = DecodePly(Bytes(two));
   ASSERT_FALSE(tv);
   EXPECT_THAT(tv.error().message, HasSubstr("more than one vertex element"));
@@ -162,7 +171,8 @@ TEST(BadInput, PcdTruncatedCorruptAndAbsurd) {
   EXPECT_THAT(c.error().message, HasSubstr("binary_compressed"));
 
   const std::string absurd =
-      "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1000000000\nHEIGHT 1000000000\n"
+      "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1000000000\nHEIGHT "
+      "1000000000\n"
       "POINTS 1000000000000000000\nDATA binary\n";
   auto a = DecodePcd(Bytes(absurd));
   ASSERT_FALSE(a);
@@ -170,7 +180,8 @@ TEST(BadInput, PcdTruncatedCorruptAndAbsurd) {
   EXPECT_THAT(a.error().message, HasSubstr("WIDTH"));
   // A plausible header over too little data: refused before allocating 2^28 points.
   const std::string big =
-      "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 268435456\nHEIGHT 1\nPOINTS 268435456\n"
+      "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 268435456\nHEIGHT 1\nPOINTS "
+      "268435456\n"
       "DATA binary_compressed\n\x10\x00\x00\x00\x00\x00\x00\xC0";
   auto b = DecodePcd(Bytes(big));
   ASSERT_FALSE(b);
@@ -178,9 +189,11 @@ TEST(BadInput, PcdTruncatedCorruptAndAbsurd) {
 }
 
 TEST(BadInput, CorruptOrTruncatedXmlNamesTheFile) {
-  const std::string ok = "<?xml version=\"1.0\"?>\n<opencv_storage>\n<intrinsic type_id=\"opencv-matrix\"><rows>3</rows>"
-                         "<cols>3</cols><dt>f</dt><data>525. 0. 320. 0. 525. 240. 0. 0. 1.</data></intrinsic>\n"
-                         "</opencv_storage>\n";
+  const std::string ok =
+      "<?xml version=\"1.0\"?>\n<opencv_storage>\n<intrinsic "
+      "type_id=\"opencv-matrix\"><rows>3</rows>"
+      "<cols>3</cols><dt>f</dt><data>525. 0. 320. 0. 525. 240. 0. 0. 1.</data></intrinsic>\n"
+      "</opencv_storage>\n";
   ASSERT_TRUE(ParseOpenCvCameraXml(ok, "a_camera.xml"));
   auto t = ParseOpenCvCameraXml(ok.substr(0, ok.size() / 2), "a_camera.xml");
   ASSERT_FALSE(t);
@@ -199,14 +212,16 @@ TEST(BadInput, MissingFrameFileAndGap) {
   ASSERT_EQ(OpenError(tmp.path()), "");
   fs::remove(tmp.path() / "frame-000001.depth.png");
   EXPECT_THAT(OpenError(tmp.path()), HasSubstr("frame-000001.depth.png: missing"));
-  for (const char* k : {"color.jpg", "pose.txt"}) fs::remove(tmp.path() / fmt::format("frame-000001.{}", k));
+  for (const char* k : {"color.jpg", "pose.txt"})
+    fs::remove(tmp.path() / fmt::format("frame-000001.{}", k));
   EXPECT_THAT(OpenError(tmp.path()), HasSubstr("frame-000001 is missing"));
 }
 
 TEST(BadInput, CorruptPoseNamesTheFile) {
   telemesh::testing::ScratchDir tmp;
   Write7Scenes(tmp.path(), 2);
-  ASSERT_TRUE(WriteFileAtomic(tmp.path() / "frame-000001.pose.txt", std::string_view("2 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")));
+  ASSERT_TRUE(WriteFileAtomic(tmp.path() / "frame-000001.pose.txt",
+                              std::string_view("2 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")));
   const std::string e = OpenError(tmp.path());
   EXPECT_THAT(e, HasSubstr("frame-000001.pose.txt"));
 }
@@ -214,9 +229,11 @@ TEST(BadInput, CorruptPoseNamesTheFile) {
 TEST(BadInput, MismatchedSizesNameTheFile) {
   telemesh::testing::ScratchDir tmp;
   Write7Scenes(tmp.path(), 3);
-  ASSERT_TRUE(WriteDepthPng(tmp.path() / "frame-000002.depth.png", Image<std::uint16_t>(16, 12, 1).view()));
+  ASSERT_TRUE(
+      WriteDepthPng(tmp.path() / "frame-000002.depth.png", Image<std::uint16_t>(16, 12, 1).view()));
   const std::string e = ReadAllError(tmp.path());
-  EXPECT_THAT(e, HasSubstr("frame-000002.depth.png: depth is 16 x 12, but the sequence is 32 x 24"));
+  EXPECT_THAT(e,
+              HasSubstr("frame-000002.depth.png: depth is 16 x 12, but the sequence is 32 x 24"));
   Write7Scenes(tmp.path(), 3);
   ASSERT_TRUE(WriteColorImage(tmp.path() / "frame-000001.color.jpg", ColorImage(16, 12).view()));
   EXPECT_THAT(ReadAllError(tmp.path()), HasSubstr("frame-000001.color.jpg: colour is 16 x 12"));
@@ -224,8 +241,10 @@ TEST(BadInput, MismatchedSizesNameTheFile) {
 
 TEST(BadInput, TimestampsGoingBackwards) {
   telemesh::testing::ScratchDir tmp;
-  ASSERT_TRUE(WriteFileAtomic(tmp.path() / "rgb.txt", std::string_view("1.0 rgb/a.png\n2.0 rgb/b.png\n")));
-  ASSERT_TRUE(WriteFileAtomic(tmp.path() / "depth.txt", std::string_view("# depth\n1.0 depth/a.png\n0.5 depth/b.png\n")));
+  ASSERT_TRUE(
+      WriteFileAtomic(tmp.path() / "rgb.txt", std::string_view("1.0 rgb/a.png\n2.0 rgb/b.png\n")));
+  ASSERT_TRUE(WriteFileAtomic(tmp.path() / "depth.txt",
+                              std::string_view("# depth\n1.0 depth/a.png\n0.5 depth/b.png\n")));
   const std::string e = OpenError(tmp.path());
   EXPECT_THAT(e, HasSubstr("depth.txt:3"));
   EXPECT_THAT(e, HasSubstr("goes backwards"));
@@ -244,7 +263,8 @@ struct RunResult {
 // Runs the built `telemesh` with arguments (stderr folded into the output).
 RunResult RunCli(const std::string& args, bool with_stderr = true) {
   RunResult r;
-  const std::string cmd = fmt::format("'{}' {} {}", TELEMESH_CLI, args, with_stderr ? "2>&1" : "2>/dev/null");
+  const std::string cmd =
+      fmt::format("'{}' {} {}", TELEMESH_CLI, args, with_stderr ? "2>&1" : "2>/dev/null");
   std::FILE* p = popen(cmd.c_str(), "r");
   if (!p) return r;
   std::array<char, 4096> buf;
@@ -258,7 +278,8 @@ RunResult RunCli(const std::string& args, bool with_stderr = true) {
 TEST(BadInput, InfoExitsNonZeroNamingTheFile) {
   telemesh::testing::ScratchDir tmp;
   const fs::path p = tmp.path() / "cut.pcd";
-  ASSERT_TRUE(WriteFileAtomic(p, std::string_view("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 5\nPOINTS 5\nDATA binary\n123")));
+  ASSERT_TRUE(WriteFileAtomic(p, std::string_view("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F "
+                                                  "F\nWIDTH 5\nPOINTS 5\nDATA binary\n123")));
   const RunResult r = RunCli("info " + p.string());
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_THAT(r.output, HasSubstr("cut.pcd"));
@@ -271,7 +292,8 @@ TEST(BadInput, InfoExitsNonZeroNamingTheFile) {
 TEST(BadInput, InfoVerifyFailsOnABadFrameAndSkipBadCarriesOn) {
   telemesh::testing::ScratchDir tmp;
   Write7Scenes(tmp.path(), 4);
-  ASSERT_TRUE(WriteFileAtomic(tmp.path() / "frame-000002.depth.png", std::string_view("\x89PNG\r\n\x1a\n garbage")));
+  ASSERT_TRUE(WriteFileAtomic(tmp.path() / "frame-000002.depth.png",
+                              std::string_view("\x89PNG\r\n\x1a\n garbage")));
   const RunResult strict = RunCli("info --verify --depth-frames 0 " + tmp.path().string());
   EXPECT_EQ(strict.exit_code, 1);
   EXPECT_THAT(strict.output, HasSubstr("frame-000002.depth.png"));
@@ -282,7 +304,8 @@ TEST(BadInput, InfoVerifyFailsOnABadFrameAndSkipBadCarriesOn) {
   EXPECT_EQ(j["verify"]["frame_sets_read"], 3);
   ASSERT_EQ(j["verify"]["bad_frames"].size(), 1u);
   EXPECT_EQ(j["verify"]["bad_frames"][0]["position"], 2);
-  EXPECT_THAT(j["verify"]["bad_frames"][0]["error"].get<std::string>(), HasSubstr("frame-000002.depth.png"));
+  EXPECT_THAT(j["verify"]["bad_frames"][0]["error"].get<std::string>(),
+              HasSubstr("frame-000002.depth.png"));
 }
 
 TEST(Info, JsonOnAGoodFolderHasTheKeys) {

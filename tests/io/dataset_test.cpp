@@ -1,5 +1,6 @@
-// Dataset readers on the real recordings in ../shared/data (skipped, visibly, when absent): ground-truth poses are
-// applied the right way round, and the metadata matches each folder's SOURCE.md.
+// Dataset readers on the real recordings in ../shared/data (skipped, visibly, when absent):
+// ground-truth poses are applied the right way round, and the metadata matches each folder's
+// SOURCE.md.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -19,8 +20,10 @@
 namespace telemesh::io {
 namespace {
 
-// Back-projects every `step`-th pixel (optionally only masked ones) into the world with the frame's GT pose.
-std::vector<Eigen::Vector3d> WorldPoints(const FrameSet& set, const Rig& rig, const Transform3d& T_world_cam, int step,
+// Back-projects every `step`-th pixel (optionally only masked ones) into the world with the frame's
+// GT pose.
+std::vector<Eigen::Vector3d> WorldPoints(const FrameSet& set, const Rig& rig,
+                                         const Transform3d& T_world_cam, int step,
                                          bool masked_only) {
   const RGBDFrame& f = set.frames.at(0);
   const PinholeIntrinsics& k = rig.sensors[0].depth_camera.intrinsics;
@@ -37,8 +40,8 @@ std::vector<Eigen::Vector3d> WorldPoints(const FrameSet& set, const Rig& rig, co
   return out;
 }
 
-// Nearest-neighbour distances from `query` into `ref` through a hash grid of `cell` metres; distances beyond one
-// cell are reported as +inf.
+// Nearest-neighbour distances from `query` into `ref` through a hash grid of `cell` metres;
+// distances beyond one cell are reported as +inf.
 class Grid {
  public:
   Grid(const std::vector<Eigen::Vector3d>& pts, double cell) : pts_(pts), cell_(cell) {
@@ -58,9 +61,12 @@ class Grid {
   }
 
  private:
-  Eigen::Vector3i Cell(const Eigen::Vector3d& p) const { return (p / cell_).array().floor().cast<int>(); }
+  Eigen::Vector3i Cell(const Eigen::Vector3d& p) const {
+    return (p / cell_).array().floor().cast<int>();
+  }
   static std::int64_t Key(const Eigen::Vector3i& c) {
-    return (static_cast<std::int64_t>(c.x()) * 73856093) ^ (static_cast<std::int64_t>(c.y()) * 19349663) ^
+    return (static_cast<std::int64_t>(c.x()) * 73856093) ^
+           (static_cast<std::int64_t>(c.y()) * 19349663) ^
            (static_cast<std::int64_t>(c.z()) * 83492791);
   }
   std::vector<Eigen::Vector3d> pts_;
@@ -109,9 +115,11 @@ TEST(SevenScenes, Frame10WithItsPoseLandsOnFrame0) {
   const Rig& rig = (*src)->rig();
   const auto ref = WorldPoints(f0, rig, *f0.T_world_rig_gt, 1, false);
   const Grid grid(ref, 0.01);
-  const double right = FractionWithin(WorldPoints(f10, rig, *f10.T_world_rig_gt, 4, false), grid, 0.01);
+  const double right =
+      FractionWithin(WorldPoints(f10, rig, *f10.T_world_rig_gt, 4, false), grid, 0.01);
   // The wrong way round (world-to-camera) must be much worse: this is what proves the direction.
-  const double inverse = FractionWithin(WorldPoints(f10, rig, f10.T_world_rig_gt->Inverse(), 4, false), grid, 0.01);
+  const double inverse =
+      FractionWithin(WorldPoints(f10, rig, f10.T_world_rig_gt->Inverse(), 4, false), grid, 0.01);
   RecordProperty("within_1cm_gt_pose", std::to_string(right));
   RecordProperty("within_1cm_inverse_pose", std::to_string(inverse));
   EXPECT_GT(right, 0.5);
@@ -147,7 +155,8 @@ TEST(UvaPerson360, MaskedPersonPointsOfFrames0And5AgreeAfterPoses) {
   RecordProperty("median_nn_m_with_poses", std::to_string(with_pose));
   RecordProperty("median_nn_m_frame0_pose", std::to_string(median(*f0.T_world_rig_gt)));
   EXPECT_LT(with_pose, 0.003);
-  EXPECT_GT(median(*f0.T_world_rig_gt), 2 * with_pose);  // frame 0's pose for frame 5: the person has turned
+  EXPECT_GT(median(*f0.T_world_rig_gt),
+            2 * with_pose);  // frame 0's pose for frame 5: the person has turned
 }
 
 TEST(Redwood, Open3dTestDataReadsWithTrajectoryAndPrimesenseIntrinsics) {
@@ -165,7 +174,8 @@ TEST(Redwood, Open3dTestDataReadsWithTrajectoryAndPrimesenseIntrinsics) {
   ASSERT_TRUE(ReadFrame(*s->source, 4, f4));
   const Rig& rig = s->source->rig();
   const Grid grid(WorldPoints(f0, rig, *f0.T_world_rig_gt, 1, false), 0.02);
-  EXPECT_GT(FractionWithin(WorldPoints(f4, rig, *f4.T_world_rig_gt, 4, false), grid, 0.02), 0.9);  // SOURCE.md: 97%
+  EXPECT_GT(FractionWithin(WorldPoints(f4, rig, *f4.T_world_rig_gt, 4, false), grid, 0.02),
+            0.9);  // SOURCE.md: 97%
 }
 
 TEST(IclNuim, SlambookFolderHasScale5000AndFlipsNegativeFy) {
@@ -179,7 +189,8 @@ TEST(IclNuim, SlambookFolderHasScale5000AndFlipsNegativeFy) {
   EXPECT_DOUBLE_EQ(cal.depth_camera.intrinsics.fy, 480.0);
   ASSERT_TRUE(s->meta.stated_intrinsics);
   EXPECT_DOUBLE_EQ(s->meta.stated_intrinsics->fy, -480.0);
-  // With the flip, frames 3 and 1 overlap (SOURCE.md: 38% within 2 cm with fy = -480, 0% the other way).
+  // With the flip, frames 3 and 1 overlap (SOURCE.md: 38% within 2 cm with fy = -480, 0% the other
+  // way).
   FrameSet f1, f3;
   ASSERT_TRUE(ReadFrame(*s->source, 0, f1));
   ASSERT_TRUE(ReadFrame(*s->source, 2, f3));
@@ -239,7 +250,8 @@ TEST(Tum, AssociatesNearestAndInterpolatesGroundTruth) {
   ASSERT_TRUE(*s->source->Next(set));
   EXPECT_EQ(set.t_ns, 100'100'000'000);
   ASSERT_TRUE(set.T_world_rig_gt);
-  EXPECT_NEAR(set.T_world_rig_gt->t.x(), 1.5, 1e-9);  // t = 100.1 is half way from 99.9 (x = 0) to 100.3 (x = 3)
+  EXPECT_NEAR(set.T_world_rig_gt->t.x(), 1.5,
+              1e-9);  // t = 100.1 is half way from 99.9 (x = 0) to 100.3 (x = 3)
   EXPECT_FLOAT_EQ(set.frames[0].depth.MetresAt(0, 0), 1.0f);
   EXPECT_EQ(set.frames[0].color(0, 0), (Rgb8{1, 2, 3}));
 }

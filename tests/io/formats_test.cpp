@@ -22,13 +22,15 @@ TriangleMesh SampleMesh() {
   const int n = 40;
   for (int i = 0; i < n; ++i) {
     const float a = 0.1f * static_cast<float>(i);
-    m.positions.emplace_back(std::cos(a) * 1.2345678f, std::sin(a) / 3.0f, 1e-7f * static_cast<float>(i) - 2.5f);
+    m.positions.emplace_back(std::cos(a) * 1.2345678f, std::sin(a) / 3.0f,
+                             1e-7f * static_cast<float>(i) - 2.5f);
     m.normals.push_back(Eigen::Vector3f(std::cos(a), std::sin(a), 0.3f).normalized());
     m.colors.push_back({static_cast<std::uint8_t>(i * 6), static_cast<std::uint8_t>(255 - i), 7});
     m.uvs.emplace_back(static_cast<float>(i) / n, 1.0f / 3.0f + static_cast<float>(i) * 0.01f);
     m.source_camera.push_back(static_cast<std::uint8_t>(i % 3));
   }
-  for (std::uint32_t i = 0; i + 2 < static_cast<std::uint32_t>(n); ++i) m.triangles.push_back({i, i + 1, i + 2});
+  for (std::uint32_t i = 0; i + 2 < static_cast<std::uint32_t>(n); ++i)
+    m.triangles.push_back({i, i + 1, i + 2});
   return m;
 }
 
@@ -71,9 +73,11 @@ TEST(Ply, CloudRoundTripIsExactWithLabels) {
 
 TEST(Ply, ReadsAsciiAndBigEndianWithPolygons) {
   const std::string ascii =
-      "ply\nformat ascii 1.0\ncomment quad\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+      "ply\nformat ascii 1.0\ncomment quad\nelement vertex 4\nproperty float x\nproperty float "
+      "y\nproperty float z\n"
       "property uchar red\nproperty uchar green\nproperty uchar blue\nelement face 1\n"
-      "property list uchar int vertex_indices\nend_header\n0 0 0 255 0 0\n1 0 0 0 255 0\n1 1 0 0 0 255\n0 1 0.5 9 9 9\n"
+      "property list uchar int vertex_indices\nend_header\n0 0 0 255 0 0\n1 0 0 0 255 0\n1 1 0 0 0 "
+      "255\n0 1 0.5 9 9 9\n"
       "4 0 1 2 3\n";
   auto a = DecodePly(std::span(reinterpret_cast<const std::uint8_t*>(ascii.data()), ascii.size()));
   ASSERT_TRUE(a) << a.error().message;
@@ -82,8 +86,9 @@ TEST(Ply, ReadsAsciiAndBigEndianWithPolygons) {
   EXPECT_EQ(a->mesh.colors[1], (Rgb8{0, 255, 0}));
   EXPECT_FLOAT_EQ(a->mesh.positions[3].z(), 0.5f);
 
-  std::string be = "ply\nformat binary_big_endian 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
-                   "property double z\nend_header\n";
+  std::string be =
+      "ply\nformat binary_big_endian 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+      "property double z\nend_header\n";
   auto put_be = [&](const void* p, std::size_t n) {
     const auto* b = static_cast<const char*>(p);
     for (std::size_t i = 0; i < n; ++i) be.push_back(b[n - 1 - i]);
@@ -104,10 +109,14 @@ PcdCloud SamplePcd(bool organized) {
   p.height = organized ? 3 : 1;
   for (int i = 0; i < 12; ++i) {
     const float nan = std::numeric_limits<float>::quiet_NaN();
-    if (organized && i % 5 == 0) p.cloud.positions.emplace_back(nan, nan, nan);
-    else p.cloud.positions.emplace_back(static_cast<float>(i) / 3.0f, -static_cast<float>(i) * 1e-5f, 1.0f + 1e-7f * static_cast<float>(i));
+    if (organized && i % 5 == 0)
+      p.cloud.positions.emplace_back(nan, nan, nan);
+    else
+      p.cloud.positions.emplace_back(static_cast<float>(i) / 3.0f, -static_cast<float>(i) * 1e-5f,
+                                     1.0f + 1e-7f * static_cast<float>(i));
     p.cloud.normals.push_back(Eigen::Vector3f(1, static_cast<float>(i), 2).normalized());
-    p.cloud.colors.push_back({static_cast<std::uint8_t>(i * 20), static_cast<std::uint8_t>(200 - i), static_cast<std::uint8_t>(i)});
+    p.cloud.colors.push_back({static_cast<std::uint8_t>(i * 20), static_cast<std::uint8_t>(200 - i),
+                              static_cast<std::uint8_t>(i)});
     p.cloud.labels.push_back(static_cast<std::uint8_t>(i));
     p.intensity.push_back(static_cast<float>(i) * 0.125f + 1e-6f);
   }
@@ -142,7 +151,8 @@ TEST_P(PcdRoundTrip, IsExact) {
 }
 
 INSTANTIATE_TEST_SUITE_P(AllEncodings, PcdRoundTrip,
-                         ::testing::Combine(::testing::Values(PcdEncoding::kAscii, PcdEncoding::kBinary,
+                         ::testing::Combine(::testing::Values(PcdEncoding::kAscii,
+                                                              PcdEncoding::kBinary,
                                                               PcdEncoding::kBinaryCompressed),
                                             ::testing::Bool()));
 
@@ -165,7 +175,8 @@ TEST(Glb, RoundTripIsExactWithTexture) {
   const TriangleMesh m = SampleMesh();
   ColorImage tex(16, 8);
   for (int y = 0; y < 8; ++y)
-    for (int x = 0; x < 16; ++x) tex(x, y) = {static_cast<std::uint8_t>(x * 16), static_cast<std::uint8_t>(y * 30), 99};
+    for (int x = 0; x < 16; ++x)
+      tex(x, y) = {static_cast<std::uint8_t>(x * 16), static_cast<std::uint8_t>(y * 30), 99};
   auto bytes = EncodeGlb(m, &tex);
   ASSERT_TRUE(bytes) << bytes.error().message;
   EXPECT_EQ(std::memcmp(bytes->data(), "glTF", 4), 0);
@@ -196,12 +207,15 @@ TEST(Obj, WriteThenReadKeepsGeometryAndTexture) {
   EXPECT_EQ(back->mesh.positions, m.positions);  // shortest round-trip decimal text
   EXPECT_EQ(back->mesh.triangles, m.triangles);
   ASSERT_EQ(back->mesh.uvs.size(), m.uvs.size());
-  for (std::size_t i = 0; i < m.uvs.size(); ++i) EXPECT_NEAR(back->mesh.uvs[i].y(), m.uvs[i].y(), 1e-6f);
+  for (std::size_t i = 0; i < m.uvs.size(); ++i)
+    EXPECT_NEAR(back->mesh.uvs[i].y(), m.uvs[i].y(), 1e-6f);
 }
 
-// fuzz_obj found this: a face that uses vertices before a later `v` line has colours left the colour array short.
+// fuzz_obj found this: a face that uses vertices before a later `v` line has colours left the
+// colour array short.
 TEST(Obj, ColoursOnLaterVerticesKeepAttributesSized) {
-  auto r = ParseObj("v 0 0 0\nv 1 0 0\nvt 0 0\nf 1/1 2/1 1/1\nv 0 1 0 1 0 0\nf 1/1 2/1 3/1\n", "late.obj");
+  auto r = ParseObj("v 0 0 0\nv 1 0 0\nvt 0 0\nf 1/1 2/1 1/1\nv 0 1 0 1 0 0\nf 1/1 2/1 3/1\n",
+                    "late.obj");
   ASSERT_TRUE(r) << r.error().message;
   EXPECT_TRUE(r->mesh.Validate());
   ASSERT_EQ(r->mesh.colors.size(), r->mesh.positions.size());
@@ -226,7 +240,8 @@ TEST(TumTrajectory, RoundTripKeepsTimestampsExactly) {
   for (int i = 0; i < 5; ++i) {
     TimedPose p;
     p.t_ns = 1305031102'175304000LL + i * 33'333'333LL;
-    p.T_world_cam = Transform3d::FromAxisAngle(Eigen::Vector3d(1, 2, 3), 0.1 * i, Eigen::Vector3d(i, -0.5, 2.0));
+    p.T_world_cam = Transform3d::FromAxisAngle(Eigen::Vector3d(1, 2, 3), 0.1 * i,
+                                               Eigen::Vector3d(i, -0.5, 2.0));
     poses.push_back(p);
   }
   auto back = ParseTumTrajectory(FormatTumTrajectory(poses), "test");

@@ -46,7 +46,8 @@ TEST(Png, RgbAndMaskRoundTripsAreExact) {
   ASSERT_TRUE(rgb_back);
   EXPECT_EQ(*rgb_back, rgb);
   Image<std::uint8_t> mask(31, 17);
-  for (std::size_t i = 0; i < mask.size(); ++i) mask.data()[i] = static_cast<std::uint8_t>(i % 7 == 0 ? 255 : i % 6);
+  for (std::size_t i = 0; i < mask.size(); ++i)
+    mask.data()[i] = static_cast<std::uint8_t>(i % 7 == 0 ? 255 : i % 6);
   auto mask_back = DecodePngGray8(*EncodePng(mask.view()));
   ASSERT_TRUE(mask_back);
   EXPECT_EQ(*mask_back, mask);
@@ -66,21 +67,25 @@ TEST(Png, CorruptInputIsAnErrorNotACrash) {
   auto bytes = *EncodePng(RandomDepth(64, 48, 3).view());
   EXPECT_EQ(DecodePng({}).error().message, "not a PNG file (bad signature)");
   // Truncated in the middle of the data.
-  std::vector<std::uint8_t> truncated(bytes.begin(), bytes.begin() + static_cast<long>(bytes.size() / 2));
+  std::vector<std::uint8_t> truncated(bytes.begin(),
+                                      bytes.begin() + static_cast<long>(bytes.size() / 2));
   auto r = DecodePng(truncated);
   ASSERT_FALSE(r);
   EXPECT_EQ(r.error().code, ErrorCode::kCorrupt);
   EXPECT_NE(r.error().message.find("truncated"), std::string::npos) << r.error().message;
-  // A header claiming 10^9 x 10^9 pixels (IHDR width/height at bytes 16..23; the CRC is now wrong too).
+  // A header claiming 10^9 x 10^9 pixels (IHDR width/height at bytes 16..23; the CRC is now wrong
+  // too).
   std::vector<std::uint8_t> huge = bytes;
   for (int i = 16; i < 24; ++i) huge[static_cast<std::size_t>(i)] = 0x3B;
   auto h = DecodePng(huge);
   ASSERT_FALSE(h);
   EXPECT_EQ(h.error().code, ErrorCode::kOutOfRange);
-  EXPECT_THAT(h.error().message, ::testing::HasSubstr("PNG header says 993737531 x 993737531 pixels"));
+  EXPECT_THAT(h.error().message,
+              ::testing::HasSubstr("PNG header says 993737531 x 993737531 pixels"));
   // 8-bit file where depth is expected.
   auto gray8 = *EncodePng(Image<std::uint8_t>(4, 4).view());
-  EXPECT_EQ(DecodePngGray16(gray8).error().message, "expected a 16-bit gray PNG, found 1 channel(s) at 8 bits");
+  EXPECT_EQ(DecodePngGray16(gray8).error().message,
+            "expected a 16-bit gray PNG, found 1 channel(s) at 8 bits");
 }
 
 TEST(Jpeg, RoundTripKeepsTheImageWithinJpegError) {
@@ -96,7 +101,8 @@ TEST(Jpeg, RoundTripKeepsTheImageWithinJpegError) {
   for (std::size_t i = 0; i < rgb.size() * 3; ++i) se += (a[i] - b[i]) * (a[i] - b[i]);
   const double psnr = 10 * std::log10(255.0 * 255.0 / (se / static_cast<double>(rgb.size() * 3)));
   EXPECT_GT(psnr, 35.0);
-  EXPECT_EQ(DecodeJpeg(std::vector<std::uint8_t>{1, 2, 3, 4}).error().message, "not a JPEG file (no SOI marker)");
+  EXPECT_EQ(DecodeJpeg(std::vector<std::uint8_t>{1, 2, 3, 4}).error().message,
+            "not a JPEG file (no SOI marker)");
   std::vector<std::uint8_t> cut(bytes->begin(), bytes->begin() + 300);
   // A cut JPEG decodes its top part or fails cleanly; it never crashes or reads past the buffer.
   (void)DecodeJpeg(cut);
@@ -115,7 +121,8 @@ TEST(ImageFiles, ErrorsNameTheFile) {
   ASSERT_TRUE(WriteFileAtomic(dir.path() / "bad.png", std::string_view("\x89PNG\r\n\x1a\nxx")));
   auto bad = ReadDepthPng(dir.path() / "bad.png");
   ASSERT_FALSE(bad);
-  EXPECT_EQ(bad.error().message.rfind((dir.path() / "bad.png").string() + ": bad PNG header", 0), 0u)
+  EXPECT_EQ(bad.error().message.rfind((dir.path() / "bad.png").string() + ": bad PNG header", 0),
+            0u)
       << bad.error().message;
 }
 

@@ -18,12 +18,16 @@ namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 
 void Write7Scenes(const fs::path& d, int n) {
-  ASSERT_TRUE(WriteFileAtomic(d / "camera-intrinsics.txt", std::string_view("30 0 16\n0 30 12\n0 0 1\n")));
+  ASSERT_TRUE(
+      WriteFileAtomic(d / "camera-intrinsics.txt", std::string_view("30 0 16\n0 30 12\n0 0 1\n")));
   for (int i = 0; i < n; ++i) {
     Image<std::uint16_t> depth(32, 24);
-    for (std::size_t k = 0; k < depth.size(); ++k) depth.data()[k] = static_cast<std::uint16_t>(900 + k + static_cast<std::size_t>(i));
+    for (std::size_t k = 0; k < depth.size(); ++k)
+      depth.data()[k] = static_cast<std::uint16_t>(900 + k + static_cast<std::size_t>(i));
     ASSERT_TRUE(WriteDepthPng(d / fmt::format("frame-{:06d}.depth.png", i), depth.view()));
-    ASSERT_TRUE(WriteColorImage(d / fmt::format("frame-{:06d}.color.png", i), ColorImage(32, 24, Rgb8{9, 8, static_cast<std::uint8_t>(i)}).view()));
+    ASSERT_TRUE(
+        WriteColorImage(d / fmt::format("frame-{:06d}.color.png", i),
+                        ColorImage(32, 24, Rgb8{9, 8, static_cast<std::uint8_t>(i)}).view()));
     ASSERT_TRUE(WriteFileAtomic(d / fmt::format("frame-{:06d}.pose.txt", i),
                                 std::string_view("1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")));
   }
@@ -67,7 +71,8 @@ TEST(Replay, RealtimeKeepsTheRecordedRate) {
     const auto t0 = std::chrono::steady_clock::now();
     int n = 0;
     while (*replay.Next(set)) ++n;
-    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     EXPECT_EQ(n, 4);
     EXPECT_GE(ms, 100.0 / speed - 1.0);
     EXPECT_LT(ms, 100.0 / speed + 80.0);

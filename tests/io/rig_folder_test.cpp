@@ -25,7 +25,8 @@ RGBDFrame MakeFrame(std::uint32_t sensor, std::int64_t t, bool with_mask) {
   f.sensor_id = sensor;
   f.t_capture_ns = t;
   f.depth.raw = Image<std::uint16_t>(32, 24);
-  for (std::size_t i = 0; i < f.depth.raw.size(); ++i) f.depth.raw.data()[i] = static_cast<std::uint16_t>(i * 37 + t);
+  for (std::size_t i = 0; i < f.depth.raw.size(); ++i)
+    f.depth.raw.data()[i] = static_cast<std::uint16_t>(i * 37 + t);
   f.color = ColorImage(32, 24, Rgb8{10, 200, 30});
   if (with_mask) f.mask = MaskImage(32, 24, 255);
   return f;
@@ -62,16 +63,23 @@ TEST(RigFolder, WriteThenReadGivesTheSameFrames) {
 
 TEST(RigFolder, BadIndexLinesNameTheLine) {
   telemesh::testing::ScratchDir dir;
-  { auto w = RigFolderWriter::Create(dir.path(), SmallRig()); ASSERT_TRUE(w); }
+  {
+    auto w = RigFolderWriter::Create(dir.path(), SmallRig());
+    ASSERT_TRUE(w);
+  }
   const auto csv = dir.path() / "frames.csv";
-  ASSERT_TRUE(WriteFileAtomic(csv, std::string_view("frame,sensor,t_capture_ns,depth,color,mask\n0,7,0,a.png,,\n")));
+  ASSERT_TRUE(WriteFileAtomic(
+      csv, std::string_view("frame,sensor,t_capture_ns,depth,color,mask\n0,7,0,a.png,,\n")));
   auto src = RigFolderSource::Open(dir.path());
   ASSERT_FALSE(src);
   EXPECT_EQ(src.error().message, csv.string() + ":2: sensor '7' is not one of the rig's 2 sensors");
-  ASSERT_TRUE(WriteFileAtomic(csv, std::string_view("frame,sensor,t_capture_ns,depth,color,mask\n0,0,0,../../etc/passwd,,\n")));
+  ASSERT_TRUE(WriteFileAtomic(
+      csv,
+      std::string_view("frame,sensor,t_capture_ns,depth,color,mask\n0,0,0,../../etc/passwd,,\n")));
   src = RigFolderSource::Open(dir.path());
   ASSERT_FALSE(src);
-  EXPECT_EQ(src.error().message, csv.string() + ":2: depth path '../../etc/passwd' is not a path inside the folder");
+  EXPECT_EQ(src.error().message,
+            csv.string() + ":2: depth path '../../etc/passwd' is not a path inside the folder");
 }
 
 TEST(RigFolder, MissingImageIsAnErrorNamingTheFile) {
@@ -87,7 +95,8 @@ TEST(RigFolder, MissingImageIsAnErrorNamingTheFile) {
   auto r = (*src)->Next(set);
   ASSERT_FALSE(r);
   EXPECT_EQ(r.error().code, ErrorCode::kNotFound);
-  EXPECT_NE(r.error().message.find("front/depth/000000.png"), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find("front/depth/000000.png"), std::string::npos)
+      << r.error().message;
 }
 
 }  // namespace

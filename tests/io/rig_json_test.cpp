@@ -59,7 +59,8 @@ struct BadCase {
 };
 
 TEST(RigJson, BadInputNamesTheFieldAndValue) {
-  const std::string cam = R"("depth_camera": {"width": 640, "height": 480, "fx": 500, "fy": 500, "cx": 320, "cy": 240})";
+  const std::string cam =
+      R"("depth_camera": {"width": 640, "height": 480, "fx": 500, "fy": 500, "cx": 320, "cy": 240})";
   const BadCase cases[] = {
       {"{", "rig.json: is not valid JSON"},
       {"[]", "rig.json: top level is not a JSON object"},
@@ -76,7 +77,8 @@ TEST(RigJson, BadInputNamesTheFieldAndValue) {
        "rig.json: sensors[0].depth_camera.fx: \"x\" is not a number"},
       {R"({"sensors": [{"name": "a", )" + cam + R"(, "T_rig_depth": [1,2,3]}]})",
        "rig.json: sensors[0].T_rig_depth: must be 16 numbers (a row-major 4x4 matrix)"},
-      {R"({"sensors": [{"name": "a", )" + cam + R"(, "T_rig_depth": [2,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1]}]})",
+      {R"({"sensors": [{"name": "a", )" + cam +
+           R"(, "T_rig_depth": [2,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1]}]})",
        "rig.json: sensors[0].T_rig_depth: rotation is not orthonormal (|R^T R - I| = 3 > 0.0001)"},
       {R"({"sensors": [{"name": "a", )" + cam + R"(, "depth_units_per_m": -1}]})",
        "rig.json: sensors[0].depth_units_per_m: -1 is not a positive scale"},

@@ -1,4 +1,5 @@
-// The parametric person: height as asked, a closed surface, sane skin weights, motions that move it.
+// The parametric person: height as asked, a closed surface, sane skin weights, motions that move
+// it.
 #include <cmath>
 #include <map>
 
@@ -46,10 +47,12 @@ TEST(Body, TurnMakesAFullTurnIn10Seconds) {
   const Parallel pool(1);
   auto body = BuildBody({}, pool);
   ASSERT_TRUE(body);
-  // The pelvis bone's rotation about z: 90 degrees after 2.5 s (the idle sway adds at most a few degrees).
+  // The pelvis bone's rotation about z: 90 degrees after 2.5 s (the idle sway adds at most a few
+  // degrees).
   const Pose p0 = ComputePose(*body, Motion::kTurn, 0.0, Transform3d::Identity());
   const Pose p1 = ComputePose(*body, Motion::kTurn, 2.5, Transform3d::Identity());
-  const Eigen::Vector3f f0 = p0[kPelvis].R * Eigen::Vector3f(0, -1, 0), f1 = p1[kPelvis].R * Eigen::Vector3f(0, -1, 0);
+  const Eigen::Vector3f f0 = p0[kPelvis].R * Eigen::Vector3f(0, -1, 0),
+                        f1 = p1[kPelvis].R * Eigen::Vector3f(0, -1, 0);
   const float angle = std::atan2(f0.cross(f1).z(), f0.dot(f1)) * 180.0f / 3.14159265f;
   EXPECT_NEAR(angle, 90.0f, 6.0f);
 }
@@ -63,7 +66,8 @@ TEST(Body, WaveRaisesTheRightHandAboveTheHead) {
   SkinBody(*body, pose, pool, posed);
   float hand_top = -1, head_top = -1;
   for (std::size_t i = 0; i < posed.positions.size(); ++i) {
-    if (body->bones[i][0] == kHandR && body->weights[i][0] > 0.9f) hand_top = std::max(hand_top, posed.positions[i].z());
+    if (body->bones[i][0] == kHandR && body->weights[i][0] > 0.9f)
+      hand_top = std::max(hand_top, posed.positions[i].z());
     if (body->bones[i][0] == kHead) head_top = std::max(head_top, posed.positions[i].z());
   }
   EXPECT_GT(hand_top, head_top - 0.1f);

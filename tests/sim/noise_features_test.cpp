@@ -1,5 +1,5 @@
-// The noise models' other features, measured on the studio: ToF flying pixels at depth edges and dropouts on dark
-// surfaces, stereo occlusion shadows, and temporal independence.
+// The noise models' other features, measured on the studio: ToF flying pixels at depth edges and
+// dropouts on dark surfaces, stereo occlusion shadows, and temporal independence.
 #include <cmath>
 
 #include <gtest/gtest.h>
@@ -41,9 +41,11 @@ TEST(NoiseFeatures, TimeOfFlightFlyingPixelsAndDarkDropouts) {
   for (int y = 1; y + 1 < h; ++y) {
     for (int x = 1; x + 1 < w; ++x) {
       const float z = clean.depth(x, y);
-      if (!(z > p.min_depth_m && z < p.max_depth_m) || clean.cos_incidence(x, y) < cos_grazing) continue;
+      if (!(z > p.min_depth_m && z < p.max_depth_m) || clean.cos_incidence(x, y) < cos_grazing)
+        continue;
       float jump = 0;
-      for (const auto& [dx, dy] : {std::pair{-1, 0}, std::pair{1, 0}, std::pair{0, -1}, std::pair{0, 1}}) {
+      for (const auto& [dx, dy] :
+           {std::pair{-1, 0}, std::pair{1, 0}, std::pair{0, -1}, std::pair{0, 1}}) {
         const float zn = clean.depth(x + dx, y + dy);
         if (zn > 0) jump = std::max(jump, std::abs(zn - z));
       }
@@ -52,9 +54,10 @@ TEST(NoiseFeatures, TimeOfFlightFlyingPixelsAndDarkDropouts) {
         ++dark;
         dark_dropped += noisy.raw(x, y) == 0 ? 1 : 0;
       }
-      // A mixed pixel lies between the surfaces; when the mix falls beyond the range it is gated to 0. Either way
-      // it is far from the true depth (all but ~1 % of mixes at these jumps).
-      // Near side of the edge only (z < 2.5 m, sigma < 4 mm), so 5 sigma of ordinary noise is told from a mix.
+      // A mixed pixel lies between the surfaces; when the mix falls beyond the range it is gated to
+      // 0. Either way it is far from the true depth (all but ~1 % of mixes at these jumps). Near
+      // side of the edge only (z < 2.5 m, sigma < 4 mm), so 5 sigma of ordinary noise is told from
+      // a mix.
       if (!is_dark && z < 2.5f && jump > 0.5f) {
         ++edge;
         const double five_sigma = 5.0 * AxialSigmaM(p, z, clean.cos_incidence(x, y));
@@ -63,15 +66,19 @@ TEST(NoiseFeatures, TimeOfFlightFlyingPixelsAndDarkDropouts) {
     }
   }
   ASSERT_GT(edge, 200u);
-  EXPECT_NEAR(static_cast<double>(flying) / static_cast<double>(edge), p.tof.flying_prob, 0.08) << flying << " of " << edge;
+  EXPECT_NEAR(static_cast<double>(flying) / static_cast<double>(edge), p.tof.flying_prob, 0.08)
+      << flying << " of " << edge;
   // Hair (albedo 0.07) drops with probability 0.6 (1 - 0.07 / 0.12) = 0.25.
   ASSERT_GT(dark, 200u);
-  const double expected = p.tof.dark_dropout * (1.0 - MaterialLuminance(Material::kHair) / p.tof.dark_albedo);
-  EXPECT_NEAR(static_cast<double>(dark_dropped) / static_cast<double>(dark), expected, 0.06) << dark_dropped << " of " << dark;
+  const double expected =
+      p.tof.dark_dropout * (1.0 - MaterialLuminance(Material::kHair) / p.tof.dark_albedo);
+  EXPECT_NEAR(static_cast<double>(dark_dropped) / static_cast<double>(dark), expected, 0.06)
+      << dark_dropped << " of " << dark;
 }
 
 TEST(NoiseFeatures, StereoShadowsLieLeftOfForegroundEdges) {
-  // The second view is at +baseline along x, so the background just left of a nearer object is hidden from it.
+  // The second view is at +baseline along x, so the background just left of a nearer object is
+  // hidden from it.
   Views v = RenderStudio("realsense-d435");
   const SensorProfile& p = v.studio->profile();
   const DepthView& clean = v.truth.views[0];
@@ -83,7 +90,8 @@ TEST(NoiseFeatures, StereoShadowsLieLeftOfForegroundEdges) {
       // A left edge of the person: background at x - 1, person at x.
       if (clean.labels(x, y) != 0 || clean.labels(x - 1, y) == 0) continue;
       const double d_fg = fb / clean.depth(x, y), d_bg = fb / clean.depth(x - 1, y);
-      const int width = static_cast<int>(std::floor(d_fg - d_bg)) - 1;  // shadow width in pixels, minus rounding
+      const int width =
+          static_cast<int>(std::floor(d_fg - d_bg)) - 1;  // shadow width in pixels, minus rounding
       for (int k = 1; k <= width && x - k >= 0; ++k) {
         if (clean.labels(x - k, y) == 0) break;
         ++expected_shadow;
@@ -106,7 +114,8 @@ TEST(NoiseFeatures, NoiseIsFreshEveryFrame) {
       if (clean.labels(x, y) != kBodyIndexNone) continue;
       const DepthImage &da = a.set.frames[0].depth, &db = b.set.frames[0].depth;
       if (da.raw(x, y) == 0 || db.raw(x, y) == 0) continue;
-      const double ea = da.MetresAt(x, y) - clean.depth(x, y), eb = db.MetresAt(x, y) - clean.depth(x, y);
+      const double ea = da.MetresAt(x, y) - clean.depth(x, y),
+                   eb = db.MetresAt(x, y) - clean.depth(x, y);
       if (std::abs(ea) > 0.05 || std::abs(eb) > 0.05) continue;  // flying pixels
       sab += ea * eb;
       saa += ea * ea;

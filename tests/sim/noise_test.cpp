@@ -1,5 +1,5 @@
-// The depth noise models against their own specification: render a flat wall at 1, 2 and 3 m, add noise, and
-// compare the measured axial sigma with AxialSigmaM (within 10 %).
+// The depth noise models against their own specification: render a flat wall at 1, 2 and 3 m, add
+// noise, and compare the measured axial sigma with AxialSigmaM (within 10 %).
 #include <cmath>
 
 #include <gtest/gtest.h>
@@ -16,8 +16,9 @@ struct Measured {
   std::size_t n = 0;
 };
 
-// A 20 m wall through the point `distance` ahead, turned 20 degrees about the vertical so that disparity and
-// depth vary across the image (quantization then averages to step^2 / 12, as the model assumes).
+// A 20 m wall through the point `distance` ahead, turned 20 degrees about the vertical so that
+// disparity and depth vary across the image (quantization then averages to step^2 / 12, as the
+// model assumes).
 Measured MeasureWall(const SensorProfile& profile, double distance, std::uint64_t seed) {
   const Parallel pool(1);
   SceneGeometry wall;
@@ -26,7 +27,8 @@ Measured MeasureWall(const SensorProfile& profile, double distance, std::uint64_
   const Eigen::Vector3f u(std::cos(a), std::sin(a), 0.0f), v(0, 0, 1);  // in-plane directions
   const float h = 10.0f;
   // Counter-clockwise seen from the camera at the origin (looking +y).
-  wall.AddQuad(c - h * u - h * v, c + h * u - h * v, c + h * u + h * v, c - h * u + h * v, Material::kWall);
+  wall.AddQuad(c - h * u - h * v, c + h * u - h * v, c + h * u + h * v, c - h * u + h * v,
+               Material::kWall);
   const Transform3d T_world_cam = LookAt({0, 0, 1}, {0, 1, 1});
   ViewRenderer renderer;
   DepthView clean;
@@ -58,14 +60,15 @@ class NoiseSpec : public ::testing::TestWithParam<const char*> {};
 TEST_P(NoiseSpec, SigmaWithinTenPercentAt123m) {
   auto profile = GetSensorProfile(GetParam());
   ASSERT_TRUE(profile) << profile.error().ToString();
-  // Outliers are not part of sigma: switch speckle off; the wall is flat, bright and frontal enough for no
-  // dropouts or flying pixels inside the measured region.
+  // Outliers are not part of sigma: switch speckle off; the wall is flat, bright and frontal enough
+  // for no dropouts or flying pixels inside the measured region.
   profile->stereo.speckle_prob = 0.0;
   for (const double d : {1.0, 2.0, 3.0}) {
     const Measured m = MeasureWall(*profile, d, 7);
     ASSERT_GT(m.n, 5000u) << GetParam() << " at " << d << " m";
     EXPECT_NEAR(m.sigma / m.expected, 1.0, 0.10)
-        << GetParam() << " at " << d << " m: measured " << m.sigma * 1e3 << " mm, model " << m.expected * 1e3 << " mm";
+        << GetParam() << " at " << d << " m: measured " << m.sigma * 1e3 << " mm, model "
+        << m.expected * 1e3 << " mm";
   }
 }
 
@@ -78,8 +81,10 @@ TEST(NoiseSpec, StereoSigmaFollowsZSquaredOverFocalTimesBaseline) {
   const double fb = p->depth_camera.intrinsics.fx * p->stereo.baseline_m;
   for (const double z : {1.0, 2.0, 3.0}) {
     const double q = 1.0 / p->stereo.subpixel;
-    const double sd = std::sqrt(p->stereo.sigma_disparity_px * p->stereo.sigma_disparity_px + q * q / 12);
-    EXPECT_NEAR(AxialSigmaM(*p, z, 1.0), std::hypot(z * z * sd / fb, 0.001 / std::sqrt(12.0)), 1e-9);
+    const double sd =
+        std::sqrt(p->stereo.sigma_disparity_px * p->stereo.sigma_disparity_px + q * q / 12);
+    EXPECT_NEAR(AxialSigmaM(*p, z, 1.0), std::hypot(z * z * sd / fb, 0.001 / std::sqrt(12.0)),
+                1e-9);
   }
 }
 
@@ -103,7 +108,8 @@ TEST(Random, GaussAndTriangularHaveUnitVarianceAndZeroMean) {
   EXPECT_NEAR(s2 / n, 1.0, 0.01);
   s = s2 = 0;
   for (int i = 0; i < n; ++i) {
-    const double g = Triangular(static_cast<std::uint32_t>(Mix64(static_cast<std::uint64_t>(i)) >> 7));
+    const double g =
+        Triangular(static_cast<std::uint32_t>(Mix64(static_cast<std::uint64_t>(i)) >> 7));
     s += g;
     s2 += g * g;
   }

@@ -1,5 +1,5 @@
-// The renderer against the geometry it draws: noise-free depth back-projects onto the GT mesh (exact
-// point-to-triangle distance), and body-index labels agree with it.
+// The renderer against the geometry it draws: noise-free depth back-projects onto the GT mesh
+// (exact point-to-triangle distance), and body-index labels agree with it.
 #include <cmath>
 
 #include <gtest/gtest.h>
@@ -59,7 +59,8 @@ Check BackProject(const char* profile, bool distortion, Motion motion) {
 TEST(Render, NoiseFreeDepthLiesOnTheMeshWithinHalfAMillimetre) {
   const Check c = BackProject("kinect-v2", true, Motion::kWave);
   EXPECT_GT(c.person, 10000u);
-  EXPECT_LT(c.max_person_dist, 5e-4) << "max distance of a person pixel to the GT mesh: " << c.max_person_dist;
+  EXPECT_LT(c.max_person_dist, 5e-4)
+      << "max distance of a person pixel to the GT mesh: " << c.max_person_dist;
 }
 
 TEST(Render, NoiseFreeDepthLiesOnTheMeshWithoutDistortion) {
@@ -77,8 +78,8 @@ TEST(Render, LabelsAgreeWithGeometry) {
 }
 
 TEST(Render, CullingAndClippingLeaveNoHolesInTheRoom) {
-  // Inside a closed room every ray hits something: floor, walls, ceiling, furniture or the person (clipped walls
-  // and ceiling cross the near plane here).
+  // Inside a closed room every ray hits something: floor, walls, ceiling, furniture or the person
+  // (clipped walls and ceiling cross the near plane here).
   const Parallel pool(1);
   StudioConfig cfg;
   cfg.rig = "ring4";
@@ -91,7 +92,8 @@ TEST(Render, CullingAndClippingLeaveNoHolesInTheRoom) {
   for (const DepthView& v : truth.views) {
     std::size_t holes = 0;
     for (float z : v.depth.pixels()) holes += z > 0 ? 0 : 1;
-    // Only the rare silhouette pixels of a distorted camera that the visibility grid cannot decide (render.hpp).
+    // Only the rare silhouette pixels of a distorted camera that the visibility grid cannot decide
+    // (render.hpp).
     EXPECT_LT(holes, v.depth.size() / 2000) << holes << " pixels without depth";
   }
 }

@@ -1,5 +1,5 @@
-// Rig presets' geometry (seed 001: front and back at 2.1 m, 1.1 m high, looking at the subject; seed 002: desk at
-// 1.15 m) and extrinsic perturbation.
+// Rig presets' geometry (seed 001: front and back at 2.1 m, 1.1 m high, looking at the subject;
+// seed 002: desk at 1.15 m) and extrinsic perturbation.
 #include <cmath>
 
 #include <gtest/gtest.h>
@@ -27,7 +27,7 @@ TEST(RigPreset, FrontBackIsTwoCamerasAt2p1mAnd1p1mLookingAtTheSubject) {
     EXPECT_NEAR(std::hypot(T.t.x(), T.t.y()), 2.1, 1e-9);
     EXPECT_NEAR(T.t.z(), 1.1, 1e-9);
     EXPECT_LT(AxisMissM(T), 1e-9);
-    EXPECT_GT(T.R.col(2).dot(-T.t), 0.0);  // looks towards, not away from, the subject
+    EXPECT_GT(T.R.col(2).dot(-T.t), 0.0);     // looks towards, not away from, the subject
     EXPECT_NEAR(T.R.col(1).z(), -1.0, 1e-9);  // level: image y is world down
   }
   // Front and back: opposite sides of the subject.
@@ -35,7 +35,8 @@ TEST(RigPreset, FrontBackIsTwoCamerasAt2p1mAnd1p1mLookingAtTheSubject) {
 }
 
 TEST(RigPreset, RingsAndDesk) {
-  for (const auto& [name, n] : {std::pair{"ring3", 3}, std::pair{"ring4", 4}, std::pair{"desk", 1}}) {
+  for (const auto& [name, n] :
+       {std::pair{"ring3", 3}, std::pair{"ring4", 4}, std::pair{"desk", 1}}) {
     auto poses = RigPresetPoses(name);
     ASSERT_TRUE(poses) << name;
     ASSERT_EQ(poses->size(), static_cast<std::size_t>(n)) << name;
@@ -44,7 +45,8 @@ TEST(RigPreset, RingsAndDesk) {
       EXPECT_GT(T.R.col(2).dot(-T.t), 0.0) << name;
     }
   }
-  EXPECT_NEAR(std::hypot((*RigPresetPoses("desk"))[0].t.x(), (*RigPresetPoses("desk"))[0].t.y()), 1.15, 1e-9);
+  EXPECT_NEAR(std::hypot((*RigPresetPoses("desk"))[0].t.x(), (*RigPresetPoses("desk"))[0].t.y()),
+              1.15, 1e-9);
   EXPECT_FALSE(RigPresetPoses("ring5"));
 }
 
@@ -55,12 +57,18 @@ TEST(RigPreset, PerturbationHasExactlyTheAskedMagnitude) {
   ASSERT_TRUE(rig.Validate());
   const Rig bad = PerturbRig(rig, 0.5, 0.01, 3);
   for (std::size_t i = 0; i < rig.size(); ++i) {
-    EXPECT_NEAR(RotationAngleRad(rig.sensors[i].T_rig_depth, bad.sensors[i].T_rig_depth), 0.5 * M_PI / 180, 1e-9);
-    EXPECT_NEAR(TranslationDistance(rig.sensors[i].T_rig_depth, bad.sensors[i].T_rig_depth), 0.01, 1e-9);
+    EXPECT_NEAR(RotationAngleRad(rig.sensors[i].T_rig_depth, bad.sensors[i].T_rig_depth),
+                0.5 * M_PI / 180, 1e-9);
+    EXPECT_NEAR(TranslationDistance(rig.sensors[i].T_rig_depth, bad.sensors[i].T_rig_depth), 0.01,
+                1e-9);
   }
   // Deterministic in the seed, different across seeds.
-  EXPECT_TRUE(PerturbRig(rig, 0.5, 0.01, 3).sensors[1].T_rig_depth.t.isApprox(bad.sensors[1].T_rig_depth.t));
-  EXPECT_FALSE(PerturbRig(rig, 0.5, 0.01, 4).sensors[1].T_rig_depth.t.isApprox(bad.sensors[1].T_rig_depth.t));
+  EXPECT_TRUE(PerturbRig(rig, 0.5, 0.01, 3)
+                  .sensors[1]
+                  .T_rig_depth.t.isApprox(bad.sensors[1].T_rig_depth.t));
+  EXPECT_FALSE(PerturbRig(rig, 0.5, 0.01, 4)
+                   .sensors[1]
+                   .T_rig_depth.t.isApprox(bad.sensors[1].T_rig_depth.t));
 }
 
 }  // namespace

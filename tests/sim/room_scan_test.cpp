@@ -18,8 +18,8 @@ TEST(RoomScan, TrajectoryIsSmoothWithTremor) {
   ASSERT_TRUE(scan) << scan.error().ToString();
   for (int i = 0; i < 300; ++i) {
     const Transform3d a = (*scan)->PoseAt(i / 30.0), b = (*scan)->PoseAt((i + 1) / 30.0);
-    EXPECT_LT(TranslationDistance(a, b), 0.03) << i;              // < 0.9 m/s
-    EXPECT_LT(RotationAngleRad(a, b) * 180 / M_PI, 3.0) << i;     // < 90 deg/s
+    EXPECT_LT(TranslationDistance(a, b), 0.03) << i;           // < 0.9 m/s
+    EXPECT_LT(RotationAngleRad(a, b) * 180 / M_PI, 3.0) << i;  // < 90 deg/s
   }
   RoomScanConfig still;
   still.tremor_m = 0;
@@ -56,7 +56,8 @@ TEST(RoomScan, NoiseFreeDepthLiesOnTheRoomAndTumFilesAreWritten) {
   for (int y = 0; y < frame.depth.height(); y += 7) {
     for (int x = 0; x < frame.depth.width(); x += 7) {
       if (frame.depth.raw(x, y) == 0) continue;
-      const Eigen::Vector3d p = T * cam.Unproject(Eigen::Vector2d(x, y), frame.depth.MetresAt(x, y));
+      const Eigen::Vector3d p =
+          T * cam.Unproject(Eigen::Vector2d(x, y), frame.depth.MetresAt(x, y));
       worst = std::max(worst, distance(p));
       ++n;
     }

@@ -1,16 +1,16 @@
-// The studio end to end: determinism (byte-identical for the same seed, any thread count), the writer's layout,
-// the sim:// source.
+// The studio end to end: determinism (byte-identical for the same seed, any thread count), the
+// writer's layout, the sim:// source.
 #include <filesystem>
 #include <fstream>
 #include <iterator>
 
 #include <gtest/gtest.h>
 
+#include "support/test_data.hpp"
 #include "telemesh/io/rig_folder.hpp"
 #include "telemesh/io/rig_json.hpp"
 #include "telemesh/sim/sim_source.hpp"
 #include "telemesh/sim/studio_writer.hpp"
-#include "support/test_data.hpp"
 
 namespace telemesh::sim {
 namespace {
@@ -57,15 +57,15 @@ TEST(Studio, SameSeedGivesByteIdenticalOutputForAnyThreadCount) {
     if (Bytes(e.path()) != Bytes(c.path() / rel)) ++differ_from_other_seed;
     ++files;
   }
-  // rig.json, frames.csv, groundtruth.txt, gt/{rig.json,studio.json,poses.csv}, 2 cameras x 2 frames x (depth,
-  // colour, mask, gt depth, gt body index), 2 meshes.
+  // rig.json, frames.csv, groundtruth.txt, gt/{rig.json,studio.json,poses.csv}, 2 cameras x 2
+  // frames x (depth, colour, mask, gt depth, gt body index), 2 meshes.
   EXPECT_EQ(files, 6u + 2 * 2 * 5 + 2);
   EXPECT_GT(differ_from_other_seed, 10u);
 }
 
 TEST(Studio, FrameDoesNotDependOnWhatWasRenderedBefore) {
-  // The renderers cache static visibility and shading between frames; a frame rendered cold must equal the same
-  // frame rendered after others.
+  // The renderers cache static visibility and shading between frames; a frame rendered cold must
+  // equal the same frame rendered after others.
   const Parallel pool(2);
   StudioConfig cfg;
   cfg.profile = "kinect-v2";
@@ -118,14 +118,16 @@ TEST(Studio, WrittenFolderReadsBackWithBelievedAndTrueRigs) {
   EXPECT_EQ(set.frames[0].depth.width(), 512);
   auto truth = io::ReadRigJson(dir.path() / "gt" / "rig.json");
   ASSERT_TRUE(truth);
-  const double angle = RotationAngleRad((*source)->rig().sensors[0].T_rig_depth, truth->sensors[0].T_rig_depth);
+  const double angle =
+      RotationAngleRad((*source)->rig().sensors[0].T_rig_depth, truth->sensors[0].T_rig_depth);
   EXPECT_NEAR(angle * 180 / M_PI, 0.3, 1e-6);
   EXPECT_TRUE(fs::exists(dir.path() / "gt" / "mesh" / "000001_person0.ply"));
 }
 
 TEST(SimSource, UrlOpensALiveSourceThatReusesBuffers) {
   const Parallel pool(2);
-  auto source = OpenSimSource("sim://studio?rig=desk&profile=zed-mini&motion=talk&seed=3&frames=2&color=none", pool);
+  auto source = OpenSimSource(
+      "sim://studio?rig=desk&profile=zed-mini&motion=talk&seed=3&frames=2&color=none", pool);
   ASSERT_TRUE(source) << source.error().ToString();
   EXPECT_EQ((*source)->rig().size(), 1u);
   EXPECT_EQ((*source)->size(), 2);

@@ -40,7 +40,8 @@ namespace telemesh::expected_internal {
 void FailAccess(const Error* error) noexcept {
   // A bug in the caller, reported whatever the build type (a library otherwise never prints).
   if (error != nullptr) {
-    std::fprintf(stderr, "telemesh: Expected::value() on an error: %s\n", error->ToString().c_str());
+    std::fprintf(stderr, "telemesh: Expected::value() on an error: %s\n",
+                 error->ToString().c_str());
   } else {
     std::fprintf(stderr, "telemesh: Expected::error() on a value\n");
   }

@@ -1,4 +1,5 @@
-// Errors are values (docs/CONTRIBUTING.md, "Errors and untrusted input"): a code for programs, a sentence for people.
+// Errors are values (docs/CONTRIBUTING.md, "Errors and untrusted input"): a code for programs, a
+// sentence for people.
 #pragma once
 
 #include <string>

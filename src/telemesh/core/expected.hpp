@@ -2,8 +2,8 @@
 // telemesh uses. The project keeps its own because the libFuzzer builds use clang 14, which cannot
 // compile GCC 12's <expected>.
 //
-// Reading the value of an Expected that holds an error (or the error of one that holds a value) is a
-// bug in the caller. It is checked in every build type, Release included: the process prints the
+// Reading the value of an Expected that holds an error (or the error of one that holds a value) is
+// a bug in the caller. It is checked in every build type, Release included: the process prints the
 // error it found and aborts, rather than reading the wrong member of the variant.
 #pragma once
 

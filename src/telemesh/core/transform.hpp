@@ -1,5 +1,6 @@
-// Rigid transforms named by their frames (docs/CONTRIBUTING.md, "Data and settings"): `T_world_cam` maps camera coordinates
-// to world coordinates, and frames chain as `T_world_cam = T_world_rig * T_rig_cam`.
+// Rigid transforms named by their frames (docs/CONTRIBUTING.md, "Data and settings"): `T_world_cam`
+// maps camera coordinates to world coordinates, and frames chain as `T_world_cam = T_world_rig *
+// T_rig_cam`.
 #pragma once
 
 #include <Eigen/Core>

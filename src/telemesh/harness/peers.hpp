@@ -23,7 +23,8 @@
 
 namespace telemesh::harness {
 
-// glibc settings under which the peers allocate fastest here (docs/benchmarks.md, "Machine and peer facts"); peers run both ways.
+// glibc settings under which the peers allocate fastest here (docs/benchmarks.md, "Machine and peer
+// facts"); peers run both ways.
 inline constexpr const char* kMallocTuned =
     "MALLOC_TRIM_THRESHOLD_=68719476736 MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TOP_PAD_=268435456";
 

@@ -137,8 +137,9 @@ void RunStudioPeers(const SuiteContext& ctx, const StudioCapture& capture,
       {"malloc_tuned", kMallocTuned},
       {"omp_threads", pool.threads()}};
 
-  // Open3D: a fresh volume per frame set, each volume in its own process (docs/benchmarks.md, "Machine and peer facts"): the legacy
-  // ScalableTSDFVolume, and VoxelBlockGrid as shipped and with the half-pixel shift corrected.
+  // Open3D: a fresh volume per frame set, each volume in its own process (docs/benchmarks.md,
+  // "Machine and peer facts"): the legacy ScalableTSDFVolume, and VoxelBlockGrid as shipped and
+  // with the half-pixel shift corrected.
   struct Volume {
     const char* arg;
     const char* name;

@@ -18,7 +18,8 @@ namespace telemesh::io {
 namespace fs = std::filesystem;
 namespace {
 
-constexpr double kNominalHz = 30.0;  // Kinect-class sensors; used where a dataset stores no timestamps
+constexpr double kNominalHz =
+    30.0;  // Kinect-class sensors; used where a dataset stores no timestamps
 
 std::int64_t NominalTime(std::size_t index) {
   return static_cast<std::int64_t>(std::llround(static_cast<double>(index) * 1e9 / kNominalHz));
@@ -36,7 +37,10 @@ struct FrameFiles {
 class FileListSource final : public IndexedSource {
  public:
   FileListSource(std::string describe, Rig rig, std::vector<FrameFiles> frames, MaskKind mask_kind)
-      : describe_(std::move(describe)), rig_(std::move(rig)), frames_(std::move(frames)), mask_kind_(mask_kind) {}
+      : describe_(std::move(describe)),
+        rig_(std::move(rig)),
+        frames_(std::move(frames)),
+        mask_kind_(mask_kind) {}
 
   const Rig& rig() const override { return rig_; }
   std::int64_t size() const override { return static_cast<std::int64_t>(frames_.size()); }
@@ -44,14 +48,16 @@ class FileListSource final : public IndexedSource {
 
   Expected<bool> Next(FrameSet& out) override {
     if (next_ >= frames_.size()) return false;
-    // Move on even when the frame is bad, so a caller that skips bad frames (ReplaySource) gets the next one.
+    // Move on even when the frame is bad, so a caller that skips bad frames (ReplaySource) gets the
+    // next one.
     const std::size_t i = next_++;
     TELEMESH_RETURN_IF_ERROR(Read(i, out));
     return true;
   }
 
   Status Read(std::size_t i, FrameSet& out) const override {
-    if (i >= frames_.size()) return MakeError(ErrorCode::kOutOfRange, fmt::format("frame {} of {}", i, frames_.size()));
+    if (i >= frames_.size())
+      return MakeError(ErrorCode::kOutOfRange, fmt::format("frame {} of {}", i, frames_.size()));
     const FrameFiles& f = frames_[i];
     const SensorCalibration& cal = rig_.sensors[0];
     out.index = static_cast<std::int64_t>(i);
@@ -65,9 +71,10 @@ class FileListSource final : public IndexedSource {
     fr.depth.units_per_m = cal.depth_units_per_m;
     const PinholeIntrinsics& dk = cal.depth_camera.intrinsics;
     if (fr.depth.width() != dk.width || fr.depth.height() != dk.height) {
-      return MakeError(ErrorCode::kCorrupt, fmt::format("{}: depth is {} x {}, but the sequence is {} x {}",
-                                                        f.depth.string(), fr.depth.width(), fr.depth.height(),
-                                                        dk.width, dk.height));
+      return MakeError(
+          ErrorCode::kCorrupt,
+          fmt::format("{}: depth is {} x {}, but the sequence is {} x {}", f.depth.string(),
+                      fr.depth.width(), fr.depth.height(), dk.width, dk.height));
     }
     if (f.color.empty()) {
       fr.color = ColorImage();
@@ -75,9 +82,10 @@ class FileListSource final : public IndexedSource {
       TELEMESH_RETURN_IF_ERROR(ReadColorImageInto(f.color, fr.color));
       const PinholeIntrinsics& ck = cal.color_camera.intrinsics;
       if (fr.color.width() != ck.width || fr.color.height() != ck.height) {
-        return MakeError(ErrorCode::kCorrupt, fmt::format("{}: colour is {} x {}, but the sequence is {} x {}",
-                                                          f.color.string(), fr.color.width(), fr.color.height(),
-                                                          ck.width, ck.height));
+        return MakeError(
+            ErrorCode::kCorrupt,
+            fmt::format("{}: colour is {} x {}, but the sequence is {} x {}", f.color.string(),
+                        fr.color.width(), fr.color.height(), ck.width, ck.height));
       }
     }
     if (f.mask.empty()) {
@@ -90,12 +98,14 @@ class FileListSource final : public IndexedSource {
         TELEMESH_RETURN_IF_ERROR(ReadColorImageInto(f.mask, mask_scratch_));
         const ColorImage& m = mask_scratch_;
         fr.mask.Resize(m.width(), m.height());
-        for (std::size_t p = 0; p < m.size(); ++p) fr.mask.data()[p] = m.data()[p].r >= 128 ? 255 : 0;
+        for (std::size_t p = 0; p < m.size(); ++p)
+          fr.mask.data()[p] = m.data()[p].r >= 128 ? 255 : 0;
       }
       if (fr.mask.width() != fr.depth.width() || fr.mask.height() != fr.depth.height()) {
-        return MakeError(ErrorCode::kCorrupt, fmt::format("{}: mask is {} x {}, depth is {} x {}", f.mask.string(),
-                                                          fr.mask.width(), fr.mask.height(), fr.depth.width(),
-                                                          fr.depth.height()));
+        return MakeError(
+            ErrorCode::kCorrupt,
+            fmt::format("{}: mask is {} x {}, depth is {} x {}", f.mask.string(), fr.mask.width(),
+                        fr.mask.height(), fr.depth.width(), fr.depth.height()));
       }
     }
     return {};
@@ -110,14 +120,15 @@ class FileListSource final : public IndexedSource {
   mutable ColorImage mask_scratch_;  // decoded JPEG mask, reused (Read is logically const)
 };
 
-
 Expected<std::vector<std::string>> ListNames(const fs::path& dir) {
   std::error_code ec;
   std::vector<std::string> names;
   for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
     names.push_back(it->path().filename().string());
   }
-  if (ec) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot list: {}", dir.string(), ec.message()));
+  if (ec)
+    return MakeError(ErrorCode::kIo,
+                     fmt::format("{}: cannot list: {}", dir.string(), ec.message()));
   std::sort(names.begin(), names.end());
   return names;
 }
@@ -132,9 +143,10 @@ Expected<std::pair<int, int>> ColorSize(const fs::path& p) {
   return std::pair<int, int>(img.width(), img.height());
 }
 
-// One sensor from the first frame's image sizes and the dataset's intrinsics (or the caller's override).
-Expected<Rig> MakeRig(const FrameFiles& first, PinholeIntrinsics k, const SourceOptions& opt, float units_per_m,
-                      SourceMeta& meta) {
+// One sensor from the first frame's image sizes and the dataset's intrinsics (or the caller's
+// override).
+Expected<Rig> MakeRig(const FrameFiles& first, PinholeIntrinsics k, const SourceOptions& opt,
+                      float units_per_m, SourceMeta& meta) {
   TELEMESH_ASSIGN_OR_RETURN(auto dsize, DepthSize(first.depth));
   if (opt.intrinsics) k = *opt.intrinsics;
   if (k.width == 0) {
@@ -142,9 +154,10 @@ Expected<Rig> MakeRig(const FrameFiles& first, PinholeIntrinsics k, const Source
     k.height = dsize.second;
   }
   if (k.width != dsize.first || k.height != dsize.second) {
-    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: depth is {} x {}, but the intrinsics are for {} x {}",
-                                                      first.depth.string(), dsize.first, dsize.second, k.width,
-                                                      k.height));
+    return MakeError(
+        ErrorCode::kCorrupt,
+        fmt::format("{}: depth is {} x {}, but the intrinsics are for {} x {}",
+                    first.depth.string(), dsize.first, dsize.second, k.width, k.height));
   }
   SensorCalibration s;
   s.name = "cam0";
@@ -154,7 +167,8 @@ Expected<Rig> MakeRig(const FrameFiles& first, PinholeIntrinsics k, const Source
   if (!first.color.empty()) {
     TELEMESH_ASSIGN_OR_RETURN(auto csize, ColorSize(first.color));
     if (csize != dsize) {
-      // Scaled depth intrinsics: right for a registered sensor with a different resolution, approximate else.
+      // Scaled depth intrinsics: right for a registered sensor with a different resolution,
+      // approximate else.
       PinholeIntrinsics& ck = s.color_camera.intrinsics;
       const double sx = static_cast<double>(csize.first) / dsize.first;
       const double sy = static_cast<double>(csize.second) / dsize.second;
@@ -164,8 +178,9 @@ Expected<Rig> MakeRig(const FrameFiles& first, PinholeIntrinsics k, const Source
       ck.fy *= sy;
       ck.cx = (ck.cx + 0.5) * sx - 0.5;
       ck.cy = (ck.cy + 0.5) * sy - 0.5;
-      meta.notes.push_back(fmt::format("colour is {} x {}: its intrinsics are the depth intrinsics scaled", csize.first,
-                                       csize.second));
+      meta.notes.push_back(
+          fmt::format("colour is {} x {}: its intrinsics are the depth intrinsics scaled",
+                      csize.first, csize.second));
     }
   }
   Rig rig;
@@ -188,17 +203,23 @@ void FillMeta(const std::vector<FrameFiles>& frames, SourceMeta& meta) {
   }
 }
 
-Expected<OpenedSource> Finish(std::string format, const fs::path& path, std::vector<FrameFiles> frames, Rig rig,
-                              SourceMeta meta, MaskKind mask_kind, const SourceOptions& opt) {
-  if (frames.empty()) return MakeError(ErrorCode::kNotFound, fmt::format("{}: no frames found", path.string()));
-  if (!opt.load_color) for (FrameFiles& f : frames) f.color.clear();
-  if (!opt.load_masks) for (FrameFiles& f : frames) f.mask.clear();
+Expected<OpenedSource> Finish(std::string format, const fs::path& path,
+                              std::vector<FrameFiles> frames, Rig rig, SourceMeta meta,
+                              MaskKind mask_kind, const SourceOptions& opt) {
+  if (frames.empty())
+    return MakeError(ErrorCode::kNotFound, fmt::format("{}: no frames found", path.string()));
+  if (!opt.load_color)
+    for (FrameFiles& f : frames) f.color.clear();
+  if (!opt.load_masks)
+    for (FrameFiles& f : frames) f.mask.clear();
   meta.format = format;
   FillMeta(frames, meta);
-  const std::string describe = fmt::format("{} {}, {} frames", format, path.string(), frames.size());
+  const std::string describe =
+      fmt::format("{} {}, {} frames", format, path.string(), frames.size());
   OpenedSource out;
   out.meta = std::move(meta);
-  out.source = std::make_unique<FileListSource>(describe, std::move(rig), std::move(frames), mask_kind);
+  out.source =
+      std::make_unique<FileListSource>(describe, std::move(rig), std::move(frames), mask_kind);
   return out;
 }
 
@@ -217,7 +238,8 @@ Expected<Eigen::Matrix4d> ReadMatrix4(const fs::path& p) {
     v.push_back(d);
   }
   if (v.size() != 16) {
-    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: {} numbers, expected a 4x4 matrix (16)", p.string(), v.size()));
+    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: {} numbers, expected a 4x4 matrix (16)",
+                                                      p.string(), v.size()));
   }
   Eigen::Matrix4d m;
   for (int k = 0; k < 16; ++k) m(k / 4, k % 4) = v[static_cast<std::size_t>(k)];
@@ -230,9 +252,10 @@ Expected<Transform3d> PoseFromMatrix(const Eigen::Matrix4d& m, const fs::path& p
   return *T;
 }
 
-// ICL-NUIM renders with fy < 0 (its y axis points up). With p_icl = F p_std, F = diag(1, -1, 1), a camera with
-// fy > 0 sees the same pixels; mirroring the world too (p_w' = F p_w) keeps every pose a proper rotation:
-// T' = F T F. Relative poses between frames are unchanged up to that mirror, so fusion is consistent.
+// ICL-NUIM renders with fy < 0 (its y axis points up). With p_icl = F p_std, F = diag(1, -1, 1), a
+// camera with fy > 0 sees the same pixels; mirroring the world too (p_w' = F p_w) keeps every pose
+// a proper rotation: T' = F T F. Relative poses between frames are unchanged up to that mirror, so
+// fusion is consistent.
 void ApplyIclFlip(std::vector<FrameFiles>& frames, PinholeIntrinsics& k, SourceMeta& meta) {
   if (k.fy >= 0) return;
   meta.stated_intrinsics = k;
@@ -242,8 +265,9 @@ void ApplyIclFlip(std::vector<FrameFiles>& frames, PinholeIntrinsics& k, SourceM
     if (!f.T_world_cam) continue;
     f.T_world_cam = Transform3d::FromRt(F * f.T_world_cam->R * F, F * f.T_world_cam->t);
   }
-  meta.notes.push_back("ICL-NUIM fy < 0: the rig uses |fy| and the ground-truth world is mirrored in y (T' = F T F, "
-                       "F = diag(1,-1,1)), so poses stay proper rotations");
+  meta.notes.push_back(
+      "ICL-NUIM fy < 0: the rig uses |fy| and the ground-truth world is mirrored in y (T' = F T F, "
+      "F = diag(1,-1,1)), so poses stay proper rotations");
 }
 
 PinholeIntrinsics IclDefault() { return {0, 0, 481.20, -480.0, 319.5, 239.5}; }
@@ -264,17 +288,22 @@ Expected<std::vector<Stamped>> ReadStampedList(const fs::path& p) {
     const auto tok = SplitWhitespace(line);
     Stamped s;
     if (tok.size() != 2 || !ParseSecondsToNs(tok[0], s.t_ns)) {
-      return MakeError(ErrorCode::kCorrupt, fmt::format("{}:{}: expected 'timestamp filename', found '{}'",
-                                                        p.string(), i + 1, line));
+      return MakeError(
+          ErrorCode::kCorrupt,
+          fmt::format("{}:{}: expected 'timestamp filename', found '{}'", p.string(), i + 1, line));
     }
     if (!out.empty() && s.t_ns < out.back().t_ns) {
-      return MakeError(ErrorCode::kCorrupt, fmt::format("{}:{}: timestamp {} goes backwards (previous line has {})",
-                                                        p.string(), i + 1, tok[0],
-                                                        fmt::format("{:.6f}", static_cast<double>(out.back().t_ns) * 1e-9)));
+      return MakeError(
+          ErrorCode::kCorrupt,
+          fmt::format("{}:{}: timestamp {} goes backwards (previous line has {})", p.string(),
+                      i + 1, tok[0],
+                      fmt::format("{:.6f}", static_cast<double>(out.back().t_ns) * 1e-9)));
     }
     s.file = std::string(tok[1]);
     if (s.file.find("..") != std::string::npos || s.file.front() == '/') {
-      return MakeError(ErrorCode::kCorrupt, fmt::format("{}:{}: '{}' is not a path inside the folder", p.string(), i + 1, s.file));
+      return MakeError(
+          ErrorCode::kCorrupt,
+          fmt::format("{}:{}: '{}' is not a path inside the folder", p.string(), i + 1, s.file));
     }
     out.push_back(std::move(s));
   }
@@ -282,18 +311,21 @@ Expected<std::vector<Stamped>> ReadStampedList(const fs::path& p) {
 }
 
 PinholeIntrinsics TumDefault(const fs::path& dir, SourceMeta& meta) {
-  // TUM's published calibrations of its three Kinects; the ROS default where the folder name says none.
+  // TUM's published calibrations of its three Kinects; the ROS default where the folder name says
+  // none.
   const std::string name = fs::absolute(dir).lexically_normal().string();
   if (name.find("freiburg1") != std::string::npos) return {0, 0, 517.3, 516.5, 318.6, 255.3};
   if (name.find("freiburg2") != std::string::npos) return {0, 0, 520.9, 521.0, 325.1, 249.7};
   if (name.find("freiburg3") != std::string::npos) return {0, 0, 535.4, 539.2, 320.1, 247.6};
-  meta.notes.push_back("no freiburg1/2/3 in the folder name: default intrinsics 525, 525, 319.5, 239.5");
+  meta.notes.push_back(
+      "no freiburg1/2/3 in the folder name: default intrinsics 525, 525, 319.5, 239.5");
   return {0, 0, 525.0, 525.0, 319.5, 239.5};
 }
 
 }  // namespace
 
-// ------------------------------------------------------------------------------------------------ TUM
+// ------------------------------------------------------------------------------------------------
+// TUM
 
 Expected<OpenedSource> OpenTumFolder(const fs::path& dir, const SourceOptions& opt, bool icl) {
   SourceMeta meta;
@@ -307,10 +339,12 @@ Expected<OpenedSource> OpenTumFolder(const fs::path& dir, const SourceOptions& o
     std::size_t unmatched = 0;
     for (const Stamped& d : depth) {
       // Nearest colour timestamp (both lists are sorted).
-      auto it = std::lower_bound(rgb.begin(), rgb.end(), d.t_ns, [](const Stamped& s, std::int64_t t) { return s.t_ns < t; });
+      auto it = std::lower_bound(rgb.begin(), rgb.end(), d.t_ns,
+                                 [](const Stamped& s, std::int64_t t) { return s.t_ns < t; });
       const Stamped* best = nullptr;
       if (it != rgb.end()) best = &*it;
-      if (it != rgb.begin() && (!best || d.t_ns - (it - 1)->t_ns < best->t_ns - d.t_ns)) best = &*(it - 1);
+      if (it != rgb.begin() && (!best || d.t_ns - (it - 1)->t_ns < best->t_ns - d.t_ns))
+        best = &*(it - 1);
       if (!best || std::llabs(best->t_ns - d.t_ns) > max_dt) {
         ++unmatched;
         continue;
@@ -322,32 +356,37 @@ Expected<OpenedSource> OpenTumFolder(const fs::path& dir, const SourceOptions& o
       frames.push_back(std::move(f));
     }
     if (unmatched > 0) {
-      meta.notes.push_back(fmt::format("{} depth frame(s) without a colour frame within {} s were dropped", unmatched,
-                                       opt.tum_max_dt_s));
+      meta.notes.push_back(
+          fmt::format("{} depth frame(s) without a colour frame within {} s were dropped",
+                      unmatched, opt.tum_max_dt_s));
     }
     if (IsFile(dir / "groundtruth.txt")) {
       TELEMESH_ASSIGN_OR_RETURN(gt, ReadTumTrajectory(dir / "groundtruth.txt"));
       const auto gap = static_cast<std::int64_t>(opt.gt_max_gap_s * 1e9);
       for (FrameFiles& f : frames) f.T_world_cam = InterpolatePose(gt, f.t_ns, gap);
-      meta.notes.push_back("groundtruth.txt: camera-to-world, interpolated at the depth timestamps");
+      meta.notes.push_back(
+          "groundtruth.txt: camera-to-world, interpolated at the depth timestamps");
     }
     k = TumDefault(dir, meta);
   } else {
-    // ICL-NUIM TUM-compatible: associations.txt "t_depth depth t_rgb rgb" and a *.gt.freiburg trajectory whose
-    // first column is the frame number.
-    TELEMESH_ASSIGN_OR_RETURN(std::string text, ReadFileText(dir / "associations.txt", std::uint64_t{1} << 28));
+    // ICL-NUIM TUM-compatible: associations.txt "t_depth depth t_rgb rgb" and a *.gt.freiburg
+    // trajectory whose first column is the frame number.
+    TELEMESH_ASSIGN_OR_RETURN(std::string text,
+                              ReadFileText(dir / "associations.txt", std::uint64_t{1} << 28));
     const auto lines = SplitLines(text);
     for (std::size_t i = 0; i < lines.size(); ++i) {
       const auto tok = SplitWhitespace(Trim(lines[i]));
       if (tok.empty() || tok[0].front() == '#') continue;
       FrameFiles f;
       if (tok.size() != 4 || !ParseSecondsToNs(tok[0], f.t_ns)) {
-        return MakeError(ErrorCode::kCorrupt, fmt::format("{}:{}: expected 't_depth depth t_rgb rgb'",
-                                                          (dir / "associations.txt").string(), i + 1));
+        return MakeError(ErrorCode::kCorrupt,
+                         fmt::format("{}:{}: expected 't_depth depth t_rgb rgb'",
+                                     (dir / "associations.txt").string(), i + 1));
       }
       if (!frames.empty() && f.t_ns < frames.back().t_ns) {
-        return MakeError(ErrorCode::kCorrupt, fmt::format("{}:{}: timestamp {} goes backwards",
-                                                          (dir / "associations.txt").string(), i + 1, tok[0]));
+        return MakeError(ErrorCode::kCorrupt,
+                         fmt::format("{}:{}: timestamp {} goes backwards",
+                                     (dir / "associations.txt").string(), i + 1, tok[0]));
       }
       f.depth = dir / std::string(tok[1]);
       f.color = dir / std::string(tok[3]);
@@ -373,12 +412,15 @@ Expected<OpenedSource> OpenTumFolder(const fs::path& dir, const SourceOptions& o
   }
   if (opt.intrinsics) k = *opt.intrinsics;
   if (icl) ApplyIclFlip(frames, k, meta);
-  if (frames.empty()) return MakeError(ErrorCode::kNotFound, fmt::format("{}: no frames found", dir.string()));
+  if (frames.empty())
+    return MakeError(ErrorCode::kNotFound, fmt::format("{}: no frames found", dir.string()));
   TELEMESH_ASSIGN_OR_RETURN(Rig rig, MakeRig(frames.front(), k, opt, 5000.0f, meta));
-  return Finish(icl ? "icl-nuim" : "tum", dir, std::move(frames), std::move(rig), std::move(meta), MaskKind::kPng, opt);
+  return Finish(icl ? "icl-nuim" : "tum", dir, std::move(frames), std::move(rig), std::move(meta),
+                MaskKind::kPng, opt);
 }
 
-// ------------------------------------------------------------------------------------------------ 7-Scenes
+// ------------------------------------------------------------------------------------------------
+// 7-Scenes
 
 Expected<OpenedSource> Open7ScenesFolder(const fs::path& dir, const SourceOptions& opt) {
   SourceMeta meta;
@@ -395,12 +437,18 @@ Expected<OpenedSource> Open7ScenesFolder(const fs::path& dir, const SourceOption
     std::int64_t idx = 0;
     if (!ParseNumber(std::string_view(n).substr(6, dot - 6), idx) || idx < 0) continue;
     const std::string_view kind = std::string_view(n).substr(dot + 1);
-    if (kind == "depth.png") by_index[idx].depth = true;
-    else if (kind == "pose.txt") by_index[idx].pose = true;
-    else if (kind == "color.jpg" || kind == "color.png") by_index[idx].color = n;
+    if (kind == "depth.png")
+      by_index[idx].depth = true;
+    else if (kind == "pose.txt")
+      by_index[idx].pose = true;
+    else if (kind == "color.jpg" || kind == "color.png")
+      by_index[idx].color = n;
   }
-  if (by_index.empty()) return MakeError(ErrorCode::kNotFound, fmt::format("{}: no frame-XXXXXX.* files", dir.string()));
-  const bool any_color = std::any_of(by_index.begin(), by_index.end(), [](const auto& kv) { return !kv.second.color.empty(); });
+  if (by_index.empty())
+    return MakeError(ErrorCode::kNotFound,
+                     fmt::format("{}: no frame-XXXXXX.* files", dir.string()));
+  const bool any_color = std::any_of(by_index.begin(), by_index.end(),
+                                     [](const auto& kv) { return !kv.second.color.empty(); });
   std::vector<FrameFiles> frames;
   const std::int64_t first = by_index.begin()->first;
   std::int64_t expect = first;
@@ -408,12 +456,16 @@ Expected<OpenedSource> Open7ScenesFolder(const fs::path& dir, const SourceOption
     const std::string stem = fmt::format("frame-{:06d}", idx);
     if (idx != expect) {
       return MakeError(ErrorCode::kNotFound,
-                       fmt::format("{}: frame-{:06d} is missing (frames {} and {} exist)", dir.string(), expect,
-                                   expect - 1, idx));
+                       fmt::format("{}: frame-{:06d} is missing (frames {} and {} exist)",
+                                   dir.string(), expect, expect - 1, idx));
     }
     ++expect;
-    if (!have.depth) return Unexpected(Missing(dir / (stem + ".depth.png"), fmt::format("frame {} has other files", idx)));
-    if (!have.pose) return Unexpected(Missing(dir / (stem + ".pose.txt"), fmt::format("frame {} has other files", idx)));
+    if (!have.depth)
+      return Unexpected(
+          Missing(dir / (stem + ".depth.png"), fmt::format("frame {} has other files", idx)));
+    if (!have.pose)
+      return Unexpected(
+          Missing(dir / (stem + ".pose.txt"), fmt::format("frame {} has other files", idx)));
     if (any_color && have.color.empty()) {
       return Unexpected(Missing(dir / (stem + ".color.jpg"), "other frames have colour"));
     }
@@ -435,13 +487,15 @@ Expected<OpenedSource> Open7ScenesFolder(const fs::path& dir, const SourceOption
       for (std::string_view t : SplitWhitespace(Trim(line))) {
         double d;
         if (!ParseNumber(t, d) || !std::isfinite(d)) {
-          return MakeError(ErrorCode::kCorrupt, fmt::format("{}: '{}' is not a number", kp.string(), t));
+          return MakeError(ErrorCode::kCorrupt,
+                           fmt::format("{}: '{}' is not a number", kp.string(), t));
         }
         v.push_back(d);
       }
     }
     if (v.size() != 9) {
-      return MakeError(ErrorCode::kCorrupt, fmt::format("{}: {} numbers, expected a 3x3 matrix", kp.string(), v.size()));
+      return MakeError(ErrorCode::kCorrupt,
+                       fmt::format("{}: {} numbers, expected a 3x3 matrix", kp.string(), v.size()));
     }
     k = {0, 0, v[0], v[4], v[2], v[5]};
   } else {
@@ -450,18 +504,23 @@ Expected<OpenedSource> Open7ScenesFolder(const fs::path& dir, const SourceOption
   meta.timestamps_synthesized = true;
   meta.nominal_rate_hz = kNominalHz;
   meta.notes.push_back("pose.txt: camera-to-world 4x4 (p_world = T p_cam)");
-  if (any_color) meta.notes.push_back("7-Scenes colour is not registered to depth: colour uses the depth camera (approximate)");
+  if (any_color)
+    meta.notes.push_back(
+        "7-Scenes colour is not registered to depth: colour uses the depth camera (approximate)");
   TELEMESH_ASSIGN_OR_RETURN(Rig rig, MakeRig(frames.front(), k, opt, 1000.0f, meta));
-  return Finish("7scenes", dir, std::move(frames), std::move(rig), std::move(meta), MaskKind::kPng, opt);
+  return Finish("7scenes", dir, std::move(frames), std::move(rig), std::move(meta), MaskKind::kPng,
+                opt);
 }
 
-// ------------------------------------------------------------------------------------------------ Redwood
+// ------------------------------------------------------------------------------------------------
+// Redwood
 
 namespace {
 
 bool IsImageName(const std::string& n) {
   std::string e = fs::path(n).extension().string();
-  std::transform(e.begin(), e.end(), e.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  std::transform(e.begin(), e.end(), e.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   return e == ".png" || e == ".jpg" || e == ".jpeg";
 }
 
@@ -469,14 +528,19 @@ bool IsImageName(const std::string& n) {
 Expected<PinholeIntrinsics> ReadOpen3dIntrinsics(const fs::path& p) {
   TELEMESH_ASSIGN_OR_RETURN(std::string text, ReadFileText(p, 1 << 20));
   const nlohmann::json j = nlohmann::json::parse(text, nullptr, false);
-  if (j.is_discarded()) return MakeError(ErrorCode::kCorrupt, fmt::format("{}: not valid JSON", p.string()));
-  auto bad = [&](const char* what) { return MakeError(ErrorCode::kCorrupt, fmt::format("{}: {}", p.string(), what)); };
+  if (j.is_discarded())
+    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: not valid JSON", p.string()));
+  auto bad = [&](const char* what) {
+    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: {}", p.string(), what));
+  };
   if (!j.is_object() || !j.contains("intrinsic_matrix")) return bad("no intrinsic_matrix");
   const auto& m = j["intrinsic_matrix"];
   if (!m.is_array() || m.size() != 9) return bad("intrinsic_matrix is not 9 numbers");
-  for (const auto& v : m) if (!v.is_number()) return bad("intrinsic_matrix holds a value that is not a number");
+  for (const auto& v : m)
+    if (!v.is_number()) return bad("intrinsic_matrix holds a value that is not a number");
   PinholeIntrinsics k;
-  if (j.contains("width") && j["width"].is_number_integer() && j.contains("height") && j["height"].is_number_integer()) {
+  if (j.contains("width") && j["width"].is_number_integer() && j.contains("height") &&
+      j["height"].is_number_integer()) {
     const auto w = j["width"].get<std::int64_t>(), h = j["height"].get<std::int64_t>();
     if (w <= 0 || h <= 0 || w > 65535 || h > 65535) return bad("width/height not in 1..65535");
     k.width = static_cast<int>(w);
@@ -508,7 +572,8 @@ Expected<OpenedSource> OpenRedwoodFolder(const fs::path& dir, const SourceOption
       const auto tok = SplitWhitespace(Trim(lines[i]));
       if (tok.empty()) continue;
       if (tok.size() != 2) {
-        return MakeError(ErrorCode::kCorrupt, fmt::format("{}:{}: expected 'depth colour'", (dir / "rgbd.match").string(), i + 1));
+        return MakeError(ErrorCode::kCorrupt, fmt::format("{}:{}: expected 'depth colour'",
+                                                          (dir / "rgbd.match").string(), i + 1));
       }
       pairs.emplace_back(tok[0], tok[1]);
     }
@@ -520,11 +585,13 @@ Expected<OpenedSource> OpenRedwoodFolder(const fs::path& dir, const SourceOption
       TELEMESH_ASSIGN_OR_RETURN(cn, ListNames(dir / color_dir));
       std::erase_if(cn, [](const std::string& n) { return !IsImageName(n); });
       if (cn.size() != dn.size()) {
-        return MakeError(ErrorCode::kCorrupt, fmt::format("{}: {} colour images in {}/ but {} depth images in depth/",
-                                                          dir.string(), cn.size(), color_dir, dn.size()));
+        return MakeError(ErrorCode::kCorrupt,
+                         fmt::format("{}: {} colour images in {}/ but {} depth images in depth/",
+                                     dir.string(), cn.size(), color_dir, dn.size()));
       }
     }
-    for (std::size_t i = 0; i < dn.size(); ++i) pairs.emplace_back("depth/" + dn[i], cn.empty() ? "" : color_dir + "/" + cn[i]);
+    for (std::size_t i = 0; i < dn.size(); ++i)
+      pairs.emplace_back("depth/" + dn[i], cn.empty() ? "" : color_dir + "/" + cn[i]);
   }
   std::vector<FrameFiles> frames;
   for (std::size_t i = 0; i < pairs.size(); ++i) {
@@ -532,15 +599,17 @@ Expected<OpenedSource> OpenRedwoodFolder(const fs::path& dir, const SourceOption
     f.depth = dir / pairs[i].first;
     if (!pairs[i].second.empty()) f.color = dir / pairs[i].second;
     if (!IsFile(f.depth)) return Unexpected(Missing(f.depth, fmt::format("frame {}", i)));
-    if (!f.color.empty() && !IsFile(f.color)) return Unexpected(Missing(f.color, fmt::format("frame {}", i)));
+    if (!f.color.empty() && !IsFile(f.color))
+      return Unexpected(Missing(f.color, fmt::format("frame {}", i)));
     f.t_ns = NominalTime(i);
     frames.push_back(std::move(f));
   }
   if (IsFile(dir / "trajectory.log")) {
     TELEMESH_ASSIGN_OR_RETURN(auto log, ReadRedwoodLog(dir / "trajectory.log"));
     if (log.size() != frames.size()) {
-      return MakeError(ErrorCode::kCorrupt, fmt::format("{}: {} poses for {} frames", (dir / "trajectory.log").string(),
-                                                        log.size(), frames.size()));
+      return MakeError(ErrorCode::kCorrupt,
+                       fmt::format("{}: {} poses for {} frames", (dir / "trajectory.log").string(),
+                                   log.size(), frames.size()));
     }
     for (std::size_t i = 0; i < frames.size(); ++i) frames[i].T_world_cam = log[i].T;
     meta.notes.push_back("trajectory.log: camera-to-world, one entry per frame in order");
@@ -549,7 +618,8 @@ Expected<OpenedSource> OpenRedwoodFolder(const fs::path& dir, const SourceOption
   PinholeIntrinsics k{0, 0, 525.0, 525.0, 319.5, 239.5};
   bool found = false;
   for (const fs::path& base : {dir, dir.parent_path()}) {
-    for (const char* name : {"camera_intrinsic.json", "intrinsic.json", "camera_primesense.json", "camera.json"}) {
+    for (const char* name :
+         {"camera_intrinsic.json", "intrinsic.json", "camera_primesense.json", "camera.json"}) {
       if (IsFile(base / name)) {
         TELEMESH_ASSIGN_OR_RETURN(k, ReadOpen3dIntrinsics(base / name));
         meta.notes.push_back(fmt::format("intrinsics from {}", (base / name).string()));
@@ -559,15 +629,19 @@ Expected<OpenedSource> OpenRedwoodFolder(const fs::path& dir, const SourceOption
     }
     if (found) break;
   }
-  if (!found) meta.notes.push_back("no camera JSON: Open3D's PrimeSense default 525, 525, 319.5, 239.5");
+  if (!found)
+    meta.notes.push_back("no camera JSON: Open3D's PrimeSense default 525, 525, 319.5, 239.5");
   meta.timestamps_synthesized = true;
   meta.nominal_rate_hz = kNominalHz;
-  if (frames.empty()) return MakeError(ErrorCode::kNotFound, fmt::format("{}: no frames found", dir.string()));
+  if (frames.empty())
+    return MakeError(ErrorCode::kNotFound, fmt::format("{}: no frames found", dir.string()));
   TELEMESH_ASSIGN_OR_RETURN(Rig rig, MakeRig(frames.front(), k, opt, 1000.0f, meta));
-  return Finish("redwood", dir, std::move(frames), std::move(rig), std::move(meta), MaskKind::kPng, opt);
+  return Finish("redwood", dir, std::move(frames), std::move(rig), std::move(meta), MaskKind::kPng,
+                opt);
 }
 
-// ------------------------------------------------------------------------------------------------ ICL (pose.txt)
+// ------------------------------------------------------------------------------------------------
+// ICL (pose.txt)
 
 Expected<OpenedSource> OpenIclPoseFolder(const fs::path& dir, const SourceOptions& opt) {
   SourceMeta meta;
@@ -577,7 +651,8 @@ Expected<OpenedSource> OpenIclPoseFolder(const fs::path& dir, const SourceOption
     // Numeric order (1.png, 2.png, ..., 10.png), names that are not numbers last in text order.
     std::stable_sort(n.begin(), n.end(), [](const std::string& a, const std::string& b) {
       std::int64_t x = 0, y = 0;
-      const bool ax = ParseNumber(fs::path(a).stem().string(), x), by = ParseNumber(fs::path(b).stem().string(), y);
+      const bool ax = ParseNumber(fs::path(a).stem().string(), x),
+                 by = ParseNumber(fs::path(b).stem().string(), y);
       if (ax && by) return x < y;
       return ax && !by;
     });
@@ -586,11 +661,12 @@ Expected<OpenedSource> OpenIclPoseFolder(const fs::path& dir, const SourceOption
   TELEMESH_ASSIGN_OR_RETURN(auto dn, numbered(dir / "depth"));
   TELEMESH_ASSIGN_OR_RETURN(auto cn, numbered(dir / "color"));
   if (cn.size() != dn.size()) {
-    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: {} colour images but {} depth images", dir.string(),
-                                                      cn.size(), dn.size()));
+    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: {} colour images but {} depth images",
+                                                      dir.string(), cn.size(), dn.size()));
   }
   TELEMESH_ASSIGN_OR_RETURN(std::string text, ReadFileText(dir / "pose.txt", 1 << 26));
-  // pose.txt has no timestamps: "tx ty tz qx qy qz qw" per line. Parse it as a TUM trajectory with line times.
+  // pose.txt has no timestamps: "tx ty tz qx qy qz qw" per line. Parse it as a TUM trajectory with
+  // line times.
   std::string tum;
   std::size_t n = 0;
   for (std::string_view line : SplitLines(text)) {
@@ -599,8 +675,9 @@ Expected<OpenedSource> OpenIclPoseFolder(const fs::path& dir, const SourceOption
   }
   TELEMESH_ASSIGN_OR_RETURN(auto poses, ParseTumTrajectory(tum, (dir / "pose.txt").string()));
   if (poses.size() != dn.size()) {
-    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: {} poses for {} frames", (dir / "pose.txt").string(),
-                                                      poses.size(), dn.size()));
+    return MakeError(ErrorCode::kCorrupt,
+                     fmt::format("{}: {} poses for {} frames", (dir / "pose.txt").string(),
+                                 poses.size(), dn.size()));
   }
   std::vector<FrameFiles> frames;
   for (std::size_t i = 0; i < dn.size(); ++i) {
@@ -613,23 +690,26 @@ Expected<OpenedSource> OpenIclPoseFolder(const fs::path& dir, const SourceOption
   }
   PinholeIntrinsics k = opt.intrinsics.value_or(IclDefault());
   meta.notes.push_back("pose.txt: camera-to-world, tx ty tz qx qy qz qw per frame");
-  if (!opt.intrinsics) meta.notes.push_back("ICL-NUIM intrinsics 481.2, -480, 319.5, 239.5 (the folder has none)");
+  if (!opt.intrinsics)
+    meta.notes.push_back("ICL-NUIM intrinsics 481.2, -480, 319.5, 239.5 (the folder has none)");
   ApplyIclFlip(frames, k, meta);
   meta.timestamps_synthesized = true;
   meta.nominal_rate_hz = kNominalHz;
   SourceOptions o2 = opt;
   o2.intrinsics.reset();
   TELEMESH_ASSIGN_OR_RETURN(Rig rig, MakeRig(frames.front(), k, o2, 5000.0f, meta));
-  return Finish("icl-nuim", dir, std::move(frames), std::move(rig), std::move(meta), MaskKind::kPng, opt);
+  return Finish("icl-nuim", dir, std::move(frames), std::move(rig), std::move(meta), MaskKind::kPng,
+                opt);
 }
 
-// ------------------------------------------------------------------------------------------------ OpenCV XML
+// ------------------------------------------------------------------------------------------------
+// OpenCV XML
 
 namespace {
 
 // The numbers of one `<name type_id="opencv-matrix">` element: rows x cols values.
-Expected<std::vector<double>> XmlMatrix(std::string_view text, std::string_view name, std::string_view source, bool required,
-                                        bool& found) {
+Expected<std::vector<double>> XmlMatrix(std::string_view text, std::string_view name,
+                                        std::string_view source, bool required, bool& found) {
   found = false;
   const std::string open = fmt::format("<{}", name);
   std::size_t at = 0;
@@ -646,7 +726,8 @@ Expected<std::vector<double>> XmlMatrix(std::string_view text, std::string_view 
   const std::string close = fmt::format("</{}>", name);
   const std::size_t end = text.find(close, at);
   if (end == std::string_view::npos) {
-    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: <{}> is not closed (truncated?)", source, name));
+    return MakeError(ErrorCode::kCorrupt,
+                     fmt::format("{}: <{}> is not closed (truncated?)", source, name));
   }
   const std::string_view body = text.substr(at, end - at);
   auto tag = [&](std::string_view t) -> std::optional<std::string_view> {
@@ -659,20 +740,23 @@ Expected<std::vector<double>> XmlMatrix(std::string_view text, std::string_view 
   };
   const auto rows_s = tag("rows"), cols_s = tag("cols"), data_s = tag("data");
   int rows = 0, cols = 0;
-  if (!rows_s || !cols_s || !data_s || !ParseNumber(*rows_s, rows) || !ParseNumber(*cols_s, cols) || rows <= 0 ||
-      cols <= 0 || rows > 16 || cols > 16) {
-    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: <{}> lacks valid rows, cols and data", source, name));
+  if (!rows_s || !cols_s || !data_s || !ParseNumber(*rows_s, rows) || !ParseNumber(*cols_s, cols) ||
+      rows <= 0 || cols <= 0 || rows > 16 || cols > 16) {
+    return MakeError(ErrorCode::kCorrupt,
+                     fmt::format("{}: <{}> lacks valid rows, cols and data", source, name));
   }
   std::vector<double> v;
   for (std::string_view u : SplitWhitespace(*data_s)) {
     double d;
     if (!ParseNumber(u, d) || !std::isfinite(d)) {
-      return MakeError(ErrorCode::kCorrupt, fmt::format("{}: <{}> value '{}' is not a number", source, name, u));
+      return MakeError(ErrorCode::kCorrupt,
+                       fmt::format("{}: <{}> value '{}' is not a number", source, name, u));
     }
     v.push_back(d);
   }
   if (v.size() != static_cast<std::size_t>(rows * cols)) {
-    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: <{}> has {} values for {} x {}", source, name, v.size(), rows, cols));
+    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: <{}> has {} values for {} x {}", source,
+                                                      name, v.size(), rows, cols));
   }
   found = true;
   return v;
@@ -682,15 +766,18 @@ Expected<std::vector<double>> XmlMatrix(std::string_view text, std::string_view 
 
 Expected<OpenCvXmlCamera> ParseOpenCvCameraXml(std::string_view text, std::string_view source) {
   if (text.find("<opencv_storage>") == std::string_view::npos) {
-    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: not an OpenCV XML file (no <opencv_storage>)", source));
+    return MakeError(ErrorCode::kCorrupt,
+                     fmt::format("{}: not an OpenCV XML file (no <opencv_storage>)", source));
   }
   if (text.find("</opencv_storage>") == std::string_view::npos) {
-    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: <opencv_storage> is not closed (truncated)", source));
+    return MakeError(ErrorCode::kCorrupt,
+                     fmt::format("{}: <opencv_storage> is not closed (truncated)", source));
   }
   OpenCvXmlCamera cam;
   bool found = false;
   TELEMESH_ASSIGN_OR_RETURN(auto K, XmlMatrix(text, "intrinsic", source, true, found));
-  if (K.size() != 9) return MakeError(ErrorCode::kCorrupt, fmt::format("{}: <intrinsic> is not 3 x 3", source));
+  if (K.size() != 9)
+    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: <intrinsic> is not 3 x 3", source));
   cam.fx = K[0];
   cam.fy = K[4];
   cam.cx = K[2];
@@ -698,18 +785,24 @@ Expected<OpenCvXmlCamera> ParseOpenCvCameraXml(std::string_view text, std::strin
   for (const char* dn : {"distortion", "dist_coeffs", "D"}) {
     TELEMESH_ASSIGN_OR_RETURN(auto d, XmlMatrix(text, dn, source, false, found));
     if (!found) continue;
-    if (d.size() > 8) return MakeError(ErrorCode::kCorrupt, fmt::format("{}: <{}> has {} values (at most 8)", source, dn, d.size()));
-    double* dst[8] = {&cam.distortion.k1, &cam.distortion.k2, &cam.distortion.p1, &cam.distortion.p2,
-                      &cam.distortion.k3, &cam.distortion.k4, &cam.distortion.k5, &cam.distortion.k6};
+    if (d.size() > 8)
+      return MakeError(ErrorCode::kCorrupt,
+                       fmt::format("{}: <{}> has {} values (at most 8)", source, dn, d.size()));
+    double* dst[8] = {&cam.distortion.k1, &cam.distortion.k2, &cam.distortion.p1,
+                      &cam.distortion.p2, &cam.distortion.k3, &cam.distortion.k4,
+                      &cam.distortion.k5, &cam.distortion.k6};
     for (std::size_t i = 0; i < d.size(); ++i) *dst[i] = d[i];
     break;
   }
   bool has_r = false, has_t = false;
   TELEMESH_ASSIGN_OR_RETURN(auto R, XmlMatrix(text, "R", source, false, has_r));
   TELEMESH_ASSIGN_OR_RETURN(auto t, XmlMatrix(text, "t", source, false, has_t));
-  if (has_r != has_t) return MakeError(ErrorCode::kCorrupt, fmt::format("{}: has only one of <R> and <t>", source));
+  if (has_r != has_t)
+    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: has only one of <R> and <t>", source));
   if (has_r) {
-    if (R.size() != 9 || t.size() != 3) return MakeError(ErrorCode::kCorrupt, fmt::format("{}: <R> must be 3 x 3 and <t> 3 x 1", source));
+    if (R.size() != 9 || t.size() != 3)
+      return MakeError(ErrorCode::kCorrupt,
+                       fmt::format("{}: <R> must be 3 x 3 and <t> 3 x 1", source));
     Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
     for (int k = 0; k < 9; ++k) m(k / 3, k % 3) = R[static_cast<std::size_t>(k)];
     for (int k = 0; k < 3; ++k) m(k, 3) = t[static_cast<std::size_t>(k)];
@@ -738,22 +831,26 @@ Expected<OpenedSource> OpenOpenCvXmlFolder(const fs::path& dir, const SourceOpti
     TELEMESH_ASSIGN_OR_RETURN(OpenCvXmlCamera cam, ParseOpenCvCameraXml(text, xml.string()));
     if (!first_cam) {
       first_cam = cam;
-    } else if (cam.fx != first_cam->fx || cam.fy != first_cam->fy || cam.cx != first_cam->cx || cam.cy != first_cam->cy) {
-      return MakeError(ErrorCode::kUnsupported, fmt::format("{}: intrinsics differ from the first frame's ({} {} {} {} vs "
-                                                            "{} {} {} {}); one camera per folder is supported",
-                                                            xml.string(), cam.fx, cam.fy, cam.cx, cam.cy, first_cam->fx,
-                                                            first_cam->fy, first_cam->cx, first_cam->cy));
+    } else if (cam.fx != first_cam->fx || cam.fy != first_cam->fy || cam.cx != first_cam->cx ||
+               cam.cy != first_cam->cy) {
+      return MakeError(ErrorCode::kUnsupported,
+                       fmt::format("{}: intrinsics differ from the first frame's ({} {} {} {} vs "
+                                   "{} {} {} {}); one camera per folder is supported",
+                                   xml.string(), cam.fx, cam.fy, cam.cx, cam.cy, first_cam->fx,
+                                   first_cam->fy, first_cam->cx, first_cam->cy));
     }
     // Frame numbers must run without gaps (a missing frame is an error, not a silent skip).
     std::int64_t a = 0, b = 0;
     if (!prev_stem.empty() && ParseNumber(prev_stem, a) && ParseNumber(stem, b) && b != a + 1) {
-      return MakeError(ErrorCode::kNotFound, fmt::format("{}: frame {} is missing (frames {} and {} exist)",
-                                                         dir.string(), a + 1, prev_stem, stem));
+      return MakeError(ErrorCode::kNotFound,
+                       fmt::format("{}: frame {} is missing (frames {} and {} exist)", dir.string(),
+                                   a + 1, prev_stem, stem));
     }
     prev_stem = stem;
     FrameFiles f;
     f.depth = dir / (stem + "_depth.png");
-    if (!have.count(stem + "_depth.png")) return Unexpected(Missing(f.depth, fmt::format("{} exists", n)));
+    if (!have.count(stem + "_depth.png"))
+      return Unexpected(Missing(f.depth, fmt::format("{} exists", n)));
     for (const char* ext : {".jpg", ".png"}) {
       if (have.count(stem + ext)) {
         f.color = dir / (stem + ext);
@@ -770,12 +867,14 @@ Expected<OpenedSource> OpenOpenCvXmlFolder(const fs::path& dir, const SourceOpti
     f.t_ns = NominalTime(frames.size());
     frames.push_back(std::move(f));
   }
-  if (!first_cam) return MakeError(ErrorCode::kNotFound, fmt::format("{}: no *_camera.xml files", dir.string()));
+  if (!first_cam)
+    return MakeError(ErrorCode::kNotFound, fmt::format("{}: no *_camera.xml files", dir.string()));
   const bool mixed = std::any_of(frames.begin(), frames.end(), [](const FrameFiles& f) {
     return !f.mask.empty() && f.mask.extension() == ".png";
   });
   if (jpeg_masks && mixed) {
-    return MakeError(ErrorCode::kUnsupported, fmt::format("{}: mixes JPEG and PNG masks", dir.string()));
+    return MakeError(ErrorCode::kUnsupported,
+                     fmt::format("{}: mixes JPEG and PNG masks", dir.string()));
   }
   PinholeIntrinsics k{0, 0, first_cam->fx, first_cam->fy, first_cam->cx, first_cam->cy};
   meta.timestamps_synthesized = true;
@@ -789,29 +888,47 @@ Expected<OpenedSource> OpenOpenCvXmlFolder(const fs::path& dir, const SourceOpti
                 jpeg_masks ? MaskKind::kJpegThreshold : MaskKind::kPng, opt);
 }
 
-// ------------------------------------------------------------------------------------------------ organized PCD
+// ------------------------------------------------------------------------------------------------
+// organized PCD
 
-Expected<IntrinsicsFit> FitOrganizedIntrinsics(const std::vector<Eigen::Vector3f>& positions, int width, int height) {
-  if (width <= 0 || height <= 1 || positions.size() != static_cast<std::size_t>(width) * static_cast<std::size_t>(height)) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("{} points are not an organized {} x {} grid", positions.size(), width, height));
+Expected<IntrinsicsFit> FitOrganizedIntrinsics(const std::vector<Eigen::Vector3f>& positions,
+                                               int width, int height) {
+  if (width <= 0 || height <= 1 ||
+      positions.size() != static_cast<std::size_t>(width) * static_cast<std::size_t>(height)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("{} points are not an organized {} x {} grid", positions.size(),
+                                 width, height));
   }
-  // Two independent 1-D least-squares lines: u = fx a + cx with a = x/z, and v = fy b + cy with b = y/z.
+  // Two independent 1-D least-squares lines: u = fx a + cx with a = x/z, and v = fy b + cy with b =
+  // y/z.
   double su = 0, sa = 0, saa = 0, sau = 0, sv = 0, sb = 0, sbb = 0, sbv = 0;
   std::size_t n = 0;
   for (int v = 0; v < height; ++v) {
     for (int u = 0; u < width; ++u) {
-      const Eigen::Vector3f& p = positions[static_cast<std::size_t>(v) * static_cast<std::size_t>(width) + static_cast<std::size_t>(u)];
+      const Eigen::Vector3f& p =
+          positions[static_cast<std::size_t>(v) * static_cast<std::size_t>(width) +
+                    static_cast<std::size_t>(u)];
       if (!p.allFinite() || p.z() <= 0) continue;
       const double a = p.x() / p.z(), b = p.y() / p.z();
-      su += u; sa += a; saa += a * a; sau += a * u;
-      sv += v; sb += b; sbb += b * b; sbv += b * v;
+      su += u;
+      sa += a;
+      saa += a * a;
+      sau += a * u;
+      sv += v;
+      sb += b;
+      sbb += b * b;
+      sbv += b * v;
       ++n;
     }
   }
-  if (n < 16) return MakeError(ErrorCode::kCorrupt, fmt::format("only {} points in front of the camera: cannot estimate intrinsics", n));
+  if (n < 16)
+    return MakeError(
+        ErrorCode::kCorrupt,
+        fmt::format("only {} points in front of the camera: cannot estimate intrinsics", n));
   const double N = static_cast<double>(n);
   const double da = N * saa - sa * sa, db = N * sbb - sb * sb;
-  if (!(da > 0) || !(db > 0)) return MakeError(ErrorCode::kCorrupt, "points are degenerate: cannot estimate intrinsics");
+  if (!(da > 0) || !(db > 0))
+    return MakeError(ErrorCode::kCorrupt, "points are degenerate: cannot estimate intrinsics");
   IntrinsicsFit fit;
   PinholeIntrinsics& k = fit.intrinsics;
   k.width = width;
@@ -823,7 +940,9 @@ Expected<IntrinsicsFit> FitOrganizedIntrinsics(const std::vector<Eigen::Vector3f
   double e2 = 0;
   for (int v = 0; v < height; ++v) {
     for (int u = 0; u < width; ++u) {
-      const Eigen::Vector3f& p = positions[static_cast<std::size_t>(v) * static_cast<std::size_t>(width) + static_cast<std::size_t>(u)];
+      const Eigen::Vector3f& p =
+          positions[static_cast<std::size_t>(v) * static_cast<std::size_t>(width) +
+                    static_cast<std::size_t>(u)];
       if (!p.allFinite() || p.z() <= 0) continue;
       const double du = k.fx * p.x() / p.z() + k.cx - u, dv = k.fy * p.y() / p.z() + k.cy - v;
       e2 += du * du + dv * dv;
@@ -868,13 +987,14 @@ class SingleFrameSource final : public IndexedSource {
 Expected<OpenedSource> OpenOrganizedPcd(const fs::path& path, const SourceOptions& opt) {
   TELEMESH_ASSIGN_OR_RETURN(PcdCloud pcd, ReadPcd(path));
   if (!pcd.organized()) {
-    return MakeError(ErrorCode::kUnsupported, fmt::format("{}: an unorganized cloud ({} x 1) is not an RGB-D frame",
-                                                          path.string(), pcd.width));
+    return MakeError(ErrorCode::kUnsupported,
+                     fmt::format("{}: an unorganized cloud ({} x 1) is not an RGB-D frame",
+                                 path.string(), pcd.width));
   }
   SourceMeta meta;
   std::vector<Eigen::Vector3f> pos = pcd.cloud.positions;
-  // Some clouds (PCL's correspondence-grouping scenes) look down -z: turn them 180 degrees about x, a proper
-  // rotation, so the camera looks down +z; T_rig_depth records the turn.
+  // Some clouds (PCL's correspondence-grouping scenes) look down -z: turn them 180 degrees about x,
+  // a proper rotation, so the camera looks down +z; T_rig_depth records the turn.
   std::size_t neg = 0, pos_z = 0;
   for (const auto& p : pos) {
     if (!p.allFinite()) continue;
@@ -885,15 +1005,18 @@ Expected<OpenedSource> OpenOrganizedPcd(const fs::path& path, const SourceOption
     const Eigen::Matrix3d Rx = Eigen::Vector3d(1, -1, -1).asDiagonal();
     T_rig_depth = Transform3d::FromRt(Rx, Eigen::Vector3d::Zero());
     for (auto& p : pos) p = Eigen::Vector3f(p.x(), -p.y(), -p.z());
-    meta.notes.push_back("points have z < 0: the depth camera is the cloud frame turned 180 degrees about x");
+    meta.notes.push_back(
+        "points have z < 0: the depth camera is the cloud frame turned 180 degrees about x");
   }
   TELEMESH_ASSIGN_OR_RETURN(IntrinsicsFit fit, FitOrganizedIntrinsics(pos, pcd.width, pcd.height));
   if (fit.intrinsics.fx <= 0 || fit.intrinsics.fy <= 0) {
-    return MakeError(ErrorCode::kCorrupt, fmt::format("{}: estimated focal lengths {:.1f}, {:.1f} are not positive "
-                                                      "(the grid is mirrored)", path.string(), fit.intrinsics.fx,
-                                                      fit.intrinsics.fy));
+    return MakeError(ErrorCode::kCorrupt,
+                     fmt::format("{}: estimated focal lengths {:.1f}, {:.1f} are not positive "
+                                 "(the grid is mirrored)",
+                                 path.string(), fit.intrinsics.fx, fit.intrinsics.fy));
   }
-  meta.notes.push_back(fmt::format("intrinsics estimated from {} points, RMS {:.3f} px", fit.points, fit.rms_px));
+  meta.notes.push_back(
+      fmt::format("intrinsics estimated from {} points, RMS {:.3f} px", fit.points, fit.rms_px));
   const float units = opt.depth_units_per_m.value_or(1000.0f);
   SensorCalibration s;
   s.name = "cam0";
@@ -923,7 +1046,8 @@ Expected<OpenedSource> OpenOrganizedPcd(const fs::path& path, const SourceOption
   meta.notes.push_back(fmt::format("depth is z quantized to 1/{} m", units));
   OpenedSource out;
   out.meta = std::move(meta);
-  out.source = std::make_unique<SingleFrameSource>(fmt::format("organized PCD {}", path.string()), std::move(rig), std::move(set));
+  out.source = std::make_unique<SingleFrameSource>(fmt::format("organized PCD {}", path.string()),
+                                                   std::move(rig), std::move(set));
   return out;
 }
 

@@ -14,25 +14,26 @@ namespace telemesh::io {
 
 // Decoded PNG of any supported layout. Exactly one of the images is filled.
 struct DecodedPng {
-  int bit_depth = 8;           // 8 or 16
-  int channels = 0;            // 1 (gray), 3 (RGB); palette and alpha are expanded/stripped to these
-  Image<std::uint8_t> gray8;   // channels == 1, bit_depth == 8
-  Image<std::uint16_t> gray16; // channels == 1, bit_depth == 16 (depth maps)
-  ColorImage rgb8;             // channels == 3, bit_depth 8 (16-bit RGB is reduced to 8 bits)
+  int bit_depth = 8;          // 8 or 16
+  int channels = 0;           // 1 (gray), 3 (RGB); palette and alpha are expanded/stripped to these
+  Image<std::uint8_t> gray8;  // channels == 1, bit_depth == 8
+  Image<std::uint16_t> gray16;  // channels == 1, bit_depth == 16 (depth maps)
+  ColorImage rgb8;              // channels == 3, bit_depth 8 (16-bit RGB is reduced to 8 bits)
 };
 
 Expected<DecodedPng> DecodePng(std::span<const std::uint8_t> bytes);
 
-// 16-bit single-channel PNG as depth maps are stored (TUM, 7-Scenes, Redwood, the rig folder). An 8-bit file is
-// refused with kUnsupported, since it cannot be depth.
+// 16-bit single-channel PNG as depth maps are stored (TUM, 7-Scenes, Redwood, the rig folder). An
+// 8-bit file is refused with kUnsupported, since it cannot be depth.
 Expected<Image<std::uint16_t>> DecodePngGray16(std::span<const std::uint8_t> bytes);
-// 8-bit PNG as RGB (gray is replicated). 
+// 8-bit PNG as RGB (gray is replicated).
 Expected<ColorImage> DecodePngRgb(std::span<const std::uint8_t> bytes);
 // 8-bit single-channel PNG (masks, labels); RGB input is refused.
 Expected<Image<std::uint8_t>> DecodePngGray8(std::span<const std::uint8_t> bytes);
 
-// The same decoders into a caller's image, reusing its allocation when it is big enough (per-frame buffers,
-// docs/benchmarks.md, "Machine and peer facts": first touch of fresh memory is expensive here). On error `out` holds unspecified pixels.
+// The same decoders into a caller's image, reusing its allocation when it is big enough (per-frame
+// buffers, docs/benchmarks.md, "Machine and peer facts": first touch of fresh memory is expensive
+// here). On error `out` holds unspecified pixels.
 Status DecodePngGray16Into(std::span<const std::uint8_t> bytes, Image<std::uint16_t>& out);
 Status DecodePngRgbInto(std::span<const std::uint8_t> bytes, ColorImage& out);
 Status DecodeJpegInto(std::span<const std::uint8_t> bytes, ColorImage& out);
@@ -47,15 +48,19 @@ Expected<ColorImage> DecodeJpeg(std::span<const std::uint8_t> bytes);
 // quality 1-100.
 Expected<std::vector<std::uint8_t>> EncodeJpeg(ImageView<const Rgb8> image, int quality = 90);
 
-// File helpers: the error names the file. The format follows the extension (.png, .jpg/.jpeg) for colour.
+// File helpers: the error names the file. The format follows the extension (.png, .jpg/.jpeg) for
+// colour.
 Expected<Image<std::uint16_t>> ReadDepthPng(const std::filesystem::path& path);
 Expected<ColorImage> ReadColorImage(const std::filesystem::path& path);
 Expected<Image<std::uint8_t>> ReadMaskPng(const std::filesystem::path& path);
 // File helpers that reuse `out`'s allocation; errors name the file.
 Status ReadDepthPngInto(const std::filesystem::path& path, Image<std::uint16_t>& out);
 Status ReadColorImageInto(const std::filesystem::path& path, ColorImage& out);
-Status WriteDepthPng(const std::filesystem::path& path, ImageView<const std::uint16_t> image, int level = 6);
-Status WriteMaskPng(const std::filesystem::path& path, ImageView<const std::uint8_t> image, int level = 6);
-Status WriteColorImage(const std::filesystem::path& path, ImageView<const Rgb8> image, int jpeg_quality = 90);
+Status WriteDepthPng(const std::filesystem::path& path, ImageView<const std::uint16_t> image,
+                     int level = 6);
+Status WriteMaskPng(const std::filesystem::path& path, ImageView<const std::uint8_t> image,
+                    int level = 6);
+Status WriteColorImage(const std::filesystem::path& path, ImageView<const Rgb8> image,
+                       int jpeg_quality = 90);
 
 }  // namespace telemesh::io

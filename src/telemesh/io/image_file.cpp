@@ -10,7 +10,8 @@ namespace {
 
 std::string LowerExtension(const fs::path& path) {
   std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   return ext;
 }
 
@@ -38,7 +39,8 @@ Expected<ColorImage> ReadColorImage(const fs::path& path) {
   if (ext == ".jpg" || ext == ".jpeg") return Named(path, DecodeJpeg(bytes));
   if (ext == ".png") return Named(path, DecodePngRgb(bytes));
   // Unknown extension: trust the signature.
-  if (bytes.size() >= 2 && bytes[0] == 0xFF && bytes[1] == 0xD8) return Named(path, DecodeJpeg(bytes));
+  if (bytes.size() >= 2 && bytes[0] == 0xFF && bytes[1] == 0xD8)
+    return Named(path, DecodeJpeg(bytes));
   return Named(path, DecodePngRgb(bytes));
 }
 

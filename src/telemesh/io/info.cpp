@@ -7,13 +7,13 @@
 #include <nlohmann/json.hpp>
 
 #include "telemesh/io/azure_kinect.hpp"
-#include "telemesh/io/depth_zstd.hpp"
 #include "telemesh/io/datasets.hpp"
+#include "telemesh/io/depth_zstd.hpp"
 #include "telemesh/io/file.hpp"
+#include "telemesh/io/gltf.hpp"
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/lidar.hpp"
 #include "telemesh/io/obj.hpp"
-#include "telemesh/io/gltf.hpp"
 #include "telemesh/io/pcd.hpp"
 #include "telemesh/io/ply.hpp"
 #include "telemesh/io/rig_folder.hpp"
@@ -24,7 +24,8 @@ namespace fs = std::filesystem;
 namespace {
 
 std::string Lower(std::string s) {
-  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  std::transform(s.begin(), s.end(), s.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   return s;
 }
 
@@ -92,7 +93,8 @@ Status SampleDepth(FrameSource& src, int samples, PathInfo& info, bool skip_bad 
       const Status st = indexed ? indexed->Read(i, set) : rig->Read(i, set);
       if (!st) {
         if (!skip_bad) return st;
-        info.notes.push_back(fmt::format("depth sample skipped a bad frame: {}", st.error().message));
+        info.notes.push_back(
+            fmt::format("depth sample skipped a bad frame: {}", st.error().message));
         continue;
       }
     } else {
@@ -118,7 +120,8 @@ Expected<PathInfo> DescribeSource(const fs::path& path, const DescribeOptions& o
   info.notes = s.meta.notes;
   TELEMESH_RETURN_IF_ERROR(SampleDepth(*s.source, opt.depth_sample_frames, info, opt.skip_bad));
   info.meta = std::move(s.meta);
-  // has_color / has_masks come from the file lists, which load_color=false emptied: ask again cheaply.
+  // has_color / has_masks come from the file lists, which load_color=false emptied: ask again
+  // cheaply.
   if (opt.source.load_color || opt.source.load_masks) {
     TELEMESH_ASSIGN_OR_RETURN(OpenedSource full, OpenSourceWithMeta(path, opt.source));
     info.meta->has_color = full.meta.has_color;
@@ -151,14 +154,17 @@ Expected<PathInfo> DescribeFile(const fs::path& path, const DescribeOptions& opt
     info.width = pcd.width;
     info.height = pcd.height;
     info.fields = pcd.fields;
-    info.encoding = pcd.encoding == PcdEncoding::kAscii ? "ascii" : pcd.encoding == PcdEncoding::kBinary ? "binary" : "binary_compressed";
+    info.encoding = pcd.encoding == PcdEncoding::kAscii    ? "ascii"
+                    : pcd.encoding == PcdEncoding::kBinary ? "binary"
+                                                           : "binary_compressed";
     PointStats(pcd.cloud.positions, info);
     if (pcd.organized()) {
       TELEMESH_ASSIGN_OR_RETURN(OpenedSource s, OpenOrganizedPcd(path, opt.source));
       info.rig = s.source->rig();
       TELEMESH_RETURN_IF_ERROR(SampleDepth(*s.source, 1, info));
       info.notes = s.meta.notes;
-      info.notes.insert(info.notes.begin(), "organized: opens as a one-frame RGB-D source (format pcd-organized)");
+      info.notes.insert(info.notes.begin(),
+                        "organized: opens as a one-frame RGB-D source (format pcd-organized)");
       info.meta = std::move(s.meta);
     }
     return info;
@@ -167,7 +173,9 @@ Expected<PathInfo> DescribeFile(const fs::path& path, const DescribeOptions& opt
     TELEMESH_ASSIGN_OR_RETURN(PlyData ply, ReadPly(path));
     info.kind = ply.mesh.triangles.empty() ? "point_cloud" : "mesh";
     info.format = "ply";
-    info.encoding = ply.format == PlyFormat::kAscii ? "ascii" : ply.format == PlyFormat::kBinaryLittleEndian ? "binary_little_endian" : "binary_big_endian";
+    info.encoding = ply.format == PlyFormat::kAscii                ? "ascii"
+                    : ply.format == PlyFormat::kBinaryLittleEndian ? "binary_little_endian"
+                                                                   : "binary_big_endian";
     info.fields = ply.vertex_properties;
     info.triangles = static_cast<std::int64_t>(ply.mesh.num_triangles());
     PointStats(ply.mesh.positions, info);
@@ -191,7 +199,8 @@ Expected<PathInfo> DescribeFile(const fs::path& path, const DescribeOptions& opt
     info.format = "glb";
     info.triangles = static_cast<std::int64_t>(g.mesh.num_triangles());
     PointStats(g.mesh.positions, info);
-    if (!g.texture.empty()) info.notes.push_back(fmt::format("texture {} x {}", g.texture.width(), g.texture.height()));
+    if (!g.texture.empty())
+      info.notes.push_back(fmt::format("texture {} x {}", g.texture.width(), g.texture.height()));
     return info;
   }
   if (ext == ".png") {
@@ -224,7 +233,8 @@ Expected<PathInfo> DescribeFile(const fs::path& path, const DescribeOptions& opt
     info.bit_depth = 8;
     return info;
   }
-  if (ext == ".oni") return DescribeSource(path, opt);  // errors clearly without OpenNI2 in the build
+  if (ext == ".oni")
+    return DescribeSource(path, opt);  // errors clearly without OpenNI2 in the build
   if (name.ends_with(".depth.zst")) {
     DepthZstdHeader hd;
     TELEMESH_ASSIGN_OR_RETURN(Image<std::uint16_t> depth, ReadDepthZstd(path, &hd));
@@ -244,42 +254,54 @@ Expected<PathInfo> DescribeFile(const fs::path& path, const DescribeOptions& opt
     if (!AzureKinectMkvSupported()) {
       info.kind = "unsupported";
       info.format = "matroska";
-      info.notes.push_back("Azure Kinect .mkv recordings need FFmpeg (libavformat-dev), which this build lacks");
+      info.notes.push_back(
+          "Azure Kinect .mkv recordings need FFmpeg (libavformat-dev), which this build lacks");
       return info;
     }
     return DescribeSource(path, opt);
   }
   if (ext == ".json" && name == "calibration.json") {
-    // An Azure Kinect factory calibration: report it for the modes of the recording beside it, if any.
+    // An Azure Kinect factory calibration: report it for the modes of the recording beside it, if
+    // any.
     TELEMESH_ASSIGN_OR_RETURN(std::string text, ReadFileText(path, 1 << 24));
     if (text.find("CalibrationInformation") != std::string::npos) {
-      TELEMESH_ASSIGN_OR_RETURN(SensorCalibration cal, ParseAzureKinectCalibration(text, 640, 576, 1280, 720, path.string()));
+      TELEMESH_ASSIGN_OR_RETURN(
+          SensorCalibration cal,
+          ParseAzureKinectCalibration(text, 640, 576, 1280, 720, path.string()));
       info.kind = "camera";
       info.format = "azure-kinect-calibration";
       info.rig.sensors.push_back(cal);
-      info.notes.push_back("Azure Kinect factory calibration, shown for depth NFOV unbinned (640 x 576) and colour 720p");
+      info.notes.push_back(
+          "Azure Kinect factory calibration, shown for depth NFOV unbinned (640 x 576) and colour "
+          "720p");
       return info;
     }
   }
   if (ext == ".json") {
     TELEMESH_ASSIGN_OR_RETURN(std::string text, ReadFileText(path, 1 << 24));
     const nlohmann::json j = nlohmann::json::parse(text, nullptr, false);
-    if (j.is_discarded()) return MakeError(ErrorCode::kCorrupt, fmt::format("{}: not valid JSON", path.string()));
+    if (j.is_discarded())
+      return MakeError(ErrorCode::kCorrupt, fmt::format("{}: not valid JSON", path.string()));
     info.kind = "camera";
     if (j.is_object() && j.contains("intrinsic_matrix")) {
       info.format = "open3d-intrinsics";
       const auto& m = j["intrinsic_matrix"];
-      if (m.is_array() && m.size() == 9 && m[0].is_number() && m[4].is_number() && m[6].is_number() && m[7].is_number()) {
-        info.notes.push_back(fmt::format("fx {} fy {} cx {} cy {}", m[0].get<double>(), m[4].get<double>(),
-                                         m[6].get<double>(), m[7].get<double>()));
+      if (m.is_array() && m.size() == 9 && m[0].is_number() && m[4].is_number() &&
+          m[6].is_number() && m[7].is_number()) {
+        info.notes.push_back(fmt::format("fx {} fy {} cx {} cy {}", m[0].get<double>(),
+                                         m[4].get<double>(), m[6].get<double>(),
+                                         m[7].get<double>()));
       }
       if (j.contains("width") && j["width"].is_number_integer()) info.width = j["width"].get<int>();
-      if (j.contains("height") && j["height"].is_number_integer()) info.height = j["height"].get<int>();
+      if (j.contains("height") && j["height"].is_number_integer())
+        info.height = j["height"].get<int>();
       return info;
     }
     if (j.is_object() && j.contains("CalibrationInformation")) {
       info.format = "azure-kinect-calibration";
-      info.notes.push_back("Azure Kinect factory calibration (normalized Brown-Conrady; mode intrinsics not derived yet)");
+      info.notes.push_back(
+          "Azure Kinect factory calibration (normalized Brown-Conrady; mode intrinsics not derived "
+          "yet)");
       return info;
     }
     known = false;
@@ -323,8 +345,11 @@ Expected<PathInfo> DescribeFolder(const fs::path& path, const DescribeOptions& o
   info.path = path;
   std::vector<fs::path> entries;
   std::error_code ec;
-  for (fs::directory_iterator it(path, ec), end; !ec && it != end; it.increment(ec)) entries.push_back(it->path());
-  if (ec) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot list: {}", path.string(), ec.message()));
+  for (fs::directory_iterator it(path, ec), end; !ec && it != end; it.increment(ec))
+    entries.push_back(it->path());
+  if (ec)
+    return MakeError(ErrorCode::kIo,
+                     fmt::format("{}: cannot list: {}", path.string(), ec.message()));
   std::sort(entries.begin(), entries.end());
   for (const fs::path& e : entries) {
     if (fs::is_directory(e, ec)) {
@@ -342,17 +367,23 @@ Expected<PathInfo> DescribeFolder(const fs::path& path, const DescribeOptions& o
 
 Expected<PathInfo> DescribeAny(const fs::path& path, const DescribeOptions& opt, int depth) {
   std::error_code ec;
-  if (!fs::exists(path, ec)) return MakeError(ErrorCode::kNotFound, fmt::format("{}: no such file or folder", path.string()));
+  if (!fs::exists(path, ec))
+    return MakeError(ErrorCode::kNotFound,
+                     fmt::format("{}: no such file or folder", path.string()));
   if (fs::is_directory(path, ec)) {
     TELEMESH_ASSIGN_OR_RETURN(PathInfo info, DescribeFolder(path, opt, depth));
     if (info.kind == "collection" && info.items.empty()) {
-      return MakeError(ErrorCode::kNotFound, fmt::format("{}: nothing telemesh can read here (see docs/formats.md)", path.string()));
+      return MakeError(
+          ErrorCode::kNotFound,
+          fmt::format("{}: nothing telemesh can read here (see docs/formats.md)", path.string()));
     }
     return info;
   }
   bool known = false;
   TELEMESH_ASSIGN_OR_RETURN(PathInfo info, DescribeFile(path, opt, known));
-  if (!known) return MakeError(ErrorCode::kUnsupported, fmt::format("{}: not a format telemesh reads", path.string()));
+  if (!known)
+    return MakeError(ErrorCode::kUnsupported,
+                     fmt::format("{}: not a format telemesh reads", path.string()));
   return info;
 }
 

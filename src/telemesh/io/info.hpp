@@ -1,5 +1,5 @@
-// What is at a path: an RGB-D source, a point cloud, a mesh, a Lidar scan, an image, a calibration or trajectory
-// file, or a folder of such things. `telemesh info` prints this.
+// What is at a path: an RGB-D source, a point cloud, a mesh, a Lidar scan, an image, a calibration
+// or trajectory file, or a folder of such things. `telemesh info` prints this.
 #pragma once
 
 #include <cstdint>
@@ -24,10 +24,11 @@ struct DepthStats {
 };
 
 struct PathInfo {
-  // "rgbd", "point_cloud", "mesh", "lidar_scan", "depth_image", "image", "camera", "trajectory", "collection",
-  // "unsupported".
+  // "rgbd", "point_cloud", "mesh", "lidar_scan", "depth_image", "image", "camera", "trajectory",
+  // "collection", "unsupported".
   std::string kind;
-  std::string format;  // "7scenes", "pcd", "ply", "kitti-bin", "png", ... (SourceFormats() for rgbd)
+  std::string
+      format;  // "7scenes", "pcd", "ply", "kitti-bin", "png", ... (SourceFormats() for rgbd)
   std::filesystem::path path;
 
   // kind == "rgbd"
@@ -39,24 +40,26 @@ struct PathInfo {
   std::int64_t points = 0;         // all points or vertices stored
   std::int64_t finite_points = 0;  // of which finite
   std::int64_t triangles = 0;
-  int width = 0, height = 0;       // organized clouds and images
+  int width = 0, height = 0;  // organized clouds and images
   std::vector<std::string> fields;
-  std::string encoding;            // "ascii", "binary", "binary_compressed", "binary_little_endian", ...
+  std::string encoding;  // "ascii", "binary", "binary_compressed", "binary_little_endian", ...
   std::optional<Aabb> bounds;
-  int bit_depth = 0;               // images
+  int bit_depth = 0;  // images
 
   std::vector<std::string> notes;
-  std::vector<PathInfo> items;     // kind == "collection"
+  std::vector<PathInfo> items;  // kind == "collection"
 };
 
 struct DescribeOptions {
   SourceOptions source;
   int depth_sample_frames = 10;  // evenly spaced frames decoded for DepthStats; 0 = none
-  bool skip_bad = false;         // a sampled frame that fails to read is noted and left out instead of failing
+  bool skip_bad =
+      false;  // a sampled frame that fails to read is noted and left out instead of failing
 };
 
-// Files that cannot be read (corrupt, truncated) are errors; inside a folder, files of unknown type are skipped,
-// but a known type that fails to read fails the whole description (naming the file).
-Expected<PathInfo> DescribePath(const std::filesystem::path& path, const DescribeOptions& options = {});
+// Files that cannot be read (corrupt, truncated) are errors; inside a folder, files of unknown type
+// are skipped, but a known type that fails to read fails the whole description (naming the file).
+Expected<PathInfo> DescribePath(const std::filesystem::path& path,
+                                const DescribeOptions& options = {});
 
 }  // namespace telemesh::io

@@ -21,11 +21,13 @@ Expected<LidarScan> DecodeLidarBin(std::span<const std::uint8_t> bytes, LidarBin
   const std::size_t floats = layout == LidarBinLayout::kKitti ? 4 : 5;
   const std::size_t stride = floats * sizeof(float);
   if (bytes.size() % stride != 0) {
-    return MakeError(ErrorCode::kCorrupt,
-                     fmt::format("{} bytes is not a whole number of {}-byte points ({} bytes left over; truncated, or "
-                                 "not a {} scan)",
-                                 bytes.size(), stride, bytes.size() % stride,
-                                 layout == LidarBinLayout::kKitti ? "KITTI" : "nuScenes"));
+    return MakeError(
+        ErrorCode::kCorrupt,
+        fmt::format(
+            "{} bytes is not a whole number of {}-byte points ({} bytes left over; truncated, or "
+            "not a {} scan)",
+            bytes.size(), stride, bytes.size() % stride,
+            layout == LidarBinLayout::kKitti ? "KITTI" : "nuScenes"));
   }
   const std::size_t n = bytes.size() / stride;
   LidarScan s;
@@ -38,7 +40,8 @@ Expected<LidarScan> DecodeLidarBin(std::span<const std::uint8_t> bytes, LidarBin
     s.cloud.positions[i] = {v[0], v[1], v[2]};
     s.intensity[i] = v[3];
     if (layout == LidarBinLayout::kNuscenes) {
-      s.ring[i] = static_cast<std::uint8_t>(std::isfinite(v[4]) && v[4] >= 0 && v[4] < 256 ? v[4] : 0);
+      s.ring[i] =
+          static_cast<std::uint8_t>(std::isfinite(v[4]) && v[4] >= 0 && v[4] < 256 ? v[4] : 0);
     }
   }
   return s;
@@ -46,7 +49,8 @@ Expected<LidarScan> DecodeLidarBin(std::span<const std::uint8_t> bytes, LidarBin
 
 LidarBinLayout LidarLayoutForPath(const std::filesystem::path& path) {
   const std::string name = path.filename().string();
-  return name.size() > 8 && name.ends_with(".pcd.bin") ? LidarBinLayout::kNuscenes : LidarBinLayout::kKitti;
+  return name.size() > 8 && name.ends_with(".pcd.bin") ? LidarBinLayout::kNuscenes
+                                                       : LidarBinLayout::kKitti;
 }
 
 Expected<LidarScan> ReadLidarBin(const std::filesystem::path& path) {
@@ -59,12 +63,14 @@ Expected<LidarScan> ReadLidarBin(const std::filesystem::path& path) {
 Status WriteKittiBin(const std::filesystem::path& path, const LidarScan& scan) {
   const std::size_t n = scan.cloud.size();
   if (!scan.intensity.empty() && scan.intensity.size() != n) {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     fmt::format("{}: {} intensities for {} points", path.string(), scan.intensity.size(), n));
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        fmt::format("{}: {} intensities for {} points", path.string(), scan.intensity.size(), n));
   }
   std::vector<std::uint8_t> out(n * 16);
   for (std::size_t i = 0; i < n; ++i) {
-    const float v[4] = {scan.cloud.positions[i].x(), scan.cloud.positions[i].y(), scan.cloud.positions[i].z(),
+    const float v[4] = {scan.cloud.positions[i].x(), scan.cloud.positions[i].y(),
+                        scan.cloud.positions[i].z(),
                         scan.intensity.empty() ? 0.0f : scan.intensity[i]};
     std::memcpy(out.data() + i * 16, v, 16);
   }
@@ -75,7 +81,8 @@ Expected<std::vector<std::uint8_t>> EncodeLidarPcd(const LidarScan& scan) {
   const std::size_t n = scan.cloud.size();
   const auto check = [n](std::size_t size, const char* what) -> Status {
     if (size != 0 && size != n) {
-      return MakeError(ErrorCode::kInvalidArgument, fmt::format("Lidar PCD: {} {} values for {} points", size, what, n));
+      return MakeError(ErrorCode::kInvalidArgument,
+                       fmt::format("Lidar PCD: {} {} values for {} points", size, what, n));
     }
     return {};
   };
@@ -100,7 +107,8 @@ Expected<std::vector<std::uint8_t>> EncodeLidarPcd(const LidarScan& scan) {
   add(!scan.time_s.empty(), "t", 'F', 4);
   add(!scan.cloud.labels.empty(), "label", 'U', 1);
   const std::string header = fmt::format(
-      "# .PCD v0.7 - Point Cloud Data file format (telemesh Lidar scan)\nVERSION 0.7\nFIELDS {}\nSIZE {}\n"
+      "# .PCD v0.7 - Point Cloud Data file format (telemesh Lidar scan)\nVERSION 0.7\nFIELDS "
+      "{}\nSIZE {}\n"
       "TYPE {}\nCOUNT {}\nWIDTH {}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {}\nDATA binary\n",
       fields, sizes, types, counts, n, n);
   std::vector<std::uint8_t> out(header.size() + n * stride);

@@ -1,4 +1,5 @@
-// Raw Lidar scans as datasets store them: KITTI Velodyne `.bin` (float32 x y z reflectance) and nuScenes
+// Raw Lidar scans as datasets store them: KITTI Velodyne `.bin` (float32 x y z reflectance) and
+// nuScenes
 // `.pcd.bin` (float32 x y z intensity ring). Metres, in the sensor frame.
 #pragma once
 
@@ -32,9 +33,9 @@ LidarBinLayout LidarLayoutForPath(const std::filesystem::path& path);
 // KITTI layout (x y z intensity); intensity is 0 where the scan has none.
 Status WriteKittiBin(const std::filesystem::path& path, const LidarScan& scan);
 
-// Binary PCD (readable by PCL, Open3D and io::ReadPcd) with the fields the scan has, in this order: x y z (F4),
-// intensity (F4), ring (U2), azimuth (F4, degrees), t (F4, seconds), label (U1). Precondition checked: every
-// attribute empty or one per point.
+// Binary PCD (readable by PCL, Open3D and io::ReadPcd) with the fields the scan has, in this order:
+// x y z (F4), intensity (F4), ring (U2), azimuth (F4, degrees), t (F4, seconds), label (U1).
+// Precondition checked: every attribute empty or one per point.
 Expected<std::vector<std::uint8_t>> EncodeLidarPcd(const LidarScan& scan);
 Status WriteLidarPcd(const std::filesystem::path& path, const LidarScan& scan);
 

@@ -34,7 +34,7 @@ Expected<ObjData> ParseObj(std::string_view text, std::string_view source) {
   ObjData out;
   TriangleMesh& m = out.mesh;
   std::map<std::tuple<std::size_t, std::size_t, std::size_t>, std::uint32_t> corners;
-  std::vector<Triangle> raw_triangles;  // in `v` indices, for files without vt/vn
+  std::vector<Triangle> raw_triangles;     // in `v` indices, for files without vt/vn
   std::vector<std::size_t> corner_vertex;  // the `v` index of each output vertex
   bool any_vt = false, any_vn = false;
   const auto lines = SplitLines(text);
@@ -48,7 +48,9 @@ Expected<ObjData> ParseObj(std::string_view text, std::string_view source) {
     const std::string_view key = tok[0];
     auto floats = [&](std::size_t first, std::size_t n, float* dst) {
       for (std::size_t k = 0; k < n; ++k) {
-        if (first + k >= tok.size() || !ParseNumber(tok[first + k], dst[k]) || !std::isfinite(dst[k])) return false;
+        if (first + k >= tok.size() || !ParseNumber(tok[first + k], dst[k]) ||
+            !std::isfinite(dst[k]))
+          return false;
       }
       return true;
     };
@@ -58,7 +60,9 @@ Expected<ObjData> ParseObj(std::string_view text, std::string_view source) {
       v.emplace_back(p[0], p[1], p[2]);
       if (tok.size() >= 7 && floats(4, 3, p + 3)) {
         vc.resize(v.size() - 1);
-        auto c = [](float f) { return static_cast<std::uint8_t>(std::lround(std::clamp(f, 0.0f, 1.0f) * 255.0f)); };
+        auto c = [](float f) {
+          return static_cast<std::uint8_t>(std::lround(std::clamp(f, 0.0f, 1.0f) * 255.0f));
+        };
         vc.push_back({c(p[3]), c(p[4]), c(p[5])});
       }
       if (v.size() > kMaxObjElements) return bad(li, "more than 2^28 vertices");
@@ -71,19 +75,23 @@ Expected<ObjData> ParseObj(std::string_view text, std::string_view source) {
       if (!floats(1, 3, p)) return bad(li, "normal needs 3 numbers");
       vn.emplace_back(p[0], p[1], p[2]);
     } else if (key == "f") {
-      if (tok.size() < 4) return bad(li, fmt::format("face has {} corners, needs at least 3", tok.size() - 1));
+      if (tok.size() < 4)
+        return bad(li, fmt::format("face has {} corners, needs at least 3", tok.size() - 1));
       std::vector<std::uint32_t> face, raw;
       for (std::size_t k = 1; k < tok.size(); ++k) {
         const std::string_view c = tok[k];
         const std::size_t s1 = c.find('/');
-        const std::size_t s2 = s1 == std::string_view::npos ? std::string_view::npos : c.find('/', s1 + 1);
+        const std::size_t s2 =
+            s1 == std::string_view::npos ? std::string_view::npos : c.find('/', s1 + 1);
         std::size_t iv = 0, it = SIZE_MAX, in = SIZE_MAX;
         if (!ResolveIndex(c.substr(0, s1), v.size(), iv)) {
           return bad(li, fmt::format("corner '{}': vertex index is not in 1..{}", c, v.size()));
         }
         if (s1 != std::string_view::npos) {
-          const std::string_view ts = c.substr(s1 + 1, s2 == std::string_view::npos ? std::string_view::npos : s2 - s1 - 1);
-          if (!ts.empty() && !ResolveIndex(ts, vt.size(), it)) return bad(li, fmt::format("corner '{}': bad texture index", c));
+          const std::string_view ts =
+              c.substr(s1 + 1, s2 == std::string_view::npos ? std::string_view::npos : s2 - s1 - 1);
+          if (!ts.empty() && !ResolveIndex(ts, vt.size(), it))
+            return bad(li, fmt::format("corner '{}': bad texture index", c));
           if (s2 != std::string_view::npos && !ResolveIndex(c.substr(s2 + 1), vn.size(), in)) {
             return bad(li, fmt::format("corner '{}': bad normal index", c));
           }
@@ -91,7 +99,8 @@ Expected<ObjData> ParseObj(std::string_view text, std::string_view source) {
         any_vt |= it != SIZE_MAX;
         any_vn |= in != SIZE_MAX;
         const auto key3 = std::make_tuple(iv, it, in);
-        auto [pos, inserted] = corners.try_emplace(key3, static_cast<std::uint32_t>(m.positions.size()));
+        auto [pos, inserted] =
+            corners.try_emplace(key3, static_cast<std::uint32_t>(m.positions.size()));
         if (inserted) {
           m.positions.push_back(v[iv]);
           m.uvs.push_back(it != SIZE_MAX ? vt[it] : Eigen::Vector2f::Zero());
@@ -114,7 +123,8 @@ Expected<ObjData> ParseObj(std::string_view text, std::string_view source) {
   // Colours last: `v` lines may gain colours after the faces that use them (found by fuzz_obj).
   if (!vc.empty()) {
     m.colors.resize(m.positions.size());
-    for (std::size_t k = 0; k < corner_vertex.size(); ++k) m.colors[k] = corner_vertex[k] < vc.size() ? vc[corner_vertex[k]] : Rgb8{};
+    for (std::size_t k = 0; k < corner_vertex.size(); ++k)
+      m.colors[k] = corner_vertex[k] < vc.size() ? vc[corner_vertex[k]] : Rgb8{};
   }
   if (!any_vt) m.uvs.clear();
   if (!any_vn) m.normals.clear();
@@ -136,24 +146,30 @@ Expected<ObjData> ReadObj(const std::filesystem::path& path) {
   return ParseObj(text, path.string());
 }
 
-Status WriteObj(const std::filesystem::path& path, const TriangleMesh& mesh, const ColorImage* texture) {
+Status WriteObj(const std::filesystem::path& path, const TriangleMesh& mesh,
+                const ColorImage* texture) {
   TELEMESH_RETURN_IF_ERROR(mesh.Validate());
   if (texture && mesh.uvs.empty()) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("{}: a texture needs per-vertex uvs", path.string()));
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("{}: a texture needs per-vertex uvs", path.string()));
   }
   std::string text = "# written by telemesh\n";
   const std::string stem = path.stem().string();
   if (texture) {
     text += fmt::format("mtllib {}.mtl\nusemtl textured\n", stem);
-    const std::string mtl = fmt::format("newmtl textured\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nillum 1\nmap_Kd {}.png\n", stem);
-    TELEMESH_RETURN_IF_ERROR(WriteFileAtomic(path.parent_path() / (stem + ".mtl"), std::string_view(mtl)));
-    TELEMESH_RETURN_IF_ERROR(WriteColorImage(path.parent_path() / (stem + ".png"), texture->view()));
+    const std::string mtl = fmt::format(
+        "newmtl textured\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nillum 1\nmap_Kd {}.png\n", stem);
+    TELEMESH_RETURN_IF_ERROR(
+        WriteFileAtomic(path.parent_path() / (stem + ".mtl"), std::string_view(mtl)));
+    TELEMESH_RETURN_IF_ERROR(
+        WriteColorImage(path.parent_path() / (stem + ".png"), texture->view()));
   }
   for (std::size_t i = 0; i < mesh.num_vertices(); ++i) {
     const Eigen::Vector3f& p = mesh.positions[i];
     if (!mesh.colors.empty()) {
       const Rgb8 c = mesh.colors[i];
-      text += fmt::format("v {} {} {} {} {} {}\n", p.x(), p.y(), p.z(), c.r / 255.0f, c.g / 255.0f, c.b / 255.0f);
+      text += fmt::format("v {} {} {} {} {} {}\n", p.x(), p.y(), p.z(), c.r / 255.0f, c.g / 255.0f,
+                          c.b / 255.0f);
     } else {
       text += fmt::format("v {} {} {}\n", p.x(), p.y(), p.z());
     }
@@ -165,10 +181,14 @@ Status WriteObj(const std::filesystem::path& path, const TriangleMesh& mesh, con
     text += "f";
     for (std::uint32_t i : t) {
       const std::uint32_t k = i + 1;
-      if (uv && nrm) text += fmt::format(" {}/{}/{}", k, k, k);
-      else if (uv) text += fmt::format(" {}/{}", k, k);
-      else if (nrm) text += fmt::format(" {}//{}", k, k);
-      else text += fmt::format(" {}", k);
+      if (uv && nrm)
+        text += fmt::format(" {}/{}/{}", k, k, k);
+      else if (uv)
+        text += fmt::format(" {}/{}", k, k);
+      else if (nrm)
+        text += fmt::format(" {}//{}", k, k);
+      else
+        text += fmt::format(" {}", k);
     }
     text += "\n";
   }

@@ -25,7 +25,8 @@ struct Attributes {
 };
 
 std::string VertexHeader(std::size_t n, const Attributes& a) {
-  std::string h = fmt::format("element vertex {}\nproperty float x\nproperty float y\nproperty float z\n", n);
+  std::string h =
+      fmt::format("element vertex {}\nproperty float x\nproperty float y\nproperty float z\n", n);
   if (a.normals) h += "property float nx\nproperty float ny\nproperty float nz\n";
   if (a.colors) h += "property uchar red\nproperty uchar green\nproperty uchar blue\n";
   if (a.uvs) h += "property float s\nproperty float t\n";
@@ -63,11 +64,12 @@ std::vector<std::uint8_t> WithHeader(const std::string& header) {
 
 Expected<std::vector<std::uint8_t>> EncodePly(const TriangleMesh& mesh) {
   TELEMESH_RETURN_IF_ERROR(mesh.Validate());
-  const Attributes a{!mesh.normals.empty(), !mesh.colors.empty(), !mesh.uvs.empty(), !mesh.source_camera.empty(),
-                     false};
+  const Attributes a{!mesh.normals.empty(), !mesh.colors.empty(), !mesh.uvs.empty(),
+                     !mesh.source_camera.empty(), false};
   std::string header = "ply\nformat binary_little_endian 1.0\ncomment written by telemesh\n";
   header += VertexHeader(mesh.num_vertices(), a);
-  header += fmt::format("element face {}\nproperty list uchar uint vertex_indices\nend_header\n", mesh.num_triangles());
+  header += fmt::format("element face {}\nproperty list uchar uint vertex_indices\nend_header\n",
+                        mesh.num_triangles());
   auto out = WithHeader(header);
   PutVertices(out, mesh.positions, mesh.normals, mesh.colors, &mesh.uvs, &mesh.source_camera);
   for (const Triangle& t : mesh.triangles) {
@@ -79,7 +81,8 @@ Expected<std::vector<std::uint8_t>> EncodePly(const TriangleMesh& mesh) {
 
 Expected<std::vector<std::uint8_t>> EncodePly(const PointCloud& cloud) {
   TELEMESH_RETURN_IF_ERROR(cloud.Validate());
-  const Attributes a{!cloud.normals.empty(), !cloud.colors.empty(), false, false, !cloud.labels.empty()};
+  const Attributes a{!cloud.normals.empty(), !cloud.colors.empty(), false, false,
+                     !cloud.labels.empty()};
   std::string header = "ply\nformat binary_little_endian 1.0\ncomment written by telemesh\n";
   header += VertexHeader(cloud.size(), a) + "end_header\n";
   auto out = WithHeader(header);
@@ -101,7 +104,8 @@ Status WritePly(const std::filesystem::path& path, const PointCloud& cloud) {
 
 }  // namespace telemesh::io
 
-// ------------------------------------------------------------------------------------------------ reader
+// ------------------------------------------------------------------------------------------------
+// reader
 
 namespace telemesh::io {
 namespace {
@@ -112,24 +116,41 @@ constexpr std::size_t kMaxPlyHeader = 1 << 16;
 enum class Scalar { kI8, kU8, kI16, kU16, kI32, kU32, kF32, kF64 };
 
 bool ParseScalar(std::string_view s, Scalar& out) {
-  if (s == "char" || s == "int8") out = Scalar::kI8;
-  else if (s == "uchar" || s == "uint8") out = Scalar::kU8;
-  else if (s == "short" || s == "int16") out = Scalar::kI16;
-  else if (s == "ushort" || s == "uint16") out = Scalar::kU16;
-  else if (s == "int" || s == "int32") out = Scalar::kI32;
-  else if (s == "uint" || s == "uint32") out = Scalar::kU32;
-  else if (s == "float" || s == "float32") out = Scalar::kF32;
-  else if (s == "double" || s == "float64") out = Scalar::kF64;
-  else return false;
+  if (s == "char" || s == "int8")
+    out = Scalar::kI8;
+  else if (s == "uchar" || s == "uint8")
+    out = Scalar::kU8;
+  else if (s == "short" || s == "int16")
+    out = Scalar::kI16;
+  else if (s == "ushort" || s == "uint16")
+    out = Scalar::kU16;
+  else if (s == "int" || s == "int32")
+    out = Scalar::kI32;
+  else if (s == "uint" || s == "uint32")
+    out = Scalar::kU32;
+  else if (s == "float" || s == "float32")
+    out = Scalar::kF32;
+  else if (s == "double" || s == "float64")
+    out = Scalar::kF64;
+  else
+    return false;
   return true;
 }
 
 std::size_t ScalarSize(Scalar s) {
   switch (s) {
-    case Scalar::kI8: case Scalar::kU8: return 1;
-    case Scalar::kI16: case Scalar::kU16: return 2;
-    case Scalar::kI32: case Scalar::kU32: case Scalar::kF32: return 4;
-    case Scalar::kF64: return 8;
+    case Scalar::kI8:
+    case Scalar::kU8:
+      return 1;
+    case Scalar::kI16:
+    case Scalar::kU16:
+      return 2;
+    case Scalar::kI32:
+    case Scalar::kU32:
+    case Scalar::kF32:
+      return 4;
+    case Scalar::kF64:
+      return 8;
   }
   return 1;
 }
@@ -160,7 +181,8 @@ Expected<PlyLayout> ParseLayout(std::span<const std::uint8_t> bytes) {
   int line_no = 0;
   bool ended = false, have_format = false;
   while (pos < bytes.size()) {
-    if (pos > kMaxPlyHeader) return Unexpected(PlyBad("PLY header longer than 64 KiB (no end_header)"));
+    if (pos > kMaxPlyHeader)
+      return Unexpected(PlyBad("PLY header longer than 64 KiB (no end_header)"));
     std::size_t end = pos;
     while (end < bytes.size() && bytes[end] != '\n') ++end;
     std::string_view line(reinterpret_cast<const char*>(bytes.data()) + pos, end - pos);
@@ -174,45 +196,68 @@ Expected<PlyLayout> ParseLayout(std::span<const std::uint8_t> bytes) {
     if (line.empty()) continue;
     const auto tok = SplitWhitespace(line);
     if (tok[0] == "comment" || tok[0] == "obj_info") continue;
-    if (tok[0] == "end_header") { ended = true; break; }
+    if (tok[0] == "end_header") {
+      ended = true;
+      break;
+    }
     if (tok[0] == "format") {
-      if (tok.size() < 2) return Unexpected(PlyBad(fmt::format("PLY header line {}: format without a value", line_no)));
-      if (tok[1] == "ascii") L.header.format = PlyFormat::kAscii;
-      else if (tok[1] == "binary_little_endian") L.header.format = PlyFormat::kBinaryLittleEndian;
-      else if (tok[1] == "binary_big_endian") L.header.format = PlyFormat::kBinaryBigEndian;
-      else return Unexpected(PlyBad(fmt::format("PLY header line {}: unknown format '{}'", line_no, tok[1])));
+      if (tok.size() < 2)
+        return Unexpected(
+            PlyBad(fmt::format("PLY header line {}: format without a value", line_no)));
+      if (tok[1] == "ascii")
+        L.header.format = PlyFormat::kAscii;
+      else if (tok[1] == "binary_little_endian")
+        L.header.format = PlyFormat::kBinaryLittleEndian;
+      else if (tok[1] == "binary_big_endian")
+        L.header.format = PlyFormat::kBinaryBigEndian;
+      else
+        return Unexpected(
+            PlyBad(fmt::format("PLY header line {}: unknown format '{}'", line_no, tok[1])));
       have_format = true;
     } else if (tok[0] == "element") {
-      if (tok.size() != 3) return Unexpected(PlyBad(fmt::format("PLY header line {}: 'element' needs a name and a count", line_no)));
+      if (tok.size() != 3)
+        return Unexpected(
+            PlyBad(fmt::format("PLY header line {}: 'element' needs a name and a count", line_no)));
       Element e;
       e.name = std::string(tok[1]);
       if (!ParseNumber(tok[2], e.count) || e.count < 0 || e.count > kMaxElements) {
-        return Unexpected(Error{ErrorCode::kOutOfRange, fmt::format("PLY header line {}: element {} count '{}' is not in 0..2^28",
-                                                                    line_no, e.name, tok[2])});
+        return Unexpected(
+            Error{ErrorCode::kOutOfRange,
+                  fmt::format("PLY header line {}: element {} count '{}' is not in 0..2^28",
+                              line_no, e.name, tok[2])});
       }
       L.elements.push_back(std::move(e));
     } else if (tok[0] == "property") {
-      if (L.elements.empty()) return Unexpected(PlyBad(fmt::format("PLY header line {}: property before any element", line_no)));
+      if (L.elements.empty())
+        return Unexpected(
+            PlyBad(fmt::format("PLY header line {}: property before any element", line_no)));
       Property p;
       if (tok.size() == 5 && tok[1] == "list") {
         p.is_list = true;
         if (!ParseScalar(tok[2], p.count_type) || !ParseScalar(tok[3], p.type)) {
-          return Unexpected(PlyBad(fmt::format("PLY header line {}: unknown list types '{} {}'", line_no, tok[2], tok[3])));
+          return Unexpected(PlyBad(fmt::format("PLY header line {}: unknown list types '{} {}'",
+                                               line_no, tok[2], tok[3])));
         }
         if (p.count_type == Scalar::kF32 || p.count_type == Scalar::kF64) {
-          return Unexpected(PlyBad(fmt::format("PLY header line {}: list count type '{}' is not an integer", line_no, tok[2])));
+          return Unexpected(PlyBad(fmt::format(
+              "PLY header line {}: list count type '{}' is not an integer", line_no, tok[2])));
         }
         p.name = std::string(tok[4]);
       } else if (tok.size() == 3) {
-        if (!ParseScalar(tok[1], p.type)) return Unexpected(PlyBad(fmt::format("PLY header line {}: unknown type '{}'", line_no, tok[1])));
+        if (!ParseScalar(tok[1], p.type))
+          return Unexpected(
+              PlyBad(fmt::format("PLY header line {}: unknown type '{}'", line_no, tok[1])));
         p.name = std::string(tok[2]);
       } else {
-        return Unexpected(PlyBad(fmt::format("PLY header line {}: malformed property '{}'", line_no, line)));
+        return Unexpected(
+            PlyBad(fmt::format("PLY header line {}: malformed property '{}'", line_no, line)));
       }
-      if (L.elements.back().props.size() >= 256) return Unexpected(PlyBad("PLY header: more than 256 properties"));
+      if (L.elements.back().props.size() >= 256)
+        return Unexpected(PlyBad("PLY header: more than 256 properties"));
       L.elements.back().props.push_back(p);
     } else {
-      return Unexpected(PlyBad(fmt::format("PLY header line {}: unknown keyword '{}'", line_no, tok[0])));
+      return Unexpected(
+          PlyBad(fmt::format("PLY header line {}: unknown keyword '{}'", line_no, tok[0])));
     }
   }
   if (!ended) return Unexpected(PlyBad("PLY header has no end_header (truncated)"));
@@ -252,14 +297,48 @@ class Cursor {
     pos_ += n;
     if (format_ == PlyFormat::kBinaryBigEndian) std::reverse(b, b + n);
     switch (type) {
-      case Scalar::kI8: out = static_cast<std::int8_t>(b[0]); break;
-      case Scalar::kU8: out = b[0]; break;
-      case Scalar::kI16: { std::int16_t v; std::memcpy(&v, b, 2); out = v; break; }
-      case Scalar::kU16: { std::uint16_t v; std::memcpy(&v, b, 2); out = v; break; }
-      case Scalar::kI32: { std::int32_t v; std::memcpy(&v, b, 4); out = v; break; }
-      case Scalar::kU32: { std::uint32_t v; std::memcpy(&v, b, 4); out = v; break; }
-      case Scalar::kF32: { float v; std::memcpy(&v, b, 4); out = v; break; }
-      case Scalar::kF64: { double v; std::memcpy(&v, b, 8); out = v; break; }
+      case Scalar::kI8:
+        out = static_cast<std::int8_t>(b[0]);
+        break;
+      case Scalar::kU8:
+        out = b[0];
+        break;
+      case Scalar::kI16: {
+        std::int16_t v;
+        std::memcpy(&v, b, 2);
+        out = v;
+        break;
+      }
+      case Scalar::kU16: {
+        std::uint16_t v;
+        std::memcpy(&v, b, 2);
+        out = v;
+        break;
+      }
+      case Scalar::kI32: {
+        std::int32_t v;
+        std::memcpy(&v, b, 4);
+        out = v;
+        break;
+      }
+      case Scalar::kU32: {
+        std::uint32_t v;
+        std::memcpy(&v, b, 4);
+        out = v;
+        break;
+      }
+      case Scalar::kF32: {
+        float v;
+        std::memcpy(&v, b, 4);
+        out = v;
+        break;
+      }
+      case Scalar::kF64: {
+        double v;
+        std::memcpy(&v, b, 8);
+        out = v;
+        break;
+      }
     }
     return true;
   }
@@ -300,8 +379,10 @@ class Cursor {
 std::size_t MinElementBytes(const Element& e, PlyFormat format) {
   std::size_t n = 0;
   for (const Property& p : e.props) {
-    if (format == PlyFormat::kAscii) n += 2;  // a digit and a separator
-    else n += p.is_list ? ScalarSize(p.count_type) : ScalarSize(p.type);
+    if (format == PlyFormat::kAscii)
+      n += 2;  // a digit and a separator
+    else
+      n += p.is_list ? ScalarSize(p.count_type) : ScalarSize(p.type);
   }
   return n;
 }
@@ -333,7 +414,6 @@ std::uint8_t ToByte(double v, Scalar type) {
   return static_cast<std::uint8_t>(std::lround(v));
 }
 
-
 // Reads one scalar of `type` at `p` (either endianness) as double.
 double LoadScalar(const std::uint8_t* p, Scalar type, bool big_endian) {
   std::uint8_t b[8];
@@ -341,21 +421,48 @@ double LoadScalar(const std::uint8_t* p, Scalar type, bool big_endian) {
   std::memcpy(b, p, n);
   if (big_endian) std::reverse(b, b + n);
   switch (type) {
-    case Scalar::kI8: return static_cast<std::int8_t>(b[0]);
-    case Scalar::kU8: return b[0];
-    case Scalar::kI16: { std::int16_t v; std::memcpy(&v, b, 2); return v; }
-    case Scalar::kU16: { std::uint16_t v; std::memcpy(&v, b, 2); return v; }
-    case Scalar::kI32: { std::int32_t v; std::memcpy(&v, b, 4); return v; }
-    case Scalar::kU32: { std::uint32_t v; std::memcpy(&v, b, 4); return v; }
-    case Scalar::kF32: { float v; std::memcpy(&v, b, 4); return v; }
-    case Scalar::kF64: { double v; std::memcpy(&v, b, 8); return v; }
+    case Scalar::kI8:
+      return static_cast<std::int8_t>(b[0]);
+    case Scalar::kU8:
+      return b[0];
+    case Scalar::kI16: {
+      std::int16_t v;
+      std::memcpy(&v, b, 2);
+      return v;
+    }
+    case Scalar::kU16: {
+      std::uint16_t v;
+      std::memcpy(&v, b, 2);
+      return v;
+    }
+    case Scalar::kI32: {
+      std::int32_t v;
+      std::memcpy(&v, b, 4);
+      return v;
+    }
+    case Scalar::kU32: {
+      std::uint32_t v;
+      std::memcpy(&v, b, 4);
+      return v;
+    }
+    case Scalar::kF32: {
+      float v;
+      std::memcpy(&v, b, 4);
+      return v;
+    }
+    case Scalar::kF64: {
+      double v;
+      std::memcpy(&v, b, 8);
+      return v;
+    }
   }
   return 0;
 }
 
-// The fast path of DecodePly: a binary vertex element without list properties. The caller has sized the
-// attribute vectors and checked count * record size against the bytes left.
-Status DecodeFixedVertices(Cursor& cur, const Element& e, const std::vector<Role>& roles, bool big_endian, PlyData& out) {
+// The fast path of DecodePly: a binary vertex element without list properties. The caller has sized
+// the attribute vectors and checked count * record size against the bytes left.
+Status DecodeFixedVertices(Cursor& cur, const Element& e, const std::vector<Role>& roles,
+                           bool big_endian, PlyData& out) {
   struct Slot {
     std::size_t offset;
     Scalar type;
@@ -370,7 +477,8 @@ Status DecodeFixedVertices(Cursor& cur, const Element& e, const std::vector<Role
   const std::size_t count = static_cast<std::size_t>(e.count);
   const std::uint8_t* base = nullptr;
   if (!cur.Take(count * record, base)) {
-    return Unexpected(PlyBad(fmt::format("PLY vertex element needs {} bytes, {} left (truncated)", count * record, cur.remaining())));
+    return Unexpected(PlyBad(fmt::format("PLY vertex element needs {} bytes, {} left (truncated)",
+                                         count * record, cur.remaining())));
   }
   TriangleMesh& m = out.mesh;
   for (std::size_t i = 0; i < count; ++i) {
@@ -381,29 +489,63 @@ Status DecodeFixedVertices(Cursor& cur, const Element& e, const std::vector<Role
         float f;
         std::memcpy(&f, p, 4);
         switch (s.role) {
-          case kX: m.positions[i].x() = f; continue;
-          case kY: m.positions[i].y() = f; continue;
-          case kZ: m.positions[i].z() = f; continue;
-          default: break;
+          case kX:
+            m.positions[i].x() = f;
+            continue;
+          case kY:
+            m.positions[i].y() = f;
+            continue;
+          case kZ:
+            m.positions[i].z() = f;
+            continue;
+          default:
+            break;
         }
       }
       const double v = LoadScalar(p, s.type, big_endian);
       const auto f = static_cast<float>(v);
       switch (s.role) {
-        case kX: m.positions[i].x() = f; break;
-        case kY: m.positions[i].y() = f; break;
-        case kZ: m.positions[i].z() = f; break;
-        case kNx: if (!m.normals.empty()) m.normals[i].x() = f; break;
-        case kNy: if (!m.normals.empty()) m.normals[i].y() = f; break;
-        case kNz: if (!m.normals.empty()) m.normals[i].z() = f; break;
-        case kU: if (!m.uvs.empty()) m.uvs[i].x() = f; break;
-        case kV: if (!m.uvs.empty()) m.uvs[i].y() = f; break;
-        case kR: if (!m.colors.empty()) m.colors[i].r = ToByte(v, s.type); break;
-        case kG: if (!m.colors.empty()) m.colors[i].g = ToByte(v, s.type); break;
-        case kB: if (!m.colors.empty()) m.colors[i].b = ToByte(v, s.type); break;
-        case kCam: m.source_camera[i] = ToByte(v, Scalar::kU8); break;
-        case kLabel: out.labels[i] = ToByte(v, Scalar::kU8); break;
-        default: break;
+        case kX:
+          m.positions[i].x() = f;
+          break;
+        case kY:
+          m.positions[i].y() = f;
+          break;
+        case kZ:
+          m.positions[i].z() = f;
+          break;
+        case kNx:
+          if (!m.normals.empty()) m.normals[i].x() = f;
+          break;
+        case kNy:
+          if (!m.normals.empty()) m.normals[i].y() = f;
+          break;
+        case kNz:
+          if (!m.normals.empty()) m.normals[i].z() = f;
+          break;
+        case kU:
+          if (!m.uvs.empty()) m.uvs[i].x() = f;
+          break;
+        case kV:
+          if (!m.uvs.empty()) m.uvs[i].y() = f;
+          break;
+        case kR:
+          if (!m.colors.empty()) m.colors[i].r = ToByte(v, s.type);
+          break;
+        case kG:
+          if (!m.colors.empty()) m.colors[i].g = ToByte(v, s.type);
+          break;
+        case kB:
+          if (!m.colors.empty()) m.colors[i].b = ToByte(v, s.type);
+          break;
+        case kCam:
+          m.source_camera[i] = ToByte(v, Scalar::kU8);
+          break;
+        case kLabel:
+          out.labels[i] = ToByte(v, Scalar::kU8);
+          break;
+        default:
+          break;
       }
     }
   }
@@ -429,22 +571,25 @@ Expected<PlyData> DecodePly(std::span<const std::uint8_t> bytes) {
     const std::size_t count = static_cast<std::size_t>(e.count);
     const std::size_t min_bytes = MinElementBytes(e, L.header.format);
     if (min_bytes > 0 && count > cur.remaining() / min_bytes) {
-      return Unexpected(PlyBad(fmt::format("PLY element {} announces {} entries but only {} bytes follow (truncated)",
-                                           e.name, count, cur.remaining())));
+      return Unexpected(PlyBad(
+          fmt::format("PLY element {} announces {} entries but only {} bytes follow (truncated)",
+                      e.name, count, cur.remaining())));
     }
     const bool is_vertex = e.name == "vertex";
     const bool is_face = e.name == "face";
     std::vector<Role> roles(e.props.size(), kNone);
     bool has[14] = {};
     if (is_vertex) {
-      // A second vertex element would mix attribute arrays of different lengths (found by fuzz_ply).
+      // A second vertex element would mix attribute arrays of different lengths (found by
+      // fuzz_ply).
       if (seen_vertex) return Unexpected(PlyBad("PLY has more than one vertex element"));
       seen_vertex = true;
       for (std::size_t k = 0; k < e.props.size(); ++k) {
         if (!e.props[k].is_list) roles[k] = VertexRole(e.props[k].name);
         has[roles[k]] = true;
       }
-      if (!has[kX] || !has[kY] || !has[kZ]) return Unexpected(PlyBad("PLY vertex element has no x, y and z"));
+      if (!has[kX] || !has[kY] || !has[kZ])
+        return Unexpected(PlyBad("PLY vertex element has no x, y and z"));
       m.positions.resize(count);
       if (has[kNx] && has[kNy] && has[kNz]) m.normals.resize(count);
       if (has[kR] && has[kG] && has[kB]) m.colors.resize(count);
@@ -458,9 +603,11 @@ Expected<PlyData> DecodePly(std::span<const std::uint8_t> bytes) {
     }
     if (is_vertex && L.header.format != PlyFormat::kAscii &&
         std::none_of(e.props.begin(), e.props.end(), [](const Property& p) { return p.is_list; })) {
-      // Fixed-size binary vertices: one pass over the records with precomputed offsets, no per-value dispatch
-      // on the element layout (10.6 -> 5.9 ms for 307k coloured points, bench/io BM_DecodePly).
-      TELEMESH_RETURN_IF_ERROR(DecodeFixedVertices(cur, e, roles, L.header.format == PlyFormat::kBinaryBigEndian, out));
+      // Fixed-size binary vertices: one pass over the records with precomputed offsets, no
+      // per-value dispatch on the element layout (10.6 -> 5.9 ms for 307k coloured points, bench/io
+      // BM_DecodePly).
+      TELEMESH_RETURN_IF_ERROR(
+          DecodeFixedVertices(cur, e, roles, L.header.format == PlyFormat::kBinaryBigEndian, out));
       continue;
     }
     for (std::size_t i = 0; i < count; ++i) {
@@ -469,10 +616,12 @@ Expected<PlyData> DecodePly(std::span<const std::uint8_t> bytes) {
         if (p.is_list) {
           double nd = 0;
           if (!cur.Read(p.count_type, nd)) {
-            return Unexpected(PlyBad(fmt::format("PLY {} {}: data ends inside property {} (truncated)", e.name, i, p.name)));
+            return Unexpected(PlyBad(fmt::format(
+                "PLY {} {}: data ends inside property {} (truncated)", e.name, i, p.name)));
           }
           if (nd < 0 || nd > 1024) {
-            return Unexpected(PlyBad(fmt::format("PLY {} {}: list {} has {} entries (allowed 0..1024)", e.name, i, p.name, nd)));
+            return Unexpected(PlyBad(fmt::format(
+                "PLY {} {}: list {} has {} entries (allowed 0..1024)", e.name, i, p.name, nd)));
           }
           const std::size_t n = static_cast<std::size_t>(nd);
           const bool indices = is_face && (p.name == "vertex_indices" || p.name == "vertex_index");
@@ -480,16 +629,20 @@ Expected<PlyData> DecodePly(std::span<const std::uint8_t> bytes) {
           for (std::size_t j = 0; j < n; ++j) {
             double v = 0;
             if (!cur.Read(p.type, v)) {
-              return Unexpected(PlyBad(fmt::format("PLY {} {}: data ends inside list {} (truncated)", e.name, i, p.name)));
+              return Unexpected(PlyBad(fmt::format(
+                  "PLY {} {}: data ends inside list {} (truncated)", e.name, i, p.name)));
             }
             if (!indices) continue;
             if (!(v >= 0) || v >= static_cast<double>(m.positions.size())) {
-              return Unexpected(PlyBad(fmt::format("PLY face {}: vertex index {} is not below the {} vertices", i, v,
-                                                   m.positions.size())));
+              return Unexpected(
+                  PlyBad(fmt::format("PLY face {}: vertex index {} is not below the {} vertices", i,
+                                     v, m.positions.size())));
             }
             const auto idx = static_cast<std::uint32_t>(v);
-            if (j == 0) first = idx;
-            else if (j >= 2) m.triangles.push_back({first, prev, idx});  // fan
+            if (j == 0)
+              first = idx;
+            else if (j >= 2)
+              m.triangles.push_back({first, prev, idx});  // fan
             prev = idx;
           }
           continue;
@@ -498,34 +651,64 @@ Expected<PlyData> DecodePly(std::span<const std::uint8_t> bytes) {
                           roles[k] == kNy || roles[k] == kNz || roles[k] == kU || roles[k] == kV)) {
           float f = 0;
           if (!cur.ReadFloat(p.type, f)) {
-            return Unexpected(PlyBad(fmt::format("PLY vertex {}: data ends or is not a number at property {}", i, p.name)));
+            return Unexpected(PlyBad(fmt::format(
+                "PLY vertex {}: data ends or is not a number at property {}", i, p.name)));
           }
           switch (roles[k]) {
-            case kX: m.positions[i].x() = f; break;
-            case kY: m.positions[i].y() = f; break;
-            case kZ: m.positions[i].z() = f; break;
-            case kNx: if (!m.normals.empty()) m.normals[i].x() = f; break;
-            case kNy: if (!m.normals.empty()) m.normals[i].y() = f; break;
-            case kNz: if (!m.normals.empty()) m.normals[i].z() = f; break;
-            case kU: if (!m.uvs.empty()) m.uvs[i].x() = f; break;
-            case kV: if (!m.uvs.empty()) m.uvs[i].y() = f; break;
-            default: break;
+            case kX:
+              m.positions[i].x() = f;
+              break;
+            case kY:
+              m.positions[i].y() = f;
+              break;
+            case kZ:
+              m.positions[i].z() = f;
+              break;
+            case kNx:
+              if (!m.normals.empty()) m.normals[i].x() = f;
+              break;
+            case kNy:
+              if (!m.normals.empty()) m.normals[i].y() = f;
+              break;
+            case kNz:
+              if (!m.normals.empty()) m.normals[i].z() = f;
+              break;
+            case kU:
+              if (!m.uvs.empty()) m.uvs[i].x() = f;
+              break;
+            case kV:
+              if (!m.uvs.empty()) m.uvs[i].y() = f;
+              break;
+            default:
+              break;
           }
           continue;
         }
         double v = 0;
         if (!cur.Read(p.type, v)) {
-          return Unexpected(PlyBad(fmt::format("PLY {} {}: data ends or is not a number at property {} (truncated)",
-                                               e.name, i, p.name)));
+          return Unexpected(PlyBad(
+              fmt::format("PLY {} {}: data ends or is not a number at property {} (truncated)",
+                          e.name, i, p.name)));
         }
         if (!is_vertex) continue;
         switch (roles[k]) {
-          case kR: if (!m.colors.empty()) m.colors[i].r = ToByte(v, p.type); break;
-          case kG: if (!m.colors.empty()) m.colors[i].g = ToByte(v, p.type); break;
-          case kB: if (!m.colors.empty()) m.colors[i].b = ToByte(v, p.type); break;
-          case kCam: m.source_camera[i] = ToByte(v, Scalar::kU8); break;
-          case kLabel: out.labels[i] = ToByte(v, Scalar::kU8); break;
-          default: break;
+          case kR:
+            if (!m.colors.empty()) m.colors[i].r = ToByte(v, p.type);
+            break;
+          case kG:
+            if (!m.colors.empty()) m.colors[i].g = ToByte(v, p.type);
+            break;
+          case kB:
+            if (!m.colors.empty()) m.colors[i].b = ToByte(v, p.type);
+            break;
+          case kCam:
+            m.source_camera[i] = ToByte(v, Scalar::kU8);
+            break;
+          case kLabel:
+            out.labels[i] = ToByte(v, Scalar::kU8);
+            break;
+          default:
+            break;
         }
       }
     }
@@ -538,7 +721,8 @@ Expected<PlyData> ReadPly(const std::filesystem::path& path) {
 }
 
 Expected<PlyHeader> ReadPlyHeader(const std::filesystem::path& path) {
-  return DecodeFile(path, [](std::span<const std::uint8_t> bytes) { return ParsePlyHeader(bytes); });
+  return DecodeFile(path,
+                    [](std::span<const std::uint8_t> bytes) { return ParsePlyHeader(bytes); });
 }
 
 PointCloud PlyToCloud(const PlyData& ply) {

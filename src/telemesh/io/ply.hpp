@@ -1,4 +1,5 @@
-// PLY meshes and point clouds: read ascii, binary little- and big-endian; write binary little-endian.
+// PLY meshes and point clouds: read ascii, binary little- and big-endian; write binary
+// little-endian.
 #pragma once
 
 #include <cstdint>
@@ -12,7 +13,8 @@
 
 namespace telemesh::io {
 
-// Binary little-endian PLY with every attribute the mesh has (normals, colours, uvs as s/t, source camera).
+// Binary little-endian PLY with every attribute the mesh has (normals, colours, uvs as s/t, source
+// camera).
 Expected<std::vector<std::uint8_t>> EncodePly(const TriangleMesh& mesh);
 Expected<std::vector<std::uint8_t>> EncodePly(const PointCloud& cloud);
 Status WritePly(const std::filesystem::path& path, const TriangleMesh& mesh);
@@ -29,10 +31,11 @@ struct PlyHeader {
   std::size_t data_offset = 0;
 };
 
-// A decoded PLY. Vertex properties kept: x y z; nx ny nz; red green blue (also r g b, diffuse_*); s t (also u v,
-// texture_u texture_v); camera; label. Faces (vertex_indices or vertex_index) with more than three corners are
-// split into fans. Other elements and properties are skipped. Decoders check every count against the bytes left
-// before allocating (docs/CONTRIBUTING.md, "Errors and untrusted input").
+// A decoded PLY. Vertex properties kept: x y z; nx ny nz; red green blue (also r g b, diffuse_*); s
+// t (also u v, texture_u texture_v); camera; label. Faces (vertex_indices or vertex_index) with
+// more than three corners are split into fans. Other elements and properties are skipped. Decoders
+// check every count against the bytes left before allocating (docs/CONTRIBUTING.md, "Errors and
+// untrusted input").
 struct PlyData {
   PlyFormat format = PlyFormat::kAscii;
   TriangleMesh mesh;                 // triangles empty for a point cloud

@@ -7,8 +7,10 @@
 namespace telemesh::io {
 
 Expected<RecordStats> RecordToRigFolder(FrameSource& source, const std::filesystem::path& dir,
-                                        const RigFolderWriteOptions& options, std::int64_t max_frame_sets) {
-  TELEMESH_ASSIGN_OR_RETURN(RigFolderWriter writer, RigFolderWriter::Create(dir, source.rig(), options));
+                                        const RigFolderWriteOptions& options,
+                                        std::int64_t max_frame_sets) {
+  TELEMESH_ASSIGN_OR_RETURN(RigFolderWriter writer,
+                            RigFolderWriter::Create(dir, source.rig(), options));
   RecordStats stats;
   FrameSet set;
   while (max_frame_sets < 0 || stats.frame_sets < max_frame_sets) {
@@ -28,21 +30,25 @@ ReplaySource::ReplaySource(std::unique_ptr<FrameSource> inner, const ReplayOptio
     : inner_(std::move(inner)), options_(options) {}
 
 std::string ReplaySource::Describe() const {
-  return fmt::format("{}{}{}", inner_->Describe(), options_.realtime ? fmt::format(", real time x{}", options_.speed) : "",
+  return fmt::format("{}{}{}", inner_->Describe(),
+                     options_.realtime ? fmt::format(", real time x{}", options_.speed) : "",
                      options_.skip_bad ? ", skipping bad frames" : "");
 }
 
 Expected<bool> ReplaySource::Next(FrameSet& out) {
   int consecutive = 0;
-  // RigFolderSource::Next stays on a frame that fails; read it by index so a bad frame can be passed over.
+  // RigFolderSource::Next stays on a frame that fails; read it by index so a bad frame can be
+  // passed over.
   auto* folder = dynamic_cast<RigFolderSource*>(inner_.get());
   while (true) {
     Expected<bool> r = false;
     if (folder) {
       if (folder_next_ >= static_cast<std::size_t>(folder->size())) return false;
       const Status st = folder->Read(folder_next_++, out);
-      if (st) r = true;
-      else r = Unexpected(st.error());
+      if (st)
+        r = true;
+      else
+        r = Unexpected(st.error());
     } else {
       r = inner_->Next(out);
     }
@@ -54,8 +60,8 @@ Expected<bool> ReplaySource::Next(FrameSet& out) {
     if (!options_.skip_bad) return Unexpected(std::move(r).error());
     bad_.push_back({position, r.error()});
     if (++consecutive >= options_.max_consecutive_bad) {
-      return MakeError(ErrorCode::kCorrupt, fmt::format("{} bad frames in a row, the last: {}", consecutive,
-                                                        bad_.back().error.message));
+      return MakeError(ErrorCode::kCorrupt, fmt::format("{} bad frames in a row, the last: {}",
+                                                        consecutive, bad_.back().error.message));
     }
   }
   if (options_.realtime && options_.speed > 0) {

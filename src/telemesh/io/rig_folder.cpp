@@ -18,7 +18,8 @@ namespace {
 
 constexpr const char* kIndexHeader = "frame,sensor,t_capture_ns,depth,color,mask";
 
-std::string ImagePath(const std::string& sensor, const char* kind, std::int64_t index, const std::string& ext) {
+std::string ImagePath(const std::string& sensor, const char* kind, std::int64_t index,
+                      const std::string& ext) {
   return fmt::format("{}/{}/{:06d}{}", sensor, kind, index, ext);
 }
 
@@ -28,7 +29,8 @@ std::vector<std::string_view> SplitCsv(std::string_view line) {
   std::size_t start = 0;
   while (true) {
     const std::size_t comma = line.find(',', start);
-    out.push_back(line.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start));
+    out.push_back(line.substr(
+        start, comma == std::string_view::npos ? std::string_view::npos : comma - start));
     if (comma == std::string_view::npos) break;
     start = comma + 1;
   }
@@ -50,14 +52,16 @@ bool SafeRelativePath(std::string_view p) {
 
 }  // namespace
 
-// ---------------------------------------------------------------------------------------------- writer
+// ----------------------------------------------------------------------------------------------
+// writer
 
 Expected<RigFolderWriter> RigFolderWriter::Create(const fs::path& dir, const Rig& rig,
                                                   const RigFolderWriteOptions& options) {
   TELEMESH_RETURN_IF_ERROR(rig.Validate());
   if (options.color_extension != ".jpg" && options.color_extension != ".png") {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     fmt::format("colour extension '{}' is not .jpg or .png", options.color_extension));
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        fmt::format("colour extension '{}' is not .jpg or .png", options.color_extension));
   }
   if (options.depth_format != "png" && options.depth_format != "zstd") {
     return MakeError(ErrorCode::kInvalidArgument,
@@ -65,7 +69,9 @@ Expected<RigFolderWriter> RigFolderWriter::Create(const fs::path& dir, const Rig
   }
   std::error_code ec;
   fs::create_directories(dir, ec);
-  if (ec) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot create folder: {}", dir.string(), ec.message()));
+  if (ec)
+    return MakeError(ErrorCode::kIo,
+                     fmt::format("{}: cannot create folder: {}", dir.string(), ec.message()));
   TELEMESH_RETURN_IF_ERROR(WriteRigJson(dir / "rig.json", rig));
   RigFolderWriter w;
   w.dir_ = dir;
@@ -80,8 +86,12 @@ Expected<RigFolderWriter> RigFolderWriter::Create(const fs::path& dir, const Rig
 }
 
 RigFolderWriter::RigFolderWriter(RigFolderWriter&& o) noexcept
-    : dir_(std::move(o.dir_)), rig_(std::move(o.rig_)), options_(std::move(o.options_)), index_(o.index_),
-      gt_(o.gt_), image_bytes_(o.image_bytes_) {
+    : dir_(std::move(o.dir_)),
+      rig_(std::move(o.rig_)),
+      options_(std::move(o.options_)),
+      index_(o.index_),
+      gt_(o.gt_),
+      image_bytes_(o.image_bytes_) {
   o.index_ = nullptr;
   o.gt_ = nullptr;
 }
@@ -110,30 +120,35 @@ void RigFolderWriter::Count(const fs::path& file) {
 }
 
 Status RigFolderWriter::Write(std::int64_t frame_index, const RGBDFrame& frame) {
-  if (!index_) return MakeError(ErrorCode::kInvalidArgument, fmt::format("{}: writer is closed", dir_.string()));
+  if (!index_)
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("{}: writer is closed", dir_.string()));
   if (frame.sensor_id >= rig_.size()) {
     return MakeError(ErrorCode::kInvalidArgument,
-                     fmt::format("frame {}: sensor {} is not in the rig of {} sensors", frame_index, frame.sensor_id,
-                                 rig_.size()));
+                     fmt::format("frame {}: sensor {} is not in the rig of {} sensors", frame_index,
+                                 frame.sensor_id, rig_.size()));
   }
-  if (frame_index < 0) return MakeError(ErrorCode::kInvalidArgument, fmt::format("frame index {} < 0", frame_index));
+  if (frame_index < 0)
+    return MakeError(ErrorCode::kInvalidArgument, fmt::format("frame index {} < 0", frame_index));
   const std::string& name = rig_.sensors[frame.sensor_id].name;
   std::string depth;
   if (options_.depth_format == "zstd") {
     depth = ImagePath(name, "depth", frame_index, ".depth.zst");
     DepthZstdOptions zo;
     zo.level = options_.zstd_level;
-    TELEMESH_RETURN_IF_ERROR(
-        WriteDepthZstd(dir_ / depth, frame.depth.raw.view(), rig_.sensors[frame.sensor_id].depth_units_per_m, zo));
+    TELEMESH_RETURN_IF_ERROR(WriteDepthZstd(dir_ / depth, frame.depth.raw.view(),
+                                            rig_.sensors[frame.sensor_id].depth_units_per_m, zo));
   } else {
     depth = ImagePath(name, "depth", frame_index, ".png");
-    TELEMESH_RETURN_IF_ERROR(WriteDepthPng(dir_ / depth, frame.depth.raw.view(), options_.png_level));
+    TELEMESH_RETURN_IF_ERROR(
+        WriteDepthPng(dir_ / depth, frame.depth.raw.view(), options_.png_level));
   }
   Count(dir_ / depth);
   std::string color, mask;
   if (!frame.color.empty()) {
     color = ImagePath(name, "color", frame_index, options_.color_extension);
-    TELEMESH_RETURN_IF_ERROR(WriteColorImage(dir_ / color, frame.color.view(), options_.jpeg_quality));
+    TELEMESH_RETURN_IF_ERROR(
+        WriteColorImage(dir_ / color, frame.color.view(), options_.jpeg_quality));
     Count(dir_ / color);
   }
   if (!frame.mask.empty()) {
@@ -141,8 +156,9 @@ Status RigFolderWriter::Write(std::int64_t frame_index, const RGBDFrame& frame) 
     TELEMESH_RETURN_IF_ERROR(WriteMaskPng(dir_ / mask, frame.mask.view(), options_.png_level));
     Count(dir_ / mask);
   }
-  std::fprintf(index_, "%lld,%u,%lld,%s,%s,%s\n", static_cast<long long>(frame_index), frame.sensor_id,
-               static_cast<long long>(frame.t_capture_ns), depth.c_str(), color.c_str(), mask.c_str());
+  std::fprintf(index_, "%lld,%u,%lld,%s,%s,%s\n", static_cast<long long>(frame_index),
+               frame.sensor_id, static_cast<long long>(frame.t_capture_ns), depth.c_str(),
+               color.c_str(), mask.c_str());
   if (std::fflush(index_) != 0) {
     return MakeError(ErrorCode::kIo, fmt::format("{}: cannot append to frames.csv", dir_.string()));
   }
@@ -166,7 +182,8 @@ Status RigFolderWriter::Write(const FrameSet& set) {
     text.erase(0, text.find('\n') + 1);  // the comment line once, at the top
   }
   if (std::fputs(text.c_str(), gt_) < 0 || std::fflush(gt_) != 0) {
-    return MakeError(ErrorCode::kIo, fmt::format("{}: cannot append to groundtruth.txt", dir_.string()));
+    return MakeError(ErrorCode::kIo,
+                     fmt::format("{}: cannot append to groundtruth.txt", dir_.string()));
   }
   return {};
 }
@@ -178,11 +195,13 @@ Status RigFolderWriter::Close() {
   if (!index_) return {};
   ok = std::fclose(index_) == 0 && ok;
   index_ = nullptr;
-  if (!ok) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot close frames.csv", dir_.string()));
+  if (!ok)
+    return MakeError(ErrorCode::kIo, fmt::format("{}: cannot close frames.csv", dir_.string()));
   return {};
 }
 
-// ---------------------------------------------------------------------------------------------- reader
+// ----------------------------------------------------------------------------------------------
+// reader
 
 Expected<std::unique_ptr<RigFolderSource>> RigFolderSource::Open(const fs::path& dir) {
   auto src = std::make_unique<RigFolderSource>();
@@ -199,26 +218,33 @@ Expected<std::unique_ptr<RigFolderSource>> RigFolderSource::Open(const fs::path&
     if (line.empty()) continue;
     if (line_no == 1) {
       if (line != kIndexHeader) {
-        return MakeError(ErrorCode::kCorrupt, fmt::format("{}:1: header is '{}', expected '{}'", index_path.string(),
-                                                          line, kIndexHeader));
+        return MakeError(ErrorCode::kCorrupt, fmt::format("{}:1: header is '{}', expected '{}'",
+                                                          index_path.string(), line, kIndexHeader));
       }
       continue;
     }
     const auto f = SplitCsv(line);
     auto bad = [&](const std::string& what) {
-      return MakeError(ErrorCode::kCorrupt, fmt::format("{}:{}: {}", index_path.string(), line_no, what));
+      return MakeError(ErrorCode::kCorrupt,
+                       fmt::format("{}:{}: {}", index_path.string(), line_no, what));
     };
     if (f.size() != 6) return bad(fmt::format("{} fields, expected 6", f.size()));
     RigFolderEntry e;
-    if (!ParseInt(f[0], e.frame_index) || e.frame_index < 0) return bad(fmt::format("frame '{}' is not an index", f[0]));
+    if (!ParseInt(f[0], e.frame_index) || e.frame_index < 0)
+      return bad(fmt::format("frame '{}' is not an index", f[0]));
     if (!ParseInt(f[1], e.sensor_id) || e.sensor_id >= src->rig_.size()) {
-      return bad(fmt::format("sensor '{}' is not one of the rig's {} sensors", f[1], src->rig_.size()));
+      return bad(
+          fmt::format("sensor '{}' is not one of the rig's {} sensors", f[1], src->rig_.size()));
     }
-    if (!ParseInt(f[2], e.t_capture_ns)) return bad(fmt::format("t_capture_ns '{}' is not an integer", f[2]));
-    if (!SafeRelativePath(f[3])) return bad(fmt::format("depth path '{}' is not a path inside the folder", f[3]));
+    if (!ParseInt(f[2], e.t_capture_ns))
+      return bad(fmt::format("t_capture_ns '{}' is not an integer", f[2]));
+    if (!SafeRelativePath(f[3]))
+      return bad(fmt::format("depth path '{}' is not a path inside the folder", f[3]));
     for (int k : {4, 5}) {
-      if (!f[static_cast<std::size_t>(k)].empty() && !SafeRelativePath(f[static_cast<std::size_t>(k)])) {
-        return bad(fmt::format("path '{}' is not a path inside the folder", f[static_cast<std::size_t>(k)]));
+      if (!f[static_cast<std::size_t>(k)].empty() &&
+          !SafeRelativePath(f[static_cast<std::size_t>(k)])) {
+        return bad(fmt::format("path '{}' is not a path inside the folder",
+                               f[static_cast<std::size_t>(k)]));
       }
     }
     e.depth = std::string(f[3]);
@@ -226,22 +252,25 @@ Expected<std::unique_ptr<RigFolderSource>> RigFolderSource::Open(const fs::path&
     e.mask = std::string(f[5]);
     src->entries_.push_back(std::move(e));
   }
-  std::stable_sort(src->entries_.begin(), src->entries_.end(), [](const RigFolderEntry& a, const RigFolderEntry& b) {
-    return a.frame_index != b.frame_index ? a.frame_index < b.frame_index : a.sensor_id < b.sensor_id;
-  });
+  std::stable_sort(src->entries_.begin(), src->entries_.end(),
+                   [](const RigFolderEntry& a, const RigFolderEntry& b) {
+                     return a.frame_index != b.frame_index ? a.frame_index < b.frame_index
+                                                           : a.sensor_id < b.sensor_id;
+                   });
   for (std::size_t i = 0; i < src->entries_.size(); ++i) {
     const RigFolderEntry& e = src->entries_[i];
     if (i > 0 && src->entries_[i - 1].frame_index == e.frame_index) {
       if (src->entries_[i - 1].sensor_id == e.sensor_id) {
-        return MakeError(ErrorCode::kCorrupt, fmt::format("{}: frame {} of sensor {} is listed twice",
-                                                          index_path.string(), e.frame_index, e.sensor_id));
+        return MakeError(ErrorCode::kCorrupt,
+                         fmt::format("{}: frame {} of sensor {} is listed twice",
+                                     index_path.string(), e.frame_index, e.sensor_id));
       }
       continue;
     }
     src->frame_starts_.push_back(i);
   }
-  // Ground truth (optional): one pose per frame set, matched by the set's time exactly (the writer's 9 decimals
-  // are nanoseconds).
+  // Ground truth (optional): one pose per frame set, matched by the set's time exactly (the
+  // writer's 9 decimals are nanoseconds).
   const fs::path gt_path = dir / "groundtruth.txt";
   src->gt_.assign(src->frame_starts_.size(), std::nullopt);
   if (IsFile(gt_path)) {
@@ -261,7 +290,8 @@ Expected<std::unique_ptr<RigFolderSource>> RigFolderSource::Open(const fs::path&
 
 Status RigFolderSource::Read(std::size_t i, FrameSet& out) const {
   if (i >= frame_starts_.size()) {
-    return MakeError(ErrorCode::kOutOfRange, fmt::format("frame set {} of {}", i, frame_starts_.size()));
+    return MakeError(ErrorCode::kOutOfRange,
+                     fmt::format("frame set {} of {}", i, frame_starts_.size()));
   }
   const std::size_t begin = frame_starts_[i];
   const std::size_t end = i + 1 < frame_starts_.size() ? frame_starts_[i + 1] : entries_.size();
@@ -279,9 +309,11 @@ Status RigFolderSource::Read(std::size_t i, FrameSet& out) const {
       DepthZstdHeader hd;
       TELEMESH_ASSIGN_OR_RETURN(f.depth.raw, ReadDepthZstd(dir_ / e.depth, &hd));
       if (hd.units_per_m != cal.depth_units_per_m) {
-        return MakeError(ErrorCode::kCorrupt,
-                         fmt::format("{}: depth scale {} units/m but rig.json says {} for sensor {}",
-                                     (dir_ / e.depth).string(), hd.units_per_m, cal.depth_units_per_m, cal.name));
+        return MakeError(
+            ErrorCode::kCorrupt,
+            fmt::format("{}: depth scale {} units/m but rig.json says {} for sensor {}",
+                        (dir_ / e.depth).string(), hd.units_per_m, cal.depth_units_per_m,
+                        cal.name));
       }
     } else {
       TELEMESH_ASSIGN_OR_RETURN(f.depth.raw, ReadDepthPng(dir_ / e.depth));
@@ -291,18 +323,19 @@ Status RigFolderSource::Read(std::size_t i, FrameSet& out) const {
     if (f.depth.width() != dk.width || f.depth.height() != dk.height) {
       return MakeError(ErrorCode::kCorrupt,
                        fmt::format("{}: depth is {} x {} but rig.json says {} x {} for sensor {}",
-                                   (dir_ / e.depth).string(), f.depth.width(), f.depth.height(), dk.width, dk.height,
-                                   cal.name));
+                                   (dir_ / e.depth).string(), f.depth.width(), f.depth.height(),
+                                   dk.width, dk.height, cal.name));
     }
     f.color = ColorImage();
     if (!e.color.empty()) {
       TELEMESH_ASSIGN_OR_RETURN(f.color, ReadColorImage(dir_ / e.color));
       const PinholeIntrinsics& ck = cal.color_camera.intrinsics;
       if (f.color.width() != ck.width || f.color.height() != ck.height) {
-        return MakeError(ErrorCode::kCorrupt,
-                         fmt::format("{}: colour is {} x {} but rig.json says {} x {} for sensor {}",
-                                     (dir_ / e.color).string(), f.color.width(), f.color.height(), ck.width,
-                                     ck.height, cal.name));
+        return MakeError(
+            ErrorCode::kCorrupt,
+            fmt::format("{}: colour is {} x {} but rig.json says {} x {} for sensor {}",
+                        (dir_ / e.color).string(), f.color.width(), f.color.height(), ck.width,
+                        ck.height, cal.name));
       }
     }
     f.mask = MaskImage();
@@ -320,14 +353,16 @@ Status RigFolderSource::Read(std::size_t i, FrameSet& out) const {
 
 Expected<bool> RigFolderSource::Next(FrameSet& out) {
   if (next_ >= frame_starts_.size()) return false;
-  // Advance first: a frame that fails to read is reported once, and the next call moves on (--skip-bad).
+  // Advance first: a frame that fails to read is reported once, and the next call moves on
+  // (--skip-bad).
   const std::size_t i = next_++;
   TELEMESH_RETURN_IF_ERROR(Read(i, out));
   return true;
 }
 
 std::string RigFolderSource::Describe() const {
-  return fmt::format("rig folder {}, {} sensor(s), {} frame set(s)", dir_.string(), rig_.size(), size());
+  return fmt::format("rig folder {}, {} sensor(s), {} frame set(s)", dir_.string(), rig_.size(),
+                     size());
 }
 
 }  // namespace telemesh::io

@@ -1,5 +1,5 @@
-// The project's multi-camera rig folder (docs/formats.md): rig.json, frames.csv and per-sensor image folders.
-// The simulator writes it, recordings write it, and it reads back as a FrameSource.
+// The project's multi-camera rig folder (docs/formats.md): rig.json, frames.csv and per-sensor
+// image folders. The simulator writes it, recordings write it, and it reads back as a FrameSource.
 #pragma once
 
 #include <cstdint>
@@ -16,16 +16,18 @@
 namespace telemesh::io {
 
 struct RigFolderWriteOptions {
-  std::string depth_format = "png";      // "png" (16-bit gray PNG) or "zstd" (.depth.zst, io/depth_zstd.hpp)
+  std::string depth_format =
+      "png";  // "png" (16-bit gray PNG) or "zstd" (.depth.zst, io/depth_zstd.hpp)
   std::string color_extension = ".jpg";  // ".jpg" or ".png"
   int jpeg_quality = 90;
-  int png_level = 1;                     // zlib level for depth and masks (1: fast enough for live recording)
-  int zstd_level = 1;                    // with depth_format "zstd"
+  int png_level = 1;   // zlib level for depth and masks (1: fast enough for live recording)
+  int zstd_level = 1;  // with depth_format "zstd"
 };
 
-// Writes frames into a rig folder. Create() writes rig.json at once; each Write() writes the images of one frame
-// and appends its line to frames.csv (flushed, so a crash loses at most the frame being written). A frame set with
-// a ground-truth pose also appends it to groundtruth.txt (TUM: the set's time, T_world_rig).
+// Writes frames into a rig folder. Create() writes rig.json at once; each Write() writes the images
+// of one frame and appends its line to frames.csv (flushed, so a crash loses at most the frame
+// being written). A frame set with a ground-truth pose also appends it to groundtruth.txt (TUM: the
+// set's time, T_world_rig).
 class RigFolderWriter {
  public:
   static Expected<RigFolderWriter> Create(const std::filesystem::path& dir, const Rig& rig,
@@ -34,7 +36,8 @@ class RigFolderWriter {
   RigFolderWriter& operator=(RigFolderWriter&&) noexcept;
   ~RigFolderWriter();
 
-  // Writes frame `frame_index` of sensor frame.sensor_id (depth, colour if present, mask if present).
+  // Writes frame `frame_index` of sensor frame.sensor_id (depth, colour if present, mask if
+  // present).
   Status Write(std::int64_t frame_index, const RGBDFrame& frame);
   // Writes every frame of the set at set.index, and its T_world_rig_gt if it has one.
   Status Write(const FrameSet& set);
@@ -63,8 +66,8 @@ struct RigFolderEntry {
   std::string depth, color, mask;  // paths relative to the folder; color and mask may be empty
 };
 
-// Reads a rig folder as a FrameSource: frame sets in frame-index order, each with the frames of every sensor
-// that has that index (a missing camera is simply absent from the set).
+// Reads a rig folder as a FrameSource: frame sets in frame-index order, each with the frames of
+// every sensor that has that index (a missing camera is simply absent from the set).
 class RigFolderSource final : public FrameSource {
  public:
   static Expected<std::unique_ptr<RigFolderSource>> Open(const std::filesystem::path& dir);
@@ -87,7 +90,7 @@ class RigFolderSource final : public FrameSource {
   std::vector<RigFolderEntry> entries_;
   std::vector<std::optional<Transform3d>> gt_;  // per frame set, from groundtruth.txt
   std::int64_t gt_frames_ = 0;
-  std::vector<std::size_t> frame_starts_;   // index into entries_ of each frame set's first entry
+  std::vector<std::size_t> frame_starts_;  // index into entries_ of each frame set's first entry
   std::size_t next_ = 0;
 };
 

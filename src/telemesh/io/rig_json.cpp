@@ -30,10 +30,12 @@ std::string Brief(const json& v) {
 }
 
 Expected<Field> Member(const Field& obj, std::string_view key) {
-  if (!obj.value.is_object()) return Unexpected(FieldError(ErrorCode::kCorrupt, obj.path, "is not an object"));
+  if (!obj.value.is_object())
+    return Unexpected(FieldError(ErrorCode::kCorrupt, obj.path, "is not an object"));
   auto it = obj.value.find(std::string(key));
   if (it == obj.value.end()) {
-    return Unexpected(FieldError(ErrorCode::kNotFound, obj.path, fmt::format("missing field '{}'", key)));
+    return Unexpected(
+        FieldError(ErrorCode::kNotFound, obj.path, fmt::format("missing field '{}'", key)));
   }
   return Field{*it, obj.path.empty() ? std::string(key) : obj.path + "." + std::string(key)};
 }
@@ -41,10 +43,12 @@ Expected<Field> Member(const Field& obj, std::string_view key) {
 Expected<double> Number(const Field& obj, std::string_view key) {
   TELEMESH_ASSIGN_OR_RETURN(Field f, Member(obj, key));
   if (!f.value.is_number()) {
-    return Unexpected(FieldError(ErrorCode::kCorrupt, f.path, fmt::format("{} is not a number", Brief(f.value))));
+    return Unexpected(
+        FieldError(ErrorCode::kCorrupt, f.path, fmt::format("{} is not a number", Brief(f.value))));
   }
   const double v = f.value.get<double>();
-  if (!std::isfinite(v)) return Unexpected(FieldError(ErrorCode::kOutOfRange, f.path, "is not finite"));
+  if (!std::isfinite(v))
+    return Unexpected(FieldError(ErrorCode::kOutOfRange, f.path, "is not finite"));
   return v;
 }
 
@@ -55,9 +59,11 @@ Expected<double> NumberOr(const Field& obj, std::string_view key, double fallbac
 
 Expected<int> PositiveInt(const Field& obj, std::string_view key) {
   TELEMESH_ASSIGN_OR_RETURN(Field f, Member(obj, key));
-  if (!f.value.is_number_integer() || f.value.get<std::int64_t>() <= 0 || f.value.get<std::int64_t>() > 65535) {
+  if (!f.value.is_number_integer() || f.value.get<std::int64_t>() <= 0 ||
+      f.value.get<std::int64_t>() > 65535) {
     return Unexpected(
-        FieldError(ErrorCode::kOutOfRange, f.path, fmt::format("{} is not an image size in 1-65535", Brief(f.value))));
+        FieldError(ErrorCode::kOutOfRange, f.path,
+                   fmt::format("{} is not an image size in 1-65535", Brief(f.value))));
   }
   return static_cast<int>(f.value.get<std::int64_t>());
 }
@@ -75,8 +81,9 @@ Expected<CameraModel> ParseCamera(const Field& f) {
   if (f.value.contains("distortion")) {
     TELEMESH_ASSIGN_OR_RETURN(Field d, Member(f, "distortion"));
     if (!d.value.is_array() || d.value.size() > 8) {
-      return Unexpected(FieldError(ErrorCode::kCorrupt, d.path,
-                                   "must be an array of at most 8 numbers (k1 k2 p1 p2 k3 k4 k5 k6)"));
+      return Unexpected(
+          FieldError(ErrorCode::kCorrupt, d.path,
+                     "must be an array of at most 8 numbers (k1 k2 p1 p2 k3 k4 k5 k6)"));
     }
     double c[8] = {0, 0, 0, 0, 0, 0, 0, 0};
     for (std::size_t i = 0; i < d.value.size(); ++i) {
@@ -95,7 +102,8 @@ Expected<Transform3d> ParseTransform(const Field& obj, std::string_view key) {
   if (!obj.value.contains(std::string(key))) return Transform3d::Identity();
   TELEMESH_ASSIGN_OR_RETURN(Field f, Member(obj, key));
   if (!f.value.is_array() || f.value.size() != 16) {
-    return Unexpected(FieldError(ErrorCode::kCorrupt, f.path, "must be 16 numbers (a row-major 4x4 matrix)"));
+    return Unexpected(
+        FieldError(ErrorCode::kCorrupt, f.path, "must be 16 numbers (a row-major 4x4 matrix)"));
   }
   Eigen::Matrix4d m;
   for (int i = 0; i < 16; ++i) {
@@ -113,7 +121,8 @@ Expected<Transform3d> ParseTransform(const Field& obj, std::string_view key) {
 
 json CameraToJson(const CameraModel& cam) {
   const PinholeIntrinsics& k = cam.intrinsics;
-  json j = {{"width", k.width}, {"height", k.height}, {"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy}};
+  json j = {{"width", k.width}, {"height", k.height}, {"fx", k.fx},
+            {"fy", k.fy},       {"cx", k.cx},         {"cy", k.cy}};
   if (!cam.distortion.IsZero()) {
     const Distortion& d = cam.distortion;
     j["distortion"] = {d.k1, d.k2, d.p1, d.p2, d.k3, d.k4, d.k5, d.k6};
@@ -135,13 +144,15 @@ Expected<Rig> ParseRigJson(std::string_view text, std::string_view source_name) 
   const json doc = json::parse(text, nullptr, /*allow_exceptions=*/false);
   if (doc.is_discarded()) return with_source(Error{ErrorCode::kCorrupt, "is not valid JSON"});
   const Field root{doc, ""};
-  if (!doc.is_object()) return with_source(Error{ErrorCode::kCorrupt, "top level is not a JSON object"});
+  if (!doc.is_object())
+    return with_source(Error{ErrorCode::kCorrupt, "top level is not a JSON object"});
   if (doc.contains("version")) {
     const json& v = doc["version"];
     if (!v.is_number_integer() || v.get<std::int64_t>() != kRigFormatVersion) {
-      return with_source(Error{ErrorCode::kUnsupported,
-                               fmt::format("version: {} is not a supported rig format version (expected {})",
-                                           Brief(v), kRigFormatVersion)});
+      return with_source(
+          Error{ErrorCode::kUnsupported,
+                fmt::format("version: {} is not a supported rig format version (expected {})",
+                            Brief(v), kRigFormatVersion)});
     }
   }
   auto sensors_field = Member(root, "sensors");
@@ -157,11 +168,13 @@ Expected<Rig> ParseRigJson(std::string_view text, std::string_view source_name) 
   Rig rig;
   for (std::size_t i = 0; i < sensors_field->value.size(); ++i) {
     const Field s{sensors_field->value[i], fmt::format("sensors[{}]", i)};
-    if (!s.value.is_object()) return with_source(Error{ErrorCode::kCorrupt, s.path + ": is not an object"});
+    if (!s.value.is_object())
+      return with_source(Error{ErrorCode::kCorrupt, s.path + ": is not an object"});
     SensorCalibration cal;
     auto name = Member(s, "name");
     if (!name) return with_source(name.error());
-    if (!name->value.is_string()) return with_source(Error{ErrorCode::kCorrupt, name->path + ": is not a string"});
+    if (!name->value.is_string())
+      return with_source(Error{ErrorCode::kCorrupt, name->path + ": is not a string"});
     cal.name = name->value.get<std::string>();
     auto depth_field = Member(s, "depth_camera");
     if (!depth_field) return with_source(depth_field.error());
@@ -184,8 +197,9 @@ Expected<Rig> ParseRigJson(std::string_view text, std::string_view source_name) 
     auto scale = NumberOr(s, "depth_units_per_m", 1000.0);
     if (!scale) return with_source(scale.error());
     if (!(*scale > 0) || *scale > 1e6) {
-      return with_source(Error{ErrorCode::kOutOfRange,
-                               fmt::format("{}.depth_units_per_m: {} is not a positive scale", s.path, *scale)});
+      return with_source(
+          Error{ErrorCode::kOutOfRange,
+                fmt::format("{}.depth_units_per_m: {} is not a positive scale", s.path, *scale)});
     }
     cal.depth_units_per_m = static_cast<float>(*scale);
     auto min_d = NumberOr(s, "min_depth_m", 0.0);

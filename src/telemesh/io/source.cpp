@@ -1,5 +1,5 @@
-#include "telemesh/io/file.hpp"
 #include "telemesh/io/source.hpp"
+#include "telemesh/io/file.hpp"
 
 #include <algorithm>
 
@@ -15,9 +15,9 @@ namespace telemesh::io {
 namespace fs = std::filesystem;
 namespace {
 
-
 std::string Lower(std::string s) {
-  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  std::transform(s.begin(), s.end(), s.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   return s;
 }
 
@@ -29,26 +29,32 @@ struct Detected {
 // Detection looks only at names (never decodes), so it is cheap and the same for info and open.
 Expected<Detected> Detect(const fs::path& path, int depth) {
   std::error_code ec;
-  if (!fs::exists(path, ec)) return MakeError(ErrorCode::kNotFound, fmt::format("{}: no such file or folder", path.string()));
+  if (!fs::exists(path, ec))
+    return MakeError(ErrorCode::kNotFound,
+                     fmt::format("{}: no such file or folder", path.string()));
   if (IsFile(path)) {
     const std::string name = Lower(path.filename().string());
     if (name.ends_with(".pcd")) return Detected{"pcd-organized", path};
     if (name.ends_with(".mkv")) return Detected{"azure-kinect-mkv", path};
     if (name.ends_with(".oni")) return Detected{"openni2", path};
-    return MakeError(ErrorCode::kUnsupported, fmt::format("{}: not an RGB-D source (no known format for this file)", path.string()));
+    return MakeError(
+        ErrorCode::kUnsupported,
+        fmt::format("{}: not an RGB-D source (no known format for this file)", path.string()));
   }
   if (IsFile(path / "rig.json") && IsFile(path / "frames.csv")) return Detected{"rig-folder", path};
   if (IsFile(path / "rgb.txt") && IsFile(path / "depth.txt")) return Detected{"tum", path};
   if (IsFile(path / "associations.txt")) return Detected{"icl-nuim", path};
   bool xml = false, seven = IsFile(path / "camera-intrinsics.txt");
-  for (fs::directory_iterator it(path, ec), end; !ec && it != end && !xml && !seven; it.increment(ec)) {
+  for (fs::directory_iterator it(path, ec), end; !ec && it != end && !xml && !seven;
+       it.increment(ec)) {
     const std::string n = it->path().filename().string();
     if (n.ends_with("_camera.xml")) xml = true;
     if (n.starts_with("frame-") && n.ends_with(".depth.png")) seven = true;
   }
   if (seven) return Detected{"7scenes", path};
   if (xml) return Detected{"opencv-xml", path};
-  if (IsDir(path / "depth") && (IsDir(path / "color") || IsDir(path / "image") || IsDir(path / "rgb"))) {
+  if (IsDir(path / "depth") &&
+      (IsDir(path / "color") || IsDir(path / "image") || IsDir(path / "rgb"))) {
     if (IsFile(path / "pose.txt")) return Detected{"icl-nuim-poses", path};
     return Detected{"redwood", path};
   }
@@ -62,9 +68,10 @@ Expected<Detected> Detect(const fs::path& path, int depth) {
     }
     if (inside.size() == 1) return inside.front();
   }
-  return MakeError(ErrorCode::kNotFound,
-                   fmt::format("{}: no RGB-D source found (looked for a rig folder, TUM, ICL-NUIM, 7-Scenes, Redwood and "
-                               "OpenCV-XML layouts; see docs/formats.md)", path.string()));
+  return MakeError(ErrorCode::kNotFound, fmt::format("{}: no RGB-D source found (looked for a rig "
+                                                     "folder, TUM, ICL-NUIM, 7-Scenes, Redwood and "
+                                                     "OpenCV-XML layouts; see docs/formats.md)",
+                                                     path.string()));
 }
 
 SourceMeta RigFolderMeta(const RigFolderSource& src) {
@@ -107,9 +114,9 @@ Expected<OpenedSource> OpenDetected(const Detected& d, const SourceOptions& opti
 }  // namespace
 
 const std::vector<std::string>& SourceFormats() {
-  static const std::vector<std::string> formats = {"rig-folder", "tum",        "icl-nuim", "icl-nuim-poses",
-                                                   "7scenes",    "redwood",    "opencv-xml", "pcd-organized",
-                                                   "azure-kinect-mkv", "openni2"};
+  static const std::vector<std::string> formats = {
+      "rig-folder", "tum",        "icl-nuim",      "icl-nuim-poses",   "7scenes",
+      "redwood",    "opencv-xml", "pcd-organized", "azure-kinect-mkv", "openni2"};
   return formats;
 }
 
@@ -130,16 +137,21 @@ Expected<OpenedSource> OpenSourceWithMeta(const fs::path& path, const SourceOpti
   Detected d{options.format, path};
   if (d.format.empty()) {
     TELEMESH_ASSIGN_OR_RETURN(d, Detect(path, 0));
-  } else if (std::find(SourceFormats().begin(), SourceFormats().end(), d.format) == SourceFormats().end()) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("unknown source format '{}' (known: {})", d.format,
-                                                              fmt::join(SourceFormats(), ", ")));
+  } else if (std::find(SourceFormats().begin(), SourceFormats().end(), d.format) ==
+             SourceFormats().end()) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("unknown source format '{}' (known: {})", d.format,
+                                 fmt::join(SourceFormats(), ", ")));
   }
   TELEMESH_ASSIGN_OR_RETURN(OpenedSource out, OpenDetected(d, options));
-  if (d.path != path) out.meta.notes.insert(out.meta.notes.begin(), fmt::format("the sequence is in {}", d.path.string()));
+  if (d.path != path)
+    out.meta.notes.insert(out.meta.notes.begin(),
+                          fmt::format("the sequence is in {}", d.path.string()));
   return out;
 }
 
-Expected<std::unique_ptr<FrameSource>> OpenSource(const fs::path& path, const SourceOptions& options) {
+Expected<std::unique_ptr<FrameSource>> OpenSource(const fs::path& path,
+                                                  const SourceOptions& options) {
   TELEMESH_ASSIGN_OR_RETURN(OpenedSource s, OpenSourceWithMeta(path, options));
   return std::move(s.source);
 }

@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
-#include <Eigen/SVD>
 #include <fmt/format.h>
+#include <Eigen/SVD>
 
 #include "telemesh/io/file.hpp"
 #include "telemesh/io/text_util.hpp"
@@ -16,10 +16,12 @@ Error LineError(std::string_view source, std::size_t line, const std::string& wh
   return Error{ErrorCode::kCorrupt, fmt::format("{}:{}: {}", source, line, what)};
 }
 
-Expected<Transform3d> CheckedMatrix(const Eigen::Matrix4d& m, std::string_view source, std::size_t line) {
+Expected<Transform3d> CheckedMatrix(const Eigen::Matrix4d& m, std::string_view source,
+                                    std::size_t line) {
   auto T = Transform3d::FromMatrixChecked(m, 1e-3);
   if (!T) return Unexpected(LineError(source, line, T.error().message));
-  // Re-orthonormalize: files store rotations to ~1e-7, and later compositions expect a clean rotation.
+  // Re-orthonormalize: files store rotations to ~1e-7, and later compositions expect a clean
+  // rotation.
   Eigen::JacobiSVD<Eigen::Matrix3d> svd(T->R, Eigen::ComputeFullU | Eigen::ComputeFullV);
   T->R = svd.matrixU() * svd.matrixV().transpose();
   return *T;
@@ -55,7 +57,8 @@ bool ParseSecondsToNs(std::string_view s, std::int64_t& ns) {
   return true;
 }
 
-Expected<std::vector<TimedPose>> ParseTumTrajectory(std::string_view text, std::string_view source) {
+Expected<std::vector<TimedPose>> ParseTumTrajectory(std::string_view text,
+                                                    std::string_view source) {
   std::vector<TimedPose> out;
   const auto lines = SplitLines(text);
   for (std::size_t li = 0; li < lines.size(); ++li) {
@@ -63,26 +66,33 @@ Expected<std::vector<TimedPose>> ParseTumTrajectory(std::string_view text, std::
     if (line.empty() || line.front() == '#') continue;
     const auto tok = SplitWhitespace(line);
     if (tok.size() != 8) {
-      return Unexpected(LineError(source, li + 1, fmt::format("{} values, expected 8 (t tx ty tz qx qy qz qw)", tok.size())));
+      return Unexpected(
+          LineError(source, li + 1,
+                    fmt::format("{} values, expected 8 (t tx ty tz qx qy qz qw)", tok.size())));
     }
     TimedPose p;
     if (!ParseSecondsToNs(tok[0], p.t_ns)) {
-      return Unexpected(LineError(source, li + 1, fmt::format("timestamp '{}' is not a number of seconds", tok[0])));
+      return Unexpected(LineError(
+          source, li + 1, fmt::format("timestamp '{}' is not a number of seconds", tok[0])));
     }
     double v[7];
     for (int k = 0; k < 7; ++k) {
       if (!ParseNumber(tok[static_cast<std::size_t>(k + 1)], v[k]) || !std::isfinite(v[k])) {
-        return Unexpected(LineError(source, li + 1, fmt::format("'{}' is not a number", tok[static_cast<std::size_t>(k + 1)])));
+        return Unexpected(
+            LineError(source, li + 1,
+                      fmt::format("'{}' is not a number", tok[static_cast<std::size_t>(k + 1)])));
       }
     }
     const Eigen::Quaterniond q(v[6], v[3], v[4], v[5]);
     if (std::abs(q.norm() - 1.0) > 1e-2) {
-      return Unexpected(LineError(source, li + 1, fmt::format("quaternion has norm {:.4f}, not 1", q.norm())));
+      return Unexpected(
+          LineError(source, li + 1, fmt::format("quaternion has norm {:.4f}, not 1", q.norm())));
     }
     p.T_world_cam = Transform3d::FromQuaternion(q, {v[0], v[1], v[2]});
     if (!out.empty() && p.t_ns < out.back().t_ns) {
-      return Unexpected(LineError(source, li + 1, fmt::format("timestamp {} goes backwards (previous {})", tok[0],
-                                                              static_cast<double>(out.back().t_ns) * 1e-9)));
+      return Unexpected(LineError(source, li + 1,
+                                  fmt::format("timestamp {} goes backwards (previous {})", tok[0],
+                                              static_cast<double>(out.back().t_ns) * 1e-9)));
     }
     out.push_back(p);
   }
@@ -99,9 +109,9 @@ std::string FormatTumTrajectory(const std::vector<TimedPose>& poses) {
   for (const TimedPose& p : poses) {
     const Eigen::Quaterniond q = p.T_world_cam.Quaternion();
     const std::int64_t a = p.t_ns < 0 ? -p.t_ns : p.t_ns;
-    out += fmt::format("{}{}.{:09d} {} {} {} {} {} {} {}\n", p.t_ns < 0 ? "-" : "", a / 1'000'000'000,
-                       a % 1'000'000'000, p.T_world_cam.t.x(), p.T_world_cam.t.y(), p.T_world_cam.t.z(), q.x(), q.y(),
-                       q.z(), q.w());
+    out += fmt::format("{}{}.{:09d} {} {} {} {} {} {} {}\n", p.t_ns < 0 ? "-" : "",
+                       a / 1'000'000'000, a % 1'000'000'000, p.T_world_cam.t.x(),
+                       p.T_world_cam.t.y(), p.T_world_cam.t.z(), q.x(), q.y(), q.z(), q.w());
   }
   return out;
 }
@@ -138,18 +148,26 @@ Expected<std::vector<LogEntry>> ParseRedwoodLog(std::string_view text, std::stri
     if (!head) break;
     const auto t = SplitWhitespace(Trim(lines[*head]));
     LogEntry e;
-    if (t.size() != 3 || !ParseNumber(t[0], e.i) || !ParseNumber(t[1], e.j) || !ParseNumber(t[2], e.n)) {
+    if (t.size() != 3 || !ParseNumber(t[0], e.i) || !ParseNumber(t[1], e.j) ||
+        !ParseNumber(t[2], e.n)) {
       return Unexpected(LineError(source, *head + 1, "expected an entry header 'i j n'"));
     }
     Eigen::Matrix4d m;
     for (int r = 0; r < 4; ++r) {
       const auto row = next_nonempty();
-      if (!row) return Unexpected(LineError(source, lines.size(), fmt::format("entry {} {} ends before its 4x4 matrix (truncated)", e.i, e.j)));
+      if (!row)
+        return Unexpected(
+            LineError(source, lines.size(),
+                      fmt::format("entry {} {} ends before its 4x4 matrix (truncated)", e.i, e.j)));
       const auto v = SplitWhitespace(Trim(lines[*row]));
-      if (v.size() != 4) return Unexpected(LineError(source, *row + 1, fmt::format("{} values in a matrix row, expected 4", v.size())));
+      if (v.size() != 4)
+        return Unexpected(LineError(
+            source, *row + 1, fmt::format("{} values in a matrix row, expected 4", v.size())));
       for (int c = 0; c < 4; ++c) {
         if (!ParseNumber(v[static_cast<std::size_t>(c)], m(r, c)) || !std::isfinite(m(r, c))) {
-          return Unexpected(LineError(source, *row + 1, fmt::format("'{}' is not a number", v[static_cast<std::size_t>(c)])));
+          return Unexpected(
+              LineError(source, *row + 1,
+                        fmt::format("'{}' is not a number", v[static_cast<std::size_t>(c)])));
         }
       }
       if (r == 3) {
@@ -173,11 +191,15 @@ Expected<std::vector<Transform3d>> ParseKittiPoses(std::string_view text, std::s
     const std::string_view line = Trim(lines[li]);
     if (line.empty() || line.front() == '#') continue;
     const auto v = SplitWhitespace(line);
-    if (v.size() != 12) return Unexpected(LineError(source, li + 1, fmt::format("{} values, expected 12 (3x4 row-major)", v.size())));
+    if (v.size() != 12)
+      return Unexpected(LineError(source, li + 1,
+                                  fmt::format("{} values, expected 12 (3x4 row-major)", v.size())));
     Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
     for (int k = 0; k < 12; ++k) {
-      if (!ParseNumber(v[static_cast<std::size_t>(k)], m(k / 4, k % 4)) || !std::isfinite(m(k / 4, k % 4))) {
-        return Unexpected(LineError(source, li + 1, fmt::format("'{}' is not a number", v[static_cast<std::size_t>(k)])));
+      if (!ParseNumber(v[static_cast<std::size_t>(k)], m(k / 4, k % 4)) ||
+          !std::isfinite(m(k / 4, k % 4))) {
+        return Unexpected(LineError(
+            source, li + 1, fmt::format("'{}' is not a number", v[static_cast<std::size_t>(k)])));
       }
     }
     TELEMESH_ASSIGN_OR_RETURN(Transform3d T, CheckedMatrix(m, source, li + 1));

@@ -55,7 +55,8 @@ void RigCalibrator::Add(const FrameSet& set, const Parallel& pool) {
     const RGBDFrame* frame = &f;
     if (config_.remove_flying_pixels) {
       // Mixed pixels at depth edges lie along the camera's rays, surfaces that no other camera
-      // sees; they pull ICP along the ray (docs/benchmarks.md, "Machine and peer facts": depth discontinuities poison odometry).
+      // sees; they pull ICP along the ray (docs/benchmarks.md, "Machine and peer facts": depth
+      // discontinuities poison odometry).
       clean_.sensor_id = f.sensor_id;
       clean_.depth.raw = f.depth.raw;
       clean_.depth.units_per_m = f.depth.units_per_m;

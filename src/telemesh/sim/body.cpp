@@ -4,8 +4,8 @@
 #include <cmath>
 #include <numbers>
 
-#include <Eigen/Geometry>
 #include <fmt/format.h>
+#include <Eigen/Geometry>
 
 #include "telemesh/sim/random.hpp"
 
@@ -15,8 +15,8 @@ namespace {
 using Eigen::Vector3f;
 constexpr float kDeg = std::numbers::pi_v<float> / 180.0f;
 
-// One part of the body: a tapered capsule (a -> b, radius r0 -> r1) or an axis-aligned ellipsoid (centre a,
-// semi-axes `radii`), attached to one bone.
+// One part of the body: a tapered capsule (a -> b, radius r0 -> r1) or an axis-aligned ellipsoid
+// (centre a, semi-axes `radii`), attached to one bone.
 struct Part {
   bool ellipsoid = false;
   Vector3f a = Vector3f::Zero(), b = Vector3f::Zero();
@@ -25,7 +25,8 @@ struct Part {
   Bone bone = kPelvis;
 };
 
-// Signed distance to a tapered capsule (not exact for strong tapers, exact enough for meshing its zero set).
+// Signed distance to a tapered capsule (not exact for strong tapers, exact enough for meshing its
+// zero set).
 float CapsuleSdf(const Part& c, const Vector3f& p) {
   const Vector3f ab = c.b - c.a;
   const float h = std::clamp((p - c.a).dot(ab) / ab.squaredNorm(), 0.0f, 1.0f);
@@ -40,7 +41,9 @@ float EllipsoidSdf(const Part& e, const Vector3f& p) {
   return k1 > 1e-12f ? k0 * (k0 - 1.0f) / k1 : -e.radii.minCoeff();
 }
 
-float PartSdf(const Part& part, const Vector3f& p) { return part.ellipsoid ? EllipsoidSdf(part, p) : CapsuleSdf(part, p); }
+float PartSdf(const Part& part, const Vector3f& p) {
+  return part.ellipsoid ? EllipsoidSdf(part, p) : CapsuleSdf(part, p);
+}
 
 // Quilez's polynomial smooth minimum: blends two distances within `k` of each other, C1-continuous.
 float SmoothMin(float a, float b, float k) {
@@ -54,7 +57,8 @@ struct Skeleton {
   Vector3f head_centre;
 };
 
-// Proportions of a 1.75 m adult (after Winter's anthropometric segment lengths), scaled by height and girth.
+// Proportions of a 1.75 m adult (after Winter's anthropometric segment lengths), scaled by height
+// and girth.
 Skeleton MakeSkeleton(const BodyParams& bp) {
   const float s = static_cast<float>(bp.height_m / 1.75);
   const float g = static_cast<float>(bp.girth);
@@ -89,22 +93,27 @@ Skeleton MakeSkeleton(const BodyParams& bp) {
     j[th] = hip;
     j[sh] = knee;
     j[ft] = ankle;
-    sk.parts.push_back({false, shoulder, elbow, 0.052f * s * g, 0.040f * s * g, Vector3f::Ones(), ua});
+    sk.parts.push_back(
+        {false, shoulder, elbow, 0.052f * s * g, 0.040f * s * g, Vector3f::Ones(), ua});
     sk.parts.push_back({false, elbow, wrist, 0.039f * s * g, 0.028f * s * g, Vector3f::Ones(), fa});
-    sk.parts.push_back({false, wrist + dir * (0.02f * s), hand_end, 0.03f * s, 0.024f * s, Vector3f::Ones(), hd});
+    sk.parts.push_back(
+        {false, wrist + dir * (0.02f * s), hand_end, 0.03f * s, 0.024f * s, Vector3f::Ones(), hd});
     sk.parts.push_back({false, hip, knee, 0.085f * s * g, 0.054f * s * g, Vector3f::Ones(), th});
     sk.parts.push_back({false, knee, ankle, 0.052f * s * g, 0.034f * s * g, Vector3f::Ones(), sh});
-    sk.parts.push_back({false, ankle + P(0, 0, -0.03f), toe, 0.042f * s, 0.03f * s, Vector3f::Ones(), ft});
+    sk.parts.push_back(
+        {false, ankle + P(0, 0, -0.03f), toe, 0.042f * s, 0.03f * s, Vector3f::Ones(), ft});
   }
   auto E = [&](Vector3f c, Vector3f r, Bone b) { sk.parts.push_back({true, c, c, 0, 0, r, b}); };
   E(P(0, 0.005f, 0.97f), Vector3f(0.165f * s * g, 0.11f * s * g, 0.12f * s), kPelvis);
   E(P(0, 0.0f, 1.12f), Vector3f(0.145f * s * g, 0.095f * s * g, 0.14f * s), kSpine);
   E(P(0, 0.0f, 1.30f), Vector3f(0.175f * s * g, 0.105f * s * g, 0.15f * s), kChest);
-  sk.parts.push_back({false, P(-0.15f * g, 0.005f, 1.41f), P(0.15f * g, 0.005f, 1.41f), 0.06f * s * g,
-                      0.06f * s * g, Vector3f::Ones(), kChest});
-  sk.parts.push_back({false, P(0, 0.01f, 1.40f), P(0, 0.005f, 1.57f), 0.052f * s, 0.05f * s, Vector3f::Ones(), kNeck});
+  sk.parts.push_back({false, P(-0.15f * g, 0.005f, 1.41f), P(0.15f * g, 0.005f, 1.41f),
+                      0.06f * s * g, 0.06f * s * g, Vector3f::Ones(), kChest});
+  sk.parts.push_back({false, P(0, 0.01f, 1.40f), P(0, 0.005f, 1.57f), 0.052f * s, 0.05f * s,
+                      Vector3f::Ones(), kNeck});
   E(sk.head_centre, Vector3f(0.078f, 0.095f, 0.115f) * s, kHead);
-  E(P(0, -0.092f, 1.625f), Vector3f(0.014f, 0.02f, 0.026f) * s, kHead);  // nose: shows where the face is
+  E(P(0, -0.092f, 1.625f), Vector3f(0.014f, 0.02f, 0.026f) * s,
+    kHead);  // nose: shows where the face is
   return sk;
 }
 
@@ -123,7 +132,8 @@ Material VertexMaterial(const Skeleton& sk, Bone bone, const Vector3f& p, float 
     }
     case kNeck:
     case kHandL:
-    case kHandR: return Material::kSkin;
+    case kHandR:
+      return Material::kSkin;
     case kForearmL:
     case kForearmR: {
       const Vector3f e = sk.joints[bone], w = sk.joints[bone == kForearmL ? kHandL : kHandR];
@@ -133,16 +143,22 @@ Material VertexMaterial(const Skeleton& sk, Bone bone, const Vector3f& p, float 
     case kChest:
     case kSpine:
     case kUpperArmL:
-    case kUpperArmR: return Material::kShirt;
-    case kPelvis: return p.z() > 1.0f * s ? Material::kShirt : Material::kTrousers;
+    case kUpperArmR:
+      return Material::kShirt;
+    case kPelvis:
+      return p.z() > 1.0f * s ? Material::kShirt : Material::kTrousers;
     case kFootL:
-    case kFootR: return Material::kShoes;
-    default: return Material::kTrousers;
+    case kFootR:
+      return Material::kShoes;
+    default:
+      return Material::kTrousers;
   }
 }
 
-// Value in [-0.5, 0.5) of a hash of the integer cell containing p / cell (crisp fine detail, one hash).
-inline float CellNoise(const Vector3f& p, float cell_x, float cell_y, float cell_z, std::uint64_t salt) {
+// Value in [-0.5, 0.5) of a hash of the integer cell containing p / cell (crisp fine detail, one
+// hash).
+inline float CellNoise(const Vector3f& p, float cell_x, float cell_y, float cell_z,
+                       std::uint64_t salt) {
   const auto ix = static_cast<std::int64_t>(FastFloor(p.x() * (1.0f / cell_x)));
   const auto iy = static_cast<std::int64_t>(FastFloor(p.y() * (1.0f / cell_y)));
   const auto iz = static_cast<std::int64_t>(FastFloor(p.z() * (1.0f / cell_z)));
@@ -159,19 +175,25 @@ Eigen::Matrix3f Ry(float a) { return Eigen::AngleAxisf(a, Vector3f::UnitY()).toR
 Eigen::Matrix3f Rz(float a) { return Eigen::AngleAxisf(a, Vector3f::UnitZ()).toRotationMatrix(); }
 
 // Rotation R about the point j: p -> j + R (p - j).
-Transform3f RotAbout(const Vector3f& j, const Eigen::Matrix3f& R) { return Transform3f::FromRt(R, j - R * j); }
+Transform3f RotAbout(const Vector3f& j, const Eigen::Matrix3f& R) {
+  return Transform3f::FromRt(R, j - R * j);
+}
 
 }  // namespace
 
 Eigen::Vector3f Albedo(Material material, const Eigen::Vector3f& p, std::uint8_t style) {
   const auto grain_at = [&p] { return CellNoise(p, 0.002f, 0.002f, 0.002f, 17); };  // 2 mm detail
   switch (material) {
-    case Material::kSkin: return Vector3f(0.80f, 0.60f, 0.48f) * (1.0f + 0.08f * grain_at());
-    case Material::kHair: return Vector3f(0.09f, 0.065f, 0.05f) * (1.0f + 0.5f * CellNoise(p, 0.002f, 0.002f, 0.02f, 3));
+    case Material::kSkin:
+      return Vector3f(0.80f, 0.60f, 0.48f) * (1.0f + 0.08f * grain_at());
+    case Material::kHair:
+      return Vector3f(0.09f, 0.065f, 0.05f) *
+             (1.0f + 0.5f * CellNoise(p, 0.002f, 0.002f, 0.02f, 3));
     case Material::kShirt: {
       Vector3f c;
       if (style == 0) {  // blue shirt, 4 cm period white stripes
-        c = Fract(p.z() / 0.04f) < 0.25f ? Vector3f(0.88f, 0.88f, 0.86f) : Vector3f(0.16f, 0.32f, 0.68f);
+        c = Fract(p.z() / 0.04f) < 0.25f ? Vector3f(0.88f, 0.88f, 0.86f)
+                                         : Vector3f(0.16f, 0.32f, 0.68f);
       } else {  // red-and-dark check, 5 cm
         const bool a = Fract(p.z() / 0.05f) < 0.5f, b = Fract((p.x() + p.y()) / 0.05f) < 0.5f;
         c = a != b ? Vector3f(0.72f, 0.14f, 0.12f) : Vector3f(0.25f, 0.08f, 0.08f);
@@ -182,85 +204,125 @@ Eigen::Vector3f Albedo(Material material, const Eigen::Vector3f& p, std::uint8_t
       const float twill = Fract((p.x() + p.y() + p.z()) / 0.004f) < 0.5f ? 1.12f : 0.88f;
       return Vector3f(0.20f, 0.24f, 0.38f) * (twill + 0.3f * grain_at());
     }
-    case Material::kShoes: return Vector3f(0.09f, 0.08f, 0.08f) * (1.0f + 0.3f * grain_at());
-    case Material::kFloor: {  // 15 cm oak planks along x, each its own tone, grain stretched along the plank
+    case Material::kShoes:
+      return Vector3f(0.09f, 0.08f, 0.08f) * (1.0f + 0.3f * grain_at());
+    case Material::kFloor: {  // 15 cm oak planks along x, each its own tone, grain stretched along
+                              // the plank
       const float plank = CellNoise(p, 1.2f, 0.15f, 1.0f, 5);
       const float g2 = CellNoise(p, 0.03f, 0.002f, 1.0f, 9);
       const bool seam = Fract(p.y() * (1.0f / 0.15f)) < 0.02f;
       const Vector3f c = Vector3f(0.62f, 0.45f, 0.28f) * (1.0f + 0.35f * plank + 0.2f * g2);
       return seam ? Vector3f(c * 0.5f) : c;
     }
-    case Material::kWall: return Vector3f(0.82f, 0.80f, 0.74f) * (1.0f + 0.06f * CellNoise(p, 0.005f, 0.005f, 0.005f, 11));
-    case Material::kWood: return Vector3f(0.50f, 0.33f, 0.19f) * (1.0f + 0.3f * CellNoise(p, 0.004f, 0.004f, 0.04f, 13));
-    case Material::kFabric: return Vector3f(0.35f, 0.45f, 0.32f) * (1.0f + 0.3f * grain_at());
-    case Material::kMetal: return Vector3f(0.55f, 0.56f, 0.58f) * (1.0f + 0.1f * grain_at());
+    case Material::kWall:
+      return Vector3f(0.82f, 0.80f, 0.74f) *
+             (1.0f + 0.06f * CellNoise(p, 0.005f, 0.005f, 0.005f, 11));
+    case Material::kWood:
+      return Vector3f(0.50f, 0.33f, 0.19f) *
+             (1.0f + 0.3f * CellNoise(p, 0.004f, 0.004f, 0.04f, 13));
+    case Material::kFabric:
+      return Vector3f(0.35f, 0.45f, 0.32f) * (1.0f + 0.3f * grain_at());
+    case Material::kMetal:
+      return Vector3f(0.55f, 0.56f, 0.58f) * (1.0f + 0.1f * grain_at());
     case Material::kTerrain: {
       const float d = std::abs(p.z());  // distance to the road centre line
       if (d < 3.5f) {
         if (d > 3.15f && d < 3.3f) return Vector3f(0.85f, 0.85f, 0.82f);  // edge line
-        if (d < 0.07f && Fract(p.x() * 0.1f + p.y() * 0.07f) < 0.6f) return Vector3f(0.8f, 0.7f, 0.2f);
-        return Vector3f(0.13f, 0.13f, 0.14f) * (1.0f + 0.35f * CellNoise(p, 0.04f, 0.04f, 100.0f, 21));
+        if (d < 0.07f && Fract(p.x() * 0.1f + p.y() * 0.07f) < 0.6f)
+          return Vector3f(0.8f, 0.7f, 0.2f);
+        return Vector3f(0.13f, 0.13f, 0.14f) *
+               (1.0f + 0.35f * CellNoise(p, 0.04f, 0.04f, 100.0f, 21));
       }
-      if (d < 4.6f) return Vector3f(0.45f, 0.41f, 0.35f) * (1.0f + 0.4f * CellNoise(p, 0.05f, 0.05f, 100.0f, 23));
+      if (d < 4.6f)
+        return Vector3f(0.45f, 0.41f, 0.35f) *
+               (1.0f + 0.4f * CellNoise(p, 0.05f, 0.05f, 100.0f, 23));
       const float patch = CellNoise(p, 7.0f, 5.0f, 1000.0f, 25);
       return Vector3f(0.22f + 0.2f * patch, 0.38f + 0.1f * patch, 0.12f) *
              (1.0f + 0.3f * CellNoise(p, 0.08f, 0.08f, 1000.0f, 27));
     }
     case Material::kFacade: {  // plaster in one of four tones, windows 2.5 m apart on 3 m storeys
-      static const Vector3f kTones[4] = {{0.78f, 0.72f, 0.62f}, {0.62f, 0.60f, 0.58f}, {0.70f, 0.45f, 0.35f},
+      static const Vector3f kTones[4] = {{0.78f, 0.72f, 0.62f},
+                                         {0.62f, 0.60f, 0.58f},
+                                         {0.70f, 0.45f, 0.35f},
                                          {0.85f, 0.84f, 0.80f}};
       const float u = Fract(p.x() / 2.5f), v = Fract(p.y() / 3.0f);
-      if (p.y() > 0.8f && u > 0.3f && u < 0.7f && v > 0.3f && v < 0.8f) return Vector3f(0.10f, 0.13f, 0.17f);
+      if (p.y() > 0.8f && u > 0.3f && u < 0.7f && v > 0.3f && v < 0.8f)
+        return Vector3f(0.10f, 0.13f, 0.17f);
       return kTones[style & 3] * (1.0f + 0.08f * CellNoise(p, 0.02f, 0.02f, 100.0f, 29));
     }
-    case Material::kRoof: return Vector3f(0.30f, 0.27f, 0.26f) * (1.0f + 0.3f * CellNoise(p, 0.1f, 0.1f, 0.1f, 31));
-    case Material::kBark: return Vector3f(0.30f, 0.22f, 0.15f) * (1.0f + 0.4f * CellNoise(p, 0.02f, 0.02f, 0.1f, 33));
+    case Material::kRoof:
+      return Vector3f(0.30f, 0.27f, 0.26f) * (1.0f + 0.3f * CellNoise(p, 0.1f, 0.1f, 0.1f, 31));
+    case Material::kBark:
+      return Vector3f(0.30f, 0.22f, 0.15f) * (1.0f + 0.4f * CellNoise(p, 0.02f, 0.02f, 0.1f, 33));
     case Material::kLeaves: {
-      const Vector3f base = style & 1 ? Vector3f(0.16f, 0.34f, 0.10f) : Vector3f(0.24f, 0.42f, 0.14f);
+      const Vector3f base =
+          style & 1 ? Vector3f(0.16f, 0.34f, 0.10f) : Vector3f(0.24f, 0.42f, 0.14f);
       return base * (1.0f + 0.5f * CellNoise(p, 0.12f, 0.12f, 0.12f, 35));
     }
     case Material::kCarPaint: {
-      static const Vector3f kPaints[6] = {{0.70f, 0.08f, 0.06f}, {0.08f, 0.20f, 0.55f}, {0.85f, 0.85f, 0.85f},
-                                          {0.08f, 0.08f, 0.09f}, {0.50f, 0.52f, 0.55f}, {0.80f, 0.65f, 0.10f}};
+      static const Vector3f kPaints[6] = {{0.70f, 0.08f, 0.06f}, {0.08f, 0.20f, 0.55f},
+                                          {0.85f, 0.85f, 0.85f}, {0.08f, 0.08f, 0.09f},
+                                          {0.50f, 0.52f, 0.55f}, {0.80f, 0.65f, 0.10f}};
       return kPaints[style % 6];
     }
-    case Material::kGlass: return Vector3f(0.07f, 0.09f, 0.11f);
+    case Material::kGlass:
+      return Vector3f(0.07f, 0.09f, 0.11f);
   }
   return Vector3f::Constant(0.5f);
 }
 
 float MaterialLuminance(Material material) {
   switch (material) {
-    case Material::kSkin: return 0.64f;
-    case Material::kHair: return 0.07f;
-    case Material::kShirt: return 0.35f;
-    case Material::kTrousers: return 0.24f;
-    case Material::kShoes: return 0.08f;
-    case Material::kFloor: return 0.48f;
-    case Material::kWall: return 0.80f;
-    case Material::kWood: return 0.36f;
-    case Material::kFabric: return 0.42f;
-    case Material::kMetal: return 0.56f;
-    case Material::kTerrain: return 0.3f;
-    case Material::kFacade: return 0.6f;
-    case Material::kRoof: return 0.27f;
-    case Material::kBark: return 0.22f;
-    case Material::kLeaves: return 0.3f;
-    case Material::kCarPaint: return 0.4f;
-    case Material::kGlass: return 0.09f;
+    case Material::kSkin:
+      return 0.64f;
+    case Material::kHair:
+      return 0.07f;
+    case Material::kShirt:
+      return 0.35f;
+    case Material::kTrousers:
+      return 0.24f;
+    case Material::kShoes:
+      return 0.08f;
+    case Material::kFloor:
+      return 0.48f;
+    case Material::kWall:
+      return 0.80f;
+    case Material::kWood:
+      return 0.36f;
+    case Material::kFabric:
+      return 0.42f;
+    case Material::kMetal:
+      return 0.56f;
+    case Material::kTerrain:
+      return 0.3f;
+    case Material::kFacade:
+      return 0.6f;
+    case Material::kRoof:
+      return 0.27f;
+    case Material::kBark:
+      return 0.22f;
+    case Material::kLeaves:
+      return 0.3f;
+    case Material::kCarPaint:
+      return 0.4f;
+    case Material::kGlass:
+      return 0.09f;
   }
   return 0.5f;
 }
 
 Expected<BodyModel> BuildBody(const BodyParams& params, const Parallel& pool) {
   if (!(params.height_m >= 1.0 && params.height_m <= 2.3)) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("body height {} m is outside [1.0, 2.3]", params.height_m));
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("body height {} m is outside [1.0, 2.3]", params.height_m));
   }
   if (!(params.girth >= 0.6 && params.girth <= 1.6)) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("body girth {} is outside [0.6, 1.6]", params.girth));
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("body girth {} is outside [0.6, 1.6]", params.girth));
   }
   if (!(params.voxel_m >= 0.003 && params.voxel_m <= 0.05)) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("body voxel {} m is outside [0.003, 0.05]", params.voxel_m));
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("body voxel {} m is outside [0.003, 0.05]", params.voxel_m));
   }
   const Skeleton sk = MakeSkeleton(params);
   const float s = static_cast<float>(params.height_m / 1.75);
@@ -281,25 +343,32 @@ Expected<BodyModel> BuildBody(const BodyParams& params, const Parallel& pool) {
   const int ny = static_cast<int>(std::ceil(size.y() / h)) + 1;
   const int nz = static_cast<int>(std::ceil(size.z() / h)) + 1;
   const auto idx = [nx, ny](int x, int y, int z) {
-    return (static_cast<std::size_t>(z) * static_cast<std::size_t>(ny) + static_cast<std::size_t>(y)) *
-               static_cast<std::size_t>(nx) + static_cast<std::size_t>(x);
+    return (static_cast<std::size_t>(z) * static_cast<std::size_t>(ny) +
+            static_cast<std::size_t>(y)) *
+               static_cast<std::size_t>(nx) +
+           static_cast<std::size_t>(x);
   };
-  const auto at = [&](int x, int y, int z) { return Vector3f(origin + h * Vector3f(float(x), float(y), float(z))); };
+  const auto at = [&](int x, int y, int z) {
+    return Vector3f(origin + h * Vector3f(float(x), float(y), float(z)));
+  };
 
   // Sample the distance field on the grid.
-  std::vector<float> sdf(static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny) * static_cast<std::size_t>(nz));
+  std::vector<float> sdf(static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny) *
+                         static_cast<std::size_t>(nz));
   pool.For(0, nz, 1, [&](std::int64_t z0, std::int64_t z1) {
     for (int z = static_cast<int>(z0); z < static_cast<int>(z1); ++z)
       for (int y = 0; y < ny; ++y)
         for (int x = 0; x < nx; ++x) sdf[idx(x, y, z)] = BodySdf(sk, k, at(x, y, z));
   });
 
-  // Surface nets (Gibson 1998): one vertex per cell that the surface crosses, at the mean of its edge crossings.
+  // Surface nets (Gibson 1998): one vertex per cell that the surface crosses, at the mean of its
+  // edge crossings.
   BodyModel body;
   body.params = params;
   body.joints = sk.joints;
-  body.parents = {-1, kPelvis, kSpine, kChest, kNeck, kChest, kUpperArmL, kForearmL, kChest, kUpperArmR, kForearmR,
-                  kPelvis, kThighL, kShinL, kPelvis, kThighR, kShinR};
+  body.parents = {-1,         kPelvis,   kSpine,  kChest,     kNeck,     kChest,
+                  kUpperArmL, kForearmL, kChest,  kUpperArmR, kForearmR, kPelvis,
+                  kThighL,    kShinL,    kPelvis, kThighR,    kShinR};
   std::vector<std::int32_t> cell_vertex(sdf.size(), -1);
   static constexpr int kCorner[8][3] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0},
                                         {0, 0, 1}, {1, 0, 1}, {0, 1, 1}, {1, 1, 1}};
@@ -321,8 +390,10 @@ Expected<BodyModel> BuildBody(const BodyParams& params, const Parallel& pool) {
           const float a = v[e[0]], b = v[e[1]];
           if ((a < 0) == (b < 0)) continue;
           const float t = a / (a - b);
-          const Vector3f pa = Eigen::Vector3i(kCorner[e[0]][0], kCorner[e[0]][1], kCorner[e[0]][2]).cast<float>();
-          const Vector3f pb = Eigen::Vector3i(kCorner[e[1]][0], kCorner[e[1]][1], kCorner[e[1]][2]).cast<float>();
+          const Vector3f pa =
+              Eigen::Vector3i(kCorner[e[0]][0], kCorner[e[0]][1], kCorner[e[0]][2]).cast<float>();
+          const Vector3f pb =
+              Eigen::Vector3i(kCorner[e[1]][0], kCorner[e[1]][1], kCorner[e[1]][2]).cast<float>();
           sum += pa + t * (pb - pa);
           ++n;
         }
@@ -331,8 +402,8 @@ Expected<BodyModel> BuildBody(const BodyParams& params, const Parallel& pool) {
       }
     }
   }
-  // One quad per grid edge with a sign change, joining the four cells around that edge; wound so that its normal
-  // points from inside (negative) to outside.
+  // One quad per grid edge with a sign change, joining the four cells around that edge; wound so
+  // that its normal points from inside (negative) to outside.
   for (int z = 1; z + 1 < nz; ++z) {
     for (int y = 1; y + 1 < ny; ++y) {
       for (int x = 1; x + 1 < nx; ++x) {
@@ -367,11 +438,13 @@ Expected<BodyModel> BuildBody(const BodyParams& params, const Parallel& pool) {
       }
     }
   }
-  if (body.rest.triangles.empty()) return MakeError(ErrorCode::kInternal, "body meshing produced no triangles");
+  if (body.rest.triangles.empty())
+    return MakeError(ErrorCode::kInternal, "body meshing produced no triangles");
   body.rest.ComputeVertexNormals();
 
-  // Skin binding: each part's weight falls off with how much farther it is than the nearest part (tau ~ 1.2 cm),
-  // so joints blend smoothly over the smooth-union region; the four strongest bones are kept.
+  // Skin binding: each part's weight falls off with how much farther it is than the nearest part
+  // (tau ~ 1.2 cm), so joints blend smoothly over the smooth-union region; the four strongest bones
+  // are kept.
   const std::size_t nv = body.rest.positions.size();
   body.bones.resize(nv);
   body.weights.resize(nv);
@@ -388,11 +461,15 @@ Expected<BodyModel> BuildBody(const BodyParams& params, const Parallel& pool) {
         d[j] = PartSdf(sk.parts[j], p);
         dmin = std::min(dmin, d[j]);
       }
-      for (std::size_t j = 0; j < sk.parts.size(); ++j) bw[sk.parts[j].bone] += std::exp(-(d[j] - dmin) / tau);
+      for (std::size_t j = 0; j < sk.parts.size(); ++j)
+        bw[sk.parts[j].bone] += std::exp(-(d[j] - dmin) / tau);
       std::array<std::uint8_t, kNumBones> order;
-      for (int b = 0; b < kNumBones; ++b) order[static_cast<std::size_t>(b)] = static_cast<std::uint8_t>(b);
+      for (int b = 0; b < kNumBones; ++b)
+        order[static_cast<std::size_t>(b)] = static_cast<std::uint8_t>(b);
       std::partial_sort(order.begin(), order.begin() + 4, order.end(),
-                        [&](std::uint8_t a, std::uint8_t b) { return bw[a] > bw[b] || (bw[a] == bw[b] && a < b); });
+                        [&](std::uint8_t a, std::uint8_t b) {
+                          return bw[a] > bw[b] || (bw[a] == bw[b] && a < b);
+                        });
       float total = 0;
       for (int c = 0; c < 4; ++c) total += bw[order[static_cast<std::size_t>(c)]];
       auto& vb = body.bones[static_cast<std::size_t>(i)];
@@ -404,9 +481,10 @@ Expected<BodyModel> BuildBody(const BodyParams& params, const Parallel& pool) {
       const Material m = VertexMaterial(sk, static_cast<Bone>(vb[0]), p, s);
       body.materials[static_cast<std::size_t>(i)] = m;
       const Vector3f c = Albedo(m, p, params.shirt_style).cwiseMin(1.0f).cwiseMax(0.0f) * 255.0f;
-      body.rest.colors[static_cast<std::size_t>(i)] = {static_cast<std::uint8_t>(std::lround(c.x())),
-                                                       static_cast<std::uint8_t>(std::lround(c.y())),
-                                                       static_cast<std::uint8_t>(std::lround(c.z()))};
+      body.rest.colors[static_cast<std::size_t>(i)] = {
+          static_cast<std::uint8_t>(std::lround(c.x())),
+          static_cast<std::uint8_t>(std::lround(c.y())),
+          static_cast<std::uint8_t>(std::lround(c.z()))};
     }
   });
   return body;
@@ -424,17 +502,22 @@ Expected<Motion> ParseMotion(std::string_view name) {
 
 std::string_view MotionName(Motion m) {
   switch (m) {
-    case Motion::kIdle: return "idle";
-    case Motion::kWave: return "wave";
-    case Motion::kTurn: return "turn";
-    case Motion::kWalk: return "walk";
-    case Motion::kTalk: return "talk";
+    case Motion::kIdle:
+      return "idle";
+    case Motion::kWave:
+      return "wave";
+    case Motion::kTurn:
+      return "turn";
+    case Motion::kWalk:
+      return "walk";
+    case Motion::kTalk:
+      return "talk";
   }
   return "idle";
 }
 
-Pose ComputePose(const BodyModel& body, Motion motion, double t_s, const Transform3d& T_world_person,
-                 double phase_s) {
+Pose ComputePose(const BodyModel& body, Motion motion, double t_s,
+                 const Transform3d& T_world_person, double phase_s) {
   const float t = static_cast<float>(t_s + phase_s);
   const float two_pi = 2.0f * std::numbers::pi_v<float>;
   const auto wave = [&](float hz, float ph = 0.0f) { return std::sin(two_pi * hz * t + ph); };
@@ -455,15 +538,19 @@ Pose ComputePose(const BodyModel& body, Motion motion, double t_s, const Transfo
   R[kForearmR] = Rx(-10.0f * kDeg);
 
   switch (motion) {
-    case Motion::kIdle: break;
+    case Motion::kIdle:
+      break;
     case Motion::kWave:
       R[kUpperArmR] = Ry(55.0f * kDeg) * Rx(-10.0f * kDeg);
       R[kForearmR] = Ry((80.0f + 25.0f * wave(1.5f)) * kDeg);
       R[kHandR] = Ry(10.0f * kDeg * wave(1.5f, 0.6f));
       break;
-    case Motion::kTurn: yaw = two_pi * t / 10.0f; break;
+    case Motion::kTurn:
+      yaw = two_pi * t / 10.0f;
+      break;
     case Motion::kWalk: {
-      // A circle of radius 0.6 m at 1 rad/s (0.6 m/s), facing along the path; a stride cycle of 0.9 Hz.
+      // A circle of radius 0.6 m at 1 rad/s (0.6 m/s), facing along the path; a stride cycle of 0.9
+      // Hz.
       const float radius = 0.6f, omega = 1.0f, phi = omega * t;
       root_offset = Vector3f(radius * std::sin(phi), -radius * std::cos(phi), 0.0f);
       yaw = phi + std::numbers::pi_v<float> / 2.0f;
@@ -495,8 +582,10 @@ Pose ComputePose(const BodyModel& body, Motion motion, double t_s, const Transfo
                             RotAbout(pelvis, Rz(yaw));
   for (int b = 0; b < kNumBones; ++b) {
     const int parent = body.parents[static_cast<std::size_t>(b)];
-    const Transform3f local = RotAbout(body.joints[static_cast<std::size_t>(b)], R[static_cast<std::size_t>(b)]);
-    pose[static_cast<std::size_t>(b)] = (parent < 0 ? place : pose[static_cast<std::size_t>(parent)]) * local;
+    const Transform3f local =
+        RotAbout(body.joints[static_cast<std::size_t>(b)], R[static_cast<std::size_t>(b)]);
+    pose[static_cast<std::size_t>(b)] =
+        (parent < 0 ? place : pose[static_cast<std::size_t>(parent)]) * local;
   }
   return pose;
 }
@@ -509,8 +598,8 @@ void SkinBody(const BodyModel& body, const Pose& pose, const Parallel& pool, Tri
   }
   out.positions.resize(nv);
   out.normals.resize(nv);
-  // Linear blend skinning (Magnenat-Thalmann et al. 1988): v = sum_i w_i M_i v_rest; normals by the blended
-  // rotation, renormalized.
+  // Linear blend skinning (Magnenat-Thalmann et al. 1988): v = sum_i w_i M_i v_rest; normals by the
+  // blended rotation, renormalized.
   pool.For(0, static_cast<std::int64_t>(nv), 4096, [&](std::int64_t b0, std::int64_t b1) {
     for (std::int64_t i = b0; i < b1; ++i) {
       const auto u = static_cast<std::size_t>(i);

@@ -9,10 +9,21 @@ namespace {
 // Google's Turbo colour map (Mikhailov 2019), polynomial approximation, t in [0, 1].
 Rgb8 Turbo(float t) {
   t = std::clamp(t, 0.0f, 1.0f);
-  const float r = 0.13572138f + t * (4.61539260f + t * (-42.66032258f + t * (132.13108234f + t * (-152.94239396f + t * 59.28637943f))));
-  const float g = 0.09140261f + t * (2.19418839f + t * (4.84296658f + t * (-14.18503333f + t * (4.27729857f + t * 2.82956604f))));
-  const float b = 0.10667330f + t * (12.64194608f + t * (-60.58204836f + t * (110.36276771f + t * (-89.90310912f + t * 27.34824973f))));
-  const auto q = [](float v) { return static_cast<std::uint8_t>(std::clamp(v * 255.0f + 0.5f, 0.0f, 255.0f)); };
+  const float r =
+      0.13572138f +
+      t * (4.61539260f +
+           t * (-42.66032258f + t * (132.13108234f + t * (-152.94239396f + t * 59.28637943f))));
+  const float g =
+      0.09140261f +
+      t * (2.19418839f +
+           t * (4.84296658f + t * (-14.18503333f + t * (4.27729857f + t * 2.82956604f))));
+  const float b =
+      0.10667330f +
+      t * (12.64194608f +
+           t * (-60.58204836f + t * (110.36276771f + t * (-89.90310912f + t * 27.34824973f))));
+  const auto q = [](float v) {
+    return static_cast<std::uint8_t>(std::clamp(v * 255.0f + 0.5f, 0.0f, 255.0f));
+  };
   return {q(r), q(g), q(b)};
 }
 
@@ -22,7 +33,10 @@ void ContactSheet(const FrameSet& set, const Rig& rig, ColorImage& out) {
   int width = 0, height = 0;
   for (const RGBDFrame& f : set.frames) {
     const int h = f.depth.height();
-    const int cw = f.color.empty() ? 0 : static_cast<int>(std::lround(double(f.color.width()) * h / f.color.height()));
+    const int cw =
+        f.color.empty()
+            ? 0
+            : static_cast<int>(std::lround(double(f.color.width()) * h / f.color.height()));
     width = std::max(width, f.depth.width() + cw);
     height += h;
   }
@@ -36,7 +50,8 @@ void ContactSheet(const FrameSet& set, const Rig& rig, ColorImage& out) {
     for (int y = 0; y < dh; ++y) {
       for (int x = 0; x < dw; ++x) {
         const float z = f.depth.MetresAt(x, y);
-        out(x, y0 + y) = z > 0 ? Turbo(1.0f - static_cast<float>((z - zmin) / (zmax - zmin))) : Rgb8{0, 0, 0};
+        out(x, y0 + y) =
+            z > 0 ? Turbo(1.0f - static_cast<float>((z - zmin) / (zmax - zmin))) : Rgb8{0, 0, 0};
       }
     }
     if (!f.color.empty()) {

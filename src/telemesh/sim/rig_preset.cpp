@@ -36,7 +36,8 @@ Expected<std::vector<Transform3d>> RigPresetPoses(std::string_view preset) {
   } else if (preset == "ring3" || preset == "ring4") {
     const int n = preset == "ring3" ? 3 : 4;
     for (int i = 0; i < n; ++i) {
-      const double a = -std::numbers::pi / 2 + 2 * std::numbers::pi * i / n;  // camera 0 in front (-y)
+      const double a =
+          -std::numbers::pi / 2 + 2 * std::numbers::pi * i / n;  // camera 0 in front (-y)
       poses.push_back(LookAt({2.2 * std::cos(a), 2.2 * std::sin(a), 1.3}, {0, 0, 0.95}));
     }
   } else if (preset == "desk") {
@@ -46,14 +47,17 @@ Expected<std::vector<Transform3d>> RigPresetPoses(std::string_view preset) {
     // in seed 002 Table I (0.8 m and 1.45 m high filled the frame: 214K).
     poses.push_back(LookAt({0, -1.15, 1.6}, {0, 0, 1.45}));
   } else {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     fmt::format("rig '{}' is neither a preset (front-back, ring3, ring4, desk) nor a rig.json file",
-                                 preset));
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        fmt::format(
+            "rig '{}' is neither a preset (front-back, ring3, ring4, desk) nor a rig.json file",
+            preset));
   }
   return poses;
 }
 
-Rig MakeRig(const SensorProfile& profile, const std::vector<Transform3d>& T_world_depth, bool registered_color) {
+Rig MakeRig(const SensorProfile& profile, const std::vector<Transform3d>& T_world_depth,
+            bool registered_color) {
   Rig rig;
   for (std::size_t i = 0; i < T_world_depth.size(); ++i) {
     SensorCalibration s;
@@ -73,15 +77,16 @@ Rig MakeRig(const SensorProfile& profile, const std::vector<Transform3d>& T_worl
 Rig PerturbRig(const Rig& rig, double rot_deg, double trans_m, std::uint64_t seed) {
   Rig out = rig;
   for (std::size_t i = 0; i < out.sensors.size(); ++i) {
-    // Directions uniform on the sphere from hashed uniforms (Marsaglia-free: z uniform, azimuth uniform).
+    // Directions uniform on the sphere from hashed uniforms (Marsaglia-free: z uniform, azimuth
+    // uniform).
     auto direction = [&](std::uint32_t stream) {
       const std::uint64_t h = Mix64(StreamKey(seed, -1, static_cast<std::uint32_t>(i), stream));
       const double z = 2.0 * Uniform01(h) - 1.0, phi = 2.0 * std::numbers::pi * Uniform01(h << 24);
       const double r = std::sqrt(std::max(0.0, 1.0 - z * z));
       return Vector3d(r * std::cos(phi), r * std::sin(phi), z);
     };
-    const Transform3d delta =
-        Transform3d::FromAxisAngle(direction(1), rot_deg * std::numbers::pi / 180.0, trans_m * direction(2));
+    const Transform3d delta = Transform3d::FromAxisAngle(
+        direction(1), rot_deg * std::numbers::pi / 180.0, trans_m * direction(2));
     // Error applied in the camera frame: the believed camera is the true one moved by `delta`.
     out.sensors[i].T_rig_depth = out.sensors[i].T_rig_depth * delta;
   }

@@ -20,9 +20,11 @@ constexpr float kTumUnitsPerM = 5000.0f;
 constexpr double kTremorHz[3] = {1.3, 2.9, 5.3};
 }  // namespace
 
-Expected<std::unique_ptr<RoomScan>> RoomScan::Create(const RoomScanConfig& config, const Parallel& /*pool*/) {
+Expected<std::unique_ptr<RoomScan>> RoomScan::Create(const RoomScanConfig& config,
+                                                     const Parallel& /*pool*/) {
   if (!(config.fps > 0 && config.fps <= 1000)) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("fps {} is outside (0, 1000]", config.fps));
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("fps {} is outside (0, 1000]", config.fps));
   }
   std::unique_ptr<RoomScan> s(new RoomScan());
   s->config_ = config;
@@ -32,17 +34,22 @@ Expected<std::unique_ptr<RoomScan>> RoomScan::Create(const RoomScanConfig& confi
   AddStudioRoom(s->scene_);
   s->scene_.static_triangles = 0;  // the camera moves: nothing to reuse between frames
   for (int i = 0; i < 12; ++i) {
-    s->phases_[i] = kTwoPi * Uniform01(Mix64(StreamKey(config.seed, -1, 0, 100 + static_cast<std::uint32_t>(i))));
+    s->phases_[i] =
+        kTwoPi *
+        Uniform01(Mix64(StreamKey(config.seed, -1, 0, 100 + static_cast<std::uint32_t>(i))));
   }
   return s;
 }
 
 Transform3d RoomScan::PoseAt(double t) const {
   const double phi = kTwoPi * t / 40.0;
-  const Eigen::Vector3d eye(1.6 * std::cos(phi), 1.3 * std::sin(phi), 1.45 + 0.1 * std::sin(kTwoPi * t / 7.0));
-  const Eigen::Vector3d target(1.2 * std::cos(phi + 2.4), 1.2 * std::sin(phi + 2.4), 0.9 + 0.2 * std::sin(kTwoPi * t / 11.0));
+  const Eigen::Vector3d eye(1.6 * std::cos(phi), 1.3 * std::sin(phi),
+                            1.45 + 0.1 * std::sin(kTwoPi * t / 7.0));
+  const Eigen::Vector3d target(1.2 * std::cos(phi + 2.4), 1.2 * std::sin(phi + 2.4),
+                               0.9 + 0.2 * std::sin(kTwoPi * t / 11.0));
   Transform3d T = LookAt(eye, target);
-  // Tremor: three sinusoids per axis (translation and rotation), RMS tremor_m / tremor_deg per axis.
+  // Tremor: three sinusoids per axis (translation and rotation), RMS tremor_m / tremor_deg per
+  // axis.
   Eigen::Vector3d dt = Eigen::Vector3d::Zero(), dr = Eigen::Vector3d::Zero();
   for (int a = 0; a < 3; ++a) {
     for (int k = 0; k < 3; ++k) {
@@ -60,13 +67,17 @@ Transform3d RoomScan::PoseAt(double t) const {
   return T * tremor;
 }
 
-Status RoomScan::Render(std::int64_t index, const Parallel& pool, RGBDFrame& out, Transform3d& T_world_cam) {
-  if (index < 0) return MakeError(ErrorCode::kInvalidArgument, fmt::format("frame index {} < 0", index));
+Status RoomScan::Render(std::int64_t index, const Parallel& pool, RGBDFrame& out,
+                        Transform3d& T_world_cam) {
+  if (index < 0)
+    return MakeError(ErrorCode::kInvalidArgument, fmt::format("frame index {} < 0", index));
   const double t = static_cast<double>(index) / config_.fps;
   T_world_cam = PoseAt(t);
   renderer_.RenderDepth(scene_, profile_.depth_camera, T_world_cam, pool, clean_);
-  ApplyDepthNoise(profile_, clean_, config_.noise, StreamKey(config_.seed, index, 0, 1), pool, scratch_, out.depth);
-  renderer_.ShadeColor(scene_, lighting_, config_.noise ? static_cast<float>(profile_.color_noise_dn) : 0.0f,
+  ApplyDepthNoise(profile_, clean_, config_.noise, StreamKey(config_.seed, index, 0, 1), pool,
+                  scratch_, out.depth);
+  renderer_.ShadeColor(scene_, lighting_,
+                       config_.noise ? static_cast<float>(profile_.color_noise_dn) : 0.0f,
                        StreamKey(config_.seed, index, 0, 2), pool, out.color);
   out.sensor_id = 0;
   out.t_capture_ns = static_cast<std::int64_t>(std::llround(t * 1e9));
@@ -80,7 +91,9 @@ Expected<TumWriter> TumWriter::Create(const fs::path& dir, const RoomScan& scan)
   std::error_code ec;
   fs::create_directories(dir / "rgb", ec);
   fs::create_directories(dir / "depth", ec);
-  if (ec) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot create folders: {}", dir.string(), ec.message()));
+  if (ec)
+    return MakeError(ErrorCode::kIo,
+                     fmt::format("{}: cannot create folders: {}", dir.string(), ec.message()));
   Rig rig;
   SensorCalibration cal;
   cal.name = "cam0";
@@ -96,15 +109,20 @@ Expected<TumWriter> TumWriter::Create(const fs::path& dir, const RoomScan& scan)
   TELEMESH_RETURN_IF_ERROR(io::WritePly(dir / "mesh.ply", mesh));
   const auto open = [&](const char* name, const char* header, std::FILE*& f) -> Status {
     f = std::fopen((dir / name).c_str(), "wb");
-    if (!f) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot create", (dir / name).string()));
+    if (!f)
+      return MakeError(ErrorCode::kIo, fmt::format("{}: cannot create", (dir / name).string()));
     std::fprintf(f, "%s", header);
     return {};
   };
-  TELEMESH_RETURN_IF_ERROR(open("rgb.txt", "# color images\n# telemesh simulate room\n# timestamp filename\n", w.rgb_));
-  TELEMESH_RETURN_IF_ERROR(open("depth.txt", "# depth maps\n# telemesh simulate room\n# timestamp filename\n", w.depth_));
-  TELEMESH_RETURN_IF_ERROR(open("associations.txt", "", w.assoc_));
   TELEMESH_RETURN_IF_ERROR(
-      open("groundtruth.txt", "# ground truth trajectory\n# telemesh simulate room\n# timestamp tx ty tz qx qy qz qw\n", w.gt_));
+      open("rgb.txt", "# color images\n# telemesh simulate room\n# timestamp filename\n", w.rgb_));
+  TELEMESH_RETURN_IF_ERROR(open(
+      "depth.txt", "# depth maps\n# telemesh simulate room\n# timestamp filename\n", w.depth_));
+  TELEMESH_RETURN_IF_ERROR(open("associations.txt", "", w.assoc_));
+  TELEMESH_RETURN_IF_ERROR(open(
+      "groundtruth.txt",
+      "# ground truth trajectory\n# telemesh simulate room\n# timestamp tx ty tz qx qy qz qw\n",
+      w.gt_));
   return w;
 }
 
@@ -131,14 +149,17 @@ TumWriter::~TumWriter() { (void)Close(); }
 Status TumWriter::Write(double t_s, const RGBDFrame& frame, const Transform3d& T) {
   if (!rgb_) return MakeError(ErrorCode::kInvalidArgument, "TUM writer is closed");
   const std::string stamp = fmt::format("{:.6f}", t_s);
-  TELEMESH_RETURN_IF_ERROR(io::WriteDepthPng(dir_ / "depth" / (stamp + ".png"), frame.depth.raw.view(), 1));
-  TELEMESH_RETURN_IF_ERROR(io::WriteColorImage(dir_ / "rgb" / (stamp + ".png"), frame.color.view()));
+  TELEMESH_RETURN_IF_ERROR(
+      io::WriteDepthPng(dir_ / "depth" / (stamp + ".png"), frame.depth.raw.view(), 1));
+  TELEMESH_RETURN_IF_ERROR(
+      io::WriteColorImage(dir_ / "rgb" / (stamp + ".png"), frame.color.view()));
   std::fprintf(rgb_, "%s rgb/%s.png\n", stamp.c_str(), stamp.c_str());
   std::fprintf(depth_, "%s depth/%s.png\n", stamp.c_str(), stamp.c_str());
-  std::fprintf(assoc_, "%s rgb/%s.png %s depth/%s.png\n", stamp.c_str(), stamp.c_str(), stamp.c_str(), stamp.c_str());
+  std::fprintf(assoc_, "%s rgb/%s.png %s depth/%s.png\n", stamp.c_str(), stamp.c_str(),
+               stamp.c_str(), stamp.c_str());
   const Eigen::Quaterniond q = T.Quaternion().normalized();
-  std::fprintf(gt_, "%s %.9f %.9f %.9f %.9f %.9f %.9f %.9f\n", stamp.c_str(), T.t.x(), T.t.y(), T.t.z(), q.x(), q.y(),
-               q.z(), q.w());
+  std::fprintf(gt_, "%s %.9f %.9f %.9f %.9f %.9f %.9f %.9f\n", stamp.c_str(), T.t.x(), T.t.y(),
+               T.t.z(), q.x(), q.y(), q.z(), q.w());
   if (std::fflush(gt_) != 0) return MakeError(ErrorCode::kIo, "groundtruth.txt: cannot append");
   return {};
 }
@@ -151,7 +172,9 @@ Status TumWriter::Close() {
       *f = nullptr;
     }
   }
-  if (!ok) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot close the TUM index files", dir_.string()));
+  if (!ok)
+    return MakeError(ErrorCode::kIo,
+                     fmt::format("{}: cannot close the TUM index files", dir_.string()));
   return {};
 }
 

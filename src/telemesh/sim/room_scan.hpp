@@ -1,5 +1,6 @@
-// The `room` scene: the studio's furnished room, empty and static, seen by one hand-held RGB-D camera on a smooth
-// 6-DoF trajectory with tremor, written as a TUM RGB-D sequence (for scanning: odometry, TSDF, meshing).
+// The `room` scene: the studio's furnished room, empty and static, seen by one hand-held RGB-D
+// camera on a smooth 6-DoF trajectory with tremor, written as a TUM RGB-D sequence (for scanning:
+// odometry, TSDF, meshing).
 #pragma once
 
 #include <cstdint>
@@ -21,7 +22,7 @@ struct RoomScanConfig {
   std::string profile = "realsense-d435";
   std::uint64_t seed = 1;
   bool noise = true;
-  bool distortion = true;   // the profile's depth lens distortion
+  bool distortion = true;  // the profile's depth lens distortion
   double fps = 30.0;
   double tremor_m = 0.003;  // hand tremor: RMS translation...
   double tremor_deg = 0.3;  // ...and rotation, from sinusoids at 1.3-5.3 Hz with seeded phases
@@ -29,12 +30,14 @@ struct RoomScanConfig {
 
 class RoomScan {
  public:
-  static Expected<std::unique_ptr<RoomScan>> Create(const RoomScanConfig& config, const Parallel& pool);
+  static Expected<std::unique_ptr<RoomScan>> Create(const RoomScanConfig& config,
+                                                    const Parallel& pool);
 
-  // The camera's true pose at time t: a loop around the room every 40 s at 1.35-1.55 m height, looking across it,
-  // plus tremor. Smooth (C-infinity) in t.
+  // The camera's true pose at time t: a loop around the room every 40 s at 1.35-1.55 m height,
+  // looking across it, plus tremor. Smooth (C-infinity) in t.
   Transform3d PoseAt(double t_s) const;
-  // Frame `index` (t = index / fps): noisy depth (TUM's 5000 units/m) and registered colour in `out`.
+  // Frame `index` (t = index / fps): noisy depth (TUM's 5000 units/m) and registered colour in
+  // `out`.
   Status Render(std::int64_t index, const Parallel& pool, RGBDFrame& out, Transform3d& T_world_cam);
 
   const SensorProfile& profile() const { return profile_; }
@@ -53,9 +56,9 @@ class RoomScan {
   double phases_[12] = {};
 };
 
-// Writes the TUM RGB-D layout: rgb/ and depth/ PNGs named by timestamp, rgb.txt, depth.txt, associations.txt,
-// groundtruth.txt (timestamp tx ty tz qx qy qz qw, T_world_cam), plus rig.json (the camera) and mesh.ply (the
-// room's exact surface).
+// Writes the TUM RGB-D layout: rgb/ and depth/ PNGs named by timestamp, rgb.txt, depth.txt,
+// associations.txt, groundtruth.txt (timestamp tx ty tz qx qy qz qw, T_world_cam), plus rig.json
+// (the camera) and mesh.ply (the room's exact surface).
 class TumWriter {
  public:
   static Expected<TumWriter> Create(const std::filesystem::path& dir, const RoomScan& scan);

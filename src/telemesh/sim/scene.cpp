@@ -21,8 +21,8 @@ void SceneGeometry::Clear() {
   static_triangles = 0;
 }
 
-void SceneGeometry::AddQuad(const Vector3f& p0, const Vector3f& p1, const Vector3f& p2, const Vector3f& p3,
-                            Material material, std::uint8_t label) {
+void SceneGeometry::AddQuad(const Vector3f& p0, const Vector3f& p1, const Vector3f& p2,
+                            const Vector3f& p3, Material material, std::uint8_t label) {
   const auto base = static_cast<std::uint32_t>(positions.size());
   const Vector3f n = (p1 - p0).cross(p2 - p0).normalized();
   for (const Vector3f& p : {p0, p1, p2, p3}) {
@@ -39,17 +39,19 @@ void SceneGeometry::AddQuad(const Vector3f& p0, const Vector3f& p1, const Vector
   }
 }
 
-void SceneGeometry::AddTiledQuad(const Vector3f& p0, const Vector3f& p1, const Vector3f& p2, const Vector3f& p3,
-                                 Material material, float tile_m) {
+void SceneGeometry::AddTiledQuad(const Vector3f& p0, const Vector3f& p1, const Vector3f& p2,
+                                 const Vector3f& p3, Material material, float tile_m) {
   const int nu = std::max(1, static_cast<int>(std::ceil((p1 - p0).norm() / tile_m)));
   const int nv = std::max(1, static_cast<int>(std::ceil((p3 - p0).norm() / tile_m)));
   // Bilinear in the quad's corners (exact for the planar parallelograms used here).
   const auto at = [&](int i, int j) {
-    const float u = static_cast<float>(i) / static_cast<float>(nu), v = static_cast<float>(j) / static_cast<float>(nv);
+    const float u = static_cast<float>(i) / static_cast<float>(nu),
+                v = static_cast<float>(j) / static_cast<float>(nv);
     return Vector3f((1 - u) * (1 - v) * p0 + u * (1 - v) * p1 + u * v * p2 + (1 - u) * v * p3);
   };
   for (int j = 0; j < nv; ++j)
-    for (int i = 0; i < nu; ++i) AddQuad(at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1), material);
+    for (int i = 0; i < nu; ++i)
+      AddQuad(at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1), material);
 }
 
 void SceneGeometry::AddBox(const Aabb& box, Material material, bool inward, std::uint8_t label) {
@@ -57,9 +59,11 @@ void SceneGeometry::AddBox(const Aabb& box, Material material, bool inward, std:
   const Vector3f& b = box.max;
   // Corners c[xyz bits].
   Vector3f c[8];
-  for (int i = 0; i < 8; ++i) c[i] = Vector3f(i & 1 ? b.x() : a.x(), i & 2 ? b.y() : a.y(), i & 4 ? b.z() : a.z());
+  for (int i = 0; i < 8; ++i)
+    c[i] = Vector3f(i & 1 ? b.x() : a.x(), i & 2 ? b.y() : a.y(), i & 4 ? b.z() : a.z());
   // Faces counter-clockwise seen from outside.
-  const int faces[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+  const int faces[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4},
+                           {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
   for (const auto& f : faces) {
     if (inward) {
       AddQuad(c[f[3]], c[f[2]], c[f[1]], c[f[0]], material, label);
@@ -75,9 +79,10 @@ namespace {
 // appended as the scene's calibration ball with label none and a matte white paint.
 void AddBall(double radius_m, StudioScene& scene) {
   const float g = (1.0f + std::sqrt(5.0f)) / 2.0f;
-  std::vector<Vector3f> v = {{-1, g, 0}, {1, g, 0}, {-1, -g, 0}, {1, -g, 0}, {0, -1, g}, {0, 1, g},
-                             {0, -1, -g}, {0, 1, -g}, {g, 0, -1}, {g, 0, 1}, {-g, 0, -1}, {-g, 0, 1}};
-  std::vector<Triangle> t = {{0, 11, 5}, {0, 5, 1}, {0, 1, 7},   {0, 7, 10}, {0, 10, 11},
+  std::vector<Vector3f> v = {{-1, g, 0}, {1, g, 0}, {-1, -g, 0}, {1, -g, 0},
+                             {0, -1, g}, {0, 1, g}, {0, -1, -g}, {0, 1, -g},
+                             {g, 0, -1}, {g, 0, 1}, {-g, 0, -1}, {-g, 0, 1}};
+  std::vector<Triangle> t = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11},
                              {1, 5, 9},  {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8},
                              {3, 9, 4},  {3, 4, 2},  {3, 2, 6},   {3, 6, 8},  {3, 8, 9},
                              {4, 9, 5},  {2, 4, 11}, {6, 2, 10},  {8, 6, 7},  {9, 8, 1}};
@@ -135,16 +140,21 @@ void AddStudioRoom(SceneGeometry& g) {
   const float tile = 0.5f;
   g.AddTiledQuad({-h, -h, 0}, {h, -h, 0}, {h, h, 0}, {-h, h, 0}, Material::kFloor, tile);
   g.AddTiledQuad({-h, -h, top}, {-h, h, top}, {h, h, top}, {h, -h, top}, Material::kWall, tile);
-  g.AddTiledQuad({-h, -h, 0}, {-h, -h, top}, {h, -h, top}, {h, -h, 0}, Material::kWall, tile);  // y = -h
-  g.AddTiledQuad({h, h, 0}, {h, h, top}, {-h, h, top}, {-h, h, 0}, Material::kWall, tile);      // y = +h
-  g.AddTiledQuad({-h, h, 0}, {-h, h, top}, {-h, -h, top}, {-h, -h, 0}, Material::kWall, tile);  // x = -h
-  g.AddTiledQuad({h, -h, 0}, {h, -h, top}, {h, h, top}, {h, h, 0}, Material::kWall, tile);      // x = +h
-  // Clutter, kept out of the 1.2 m circle where people move and out of the 2.1 m camera stands' sight lines' centre.
-  // Table with four legs behind-left of the subject.
+  g.AddTiledQuad({-h, -h, 0}, {-h, -h, top}, {h, -h, top}, {h, -h, 0}, Material::kWall,
+                 tile);  // y = -h
+  g.AddTiledQuad({h, h, 0}, {h, h, top}, {-h, h, top}, {-h, h, 0}, Material::kWall,
+                 tile);  // y = +h
+  g.AddTiledQuad({-h, h, 0}, {-h, h, top}, {-h, -h, top}, {-h, -h, 0}, Material::kWall,
+                 tile);  // x = -h
+  g.AddTiledQuad({h, -h, 0}, {h, -h, top}, {h, h, top}, {h, h, 0}, Material::kWall,
+                 tile);  // x = +h
+  // Clutter, kept out of the 1.2 m circle where people move and out of the 2.1 m camera stands'
+  // sight lines' centre. Table with four legs behind-left of the subject.
   g.AddBox(Box(1.6f, 1.2f, 0.72f, 2.8f, 2.0f, 0.76f), Material::kWood);
   for (float x : {1.65f, 2.71f})
-    for (float y : {1.25f, 1.91f}) g.AddBox(Box(x, y, 0.0f, x + 0.05f, y + 0.05f, 0.72f), Material::kWood);
-  g.AddBox(Box(-3.4f, 0.8f, 0.0f, -2.9f, 2.2f, 1.9f), Material::kWood);       // tall cabinet
+    for (float y : {1.25f, 1.91f})
+      g.AddBox(Box(x, y, 0.0f, x + 0.05f, y + 0.05f, 0.72f), Material::kWood);
+  g.AddBox(Box(-3.4f, 0.8f, 0.0f, -2.9f, 2.2f, 1.9f), Material::kWood);        // tall cabinet
   g.AddBox(Box(-2.6f, -3.4f, 0.0f, -0.6f, -2.55f, 0.45f), Material::kFabric);  // sofa seat
   g.AddBox(Box(-2.6f, -3.4f, 0.45f, -0.6f, -3.1f, 0.9f), Material::kFabric);   // sofa back
   g.AddBox(Box(1.0f, 3.1f, 0.0f, 2.6f, 3.45f, 1.2f), Material::kWood);         // low shelf
@@ -161,8 +171,10 @@ void SceneToMesh(const SceneGeometry& g, TriangleMesh& out) {
   out.colors.assign(g.positions.size(), Rgb8{128, 128, 128});
   for (std::size_t t = 0; t < g.triangles.size(); ++t) {
     for (const std::uint32_t v : g.triangles[t]) {
-      const Vector3f c = Albedo(g.materials[t], g.texture[v], g.styles[t]).cwiseMax(0.0f).cwiseMin(1.0f) * 255.0f;
-      out.colors[v] = {static_cast<std::uint8_t>(c.x() + 0.5f), static_cast<std::uint8_t>(c.y() + 0.5f),
+      const Vector3f c =
+          Albedo(g.materials[t], g.texture[v], g.styles[t]).cwiseMax(0.0f).cwiseMin(1.0f) * 255.0f;
+      out.colors[v] = {static_cast<std::uint8_t>(c.x() + 0.5f),
+                       static_cast<std::uint8_t>(c.y() + 0.5f),
                        static_cast<std::uint8_t>(c.z() + 0.5f)};
     }
   }
@@ -170,7 +182,8 @@ void SceneToMesh(const SceneGeometry& g, TriangleMesh& out) {
 
 Expected<StudioScene> BuildStudioScene(const StudioSceneConfig& config, const Parallel& pool) {
   if (config.people < 0 || config.people > 2) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("people: {} is not 0, 1 or 2", config.people));
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("people: {} is not 0, 1 or 2", config.people));
   }
   if (!(config.ball_radius_m >= 0 && config.ball_radius_m <= 0.5)) {
     return MakeError(ErrorCode::kInvalidArgument,
@@ -223,7 +236,8 @@ Eigen::Vector3d BallCentre(const StudioScene& scene, double t_s) {
 void PoseStudio(StudioScene& scene, double t_s, const Parallel& pool) {
   if (scene.posed_t_s == t_s) return;
   for (Person& person : scene.people) {
-    const Pose pose = ComputePose(person.body, person.motion, t_s, person.T_world_person, person.phase_s);
+    const Pose pose =
+        ComputePose(person.body, person.motion, t_s, person.T_world_person, person.phase_s);
     SkinBody(person.body, pose, pool, person.posed);
     std::copy(person.posed.positions.begin(), person.posed.positions.end(),
               scene.geometry.positions.begin() + static_cast<std::ptrdiff_t>(person.first_vertex));

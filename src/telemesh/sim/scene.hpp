@@ -1,5 +1,6 @@
-// Scene geometry of the virtual studio: one flat soup of triangles in world coordinates (room first, then people),
-// with what the renderer needs per vertex (normal, texture position) and per triangle (label, material).
+// Scene geometry of the virtual studio: one flat soup of triangles in world coordinates (room
+// first, then people), with what the renderer needs per vertex (normal, texture position) and per
+// triangle (label, material).
 #pragma once
 
 #include <cstdint>
@@ -18,25 +19,30 @@ namespace telemesh::sim {
 
 struct SceneGeometry {
   std::vector<Eigen::Vector3f> positions;  // world, this instant
-  std::vector<Eigen::Vector3f> normals;    // world, unit, per vertex (smooth on people, flat on the room)
-  std::vector<Eigen::Vector3f> texture;    // where the procedural texture is evaluated: rest pose / world
-  std::vector<Triangle> triangles;         // counter-clockwise seen from the side that is drawn (back faces culled)
-  std::vector<std::uint8_t> labels;        // per triangle: person id 0-5, or kBodyIndexNone
-  std::vector<Material> materials;         // per triangle
-  std::vector<std::uint8_t> styles;        // per triangle: texture variant
-  // The first `static_triangles` triangles never move or change (the room): renderers whose camera stays put cache
-  // their shading between frames.
+  std::vector<Eigen::Vector3f>
+      normals;  // world, unit, per vertex (smooth on people, flat on the room)
+  std::vector<Eigen::Vector3f>
+      texture;  // where the procedural texture is evaluated: rest pose / world
+  std::vector<Triangle>
+      triangles;  // counter-clockwise seen from the side that is drawn (back faces culled)
+  std::vector<std::uint8_t> labels;  // per triangle: person id 0-5, or kBodyIndexNone
+  std::vector<Material> materials;   // per triangle
+  std::vector<std::uint8_t> styles;  // per triangle: texture variant
+  // The first `static_triangles` triangles never move or change (the room): renderers whose camera
+  // stays put cache their shading between frames.
   std::size_t static_triangles = 0;
 
   void Clear();
   // Adds a planar quad p0 p1 p2 p3 (counter-clockwise seen from the drawn side) with a flat normal.
   void AddQuad(const Eigen::Vector3f& p0, const Eigen::Vector3f& p1, const Eigen::Vector3f& p2,
                const Eigen::Vector3f& p3, Material material, std::uint8_t label = kBodyIndexNone);
-  // Adds the quad as a grid of tiles no larger than `tile_m` (large triangles cost the rasterizer their bounding box).
+  // Adds the quad as a grid of tiles no larger than `tile_m` (large triangles cost the rasterizer
+  // their bounding box).
   void AddTiledQuad(const Eigen::Vector3f& p0, const Eigen::Vector3f& p1, const Eigen::Vector3f& p2,
                     const Eigen::Vector3f& p3, Material material, float tile_m);
   // Adds the six faces of `box`, drawn from outside (inward = false) or from inside (a room).
-  void AddBox(const Aabb& box, Material material, bool inward = false, std::uint8_t label = kBodyIndexNone);
+  void AddBox(const Aabb& box, Material material, bool inward = false,
+              std::uint8_t label = kBodyIndexNone);
 };
 
 // What the studio contains.
@@ -46,8 +52,8 @@ struct StudioSceneConfig {
   double height_m = 1.75;         // first person; the second is 0.1 m shorter
   double body_voxel_m = 0.01;     // rest-pose meshing step
   bool room = true;               // floor, walls and furniture as background clutter
-  // > 0: a calibration ball of this radius is carried through the capture volume (its carrier is not
-  // drawn), for `telemesh calibrate --target ball`. 0: none.
+  // > 0: a calibration ball of this radius is carried through the capture volume (its carrier is
+  // not drawn), for `telemesh calibrate --target ball`. 0: none.
   double ball_radius_m = 0.0;
 };
 
@@ -56,7 +62,7 @@ struct Person {
   Motion motion = Motion::kIdle;
   Transform3d T_world_person;  // where the rest frame stands
   double phase_s = 0;
-  TriangleMesh posed;          // the exact surface at the last PoseStudio time (world coordinates)
+  TriangleMesh posed;  // the exact surface at the last PoseStudio time (world coordinates)
   std::size_t first_vertex = 0;
 };
 
@@ -72,13 +78,15 @@ struct StudioScene {
   SceneGeometry geometry;
   std::vector<Person> people;
   CalibrationBall ball;
-  Eigen::Vector3f subject{0.0f, 0.0f, 0.0f};  // floor point the rigs aim at (the first person's stand)
+  Eigen::Vector3f subject{0.0f, 0.0f,
+                          0.0f};  // floor point the rigs aim at (the first person's stand)
   double posed_t_s = -1.0;
 };
 
-// A 7 m x 7 m x 2.8 m room (planked floor, painted walls, a table, a cabinet, a sofa, a shelf and a lamp) around
-// the subject standing at the origin, and the people. The second person stands 1.3 m to the subject's left,
-// 0.2 m in front, turned by 17 degrees (clear of every preset camera and of the first person's walking circle).
+// A 7 m x 7 m x 2.8 m room (planked floor, painted walls, a table, a cabinet, a sofa, a shelf and a
+// lamp) around the subject standing at the origin, and the people. The second person stands 1.3 m
+// to the subject's left, 0.2 m in front, turned by 17 degrees (clear of every preset camera and of
+// the first person's walking circle).
 Expected<StudioScene> BuildStudioScene(const StudioSceneConfig& config, const Parallel& pool);
 
 // Centre of the calibration ball at time t (seconds): a Lissajous path through the volume every
@@ -93,7 +101,8 @@ void AddStudioRoom(SceneGeometry& g);
 // The scene as a plain mesh with per-vertex albedo colours, for ground truth (PLY).
 void SceneToMesh(const SceneGeometry& g, TriangleMesh& out);
 
-// Poses every person at time t (seconds) and updates their vertices in the geometry. A no-op if already there.
+// Poses every person at time t (seconds) and updates their vertices in the geometry. A no-op if
+// already there.
 void PoseStudio(StudioScene& scene, double t_s, const Parallel& pool);
 
 }  // namespace telemesh::sim

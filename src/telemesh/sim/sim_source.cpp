@@ -60,12 +60,11 @@ Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames) {
   const std::size_t q = rest.find('?');
   const std::string_view scene = rest.substr(0, q);
   if (scene != "studio") {
-    return MakeError(
-        ErrorCode::kUnsupported,
-        fmt::format(
-            "sim url: scene '{}' is not a studio (sim://room opens the room; the terrain's robots are "
-            "written to files by `telemesh simulate fleet`, not streamed)",
-            scene));
+    return MakeError(ErrorCode::kUnsupported,
+                     fmt::format("sim url: scene '{}' is not a studio (sim://room opens the room; "
+                                 "the terrain's robots are "
+                                 "written to files by `telemesh simulate fleet`, not streamed)",
+                                 scene));
   }
   StudioConfig c;
   if (frames) *frames = -1;

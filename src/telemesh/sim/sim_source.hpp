@@ -14,13 +14,14 @@
 
 namespace telemesh::sim {
 
-// Renders frame sets 0, 1, 2, ... of a Studio (with its true poses in T_world_rig_gt). `pool` is borrowed and
-// must outlive the source. Thread-safety: one caller at a time (FrameSource's contract).
+// Renders frame sets 0, 1, 2, ... of a Studio (with its true poses in T_world_rig_gt). `pool` is
+// borrowed and must outlive the source. Thread-safety: one caller at a time (FrameSource's
+// contract).
 class SimSource final : public FrameSource {
  public:
   // frames < 0: endless.
-  static Expected<std::unique_ptr<SimSource>> Create(const StudioConfig& config, std::int64_t frames,
-                                                     const Parallel& pool);
+  static Expected<std::unique_ptr<SimSource>> Create(const StudioConfig& config,
+                                                     std::int64_t frames, const Parallel& pool);
   const Rig& rig() const override { return studio_->rig(); }
   Expected<bool> Next(FrameSet& out) override;
   std::int64_t size() const override { return frames_; }
@@ -35,12 +36,13 @@ class SimSource final : public FrameSource {
   const Parallel* pool_ = nullptr;
 };
 
-// The room scene as a live source: one hand-held camera (rig of one sensor at the rig origin, colour registered);
-// each frame set carries the camera's true pose in T_world_rig_gt. `pool` is borrowed.
+// The room scene as a live source: one hand-held camera (rig of one sensor at the rig origin,
+// colour registered); each frame set carries the camera's true pose in T_world_rig_gt. `pool` is
+// borrowed.
 class RoomSource final : public FrameSource {
  public:
-  static Expected<std::unique_ptr<RoomSource>> Create(const RoomScanConfig& config, std::int64_t frames,
-                                                      const Parallel& pool);
+  static Expected<std::unique_ptr<RoomSource>> Create(const RoomScanConfig& config,
+                                                      std::int64_t frames, const Parallel& pool);
   const Rig& rig() const override { return rig_; }
   Expected<bool> Next(FrameSet& out) override;
   std::int64_t size() const override { return frames_; }
@@ -55,14 +57,14 @@ class RoomSource final : public FrameSource {
   const Parallel* pool_ = nullptr;
 };
 
-// Parses "sim://studio?rig=front-back&motion=wave&profile=kinect-v2&seed=1" into a config. Keys: rig, profile,
-// motion, seed, people, height, noise (0/1), distortion (0/1), color (native/registered/none), fps, jitter_ms,
-// offset_ms, perturb_rot_deg, perturb_trans_m, frames (into *frames; -1 = endless when absent). Errors name the
-// key and value.
+// Parses "sim://studio?rig=front-back&motion=wave&profile=kinect-v2&seed=1" into a config. Keys:
+// rig, profile, motion, seed, people, height, noise (0/1), distortion (0/1), color
+// (native/registered/none), fps, jitter_ms, offset_ms, perturb_rot_deg, perturb_trans_m, frames
+// (into *frames; -1 = endless when absent). Errors name the key and value.
 Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames = nullptr);
 
-// sim://studio?... (ParseSimUrl + SimSource::Create) or sim://room?profile=realsense-d435&seed=1 (keys: profile,
-// seed, noise, distortion, fps, frames) as a RoomSource.
+// sim://studio?... (ParseSimUrl + SimSource::Create) or sim://room?profile=realsense-d435&seed=1
+// (keys: profile, seed, noise, distortion, fps, frames) as a RoomSource.
 Expected<std::unique_ptr<FrameSource>> OpenSimSource(std::string_view url, const Parallel& pool);
 
 }  // namespace telemesh::sim

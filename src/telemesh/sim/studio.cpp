@@ -20,14 +20,17 @@ Expected<ColorMode> ParseColorMode(std::string_view name) {
   if (name == "native") return ColorMode::kNative;
   if (name == "registered") return ColorMode::kRegistered;
   if (name == "none") return ColorMode::kNone;
-  return MakeError(ErrorCode::kInvalidArgument, fmt::format("colour mode '{}' is not native, registered or none", name));
+  return MakeError(ErrorCode::kInvalidArgument,
+                   fmt::format("colour mode '{}' is not native, registered or none", name));
 }
 
 Expected<std::unique_ptr<Studio>> Studio::Create(const StudioConfig& config, const Parallel& pool) {
   if (!(config.fps > 0 && config.fps <= 1000)) {
-    return MakeError(ErrorCode::kInvalidArgument, fmt::format("fps {} is outside (0, 1000]", config.fps));
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("fps {} is outside (0, 1000]", config.fps));
   }
-  if (!(config.jitter_ms >= 0) || !(config.perturb_rot_deg >= 0) || !(config.perturb_trans_m >= 0)) {
+  if (!(config.jitter_ms >= 0) || !(config.perturb_rot_deg >= 0) ||
+      !(config.perturb_trans_m >= 0)) {
     return MakeError(ErrorCode::kInvalidArgument, "jitter and perturbations must be >= 0");
   }
   std::unique_ptr<Studio> s(new Studio());
@@ -41,14 +44,18 @@ Expected<std::unique_ptr<Studio>> Studio::Create(const StudioConfig& config, con
   } else {
     auto rig = io::ReadRigJson(config.rig);
     if (!rig) {
-      return MakeError(ErrorCode::kInvalidArgument,
-                       fmt::format("rig '{}' is not a preset (front-back, ring3, ring4, desk) and not a readable "
-                                   "rig.json: {}", config.rig, rig.error().message));
+      return MakeError(
+          ErrorCode::kInvalidArgument,
+          fmt::format(
+              "rig '{}' is not a preset (front-back, ring3, ring4, desk) and not a readable "
+              "rig.json: {}",
+              config.rig, rig.error().message));
     }
     s->true_rig_ = std::move(*rig);
     if (s->true_rig_.size() > 8) {
       return MakeError(ErrorCode::kInvalidArgument,
-                       fmt::format("{}: {} sensors; the studio renders 1 to 8", config.rig, s->true_rig_.size()));
+                       fmt::format("{}: {} sensors; the studio renders 1 to 8", config.rig,
+                                   s->true_rig_.size()));
     }
     for (SensorCalibration& c : s->true_rig_.sensors) {
       if (registered) {
@@ -94,7 +101,8 @@ std::int64_t Studio::CaptureTimeNs(std::int64_t index, std::uint32_t camera) con
 }
 
 Status Studio::Render(std::int64_t index, const Parallel& pool, FrameSet& out, StudioTruth* truth) {
-  if (index < 0) return MakeError(ErrorCode::kInvalidArgument, fmt::format("frame index {} < 0", index));
+  if (index < 0)
+    return MakeError(ErrorCode::kInvalidArgument, fmt::format("frame index {} < 0", index));
   StudioTruth& gt = truth ? *truth : scratch_truth_;
   const std::size_t n = true_rig_.size();
   gt.views.resize(n);
@@ -119,8 +127,8 @@ Status Studio::Render(std::int64_t index, const Parallel& pool, FrameSet& out, S
     p.depth_units_per_m = cal.depth_units_per_m;
     p.min_depth_m = cal.min_depth_m;
     p.max_depth_m = cal.max_depth_m;
-    ApplyDepthNoise(p, view, config_.noise, StreamKey(config_.seed, index, cam, kStreamDepth), pool, noise_scratch_,
-                    f.depth);
+    ApplyDepthNoise(p, view, config_.noise, StreamKey(config_.seed, index, cam, kStreamDepth), pool,
+                    noise_scratch_, f.depth);
     f.mask.Resize(view.labels.width(), view.labels.height());
     for (std::size_t i = 0; i < view.labels.size(); ++i) {
       const std::uint8_t l = view.labels.data()[i];
@@ -132,12 +140,14 @@ Status Studio::Render(std::int64_t index, const Parallel& pool, FrameSet& out, S
                cal.T_color_depth.R.isIdentity()) {
       const float noise_dn = config_.noise ? static_cast<float>(profile_.color_noise_dn) : 0.0f;
       depth_renderers_[c].ShadeColor(scene_.geometry, lighting_, noise_dn,
-                                     StreamKey(config_.seed, index, cam, kStreamColor), pool, f.color);
+                                     StreamKey(config_.seed, index, cam, kStreamColor), pool,
+                                     f.color);
     } else {
       const Transform3d T_world_color = cal.T_rig_depth * cal.T_color_depth.Inverse();
       const float noise_dn = config_.noise ? static_cast<float>(profile_.color_noise_dn) : 0.0f;
-      color_renderers_[c].RenderColor(scene_.geometry, cal.color_camera, T_world_color, lighting_, noise_dn,
-                                      StreamKey(config_.seed, index, cam, kStreamColor), pool, f.color);
+      color_renderers_[c].RenderColor(scene_.geometry, cal.color_camera, T_world_color, lighting_,
+                                      noise_dn, StreamKey(config_.seed, index, cam, kStreamColor),
+                                      pool, f.color);
     }
   }
   PoseStudio(scene_, static_cast<double>(out.t_ns) * 1e-9, pool);
