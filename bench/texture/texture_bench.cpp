@@ -8,6 +8,7 @@
 #include <memory>
 
 #include "telemesh/pipeline/capture.hpp"
+#include "telemesh/pipeline/internal/capture_access.hpp"
 #include "telemesh/sim/studio.hpp"
 #include "telemesh/texture/texture.hpp"
 
@@ -39,7 +40,7 @@ std::unique_ptr<StudioFrame> MakeFrame(float voxel_m) {
   std::vector<PinholeIntrinsics> tiles;
   for (const RGBDFrame& frame : f->set.frames) {
     const SensorCalibration& cal = f->rig.sensors[frame.sensor_id];
-    const pipeline::CapturePipeline::CameraInput in = pipe.LastInput(frame.sensor_id);
+    const pipeline::internal::CameraInput in = pipeline::internal::LastInput(pipe, frame.sensor_id);
     f->depth[frame.sensor_id] = in.depth;
     f->views.push_back({.color = &frame.color,
                         .color_camera = &cal.color_camera,

@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include "telemesh/pipeline/capture.hpp"
+#include "telemesh/pipeline/internal/capture_access.hpp"
 #include "telemesh/sim/studio.hpp"
 #include "telemesh/texture/texture.hpp"
 
@@ -45,17 +46,18 @@ class StudioCrop : public ::testing::Test {
         const Rig& r = rigs_.back();
         f->depth.resize(r.size());
         for (const RGBDFrame& fr : f->set.frames)
-          f->depth[fr.sensor_id] = pipe.LastInput(fr.sensor_id).depth;
+          f->depth[fr.sensor_id] = pipeline::internal::LastInput(pipe, fr.sensor_id).depth;
         std::vector<PinholeIntrinsics> tiles;
         for (const RGBDFrame& fr : f->set.frames) {
           const SensorCalibration& cal = r.sensors[fr.sensor_id];
-          f->views.push_back({.color = &fr.color,
-                              .color_camera = &cal.color_camera,
-                              .T_world_color = cal.T_rig_depth * cal.T_color_depth.Inverse(),
-                              .depth = &f->depth[fr.sensor_id],
-                              .depth_intrinsics = pipe.LastInput(fr.sensor_id).intrinsics,
-                              .T_world_depth = cal.T_rig_depth,
-                              .camera_index = static_cast<std::uint8_t>(fr.sensor_id)});
+          f->views.push_back(
+              {.color = &fr.color,
+               .color_camera = &cal.color_camera,
+               .T_world_color = cal.T_rig_depth * cal.T_color_depth.Inverse(),
+               .depth = &f->depth[fr.sensor_id],
+               .depth_intrinsics = pipeline::internal::LastInput(pipe, fr.sensor_id).intrinsics,
+               .T_world_depth = cal.T_rig_depth,
+               .camera_index = static_cast<std::uint8_t>(fr.sensor_id)});
         }
         for (const SensorCalibration& s : r.sensors) tiles.push_back(s.color_camera.intrinsics);
         f->layout = MakeTileLayout(tiles);
