@@ -4,8 +4,11 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
+
+#include "eval/mesh_fixtures.hpp"
 
 #include "telemesh/harness/internal/fusion.hpp"
 
@@ -59,21 +62,11 @@ TEST(FusionFrameList, AnUnwritablePathIsAnIoErrorNamingIt) {
   EXPECT_EQ(st.error().message, path.string() + ": cannot write");
 }
 
-// A 1 m square at height z, n x n quads; `half` keeps only x <= 0.5.
-TriangleMesh Square(float z, int n = 20, bool half = false) {
-  TriangleMesh m;
-  for (int y = 0; y <= n; ++y) {
-    for (int x = 0; x <= n; ++x) {
-      m.positions.emplace_back(static_cast<float>(x) / static_cast<float>(n),
-                               static_cast<float>(y) / static_cast<float>(n), z);
-    }
-  }
-  const auto id = [n](int x, int y) { return static_cast<std::uint32_t>(y * (n + 1) + x); };
-  for (int y = 0; y < n; ++y) {
-    for (int x = 0; x < (half ? n / 2 : n); ++x) {
-      m.triangles.push_back({id(x, y), id(x + 1, y), id(x + 1, y + 1)});
-      m.triangles.push_back({id(x, y), id(x + 1, y + 1), id(x, y + 1)});
-    }
+// A 1 m square at height z, 20 x 20 quads; `half` keeps only the quads with x <= 0.5.
+TriangleMesh Square(float z, bool half = false) {
+  TriangleMesh m = eval::testing::Square(1.0f, 20, z);
+  if (half) {
+    std::erase_if(m.triangles, [&m](const Triangle& t) { return m.positions[t[1]].x() > 0.5f; });
   }
   return m;
 }
@@ -111,7 +104,7 @@ TEST(FusionAccuracy, ItselfScoresPerfectlyAndAShiftedCopyByItsOffset) {
 
 TEST(FusionAccuracy, CompletenessIsToTheSeenPartAndNamesCarryTheSuffix) {
   const Parallel pool(2);
-  const TriangleMesh truth = Square(0), seen = Square(0, 20, true);
+  const TriangleMesh truth = Square(0), seen = Square(0, true);
   const FusionReference refs[] = {{&truth, &truth, ""}, {&truth, &seen, "_seen"}};
   BenchReport report("fusion");
   // Only the seen half reconstructed: complete against the seen part, not against the whole.

@@ -2,27 +2,13 @@
 
 #include <gtest/gtest.h>
 
+#include "eval/mesh_fixtures.hpp"
+
 namespace telemesh::harness {
 namespace {
 
-// A 1 m square at height z, n x n quads.
-TriangleMesh Square(float z, int n = 20) {
-  TriangleMesh m;
-  for (int y = 0; y <= n; ++y) {
-    for (int x = 0; x <= n; ++x) {
-      m.positions.emplace_back(static_cast<float>(x) / static_cast<float>(n),
-                               static_cast<float>(y) / static_cast<float>(n), z);
-    }
-  }
-  const auto id = [n](int x, int y) { return static_cast<std::uint32_t>(y * (n + 1) + x); };
-  for (int y = 0; y < n; ++y) {
-    for (int x = 0; x < n; ++x) {
-      m.triangles.push_back({id(x, y), id(x + 1, y), id(x + 1, y + 1)});
-      m.triangles.push_back({id(x, y), id(x + 1, y + 1), id(x, y + 1)});
-    }
-  }
-  return m;
-}
+// A 1 m square at height z, 20 x 20 quads.
+TriangleMesh Square(float z) { return eval::testing::Square(1.0f, 20, z); }
 
 double Metric(const BenchReport& report, const std::string& metric) {
   const BenchRecord* r = report.Find("c", "s", metric, "v");
