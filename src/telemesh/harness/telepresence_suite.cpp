@@ -48,6 +48,27 @@ struct MethodCase {
   }
 };
 
+// Every surface method and variant the suite runs, in report order; occupancy at 5 mm only where
+// `occupancy_5mm` (the real-person pairs leave it out).
+std::vector<MethodCase> SurfaceCases(bool occupancy_5mm) {
+  std::vector<MethodCase> cases = {
+      {pipeline::SurfaceMethod::kTsdf, 0.01f},
+      {pipeline::SurfaceMethod::kTsdf, 0.005f},
+      {pipeline::SurfaceMethod::kOccupancy, 0.01f},
+      {pipeline::SurfaceMethod::kHoppe, 0.01f},
+      {pipeline::SurfaceMethod::kHoppe, 0.005f},
+      {pipeline::SurfaceMethod::kOrganized, 0.01f},
+      {pipeline::SurfaceMethod::kHoppe, 0.01f, pipeline::HoppeNormals::kKnnTree},
+      {pipeline::SurfaceMethod::kOrganized, 0.01f, pipeline::HoppeNormals::kGrid, false},
+      // Like for like with the peers' raw meshes (their "small components removed" rows are
+      // the other pair).
+      {pipeline::SurfaceMethod::kTsdf, 0.01f, pipeline::HoppeNormals::kGrid, true, false},
+      {pipeline::SurfaceMethod::kTsdf, 0.005f, pipeline::HoppeNormals::kGrid, true, false},
+  };
+  if (occupancy_5mm) cases.insert(cases.begin() + 3, {pipeline::SurfaceMethod::kOccupancy, 0.005f});
+  return cases;
+}
+
 // Records a peer's times like ours; returns its median fusion plus mesh extraction in ms.
 double ReportPeerTimes(BenchReport& report, const std::string& case_name, const std::string& system,
                        const std::string& variant, const PeerRun& run) {
@@ -351,20 +372,7 @@ Status RunRealPerson(const SuiteContext& ctx, BenchReport& report) {
     }
   };
 
-  const std::vector<MethodCase> cases = {
-      {pipeline::SurfaceMethod::kTsdf, 0.01f},
-      {pipeline::SurfaceMethod::kTsdf, 0.005f},
-      {pipeline::SurfaceMethod::kOccupancy, 0.01f},
-      {pipeline::SurfaceMethod::kHoppe, 0.01f},
-      {pipeline::SurfaceMethod::kHoppe, 0.005f},
-      {pipeline::SurfaceMethod::kOrganized, 0.01f},
-      {pipeline::SurfaceMethod::kHoppe, 0.01f, pipeline::HoppeNormals::kKnnTree},
-      {pipeline::SurfaceMethod::kOrganized, 0.01f, pipeline::HoppeNormals::kGrid, false},
-      // Like for like with the peers' raw meshes (their "small components removed" rows are
-      // the other pair).
-      {pipeline::SurfaceMethod::kTsdf, 0.01f, pipeline::HoppeNormals::kGrid, true, false},
-      {pipeline::SurfaceMethod::kTsdf, 0.005f, pipeline::HoppeNormals::kGrid, true, false},
-  };
+  const std::vector<MethodCase> cases = SurfaceCases(false);
   std::map<std::string, double> ours;  // fusion + extraction, median over the pairs, by case
   for (const MethodCase& c : cases) {
     HeldOut held;
@@ -524,21 +532,7 @@ Status RunStudio(const SuiteContext& ctx, BenchReport& report) {
       {"motion", "wave"},          {"noise", studio.noise},
       {"frames", frames},          {"evaluated_frames", capture.evaluated.size()}};
 
-  const std::vector<MethodCase> cases = {
-      {pipeline::SurfaceMethod::kTsdf, 0.01f},
-      {pipeline::SurfaceMethod::kTsdf, 0.005f},
-      {pipeline::SurfaceMethod::kOccupancy, 0.01f},
-      {pipeline::SurfaceMethod::kOccupancy, 0.005f},
-      {pipeline::SurfaceMethod::kHoppe, 0.01f},
-      {pipeline::SurfaceMethod::kHoppe, 0.005f},
-      {pipeline::SurfaceMethod::kOrganized, 0.01f},
-      {pipeline::SurfaceMethod::kHoppe, 0.01f, pipeline::HoppeNormals::kKnnTree},
-      {pipeline::SurfaceMethod::kOrganized, 0.01f, pipeline::HoppeNormals::kGrid, false},
-      // Like for like with the peers' raw meshes (their "small components removed" rows are
-      // the other pair).
-      {pipeline::SurfaceMethod::kTsdf, 0.01f, pipeline::HoppeNormals::kGrid, true, false},
-      {pipeline::SurfaceMethod::kTsdf, 0.005f, pipeline::HoppeNormals::kGrid, true, false},
-  };
+  const std::vector<MethodCase> cases = SurfaceCases(true);
   const pipeline::CaptureConfig defaults;
   report.config()["hoppe_normals"] = {
       {"hoppe",
