@@ -1,5 +1,5 @@
 // Test helper: exact distance from points to a triangle mesh, through core's TriangleBvh (closest
-// point on the triangles: measures to the surface, not between samples, PITFALLS.md).
+// point on the triangles: measures to the surface, not between samples, docs/benchmarks.md).
 #pragma once
 
 #include <Eigen/Core>

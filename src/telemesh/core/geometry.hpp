@@ -1,5 +1,6 @@
-// Point clouds and triangle meshes as structs of arrays (STYLE.md habit 3): each attribute is one
-// contiguous vector, either empty (absent) or as long as `positions`.
+// Point clouds and triangle meshes as structs of arrays (docs/CONTRIBUTING.md, "Data and
+// settings"): each attribute is one contiguous vector, either empty (absent) or as long as
+// `positions`.
 #pragma once
 
 #include <array>
@@ -48,7 +49,8 @@ struct PointCloud {
 
   std::size_t size() const { return positions.size(); }
   bool empty() const { return positions.empty(); }
-  // Empties every attribute and keeps the allocations (per-frame reuse, see PITFALLS.md).
+  // Empties every attribute and keeps the allocations (per-frame reuse, first touch of memory is
+  // expensive).
   void Clear();
   void Reserve(std::size_t n, bool with_normals, bool with_colors);
   // Every attribute is empty or as long as positions; every position finite.

@@ -1,7 +1,7 @@
 // Accuracy of a reconstruction against a reference surface. Distances run from uniform samples of
 // one surface to the exact closest point on the other's triangles (never between two sample sets:
-// that has a floor of about 6 mm Chamfer on a room, see PITFALLS.md), so a mesh compared with
-// itself scores 0.
+// that has a floor of about 6 mm Chamfer on a room, see docs/benchmarks.md), so a mesh compared
+// with itself scores 0.
 #pragma once
 
 #include <cstdint>

@@ -17,6 +17,7 @@
 #include "telemesh/eval/surface_metrics.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 #include "telemesh/harness/internal/fusion.hpp"
+#include "telemesh/harness/peers.hpp"
 #include "telemesh/io/ply.hpp"
 #include "telemesh/io/source.hpp"
 #include "telemesh/meshing/marching_cubes.hpp"
@@ -30,9 +31,6 @@ using Clock = std::chrono::steady_clock;
 constexpr const char* kDataset = "7scenes_redkitchen_tsdf500";
 constexpr float kTruncationVoxels = 4.0f;
 constexpr float kMaxDepthM = 4.0f;
-// glibc settings under which Open3D allocates fastest here (PITFALLS.md); peers run both ways.
-constexpr const char* kMallocTuned =
-    "MALLOC_TRIM_THRESHOLD_=68719476736 MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TOP_PAD_=268435456";
 
 double Ms(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();

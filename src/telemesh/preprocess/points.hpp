@@ -73,8 +73,9 @@ struct PointExtractionConfig {
 };
 
 // Extracts clouds from the frames of one sensor. Build one per sensor and reuse it per frame: the
-// ray table, the per-pixel grid and the colour z-buffer are allocated once (PITFALLS.md).
-// Thread-safety: one Extract at a time per object; Extract parallelizes over rows on `pool`.
+// ray table, the per-pixel grid and the colour z-buffer are allocated once (first touch of memory
+// is expensive). Thread-safety: one Extract at a time per object; Extract parallelizes over rows on
+// `pool`.
 class PointExtractor {
  public:
   PointExtractor() = default;

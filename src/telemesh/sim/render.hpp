@@ -39,7 +39,8 @@ struct Lighting {
 
 // One camera's renderer with its buffers. Keep one per camera and reuse it frame after frame: the
 // ray table and every buffer are built on first use and reused (first touch of memory is expensive,
-// PITFALLS.md). Thread-safety: one call at a time per object; it parallelizes internally on `pool`.
+// docs/benchmarks.md). Thread-safety: one call at a time per object; it parallelizes internally on
+// `pool`.
 class ViewRenderer {
  public:
   // Depth, labels, incidence and albedo of `scene` seen by `camera` at pose T_world_cam.
