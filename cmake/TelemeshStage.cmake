@@ -33,14 +33,28 @@ function(telemesh_add_feature name)
   set_property(GLOBAL APPEND PROPERTY TELEMESH_FEATURES ${name})
 endfunction()
 
-# telemesh_add_test(NAME SOURCES ... LIBS ...): one GoogleTest executable registered with CTest.
+# telemesh_add_test(NAME SOURCES ... LIBS ... [SHARED_FIXTURES Suite ...]): one GoogleTest executable registered
+# with CTest, one CTest test per GoogleTest test. A suite in SHARED_FIXTURES is one CTest test instead, so its
+# SetUpTestSuite (an expensive shared fixture such as a rendered studio frame) runs once rather than once per test.
 function(telemesh_add_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;SHARED_FIXTURES" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_compile_options(${name} PRIVATE ${TELEMESH_WARNINGS})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} telemesh_test_support GTest::gtest GTest::gmock GTest::gtest_main)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-                       PROPERTIES LABELS unit ENVIRONMENT "TELEMESH_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+  set(_filter "")
+  foreach(suite IN LISTS ARG_SHARED_FIXTURES)
+    add_test(NAME ${suite} COMMAND ${name} --gtest_filter=${suite}.*)
+    set_tests_properties(${suite} PROPERTIES LABELS unit ENVIRONMENT "TELEMESH_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+                                             SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
+    string(APPEND _filter "${suite}.*:")
+  endforeach()
+  if(_filter)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${_filter}"
+                         PROPERTIES LABELS unit ENVIRONMENT "TELEMESH_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+                         PROPERTIES LABELS unit ENVIRONMENT "TELEMESH_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+  endif()
   set_property(GLOBAL APPEND PROPERTY TELEMESH_UNIT_TESTS ${name})
 endfunction()
 

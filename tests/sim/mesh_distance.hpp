@@ -15,6 +15,11 @@ class MeshDistance {
   double operator()(const Eigen::Vector3d& p) const {
     return bvh_.Closest(p.cast<float>()).distance;
   }
+  // The exact distance where it is below `max_distance`, else some distance >= max_distance (much
+  // faster for points far from the mesh).
+  double Within(const Eigen::Vector3d& p, double max_distance) const {
+    return bvh_.ClosestWithin(p.cast<float>(), static_cast<float>(max_distance)).distance;
+  }
 
  private:
   TriangleBvh bvh_;

@@ -40,7 +40,8 @@ Check BackProject(const char* profile, bool distortion, Motion motion) {
         const float z = v.depth(x, y);
         if (!(z > 0)) continue;
         const Eigen::Vector3d p = T * model.Unproject(Eigen::Vector2d(x, y), z);
-        const double d = distance(p);
+        // Every threshold below is under a centimetre; farther points need no exact distance.
+        const double d = distance.Within(p, 1e-2);
         if (v.labels(x, y) == 0) {
           ++c.person;
           c.max_person_dist = std::max(c.max_person_dist, d);
