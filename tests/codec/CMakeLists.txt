@@ -1,0 +1,1 @@
+telemesh_add_test(codec_wire_test SOURCES wire_test.cpp messages_test.cpp LIBS telemesh::codec)
