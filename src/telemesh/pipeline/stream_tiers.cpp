@@ -1,0 +1,106 @@
+#include "telemesh/pipeline/stream_tiers.hpp"
+
+#include <algorithm>
+
+#include <fmt/format.h>
+
+namespace telemesh::pipeline {
+
+std::vector<StreamTier> DefaultTiers() {
+  return {
+      {"high", 0.005f, 0, 14, true, 80, 1},
+      {"medium", 0.01f, 0, 12, true, 70, 2},
+      {"low", 0.01f, 6000, 11, true, 60, 4},
+      {"minimal", 0.02f, 0, 10, false, 0, 1},
+  };
+}
+
+Expected<std::vector<StreamTier>> ParseTiers(std::string_view names) {
+  const std::vector<StreamTier> all = DefaultTiers();
+  std::vector<StreamTier> out;
+  std::size_t from = 0, last = 0;
+  bool any = false;
+  while (from <= names.size()) {
+    const std::size_t comma = std::min(names.find(',', from), names.size());
+    const std::string_view name = names.substr(from, comma - from);
+    auto it =
+        std::find_if(all.begin(), all.end(), [&](const StreamTier& t) { return t.name == name; });
+    if (it == all.end()) {
+      return Unexpected(ErrorCode::kInvalidArgument,
+                        fmt::format("tiers: '{}' is not high, medium, low or minimal", name));
+    }
+    const std::size_t index = static_cast<std::size_t>(it - all.begin());
+    if (any && index <= last) {
+      return Unexpected(
+          ErrorCode::kInvalidArgument,
+          fmt::format("tiers: '{}' is out of order (best first: high, medium, low, minimal)",
+                      name));
+    }
+    out.push_back(*it);
+    last = index;
+    any = true;
+    from = comma + 1;
+  }
+  return out;
+}
+
+TierController::TierController(std::size_t num_tiers, const TierControllerConfig& config)
+    : num_tiers_(std::max<std::size_t>(num_tiers, 1)), config_(config), bytes_(num_tiers_, 0.0) {}
+
+double TierController::EstimatedKbps(std::uint32_t tier) const {
+  double bytes = bytes_[tier];
+  if (bytes <= 0) {
+    // The next smaller learnt tier, scaled up per rung; unknown all the way down: assume it fits.
+    double scale = 1;
+    for (std::size_t t = tier + 1; t < num_tiers_; ++t) {
+      scale *= 2.5;
+      if (bytes_[t] > 0) {
+        bytes = bytes_[t] * scale;
+        break;
+      }
+    }
+  }
+  return bytes * 8.0 * config_.fps / 1000.0;
+}
+
+std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) {
+  const auto last = static_cast<std::uint32_t>(num_tiers_ - 1);
+  // The cap: the best tier whose (estimated) bitrate fits in it.
+  std::uint32_t cap_tier = 0;
+  if (config_.max_kbps > 0) {
+    cap_tier = last;
+    for (std::uint32_t t = 0; t <= last; ++t) {
+      if (EstimatedKbps(t) <= config_.headroom * config_.max_kbps) {
+        cap_tier = t;
+        break;
+      }
+    }
+  }
+  // The uplink: a growing queue steps down at once; a drained queue for a while tries one up.
+  if (feedback.queued_bytes > config_.max_queued_bytes) {
+    best_ = std::min(last, best_ + 1);
+    comfortable_frames_ = 0;
+  } else if (feedback.queued_bytes == 0) {
+    if (++comfortable_frames_ >= config_.up_after_frames && best_ > 0) {
+      const bool uplink_holds =
+          feedback.uplink_kbps <= 0 ||
+          EstimatedKbps(best_ - 1) <= config_.headroom * feedback.uplink_kbps * 2.0;
+      if (uplink_holds) --best_;
+      comfortable_frames_ = 0;
+    }
+  }
+  best_ = std::max(best_, cap_tier);
+  std::uint32_t first = best_;
+  if (feedback.wanted_tier) first = std::max(first, std::min(*feedback.wanted_tier, last));
+  std::vector<std::uint32_t> tiers{first};
+  if (first < last) tiers.push_back(first + 1);
+  return tiers;
+}
+
+void TierController::Observe(std::uint32_t tier, std::size_t bytes) {
+  if (tier >= num_tiers_) return;
+  double& b = bytes_[tier];
+  b = b <= 0 ? static_cast<double>(bytes) : 0.9 * b + 0.1 * static_cast<double>(bytes);
+}
+
+}  // namespace telemesh::pipeline

@@ -1,0 +1,79 @@
+// Adaptive quality for a live stream (seed 002 picks its voxel step by bandwidth): a ladder of
+// tiers from best to smallest, and the controller that picks which tiers the sender encodes.
+// The sender encodes at most two tiers per frame: the best one that its bitrate cap and its own
+// uplink hold and that some viewer takes, and the next smaller one for the viewers whose links
+// do not hold it. Each viewer then gets the best encoded tier its link holds (the relay decides,
+// docs/relay.md).
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "telemesh/core/expected.hpp"
+
+namespace telemesh::pipeline {
+
+// One rung of the ladder. Tier 0 is the best.
+struct StreamTier {
+  std::string name;                  // "high", "medium", ...
+  float voxel_m = 0.01f;             // the reconstruction's voxel size
+  std::size_t target_triangles = 0;  // decimate to this many (meshoptimizer); 0 = keep all
+  int position_bits = 14;            // geometry quantization per axis
+  bool texture = true;               // views texture (else per-vertex colour)
+  int jpeg_quality = 75;             // texture crops
+  int texture_scale = 1;             // texture crops downsampled by this factor (1, 2 or 4)
+};
+
+// The default ladder: 5 mm with full-resolution crops; 1 cm with half-resolution crops (about
+// 6 Mbit/s at 30 fps for a person); 1 cm decimated with quarter-resolution crops; 2 cm with
+// vertex colours.
+std::vector<StreamTier> DefaultTiers();
+// Parses "high,medium" (names from DefaultTiers, in ladder order) into that sub-ladder;
+// kInvalidArgument naming the unknown name and the choices.
+Expected<std::vector<StreamTier>> ParseTiers(std::string_view names);
+
+// What the controller sees each frame.
+struct TierFeedback {
+  double uplink_kbps = 0;        // the sender's measured throughput to the relay (0 = unknown)
+  std::size_t queued_bytes = 0;  // bytes waiting in the sender's send queue
+  std::optional<std::uint32_t> wanted_tier;  // best tier any viewer takes (relay stats)
+};
+
+struct TierControllerConfig {
+  double max_kbps = 0;                        // the stream's cap (--max-bitrate); 0 = none
+  double fps = 30;                            // frame rate the sizes are converted at
+  double headroom = 0.85;                     // use at most this share of the cap and of the uplink
+  std::size_t max_queued_bytes = 256u << 10;  // more queued than this: step down at once
+  int up_after_frames = 60;                   // frames of comfort before trying a better tier
+};
+
+// Picks the tiers to encode. Sizes are learnt per tier from what was encoded (an exponential
+// average of bytes per frame); a tier never encoded yet is assumed 2.5x the size of the next
+// smaller one that was.
+class TierController {
+ public:
+  TierController(std::size_t num_tiers, const TierControllerConfig& config);
+
+  // The tiers to encode this frame: 1 or 2 indices, best first.
+  std::vector<std::uint32_t> Choose(const TierFeedback& feedback);
+  // Bytes one frame of `tier` took once encoded.
+  void Observe(std::uint32_t tier, std::size_t bytes);
+  // The best tier the cap and the uplink hold now.
+  std::uint32_t best() const { return best_; }
+  // Learnt size of a tier in bytes per frame (0 = not learnt yet).
+  double bytes_per_frame(std::uint32_t tier) const { return bytes_[tier]; }
+
+ private:
+  double EstimatedKbps(std::uint32_t tier) const;
+  std::size_t num_tiers_;
+  TierControllerConfig config_;
+  std::vector<double> bytes_;
+  std::uint32_t best_ = 0;
+  int comfortable_frames_ = 0;
+};
+
+}  // namespace telemesh::pipeline

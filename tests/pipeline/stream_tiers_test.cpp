@@ -1,0 +1,74 @@
+// The tier controller: the cap, the uplink's queue and the viewers' wanted tier decide which (at
+// most two) tiers a sender encodes.
+#include "telemesh/pipeline/stream_tiers.hpp"
+
+#include <gtest/gtest.h>
+
+namespace telemesh::pipeline {
+namespace {
+
+TEST(StreamTiers, ParseNamesInLadderOrder) {
+  auto t = ParseTiers("high,low");
+  ASSERT_TRUE(t) << t.error().message;
+  ASSERT_EQ(t->size(), 2u);
+  EXPECT_EQ((*t)[0].name, "high");
+  EXPECT_FLOAT_EQ((*t)[0].voxel_m, 0.005f);
+  EXPECT_EQ((*t)[1].name, "low");
+  EXPECT_EQ(ParseTiers("high,ultra").error().message,
+            "tiers: 'ultra' is not high, medium, low or minimal");
+  EXPECT_EQ(ParseTiers("low,high").error().message,
+            "tiers: 'high' is out of order (best first: high, medium, low, minimal)");
+  EXPECT_FALSE(ParseTiers(""));
+}
+
+TEST(TierController, HoldsTheCapWithLearntSizes) {
+  TierControllerConfig cfg;
+  cfg.max_kbps = 6000;  // 6 Mbit/s at 30 fps: 25 KB per frame, 21.25 KB with the headroom
+  TierController c(4, cfg);
+  // Nothing learnt: the best tier, and the next one.
+  EXPECT_EQ(c.Choose({}), (std::vector<std::uint32_t>{0, 1}));
+  c.Observe(0, 90000);  // 21.6 Mbit/s
+  c.Observe(1, 20000);  // 4.8 Mbit/s
+  EXPECT_EQ(c.Choose({}), (std::vector<std::uint32_t>{1, 2}));
+  EXPECT_EQ(c.best(), 1u);
+  // Without a cap the best tier comes back after a quiet while.
+  TierControllerConfig free = cfg;
+  free.max_kbps = 0;
+  free.up_after_frames = 3;
+  TierController d(4, free);
+  d.Observe(0, 90000);
+  d.Observe(1, 20000);
+  EXPECT_EQ(d.Choose({}).front(), 0u);
+}
+
+TEST(TierController, AFullQueueStepsDownAndAQuietOneComesBack) {
+  TierControllerConfig cfg;
+  cfg.up_after_frames = 5;
+  TierController c(3, cfg);
+  c.Observe(0, 50000);
+  c.Observe(1, 15000);
+  c.Observe(2, 5000);
+  TierFeedback congested;
+  congested.queued_bytes = 1 << 20;
+  EXPECT_EQ(c.Choose(congested).front(), 1u);
+  EXPECT_EQ(c.Choose(congested).front(), 2u);
+  EXPECT_EQ(c.Choose(congested), (std::vector<std::uint32_t>{2}));  // the last tier alone
+  TierFeedback quiet;
+  std::uint32_t tier = 2;
+  for (int i = 0; i < 5; ++i) tier = c.Choose(quiet).front();
+  EXPECT_EQ(tier, 1u);
+  for (int i = 0; i < 5; ++i) tier = c.Choose(quiet).front();
+  EXPECT_EQ(tier, 0u);
+}
+
+TEST(TierController, EncodesNothingBetterThanAnyViewerTakes) {
+  TierController c(4, {});
+  TierFeedback f;
+  f.wanted_tier = 2;
+  EXPECT_EQ(c.Choose(f), (std::vector<std::uint32_t>{2, 3}));
+  f.wanted_tier = 9;  // out of range: the last tier
+  EXPECT_EQ(c.Choose(f), (std::vector<std::uint32_t>{3}));
+}
+
+}  // namespace
+}  // namespace telemesh::pipeline
