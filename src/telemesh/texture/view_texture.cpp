@@ -511,4 +511,51 @@ ViewTextureStats TextureFromViews(TriangleMesh& mesh, std::span<const ColorView>
   return TextureFromViews(mesh, views, layout, config, pool, texture, scratch);
 }
 
+void CropRectsInTexture(std::span<const TextureCrop> crops, const TileLayout& layout, int factor,
+                        std::vector<PixelRect>& rects) {
+  rects.clear();
+  const int f = std::max(factor, 1);
+  for (const TextureCrop& c : crops) {
+    if (c.rect.empty() || c.camera == kNoCamera || layout.columns <= 0) {
+      rects.push_back({});
+      continue;
+    }
+    const int tx = (c.camera % layout.columns) * layout.tile_width;
+    const int ty = (c.camera / layout.columns) * layout.tile_height;
+    rects.push_back({(tx + c.rect.x0) / f, (ty + c.rect.y0) / f, (tx + c.rect.x1 + f - 1) / f,
+                     (ty + c.rect.y1 + f - 1) / f});
+  }
+}
+
+void DownsampleTexture(const ColorImage& texture, int factor, std::span<const PixelRect> rects,
+                       ColorImage& out) {
+  const int f = std::max(factor, 1);
+  const int w = (texture.width() + f - 1) / f, h = (texture.height() + f - 1) / f;
+  if (out.width() != w || out.height() != h) out.Resize(w, h);
+  out.Fill(Rgb8{0, 0, 0});
+  for (const PixelRect& r : rects) {
+    const int x0 = std::max(r.x0, 0), y0 = std::max(r.y0, 0);
+    const int x1 = std::min(r.x1, w), y1 = std::min(r.y1, h);
+    for (int y = y0; y < y1; ++y) {
+      const int sy0 = y * f, sy1 = std::min(sy0 + f, texture.height());
+      for (int x = x0; x < x1; ++x) {
+        const int sx0 = x * f, sx1 = std::min(sx0 + f, texture.width());
+        int sum[3] = {0, 0, 0};
+        for (int sy = sy0; sy < sy1; ++sy) {
+          for (int sx = sx0; sx < sx1; ++sx) {
+            const Rgb8 p = texture(sx, sy);
+            sum[0] += p.r;
+            sum[1] += p.g;
+            sum[2] += p.b;
+          }
+        }
+        const int n = (sy1 - sy0) * (sx1 - sx0);
+        out(x, y) = Rgb8{static_cast<std::uint8_t>((sum[0] + n / 2) / n),
+                         static_cast<std::uint8_t>((sum[1] + n / 2) / n),
+                         static_cast<std::uint8_t>((sum[2] + n / 2) / n)};
+      }
+    }
+  }
+}
+
 }  // namespace telemesh::texture

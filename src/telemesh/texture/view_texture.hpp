@@ -76,6 +76,20 @@ struct ViewTextureStats {
   std::vector<TextureCrop> crops;            // one per view, in the order of the views
 };
 
+// Where each crop lies in the tiled texture, in the texture's pixels at 1/factor resolution (factor
+// 1, 2, 4, ...): the crop's rect offset by its camera's tile, then divided by `factor` (outward, so
+// the scaled rect covers the whole crop). Empty crops give empty rects.
+void CropRectsInTexture(std::span<const TextureCrop> crops, const TileLayout& layout, int factor,
+                        std::vector<PixelRect>& rects);
+
+// The views texture at 1/factor resolution for a smaller stream: `out` is ceil(W / factor) x
+// ceil(H / factor), black but inside `rects` (CropRectsInTexture at that factor), where each texel
+// is the mean of its factor x factor block (clipped at the texture's edge). The mesh's UVs stay
+// valid: a UV is a fraction of the texture's size, and the block mean sits where the texel centre
+// maps to. Reuses `out`'s allocation.
+void DownsampleTexture(const ColorImage& texture, int factor, std::span<const PixelRect> rects,
+                       ColorImage& out);
+
 // Buffers TextureFromViews reuses from call to call, so that a live loop allocates nothing once
 // they have grown. One per caller; not shared between concurrent calls.
 struct ViewTextureScratch {
