@@ -31,9 +31,12 @@ if(TELEMESH_FUZZ)
     message(FATAL_ERROR "TELEMESH_FUZZ needs clang (configure with CXX=clang++)")
   endif()
   # The sanitizer build (scripts/build --asan) is this one build with the unit tests on: the same
-  # ASan+UBSan objects serve the unit tests and the libFuzzer targets, so the tree compiles once.
-  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  # ASan+UBSan objects serve the unit tests and the libFuzzer targets, so the tree compiles once. Only the
+  # stages that fuzzers exercise (TELEMESH_FUZZED_STAGES) and the fuzzers themselves carry libFuzzer's coverage
+  # instrumentation: its comparison tracing slows the other stages' unit tests several times over.
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+  set(TELEMESH_FUZZED_STAGES core io codec)
 endif()
 
 include(cmake/Dependencies.cmake)
