@@ -55,6 +55,8 @@ void RegisterReconstruct(CLI::App& app);
 void RegisterCalibrate(CLI::App& app);
 void RegisterRecord(CLI::App& app);
 void RegisterReplay(CLI::App& app);
+void RegisterStream(CLI::App& app);
+void RegisterReceive(CLI::App& app);
 // The subcommands not built yet (cmd_not_built.cpp).
 void RegisterNotBuilt(CLI::App& app);
 

@@ -1,9 +1,12 @@
-// telemesh demo: the main job. The virtual studio (or any source) feeds the telepresence capture
-// pipeline frame by frame; the meshes will stream to the web viewer on http://127.0.0.1:8080 once
-// the codec, relay and viewer land. Until then the demo runs the pipeline that exists, reports its
-// per-stage times, and names what is missing.
+// telemesh demo: the main job in one process. The virtual studio (or any source) feeds the
+// telepresence capture pipeline frame by frame; each frame is textured, encoded in the tiers the
+// viewers' links hold and published to a relay on 127.0.0.1, whose room any viewer can watch
+// (`telemesh receive`, or the web viewer the relay serves when it is built).
+#include <atomic>
 #include <chrono>
 #include <csignal>
+#include <filesystem>
+#include <random>
 
 #include <spdlog/spdlog.h>
 
@@ -11,102 +14,130 @@
 #include "cli.hpp"
 #include "mesh_preview.hpp"
 #include "open_source.hpp"
+#include "stream_options.hpp"
 #include "telemesh/harness/report.hpp"
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/ply.hpp"
-#include "telemesh/pipeline/capture.hpp"
+#include "telemesh/pipeline/live.hpp"
+#include "telemesh/transport/relay.hpp"
 
 namespace telemesh::app {
 namespace {
 
-using Clock = std::chrono::steady_clock;
 using harness::Summarize;
 
 struct DemoOptions {
   int frames = 0;  // 0 = run until interrupted
   int port = 8080;
+  std::string room = "demo";
+  std::string token;  // empty: a random one
+  std::string web;    // empty: web/dist of the source tree when it is built
   std::string source = "sim://studio?rig=front-back&motion=wave&profile=kinect-v2";
   CaptureOptions capture;
+  StreamOptions stream;
   std::string mesh_out;
   std::string preview;
   bool realtime = true;
 };
 
-volatile std::sig_atomic_t g_stop = 0;
-void OnSignal(int) { g_stop = 1; }
+std::atomic<bool> g_stop{false};
+void OnSignal(int) { g_stop = true; }
+
+std::string RandomToken() {
+  std::random_device rd;
+  std::string t;
+  const char* digits = "0123456789abcdef";
+  for (int i = 0; i < 24; ++i) t += digits[rd() % 16];
+  return t;
+}
 
 int RunDemo(const DemoOptions& opt) {
-  spdlog::warn(
-      "demo: the mesh codec, the relay server and the web viewer on http://127.0.0.1:{} are not "
-      "built yet; running capture and reconstruction only",
-      opt.port);
   const Parallel& pool = Pool();
   auto source = OpenAnySource(opt.source, pool);
   if (!source) return Fail(source.error());
   spdlog::info("demo: {}", (*source)->Describe());
-  auto cfg = ToCaptureConfig(opt.capture);
-  if (!cfg) return Fail(cfg.error());
-  pipeline::CapturePipeline capture((*source)->rig(), *cfg);
+  auto config = ToSenderConfig(opt.stream, opt.capture);
+  if (!config) return Fail(config.error());
+
+  transport::RelayConfig relay_config;
+  relay_config.port = static_cast<std::uint16_t>(opt.port);
+  const std::string token = opt.token.empty() ? RandomToken() : opt.token;
+  relay_config.room_tokens[opt.room] = {token, token};
+  relay_config.default_tokens = {RandomToken(), RandomToken()};  // no other room is open
+  std::string web = opt.web;
+  if (web.empty() && std::filesystem::is_directory(TELEMESH_SOURCE_DIR "/web/dist")) {
+    web = TELEMESH_SOURCE_DIR "/web/dist";
+  }
+  relay_config.web_root = web;
+  auto relay = transport::Relay::Start(relay_config);
+  if (!relay) return Fail(relay.error());
+  const std::string room_url = fmt::format("ws://127.0.0.1:{}/room/{}", (*relay)->port(), opt.room);
+  spdlog::info("demo: relay on http://127.0.0.1:{} (status: http://127.0.0.1:{}/status)",
+               (*relay)->port(), (*relay)->port());
+  if (!web.empty()) {
+    spdlog::info("demo: viewer: http://127.0.0.1:{}/?room={}&token={}", (*relay)->port(), opt.room,
+                 token);
+  } else {
+    spdlog::info("demo: the web viewer is not built; watch with: telemesh receive --from {} --token {}",
+                 room_url, token);
+  }
+
+  codec::Hello hello;
+  hello.role = codec::Role::kPublisher;
+  hello.token = token;
+  hello.name = "demo";
+  auto client = transport::Client::Connect(room_url, hello, std::chrono::seconds(10));
+  if (!client) return Fail(client.error());
+  pipeline::StreamSender sender((*source)->rig(), *config);
 
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
-  std::vector<double> read_ms, undistort_ms, fuse_ms, mesh_ms, total_ms;
-  FrameSet set;
-  pipeline::CaptureResult last;
-  const auto start = Clock::now();
-  auto last_log = start;
-  int done = 0;
-  while (!g_stop && (opt.frames == 0 || done < opt.frames)) {
-    const auto t0 = Clock::now();
-    auto more = (*source)->Next(set);
-    if (!more) return Fail(more.error());
-    if (!*more) break;
-    const auto t1 = Clock::now();
-    capture.Process(set, pool, last, set.T_world_rig_gt.value_or(Transform3d::Identity()));
-    const double read = std::chrono::duration<double, std::milli>(t1 - t0).count();
-    read_ms.push_back(read);
-    undistort_ms.push_back(last.times.undistort_ms);
-    fuse_ms.push_back(last.times.fuse_ms);
-    mesh_ms.push_back(last.times.mesh_ms);
-    total_ms.push_back(read + last.times.total_ms());
-    ++done;
-    if (opt.realtime && (*source)->size() < 0) {
-      // A live source paces itself at 30 fps: never run ahead of the cameras.
-      const auto due = start + std::chrono::microseconds(static_cast<std::int64_t>(done) * 33333);
-      std::this_thread::sleep_until(due);
-    }
-    if (Clock::now() - last_log > std::chrono::seconds(2)) {
-      last_log = Clock::now();
-      spdlog::info(
-          "demo: frame {}: {} cameras, {} triangles; source {:.1f} ms, undistort {:.1f}, fuse "
-          "{:.1f}, "
-          "mesh {:.1f}",
-          done, last.cameras_used, last.mesh.num_triangles(), read, last.times.undistort_ms,
-          last.times.fuse_ms, last.times.mesh_ms);
-    }
-  }
-  if (done == 0) return Fail(Error{ErrorCode::kNotFound, opt.source + ": no frames"});
-  const double wall_s = std::chrono::duration<double>(Clock::now() - start).count();
+  pipeline::LiveSendOptions options;
+  options.frames = opt.frames;
+  options.realtime = opt.realtime && (*source)->size() < 0;
+  options.stop = &g_stop;
+  auto last_log = std::chrono::steady_clock::now();
+  pipeline::SenderFrame last;
+  auto stats = pipeline::RunLiveSender(
+      **source, sender, **client, pool, options, [&](const pipeline::SenderFrame& f) {
+        last = f;
+        if (std::chrono::steady_clock::now() - last_log < std::chrono::seconds(2)) return;
+        last_log = std::chrono::steady_clock::now();
+        std::string tiers;
+        for (const auto& t : f.tiers) {
+          tiers += fmt::format(" {} {} triangles {:.1f} KB ({:.1f} + {:.1f} ms)",
+                               sender.tiers()[t.tier].name, t.triangles,
+                               static_cast<double>(t.bytes) / 1000.0, t.capture_ms, t.encode_ms);
+        }
+        spdlog::info("demo: frame {:.1f} ms;{}; {:.0f} kbit/s to the relay", f.total_ms, tiers,
+                     (*client)->send_kbps());
+      });
+  (*client)->Close();
+  if (!stats) return Fail(stats.error());
+  if (stats->frames == 0) return Fail(Error{ErrorCode::kNotFound, opt.source + ": no frames"});
+  const auto ms = Summarize(stats->frame_ms);
+  const auto cpu = Summarize(stats->cpu_ms);
   spdlog::info(
-      "demo: {} frames in {:.1f} s; median per frame: source {:.2f} ms, undistort {:.2f} ms, fuse "
-      "{:.2f} "
-      "ms, mesh {:.2f} ms, total {:.2f} ms ({:.0f} fps possible); last mesh {} vertices, {} "
-      "triangles",
-      done, wall_s, Summarize(read_ms).median, Summarize(undistort_ms).median,
-      Summarize(fuse_ms).median, Summarize(mesh_ms).median, Summarize(total_ms).median,
-      1000.0 / Summarize(total_ms).median, last.mesh.num_vertices(), last.mesh.num_triangles());
-  if (!opt.mesh_out.empty()) {
-    if (auto st = io::WritePly(opt.mesh_out, last.mesh); !st) return Fail(st.error());
+      "demo: {} frame sets in {:.1f} s; median frame {:.2f} ms (p90 {:.2f}, {:.0f} fps possible), "
+      "CPU {:.2f} ms per frame set ({:.0f}% of a core at 30 fps); {:.2f} Mbit/s to the relay",
+      stats->frames, stats->wall_s, ms.median, ms.p90, 1000.0 / std::max(ms.median, 1e-3),
+      cpu.median, cpu.median / 33.333 * 100.0,
+      stats->wall_s > 0 ? static_cast<double>(stats->bytes) * 8e-6 / stats->wall_s : 0.0);
+  const pipeline::CaptureResult* result =
+      last.tiers.empty() ? nullptr : sender.last_result(last.tiers.front().tier);
+  if (result && !opt.mesh_out.empty()) {
+    if (auto st = io::WritePly(opt.mesh_out, result->mesh); !st) return Fail(st.error());
     spdlog::info("demo: wrote the last mesh to {}", opt.mesh_out);
   }
-  if (!opt.preview.empty()) {
+  if (result && !opt.preview.empty()) {
     // The simulator's world is z-up; datasets come in camera-style frames (y down).
     const bool sim = IsSimSource(opt.source);
-    const ColorImage picture =
-        RenderMeshPreview(last.mesh, sim ? Eigen::Vector3f(0, 0, 1) : Eigen::Vector3f(0, -1, 0));
+    const ColorImage picture = RenderMeshPreview(
+        result->mesh, sim ? Eigen::Vector3f(0, 0, 1) : Eigen::Vector3f(0, -1, 0));
     if (auto st = io::WriteColorImage(opt.preview, picture.view()); !st) return Fail(st.error());
     spdlog::info("demo: wrote a picture of the last mesh to {}", opt.preview);
   }
+  (*relay)->Stop();
   return kExitOk;
 }
 
@@ -120,13 +151,20 @@ void RegisterDemo(CLI::App& app) {
                   "Stop after this many frames (0 = run until interrupted)")
       ->default_val(0)
       ->check(CLI::NonNegativeNumber);
-  sub->add_option("--port", opt->port, "HTTP/WebSocket port of the viewer on 127.0.0.1")
+  sub->add_option("--port", opt->port,
+                  "Port of the relay and the viewer on 127.0.0.1 (0 = any free port)")
       ->default_val(8080)
-      ->check(CLI::Range(1, 65535));
+      ->check(CLI::Range(0, 65535));
+  sub->add_option("--room", opt->room, "Room the demo publishes to")->default_val(opt->room);
+  sub->add_option("--token", opt->token,
+                  "The room's token (default: a random one, printed with the viewer's URL)");
+  sub->add_option("--web", opt->web,
+                  "Folder of the web viewer the relay serves (default: web/dist when built)");
   sub->add_option("--source", opt->source,
                   "Frame source: a sim:// URL (docs/simulator.md) or a dataset folder")
       ->default_val(opt->source);
   AddCaptureOptions(sub, opt->capture);
+  AddStreamOptions(sub, opt->stream);
   sub->add_option("--mesh-out", opt->mesh_out,
                   "Write the last frame's mesh to this PLY file (default: none)");
   sub->add_option(

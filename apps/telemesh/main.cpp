@@ -99,6 +99,8 @@ int main(int argc, char** argv) {
   RegisterCalibrate(app);
   RegisterRecord(app);
   RegisterReplay(app);
+  RegisterStream(app);
+  RegisterReceive(app);
   RegisterNotBuilt(app);
 
   try {

@@ -180,6 +180,8 @@ class CapturePipeline {
   CapturePipeline(const Rig& rig, const CaptureConfig& config);
 
   const CaptureConfig& config() const { return config_; }
+  // The tiled texture's layout (views mode): the rig's colour cameras, as receivers lay it out.
+  const texture::TileLayout& tile_layout() const { return tile_layout_; }
 
   // Adds a frame set of the empty scene (or of the scene before anyone enters) to each camera's
   // background model; Process removes that background afterwards.

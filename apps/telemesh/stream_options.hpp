@@ -1,0 +1,33 @@
+// The live stream's command-line options, shared by `stream` and `demo`: one place maps flags to
+// pipeline::SenderConfig.
+#pragma once
+
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "capture_options.hpp"
+#include "telemesh/core/expected.hpp"
+#include "telemesh/pipeline/stream.hpp"
+
+namespace telemesh::app {
+
+struct StreamOptions {
+  std::string tiers = "high,medium,low,minimal";
+  std::string geometry = "meshopt";
+  std::string max_bitrate = "0";  // "6M", "800k", "0" = no cap
+  bool send_uvs = false;
+};
+
+// Adds --tiers, --geometry, --max-bitrate, --send-uvs.
+void AddStreamOptions(CLI::App* sub, StreamOptions& options);
+// "6M" = 6000 kbit/s, "800k", "2500" (kbit/s); kInvalidArgument naming the flag and value.
+Expected<double> ParseBitrateKbps(const std::string& text);
+// kInvalidArgument naming the flag for a bad value.
+Expected<pipeline::SenderConfig> ToSenderConfig(const StreamOptions& options,
+                                                const CaptureOptions& capture);
+
+// The URL with any ?token= value replaced by "***", for logs.
+std::string RedactUrl(const std::string& url);
+
+}  // namespace telemesh::app

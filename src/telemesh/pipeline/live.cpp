@@ -1,0 +1,121 @@
+#include "telemesh/pipeline/live.hpp"
+
+#include <ctime>
+#include <map>
+#include <thread>
+
+#include <fmt/format.h>
+
+#include "telemesh/transport/clock.hpp"
+
+namespace telemesh::pipeline {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double ProcessCpuMs() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
+}
+
+bool Stopped(const std::atomic<bool>* stop) { return stop && stop->load(std::memory_order_relaxed); }
+
+}  // namespace
+
+Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
+                                      transport::Client& client, const Parallel& pool,
+                                      const LiveSendOptions& options,
+                                      const std::function<void(const SenderFrame&)>& on_frame) {
+  LiveSendStats stats;
+  stats.tier_frames.assign(sender.tiers().size(), 0);
+  sender.SetSenderId(client.client_id());
+  for (const SharedMessage& m : sender.StreamInfoMessages()) {
+    if (!client.Send(m)) return Unexpected(ErrorCode::kIo, "stream: the relay connection is closed");
+  }
+  TierFeedback feedback;
+  FrameSet set;
+  SenderFrame frame;
+  const auto start = Clock::now();
+  const auto period = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(1.0 / std::max(options.fps, 1.0)));
+  while (!Stopped(options.stop) && (options.frames <= 0 || stats.frames < options.frames)) {
+    // Relay stats (viewers, the best tier any viewer takes) and errors, without waiting.
+    for (;;) {
+      auto m = client.Receive(std::chrono::milliseconds(0));
+      if (!m) return Unexpected(m.error().WithContext("stream: relay"));
+      if (!*m) break;
+      if ((*m)->header.type == codec::MessageType::kStats) {
+        if (auto s = codec::ParseStats((*m)->payload())) {
+          stats.viewers = s->viewers;
+          feedback.wanted_tier = s->viewers > 0 ? std::optional<std::uint32_t>(s->wanted_tier)
+                                                : std::nullopt;
+        }
+      }
+      // Everything else from the relay (control, bye) needs no answer: every frame is a keyframe
+      // and the relay repeats the stream infos to viewers that join later.
+    }
+    auto more = source.Next(set);
+    if (!more) return Unexpected(more.error());
+    if (!*more) break;
+    const std::int64_t t_capture = transport::NowNs();
+    const double cpu0 = ProcessCpuMs();
+    feedback.queued_bytes = client.queued_bytes();
+    feedback.uplink_kbps = client.send_kbps();
+    if (auto st = sender.Process(set, pool, t_capture, feedback, frame); !st) {
+      return Unexpected(st.error());
+    }
+    stats.cpu_ms.push_back(ProcessCpuMs() - cpu0);
+    stats.frame_ms.push_back(frame.total_ms);
+    for (const SharedMessage& m : frame.messages) {
+      if (client.Send(m)) {
+        stats.bytes += m->size();
+      } else {
+        ++stats.dropped;
+      }
+    }
+    for (const SenderTierStats& t : frame.tiers) ++stats.tier_frames[t.tier];
+    ++stats.frames;
+    if (on_frame) on_frame(frame);
+    if (options.realtime) std::this_thread::sleep_until(start + period * stats.frames);
+  }
+  stats.wall_s = std::chrono::duration<double>(Clock::now() - start).count();
+  return stats;
+}
+
+Expected<LiveReceiveStats> RunLiveReceiver(
+    transport::Client& client, const LiveReceiveOptions& options,
+    const std::function<void(const ReceivedFrame&)>& on_frame) {
+  LiveReceiveStats stats;
+  StreamReceiver receiver;
+  ReceivedFrame frame;
+  std::map<std::pair<std::uint32_t, std::uint32_t>, std::uint64_t> next_sequence;
+  const auto start = Clock::now();
+  auto last_message = start;
+  while (!Stopped(options.stop) && (options.frames <= 0 || stats.frames < options.frames)) {
+    auto m = client.Receive(std::chrono::milliseconds(100));
+    if (!m) return Unexpected(m.error().WithContext("receive: relay"));
+    if (!*m) {
+      if (Clock::now() - last_message > options.idle_timeout) break;
+      continue;
+    }
+    last_message = Clock::now();
+    stats.bytes += (*m)->bytes.size();
+    const codec::MessageView view{(*m)->header, (*m)->payload()};
+    auto decoded = receiver.OnMessage(view, frame);
+    if (!decoded) return Unexpected(decoded.error());
+    if (!*decoded) continue;
+    const std::int64_t now_relay = transport::NowNs() + client.clock_offset_ns();
+    stats.latency_ms.push_back(static_cast<double>(now_relay - frame.capture_time_ns) * 1e-6);
+    stats.decode_ms.push_back(frame.decode_ms);
+    auto [it, fresh] = next_sequence.try_emplace({frame.sender_id, frame.stream_id}, frame.sequence);
+    if (!fresh && frame.sequence > it->second) stats.gaps += frame.sequence - it->second;
+    it->second = frame.sequence + 1;
+    ++stats.frames;
+    if (on_frame) on_frame(frame);
+  }
+  stats.wall_s = std::chrono::duration<double>(Clock::now() - start).count();
+  return stats;
+}
+
+}  // namespace telemesh::pipeline
