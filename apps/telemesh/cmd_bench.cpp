@@ -71,8 +71,8 @@ constexpr Suite kSuites[] = {
     {"sim", RunHarness<harness::RunSimSuite>, ""},
     {"fusion", RunHarness<harness::RunFusionSuite>, ""},
     {"telepresence", RunHarness<harness::RunTelepresenceSuite>, ""},
-    {"codec", nullptr, "the mesh codec is planned"},
-    {"stream", nullptr, "live streaming is planned"},
+    {"codec", RunHarness<harness::RunCodecSuite>, ""},
+    {"stream", RunHarness<harness::RunStreamSuite>, ""},
     {"scan", nullptr, "scene scanning is planned"},
     {"fleet", nullptr, "fleet mapping is planned"},
 };

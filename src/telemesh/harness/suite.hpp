@@ -57,5 +57,12 @@ Status RunFusionSuite(const SuiteContext& context, BenchReport& report);
 // real person, the textured whole frame, the texture modes from held-out views and the rig
 // calibration; with peers, Open3D and PCL on the depth the pipeline fused (docs/telepresence.md).
 Status RunTelepresenceSuite(const SuiteContext& context, BenchReport& report);
+// `bench codec`: bytes, quality and codec time of a mesh frame per stream tier (studio and real
+// person) and per geometry backend, beside the seeds' baselines and the libraries' defaults.
+Status RunCodecSuite(const SuiteContext& context, BenchReport& report);
+// `bench stream`: the sender's budget (capture, texture, encode of two Kinect v2 at 30 fps), the
+// latency from capture to decoded at a loopback viewer, and fan-out to many viewers through an
+// in-process relay on 127.0.0.1.
+Status RunStreamSuite(const SuiteContext& context, BenchReport& report);
 
 }  // namespace telemesh::harness

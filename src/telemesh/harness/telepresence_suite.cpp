@@ -288,17 +288,12 @@ void RunStudioPeers(const SuiteContext& ctx, const StudioCapture& capture,
 // The real person (uva_kinect_person_360, one Kinect, the subject turning): frames k and k + 50 as
 // a front/back rig through their poses; the masked points of frame k + 25 (a side view neither
 // camera saw) against each method's mesh.
-Status RunRealPerson(const SuiteContext& ctx, BenchReport& report) {
-  const SuiteOptions& options = ctx.options;
-  const Parallel& pool = ctx.pool;
+Expected<std::vector<RealPersonPair>> LoadRealPersonPairs(const SuiteOptions& options,
+                                                          const std::vector<std::size_t>& starts) {
   const std::filesystem::path dir =
       std::filesystem::path(options.data_dir) / "uva_kinect_person_360";
   auto source = io::OpenSource(dir);
-  if (!source) {
-    ctx.Warn(
-        fmt::format("bench telepresence: real-person case skipped: {}", source.error().message));
-    return {};
-  }
+  if (!source) return Unexpected(source.error());
   std::vector<FrameSet> all;
   FrameSet set;
   while (all.size() < 100) {
@@ -309,24 +304,12 @@ Status RunRealPerson(const SuiteContext& ctx, BenchReport& report) {
     all.push_back(set);
   }
   const SensorCalibration& cam = (*source)->rig().sensors.at(0);
-  const std::vector<std::size_t> starts =
-      options.quick ? std::vector<std::size_t>{0} : std::vector<std::size_t>{0, 10, 20};
-  report.input()["real_person"] = {{"dataset", "uva_kinect_person_360"},
-                                   {"rig_frames", "k, k+50"},
-                                   {"held_out", "k+25"},
-                                   {"k", starts}};
   // Per k: the front/back rig of frames k and k + 50, and the held-out view's masked points in the
   // world.
-  struct Pair {
-    std::size_t k = 0;
-    Rig rig;
-    FrameSet set;
-    std::vector<Eigen::Vector3f> held_out;
-  };
-  std::vector<Pair> pairs;
+  std::vector<RealPersonPair> pairs;
   for (std::size_t k : starts) {
     if (k + 50 >= all.size()) continue;
-    Pair& p = pairs.emplace_back();
+    RealPersonPair& p = pairs.emplace_back();
     p.k = k;
     for (std::size_t j : {k, k + 50}) {
       SensorCalibration s = cam;
@@ -348,6 +331,25 @@ Status RunRealPerson(const SuiteContext& ctx, BenchReport& report) {
       }
     }
   }
+  return pairs;
+}
+
+Status RunRealPerson(const SuiteContext& ctx, BenchReport& report) {
+  const SuiteOptions& options = ctx.options;
+  const Parallel& pool = ctx.pool;
+  const std::vector<std::size_t> starts =
+      options.quick ? std::vector<std::size_t>{0} : std::vector<std::size_t>{0, 10, 20};
+  auto loaded = LoadRealPersonPairs(options, starts);
+  if (!loaded) {
+    ctx.Warn(
+        fmt::format("bench telepresence: real-person case skipped: {}", loaded.error().message));
+    return {};
+  }
+  std::vector<RealPersonPair>& pairs = *loaded;
+  report.input()["real_person"] = {{"dataset", "uva_kinect_person_360"},
+                                   {"rig_frames", "k, k+50"},
+                                   {"held_out", "k+25"},
+                                   {"k", starts}};
   // Median and p90 of the held-out points' distances to a mesh, summed over the pairs.
   struct HeldOut {
     double median_sum = 0, p90_sum = 0;
@@ -377,7 +379,7 @@ Status RunRealPerson(const SuiteContext& ctx, BenchReport& report) {
   for (const MethodCase& c : cases) {
     HeldOut held;
     std::vector<double> fuse_mesh;
-    for (const Pair& p : pairs) {
+    for (const RealPersonPair& p : pairs) {
       pipeline::CaptureConfig config;
       c.Apply(config);
       pipeline::CapturePipeline pipe(p.rig, config);
@@ -409,7 +411,7 @@ Status RunRealPerson(const SuiteContext& ctx, BenchReport& report) {
   {
     std::ofstream list(list_path);
     list << "# set camera depth_png fx fy cx cy width height units_per_m T_world_cam(4x4)\n";
-    for (const Pair& p : pairs) {
+    for (const RealPersonPair& p : pairs) {
       pipeline::CapturePipeline pipe(p.rig, pipeline::CaptureConfig{});
       if (auto st = ExportSet(pipe, p.rig, p.set, p.k, pool, tmp, list); !st) {
         ctx.Warn(
@@ -424,7 +426,7 @@ Status RunRealPerson(const SuiteContext& ctx, BenchReport& report) {
   const auto held_out_of = [&](const PeerRun& run, const std::string& name,
                                const std::string& system, const std::string& variant) {
     HeldOut raw, cleaned;
-    for (const Pair& p : pairs) {
+    for (const RealPersonPair& p : pairs) {
       auto it = run.meshes.find(p.k);
       if (it == run.meshes.end()) continue;
       auto ply = io::ReadPly(it->second);

@@ -69,6 +69,82 @@ const CaptureResult* StreamSender::last_result(std::uint32_t tier) const {
   return &tier_state_[tier]->result;
 }
 
+std::span<const std::uint32_t> StreamSender::last_remap(std::uint32_t tier) const {
+  if (tier >= tier_state_.size() || !tier_state_[tier]->encoded) return {};
+  return tier_state_[tier]->encoder.remap();
+}
+
+Status StreamSender::ProcessTier(std::uint32_t t, const FrameSet& set, const Parallel& pool,
+                                 std::int64_t capture_time_ns, SharedMessage& message,
+                                 SenderTierStats& stats) {
+  if (t >= config_.tiers.size()) {
+    return Unexpected(ErrorCode::kInvalidArgument,
+                      fmt::format("tier {}: the ladder has {}", t, config_.tiers.size()));
+  }
+  const StreamTier& tier = config_.tiers[t];
+  Tier& s = *tier_state_[t];
+  if (!s.capture) {
+    CaptureConfig c = config_.capture;
+    c.voxel_m = tier.voxel_m;
+    c.cleanup.target_triangles = tier.target_triangles;
+    c.texture.mode = tier.texture ? texture::TextureMode::kViews : texture::TextureMode::kVertex;
+    s.capture = std::make_unique<CapturePipeline>(rig_, c);
+  }
+  stats = {};
+  stats.tier = t;
+  s.capture->Process(set, pool, s.result, set.T_world_rig_gt.value_or(Transform3d::Identity()));
+  stats.capture_ms = s.result.times.total_ms();
+  stats.triangles = s.result.mesh.num_triangles();
+
+  const auto t_encode = Clock::now();
+  codec::FrameConfig fc;
+  fc.geometry.backend = config_.backend;
+  fc.geometry.position_bits = tier.position_bits;
+  fc.jpeg_quality = tier.jpeg_quality;
+  fc.send_uvs = config_.send_uvs;
+  const bool views =
+      s.result.texturing.mode == texture::TextureMode::kViews && !s.result.texture.empty();
+  fc.appearance = views ? codec::Appearance::kViews
+                        : (s.result.mesh.colors.empty() ? codec::Appearance::kNone
+                                                        : codec::Appearance::kVertex);
+  ImageView<const Rgb8> image;
+  s.regions.clear();
+  if (views) {
+    const int factor = std::max(tier.texture_scale, 1);
+    texture::CropRectsInTexture(s.result.texturing.views.crops, s.capture->tile_layout(), factor,
+                                s.rects);
+    if (factor > 1) {
+      texture::DownsampleTexture(s.result.texture, factor, s.rects, s.scaled);
+      image = s.scaled.view();
+    } else {
+      image = s.result.texture.view();
+    }
+    for (std::size_t i = 0; i < s.rects.size(); ++i) {
+      // Inside the (scaled) texture, non-empty.
+      const texture::PixelRect& r = s.rects[i];
+      const int x1 = std::min(r.x1, image.width()), y1 = std::min(r.y1, image.height());
+      if (x1 <= r.x0 || y1 <= r.y0) continue;
+      s.regions.push_back(
+          {s.result.texturing.views.crops[i].camera, r.x0, r.y0, x1 - r.x0, y1 - r.y0});
+    }
+  }
+  auto sizes = s.encoder.Encode(s.result.mesh, image, s.regions, fc, s.payload);
+  if (!sizes) return Unexpected(sizes.error().WithContext(fmt::format("tier {}", tier.name)));
+  codec::MessageHeader h;
+  h.type = codec::MessageType::kMeshFrame;
+  h.flags = codec::kFlagKeyframe;
+  h.stream_id = TierStreamId(t);
+  h.sender_id = sender_id_;
+  h.sequence = s.sequence++;
+  h.capture_time_ns = capture_time_ns;
+  message = Wrap(h, s.payload);
+  stats.encode_ms = MsSince(t_encode);
+  stats.bytes = message->size();
+  controller_.Observe(t, stats.bytes);
+  s.encoded = true;
+  return {};
+}
+
 Status StreamSender::Process(const FrameSet& set, const Parallel& pool,
                              std::int64_t capture_time_ns, const TierFeedback& feedback,
                              SenderFrame& out) {
@@ -76,71 +152,10 @@ Status StreamSender::Process(const FrameSet& set, const Parallel& pool,
   out.messages.clear();
   out.tiers.clear();
   for (const std::uint32_t t : controller_.Choose(feedback)) {
-    const StreamTier& tier = config_.tiers[t];
-    Tier& s = *tier_state_[t];
-    if (!s.capture) {
-      CaptureConfig c = config_.capture;
-      c.voxel_m = tier.voxel_m;
-      c.cleanup.target_triangles = tier.target_triangles;
-      c.texture.mode = tier.texture ? texture::TextureMode::kViews : texture::TextureMode::kVertex;
-      s.capture = std::make_unique<CapturePipeline>(rig_, c);
-    }
+    SharedMessage message;
     SenderTierStats stats;
-    stats.tier = t;
-    s.capture->Process(set, pool, s.result, set.T_world_rig_gt.value_or(Transform3d::Identity()));
-    stats.capture_ms = s.result.times.total_ms();
-    stats.triangles = s.result.mesh.num_triangles();
-
-    const auto t_encode = Clock::now();
-    codec::FrameConfig fc;
-    fc.geometry.backend = config_.backend;
-    fc.geometry.position_bits = tier.position_bits;
-    fc.jpeg_quality = tier.jpeg_quality;
-    fc.send_uvs = config_.send_uvs;
-    const bool views = s.result.texturing.mode == texture::TextureMode::kViews &&
-                       !s.result.texture.empty();
-    fc.appearance = views ? codec::Appearance::kViews
-                          : (s.result.mesh.colors.empty() ? codec::Appearance::kNone
-                                                          : codec::Appearance::kVertex);
-    ImageView<const Rgb8> image;
-    s.regions.clear();
-    if (views) {
-      const int factor = std::max(tier.texture_scale, 1);
-      const texture::TileLayout layout = s.capture->tile_layout();
-      texture::CropRectsInTexture(s.result.texturing.views.crops, layout, factor, s.rects);
-      for (std::size_t i = 0; i < s.rects.size(); ++i) {
-        const texture::PixelRect& r = s.rects[i];
-        if (r.empty()) continue;
-        s.regions.push_back({s.result.texturing.views.crops[i].camera, r.x0, r.y0, r.width(),
-                             r.height()});
-      }
-      if (factor > 1) {
-        texture::DownsampleTexture(s.result.texture, factor, s.rects, s.scaled);
-        image = s.scaled.view();
-      } else {
-        image = s.result.texture.view();
-      }
-      // Regions must lie inside the (scaled) texture.
-      for (codec::TextureRegion& r : s.regions) {
-        r.width = std::min(r.width, image.width() - r.x);
-        r.height = std::min(r.height, image.height() - r.y);
-      }
-      std::erase_if(s.regions, [](const codec::TextureRegion& r) { return r.width <= 0 || r.height <= 0; });
-    }
-    auto sizes = s.encoder.Encode(s.result.mesh, image, s.regions, fc, s.payload);
-    if (!sizes) return Unexpected(sizes.error().WithContext(fmt::format("tier {}", tier.name)));
-    codec::MessageHeader h;
-    h.type = codec::MessageType::kMeshFrame;
-    h.flags = codec::kFlagKeyframe;
-    h.stream_id = TierStreamId(t);
-    h.sender_id = sender_id_;
-    h.sequence = s.sequence++;
-    h.capture_time_ns = capture_time_ns;
-    out.messages.push_back(Wrap(h, s.payload));
-    stats.encode_ms = MsSince(t_encode);
-    stats.bytes = out.messages.back()->size();
-    controller_.Observe(t, stats.bytes);
-    s.encoded = true;
+    if (auto st = ProcessTier(t, set, pool, capture_time_ns, message, stats); !st) return st;
+    out.messages.push_back(std::move(message));
     out.tiers.push_back(stats);
   }
   out.total_ms = MsSince(t_start);

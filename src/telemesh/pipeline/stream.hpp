@@ -64,8 +64,13 @@ class StreamSender {
   // (at most two); `capture_time_ns` is the set's capture time on this host's clock.
   Status Process(const FrameSet& set, const Parallel& pool, std::int64_t capture_time_ns,
                  const TierFeedback& feedback, SenderFrame& out);
-  // The last reconstruction of a tier (after Process encoded it), e.g. to score it.
+  // One tier of Process: reconstructs, textures and encodes `set` as that tier's next message.
+  Status ProcessTier(std::uint32_t tier, const FrameSet& set, const Parallel& pool,
+                     std::int64_t capture_time_ns, SharedMessage& message, SenderTierStats& stats);
+  // The last reconstruction of a tier (after it was encoded), e.g. to score it, and where each of
+  // its vertices went in the encoded frame (codec::FrameEncoder::remap).
   const CaptureResult* last_result(std::uint32_t tier) const;
+  std::span<const std::uint32_t> last_remap(std::uint32_t tier) const;
 
  private:
   struct Tier;

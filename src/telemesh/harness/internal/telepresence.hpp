@@ -32,6 +32,18 @@ double RunCase(const std::string& case_name, const StudioCapture& capture,
                const pipeline::CaptureConfig& config, const Parallel& pool, BenchReport& report,
                const CaseOptions& options);
 
+// The real person (uva_kinect_person_360, one Kinect, the subject turning): for each k of `starts`,
+// frames k and k + 50 as a front/back rig through their poses, and the masked points of frame
+// k + 25 (a side view neither camera saw) in the world. The dataset's error when it is missing.
+struct RealPersonPair {
+  std::size_t k = 0;
+  Rig rig;
+  FrameSet set;
+  std::vector<Eigen::Vector3f> held_out;
+};
+Expected<std::vector<RealPersonPair>> LoadRealPersonPairs(const SuiteOptions& options,
+                                                          const std::vector<std::size_t>& starts);
+
 // The texture modes from held-out views (telepresence_texture.cpp).
 Status RunTelepresenceTexture(const SuiteContext& ctx, BenchReport& report);
 // `telemesh calibrate`'s acceptance: the ball against scene ICP (telepresence_calibration.cpp).

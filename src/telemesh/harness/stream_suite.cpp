@@ -1,0 +1,244 @@
+// bench stream: the live stream end to end on this machine, through a relay in this process on
+// 127.0.0.1 (real sockets, WebSocket as browsers use it).
+//   - sender budget: capture, texture and encode of each frame set of two Kinect v2 (1920x1080
+//     colour) with the tiers the sender picks, at 30 fps; median frame time, p90, and the CPU
+//     time per frame set as a share of one core;
+//   - latency: capture time to decoded at a loopback viewer (relay clock), 30 fps;
+//   - fan-out: 32 viewers (31 that receive without decoding, one that decodes for latency): the
+//     sender's frame time against none, every viewer's lag in frames, and the decoding viewer's
+//     latency when one more viewer reads at only 1 Mbit/s.
+#include <atomic>
+#include <thread>
+
+#include <fmt/format.h>
+
+#include "telemesh/harness/internal/telepresence.hpp"
+#include "telemesh/harness/suite.hpp"
+#include "telemesh/pipeline/live.hpp"
+#include "telemesh/transport/clock.hpp"
+#include "telemesh/transport/relay.hpp"
+
+namespace telemesh::harness {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// The rendered frame sets again and again, `total` of them, as a live source (size -1).
+class LoopSource final : public FrameSource {
+ public:
+  LoopSource(const StudioCapture& capture, int total) : capture_(capture), total_(total) {}
+  const Rig& rig() const override { return capture_.rig; }
+  Expected<bool> Next(FrameSet& out) override {
+    if (done_ >= total_ || capture_.sets.empty()) return false;
+    out = capture_.sets[static_cast<std::size_t>(done_) % capture_.sets.size()];
+    out.index = done_++;
+    return true;
+  }
+  std::string Describe() const override { return "rendered studio frame sets, looped"; }
+
+ private:
+  const StudioCapture& capture_;
+  int total_;
+  int done_ = 0;
+};
+
+// A viewer that takes every message and notes its lag (relay clock now minus capture time) without
+// decoding, reading at most `kbps` (0: as fast as they come).
+struct RawViewer {
+  std::unique_ptr<transport::Client> client;
+  std::vector<double> lag_ms;
+  std::size_t bytes = 0;
+  double kbps = 0;
+  std::thread thread;
+
+  void Run(const std::atomic<bool>& stop) {
+    const auto start = Clock::now();
+    while (!stop) {
+      auto m = client->Receive(std::chrono::milliseconds(50));
+      if (!m) break;
+      if (!*m) continue;
+      bytes += (*m)->bytes.size();
+      if ((*m)->header.type == codec::MessageType::kMeshFrame) {
+        const std::int64_t now = transport::NowNs() + client->clock_offset_ns();
+        lag_ms.push_back(static_cast<double>(now - (*m)->header.capture_time_ns) * 1e-6);
+      }
+      if (kbps > 0) {  // a slow link: wait until the bytes so far fit the rate
+        const auto due = start + std::chrono::microseconds(static_cast<std::int64_t>(
+                                     static_cast<double>(bytes) * 8.0 / kbps * 1000.0));
+        std::this_thread::sleep_until(due);
+      }
+    }
+  }
+};
+
+Expected<std::unique_ptr<transport::Client>> Connect(const std::string& url, codec::Role role,
+                                                     const std::string& name,
+                                                     int receive_buffer = 0) {
+  codec::Hello hello;
+  hello.role = role;
+  hello.name = name;
+  transport::ClientOptions options;
+  options.receive_buffer_bytes = receive_buffer;
+  return transport::Client::Connect(url, hello, std::chrono::seconds(10), options);
+}
+
+struct RunResult {
+  pipeline::LiveSendStats sender;
+  pipeline::LiveReceiveStats viewer;  // the decoding viewer (none when it was not asked for)
+  std::vector<std::vector<double>> raw_lag_ms;
+};
+
+// One streaming run: a sender at 30 fps, a decoding viewer (if `decode`), `raw` raw viewers and,
+// if `slow_kbps` > 0, one more raw viewer throttled to that rate.
+Expected<RunResult> StreamRun(const SuiteContext& ctx, const StudioCapture& capture, int frames,
+                              bool decode, int raw, double slow_kbps,
+                              const pipeline::SenderConfig& config) {
+  transport::RelayConfig rc;
+  rc.port = 0;
+  auto relay = transport::Relay::Start(rc);
+  if (!relay) return Unexpected(relay.error());
+  const std::string url = fmt::format("ws://127.0.0.1:{}/room/bench", (*relay)->port());
+  std::atomic<bool> stop{false};
+  std::vector<std::unique_ptr<RawViewer>> viewers;
+  for (int i = 0; i < raw + (slow_kbps > 0 ? 1 : 0); ++i) {
+    auto v = std::make_unique<RawViewer>();
+    const bool slow = i == raw;
+    auto c = Connect(url, codec::Role::kViewer, slow ? "slow viewer" : fmt::format("viewer {}", i),
+                     slow ? 64 << 10 : 0);
+    if (!c) return Unexpected(c.error());
+    v->client = std::move(*c);
+    v->kbps = slow ? slow_kbps : 0;
+    viewers.push_back(std::move(v));
+  }
+  for (auto& v : viewers) v->thread = std::thread([&v, &stop] { v->Run(stop); });
+  RunResult result;
+  std::thread decoder;
+  Status decoder_status;
+  std::unique_ptr<transport::Client> viewer;
+  if (decode) {
+    auto c = Connect(url, codec::Role::kViewer, "decoding viewer");
+    if (!c) return Unexpected(c.error());
+    viewer = std::move(*c);
+    decoder = std::thread([&] {
+      pipeline::LiveReceiveOptions options;
+      options.stop = &stop;
+      options.idle_timeout = std::chrono::seconds(5);
+      auto r = pipeline::RunLiveReceiver(*viewer, options);
+      if (r) {
+        result.viewer = std::move(*r);
+      } else {
+        decoder_status = Unexpected(r.error());
+      }
+    });
+  }
+  auto sender_client = Connect(url, codec::Role::kPublisher, "bench sender");
+  if (!sender_client) return Unexpected(sender_client.error());
+  LoopSource source(capture, frames);
+  pipeline::StreamSender sender(capture.rig, config);
+  pipeline::LiveSendOptions options;
+  options.realtime = true;
+  auto sent = pipeline::RunLiveSender(source, sender, **sender_client, ctx.pool, options);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the last frames arrive
+  stop = true;
+  if (decoder.joinable()) decoder.join();
+  for (auto& v : viewers) v->thread.join();
+  (*sender_client)->Close();
+  if (!sent) return Unexpected(sent.error());
+  if (!decoder_status) return Unexpected(decoder_status.error());
+  result.sender = std::move(*sent);
+  for (auto& v : viewers) result.raw_lag_ms.push_back(std::move(v->lag_ms));
+  (*relay)->Stop();
+  return result;
+}
+
+void ReportSender(BenchReport& report, const std::string& case_name, const std::string& variant,
+                  const pipeline::LiveSendStats& s) {
+  report.AddFrameTimes(case_name, "telemesh", s.frame_ms, variant);
+  const double cpu = Summarize(s.cpu_ms).median;
+  report.Add(case_name, "telemesh", "cpu_ms_per_frame", cpu, "ms", variant);
+  report.Add(case_name, "telemesh", "core_share_at_30fps", cpu / (1000.0 / 30.0), "", variant);
+  report.Add(case_name, "telemesh", "mbit_per_s",
+             s.wall_s > 0 ? static_cast<double>(s.bytes) * 8e-6 / s.wall_s : 0, "Mbit/s", variant);
+}
+
+}  // namespace
+
+Status RunStreamSuite(const SuiteContext& ctx, BenchReport& report) {
+  const int rendered = ctx.options.quick ? 8 : 30;
+  const int frames = ctx.options.quick ? 60 : 300;
+  sim::StudioConfig studio;  // kinect-v2, front-back, wave, noise on
+  studio.color = sim::ColorMode::kNative;
+  ctx.Info(fmt::format("bench stream: rendering {} studio frame sets with colour", rendered));
+  TELEMESH_ASSIGN_OR_RETURN(const StudioCapture capture,
+                            RenderStudio(studio, rendered, 0, ctx.pool));
+  report.input()["studio"] = {{"profile", studio.profile},
+                              {"rig", studio.rig},
+                              {"colour", "native (1920x1080 per camera)"},
+                              {"rendered", rendered},
+                              {"frames_per_run", frames},
+                              {"fps", 30},
+                              {"relay", "in this process, 127.0.0.1, WebSocket"}};
+
+  pipeline::SenderConfig capped;
+  capped.control.max_kbps = 6000;
+  const pipeline::SenderConfig uncapped;
+  struct Budget {
+    const char* variant;
+    const pipeline::SenderConfig* config;
+  };
+  for (const Budget& b : {Budget{"6 Mbit/s cap", &capped}, Budget{"no cap", &uncapped}}) {
+    ctx.Info(fmt::format("bench stream: sender budget and latency, {}", b.variant));
+    TELEMESH_ASSIGN_OR_RETURN(RunResult r,
+                              StreamRun(ctx, capture, frames, true, 0, 0, *b.config));
+    ReportSender(report, "sender", b.variant, r.sender);
+    for (std::size_t t = 0; t < r.sender.tier_frames.size(); ++t) {
+      report.Add("sender", "telemesh", fmt::format("frames_tier_{}", t),
+                 static_cast<double>(r.sender.tier_frames[t]), "", b.variant);
+    }
+    const SampleStats lat = Summarize(r.viewer.latency_ms);
+    report.Add("latency", "telemesh", "latency_ms", lat.median, "ms", b.variant);
+    report.Add("latency", "telemesh", "latency_ms_p90", lat.p90, "ms", b.variant);
+    report.Add("latency", "telemesh", "decode_ms", Summarize(r.viewer.decode_ms).median, "ms",
+               b.variant);
+    report.Add("latency", "telemesh", "frames_lost", static_cast<double>(r.viewer.gaps), "",
+               b.variant);
+  }
+  BenchRecord livevv{"latency", "livevv", "latency_ms", 350, "ms", true,
+                     "published upper bound (< 350 ms)"};
+  report.Add(livevv);
+
+  ctx.Info("bench stream: fan-out to 32 viewers");
+  TELEMESH_ASSIGN_OR_RETURN(RunResult alone, StreamRun(ctx, capture, frames, false, 0, 0, capped));
+  TELEMESH_ASSIGN_OR_RETURN(RunResult many, StreamRun(ctx, capture, frames, true, 31, 0, capped));
+  TELEMESH_ASSIGN_OR_RETURN(RunResult slow,
+                            StreamRun(ctx, capture, frames, true, 31, 1000, capped));
+  ReportSender(report, "fanout", "0 viewers", alone.sender);
+  ReportSender(report, "fanout", "32 viewers", many.sender);
+  ReportSender(report, "fanout", "32 viewers + one at 1 Mbit/s", slow.sender);
+  const double base = Summarize(alone.sender.frame_ms).median;
+  report.Add("fanout", "telemesh", "sender_frame_rise",
+             Summarize(many.sender.frame_ms).median / base - 1.0, "", "32 viewers");
+  auto worst_lag = [](const RunResult& r, std::size_t n) {
+    double worst = 0;
+    for (std::size_t i = 0; i < n && i < r.raw_lag_ms.size(); ++i) {
+      if (!r.raw_lag_ms[i].empty()) worst = std::max(worst, Summarize(r.raw_lag_ms[i]).p90);
+    }
+    return worst / (1000.0 / 30.0);
+  };
+  report.Add("fanout", "telemesh", "max_viewer_lag_frames_p90", worst_lag(many, 31), "frames",
+             "32 viewers");
+  report.Add("fanout", "telemesh", "max_viewer_lag_frames_p90", worst_lag(slow, 31), "frames",
+             "32 viewers + one at 1 Mbit/s");
+  report.Add("fanout", "telemesh", "latency_ms", Summarize(many.viewer.latency_ms).median, "ms",
+             "32 viewers");
+  report.Add("fanout", "telemesh", "latency_ms", Summarize(slow.viewer.latency_ms).median, "ms",
+             "32 viewers + one at 1 Mbit/s");
+  if (!slow.raw_lag_ms.empty() && !slow.raw_lag_ms.back().empty()) {
+    report.Add("fanout", "telemesh", "slow_viewer_frames",
+               static_cast<double>(slow.raw_lag_ms.back().size()), "",
+               "32 viewers + one at 1 Mbit/s");
+  }
+  return {};
+}
+
+}  // namespace telemesh::harness
