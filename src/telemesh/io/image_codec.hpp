@@ -48,6 +48,29 @@ Expected<ColorImage> DecodeJpeg(std::span<const std::uint8_t> bytes);
 // quality 1-100.
 Expected<std::vector<std::uint8_t>> EncodeJpeg(ImageView<const Rgb8> image, int quality = 90);
 
+// Decodes a JPEG of exactly out.width() x out.height() pixels into the view, which may be a
+// sub-rectangle of a larger image (no copy); kOutOfRange naming both sizes when they differ.
+Status DecodeJpegInto(std::span<const std::uint8_t> bytes, ImageView<Rgb8> out);
+
+// A JPEG compressor that keeps its TurboJPEG handle and output buffer from call to call, so that
+// a live loop allocates nothing once the buffer has grown to its largest image. The image may be
+// any view (a sub-rectangle of a larger image is compressed in place, without a copy). 4:2:0
+// chroma, fast DCT, as EncodeJpeg. One per thread.
+class JpegEncoder {
+ public:
+  JpegEncoder() = default;
+  ~JpegEncoder();
+  JpegEncoder(const JpegEncoder&) = delete;
+  JpegEncoder& operator=(const JpegEncoder&) = delete;
+  // quality 1-100. The bytes stay valid until the next call or the encoder's end.
+  Expected<std::span<const std::uint8_t>> Encode(ImageView<const Rgb8> image, int quality = 90);
+
+ private:
+  void* handle_ = nullptr;           // tjhandle
+  unsigned char* buffer_ = nullptr;  // tjAlloc'd
+  unsigned long capacity_ = 0;
+};
+
 // File helpers: the error names the file. The format follows the extension (.png, .jpg/.jpeg) for
 // colour.
 Expected<Image<std::uint16_t>> ReadDepthPng(const std::filesystem::path& path);

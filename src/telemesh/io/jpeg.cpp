@@ -48,6 +48,69 @@ Status DecodeJpegInto(std::span<const std::uint8_t> bytes, ColorImage& image) {
   return {};
 }
 
+Status DecodeJpegInto(std::span<const std::uint8_t> bytes, ImageView<Rgb8> out) {
+  if (bytes.size() < 4 || bytes[0] != 0xFF || bytes[1] != 0xD8) {
+    return MakeError(ErrorCode::kCorrupt, "not a JPEG file (no SOI marker)");
+  }
+  if (bytes.size() > 0xFFFF'FFFFu) return MakeError(ErrorCode::kOutOfRange, "JPEG over 4 GiB");
+  TjHandle tj(tjInitDecompress());
+  if (!tj.h) return MakeError(ErrorCode::kInternal, "TurboJPEG could not start");
+  int width = 0, height = 0, subsamp = 0, colorspace = 0;
+  if (tjDecompressHeader3(tj.h, bytes.data(), static_cast<unsigned long>(bytes.size()), &width,
+                          &height, &subsamp, &colorspace) != 0) {
+    return MakeError(ErrorCode::kCorrupt, fmt::format("bad JPEG header: {}", tjGetErrorStr2(tj.h)));
+  }
+  if (width != out.width() || height != out.height()) {
+    return MakeError(ErrorCode::kOutOfRange,
+                     fmt::format("JPEG of {} x {} pixels does not fill the {} x {} pixels given",
+                                 width, height, out.width(), out.height()));
+  }
+  if (out.empty()) return {};
+  if (tjDecompress2(tj.h, bytes.data(), static_cast<unsigned long>(bytes.size()),
+                    reinterpret_cast<unsigned char*>(out.data()), width,
+                    static_cast<int>(out.stride() * 3), height, TJPF_RGB,
+                    TJFLAG_ACCURATEDCT) != 0) {
+    if (tjGetErrorCode(tj.h) == TJERR_FATAL) {
+      return MakeError(ErrorCode::kCorrupt, fmt::format("bad JPEG data: {}", tjGetErrorStr2(tj.h)));
+    }
+  }
+  return {};
+}
+
+JpegEncoder::~JpegEncoder() {
+  if (buffer_) tjFree(buffer_);
+  if (handle_) tjDestroy(static_cast<tjhandle>(handle_));
+}
+
+Expected<std::span<const std::uint8_t>> JpegEncoder::Encode(ImageView<const Rgb8> image,
+                                                            int quality) {
+  if (image.empty())
+    return MakeError(ErrorCode::kInvalidArgument, "cannot encode an empty image as JPEG");
+  if (quality < 1 || quality > 100) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("JPEG quality {} is not in 1-100", quality));
+  }
+  if (!handle_) handle_ = tjInitCompress();
+  if (!handle_) return MakeError(ErrorCode::kInternal, "TurboJPEG could not start");
+  // The worst case for this size, so TurboJPEG never reallocates (TJFLAG_NOREALLOC).
+  const unsigned long need = tjBufSize(image.width(), image.height(), TJSAMP_420);
+  if (need > capacity_) {
+    if (buffer_) tjFree(buffer_);
+    buffer_ = tjAlloc(static_cast<int>(need));
+    capacity_ = buffer_ ? need : 0;
+    if (!buffer_) return MakeError(ErrorCode::kInternal, "JPEG buffer allocation failed");
+  }
+  unsigned long size = capacity_;
+  const auto tj = static_cast<tjhandle>(handle_);
+  if (tjCompress2(tj, reinterpret_cast<const unsigned char*>(image.data()), image.width(),
+                  static_cast<int>(image.stride() * 3), image.height(), TJPF_RGB, &buffer_, &size,
+                  TJSAMP_420, quality, TJFLAG_FASTDCT | TJFLAG_NOREALLOC) != 0) {
+    return MakeError(ErrorCode::kInternal,
+                     fmt::format("JPEG encoding failed: {}", tjGetErrorStr2(tj)));
+  }
+  return std::span<const std::uint8_t>(buffer_, size);
+}
+
 Expected<ColorImage> DecodeJpeg(std::span<const std::uint8_t> bytes) {
   ColorImage image;
   TELEMESH_RETURN_IF_ERROR(DecodeJpegInto(bytes, image));
