@@ -13,10 +13,11 @@ telemesh_add_fuzzer(fuzz_obj SOURCES fuzz_obj.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_glb SOURCES fuzz_glb.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_azure_calibration SOURCES fuzz_azure_calibration.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_wire SOURCES fuzz_wire.cpp LIBS telemesh::codec)
+telemesh_add_fuzzer(fuzz_mesh_frame SOURCES fuzz_mesh_frame.cpp LIBS telemesh::codec)
 
 # Seed corpora from telemesh's own writers (an ordinary program, not a fuzzer).
 add_executable(fuzz_make_seeds make_seeds.cpp)
-target_link_libraries(fuzz_make_seeds PRIVATE telemesh::io)
+target_link_libraries(fuzz_make_seeds PRIVATE telemesh::io telemesh::codec)
 
 # `scripts/build --fuzz` builds this target: every fuzzer and what it needs, nothing else.
 get_property(_fuzzers GLOBAL PROPERTY TELEMESH_FUZZERS)

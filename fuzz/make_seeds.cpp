@@ -1,11 +1,12 @@
 // Writes the seed corpora for the fuzzers with telemesh's own writers (never copies of shared
 // data):
 //   fuzz_make_seeds OUT_DIR  ->
-//   OUT_DIR/{ply,pcd,png_depth,depth_zstd,rig_json,opencv_xml,trajectory}/...
+//   OUT_DIR/{ply,pcd,png_depth,depth_zstd,rig_json,opencv_xml,trajectory,mesh_frame}/...
 #include <cmath>
 #include <cstdio>
 #include <string>
 
+#include "telemesh/codec/frame.hpp"
 #include "telemesh/io/depth_zstd.hpp"
 #include "telemesh/io/file.hpp"
 #include "telemesh/io/gltf.hpp"
@@ -121,6 +122,28 @@ int main(int argc, char** argv) {
            "-2.8, 1.6, 0.6, -2.7, 1.5, 0, 0, 0, 0]}, \"Rt\": {\"Rotation\": [1,0,0,0,1,0,0,0,1], "
            "\"Translation\": "
            "[-0.032, 0, 0.004]}}]}}\n");
+  // Mesh frames: each hardened geometry backend with vertex colours, and a views frame.
+  {
+    std::filesystem::create_directories(out / "mesh_frame", ec);
+    TriangleMesh fm = m;
+    fm.source_camera.assign(fm.num_vertices(), 0);
+    codec::FrameEncoder enc;
+    std::vector<std::uint8_t> frame;
+    for (auto b : {codec::GeometryBackend::kMeshopt, codec::GeometryBackend::kRawLzf,
+                   codec::GeometryBackend::kRawZlib}) {
+      codec::FrameConfig config;
+      config.geometry.backend = b;
+      ok = ok && enc.Encode(fm, {}, {}, config, frame).has_value();
+      put("mesh_frame/" + std::string(codec::GeometryBackendName(b)) + ".bin", frame);
+    }
+    codec::FrameConfig config;
+    config.appearance = codec::Appearance::kViews;
+    config.send_uvs = true;
+    config.geometry.zstd_level = 3;
+    const codec::TextureRegion regions[] = {{0, 0, 0, 8, 8}, {1, 8, 0, 8, 8}};
+    ok = ok && enc.Encode(fm, photo.view(), regions, config, frame).has_value();
+    put("mesh_frame/views.bin", frame);
+  }
   if (!ok) std::fprintf(stderr, "fuzz_make_seeds: a writer failed\n");
   return ok ? 0 : 1;
 }
