@@ -1,0 +1,323 @@
+#include "telemesh/io/audio_source.hpp"
+
+#include <algorithm>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <numbers>
+#include <thread>
+
+#include <fmt/format.h>
+
+#ifdef TELEMESH_HAVE_ALSA
+#include <alsa/asoundlib.h>
+#endif
+
+#include "telemesh/io/wav.hpp"
+
+namespace telemesh::io {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr std::int64_t kNsPerMs = 1'000'000;
+
+Status CheckOptions(const AudioSourceOptions& o) {
+  if (o.frame_ms != 10 && o.frame_ms != 20 && o.frame_ms != 40 && o.frame_ms != 60) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("audio frame_ms {} is not 10, 20, 40 or 60", o.frame_ms));
+  }
+  if (o.channels < 1 || o.channels > 8) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("audio channels {} is not 1 .. 8", o.channels));
+  }
+  return {};
+}
+
+Status CheckRate(std::uint32_t rate, std::string_view what) {
+  if (IsOpusSampleRate(rate)) return {};
+  return MakeError(ErrorCode::kUnsupported,
+                   fmt::format("{}: sample rate {} Hz is not one Opus takes (8000, 12000, 16000, "
+                               "24000 or 48000); resample it first",
+                               what, rate));
+}
+
+std::string ChannelText(int channels) {
+  return channels == 1 ? "mono" : channels == 2 ? "stereo" : fmt::format("{} channels", channels);
+}
+
+// Shapes a frame buffer (no allocation once it has been this size) and stamps it.
+void StartFrame(AudioFrame& out, std::int64_t index, std::int64_t t_ns, std::uint32_t rate,
+                int channels, int spf) {
+  out.index = index;
+  out.t_capture_ns = t_ns;
+  out.sample_rate = rate;
+  out.channels = channels;
+  out.samples_per_channel = spf;
+  out.samples.resize(static_cast<std::size_t>(spf) * static_cast<std::size_t>(channels));
+}
+
+// Real-time pacing for sources that are not devices: frame k is due when its last sample would
+// have been captured, (k + 1) frame durations after the first Next().
+class Pacer {
+ public:
+  explicit Pacer(int frame_ms) : frame_ns_(frame_ms * kNsPerMs) {}
+  void Wait(std::int64_t index) {
+    if (index == 0) wall0_ = Clock::now();
+    const auto due = wall0_ + std::chrono::nanoseconds((index + 1) * frame_ns_);
+    std::this_thread::sleep_until(due);
+  }
+
+ private:
+  std::int64_t frame_ns_;
+  Clock::time_point wall0_;
+};
+
+// "tone:<Hz>" and "tone:chirp".
+class ToneSource final : public AudioSource {
+ public:
+  ToneSource(double hz, bool chirp, const AudioSourceOptions& o)
+      : hz_(hz), chirp_(chirp), o_(o), pacer_(o.frame_ms) {
+    spf_ = static_cast<int>(o.sample_rate / 1000 * static_cast<std::uint32_t>(o.frame_ms));
+  }
+  Expected<bool> Next(AudioFrame& out) override {
+    if (o_.realtime) pacer_.Wait(index_);
+    StartFrame(out, index_, o_.t_start_ns + index_ * o_.frame_ms * kNsPerMs, o_.sample_rate,
+               o_.channels, spf_);
+    const double dt = 1.0 / static_cast<double>(o_.sample_rate);
+    constexpr double kTwoPi = 2.0 * std::numbers::pi;
+    const std::size_t ch = static_cast<std::size_t>(o_.channels);
+    for (std::size_t i = 0; i < static_cast<std::size_t>(spf_); ++i) {
+      double v;
+      if (chirp_) {
+        // A glide from 150 to 2000 Hz over each 2 s period with its second harmonic at half
+        // amplitude, under a raised-cosine envelope at 4 Hz (about the syllable rate of speech).
+        const double t = static_cast<double>(sample_ % (2 * o_.sample_rate)) * dt;
+        const double f = 150.0 + 1850.0 * t / 2.0;
+        phase_ += kTwoPi * f * dt;
+        const double env = 0.5 - 0.5 * std::cos(kTwoPi * 4.0 * t);
+        v = 0.3 * env * (std::sin(phase_) + 0.5 * std::sin(2.0 * phase_));
+      } else {
+        // The phase from the sample count, so it does not drift over hours of samples.
+        const double cycles = std::fmod(static_cast<double>(sample_) * hz_ * dt, 1.0);
+        v = 0.25 * std::sin(kTwoPi * cycles);
+      }
+      if (phase_ > kTwoPi) phase_ -= kTwoPi;
+      ++sample_;
+      const auto s = static_cast<std::int16_t>(std::lround(v * 32767.0));
+      std::fill_n(out.samples.begin() + static_cast<std::ptrdiff_t>(i * ch), ch, s);
+    }
+    ++index_;
+    return true;
+  }
+  std::uint32_t sample_rate() const override { return o_.sample_rate; }
+  int channels() const override { return o_.channels; }
+  int samples_per_frame() const override { return spf_; }
+  std::string Describe() const override {
+    return fmt::format("tone {}, {} Hz {}", chirp_ ? "chirp" : fmt::format("{} Hz", hz_),
+                       o_.sample_rate, ChannelText(o_.channels));
+  }
+
+ private:
+  double hz_;
+  bool chirp_;
+  AudioSourceOptions o_;
+  Pacer pacer_;
+  int spf_ = 0;
+  std::int64_t index_ = 0;
+  std::uint64_t sample_ = 0;
+  double phase_ = 0.0;
+};
+
+// A WAV file, read whole at open.
+class WavSource final : public AudioSource {
+ public:
+  WavSource(std::string path, WavAudio audio, const AudioSourceOptions& o)
+      : path_(std::move(path)), audio_(std::move(audio)), o_(o), pacer_(o.frame_ms) {
+    spf_ = static_cast<int>(audio_.sample_rate / 1000 * static_cast<std::uint32_t>(o.frame_ms));
+  }
+  Expected<bool> Next(AudioFrame& out) override {
+    const std::size_t total = audio_.samples.size();
+    if (pos_ >= total) {
+      if (!o_.loop || total == 0) return false;
+      pos_ = 0;
+    }
+    if (o_.realtime) pacer_.Wait(index_);
+    StartFrame(out, index_, o_.t_start_ns + index_ * o_.frame_ms * kNsPerMs, audio_.sample_rate,
+               audio_.channels, spf_);
+    const std::size_t n = std::min(out.samples.size(), total - pos_);
+    std::copy_n(audio_.samples.begin() + static_cast<std::ptrdiff_t>(pos_), n, out.samples.begin());
+    std::fill(out.samples.begin() + static_cast<std::ptrdiff_t>(n), out.samples.end(),
+              std::int16_t{0});
+    pos_ += n;
+    ++index_;
+    return true;
+  }
+  std::uint32_t sample_rate() const override { return audio_.sample_rate; }
+  int channels() const override { return audio_.channels; }
+  int samples_per_frame() const override { return spf_; }
+  std::string Describe() const override {
+    return fmt::format("{} ({} Hz {}, {:.2f} s)", path_, audio_.sample_rate,
+                       ChannelText(audio_.channels),
+                       static_cast<double>(audio_.frames()) / audio_.sample_rate);
+  }
+
+ private:
+  std::string path_;
+  WavAudio audio_;
+  AudioSourceOptions o_;
+  Pacer pacer_;
+  int spf_ = 0;
+  std::size_t pos_ = 0;
+  std::int64_t index_ = 0;
+};
+
+#ifdef TELEMESH_HAVE_ALSA
+std::int64_t MonotonicNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch())
+      .count();
+}
+
+// An ALSA capture device, blocking reads of one frame each. Stamps: the first frame after open or
+// an overrun anchors the sample count to the monotonic clock (now minus the samples read and still
+// buffered); later frames follow from the sample count, so they are exactly one frame apart, and
+// are re-anchored when the device clock drifts more than 2 ms from the monotonic clock.
+class AlsaSource final : public AudioSource {
+ public:
+  AlsaSource(std::string device, snd_pcm_t* pcm, const AudioSourceOptions& o)
+      : device_(std::move(device)), pcm_(pcm), o_(o) {
+    spf_ = static_cast<int>(o.sample_rate / 1000 * static_cast<std::uint32_t>(o.frame_ms));
+  }
+  ~AlsaSource() override { snd_pcm_close(pcm_); }
+  AlsaSource(const AlsaSource&) = delete;
+  AlsaSource& operator=(const AlsaSource&) = delete;
+
+  Expected<bool> Next(AudioFrame& out) override {
+    StartFrame(out, index_, 0, o_.sample_rate, o_.channels, spf_);
+    snd_pcm_uframes_t got = 0;
+    const auto want = static_cast<snd_pcm_uframes_t>(spf_);
+    while (got < want) {
+      const snd_pcm_sframes_t r = snd_pcm_readi(
+          pcm_, out.samples.data() + got * static_cast<snd_pcm_uframes_t>(o_.channels), want - got);
+      if (r >= 0) {
+        got += static_cast<snd_pcm_uframes_t>(r);
+        continue;
+      }
+      // Overrun or suspend: samples were lost; restart and drop the partial frame.
+      const int rec = snd_pcm_recover(pcm_, static_cast<int>(r), 1);
+      if (rec < 0) {
+        return MakeError(ErrorCode::kIo, fmt::format("alsa:{}: capture failed: {}", device_,
+                                                     snd_strerror(static_cast<int>(r))));
+      }
+      anchored_ = false;
+      got = 0;
+    }
+    snd_pcm_sframes_t delay = 0;
+    if (snd_pcm_delay(pcm_, &delay) < 0 || delay < 0) delay = 0;
+    const double ns_per_sample = 1e9 / static_cast<double>(o_.sample_rate);
+    const std::int64_t measured =
+        MonotonicNs() -
+        static_cast<std::int64_t>(static_cast<double>(delay + spf_) * ns_per_sample);
+    std::int64_t t =
+        anchor_ns_ +
+        static_cast<std::int64_t>(static_cast<double>(samples_ - anchor_samples_) * ns_per_sample);
+    if (!anchored_ || std::llabs(measured - t) > 2 * kNsPerMs) {
+      t = std::max(measured, last_t_ + 1);
+      anchor_ns_ = t;
+      anchor_samples_ = samples_;
+      anchored_ = true;
+    }
+    out.t_capture_ns = t;
+    last_t_ = t;
+    samples_ += spf_;
+    ++index_;
+    return true;
+  }
+  std::uint32_t sample_rate() const override { return o_.sample_rate; }
+  int channels() const override { return o_.channels; }
+  int samples_per_frame() const override { return spf_; }
+  std::string Describe() const override {
+    return fmt::format("alsa:{} ({} Hz {})", device_, o_.sample_rate, ChannelText(o_.channels));
+  }
+
+ private:
+  std::string device_;
+  snd_pcm_t* pcm_;
+  AudioSourceOptions o_;
+  int spf_ = 0;
+  std::int64_t index_ = 0;
+  std::int64_t samples_ = 0;
+  bool anchored_ = false;
+  std::int64_t anchor_ns_ = 0, anchor_samples_ = 0;
+  std::int64_t last_t_ = std::numeric_limits<std::int64_t>::min() / 2;
+};
+
+// ALSA reports its errors on stderr by default; telemesh returns them as values instead.
+void SilentAlsaErrors(const char*, int, const char*, int, const char*, ...) {}
+
+Expected<std::unique_ptr<AudioSource>> OpenAlsa(std::string_view device,
+                                                const AudioSourceOptions& o) {
+  snd_lib_error_set_handler(&SilentAlsaErrors);
+  const std::string dev(device.empty() ? "default" : device);
+  snd_pcm_t* pcm = nullptr;
+  int err = snd_pcm_open(&pcm, dev.c_str(), SND_PCM_STREAM_CAPTURE, 0);
+  if (err < 0) {
+    return MakeError(
+        ErrorCode::kNotFound,
+        fmt::format("alsa:{}: cannot open the capture device: {}", dev, snd_strerror(err)));
+  }
+  // Interleaved S16_LE at the asked rate (ALSA's plug layer converts if the hardware cannot), with
+  // a buffer of four frames.
+  err = snd_pcm_set_params(pcm, SND_PCM_FORMAT_S16_LE, SND_PCM_ACCESS_RW_INTERLEAVED,
+                           static_cast<unsigned>(o.channels), o.sample_rate, 1,
+                           static_cast<unsigned>(4 * o.frame_ms * 1000));
+  if (err < 0) {
+    snd_pcm_close(pcm);
+    return MakeError(ErrorCode::kUnsupported,
+                     fmt::format("alsa:{}: cannot capture {} Hz {} 16-bit: {}", dev, o.sample_rate,
+                                 ChannelText(o.channels), snd_strerror(err)));
+  }
+  return std::unique_ptr<AudioSource>(std::make_unique<AlsaSource>(dev, pcm, o));
+}
+#endif
+
+}  // namespace
+
+bool IsOpusSampleRate(std::uint32_t r) {
+  return r == 8000 || r == 12000 || r == 16000 || r == 24000 || r == 48000;
+}
+
+Expected<std::unique_ptr<AudioSource>> OpenAudioSource(std::string_view name,
+                                                       const AudioSourceOptions& options) {
+  TELEMESH_RETURN_IF_ERROR(CheckOptions(options));
+  if (name.starts_with("alsa:")) {
+    TELEMESH_RETURN_IF_ERROR(CheckRate(options.sample_rate, name));
+#ifdef TELEMESH_HAVE_ALSA
+    return OpenAlsa(name.substr(5), options);
+#else
+    return MakeError(ErrorCode::kUnsupported,
+                     fmt::format("{}: this build has no ALSA (it needs libasound2-dev)", name));
+#endif
+  }
+  if (name.starts_with("tone:")) {
+    TELEMESH_RETURN_IF_ERROR(CheckRate(options.sample_rate, name));
+    const std::string_view arg = name.substr(5);
+    if (arg == "chirp")
+      return std::unique_ptr<AudioSource>(std::make_unique<ToneSource>(0.0, true, options));
+    double hz = 0;
+    const auto [end, ec] = std::from_chars(arg.data(), arg.data() + arg.size(), hz);
+    const double nyquist = options.sample_rate / 2.0;
+    if (ec != std::errc() || end != arg.data() + arg.size() || !(hz >= 1.0) || !(hz < nyquist)) {
+      return MakeError(
+          ErrorCode::kInvalidArgument,
+          fmt::format("{}: '{}' is not 'chirp' or a frequency from 1 Hz to below {} Hz", name, arg,
+                      nyquist));
+    }
+    return std::unique_ptr<AudioSource>(std::make_unique<ToneSource>(hz, false, options));
+  }
+  const std::string path(name);
+  TELEMESH_ASSIGN_OR_RETURN(WavAudio audio, ReadWav(path));
+  TELEMESH_RETURN_IF_ERROR(CheckRate(audio.sample_rate, path));
+  return std::unique_ptr<AudioSource>(std::make_unique<WavSource>(path, std::move(audio), options));
+}
+
+}  // namespace telemesh::io
