@@ -34,7 +34,7 @@ struct DemoOptions {
   std::string web;    // empty: web/dist of the source tree when it is built
   std::string source = "sim://studio?rig=front-back&motion=wave&profile=kinect-v2";
   CaptureOptions capture;
-  StreamOptions stream;
+  StreamOptions stream{.audio = "tone:chirp"};
   std::string mesh_out;
   std::string preview;
   bool realtime = true;
@@ -96,6 +96,11 @@ int RunDemo(const DemoOptions& opt) {
   options.frames = opt.frames;
   options.realtime = opt.realtime && (*source)->size() < 0;
   options.stop = &g_stop;
+  auto audio = OpenStreamAudio(opt.stream);
+  if (!audio) return Fail(audio.error());
+  options.audio = audio->get();
+  options.audio_bitrate_bps = opt.stream.audio_kbps * 1000;
+  if (*audio) spdlog::info("demo: audio: {}", (*audio)->Describe());
   auto last_log = std::chrono::steady_clock::now();
   pipeline::SenderFrame last;
   auto stats = pipeline::RunLiveSender(

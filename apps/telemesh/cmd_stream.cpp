@@ -54,6 +54,11 @@ int RunStream(const StreamArgs& args) {
   options.frames = args.frames;
   options.realtime = args.realtime && (*source)->size() < 0;
   options.stop = &g_stop;
+  auto audio = OpenStreamAudio(args.stream);
+  if (!audio) return Fail(audio.error());
+  options.audio = audio->get();
+  options.audio_bitrate_bps = args.stream.audio_kbps * 1000;
+  if (*audio) spdlog::info("stream: audio: {}", (*audio)->Describe());
   auto last_log = std::chrono::steady_clock::now();
   auto stats = pipeline::RunLiveSender(
       **source, sender, **client, pool, options, [&](const pipeline::SenderFrame& f) {

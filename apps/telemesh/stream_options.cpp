@@ -4,6 +4,8 @@
 
 #include <fmt/format.h>
 
+#include "telemesh/transport/clock.hpp"
+
 namespace telemesh::app {
 
 void AddStreamOptions(CLI::App* sub, StreamOptions& options) {
@@ -22,6 +24,23 @@ void AddStreamOptions(CLI::App* sub, StreamOptions& options) {
       ->default_val(options.max_bitrate);
   sub->add_flag("--send-uvs", options.send_uvs,
                 "Send texture coordinates instead of letting viewers recompute them from the rig");
+  sub->add_option("--audio", options.audio,
+                  "Audio to send with the meshes: a WAV file, tone:HZ, tone:chirp or alsa:DEVICE "
+                  "(default: none)");
+  sub->add_option("--audio-kbps", options.audio_kbps, "Opus bitrate of the audio, kbit/s")
+      ->default_val(options.audio_kbps)
+      ->check(CLI::Range(6, 510));
+}
+
+Expected<std::unique_ptr<io::AudioSource>> OpenStreamAudio(const StreamOptions& options) {
+  if (options.audio.empty()) return std::unique_ptr<io::AudioSource>();
+  io::AudioSourceOptions o;
+  o.realtime = true;
+  o.loop = true;
+  o.t_start_ns = transport::NowNs();
+  auto source = io::OpenAudioSource(options.audio, o);
+  if (!source) return Unexpected(source.error().WithContext("--audio"));
+  return std::move(*source);
 }
 
 Expected<double> ParseBitrateKbps(const std::string& text) {

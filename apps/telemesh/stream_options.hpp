@@ -8,6 +8,7 @@
 
 #include "capture_options.hpp"
 #include "telemesh/core/expected.hpp"
+#include "telemesh/io/audio_source.hpp"
 #include "telemesh/pipeline/stream.hpp"
 
 namespace telemesh::app {
@@ -17,15 +18,21 @@ struct StreamOptions {
   std::string geometry = "meshopt";
   std::string max_bitrate = "0";  // "6M", "800k", "0" = no cap
   bool send_uvs = false;
+  std::string audio;  // an audio source (io/audio_source.hpp), empty = none
+  int audio_kbps = 32;
 };
 
-// Adds --tiers, --geometry, --max-bitrate, --send-uvs.
+// Adds --tiers, --geometry, --max-bitrate, --send-uvs, --audio, --audio-kbps.
 void AddStreamOptions(CLI::App* sub, StreamOptions& options);
 // "6M" = 6000 kbit/s, "800k", "2500" (kbit/s); kInvalidArgument naming the flag and value.
 Expected<double> ParseBitrateKbps(const std::string& text);
 // kInvalidArgument naming the flag for a bad value.
 Expected<pipeline::SenderConfig> ToSenderConfig(const StreamOptions& options,
                                                 const CaptureOptions& capture);
+
+// Opens options.audio (paced in real time on the meshes' capture clock, files looped); null when
+// no audio was asked for.
+Expected<std::unique_ptr<io::AudioSource>> OpenStreamAudio(const StreamOptions& options);
 
 // The URL with any ?token= value replaced by "***", for logs.
 std::string RedactUrl(const std::string& url);

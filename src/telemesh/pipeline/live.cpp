@@ -2,10 +2,12 @@
 
 #include <ctime>
 #include <map>
+#include <optional>
 #include <thread>
 
 #include <fmt/format.h>
 
+#include "telemesh/codec/audio.hpp"
 #include "telemesh/transport/clock.hpp"
 
 namespace telemesh::pipeline {
@@ -21,6 +23,52 @@ double ProcessCpuMs() {
 
 bool Stopped(const std::atomic<bool>* stop) { return stop && stop->load(std::memory_order_relaxed); }
 
+SharedMessage Message(const codec::MessageHeader& header, std::span<const std::uint8_t> payload) {
+  auto bytes = std::make_shared<std::vector<std::uint8_t>>(codec::MessageSize(payload.size()));
+  codec::WriteMessage(header, payload, *bytes);
+  return bytes;
+}
+
+// The audio track: reads the source (paced by itself) and sends one Opus packet per frame until
+// `done`. Errors end the track, not the stream; they are returned at the end.
+Status SendAudio(io::AudioSource& source, transport::Client& client, int bitrate_bps,
+                 const std::atomic<bool>& done, std::size_t& packets) {
+  codec::AudioEncoderConfig config;
+  config.sample_rate = source.sample_rate();
+  config.channels = source.channels();
+  config.frame_ms = source.samples_per_frame() * 1000 / static_cast<int>(source.sample_rate());
+  config.bitrate_bps = bitrate_bps;
+  auto encoder = codec::AudioEncoder::Create(config);
+  if (!encoder) return Unexpected(encoder.error().WithContext("audio"));
+  codec::StreamInfo info;
+  info.stream_id = kAudioStreamId;
+  info.kind = "audio";
+  info.sample_rate = config.sample_rate;
+  info.channels = static_cast<std::uint32_t>(config.channels);
+  info.frame_ms = static_cast<std::uint32_t>(config.frame_ms);
+  codec::MessageHeader h;
+  h.type = codec::MessageType::kStreamInfo;
+  h.stream_id = kAudioStreamId;
+  h.sender_id = client.client_id();
+  client.Send(Message(h, codec::ToPayload(info)));
+  io::AudioFrame frame;
+  std::vector<std::uint8_t> payload(codec::kMaxAudioPayloadBytes);
+  h.type = codec::MessageType::kAudio;
+  h.flags = codec::kFlagKeyframe;
+  while (!done.load(std::memory_order_relaxed)) {
+    auto more = source.Next(frame);
+    if (!more) return Unexpected(more.error().WithContext("audio"));
+    if (!*more) break;
+    auto n = encoder->Encode(frame.samples, payload);
+    if (!n) return Unexpected(n.error().WithContext("audio"));
+    h.capture_time_ns = frame.t_capture_ns;
+    client.Send(Message(h, std::span(payload).first(*n)));
+    ++h.sequence;
+    ++packets;
+  }
+  return {};
+}
+
 }  // namespace
 
 Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
@@ -33,6 +81,23 @@ Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
   for (const SharedMessage& m : sender.StreamInfoMessages()) {
     if (!client.Send(m)) return Unexpected(ErrorCode::kIo, "stream: the relay connection is closed");
   }
+  std::atomic<bool> audio_done{false};
+  Status audio_status;
+  std::thread audio;
+  if (options.audio) {
+    audio = std::thread([&] {
+      audio_status = SendAudio(*options.audio, client, options.audio_bitrate_bps, audio_done,
+                               stats.audio_packets);
+    });
+  }
+  struct JoinAudio {
+    std::atomic<bool>& done;
+    std::thread& thread;
+    ~JoinAudio() {
+      done = true;
+      if (thread.joinable()) thread.join();
+    }
+  } join_audio{audio_done, audio};
   TierFeedback feedback;
   FrameSet set;
   SenderFrame frame;
@@ -80,6 +145,9 @@ Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
     if (options.realtime) std::this_thread::sleep_until(start + period * stats.frames);
   }
   stats.wall_s = std::chrono::duration<double>(Clock::now() - start).count();
+  audio_done = true;
+  if (audio.joinable()) audio.join();
+  if (!audio_status) return Unexpected(audio_status.error());
   return stats;
 }
 
@@ -89,6 +157,8 @@ Expected<LiveReceiveStats> RunLiveReceiver(
   LiveReceiveStats stats;
   StreamReceiver receiver;
   ReceivedFrame frame;
+  std::optional<codec::AudioDecoder> audio;
+  std::vector<std::int16_t> pcm;
   std::map<std::pair<std::uint32_t, std::uint32_t>, std::uint64_t> next_sequence;
   const auto start = Clock::now();
   auto last_message = start;
@@ -102,12 +172,32 @@ Expected<LiveReceiveStats> RunLiveReceiver(
     last_message = Clock::now();
     stats.bytes += (*m)->bytes.size();
     const codec::MessageView view{(*m)->header, (*m)->payload()};
+    if (view.header.type == codec::MessageType::kStreamInfo) {
+      auto info = codec::ParseStreamInfo(view.payload);
+      if (info && info->kind == "audio") {
+        auto dec = codec::AudioDecoder::Create(
+            {.sample_rate = info->sample_rate, .channels = static_cast<int>(info->channels)});
+        if (!dec) return Unexpected(dec.error().WithContext("receive: audio"));
+        audio.emplace(std::move(*dec));
+        pcm.resize(audio->max_output_samples());
+        continue;
+      }
+    }
+    if (view.header.type == codec::MessageType::kAudio) {
+      if (!audio) continue;  // before its stream info
+      auto r = audio->Decode(view.header.sequence, view.payload, pcm);
+      if (!r) return Unexpected(r.error().WithContext("receive: audio"));
+      stats.audio_times_ns.push_back(view.header.capture_time_ns);
+      stats.audio_samples += static_cast<std::size_t>(r->samples_per_channel);
+      continue;
+    }
     auto decoded = receiver.OnMessage(view, frame);
     if (!decoded) return Unexpected(decoded.error());
     if (!*decoded) continue;
     const std::int64_t now_relay = transport::NowNs() + client.clock_offset_ns();
     stats.latency_ms.push_back(static_cast<double>(now_relay - frame.capture_time_ns) * 1e-6);
     stats.decode_ms.push_back(frame.decode_ms);
+    stats.frame_times_ns.push_back(frame.capture_time_ns);
     auto [it, fresh] = next_sequence.try_emplace({frame.sender_id, frame.stream_id}, frame.sequence);
     if (!fresh && frame.sequence > it->second) stats.gaps += frame.sequence - it->second;
     it->second = frame.sequence + 1;

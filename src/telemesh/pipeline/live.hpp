@@ -10,6 +10,7 @@
 
 #include "telemesh/core/frame.hpp"
 #include "telemesh/core/parallel.hpp"
+#include "telemesh/io/audio_source.hpp"
 #include "telemesh/pipeline/stream.hpp"
 #include "telemesh/transport/client.hpp"
 
@@ -20,6 +21,10 @@ struct LiveSendOptions {
   double fps = 30;         // the capture rate a live source is paced at
   bool realtime = true;    // pace at fps (a live source); false: as fast as possible
   const std::atomic<bool>* stop = nullptr;  // set from elsewhere to end the loop
+  // Audio to send beside the meshes (may be null): Opus packets of its frames on their own thread,
+  // stamped on the meshes' capture clock (transport::NowNs; the source's t_start_ns must be on it).
+  io::AudioSource* audio = nullptr;
+  int audio_bitrate_bps = 32000;
 };
 
 struct LiveSendStats {
@@ -31,6 +36,7 @@ struct LiveSendStats {
   std::vector<std::size_t> tier_frames;  // per tier: frames encoded
   double wall_s = 0;
   std::uint32_t viewers = 0;  // from the relay's last stats
+  std::size_t audio_packets = 0;
 };
 
 // Sends `sender`'s stream infos, then one frame set after another. `on_frame` (may be empty) is
@@ -53,6 +59,9 @@ struct LiveReceiveStats {
   std::size_t gaps = 0;               // frames lost (sequence gaps per stream)
   std::vector<double> latency_ms;     // capture (relay clock) to decoded, per frame
   std::vector<double> decode_ms;
+  std::vector<std::int64_t> frame_times_ns;  // capture times of the decoded mesh frames
+  std::vector<std::int64_t> audio_times_ns;  // capture times of the audio packets
+  std::size_t audio_samples = 0;             // decoded, per channel
   double wall_s = 0;
 };
 
