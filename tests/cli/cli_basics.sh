@@ -28,10 +28,10 @@ for sub in $subcommands; do
   if [[ -z "$missing" ]]; then pass "$sub --help gives every option's default"; else fail "$sub --help: options without a default: $missing"; fi
 done
 
-expect_rc 0 "demo --frames 2 runs and ends by itself" -- timeout 120 "$bin" demo --frames 2 \
-  --mesh-out "$scratch/person.ply" --preview "$scratch/person.png"
-expect_contains "median per frame" "demo reports its per-stage times"
-expect_contains "not built yet" "demo names what is missing"
+expect_rc 0 "demo --frames 2 runs and ends by itself" -- timeout 120 "$bin" demo --frames 2 --port 0 \
+  --tiers minimal --mesh-out "$scratch/person.ply" --preview "$scratch/person.png"
+expect_contains "median frame" "demo reports its frame time"
+expect_contains "relay on http://127.0.0.1:" "demo says where its relay listens"
 python3 - "$scratch/person.ply" "$scratch/person.png" <<'PY' && pass "demo wrote a person-sized mesh and its picture" || fail "demo mesh or picture wrong"
 import struct, sys
 d = open(sys.argv[1], "rb").read()

@@ -1,0 +1,62 @@
+#!/usr/bin/env bash
+# telemesh serve / stream / receive over loopback: a relay, a viewer that writes GLBs, a sender from the simulated
+# studio with audio; tokens refused; the status page; the demo's relay. Every process is bounded in time.
+set -u
+bin=$1 src=$2
+source "$(dirname "$0")/lib.sh"
+d=$(mktemp -d)
+pids=()
+cleanup() { for p in "${pids[@]}"; do kill "$p" 2>/dev/null; done; rm -rf "$d"; }
+trap cleanup EXIT
+port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+url=ws://127.0.0.1:$port/room/cli
+
+timeout 120 "$bin" serve --port "$port" --duration 100 --publish-token pub-secret --subscribe-token sub-secret \
+  > "$d/serve.log" 2>&1 &
+pids+=($!)
+for _ in $(seq 50); do grep -q "listening" "$d/serve.log" && break; sleep 0.2; done
+grep -q "listening" "$d/serve.log" && pass "serve listens" || { fail "serve did not start"; cat "$d/serve.log"; finish; }
+
+# A viewer first, then the sender: 10 decoded frames written as GLB.
+timeout 100 "$bin" receive --from "$url" --token sub-secret --frames 10 --out "$d/rx" --stats-json "$d/rx.json" \
+  --idle-timeout 30 > "$d/receive.log" 2>&1 &
+rx=$!
+pids+=($rx)
+sleep 1
+expect_rc 0 "stream 30 studio frame sets with audio" -- timeout 100 "$bin" stream \
+  --source "sim://studio?rig=front-back&color=registered" --to "$url" --token pub-secret --frames 30 \
+  --tiers medium,minimal --audio tone:440
+expect_contains "frame sets in" "stream reports its frames, bitrate and frame time"
+wait "$rx"; rc=$?
+[[ $rc == 0 ]] && pass "receive got its 10 frames and ended (exit 0)" || { fail "receive exit $rc"; tail -5 "$d/receive.log"; }
+python3 - "$d/rx.json" "$d/rx" <<'PY' && pass "received frames decoded, written as GLB, latency measured" || fail "received frames wrong"
+import glob, json, sys
+j = json.load(open(sys.argv[1]))
+assert j["frames"] == 10, j
+assert 0 < j["latency_ms_median"] < 1000, j
+files = sorted(glob.glob(sys.argv[2] + "/*.glb"))
+assert len(files) == 10, files
+for f in files:
+    b = open(f, "rb").read()
+    assert b[:4] == b"glTF" and len(b) > 20000, (f, len(b))
+PY
+grep -q "pub-secret\|sub-secret" "$d"/*.log && fail "a token appears in a log" || pass "no token in any log"
+
+expect_rc 1 "stream with a wrong publish token fails" -- timeout 30 "$bin" stream --source "sim://studio" \
+  --to "$url" --token wrong --frames 1
+expect_contains "auth" "and says the token was refused"
+expect_rc 1 "receive with a wrong subscribe token fails" -- timeout 30 "$bin" receive --from "$url" --token nope \
+  --frames 1
+expect_contains "auth" "and says the token was refused"
+
+python3 - "$port" <<'PY' && pass "the status page is JSON with the room" || fail "status page wrong"
+import json, sys, urllib.request
+doc = json.load(urllib.request.urlopen(f"http://127.0.0.1:{sys.argv[1]}/status", timeout=5))
+assert "rooms" in doc, doc
+PY
+
+# The demo runs its own relay on any free port and prints where to watch.
+expect_rc 0 "demo --frames 5 --port 0" -- timeout 120 "$bin" demo --frames 5 --port 0 --tiers minimal
+expect_contains "receive --from ws://127.0.0.1:" "demo prints how to watch its room"
+expect_contains "median frame" "demo reports its frame time"
+finish
