@@ -429,7 +429,9 @@ Expected<std::size_t> GeometryEncoder::Encode(const TriangleMesh& mesh,
   const auto* tri = reinterpret_cast<const std::uint32_t*>(mesh.triangles.data());
   std::size_t used = l.nv;
   if (config.reorder && l.nt > 0) {
-    meshopt_optimizeVertexCache(indices_.data(), tri, l.nt * 3, l.nv);
+    // The FIFO-cache variant (linear time): on the studio's 5 mm frame 16 ms against 46 ms for
+    // meshopt_optimizeVertexCache, for 5 % more bytes (docs/codec.md).
+    meshopt_optimizeVertexCacheFifo(indices_.data(), tri, l.nt * 3, l.nv, 16);
     used = meshopt_optimizeVertexFetchRemap(remap_.data(), indices_.data(), l.nt * 3, l.nv);
     for (std::uint32_t& i : indices_) i = remap_[i];
   } else {

@@ -46,9 +46,9 @@ struct GeometryConfig {
   bool send_colors = true;
   bool send_source_camera = true;
   bool send_uvs = true;
-  // meshopt: reorder triangles for the vertex cache and vertices for fetch order first
-  // (meshopt_optimizeVertexCache + meshopt_optimizeVertexFetch); both codecs compress better on
-  // that order. Unreferenced vertices are dropped by it.
+  // meshopt: reorder triangles for a vertex cache (meshopt_optimizeVertexCacheFifo, 16 entries)
+  // and vertices for fetch order (meshopt_optimizeVertexFetchRemap) first; both codecs compress
+  // better on that order. Unreferenced vertices are dropped by it.
   bool reorder = true;
   // meshopt: zstd on top of the encoded streams at this level (1-19), 0 = off.
   int zstd_level = 0;
