@@ -155,6 +155,9 @@ void RunTiers(const SuiteContext& ctx, const std::string& case_name,
       const pipeline::CaptureResult* undecoded = sender.last_result(t);
       s.error_mm.push_back(
           MaxDisplacementMm(undecoded->mesh, received.frame.mesh, sender.last_remap(t)));
+      if (const ColorImage* sent = sender.last_texture(t)) {
+        if (auto db = RegionPsnr(*sent, received.frame)) s.psnr.push_back(*db);
+      }
       if (!items[f].visible) {
         if (!received.frame.mesh.triangles.empty() && !undecoded->mesh.triangles.empty()) {
           const eval::SurfaceMetricsConfig mc{.samples = 100000, .seed = 1, .thresholds_m = {0.005}};

@@ -288,6 +288,8 @@ void RunStudioPeers(const SuiteContext& ctx, const StudioCapture& capture,
 // The real person (uva_kinect_person_360, one Kinect, the subject turning): frames k and k + 50 as
 // a front/back rig through their poses; the masked points of frame k + 25 (a side view neither
 // camera saw) against each method's mesh.
+}  // namespace
+
 Expected<std::vector<RealPersonPair>> LoadRealPersonPairs(const SuiteOptions& options,
                                                           const std::vector<std::size_t>& starts) {
   const std::filesystem::path dir =
@@ -333,6 +335,8 @@ Expected<std::vector<RealPersonPair>> LoadRealPersonPairs(const SuiteOptions& op
   }
   return pairs;
 }
+
+namespace {
 
 Status RunRealPerson(const SuiteContext& ctx, BenchReport& report) {
   const SuiteOptions& options = ctx.options;

@@ -74,6 +74,13 @@ std::span<const std::uint32_t> StreamSender::last_remap(std::uint32_t tier) cons
   return tier_state_[tier]->encoder.remap();
 }
 
+const ColorImage* StreamSender::last_texture(std::uint32_t tier) const {
+  if (tier >= tier_state_.size() || !tier_state_[tier]->encoded) return nullptr;
+  const Tier& s = *tier_state_[tier];
+  if (s.regions.empty()) return nullptr;
+  return config_.tiers[tier].texture_scale > 1 ? &s.scaled : &s.result.texture;
+}
+
 Status StreamSender::ProcessTier(std::uint32_t t, const FrameSet& set, const Parallel& pool,
                                  std::int64_t capture_time_ns, SharedMessage& message,
                                  SenderTierStats& stats) {

@@ -71,6 +71,9 @@ class StreamSender {
   // its vertices went in the encoded frame (codec::FrameEncoder::remap).
   const CaptureResult* last_result(std::uint32_t tier) const;
   std::span<const std::uint32_t> last_remap(std::uint32_t tier) const;
+  // The texture a tier's last frame sent its crops from (downsampled for tiers that scale it);
+  // nullptr without one.
+  const ColorImage* last_texture(std::uint32_t tier) const;
 
  private:
   struct Tier;
