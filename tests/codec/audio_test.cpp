@@ -376,6 +376,15 @@ TEST(AudioCodec, ConfigErrorsNameTheField) {
   Packet out(kMaxAudioPayloadBytes);
   EXPECT_EQ(enc->Encode(Pcm(959), out).error().message,
             "audio encoder: 959 samples, a 20 ms frame is 960");
+  // A smaller buffer caps the packet (Opus codes it coarser); below 10 bytes it is refused.
+  Packet small(kAudioHeaderSize + 3);
+  auto capped = enc->Encode(Sine(1000, 960), small);
+  ASSERT_TRUE(capped) << capped.error().message;
+  EXPECT_LE(*capped, small.size());
+  EXPECT_TRUE(ParseAudioPayload(std::span<const std::uint8_t>(small.data(), *capped)));
+  Packet tiny(kAudioHeaderSize + 1);
+  EXPECT_EQ(enc->Encode(Sine(1000, 960), tiny).error().message,
+            "audio encoder: output buffer of 9 bytes is too small (10 at least)");
   EXPECT_EQ(AudioDecoder::Create({48000, 0, 5}).error().message,
             "audio decoder: channels 0 is not 1 or 2");
 }

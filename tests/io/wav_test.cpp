@@ -391,6 +391,27 @@ TEST(AudioSource, BadNamesAndOptionsAreNamed) {
       << m;
 }
 
+TEST(AudioSource, AlsaNullDeviceStampsOnTheMonotonicClock) {
+  // ALSA's "null" device (defined in alsa-lib's own configuration) captures silence at once.
+  auto src = OpenAudioSource("alsa:null");
+  if (!src) GTEST_SKIP() << src.error().message;
+  EXPECT_EQ((*src)->Describe(), "alsa:null (48000 Hz mono)");
+  AudioFrame f;
+  std::int64_t last = 0;
+  for (int k = 0; k < 5; ++k) {
+    auto r = (*src)->Next(f);
+    ASSERT_TRUE(r && *r);
+    EXPECT_EQ(f.samples.size(), 960u);
+    EXPECT_GT(f.t_capture_ns, last);
+    last = f.t_capture_ns;
+  }
+  const std::int64_t now = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                               std::chrono::steady_clock::now().time_since_epoch())
+                               .count();
+  EXPECT_LE(last, now);  // the first sample of a frame was captured before it was read
+  EXPECT_GT(last, now - 1'000'000'000);
+}
+
 TEST(AudioSource, WavFileFramesPadLoopAndRefuseOtherRates) {
   const auto dir = std::filesystem::temp_directory_path() / "telemesh_audio_source_test";
   std::filesystem::create_directories(dir);

@@ -152,11 +152,16 @@ Expected<std::size_t> AudioEncoder::Encode(std::span<const std::int16_t> pcm,
   }
   if (out.size() < kAudioHeaderSize + 2) {
     return Unexpected(
-        Invalid(fmt::format("audio encoder: output buffer of {} bytes is too small", out.size())));
+        Invalid(fmt::format("audio encoder: output buffer of {} bytes is too small ({} at least)",
+                            out.size(), kAudioHeaderSize + 2)));
   }
   const std::size_t room = std::min(out.size() - kAudioHeaderSize, kMaxOpusPacketBytes);
   const opus_int32 n = opus_encode(enc_.get(), pcm.data(), samples_per_frame_,
                                    out.data() + kAudioHeaderSize, static_cast<opus_int32>(room));
+  if (n == OPUS_BUFFER_TOO_SMALL) {
+    return Unexpected(Invalid(fmt::format(
+        "audio encoder: output buffer of {} bytes is too small for this packet", out.size())));
+  }
   if (n < 0) {
     return MakeError(ErrorCode::kInternal, fmt::format("opus_encode failed: {}", opus_strerror(n)));
   }

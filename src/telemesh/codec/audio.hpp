@@ -71,7 +71,8 @@ class AudioEncoder {
   static Expected<AudioEncoder> Create(const AudioEncoderConfig& config);
 
   // Encodes one frame: `pcm` holds samples_per_frame() * channels interleaved samples. Writes the
-  // payload into `out` (kMaxAudioPayloadBytes always suffice) and returns its size. No allocation.
+  // payload into `out` and returns its size. kMaxAudioPayloadBytes always suffice; a smaller
+  // `out` (10 bytes at least) caps the packet, and Opus codes that frame coarser. No allocation.
   Expected<std::size_t> Encode(std::span<const std::int16_t> pcm, std::span<std::uint8_t> out);
 
   const AudioEncoderConfig& config() const { return config_; }

@@ -44,8 +44,9 @@ class AudioSource {
  public:
   virtual ~AudioSource() = default;
   // Fills `out` with the next frame; false at the end (files without loop), or the error.
-  // Consecutive frames of a file or tone are exactly one frame duration apart; a device's are
-  // too, except after an overrun (lost samples), where the stamps jump by the time lost.
+  // Stamps increase strictly. Consecutive frames of a file or tone are exactly one frame duration
+  // apart; a device's follow its sample count and are re-anchored to the clock after an overrun
+  // (lost samples) or a drift of more than 2 ms (docs/audio.md).
   virtual Expected<bool> Next(AudioFrame& out) = 0;
   virtual std::uint32_t sample_rate() const = 0;
   virtual int channels() const = 0;
