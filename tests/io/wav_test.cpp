@@ -4,11 +4,14 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <numbers>
 #include <string>
 #include <vector>
+
+#include <fmt/format.h>
 
 #include "telemesh/io/audio_source.hpp"
 #include "telemesh/io/wav.hpp"
@@ -380,7 +383,7 @@ TEST(AudioSource, BadNamesAndOptionsAreNamed) {
   o.sample_rate = 44100;
   EXPECT_EQ(msg("tone:440", o),
             "tone:440: sample rate 44100 Hz is not one Opus takes (8000, 12000, 16000, 24000 or "
-            "48000); resample it first");
+            "48000)");
   EXPECT_EQ(OpenAudioSource("/nonexistent/x.wav").error().code, ErrorCode::kNotFound);
   auto alsa = OpenAudioSource("alsa:telemesh_no_such_device");
   ASSERT_FALSE(alsa);
@@ -448,13 +451,81 @@ TEST(AudioSource, WavFileFramesPadLoopAndRefuseOtherRates) {
   EXPECT_EQ(f.samples[0], samples[0]);  // the ninth frame starts the file again
 
   ASSERT_TRUE(WriteWav(dir / "cd.wav", samples, 44100, 2));
-  auto cd = OpenAudioSource((dir / "cd.wav").string());
+  AudioSourceOptions no_resample;
+  no_resample.resample = false;
+  auto cd = OpenAudioSource((dir / "cd.wav").string(), no_resample);
   ASSERT_FALSE(cd);
   EXPECT_EQ(cd.error().code, ErrorCode::kUnsupported);
   EXPECT_NE(cd.error().message.find("cd.wav: sample rate 44100 Hz is not one Opus takes"),
             std::string::npos)
       << cd.error().message;
   std::filesystem::remove_all(dir);
+}
+
+// Opens a WAV of `x` (mono, `rate`) through the source, resampled to 48 kHz; returns the samples.
+std::vector<std::int16_t> ResampledThroughSource(const std::vector<std::int16_t>& x,
+                                                 std::uint32_t rate, std::string* describe) {
+  const auto path = std::filesystem::temp_directory_path() / "telemesh_resample_test.wav";
+  EXPECT_TRUE(WriteWav(path, x, rate, 1));
+  auto src = OpenAudioSource(path.string());
+  EXPECT_TRUE(src) << src.error().message;
+  std::vector<std::int16_t> all;
+  if (!src) return all;
+  EXPECT_EQ((*src)->sample_rate(), 48000u);
+  *describe = (*src)->Describe();
+  AudioFrame f;
+  while ((*src)->Next(f).value_or(false)) all.insert(all.end(), f.samples.begin(), f.samples.end());
+  std::filesystem::remove(path);
+  return all;
+}
+
+std::vector<std::int16_t> SineAt(double hz, double rate, std::size_t n, double amplitude) {
+  std::vector<std::int16_t> x(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    x[i] = static_cast<std::int16_t>(
+        std::lround(amplitude * 32767.0 *
+                    std::sin(2.0 * std::numbers::pi * hz * static_cast<double>(i) / rate)));
+  }
+  return x;
+}
+
+TEST(AudioSource, WavAtOtherRatesIsResampledFaithfully) {
+  for (const std::uint32_t rate : {44100u, 96000u, 11025u}) {
+    // 0.5 s of a 1 kHz sine; the output must be that sine sampled at 48 kHz, from the same origin.
+    const std::size_t n = rate / 2;
+    std::string describe;
+    const auto y = ResampledThroughSource(SineAt(1000, rate, n, 0.5), rate, &describe);
+    EXPECT_NE(describe.find(fmt::format("({} Hz resampled to 48000 Hz mono, 0.50 s)", rate)),
+              std::string::npos)
+        << describe;
+    ASSERT_GE(y.size(), 24000u);  // whole 20 ms frames, the last one padded
+    const auto ideal = SineAt(1000, 48000, 24000, 0.5);
+    double signal = 0, noise = 0;
+    for (std::size_t i = 1000; i < 23000;
+         ++i) {  // away from the ends, where the filter lacks input
+      signal += static_cast<double>(ideal[i]) * ideal[i];
+      noise += (static_cast<double>(y[i]) - ideal[i]) * (static_cast<double>(y[i]) - ideal[i]);
+    }
+    const double snr_db = 10.0 * std::log10(signal / noise);
+    EXPECT_GT(snr_db, 60.0) << rate;
+    std::printf("1 kHz sine, %u Hz -> 48000 Hz: SNR %.1f dB\n", rate, snr_db);
+  }
+  // Downsampling removes what 48 kHz cannot hold: a 30 kHz tone at 96 kHz must not alias to 18 kHz.
+  std::string describe;
+  const auto y = ResampledThroughSource(SineAt(30000, 96000, 48000, 0.5), 96000, &describe);
+  ASSERT_GE(y.size(), 24000u);
+  const double alias =
+      ToneAmplitude(std::span<const std::int16_t>(y).subspan(1000, 22000), 18000, 48000);
+  EXPECT_LT(alias, 0.5 * 0.001) << alias;  // more than 60 dB down
+  // The passband reaches high voice harmonics: 15 kHz at 44.1 kHz keeps its amplitude within 1 %.
+  const auto high = ResampledThroughSource(SineAt(15000, 44100, 22050, 0.5), 44100, &describe);
+  ASSERT_GE(high.size(), 24000u);
+  const double kept =
+      ToneAmplitude(std::span<const std::int16_t>(high).subspan(1000, 22000), 15000, 48000);
+  EXPECT_NEAR(kept, 0.5, 0.005) << kept;
+  std::printf(
+      "30 kHz at 96 kHz aliased to 18 kHz: amplitude %.2g; 15 kHz at 44.1 kHz: %.4f of 0.5\n",
+      alias, kept);
 }
 
 TEST(AudioSource, RealtimePacingWaitsForEachFrame) {

@@ -5,6 +5,8 @@
 #include <chrono>
 #include <cmath>
 #include <numbers>
+#include <numeric>
+#include <span>
 #include <thread>
 
 #include <fmt/format.h>
@@ -37,7 +39,7 @@ Status CheckRate(std::uint32_t rate, std::string_view what) {
   if (IsOpusSampleRate(rate)) return {};
   return MakeError(ErrorCode::kUnsupported,
                    fmt::format("{}: sample rate {} Hz is not one Opus takes (8000, 12000, 16000, "
-                               "24000 or 48000); resample it first",
+                               "24000 or 48000)",
                                what, rate));
 }
 
@@ -128,11 +130,88 @@ class ToneSource final : public AudioSource {
   double phase_ = 0.0;
 };
 
+// I0, the modified Bessel function of the first kind of order 0 (its power series), for the
+// Kaiser window.
+double BesselI0(double x) {
+  double sum = 1.0, term = 1.0;
+  for (int k = 1; k < 100 && term > 1e-12 * sum; ++k) {
+    const double f = x / (2.0 * k);
+    term *= f * f;
+    sum += term;
+  }
+  return sum;
+}
+
+// Sample-rate conversion by bandlimited interpolation (J. O. Smith and P. Gossett, "A flexible
+// sampling-rate conversion method", ICASSP 1984): output sample n lies at input position
+// n * in_rate / out_rate and is the input convolved with a Kaiser-windowed sinc (beta 8, 16 zero
+// crossings each side) centred there, cut off at 0.92 of the lower Nyquist frequency. The filter
+// is tabulated per output phase (exact for up to 4096 phases, the nearest of 4096 beyond), each
+// phase normalized to unit DC gain. Done once, when a file opens.
+std::vector<std::int16_t> Resample(std::span<const std::int16_t> in, int channels,
+                                   std::uint32_t in_rate, std::uint32_t out_rate) {
+  constexpr double kBeta = 8.0;
+  constexpr double kZeroCrossings = 16.0;
+  const std::uint64_t g = std::gcd(std::uint64_t{in_rate}, std::uint64_t{out_rate});
+  const std::uint64_t up = out_rate / g, down = in_rate / g;
+  const double fc = 0.92 * std::min(1.0, static_cast<double>(out_rate) / in_rate);
+  const int half = static_cast<int>(std::ceil(kZeroCrossings / fc));
+  const int taps = 2 * half;
+  const std::uint64_t phases = std::min<std::uint64_t>(up, 4096);
+  std::vector<float> table(static_cast<std::size_t>(phases) * static_cast<std::size_t>(taps));
+  const double i0_beta = BesselI0(kBeta);
+  std::vector<double> h(static_cast<std::size_t>(taps));
+  for (std::uint64_t p = 0; p < phases; ++p) {
+    const double frac = static_cast<double>(p) / static_cast<double>(phases);
+    float* row = table.data() + p * static_cast<std::uint64_t>(taps);
+    double sum = 0.0;
+    std::fill(h.begin(), h.end(), 0.0);
+    for (int i = 0; i < taps; ++i) {
+      const double u = frac - static_cast<double>(i - half + 1);  // from input tap to output
+      const double r = u / half;
+      if (std::abs(r) >= 1.0) continue;
+      const double x = std::numbers::pi * fc * u;
+      const double sinc = std::abs(x) < 1e-12 ? 1.0 : std::sin(x) / x;
+      h[static_cast<std::size_t>(i)] =
+          fc * sinc * BesselI0(kBeta * std::sqrt(1.0 - r * r)) / i0_beta;
+      sum += h[static_cast<std::size_t>(i)];
+    }
+    for (int i = 0; i < taps; ++i)
+      row[i] = static_cast<float>(h[static_cast<std::size_t>(i)] / sum);
+  }
+  const std::size_t ch = static_cast<std::size_t>(channels);
+  const auto frames_in = static_cast<std::int64_t>(in.size() / ch);
+  const auto frames_out =
+      static_cast<std::int64_t>((static_cast<std::uint64_t>(frames_in) * up + down - 1) / down);
+  std::vector<std::int16_t> out(static_cast<std::size_t>(frames_out) * ch);
+  for (std::int64_t n = 0; n < frames_out; ++n) {
+    const std::uint64_t pos = static_cast<std::uint64_t>(n) * down;
+    const auto k0 = static_cast<std::int64_t>(pos / up);
+    const std::uint64_t p = (pos % up) * phases / up;
+    const float* row = table.data() + p * static_cast<std::uint64_t>(taps);
+    const std::int64_t first = k0 - half + 1;
+    const int i_lo = static_cast<int>(std::max<std::int64_t>(0, -first));
+    const int i_hi = static_cast<int>(std::min<std::int64_t>(taps, frames_in - first));
+    for (std::size_t c = 0; c < ch; ++c) {
+      double acc = 0.0;
+      for (int i = i_lo; i < i_hi; ++i)
+        acc += row[i] * static_cast<double>(in[static_cast<std::size_t>(first + i) * ch + c]);
+      const double v = std::clamp(std::round(acc), -32768.0, 32767.0);
+      out[static_cast<std::size_t>(n) * ch + c] = static_cast<std::int16_t>(v);
+    }
+  }
+  return out;
+}
+
 // A WAV file, read whole at open.
 class WavSource final : public AudioSource {
  public:
-  WavSource(std::string path, WavAudio audio, const AudioSourceOptions& o)
-      : path_(std::move(path)), audio_(std::move(audio)), o_(o), pacer_(o.frame_ms) {
+  WavSource(std::string path, WavAudio audio, std::uint32_t file_rate, const AudioSourceOptions& o)
+      : path_(std::move(path)),
+        audio_(std::move(audio)),
+        file_rate_(file_rate),
+        o_(o),
+        pacer_(o.frame_ms) {
     spf_ = static_cast<int>(audio_.sample_rate / 1000 * static_cast<std::uint32_t>(o.frame_ms));
   }
   Expected<bool> Next(AudioFrame& out) override {
@@ -156,14 +235,18 @@ class WavSource final : public AudioSource {
   int channels() const override { return audio_.channels; }
   int samples_per_frame() const override { return spf_; }
   std::string Describe() const override {
-    return fmt::format("{} ({} Hz {}, {:.2f} s)", path_, audio_.sample_rate,
-                       ChannelText(audio_.channels),
+    const std::string rate =
+        file_rate_ == audio_.sample_rate
+            ? fmt::format("{} Hz", file_rate_)
+            : fmt::format("{} Hz resampled to {} Hz", file_rate_, audio_.sample_rate);
+    return fmt::format("{} ({} {}, {:.2f} s)", path_, rate, ChannelText(audio_.channels),
                        static_cast<double>(audio_.frames()) / audio_.sample_rate);
   }
 
  private:
   std::string path_;
   WavAudio audio_;
+  std::uint32_t file_rate_;
   AudioSourceOptions o_;
   Pacer pacer_;
   int spf_ = 0;
@@ -316,8 +399,15 @@ Expected<std::unique_ptr<AudioSource>> OpenAudioSource(std::string_view name,
   }
   const std::string path(name);
   TELEMESH_ASSIGN_OR_RETURN(WavAudio audio, ReadWav(path));
-  TELEMESH_RETURN_IF_ERROR(CheckRate(audio.sample_rate, path));
-  return std::unique_ptr<AudioSource>(std::make_unique<WavSource>(path, std::move(audio), options));
+  const std::uint32_t file_rate = audio.sample_rate;
+  if (!IsOpusSampleRate(file_rate)) {
+    if (!options.resample) TELEMESH_RETURN_IF_ERROR(CheckRate(file_rate, path));
+    TELEMESH_RETURN_IF_ERROR(CheckRate(options.sample_rate, "audio option sample_rate"));
+    audio.samples = Resample(audio.samples, audio.channels, file_rate, options.sample_rate);
+    audio.sample_rate = options.sample_rate;
+  }
+  return std::unique_ptr<AudioSource>(
+      std::make_unique<WavSource>(path, std::move(audio), file_rate, options));
 }
 
 }  // namespace telemesh::io

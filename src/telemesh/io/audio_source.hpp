@@ -24,7 +24,10 @@ struct AudioSourceOptions {
   std::int64_t t_start_ns = 0;
   bool loop = false;  // files: start again at the end (timestamps keep counting) instead of ending
   // Generated tones and devices: samples per second (8000, 12000, 16000, 24000 or 48000) and
-  // channels (1 .. 8; a tone writes the same signal into each).
+  // channels (1 .. 8; a tone writes the same signal into each). WAV files at a rate Opus cannot
+  // take are resampled to `sample_rate` when `resample` is set (bandlimited interpolation, once at
+  // open), and refused otherwise.
+  bool resample = true;
   std::uint32_t sample_rate = 48000;
   int channels = 1;
 };
@@ -60,9 +63,9 @@ bool IsOpusSampleRate(std::uint32_t sample_rate);
 // Opens `name`: "tone:<Hz>" (a sine of amplitude 0.25 full scale, 1 Hz up to below half the
 // sample rate), "tone:chirp" (a speech-like test signal: a 150-2000 Hz glide with a syllable-rate
 // envelope, repeating every 2 s), "alsa:<device>" (e.g. "alsa:default"), or a WAV file path (its
-// own rate and channels; the last frame is padded with silence). A WAV is read whole at open. No
-// resampling: a rate Opus cannot take is kUnsupported naming it. Without ALSA in the build,
-// "alsa:..." is kUnsupported saying so.
+// own rate and channels, or resampled as the options say; the last frame is padded with silence).
+// A WAV is read whole at open. A tone or device rate Opus cannot take is kUnsupported naming it.
+// Without ALSA in the build, "alsa:..." is kUnsupported saying so.
 Expected<std::unique_ptr<AudioSource>> OpenAudioSource(std::string_view name,
                                                        const AudioSourceOptions& options = {});
 
