@@ -11,6 +11,8 @@
 #include <vector>
 
 #include "telemesh/codec/audio.hpp"
+#include "telemesh/codec/wire.hpp"
+#include "telemesh/io/audio_source.hpp"
 
 namespace telemesh::codec {
 namespace {
@@ -280,6 +282,81 @@ TEST(AudioCodec, LostPacketsAreConcealedAndLaterOnesDecode) {
   EXPECT_EQ(gap->lost, 18u);
   EXPECT_EQ(gap->concealed_frames, 5);
   EXPECT_EQ(gap->samples_per_channel, 6 * 960);
+}
+
+TEST(AudioCodec, ThroughTheWireTheSyncRulePlacesEverySample) {
+  // The chirp source stamped from 3 s, encoded, framed as kAudio messages, split from a byte
+  // stream and decoded with one message lost; each decoded sample, placed by DecodedSampleTimeNs,
+  // must match what the source captured at that time (the chirp repeats only every 2 s, so a rule
+  // off by any whole number of samples or packets shows).
+  const std::int64_t t0 = 3'000'000'000;
+  auto source = io::OpenAudioSource("tone:chirp", {.t_start_ns = t0});
+  ASSERT_TRUE(source);
+  auto encoder = AudioEncoder::Create({.sample_rate = (*source)->sample_rate(),
+                                       .channels = (*source)->channels(),
+                                       .bitrate_bps = 64000,
+                                       .application = OpusApplication::kAudio});
+  ASSERT_TRUE(encoder);
+  io::AudioFrame frame;
+  Packet payload(kMaxAudioPayloadBytes), bytes;
+  Pcm captured;  // sample i was captured at t0 + i / 48 kHz
+  MessageHeader h{.type = MessageType::kAudio, .stream_id = 7};
+  for (int k = 0; k < 50; ++k) {
+    ASSERT_TRUE((*source)->Next(frame));
+    captured.insert(captured.end(), frame.samples.begin(), frame.samples.end());
+    const std::size_t n = *encoder->Encode(frame.samples, payload);
+    h.capture_time_ns = frame.t_capture_ns;
+    if (k != 20) AppendMessage(h, std::span(payload.data(), n), bytes);  // message 20 is lost
+    ++h.sequence;
+  }
+  StreamParser parser;
+  parser.Feed(bytes);
+  auto decoder = AudioDecoder::Create({});
+  ASSERT_TRUE(decoder);
+  Pcm pcm(decoder->max_output_samples());
+  // SNR of the decoded samples against the captured ones at their rule time plus `offset_ns`.
+  std::vector<std::pair<std::int64_t, std::int16_t>> placed;  // (capture time, decoded value)
+  int messages = 0;
+  for (;;) {
+    auto r = parser.Next();
+    ASSERT_TRUE(r) << r.error().message;
+    if (!r->ready) break;
+    ++messages;
+    const MessageHeader& m = r->message.header;
+    ASSERT_EQ(m.type, MessageType::kAudio);
+    auto d = decoder->Decode(m.sequence, r->message.payload, pcm);
+    ASSERT_TRUE(d) << d.error().message;
+    EXPECT_EQ(d->lost, m.sequence == 21 ? 1u : 0u);
+    if (m.sequence < 5 || (m.sequence >= 21 && m.sequence < 25)) continue;  // warm-up, recovery
+    const int pre_skip = ParseAudioPayload(r->message.payload)->pre_skip;
+    for (int j = d->concealed_samples; j < d->samples_per_channel; ++j) {
+      placed.emplace_back(
+          DecodedSampleTimeNs(m.capture_time_ns, 48000, pre_skip, j - d->concealed_samples),
+          pcm[static_cast<std::size_t>(j)]);
+    }
+  }
+  EXPECT_EQ(messages, 49);
+  auto snr_at = [&](std::int64_t offset_ns) {
+    double signal = 0, noise = 0;
+    for (const auto& [t, v] : placed) {
+      const std::int64_t i = (t + offset_ns - t0) * 48000 / 1'000'000'000;
+      if (i < 0 || i >= static_cast<std::int64_t>(captured.size())) continue;
+      const double ref = captured[static_cast<std::size_t>(i)];
+      signal += ref * ref;
+      noise += (v - ref) * (v - ref);
+    }
+    return 10.0 * std::log10(signal / noise);
+  };
+  const double snr = snr_at(0);
+  EXPECT_GT(snr, 10.0) << snr;
+  // The test can fail: the same samples placed one packet late, or without the pre_skip, do not
+  // match.
+  EXPECT_LT(snr_at(20'000'000), 3.0);
+  EXPECT_LT(snr_at(6'500'000), 3.0);
+  std::printf(
+      "chirp -> wire -> decoder, placed by capture time: SNR %.1f dB (%.1f dB a packet "
+      "late, %.1f dB without pre_skip)\n",
+      snr, snr_at(20'000'000), snr_at(6'500'000));
 }
 
 Packet GoodPacket() {

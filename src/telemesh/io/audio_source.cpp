@@ -403,6 +403,14 @@ Expected<std::unique_ptr<AudioSource>> OpenAudioSource(std::string_view name,
   if (!IsOpusSampleRate(file_rate)) {
     if (!options.resample) TELEMESH_RETURN_IF_ERROR(CheckRate(file_rate, path));
     TELEMESH_RETURN_IF_ERROR(CheckRate(options.sample_rate, "audio option sample_rate"));
+    // The converted copy is held whole, like the file: at most 2^31 samples (4 GiB).
+    const double out_samples = static_cast<double>(audio.samples.size()) * options.sample_rate /
+                               static_cast<double>(file_rate);
+    if (out_samples > static_cast<double>(std::int64_t{1} << 31)) {
+      return MakeError(ErrorCode::kOutOfRange,
+                       fmt::format("{}: {:.0f} samples after resampling to {} Hz exceed 2^31", path,
+                                   out_samples, options.sample_rate));
+    }
     audio.samples = Resample(audio.samples, audio.channels, file_rate, options.sample_rate);
     audio.sample_rate = options.sample_rate;
   }
