@@ -359,6 +359,52 @@ TEST(AudioCodec, ThroughTheWireTheSyncRulePlacesEverySample) {
       snr, snr_at(20'000'000), snr_at(6'500'000));
 }
 
+TEST(AudioCodec, InbandFecRebuildsLostPacketsBetterThanConcealment) {
+  // Speech-like input (the chirp), VOIP at 32 kbit/s, every fifth packet lost. With FEC for 10 %
+  // loss in the stream, the lost frames rebuilt from the next packet's FEC data match the input
+  // better than concealment alone (libopus 1.3.1: 3.9 dB SNR against 1.2 dB; 5.3 dB with no loss).
+  // Without FEC in the stream, the FEC path falls back to concealment exactly.
+  auto source = io::OpenAudioSource("tone:chirp");
+  ASSERT_TRUE(source);
+  Pcm x;
+  io::AudioFrame frame;
+  for (int k = 0; k < 100; ++k) {
+    ASSERT_TRUE((*source)->Next(frame));
+    x.insert(x.end(), frame.samples.begin(), frame.samples.end());
+  }
+  std::vector<std::size_t> drop;
+  for (std::size_t k = 7; k < 100; k += 5) drop.push_back(k);
+  for (const int loss_percent : {0, 10}) {
+    auto enc = AudioEncoder::Create({.expected_loss_percent = loss_percent});
+    ASSERT_TRUE(enc);
+    const auto packets = EncodeAll(*enc, x);
+    double snr[2];
+    Pcm y[2];
+    for (const bool fec : {false, true}) {
+      auto dec = AudioDecoder::Create({.use_inband_fec = fec});
+      ASSERT_TRUE(dec);
+      y[fec] = DecodeAll(*dec, packets, drop);
+      ASSERT_EQ(y[fec].size(), x.size());
+      double signal = 0, noise = 0;
+      for (const std::size_t k : drop) {
+        for (std::size_t j = k * 960; j < (k + 1) * 960; ++j) {
+          const double a = x[j - static_cast<std::size_t>(enc->pre_skip())];
+          signal += a * a;
+          noise += (a - y[fec][j]) * (a - y[fec][j]);
+        }
+      }
+      snr[fec] = 10.0 * std::log10(signal / noise);
+    }
+    if (loss_percent == 0) {
+      EXPECT_EQ(y[0], y[1]);
+    } else {
+      EXPECT_GT(snr[1], snr[0] + 2.0) << snr[0] << " " << snr[1];
+      std::printf("lost packets of a chirp: %.1f dB SNR concealed, %.1f dB rebuilt from FEC\n",
+                  snr[0], snr[1]);
+    }
+  }
+}
+
 Packet GoodPacket() {
   auto enc = AudioEncoder::Create({});
   Packet buf(kMaxAudioPayloadBytes);

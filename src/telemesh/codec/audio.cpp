@@ -115,6 +115,10 @@ Expected<AudioEncoder> AudioEncoder::Create(const AudioEncoderConfig& c) {
     return Unexpected(
         Invalid(fmt::format("audio encoder: bitrate_bps {} is not 6000 .. 510000", c.bitrate_bps)));
   }
+  if (c.expected_loss_percent < 0 || c.expected_loss_percent > 100) {
+    return Unexpected(Invalid(fmt::format("audio encoder: expected_loss_percent {} is not 0 .. 100",
+                                          c.expected_loss_percent)));
+  }
   if (c.complexity < 0 || c.complexity > 10) {
     return Unexpected(
         Invalid(fmt::format("audio encoder: complexity {} is not 0 .. 10", c.complexity)));
@@ -132,6 +136,8 @@ Expected<AudioEncoder> AudioEncoder::Create(const AudioEncoderConfig& c) {
   OpusEncoder* enc = e.enc_.get();
   opus_int32 lookahead = 0;
   if (opus_encoder_ctl(enc, OPUS_SET_BITRATE(c.bitrate_bps)) != OPUS_OK ||
+      opus_encoder_ctl(enc, OPUS_SET_INBAND_FEC(c.expected_loss_percent > 0 ? 1 : 0)) != OPUS_OK ||
+      opus_encoder_ctl(enc, OPUS_SET_PACKET_LOSS_PERC(c.expected_loss_percent)) != OPUS_OK ||
       opus_encoder_ctl(enc, OPUS_SET_VBR(c.vbr ? 1 : 0)) != OPUS_OK ||
       opus_encoder_ctl(enc, OPUS_SET_COMPLEXITY(c.complexity)) != OPUS_OK ||
       opus_encoder_ctl(enc, OPUS_GET_LOOKAHEAD(&lookahead)) != OPUS_OK) {
@@ -234,9 +240,19 @@ Expected<AudioDecodeResult> AudioDecoder::Decode(std::uint64_t sequence,
         fmt::format("audio decoder: output of {} samples, {} needed", out.size(), need));
   }
   std::size_t at = 0;
+  // The frame just before this packet comes from the packet's in-band FEC data where it has some
+  // (and the gap was concealed whole, so that frame is the one it protects); libopus conceals it
+  // when the packet has none. Earlier frames: opus_decode with no data, packet-loss concealment
+  // (RFC 6716 section 4.4).
+  const bool fec =
+      config_.use_inband_fec && r.lost == static_cast<std::uint64_t>(r.concealed_frames);
   for (int i = 0; i < r.concealed_frames; ++i) {
-    // opus_decode with no data: packet-loss concealment (RFC 6716 section 4.4).
-    const int n = opus_decode(dec_.get(), nullptr, 0, out.data() + at * ch, last_frame_samples_, 0);
+    const bool from_fec = fec && i + 1 == r.concealed_frames;
+    const int n =
+        from_fec
+            ? opus_decode(dec_.get(), info.opus.data(), static_cast<opus_int32>(info.opus.size()),
+                          out.data() + at * ch, last_frame_samples_, 1)
+            : opus_decode(dec_.get(), nullptr, 0, out.data() + at * ch, last_frame_samples_, 0);
     if (n < 0) {
       return MakeError(ErrorCode::kInternal,
                        fmt::format("opus_decode (concealment) failed: {}", opus_strerror(n)));

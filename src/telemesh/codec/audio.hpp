@@ -42,6 +42,10 @@ struct AudioEncoderConfig {
   OpusApplication application = OpusApplication::kVoip;
   bool vbr = true;      // false: every packet is bitrate * duration bytes
   int complexity = 10;  // 0 (fastest) .. 10
+  // 0 .. 100. Above 0 the encoder adds in-band FEC (a coarse copy of the previous frame, SILK and
+  // hybrid modes: VOIP at voice bitrates) sized for this loss rate, which a decoder uses to rebuild
+  // a single lost packet from the next one.
+  int expected_loss_percent = 0;
 };
 
 // The checked fields of a payload; `opus` points into it.
@@ -96,6 +100,9 @@ struct AudioDecoderConfig {
   // Most frames concealed for one sequence gap; a longer gap conceals this many and reports the
   // rest as skipped (the player falls silent rather than buffering seconds of guesses).
   int max_concealed_frames = 5;
+  // Rebuild the frame before a packet from its in-band FEC data when that frame was lost (Opus
+  // conceals it as usual when the packet carries none).
+  bool use_inband_fec = true;
 };
 
 struct AudioDecodeResult {

@@ -24,12 +24,12 @@ struct AudioSourceOptions {
   std::int64_t t_start_ns = 0;
   bool loop = false;  // files: start again at the end (timestamps keep counting) instead of ending
   // Generated tones and devices: samples per second (8000, 12000, 16000, 24000 or 48000) and
-  // channels (1 .. 8; a tone writes the same signal into each). WAV files at a rate Opus cannot
-  // take are resampled to `sample_rate` when `resample` is set (bandlimited interpolation, once at
-  // open), and refused otherwise.
-  bool resample = true;
+  // channels (1 .. 8; a tone writes the same signal into each).
   std::uint32_t sample_rate = 48000;
   int channels = 1;
+  // WAV files at a rate Opus cannot take: resample to `sample_rate` (bandlimited interpolation,
+  // once at open), or refuse them (false).
+  bool resample = true;
 };
 
 // One frame. The buffer keeps its allocation from call to call.
