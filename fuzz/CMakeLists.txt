@@ -12,9 +12,9 @@ telemesh_add_fuzzer(fuzz_jpeg SOURCES fuzz_jpeg.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_obj SOURCES fuzz_obj.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_glb SOURCES fuzz_glb.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_azure_calibration SOURCES fuzz_azure_calibration.cpp LIBS telemesh::io)
-telemesh_add_fuzzer(fuzz_wire SOURCES fuzz_wire.cpp LIBS telemesh::codec)
 telemesh_add_fuzzer(fuzz_wav SOURCES fuzz_wav.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_audio SOURCES fuzz_audio.cpp LIBS telemesh::codec)
+telemesh_add_fuzzer(fuzz_wire SOURCES fuzz_wire.cpp LIBS telemesh::codec)
 
 # Seed corpora from telemesh's own writers (an ordinary program, not a fuzzer).
 add_executable(fuzz_make_seeds make_seeds.cpp)
