@@ -114,7 +114,8 @@ struct AudioDecodeResult {
 };
 
 // Wraps an Opus decoder and follows the wire header's sequence numbers to conceal lost packets
-// (Opus packet-loss concealment). Thread-safety: one caller at a time. Movable, not copyable.
+// (Opus packet-loss concealment, or in-band FEC where the next packet carries it). Thread-safety:
+// one caller at a time. Movable, not copyable.
 class AudioDecoder {
  public:
   static Expected<AudioDecoder> Create(const AudioDecoderConfig& config);
@@ -123,10 +124,10 @@ class AudioDecoder {
   std::size_t max_output_samples() const;
 
   // Decodes the payload of the audio message numbered `sequence`. A gap after the previous
-  // sequence is concealed first (frames of the previous packet's duration); a sequence at or
-  // before the previous one is stale. Every field is checked before the decoder state changes: a
-  // payload that fails ParseAudioPayload or names another rate or channel count leaves it as it
-  // was. No allocation.
+  // sequence is concealed first (frames of the previous packet's duration; the last of them from
+  // this packet's FEC data, see use_inband_fec); a sequence at or before the previous one is stale.
+  // Every field is checked before the decoder state changes: a payload that fails ParseAudioPayload
+  // or names another rate or channel count leaves it as it was. No allocation.
   Expected<AudioDecodeResult> Decode(std::uint64_t sequence, std::span<const std::uint8_t> payload,
                                      std::span<std::int16_t> out);
 
