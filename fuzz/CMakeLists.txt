@@ -12,6 +12,8 @@ telemesh_add_fuzzer(fuzz_jpeg SOURCES fuzz_jpeg.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_obj SOURCES fuzz_obj.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_glb SOURCES fuzz_glb.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_azure_calibration SOURCES fuzz_azure_calibration.cpp LIBS telemesh::io)
+telemesh_add_fuzzer(fuzz_wav SOURCES fuzz_wav.cpp LIBS telemesh::io)
+telemesh_add_fuzzer(fuzz_audio SOURCES fuzz_audio.cpp LIBS telemesh::codec)
 telemesh_add_fuzzer(fuzz_wire SOURCES fuzz_wire.cpp LIBS telemesh::codec)
 telemesh_add_fuzzer(fuzz_mesh_frame SOURCES fuzz_mesh_frame.cpp LIBS telemesh::codec)
 

@@ -11,6 +11,8 @@
 #include <vector>
 
 #include "telemesh/codec/audio.hpp"
+#include "telemesh/codec/wire.hpp"
+#include "telemesh/io/audio_source.hpp"
 
 namespace telemesh::codec {
 namespace {
@@ -282,6 +284,127 @@ TEST(AudioCodec, LostPacketsAreConcealedAndLaterOnesDecode) {
   EXPECT_EQ(gap->samples_per_channel, 6 * 960);
 }
 
+TEST(AudioCodec, ThroughTheWireTheSyncRulePlacesEverySample) {
+  // The chirp source stamped from 3 s, encoded, framed as kAudio messages, split from a byte
+  // stream and decoded with one message lost; each decoded sample, placed by DecodedSampleTimeNs,
+  // must match what the source captured at that time (the chirp repeats only every 2 s, so a rule
+  // off by any whole number of samples or packets shows).
+  const std::int64_t t0 = 3'000'000'000;
+  auto source = io::OpenAudioSource("tone:chirp", {.t_start_ns = t0});
+  ASSERT_TRUE(source);
+  auto encoder = AudioEncoder::Create({.sample_rate = (*source)->sample_rate(),
+                                       .channels = (*source)->channels(),
+                                       .bitrate_bps = 64000,
+                                       .application = OpusApplication::kAudio});
+  ASSERT_TRUE(encoder);
+  io::AudioFrame frame;
+  Packet payload(kMaxAudioPayloadBytes), bytes;
+  Pcm captured;  // sample i was captured at t0 + i / 48 kHz
+  MessageHeader h{.type = MessageType::kAudio, .stream_id = 7};
+  for (int k = 0; k < 50; ++k) {
+    ASSERT_TRUE((*source)->Next(frame));
+    captured.insert(captured.end(), frame.samples.begin(), frame.samples.end());
+    const std::size_t n = *encoder->Encode(frame.samples, payload);
+    h.capture_time_ns = frame.t_capture_ns;
+    if (k != 20) AppendMessage(h, std::span(payload.data(), n), bytes);  // message 20 is lost
+    ++h.sequence;
+  }
+  StreamParser parser;
+  parser.Feed(bytes);
+  auto decoder = AudioDecoder::Create({});
+  ASSERT_TRUE(decoder);
+  Pcm pcm(decoder->max_output_samples());
+  // SNR of the decoded samples against the captured ones at their rule time plus `offset_ns`.
+  std::vector<std::pair<std::int64_t, std::int16_t>> placed;  // (capture time, decoded value)
+  int messages = 0;
+  for (;;) {
+    auto r = parser.Next();
+    ASSERT_TRUE(r) << r.error().message;
+    if (!r->ready) break;
+    ++messages;
+    const MessageHeader& m = r->message.header;
+    ASSERT_EQ(m.type, MessageType::kAudio);
+    auto d = decoder->Decode(m.sequence, r->message.payload, pcm);
+    ASSERT_TRUE(d) << d.error().message;
+    EXPECT_EQ(d->lost, m.sequence == 21 ? 1u : 0u);
+    if (m.sequence < 5 || (m.sequence >= 21 && m.sequence < 25)) continue;  // warm-up, recovery
+    const int pre_skip = ParseAudioPayload(r->message.payload)->pre_skip;
+    for (int j = d->concealed_samples; j < d->samples_per_channel; ++j) {
+      placed.emplace_back(
+          DecodedSampleTimeNs(m.capture_time_ns, 48000, pre_skip, j - d->concealed_samples),
+          pcm[static_cast<std::size_t>(j)]);
+    }
+  }
+  EXPECT_EQ(messages, 49);
+  auto snr_at = [&](std::int64_t offset_ns) {
+    double signal = 0, noise = 0;
+    for (const auto& [t, v] : placed) {
+      const std::int64_t i = (t + offset_ns - t0) * 48000 / 1'000'000'000;
+      if (i < 0 || i >= static_cast<std::int64_t>(captured.size())) continue;
+      const double ref = captured[static_cast<std::size_t>(i)];
+      signal += ref * ref;
+      noise += (v - ref) * (v - ref);
+    }
+    return 10.0 * std::log10(signal / noise);
+  };
+  const double snr = snr_at(0);
+  EXPECT_GT(snr, 10.0) << snr;
+  // The test can fail: the same samples placed one packet late, or without the pre_skip, do not
+  // match.
+  EXPECT_LT(snr_at(20'000'000), 3.0);
+  EXPECT_LT(snr_at(6'500'000), 3.0);
+  std::printf(
+      "chirp -> wire -> decoder, placed by capture time: SNR %.1f dB (%.1f dB a packet "
+      "late, %.1f dB without pre_skip)\n",
+      snr, snr_at(20'000'000), snr_at(6'500'000));
+}
+
+TEST(AudioCodec, InbandFecRebuildsLostPacketsBetterThanConcealment) {
+  // Speech-like input (the chirp), VOIP at 32 kbit/s, every fifth packet lost. With FEC for 10 %
+  // loss in the stream, the lost frames rebuilt from the next packet's FEC data match the input
+  // better than concealment alone (libopus 1.3.1: 3.9 dB SNR against 1.2 dB; 5.3 dB with no loss).
+  // Without FEC in the stream, the FEC path falls back to concealment exactly.
+  auto source = io::OpenAudioSource("tone:chirp");
+  ASSERT_TRUE(source);
+  Pcm x;
+  io::AudioFrame frame;
+  for (int k = 0; k < 100; ++k) {
+    ASSERT_TRUE((*source)->Next(frame));
+    x.insert(x.end(), frame.samples.begin(), frame.samples.end());
+  }
+  std::vector<std::size_t> drop;
+  for (std::size_t k = 7; k < 100; k += 5) drop.push_back(k);
+  for (const int loss_percent : {0, 10}) {
+    auto enc = AudioEncoder::Create({.expected_loss_percent = loss_percent});
+    ASSERT_TRUE(enc);
+    const auto packets = EncodeAll(*enc, x);
+    double snr[2];
+    Pcm y[2];
+    for (const bool fec : {false, true}) {
+      auto dec = AudioDecoder::Create({.use_inband_fec = fec});
+      ASSERT_TRUE(dec);
+      y[fec] = DecodeAll(*dec, packets, drop);
+      ASSERT_EQ(y[fec].size(), x.size());
+      double signal = 0, noise = 0;
+      for (const std::size_t k : drop) {
+        for (std::size_t j = k * 960; j < (k + 1) * 960; ++j) {
+          const double a = x[j - static_cast<std::size_t>(enc->pre_skip())];
+          signal += a * a;
+          noise += (a - y[fec][j]) * (a - y[fec][j]);
+        }
+      }
+      snr[fec] = 10.0 * std::log10(signal / noise);
+    }
+    if (loss_percent == 0) {
+      EXPECT_EQ(y[0], y[1]);
+    } else {
+      EXPECT_GT(snr[1], snr[0] + 2.0) << snr[0] << " " << snr[1];
+      std::printf("lost packets of a chirp: %.1f dB SNR concealed, %.1f dB rebuilt from FEC\n",
+                  snr[0], snr[1]);
+    }
+  }
+}
+
 Packet GoodPacket() {
   auto enc = AudioEncoder::Create({});
   Packet buf(kMaxAudioPayloadBytes);
@@ -376,6 +499,15 @@ TEST(AudioCodec, ConfigErrorsNameTheField) {
   Packet out(kMaxAudioPayloadBytes);
   EXPECT_EQ(enc->Encode(Pcm(959), out).error().message,
             "audio encoder: 959 samples, a 20 ms frame is 960");
+  // A smaller buffer caps the packet (Opus codes it coarser); below 10 bytes it is refused.
+  Packet small(kAudioHeaderSize + 3);
+  auto capped = enc->Encode(Sine(1000, 960), small);
+  ASSERT_TRUE(capped) << capped.error().message;
+  EXPECT_LE(*capped, small.size());
+  EXPECT_TRUE(ParseAudioPayload(std::span<const std::uint8_t>(small.data(), *capped)));
+  Packet tiny(kAudioHeaderSize + 1);
+  EXPECT_EQ(enc->Encode(Sine(1000, 960), tiny).error().message,
+            "audio encoder: output buffer of 9 bytes is too small (10 at least)");
   EXPECT_EQ(AudioDecoder::Create({48000, 0, 5}).error().message,
             "audio decoder: channels 0 is not 1 or 2");
 }

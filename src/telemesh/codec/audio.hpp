@@ -42,6 +42,10 @@ struct AudioEncoderConfig {
   OpusApplication application = OpusApplication::kVoip;
   bool vbr = true;      // false: every packet is bitrate * duration bytes
   int complexity = 10;  // 0 (fastest) .. 10
+  // 0 .. 100. Above 0 the encoder adds in-band FEC (a coarse copy of the previous frame, SILK and
+  // hybrid modes: VOIP at voice bitrates) sized for this loss rate, which a decoder uses to rebuild
+  // a single lost packet from the next one.
+  int expected_loss_percent = 0;
 };
 
 // The checked fields of a payload; `opus` points into it.
@@ -71,7 +75,8 @@ class AudioEncoder {
   static Expected<AudioEncoder> Create(const AudioEncoderConfig& config);
 
   // Encodes one frame: `pcm` holds samples_per_frame() * channels interleaved samples. Writes the
-  // payload into `out` (kMaxAudioPayloadBytes always suffice) and returns its size. No allocation.
+  // payload into `out` and returns its size. kMaxAudioPayloadBytes always suffice; a smaller
+  // `out` (10 bytes at least) caps the packet, and Opus codes that frame coarser. No allocation.
   Expected<std::size_t> Encode(std::span<const std::int16_t> pcm, std::span<std::uint8_t> out);
 
   const AudioEncoderConfig& config() const { return config_; }
@@ -95,6 +100,9 @@ struct AudioDecoderConfig {
   // Most frames concealed for one sequence gap; a longer gap conceals this many and reports the
   // rest as skipped (the player falls silent rather than buffering seconds of guesses).
   int max_concealed_frames = 5;
+  // Rebuild the frame before a packet from its in-band FEC data when that frame was lost (Opus
+  // conceals it as usual when the packet carries none).
+  bool use_inband_fec = true;
 };
 
 struct AudioDecodeResult {
@@ -106,7 +114,8 @@ struct AudioDecodeResult {
 };
 
 // Wraps an Opus decoder and follows the wire header's sequence numbers to conceal lost packets
-// (Opus packet-loss concealment). Thread-safety: one caller at a time. Movable, not copyable.
+// (Opus packet-loss concealment, or in-band FEC where the next packet carries it). Thread-safety:
+// one caller at a time. Movable, not copyable.
 class AudioDecoder {
  public:
   static Expected<AudioDecoder> Create(const AudioDecoderConfig& config);
@@ -115,10 +124,10 @@ class AudioDecoder {
   std::size_t max_output_samples() const;
 
   // Decodes the payload of the audio message numbered `sequence`. A gap after the previous
-  // sequence is concealed first (frames of the previous packet's duration); a sequence at or
-  // before the previous one is stale. Every field is checked before the decoder state changes: a
-  // payload that fails ParseAudioPayload or names another rate or channel count leaves it as it
-  // was. No allocation.
+  // sequence is concealed first (frames of the previous packet's duration; the last of them from
+  // this packet's FEC data, see use_inband_fec); a sequence at or before the previous one is stale.
+  // Every field is checked before the decoder state changes: a payload that fails ParseAudioPayload
+  // or names another rate or channel count leaves it as it was. No allocation.
   Expected<AudioDecodeResult> Decode(std::uint64_t sequence, std::span<const std::uint8_t> payload,
                                      std::span<std::int16_t> out);
 

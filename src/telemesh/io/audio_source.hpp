@@ -27,6 +27,9 @@ struct AudioSourceOptions {
   // channels (1 .. 8; a tone writes the same signal into each).
   std::uint32_t sample_rate = 48000;
   int channels = 1;
+  // WAV files at a rate Opus cannot take: resample to `sample_rate` (bandlimited interpolation,
+  // once at open), or refuse them (false).
+  bool resample = true;
 };
 
 // One frame. The buffer keeps its allocation from call to call.
@@ -44,8 +47,9 @@ class AudioSource {
  public:
   virtual ~AudioSource() = default;
   // Fills `out` with the next frame; false at the end (files without loop), or the error.
-  // Consecutive frames of a file or tone are exactly one frame duration apart; a device's are
-  // too, except after an overrun (lost samples), where the stamps jump by the time lost.
+  // Stamps increase strictly. Consecutive frames of a file or tone are exactly one frame duration
+  // apart; a device's follow its sample count and are re-anchored to the clock after an overrun
+  // (lost samples) or a drift of more than 2 ms (docs/audio.md).
   virtual Expected<bool> Next(AudioFrame& out) = 0;
   virtual std::uint32_t sample_rate() const = 0;
   virtual int channels() const = 0;
@@ -59,9 +63,9 @@ bool IsOpusSampleRate(std::uint32_t sample_rate);
 // Opens `name`: "tone:<Hz>" (a sine of amplitude 0.25 full scale, 1 Hz up to below half the
 // sample rate), "tone:chirp" (a speech-like test signal: a 150-2000 Hz glide with a syllable-rate
 // envelope, repeating every 2 s), "alsa:<device>" (e.g. "alsa:default"), or a WAV file path (its
-// own rate and channels; the last frame is padded with silence). A WAV is read whole at open. No
-// resampling: a rate Opus cannot take is kUnsupported naming it. Without ALSA in the build,
-// "alsa:..." is kUnsupported saying so.
+// own rate and channels, or resampled as the options say; the last frame is padded with silence).
+// A WAV is read whole at open. A tone or device rate Opus cannot take is kUnsupported naming it.
+// Without ALSA in the build, "alsa:..." is kUnsupported saying so.
 Expected<std::unique_ptr<AudioSource>> OpenAudioSource(std::string_view name,
                                                        const AudioSourceOptions& options = {});
 
