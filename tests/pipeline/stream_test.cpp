@@ -90,10 +90,12 @@ TEST_F(StreamEnds, DecodedMeshesAreTheSendersInTheRoomFrame) {
     const float bound = extent.maxCoeff() / static_cast<float>((1 << bits) - 1) / 2 * std::sqrt(3.0f);
     const Transform3f T = config.T_room_rig.cast<float>();
     float worst = 0, worst_uv = 0;
-    for (std::size_t v = 0; v < remap.size(); ++v) {
-      if (remap[v] == ~0u) continue;
-      worst = std::max(worst, (T * a.positions[v] - b.positions[remap[v]]).norm());
-      if (!a.uvs.empty()) worst_uv = std::max(worst_uv, (a.uvs[v] - b.uvs[remap[v]]).cwiseAbs().maxCoeff());
+    for (std::size_t k = 0; k < remap.size(); ++k) {
+      if (remap[k] == ~0u) continue;
+      worst = std::max(worst, (T * a.positions[k] - b.positions[remap[k]]).norm());
+      if (!a.uvs.empty()) {
+        worst_uv = std::max(worst_uv, (a.uvs[k] - b.uvs[remap[k]]).cwiseAbs().maxCoeff());
+      }
     }
     EXPECT_LE(worst, bound * 1.01f + 1e-6f) << "tier " << tier;
     if (tier == 0) {

@@ -70,5 +70,30 @@ TEST(TierController, EncodesNothingBetterThanAnyViewerTakes) {
   EXPECT_EQ(c.Choose(f), (std::vector<std::uint32_t>{3}));
 }
 
+TEST(TierController, StepsDownUntilThePairFitsInAFrame) {
+  TierControllerConfig cfg;  // 30 fps: the pair must fit in 0.9 x 33.3 = 30 ms
+  TierController c(4, cfg);
+  EXPECT_EQ(c.Choose({}).front(), 0u);
+  // The first two frames of a tier are warm-up: a slow start does not count.
+  c.Observe(1, 130000, 500);
+  c.Observe(1, 130000, 500);
+  for (int i = 0; i < 3; ++i) {
+    c.Observe(0, 700000, 50);
+    c.Observe(1, 130000, 14);
+    c.Observe(2, 25000, 9);
+    c.Observe(3, 20000, 4);
+  }
+  // high + medium take 64 ms, medium + low 23 ms.
+  EXPECT_EQ(c.Choose({}), (std::vector<std::uint32_t>{1, 2}));
+  // Without the time limit the best tier stays.
+  cfg.time_share = 0;
+  TierController d(4, cfg);
+  for (int i = 0; i < 3; ++i) {
+    d.Observe(0, 700000, 50);
+    d.Observe(1, 130000, 14);
+  }
+  EXPECT_EQ(d.Choose({}).front(), 0u);
+}
+
 }  // namespace
 }  // namespace telemesh::pipeline

@@ -187,6 +187,7 @@ Expected<LiveReceiveStats> RunLiveReceiver(
       if (!audio) continue;  // before its stream info
       auto r = audio->Decode(view.header.sequence, view.payload, pcm);
       if (!r) return Unexpected(r.error().WithContext("receive: audio"));
+      if (r->stale) continue;
       stats.audio_times_ns.push_back(view.header.capture_time_ns);
       stats.audio_samples += static_cast<std::size_t>(r->samples_per_channel);
       continue;

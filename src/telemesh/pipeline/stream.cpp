@@ -147,7 +147,7 @@ Status StreamSender::ProcessTier(std::uint32_t t, const FrameSet& set, const Par
   message = Wrap(h, s.payload);
   stats.encode_ms = MsSince(t_encode);
   stats.bytes = message->size();
-  controller_.Observe(t, stats.bytes);
+  controller_.Observe(t, stats.bytes, stats.capture_ms + stats.encode_ms);
   s.encoded = true;
   return {};
 }

@@ -45,7 +45,15 @@ Expected<std::vector<StreamTier>> ParseTiers(std::string_view names) {
 }
 
 TierController::TierController(std::size_t num_tiers, const TierControllerConfig& config)
-    : num_tiers_(std::max<std::size_t>(num_tiers, 1)), config_(config), bytes_(num_tiers_, 0.0) {}
+    : num_tiers_(std::max<std::size_t>(num_tiers, 1)),
+      config_(config),
+      bytes_(num_tiers_, 0.0),
+      ms_(num_tiers_, 0.0),
+      observed_(num_tiers_, 0) {}
+
+double TierController::PairMs(std::uint32_t tier) const {
+  return ms_[tier] + (tier + 1 < num_tiers_ ? ms_[tier + 1] : 0.0);
+}
 
 double TierController::EstimatedKbps(std::uint32_t tier) const {
   double bytes = bytes_[tier];
@@ -85,11 +93,18 @@ std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) 
       const bool uplink_holds =
           feedback.uplink_kbps <= 0 ||
           EstimatedKbps(best_ - 1) <= config_.headroom * feedback.uplink_kbps * 2.0;
-      if (uplink_holds) --best_;
+      const bool time_holds = config_.time_share <= 0 || config_.fps <= 0 ||
+                              PairMs(best_ - 1) <= config_.time_share * 1000.0 / config_.fps;
+      if (uplink_holds && time_holds) --best_;
       comfortable_frames_ = 0;
     }
   }
   best_ = std::max(best_, cap_tier);
+  // The sender's time: step down while the pair it would encode does not fit in the frame.
+  if (config_.time_share > 0 && config_.fps > 0) {
+    const double budget = config_.time_share * 1000.0 / config_.fps;
+    while (best_ < last && PairMs(best_) > budget) ++best_;
+  }
   std::uint32_t first = best_;
   if (feedback.wanted_tier) first = std::max(first, std::min(*feedback.wanted_tier, last));
   std::vector<std::uint32_t> tiers{first};
@@ -97,10 +112,15 @@ std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) 
   return tiers;
 }
 
-void TierController::Observe(std::uint32_t tier, std::size_t bytes) {
+void TierController::Observe(std::uint32_t tier, std::size_t bytes, double ms) {
   if (tier >= num_tiers_) return;
   double& b = bytes_[tier];
   b = b <= 0 ? static_cast<double>(bytes) : 0.9 * b + 0.1 * static_cast<double>(bytes);
+  // A tier's first frames are slow (its buffers grow, fresh memory is touched): they do not count.
+  if (ms > 0 && ++observed_[tier] > kWarmupFrames) {
+    double& m = ms_[tier];
+    m = m <= 0 ? ms : 0.9 * m + 0.1 * ms;
+  }
 }
 
 }  // namespace telemesh::pipeline

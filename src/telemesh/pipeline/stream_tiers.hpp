@@ -49,29 +49,39 @@ struct TierControllerConfig {
   double headroom = 0.85;                     // use at most this share of the cap and of the uplink
   std::size_t max_queued_bytes = 256u << 10;  // more queued than this: step down at once
   int up_after_frames = 60;                   // frames of comfort before trying a better tier
+  // The sender's own time: the tiers encoded together must take at most this share of a frame
+  // period (1000 / fps ms), as learnt from their reconstruction and encode times; 0 = no limit.
+  double time_share = 0.9;
 };
 
-// Picks the tiers to encode. Sizes are learnt per tier from what was encoded (an exponential
-// average of bytes per frame); a tier never encoded yet is assumed 2.5x the size of the next
-// smaller one that was.
+// Picks the tiers to encode. Sizes and times are learnt per tier from what was encoded (exponential
+// averages of bytes and milliseconds per frame; a tier's first two frames are warm-up and do not
+// count for time); a tier never encoded yet is assumed 2.5x the size of the next smaller one that
+// was, and to fit in time.
 class TierController {
  public:
   TierController(std::size_t num_tiers, const TierControllerConfig& config);
 
   // The tiers to encode this frame: 1 or 2 indices, best first.
   std::vector<std::uint32_t> Choose(const TierFeedback& feedback);
-  // Bytes one frame of `tier` took once encoded.
-  void Observe(std::uint32_t tier, std::size_t bytes);
+  // Bytes one frame of `tier` took once encoded, and the milliseconds its reconstruction, texture
+  // and encode took.
+  void Observe(std::uint32_t tier, std::size_t bytes, double ms = 0);
   // The best tier the cap and the uplink hold now.
   std::uint32_t best() const { return best_; }
   // Learnt size of a tier in bytes per frame (0 = not learnt yet).
   double bytes_per_frame(std::uint32_t tier) const { return bytes_[tier]; }
+  double ms_per_frame(std::uint32_t tier) const { return ms_[tier]; }
 
  private:
   double EstimatedKbps(std::uint32_t tier) const;
+  // Time of encoding `tier` and the next one together (what Choose would pick with it first).
+  double PairMs(std::uint32_t tier) const;
   std::size_t num_tiers_;
   TierControllerConfig config_;
-  std::vector<double> bytes_;
+  static constexpr int kWarmupFrames = 2;
+  std::vector<double> bytes_, ms_;
+  std::vector<int> observed_;
   std::uint32_t best_ = 0;
   int comfortable_frames_ = 0;
 };
