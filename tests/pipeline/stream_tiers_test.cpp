@@ -83,8 +83,15 @@ TEST(TierController, StepsDownUntilThePairFitsInAFrame) {
     c.Observe(2, 25000, 9);
     c.Observe(3, 20000, 4);
   }
-  // high + medium take 64 ms, medium + low 23 ms.
+  // high alone takes 50 ms; medium + low 23 ms.
   EXPECT_EQ(c.Choose({}), (std::vector<std::uint32_t>{1, 2}));
+  // A best tier that fits alone is encoded alone when the pair does not fit.
+  TierController e(4, cfg);
+  for (int i = 0; i < 3; ++i) {
+    e.Observe(0, 700000, 25);
+    e.Observe(1, 130000, 14);
+  }
+  EXPECT_EQ(e.Choose({}), (std::vector<std::uint32_t>{0}));
   // Without the time limit the best tier stays.
   cfg.time_share = 0;
   TierController d(4, cfg);

@@ -170,10 +170,18 @@ std::size_t Decimate(TriangleMesh& mesh, const DecimateConfig& config, MeshScrat
   }
   s.simplified.resize(s.indices.size());
   float error = 0;
-  const std::size_t kept = meshopt_simplify(
-      s.simplified.data(), s.indices.data(), s.indices.size(), mesh.positions[0].data(),
-      mesh.num_vertices(), sizeof(Eigen::Vector3f), config.target_triangles * 3, config.max_error,
-      config.lock_border ? static_cast<unsigned>(meshopt_SimplifyLockBorder) : 0u, &error);
+  const std::size_t kept =
+      config.sloppy
+          ? meshopt_simplifySloppy(s.simplified.data(), s.indices.data(), s.indices.size(),
+                                   mesh.positions[0].data(), mesh.num_vertices(),
+                                   sizeof(Eigen::Vector3f), config.target_triangles * 3,
+                                   config.max_error, &error)
+          : meshopt_simplify(
+                s.simplified.data(), s.indices.data(), s.indices.size(), mesh.positions[0].data(),
+                mesh.num_vertices(), sizeof(Eigen::Vector3f), config.target_triangles * 3,
+                config.max_error,
+                config.lock_border ? static_cast<unsigned>(meshopt_SimplifyLockBorder) : 0u,
+                &error);
   mesh.triangles.resize(kept / 3);
   for (std::size_t t = 0; t < kept / 3; ++t) {
     mesh.triangles[t] = {s.simplified[3 * t], s.simplified[3 * t + 1], s.simplified[3 * t + 2]};

@@ -63,10 +63,13 @@ struct DecimateConfig {
   std::size_t target_triangles = 0;  // 0 = leave the mesh alone
   float max_error = 0.01f;           // relative to the mesh extent (meshoptimizer's target_error)
   bool lock_border = true;           // keep open boundaries where they are (stitching needs them)
+  // Vertex clustering (meshopt_simplifySloppy) instead of edge collapse: several times faster,
+  // ignores topology and borders; for live streams of small tiers.
+  bool sloppy = false;
 };
 
-// Quadric edge-collapse simplification toward `target_triangles` (meshoptimizer), then drops the
-// vertices it orphaned. Returns the triangle count reached (above the target when max_error stops
+// Quadric edge-collapse simplification (or, sloppy, vertex clustering) toward `target_triangles`
+// (meshoptimizer), then drops the vertices it orphaned. Returns the triangle count reached (above the target when max_error stops
 // it first).
 std::size_t Decimate(TriangleMesh& mesh, const DecimateConfig& config, MeshScratch& scratch);
 

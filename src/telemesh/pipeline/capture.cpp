@@ -669,7 +669,10 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
       // Open borders stay unlocked: a person mesh has many, and locking them stalls the budget.
       meshing::Decimate(
           out.mesh,
-          {.target_triangles = c.target_triangles, .max_error = 0.02f, .lock_border = false},
+          {.target_triangles = c.target_triangles,
+           .max_error = 0.02f,
+           .lock_border = false,
+           .sloppy = c.sloppy_decimation},
           mesh_scratch_);
     }
     ComputeVertexNormals(out.mesh, pool, mesh_scratch_.normal_sums);

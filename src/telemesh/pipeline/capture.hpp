@@ -82,6 +82,7 @@ struct CleanupConfig {
   std::size_t min_component_triangles = 50;  // 0 = keep every component
   int taubin_iterations = 0;                 // 0 = no smoothing
   std::size_t target_triangles = 0;          // 0 = no decimation
+  bool sloppy_decimation = false;            // vertex clustering: faster, coarser (DecimateConfig)
 };
 
 struct CaptureConfig {

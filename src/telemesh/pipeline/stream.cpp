@@ -94,6 +94,7 @@ Status StreamSender::ProcessTier(std::uint32_t t, const FrameSet& set, const Par
     CaptureConfig c = config_.capture;
     c.voxel_m = tier.voxel_m;
     c.cleanup.target_triangles = tier.target_triangles;
+    c.cleanup.sloppy_decimation = true;  // the live budget: edge collapse of a 5 mm mesh takes ~70 ms
     c.texture.mode = tier.texture ? texture::TextureMode::kViews : texture::TextureMode::kVertex;
     s.capture = std::make_unique<CapturePipeline>(rig_, c);
   }

@@ -8,10 +8,10 @@ namespace telemesh::pipeline {
 
 std::vector<StreamTier> DefaultTiers() {
   return {
-      {"high", 0.005f, 0, 14, true, 80, 1},
+      {"high", 0.005f, 0, 12, true, 80, 1},
       {"medium", 0.01f, 0, 12, true, 70, 2},
-      {"low", 0.01f, 6000, 11, true, 60, 4},
-      {"minimal", 0.02f, 0, 10, false, 0, 1},
+      {"low", 0.005f, 4000, 10, true, 60, 4},
+      {"minimal", 0.01f, 1500, 10, true, 40, 4},
   };
 }
 
@@ -94,21 +94,24 @@ std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) 
           feedback.uplink_kbps <= 0 ||
           EstimatedKbps(best_ - 1) <= config_.headroom * feedback.uplink_kbps * 2.0;
       const bool time_holds = config_.time_share <= 0 || config_.fps <= 0 ||
-                              PairMs(best_ - 1) <= config_.time_share * 1000.0 / config_.fps;
+                              ms_[best_ - 1] <= config_.time_share * 1000.0 / config_.fps;
       if (uplink_holds && time_holds) --best_;
       comfortable_frames_ = 0;
     }
   }
   best_ = std::max(best_, cap_tier);
-  // The sender's time: step down while the pair it would encode does not fit in the frame.
-  if (config_.time_share > 0 && config_.fps > 0) {
-    const double budget = config_.time_share * 1000.0 / config_.fps;
-    while (best_ < last && PairMs(best_) > budget) ++best_;
+  // The sender's time: the best tier must fit in the frame on its own, the next one joins it when
+  // both fit.
+  const double budget = config_.time_share > 0 && config_.fps > 0
+                            ? config_.time_share * 1000.0 / config_.fps
+                            : 0.0;
+  if (budget > 0) {
+    while (best_ < last && ms_[best_] > budget) ++best_;
   }
   std::uint32_t first = best_;
   if (feedback.wanted_tier) first = std::max(first, std::min(*feedback.wanted_tier, last));
   std::vector<std::uint32_t> tiers{first};
-  if (first < last) tiers.push_back(first + 1);
+  if (first < last && (budget <= 0 || PairMs(first) <= budget)) tiers.push_back(first + 1);
   return tiers;
 }
 

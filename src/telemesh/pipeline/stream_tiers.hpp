@@ -28,9 +28,10 @@ struct StreamTier {
   int texture_scale = 1;             // texture crops downsampled by this factor (1, 2 or 4)
 };
 
-// The default ladder: 5 mm with full-resolution crops; 1 cm with half-resolution crops (about
-// 6 Mbit/s at 30 fps for a person); 1 cm decimated with quarter-resolution crops; 2 cm with
-// vertex colours.
+// The default ladder (docs/streaming.md has their sizes): high, 5 mm with full-resolution crops;
+// medium, 1 cm with half-resolution crops; low, 5 mm decimated to 4000 triangles with
+// quarter-resolution crops (about 22 KB per frame of a person: 5.3 Mbit/s at 30 fps); minimal, 1 cm
+// decimated to 1500 triangles. Decimation is vertex clustering (the live budget).
 std::vector<StreamTier> DefaultTiers();
 // Parses "high,medium" (names from DefaultTiers, in ladder order) into that sub-ladder;
 // kInvalidArgument naming the unknown name and the choices.
@@ -49,8 +50,9 @@ struct TierControllerConfig {
   double headroom = 0.85;                     // use at most this share of the cap and of the uplink
   std::size_t max_queued_bytes = 256u << 10;  // more queued than this: step down at once
   int up_after_frames = 60;                   // frames of comfort before trying a better tier
-  // The sender's own time: the tiers encoded together must take at most this share of a frame
-  // period (1000 / fps ms), as learnt from their reconstruction and encode times; 0 = no limit.
+  // The sender's own time: the best tier encoded must take at most this share of a frame period
+  // (1000 / fps ms) alone, and the next tier is added only when both fit, as learnt from their
+  // reconstruction and encode times; 0 = no limit.
   double time_share = 0.9;
 };
 
@@ -62,7 +64,8 @@ class TierController {
  public:
   TierController(std::size_t num_tiers, const TierControllerConfig& config);
 
-  // The tiers to encode this frame: 1 or 2 indices, best first.
+  // The tiers to encode this frame: 1 or 2 indices, best first (one when the time allows no more,
+  // or at the end of the ladder).
   std::vector<std::uint32_t> Choose(const TierFeedback& feedback);
   // Bytes one frame of `tier` took once encoded, and the milliseconds its reconstruction, texture
   // and encode took.
