@@ -55,6 +55,7 @@ void RegisterReconstruct(CLI::App& app);
 void RegisterCalibrate(CLI::App& app);
 void RegisterRecord(CLI::App& app);
 void RegisterReplay(CLI::App& app);
+void RegisterServe(CLI::App& app);
 // The subcommands not built yet (cmd_not_built.cpp).
 void RegisterNotBuilt(CLI::App& app);
 

@@ -14,8 +14,6 @@ struct NotBuiltCommand {
 constexpr NotBuiltCommand kNotBuilt[] = {
     {"stream", "capture and send meshes to a relay",
      "the live streaming stage (codec and relay) is planned"},
-    {"serve", "run the relay server and the web viewer",
-     "the relay and the web viewer are planned"},
     {"receive", "receive a stream and write or show it",
      "the live streaming stage (codec and relay) is planned"},
     {"scan", "scan a room with a moving camera into a TSDF map", "scene scanning is planned"},

@@ -99,6 +99,7 @@ int main(int argc, char** argv) {
   RegisterCalibrate(app);
   RegisterRecord(app);
   RegisterReplay(app);
+  RegisterServe(app);
   RegisterNotBuilt(app);
 
   try {
