@@ -634,6 +634,56 @@ TEST(Relay, PublisherGetsStatsWithViewersAndClockSamples) {
   EXPECT_LT(std::llabs(relay_offset), 5'000'000);
 }
 
+TEST(Relay, ViewersGetTheTierTheyAskForAndPublishersHearTheWantedTier) {
+  auto relay = StartRelay(TestConfig());
+  ASSERT_TRUE(relay);
+  auto pub = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kPublisher, "p"));
+  auto best = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kViewer, "best"));
+  auto small = MustConnect(Url("ws", *relay), MakeHello(codec::Role::kViewer, "small"));
+  ASSERT_TRUE(pub && best && small);
+  codec::MessageHeader h;
+  h.sender_id = small->client_id();
+  ASSERT_TRUE(small->Send(std::make_shared<const std::vector<std::uint8_t>>(
+      codec::MakeJsonMessage(MessageType::kControl, codec::Control{"tier", 1, 0}, h))));
+  ASSERT_TRUE(pub->Send(StreamInfoMsg(*pub, 10, 0)));
+  ASSERT_TRUE(pub->Send(StreamInfoMsg(*pub, 11, 1)));
+  // The request takes effect at the relay's next decision (every stats interval).
+  auto small_tier = [&] {
+    const auto doc = nlohmann::json::parse(relay->Status());
+    for (const auto& v : doc["rooms"][0]["viewers"])
+      if (v["name"] == "small") return v["tier"].get<int>();
+    return -1;
+  };
+  for (int i = 0; i < 200 && small_tier() != 1; ++i) std::this_thread::sleep_for(10ms);
+  ASSERT_EQ(small_tier(), 1);
+  for (int f = 0; f < 6; ++f) {
+    ASSERT_TRUE(
+        pub->Send(Frame(pub->client_id(), 10, static_cast<std::uint64_t>(f), 2000, f % 3 == 0)));
+    ASSERT_TRUE(
+        pub->Send(Frame(pub->client_id(), 11, static_cast<std::uint64_t>(f), 500, f % 3 == 0)));
+  }
+  Collected b = Collect(*best, {pub->client_id()}, 6, 5s);
+  Collected s = Collect(*small, {pub->client_id()}, 6, 5s);
+  ASSERT_EQ(b.frames[pub->client_id()].size(), 6u);
+  ASSERT_EQ(s.frames[pub->client_id()].size(), 6u);
+  for (const Message& m : b.frames[pub->client_id()]) EXPECT_EQ(m.header.stream_id, 10u);
+  for (const Message& m : s.frames[pub->client_id()]) EXPECT_EQ(m.header.stream_id, 11u);
+  // Both tiers are watched: the publisher must keep tier 0; with the best viewer gone, tier 1.
+  auto wanted = [&](std::uint32_t tier) {
+    const auto end = Clock::now() + 5s;
+    while (Clock::now() < end) {
+      auto m = ReceiveType(*pub, MessageType::kStats, 1s);
+      if (!m) continue;
+      auto st = codec::ParseStats(m->payload());
+      if (st && st->wanted_tier == tier) return st->viewers;
+    }
+    return 0u;
+  };
+  EXPECT_EQ(wanted(0), 2u);
+  best->Close();
+  EXPECT_EQ(wanted(1), 1u);
+}
+
 TEST(RelayUrl, ParsesSchemesPortsRoomsAndTokens) {
   auto u = ParseRelayUrl("wss://relay.example:8443/room/stage-1?token=abc&x=1");
   ASSERT_TRUE(u);

@@ -1114,6 +1114,13 @@ void Relay::Stop() {
   impl_->threads.clear();
   {
     std::lock_guard lock(impl_->mu);
+    for (auto& [name, room] : impl_->rooms) {
+      std::lock_guard rlock(room->mu);
+      for (auto& [id, s] : room->senders) {
+        if (s.record) std::fclose(s.record);
+        s.record = nullptr;
+      }
+    }
     impl_->rooms.clear();
   }
   // Destroying the io context destroys the suspended sessions (their sockets close).
