@@ -460,6 +460,43 @@ TEST(Relay, ThrottledViewerLosesFramesOthersKeepTheirPace) {
   EXPECT_EQ(fine_drops, 0);
 }
 
+TEST(Relay, ViewerBehindOnMapUpdatesIsDisconnected) {
+  RelayConfig c = TestConfig();
+  c.viewer_queue_bytes = 64 << 10;
+  auto relay = StartRelay(c);
+  ASSERT_TRUE(relay);
+  ClientOptions slow;
+  slow.receive_buffer_bytes = 4096;
+  slow.receive_queue_messages = 2;
+  auto viewer = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kViewer, "slow"), slow);
+  auto pub = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kPublisher, "p"));
+  ASSERT_TRUE(viewer && pub);
+  for (std::uint64_t i = 0; i < 200; ++i) {
+    codec::MessageHeader h;
+    h.type = MessageType::kMapUpdate;
+    h.sender_id = pub->client_id();
+    h.stream_id = 9;
+    h.sequence = i;
+    std::vector<std::uint8_t> out;
+    codec::AppendMessage(h, std::vector<std::uint8_t>(16 << 10, 7), out);
+    ASSERT_TRUE(pub->Send(std::make_shared<const std::vector<std::uint8_t>>(std::move(out))));
+  }
+  // What was written before the overflow arrives in order (perhaps nothing), then the error.
+  std::uint64_t next = 0;
+  std::string error;
+  const auto end = Clock::now() + 10s;
+  while (error.empty() && Clock::now() < end) {
+    auto m = viewer->Receive(50ms);
+    if (!m) {
+      error = m.error().message;
+    } else if (*m && (*m)->header.type == MessageType::kMapUpdate) {
+      EXPECT_EQ((*m)->header.sequence, next++);
+    }
+  }
+  EXPECT_EQ(error.rfind("behind: ", 0), 0u) << error;
+  EXPECT_LT(next, 200u);  // some were never sent: the viewer reconnects for a fresh snapshot
+}
+
 TEST(Relay, ServesStaticFilesAndRefusesTraversal) {
   testing::ScratchDir dir;
   const auto web = dir.path() / "web";
