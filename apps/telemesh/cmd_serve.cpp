@@ -94,25 +94,28 @@ void RegisterServe(CLI::App& app) {
       ->check(CLI::Range(0, 65535));
   sub->add_option("--bind", args->bind, "Address to listen on (0.0.0.0 for every interface)")
       ->default_val("127.0.0.1");
-  sub->add_option("--web", args->web, "Folder of static files served over HTTP (the web viewer)")
+  sub->add_option("--web", args->web,
+                  "Folder of static files served over HTTP, the web viewer (default: none)")
       ->check(CLI::ExistingDirectory);
-  sub->add_option("--record", args->record, "Record every room's messages into DIR/<room>/*.tmrec");
-  sub->add_option("--publish-token", args->publish_token,
-                  "Token publishers must present (every room)");
+  sub->add_option("--record", args->record,
+                  "Record every room's messages into DIR/<room>/*.tmrec (default: no recording)");
+  sub->add_option(
+      "--publish-token", args->publish_token,
+      "Token publishers must present in every room (default: none, publishing is open)");
   sub->add_option("--subscribe-token", args->subscribe_token,
-                  "Token viewers must present (every room)");
+                  "Token viewers must present in every room (default: none, viewing is open)");
   sub->add_option(
          "--tokens", args->tokens,
          "JSON file of tokens: {\"default\": {...}, \"rooms\": {\"NAME\": {\"publish\": ..., "
-         "\"subscribe\": ...}}}")
+         "\"subscribe\": ...}}} (default: none)")
       ->check(CLI::ExistingFile);
   sub->add_option("--tls-cert", args->tls_cert,
-                  "PEM certificate chain: the port also speaks TLS and wss://")
+                  "PEM certificate chain: the port also speaks TLS and wss:// (default: no TLS)")
       ->check(CLI::ExistingFile);
-  sub->add_option("--tls-key", args->tls_key, "PEM private key of --tls-cert")
+  sub->add_option("--tls-key", args->tls_key, "PEM private key of --tls-cert (default: none)")
       ->check(CLI::ExistingFile);
   sub->add_option("--duration", args->duration_s,
-                  "Stop by itself after this many seconds (0 = run until Ctrl-C)")
+                  "Stop by itself after this many seconds (default: 0, run until Ctrl-C)")
       ->check(CLI::NonNegativeNumber);
   sub->add_option("--threads", args->threads, "Network threads")
       ->default_val(1)
