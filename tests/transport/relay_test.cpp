@@ -209,7 +209,9 @@ Collected Collect(Client& c, const std::vector<std::uint32_t>& senders, std::siz
 }
 
 TEST(Relay, TwoPublishersEightViewersOverTcpAndWebSocket) {
-  auto relay = StartRelay(TestConfig());
+  RelayConfig c = TestConfig();
+  c.threads = 2;  // connections on both io threads: fan-out crosses threads
+  auto relay = StartRelay(c);
   ASSERT_TRUE(relay);
   std::vector<std::unique_ptr<Client>> viewers;
   for (int i = 0; i < 8; ++i) {
@@ -344,6 +346,30 @@ TEST(Relay, OversizedMessageClosesTheConnection) {
   const std::string tcp_error = ReceiveError(*tcp, 5s);
   EXPECT_EQ(tcp_error.rfind("protocol: ", 0), 0u) << tcp_error;
   EXPECT_NE(tcp_error.find("payload"), std::string::npos) << tcp_error;
+}
+
+TEST(Relay, ConnectionRoomAndViewerLimits) {
+  RelayConfig c = TestConfig();
+  c.max_connections_per_address = 3;
+  c.max_rooms = 1;
+  c.max_viewers_per_room = 1;
+  auto relay = StartRelay(c);
+  ASSERT_TRUE(relay);
+  auto first = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kViewer, "a"));
+  ASSERT_TRUE(first);
+  auto second_viewer = Client::Connect(Url("ws", *relay), MakeHello(codec::Role::kViewer, "b"), 5s);
+  ASSERT_FALSE(second_viewer);
+  EXPECT_EQ(second_viewer.error().message, "limit: too many viewers in this room");
+  auto other_room =
+      Client::Connect(Url("tcp", *relay, "other"), MakeHello(codec::Role::kPublisher, "p"), 5s);
+  ASSERT_FALSE(other_room);
+  EXPECT_EQ(other_room.error().message, "limit: too many rooms");
+  auto pub = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kPublisher, "p"));
+  auto pub2 = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kPublisher, "p2"));
+  ASSERT_TRUE(pub && pub2);
+  auto fourth = Client::Connect(Url("tcp", *relay), MakeHello(codec::Role::kPublisher, "p3"), 5s);
+  ASSERT_FALSE(fourth);
+  EXPECT_EQ(fourth.error().message, "limit: too many connections from this address");
 }
 
 TEST(Relay, SilentConnectionIsClosedAfterTheHelloTimeout) {
