@@ -57,6 +57,7 @@ void RegisterRecord(CLI::App& app);
 void RegisterReplay(CLI::App& app);
 void RegisterStream(CLI::App& app);
 void RegisterReceive(CLI::App& app);
+void RegisterServe(CLI::App& app);
 // The subcommands not built yet (cmd_not_built.cpp).
 void RegisterNotBuilt(CLI::App& app);
 

@@ -12,8 +12,6 @@ struct NotBuiltCommand {
 };
 
 constexpr NotBuiltCommand kNotBuilt[] = {
-    {"serve", "run the relay server and the web viewer",
-     "the relay and the web viewer are planned"},
     {"scan", "scan a room with a moving camera into a TSDF map", "scene scanning is planned"},
     {"fleet", "fleet mapping: ingest, workers and the map store", "fleet mapping is planned"},
 };

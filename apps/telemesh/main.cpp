@@ -101,6 +101,7 @@ int main(int argc, char** argv) {
   RegisterReplay(app);
   RegisterStream(app);
   RegisterReceive(app);
+  RegisterServe(app);
   RegisterNotBuilt(app);
 
   try {

@@ -209,7 +209,9 @@ Collected Collect(Client& c, const std::vector<std::uint32_t>& senders, std::siz
 }
 
 TEST(Relay, TwoPublishersEightViewersOverTcpAndWebSocket) {
-  auto relay = StartRelay(TestConfig());
+  RelayConfig c = TestConfig();
+  c.threads = 2;  // connections on both io threads: fan-out crosses threads
+  auto relay = StartRelay(c);
   ASSERT_TRUE(relay);
   std::vector<std::unique_ptr<Client>> viewers;
   for (int i = 0; i < 8; ++i) {
@@ -346,6 +348,30 @@ TEST(Relay, OversizedMessageClosesTheConnection) {
   EXPECT_NE(tcp_error.find("payload"), std::string::npos) << tcp_error;
 }
 
+TEST(Relay, ConnectionRoomAndViewerLimits) {
+  RelayConfig c = TestConfig();
+  c.max_connections_per_address = 3;
+  c.max_rooms = 1;
+  c.max_viewers_per_room = 1;
+  auto relay = StartRelay(c);
+  ASSERT_TRUE(relay);
+  auto first = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kViewer, "a"));
+  ASSERT_TRUE(first);
+  auto second_viewer = Client::Connect(Url("ws", *relay), MakeHello(codec::Role::kViewer, "b"), 5s);
+  ASSERT_FALSE(second_viewer);
+  EXPECT_EQ(second_viewer.error().message, "limit: too many viewers in this room");
+  auto other_room =
+      Client::Connect(Url("tcp", *relay, "other"), MakeHello(codec::Role::kPublisher, "p"), 5s);
+  ASSERT_FALSE(other_room);
+  EXPECT_EQ(other_room.error().message, "limit: too many rooms");
+  auto pub = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kPublisher, "p"));
+  auto pub2 = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kPublisher, "p2"));
+  ASSERT_TRUE(pub && pub2);
+  auto fourth = Client::Connect(Url("tcp", *relay), MakeHello(codec::Role::kPublisher, "p3"), 5s);
+  ASSERT_FALSE(fourth);
+  EXPECT_EQ(fourth.error().message, "limit: too many connections from this address");
+}
+
 TEST(Relay, SilentConnectionIsClosedAfterTheHelloTimeout) {
   RelayConfig c = TestConfig();
   c.hello_timeout = 300ms;
@@ -458,6 +484,43 @@ TEST(Relay, ThrottledViewerLosesFramesOthersKeepTheirPace) {
   }
   EXPECT_GT(stuck_drops, 0);
   EXPECT_EQ(fine_drops, 0);
+}
+
+TEST(Relay, ViewerBehindOnMapUpdatesIsDisconnected) {
+  RelayConfig c = TestConfig();
+  c.viewer_queue_bytes = 64 << 10;
+  auto relay = StartRelay(c);
+  ASSERT_TRUE(relay);
+  ClientOptions slow;
+  slow.receive_buffer_bytes = 4096;
+  slow.receive_queue_messages = 2;
+  auto viewer = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kViewer, "slow"), slow);
+  auto pub = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kPublisher, "p"));
+  ASSERT_TRUE(viewer && pub);
+  for (std::uint64_t i = 0; i < 200; ++i) {
+    codec::MessageHeader h;
+    h.type = MessageType::kMapUpdate;
+    h.sender_id = pub->client_id();
+    h.stream_id = 9;
+    h.sequence = i;
+    std::vector<std::uint8_t> out;
+    codec::AppendMessage(h, std::vector<std::uint8_t>(16 << 10, 7), out);
+    ASSERT_TRUE(pub->Send(std::make_shared<const std::vector<std::uint8_t>>(std::move(out))));
+  }
+  // What was written before the overflow arrives in order (perhaps nothing), then the error.
+  std::uint64_t next = 0;
+  std::string error;
+  const auto end = Clock::now() + 10s;
+  while (error.empty() && Clock::now() < end) {
+    auto m = viewer->Receive(50ms);
+    if (!m) {
+      error = m.error().message;
+    } else if (*m && (*m)->header.type == MessageType::kMapUpdate) {
+      EXPECT_EQ((*m)->header.sequence, next++);
+    }
+  }
+  EXPECT_EQ(error.rfind("behind: ", 0), 0u) << error;
+  EXPECT_LT(next, 200u);  // some were never sent: the viewer reconnects for a fresh snapshot
 }
 
 TEST(Relay, ServesStaticFilesAndRefusesTraversal) {
@@ -632,6 +695,56 @@ TEST(Relay, PublisherGetsStatsWithViewersAndClockSamples) {
   EXPECT_GE(relay_rtt, 0);
   EXPECT_LT(relay_rtt, 50'000'000);
   EXPECT_LT(std::llabs(relay_offset), 5'000'000);
+}
+
+TEST(Relay, ViewersGetTheTierTheyAskForAndPublishersHearTheWantedTier) {
+  auto relay = StartRelay(TestConfig());
+  ASSERT_TRUE(relay);
+  auto pub = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kPublisher, "p"));
+  auto best = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kViewer, "best"));
+  auto small = MustConnect(Url("ws", *relay), MakeHello(codec::Role::kViewer, "small"));
+  ASSERT_TRUE(pub && best && small);
+  codec::MessageHeader h;
+  h.sender_id = small->client_id();
+  ASSERT_TRUE(small->Send(std::make_shared<const std::vector<std::uint8_t>>(
+      codec::MakeJsonMessage(MessageType::kControl, codec::Control{"tier", 1, 0}, h))));
+  ASSERT_TRUE(pub->Send(StreamInfoMsg(*pub, 10, 0)));
+  ASSERT_TRUE(pub->Send(StreamInfoMsg(*pub, 11, 1)));
+  // The request takes effect at the relay's next decision (every stats interval).
+  auto small_tier = [&] {
+    const auto doc = nlohmann::json::parse(relay->Status());
+    for (const auto& v : doc["rooms"][0]["viewers"])
+      if (v["name"] == "small") return v["tier"].get<int>();
+    return -1;
+  };
+  for (int i = 0; i < 200 && small_tier() != 1; ++i) std::this_thread::sleep_for(10ms);
+  ASSERT_EQ(small_tier(), 1);
+  for (int f = 0; f < 6; ++f) {
+    ASSERT_TRUE(
+        pub->Send(Frame(pub->client_id(), 10, static_cast<std::uint64_t>(f), 2000, f % 3 == 0)));
+    ASSERT_TRUE(
+        pub->Send(Frame(pub->client_id(), 11, static_cast<std::uint64_t>(f), 500, f % 3 == 0)));
+  }
+  Collected b = Collect(*best, {pub->client_id()}, 6, 5s);
+  Collected s = Collect(*small, {pub->client_id()}, 6, 5s);
+  ASSERT_EQ(b.frames[pub->client_id()].size(), 6u);
+  ASSERT_EQ(s.frames[pub->client_id()].size(), 6u);
+  for (const Message& m : b.frames[pub->client_id()]) EXPECT_EQ(m.header.stream_id, 10u);
+  for (const Message& m : s.frames[pub->client_id()]) EXPECT_EQ(m.header.stream_id, 11u);
+  // Both tiers are watched: the publisher must keep tier 0; with the best viewer gone, tier 1.
+  auto wanted = [&](std::uint32_t tier) {
+    const auto end = Clock::now() + 5s;
+    while (Clock::now() < end) {
+      auto m = ReceiveType(*pub, MessageType::kStats, 1s);
+      if (!m) continue;
+      auto st = codec::ParseStats(m->payload());
+      if (st && st->wanted_tier == tier) return st->viewers;
+    }
+    return 0u;
+  };
+  EXPECT_EQ(wanted(0), 2u);
+  best->Close();
+  EXPECT_EQ(wanted(1), 1u);
 }
 
 TEST(RelayUrl, ParsesSchemesPortsRoomsAndTokens) {
