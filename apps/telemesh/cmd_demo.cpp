@@ -78,8 +78,9 @@ int RunDemo(const DemoOptions& opt) {
     spdlog::info("demo: viewer: http://127.0.0.1:{}/?room={}&token={}", (*relay)->port(), opt.room,
                  token);
   } else {
-    spdlog::info("demo: the web viewer is not built; watch with: telemesh receive --from {} --token {}",
-                 room_url, token);
+    spdlog::info(
+        "demo: the web viewer is not built; watch with: telemesh receive --from {} --token {}",
+        room_url, token);
   }
 
   codec::Hello hello;
@@ -137,8 +138,8 @@ int RunDemo(const DemoOptions& opt) {
   if (result && !opt.preview.empty()) {
     // The simulator's world is z-up; datasets come in camera-style frames (y down).
     const bool sim = IsSimSource(opt.source);
-    const ColorImage picture = RenderMeshPreview(
-        result->mesh, sim ? Eigen::Vector3f(0, 0, 1) : Eigen::Vector3f(0, -1, 0));
+    const ColorImage picture =
+        RenderMeshPreview(result->mesh, sim ? Eigen::Vector3f(0, 0, 1) : Eigen::Vector3f(0, -1, 0));
     if (auto st = io::WriteColorImage(opt.preview, picture.view()); !st) return Fail(st.error());
     spdlog::info("demo: wrote a picture of the last mesh to {}", opt.preview);
   }

@@ -1,5 +1,6 @@
 // telemesh receive --from URL --out DIR: subscribes to a relay room, decodes every sender's mesh
 // frames and writes them as GLB with their textures; prints latency, bitrate and losses.
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 #include <filesystem>
@@ -53,24 +54,27 @@ int RunReceive(const ReceiveArgs& args) {
   std::signal(SIGTERM, OnSignal);
   pipeline::LiveReceiveOptions options;
   options.frames = args.frames;
-  options.idle_timeout = std::chrono::milliseconds(static_cast<std::int64_t>(args.idle_timeout_s * 1000));
+  options.idle_timeout =
+      std::chrono::milliseconds(static_cast<std::int64_t>(args.idle_timeout_s * 1000));
   options.stop = &g_stop;
   int written = 0, seen = 0;
   Status write_error;
   auto last_log = std::chrono::steady_clock::now();
   auto stats = pipeline::RunLiveReceiver(**client, options, [&](const pipeline::ReceivedFrame& f) {
     if (!args.out.empty() && write_error && seen++ % std::max(args.write_every, 1) == 0) {
-      const auto path = std::filesystem::path(args.out) /
-                        fmt::format("frame_{:06d}_sender{}_tier{}.glb", f.sequence, f.sender_id, f.tier);
+      const auto path =
+          std::filesystem::path(args.out) /
+          fmt::format("frame_{:06d}_sender{}_tier{}.glb", f.sequence, f.sender_id, f.tier);
       const ColorImage* tex = f.frame.texture.empty() ? nullptr : &f.frame.texture;
       write_error = io::WriteGlb(path, f.frame.mesh, tex);
       if (write_error) ++written;
     }
     if (std::chrono::steady_clock::now() - last_log > std::chrono::seconds(2)) {
       last_log = std::chrono::steady_clock::now();
-      spdlog::info("receive: sender {} tier {} frame {}: {} triangles, {:.1f} KB, decoded in {:.2f} ms",
-                   f.sender_id, f.tier, f.sequence, f.frame.mesh.num_triangles(),
-                   static_cast<double>(f.frame.sizes.total()) / 1000.0, f.decode_ms);
+      spdlog::info(
+          "receive: sender {} tier {} frame {}: {} triangles, {:.1f} KB, decoded in {:.2f} ms",
+          f.sender_id, f.tier, f.sequence, f.frame.mesh.num_triangles(),
+          static_cast<double>(f.frame.sizes.total()) / 1000.0, f.decode_ms);
     }
   });
   (*client)->Close();
@@ -78,12 +82,32 @@ int RunReceive(const ReceiveArgs& args) {
   if (!write_error) return Fail(write_error.error());
   const auto latency = harness::Summarize(stats->latency_ms);
   const auto decode = harness::Summarize(stats->decode_ms);
-  const double mbps = stats->wall_s > 0 ? static_cast<double>(stats->bytes) * 8e-6 / stats->wall_s : 0;
+  const double mbps =
+      stats->wall_s > 0 ? static_cast<double>(stats->bytes) * 8e-6 / stats->wall_s : 0;
   spdlog::info(
       "receive: {} frames in {:.1f} s, {:.2f} Mbit/s; latency capture to decoded: median {:.1f} ms "
       "(p90 {:.1f}); decode median {:.2f} ms; {} frames lost; {} written to {}",
       stats->frames, stats->wall_s, mbps, latency.median, latency.p90, decode.median, stats->gaps,
       written, args.out.empty() ? "(nowhere)" : args.out);
+  // Audio against the meshes: its stamps rise, and every mesh frame has audio within a frame.
+  const auto& at = stats->audio_times_ns;
+  const bool audio_monotonic = std::is_sorted(at.begin(), at.end());
+  double worst_gap_ms = 0;
+  for (std::int64_t t : stats->frame_times_ns) {
+    if (at.empty()) break;
+    auto it = std::lower_bound(at.begin(), at.end(), t);
+    double gap = 1e18;
+    if (it != at.end()) gap = static_cast<double>(*it - t);
+    if (it != at.begin()) gap = std::min(gap, static_cast<double>(t - *(it - 1)));
+    worst_gap_ms = std::max(worst_gap_ms, gap * 1e-6);
+  }
+  if (!at.empty()) {
+    spdlog::info(
+        "receive: {} audio packets ({:.1f} s), stamps {}; audio within {:.1f} ms of every mesh "
+        "frame",
+        at.size(), static_cast<double>(stats->audio_samples) / 48000.0,
+        audio_monotonic ? "rising" : "NOT rising", worst_gap_ms);
+  }
   if (!args.stats_json.empty()) {
     nlohmann::json doc = {{"frames", stats->frames},
                           {"seconds", stats->wall_s},
@@ -92,7 +116,10 @@ int RunReceive(const ReceiveArgs& args) {
                           {"latency_ms_p90", latency.p90},
                           {"decode_ms_median", decode.median},
                           {"frames_lost", stats->gaps},
-                          {"written", written}};
+                          {"written", written},
+                          {"audio_packets", at.size()},
+                          {"audio_monotonic", audio_monotonic},
+                          {"audio_to_mesh_max_ms", worst_gap_ms}};
     if (int rc = WriteJson(doc, args.stats_json); rc != kExitOk) return rc;
   }
   if (stats->frames == 0) {
@@ -105,12 +132,14 @@ int RunReceive(const ReceiveArgs& args) {
 
 void RegisterReceive(CLI::App& app) {
   auto args = std::make_shared<ReceiveArgs>();
-  CLI::App* sub = app.add_subcommand("receive", "Receive a room's live meshes and write them as GLB");
+  CLI::App* sub =
+      app.add_subcommand("receive", "Receive a room's live meshes and write them as GLB");
   sub->add_option("--from", args->from,
                   "Relay room URL: ws://HOST:PORT/room/NAME (also wss://, tcp://, tls://)")
       ->required();
   sub->add_option("--token", args->token, "The room's subscribe token (default: none)");
-  sub->add_option("--out", args->out, "Write decoded meshes with their textures here as GLB");
+  sub->add_option("--out", args->out,
+                  "Write decoded meshes with their textures here as GLB (default: none)");
   sub->add_option("--write-every", args->write_every, "Write every N-th decoded frame")
       ->default_val(1)
       ->check(CLI::PositiveNumber);
@@ -127,7 +156,8 @@ void RegisterReceive(CLI::App& app) {
       ->default_val(args->name);
   sub->add_option("--ca-file", args->ca_file,
                   "wss:// and tls://: trust this PEM certificate or CA (default: the system's)");
-  sub->add_option("--stats-json", args->stats_json, "Write the receive statistics here as JSON");
+  sub->add_option("--stats-json", args->stats_json,
+                  "Write the receive statistics here as JSON (default: none)");
   OnRun(sub, [args] { return RunReceive(*args); });
 }
 

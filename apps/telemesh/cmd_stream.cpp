@@ -43,10 +43,10 @@ int RunStream(const StreamArgs& args) {
   hello.name = args.name;
   transport::ClientOptions client_options;
   client_options.ca_file = args.ca_file;
-  auto client = transport::Client::Connect(args.to, hello, std::chrono::seconds(10), client_options);
+  auto client =
+      transport::Client::Connect(args.to, hello, std::chrono::seconds(10), client_options);
   if (!client) return Fail(client.error().WithContext("stream: " + RedactUrl(args.to)));
-  spdlog::info("stream: publishing to {} as sender {}", RedactUrl(args.to),
-               (*client)->client_id());
+  spdlog::info("stream: publishing to {} as sender {}", RedactUrl(args.to), (*client)->client_id());
   pipeline::StreamSender sender((*source)->rig(), *config);
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
@@ -78,7 +78,8 @@ int RunStream(const StreamArgs& args) {
   const auto cpu = harness::Summarize(stats->cpu_ms);
   std::string per_tier;
   for (std::size_t t = 0; t < stats->tier_frames.size(); ++t) {
-    if (stats->tier_frames[t]) per_tier += fmt::format(" {} {}", sender.tiers()[t].name, stats->tier_frames[t]);
+    if (stats->tier_frames[t])
+      per_tier += fmt::format(" {} {}", sender.tiers()[t].name, stats->tier_frames[t]);
   }
   spdlog::info(
       "stream: {} frame sets in {:.1f} s, {:.2f} Mbit/s; median frame {:.2f} ms (p90 {:.2f}), "

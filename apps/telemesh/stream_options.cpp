@@ -14,9 +14,10 @@ void AddStreamOptions(CLI::App* sub, StreamOptions& options) {
                   "medium (1 cm, half resolution), low (1 cm decimated, quarter resolution), "
                   "minimal (2 cm, vertex colours)")
       ->default_val(options.tiers);
-  sub->add_option("--geometry", options.geometry,
-                  "Geometry codec: meshopt, raw+lzf, raw+zlib or draco (draco: viewers must opt in, "
-                  "its decoder is not hardened)")
+  sub->add_option(
+         "--geometry", options.geometry,
+         "Geometry codec: meshopt, raw+lzf, raw+zlib or draco (draco: viewers must opt in, "
+         "its decoder is not hardened)")
       ->default_val(options.geometry);
   sub->add_option("--max-bitrate", options.max_bitrate,
                   "Cap on the stream's bitrate, e.g. 6M or 800k (0 = none); the sender moves "

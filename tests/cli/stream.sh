@@ -36,6 +36,8 @@ assert j["frames"] == 10, j
 assert 0 < j["latency_ms_median"] < 1000, j
 files = sorted(glob.glob(sys.argv[2] + "/*.glb"))
 assert len(files) == 10, files
+# The audio track: packets arrived, their stamps rise, each mesh frame has audio within a frame (33 ms).
+assert j["audio_packets"] > 5 and j["audio_monotonic"] and j["audio_to_mesh_max_ms"] <= 33.4, j
 for f in files:
     b = open(f, "rb").read()
     assert b[:4] == b"glTF" and len(b) > 20000, (f, len(b))

@@ -87,7 +87,8 @@ TEST_F(StreamEnds, DecodedMeshesAreTheSendersInTheRoomFrame) {
     ASSERT_EQ(remap.size(), a.num_vertices());
     const Eigen::Vector3f extent = a.Bounds().Size();
     const int bits = config.tiers[tier].position_bits;
-    const float bound = extent.maxCoeff() / static_cast<float>((1 << bits) - 1) / 2 * std::sqrt(3.0f);
+    const float bound =
+        extent.maxCoeff() / static_cast<float>((1 << bits) - 1) / 2 * std::sqrt(3.0f);
     const Transform3f T = config.T_room_rig.cast<float>();
     float worst = 0, worst_uv = 0;
     for (std::size_t k = 0; k < remap.size(); ++k) {

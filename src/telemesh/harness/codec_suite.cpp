@@ -46,8 +46,7 @@ struct Samples {
     report.Add(case_name, system, "mbit_per_s_30fps", b * 8 * 30 / 1e6, "Mbit/s", variant);
     if (!geometry.empty()) {
       report.Add(case_name, system, "geometry_bytes", Summarize(geometry).median, "B", variant);
-      report.Add(case_name, system, "appearance_bytes", Summarize(appearance).median, "B",
-                 variant);
+      report.Add(case_name, system, "appearance_bytes", Summarize(appearance).median, "B", variant);
     }
     report.Add(case_name, system, "encode_ms", Summarize(encode_ms).median, "ms", variant);
     report.Add(case_name, system, "decode_ms", Summarize(decode_ms).median, "ms", variant);
@@ -142,8 +141,8 @@ void RunTiers(const SuiteContext& ctx, const std::string& case_name,
       auto decoded = receiver.OnMessage(*parsed, received);
       const double decode_ms = MsSince(t0);
       if (!decoded || !*decoded) {
-        ctx.Warn(fmt::format("bench codec: {} tier {}: decode failed: {}", case_name,
-                             tiers[t].name, decoded ? "no frame" : decoded.error().message));
+        ctx.Warn(fmt::format("bench codec: {} tier {}: decode failed: {}", case_name, tiers[t].name,
+                             decoded ? "no frame" : decoded.error().message));
         continue;
       }
       Samples& s = samples[t];
@@ -160,7 +159,8 @@ void RunTiers(const SuiteContext& ctx, const std::string& case_name,
       }
       if (!items[f].visible) {
         if (!received.frame.mesh.triangles.empty() && !undecoded->mesh.triangles.empty()) {
-          const eval::SurfaceMetricsConfig mc{.samples = 100000, .seed = 1, .thresholds_m = {0.005}};
+          const eval::SurfaceMetricsConfig mc{
+              .samples = 100000, .seed = 1, .thresholds_m = {0.005}};
           s.chamfer.push_back(
               1000 *
               eval::CompareMeshes(received.frame.mesh, undecoded->mesh, mc, ctx.pool).chamfer_m);
@@ -177,8 +177,8 @@ void RunTiers(const SuiteContext& ctx, const std::string& case_name,
   }
 }
 
-// meshoptimizer's codecs as the library offers them, on the mesh as it is: float positions and RGBA8
-// colours in one vertex, 32-bit indices; lossless.
+// meshoptimizer's codecs as the library offers them, on the mesh as it is: float positions and
+// RGBA8 colours in one vertex, 32-bit indices; lossless.
 struct MeshoptDefaults {
   struct Vertex {
     float x, y, z;
@@ -318,15 +318,20 @@ void RunBackends(const SuiteContext& ctx, const StudioCapture& capture, BenchRep
     samples[b].Report(report, case_name, backends[b].system, backends[b].variant);
   }
   meshopt_defaults.Report(report, case_name, "meshoptimizer", "library defaults (float vertices)");
-  BenchRecord published{case_name, "seed-000", "bytes_per_frame", 506692, "B", true,
+  BenchRecord published{case_name,
+                        "seed-000",
+                        "bytes_per_frame",
+                        506692,
+                        "B",
+                        true,
                         "mesh + texture + audio, LZF (Table 2)"};
   report.Add(published);
   if (!result.mesh.empty()) {
-    report.input()["backends_mesh"] = {{"voxel_m", 0.005},
-                                       {"vertices", result.mesh.num_vertices()},
-                                       {"triangles", result.mesh.num_triangles()},
-                                       {"raw_bytes", result.mesh.num_vertices() * 15 +
-                                                         result.mesh.num_triangles() * 12}};
+    report.input()["backends_mesh"] = {
+        {"voxel_m", 0.005},
+        {"vertices", result.mesh.num_vertices()},
+        {"triangles", result.mesh.num_triangles()},
+        {"raw_bytes", result.mesh.num_vertices() * 15 + result.mesh.num_triangles() * 12}};
   }
 }
 
@@ -337,8 +342,7 @@ Status RunCodecSuite(const SuiteContext& ctx, BenchReport& report) {
   sim::StudioConfig studio;  // kinect-v2, front-back, wave, noise on
   studio.color = sim::ColorMode::kNative;
   ctx.Info(fmt::format("bench codec: rendering {} studio frame sets with colour", frames));
-  TELEMESH_ASSIGN_OR_RETURN(const StudioCapture capture,
-                            RenderStudio(studio, frames, 1, ctx.pool));
+  TELEMESH_ASSIGN_OR_RETURN(const StudioCapture capture, RenderStudio(studio, frames, 1, ctx.pool));
   report.input()["studio"] = {{"profile", studio.profile},
                               {"rig", studio.rig},
                               {"motion", "wave"},
@@ -362,9 +366,8 @@ Status RunCodecSuite(const SuiteContext& ctx, BenchReport& report) {
     ctx.Warn(fmt::format("bench codec: real-person case skipped: {}", pairs.error().message));
     return {};
   }
-  report.input()["real_person"] = {{"dataset", "uva_kinect_person_360"},
-                                   {"rig_frames", "k, k+50"},
-                                   {"k", starts}};
+  report.input()["real_person"] = {
+      {"dataset", "uva_kinect_person_360"}, {"rig_frames", "k, k+50"}, {"k", starts}};
   std::vector<TierItem> items;
   for (const RealPersonPair& p : *pairs) items.push_back({&p.rig, &p.set, nullptr});
   ctx.Info("bench codec: the real person through every tier");

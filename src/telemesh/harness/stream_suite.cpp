@@ -188,8 +188,7 @@ Status RunStreamSuite(const SuiteContext& ctx, BenchReport& report) {
   };
   for (const Budget& b : {Budget{"6 Mbit/s cap", &capped}, Budget{"no cap", &uncapped}}) {
     ctx.Info(fmt::format("bench stream: sender budget and latency, {}", b.variant));
-    TELEMESH_ASSIGN_OR_RETURN(RunResult r,
-                              StreamRun(ctx, capture, frames, true, 0, 0, *b.config));
+    TELEMESH_ASSIGN_OR_RETURN(RunResult r, StreamRun(ctx, capture, frames, true, 0, 0, *b.config));
     ReportSender(report, "sender", b.variant, r.sender);
     for (std::size_t t = 0; t < r.sender.tier_frames.size(); ++t) {
       report.Add("sender", "telemesh", fmt::format("frames_tier_{}", t),
@@ -203,8 +202,8 @@ Status RunStreamSuite(const SuiteContext& ctx, BenchReport& report) {
     report.Add("latency", "telemesh", "frames_lost", static_cast<double>(r.viewer.gaps), "",
                b.variant);
   }
-  BenchRecord livevv{"latency", "livevv", "latency_ms", 350, "ms", true,
-                     "published upper bound (< 350 ms)"};
+  BenchRecord livevv{
+      "latency", "livevv", "latency_ms", 350, "ms", true, "published upper bound (< 350 ms)"};
   report.Add(livevv);
 
   ctx.Info("bench stream: fan-out to 32 viewers");

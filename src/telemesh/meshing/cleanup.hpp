@@ -69,8 +69,8 @@ struct DecimateConfig {
 };
 
 // Quadric edge-collapse simplification (or, sloppy, vertex clustering) toward `target_triangles`
-// (meshoptimizer), then drops the vertices it orphaned. Returns the triangle count reached (above the target when max_error stops
-// it first).
+// (meshoptimizer), then drops the vertices it orphaned. Returns the triangle count reached (above
+// the target when max_error stops it first).
 std::size_t Decimate(TriangleMesh& mesh, const DecimateConfig& config, MeshScratch& scratch);
 
 }  // namespace telemesh::meshing

@@ -667,13 +667,12 @@ void CapturePipeline::FinishMesh(const Parallel& pool, CaptureResult& out, bool 
     }
     if (c.target_triangles > 0) {
       // Open borders stay unlocked: a person mesh has many, and locking them stalls the budget.
-      meshing::Decimate(
-          out.mesh,
-          {.target_triangles = c.target_triangles,
-           .max_error = 0.02f,
-           .lock_border = false,
-           .sloppy = c.sloppy_decimation},
-          mesh_scratch_);
+      meshing::Decimate(out.mesh,
+                        {.target_triangles = c.target_triangles,
+                         .max_error = 0.02f,
+                         .lock_border = false,
+                         .sloppy = c.sloppy_decimation},
+                        mesh_scratch_);
     }
     ComputeVertexNormals(out.mesh, pool, mesh_scratch_.normal_sums);
   }

@@ -21,7 +21,9 @@ double ProcessCpuMs() {
   return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
 }
 
-bool Stopped(const std::atomic<bool>* stop) { return stop && stop->load(std::memory_order_relaxed); }
+bool Stopped(const std::atomic<bool>* stop) {
+  return stop && stop->load(std::memory_order_relaxed);
+}
 
 SharedMessage Message(const codec::MessageHeader& header, std::span<const std::uint8_t> payload) {
   auto bytes = std::make_shared<std::vector<std::uint8_t>>(codec::MessageSize(payload.size()));
@@ -79,7 +81,8 @@ Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
   stats.tier_frames.assign(sender.tiers().size(), 0);
   sender.SetSenderId(client.client_id());
   for (const SharedMessage& m : sender.StreamInfoMessages()) {
-    if (!client.Send(m)) return Unexpected(ErrorCode::kIo, "stream: the relay connection is closed");
+    if (!client.Send(m))
+      return Unexpected(ErrorCode::kIo, "stream: the relay connection is closed");
   }
   std::atomic<bool> audio_done{false};
   Status audio_status;
@@ -113,8 +116,8 @@ Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
       if ((*m)->header.type == codec::MessageType::kStats) {
         if (auto s = codec::ParseStats((*m)->payload())) {
           stats.viewers = s->viewers;
-          feedback.wanted_tier = s->viewers > 0 ? std::optional<std::uint32_t>(s->wanted_tier)
-                                                : std::nullopt;
+          feedback.wanted_tier =
+              s->viewers > 0 ? std::optional<std::uint32_t>(s->wanted_tier) : std::nullopt;
         }
       }
       // Everything else from the relay (control, bye) needs no answer: every frame is a keyframe
@@ -199,7 +202,8 @@ Expected<LiveReceiveStats> RunLiveReceiver(
     stats.latency_ms.push_back(static_cast<double>(now_relay - frame.capture_time_ns) * 1e-6);
     stats.decode_ms.push_back(frame.decode_ms);
     stats.frame_times_ns.push_back(frame.capture_time_ns);
-    auto [it, fresh] = next_sequence.try_emplace({frame.sender_id, frame.stream_id}, frame.sequence);
+    auto [it, fresh] =
+        next_sequence.try_emplace({frame.sender_id, frame.stream_id}, frame.sequence);
     if (!fresh && frame.sequence > it->second) stats.gaps += frame.sequence - it->second;
     it->second = frame.sequence + 1;
     ++stats.frames;

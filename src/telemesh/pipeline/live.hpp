@@ -17,9 +17,9 @@
 namespace telemesh::pipeline {
 
 struct LiveSendOptions {
-  int frames = 0;          // stop after this many frame sets (0: until the source ends or stop)
-  double fps = 30;         // the capture rate a live source is paced at
-  bool realtime = true;    // pace at fps (a live source); false: as fast as possible
+  int frames = 0;        // stop after this many frame sets (0: until the source ends or stop)
+  double fps = 30;       // the capture rate a live source is paced at
+  bool realtime = true;  // pace at fps (a live source); false: as fast as possible
   const std::atomic<bool>* stop = nullptr;  // set from elsewhere to end the loop
   // Audio to send beside the meshes (may be null): Opus packets of its frames on their own thread,
   // stamped on the meshes' capture clock (transport::NowNs; the source's t_start_ns must be on it).
@@ -29,10 +29,10 @@ struct LiveSendOptions {
 
 struct LiveSendStats {
   int frames = 0;
-  std::size_t bytes = 0;      // wire bytes queued
-  std::size_t dropped = 0;    // messages the client's queue refused
-  std::vector<double> frame_ms;  // per frame set: StreamSender::Process
-  std::vector<double> cpu_ms;    // per frame set: this process's CPU time (all threads)
+  std::size_t bytes = 0;                 // wire bytes queued
+  std::size_t dropped = 0;               // messages the client's queue refused
+  std::vector<double> frame_ms;          // per frame set: StreamSender::Process
+  std::vector<double> cpu_ms;            // per frame set: this process's CPU time (all threads)
   std::vector<std::size_t> tier_frames;  // per tier: frames encoded
   double wall_s = 0;
   std::uint32_t viewers = 0;  // from the relay's last stats
@@ -56,8 +56,8 @@ struct LiveReceiveOptions {
 struct LiveReceiveStats {
   int frames = 0;
   std::size_t bytes = 0;
-  std::size_t gaps = 0;               // frames lost (sequence gaps per stream)
-  std::vector<double> latency_ms;     // capture (relay clock) to decoded, per frame
+  std::size_t gaps = 0;            // frames lost (sequence gaps per stream)
+  std::vector<double> latency_ms;  // capture (relay clock) to decoded, per frame
   std::vector<double> decode_ms;
   std::vector<std::int64_t> frame_times_ns;  // capture times of the decoded mesh frames
   std::vector<std::int64_t> audio_times_ns;  // capture times of the audio packets
@@ -66,8 +66,8 @@ struct LiveReceiveStats {
 };
 
 // Receives and decodes until done; `on_frame` (may be empty) sees each decoded frame.
-Expected<LiveReceiveStats> RunLiveReceiver(transport::Client& client,
-                                           const LiveReceiveOptions& options,
-                                           const std::function<void(const ReceivedFrame&)>& on_frame = {});
+Expected<LiveReceiveStats> RunLiveReceiver(
+    transport::Client& client, const LiveReceiveOptions& options,
+    const std::function<void(const ReceivedFrame&)>& on_frame = {});
 
 }  // namespace telemesh::pipeline

@@ -37,7 +37,8 @@ struct StreamSender::Tier {
 StreamSender::StreamSender(const Rig& rig, SenderConfig config)
     : rig_(rig), config_(std::move(config)), controller_(config_.tiers.size(), config_.control) {
   if (config_.tiers.empty()) config_.tiers = DefaultTiers();
-  for (std::size_t t = 0; t < config_.tiers.size(); ++t) tier_state_.push_back(std::make_unique<Tier>());
+  for (std::size_t t = 0; t < config_.tiers.size(); ++t)
+    tier_state_.push_back(std::make_unique<Tier>());
 }
 
 StreamSender::~StreamSender() = default;
@@ -94,7 +95,8 @@ Status StreamSender::ProcessTier(std::uint32_t t, const FrameSet& set, const Par
     CaptureConfig c = config_.capture;
     c.voxel_m = tier.voxel_m;
     c.cleanup.target_triangles = tier.target_triangles;
-    c.cleanup.sloppy_decimation = true;  // the live budget: edge collapse of a 5 mm mesh takes ~70 ms
+    c.cleanup.sloppy_decimation =
+        true;  // the live budget: edge collapse of a 5 mm mesh takes ~70 ms
     c.texture.mode = tier.texture ? texture::TextureMode::kViews : texture::TextureMode::kVertex;
     s.capture = std::make_unique<CapturePipeline>(rig_, c);
   }

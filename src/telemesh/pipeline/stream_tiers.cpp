@@ -102,9 +102,8 @@ std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) 
   best_ = std::max(best_, cap_tier);
   // The sender's time: the best tier must fit in the frame on its own, the next one joins it when
   // both fit.
-  const double budget = config_.time_share > 0 && config_.fps > 0
-                            ? config_.time_share * 1000.0 / config_.fps
-                            : 0.0;
+  const double budget =
+      config_.time_share > 0 && config_.fps > 0 ? config_.time_share * 1000.0 / config_.fps : 0.0;
   if (budget > 0) {
     while (best_ < last && ms_[best_] > budget) ++best_;
   }
