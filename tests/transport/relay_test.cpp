@@ -372,6 +372,26 @@ TEST(Relay, ConnectionRoomAndViewerLimits) {
   EXPECT_EQ(fourth.error().message, "limit: too many connections from this address");
 }
 
+TEST(Client, ConnectGivesUpAtItsTimeoutWhenTheServerSaysNothing) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  ASSERT_EQ(::listen(fd, 4), 0);
+  socklen_t len = sizeof a;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  const std::string port = std::to_string(ntohs(a.sin_port));
+  for (const char* scheme : {"tcp", "ws"}) {
+    const auto t0 = Clock::now();
+    auto c = Client::Connect(std::string(scheme) + "://127.0.0.1:" + port + "/room/x",
+                             MakeHello(codec::Role::kViewer, "v"), 300ms);
+    EXPECT_FALSE(c) << scheme;
+    EXPECT_LT(Clock::now() - t0, 2s) << scheme;
+  }
+  ::close(fd);
+}
+
 TEST(Relay, SilentConnectionIsClosedAfterTheHelloTimeout) {
   RelayConfig c = TestConfig();
   c.hello_timeout = 300ms;

@@ -97,6 +97,8 @@ struct Client::Impl {
       context.get_executor()};           // the reader waits on it while the receive queue is full
   Event done{context.get_executor()};    // the writer waits on it for the reader to end
   asio::steady_timer deadline{context};  // bounds connect, TLS and hello
+  // The socket the deadline closes; it follows the socket into TLS, WebSocket and the Io.
+  std::shared_ptr<tcp::socket*> watched = std::make_shared<tcp::socket*>(nullptr);
   std::atomic<std::uint32_t> id{0};
   std::atomic<std::int64_t> offset_ns{0};
   std::atomic<std::int64_t> rtt_ns{std::numeric_limits<std::int64_t>::max()};
@@ -160,10 +162,10 @@ asio::awaitable<void> Client::Impl::Run(RelayUrl url, codec::Hello hello,
   }
   tcp::socket socket(context);
   // Connect, TLS and hello must fit the caller's timeout: the deadline closes the socket.
-  auto watched = std::make_shared<tcp::socket*>(&socket);
+  *watched = &socket;
   deadline.expires_after(
       std::chrono::nanoseconds(std::max<std::int64_t>(0, deadline_ns - NowNs())));
-  deadline.async_wait([watched](error_code e) {
+  deadline.async_wait([watched = watched](error_code e) {
     if (e || !*watched) return;
     error_code ignored;
     (*watched)->close(ignored);
@@ -216,8 +218,10 @@ asio::awaitable<void> Client::Impl::Run(RelayUrl url, codec::Hello hello,
 template <class S>
 asio::awaitable<void> Client::Impl::Start(S stream, const RelayUrl& url, codec::Hello hello,
                                           std::promise<Status>& ready) {
+  *watched = &LowestSocket(stream);
   if (url.scheme == "ws" || url.scheme == "wss") {
     websocket::stream<S> ws(std::move(stream));
+    *watched = &beast::get_lowest_layer(ws);
     error_code ec;
     co_await ws.async_handshake(url.host + ":" + std::to_string(url.port), "/room/" + hello.room,
                                 asio::redirect_error(kAwait, ec));
@@ -237,6 +241,7 @@ asio::awaitable<void> Client::Impl::Start(S stream, const RelayUrl& url, codec::
 template <class Io>
 asio::awaitable<void> Client::Impl::Session(std::shared_ptr<Io> io, codec::Hello hello,
                                             std::promise<Status>& ready) {
+  *watched = &io->socket();
   hello.client_time_ns = NowNs();
   error_code ec = co_await io->Write(codec::MakeJsonMessage(MessageType::kHello, hello));
   if (ec) {
@@ -266,6 +271,7 @@ asio::awaitable<void> Client::Impl::Session(std::shared_ptr<Io> io, codec::Hello
   id = welcome->client_id;
   Sample(welcome->client_time_ns, welcome->relay_receive_ns, welcome->relay_send_ns, t3);
   deadline.cancel();
+  *watched = nullptr;
   ready.set_value(Status{});  // `ready` dies with Connect's frame after this: no more use of it
 
   asio::co_spawn(io->socket().get_executor(), Writer(io), asio::detached);
