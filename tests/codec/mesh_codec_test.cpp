@@ -9,6 +9,9 @@
 
 #include <gtest/gtest.h>
 
+#include "support/test_data.hpp"
+#include "telemesh/io/gltf.hpp"
+
 namespace telemesh::codec {
 namespace {
 
@@ -309,6 +312,22 @@ TEST(GeometryCodec, ZstdAndDroppedVertices) {
   EXPECT_EQ(zstd.positions, plain.positions);
   EXPECT_EQ(zstd.triangles, plain.triangles);
   EXPECT_EQ(zstd.colors, plain.colors);
+}
+
+// Debian's libdraco carries its own tinygltf: in a program that links both, io's GLB reader must
+// still get libtinygltf's (codec/CMakeLists.txt orders them). This program links draco.
+TEST(GeometryCodec, GlbReadsBackInAProgramThatLinksDraco) {
+  TriangleMesh mesh;
+  mesh.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
+  mesh.colors = {{255, 0, 0}, {0, 255, 0}, {0, 0, 255}};
+  mesh.triangles = {{0, 1, 2}};
+  mesh.ComputeVertexNormals();
+  telemesh::testing::ScratchDir tmp;
+  ASSERT_TRUE(io::WriteGlb(tmp.path() / "t.glb", mesh, nullptr));
+  auto back = io::ReadGlb(tmp.path() / "t.glb");
+  ASSERT_TRUE(back) << back.error().message;
+  EXPECT_EQ(back->mesh.triangles, mesh.triangles);
+  EXPECT_EQ(back->mesh.colors, mesh.colors);
 }
 
 }  // namespace

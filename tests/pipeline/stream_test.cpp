@@ -45,6 +45,7 @@ codec::MessageView View(const SharedMessage& m) {
 TEST_F(StreamEnds, DecodedMeshesAreTheSendersInTheRoomFrame) {
   SenderConfig config;
   config.tiers = ParseTiers("medium,minimal").value();
+  config.tiers[1].texture = false;  // a tier with vertex colours
   config.T_room_rig =
       Transform3d::FromAxisAngle(Eigen::Vector3d::UnitZ(), M_PI / 2, Eigen::Vector3d(1, 2, 0));
   StreamSender sender(studio_->rig(), config);

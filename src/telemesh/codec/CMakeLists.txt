@@ -13,6 +13,11 @@ telemesh_add_stage(codec
                nlohmann_json::nlohmann_json)
 if(DRACO_FOUND)
   target_compile_definitions(telemesh_codec PRIVATE TELEMESH_HAVE_DRACO)
-  target_link_libraries(telemesh_codec PRIVATE PkgConfig::DRACO)
+  # Debian's libdraco exports its own, older copy of tinygltf (234 tinygltf symbols, for its glTF
+  # transcoder). A program that loads libdraco before libtinygltf gets draco's LoadBinaryFromMemory
+  # for io's GLB reader, which then fills a tinygltf::Model of another layout (a crash in ~Model).
+  # Naming libtinygltf first puts it ahead of libdraco in the dynamic linker's search order.
+  find_package(TinyGLTF REQUIRED)
+  target_link_libraries(telemesh_codec PRIVATE TinyGLTF::TinyGLTF PkgConfig::DRACO)
   telemesh_add_feature(draco)
 endif()
