@@ -35,7 +35,13 @@ than that system on the same case; against the peer's fastest variant that compl
 older files) and `depth_cleanup_ms` (the same time, named for it: undistortion, range gate, filters, flying
 pixels), `segment_ms`, `fuse_ms` (the volume from every camera; `organized`: triangulation, also as
 `triangulate_ms`), `mesh_ms` (marching cubes; `organized`: stitching, also as `stitch_ms`), `fuse_mesh_ms`,
-`cleanup_ms`, `texture_ms` and `texture_ms_p90`.
+`cleanup_ms`, `texture_ms` and `texture_ms_p90`. The codec suite: `bytes_per_frame`, `geometry_bytes`,
+`appearance_bytes`, `mbit_per_s_30fps`, `encode_ms`, `decode_ms` (one thread), `codec_error_mm` (the largest vertex
+displacement by the codec), `chamfer_mm_visible` and `fscore_5mm_visible` (the decoded mesh against the exact
+surface the cameras see), `chamfer_mm_vs_undecoded` (real data), `texture_psnr_db` (decoded crops against the sent
+ones). The stream suite: `cpu_ms_per_frame`, `core_share_at_30fps`, `latency_ms`, `latency_ms_p90` (capture to
+decoded at a viewer), `frames_lost`, `sender_frame_rise` (the sender's median frame time with viewers over without,
+minus 1), `max_viewer_lag_frames_p90`, `frames_tier_<n>`.
 """
 
 # What each suite's cases are and what their accuracy is measured against, printed under its configuration.
@@ -57,6 +63,24 @@ SUITE_NOTES = {
         'room) has no records. `ratio_vs_open3d` is against the fastest Open3D variant that completed on the '
         'case.'),
 }
+
+SUITE_NOTES['codec'] = (
+    'Cases: `studio/tiers`, the simulated studio person (two Kinect v2 front/back, 1920x1080 colour, noise on, '
+    'every frame set scored) through each tier of the stream ladder as the sender encodes it and a viewer decodes '
+    'it (receiver-side UVs and normals included in `decode_ms`), scored against the exact surface the cameras see; '
+    '`uva-person/tiers`, the real person (uva_kinect_person_360, frames k and k + 50 as a front/back rig), scored '
+    'against its own undecoded mesh; `studio-5mm/backends`, the 5 mm studio mesh with vertex colours through every '
+    'geometry backend, the seeds\' lossless baselines (seed 000: raw + LZF, seed 003: raw + zlib, as telemesh '
+    'implements them), Draco at its encoder\'s default quantization and meshoptimizer\'s codecs on the unquantized '
+    'float vertices (both libraries with their defaults); seed 000 Table 2\'s published bytes per frame (mesh, '
+    'texture and audio) beside them. Encode and decode times are on one thread, best of three per frame.')
+SUITE_NOTES['stream'] = (
+    'A relay in the same process on 127.0.0.1, a sender (WebSocket, as a browser would connect) at 30 fps from '
+    'rendered studio frame sets (two Kinect v2, 1920x1080 colour) and loopback viewers on their own threads. '
+    '`sender`: the sender\'s frame time (capture, texture and encode of the tiers its controller picks) and its '
+    'CPU time per frame set (all threads) as a share of one core; `latency`: capture to decoded at one viewer, on '
+    'the relay\'s clock; `fanout`: 31 viewers that receive without decoding plus one that decodes, against the '
+    'sender alone, and again with one more viewer reading at 1 Mbit/s. Everything shares the 2 cores.')
 
 TIME_METRICS = ('ms_per_frame', 'ms_per_frame_p90', 'extract_ms')
 ACCURACY_METRICS = ('fscore_5mm', 'fscore_1cm', 'chamfer_mm', 'accuracy_mm', 'completeness_mm')

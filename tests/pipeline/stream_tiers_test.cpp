@@ -23,12 +23,12 @@ TEST(StreamTiers, ParseNamesInLadderOrder) {
 
 TEST(TierController, HoldsTheCapWithLearntSizes) {
   TierControllerConfig cfg;
-  cfg.max_kbps = 6000;  // 6 Mbit/s at 30 fps: 25 KB per frame, 21.25 KB with the headroom
+  cfg.max_kbps = 6000;  // 6 Mbit/s at 30 fps: 25 KB per frame
   TierController c(4, cfg);
   // Nothing learnt: the best tier, and the next one.
   EXPECT_EQ(c.Choose({}), (std::vector<std::uint32_t>{0, 1}));
   c.Observe(0, 90000);  // 21.6 Mbit/s
-  c.Observe(1, 20000);  // 4.8 Mbit/s
+  c.Observe(1, 24000);  // 5.76 Mbit/s
   EXPECT_EQ(c.Choose({}), (std::vector<std::uint32_t>{1, 2}));
   EXPECT_EQ(c.best(), 1u);
   // Without a cap the best tier comes back after a quiet while.

@@ -767,6 +767,27 @@ TEST(Relay, ViewersGetTheTierTheyAskForAndPublishersHearTheWantedTier) {
   EXPECT_EQ(wanted(1), 1u);
 }
 
+TEST(Relay, ViewersGetTheTiersBeingSentNotJustAdvertised) {
+  // The sender advertises four tiers and, after its first frames, sends only tiers 2 and 3: a
+  // viewer taking tier 0 gets the best tier that is being sent.
+  auto relay = StartRelay(TestConfig());
+  ASSERT_TRUE(relay);
+  auto pub = MustConnect(Url("tcp", *relay), MakeHello(codec::Role::kPublisher, "p"));
+  auto viewer = MustConnect(Url("ws", *relay), MakeHello(codec::Role::kViewer, "v"));
+  ASSERT_TRUE(pub && viewer);
+  for (std::uint32_t t = 0; t < 4; ++t) ASSERT_TRUE(pub->Send(StreamInfoMsg(*pub, 20 + t, t)));
+  ASSERT_TRUE(pub->Send(Frame(pub->client_id(), 22, 0, 300, true)));
+  std::this_thread::sleep_for(300ms);  // past the start, tiers 0 and 1 never carried a frame
+  for (int f = 1; f <= 6; ++f) {
+    ASSERT_TRUE(pub->Send(Frame(pub->client_id(), 22, static_cast<std::uint64_t>(f), 300, true)));
+    ASSERT_TRUE(pub->Send(Frame(pub->client_id(), 23, static_cast<std::uint64_t>(f), 100, true)));
+    std::this_thread::sleep_for(20ms);
+  }
+  Collected got = Collect(*viewer, {pub->client_id()}, 6, 5s);
+  ASSERT_GE(got.frames[pub->client_id()].size(), 6u);
+  for (const Message& m : got.frames[pub->client_id()]) EXPECT_EQ(m.header.stream_id, 22u);
+}
+
 TEST(RelayUrl, ParsesSchemesPortsRoomsAndTokens) {
   auto u = ParseRelayUrl("wss://relay.example:8443/room/stage-1?token=abc&x=1");
   ASSERT_TRUE(u);

@@ -78,7 +78,7 @@ std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) 
   if (config_.max_kbps > 0) {
     cap_tier = last;
     for (std::uint32_t t = 0; t <= last; ++t) {
-      if (EstimatedKbps(t) <= config_.headroom * config_.max_kbps) {
+      if (EstimatedKbps(t) <= config_.max_kbps) {
         cap_tier = t;
         break;
       }

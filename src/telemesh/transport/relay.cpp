@@ -150,12 +150,19 @@ struct StreamState {
   std::shared_ptr<const std::vector<std::uint8_t>> info_message;  // re-sent to late viewers
   RateMeter rate;
   std::uint64_t messages = 0;
+  std::int64_t last_frame_ns = 0;  // relay clock: the stream's last mesh frame
 };
+
+// A sender may advertise more tiers than it encodes (it encodes at most two, chosen per frame):
+// viewers are served from the tiers that carried a frame within this long (every advertised tier
+// for this long after the sender's first mesh frame, while its tiers start).
+constexpr std::int64_t kActiveTierNs = 200'000'000;
 
 struct Sender {
   std::shared_ptr<Peer> peer;
   std::map<std::uint32_t, StreamState> streams;
   std::vector<std::uint32_t> mesh_tiers;  // sorted, distinct
+  std::int64_t first_frame_ns = 0;        // relay clock: the sender's first mesh frame
   // Relay clock minus the sender's, from the clock sample with the smallest round trip.
   std::int64_t offset_ns = 0;
   std::int64_t offset_rtt_ns = kUnknownRtt;
@@ -765,10 +772,23 @@ asio::awaitable<void> Relay::Impl::RunSession(std::shared_ptr<Io> io, asio::stea
     if (st != s.streams.end()) {
       st->second.rate.Add(msg->size(), now);
       ++st->second.messages;
+      if (h.type == MessageType::kMeshFrame) st->second.last_frame_ns = now;
     }
+    if (h.type == MessageType::kMeshFrame && s.first_frame_ns == 0) s.first_frame_ns = now;
     const Delivery delivery = DeliveryOf(h.type);
     const bool keyframe = (h.flags & codec::kFlagKeyframe) != 0;
     const bool tiered = delivery == Delivery::kMesh && st != s.streams.end();
+    // The tiers this sender is encoding now (all it advertised before its first frames).
+    std::vector<std::uint32_t> active;
+    if (tiered && now - s.first_frame_ns > kActiveTierNs) {
+      for (const auto& [id, other] : s.streams) {
+        if (other.info.kind == "mesh" && now - other.last_frame_ns <= kActiveTierNs) {
+          active.push_back(other.info.tier);
+        }
+      }
+      std::sort(active.begin(), active.end());
+    }
+    if (active.empty()) active = s.mesh_tiers;
     for (const auto& v : room->viewers) {
       if (tiered) {
         std::uint32_t viewer_tier;
@@ -776,7 +796,7 @@ asio::awaitable<void> Relay::Impl::RunSession(std::shared_ptr<Io> io, asio::stea
           std::lock_guard plock(v->mu);
           viewer_tier = v->tier;
         }
-        if (EffectiveTier(viewer_tier, s.mesh_tiers) != st->second.info.tier) continue;
+        if (EffectiveTier(viewer_tier, active) != st->second.info.tier) continue;
       }
       if (Deliver(v, Queued{msg, key, delivery}, keyframe) == EnqueueResult::kBehind) {
         CloseWith(v, ErrorMsg("behind",
