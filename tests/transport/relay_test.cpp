@@ -776,12 +776,10 @@ TEST(Relay, ViewersGetTheTiersBeingSentNotJustAdvertised) {
   auto viewer = MustConnect(Url("ws", *relay), MakeHello(codec::Role::kViewer, "v"));
   ASSERT_TRUE(pub && viewer);
   for (std::uint32_t t = 0; t < 4; ++t) ASSERT_TRUE(pub->Send(StreamInfoMsg(*pub, 20 + t, t)));
-  ASSERT_TRUE(pub->Send(Frame(pub->client_id(), 22, 0, 300, true)));
-  std::this_thread::sleep_for(300ms);  // past the start, tiers 0 and 1 never carried a frame
-  for (int f = 1; f <= 6; ++f) {
+  // Past the first eight mesh frames, tiers 0 and 1 (never sent) no longer count.
+  for (int f = 0; f < 20; ++f) {
     ASSERT_TRUE(pub->Send(Frame(pub->client_id(), 22, static_cast<std::uint64_t>(f), 300, true)));
     ASSERT_TRUE(pub->Send(Frame(pub->client_id(), 23, static_cast<std::uint64_t>(f), 100, true)));
-    std::this_thread::sleep_for(20ms);
   }
   Collected got = Collect(*viewer, {pub->client_id()}, 6, 5s);
   ASSERT_GE(got.frames[pub->client_id()].size(), 6u);

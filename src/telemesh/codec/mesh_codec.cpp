@@ -398,7 +398,7 @@ Expected<std::size_t> GeometryEncoder::Encode(const TriangleMesh& mesh,
                                                 body.data() + 4, static_cast<unsigned int>(raw - 1))
                                  : 0;
       if (c == 0) {  // did not shrink: stored as it is
-        std::memcpy(body.data() + 4, packed_.data(), raw);
+        if (raw > 0) std::memcpy(body.data() + 4, packed_.data(), raw);
         size = raw;
       } else {
         size = c;
@@ -642,7 +642,7 @@ Status GeometryDecoder::Decode(std::span<const std::uint8_t> bytes, TriangleMesh
     unpacked_.resize(raw);
     if (info.backend == GeometryBackend::kRawLzf) {
       if (packed.size() == raw) {
-        std::memcpy(unpacked_.data(), packed.data(), raw);
+        if (raw > 0) std::memcpy(unpacked_.data(), packed.data(), raw);
       } else if (packed.size() > raw) {
         return Unexpected(Corrupt(
             fmt::format("geometry lzf body: {} bytes exceed raw_size {}", packed.size(), raw)));

@@ -150,19 +150,19 @@ struct StreamState {
   std::shared_ptr<const std::vector<std::uint8_t>> info_message;  // re-sent to late viewers
   RateMeter rate;
   std::uint64_t messages = 0;
-  std::int64_t last_frame_ns = 0;  // relay clock: the stream's last mesh frame
+  std::uint64_t last_frame = 0;  // the sender's mesh frame count at this stream's last frame
 };
 
 // A sender may advertise more tiers than it encodes (it encodes at most two, chosen per frame):
-// viewers are served from the tiers that carried a frame within this long (every advertised tier
-// for this long after the sender's first mesh frame, while its tiers start).
-constexpr std::int64_t kActiveTierNs = 200'000'000;
+// viewers are served from the tiers that carried one of the sender's last kActiveTierFrames mesh
+// frames (every advertised tier before the sender has sent that many).
+constexpr std::uint64_t kActiveTierFrames = 8;
 
 struct Sender {
   std::shared_ptr<Peer> peer;
   std::map<std::uint32_t, StreamState> streams;
   std::vector<std::uint32_t> mesh_tiers;  // sorted, distinct
-  std::int64_t first_frame_ns = 0;        // relay clock: the sender's first mesh frame
+  std::uint64_t mesh_frames = 0;          // mesh frames received from this sender
   // Relay clock minus the sender's, from the clock sample with the smallest round trip.
   std::int64_t offset_ns = 0;
   std::int64_t offset_rtt_ns = kUnknownRtt;
@@ -772,17 +772,19 @@ asio::awaitable<void> Relay::Impl::RunSession(std::shared_ptr<Io> io, asio::stea
     if (st != s.streams.end()) {
       st->second.rate.Add(msg->size(), now);
       ++st->second.messages;
-      if (h.type == MessageType::kMeshFrame) st->second.last_frame_ns = now;
     }
-    if (h.type == MessageType::kMeshFrame && s.first_frame_ns == 0) s.first_frame_ns = now;
+    if (h.type == MessageType::kMeshFrame) {
+      ++s.mesh_frames;
+      if (st != s.streams.end()) st->second.last_frame = s.mesh_frames;
+    }
     const Delivery delivery = DeliveryOf(h.type);
     const bool keyframe = (h.flags & codec::kFlagKeyframe) != 0;
     const bool tiered = delivery == Delivery::kMesh && st != s.streams.end();
     // The tiers this sender is encoding now (all it advertised before its first frames).
     std::vector<std::uint32_t> active;
-    if (tiered && now - s.first_frame_ns > kActiveTierNs) {
+    if (tiered && s.mesh_frames > kActiveTierFrames) {
       for (const auto& [id, other] : s.streams) {
-        if (other.info.kind == "mesh" && now - other.last_frame_ns <= kActiveTierNs) {
+        if (other.info.kind == "mesh" && other.last_frame + kActiveTierFrames > s.mesh_frames) {
           active.push_back(other.info.tier);
         }
       }
