@@ -16,6 +16,7 @@ telemesh_add_fuzzer(fuzz_wav SOURCES fuzz_wav.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_audio SOURCES fuzz_audio.cpp LIBS telemesh::codec)
 telemesh_add_fuzzer(fuzz_wire SOURCES fuzz_wire.cpp LIBS telemesh::codec)
 telemesh_add_fuzzer(fuzz_mesh_frame SOURCES fuzz_mesh_frame.cpp LIBS telemesh::codec)
+telemesh_add_fuzzer(fuzz_udp_fragments SOURCES fuzz_udp_fragments.cpp LIBS telemesh::codec)
 
 # Seed corpora from telemesh's own writers (an ordinary program, not a fuzzer).
 add_executable(fuzz_make_seeds make_seeds.cpp)

@@ -1,4 +1,4 @@
-telemesh_add_test(codec_wire_test SOURCES wire_test.cpp messages_test.cpp LIBS telemesh::codec)
+telemesh_add_test(codec_wire_test SOURCES wire_test.cpp messages_test.cpp fragments_test.cpp LIBS telemesh::codec)
 telemesh_add_test(codec_mesh_test SOURCES mesh_codec_test.cpp frame_test.cpp
                   LIBS telemesh::codec telemesh::texture telemesh::pipeline telemesh::sim telemesh::eval
                   SHARED_FIXTURES StudioFrame)
