@@ -4,7 +4,7 @@ find_package(Boost 1.74 REQUIRED)          # Debian libboost-dev: Asio, Beast (h
 find_package(OpenSSL REQUIRED)             # Debian libssl-dev: TLS, constant-time compare
 
 telemesh_add_stage(transport
-  SOURCES relay.cpp client.cpp delivery.cpp recording.cpp
+  SOURCES relay.cpp client.cpp delivery.cpp recording.cpp udp.cpp
   DEPENDS core codec
   PRIVATE_LIBS Boost::headers OpenSSL::SSL OpenSSL::Crypto Threads::Threads nlohmann_json::nlohmann_json)
 # One io_context per relay or client, never the process-wide ones Asio can make.

@@ -16,6 +16,11 @@
 #include "telemesh/transport/clock.hpp"
 #include "telemesh/transport/internal/asio.hpp"
 #include "telemesh/transport/internal/peer.hpp"
+#include "telemesh/transport/udp.hpp"
+
+#include <boost/asio/ip/udp.hpp>
+
+#include "telemesh/codec/fragments.hpp"
 
 namespace telemesh::transport {
 
@@ -116,6 +121,10 @@ struct Client::Impl {
   std::int64_t relay_stats_send_ns = 0;
   std::int64_t relay_stats_received_ns = 0;
 
+  // UDP (docs/relay.md, "UDP"): on the io thread only. Declared after the context: destroyed first.
+  std::optional<asio::ip::udp::socket> udp;
+  std::atomic<bool> udp_confirmed{false};
+
   void Push(std::shared_ptr<const std::vector<std::uint8_t>> m) {
     {
       std::lock_guard lock(mu);
@@ -148,7 +157,76 @@ struct Client::Impl {
                                 std::promise<Status>& ready);
   template <class Io>
   asio::awaitable<void> Writer(std::shared_ptr<Io> io);
+  void StartUdp(const asio::ip::address& relay, const UdpOffer& offer);
+  asio::awaitable<void> UdpSubscribe(UdpSubscription subscription);
+  asio::awaitable<void> UdpReader(std::uint32_t key);
 };
+
+void Client::Impl::StartUdp(const asio::ip::address& relay, const UdpOffer& offer) {
+  error_code ec;
+  const asio::ip::udp::endpoint to(relay, offer.port);
+  udp.emplace(context);
+  udp->open(to.protocol(), ec);
+  // A whole large frame's fragments may arrive before the reader runs (capped by rmem_max).
+  if (!ec) udp->set_option(asio::socket_base::receive_buffer_size(4 << 20), ec);
+  if (!ec) udp->connect(to, ec);  // datagrams from the relay's port only
+  if (ec) {
+    udp.reset();  // stay on TCP/WS
+    return;
+  }
+  asio::co_spawn(context, UdpSubscribe(UdpSubscription{id, offer.key}), asio::detached);
+  asio::co_spawn(context, UdpReader(offer.key), asio::detached);
+}
+
+asio::awaitable<void> Client::Impl::UdpSubscribe(UdpSubscription subscription) {
+  // The subscription is a datagram too: repeated until the relay echoes it.
+  const auto datagram = WriteUdpSubscription(subscription);
+  asio::steady_timer timer(context);
+  for (int attempt = 0; attempt < 10 && udp && !udp_confirmed; ++attempt) {
+    error_code ec;
+    co_await udp->async_send(asio::buffer(datagram), asio::redirect_error(kAwait, ec));
+    if (ec) co_return;
+    timer.expires_after(std::chrono::milliseconds(100));
+    co_await timer.async_wait(asio::redirect_error(kAwait, ec));
+  }
+}
+
+asio::awaitable<void> Client::Impl::UdpReader(std::uint32_t key) {
+  codec::ReassemblyConfig config;
+  config.limits = options.limits;
+  codec::Reassembler reassembler(config);
+  std::vector<std::uint8_t> buffer(codec::kMaxDatagram), bytes;
+  int datagrams = 0;
+  for (;;) {
+    error_code ec;
+    const std::size_t n =
+        co_await udp->async_receive(asio::buffer(buffer), asio::redirect_error(kAwait, ec));
+    if (ec) {
+      if (ec == asio::error::operation_aborted || !udp->is_open()) co_return;
+      continue;  // e.g. ICMP port unreachable before the relay subscribed us
+    }
+    const std::span<const std::uint8_t> datagram(buffer.data(), n);
+    if (const auto echo = ParseUdpSubscription(datagram)) {
+      if (echo->client_id == id && echo->key == key) udp_confirmed = true;
+      continue;
+    }
+    if (datagrams++ == options.udp_drop_datagram) continue;
+    const std::int64_t now = NowNs();
+    auto complete = reassembler.Add(datagram, now, bytes);
+    if (!complete || !*complete) continue;  // refused fragments and messages are only lost frames
+    auto header = codec::ParseHeader(bytes, options.limits);
+    if (!header) continue;
+    Message m;
+    m.header = *header;
+    m.bytes = bytes;
+    std::lock_guard lock(mu);
+    // Live messages never wait: with the receive queue full, this one is lost.
+    if (closing || received.size() >= options.receive_queue_messages) continue;
+    receive_rate.Add(m.bytes.size(), now);
+    received.push_back(std::move(m));
+    cv.notify_all();
+  }
+}
 
 asio::awaitable<void> Client::Impl::Run(RelayUrl url, codec::Hello hello,
                                         std::promise<Status>& ready, std::int64_t deadline_ns) {
@@ -295,7 +373,15 @@ asio::awaitable<void> Client::Impl::Session(std::shared_ptr<Io> io, codec::Hello
       break;
     }
     if (h.type == MessageType::kStats) {
-      if (auto s = codec::ParseStats(in->payload)) {
+      auto s = codec::ParseStats(in->payload);
+      if (s && options.udp && !udp) {
+        if (const auto offer = AsUdpOffer(*s)) {
+          error_code ignored;
+          StartUdp(io->socket().remote_endpoint(ignored).address(), *offer);
+          continue;
+        }
+      }
+      if (s) {
         if (s->echo_client_time_ns != 0)
           Sample(s->echo_client_time_ns, s->relay_receive_ns, s->relay_send_ns, now);
         std::lock_guard lock(mu);
@@ -425,6 +511,7 @@ Expected<std::unique_ptr<Client>> Client::Connect(std::string_view url_text, cod
 std::uint32_t Client::client_id() const { return impl_->id; }
 std::int64_t Client::clock_offset_ns() const { return impl_->offset_ns; }
 std::int64_t Client::round_trip_ns() const { return impl_->rtt_ns; }
+bool Client::udp_active() const { return impl_->udp_confirmed; }
 
 bool Client::Send(std::shared_ptr<const std::vector<std::uint8_t>> message) {
   if (!message) return false;

@@ -37,6 +37,10 @@ struct ClientOptions {
   int receive_buffer_bytes = 0;               // > 0: the socket's SO_RCVBUF (tests of slow links)
   codec::WireLimits limits;
   std::chrono::milliseconds stats_interval{1000};  // clock-sample stats to the relay (0: none)
+  // Viewers: take live messages (mesh frames, audio) over UDP when the relay offers it
+  // (docs/relay.md, "UDP"); Receive() returns them like the others. Without an offer, TCP/WS.
+  bool udp = false;
+  int udp_drop_datagram = -1;  // tests of loss: discard the Nth UDP datagram (0-based; -1: none)
 };
 
 // Splits a relay URL; exposed for tests and the CLI. The token is the ?token= value (or empty).
@@ -66,6 +70,9 @@ class Client {
   // (the sample with the smallest round trip wins). Thread-safe.
   std::int64_t clock_offset_ns() const;
   std::int64_t round_trip_ns() const;  // of the sample clock_offset_ns() comes from
+  // True once the relay confirmed this viewer's UDP subscription (ClientOptions::udp): live
+  // messages then arrive over UDP. Thread-safe.
+  bool udp_active() const;
 
   // Queues one whole wire message; never blocks. False when the queue is full (the message is
   // dropped) or the connection is closed. Thread-safe.

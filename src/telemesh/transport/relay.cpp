@@ -4,6 +4,7 @@
 // publisher sends is encoded once (capture time on the relay clock) into one immutable shared
 // buffer that every viewer's queue references.
 #include <openssl/crypto.h>
+#include <openssl/rand.h>
 
 #include <algorithm>
 #include <atomic>
@@ -19,11 +20,15 @@
 #include <sstream>
 #include <thread>
 
+#include "telemesh/codec/fragments.hpp"
 #include "telemesh/codec/messages.hpp"
 #include "telemesh/transport/clock.hpp"
 #include "telemesh/transport/internal/asio.hpp"
 #include "telemesh/transport/internal/peer.hpp"
 #include "telemesh/transport/relay.hpp"
+#include "telemesh/transport/udp.hpp"
+
+#include <boost/asio/ip/udp.hpp>
 
 namespace telemesh::transport {
 
@@ -114,6 +119,9 @@ struct Peer {
   std::uint64_t drops_seen = 0;  // dropped_frames() at the last tier decision
   std::int64_t last_drop_ns = 0;
   std::int64_t last_tier_change_ns = 0;
+  // UDP (docs/relay.md, "UDP"): the key offered, and where live messages go once subscribed.
+  std::uint32_t udp_key = 0;
+  std::optional<asio::ip::udp::endpoint> udp_to;
 };
 
 // Queues under the peer's lock and wakes its writer on the writer's executor.
@@ -207,6 +215,12 @@ struct Relay::Impl {
   std::map<std::string, int> per_address;
   std::uint64_t connections_total = 0;
   std::uint64_t rejected = 0;
+  std::map<std::uint32_t, std::weak_ptr<Peer>> udp_viewers;  // by client id, while offered
+
+  std::optional<asio::ip::udp::socket> udp;
+  std::mutex udp_mu;  // sends from every writer's strand
+  std::atomic<std::uint32_t> udp_message_id{1};
+  std::vector<std::uint8_t> udp_datagram;  // under udp_mu
 
   mutable std::mutex stop_mu;
   mutable std::condition_variable stop_cv;
@@ -220,6 +234,8 @@ struct Relay::Impl {
   void RequestStop();
   asio::awaitable<void> Accept();
   asio::awaitable<void> Tick();
+  asio::awaitable<void> ReceiveUdp();
+  void SendUdp(const std::vector<std::uint8_t>& message, const asio::ip::udp::endpoint& to);
   asio::awaitable<void> HandleConnection(tcp::socket socket);
   template <class S>
   asio::awaitable<void> Serve(S stream, beast::flat_buffer buffer,
@@ -254,6 +270,7 @@ void Relay::Impl::RequestStop() {
   asio::post(*context, [this] {
     error_code ec;
     if (acceptor) acceptor->close(ec);
+    if (udp) udp->close(ec);
     if (ticker) ticker->cancel();
     context->stop();
   });
@@ -502,18 +519,25 @@ asio::awaitable<void> Relay::Impl::Writer(std::shared_ptr<Io> io, std::shared_pt
   for (;;) {
     Queued q;
     bool have = false, closing = false;
+    std::optional<asio::ip::udp::endpoint> udp_to;
     {
       std::lock_guard lock(peer->mu);
       if (peer->gone) break;
       have = peer->queue.Pop(q);
       closing = peer->closing;
+      udp_to = peer->udp_to;
     }
     if (!have) {
       if (closing) break;
       co_await peer->wake.Wait();
       continue;
     }
-    const error_code ec = co_await io->Write(*q.bytes);
+    error_code ec;
+    if (udp_to && (q.delivery == Delivery::kMesh || q.delivery == Delivery::kAudio)) {
+      SendUdp(*q.bytes, *udp_to);  // never blocks: what the socket cannot take is lost
+    } else {
+      ec = co_await io->Write(*q.bytes);
+    }
     if (ec) {
       failed = true;
       break;
@@ -633,6 +657,23 @@ asio::awaitable<void> Relay::Impl::RunSession(std::shared_ptr<Io> io, asio::stea
   codec::Welcome welcome{peer->id, hello.client_time_ns, t1, NowNs()};
   (void)Deliver(peer, Queued{JsonMessage(MessageType::kWelcome, welcome), 0, Delivery::kAlways},
                 false);
+  if (udp && !publisher) {
+    std::uint32_t key = 0;
+    if (RAND_bytes(reinterpret_cast<unsigned char*>(&key), sizeof key) == 1) {
+      {
+        std::lock_guard lock(peer->mu);
+        peer->udp_key = key;
+      }
+      {
+        std::lock_guard lock(mu);
+        udp_viewers[peer->id] = peer;
+      }
+      (void)Deliver(peer,
+                    Queued{JsonMessage(MessageType::kStats, MakeUdpOffer(key, config.udp_port)), 0,
+                           Delivery::kAlways},
+                    false);
+    }
+  }
   {
     std::lock_guard lock(room->mu);
     if (publisher) {
@@ -818,6 +859,10 @@ asio::awaitable<void> Relay::Impl::RunSession(std::shared_ptr<Io> io, asio::stea
     } else {
       std::erase(room->viewers, peer);
     }
+  }
+  if (udp && !publisher) {
+    std::lock_guard lock(mu);
+    udp_viewers.erase(peer->id);
   }
   co_await finish(std::move(last));
   {
@@ -1057,6 +1102,52 @@ Status LoadTokenFile(const std::string& path, RelayConfig& config) {
   return {};
 }
 
+asio::awaitable<void> Relay::Impl::ReceiveUdp() {
+  std::array<std::uint8_t, 2048> buffer{};
+  asio::ip::udp::endpoint from;
+  for (;;) {
+    error_code ec;
+    const std::size_t n = co_await udp->async_receive_from(asio::buffer(buffer), from,
+                                                           asio::redirect_error(kAwait, ec));
+    if (ec) {
+      if (!udp->is_open()) co_return;
+      continue;
+    }
+    const auto sub = ParseUdpSubscription(std::span<const std::uint8_t>(buffer.data(), n));
+    if (!sub) continue;
+    std::shared_ptr<Peer> peer;
+    {
+      std::lock_guard lock(mu);
+      auto it = udp_viewers.find(sub->client_id);
+      if (it != udp_viewers.end()) peer = it->second.lock();
+    }
+    if (!peer) continue;
+    {
+      std::lock_guard lock(peer->mu);
+      // Constant time, like the tokens: a wrong key gets nothing, and no hint how wrong it was.
+      if (CRYPTO_memcmp(&peer->udp_key, &sub->key, sizeof sub->key) != 0) continue;
+      peer->udp_to = from;
+    }
+    // The subscription echoed back: the viewer knows its live messages now come this way.
+    std::lock_guard lock(udp_mu);
+    udp->send_to(asio::buffer(buffer.data(), n), from, 0, ec);
+  }
+}
+
+void Relay::Impl::SendUdp(const std::vector<std::uint8_t>& message,
+                          const asio::ip::udp::endpoint& to) {
+  auto count = codec::FragmentCount(message.size(), codec::kDefaultMtu);
+  if (!count) return;
+  const std::uint32_t id = udp_message_id.fetch_add(1);
+  std::lock_guard lock(udp_mu);
+  for (std::size_t i = 0; i < *count; ++i) {
+    const std::size_t n = codec::WriteFragment(message, id, i, *count, udp_datagram);
+    error_code ec;
+    udp->send_to(asio::buffer(udp_datagram.data(), n), to, 0, ec);
+    if (ec) return;  // the socket's buffer is full (or the viewer's address is gone): lost
+  }
+}
+
 Relay::Relay(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 
 Relay::~Relay() { Stop(); }
@@ -1101,11 +1192,25 @@ Expected<std::unique_ptr<Relay>> Relay::Start(const RelayConfig& config) {
     return MakeError(ErrorCode::kIo, "relay: cannot listen on " + config.bind + ":" +
                                          std::to_string(config.port) + ": " + ec.message());
   impl->port = impl->acceptor->local_endpoint().port();
+  if (config.udp_port != 0) {
+    const asio::ip::udp::endpoint udp_endpoint(address, config.udp_port);
+    impl->udp.emplace(*impl->context);
+    impl->udp->open(udp_endpoint.protocol(), ec);
+    if (!ec) impl->udp->bind(udp_endpoint, ec);
+    if (!ec) impl->udp->non_blocking(true, ec);
+    if (ec)
+      return MakeError(ErrorCode::kIo, "relay: cannot bind UDP " + config.bind + ":" +
+                                           std::to_string(config.udp_port) + ": " + ec.message());
+    // Room for a few large frames in flight; the kernel caps it at net.core.wmem_max.
+    impl->udp->set_option(asio::socket_base::send_buffer_size(4 << 20), ec);
+    impl->udp_datagram.resize(codec::kDefaultMtu);
+  }
   impl->start_ns = NowNs();
   impl->ticker.emplace(*impl->context);
   Impl* self = impl.get();
   asio::co_spawn(*impl->context, self->Accept(), asio::detached);
   asio::co_spawn(*impl->context, self->Tick(), asio::detached);
+  if (impl->udp) asio::co_spawn(*impl->context, self->ReceiveUdp(), asio::detached);
   for (int i = 0; i < config.threads; ++i) {
     impl->threads.emplace_back([self] {
       self->context->run();

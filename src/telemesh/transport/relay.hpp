@@ -43,6 +43,9 @@ struct RelayConfig {
   std::chrono::milliseconds stats_interval{1000};  // relay → publisher stats, tier decisions
   std::chrono::milliseconds tier_up_after{5000};   // quiet time without drops before a tier up
   std::chrono::milliseconds duration{0};           // > 0: the relay stops by itself after this
+  // > 0: viewers may take their live messages (mesh frames, audio) as fragments over UDP from
+  // this port on the bind address (docs/relay.md, "UDP"); 0: no UDP.
+  std::uint16_t udp_port = 0;
 };
 
 // Reads a token file into `config`: {"default": {"publish": "...", "subscribe": "..."},
