@@ -28,6 +28,7 @@ struct ReceiveArgs {
   int write_every = 1;
   double idle_timeout_s = 10;
   std::uint32_t max_kbps = 0;
+  bool udp = false;
 };
 
 std::atomic<bool> g_stop{false};
@@ -46,6 +47,7 @@ int RunReceive(const ReceiveArgs& args) {
   hello.max_kbps = args.max_kbps;
   transport::ClientOptions client_options;
   client_options.ca_file = args.ca_file;
+  client_options.udp = args.udp;
   auto client =
       transport::Client::Connect(args.from, hello, std::chrono::seconds(10), client_options);
   if (!client) return Fail(client.error().WithContext("receive: " + RedactUrl(args.from)));
@@ -158,6 +160,9 @@ void RegisterReceive(CLI::App& app) {
                   "wss:// and tls://: trust this PEM certificate or CA (default: the system's)");
   sub->add_option("--stats-json", args->stats_json,
                   "Write the receive statistics here as JSON (default: none)");
+  sub->add_flag("--udp", args->udp,
+                "Take mesh frames and audio over UDP when the relay offers it (serve --udp-port); "
+                "a lost datagram loses that frame only");
   OnRun(sub, [args] { return RunReceive(*args); });
 }
 

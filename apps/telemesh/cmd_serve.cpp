@@ -13,6 +13,7 @@ namespace {
 
 struct ServeArgs {
   int port = 7480;
+  int udp_port = 0;
   std::string bind = "127.0.0.1";
   std::string web;
   std::string record;
@@ -33,6 +34,7 @@ void OnSignal(int) { g_stop = 1; }
 int RunServe(const ServeArgs& a) {
   transport::RelayConfig c;
   c.port = static_cast<std::uint16_t>(a.port);
+  c.udp_port = static_cast<std::uint16_t>(a.udp_port);
   c.bind = a.bind;
   c.web_root = a.web;
   c.record_dir = a.record;
@@ -57,6 +59,8 @@ int RunServe(const ServeArgs& a) {
       "relay listening on {}: {}://{}/room/NAME (publishers, native viewers), {}://{}/room/NAME "
       "(browsers)",
       where, tls ? "tls" : "tcp", where, tls ? "wss" : "ws", where);
+  if (c.udp_port != 0)
+    spdlog::info("live messages over UDP for viewers that ask: {}:{}", host, c.udp_port);
   spdlog::info("status: {}://{}/status{}", tls ? "https" : "http", where,
                a.web.empty() ? "" : fmt::format("; web viewer from {}", a.web));
   // Never the tokens themselves: only whether the rooms are open.
@@ -91,6 +95,11 @@ void RegisterServe(CLI::App& app) {
   sub->add_option("--port", args->port,
                   "Port for everything (TCP wire, HTTP, WebSocket, TLS); 0 = any")
       ->default_val(7480)
+      ->check(CLI::Range(0, 65535));
+  sub->add_option("--udp-port", args->udp_port,
+                  "Also send viewers' mesh frames and audio over UDP from this port, to viewers "
+                  "that ask (receive --udp); 0 = no UDP")
+      ->default_val(0)
       ->check(CLI::Range(0, 65535));
   sub->add_option("--bind", args->bind, "Address to listen on (0.0.0.0 for every interface)")
       ->default_val("127.0.0.1");

@@ -225,3 +225,35 @@ TEST(RelayUdp, WrongKeyGetsNothing) {
 
 }  // namespace
 }  // namespace telemesh::transport
+
+namespace telemesh::transport {
+namespace {
+
+TEST(RelayUdp, OfferAndSubscriptionRoundTrip) {
+  // The offer survives the Stats JSON with a key of every magnitude.
+  for (std::uint32_t key : {0u, 1u, 0x7FFFFFFFu, 0x80000000u, 0xFFFFFFFFu}) {
+    auto parsed = codec::ParseStats(codec::ToPayload(MakeUdpOffer(key, 40001)));
+    ASSERT_TRUE(parsed) << parsed.error().message;
+    const auto offer = AsUdpOffer(*parsed);
+    ASSERT_TRUE(offer);
+    EXPECT_EQ(offer->key, key);
+    EXPECT_EQ(offer->port, 40001);
+  }
+  codec::Stats ordinary;  // a stats reply: clock fields set
+  ordinary.relay_send_ns = 5;
+  ordinary.tier = 1;
+  EXPECT_FALSE(AsUdpOffer(ordinary));
+  EXPECT_FALSE(AsUdpOffer(MakeUdpOffer(7, 0)));  // no port
+  const auto d = WriteUdpSubscription({0x01020304, 0xA0B0C0D0});
+  const auto s = ParseUdpSubscription(d);
+  ASSERT_TRUE(s);
+  EXPECT_EQ(s->client_id, 0x01020304u);
+  EXPECT_EQ(s->key, 0xA0B0C0D0u);
+  EXPECT_FALSE(ParseUdpSubscription(std::span(d).first(11)));
+  auto bad = d;
+  bad[0] = 'X';
+  EXPECT_FALSE(ParseUdpSubscription(bad));
+}
+
+}  // namespace
+}  // namespace telemesh::transport

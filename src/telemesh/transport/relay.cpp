@@ -1055,6 +1055,7 @@ std::string Relay::Impl::StatusJson() const {
                          {"sent_bytes", v->sent_bytes},
                          {"kbps", v->drain.kbps},
                          {"latency_ms", v->latency_ms},
+                         {"udp", v->udp_to.has_value()},
                          {"connected_s", static_cast<double>(now - v->connected_ns) * 1e-9}});
     }
     rooms_json.push_back({{"name", r->name}, {"senders", senders}, {"viewers", viewers}});
@@ -1251,6 +1252,7 @@ void Relay::Stop() {
   // Destroying the io context destroys the suspended sessions (their sockets close).
   impl_->ticker.reset();
   impl_->acceptor.reset();
+  impl_->udp.reset();
   impl_->context.reset();
   std::lock_guard lock(impl_->stop_mu);
   impl_->stopped = true;
