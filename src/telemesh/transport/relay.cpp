@@ -1140,6 +1140,9 @@ void Relay::Impl::SendUdp(const std::vector<std::uint8_t>& message,
   auto count = codec::FragmentCount(message.size(), codec::kDefaultMtu);
   if (!count) return;
   const std::uint32_t id = udp_message_id.fetch_add(1);
+  // Synchronous sends on the non-blocking socket, one writer at a time: a full send buffer costs
+  // the rest of this message (the viewer's reassembler drops it), never a wait. ReceiveUdp's one
+  // pending receive is the socket's only asynchronous operation.
   std::lock_guard lock(udp_mu);
   for (std::size_t i = 0; i < *count; ++i) {
     const std::size_t n = codec::WriteFragment(message, id, i, *count, udp_datagram);
