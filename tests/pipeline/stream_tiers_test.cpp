@@ -29,8 +29,14 @@ TEST(TierController, HoldsTheCapWithLearntSizes) {
   EXPECT_EQ(c.Choose({}), (std::vector<std::uint32_t>{0, 1}));
   c.Observe(0, 90000);  // 21.6 Mbit/s
   c.Observe(1, 24000);  // 5.76 Mbit/s
-  EXPECT_EQ(c.Choose({}), (std::vector<std::uint32_t>{1, 2}));
+  c.Observe(2, 5000);   // 1.2 Mbit/s: with tier 1, over the cap
+  EXPECT_EQ(c.Choose({}), (std::vector<std::uint32_t>{1}));
   EXPECT_EQ(c.best(), 1u);
+  TierController small(4, cfg);
+  small.Observe(0, 90000);
+  small.Observe(1, 24000);
+  small.Observe(2, 800);  // 0.19 Mbit/s: both fit in 6 Mbit/s
+  EXPECT_EQ(small.Choose({}), (std::vector<std::uint32_t>{1, 2}));
   // Without a cap the best tier comes back after a quiet while.
   TierControllerConfig free = cfg;
   free.max_kbps = 0;

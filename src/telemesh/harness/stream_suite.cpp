@@ -159,6 +159,10 @@ void ReportSender(BenchReport& report, const std::string& case_name, const std::
   report.Add(case_name, "telemesh", "core_share_at_30fps", cpu / (1000.0 / 30.0), "", variant);
   report.Add(case_name, "telemesh", "mbit_per_s",
              s.wall_s > 0 ? static_cast<double>(s.bytes) * 8e-6 / s.wall_s : 0, "Mbit/s", variant);
+  for (std::size_t t = 0; t < s.tier_frames.size(); ++t) {
+    report.Add(case_name, "telemesh", fmt::format("frames_tier_{}", t),
+               static_cast<double>(s.tier_frames[t]), "", variant);
+  }
 }
 
 }  // namespace
@@ -190,10 +194,6 @@ Status RunStreamSuite(const SuiteContext& ctx, BenchReport& report) {
     ctx.Info(fmt::format("bench stream: sender budget and latency, {}", b.variant));
     TELEMESH_ASSIGN_OR_RETURN(RunResult r, StreamRun(ctx, capture, frames, true, 0, 0, *b.config));
     ReportSender(report, "sender", b.variant, r.sender);
-    for (std::size_t t = 0; t < r.sender.tier_frames.size(); ++t) {
-      report.Add("sender", "telemesh", fmt::format("frames_tier_{}", t),
-                 static_cast<double>(r.sender.tier_frames[t]), "", b.variant);
-    }
     const SampleStats lat = Summarize(r.viewer.latency_ms);
     report.Add("latency", "telemesh", "latency_ms", lat.median, "ms", b.variant);
     report.Add("latency", "telemesh", "latency_ms_p90", lat.p90, "ms", b.variant);

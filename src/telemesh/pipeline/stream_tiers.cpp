@@ -110,7 +110,15 @@ std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) 
   std::uint32_t first = best_;
   if (feedback.wanted_tier) first = std::max(first, std::min(*feedback.wanted_tier, last));
   std::vector<std::uint32_t> tiers{first};
-  if (first < last && (budget <= 0 || PairMs(first) <= budget)) tiers.push_back(first + 1);
+  // The second tier only when the pair fits the frame's time and, together, the cap: the sender's
+  // uplink carries both.
+  const bool pair_fits_cap =
+      config_.max_kbps <= 0 ||
+      EstimatedKbps(first) + EstimatedKbps(first + 1 <= last ? first + 1 : first) <=
+          config_.max_kbps;
+  if (first < last && (budget <= 0 || PairMs(first) <= budget) && pair_fits_cap) {
+    tiers.push_back(first + 1);
+  }
   return tiers;
 }
 
