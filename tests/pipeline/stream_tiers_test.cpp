@@ -98,6 +98,19 @@ TEST(TierController, StepsDownUntilThePairFitsInAFrame) {
     e.Observe(1, 130000, 14);
   }
   EXPECT_EQ(e.Choose({}), (std::vector<std::uint32_t>{0}));
+  // A tier learnt slow in a bad moment is tried again after quiet whiles: its time is forgotten
+  // bit by bit while it is not encoded.
+  TierControllerConfig quick = cfg;
+  quick.up_after_frames = 2;
+  TierController f(2, quick);
+  for (int i = 0; i < 3; ++i) {
+    f.Observe(0, 1000, 45);
+    f.Observe(1, 500, 5);
+  }
+  EXPECT_EQ(f.Choose({}).front(), 1u);
+  std::uint32_t tier = 1;
+  for (int i = 0; i < 20 && tier == 1; ++i) tier = f.Choose({}).front();
+  EXPECT_EQ(tier, 0u);
   // Without the time limit the best tier stays.
   cfg.time_share = 0;
   TierController d(4, cfg);

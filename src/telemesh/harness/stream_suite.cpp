@@ -206,11 +206,13 @@ Status RunStreamSuite(const SuiteContext& ctx, BenchReport& report) {
       "latency", "livevv", "latency_ms", 350, "ms", true, "published upper bound (< 350 ms)"};
   report.Add(livevv);
 
+  // Fan-out at one fixed tier (low, the 6 Mbit/s one), so that the runs compare like for like.
   ctx.Info("bench stream: fan-out to 32 viewers");
-  TELEMESH_ASSIGN_OR_RETURN(RunResult alone, StreamRun(ctx, capture, frames, false, 0, 0, capped));
-  TELEMESH_ASSIGN_OR_RETURN(RunResult many, StreamRun(ctx, capture, frames, true, 31, 0, capped));
-  TELEMESH_ASSIGN_OR_RETURN(RunResult slow,
-                            StreamRun(ctx, capture, frames, true, 31, 1000, capped));
+  pipeline::SenderConfig fixed;
+  fixed.tiers = pipeline::ParseTiers("low").value();
+  TELEMESH_ASSIGN_OR_RETURN(RunResult alone, StreamRun(ctx, capture, frames, false, 0, 0, fixed));
+  TELEMESH_ASSIGN_OR_RETURN(RunResult many, StreamRun(ctx, capture, frames, true, 31, 0, fixed));
+  TELEMESH_ASSIGN_OR_RETURN(RunResult slow, StreamRun(ctx, capture, frames, true, 31, 1000, fixed));
   ReportSender(report, "fanout", "0 viewers", alone.sender);
   ReportSender(report, "fanout", "32 viewers", many.sender);
   ReportSender(report, "fanout", "32 viewers + one at 1 Mbit/s", slow.sender);

@@ -95,7 +95,13 @@ std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) 
           EstimatedKbps(best_ - 1) <= config_.headroom * feedback.uplink_kbps * 2.0;
       const bool time_holds = config_.time_share <= 0 || config_.fps <= 0 ||
                               ms_[best_ - 1] <= config_.time_share * 1000.0 / config_.fps;
-      if (uplink_holds && time_holds) --best_;
+      if (uplink_holds && time_holds) {
+        --best_;
+      } else if (!time_holds) {
+        // A tier not encoded keeps the time it was learnt at, perhaps in a slow moment: forget a
+        // little each quiet while, so that it is tried again.
+        ms_[best_ - 1] *= 0.8;
+      }
       comfortable_frames_ = 0;
     }
   }
@@ -129,7 +135,8 @@ void TierController::Observe(std::uint32_t tier, std::size_t bytes, double ms) {
   // A tier's first frames are slow (its buffers grow, fresh memory is touched): they do not count.
   if (ms > 0 && ++observed_[tier] > kWarmupFrames) {
     double& m = ms_[tier];
-    m = m <= 0 ? ms : 0.9 * m + 0.1 * ms;
+    // One slow frame (a page fault storm, a busy neighbour) moves the average by at most 10 %.
+    m = m <= 0 ? ms : 0.9 * m + 0.1 * std::min(ms, 2 * m);
   }
 }
 
