@@ -24,7 +24,6 @@
 namespace telemesh::app {
 namespace {
 
-using harness::Summarize;
 
 struct DemoOptions {
   int frames = 0;  // 0 = run until interrupted
@@ -93,42 +92,11 @@ int RunDemo(const DemoOptions& opt) {
 
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
-  pipeline::LiveSendOptions options;
-  options.frames = opt.frames;
-  options.realtime = opt.realtime && (*source)->size() < 0;
-  options.stop = &g_stop;
-  auto audio = OpenStreamAudio(opt.stream);
-  if (!audio) return Fail(audio.error());
-  options.audio = audio->get();
-  options.audio_bitrate_bps = opt.stream.audio_kbps * 1000;
-  if (*audio) spdlog::info("demo: audio: {}", (*audio)->Describe());
-  auto last_log = std::chrono::steady_clock::now();
   pipeline::SenderFrame last;
-  auto stats = pipeline::RunLiveSender(
-      **source, sender, **client, pool, options, [&](const pipeline::SenderFrame& f) {
-        last = f;
-        if (std::chrono::steady_clock::now() - last_log < std::chrono::seconds(2)) return;
-        last_log = std::chrono::steady_clock::now();
-        std::string tiers;
-        for (const auto& t : f.tiers) {
-          tiers += fmt::format(" {} {} triangles {:.1f} KB ({:.1f} + {:.1f} ms)",
-                               sender.tiers()[t.tier].name, t.triangles,
-                               static_cast<double>(t.bytes) / 1000.0, t.capture_ms, t.encode_ms);
-        }
-        spdlog::info("demo: frame {:.1f} ms;{}; {:.0f} kbit/s to the relay", f.total_ms, tiers,
-                     (*client)->send_kbps());
-      });
-  (*client)->Close();
+  auto stats = RunSender("demo", **source, sender, **client, opt.stream, opt.frames, opt.realtime,
+                         &g_stop, &last);
   if (!stats) return Fail(stats.error());
   if (stats->frames == 0) return Fail(Error{ErrorCode::kNotFound, opt.source + ": no frames"});
-  const auto ms = Summarize(stats->frame_ms);
-  const auto cpu = Summarize(stats->cpu_ms);
-  spdlog::info(
-      "demo: {} frame sets in {:.1f} s; median frame {:.2f} ms (p90 {:.2f}, {:.0f} fps possible), "
-      "CPU {:.2f} ms per frame set ({:.0f}% of a core at 30 fps); {:.2f} Mbit/s to the relay",
-      stats->frames, stats->wall_s, ms.median, ms.p90, 1000.0 / std::max(ms.median, 1e-3),
-      cpu.median, cpu.median / 33.333 * 100.0,
-      stats->wall_s > 0 ? static_cast<double>(stats->bytes) * 8e-6 / stats->wall_s : 0.0);
   const pipeline::CaptureResult* result =
       last.tiers.empty() ? nullptr : sender.last_result(last.tiers.front().tier);
   if (result && !opt.mesh_out.empty()) {

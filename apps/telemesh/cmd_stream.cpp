@@ -9,7 +9,6 @@
 #include "cli.hpp"
 #include "open_source.hpp"
 #include "stream_options.hpp"
-#include "telemesh/harness/report.hpp"
 #include "telemesh/pipeline/live.hpp"
 
 namespace telemesh::app {
@@ -50,43 +49,9 @@ int RunStream(const StreamArgs& args) {
   pipeline::StreamSender sender((*source)->rig(), *config);
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
-  pipeline::LiveSendOptions options;
-  options.frames = args.frames;
-  options.realtime = args.realtime && (*source)->size() < 0;
-  options.stop = &g_stop;
-  auto audio = OpenStreamAudio(args.stream);
-  if (!audio) return Fail(audio.error());
-  options.audio = audio->get();
-  options.audio_bitrate_bps = args.stream.audio_kbps * 1000;
-  if (*audio) spdlog::info("stream: audio: {}", (*audio)->Describe());
-  auto last_log = std::chrono::steady_clock::now();
-  auto stats = pipeline::RunLiveSender(
-      **source, sender, **client, pool, options, [&](const pipeline::SenderFrame& f) {
-        if (std::chrono::steady_clock::now() - last_log < std::chrono::seconds(2)) return;
-        last_log = std::chrono::steady_clock::now();
-        std::string tiers;
-        for (const auto& t : f.tiers) {
-          tiers += fmt::format(" {} {:.1f} KB ({:.1f} ms + {:.1f} ms)", sender.tiers()[t.tier].name,
-                               static_cast<double>(t.bytes) / 1000.0, t.capture_ms, t.encode_ms);
-        }
-        spdlog::info("stream: frame {:.1f} ms;{}; {:.0f} kbit/s, {} KB queued", f.total_ms, tiers,
-                     (*client)->send_kbps(), (*client)->queued_bytes() / 1000);
-      });
-  (*client)->Close();
+  auto stats = RunSender("stream", **source, sender, **client, args.stream, args.frames,
+                         args.realtime, &g_stop);
   if (!stats) return Fail(stats.error());
-  const auto ms = harness::Summarize(stats->frame_ms);
-  const auto cpu = harness::Summarize(stats->cpu_ms);
-  std::string per_tier;
-  for (std::size_t t = 0; t < stats->tier_frames.size(); ++t) {
-    if (stats->tier_frames[t])
-      per_tier += fmt::format(" {} {}", sender.tiers()[t].name, stats->tier_frames[t]);
-  }
-  spdlog::info(
-      "stream: {} frame sets in {:.1f} s, {:.2f} Mbit/s; median frame {:.2f} ms (p90 {:.2f}), "
-      "CPU {:.2f} ms per frame set; tiers:{}; {} messages dropped by a full send queue",
-      stats->frames, stats->wall_s,
-      stats->wall_s > 0 ? static_cast<double>(stats->bytes) * 8e-6 / stats->wall_s : 0.0, ms.median,
-      ms.p90, cpu.median, per_tier, stats->dropped);
   return kExitOk;
 }
 

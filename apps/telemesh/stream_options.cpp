@@ -3,7 +3,10 @@
 #include <charconv>
 
 #include <fmt/format.h>
+#include <spdlog/spdlog.h>
 
+#include "cli.hpp"
+#include "telemesh/harness/report.hpp"
 #include "telemesh/transport/clock.hpp"
 
 namespace telemesh::app {
@@ -83,6 +86,57 @@ Expected<pipeline::SenderConfig> ToSenderConfig(const StreamOptions& options,
   config.control.max_kbps = *kbps;
   config.send_uvs = options.send_uvs;
   return config;
+}
+
+Expected<pipeline::LiveSendStats> RunSender(const std::string& command, FrameSource& source,
+                                            pipeline::StreamSender& sender,
+                                            transport::Client& client, const StreamOptions& options,
+                                            int frames, bool realtime,
+                                            const std::atomic<bool>* stop,
+                                            pipeline::SenderFrame* last) {
+  pipeline::LiveSendOptions live;
+  live.frames = frames;
+  live.realtime = realtime && source.size() < 0;
+  live.stop = stop;
+  auto audio = OpenStreamAudio(options);
+  if (!audio) return Unexpected(audio.error());
+  live.audio = audio->get();
+  live.audio_bitrate_bps = options.audio_kbps * 1000;
+  if (*audio) spdlog::info("{}: audio: {}", command, (*audio)->Describe());
+  auto last_log = std::chrono::steady_clock::now();
+  auto stats = pipeline::RunLiveSender(
+      source, sender, client, Pool(), live, [&](const pipeline::SenderFrame& f) {
+        if (last) *last = f;
+        if (std::chrono::steady_clock::now() - last_log < std::chrono::seconds(2)) return;
+        last_log = std::chrono::steady_clock::now();
+        std::string tiers;
+        for (const auto& t : f.tiers) {
+          tiers += fmt::format(" {} {} triangles {:.1f} KB ({:.1f} + {:.1f} ms)",
+                               sender.tiers()[t.tier].name, t.triangles,
+                               static_cast<double>(t.bytes) / 1000.0, t.capture_ms, t.encode_ms);
+        }
+        spdlog::info("{}: frame {:.1f} ms;{}; {:.0f} kbit/s to the relay, {} KB queued", command,
+                     f.total_ms, tiers, client.send_kbps(), client.queued_bytes() / 1000);
+      });
+  client.Close();
+  if (!stats) return Unexpected(stats.error());
+  const auto ms = harness::Summarize(stats->frame_ms);
+  const auto cpu = harness::Summarize(stats->cpu_ms);
+  std::string per_tier;
+  for (std::size_t t = 0; t < stats->tier_frames.size(); ++t) {
+    if (stats->tier_frames[t]) {
+      per_tier += fmt::format(" {} {}", sender.tiers()[t].name, stats->tier_frames[t]);
+    }
+  }
+  spdlog::info(
+      "{}: {} frame sets in {:.1f} s, {:.2f} Mbit/s to the relay; median frame {:.2f} ms (p90 "
+      "{:.2f}, {:.0f} fps possible), CPU {:.2f} ms per frame set ({:.0f}% of a core at 30 fps); "
+      "tiers:{}; {} audio packets; {} messages dropped by a full send queue",
+      command, stats->frames, stats->wall_s,
+      stats->wall_s > 0 ? static_cast<double>(stats->bytes) * 8e-6 / stats->wall_s : 0.0, ms.median,
+      ms.p90, 1000.0 / std::max(ms.median, 1e-3), cpu.median, cpu.median / 33.333 * 100.0, per_tier,
+      stats->audio_packets, stats->dropped);
+  return stats;
 }
 
 std::string RedactUrl(const std::string& url) {

@@ -9,6 +9,7 @@
 #include "capture_options.hpp"
 #include "telemesh/core/expected.hpp"
 #include "telemesh/io/audio_source.hpp"
+#include "telemesh/pipeline/live.hpp"
 #include "telemesh/pipeline/stream.hpp"
 
 namespace telemesh::app {
@@ -33,6 +34,15 @@ Expected<pipeline::SenderConfig> ToSenderConfig(const StreamOptions& options,
 // Opens options.audio (paced in real time on the meshes' capture clock, files looped); null when
 // no audio was asked for.
 Expected<std::unique_ptr<io::AudioSource>> OpenStreamAudio(const StreamOptions& options);
+
+// `stream` and `demo`: opens the audio, runs the sender loop with a progress line every 2 s and
+// logs the summary, all prefixed with `command`. `last` (may be null) receives the last frame.
+Expected<pipeline::LiveSendStats> RunSender(const std::string& command, FrameSource& source,
+                                            pipeline::StreamSender& sender,
+                                            transport::Client& client, const StreamOptions& options,
+                                            int frames, bool realtime,
+                                            const std::atomic<bool>* stop,
+                                            pipeline::SenderFrame* last = nullptr);
 
 // The URL with any ?token= value replaced by "***", for logs.
 std::string RedactUrl(const std::string& url);
