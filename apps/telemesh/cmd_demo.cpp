@@ -15,7 +15,6 @@
 #include "mesh_preview.hpp"
 #include "open_source.hpp"
 #include "stream_options.hpp"
-#include "telemesh/harness/report.hpp"
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/ply.hpp"
 #include "telemesh/pipeline/live.hpp"
