@@ -23,7 +23,6 @@
 namespace telemesh::app {
 namespace {
 
-
 struct DemoOptions {
   int frames = 0;  // 0 = run until interrupted
   int port = 8080;
