@@ -1,6 +1,7 @@
 #include "stream_options.hpp"
 
 #include <charconv>
+#include <cmath>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -31,9 +32,34 @@ void AddStreamOptions(CLI::App* sub, StreamOptions& options) {
   sub->add_option("--audio", options.audio,
                   "Audio to send with the meshes: a WAV file, tone:HZ, tone:chirp or alsa:DEVICE "
                   "(default: none)");
+  sub->add_option(
+         "--room-pose", options.room_pose,
+         "Where this rig stands in the room, X,Y,Z in metres and a yaw in degrees about +z "
+         "(several capture PCs in one room each give their own)")
+      ->default_val(options.room_pose);
   sub->add_option("--audio-kbps", options.audio_kbps, "Opus bitrate of the audio, kbit/s")
       ->default_val(options.audio_kbps)
       ->check(CLI::Range(6, 510));
+}
+
+Expected<Transform3d> ParseRoomPose(const std::string& text) {
+  double v[4] = {0, 0, 0, 0};
+  std::size_t at = 0;
+  int n = 0;
+  for (; n < 4 && at <= text.size(); ++n) {
+    const std::size_t comma = std::min(text.find(',', at), text.size());
+    const char* b = text.data() + at;
+    const char* e = text.data() + comma;
+    const auto [p, ec] = std::from_chars(b, e, v[n]);
+    if (b == e || ec != std::errc() || p != e || !std::isfinite(v[n])) break;
+    at = comma + 1;
+  }
+  if (n != 4 || at != text.size() + 1) {
+    return Unexpected(ErrorCode::kInvalidArgument,
+                      fmt::format("--room-pose: '{}' is not X,Y,Z,YAW (four numbers)", text));
+  }
+  return Transform3d::FromAxisAngle(Eigen::Vector3d::UnitZ(), v[3] * M_PI / 180.0,
+                                    Eigen::Vector3d(v[0], v[1], v[2]));
 }
 
 Expected<std::unique_ptr<io::AudioSource>> OpenStreamAudio(const StreamOptions& options) {
@@ -85,6 +111,9 @@ Expected<pipeline::SenderConfig> ToSenderConfig(const StreamOptions& options,
   if (!kbps) return Unexpected(kbps.error());
   config.control.max_kbps = *kbps;
   config.send_uvs = options.send_uvs;
+  auto pose = ParseRoomPose(options.room_pose);
+  if (!pose) return Unexpected(pose.error());
+  config.T_room_rig = *pose;
   return config;
 }
 

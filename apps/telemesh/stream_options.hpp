@@ -21,15 +21,19 @@ struct StreamOptions {
   bool send_uvs = false;
   std::string audio;  // an audio source (io/audio_source.hpp), empty = none
   int audio_kbps = 32;
+  std::string room_pose = "0,0,0,0";  // X,Y,Z metres and yaw degrees about +z: the rig in the room
 };
 
-// Adds --tiers, --geometry, --max-bitrate, --send-uvs, --audio, --audio-kbps.
+// Adds --tiers, --geometry, --max-bitrate, --send-uvs, --audio, --audio-kbps, --room-pose.
 void AddStreamOptions(CLI::App* sub, StreamOptions& options);
 // "6M" = 6000 kbit/s, "800k", "2500" (kbit/s); kInvalidArgument naming the flag and value.
 Expected<double> ParseBitrateKbps(const std::string& text);
 // kInvalidArgument naming the flag for a bad value.
 Expected<pipeline::SenderConfig> ToSenderConfig(const StreamOptions& options,
                                                 const CaptureOptions& capture);
+
+// "X,Y,Z,YAW" (metres, degrees about +z) as T_room_rig; kInvalidArgument naming --room-pose.
+Expected<Transform3d> ParseRoomPose(const std::string& text);
 
 // Opens options.audio (paced in real time on the meshes' capture clock, files looped); null when
 // no audio was asked for.

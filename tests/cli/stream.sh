@@ -51,6 +51,9 @@ expect_rc 1 "receive with a wrong subscribe token fails" -- timeout 30 "$bin" re
   --frames 1
 expect_contains "auth" "and says the token was refused"
 
+expect_rc 1 "a malformed --room-pose is refused" -- "$bin" stream --to "$url" --room-pose 1,2,x,0 --frames 1
+expect_contains "--room-pose: '1,2,x,0' is not X,Y,Z,YAW" "and the error names the flag and value"
+
 python3 - "$port" <<'PY' && pass "the status page is JSON with the room" || fail "status page wrong"
 import json, sys, urllib.request
 doc = json.load(urllib.request.urlopen(f"http://127.0.0.1:{sys.argv[1]}/status", timeout=5))
