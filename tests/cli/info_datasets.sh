@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # telemesh info on every RGB-D dataset in ../shared/data: frame counts, intrinsics, depth scale and depth ranges
-# as their SOURCE.md files state them (issue 4, "Done when"). Skips, visibly, when the data is absent.
+# as their SOURCE.md files state them. Skips, visibly, when the data is absent.
 set -u
 bin=$1 src=$2
 source "$(dirname "$0")/lib.sh"

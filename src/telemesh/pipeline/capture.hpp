@@ -1,4 +1,4 @@
-// The telepresence capture job, frame by frame (issue 6): for each camera of a frame set, undistort
+// The telepresence capture job, frame by frame: for each camera of a frame set, undistort
 // the depth, clean it (range gate, temporal median, hole filling, bilateral, flying pixels), find
 // the people (dataset masks, z_max, a learned background, the floor plane, connected components),
 // then build a surface from every camera with the chosen method — tsdf (default), occupancy
