@@ -7,6 +7,8 @@
 
 #include <fmt/format.h>
 
+#include "telemesh/core/little_endian.hpp"
+
 namespace telemesh::codec {
 namespace {
 
@@ -27,14 +29,6 @@ int FrameSamples(std::uint32_t rate, int ms) {
 Error Bad(const std::string& what) { return Error{ErrorCode::kCorrupt, "audio payload: " + what}; }
 
 Error Invalid(const std::string& what) { return Error{ErrorCode::kInvalidArgument, what}; }
-
-std::uint16_t Load16(const std::uint8_t* p) {
-  return static_cast<std::uint16_t>(p[0] | (p[1] << 8));
-}
-void Store16(std::uint8_t* p, int v) {
-  p[0] = static_cast<std::uint8_t>(v);
-  p[1] = static_cast<std::uint8_t>(v >> 8);
-}
 
 }  // namespace
 

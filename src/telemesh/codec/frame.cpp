@@ -13,6 +13,8 @@
 
 #include <fmt/format.h>
 
+#include "telemesh/core/little_endian.hpp"
+
 namespace telemesh::codec {
 namespace {
 
@@ -21,21 +23,6 @@ constexpr std::uint8_t kFrameUvsSent = 1u << 1;
 constexpr std::size_t kViewsHeaderSize = 8;
 constexpr std::size_t kRegionSize = 16;
 constexpr std::size_t kMaxRegions = 255;
-
-void Store16(std::uint8_t* p, std::uint32_t v) {
-  p[0] = static_cast<std::uint8_t>(v);
-  p[1] = static_cast<std::uint8_t>(v >> 8);
-}
-void Store32(std::uint8_t* p, std::uint32_t v) {
-  for (int i = 0; i < 4; ++i) p[i] = static_cast<std::uint8_t>(v >> (8 * i));
-}
-std::uint16_t Load16(const std::uint8_t* p) {
-  return static_cast<std::uint16_t>(p[0] | static_cast<std::uint16_t>(p[1] << 8));
-}
-std::uint32_t Load32(const std::uint8_t* p) {
-  return static_cast<std::uint32_t>(p[0]) | static_cast<std::uint32_t>(p[1]) << 8 |
-         static_cast<std::uint32_t>(p[2]) << 16 | static_cast<std::uint32_t>(p[3]) << 24;
-}
 
 Error Corrupt(std::string message) { return Error{ErrorCode::kCorrupt, std::move(message)}; }
 

@@ -26,6 +26,8 @@
 #include <draco/mesh/mesh.h>
 #endif
 
+#include "telemesh/core/little_endian.hpp"
+
 namespace telemesh::codec {
 namespace {
 
@@ -40,20 +42,6 @@ constexpr std::size_t kPositionStride = 8;   // u16 x, y, z, 0
 constexpr std::size_t kAttributeStride = 4;  // u8 r, g, b, camera
 constexpr std::size_t kUvStride = 4;         // u16 u, v
 
-void Store16(std::uint8_t* p, std::uint16_t v) {
-  p[0] = static_cast<std::uint8_t>(v);
-  p[1] = static_cast<std::uint8_t>(v >> 8);
-}
-void Store32(std::uint8_t* p, std::uint32_t v) {
-  for (int i = 0; i < 4; ++i) p[i] = static_cast<std::uint8_t>(v >> (8 * i));
-}
-std::uint16_t Load16(const std::uint8_t* p) {
-  return static_cast<std::uint16_t>(p[0] | static_cast<std::uint16_t>(p[1] << 8));
-}
-std::uint32_t Load32(const std::uint8_t* p) {
-  return static_cast<std::uint32_t>(p[0]) | static_cast<std::uint32_t>(p[1]) << 8 |
-         static_cast<std::uint32_t>(p[2]) << 16 | static_cast<std::uint32_t>(p[3]) << 24;
-}
 void StoreF32(std::uint8_t* p, float v) {
   std::uint32_t u;
   std::memcpy(&u, &v, 4);

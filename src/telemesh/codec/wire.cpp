@@ -5,6 +5,8 @@
 
 #include <fmt/format.h>
 
+#include "telemesh/core/little_endian.hpp"
+
 namespace telemesh::codec {
 namespace {
 
@@ -24,24 +26,6 @@ struct Crc32cTables {
   }
 };
 constexpr Crc32cTables kCrc;
-
-std::uint32_t Load32(const std::uint8_t* p) {
-  return static_cast<std::uint32_t>(p[0]) | static_cast<std::uint32_t>(p[1]) << 8 |
-         static_cast<std::uint32_t>(p[2]) << 16 | static_cast<std::uint32_t>(p[3]) << 24;
-}
-std::uint64_t Load64(const std::uint8_t* p) {
-  return static_cast<std::uint64_t>(Load32(p)) | static_cast<std::uint64_t>(Load32(p + 4)) << 32;
-}
-void Store16(std::uint8_t* p, std::uint16_t v) {
-  p[0] = static_cast<std::uint8_t>(v);
-  p[1] = static_cast<std::uint8_t>(v >> 8);
-}
-void Store32(std::uint8_t* p, std::uint32_t v) {
-  for (int i = 0; i < 4; ++i) p[i] = static_cast<std::uint8_t>(v >> (8 * i));
-}
-void Store64(std::uint8_t* p, std::uint64_t v) {
-  for (int i = 0; i < 8; ++i) p[i] = static_cast<std::uint8_t>(v >> (8 * i));
-}
 
 Error Bad(ErrorCode code, std::string message) {
   return Error{code, "wire message: " + std::move(message)};

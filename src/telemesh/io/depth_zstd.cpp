@@ -7,6 +7,7 @@
 #include <fmt/format.h>
 #include <zstd.h>
 
+#include "telemesh/core/little_endian.hpp"
 #include "telemesh/io/file.hpp"
 
 namespace telemesh::io {
@@ -14,21 +15,6 @@ namespace {
 
 constexpr std::uint8_t kMagic[4] = {'T', 'M', 'D', 'Z'};
 constexpr std::uint16_t kVersion = 1;
-
-void PutU16(std::uint8_t* p, std::uint16_t v) {
-  p[0] = static_cast<std::uint8_t>(v);
-  p[1] = static_cast<std::uint8_t>(v >> 8);
-}
-void PutU32(std::uint8_t* p, std::uint32_t v) {
-  for (int i = 0; i < 4; ++i) p[i] = static_cast<std::uint8_t>(v >> (8 * i));
-}
-std::uint16_t GetU16(const std::uint8_t* p) {
-  return static_cast<std::uint16_t>(p[0] | (p[1] << 8));
-}
-std::uint32_t GetU32(const std::uint8_t* p) {
-  return static_cast<std::uint32_t>(p[0]) | (static_cast<std::uint32_t>(p[1]) << 8) |
-         (static_cast<std::uint32_t>(p[2]) << 16) | (static_cast<std::uint32_t>(p[3]) << 24);
-}
 
 // JPEG-LS / LOCO-I median edge detector (Weinberger, Seroussi, Sapiro 2000, eq. 2): predicts x from
 // its left (a), upper (b) and upper-left (c) neighbours. Edges at depth discontinuities pick the
@@ -68,13 +54,13 @@ Expected<DepthZstdHeader> ParseDepthZstdHeader(std::span<const std::uint8_t> byt
   const std::uint8_t* p = bytes.data();
   if (std::memcmp(p, kMagic, 4) != 0)
     return Unexpected(Bad("no TMDZ magic (not a telemesh zstd depth file)"));
-  const std::uint16_t version = GetU16(p + 4), predictor = GetU16(p + 6);
+  const std::uint16_t version = Load16(p + 4), predictor = Load16(p + 6);
   if (version != kVersion) {
     return MakeError(ErrorCode::kUnsupported,
                      fmt::format("depth.zst: version {} (this build reads 1)", version));
   }
   if (predictor > 1) return Unexpected(Bad(fmt::format("predictor {} is not 0 or 1", predictor)));
-  const std::uint32_t w = GetU32(p + 8), h = GetU32(p + 12);
+  const std::uint32_t w = Load32(p + 8), h = Load32(p + 12);
   float scale;
   std::memcpy(&scale, p + 16, 4);  // little-endian hosts only, like the rest of the io stage
   if (w < 1 || h < 1 || w > 65535 || h > 65535 ||
@@ -98,7 +84,7 @@ Expected<DepthZstdHeader> ParseDepthZstdHeader(std::span<const std::uint8_t> byt
     // The value table: u32 count, then that many strictly increasing uint16 values.
     if (bytes.size() < kDepthZstdHeaderBytes + 4)
       return Unexpected(Bad("truncated before the value table"));
-    const std::uint32_t count = GetU32(p + kDepthZstdHeaderBytes);
+    const std::uint32_t count = Load32(p + kDepthZstdHeaderBytes);
     if (count < 1 || count > 65536)
       return Unexpected(Bad(fmt::format("value table of {} entries (1-65536)", count)));
     hd.table_size = static_cast<int>(count);
@@ -177,15 +163,15 @@ Expected<std::vector<std::uint8_t>> EncodeDepthZstd(ImageView<const std::uint16_
   const std::size_t head = kDepthZstdHeaderBytes + table_bytes;
   std::vector<std::uint8_t> out(head + ZSTD_compressBound(planes.size()));
   std::memcpy(out.data(), kMagic, 4);
-  PutU16(out.data() + 4, kVersion);
-  PutU16(out.data() + 6, options.predict ? 1 : 0);
-  PutU32(out.data() + 8, static_cast<std::uint32_t>(w));
-  PutU32(out.data() + 12, static_cast<std::uint32_t>(h));
+  Store16(out.data() + 4, kVersion);
+  Store16(out.data() + 6, options.predict ? 1 : 0);
+  Store32(out.data() + 8, static_cast<std::uint32_t>(w));
+  Store32(out.data() + 12, static_cast<std::uint32_t>(h));
   std::memcpy(out.data() + 16, &units_per_m, 4);
   if (options.predict) {
-    PutU32(out.data() + kDepthZstdHeaderBytes, static_cast<std::uint32_t>(table.size()));
+    Store32(out.data() + kDepthZstdHeaderBytes, static_cast<std::uint32_t>(table.size()));
     for (std::size_t k = 0; k < table.size(); ++k)
-      PutU16(out.data() + kDepthZstdHeaderBytes + 4 + 2 * k, table[k]);
+      Store16(out.data() + kDepthZstdHeaderBytes + 4 + 2 * k, table[k]);
   }
   const int level = std::clamp(options.level, 1, ZSTD_maxCLevel());
   const std::size_t z =
@@ -234,7 +220,7 @@ Status DecodeDepthZstdInto(std::span<const std::uint8_t> bytes, Image<std::uint1
     const auto count = static_cast<std::uint16_t>(hd.table_size - 1);  // the largest valid rank
     std::uint16_t prev = 0;
     for (int k = 0; k < hd.table_size; ++k) {
-      const std::uint16_t v = GetU16(table + 2 * k);
+      const std::uint16_t v = Load16(table + 2 * k);
       if (k > 0 && v <= prev)
         return Unexpected(Bad(fmt::format("value table entry {} ({}) does not increase", k, v)));
       prev = v;
@@ -244,7 +230,7 @@ Status DecodeDepthZstdInto(std::span<const std::uint8_t> bytes, Image<std::uint1
       if (r > count)
         return Unexpected(Bad(fmt::format("pixel {} has rank {}, the value table has {} entries", i,
                                           r, hd.table_size)));
-      out.data()[i] = GetU16(table + 2 * std::size_t{r});
+      out.data()[i] = Load16(table + 2 * std::size_t{r});
     }
   }
   if (header) *header = hd;

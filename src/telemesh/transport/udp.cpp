@@ -1,17 +1,11 @@
 #include "telemesh/transport/udp.hpp"
 
+#include "telemesh/core/little_endian.hpp"
+
 namespace telemesh::transport {
 namespace {
 
 constexpr std::array<std::uint8_t, 4> kSubscriptionMagic = {'T', 'M', 'U', 'D'};
-
-void Store32(std::uint8_t* p, std::uint32_t v) {
-  for (int i = 0; i < 4; ++i) p[i] = static_cast<std::uint8_t>(v >> (8 * i));
-}
-std::uint32_t Load32(const std::uint8_t* p) {
-  return static_cast<std::uint32_t>(p[0]) | static_cast<std::uint32_t>(p[1]) << 8 |
-         static_cast<std::uint32_t>(p[2]) << 16 | static_cast<std::uint32_t>(p[3]) << 24;
-}
 
 }  // namespace
 
