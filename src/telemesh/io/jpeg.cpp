@@ -18,28 +18,28 @@ struct TjHandle {
   TjHandle& operator=(const TjHandle&) = delete;
 };
 
-}  // namespace
-
-Status DecodeJpegInto(std::span<const std::uint8_t> bytes, ColorImage& image) {
+// Checks the SOI marker and reads the header's size with `tj`.
+Status ReadHeader(const TjHandle& tj, std::span<const std::uint8_t> bytes, int& width,
+                  int& height) {
   if (bytes.size() < 4 || bytes[0] != 0xFF || bytes[1] != 0xD8) {
     return MakeError(ErrorCode::kCorrupt, "not a JPEG file (no SOI marker)");
   }
-  TjHandle tj(tjInitDecompress());
+  if (bytes.size() > 0xFFFF'FFFFu) return MakeError(ErrorCode::kOutOfRange, "JPEG over 4 GiB");
   if (!tj.h) return MakeError(ErrorCode::kInternal, "TurboJPEG could not start");
-  int width = 0, height = 0, subsamp = 0, colorspace = 0;
+  int subsamp = 0, colorspace = 0;
   if (tjDecompressHeader3(tj.h, bytes.data(), static_cast<unsigned long>(bytes.size()), &width,
                           &height, &subsamp, &colorspace) != 0) {
     return MakeError(ErrorCode::kCorrupt, fmt::format("bad JPEG header: {}", tjGetErrorStr2(tj.h)));
   }
-  if (width <= 0 || height <= 0 || static_cast<std::int64_t>(width) * height > kMaxImagePixels) {
-    return MakeError(
-        ErrorCode::kOutOfRange,
-        fmt::format("JPEG of {} x {} pixels exceeds the limit of 2^28 pixels", width, height));
-  }
-  image.Resize(width, height);  // keeps the allocation when it is big enough (per-frame reuse)
+  return {};
+}
+
+// Decodes into `out`, whose size is the header's.
+Status Decompress(const TjHandle& tj, std::span<const std::uint8_t> bytes, ImageView<Rgb8> out) {
   if (tjDecompress2(tj.h, bytes.data(), static_cast<unsigned long>(bytes.size()),
-                    reinterpret_cast<unsigned char*>(image.data()), width, width * 3, height,
-                    TJPF_RGB, TJFLAG_ACCURATEDCT) != 0) {
+                    reinterpret_cast<unsigned char*>(out.data()), out.width(),
+                    static_cast<int>(out.stride() * 3), out.height(), TJPF_RGB,
+                    TJFLAG_ACCURATEDCT) != 0) {
     // Warnings (e.g. a few bytes of trailing garbage) still decode; errors do not.
     if (tjGetErrorCode(tj.h) == TJERR_FATAL) {
       return MakeError(ErrorCode::kCorrupt, fmt::format("bad JPEG data: {}", tjGetErrorStr2(tj.h)));
@@ -48,33 +48,32 @@ Status DecodeJpegInto(std::span<const std::uint8_t> bytes, ColorImage& image) {
   return {};
 }
 
-Status DecodeJpegInto(std::span<const std::uint8_t> bytes, ImageView<Rgb8> out) {
-  if (bytes.size() < 4 || bytes[0] != 0xFF || bytes[1] != 0xD8) {
-    return MakeError(ErrorCode::kCorrupt, "not a JPEG file (no SOI marker)");
-  }
-  if (bytes.size() > 0xFFFF'FFFFu) return MakeError(ErrorCode::kOutOfRange, "JPEG over 4 GiB");
+}  // namespace
+
+Status DecodeJpegInto(std::span<const std::uint8_t> bytes, ColorImage& image) {
   TjHandle tj(tjInitDecompress());
-  if (!tj.h) return MakeError(ErrorCode::kInternal, "TurboJPEG could not start");
-  int width = 0, height = 0, subsamp = 0, colorspace = 0;
-  if (tjDecompressHeader3(tj.h, bytes.data(), static_cast<unsigned long>(bytes.size()), &width,
-                          &height, &subsamp, &colorspace) != 0) {
-    return MakeError(ErrorCode::kCorrupt, fmt::format("bad JPEG header: {}", tjGetErrorStr2(tj.h)));
+  int width = 0, height = 0;
+  TELEMESH_RETURN_IF_ERROR(ReadHeader(tj, bytes, width, height));
+  if (width <= 0 || height <= 0 || static_cast<std::int64_t>(width) * height > kMaxImagePixels) {
+    return MakeError(
+        ErrorCode::kOutOfRange,
+        fmt::format("JPEG of {} x {} pixels exceeds the limit of 2^28 pixels", width, height));
   }
+  image.Resize(width, height);  // keeps the allocation when it is big enough (per-frame reuse)
+  return Decompress(tj, bytes, image.view());
+}
+
+Status DecodeJpegInto(std::span<const std::uint8_t> bytes, ImageView<Rgb8> out) {
+  TjHandle tj(tjInitDecompress());
+  int width = 0, height = 0;
+  TELEMESH_RETURN_IF_ERROR(ReadHeader(tj, bytes, width, height));
   if (width != out.width() || height != out.height()) {
     return MakeError(ErrorCode::kOutOfRange,
                      fmt::format("JPEG of {} x {} pixels does not fill the {} x {} pixels given",
                                  width, height, out.width(), out.height()));
   }
   if (out.empty()) return {};
-  if (tjDecompress2(tj.h, bytes.data(), static_cast<unsigned long>(bytes.size()),
-                    reinterpret_cast<unsigned char*>(out.data()), width,
-                    static_cast<int>(out.stride() * 3), height, TJPF_RGB,
-                    TJFLAG_ACCURATEDCT) != 0) {
-    if (tjGetErrorCode(tj.h) == TJERR_FATAL) {
-      return MakeError(ErrorCode::kCorrupt, fmt::format("bad JPEG data: {}", tjGetErrorStr2(tj.h)));
-    }
-  }
-  return {};
+  return Decompress(tj, bytes, out);
 }
 
 JpegEncoder::~JpegEncoder() {

@@ -25,12 +25,6 @@ bool Stopped(const std::atomic<bool>* stop) {
   return stop && stop->load(std::memory_order_relaxed);
 }
 
-SharedMessage Message(const codec::MessageHeader& header, std::span<const std::uint8_t> payload) {
-  auto bytes = std::make_shared<std::vector<std::uint8_t>>(codec::MessageSize(payload.size()));
-  codec::WriteMessage(header, payload, *bytes);
-  return bytes;
-}
-
 // The audio track: reads the source (paced by itself) and sends one Opus packet per frame until
 // `done`. Errors end the track, not the stream; they are returned at the end.
 Status SendAudio(io::AudioSource& source, transport::Client& client, int bitrate_bps,
@@ -52,7 +46,7 @@ Status SendAudio(io::AudioSource& source, transport::Client& client, int bitrate
   h.type = codec::MessageType::kStreamInfo;
   h.stream_id = kAudioStreamId;
   h.sender_id = client.client_id();
-  client.Send(Message(h, codec::ToPayload(info)));
+  client.Send(MakeMessage(h, codec::ToPayload(info)));
   io::AudioFrame frame;
   std::vector<std::uint8_t> payload(codec::kMaxAudioPayloadBytes);
   h.type = codec::MessageType::kAudio;
@@ -64,7 +58,7 @@ Status SendAudio(io::AudioSource& source, transport::Client& client, int bitrate
     auto n = encoder->Encode(frame.samples, payload);
     if (!n) return Unexpected(n.error().WithContext("audio"));
     h.capture_time_ns = frame.t_capture_ns;
-    client.Send(Message(h, std::span(payload).first(*n)));
+    client.Send(MakeMessage(h, std::span(payload).first(*n)));
     ++h.sequence;
     ++packets;
   }

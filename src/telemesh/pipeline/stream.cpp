@@ -14,13 +14,14 @@ double MsSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
-SharedMessage Wrap(const codec::MessageHeader& header, std::span<const std::uint8_t> payload) {
+}  // namespace
+
+SharedMessage MakeMessage(const codec::MessageHeader& header,
+                          std::span<const std::uint8_t> payload) {
   auto bytes = std::make_shared<std::vector<std::uint8_t>>(codec::MessageSize(payload.size()));
   codec::WriteMessage(header, payload, *bytes);
   return bytes;
 }
-
-}  // namespace
 
 struct StreamSender::Tier {
   std::unique_ptr<CapturePipeline> capture;
@@ -60,7 +61,7 @@ std::vector<SharedMessage> StreamSender::StreamInfoMessages() const {
     h.type = codec::MessageType::kStreamInfo;
     h.stream_id = info.stream_id;
     h.sender_id = sender_id_;
-    out.push_back(Wrap(h, codec::ToPayload(info)));
+    out.push_back(MakeMessage(h, codec::ToPayload(info)));
   }
   return out;
 }
@@ -147,7 +148,7 @@ Status StreamSender::ProcessTier(std::uint32_t t, const FrameSet& set, const Par
   h.sender_id = sender_id_;
   h.sequence = s.sequence++;
   h.capture_time_ns = capture_time_ns;
-  message = Wrap(h, s.payload);
+  message = MakeMessage(h, s.payload);
   stats.encode_ms = MsSince(t_encode);
   stats.bytes = message->size();
   controller_.Observe(t, stats.bytes, stats.capture_ms + stats.encode_ms);

@@ -18,6 +18,9 @@
 namespace telemesh::pipeline {
 
 using SharedMessage = std::shared_ptr<const std::vector<std::uint8_t>>;
+// One whole wire message (header with its checksum, then the payload) in a buffer of its own.
+SharedMessage MakeMessage(const codec::MessageHeader& header,
+                          std::span<const std::uint8_t> payload);
 
 // A mesh stream's stream_id is its tier + 1; the audio stream's is kAudioStreamId.
 inline constexpr std::uint32_t kAudioStreamId = 100;
