@@ -5,16 +5,14 @@ set -u
 bin=$1 src=$2
 source "$(dirname "$0")/lib.sh"
 d=$(mktemp -d)
-pids=()
-cleanup() { for p in "${pids[@]}"; do kill "$p" 2>/dev/null; done; rm -rf "$d"; }
-trap cleanup EXIT
-port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
-udp_port=$(python3 -c 'import socket; s=socket.socket(type=socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+trap 'stop_background; rm -rf "$d"' EXIT
+port=$(free_port tcp)
+udp_port=$(free_port udp)
 url=tcp://127.0.0.1:$port/room/udp
 
 timeout 120 "$bin" serve --port "$port" --udp-port "$udp_port" --duration 100 > "$d/serve.log" 2>&1 &
 pids+=($!)
-for _ in $(seq 50); do grep -q "listening" "$d/serve.log" && break; sleep 0.2; done
+wait_for_log "$d/serve.log" "listening"
 grep -q "over UDP for viewers that ask: 127.0.0.1:$udp_port" "$d/serve.log" && pass "serve offers UDP on its port" \
   || { fail "serve did not start with UDP"; cat "$d/serve.log"; finish; }
 
