@@ -17,7 +17,7 @@ namespace telemesh::app {
 inline constexpr int kExitOk = 0;
 inline constexpr int kExitError = 1;     // the command failed (bad input, I/O, ...)
 inline constexpr int kExitUsage = 2;     // bad command line (CLI11's own code for parse errors)
-inline constexpr int kExitNotBuilt = 3;  // the command or feature is not built yet
+inline constexpr int kExitNotBuilt = 3;  // the command or feature is not in this version yet
 
 struct GlobalOptions {
   int threads = 0;    // 0 = every core
@@ -31,7 +31,8 @@ const Parallel& Pool();
 
 // Logs an Error at error level and returns kExitError.
 int Fail(const Error& error);
-// For commands that are not built yet: logs what is missing and returns kExitNotBuilt.
+// For commands this version does not include yet: logs "telemesh COMMAND WILL; this version does not
+// include it yet" (`will`: what it will do, e.g. "will scan a room ...") and returns kExitNotBuilt.
 int NotBuilt(const std::string& command, const std::string& what);
 // Writes `doc` (pretty-printed) to `path`, or to stdout when path is "-".
 int WriteJson(const nlohmann::json& doc, const std::string& path);
@@ -58,7 +59,7 @@ void RegisterReplay(CLI::App& app);
 void RegisterStream(CLI::App& app);
 void RegisterReceive(CLI::App& app);
 void RegisterServe(CLI::App& app);
-// The subcommands not built yet (cmd_not_built.cpp).
+// The subcommands this version does not include yet (cmd_not_built.cpp).
 void RegisterNotBuilt(CLI::App& app);
 
 }  // namespace telemesh::app

@@ -26,8 +26,8 @@ std::string SourceDir() { return TELEMESH_SOURCE_DIR; }
 using SuiteFn = int (*)(const BenchOptions&, BenchReport&);
 struct Suite {
   const char* name;
-  SuiteFn run;           // nullptr: not built yet
-  const char* built_by;  // what is missing, while run is nullptr
+  SuiteFn run;       // nullptr: not in this version yet
+  const char* will;  // what it will measure, while run is nullptr
 };
 
 // The PCL peer lands beside this binary (bench/CMakeLists.txt) where PCL was found at build time.
@@ -73,8 +73,8 @@ constexpr Suite kSuites[] = {
     {"telepresence", RunHarness<harness::RunTelepresenceSuite>, ""},
     {"codec", RunHarness<harness::RunCodecSuite>, ""},
     {"stream", RunHarness<harness::RunStreamSuite>, ""},
-    {"scan", nullptr, "scene scanning is planned"},
-    {"fleet", nullptr, "fleet mapping is planned"},
+    {"scan", nullptr, "will measure room scanning: tracking, map integration and meshing"},
+    {"fleet", nullptr, "will measure fleet mapping: segmentation, reconstruction and uplink"},
 };
 
 struct Args {
@@ -91,7 +91,7 @@ std::string DefaultDataDir() {
 int Run(const Args& args) {
   for (const Suite& s : kSuites) {
     if (args.suite != s.name) continue;
-    if (!s.run) return NotBuilt("bench " + args.suite, s.built_by);
+    if (!s.run) return NotBuilt("bench " + args.suite, s.will);
     BenchReport report(s.name);
     report.config()["quick"] = args.options.quick;
     report.config()["peers"] = args.options.peers;

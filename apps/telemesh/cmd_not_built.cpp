@@ -1,5 +1,5 @@
-// The subcommands that are planned but not built yet: each says so and exits with kExitNotBuilt.
-// Building one removes its row here and adds its own cmd_<name>.cpp.
+// The subcommands this version does not include yet: each says what it will do and exits with kExitNotBuilt.
+// Adding one removes its row here and adds its own cmd_<name>.cpp.
 #include "cli.hpp"
 
 namespace telemesh::app {
@@ -7,23 +7,24 @@ namespace {
 
 struct NotBuiltCommand {
   const char* name;
-  const char* description;
-  const char* built_by;
+  const char* description;  // what it will do, for --help
+  const char* will;         // the same as a sentence's predicate, for the error
 };
 
 constexpr NotBuiltCommand kNotBuilt[] = {
-    {"scan", "scan a room with a moving camera into a TSDF map", "scene scanning is planned"},
-    {"fleet", "fleet mapping: ingest, workers and the map store", "fleet mapping is planned"},
+    {"scan", "Scan a room with a moving camera into a TSDF map (not in this version)",
+     "will scan a room with a moving camera into a TSDF map"},
+    {"fleet", "Map terrain from a fleet of robots: ingest, workers and the map store (not in this version)",
+     "will map terrain from a fleet of robots"},
 };
 
 }  // namespace
 
 void RegisterNotBuilt(CLI::App& app) {
   for (const NotBuiltCommand& c : kNotBuilt) {
-    CLI::App* sub = app.add_subcommand(
-        c.name, std::string(c.description) + " (not built yet: " + c.built_by + ")");
+    CLI::App* sub = app.add_subcommand(c.name, c.description);
     sub->allow_extras();
-    OnRun(sub, [c] { return NotBuilt(c.name, c.built_by); });
+    OnRun(sub, [c] { return NotBuilt(c.name, c.will); });
   }
 }
 

@@ -49,7 +49,7 @@ int Fail(const Error& error) {
 }
 
 int NotBuilt(const std::string& command, const std::string& what) {
-  spdlog::error("telemesh {}: not built yet: {}", command, what);
+  spdlog::error("telemesh {} {}; this version does not include it yet", command, what);
   return kExitNotBuilt;
 }
 
