@@ -58,6 +58,7 @@ void RegisterReplay(CLI::App& app);
 void RegisterStream(CLI::App& app);
 void RegisterReceive(CLI::App& app);
 void RegisterServe(CLI::App& app);
+void RegisterWriteVectors(CLI::App& app);
 // The subcommands not built yet (cmd_not_built.cpp).
 void RegisterNotBuilt(CLI::App& app);
 

@@ -102,6 +102,7 @@ int main(int argc, char** argv) {
   RegisterStream(app);
   RegisterReceive(app);
   RegisterServe(app);
+  RegisterWriteVectors(app);
   RegisterNotBuilt(app);
 
   try {

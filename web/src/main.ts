@@ -1,1 +1,328 @@
-console.log("telemesh viewer");
+// The viewer page: connects to a relay room (or replays a clip), shows everyone through a jitter buffer in
+// the chosen display mode, plays their audio on the same timeline, and keeps the stats overlay and
+// window.telemeshStats up to date.
+import { ClipPlayer, ClipRecorder } from "./net/clip";
+import { RoomClient } from "./net/room_client";
+import type { StreamSource } from "./protocol/types";
+import type { DecodeStats } from "./net/frame_decoder";
+import { AudioPlayer } from "./view/audio";
+import { download, stamp } from "./view/export";
+import { JitterBuffer } from "./view/jitter";
+import { MODES, Viewer, type Mode } from "./view/viewer";
+import { setupXr } from "./view/xr";
+
+function el<T extends HTMLElement>(id: string): T {
+  const e = document.getElementById(id);
+  if (!e) throw new Error(`viewer page: element #${id} is missing`);
+  return e as T;
+}
+
+const params = new URLSearchParams(location.search);
+const viewer = new Viewer(el("view"));
+const jitter = new JitterBuffer();
+const recorder = new ClipRecorder();
+let source: (StreamSource & { readonly decodeStats: DecodeStats }) | null = null;
+let sourceKind: "none" | "room" | "clip" = "none";
+let connected = false;
+let paused = false;
+let lastLatencyMs = NaN;
+let lastError = "";
+const shown: number[] = []; // times (ms) frames were shown, for fps
+let framesShown = 0;
+const audio = new AudioPlayer(
+  () => source?.nowRelayNs() ?? 0n,
+  () => jitter.delayMs,
+);
+
+// ----- errors, in words
+
+const kErrorWords: Record<string, string> = {
+  auth: "The relay refused the token",
+  room: "The relay refused the room",
+  limit: "The relay is full",
+  protocol: "The relay and the viewer disagree on the protocol",
+  behind: "The viewer fell behind and was disconnected",
+  unreachable: "Cannot reach the relay",
+  closed: "The relay closed the connection",
+  decode: "A frame could not be decoded",
+  clip: "The clip cannot be played",
+};
+
+function showError(code: string, message: string): void {
+  const words = kErrorWords[code] ?? `Error (${code})`;
+  lastError = `${words}: ${message}`;
+  const box = el("error");
+  box.textContent = lastError;
+  box.hidden = false;
+}
+
+function clearError(): void {
+  lastError = "";
+  el("error").hidden = true;
+}
+
+// ----- sources
+
+function attach(s: StreamSource & { readonly decodeStats: DecodeStats }, kind: "room" | "clip"): void {
+  source?.close();
+  audio.close();
+  jitter.clear();
+  viewer.people.clear();
+  source = s;
+  sourceKind = kind;
+  connected = false;
+  s.on("welcome", () => {
+    connected = true;
+    clearError();
+  });
+  s.on("streamInfo", (info) => viewer.people.setInfo(info));
+  s.on("mesh", (frame, latencyMs) => {
+    lastLatencyMs = latencyMs;
+    jitter.push(frame, latencyMs, performance.now());
+  });
+  s.on("audio", (packet) => {
+    // The packet's last sample was captured one packet duration after its stamp.
+    const durationMs = (packet.samplesPerChannel / packet.sampleRate) * 1000;
+    jitter.observe(Number(s.nowRelayNs() - packet.captureTimeNs) / 1e6 - durationMs, performance.now());
+    audio.push(packet);
+  });
+  s.on("raw", (message) => recorder.observe(message));
+  s.on("error", (e) => {
+    // A decode error on one frame is reported but the stream goes on.
+    showError(e.code, e.message);
+  });
+  s.on("close", (e) => {
+    if (source !== s) return;
+    const wasConnected = connected;
+    connected = false;
+    if (wasConnected && kind === "room") showError("closed", e.reason);
+  });
+}
+
+function connect(room: string, token: string): void {
+  room = room.trim();
+  if (!/^[A-Za-z0-9_.-]{1,64}$/.test(room)) {
+    showError("room", `'${room}' is not a room name (1-64 characters of A-Z a-z 0-9 _ . -)`);
+    return;
+  }
+  const relay = params.get("relay") ?? `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}`;
+  const url = `${relay.replace(/\/$/, "")}/room/${room}`;
+  const maxKbps = Number(params.get("maxKbps") ?? 0) || 0;
+  try {
+    attach(new RoomClient({ url, token, name: "web viewer", maxKbps }), "room");
+    tierSelect.value = "-1";
+  } catch (err) {
+    showError("unreachable", err instanceof Error ? err.message : String(err));
+  }
+}
+
+// ----- controls
+
+const roomInput = el<HTMLInputElement>("room");
+const tokenInput = el<HTMLInputElement>("token");
+roomInput.value = params.get("room") ?? "demo";
+tokenInput.value = params.get("token") ?? "";
+el<HTMLFormElement>("connect").addEventListener("submit", (e) => {
+  e.preventDefault();
+  clearError();
+  connect(roomInput.value, tokenInput.value);
+});
+
+// The room picker: the rooms the relay has now (its status page lists names, never tokens).
+void fetch(new URL("status", location.href))
+  .then((r) => (r.ok ? r.json() : null))
+  .then((status: { rooms?: { name?: string }[] } | null) => {
+    const list = el("rooms");
+    for (const room of status?.rooms ?? []) {
+      if (typeof room.name !== "string") continue;
+      const option = document.createElement("option");
+      option.value = room.name;
+      list.appendChild(option);
+    }
+  })
+  .catch(() => {});
+
+const tierSelect = el<HTMLSelectElement>("tier");
+tierSelect.addEventListener("change", () => {
+  const tier = Number(tierSelect.value);
+  // An asked tier holds for the connection: back to the relay's choice means a fresh connection.
+  if (tier < 0 && source instanceof RoomClient && source.tierAsked) connect(roomInput.value, tokenInput.value);
+  else source?.setTier(tier);
+});
+
+const modeSelect = el<HTMLSelectElement>("mode");
+function setMode(mode: Mode): void {
+  viewer.setMode(mode);
+  modeSelect.value = mode;
+  const holo = mode === "hologram-pyramid" || mode === "hologram-z";
+  el("holo-controls").hidden = !holo;
+  for (const e of document.querySelectorAll<HTMLElement>(".pyramid-only")) e.hidden = mode !== "hologram-pyramid";
+  el("xr-controls").hidden = mode !== "xr";
+  const url = new URL(location.href);
+  url.searchParams.set("mode", mode);
+  history.replaceState(null, "", url);
+}
+modeSelect.addEventListener("change", () => setMode(modeSelect.value as Mode));
+
+const prismSize = el<HTMLInputElement>("prism-size");
+const prismDistance = el<HTMLInputElement>("prism-distance");
+const onPrism = () => {
+  viewer.pyramid = { size: Number(prismSize.value), distance: Number(prismDistance.value) };
+  viewer.invalidate();
+};
+prismSize.addEventListener("input", onPrism);
+prismDistance.addEventListener("input", onPrism);
+const mirror = el<HTMLInputElement>("mirror");
+mirror.addEventListener("change", () => {
+  viewer.mirror = mirror.checked;
+  viewer.invalidate();
+});
+el("fullscreen").addEventListener("click", () => {
+  if (document.fullscreenElement) void document.exitFullscreen();
+  else void document.documentElement.requestFullscreen();
+});
+el("fit").addEventListener("click", () => viewer.fitCamera());
+const pauseButton = el<HTMLButtonElement>("pause");
+pauseButton.addEventListener("click", () => {
+  paused = !paused;
+  viewer.paused = paused;
+  pauseButton.textContent = paused ? "play" : "pause";
+  pauseButton.classList.toggle("active", paused);
+});
+const soundButton = el<HTMLButtonElement>("sound");
+soundButton.addEventListener("click", async () => {
+  await audio.toggle();
+  soundButton.textContent = audio.state === "playing" ? "sound off" : "sound on";
+});
+if (!audio.supported) soundButton.disabled = true;
+el("save-glb").addEventListener("click", async () => {
+  if (viewer.people.count === 0) return showError("decode", "no frame to save yet");
+  try {
+    const snapshot = viewer.people.snapshot();
+    const { exportGlb } = await import("./view/glb");
+    download(await exportGlb(snapshot), `telemesh-${stamp()}.glb`);
+  } catch (err) {
+    showError("decode", `saving the GLB failed: ${err instanceof Error ? err.message : String(err)}`);
+  }
+});
+const recordButton = el<HTMLButtonElement>("record");
+recordButton.addEventListener("click", () => {
+  if (!recorder.recording) {
+    recorder.start();
+    recordButton.textContent = "stop";
+    recordButton.classList.add("active");
+    return;
+  }
+  const blob = recorder.stop();
+  recordButton.textContent = "record";
+  recordButton.classList.remove("active");
+  if (blob) download(blob, `telemesh-${stamp()}.tmrec`);
+});
+el<HTMLInputElement>("open-clip").addEventListener("change", async (e) => {
+  const input = e.target as HTMLInputElement;
+  const file = input.files?.[0];
+  input.value = "";
+  if (!file) return;
+  try {
+    const player = new ClipPlayer(new Uint8Array(await file.arrayBuffer()), file.name);
+    clearError();
+    attach(player, "clip");
+  } catch (err) {
+    showError("clip", err instanceof Error ? err.message : String(err));
+  }
+});
+window.addEventListener("keydown", (e) => {
+  if (e.target instanceof HTMLInputElement && (e.target.type === "text" || e.target.type === "password")) return;
+  if (e.key === "h") document.body.classList.toggle("ui-hidden");
+});
+if (params.get("ui") === "0") document.body.classList.add("ui-hidden");
+setupXr(viewer, el("xr-ar"), el("xr-vr"), el("xr-note"));
+
+const startMode = (params.get("mode") ?? "3d") as Mode;
+if (!MODES.includes(startMode)) showError("room", `mode '${startMode}' is not one of ${MODES.join(", ")}`);
+setMode(MODES.includes(startMode) ? startMode : "3d");
+
+// ----- the render loop
+
+viewer.renderer.setAnimationLoop((t: number) => {
+  if (source && !paused) {
+    for (const f of jitter.take(source.nowRelayNs())) {
+      viewer.people.show(f);
+      viewer.invalidate();
+      shown.push(performance.now());
+      framesShown++;
+    }
+  }
+  viewer.render(t);
+});
+
+// ----- stats
+
+declare global {
+  interface Window {
+    telemeshStats: Record<string, unknown>;
+  }
+}
+
+const statsBox = el("stats");
+function updateStats(): void {
+  const now = performance.now();
+  while (shown.length > 0 && shown[0]! < now - 1000) shown.shift();
+  const s = source?.stats;
+  const audioWords = {
+    unsupported: "off (this browser has no WebCodecs AudioDecoder)",
+    waiting: "waiting for 'sound on'",
+    muted: "muted",
+    playing: "playing",
+  }[audio.state];
+  const stats = {
+    source: sourceKind,
+    connected,
+    mode: viewer.mode,
+    senders: viewer.people.count,
+    fps: shown.length,
+    kbps: Math.round(s?.kbps ?? 0),
+    latencyMs: Number.isFinite(lastLatencyMs) ? Math.round(lastLatencyMs * 10) / 10 : null,
+    playoutDelayMs: Math.round(jitter.delayMs),
+    triangles: viewer.people.triangles,
+    meshFrames: s?.meshFrames ?? 0,
+    framesShown,
+    droppedFrames: s?.droppedFrames ?? 0,
+    decoderDropped: source?.decodeStats.dropped ?? 0,
+    decodeMs: Math.round((source?.decodeStats.decodeMs ?? 0) * 10) / 10,
+    textureMs: Math.round((source?.decodeStats.textureMs ?? 0) * 10) / 10,
+    skippedFrames: jitter.skipped,
+    audio: audio.state,
+    audioPackets: s?.audioPackets ?? 0,
+    audioDecoded: audio.decoded,
+    audioScheduled: audio.scheduled,
+    audioLatencyMs: Number.isFinite(audio.latencyMs) ? Math.round(audio.latencyMs) : null,
+    audioLate: audio.late,
+    recording: recorder.recording,
+    recordedBytes: recorder.bytes,
+    paused,
+    error: lastError,
+    personRect: viewer.peopleRect(),
+    pyramidViews: viewer.pyramidViews(),
+    viewport: viewer.size,
+    updatedAtMs: Math.round(now),
+  };
+  window.telemeshStats = stats;
+  const lat = stats.latencyMs === null ? "-" : `${stats.latencyMs.toFixed(1)} ms`;
+  statsBox.textContent = [
+    `${sourceKind === "clip" ? "clip" : connected ? "connected" : sourceKind === "room" ? "connecting" : "not connected"}` +
+      `  ·  ${stats.senders} ${stats.senders === 1 ? "person" : "people"}`,
+    `fps        ${stats.fps}`,
+    `bitrate    ${stats.kbps} kbit/s`,
+    `latency    ${lat} (playout delay ${stats.playoutDelayMs} ms)`,
+    `triangles  ${stats.triangles.toLocaleString("en")}`,
+    `frames     ${stats.meshFrames} decoded, ${stats.droppedFrames} dropped`,
+    `decode     ${stats.decodeMs} ms + texture ${stats.textureMs} ms a frame`,
+    `audio      ${audioWords}${stats.audioPackets ? `, ${stats.audioPackets} packets` : ""}`,
+    ...(recorder.recording ? [`recording  ${(recorder.bytes / 1e6).toFixed(1)} MB`] : []),
+  ].join("\n");
+}
+setInterval(updateStats, 250);
+updateStats();
+
+if (params.get("room") && params.get("token") !== null) connect(roomInput.value, tokenInput.value);

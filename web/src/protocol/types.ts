@@ -65,6 +65,8 @@ export interface AudioPacket {
   sampleRate: number;
   channels: number;
   samplesPerChannel: number;
+  /** The encoder's delay in samples per channel (decoded sample j was captured at (j - preSkip) / rate). */
+  preSkip?: number;
   opus: Uint8Array;
 }
 

@@ -1,0 +1,814 @@
+// telemesh write-vectors [--out DIR] [--check]: binary test vectors of the wire format, the JSON
+// messages, the mesh codec (every backend and appearance), the audio packet and a recording, each
+// beside the C++ decoders' output (NAME.json, raw little-endian arrays), listed in manifest.json.
+// The same bytes on every run: fixed inputs, no clocks, no random seeds. With --check the vectors
+// in DIR are decoded again and compared with their .json and arrays instead (docs/wire-format.md).
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <optional>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
+
+#include "cli.hpp"
+#include "telemesh/codec/audio.hpp"
+#include "telemesh/codec/frame.hpp"
+#include "telemesh/codec/messages.hpp"
+#include "telemesh/codec/wire.hpp"
+#include "telemesh/core/little_endian.hpp"
+#include "telemesh/io/audio_source.hpp"
+#include "telemesh/io/rig_json.hpp"
+#include "telemesh/texture/view_texture.hpp"
+
+namespace telemesh::app {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using Bytes = std::vector<std::uint8_t>;
+using codec::MessageType;
+
+// The sender id and clocks every vector uses (a relay has rewritten the capture times).
+constexpr std::uint32_t kSender = 7;
+constexpr std::int64_t kT0 = 1'700'000'000'123'456'789;  // above 2^53: exact integers matter
+
+// ------------------------------------------------------------------------------------------------
+// Inputs, built deterministically.
+
+// Rounds to a 0.1 mm grid, so that a last-bit difference of sin/cos between C libraries cannot
+// change the encoded bytes.
+float Grid(double v) { return static_cast<float>(std::round(v * 1e4) / 1e4); }
+
+// A person-sized surface of revolution (legs, torso, head; rig frame: x right, y down, z forward,
+// 2 m in front of camera 0), `rings` x `segments` quads plus two caps, counter-clockwise from
+// outside, with vertex colours. `phase` moves the arms a little from frame to frame.
+TriangleMesh MakePerson(int rings, int segments, double phase) {
+  TriangleMesh m;
+  const double kPi = 3.14159265358979323846;
+  auto radius = [&](double s) {  // s: 0 at the feet, 1 at the top of the head
+    const double legs = 0.13 + 0.05 * s;
+    const double torso = 0.2 + 0.03 * std::sin(kPi * (s - 0.45) / 0.35);
+    const double head = 0.11 * std::sqrt(std::max(0.0, 1.0 - std::pow((s - 0.91) / 0.09, 2)));
+    if (s < 0.45) return legs;
+    if (s < 0.8) return torso;
+    if (s < 0.82) return 0.06;
+    return std::max(head, 0.02);
+  };
+  for (int i = 0; i <= rings; ++i) {
+    const double s = static_cast<double>(i) / rings;
+    const double y = 0.85 - 1.7 * s;
+    const double r = radius(s) * (1.0 + 0.05 * std::sin(phase + 6 * s));
+    for (int j = 0; j < segments; ++j) {
+      const double a = 2 * kPi * j / segments;
+      m.positions.push_back({Grid(r * std::cos(a)), Grid(y), Grid(2.0 + r * std::sin(a))});
+      const auto channel = [](double v) {
+        return static_cast<std::uint8_t>(std::clamp(std::lround(v), 0L, 255L));
+      };
+      m.colors.push_back({channel(60 + 180 * s), channel(128 + 100 * std::cos(a + phase)),
+                          channel(40 + 20 * (j % 4))});
+    }
+  }
+  const auto at = [&](int i, int j) {
+    return static_cast<std::uint32_t>(i * segments + (j % segments));
+  };
+  for (int i = 0; i < rings; ++i) {
+    for (int j = 0; j < segments; ++j) {
+      // Ring i is below ring i + 1 (y down): seen from outside, (i,j) (i,j+1) (i+1,j+1) turns
+      // counter-clockwise with this winding.
+      m.triangles.push_back({at(i, j), at(i + 1, j), at(i + 1, j + 1)});
+      m.triangles.push_back({at(i, j), at(i + 1, j + 1), at(i, j + 1)});
+    }
+  }
+  const auto bottom = static_cast<std::uint32_t>(m.positions.size());
+  m.positions.push_back({0.0f, Grid(0.86), 2.0f});
+  m.colors.push_back({30, 30, 30});
+  const auto top = static_cast<std::uint32_t>(m.positions.size());
+  m.positions.push_back({0.0f, Grid(-0.86), 2.0f});
+  m.colors.push_back({200, 170, 150});
+  for (int j = 0; j < segments; ++j) {
+    m.triangles.push_back({bottom, at(0, j + 1), at(0, j)});
+    m.triangles.push_back({top, at(rings, j), at(rings, j + 1)});
+  }
+  return m;
+}
+
+// Two colour cameras, front and back, 160 x 120; the front one with a little lens distortion and
+// the colour camera 5 cm beside the depth camera.
+Rig MakeRig() {
+  Rig rig;
+  for (int k = 0; k < 2; ++k) {
+    SensorCalibration s;
+    s.name = fmt::format("cam{}", k);
+    s.depth_camera.intrinsics = {160, 120, 120.0, 120.0, 79.5, 59.5};
+    s.color_camera = s.depth_camera;
+    if (k == 0) s.color_camera.distortion.k1 = 0.05;
+    if (k == 1) {
+      Eigen::Matrix3d R = Eigen::Vector3d(-1, 1, -1).asDiagonal();  // half a turn about y
+      s.T_rig_depth = Transform3d::FromRt(R, Eigen::Vector3d(0, 0, 4.0));
+    }
+    s.T_color_depth = Transform3d::FromRt(Eigen::Matrix3d::Identity(), {-0.05, 0, 0});
+    rig.sensors.push_back(s);
+  }
+  return rig;
+}
+
+// A texture pattern (the tiled colour images): integer arithmetic only.
+ColorImage MakeTexture(const texture::TileLayout& layout) {
+  ColorImage t(layout.width(), layout.height());
+  for (int y = 0; y < t.height(); ++y) {
+    for (int x = 0; x < t.width(); ++x) {
+      const int tile = x / layout.tile_width;
+      t(x, y) = {static_cast<std::uint8_t>((x * 3 + y) & 255),
+                 static_cast<std::uint8_t>(((x / 8 + y / 8) % 2) * 120 + 60),
+                 static_cast<std::uint8_t>(tile * 150 + (y & 63))};
+    }
+  }
+  return t;
+}
+
+// Views appearance on `m`: each vertex takes the camera it faces (front or back), its UV is that
+// camera's projection, and each camera's crop is the box of its vertices' texels.
+std::vector<codec::TextureRegion> AddViews(TriangleMesh& m, const Rig& rig,
+                                           const texture::TileLayout& layout) {
+  const auto cameras = texture::UvCamerasFromRig(rig);
+  m.colors.clear();
+  m.source_camera.resize(m.positions.size());
+  m.uvs.resize(m.positions.size());
+  std::vector<std::array<int, 4>> box(cameras.size(), {1 << 30, 1 << 30, -1, -1});
+  for (std::size_t v = 0; v < m.positions.size(); ++v) {
+    const std::uint8_t c = m.positions[v].z() < 2.0f ? 0 : 1;
+    m.source_camera[v] = c;
+    m.uvs[v] = texture::ViewUv(cameras[c], c, layout, m.positions[v]);
+    const int x =
+        static_cast<int>(std::floor(m.uvs[v].x() * static_cast<float>(layout.width()) - 0.5f));
+    const int y =
+        static_cast<int>(std::floor(m.uvs[v].y() * static_cast<float>(layout.height()) - 0.5f));
+    auto& b = box[c];
+    b = {std::min(b[0], x - 1), std::min(b[1], y - 1), std::max(b[2], x + 3),
+         std::max(b[3], y + 3)};
+  }
+  std::vector<codec::TextureRegion> regions;
+  for (std::size_t c = 0; c < cameras.size(); ++c) {
+    const int x0 = static_cast<int>(c) * layout.tile_width;
+    const auto& b = box[c];
+    if (b[2] < 0) continue;
+    codec::TextureRegion r;
+    r.camera = static_cast<std::uint8_t>(c);
+    r.x = std::clamp(b[0], x0, x0 + layout.tile_width);
+    r.y = std::clamp(b[1], 0, layout.tile_height);
+    r.width = std::clamp(b[2], x0, x0 + layout.tile_width) - r.x;
+    r.height = std::clamp(b[3], 0, layout.tile_height) - r.y;
+    regions.push_back(r);
+  }
+  return regions;
+}
+
+// ------------------------------------------------------------------------------------------------
+// Describing what the C++ decoders make of a message: the .json beside it and its arrays.
+
+struct Description {
+  json doc;
+  std::map<std::string, Bytes> arrays;  // file suffix ("positions.f32") -> bytes
+};
+
+template <typename T>
+Bytes Raw(const T* data, std::size_t bytes) {
+  const auto* p = reinterpret_cast<const std::uint8_t*>(data);
+  return Bytes(p, p + bytes);  // little-endian: the build machines are (static_assert below)
+}
+static_assert(std::endian::native == std::endian::little);
+
+std::string Str(std::int64_t v) { return std::to_string(v); }
+std::string Str(std::uint64_t v) { return std::to_string(v); }
+
+json HeaderJson(const codec::MessageHeader& h) {
+  return {{"type", static_cast<int>(h.type)},
+          {"type_name", std::string(codec::MessageTypeName(h.type))},
+          {"flags", h.flags},
+          {"stream_id", h.stream_id},
+          {"sender_id", h.sender_id},
+          {"sequence", Str(h.sequence)},
+          {"capture_time_ns", Str(h.capture_time_ns)},
+          {"payload_size", h.payload_size},
+          {"crc32c", h.crc32c}};
+}
+
+Expected<json> JsonFields(const codec::MessageView& m) {
+  const auto p = m.payload;
+  switch (m.header.type) {
+    case MessageType::kHello: {
+      TELEMESH_ASSIGN_OR_RETURN(const auto v, codec::ParseHello(p));
+      return json{{"role", v.role == codec::Role::kPublisher ? "publisher" : "viewer"},
+                  {"room", v.room},
+                  {"token", v.token},
+                  {"name", v.name},
+                  {"client_time_ns", Str(v.client_time_ns)},
+                  {"max_kbps", v.max_kbps}};
+    }
+    case MessageType::kWelcome: {
+      TELEMESH_ASSIGN_OR_RETURN(const auto v, codec::ParseWelcome(p));
+      return json{{"client_id", v.client_id},
+                  {"client_time_ns", Str(v.client_time_ns)},
+                  {"relay_receive_ns", Str(v.relay_receive_ns)},
+                  {"relay_send_ns", Str(v.relay_send_ns)}};
+    }
+    case MessageType::kStreamInfo: {
+      TELEMESH_ASSIGN_OR_RETURN(const auto v, codec::ParseStreamInfo(p));
+      json pose = json::array();
+      const Eigen::Matrix4d M = v.T_room_rig.ToMatrix();
+      for (int r = 0; r < 4; ++r)
+        for (int c = 0; c < 4; ++c) pose.push_back(M(r, c));
+      return json{{"stream_id", v.stream_id},
+                  {"kind", v.kind},
+                  {"geometry", v.geometry},
+                  {"appearance", v.appearance},
+                  {"tier", v.tier},
+                  {"voxel_m", v.voxel_m},
+                  {"has_rig", v.rig.has_value()},
+                  {"rig_sensors", v.rig ? v.rig->size() : 0},
+                  {"T_room_rig", pose},
+                  {"sample_rate", v.sample_rate},
+                  {"channels", v.channels},
+                  {"frame_ms", v.frame_ms}};
+    }
+    case MessageType::kStats: {
+      TELEMESH_ASSIGN_OR_RETURN(const auto v, codec::ParseStats(p));
+      return json{{"client_time_ns", Str(v.client_time_ns)},
+                  {"relay_receive_ns", Str(v.relay_receive_ns)},
+                  {"relay_send_ns", Str(v.relay_send_ns)},
+                  {"echo_client_time_ns", Str(v.echo_client_time_ns)},
+                  {"kbps", v.kbps},
+                  {"frame_ms", v.frame_ms},
+                  {"tier", v.tier},
+                  {"dropped", v.dropped},
+                  {"queued", v.queued},
+                  {"viewers", v.viewers},
+                  {"wanted_tier", v.wanted_tier}};
+    }
+    case MessageType::kControl: {
+      TELEMESH_ASSIGN_OR_RETURN(const auto v, codec::ParseControl(p));
+      return json{{"action", v.action}, {"tier", v.tier}, {"max_kbps", v.max_kbps}};
+    }
+    case MessageType::kBye: {
+      TELEMESH_ASSIGN_OR_RETURN(const auto v, codec::ParseBye(p));
+      return json{{"reason", v.reason}};
+    }
+    case MessageType::kError: {
+      TELEMESH_ASSIGN_OR_RETURN(const auto v, codec::ParseErrorMessage(p));
+      return json{{"code", v.code}, {"message", v.message}};
+    }
+    default:
+      return MakeError(ErrorCode::kInvalidArgument, "not a JSON message");
+  }
+}
+
+// How to decode a mesh vector: draco allowed, and the stream info (file name) whose rig gives the
+// receiver's UVs.
+struct MeshDecode {
+  bool allow_draco = false;
+  std::string stream_info;  // empty: none
+};
+
+Expected<Description> DescribeMesh(const fs::path& dir, const codec::MessageView& m,
+                                   const MeshDecode& how) {
+  codec::FrameDecoder decoder;
+  codec::DecodedFrame f;
+  TELEMESH_RETURN_IF_ERROR(decoder.Decode(m.payload, f, {}, how.allow_draco));
+  Description d;
+  TriangleMesh& mesh = f.mesh;
+  bool receiver_uvs = false;
+  if (f.appearance == codec::Appearance::kViews && !f.uvs_sent) {
+    if (how.stream_info.empty()) {
+      return MakeError(ErrorCode::kInvalidArgument, "views without UVs need a stream info");
+    }
+    std::ifstream in(dir / how.stream_info, std::ios::binary);
+    const Bytes bytes((std::istreambuf_iterator<char>(in)), {});
+    TELEMESH_ASSIGN_OR_RETURN(const auto info_msg, codec::ParseMessage(bytes, {}));
+    TELEMESH_ASSIGN_OR_RETURN(const auto info, codec::ParseStreamInfo(info_msg.payload));
+    if (!info.rig) return MakeError(ErrorCode::kInvalidArgument, "the stream info has no rig");
+    TELEMESH_RETURN_IF_ERROR(
+        texture::ComputeReceiverUvs(mesh, texture::UvCamerasFromRig(*info.rig)));
+    receiver_uvs = true;
+  }
+  mesh.ComputeVertexNormals();
+  const std::size_t nv = mesh.num_vertices();
+  d.arrays["positions.f32"] = Raw(mesh.positions.data(), nv * 12);
+  d.arrays["normals.f32"] = Raw(mesh.normals.data(), nv * 12);
+  d.arrays["indices.u32"] = Raw(mesh.triangles.data(), mesh.num_triangles() * 12);
+  if (!mesh.colors.empty()) d.arrays["colors.u8"] = Raw(mesh.colors.data(), nv * 3);
+  if (!mesh.source_camera.empty())
+    d.arrays["source_camera.u8"] = Raw(mesh.source_camera.data(), nv);
+  if (!mesh.uvs.empty()) d.arrays["uvs.f32"] = Raw(mesh.uvs.data(), nv * 8);
+  // The geometry header, read as the decoder did.
+  const auto geometry = m.payload.subspan(codec::kFrameHeaderSize, f.sizes.geometry);
+  TELEMESH_ASSIGN_OR_RETURN(const auto gi, codec::ParseGeometryHeader(geometry));
+  json frame = {{"appearance", std::string(codec::AppearanceName(f.appearance))},
+                {"backend", std::string(codec::GeometryBackendName(f.backend))},
+                {"uvs_sent", f.uvs_sent},
+                {"receiver_uvs", receiver_uvs},
+                {"geometry_bytes", f.sizes.geometry},
+                {"appearance_bytes", f.sizes.appearance},
+                {"num_vertices", nv},
+                {"num_triangles", mesh.num_triangles()},
+                {"position_bits", gi.position_bits},
+                {"color_bits", gi.color_bits},
+                {"uv_bits", gi.uv_bits},
+                {"origin", {gi.origin.x(), gi.origin.y(), gi.origin.z()}},
+                {"extent", {gi.extent.x(), gi.extent.y(), gi.extent.z()}}};
+  if (f.appearance == codec::Appearance::kViews) {
+    json regions = json::array();
+    // The JPEGs lie back to back after the region table (docs/codec.md).
+    std::size_t at = codec::kFrameHeaderSize + f.sizes.geometry + 8 + 16 * f.regions.size();
+    for (std::size_t i = 0; i < f.regions.size(); ++i) {
+      const auto& r = f.regions[i];
+      const std::uint32_t size =
+          Load32(m.payload.data() + codec::kFrameHeaderSize + f.sizes.geometry + 8 + 16 * i + 12);
+      const auto jpeg = m.payload.subspan(at, size);
+      d.arrays[fmt::format("region{}.jpg", i)] = Bytes(jpeg.begin(), jpeg.end());
+      regions.push_back({{"camera", r.camera},
+                         {"x", r.x},
+                         {"y", r.y},
+                         {"width", r.width},
+                         {"height", r.height},
+                         {"jpeg_size", size},
+                         {"jpeg_crc32c", codec::Crc32c(jpeg)}});
+      at += size;
+    }
+    // The decoded texture, by its checksum (a browser decodes the JPEGs itself).
+    const auto pixels =
+        std::span(reinterpret_cast<const std::uint8_t*>(f.texture.data()), f.texture.size() * 3);
+    frame["texture"] = {{"width", f.texture.width()},
+                        {"height", f.texture.height()},
+                        {"pixels_crc32c", codec::Crc32c(pixels)},
+                        {"regions", regions}};
+  }
+  d.doc["frame"] = frame;
+  return d;
+}
+
+Expected<Description> DescribeAudio(const codec::MessageView& m) {
+  TELEMESH_ASSIGN_OR_RETURN(const auto a, codec::ParseAudioPayload(m.payload));
+  Description d;
+  d.doc["audio"] = {{"sample_rate", a.sample_rate},
+                    {"channels", a.channels},
+                    {"samples_per_channel", a.samples_per_channel},
+                    {"pre_skip", a.pre_skip},
+                    {"opus_bytes", a.opus.size()},
+                    {"opus_crc32c", codec::Crc32c(a.opus)}};
+  return d;
+}
+
+Expected<Description> DescribeRecording(std::span<const std::uint8_t> bytes) {
+  codec::StreamParser parser;
+  parser.Feed(bytes);
+  json messages = json::array();
+  std::size_t offset = 0;
+  for (;;) {
+    TELEMESH_ASSIGN_OR_RETURN(const auto r, parser.Next());
+    if (!r.ready) break;
+    const std::size_t size = codec::MessageSize(r.message.header.payload_size);
+    messages.push_back(
+        {{"offset", offset}, {"size", size}, {"header", HeaderJson(r.message.header)}});
+    offset += size;
+  }
+  if (parser.buffered() != 0) {
+    return MakeError(ErrorCode::kCorrupt,
+                     fmt::format("recording: {} bytes after the last message", parser.buffered()));
+  }
+  Description d;
+  d.doc["messages"] = messages;
+  return d;
+}
+
+// Everything the C++ makes of vector `bytes` of `kind`; an error for a corrupt vector is its
+// description ({"error": ...}).
+Description Describe(const fs::path& dir, const std::string& kind,
+                     std::span<const std::uint8_t> bytes, const MeshDecode& how) {
+  Description d;
+  Expected<Description> r = Description{};
+  if (kind == "recording") {
+    r = DescribeRecording(bytes);
+  } else {
+    auto m = codec::ParseMessage(bytes, {});
+    if (!m) {
+      r = Unexpected(m.error());
+    } else if (kind == "json") {
+      auto fields = JsonFields(*m);
+      if (fields) {
+        r->doc["fields"] = *fields;
+        r->doc["payload_text"] = std::string(m->payload.begin(), m->payload.end());
+      } else {
+        r = Unexpected(fields.error());
+      }
+    } else if (kind == "mesh_frame") {
+      r = DescribeMesh(dir, *m, how);
+    } else if (kind == "audio") {
+      r = DescribeAudio(*m);
+    }
+    if (r && m) r->doc["header"] = HeaderJson(m->header);
+  }
+  if (!r) {
+    d.doc["error"] = r.error().message;
+    return d;
+  }
+  return std::move(*r);
+}
+
+// ------------------------------------------------------------------------------------------------
+// Writing and checking.
+
+struct Vector {
+  Vector(std::string name_, std::string kind_, Bytes bytes_, MeshDecode how_, std::string expect_,
+         std::string note_)
+      : name(std::move(name_)),
+        kind(std::move(kind_)),
+        bytes(std::move(bytes_)),
+        how(std::move(how_)),
+        expect(std::move(expect_)),
+        note(std::move(note_)) {}
+  std::string name;
+  std::string kind;  // json, mesh_frame, audio, recording
+  Bytes bytes;
+  MeshDecode how;
+  std::string expect;  // corrupt vectors: a substring of the C++ error
+  std::string note;
+};
+
+std::string Extension(const std::string& kind) { return kind == "recording" ? ".tmrec" : ".tmmsg"; }
+
+Status WriteFile(const fs::path& path, std::span<const std::uint8_t> bytes) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out.write(reinterpret_cast<const char*>(bytes.data()),
+            static_cast<std::streamsize>(bytes.size()));
+  if (!out) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot write", path.string()));
+  return {};
+}
+Expected<Bytes> ReadFile(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot read", path.string()));
+  return Bytes((std::istreambuf_iterator<char>(in)), {});
+}
+
+Bytes Message(MessageType type, std::span<const std::uint8_t> payload, std::uint32_t stream,
+              std::uint64_t sequence, std::int64_t t, std::uint16_t flags = 0,
+              std::uint32_t sender = kSender) {
+  codec::MessageHeader h{.type = type,
+                         .flags = flags,
+                         .stream_id = stream,
+                         .sender_id = sender,
+                         .sequence = sequence,
+                         .capture_time_ns = t};
+  Bytes out;
+  codec::AppendMessage(h, payload, out);
+  return out;
+}
+
+Expected<Bytes> MeshMessage(const TriangleMesh& mesh, const codec::FrameConfig& config,
+                            ImageView<const Rgb8> texture,
+                            std::span<const codec::TextureRegion> regions, std::uint32_t stream,
+                            std::uint64_t sequence) {
+  codec::FrameEncoder encoder;
+  Bytes payload;
+  TELEMESH_RETURN_IF_ERROR(encoder.Encode(mesh, texture, regions, config, payload));
+  return Message(MessageType::kMeshFrame, payload, stream, sequence,
+                 kT0 + static_cast<std::int64_t>(sequence) * 33'333'333, codec::kFlagKeyframe);
+}
+
+Expected<std::vector<Vector>> MakeVectors() {
+  std::vector<Vector> v;
+  const Rig rig = MakeRig();
+  std::vector<PinholeIntrinsics> sizes;
+  for (const auto& s : rig.sensors) sizes.push_back(s.color_camera.intrinsics);
+  const texture::TileLayout layout = texture::MakeTileLayout(sizes);
+
+  // JSON messages.
+  auto json_vector = [&](std::string name, MessageType type, const auto& m, std::uint32_t sender,
+                         std::uint32_t stream = 0) {
+    codec::MessageHeader h{.type = type, .stream_id = stream, .sender_id = sender};
+    v.emplace_back(std::move(name), "json", codec::MakeJsonMessage(type, m, h), MeshDecode(), "",
+                   "");
+  };
+  json_vector("hello", MessageType::kHello,
+              codec::Hello{codec::Role::kViewer, "studio-1", "secret", "viewer \"w\" ü", kT0, 2500},
+              0);
+  json_vector("welcome", MessageType::kWelcome,
+              codec::Welcome{kSender, kT0, kT0 + 1'250'000, kT0 + 1'300'000}, 0);
+  codec::StreamInfo mesh_info;
+  mesh_info.stream_id = 3;
+  mesh_info.geometry = "meshopt";
+  mesh_info.appearance = "views";
+  mesh_info.voxel_m = 0.01f;
+  mesh_info.rig = rig;
+  mesh_info.T_room_rig = Transform3d::FromRt(
+      Eigen::AngleAxisd(0.5, Eigen::Vector3d::UnitY()).toRotationMatrix(), {1.5, 0, -0.25});
+  json_vector("stream_info_rig", MessageType::kStreamInfo, mesh_info, kSender, 3);
+  codec::StreamInfo audio_info;
+  audio_info.stream_id = 9;
+  audio_info.kind = "audio";
+  audio_info.sample_rate = 48000;
+  audio_info.channels = 1;
+  audio_info.frame_ms = 20;
+  json_vector("stream_info_audio", MessageType::kStreamInfo, audio_info, kSender, 9);
+  codec::StreamInfo vertex_info;
+  vertex_info.stream_id = 1;
+  vertex_info.geometry = "meshopt";
+  vertex_info.appearance = "vertex";
+  vertex_info.voxel_m = 0.01f;
+  json_vector("stream_info_vertex", MessageType::kStreamInfo, vertex_info, kSender, 1);
+  codec::Stats stats{kT0 + 5, kT0 + 10, kT0 + 20, kT0 - 40, 812.5, 33.25, 1, 2, 3, 4, 0};
+  json_vector("stats", MessageType::kStats, stats, 0);
+  codec::Stats offer;
+  offer.queued = 0xC0FFEE;
+  offer.tier = 40123;
+  json_vector("stats_udp_offer", MessageType::kStats, offer, 0);
+  json_vector("control", MessageType::kControl, codec::Control{"tier", 2, 0}, kSender);
+  json_vector("bye", MessageType::kBye, codec::Bye{"viewer closed"}, kSender);
+  json_vector("error", MessageType::kError, codec::ErrorMessage{"auth", "wrong token"}, 0);
+
+  // Mesh frames.
+  const TriangleMesh person = MakePerson(24, 32, 0.0);
+  const ColorImage none;
+  codec::FrameConfig vertex;
+  vertex.appearance = codec::Appearance::kVertex;
+  TELEMESH_ASSIGN_OR_RETURN(auto meshopt, MeshMessage(person, vertex, none.view(), {}, 1, 100));
+  v.emplace_back("mesh_meshopt_vertex", "mesh_frame", meshopt, MeshDecode(), "",
+                 "meshopt, vertex colours");
+
+  TriangleMesh viewed = person;
+  const auto regions = AddViews(viewed, rig, layout);
+  const ColorImage texture = MakeTexture(layout);
+  codec::FrameConfig views;
+  views.appearance = codec::Appearance::kViews;
+  views.send_uvs = true;
+  TELEMESH_ASSIGN_OR_RETURN(auto sent, MeshMessage(viewed, views, texture.view(), regions, 2, 200));
+  v.emplace_back("mesh_meshopt_views_uvs", "mesh_frame", sent, MeshDecode(), "",
+                 "meshopt, views, UVs sent");
+  views.send_uvs = false;
+  TELEMESH_ASSIGN_OR_RETURN(auto receiver,
+                            MeshMessage(viewed, views, texture.view(), regions, 3, 300));
+  v.emplace_back("mesh_meshopt_views_receiver_uvs", "mesh_frame", receiver,
+                 MeshDecode{false, "stream_info_rig.tmmsg"}, "",
+                 "meshopt, views without UVs: the receiver computes them from the rig");
+
+  auto backend = [&](std::string name, codec::GeometryBackend b, bool allow) -> Status {
+    codec::FrameConfig c = vertex;
+    c.geometry.backend = b;
+    TELEMESH_ASSIGN_OR_RETURN(auto m, MeshMessage(person, c, none.view(), {}, 1, 101));
+    v.emplace_back(std::move(name), "mesh_frame", m, MeshDecode{allow, ""}, "",
+                   std::string(codec::GeometryBackendName(b)) + ", vertex colours");
+    return {};
+  };
+  if (codec::GeometryBackendAvailable(codec::GeometryBackend::kDraco)) {
+    TELEMESH_RETURN_IF_ERROR(backend("mesh_draco", codec::GeometryBackend::kDraco, true));
+  }
+  TELEMESH_RETURN_IF_ERROR(backend("mesh_raw_lzf", codec::GeometryBackend::kRawLzf, false));
+  TELEMESH_RETURN_IF_ERROR(backend("mesh_raw_zlib", codec::GeometryBackend::kRawZlib, false));
+  {
+    codec::FrameConfig c = vertex;
+    c.geometry.zstd_level = 3;
+    TELEMESH_ASSIGN_OR_RETURN(auto m, MeshMessage(person, c, none.view(), {}, 1, 102));
+    v.emplace_back("mesh_meshopt_zstd", "mesh_frame", m, MeshDecode(), "",
+                   "meshopt with a zstd body (a viewer without zstd refuses it)");
+  }
+
+  // Audio: Opus packets of a 440 Hz tone.
+  TELEMESH_ASSIGN_OR_RETURN(auto source, io::OpenAudioSource("tone:440", {.t_start_ns = kT0}));
+  TELEMESH_ASSIGN_OR_RETURN(auto encoder, codec::AudioEncoder::Create({}));
+  std::vector<Bytes> audio;
+  io::AudioFrame frame;
+  Bytes opus(codec::kMaxAudioPayloadBytes);
+  for (int k = 0; k < 3; ++k) {
+    TELEMESH_ASSIGN_OR_RETURN(const bool more, source->Next(frame));
+    if (!more) return MakeError(ErrorCode::kInternal, "the tone source ended");
+    TELEMESH_ASSIGN_OR_RETURN(const std::size_t n, encoder.Encode(frame.samples, opus));
+    audio.push_back(Message(MessageType::kAudio, std::span(opus.data(), n), 9,
+                            static_cast<std::uint64_t>(k), frame.t_capture_ns));
+  }
+  v.emplace_back("audio_opus", "audio", audio[2], MeshDecode(), "", "Opus, 48 kHz mono, 20 ms");
+
+  // A recording: stream info, three frames, two audio packets.
+  {
+    Bytes rec = v[4].bytes;  // stream_info_vertex
+    for (int k = 0; k < 3; ++k) {
+      TELEMESH_ASSIGN_OR_RETURN(auto m, MeshMessage(MakePerson(8, 12, 0.3 * k), vertex, none.view(),
+                                                    {}, 1, static_cast<std::uint64_t>(k)));
+      rec.insert(rec.end(), m.begin(), m.end());
+      if (k < 2)
+        rec.insert(rec.end(), audio[static_cast<std::size_t>(k)].begin(),
+                   audio[static_cast<std::size_t>(k)].end());
+    }
+    v.emplace_back("recording", "recording", rec, MeshDecode(), "",
+                   "stream info, 3 mesh frames, 2 audio");
+  }
+
+  // Corrupt cases.
+  {
+    Bytes b = v[0].bytes;
+    b[b.size() - 2] ^= 0x01;
+    v.emplace_back("corrupt_bad_crc", "json", b, MeshDecode(),
+                   "crc32c:", "one payload bit flipped");
+  }
+  {
+    Bytes b = meshopt;
+    b.pop_back();
+    v.emplace_back("corrupt_truncated", "mesh_frame", b, MeshDecode(),
+                   "payload_size:", "the last payload byte cut off");
+  }
+  {
+    Bytes b = v[0].bytes;
+    b[0] = 'X';
+    v.emplace_back("corrupt_bad_magic", "json", b, MeshDecode(),
+                   "magic:", "the wire magic changed");
+  }
+  {
+    // raw+lzf stored as it is (compressed size = raw_size), one index = num_vertices.
+    const std::uint32_t nv = 3, nt = 1;
+    Bytes geometry(codec::kGeometryHeaderSize + 4);
+    geometry[0] = static_cast<std::uint8_t>(codec::GeometryBackend::kRawLzf);
+    geometry[1] = 1;
+    geometry[4] = 8;
+    Store32(geometry.data() + 8, nv);
+    Store32(geometry.data() + 12, nt);
+    const float extent = 1.0f;
+    std::memcpy(geometry.data() + 28, &extent, 4);
+    std::memcpy(geometry.data() + 32, &extent, 4);
+    const std::uint32_t raw = nv * 12 + nt * 12;
+    Store32(geometry.data() + 40, raw);
+    const float xyz[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+    const std::uint32_t tri[3] = {0, 1, nv};
+    const auto* px = reinterpret_cast<const std::uint8_t*>(xyz);
+    const auto* pt = reinterpret_cast<const std::uint8_t*>(tri);
+    geometry.insert(geometry.end(), px, px + sizeof(xyz));
+    geometry.insert(geometry.end(), pt, pt + sizeof(tri));
+    Bytes payload(codec::kFrameHeaderSize);
+    Store32(payload.data(), codec::kFrameMagic);
+    payload[4] = codec::kFrameVersion;
+    payload[5] = static_cast<std::uint8_t>(codec::Appearance::kNone);
+    payload[6] = 1;
+    Store32(payload.data() + 8, static_cast<std::uint32_t>(geometry.size()));
+    payload.insert(payload.end(), geometry.begin(), geometry.end());
+    v.emplace_back("corrupt_index_out_of_range", "mesh_frame",
+                   Message(MessageType::kMeshFrame, payload, 1, 5, kT0, codec::kFlagKeyframe),
+                   MeshDecode(), "index 3 is not below num_vertices 3",
+                   "a triangle refers to vertex 3 of 3");
+  }
+  {
+    Bytes b = meshopt;
+    b[codec::kHeaderSize] ^= 0xFF;  // the frame magic
+    const std::uint32_t crc = codec::Crc32c(std::span(b).subspan(codec::kHeaderSize),
+                                            codec::Crc32c(std::span(b).first(36)));
+    Store32(b.data() + 36, crc);
+    v.emplace_back("corrupt_frame_magic", "mesh_frame", b, MeshDecode(), "frame header: magic",
+                   "the frame magic changed (checksum valid)");
+  }
+  return v;
+}
+
+int RunWriteVectors(const std::string& out, bool check) {
+  const fs::path dir(out);
+  auto vectors = MakeVectors();
+  if (!vectors) return Fail(vectors.error().WithContext("write-vectors"));
+  if (check) {
+    // Decode what is in DIR (not what was just made) and compare with its .json and arrays.
+    auto manifest_bytes = ReadFile(dir / "manifest.json");
+    if (!manifest_bytes) return Fail(manifest_bytes.error());
+    const json manifest =
+        json::parse(manifest_bytes->begin(), manifest_bytes->end(), nullptr, false);
+    if (manifest.is_discarded() || !manifest.contains("vectors")) {
+      return Fail(
+          Error{ErrorCode::kCorrupt, (dir / "manifest.json").string() + ": not a manifest"});
+    }
+    int bad = 0, checked = 0;
+    for (const json& e : manifest["vectors"]) {
+      const std::string name = e.value("name", "");
+      const std::string kind = e.value("kind", "");
+      auto bytes = ReadFile(dir / e.value("file", ""));
+      auto stored_text = ReadFile(dir / (name + ".json"));
+      if (!bytes || !stored_text) {
+        spdlog::error("{}: missing files", name);
+        ++bad;
+        continue;
+      }
+      const json stored = json::parse(stored_text->begin(), stored_text->end(), nullptr, false);
+      MeshDecode how{stored.value("allow_draco", false), stored.value("stream_info", "")};
+      Description d = Describe(dir, kind, *bytes, how);
+      bool ok = true;
+      for (const auto& [key, value] : d.doc.items()) {
+        if (!stored.contains(key) || stored[key] != value) {
+          spdlog::error("{}: \"{}\" decodes to {} but {}.json says {}", name, key, value.dump(),
+                        name, stored.contains(key) ? stored[key].dump() : "nothing");
+          ok = false;
+        }
+      }
+      if (stored.contains("expect") &&
+          d.doc.value("error", "").find(stored["expect"].get<std::string>()) == std::string::npos) {
+        spdlog::error("{}: error \"{}\" lacks \"{}\"", name, d.doc.value("error", ""),
+                      stored["expect"].get<std::string>());
+        ok = false;
+      }
+      for (const auto& [suffix, data] : d.arrays) {
+        auto file = ReadFile(dir / (name + "." + suffix));
+        if (!file || *file != data) {
+          spdlog::error("{}: {}.{} differs from the decoder's output", name, name, suffix);
+          ok = false;
+        }
+      }
+      bad += ok ? 0 : 1;
+      ++checked;
+    }
+    if (bad > 0 || checked == 0) {
+      return Fail(Error{ErrorCode::kCorrupt,
+                        fmt::format("write-vectors --check: {} of {} vectors in {} do not decode "
+                                    "to their .json",
+                                    bad, checked, out)});
+    }
+    spdlog::info("write-vectors: {} vectors in {} decode to their .json", checked, out);
+    return kExitOk;
+  }
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) return Fail(Error{ErrorCode::kIo, fmt::format("{}: {}", out, ec.message())});
+  json list = json::array();
+  std::size_t total = 0;
+  auto write = [&](const std::string& file, std::span<const std::uint8_t> bytes) -> Status {
+    total += bytes.size();
+    return WriteFile(dir / file, bytes);
+  };
+  for (const Vector& vec : *vectors) {
+    const std::string file = vec.name + Extension(vec.kind);
+    if (auto st = write(file, vec.bytes); !st) return Fail(st.error());
+    Description d = Describe(dir, vec.kind, vec.bytes, vec.how);
+    if (!vec.expect.empty()) {
+      const std::string error = d.doc.value("error", "");
+      if (error.find(vec.expect) == std::string::npos) {
+        return Fail(
+            Error{ErrorCode::kInternal, fmt::format("write-vectors: {}: error \"{}\" lacks \"{}\"",
+                                                    vec.name, error, vec.expect)});
+      }
+      d.doc["expect"] = vec.expect;
+    } else if (d.doc.contains("error")) {
+      return Fail(Error{ErrorCode::kInternal, fmt::format("write-vectors: {}: {}", vec.name,
+                                                          d.doc["error"].get<std::string>())});
+    }
+    d.doc["name"] = vec.name;
+    d.doc["kind"] = vec.kind;
+    d.doc["file"] = file;
+    d.doc["note"] = vec.note;
+    if (vec.how.allow_draco) d.doc["allow_draco"] = true;
+    if (!vec.how.stream_info.empty()) d.doc["stream_info"] = vec.how.stream_info;
+    json files = json::array({file, vec.name + ".json"});
+    json arrays = json::object();
+    for (const auto& [suffix, data] : d.arrays) {
+      const std::string f = vec.name + "." + suffix;
+      if (auto st = write(f, data); !st) return Fail(st.error());
+      files.push_back(f);
+      arrays[suffix.substr(0, suffix.find('.'))] = f;
+    }
+    d.doc["arrays"] = arrays;
+    const std::string text = d.doc.dump(1) + "\n";
+    if (auto st = write(vec.name + ".json",
+                        std::span(reinterpret_cast<const std::uint8_t*>(text.data()), text.size()));
+        !st) {
+      return Fail(st.error());
+    }
+    list.push_back({{"name", vec.name},
+                    {"kind", vec.kind},
+                    {"file", file},
+                    {"corrupt", !vec.expect.empty()},
+                    {"files", files}});
+  }
+  const json manifest = {{"format", "telemesh-vectors"},
+                         {"version", 1},
+                         {"header_size", codec::kHeaderSize},
+                         {"vectors", list}};
+  const std::string text = manifest.dump(1) + "\n";
+  if (auto st = write("manifest.json",
+                      std::span(reinterpret_cast<const std::uint8_t*>(text.data()), text.size()));
+      !st) {
+    return Fail(st.error());
+  }
+  spdlog::info("write-vectors: {} vectors, {} bytes in {}", vectors->size(), total, out);
+  return kExitOk;
+}
+
+}  // namespace
+
+void RegisterWriteVectors(CLI::App& app) {
+  CLI::App* sub = app.add_subcommand(
+      "write-vectors",
+      "Write binary test vectors of the wire format and mesh codec, with their decoded values");
+  auto out = std::make_shared<std::string>("tests/vectors");
+  auto check = std::make_shared<bool>(false);
+  sub->add_option("--out", *out, "Folder of the vectors")->capture_default_str();
+  sub->add_flag("--check", *check,
+                "Decode the vectors already in --out and compare them with their .json and "
+                "arrays instead of writing");
+  OnRun(sub, [out, check] { return RunWriteVectors(*out, *check); });
+}
+
+}  // namespace telemesh::app
