@@ -80,6 +80,9 @@ TEST(Messages, StatsControlWelcomeByeErrorRoundTrip) {
   ASSERT_TRUE(c);
   EXPECT_EQ(c->action, "tier");
   EXPECT_EQ(c->max_kbps, 900u);
+  auto a = ParseControl(ToPayload(Control{"auto", 0, 0}));
+  ASSERT_TRUE(a);
+  EXPECT_EQ(a->action, "auto");
   auto w = ParseWelcome(ToPayload(Welcome{9, 1, 2, 3}));
   ASSERT_TRUE(w);
   EXPECT_EQ(w->client_id, 9u);
@@ -111,7 +114,7 @@ TEST(Messages, RefusalsNameMessageFieldAndValue) {
   EXPECT_EQ(ErrorOf(ParseStats(Text(R"({"kbps":1e300})"))),
             "stats message: kbps: 1e+300 is outside [0, 1000000000]");
   EXPECT_EQ(ErrorOf(ParseControl(Text(R"({"action":"reboot"})"))),
-            "control message: action: 'reboot' is not tier, keyframe or bitrate");
+            "control message: action: 'reboot' is not tier, auto, keyframe or bitrate");
   EXPECT_EQ(ErrorOf(ParseStreamInfo(Text(R"({"stream_id":1,"T_room_rig":[1,2]})"))),
             "stream info message: T_room_rig: is not an array of 16 numbers");
   EXPECT_EQ(ErrorOf(ParseStreamInfo(

@@ -765,6 +765,11 @@ TEST(Relay, ViewersGetTheTierTheyAskForAndPublishersHearTheWantedTier) {
   EXPECT_EQ(wanted(0), 2u);
   best->Close();
   EXPECT_EQ(wanted(1), 1u);
+  // "auto" hands the choice back to the relay: a link without drops gets the best tier again.
+  ASSERT_TRUE(small->Send(std::make_shared<const std::vector<std::uint8_t>>(
+      codec::MakeJsonMessage(MessageType::kControl, codec::Control{"auto", 0, 0}, h))));
+  for (int i = 0; i < 300 && small_tier() != 0; ++i) std::this_thread::sleep_for(10ms);
+  EXPECT_EQ(small_tier(), 0);
 }
 
 TEST(Relay, ViewersGetTheTiersBeingSentNotJustAdvertised) {

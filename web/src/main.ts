@@ -144,10 +144,7 @@ void fetch(new URL("status", location.href))
 
 const tierSelect = el<HTMLSelectElement>("tier");
 tierSelect.addEventListener("change", () => {
-  const tier = Number(tierSelect.value);
-  // An asked tier holds for the connection: back to the relay's choice means a fresh connection.
-  if (tier < 0 && source instanceof RoomClient && source.tierAsked) connect(roomInput.value, tokenInput.value);
-  else source?.setTier(tier);
+  source?.setTier(Number(tierSelect.value)); // -1: back to the best tier the link holds
 });
 
 const modeSelect = el<HTMLSelectElement>("mode");

@@ -107,6 +107,8 @@ describe("what a viewer sends equals what the C++ writes", () => {
   it("control and bye (with the client id)", () => {
     const c = vector("control");
     expect(controlMessage({ action: "tier", tier: c.doc.fields.tier }, c.doc.header.sender_id)).toEqual(c.bytes);
+    // "auto" (back to the relay's choice of tier) parses as an action of its own.
+    expect(parseControl(enc('{"action":"auto"}')).action).toBe("auto");
     const b = vector("bye");
     expect(byeMessage(b.doc.fields.reason, b.doc.header.sender_id)).toEqual(b.bytes);
   });
@@ -146,7 +148,7 @@ describe("field checks as in codec/messages.cpp", () => {
     ["u32 overflow", () => parseWelcome(enc('{"client_id":4294967296}')), "welcome message: client_id: 4294967296 is out of range"],
     ["string for a number", () => parseStats(enc('{"kbps":"fast"}')), 'stats message: kbps: "fast" is not a number'],
     ["number out of range", () => parseStats(enc('{"kbps":-1}')), "stats message: kbps: -1 is outside [0, 1000000000]"],
-    ["bad action", () => parseControl(enc('{"action":"jump"}')), "control message: action: 'jump' is not tier, keyframe or bitrate"],
+    ["bad action", () => parseControl(enc('{"action":"jump"}')), "control message: action: 'jump' is not tier, auto, keyframe or bitrate"],
     ["long token", () => parseHello(enc(`{"role":"viewer","room":"a","token":"${"x".repeat(257)}"}`)), "hello message: token: 257 characters, at most 256"],
     ["stream info kind", () => parseStreamInfo(enc('{"stream_id":1,"kind":"video"}'), 1), "stream info message: kind: 'video' is not mesh or audio"],
     ["pose size", () => parseStreamInfo(enc('{"stream_id":1,"T_room_rig":[1,0,0]}'), 1), "stream info message: T_room_rig: is not an array of 16 numbers"],

@@ -287,9 +287,10 @@ Expected<Control> ParseControl(std::span<const std::uint8_t> payload) {
   Reader r("control", payload);
   Control m;
   r.String("action", m.action, kMaxNameLength, true);
-  if (r.ok() && m.action != "tier" && m.action != "keyframe" && m.action != "bitrate") {
+  if (r.ok() && m.action != "tier" && m.action != "auto" && m.action != "keyframe" &&
+      m.action != "bitrate") {
     r.Fail(ErrorCode::kCorrupt,
-           fmt::format("action: '{}' is not tier, keyframe or bitrate", m.action));
+           fmt::format("action: '{}' is not tier, auto, keyframe or bitrate", m.action));
   }
   r.Integer("tier", m.tier);
   r.Integer("max_kbps", m.max_kbps);

@@ -758,6 +758,9 @@ asio::awaitable<void> Relay::Impl::RunSession(std::shared_ptr<Io> io, asio::stea
       if (control->action == "tier") {
         std::lock_guard lock(peer->mu);
         peer->asked_tier = control->tier;
+      } else if (control->action == "auto") {
+        std::lock_guard lock(peer->mu);
+        peer->asked_tier.reset();  // back to the best tier the link holds
       } else if (control->action == "bitrate") {
         std::lock_guard lock(peer->mu);
         peer->max_kbps = control->max_kbps;

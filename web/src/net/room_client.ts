@@ -122,17 +122,15 @@ export class RoomClient implements StreamSource {
     return clientNowNs() + this.offsetNs;
   }
 
-  /** True once setTier asked for a tier: the relay keeps it for the rest of the connection. */
+  /** True while a tier asked with setTier holds (the relay keeps it until setTier(-1)). */
   tierAsked = false;
 
-  /**
-   * Asks the relay for `tier` of every sender. The relay picks by itself until a viewer asks and has no
-   * message to return to that, so -1 sends nothing: reconnect for the relay's choice again.
-   */
+  /** Asks the relay for `tier` of every sender; -1 returns to the best tier the link holds (Control "auto"). */
   setTier(tier: number): void {
-    if (tier < 0 || this.ws.readyState !== WebSocket.OPEN) return;
-    this.ws.send(controlMessage({ action: "tier", tier, maxKbps: this.options.maxKbps ?? 0 }, this.clientId));
-    this.tierAsked = true;
+    if (this.ws.readyState !== WebSocket.OPEN) return;
+    const action = tier < 0 ? "auto" : "tier";
+    this.ws.send(controlMessage({ action, tier: Math.max(0, tier), maxKbps: this.options.maxKbps ?? 0 }, this.clientId));
+    this.tierAsked = tier >= 0;
   }
 
   close(): void {

@@ -277,7 +277,7 @@ export interface Stats {
   wantedTier: number;
 }
 export interface Control {
-  action: "tier" | "keyframe" | "bitrate";
+  action: "tier" | "auto" | "keyframe" | "bitrate";
   tier: number;
   maxKbps: number;
 }
@@ -340,8 +340,8 @@ export function parseStats(payload: Uint8Array): Stats {
 export function parseControl(payload: Uint8Array): Control {
   const r = new Reader("control", payload);
   const action = r.string("action", MAX_NAME_LENGTH, "", true);
-  if (action !== "tier" && action !== "keyframe" && action !== "bitrate") {
-    r.fail("action", `action: '${action}' is not tier, keyframe or bitrate`);
+  if (action !== "tier" && action !== "auto" && action !== "keyframe" && action !== "bitrate") {
+    r.fail("action", `action: '${action}' is not tier, auto, keyframe or bitrate`);
   }
   return { action: action as Control["action"], tier: r.u32("tier"), maxKbps: r.u32("max_kbps") };
 }
@@ -570,7 +570,7 @@ export function statsMessage(
 }
 
 export function controlMessage(
-  c: { action: "tier" | "keyframe" | "bitrate"; tier?: number; maxKbps?: number },
+  c: { action: "tier" | "auto" | "keyframe" | "bitrate"; tier?: number; maxKbps?: number },
   senderId = 0,
 ): Uint8Array {
   return buildMessage(
