@@ -15,11 +15,21 @@ option(TELEMESH_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanit
 option(TELEMESH_FUZZ "Build the libFuzzer targets under fuzz/ (needs clang)" OFF)
 option(TELEMESH_TESTS "Build the unit tests" ON)
 option(TELEMESH_BENCH "Build the Google Benchmark micro-benchmarks" ON)
+# Precompiled headers: each stage and the program parse Eigen, TBB, fmt and the standard headers once instead of once
+# per file (about a third of the program's compile time). OFF checks that every file includes what it uses.
+option(TELEMESH_PCH "Precompile the heavy third-party headers per target" ON)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
-  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
-  set(CMAKE_C_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+  if(TELEMESH_PCH)
+    # ccache caches compiles that use a precompiled header only with these sloppiness options (ccache's manual,
+    # "Precompiled headers": the project's headers use neither __DATE__ nor __TIME__).
+    set(_ccache ${CMAKE_COMMAND} -E env CCACHE_SLOPPINESS=pch_defines,time_macros ${CCACHE_PROGRAM})
+  else()
+    set(_ccache ${CCACHE_PROGRAM})
+  endif()
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${_ccache})
+  set(CMAKE_C_COMPILER_LAUNCHER ${_ccache})
 endif()
 
 if(TELEMESH_SANITIZE)
@@ -43,9 +53,32 @@ include(cmake/Dependencies.cmake)
 include(cmake/TelemeshStage.cmake)
 include(cmake/Version.cmake)
 
+# telemesh_precompile(TARGET HEADER ...): adds headers to TARGET's precompiled header (when TELEMESH_PCH is on).
+# Every stage and the program get TELEMESH_PCH_HEADERS; a stage's CMakeLists adds what only it includes often.
+set(TELEMESH_PCH_HEADERS <algorithm> <array> <cmath> <cstdint> <cstring> <filesystem> <limits> <memory> <optional>
+    <span> <string> <string_view> <vector> <Eigen/Core> <Eigen/Geometry> <fmt/format.h> <tbb/blocked_range.h>
+    <tbb/parallel_for.h> <tbb/parallel_reduce.h> <tbb/task_arena.h>)
+function(telemesh_precompile target)
+  if(TELEMESH_PCH)
+    target_precompile_headers(${target} PRIVATE ${ARGN})
+    if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+      # Without a timestamp in the PCH, ccache can cache the files that use it (ccache's manual).
+      target_compile_options(${target} PRIVATE "SHELL:-Xclang -fno-pch-timestamp")
+    endif()
+  endif()
+endfunction()
+
 add_subdirectory(src/telemesh)
 if(NOT TELEMESH_FUZZ)
   add_subdirectory(apps/telemesh)
+endif()
+get_property(_stages GLOBAL PROPERTY TELEMESH_STAGES)
+foreach(_stage IN LISTS _stages)
+  get_target_property(_target ${_stage} ALIASED_TARGET)
+  telemesh_precompile(${_target} ${TELEMESH_PCH_HEADERS})
+endforeach()
+if(TARGET telemesh)
+  telemesh_precompile(telemesh ${TELEMESH_PCH_HEADERS})
 endif()
 
 if(TELEMESH_TESTS)

@@ -20,3 +20,5 @@ target_compile_options(telemesh PRIVATE ${TELEMESH_WARNINGS})
 target_compile_definitions(telemesh PRIVATE TELEMESH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 get_property(_stages GLOBAL PROPERTY TELEMESH_STAGES)
 target_link_libraries(telemesh PRIVATE ${_stages} CLI11::CLI11 spdlog::spdlog nlohmann_json::nlohmann_json)
+# Most of the program's files include the command-line and logging headers (cli.hpp).
+telemesh_precompile(telemesh <CLI/CLI.hpp> <nlohmann/json.hpp> <spdlog/spdlog.h>)

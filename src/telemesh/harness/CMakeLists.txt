@@ -5,3 +5,5 @@ telemesh_add_stage(harness
   DEPENDS core io sim eval registration fusion meshing texture codec transport pipeline
   PUBLIC_LIBS nlohmann_json::nlohmann_json
   PRIVATE_LIBS fmt::fmt meshoptimizer::meshoptimizer)
+# Most of the harness includes its JSON reports (report.hpp).
+telemesh_precompile(telemesh_harness <nlohmann/json.hpp>)
