@@ -29,7 +29,9 @@ struct DemoOptions {
   std::string room = "demo";
   std::string token;  // empty: a random one
   std::string web;    // empty: web/dist of the source tree when it is built
-  std::string source = "sim://studio?rig=front-back&motion=wave&profile=kinect-v2";
+  // Half-size colour (960x540, about 4 mm per pixel on a person 2 m away: still finer than the
+  // tiers' 5 mm and 1 cm voxels) renders in a quarter of native 1080p's time.
+  std::string source = "sim://studio?rig=front-back&motion=wave&profile=kinect-v2&color_scale=0.5";
   CaptureOptions capture;
   StreamOptions stream{.audio = "tone:chirp"};
   std::string mesh_out;
@@ -76,7 +78,8 @@ int RunDemo(const DemoOptions& opt) {
                  token);
   } else {
     spdlog::info(
-        "demo: the web viewer is not built; watch with: telemesh receive --from {} --token {}",
+        "demo: the web viewer is not built (build it with `npm ci && npm run build` in web/, or "
+        "run scripts/demo); watch with: telemesh receive --from {} --token {}",
         room_url, token);
   }
 

@@ -95,6 +95,8 @@ Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames) {
             c.height_m = v;
           } else if (key == "fps") {
             c.fps = v;
+          } else if (key == "color_scale") {
+            c.color_scale = v;
           } else if (key == "jitter_ms") {
             c.jitter_ms = v;
           } else if (key == "offset_ms") {

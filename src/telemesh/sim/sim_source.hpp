@@ -59,8 +59,9 @@ class RoomSource final : public FrameSource {
 
 // Parses "sim://studio?rig=front-back&motion=wave&profile=kinect-v2&seed=1" into a config. Keys:
 // rig, profile, motion, seed, people, height, noise (0/1), distortion (0/1), color
-// (native/registered/none), fps, jitter_ms, offset_ms, perturb_rot_deg, perturb_trans_m, frames
-// (into *frames; -1 = endless when absent). Errors name the key and value.
+// (native/registered/none), color_scale (native colour's size, in (0, 1]), fps, jitter_ms,
+// offset_ms, perturb_rot_deg, perturb_trans_m, frames (into *frames; -1 = endless when absent).
+// Errors name the key and value.
 Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames = nullptr);
 
 // sim://studio?... (ParseSimUrl + SimSource::Create) or sim://room?profile=realsense-d435&seed=1

@@ -14,6 +14,23 @@ namespace telemesh::sim {
 namespace {
 // Stream ids of the random draws (StreamKey), one per purpose so that they never correlate.
 constexpr std::uint32_t kStreamDepth = 1, kStreamColor = 2, kStreamJitter = 3, kStreamPerturb = 4;
+
+// The same camera with `scale` times the pixels per side (sizes rounded): pixel centres at
+// integers, so pixel (i, j) of the scaled image covers the same part of the view as the pixels it
+// replaces (cx' + 0.5 = (cx + 0.5) * s). Distortion acts on normalized coordinates and is
+// unchanged.
+PinholeIntrinsics ScaleIntrinsics(const PinholeIntrinsics& k, double scale) {
+  PinholeIntrinsics out = k;
+  out.width = std::max(1, static_cast<int>(std::lround(k.width * scale)));
+  out.height = std::max(1, static_cast<int>(std::lround(k.height * scale)));
+  const double sx = static_cast<double>(out.width) / k.width;
+  const double sy = static_cast<double>(out.height) / k.height;
+  out.fx = k.fx * sx;
+  out.fy = k.fy * sy;
+  out.cx = (k.cx + 0.5) * sx - 0.5;
+  out.cy = (k.cy + 0.5) * sy - 0.5;
+  return out;
+}
 }  // namespace
 
 Expected<ColorMode> ParseColorMode(std::string_view name) {
@@ -32,6 +49,16 @@ Expected<std::unique_ptr<Studio>> Studio::Create(const StudioConfig& config, con
   if (!(config.jitter_ms >= 0) || !(config.perturb_rot_deg >= 0) ||
       !(config.perturb_trans_m >= 0)) {
     return MakeError(ErrorCode::kInvalidArgument, "jitter and perturbations must be >= 0");
+  }
+  if (!(config.color_scale > 0 && config.color_scale <= 1)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("color_scale {} is outside (0, 1]", config.color_scale));
+  }
+  if (config.color_scale != 1 && config.color != ColorMode::kNative) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("color_scale {} needs native colour (registered colour has the "
+                                 "depth camera's size)",
+                                 config.color_scale));
   }
   std::unique_ptr<Studio> s(new Studio());
   s->config_ = config;
@@ -64,6 +91,11 @@ Expected<std::unique_ptr<Studio>> Studio::Create(const StudioConfig& config, con
       }
       if (c.min_depth_m <= 0) c.min_depth_m = s->profile_.min_depth_m;
       if (c.max_depth_m <= 0) c.max_depth_m = s->profile_.max_depth_m;
+    }
+  }
+  if (config.color_scale != 1) {
+    for (SensorCalibration& c : s->true_rig_.sensors) {
+      c.color_camera.intrinsics = ScaleIntrinsics(c.color_camera.intrinsics, config.color_scale);
     }
   }
   TELEMESH_RETURN_IF_ERROR(s->true_rig_.Validate());

@@ -33,6 +33,9 @@ struct StudioConfig {
   bool noise = true;       // false: exact depth, only range gating and quantization
   bool distortion = true;  // the profile's depth lens distortion (presets only)
   ColorMode color = ColorMode::kNative;
+  // Native colour: the colour cameras' pixels per side times this, in (0, 1] (the same view, fewer
+  // pixels: the live demo renders half-size colour, which its texture resolves anyway).
+  double color_scale = 1.0;
   double fps = 30.0;
   double jitter_ms = 0.0;        // capture time jitter, uniform in +-jitter per frame and camera
   double offset_ms = 0.0;        // camera i captures i * offset later than camera 0
