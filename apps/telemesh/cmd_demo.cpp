@@ -15,6 +15,7 @@
 #include "mesh_preview.hpp"
 #include "open_source.hpp"
 #include "stream_options.hpp"
+#include "telemesh/harness/report.hpp"
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/ply.hpp"
 #include "telemesh/pipeline/live.hpp"
@@ -41,6 +42,28 @@ struct DemoOptions {
 
 std::atomic<bool> g_stop{false};
 void OnSignal(int) { g_stop = true; }
+
+// The source with the time each frame set took to get (for the simulator: to render), so the
+// summary shows the whole frame, not only the pipeline's part.
+class TimedSource final : public FrameSource {
+ public:
+  explicit TimedSource(FrameSource& inner) : inner_(inner) {}
+  const Rig& rig() const override { return inner_.rig(); }
+  Expected<bool> Next(FrameSet& out) override {
+    const auto t0 = std::chrono::steady_clock::now();
+    auto more = inner_.Next(out);
+    ms_.push_back(
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    return more;
+  }
+  std::int64_t size() const override { return inner_.size(); }
+  std::string Describe() const override { return inner_.Describe(); }
+  const std::vector<double>& ms() const { return ms_; }
+
+ private:
+  FrameSource& inner_;
+  std::vector<double> ms_;
+};
 
 std::string RandomToken() {
   std::random_device rd;
@@ -94,9 +117,15 @@ int RunDemo(const DemoOptions& opt) {
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
   pipeline::SenderFrame last;
-  auto stats = RunSender("demo", **source, sender, **client, opt.stream, opt.frames, opt.realtime,
+  TimedSource timed(**source);
+  auto stats = RunSender("demo", timed, sender, **client, opt.stream, opt.frames, opt.realtime,
                          &g_stop, &last);
   if (!stats) return Fail(stats.error());
+  const auto source_ms = harness::Summarize(timed.ms());
+  spdlog::info(
+      "demo: {:.1f} frame sets per second; the source took {:.2f} ms per frame set (median, "
+      "p90 {:.2f}) besides the pipeline's",
+      stats->wall_s > 0 ? stats->frames / stats->wall_s : 0.0, source_ms.median, source_ms.p90);
   if (stats->frames == 0) return Fail(Error{ErrorCode::kNotFound, opt.source + ": no frames"});
   const pipeline::CaptureResult* result =
       last.tiers.empty() ? nullptr : sender.last_result(last.tiers.front().tier);
