@@ -60,9 +60,9 @@ set(TELEMESH_PCH_HEADERS <algorithm> <array> <cmath> <cstdint> <cstring> <filesy
     <tbb/parallel_for.h> <tbb/parallel_reduce.h> <tbb/task_arena.h>)
 if(TELEMESH_PCH AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   # With the standard headers precompiled, GCC 12 at -O3 reports moves of std::string into a vector as reading past
-  # the string (the false positives of GCC bugs 105651 and 106199 again, as -Warray-bounds); the sanitizer build
-  # checks real overflows.
-  list(APPEND TELEMESH_WARNINGS -Wno-array-bounds)
+  # the string (the false positives of GCC bugs 105651 and 106199 again, as -Warray-bounds and
+  # -Wstringop-overread); the sanitizer build checks real overflows.
+  list(APPEND TELEMESH_WARNINGS -Wno-array-bounds -Wno-stringop-overread)
 endif()
 function(telemesh_precompile target)
   if(TELEMESH_PCH)
