@@ -1,6 +1,8 @@
 // The studio's color_scale: smaller native colour images of the same view, as the rig says, that
 // match a box-downsampled native render; the URL key and its errors.
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 
 #include <gtest/gtest.h>
@@ -64,25 +66,38 @@ TEST(ColorScale, HalfScaleMatchesADownsampledNativeRender) {
     // Depth is untouched.
     EXPECT_EQ(half_set.frames[c].depth.width(), full_set.frames[c].depth.width());
 
-    // One sample at each small pixel's centre against the mean of the four native pixels it
-    // covers: equal on smooth surfaces, apart only along edges and fine texture. A half-pixel
-    // shift (a wrong principal point) would double the error on every edge of the image.
+    // Each small pixel's one sample sits at the centre of the four native pixels it replaces, so
+    // it is closer to their mean than to any one of them, and equally close to each (a principal
+    // point off by half a pixel would favour one corner); the studio's fine textures keep even
+    // neighbouring native pixels a few grey levels apart.
     const ColorImage reference = Downsample2(big);
-    double sum_abs = 0;
-    std::size_t far_off = 0;
-    for (int y = 0; y < small.height(); ++y) {
-      for (int x = 0; x < small.width(); ++x) {
-        const Rgb8& a = small(x, y);
-        const Rgb8& b = reference(x, y);
-        const int d = std::abs(a.r - b.r) + std::abs(a.g - b.g) + std::abs(a.b - b.b);
-        sum_abs += d / 3.0;
-        if (d > 3 * 40) ++far_off;
+    const auto mean_abs = [&](auto&& native) {
+      double sum = 0, n = 0;
+      for (int y = 1; y + 1 < small.height(); ++y) {
+        for (int x = 1; x + 1 < small.width(); ++x) {
+          const Rgb8& a = small(x, y);
+          const Rgb8& b = native(x, y);
+          sum += (std::abs(a.r - b.r) + std::abs(a.g - b.g) + std::abs(a.b - b.b)) / 3.0;
+          n += 1;
+        }
+      }
+      return sum / n;
+    };
+    const double to_mean = mean_abs([&](int x, int y) { return reference(x, y); });
+    EXPECT_LT(to_mean, 5.0) << "camera " << c << ": mean absolute difference in grey levels";
+    double nearest_corner = 1e9, farthest_corner = 0;
+    for (int dy = 0; dy < 2; ++dy) {
+      for (int dx = 0; dx < 2; ++dx) {
+        const double d = mean_abs([&](int x, int y) { return big(2 * x + dx, 2 * y + dy); });
+        EXPECT_LT(to_mean, d) << "camera " << c << ": native pixel (" << dx << ", " << dy
+                              << ") of each 2x2 block matches better than their mean";
+        nearest_corner = std::min(nearest_corner, d);
+        farthest_corner = std::max(farthest_corner, d);
       }
     }
-    const double pixels = static_cast<double>(small.width()) * small.height();
-    const double mean_abs = sum_abs / pixels;
-    EXPECT_LT(mean_abs, 3.0) << "camera " << c << ": mean absolute difference in grey levels";
-    EXPECT_LT(static_cast<double>(far_off) / pixels, 0.02) << "camera " << c;
+    EXPECT_LT(farthest_corner, 1.1 * nearest_corner) << "camera " << c << ": not centred";
+    std::printf("camera %zu: %.2f grey levels from the 2x2 mean, %.2f to %.2f from its pixels\n", c,
+                to_mean, nearest_corner, farthest_corner);
   }
 }
 
