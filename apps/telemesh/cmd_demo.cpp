@@ -31,7 +31,8 @@ struct DemoOptions {
   std::string token;  // empty: a random one
   std::string web;    // empty: web/dist of the source tree when it is built
   // Half-size colour (960x540, about 4 mm per pixel on a person 2 m away: still finer than the
-  // tiers' 5 mm and 1 cm voxels) renders in a quarter of native 1080p's time.
+  // tiers' 5 mm and 1 cm voxels) halves the studio's render time per frame set on two cores
+  // (about 31 ms to 16 ms), which lets the whole frame fit in 33 ms.
   std::string source = "sim://studio?rig=front-back&motion=wave&profile=kinect-v2&color_scale=0.5";
   CaptureOptions capture;
   StreamOptions stream{.audio = "tone:chirp"};
