@@ -19,6 +19,7 @@
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/ply.hpp"
 #include "telemesh/pipeline/live.hpp"
+#include "telemesh/sim/sim_source.hpp"
 #include "telemesh/transport/relay.hpp"
 
 namespace telemesh::app {
@@ -33,7 +34,7 @@ struct DemoOptions {
   // Half-size colour (960x540, about 4 mm per pixel on a person 2 m away: still finer than the
   // tiers' 5 mm and 1 cm voxels) halves the studio's render time per frame set on two cores
   // (about 31 ms to 16 ms), which lets the whole frame fit in 33 ms.
-  std::string source = "sim://studio?rig=front-back&motion=wave&profile=kinect-v2&color_scale=0.5";
+  std::string source{sim::kDemoStudioUrl};
   CaptureOptions capture;
   StreamOptions stream{.audio = "tone:chirp"};
   std::string mesh_out;
@@ -43,28 +44,6 @@ struct DemoOptions {
 
 std::atomic<bool> g_stop{false};
 void OnSignal(int) { g_stop = true; }
-
-// The source with the time each frame set took to get (for the simulator: to render), so the
-// summary shows the whole frame, not only the pipeline's part.
-class TimedSource final : public FrameSource {
- public:
-  explicit TimedSource(FrameSource& inner) : inner_(inner) {}
-  const Rig& rig() const override { return inner_.rig(); }
-  Expected<bool> Next(FrameSet& out) override {
-    const auto t0 = std::chrono::steady_clock::now();
-    auto more = inner_.Next(out);
-    ms_.push_back(
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-    return more;
-  }
-  std::int64_t size() const override { return inner_.size(); }
-  std::string Describe() const override { return inner_.Describe(); }
-  const std::vector<double>& ms() const { return ms_; }
-
- private:
-  FrameSource& inner_;
-  std::vector<double> ms_;
-};
 
 std::string RandomToken() {
   std::random_device rd;
@@ -118,7 +97,7 @@ int RunDemo(const DemoOptions& opt) {
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
   pipeline::SenderFrame last;
-  TimedSource timed(**source);
+  pipeline::TimedSource timed(**source);
   auto stats = RunSender("demo", timed, sender, **client, opt.stream, opt.frames, opt.realtime,
                          &g_stop, &last);
   if (!stats) return Fail(stats.error());

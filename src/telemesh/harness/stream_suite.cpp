@@ -6,15 +6,32 @@
 //   - latency: capture time to decoded at a loopback viewer (relay clock), 30 fps;
 //   - fan-out: 32 viewers (31 that receive without decoding, one that decodes for latency): the
 //     sender's frame time against none, every viewer's lag in frames, and the decoding viewer's
-//     latency when one more viewer reads at only 1 Mbit/s.
+//     latency when one more viewer reads at only 1 Mbit/s;
+//   - demo: what `telemesh demo` runs, live: the simulator renders every frame set as it goes
+//     (half-size colour), the sender captures, textures and encodes with audio at 30 fps, and one
+//     viewer watches: a native decoding viewer, and the web viewer in headless Chromium (a process
+//     of its own, sharing the two cores) where Chromium and web/dist exist.
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <atomic>
+#include <cstdlib>
+#include <filesystem>
 #include <thread>
 
 #include <fmt/format.h>
 
+#include <nlohmann/json.hpp>
+
 #include "telemesh/harness/internal/telepresence.hpp"
 #include "telemesh/harness/suite.hpp"
+#include "telemesh/io/audio_source.hpp"
 #include "telemesh/pipeline/live.hpp"
+#include "telemesh/sim/sim_source.hpp"
 #include "telemesh/transport/clock.hpp"
 #include "telemesh/transport/relay.hpp"
 
@@ -165,6 +182,199 @@ void ReportSender(BenchReport& report, const std::string& case_name, const std::
   }
 }
 
+constexpr const char* kChromium = "/usr/bin/chromium";
+
+// The web viewer in headless Chromium, pointed at a page of the relay; stopped (SIGTERM, then
+// SIGKILL after 5 s) and reaped by the destructor, after which the browser's CPU time (its
+// process tree's) is in this process's RUSAGE_CHILDREN.
+class BrowserViewer {
+ public:
+  BrowserViewer() = default;
+  BrowserViewer(const BrowserViewer&) = delete;
+  BrowserViewer& operator=(const BrowserViewer&) = delete;
+  ~BrowserViewer() { Stop(); }
+
+  Status Start(const std::string& url) {
+    char dir_template[] = "/tmp/telemesh-bench-chromium-XXXXXX";
+    if (!mkdtemp(dir_template)) return MakeError(ErrorCode::kIo, "bench stream: mkdtemp failed");
+    profile_ = dir_template;
+    std::vector<std::string> args = {kChromium,
+                                     "--headless",
+                                     "--no-sandbox",
+                                     "--disable-gpu",
+                                     "--enable-unsafe-swiftshader",
+                                     "--disable-background-networking",
+                                     "--no-first-run",
+                                     "--autoplay-policy=no-user-gesture-required",
+                                     "--window-size=1280,720",
+                                     "--user-data-dir=" + profile_,
+                                     url};
+    std::vector<char*> argv;
+    for (std::string& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
+    posix_spawn_file_actions_addopen(&actions, 2, "/dev/null", O_WRONLY, 0);
+    const int rc = posix_spawn(&pid_, kChromium, &actions, nullptr, argv.data(), environ);
+    posix_spawn_file_actions_destroy(&actions);
+    if (rc != 0) {
+      pid_ = -1;
+      return MakeError(ErrorCode::kIo,
+                       fmt::format("bench stream: cannot start {}: error {}", kChromium, rc));
+    }
+    return {};
+  }
+
+  void Stop() {
+    if (pid_ > 0) {
+      kill(pid_, SIGTERM);
+      int status = 0;
+      for (int i = 0; i < 50 && waitpid(pid_, &status, WNOHANG) == 0; ++i) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+      if (waitpid(pid_, &status, WNOHANG) == 0) {
+        kill(pid_, SIGKILL);
+        waitpid(pid_, &status, 0);
+      }
+      pid_ = -1;
+    }
+    if (!profile_.empty()) {
+      std::error_code ec;
+      std::filesystem::remove_all(profile_, ec);
+      profile_.clear();
+    }
+  }
+
+ private:
+  pid_t pid_ = -1;
+  std::string profile_;
+};
+
+double CpuSeconds(int who) {
+  rusage u{};
+  getrusage(who, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec) * 1e-6;
+}
+
+struct DemoResult {
+  pipeline::LiveSendStats sender;
+  std::vector<double> source_ms;
+  double process_cores = 0;  // this process's CPU over the run / wall
+  double browser_cores = 0;
+  pipeline::LiveReceiveStats viewer;  // native viewer
+  nlohmann::json browser;             // the browser viewer's row of the relay's status
+};
+
+// One demo run of `frames` frame sets: `web_dist` empty for the native viewer, else the browser.
+Expected<DemoResult> DemoRun(const SuiteContext& ctx, int frames, const std::string& web_dist) {
+  transport::RelayConfig rc;
+  rc.port = 0;
+  rc.web_root = web_dist;
+  rc.room_tokens["demo"] = {"bench", "bench"};
+  auto relay = transport::Relay::Start(rc);
+  if (!relay) return Unexpected(relay.error());
+  const std::string url = fmt::format("ws://127.0.0.1:{}/room/demo", (*relay)->port());
+  auto connect = [&](codec::Role role, const char* name) {
+    codec::Hello hello;
+    hello.role = role;
+    hello.name = name;
+    hello.token = "bench";
+    return transport::Client::Connect(url, hello, std::chrono::seconds(10));
+  };
+  auto viewer_count = [&] {
+    const auto doc = nlohmann::json::parse((*relay)->Status());
+    return doc["rooms"].empty() ? std::size_t{0} : doc["rooms"][0]["viewers"].size();
+  };
+  DemoResult result;
+  std::atomic<bool> stop{false};
+  std::thread decoder;
+  Status decoder_status;
+  std::unique_ptr<transport::Client> viewer;
+  BrowserViewer browser;
+  const double children0 = CpuSeconds(RUSAGE_CHILDREN);
+  if (web_dist.empty()) {
+    auto c = connect(codec::Role::kViewer, "native viewer");
+    if (!c) return Unexpected(c.error());
+    viewer = std::move(*c);
+    decoder = std::thread([&] {
+      pipeline::LiveReceiveOptions options;
+      options.stop = &stop;
+      options.idle_timeout = std::chrono::seconds(10);
+      auto r = pipeline::RunLiveReceiver(*viewer, options);
+      if (r) {
+        result.viewer = std::move(*r);
+      } else {
+        decoder_status = Unexpected(r.error());
+      }
+    });
+  }
+  auto sender_client = connect(codec::Role::kPublisher, "demo");
+  if (!sender_client) return Unexpected(sender_client.error());
+  if (!web_dist.empty()) {
+    TELEMESH_RETURN_IF_ERROR(browser.Start(
+        fmt::format("http://127.0.0.1:{}/?room=demo&token=bench&ui=0", (*relay)->port())));
+    for (int i = 0; i < 600 && viewer_count() == 0; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    if (viewer_count() == 0) {
+      return MakeError(ErrorCode::kIo, "bench stream: the browser viewer did not connect in 60 s");
+    }
+  }
+  TELEMESH_ASSIGN_OR_RETURN(auto source, sim::OpenSimSource(sim::kDemoStudioUrl, ctx.pool));
+  pipeline::TimedSource timed(*source);
+  io::AudioSourceOptions audio_options;
+  audio_options.realtime = true;
+  audio_options.loop = true;
+  audio_options.t_start_ns = transport::NowNs();
+  TELEMESH_ASSIGN_OR_RETURN(auto audio, io::OpenAudioSource("tone:chirp", audio_options));
+  pipeline::StreamSender sender(source->rig(), pipeline::SenderConfig{});
+  pipeline::LiveSendOptions options;
+  options.frames = frames;
+  options.realtime = true;
+  options.audio = audio.get();
+  const double self0 = CpuSeconds(RUSAGE_SELF);
+  auto sent = pipeline::RunLiveSender(timed, sender, **sender_client, ctx.pool, options);
+  const double self_s = CpuSeconds(RUSAGE_SELF) - self0;
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the last frames arrive
+  if (!web_dist.empty()) {
+    const auto doc = nlohmann::json::parse((*relay)->Status());
+    if (!doc["rooms"].empty() && !doc["rooms"][0]["viewers"].empty()) {
+      result.browser = doc["rooms"][0]["viewers"][0];
+    }
+  }
+  stop = true;
+  if (decoder.joinable()) decoder.join();
+  browser.Stop();
+  (*sender_client)->Close();
+  (*relay)->Stop();
+  if (!sent) return Unexpected(sent.error());
+  if (!decoder_status) return Unexpected(decoder_status.error());
+  result.sender = std::move(*sent);
+  result.source_ms = timed.ms();
+  if (result.sender.wall_s > 0) {
+    result.process_cores = self_s / result.sender.wall_s;
+    result.browser_cores = (CpuSeconds(RUSAGE_CHILDREN) - children0) / result.sender.wall_s;
+  }
+  return result;
+}
+
+void ReportDemo(BenchReport& report, const std::string& variant, const DemoResult& r) {
+  const auto& s = r.sender;
+  report.Add("demo", "telemesh", "achieved_fps", s.wall_s > 0 ? s.frames / s.wall_s : 0, "1/s",
+             variant);
+  report.AddFrameTimes("demo", "telemesh", s.frame_ms, variant);
+  report.Add("demo", "telemesh", "source_ms", Summarize(r.source_ms).median, "ms", variant);
+  report.Add("demo", "telemesh", "process_cores", r.process_cores, "", variant);
+  report.Add("demo", "telemesh", "mbit_per_s",
+             s.wall_s > 0 ? static_cast<double>(s.bytes) * 8e-6 / s.wall_s : 0, "Mbit/s", variant);
+  for (std::size_t t = 0; t < s.tier_frames.size(); ++t) {
+    report.Add("demo", "telemesh", fmt::format("frames_tier_{}", t),
+               static_cast<double>(s.tier_frames[t]), "", variant);
+  }
+}
+
 }  // namespace
 
 Status RunStreamSuite(const SuiteContext& ctx, BenchReport& report) {
@@ -238,6 +448,30 @@ Status RunStreamSuite(const SuiteContext& ctx, BenchReport& report) {
     report.Add("fanout", "telemesh", "slow_viewer_frames",
                static_cast<double>(slow.raw_lag_ms.back().size()), "",
                "32 viewers + one at 1 Mbit/s");
+  }
+
+  // The demo, live, with one viewer: native, then (where they exist) Chromium and web/dist.
+  ctx.Info("bench stream: the demo, live, with a native viewer");
+  TELEMESH_ASSIGN_OR_RETURN(DemoResult native, DemoRun(ctx, frames, ""));
+  ReportDemo(report, "native viewer", native);
+  report.Add("demo", "telemesh", "latency_ms", Summarize(native.viewer.latency_ms).median, "ms",
+             "native viewer");
+  report.Add("demo", "telemesh", "viewer_frames", static_cast<double>(native.viewer.frames), "",
+             "native viewer");
+  const std::string web_dist = ctx.options.source_dir + "/web/dist";
+  if (access(kChromium, X_OK) == 0 && std::filesystem::exists(web_dist + "/index.html")) {
+    ctx.Info("bench stream: the demo, live, with the web viewer in headless Chromium");
+    TELEMESH_ASSIGN_OR_RETURN(DemoResult web, DemoRun(ctx, frames, web_dist));
+    ReportDemo(report, "browser viewer", web);
+    report.Add("demo", "chromium", "browser_cores", web.browser_cores, "", "browser viewer");
+    if (web.browser.is_object()) {
+      report.Add("demo", "telemesh", "latency_ms", web.browser.value("latency_ms", 0.0), "ms",
+                 "browser viewer (relay write)");
+      report.Add("demo", "telemesh", "viewer_frames_dropped",
+                 web.browser.value("dropped_frames", 0.0), "", "browser viewer");
+    }
+  } else {
+    ctx.Info("bench stream: no /usr/bin/chromium or web/dist: the browser viewer run is skipped");
   }
   return {};
 }

@@ -67,6 +67,14 @@ Status SendAudio(io::AudioSource& source, transport::Client& client, int bitrate
 
 }  // namespace
 
+Expected<bool> TimedSource::Next(FrameSet& out) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto more = inner_.Next(out);
+  ms_.push_back(
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+  return more;
+}
+
 Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
                                       transport::Client& client, const Parallel& pool,
                                       const LiveSendOptions& options,

@@ -47,6 +47,22 @@ Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
                                       const LiveSendOptions& options,
                                       const std::function<void(const SenderFrame&)>& on_frame = {});
 
+// A source that notes how long each frame set took to get (for the simulator: to render), so that
+// a live run's summary shows the whole frame, not only the pipeline's part.
+class TimedSource final : public FrameSource {
+ public:
+  explicit TimedSource(FrameSource& inner) : inner_(inner) {}
+  const Rig& rig() const override { return inner_.rig(); }
+  Expected<bool> Next(FrameSet& out) override;
+  std::int64_t size() const override { return inner_.size(); }
+  std::string Describe() const override { return inner_.Describe(); }
+  const std::vector<double>& ms() const { return ms_; }
+
+ private:
+  FrameSource& inner_;
+  std::vector<double> ms_;
+};
+
 struct LiveReceiveOptions {
   int frames = 0;  // stop after this many decoded frames (0: until stop or the connection ends)
   std::chrono::milliseconds idle_timeout{10000};  // no message for this long ends the loop

@@ -57,6 +57,12 @@ class RoomSource final : public FrameSource {
   const Parallel* pool_ = nullptr;
 };
 
+// The live demo's studio: two Kinect v2 front and back, a waving person, colour rendered at half
+// its native size (960x540, what the streamed textures use) so that the simulator keeps up with 30
+// fps.
+inline constexpr std::string_view kDemoStudioUrl =
+    "sim://studio?rig=front-back&motion=wave&profile=kinect-v2&color_scale=0.5";
+
 // Parses "sim://studio?rig=front-back&motion=wave&profile=kinect-v2&seed=1" into a config. Keys:
 // rig, profile, motion, seed, people, height, noise (0/1), distortion (0/1), color
 // (native/registered/none), color_scale (native colour's size, in (0, 1]), fps, jitter_ms,
