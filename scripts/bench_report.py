@@ -41,7 +41,10 @@ displacement by the codec), `chamfer_mm_visible` and `fscore_5mm_visible` (the d
 surface the cameras see), `chamfer_mm_vs_undecoded` (real data), `texture_psnr_db` (decoded crops against the sent
 ones). The stream suite: `cpu_ms_per_frame`, `core_share_at_30fps`, `latency_ms`, `latency_ms_p90` (capture to
 decoded at a viewer), `frames_lost`, `sender_frame_rise` (the sender's median frame time with viewers over without,
-minus 1), `max_viewer_lag_frames_p90`, `frames_tier_<n>`.
+minus 1), `max_viewer_lag_frames_p90`, `frames_tier_<n>`; its `demo` case: `achieved_fps` (frame sets sent per
+second of the run, paced at 30), `source_ms` (the simulator's render per frame set), `process_cores` (the demo
+process's CPU over the run: render, capture, texture, encode, audio, relay and, with the native viewer, its
+decoding), `browser_cores` (headless Chromium's process tree), `viewer_frames`, `viewer_frames_dropped`.
 """
 
 # What each suite's cases are and what their accuracy is measured against, printed under its configuration.
@@ -80,7 +83,11 @@ SUITE_NOTES['stream'] = (
     '`sender`: the sender\'s frame time (capture, texture and encode of the tiers its controller picks) and its '
     'CPU time per frame set (all threads) as a share of one core; `latency`: capture to decoded at one viewer, on '
     'the relay\'s clock; `fanout`: 31 viewers that receive without decoding plus one that decodes, against the '
-    'sender alone, and again with one more viewer reading at 1 Mbit/s. Everything shares the 2 cores.')
+    'sender alone, and again with one more viewer reading at 1 Mbit/s. `demo`: what `telemesh demo` runs, live (the '
+    'simulator renders each frame set as it goes, colour at half size, 960x540, the default tiers, `tone:chirp` '
+    'audio) with one viewer: a native one that decodes every frame (`latency_ms`: capture to decoded), or the web '
+    'viewer (web/dist) in headless Chromium with software WebGL (`latency_ms`: capture to the relay\'s write to the '
+    'browser). Everything shares the 2 cores.')
 
 TIME_METRICS = ('ms_per_frame', 'ms_per_frame_p90', 'extract_ms')
 ACCURACY_METRICS = ('fscore_5mm', 'fscore_1cm', 'chamfer_mm', 'accuracy_mm', 'completeness_mm')

@@ -88,6 +88,34 @@ struct RawViewer {
   }
 };
 
+// A viewer that decodes every frame (pipeline::RunLiveReceiver) on its own thread until `stop`.
+struct DecodingViewer {
+  std::unique_ptr<transport::Client> client;
+  pipeline::LiveReceiveStats stats;
+  Status status;
+  std::thread thread;
+
+  void Start(std::unique_ptr<transport::Client> c, const std::atomic<bool>& stop) {
+    client = std::move(c);
+    thread = std::thread([this, &stop] {
+      pipeline::LiveReceiveOptions options;
+      options.stop = &stop;
+      options.idle_timeout = std::chrono::seconds(10);
+      auto r = pipeline::RunLiveReceiver(*client, options);
+      if (r) {
+        stats = std::move(*r);
+      } else {
+        status = Unexpected(r.error());
+      }
+    });
+  }
+  Status Join() {
+    if (thread.joinable()) thread.join();
+    return status;
+  }
+  ~DecodingViewer() { (void)Join(); }  // on an early return: once the connection goes idle
+};
+
 Expected<std::unique_ptr<transport::Client>> Connect(const std::string& url, codec::Role role,
                                                      const std::string& name,
                                                      int receive_buffer = 0) {
@@ -129,24 +157,11 @@ Expected<RunResult> StreamRun(const SuiteContext& ctx, const StudioCapture& capt
   }
   for (auto& v : viewers) v->thread = std::thread([&v, &stop] { v->Run(stop); });
   RunResult result;
-  std::thread decoder;
-  Status decoder_status;
-  std::unique_ptr<transport::Client> viewer;
+  DecodingViewer decoder;
   if (decode) {
     auto c = Connect(url, codec::Role::kViewer, "decoding viewer");
     if (!c) return Unexpected(c.error());
-    viewer = std::move(*c);
-    decoder = std::thread([&] {
-      pipeline::LiveReceiveOptions options;
-      options.stop = &stop;
-      options.idle_timeout = std::chrono::seconds(5);
-      auto r = pipeline::RunLiveReceiver(*viewer, options);
-      if (r) {
-        result.viewer = std::move(*r);
-      } else {
-        decoder_status = Unexpected(r.error());
-      }
-    });
+    decoder.Start(std::move(*c), stop);
   }
   auto sender_client = Connect(url, codec::Role::kPublisher, "bench sender");
   if (!sender_client) return Unexpected(sender_client.error());
@@ -157,12 +172,13 @@ Expected<RunResult> StreamRun(const SuiteContext& ctx, const StudioCapture& capt
   auto sent = pipeline::RunLiveSender(source, sender, **sender_client, ctx.pool, options);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the last frames arrive
   stop = true;
-  if (decoder.joinable()) decoder.join();
+  const Status decoded = decoder.Join();
   for (auto& v : viewers) v->thread.join();
   (*sender_client)->Close();
   if (!sent) return Unexpected(sent.error());
-  if (!decoder_status) return Unexpected(decoder_status.error());
+  if (!decoded) return Unexpected(decoded.error());
   result.sender = std::move(*sent);
+  result.viewer = std::move(decoder.stats);
   for (auto& v : viewers) result.raw_lag_ms.push_back(std::move(v->lag_ms));
   (*relay)->Stop();
   return result;
@@ -289,26 +305,13 @@ Expected<DemoResult> DemoRun(const SuiteContext& ctx, int frames, const std::str
   };
   DemoResult result;
   std::atomic<bool> stop{false};
-  std::thread decoder;
-  Status decoder_status;
-  std::unique_ptr<transport::Client> viewer;
+  DecodingViewer decoder;
   BrowserViewer browser;
   const double children0 = CpuSeconds(RUSAGE_CHILDREN);
   if (web_dist.empty()) {
     auto c = connect(codec::Role::kViewer, "native viewer");
     if (!c) return Unexpected(c.error());
-    viewer = std::move(*c);
-    decoder = std::thread([&] {
-      pipeline::LiveReceiveOptions options;
-      options.stop = &stop;
-      options.idle_timeout = std::chrono::seconds(10);
-      auto r = pipeline::RunLiveReceiver(*viewer, options);
-      if (r) {
-        result.viewer = std::move(*r);
-      } else {
-        decoder_status = Unexpected(r.error());
-      }
-    });
+    decoder.Start(std::move(*c), stop);
   }
   auto sender_client = connect(codec::Role::kPublisher, "demo");
   if (!sender_client) return Unexpected(sender_client.error());
@@ -345,13 +348,14 @@ Expected<DemoResult> DemoRun(const SuiteContext& ctx, int frames, const std::str
     }
   }
   stop = true;
-  if (decoder.joinable()) decoder.join();
+  const Status decoded = decoder.Join();
   browser.Stop();
   (*sender_client)->Close();
   (*relay)->Stop();
   if (!sent) return Unexpected(sent.error());
-  if (!decoder_status) return Unexpected(decoder_status.error());
+  if (!decoded) return Unexpected(decoded.error());
   result.sender = std::move(*sent);
+  result.viewer = std::move(decoder.stats);
   result.source_ms = timed.ms();
   if (result.sender.wall_s > 0) {
     result.process_cores = self_s / result.sender.wall_s;
