@@ -115,6 +115,7 @@ struct Peer {
   // Viewers: the tier taken now, one asked for (Control "tier"), a bitrate cap.
   std::uint32_t tier = 0;
   std::optional<std::uint32_t> asked_tier;
+  bool tier_restart = false;  // Control "auto": the next decision starts from the best tier
   std::uint32_t max_kbps = 0;
   std::uint64_t drops_seen = 0;  // dropped_frames() at the last tier decision
   std::int64_t last_drop_ns = 0;
@@ -760,7 +761,8 @@ asio::awaitable<void> Relay::Impl::RunSession(std::shared_ptr<Io> io, asio::stea
         peer->asked_tier = control->tier;
       } else if (control->action == "auto") {
         std::lock_guard lock(peer->mu);
-        peer->asked_tier.reset();  // back to the best tier the link holds
+        peer->asked_tier.reset();  // back to the best tier the link holds, as for a new viewer
+        peer->tier_restart = true;
       } else if (control->action == "bitrate") {
         std::lock_guard lock(peer->mu);
         peer->max_kbps = control->max_kbps;
@@ -945,6 +947,9 @@ void Relay::Impl::DecideTiers(Room& room, std::int64_t now) const {
     if (drops > v->drops_seen) v->last_drop_ns = now;
     if (v->asked_tier) {
       tier = std::min(*v->asked_tier, max_tier);
+    } else if (v->tier_restart) {
+      tier = 0;  // as a new viewer: the best tier, stepping down when frames drop
+      v->tier_restart = false;
     } else if (drops > v->drops_seen) {
       tier = std::min(tier + 1, max_tier);  // the link does not hold this tier: step down
     } else if (tier > 0 && now - v->last_drop_ns > quiet_ns &&
