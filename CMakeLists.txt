@@ -18,6 +18,20 @@ option(TELEMESH_BENCH "Build the Google Benchmark micro-benchmarks" ON)
 # Precompiled headers: each stage and the program parse Eigen, TBB, fmt and the standard headers once instead of once
 # per file (about a third of the program's compile time). OFF checks that every file includes what it uses.
 option(TELEMESH_PCH "Precompile the heavy third-party headers per target" ON)
+# Unity builds: each stage and the program compile their sources in a few batches of TELEMESH_UNITY_BATCH files, so
+# the shared headers are parsed, and their inline functions and templates optimised, once per batch instead of once
+# per file. The sanitizer and fuzz builds compile file by file.
+if(TELEMESH_SANITIZE OR TELEMESH_FUZZ)
+  set(_unity_default OFF)
+else()
+  set(_unity_default ON)
+endif()
+option(TELEMESH_UNITY "Compile each stage and the program as unity batches" ${_unity_default})
+set(TELEMESH_UNITY_BATCH 16 CACHE STRING "Source files per unity batch (TELEMESH_UNITY)")
+if(TELEMESH_FUZZ AND TELEMESH_UNITY)
+  message(STATUS "TELEMESH_FUZZ is on: TELEMESH_UNITY turned off")
+  set(TELEMESH_UNITY OFF CACHE BOOL "Compile each stage and the program as unity batches" FORCE)
+endif()
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)

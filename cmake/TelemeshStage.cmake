@@ -28,7 +28,20 @@ function(telemesh_add_stage name)
     target_link_libraries(telemesh_${name} PUBLIC telemesh::${dep})
   endforeach()
   target_link_libraries(telemesh_${name} PUBLIC ${ARG_PUBLIC_LIBS} PRIVATE ${ARG_PRIVATE_LIBS})
+  telemesh_unity(telemesh_${name})
   set_property(GLOBAL APPEND PROPERTY TELEMESH_STAGES telemesh::${name})
+endfunction()
+
+# telemesh_unity(TARGET): compiles TARGET in unity batches when TELEMESH_UNITY is on.
+function(telemesh_unity target)
+  if(TELEMESH_UNITY)
+    set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${TELEMESH_UNITY_BATCH})
+    if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+      # In a batch every source is an included file, so GCC takes a class with a member of a type from the file's
+      # anonymous namespace (the pimpl structs) for one that a header shares between files.
+      target_compile_options(${target} PRIVATE -Wno-subobject-linkage)
+    endif()
+  endif()
 endfunction()
 
 # telemesh_add_feature(NAME): records an optional feature that this build has, for `telemesh --version`.

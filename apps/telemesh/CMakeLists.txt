@@ -22,3 +22,4 @@ get_property(_stages GLOBAL PROPERTY TELEMESH_STAGES)
 target_link_libraries(telemesh PRIVATE ${_stages} CLI11::CLI11 spdlog::spdlog nlohmann_json::nlohmann_json)
 # Most of the program's files include the command-line and logging headers (cli.hpp).
 telemesh_precompile(telemesh <CLI/CLI.hpp> <nlohmann/json.hpp> <spdlog/spdlog.h>)
+telemesh_unity(telemesh)

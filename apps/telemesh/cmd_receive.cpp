@@ -31,8 +31,8 @@ struct ReceiveArgs {
   bool udp = false;
 };
 
-std::atomic<bool> g_stop{false};
-void OnSignal(int) { g_stop = true; }
+std::atomic<bool> g_receive_stop{false};
+void OnReceiveSignal(int) { g_receive_stop = true; }
 
 int RunReceive(const ReceiveArgs& args) {
   if (!args.out.empty()) {
@@ -52,13 +52,13 @@ int RunReceive(const ReceiveArgs& args) {
       transport::Client::Connect(args.from, hello, std::chrono::seconds(10), client_options);
   if (!client) return Fail(client.error().WithContext("receive: " + RedactUrl(args.from)));
   spdlog::info("receive: watching {} as viewer {}", RedactUrl(args.from), (*client)->client_id());
-  std::signal(SIGINT, OnSignal);
-  std::signal(SIGTERM, OnSignal);
+  std::signal(SIGINT, OnReceiveSignal);
+  std::signal(SIGTERM, OnReceiveSignal);
   pipeline::LiveReceiveOptions options;
   options.frames = args.frames;
   options.idle_timeout =
       std::chrono::milliseconds(static_cast<std::int64_t>(args.idle_timeout_s * 1000));
-  options.stop = &g_stop;
+  options.stop = &g_receive_stop;
   int written = 0, seen = 0;
   Status write_error;
   auto last_log = std::chrono::steady_clock::now();

@@ -28,8 +28,8 @@ struct RecordArgs {
   bool no_progress = false;
 };
 
-volatile std::sig_atomic_t g_stop = 0;
-void OnSignal(int) { g_stop = 1; }
+volatile std::sig_atomic_t g_record_stop = 0;
+void OnRecordSignal(int) { g_record_stop = 1; }
 
 nlohmann::json BadFramesJson(const std::vector<io::BadFrame>& bad) {
   nlohmann::json j = nlohmann::json::array();
@@ -56,13 +56,13 @@ int RunRecord(const RecordArgs& a) {
       a.frames > 0 ? (size >= 0 ? std::min(a.frames, size) : a.frames) : size;
   spdlog::info("record: {} -> {} ({} depth{})", source.Describe(), a.out, a.depth,
                total < 0 ? ", until interrupted" : "");
-  std::signal(SIGINT, OnSignal);
-  std::signal(SIGTERM, OnSignal);
+  std::signal(SIGINT, OnRecordSignal);
+  std::signal(SIGTERM, OnRecordSignal);
   Progress progress("record", total, !a.no_progress && !a.json);
   const auto t0 = std::chrono::steady_clock::now();
   std::int64_t sets = 0, frames = 0;
   FrameSet set;
-  while (!g_stop && (a.frames <= 0 || sets < a.frames)) {
+  while (!g_record_stop && (a.frames <= 0 || sets < a.frames)) {
     auto more = source.Next(set);
     if (!more) return Fail(more.error());
     if (!*more) break;

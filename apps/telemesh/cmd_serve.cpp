@@ -28,8 +28,8 @@ struct ServeArgs {
   std::uint32_t max_payload_mb = 16;
 };
 
-volatile std::sig_atomic_t g_stop = 0;
-void OnSignal(int) { g_stop = 1; }
+volatile std::sig_atomic_t g_serve_stop = 0;
+void OnServeSignal(int) { g_serve_stop = 1; }
 
 int RunServe(const ServeArgs& a) {
   transport::RelayConfig c;
@@ -73,12 +73,12 @@ int RunServe(const ServeArgs& a) {
                a.record.empty() ? "" : fmt::format("; recording into {}", a.record));
   if (a.bind != "127.0.0.1" && a.bind != "::1" && !tls)
     spdlog::warn("serving beyond this host without TLS: tokens travel in clear text");
-  std::signal(SIGINT, OnSignal);
-  std::signal(SIGTERM, OnSignal);
-  while (!g_stop) {
+  std::signal(SIGINT, OnServeSignal);
+  std::signal(SIGTERM, OnServeSignal);
+  while (!g_serve_stop) {
     if ((*relay)->WaitFor(std::chrono::milliseconds(200))) break;
   }
-  const bool interrupted = g_stop != 0;
+  const bool interrupted = g_serve_stop != 0;
   (*relay)->Stop();
   spdlog::info("relay stopped ({})", interrupted ? "interrupted" : "duration reached");
   return kExitOk;

@@ -26,8 +26,8 @@ struct StreamArgs {
   StreamOptions stream;
 };
 
-std::atomic<bool> g_stop{false};
-void OnSignal(int) { g_stop = true; }
+std::atomic<bool> g_stream_stop{false};
+void OnStreamSignal(int) { g_stream_stop = true; }
 
 int RunStream(const StreamArgs& args) {
   const Parallel& pool = Pool();
@@ -47,10 +47,10 @@ int RunStream(const StreamArgs& args) {
   if (!client) return Fail(client.error().WithContext("stream: " + RedactUrl(args.to)));
   spdlog::info("stream: publishing to {} as sender {}", RedactUrl(args.to), (*client)->client_id());
   pipeline::StreamSender sender((*source)->rig(), *config);
-  std::signal(SIGINT, OnSignal);
-  std::signal(SIGTERM, OnSignal);
+  std::signal(SIGINT, OnStreamSignal);
+  std::signal(SIGTERM, OnStreamSignal);
   auto stats = RunSender("stream", **source, sender, **client, args.stream, args.frames,
-                         args.realtime, &g_stop);
+                         args.realtime, &g_stream_stop);
   if (!stats) return Fail(stats.error());
   return kExitOk;
 }

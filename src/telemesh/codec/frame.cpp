@@ -24,7 +24,7 @@ constexpr std::size_t kViewsHeaderSize = 8;
 constexpr std::size_t kRegionSize = 16;
 constexpr std::size_t kMaxRegions = 255;
 
-Error Corrupt(std::string message) { return Error{ErrorCode::kCorrupt, std::move(message)}; }
+Error CorruptFrame(std::string message) { return Error{ErrorCode::kCorrupt, std::move(message)}; }
 
 }  // namespace
 
@@ -138,12 +138,12 @@ Expected<FrameSizes> FrameEncoder::Encode(const TriangleMesh& mesh, ImageView<co
 Status FrameDecoder::Decode(std::span<const std::uint8_t> payload, DecodedFrame& out,
                             const FrameLimits& limits, bool allow_draco) {
   if (payload.size() < kFrameHeaderSize) {
-    return Unexpected(Corrupt(
+    return Unexpected(CorruptFrame(
         fmt::format("frame header: {} bytes, {} needed", payload.size(), kFrameHeaderSize)));
   }
   const std::uint8_t* h = payload.data();
   if (Load32(h) != kFrameMagic) {
-    return Unexpected(Corrupt(
+    return Unexpected(CorruptFrame(
         fmt::format("frame header: magic 0x{:08x} is not 0x{:08x}", Load32(h), kFrameMagic)));
   }
   if (h[4] != kFrameVersion) {
@@ -151,22 +151,22 @@ Status FrameDecoder::Decode(std::span<const std::uint8_t> payload, DecodedFrame&
                      fmt::format("frame header: version {} is not {}", h[4], kFrameVersion));
   }
   if (h[5] > 2) {
-    return Unexpected(Corrupt(fmt::format("frame header: appearance {} is not 0-2", h[5])));
+    return Unexpected(CorruptFrame(fmt::format("frame header: appearance {} is not 0-2", h[5])));
   }
   if ((h[6] & ~(kFrameKeyframe | kFrameUvsSent)) != 0 || !(h[6] & kFrameKeyframe)) {
     return Unexpected(
-        Corrupt(fmt::format("frame header: flags 0x{:02x} are not a keyframe's", h[6])));
+        CorruptFrame(fmt::format("frame header: flags 0x{:02x} are not a keyframe's", h[6])));
   }
   if (h[7] != 0) {
-    return Unexpected(Corrupt(fmt::format("frame header: reserved {} is not 0", h[7])));
+    return Unexpected(CorruptFrame(fmt::format("frame header: reserved {} is not 0", h[7])));
   }
   const std::uint32_t gsize = Load32(h + 8), asize = Load32(h + 12);
   const std::size_t left = payload.size() - kFrameHeaderSize;
   if (gsize > left || asize != left - gsize) {
     return Unexpected(
-        Corrupt(fmt::format("frame header: geometry_size {} + appearance_size {} "
-                            "is not the {} bytes after the header",
-                            gsize, asize, left)));
+        CorruptFrame(fmt::format("frame header: geometry_size {} + appearance_size {} "
+                                 "is not the {} bytes after the header",
+                                 gsize, asize, left)));
   }
   out.appearance = static_cast<Appearance>(h[5]);
   out.uvs_sent = h[6] & kFrameUvsSent;
@@ -177,22 +177,22 @@ Status FrameDecoder::Decode(std::span<const std::uint8_t> payload, DecodedFrame&
                             ParseGeometryHeader(geometry, limits.geometry));
   out.backend = info.backend;
   if (info.uvs != out.uvs_sent) {
-    return Unexpected(Corrupt("frame header: the uvs-sent flag differs from the geometry's"));
+    return Unexpected(CorruptFrame("frame header: the uvs-sent flag differs from the geometry's"));
   }
   TELEMESH_RETURN_IF_ERROR(geometry_.Decode(geometry, out.mesh, limits.geometry, allow_draco));
 
   out.regions.clear();
   if (out.appearance != Appearance::kViews) {
     if (asize != 0) {
-      return Unexpected(Corrupt(fmt::format("frame appearance {}: appearance_size {} is not 0",
-                                            AppearanceName(out.appearance), asize)));
+      return Unexpected(CorruptFrame(fmt::format("frame appearance {}: appearance_size {} is not 0",
+                                                 AppearanceName(out.appearance), asize)));
     }
     out.texture.Resize(0, 0);
     return {};
   }
   if (appearance.size() < kViewsHeaderSize) {
-    return Unexpected(Corrupt(fmt::format("frame views section: {} bytes, {} needed",
-                                          appearance.size(), kViewsHeaderSize)));
+    return Unexpected(CorruptFrame(fmt::format("frame views section: {} bytes, {} needed",
+                                               appearance.size(), kViewsHeaderSize)));
   }
   const std::uint8_t* v = appearance.data();
   const int tw = Load16(v), th = Load16(v + 2);
@@ -205,13 +205,13 @@ Status FrameDecoder::Decode(std::span<const std::uint8_t> payload, DecodedFrame&
   }
   if (Load16(v + 6) != 0) {
     return Unexpected(
-        Corrupt(fmt::format("frame views section: reserved {} is not 0", Load16(v + 6))));
+        CorruptFrame(fmt::format("frame views section: reserved {} is not 0", Load16(v + 6))));
   }
   if (count > kMaxRegions || count * kRegionSize > appearance.size() - kViewsHeaderSize) {
     return Unexpected(
-        Corrupt(fmt::format("frame views section: region_count {} does not fit the "
-                            "{} bytes",
-                            count, appearance.size())));
+        CorruptFrame(fmt::format("frame views section: region_count {} does not fit the "
+                                 "{} bytes",
+                                 count, appearance.size())));
   }
   // Check the whole table before touching the texture, so a bad table allocates nothing.
   std::size_t jpeg_total = 0;
@@ -220,27 +220,28 @@ Status FrameDecoder::Decode(std::span<const std::uint8_t> payload, DecodedFrame&
     const std::uint8_t* e = v + kViewsHeaderSize + kRegionSize * i;
     const TextureRegion r{e[0], Load16(e + 4), Load16(e + 6), Load16(e + 8), Load16(e + 10)};
     if (e[1] != 0 || e[2] != 0 || e[3] != 0) {
-      return Unexpected(Corrupt(fmt::format("frame views region {}: reserved bytes are not 0", i)));
+      return Unexpected(
+          CorruptFrame(fmt::format("frame views region {}: reserved bytes are not 0", i)));
     }
     if (r.width == 0 || r.height == 0 || r.x + r.width > tw || r.y + r.height > th) {
       return Unexpected(
-          Corrupt(fmt::format("frame views region {}: ({}, {}, {} x {}) is empty or "
-                              "outside the {} x {} texture",
-                              i, r.x, r.y, r.width, r.height, tw, th)));
+          CorruptFrame(fmt::format("frame views region {}: ({}, {}, {} x {}) is empty or "
+                                   "outside the {} x {} texture",
+                                   i, r.x, r.y, r.width, r.height, tw, th)));
     }
     const std::uint32_t js = Load32(e + 12);
     if (js > appearance.size() - data_at - jpeg_total) {
       return Unexpected(
-          Corrupt(fmt::format("frame views region {}: jpeg_size {} exceeds the {} "
-                              "bytes left",
-                              i, js, appearance.size() - data_at - jpeg_total)));
+          CorruptFrame(fmt::format("frame views region {}: jpeg_size {} exceeds the {} "
+                                   "bytes left",
+                                   i, js, appearance.size() - data_at - jpeg_total)));
     }
     jpeg_total += js;
     out.regions.push_back(r);
   }
   if (data_at + jpeg_total != appearance.size()) {
-    return Unexpected(Corrupt(fmt::format("frame views section: {} trailing bytes",
-                                          appearance.size() - data_at - jpeg_total)));
+    return Unexpected(CorruptFrame(fmt::format("frame views section: {} trailing bytes",
+                                               appearance.size() - data_at - jpeg_total)));
   }
   out.texture.Resize(tw, th);
   out.texture.Fill(Rgb8{});

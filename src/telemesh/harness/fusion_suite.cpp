@@ -30,7 +30,7 @@ using Clock = std::chrono::steady_clock;
 
 constexpr const char* kDataset = "7scenes_redkitchen_tsdf500";
 constexpr float kTruncationVoxels = 4.0f;
-constexpr float kMaxDepthM = 4.0f;
+constexpr float kSuiteMaxDepthM = 4.0f;
 
 double Ms(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
@@ -67,7 +67,7 @@ Fused FuseTelemesh(const FusionFrames& frames, float voxel_m, const Parallel& po
   fusion::TsdfConfig cfg;
   cfg.voxel_m = voxel_m;
   cfg.truncation_m = truncation_m > 0 ? truncation_m : kTruncationVoxels * voxel_m;
-  cfg.max_depth_m = kMaxDepthM;
+  cfg.max_depth_m = kSuiteMaxDepthM;
   Fused out;
   {  // Warm-up: the first frames into a throwaway volume (page faults of the pools, TBB's threads).
     fusion::TsdfVolume warm(cfg);
@@ -112,7 +112,7 @@ Open3dRun RunOpen3d(const std::string& source_dir, const fs::path& frame_list,
       "--mesh-out {} 2>/dev/null",
       tuned_malloc ? std::string(kMallocTuned) + " " : "", threads, source_dir, frame_list.string(),
       k.fx, k.fy, k.cx, k.cy, k.width, k.height, voxel_m, truncation_m, frames.depth[0].units_per_m,
-      kMaxDepthM, volume, mesh_out.string());
+      kSuiteMaxDepthM, volume, mesh_out.string());
   Open3dRun run;
   const std::optional<std::string> out = RunCapture(cmd);
   if (!out) return run;
@@ -248,7 +248,7 @@ Status RunFusionSuite(const SuiteContext& ctx, BenchReport& report) {
       {"poses", "reference (pose.txt)"},
       {"resolution", fmt::format("{}x{}", frames.intrinsics.width, frames.intrinsics.height)}};
   report.config()["truncation_voxels"] = kTruncationVoxels;
-  report.config()["max_depth_m"] = kMaxDepthM;
+  report.config()["max_depth_m"] = kSuiteMaxDepthM;
   report.config()["weighting"] = "constant";
   const std::string reference_text =
       fmt::format("at {} mm of the same frames (constant weights, {} cm truncation)",

@@ -29,7 +29,7 @@ std::pair<double, double> WorstRelativeError(const Rig& estimate, const Rig& tru
   return {rot, trans};
 }
 
-double MsSince(std::chrono::steady_clock::time_point t0) {
+double CalibrationMsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
 
@@ -64,7 +64,7 @@ Status RunTelepresenceCalibration(const SuiteContext& ctx, BenchReport& report) 
     }
     const auto t0 = std::chrono::steady_clock::now();
     auto solved = calibrator.Solve(pool);
-    const double ms = MsSince(t0);
+    const double ms = CalibrationMsSince(t0);
     if (!solved) return Unexpected(solved.error());
     const auto [rot, trans] = WorstRelativeError(solved->rig, truth);
     report.Add(name, "telemesh (ball)", "rot_error_deg", rot, "deg");
@@ -87,7 +87,7 @@ Status RunTelepresenceCalibration(const SuiteContext& ctx, BenchReport& report) 
       icp.Add(set, pool);
       const auto t1 = std::chrono::steady_clock::now();
       const auto s = icp.Solve(pool);
-      const double icp_ms = MsSince(t1);
+      const double icp_ms = CalibrationMsSince(t1);
       const auto [r, t] = WorstRelativeError(s.rig, truth);
       const std::string system = method == registration::CalibrationMethod::kPublished
                                      ? "seed-000 (Algorithm 1, scene ICP)"

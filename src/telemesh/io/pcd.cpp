@@ -38,7 +38,7 @@ struct Layout {
   Transform3d viewpoint;
 };
 
-Error Bad(const std::string& what) { return Error{ErrorCode::kCorrupt, what}; }
+Error BadPcd(const std::string& what) { return Error{ErrorCode::kCorrupt, what}; }
 
 Expected<Layout> ParseLayout(std::span<const std::uint8_t> bytes) {
   Layout L;
@@ -50,7 +50,7 @@ Expected<Layout> ParseLayout(std::span<const std::uint8_t> bytes) {
   int line_no = 0;
   while (pos < bytes.size() && !have_data) {
     if (pos > kMaxHeaderBytes)
-      return Unexpected(Bad("PCD header longer than 64 KiB (no DATA line)"));
+      return Unexpected(BadPcd("PCD header longer than 64 KiB (no DATA line)"));
     std::size_t end = pos;
     while (end < bytes.size() && bytes[end] != '\n') ++end;
     std::string_view line(reinterpret_cast<const char*>(bytes.data()) + pos, end - pos);
@@ -62,8 +62,8 @@ Expected<Layout> ParseLayout(std::span<const std::uint8_t> bytes) {
     const std::string_view key = tok[0];
     auto need = [&](std::size_t n) -> Status {
       if (tok.size() < n + 1) {
-        return Unexpected(Bad(fmt::format("PCD header line {}: {} needs {} value(s), has {}",
-                                          line_no, key, n, tok.size() - 1)));
+        return Unexpected(BadPcd(fmt::format("PCD header line {}: {} needs {} value(s), has {}",
+                                             line_no, key, n, tok.size() - 1)));
       }
       return {};
     };
@@ -83,19 +83,19 @@ Expected<Layout> ParseLayout(std::span<const std::uint8_t> bytes) {
     } else if (key == "FIELDS" || key == "COLUMNS") {
       if (tok.size() - 1 > kMaxFields)
         return Unexpected(
-            Bad(fmt::format("PCD header: {} fields (limit {})", tok.size() - 1, kMaxFields)));
+            BadPcd(fmt::format("PCD header: {} fields (limit {})", tok.size() - 1, kMaxFields)));
       for (std::size_t i = 1; i < tok.size(); ++i) h.fields.emplace_back(tok[i]);
     } else if (key == "SIZE") {
       for (std::size_t i = 1; i < tok.size(); ++i) {
         TELEMESH_ASSIGN_OR_RETURN(std::int64_t v, int_value(tok[i], 1, 8, "SIZE"));
         if (v != 1 && v != 2 && v != 4 && v != 8)
-          return Unexpected(Bad(fmt::format("PCD header: SIZE {} is not 1, 2, 4 or 8", v)));
+          return Unexpected(BadPcd(fmt::format("PCD header: SIZE {} is not 1, 2, 4 or 8", v)));
         sizes.push_back(static_cast<int>(v));
       }
     } else if (key == "TYPE") {
       for (std::size_t i = 1; i < tok.size(); ++i) {
         if (tok[i].size() != 1 || (tok[i][0] != 'F' && tok[i][0] != 'I' && tok[i][0] != 'U')) {
-          return Unexpected(Bad(fmt::format("PCD header: TYPE '{}' is not F, I or U", tok[i])));
+          return Unexpected(BadPcd(fmt::format("PCD header: TYPE '{}' is not F, I or U", tok[i])));
         }
         types.push_back(tok[i][0]);
       }
@@ -121,12 +121,12 @@ Expected<Layout> ParseLayout(std::span<const std::uint8_t> bytes) {
       double v[7];
       for (int i = 0; i < 7; ++i) {
         if (!ParseNumber(tok[static_cast<std::size_t>(i + 1)], v[i]) || !std::isfinite(v[i])) {
-          return Unexpected(Bad(fmt::format("PCD header: VIEWPOINT value '{}' is not a number",
-                                            tok[static_cast<std::size_t>(i + 1)])));
+          return Unexpected(BadPcd(fmt::format("PCD header: VIEWPOINT value '{}' is not a number",
+                                               tok[static_cast<std::size_t>(i + 1)])));
         }
       }
       const Eigen::Quaterniond q(v[3], v[4], v[5], v[6]);
-      if (q.norm() < 1e-9) return Unexpected(Bad("PCD header: VIEWPOINT quaternion is zero"));
+      if (q.norm() < 1e-9) return Unexpected(BadPcd("PCD header: VIEWPOINT quaternion is zero"));
       L.viewpoint = Transform3d::FromQuaternion(q, Eigen::Vector3d(v[0], v[1], v[2]));
     } else if (key == "DATA") {
       TELEMESH_RETURN_IF_ERROR(need(1));
@@ -142,24 +142,25 @@ Expected<Layout> ParseLayout(std::span<const std::uint8_t> bytes) {
                   fmt::format("PCD DATA '{}' is not ascii, binary or binary_compressed", tok[1])});
       have_data = true;
     } else {
-      return Unexpected(Bad(fmt::format("PCD header line {}: unknown key '{}'", line_no, key)));
+      return Unexpected(BadPcd(fmt::format("PCD header line {}: unknown key '{}'", line_no, key)));
     }
   }
   if (!have_data)
-    return Unexpected(Bad("PCD header has no DATA line (truncated or not a PCD file)"));
+    return Unexpected(BadPcd("PCD header has no DATA line (truncated or not a PCD file)"));
   h.data_offset = pos;
-  if (h.fields.empty()) return Unexpected(Bad("PCD header has no FIELDS"));
+  if (h.fields.empty()) return Unexpected(BadPcd("PCD header has no FIELDS"));
   const std::size_t nf = h.fields.size();
   if (counts.empty()) counts.assign(nf, 1);
   if (sizes.size() != nf || types.size() != nf || counts.size() != nf) {
-    return Unexpected(Bad(fmt::format("PCD header: {} FIELDS but {} SIZE, {} TYPE, {} COUNT values",
-                                      nf, sizes.size(), types.size(), counts.size())));
+    return Unexpected(
+        BadPcd(fmt::format("PCD header: {} FIELDS but {} SIZE, {} TYPE, {} COUNT values", nf,
+                           sizes.size(), types.size(), counts.size())));
   }
-  if (!have_width) return Unexpected(Bad("PCD header has no WIDTH"));
+  if (!have_width) return Unexpected(BadPcd("PCD header has no WIDTH"));
   if (!have_height) h.height = 1;
   if (!have_points) h.points = h.width * h.height;
   if (h.width * h.height != h.points) {
-    return Unexpected(Bad(
+    return Unexpected(BadPcd(
         fmt::format("PCD header: WIDTH {} x HEIGHT {} != POINTS {}", h.width, h.height, h.points)));
   }
   for (std::size_t i = 0; i < nf; ++i) {
@@ -169,8 +170,8 @@ Expected<Layout> ParseLayout(std::span<const std::uint8_t> bytes) {
     f.type = types[i];
     f.count = counts[i];
     if (f.type == 'F' && f.size != 4 && f.size != 8) {
-      return Unexpected(
-          Bad(fmt::format("PCD header: field '{}' is F of size {} (only 4 or 8)", f.name, f.size)));
+      return Unexpected(BadPcd(
+          fmt::format("PCD header: field '{}' is F of size {} (only 4 or 8)", f.name, f.size)));
     }
     f.offset = L.point_bytes;
     f.value_index = L.values_per_point;
@@ -318,7 +319,7 @@ Status DecodeAscii(std::string_view text, const Layout& L, const Roles& r, PcdCl
   const std::size_t n = static_cast<std::size_t>(L.header.points);
   // Every point needs at least one character per value plus separators: refuse before allocating.
   if (text.size() / 2 + 1 < n) {
-    return Unexpected(Bad(fmt::format(
+    return Unexpected(BadPcd(fmt::format(
         "PCD ascii data has {} bytes, too few for POINTS {} (truncated)", text.size(), n)));
   }
   // Parse into one row of raw bytes per point in the binary layout, then reuse the binary path.
@@ -329,7 +330,7 @@ Status DecodeAscii(std::string_view text, const Layout& L, const Roles& r, PcdCl
   while (point < n) {
     if (pos >= text.size()) {
       return Unexpected(
-          Bad(fmt::format("PCD ascii data ends after {} of {} points (truncated)", point, n)));
+          BadPcd(fmt::format("PCD ascii data ends after {} of {} points (truncated)", point, n)));
     }
     std::size_t end = text.find('\n', pos);
     if (end == std::string_view::npos) end = text.size();
@@ -339,8 +340,8 @@ Status DecodeAscii(std::string_view text, const Layout& L, const Roles& r, PcdCl
     if (line.empty()) continue;
     const std::vector<std::string_view> tok = SplitWhitespace(line);
     if (tok.size() != L.values_per_point) {
-      return Unexpected(Bad(fmt::format("PCD ascii point {}: {} values, expected {}", point,
-                                        tok.size(), L.values_per_point)));
+      return Unexpected(BadPcd(fmt::format("PCD ascii point {}: {} values, expected {}", point,
+                                           tok.size(), L.values_per_point)));
     }
     std::uint8_t* rec = packed.data() + point * L.point_bytes;
     for (const Field& f : L.fields) {
@@ -369,7 +370,7 @@ Status DecodeAscii(std::string_view text, const Layout& L, const Roles& r, PcdCl
           std::memcpy(dst, &v, static_cast<std::size_t>(f.size));
         }
         if (!ok) {
-          return Unexpected(Bad(fmt::format(
+          return Unexpected(BadPcd(fmt::format(
               "PCD ascii point {}: field {} value '{}' is not a number", point, f.name, s)));
         }
       }
@@ -395,7 +396,7 @@ Expected<PcdHeader> ParsePcdHeader(std::span<const std::uint8_t> bytes) {
 Expected<PcdCloud> DecodePcd(std::span<const std::uint8_t> bytes) {
   TELEMESH_ASSIGN_OR_RETURN(Layout L, ParseLayout(bytes));
   const Roles r = FindRoles(L.fields);
-  if (r.x < 0 || r.y < 0 || r.z < 0) return Unexpected(Bad("PCD has no x, y and z fields"));
+  if (r.x < 0 || r.y < 0 || r.z < 0) return Unexpected(BadPcd("PCD has no x, y and z fields"));
   PcdCloud out;
   out.width = static_cast<int>(L.header.width);
   out.height = static_cast<int>(L.header.height);
@@ -413,7 +414,7 @@ Expected<PcdCloud> DecodePcd(std::span<const std::uint8_t> bytes) {
     case PcdEncoding::kBinary: {
       const std::size_t need = n * L.point_bytes;
       if (data.size() < need) {
-        return Unexpected(Bad(
+        return Unexpected(BadPcd(
             fmt::format("PCD binary data has {} bytes, POINTS {} x {} bytes needs {} (truncated)",
                         data.size(), n, L.point_bytes, need)));
       }
@@ -427,25 +428,26 @@ Expected<PcdCloud> DecodePcd(std::span<const std::uint8_t> bytes) {
     }
     case PcdEncoding::kBinaryCompressed: {
       if (data.size() < 8)
-        return Unexpected(Bad("PCD binary_compressed data is shorter than its 8-byte size header"));
+        return Unexpected(
+            BadPcd("PCD binary_compressed data is shorter than its 8-byte size header"));
       std::uint32_t compressed = 0, uncompressed = 0;
       std::memcpy(&compressed, data.data(), 4);
       std::memcpy(&uncompressed, data.data() + 4, 4);
       const std::size_t need = n * L.point_bytes;
       if (uncompressed != need) {
-        return Unexpected(
-            Bad(fmt::format("PCD binary_compressed: uncompressed size {} != POINTS {} x {} bytes",
-                            uncompressed, n, L.point_bytes)));
+        return Unexpected(BadPcd(
+            fmt::format("PCD binary_compressed: uncompressed size {} != POINTS {} x {} bytes",
+                        uncompressed, n, L.point_bytes)));
       }
       if (compressed > data.size() - 8) {
-        return Unexpected(Bad(fmt::format(
+        return Unexpected(BadPcd(fmt::format(
             "PCD binary_compressed: {} compressed bytes announced, {} present (truncated)",
             compressed, data.size() - 8)));
       }
       // LZF expands at most ~88x (a 3-byte back-reference copies up to 264 bytes): refuse sizes
       // beyond that before allocating.
       if (need > static_cast<std::size_t>(compressed) * 90 + 64) {
-        return Unexpected(Bad(
+        return Unexpected(BadPcd(
             fmt::format("PCD binary_compressed: {} bytes cannot expand to {}", compressed, need)));
       }
       std::vector<std::uint8_t> soa(need);
@@ -453,7 +455,7 @@ Expected<PcdCloud> DecodePcd(std::span<const std::uint8_t> bytes) {
         const unsigned got =
             lzf_decompress(data.data() + 8, compressed, soa.data(), static_cast<unsigned>(need));
         if (got != need) {
-          return Unexpected(Bad(fmt::format(
+          return Unexpected(BadPcd(fmt::format(
               "PCD binary_compressed: LZF data is corrupt ({} of {} bytes decoded)", got, need)));
         }
       }

@@ -23,7 +23,7 @@ constexpr std::uint8_t kSubformatTail[12] = {0x00, 0x00, 0x10, 0x00, 0x80, 0x00,
 constexpr int kMaxChannels = 8;
 constexpr std::uint32_t kMaxSampleRate = 768000;
 
-Error Bad(const std::string& what) { return Error{ErrorCode::kCorrupt, what}; }
+Error BadWav(const std::string& what) { return Error{ErrorCode::kCorrupt, what}; }
 
 std::uint16_t U16(const std::uint8_t* p) { return static_cast<std::uint16_t>(p[0] | (p[1] << 8)); }
 std::uint32_t U32(const std::uint8_t* p) {
@@ -50,7 +50,8 @@ std::string IdText(const std::uint8_t* p) {
 
 // Reads the fmt chunk's fields (`size` bytes at `p`) into `info`.
 Status ParseFmt(const std::uint8_t* p, std::uint32_t size, WavInfo& info) {
-  if (size < 16) return Unexpected(Bad(fmt::format("fmt chunk: size {} is below 16 bytes", size)));
+  if (size < 16)
+    return Unexpected(BadWav(fmt::format("fmt chunk: size {} is below 16 bytes", size)));
   std::uint16_t tag = U16(p);
   const std::uint16_t channels = U16(p + 2);
   const std::uint32_t rate = U32(p + 4);
@@ -59,16 +60,16 @@ Status ParseFmt(const std::uint8_t* p, std::uint32_t size, WavInfo& info) {
   if (tag == kFormatExtensible) {
     if (size < 40) {
       return Unexpected(
-          Bad(fmt::format("fmt chunk: WAVE_FORMAT_EXTENSIBLE needs 40 bytes, has {}", size)));
+          BadWav(fmt::format("fmt chunk: WAVE_FORMAT_EXTENSIBLE needs 40 bytes, has {}", size)));
     }
     const std::uint16_t cb_size = U16(p + 16);
     if (cb_size < 22) {
       return Unexpected(
-          Bad(fmt::format("fmt chunk: WAVE_FORMAT_EXTENSIBLE cbSize {} is below 22", cb_size)));
+          BadWav(fmt::format("fmt chunk: WAVE_FORMAT_EXTENSIBLE cbSize {} is below 22", cb_size)));
     }
     const std::uint16_t valid_bits = U16(p + 18);
     if (valid_bits > bits) {
-      return Unexpected(Bad(fmt::format(
+      return Unexpected(BadWav(fmt::format(
           "fmt chunk: wValidBitsPerSample {} exceeds wBitsPerSample {}", valid_bits, bits)));
     }
     const std::uint8_t* guid = p + 24;
@@ -105,8 +106,8 @@ Status ParseFmt(const std::uint8_t* p, std::uint32_t size, WavInfo& info) {
   const std::uint32_t expect_align = channels * (bits / 8u);
   if (block_align != expect_align) {
     return Unexpected(
-        Bad(fmt::format("fmt chunk: block align {} is not channels {} x {} bytes = {}", block_align,
-                        channels, bits / 8, expect_align)));
+        BadWav(fmt::format("fmt chunk: block align {} is not channels {} x {} bytes = {}",
+                           block_align, channels, bits / 8, expect_align)));
   }
   info.channels = channels;
   info.sample_rate = rate;
@@ -117,7 +118,7 @@ Status ParseFmt(const std::uint8_t* p, std::uint32_t size, WavInfo& info) {
 // Walks the chunks and fills WavInfo (data_offset, frames).
 Expected<WavInfo> Parse(std::span<const std::uint8_t> bytes) {
   if (bytes.size() < 12) {
-    return Unexpected(Bad(
+    return Unexpected(BadWav(
         fmt::format("WAV file of {} bytes is shorter than its 12-byte RIFF header", bytes.size())));
   }
   const std::uint8_t* b = bytes.data();
@@ -126,15 +127,15 @@ Expected<WavInfo> Parse(std::span<const std::uint8_t> bytes) {
       return Unexpected(Error{ErrorCode::kUnsupported,
                               fmt::format("WAV: {} files are not supported", IdText(b))});
     }
-    return Unexpected(Bad(fmt::format("WAV: first 4 bytes '{}' are not 'RIFF'", IdText(b))));
+    return Unexpected(BadWav(fmt::format("WAV: first 4 bytes '{}' are not 'RIFF'", IdText(b))));
   }
   if (std::memcmp(b + 8, "WAVE", 4) != 0)
-    return Unexpected(Bad(fmt::format("RIFF form type '{}' is not 'WAVE'", IdText(b + 8))));
+    return Unexpected(BadWav(fmt::format("RIFF form type '{}' is not 'WAVE'", IdText(b + 8))));
   const std::uint32_t riff_size = U32(b + 4);
-  if (riff_size < 4) return Unexpected(Bad(fmt::format("RIFF size {} is below 4", riff_size)));
+  if (riff_size < 4) return Unexpected(BadWav(fmt::format("RIFF size {} is below 4", riff_size)));
   if (std::uint64_t{riff_size} + 8 > bytes.size()) {
-    return Unexpected(Bad(fmt::format("RIFF size {} needs {} bytes, the file has {} (truncated)",
-                                      riff_size, std::uint64_t{riff_size} + 8, bytes.size())));
+    return Unexpected(BadWav(fmt::format("RIFF size {} needs {} bytes, the file has {} (truncated)",
+                                         riff_size, std::uint64_t{riff_size} + 8, bytes.size())));
   }
   const std::size_t end = std::size_t{riff_size} + 8;
   WavInfo info;
@@ -143,25 +144,25 @@ Expected<WavInfo> Parse(std::span<const std::uint8_t> bytes) {
   while (pos < end) {
     if (end - pos < 8) {
       return Unexpected(
-          Bad(fmt::format("chunk header at byte {}: {} bytes left, 8 needed", pos, end - pos)));
+          BadWav(fmt::format("chunk header at byte {}: {} bytes left, 8 needed", pos, end - pos)));
     }
     const std::uint8_t* h = b + pos;
     const std::uint32_t size = U32(h + 4);
     const std::size_t body = pos + 8;
     if (size > end - body) {
-      return Unexpected(Bad(fmt::format("{} chunk at byte {}: size {} exceeds the {} bytes left",
-                                        IdText(h), pos, size, end - body)));
+      return Unexpected(BadWav(fmt::format("{} chunk at byte {}: size {} exceeds the {} bytes left",
+                                           IdText(h), pos, size, end - body)));
     }
     if (std::memcmp(h, "fmt ", 4) == 0) {
-      if (have_fmt) return Unexpected(Bad(fmt::format("second fmt chunk at byte {}", pos)));
+      if (have_fmt) return Unexpected(BadWav(fmt::format("second fmt chunk at byte {}", pos)));
       TELEMESH_RETURN_IF_ERROR(ParseFmt(b + body, size, info));
       have_fmt = true;
     } else if (std::memcmp(h, "data", 4) == 0) {
-      if (!have_fmt) return Unexpected(Bad("data chunk comes before the fmt chunk"));
+      if (!have_fmt) return Unexpected(BadWav("data chunk comes before the fmt chunk"));
       const std::uint32_t align = static_cast<std::uint32_t>(info.channels) *
                                   static_cast<std::uint32_t>(info.bits_per_sample / 8);
       if (size % align != 0) {
-        return Unexpected(Bad(fmt::format(
+        return Unexpected(BadWav(fmt::format(
             "data chunk: size {} is not a whole number of {}-byte frames", size, align)));
       }
       info.frames = size / align;
@@ -171,8 +172,8 @@ Expected<WavInfo> Parse(std::span<const std::uint8_t> bytes) {
     // Unknown chunks (LIST, fact, cue, ...) are skipped, with their pad byte if the file has it.
     pos = body + size + (size & 1u);
   }
-  if (!have_fmt) return Unexpected(Bad("WAV has no fmt chunk"));
-  return Unexpected(Bad("WAV has no data chunk"));
+  if (!have_fmt) return Unexpected(BadWav("WAV has no fmt chunk"));
+  return Unexpected(BadWav("WAV has no data chunk"));
 }
 
 std::int16_t ClampRound16(double v) {
@@ -204,9 +205,9 @@ Status ConvertAll(std::span<const std::uint8_t> bytes, const WavInfo& info, std:
       std::memcpy(&f, p, 4);
       if (!std::isfinite(f)) {
         return Unexpected(
-            Bad(fmt::format("data chunk: sample {} (frame {}, channel {}) is not finite", i,
-                            i / static_cast<std::size_t>(info.channels),
-                            i % static_cast<std::size_t>(info.channels))));
+            BadWav(fmt::format("data chunk: sample {} (frame {}, channel {}) is not finite", i,
+                               i / static_cast<std::size_t>(info.channels),
+                               i % static_cast<std::size_t>(info.channels))));
       }
     }
     out[i] = convert(p);

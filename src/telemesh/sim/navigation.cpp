@@ -10,7 +10,7 @@ namespace {
 
 using Eigen::Vector3d;
 
-constexpr double kDeg = std::numbers::pi / 180.0;
+constexpr double kRadPerDeg = std::numbers::pi / 180.0;
 enum Stream : std::uint32_t {
   kAccelWhite,
   kAccelWalk,
@@ -37,7 +37,7 @@ NavErrors::NavErrors(const NavNoise& noise, std::uint64_t key) : noise_(noise), 
     // Gauss–Markov states start in their stationary distribution.
     gps_bias_[a] =
         (a < 2 ? noise_.gps.bias_horizontal_m : noise_.gps.bias_vertical_m) * G(kInit, 2, a);
-    att_[a] = (a < 2 ? noise_.ins.roll_pitch_sigma_deg : noise_.ins.yaw_sigma_deg) * kDeg *
+    att_[a] = (a < 2 ? noise_.ins.roll_pitch_sigma_deg : noise_.ins.yaw_sigma_deg) * kRadPerDeg *
               G(kInit, 3, a);
   }
 }
@@ -59,7 +59,7 @@ void NavErrors::NextImu(const Vector3d& accel_true, const Vector3d& gyro_true,
   const double phi = std::exp(-dt / noise_.ins.tau_s), drive = std::sqrt(1.0 - phi * phi);
   for (int a = 0; a < 3; ++a) {
     const double sigma =
-        (a < 2 ? noise_.ins.roll_pitch_sigma_deg : noise_.ins.yaw_sigma_deg) * kDeg;
+        (a < 2 ? noise_.ins.roll_pitch_sigma_deg : noise_.ins.yaw_sigma_deg) * kRadPerDeg;
     att_[a] = phi * att_[a] + sigma * drive * G(kAtt, n, a);
   }
   const Eigen::Quaterniond err = Eigen::AngleAxisd(att_.z(), Vector3d::UnitZ()) *
@@ -92,12 +92,13 @@ Vector3d NavErrors::NextGps(const Vector3d& p_enu_true) {
 
 Vector3d EnuToGeodetic(const Vector3d& enu, const Vector3d& origin) {
   constexpr double a = 6378137.0, f = 1.0 / 298.257223563, e2 = f * (2.0 - f);
-  const double lat = origin.x() * kDeg, s = std::sin(lat);
+  const double lat = origin.x() * kRadPerDeg, s = std::sin(lat);
   const double w = 1.0 - e2 * s * s;
   const double rn = a / std::sqrt(w);                     // prime vertical
   const double rm = a * (1.0 - e2) / (w * std::sqrt(w));  // meridian
-  return {origin.x() + enu.y() / (rm + origin.z()) / kDeg,
-          origin.y() + enu.x() / ((rn + origin.z()) * std::cos(lat)) / kDeg, origin.z() + enu.z()};
+  return {origin.x() + enu.y() / (rm + origin.z()) / kRadPerDeg,
+          origin.y() + enu.x() / ((rn + origin.z()) * std::cos(lat)) / kRadPerDeg,
+          origin.z() + enu.z()};
 }
 
 }  // namespace telemesh::sim

@@ -15,7 +15,7 @@ namespace telemesh::sim {
 namespace fs = std::filesystem;
 
 namespace {
-constexpr double kTwoPi = 2.0 * std::numbers::pi;
+constexpr double kScanTwoPi = 2.0 * std::numbers::pi;
 constexpr float kTumUnitsPerM = 5000.0f;
 constexpr double kTremorHz[3] = {1.3, 2.9, 5.3};
 }  // namespace
@@ -35,26 +35,26 @@ Expected<std::unique_ptr<RoomScan>> RoomScan::Create(const RoomScanConfig& confi
   s->scene_.static_triangles = 0;  // the camera moves: nothing to reuse between frames
   for (int i = 0; i < 12; ++i) {
     s->phases_[i] =
-        kTwoPi *
+        kScanTwoPi *
         Uniform01(Mix64(StreamKey(config.seed, -1, 0, 100 + static_cast<std::uint32_t>(i))));
   }
   return s;
 }
 
 Transform3d RoomScan::PoseAt(double t) const {
-  const double phi = kTwoPi * t / 40.0;
+  const double phi = kScanTwoPi * t / 40.0;
   const Eigen::Vector3d eye(1.6 * std::cos(phi), 1.3 * std::sin(phi),
-                            1.45 + 0.1 * std::sin(kTwoPi * t / 7.0));
+                            1.45 + 0.1 * std::sin(kScanTwoPi * t / 7.0));
   const Eigen::Vector3d target(1.2 * std::cos(phi + 2.4), 1.2 * std::sin(phi + 2.4),
-                               0.9 + 0.2 * std::sin(kTwoPi * t / 11.0));
+                               0.9 + 0.2 * std::sin(kScanTwoPi * t / 11.0));
   Transform3d T = LookAt(eye, target);
   // Tremor: three sinusoids per axis (translation and rotation), RMS tremor_m / tremor_deg per
   // axis.
   Eigen::Vector3d dt = Eigen::Vector3d::Zero(), dr = Eigen::Vector3d::Zero();
   for (int a = 0; a < 3; ++a) {
     for (int k = 0; k < 3; ++k) {
-      dt[a] += std::sin(kTwoPi * kTremorHz[k] * t + phases_[a * 3 + k]);
-      dr[a] += std::sin(kTwoPi * kTremorHz[k] * t + phases_[(a * 3 + k + 5) % 12]);
+      dt[a] += std::sin(kScanTwoPi * kTremorHz[k] * t + phases_[a * 3 + k]);
+      dr[a] += std::sin(kScanTwoPi * kTremorHz[k] * t + phases_[(a * 3 + k + 5) % 12]);
     }
   }
   // Each sum of three unit sinusoids has RMS sqrt(3/2).

@@ -17,7 +17,7 @@ using Eigen::Vector2d;
 using Eigen::Vector3d;
 using Eigen::Vector3f;
 
-constexpr double kTwoPi = 2.0 * std::numbers::pi;
+constexpr double kTerrainTwoPi = 2.0 * std::numbers::pi;
 constexpr int kCentreSamples = 1536;
 
 // A seeded stream of uniforms: draw i of stream s is a pure function of (seed, s, i).
@@ -134,7 +134,7 @@ void AddTrunk(SceneGeometry& g, const Vector3d& foot, double r, double h) {
   const auto base = static_cast<std::uint32_t>(g.positions.size());
   constexpr int kSides = 6;
   for (int i = 0; i < kSides; ++i) {
-    const double a = kTwoPi * i / kSides;
+    const double a = kTerrainTwoPi * i / kSides;
     const Vector3d d(std::cos(a), std::sin(a), 0.0);
     for (int z = 0; z < 2; ++z) {
       const Vector3d p = foot + r * d + Vector3d(0, 0, z * h);
@@ -190,7 +190,7 @@ Vector3d TerrainScene::RoadCentre(double u) const {
 }
 
 double TerrainScene::RoadParameter(double s_m) const {
-  const double theta = kTwoPi * s_m / road_length_m;
+  const double theta = kTerrainTwoPi * s_m / road_length_m;
   double u = theta + arc_cos[0];
   // cos(k theta), sin(k theta) by the angle-addition recurrence.
   const double c1 = std::cos(theta), s1 = std::sin(theta);
@@ -219,7 +219,7 @@ double TerrainScene::RoadDistance(double x, double y, double* u_nearest) const {
       best = d2;
       const double cross = ab.x() * (p - a).y() - ab.y() * (p - a).x();
       best_signed = cross >= 0 ? std::sqrt(d2) : -std::sqrt(d2);
-      const double u1 = i + 1 < n ? centre_u[i + 1] : kTwoPi;
+      const double u1 = i + 1 < n ? centre_u[i + 1] : kTerrainTwoPi;
       best_u = centre_u[i] + s * (u1 - centre_u[i]);
     }
   }
@@ -270,18 +270,18 @@ Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel&
   s.config = config;
   Draws shape(config.seed, 1);
   for (int i = 0; i < 4; ++i) {
-    const double wavelength = shape.Uniform(70.0, 220.0), dir = shape.Uniform(0.0, kTwoPi);
-    s.hill_k[i][0] = kTwoPi / wavelength * std::cos(dir);
-    s.hill_k[i][1] = kTwoPi / wavelength * std::sin(dir);
-    s.hill_phase[i] = shape.Uniform(0.0, kTwoPi);
+    const double wavelength = shape.Uniform(70.0, 220.0), dir = shape.Uniform(0.0, kTerrainTwoPi);
+    s.hill_k[i][0] = kTerrainTwoPi / wavelength * std::cos(dir);
+    s.hill_k[i][1] = kTerrainTwoPi / wavelength * std::sin(dir);
+    s.hill_phase[i] = shape.Uniform(0.0, kTerrainTwoPi);
     s.hill_amp[i] = config.hill_amplitude_m * (i == 0 ? 0.5 : 0.2) * shape.Uniform(0.7, 1.0);
   }
-  s.road_phase[0] = shape.Uniform(0.0, kTwoPi);
-  s.road_phase[1] = shape.Uniform(0.0, kTwoPi);
+  s.road_phase[0] = shape.Uniform(0.0, kTerrainTwoPi);
+  s.road_phase[1] = shape.Uniform(0.0, kTerrainTwoPi);
   s.centre_line.resize(kCentreSamples);
   s.centre_u.resize(kCentreSamples);
   for (int i = 0; i < kCentreSamples; ++i) {
-    const double u = kTwoPi * i / kCentreSamples;
+    const double u = kTerrainTwoPi * i / kCentreSamples;
     s.centre_u[static_cast<std::size_t>(i)] = u;
     s.centre_line[static_cast<std::size_t>(i)] = s.RoadCentre(u).head<2>();
   }
@@ -293,7 +293,7 @@ Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel&
     std::vector<double> arc(kDense + 1, 0.0);
     Vector2d prev = s.RoadCentre(0.0).head<2>();
     for (int i = 1; i <= kDense; ++i) {
-      const Vector2d p = s.RoadCentre(kTwoPi * i / kDense).head<2>();
+      const Vector2d p = s.RoadCentre(kTerrainTwoPi * i / kDense).head<2>();
       arc[static_cast<std::size_t>(i)] = arc[static_cast<std::size_t>(i - 1)] + (p - prev).norm();
       prev = p;
     }
@@ -303,15 +303,15 @@ Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel&
       const double target = length * j / kUniform;
       while (i + 1 < kDense && arc[static_cast<std::size_t>(i + 1)] < target) ++i;
       const double a0 = arc[static_cast<std::size_t>(i)], a1 = arc[static_cast<std::size_t>(i + 1)];
-      const double u = kTwoPi * (i + (target - a0) / (a1 - a0)) / kDense;
-      residual[static_cast<std::size_t>(j)] = u - kTwoPi * j / kUniform;
+      const double u = kTerrainTwoPi * (i + (target - a0) / (a1 - a0)) / kDense;
+      residual[static_cast<std::size_t>(j)] = u - kTerrainTwoPi * j / kUniform;
     }
     s.arc_cos.assign(kHarmonics, 0.0);
     s.arc_sin.assign(kHarmonics, 0.0);
     for (int k = 0; k < kHarmonics; ++k) {
       double a = 0, b = 0;
       for (int j = 0; j < kUniform; ++j) {
-        const double phase = kTwoPi * k * j / kUniform;
+        const double phase = kTerrainTwoPi * k * j / kUniform;
         a += residual[static_cast<std::size_t>(j)] * std::cos(phase);
         b += residual[static_cast<std::size_t>(j)] * std::sin(phase);
       }
@@ -385,7 +385,7 @@ Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel&
   const auto ground_min = [&](const Vector2d& c, double r) {
     double z = std::numeric_limits<double>::infinity();
     for (int k = 0; k < 9; ++k) {
-      const double a = kTwoPi * k / 8.0, rr = k == 8 ? 0.0 : r;
+      const double a = kTerrainTwoPi * k / 8.0, rr = k == 8 ? 0.0 : r;
       z = std::min(z, s.GroundHeight(c.x() + rr * std::cos(a), c.y() + rr * std::sin(a)));
     }
     return z;
@@ -397,7 +397,8 @@ Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel&
   };
   Draws place(config.seed, 2);
   for (int b = 0, tries = 0; b < config.buildings && tries < 40 * config.buildings + 40; ++tries) {
-    const double u = place.Uniform(0.0, kTwoPi), side = place.Uniform(0.0, 1.0) < 0.5 ? -1.0 : 1.0;
+    const double u = place.Uniform(0.0, kTerrainTwoPi),
+                 side = place.Uniform(0.0, 1.0) < 0.5 ? -1.0 : 1.0;
     const double hx = place.Uniform(5.0, 11.0), hy = place.Uniform(4.0, 8.0),
                  height = place.Uniform(6.0, 24.0);
     const double setback = place.Uniform(16.0, 34.0) + hy;
@@ -417,7 +418,7 @@ Expected<TerrainScene> BuildTerrain(const TerrainConfig& config, const Parallel&
   }
   for (int k = 0, tries = 0; k < config.parked_cars && tries < 40 * config.parked_cars + 40;
        ++tries) {
-    const double u = place.Uniform(0.0, kTwoPi);
+    const double u = place.Uniform(0.0, kTerrainTwoPi);
     const double yaw = road_yaw(u);
     const Vector2d normal(-std::sin(yaw), std::cos(yaw));
     const double side = place.Uniform(0.0, 1.0) < 0.5 ? -1.0 : 1.0;
