@@ -92,10 +92,19 @@ add_subdirectory(src/telemesh)
 if(NOT TELEMESH_FUZZ)
   add_subdirectory(apps/telemesh)
 endif()
+# With GCC, the stages that add no headers of their own share core's precompiled header (the same headers and
+# flags; GCC checks that the macros the header uses are defined alike, and -Winvalid-pch with -Werror stops the build
+# when they are not) instead of each precompiling the same headers. Clang rejects a precompiled header whose
+# command-line macros differ, so its builds keep one per stage.
 get_property(_stages GLOBAL PROPERTY TELEMESH_STAGES)
 foreach(_stage IN LISTS _stages)
   get_target_property(_target ${_stage} ALIASED_TARGET)
-  telemesh_precompile(${_target} ${TELEMESH_PCH_HEADERS})
+  get_target_property(_own ${_target} PRECOMPILE_HEADERS)
+  if(TELEMESH_PCH AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND NOT _own AND NOT _target STREQUAL "telemesh_core")
+    target_precompile_headers(${_target} REUSE_FROM telemesh_core)
+  else()
+    telemesh_precompile(${_target} ${TELEMESH_PCH_HEADERS})
+  endif()
 endforeach()
 if(TARGET telemesh)
   telemesh_precompile(telemesh ${TELEMESH_PCH_HEADERS})
