@@ -79,6 +79,7 @@ int RunDemo(const DemoOptions& opt) {
   if (!web.empty()) {
     spdlog::info("demo: viewer: http://127.0.0.1:{}/?room={}&token={}", (*relay)->port(), opt.room,
                  token);
+    spdlog::info("demo: or natively: telemesh receive --from {} --token {}", room_url, token);
   } else {
     spdlog::info(
         "demo: the web viewer is not built (build it with `npm ci && npm run build` in web/, or "

@@ -61,5 +61,8 @@ PY
 # The demo runs its own relay on any free port and prints where to watch.
 expect_rc 0 "demo --frames 5 --port 0" -- timeout 120 "$bin" demo --frames 5 --port 0 --tiers minimal
 expect_contains "receive --from ws://127.0.0.1:" "demo prints how to watch its room"
+if [[ -f $src/web/dist/index.html ]]; then
+  expect_contains "viewer: http://127.0.0.1:" "and, with the web viewer built, the viewer's address"
+fi
 expect_contains "median frame" "demo reports its frame time"
 finish
