@@ -91,6 +91,10 @@ TEST(TierController, StepsDownUntilThePairFitsInAFrame) {
   }
   // high alone takes 50 ms; medium + low 23 ms.
   EXPECT_EQ(c.Choose({}), (std::vector<std::uint32_t>{1, 2}));
+  // A source that takes 14 ms of the frame (a live simulator's render) leaves 16 ms: medium alone.
+  TierFeedback rendering;
+  rendering.source_ms = 14;
+  EXPECT_EQ(c.Choose(rendering), (std::vector<std::uint32_t>{1}));
   // A best tier that fits alone is encoded alone when the pair does not fit.
   TierController e(4, cfg);
   for (int i = 0; i < 3; ++i) {

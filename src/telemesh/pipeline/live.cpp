@@ -125,9 +125,16 @@ Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
       // Everything else from the relay (control, bye) needs no answer: every frame is a keyframe
       // and the relay repeats the stream infos to viewers that join later.
     }
+    const auto source_t0 = Clock::now();
     auto more = source.Next(set);
     if (!more) return Unexpected(more.error());
     if (!*more) break;
+    // The source's time (a live simulator renders here) shares the frame period with the tiers.
+    const double source_ms =
+        std::chrono::duration<double, std::milli>(Clock::now() - source_t0).count();
+    // (The first frame set pays for the source's start-up and does not count.)
+    if (stats.frames == 1) feedback.source_ms = source_ms;
+    if (stats.frames > 1) feedback.source_ms = 0.9 * feedback.source_ms + 0.1 * source_ms;
     const std::int64_t t_capture = transport::NowNs();
     const double cpu0 = ProcessCpuMs();
     feedback.queued_bytes = client.queued_bytes();

@@ -73,6 +73,11 @@ double TierController::EstimatedKbps(std::uint32_t tier) const {
 
 std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) {
   const auto last = static_cast<std::uint32_t>(num_tiers_ - 1);
+  // The sender's time for the tiers: the frame period's share, less what the source takes.
+  const double budget =
+      config_.time_share > 0 && config_.fps > 0
+          ? std::max(config_.time_share * 1000.0 / config_.fps - feedback.source_ms, 1e-3)
+          : 0.0;
   // The cap: the best tier whose (estimated) bitrate fits in it.
   std::uint32_t cap_tier = 0;
   if (config_.max_kbps > 0) {
@@ -93,8 +98,7 @@ std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) 
       const bool uplink_holds =
           feedback.uplink_kbps <= 0 ||
           EstimatedKbps(best_ - 1) <= config_.headroom * feedback.uplink_kbps * 2.0;
-      const bool time_holds = config_.time_share <= 0 || config_.fps <= 0 ||
-                              ms_[best_ - 1] <= config_.time_share * 1000.0 / config_.fps;
+      const bool time_holds = budget <= 0 || ms_[best_ - 1] <= budget;
       if (uplink_holds && time_holds) {
         --best_;
       } else if (!time_holds) {
@@ -106,10 +110,7 @@ std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) 
     }
   }
   best_ = std::max(best_, cap_tier);
-  // The sender's time: the best tier must fit in the frame on its own, the next one joins it when
-  // both fit.
-  const double budget =
-      config_.time_share > 0 && config_.fps > 0 ? config_.time_share * 1000.0 / config_.fps : 0.0;
+  // The best tier must fit in the budget on its own, the next one joins it when both fit.
   if (budget > 0) {
     while (best_ < last && ms_[best_] > budget) ++best_;
   }

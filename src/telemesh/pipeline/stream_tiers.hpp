@@ -42,6 +42,9 @@ struct TierFeedback {
   double uplink_kbps = 0;        // the sender's measured throughput to the relay (0 = unknown)
   std::size_t queued_bytes = 0;  // bytes waiting in the sender's send queue
   std::optional<std::uint32_t> wanted_tier;  // best tier any viewer takes (relay stats)
+  // What getting each frame set costs the sender's thread before the tiers (a live simulator's
+  // render, say), in ms: it comes out of the frame's time budget.
+  double source_ms = 0;
 };
 
 struct TierControllerConfig {
@@ -51,8 +54,8 @@ struct TierControllerConfig {
   std::size_t max_queued_bytes = 256u << 10;  // more queued than this: step down at once
   int up_after_frames = 60;                   // frames of comfort before trying a better tier
   // The sender's own time: the best tier encoded must take at most this share of a frame period
-  // (1000 / fps ms) alone, and the next tier is added only when both fit, as learnt from their
-  // reconstruction and encode times; 0 = no limit.
+  // (1000 / fps ms), less the source's time (TierFeedback::source_ms), alone, and the next tier is
+  // added only when both fit, as learnt from their reconstruction and encode times; 0 = no limit.
   double time_share = 0.9;
 };
 
