@@ -44,7 +44,8 @@ decoded at a viewer), `frames_lost`, `sender_frame_rise` (the sender's median fr
 minus 1), `max_viewer_lag_frames_p90`, `frames_tier_<n>`; its `demo` case: `achieved_fps` (frame sets sent per
 second of the run, paced at 30), `source_ms` (the simulator's render per frame set), `process_cores` (the demo
 process's CPU over the run: render, capture, texture, encode, audio, relay and, with the native viewer, its
-decoding), `browser_cores` (headless Chromium's process tree), `viewer_frames`, `viewer_frames_dropped`.
+decoding), `machine_cores` (every process on the machine, the browser's included, from /proc/stat), `viewer_frames`,
+`viewer_frames_dropped`.
 """
 
 # What each suite's cases are and what their accuracy is measured against, printed under its configuration.

@@ -201,8 +201,7 @@ void ReportSender(BenchReport& report, const std::string& case_name, const std::
 constexpr const char* kChromium = "/usr/bin/chromium";
 
 // The web viewer in headless Chromium, pointed at a page of the relay; stopped (SIGTERM, then
-// SIGKILL after 5 s) and reaped by the destructor, after which the browser's CPU time (its
-// process tree's) is in this process's RUSAGE_CHILDREN.
+// SIGKILL after 5 s) and reaped by Stop() or the destructor.
 class BrowserViewer {
  public:
   BrowserViewer() = default;
@@ -267,6 +266,21 @@ class BrowserViewer {
   std::string profile_;
 };
 
+// Busy CPU seconds of the whole machine so far (every process: /proc/stat's first line, less idle
+// and iowait), or -1 where /proc/stat cannot be read.
+double MachineBusySeconds() {
+  std::FILE* f = std::fopen("/proc/stat", "r");
+  if (!f) return -1;
+  unsigned long long v[8] = {};
+  const int n = std::fscanf(f, "cpu %llu %llu %llu %llu %llu %llu %llu %llu", &v[0], &v[1], &v[2],
+                            &v[3], &v[4], &v[5], &v[6], &v[7]);
+  std::fclose(f);
+  if (n < 5) return -1;
+  unsigned long long busy = 0;
+  for (int i = 0; i < n; ++i) busy += (i == 3 || i == 4) ? 0 : v[i];
+  return static_cast<double>(busy) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
 double CpuSeconds(int who) {
   rusage u{};
   getrusage(who, &u);
@@ -277,8 +291,8 @@ double CpuSeconds(int who) {
 struct DemoResult {
   pipeline::LiveSendStats sender;
   std::vector<double> source_ms;
-  double process_cores = 0;  // this process's CPU over the run / wall
-  double browser_cores = 0;
+  double process_cores = 0;           // this process's CPU over the run / wall
+  double machine_cores = -1;          // every process on the machine over the run / wall
   pipeline::LiveReceiveStats viewer;  // native viewer
   nlohmann::json browser;             // the browser viewer's row of the relay's status
 };
@@ -307,7 +321,6 @@ Expected<DemoResult> DemoRun(const SuiteContext& ctx, int frames, const std::str
   std::atomic<bool> stop{false};
   DecodingViewer decoder;
   BrowserViewer browser;
-  const double children0 = CpuSeconds(RUSAGE_CHILDREN);
   if (web_dist.empty()) {
     auto c = connect(codec::Role::kViewer, "native viewer");
     if (!c) return Unexpected(c.error());
@@ -338,8 +351,10 @@ Expected<DemoResult> DemoRun(const SuiteContext& ctx, int frames, const std::str
   options.realtime = true;
   options.audio = audio.get();
   const double self0 = CpuSeconds(RUSAGE_SELF);
+  const double machine0 = MachineBusySeconds();
   auto sent = pipeline::RunLiveSender(timed, sender, **sender_client, ctx.pool, options);
   const double self_s = CpuSeconds(RUSAGE_SELF) - self0;
+  const double machine_s = machine0 < 0 ? -1 : MachineBusySeconds() - machine0;
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the last frames arrive
   if (!web_dist.empty()) {
     const auto doc = nlohmann::json::parse((*relay)->Status());
@@ -359,7 +374,7 @@ Expected<DemoResult> DemoRun(const SuiteContext& ctx, int frames, const std::str
   result.source_ms = timed.ms();
   if (result.sender.wall_s > 0) {
     result.process_cores = self_s / result.sender.wall_s;
-    result.browser_cores = (CpuSeconds(RUSAGE_CHILDREN) - children0) / result.sender.wall_s;
+    if (machine_s >= 0) result.machine_cores = machine_s / result.sender.wall_s;
   }
   return result;
 }
@@ -371,6 +386,9 @@ void ReportDemo(BenchReport& report, const std::string& variant, const DemoResul
   report.AddFrameTimes("demo", "telemesh", s.frame_ms, variant);
   report.Add("demo", "telemesh", "source_ms", Summarize(r.source_ms).median, "ms", variant);
   report.Add("demo", "telemesh", "process_cores", r.process_cores, "", variant);
+  if (r.machine_cores >= 0) {
+    report.Add("demo", "telemesh", "machine_cores", r.machine_cores, "", variant);
+  }
   report.Add("demo", "telemesh", "mbit_per_s",
              s.wall_s > 0 ? static_cast<double>(s.bytes) * 8e-6 / s.wall_s : 0, "Mbit/s", variant);
   for (std::size_t t = 0; t < s.tier_frames.size(); ++t) {
@@ -467,7 +485,6 @@ Status RunStreamSuite(const SuiteContext& ctx, BenchReport& report) {
     ctx.Info("bench stream: the demo, live, with the web viewer in headless Chromium");
     TELEMESH_ASSIGN_OR_RETURN(DemoResult web, DemoRun(ctx, frames, web_dist));
     ReportDemo(report, "browser viewer", web);
-    report.Add("demo", "chromium", "browser_cores", web.browser_cores, "", "browser viewer");
     if (web.browser.is_object()) {
       report.Add("demo", "telemesh", "latency_ms", web.browser.value("latency_ms", 0.0), "ms",
                  "browser viewer (relay write)");
