@@ -31,8 +31,9 @@ const Parallel& Pool();
 
 // Logs an Error at error level and returns kExitError.
 int Fail(const Error& error);
-// For commands this version does not include yet: logs "telemesh COMMAND WILL; this version does not
-// include it yet" (`will`: what it will do, e.g. "will scan a room ...") and returns kExitNotBuilt.
+// For commands this version does not include yet: logs "telemesh COMMAND WILL; this version does
+// not include it yet" (`will`: what it will do, e.g. "will scan a room ...") and returns
+// kExitNotBuilt.
 int NotBuilt(const std::string& command, const std::string& what);
 // Writes `doc` (pretty-printed) to `path`, or to stdout when path is "-".
 int WriteJson(const nlohmann::json& doc, const std::string& path);

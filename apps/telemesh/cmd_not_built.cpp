@@ -1,5 +1,5 @@
-// The subcommands this version does not include yet: each says what it will do and exits with kExitNotBuilt.
-// Adding one removes its row here and adds its own cmd_<name>.cpp.
+// The subcommands this version does not include yet: each says what it will do and exits with
+// kExitNotBuilt. Adding one removes its row here and adds its own cmd_<name>.cpp.
 #include "cli.hpp"
 
 namespace telemesh::app {
@@ -14,7 +14,8 @@ struct NotBuiltCommand {
 constexpr NotBuiltCommand kNotBuilt[] = {
     {"scan", "Scan a room with a moving camera into a TSDF map (not in this version)",
      "will scan a room with a moving camera into a TSDF map"},
-    {"fleet", "Map terrain from a fleet of robots: ingest, workers and the map store (not in this version)",
+    {"fleet",
+     "Map terrain from a fleet of robots: ingest, workers and the map store (not in this version)",
      "will map terrain from a fleet of robots"},
 };
 

@@ -914,7 +914,9 @@ void Relay::Impl::SendPublisherStats(Room& room, Sender& s, std::int64_t now) co
   std::uint32_t wanted = std::numeric_limits<std::uint32_t>::max();
   for (const auto& v : room.viewers) {
     std::lock_guard lock(v->mu);
-    wanted = std::min(wanted, EffectiveTier(v->tier, s.mesh_tiers));
+    // The tier the viewer would take, not the one it gets now: a sender that sends only its
+    // smallest tier must still hear that viewers want better, or it would never send better.
+    wanted = std::min(wanted, v->tier);
   }
   stats.wanted_tier = room.viewers.empty() ? 0 : wanted;
   double kbps = 0;
