@@ -115,6 +115,21 @@ TEST(TierController, StepsDownUntilThePairFitsInAFrame) {
   std::uint32_t tier = 1;
   for (int i = 0; i < 20 && tier == 1; ++i) tier = f.Choose({}).front();
   EXPECT_EQ(tier, 0u);
+  // A ladder not ordered by time: low (17 ms) is slower than medium. Pushed down to minimal
+  // by a slow moment, the controller comes back past low to medium, which fits 16 ms alone.
+  TierController g(4, quick);
+  for (int i = 0; i < 3; ++i) {
+    g.Observe(0, 700000, 50);
+    g.Observe(1, 130000, 20);  // learnt in a slow moment
+    g.Observe(2, 25000, 17);
+    g.Observe(3, 20000, 4);
+  }
+  TierFeedback slow_source;
+  slow_source.source_ms = 14;
+  EXPECT_EQ(g.Choose(slow_source).front(), 3u);
+  std::uint32_t g_tier = 3;
+  for (int i = 0; i < 40 && g_tier != 1; ++i) g_tier = g.Choose(slow_source).front();
+  EXPECT_EQ(g_tier, 1u);
   // Without the time limit the best tier stays.
   cfg.time_share = 0;
   TierController d(4, cfg);

@@ -95,16 +95,27 @@ std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) 
     comfortable_frames_ = 0;
   } else if (feedback.queued_bytes == 0) {
     if (++comfortable_frames_ >= config_.up_after_frames && best_ > 0) {
-      const bool uplink_holds =
-          feedback.uplink_kbps <= 0 ||
-          EstimatedKbps(best_ - 1) <= config_.headroom * feedback.uplink_kbps * 2.0;
-      const bool time_holds = budget <= 0 || ms_[best_ - 1] <= budget;
-      if (uplink_holds && time_holds) {
+      auto uplink_holds = [&](std::uint32_t t) {
+        return feedback.uplink_kbps <= 0 ||
+               EstimatedKbps(t) <= config_.headroom * feedback.uplink_kbps * 2.0;
+      };
+      auto time_holds = [&](std::uint32_t t) { return budget <= 0 || ms_[t] <= budget; };
+      if (uplink_holds(best_ - 1) && time_holds(best_ - 1)) {
         --best_;
-      } else if (!time_holds) {
+      } else if (!time_holds(best_ - 1)) {
+        // The ladder is not ordered by time (a decimated 5 mm tier can take longer than a 1 cm
+        // one): a better tier past the slow one may fit.
+        for (std::uint32_t t = best_ - 1; t-- > 0;) {
+          if (time_holds(t) && uplink_holds(t)) {
+            best_ = t;
+            break;
+          }
+        }
         // A tier not encoded keeps the time it was learnt at, perhaps in a slow moment: forget a
         // little each quiet while, so that it is tried again.
-        ms_[best_ - 1] *= 0.8;
+        for (std::uint32_t t = 0; t < best_; ++t) {
+          if (!time_holds(t)) ms_[t] *= 0.8;
+        }
       }
       comfortable_frames_ = 0;
     }
