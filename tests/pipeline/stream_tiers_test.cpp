@@ -59,7 +59,12 @@ TEST(TierController, AFullQueueStepsDownAndAQuietOneComesBack) {
   EXPECT_EQ(c.Choose(congested).front(), 1u);
   EXPECT_EQ(c.Choose(congested).front(), 2u);
   EXPECT_EQ(c.Choose(congested), (std::vector<std::uint32_t>{2}));  // the last tier alone
+  // A queue holding about one frame in flight is comfort too; more than half the limit is not.
+  TierFeedback busy;
+  busy.queued_bytes = cfg.max_queued_bytes / 2 + 1;
+  for (int i = 0; i < 10; ++i) EXPECT_EQ(c.Choose(busy).front(), 2u);
   TierFeedback quiet;
+  quiet.queued_bytes = 100000;
   std::uint32_t tier = 2;
   for (int i = 0; i < 5; ++i) tier = c.Choose(quiet).front();
   EXPECT_EQ(tier, 1u);

@@ -93,7 +93,9 @@ std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) 
   if (feedback.queued_bytes > config_.max_queued_bytes) {
     best_ = std::min(last, best_ + 1);
     comfortable_frames_ = 0;
-  } else if (feedback.queued_bytes == 0) {
+  } else if (feedback.queued_bytes <= config_.max_queued_bytes / 2) {
+    // Comfort: the queue holds at most about the frame being sent (on a fast link the last frame
+    // is often still in it when the next is chosen, so "empty" would almost never be seen).
     if (++comfortable_frames_ >= config_.up_after_frames && best_ > 0) {
       auto uplink_holds = [&](std::uint32_t t) {
         return feedback.uplink_kbps <= 0 ||

@@ -52,7 +52,9 @@ struct TierControllerConfig {
   double fps = 30;                            // frame rate the sizes are converted at
   double headroom = 0.85;                     // use at most this share of the cap and of the uplink
   std::size_t max_queued_bytes = 256u << 10;  // more queued than this: step down at once
-  int up_after_frames = 60;                   // frames of comfort before trying a better tier
+  // Frames of comfort (at most half of max_queued_bytes queued: the frame being sent, say) before
+  // trying a better tier.
+  int up_after_frames = 60;
   // The sender's own time: the best tier encoded must take at most this share of a frame period
   // (1000 / fps ms), less the source's time (TierFeedback::source_ms), alone, and the next tier is
   // added only when both fit, as learnt from their reconstruction and encode times; 0 = no limit.
