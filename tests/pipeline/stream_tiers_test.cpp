@@ -72,6 +72,33 @@ TEST(TierController, AFullQueueStepsDownAndAQuietOneComesBack) {
   EXPECT_EQ(tier, 0u);
 }
 
+TEST(TierController, ALinkThatCarriedATierTakesItAgainAfterCongestion) {
+  TierControllerConfig cfg;
+  cfg.up_after_frames = 5;
+  TierController c(4, cfg);
+  for (int i = 0; i < 3; ++i) {
+    c.Observe(0, 700000, 50);
+    c.Observe(1, 120000, 8);
+    c.Observe(2, 25000, 17);  // slower than medium: a 5 mm mesh decimated
+    c.Observe(3, 8000, 4);
+  }
+  TierFeedback fast;  // medium (28.8 Mbit/s) through a link that has shown 40 Mbit/s
+  fast.uplink_kbps = 40000;
+  fast.source_ms = 14;  // 16 ms left: medium alone
+  EXPECT_EQ(c.Choose(fast), (std::vector<std::uint32_t>{1}));
+  TierFeedback congested = fast;
+  congested.queued_bytes = 1 << 20;
+  EXPECT_EQ(c.Choose(congested).front(), 3u);  // one rung down, and past low, too slow
+  // Quiet again, sending only minimal (2 Mbit/s measured): back past the slow low tier to medium,
+  // which the link carried a moment ago.
+  TierFeedback quiet;
+  quiet.uplink_kbps = 2000;
+  quiet.source_ms = 14;
+  std::uint32_t tier = 3;
+  for (int i = 0; i < 20 && tier != 1; ++i) tier = c.Choose(quiet).front();
+  EXPECT_EQ(tier, 1u);
+}
+
 TEST(TierController, EncodesNothingBetterThanAnyViewerTakes) {
   TierController c(4, {});
   TierFeedback f;

@@ -89,6 +89,7 @@ std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) 
       }
     }
   }
+  peak_uplink_kbps_ = std::max(feedback.uplink_kbps, peak_uplink_kbps_ * 0.999);
   // The uplink: a growing queue steps down at once; a drained queue for a while tries one up.
   if (feedback.queued_bytes > config_.max_queued_bytes) {
     best_ = std::min(last, best_ + 1);
@@ -99,7 +100,8 @@ std::vector<std::uint32_t> TierController::Choose(const TierFeedback& feedback) 
     if (++comfortable_frames_ >= config_.up_after_frames && best_ > 0) {
       auto uplink_holds = [&](std::uint32_t t) {
         return feedback.uplink_kbps <= 0 ||
-               EstimatedKbps(t) <= config_.headroom * feedback.uplink_kbps * 2.0;
+               EstimatedKbps(t) <=
+                   config_.headroom * std::max(feedback.uplink_kbps * 2.0, peak_uplink_kbps_);
       };
       auto time_holds = [&](std::uint32_t t) { return budget <= 0 || ms_[t] <= budget; };
       if (uplink_holds(best_ - 1) && time_holds(best_ - 1)) {

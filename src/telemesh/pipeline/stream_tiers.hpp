@@ -92,6 +92,9 @@ class TierController {
   std::vector<int> observed_;
   std::uint32_t best_ = 0;
   int comfortable_frames_ = 0;
+  // The best throughput the uplink has shown lately (decays by half in about 700 frames): a link
+  // that carried a better tier before may take it again at once, not only twice today's rate.
+  double peak_uplink_kbps_ = 0;
 };
 
 }  // namespace telemesh::pipeline
