@@ -29,12 +29,9 @@ struct DemoOptions {
   int frames = 0;  // 0 = run until interrupted
   int port = 8080;
   std::string room = "demo";
-  std::string token;  // empty: a random one
-  std::string web;    // empty: web/dist of the source tree when it is built
-  // Half-size colour (960x540, about 4 mm per pixel on a person 2 m away: still finer than the
-  // tiers' 5 mm and 1 cm voxels) halves the studio's render time per frame set on two cores
-  // (about 31 ms to 16 ms), which lets the whole frame fit in 33 ms.
-  std::string source{sim::kDemoStudioUrl};
+  std::string token;                        // empty: a random one
+  std::string web;                          // empty: web/dist of the source tree when it is built
+  std::string source{sim::kDemoStudioUrl};  // half-size colour, so the render keeps 30 fps
   CaptureOptions capture;
   StreamOptions stream{.audio = "tone:chirp"};
   std::string mesh_out;
@@ -98,11 +95,10 @@ int RunDemo(const DemoOptions& opt) {
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
   pipeline::SenderFrame last;
-  pipeline::TimedSource timed(**source);
-  auto stats = RunSender("demo", timed, sender, **client, opt.stream, opt.frames, opt.realtime,
+  auto stats = RunSender("demo", **source, sender, **client, opt.stream, opt.frames, opt.realtime,
                          &g_stop, &last);
   if (!stats) return Fail(stats.error());
-  const auto source_ms = harness::Summarize(timed.ms());
+  const auto source_ms = harness::Summarize(stats->source_ms);
   spdlog::info(
       "demo: {:.1f} frame sets per second; the source took {:.2f} ms per frame set (median, "
       "p90 {:.2f}) besides the pipeline's",

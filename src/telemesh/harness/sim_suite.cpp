@@ -4,13 +4,13 @@
 // factor (3 robots: Lidar, three 640x480 cameras at 10 Hz and the IMU truth, computed but not
 // written).
 #include <chrono>
-#include <ctime>
 #include <fstream>
 #include <string>
 #include <vector>
 
 #include <fmt/format.h>
 
+#include "telemesh/core/process_cpu.hpp"
 #include "telemesh/harness/suite.hpp"
 #include "telemesh/sim/fleet.hpp"
 #include "telemesh/sim/studio.hpp"
@@ -29,14 +29,6 @@ std::string ColorLabel(const sim::SensorProfile& p, sim::ColorMode mode) {
       mode == sim::ColorMode::kRegistered ? p.depth_camera.intrinsics : p.color_camera.intrinsics;
   return fmt::format("colour {}x{}{}", k.width, k.height,
                      mode == sim::ColorMode::kRegistered ? " registered" : "");
-}
-
-// CPU time of the whole process (all threads), in ms: on a shared machine it says what the work
-// costs even when other processes take the cores.
-double ProcessCpuMs() {
-  timespec ts{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
 }
 
 // The 1-minute load average (Linux), or -1: on a shared machine it says how much of the cores the

@@ -14,7 +14,6 @@
 #include <fcntl.h>
 #include <signal.h>
 #include <spawn.h>
-#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -27,6 +26,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "telemesh/core/process_cpu.hpp"
 #include "telemesh/harness/internal/telepresence.hpp"
 #include "telemesh/harness/suite.hpp"
 #include "telemesh/io/audio_source.hpp"
@@ -281,16 +281,8 @@ double MachineBusySeconds() {
   return static_cast<double>(busy) / static_cast<double>(sysconf(_SC_CLK_TCK));
 }
 
-double CpuSeconds(int who) {
-  rusage u{};
-  getrusage(who, &u);
-  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
-         static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec) * 1e-6;
-}
-
 struct DemoResult {
   pipeline::LiveSendStats sender;
-  std::vector<double> source_ms;
   double process_cores = 0;           // this process's CPU over the run / wall
   double machine_cores = -1;          // every process on the machine over the run / wall
   pipeline::LiveReceiveStats viewer;  // native viewer
@@ -339,7 +331,6 @@ Expected<DemoResult> DemoRun(const SuiteContext& ctx, int frames, const std::str
     }
   }
   TELEMESH_ASSIGN_OR_RETURN(auto source, sim::OpenSimSource(sim::kDemoStudioUrl, ctx.pool));
-  pipeline::TimedSource timed(*source);
   io::AudioSourceOptions audio_options;
   audio_options.realtime = true;
   audio_options.loop = true;
@@ -350,10 +341,10 @@ Expected<DemoResult> DemoRun(const SuiteContext& ctx, int frames, const std::str
   options.frames = frames;
   options.realtime = true;
   options.audio = audio.get();
-  const double self0 = CpuSeconds(RUSAGE_SELF);
+  const double self0_ms = ProcessCpuMs();
   const double machine0 = MachineBusySeconds();
-  auto sent = pipeline::RunLiveSender(timed, sender, **sender_client, ctx.pool, options);
-  const double self_s = CpuSeconds(RUSAGE_SELF) - self0;
+  auto sent = pipeline::RunLiveSender(*source, sender, **sender_client, ctx.pool, options);
+  const double self_s = (ProcessCpuMs() - self0_ms) * 1e-3;
   const double machine_s = machine0 < 0 ? -1 : MachineBusySeconds() - machine0;
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the last frames arrive
   if (!web_dist.empty()) {
@@ -371,7 +362,6 @@ Expected<DemoResult> DemoRun(const SuiteContext& ctx, int frames, const std::str
   if (!decoded) return Unexpected(decoded.error());
   result.sender = std::move(*sent);
   result.viewer = std::move(decoder.stats);
-  result.source_ms = timed.ms();
   if (result.sender.wall_s > 0) {
     result.process_cores = self_s / result.sender.wall_s;
     if (machine_s >= 0) result.machine_cores = machine_s / result.sender.wall_s;
@@ -384,7 +374,7 @@ void ReportDemo(BenchReport& report, const std::string& variant, const DemoResul
   report.Add("demo", "telemesh", "achieved_fps", s.wall_s > 0 ? s.frames / s.wall_s : 0, "1/s",
              variant);
   report.AddFrameTimes("demo", "telemesh", s.frame_ms, variant);
-  report.Add("demo", "telemesh", "source_ms", Summarize(r.source_ms).median, "ms", variant);
+  report.Add("demo", "telemesh", "source_ms", Summarize(s.source_ms).median, "ms", variant);
   report.Add("demo", "telemesh", "process_cores", r.process_cores, "", variant);
   if (r.machine_cores >= 0) {
     report.Add("demo", "telemesh", "machine_cores", r.machine_cores, "", variant);

@@ -1,6 +1,5 @@
 #include "telemesh/pipeline/live.hpp"
 
-#include <ctime>
 #include <map>
 #include <optional>
 #include <thread>
@@ -8,18 +7,13 @@
 #include <fmt/format.h>
 
 #include "telemesh/codec/audio.hpp"
+#include "telemesh/core/process_cpu.hpp"
 #include "telemesh/transport/clock.hpp"
 
 namespace telemesh::pipeline {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-double ProcessCpuMs() {
-  timespec ts{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
-}
 
 bool Stopped(const std::atomic<bool>* stop) {
   return stop && stop->load(std::memory_order_relaxed);
@@ -66,14 +60,6 @@ Status SendAudio(io::AudioSource& source, transport::Client& client, int bitrate
 }
 
 }  // namespace
-
-Expected<bool> TimedSource::Next(FrameSet& out) {
-  const auto t0 = std::chrono::steady_clock::now();
-  auto more = inner_.Next(out);
-  ms_.push_back(
-      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-  return more;
-}
 
 Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
                                       transport::Client& client, const Parallel& pool,
@@ -132,6 +118,7 @@ Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
     // The source's time (a live simulator renders here) shares the frame period with the tiers.
     const double source_ms =
         std::chrono::duration<double, std::milli>(Clock::now() - source_t0).count();
+    stats.source_ms.push_back(source_ms);
     // (The first frame set pays for the source's start-up and does not count.)
     if (stats.frames == 1) feedback.source_ms = source_ms;
     if (stats.frames > 1) feedback.source_ms = 0.9 * feedback.source_ms + 0.1 * source_ms;

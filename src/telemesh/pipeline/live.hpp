@@ -33,6 +33,7 @@ struct LiveSendStats {
   std::size_t dropped = 0;               // messages the client's queue refused
   std::vector<double> frame_ms;          // per frame set: StreamSender::Process
   std::vector<double> cpu_ms;            // per frame set: this process's CPU time (all threads)
+  std::vector<double> source_ms;         // per frame set: the source's Next (a simulator's render)
   std::vector<std::size_t> tier_frames;  // per tier: frames encoded
   double wall_s = 0;
   std::uint32_t viewers = 0;  // from the relay's last stats
@@ -46,22 +47,6 @@ Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
                                       transport::Client& client, const Parallel& pool,
                                       const LiveSendOptions& options,
                                       const std::function<void(const SenderFrame&)>& on_frame = {});
-
-// A source that notes how long each frame set took to get (for the simulator: to render), so that
-// a live run's summary shows the whole frame, not only the pipeline's part.
-class TimedSource final : public FrameSource {
- public:
-  explicit TimedSource(FrameSource& inner) : inner_(inner) {}
-  const Rig& rig() const override { return inner_.rig(); }
-  Expected<bool> Next(FrameSet& out) override;
-  std::int64_t size() const override { return inner_.size(); }
-  std::string Describe() const override { return inner_.Describe(); }
-  const std::vector<double>& ms() const { return ms_; }
-
- private:
-  FrameSource& inner_;
-  std::vector<double> ms_;
-};
 
 struct LiveReceiveOptions {
   int frames = 0;  // stop after this many decoded frames (0: until stop or the connection ends)
