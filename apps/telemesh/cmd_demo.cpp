@@ -101,7 +101,7 @@ int RunDemo(const DemoOptions& opt) {
   const auto source_ms = harness::Summarize(stats->source_ms);
   spdlog::info(
       "demo: {:.1f} frame sets per second; the source took {:.2f} ms per frame set (median, "
-      "p90 {:.2f}) besides the pipeline's",
+      "p90 {:.2f}), read ahead while the pipeline worked on the one before",
       stats->wall_s > 0 ? stats->frames / stats->wall_s : 0.0, source_ms.median, source_ms.p90);
   if (stats->frames == 0) return Fail(Error{ErrorCode::kNotFound, opt.source + ": no frames"});
   const pipeline::CaptureResult* result =

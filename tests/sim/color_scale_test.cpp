@@ -117,5 +117,30 @@ TEST(ColorScale, UrlKeySetsItAndBadValuesAreNamed) {
   }
 }
 
+TEST(BodyVoxel, UrlKeyCoarsensTheBodyMeshAndBadValuesAreNamed) {
+  const Parallel pool(2);
+  const auto body_triangles = [&](const char* url) -> std::size_t {
+    auto cfg = ParseSimUrl(url);
+    EXPECT_TRUE(cfg) << url;
+    if (!cfg) return 0;
+    auto studio = Studio::Create(*cfg, pool);
+    EXPECT_TRUE(studio) << url << ": " << studio.error().ToString();
+    if (!studio) return 0;
+    const SceneGeometry& g = (*studio)->scene().geometry;
+    return g.triangles.size() - g.static_triangles;
+  };
+  const std::size_t fine = body_triangles("sim://studio?body_voxel=0.01");
+  const std::size_t coarse = body_triangles("sim://studio?body_voxel=0.015");
+  std::printf("body triangles: %zu at 1 cm, %zu at 1.5 cm\n", fine, coarse);
+  // Surface nets: the triangle count goes with 1 / voxel^2.
+  EXPECT_GT(fine, 30000u);
+  EXPECT_NEAR(static_cast<double>(coarse) / static_cast<double>(fine), 1.0 / 2.25, 0.08);
+  auto bad = ParseSimUrl("sim://studio?body_voxel=0.2");
+  ASSERT_TRUE(bad);
+  auto studio = Studio::Create(*bad, pool);
+  ASSERT_FALSE(studio);
+  EXPECT_NE(studio.error().message.find("0.2"), std::string::npos) << studio.error().message;
+}
+
 }  // namespace
 }  // namespace telemesh::sim

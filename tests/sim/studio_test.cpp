@@ -1,5 +1,6 @@
 // The studio end to end: determinism (byte-identical for the same seed, any thread count), the
 // writer's layout, the sim:// source.
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -81,6 +82,46 @@ TEST(Studio, FrameDoesNotDependOnWhatWasRenderedBefore) {
     EXPECT_TRUE(a.frames[c].color == b.frames[c].color) << "camera " << c;
     EXPECT_TRUE(a.frames[c].mask == b.frames[c].mask) << "camera " << c;
   }
+}
+
+TEST(Studio, ColourNoiseIsZeroMeanWithTheProfilesSigmaAndNewEveryFrame) {
+  // The same instant rendered with and without sensor noise: the colour differences are the noise.
+  const Parallel pool(2);
+  StudioConfig cfg;
+  cfg.profile = "kinect-v2";
+  cfg.color = ColorMode::kNative;
+  cfg.color_scale = 0.25;
+  cfg.motion = Motion::kIdle;
+  auto noisy = Studio::Create(cfg, pool);
+  cfg.noise = false;
+  auto clean = Studio::Create(cfg, pool);
+  ASSERT_TRUE(noisy && clean);
+  FrameSet a, b, c;
+  ASSERT_TRUE((*noisy)->Render(0, pool, a));
+  ASSERT_TRUE((*noisy)->Render(1, pool, c));
+  ASSERT_TRUE((*clean)->Render(0, pool, b));
+  double s = 0, s2 = 0, n = 0, same_next = 0;
+  const ColorImage &x = a.frames[0].color, &y = b.frames[0].color, &z = c.frames[0].color;
+  ASSERT_EQ(x.width(), y.width());
+  for (int v = 0; v < x.height(); ++v) {
+    for (int u = 0; u < x.width(); ++u) {
+      const Rgb8 p = x(u, v), q = y(u, v);
+      // Away from the clamps at 0 and 255, on every channel.
+      if (q.r < 8 || q.r > 247 || q.g < 8 || q.g > 247 || q.b < 8 || q.b > 247) continue;
+      const double d = static_cast<double>(p.g) - static_cast<double>(q.g);
+      s += d;
+      s2 += d * d;
+      n += 1;
+      if (z(u, v).g == p.g) same_next += 1;
+    }
+  }
+  ASSERT_GT(n, 10000);
+  const double sigma = 1.5;  // kinect-v2's color_noise_dn (sensor.cpp)
+  EXPECT_NEAR(s / n, 0.0, 0.05);
+  // The rounding to whole grey levels adds about 1/12 to the variance.
+  EXPECT_NEAR(std::sqrt(s2 / n - (s / n) * (s / n)), std::sqrt(sigma * sigma + 1.0 / 12), 0.1);
+  // The next frame draws new noise (a frozen pattern would repeat most values).
+  EXPECT_LT(same_next / n, 0.5);
 }
 
 TEST(Studio, TwoPeopleGetTheirOwnBodyIndexAndCamerasTheirOwnClock) {

@@ -18,7 +18,11 @@ function el<T extends HTMLElement>(id: string): T {
 }
 
 const params = new URLSearchParams(location.search);
-const viewer = new Viewer(el("view"));
+const scaleParam = Number(params.get("scale"));
+const viewer = new Viewer(el("view"), {
+  pixelRatio: scaleParam > 0 ? scaleParam : undefined,
+  floor: params.has("floor") ? params.get("floor") !== "0" : undefined,
+});
 const jitter = new JitterBuffer();
 const recorder = new ClipRecorder();
 let source: (StreamSource & { readonly decodeStats: DecodeStats }) | null = null;
@@ -302,6 +306,8 @@ function updateStats(): void {
     personRect: viewer.peopleRect(),
     pyramidViews: viewer.pyramidViews(),
     viewport: viewer.size,
+    renderer: viewer.gpu.name,
+    softwareRenderer: viewer.gpu.software,
     updatedAtMs: Math.round(now),
   };
   window.telemeshStats = stats;
@@ -316,6 +322,7 @@ function updateStats(): void {
     `frames     ${stats.meshFrames} decoded, ${stats.droppedFrames} dropped`,
     `decode     ${stats.decodeMs} ms + texture ${stats.textureMs} ms a frame`,
     `audio      ${audioWords}${stats.audioPackets ? `, ${stats.audioPackets} packets` : ""}`,
+    ...(viewer.gpu.software ? ["render     on the CPU (no GPU): lighter, at reduced resolution"] : []),
     ...(recorder.recording ? [`recording  ${(recorder.bytes / 1e6).toFixed(1)} MB`] : []),
   ].join("\n");
 }

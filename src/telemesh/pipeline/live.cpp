@@ -8,6 +8,7 @@
 
 #include "telemesh/codec/audio.hpp"
 #include "telemesh/core/process_cpu.hpp"
+#include "telemesh/pipeline/internal/source_reader.hpp"
 #include "telemesh/transport/clock.hpp"
 
 namespace telemesh::pipeline {
@@ -92,6 +93,8 @@ Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
   TierFeedback feedback;
   FrameSet set;
   SenderFrame frame;
+  std::optional<internal::SourceReader> reader;
+  if (options.prefetch) reader.emplace(source);
   const auto start = Clock::now();
   const auto period = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(1.0 / std::max(options.fps, 1.0)));
@@ -112,16 +115,19 @@ Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
       // and the relay repeats the stream infos to viewers that join later.
     }
     const auto source_t0 = Clock::now();
-    auto more = source.Next(set);
+    double source_ms = 0;
+    auto more = reader ? reader->Next(set, source_ms) : source.Next(set);
     if (!more) return Unexpected(more.error());
     if (!*more) break;
-    // The source's time (a live simulator renders here) shares the frame period with the tiers.
-    const double source_ms =
+    // What the source's time takes from the frame period (a live simulator renders here): all of it
+    // when read in turn, only the wait for it when it is read ahead.
+    const double waited_ms =
         std::chrono::duration<double, std::milli>(Clock::now() - source_t0).count();
+    if (!reader) source_ms = waited_ms;
     stats.source_ms.push_back(source_ms);
     // (The first frame set pays for the source's start-up and does not count.)
-    if (stats.frames == 1) feedback.source_ms = source_ms;
-    if (stats.frames > 1) feedback.source_ms = 0.9 * feedback.source_ms + 0.1 * source_ms;
+    if (stats.frames == 1) feedback.source_ms = waited_ms;
+    if (stats.frames > 1) feedback.source_ms = 0.9 * feedback.source_ms + 0.1 * waited_ms;
     const std::int64_t t_capture = transport::NowNs();
     const double cpu0 = ProcessCpuMs();
     feedback.queued_bytes = client.queued_bytes();

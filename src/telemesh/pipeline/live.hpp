@@ -20,6 +20,9 @@ struct LiveSendOptions {
   int frames = 0;        // stop after this many frame sets (0: until the source ends or stop)
   double fps = 30;       // the capture rate a live source is paced at
   bool realtime = true;  // pace at fps (a live source); false: as fast as possible
+  // Read the next frame set on a thread of its own while this one is processed (a source that
+  // renders or decodes its frames then overlaps with the pipeline instead of adding to its time).
+  bool prefetch = true;
   const std::atomic<bool>* stop = nullptr;  // set from elsewhere to end the loop
   // Audio to send beside the meshes (may be null): Opus packets of its frames on their own thread,
   // stamped on the meshes' capture clock (transport::NowNs; the source's t_start_ns must be on it).
@@ -34,6 +37,7 @@ struct LiveSendStats {
   std::vector<double> frame_ms;          // per frame set: StreamSender::Process
   std::vector<double> cpu_ms;            // per frame set: this process's CPU time (all threads)
   std::vector<double> source_ms;         // per frame set: the source's Next (a simulator's render)
+                                         // (read ahead: its own time, overlapped with the pipeline)
   std::vector<std::size_t> tier_frames;  // per tier: frames encoded
   double wall_s = 0;
   std::uint32_t viewers = 0;  // from the relay's last stats

@@ -2,6 +2,7 @@
 // camera, pixel, stream), so output is byte-identical for any thread count or evaluation order.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 
 namespace telemesh::sim {
@@ -49,6 +50,23 @@ inline float Triangular(std::uint32_t h) {
   const float s = static_cast<float>(h & 0xFFFF) + static_cast<float>(h >> 16);
   constexpr float kScale = 2.4494897f / 65536.0f;  // sqrt(6) / 65536
   return (s + 1.0f - 65536.0f) * kScale;
+}
+
+// A 32-bit integer hash (xorshift-multiply, two rounds; constants from Wellons' hash search): cheap
+// where a 64-bit mix per pixel is too much.
+inline std::uint32_t Hash32(std::uint32_t x) {
+  x ^= x >> 16;
+  x *= 0x7FEB352Du;
+  x ^= x >> 15;
+  x *= 0x846CA68Bu;
+  return x ^ (x >> 16);
+}
+
+// The inverse CDF of the unit-variance triangular distribution (support +-sqrt(6)) at p in (0, 1):
+// Triangular's distribution, for tables indexed by a uniform hash.
+inline float TriangularQuantile(float p) {
+  constexpr float kA = 2.4494897f;  // sqrt(6)
+  return p < 0.5f ? kA * (std::sqrt(2.0f * p) - 1.0f) : kA * (1.0f - std::sqrt(2.0f * (1.0f - p)));
 }
 
 // floor() for floats that fit an int, without a libm call on baseline x86-64.

@@ -418,66 +418,83 @@ void ViewRenderer::ShadeColor(const SceneGeometry& scene, const Lighting& lighti
   color_cache_lighting_ = lighting;
   const std::uint32_t static_tris = static_cast<std::uint32_t>(scene.static_triangles);
   const Vector3f key = lighting.key_dir.normalized(), fill = lighting.fill_dir.normalized();
-  const Rgb8 background{0, 0, 0};
+  // Noise per pixel: a 32-bit hash of the pixel index and the key picks a value from a table of the
+  // triangular distribution's quantiles (2^16 of them), in the colours' 1/64 fixed point; the
+  // quantization below then stays in integers.
+  if (noise_dn > 0 && noise_table_dn_ != noise_dn) {
+    noise_table_.resize(65536);
+    for (int k = 0; k < 65536; ++k) {
+      const float p = (static_cast<float>(k) + 0.5f) * (1.0f / 65536.0f);
+      noise_table_[static_cast<std::size_t>(k)] =
+          static_cast<std::int16_t>(std::lround(64.0f * noise_dn * TriangularQuantile(p)));
+    }
+    noise_table_dn_ = noise_dn;
+  }
+  const std::int16_t* const noise_table = noise_dn > 0 ? noise_table_.data() : nullptr;
+  const std::uint32_t key32 = Hash32(static_cast<std::uint32_t>(noise_key ^ (noise_key >> 32)));
+  // Shades a pixel whose triangle has no cached colour: x64 fixed point, before noise.
+  const auto shade = [&](std::uint32_t id, const Vector2f& r) {
+    const Triangle& tri = scene.triangles[id];
+    const Eigen::Vector4f& pl = planes_[id];
+    const Eigen::Vector4f &u1 = bary_[2 * id], &u2 = bary_[2 * id + 1];
+    const float nd = pl.x() * r.x() + pl.y() * r.y() + pl.z();
+    const float t = nd != 0.0f ? pl.w() / nd : 0.0f;
+    // Colour blends at most a pixel's footprint across a silhouette: clamp the barycentrics to
+    // the triangle.
+    float b1 = std::clamp(t * (u1.x() * r.x() + u1.y() * r.y() + u1.z()) - u1.w(), 0.0f, 1.0f);
+    float b2 = std::clamp(t * (u2.x() * r.x() + u2.y() * r.y() + u2.z()) - u2.w(), 0.0f, 1.0f);
+    if (b1 + b2 > 1.0f) {
+      const float s = 1.0f / (b1 + b2);
+      b1 *= s;
+      b2 *= s;
+    }
+    const float b0 = 1.0f - b1 - b2;
+    const Vector3f p =
+        b0 * scene.texture[tri[0]] + b1 * scene.texture[tri[1]] + b2 * scene.texture[tri[2]];
+    // Interpolated normals are not renormalized: on these small triangles they are unit to
+    // within 1e-3.
+    const Vector3f n =
+        b0 * scene.normals[tri[0]] + b1 * scene.normals[tri[1]] + b2 * scene.normals[tri[2]];
+    const float light = lighting.ambient + lighting.key * std::max(0.0f, n.dot(key)) +
+                        lighting.fill * std::max(0.0f, n.dot(fill));
+    const Vector3f c = Albedo(scene.materials[id], p, scene.styles[id]) * (light * 255.0f * 64.0f);
+    const auto fixed = [](float v) {
+      return static_cast<std::uint16_t>(std::clamp(v + 0.5f, 0.0f, 65535.0f));
+    };
+    return std::array<std::uint16_t, 3>{fixed(c.x()), fixed(c.y()), fixed(c.z())};
+  };
+  // Plain pointers: the byte stores to the image may alias anything, so members read through
+  // `this` would be reloaded for every pixel.
+  const Vector2f* const rays = rays_.data();
+  const std::uint32_t* const ids = ids_.data();
+  std::uint32_t* const cache_ids = color_cache_id_.data();
+  std::array<std::uint16_t, 3>* const cache = color_cache_.data();
+  std::uint8_t* const pixels = reinterpret_cast<std::uint8_t*>(out.data());
+  static_assert(sizeof(Rgb8) == 3);
   pool.For(0, h, 8, [&](std::int64_t y0, std::int64_t y1) {
-    for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
-      Rgb8* row = out.data() + static_cast<std::ptrdiff_t>(y) * w;
-      for (int x = 0; x < w; ++x) {
-        const std::size_t i =
-            static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
-        const Vector2f r = rays_[i];
-        std::uint32_t id = ids_[i];
-        if (id == kNone) {
-          row[x] = background;
-          continue;
-        }
-        // One hash serves two neighbouring pixels (32 bits each).
-        const std::uint64_t hn = noise_dn > 0 ? Mix64(noise_key ^ (i >> 1)) : 0;
-        const float noise =
-            noise_dn > 0 ? noise_dn * Triangular(static_cast<std::uint32_t>(i & 1 ? hn >> 32 : hn))
-                         : 0.0f;
-        const auto q = [noise](std::uint16_t v) {
-          // truncation = floor here (the value is >= 0)
-          return static_cast<std::uint8_t>(
-              std::clamp(static_cast<float>(v) * (1.0f / 64.0f) + noise + 0.5f, 0.0f, 255.0f));
-        };
-        std::array<std::uint16_t, 3>& cached = color_cache_[i];
-        if (id < static_tris && color_cache_id_[i] == id) {
-          row[x] = {q(cached[0]), q(cached[1]), q(cached[2])};
-          continue;
-        }
-        const Triangle& tri = scene.triangles[id];
-        const Eigen::Vector4f& pl = planes_[id];
-        const Eigen::Vector4f &u1 = bary_[2 * id], &u2 = bary_[2 * id + 1];
-        const float nd = pl.x() * r.x() + pl.y() * r.y() + pl.z();
-        const float t = nd != 0.0f ? pl.w() / nd : 0.0f;
-        // Colour blends at most a pixel's footprint across a silhouette: clamp the barycentrics to
-        // the triangle.
-        float b1 = std::clamp(t * (u1.x() * r.x() + u1.y() * r.y() + u1.z()) - u1.w(), 0.0f, 1.0f);
-        float b2 = std::clamp(t * (u2.x() * r.x() + u2.y() * r.y() + u2.z()) - u2.w(), 0.0f, 1.0f);
-        if (b1 + b2 > 1.0f) {
-          const float s = 1.0f / (b1 + b2);
-          b1 *= s;
-          b2 *= s;
-        }
-        const float b0 = 1.0f - b1 - b2;
-        const Vector3f p =
-            b0 * scene.texture[tri[0]] + b1 * scene.texture[tri[1]] + b2 * scene.texture[tri[2]];
-        // Interpolated normals are not renormalized: on these small triangles they are unit to
-        // within 1e-3.
-        const Vector3f n =
-            b0 * scene.normals[tri[0]] + b1 * scene.normals[tri[1]] + b2 * scene.normals[tri[2]];
-        const float shade = lighting.ambient + lighting.key * std::max(0.0f, n.dot(key)) +
-                            lighting.fill * std::max(0.0f, n.dot(fill));
-        const Vector3f c =
-            Albedo(scene.materials[id], p, scene.styles[id]) * (shade * 255.0f * 64.0f);
-        const auto fixed = [](float v) {
-          return static_cast<std::uint16_t>(std::clamp(v + 0.5f, 0.0f, 65535.0f));
-        };
-        cached = {fixed(c.x()), fixed(c.y()), fixed(c.z())};
-        color_cache_id_[i] = id < static_tris ? id : kNone;
-        row[x] = {q(cached[0]), q(cached[1]), q(cached[2])};
+    const std::size_t end = static_cast<std::size_t>(y1) * static_cast<std::size_t>(w);
+    for (std::size_t i = static_cast<std::size_t>(y0) * static_cast<std::size_t>(w); i < end; ++i) {
+      std::uint8_t* const px = pixels + 3 * i;
+      const std::uint32_t id = ids[i];
+      if (id == kNone) {
+        px[0] = px[1] = px[2] = 0;  // background
+        continue;
       }
+      if (id >= static_tris || cache_ids[i] != id) {
+        cache[i] = shade(id, rays[i]);
+        cache_ids[i] = id < static_tris ? id : kNone;
+      }
+      const std::array<std::uint16_t, 3> c = cache[i];
+      const int noise =
+          noise_table ? noise_table[Hash32(static_cast<std::uint32_t>(i) ^ key32) >> 16] : 0;
+      // floor(v / 64 + noise + 0.5), clamped
+      const auto q = [noise](std::uint16_t v) {
+        return static_cast<std::uint8_t>(
+            std::clamp((static_cast<int>(v) + noise + 32) >> 6, 0, 255));
+      };
+      px[0] = q(c[0]);
+      px[1] = q(c[1]);
+      px[2] = q(c[2]);
     }
   });
 }

@@ -112,6 +112,10 @@ class ViewRenderer {
   Lighting color_cache_lighting_;
   const void* color_cache_scene_ = nullptr;
   bool color_cache_valid_ = false;
+  // Colour noise in 1/64 grey levels for each 16-bit hash value, triangular with standard deviation
+  // noise_table_dn_ (rebuilt when the noise level changes).
+  std::vector<std::int16_t> noise_table_;
+  float noise_table_dn_ = -1.0f;
   // Triangles around each vertex (CSR), for distorted pixels whose triangle no grid sample saw.
   std::vector<std::uint32_t> vertex_tri_start_, vertex_tris_;
   std::size_t adjacency_triangles_ = 0;

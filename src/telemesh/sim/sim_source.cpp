@@ -97,6 +97,8 @@ Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames) {
             c.fps = v;
           } else if (key == "color_scale") {
             c.color_scale = v;
+          } else if (key == "body_voxel") {
+            c.body_voxel_m = v;
           } else if (key == "jitter_ms") {
             c.jitter_ms = v;
           } else if (key == "offset_ms") {

@@ -58,10 +58,11 @@ class RoomSource final : public FrameSource {
 };
 
 // The live demo's studio: two Kinect v2 front and back, a waving person, colour rendered at half
-// its native size (960x540, what the streamed textures use) so that the simulator keeps up with 30
-// fps.
+// its native size (960x540, what the streamed textures use) and the person meshed at 1.5 cm (less
+// than half the triangles, still finer than the depth's 5 mm pixels are sharp at 2 m), so that the
+// simulator keeps up with 30 fps beside the pipeline and a viewer.
 inline constexpr std::string_view kDemoStudioUrl =
-    "sim://studio?rig=front-back&motion=wave&profile=kinect-v2&color_scale=0.5";
+    "sim://studio?rig=front-back&motion=wave&profile=kinect-v2&color_scale=0.5&body_voxel=0.015";
 
 // Parses "sim://studio?rig=front-back&motion=wave&profile=kinect-v2&seed=1" into a config. Keys:
 // rig, profile, motion, seed, people, height, noise (0/1), distortion (0/1), color

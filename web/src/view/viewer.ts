@@ -36,6 +36,21 @@ const kSides = [
 
 const kDefaultTarget = new THREE.Vector3(0, 0.9, 0);
 
+/**
+ * The WebGL implementation's name, and whether it rasterizes on the CPU (SwiftShader, llvmpipe): a probe
+ * context, released at once. A software renderer pays for every pixel and every multisample on the CPU
+ * the stream's decoding also needs, so the viewer then draws without multisampling at one pixel per CSS px.
+ */
+export function probeRenderer(): { name: string; software: boolean } {
+  const canvas = document.createElement("canvas");
+  const gl = (canvas.getContext("webgl2") ?? canvas.getContext("webgl")) as WebGLRenderingContext | null;
+  if (!gl) return { name: "none", software: false };
+  const info = gl.getExtension("WEBGL_debug_renderer_info");
+  const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+  gl.getExtension("WEBGL_lose_context")?.loseContext();
+  return { name, software: /swiftshader|llvmpipe|softpipe|software/i.test(name) };
+}
+
 export class Viewer {
   readonly renderer: THREE.WebGLRenderer;
   readonly scene = new THREE.Scene();
@@ -64,10 +79,17 @@ export class Viewer {
   // Rendering only when something changed keeps a software-rendered or battery-powered viewer light.
   private dirty = true;
 
-  constructor(readonly container: HTMLElement) {
-    this.renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
-    this.renderer.setPixelRatio(Math.min(window.devicePixelRatio, 2));
-    this.renderer.outputColorSpace = THREE.SRGBColorSpace;
+  /** The WebGL implementation, and whether it draws on the CPU (see probeRenderer). */
+  readonly gpu = probeRenderer();
+
+  /**
+   * `pixelRatio`: drawing-buffer pixels per CSS pixel (default: the display's, at most 2; 0.75 on a software
+   * renderer). `floor`: the floor's disc under the grid (default: on, off on a software renderer).
+   */
+  constructor(readonly container: HTMLElement, options: { pixelRatio?: number; floor?: boolean } = {}) {
+    const soft = this.gpu.software;
+    this.renderer = new THREE.WebGLRenderer({ antialias: !soft });
+    this.renderer.setPixelRatio(options.pixelRatio ?? (soft ? 0.75 : Math.min(window.devicePixelRatio, 2)));
     container.appendChild(this.renderer.domElement);
     this.controls = new OrbitControls(this.camera, this.renderer.domElement);
     this.controls.enableDamping = true;
@@ -84,11 +106,13 @@ export class Viewer {
     this.floor.add(grid);
     const disc = new THREE.Mesh(
       new THREE.CircleGeometry(12, 64),
-      new THREE.MeshStandardMaterial({ color: 0x262b33, roughness: 1 }),
+      // Unlit: a flat matte floor under these lights is one colour anyway, and costs no lighting per pixel.
+      new THREE.MeshBasicMaterial({ color: 0x262b33 }),
     );
     disc.rotation.x = -Math.PI / 2;
     disc.position.y = -0.002;
-    this.floor.add(disc);
+    // On a CPU renderer the disc's pixels cost as much as the person's: the grid alone marks the floor.
+    if (options.floor ?? !soft) this.floor.add(disc);
     this.scene.add(this.floor);
     this.content.add(this.people.group, this.map.group);
     this.scene.add(this.content);
