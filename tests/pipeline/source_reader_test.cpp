@@ -69,12 +69,32 @@ TEST(SourceReader, OverlapsASlowSourceWithASlowConsumer) {
   double ms = 0;
   const auto t0 = std::chrono::steady_clock::now();
   for (int i = 0; i < 10; ++i) {
-    ASSERT_TRUE(reader.Next(set, ms));
+    double waited = -1;
+    ASSERT_TRUE(reader.Next(set, ms, &waited));
     EXPECT_GE(ms, 25.0);  // the source's own time, not the wait
+    EXPECT_GE(waited, 0.0);
+    EXPECT_LT(waited, 100.0);
     std::this_thread::sleep_for(std::chrono::milliseconds(30));
   }
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_LT(s, 0.5) << "sets were not read ahead";
+}
+
+TEST(SourceReader, PacedReadsEachSetWhenItIsDueNotBefore) {
+  // A fast source paced at 25 ms: set k is read at k periods, so it is fresh when taken.
+  CountingSource source(6, std::chrono::milliseconds(0));
+  const auto t0 = std::chrono::steady_clock::now();
+  internal::SourceReader reader(source, std::chrono::milliseconds(25));
+  FrameSet set;
+  double ms = 0;
+  for (int i = 0; i < 6; ++i) {
+    double waited = -1;
+    ASSERT_TRUE(reader.Next(set, ms, &waited));
+    const double at_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    EXPECT_GE(at_ms, 25.0 * i - 1.0) << "set " << i << " came early";
+    EXPECT_LT(waited, 15.0) << "set " << i << " was read long before it was taken";
+  }
 }
 
 TEST(SourceReader, StopsWhileTheConsumerStillHoldsASet) {

@@ -204,7 +204,7 @@ async function main() {
     const s = await waitStats(page, (s) => s.fps > 0, 10_000, "fps stayed 0");
     if (typeof s.latencyMs !== "number" || !Number.isFinite(s.latencyMs)) throw new Error(`latency is ${s.latencyMs}`);
     if (!/fps/.test(b) || !/kbit\/s/.test(b) || !/latency/.test(b)) throw new Error(`overlay text lacks fps/bitrate/latency: ${b}`);
-    return `fps ${s.fps}, ${s.kbps} kbit/s, latency ${s.latencyMs} ms, playout delay ${s.playoutDelayMs} ms; audio ${s.audio}: ${s.audioPackets} packets, ${s.audioDecoded} decoded, ${s.audioScheduled} scheduled, ${s.audioLate} late`;
+    return `fps ${s.fps}, ${s.kbps} kbit/s, latency ${s.latencyMs} ms, playout delay ${s.playoutDelayMs} ms; audio ${s.audio}: ${s.audioPackets} packets, ${s.audioDecoded} decoded, ${s.audioScheduled} scheduled (${s.audioTrimmed} in part), ${s.audioLate} late`;
   });
 
   await check("hologram-pyramid draws four views around a black centre", 20_000, async () => {

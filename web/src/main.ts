@@ -36,6 +36,7 @@ let framesShown = 0;
 const audio = new AudioPlayer(
   () => source?.nowRelayNs() ?? 0n,
   () => jitter.delayMs,
+  (ms) => jitter.observe(ms, performance.now()),
 );
 
 // ----- errors, in words
@@ -299,6 +300,7 @@ function updateStats(): void {
     audioScheduled: audio.scheduled,
     audioLatencyMs: Number.isFinite(audio.latencyMs) ? Math.round(audio.latencyMs) : null,
     audioLate: audio.late,
+    audioTrimmed: audio.trimmed,
     recording: recorder.recording,
     recordedBytes: recorder.bytes,
     paused,

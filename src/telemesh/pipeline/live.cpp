@@ -93,11 +93,14 @@ Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
   TierFeedback feedback;
   FrameSet set;
   SenderFrame frame;
-  std::optional<internal::SourceReader> reader;
-  if (options.prefetch) reader.emplace(source);
-  const auto start = Clock::now();
   const auto period = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(1.0 / std::max(options.fps, 1.0)));
+  // Read ahead, the reader pacing the source at the capture rate (live); in turn, this loop paces.
+  std::optional<internal::SourceReader> reader;
+  if (options.prefetch) {
+    reader.emplace(source, options.realtime ? period : Clock::duration::zero());
+  }
+  const auto start = Clock::now();
   while (!Stopped(options.stop) && (options.frames <= 0 || stats.frames < options.frames)) {
     // Relay stats (viewers, the best tier any viewer takes) and errors, without waiting.
     for (;;) {
@@ -115,20 +118,25 @@ Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
       // and the relay repeats the stream infos to viewers that join later.
     }
     const auto source_t0 = Clock::now();
-    double source_ms = 0;
-    auto more = reader ? reader->Next(set, source_ms) : source.Next(set);
+    double source_ms = 0, ready_ago_ms = 0;
+    auto more = reader ? reader->Next(set, source_ms, &ready_ago_ms) : source.Next(set);
     if (!more) return Unexpected(more.error());
     if (!*more) break;
-    // What the source's time takes from the frame period (a live simulator renders here): all of it
-    // when read in turn, only the wait for it when it is read ahead.
-    const double waited_ms =
-        std::chrono::duration<double, std::milli>(Clock::now() - source_t0).count();
-    if (!reader) source_ms = waited_ms;
+    if (!reader) {
+      source_ms = std::chrono::duration<double, std::milli>(Clock::now() - source_t0).count();
+    }
     stats.source_ms.push_back(source_ms);
+    // What the source's time takes from the frame period (a live simulator renders here): all of it
+    // when read in turn; read ahead, only what it takes beyond a period (the pipeline then has the
+    // whole period, and the cores it shares with the source show in its own frame times).
+    const double period_ms = std::chrono::duration<double, std::milli>(period).count();
+    const double taken_ms = reader ? std::max(0.0, source_ms - period_ms) : source_ms;
     // (The first frame set pays for the source's start-up and does not count.)
-    if (stats.frames == 1) feedback.source_ms = waited_ms;
-    if (stats.frames > 1) feedback.source_ms = 0.9 * feedback.source_ms + 0.1 * waited_ms;
-    const std::int64_t t_capture = transport::NowNs();
+    if (stats.frames == 1) feedback.source_ms = taken_ms;
+    if (stats.frames > 1) feedback.source_ms = 0.9 * feedback.source_ms + 0.1 * taken_ms;
+    // Captured when the source had it ready (a set read ahead may have waited for the one before).
+    const std::int64_t t_capture =
+        transport::NowNs() - static_cast<std::int64_t>(ready_ago_ms * 1e6);
     const double cpu0 = ProcessCpuMs();
     feedback.queued_bytes = client.queued_bytes();
     feedback.uplink_kbps = client.send_kbps();
@@ -147,7 +155,7 @@ Expected<LiveSendStats> RunLiveSender(FrameSource& source, StreamSender& sender,
     for (const SenderTierStats& t : frame.tiers) ++stats.tier_frames[t.tier];
     ++stats.frames;
     if (on_frame) on_frame(frame);
-    if (options.realtime) std::this_thread::sleep_until(start + period * stats.frames);
+    if (options.realtime && !reader) std::this_thread::sleep_until(start + period * stats.frames);
   }
   stats.wall_s = std::chrono::duration<double>(Clock::now() - start).count();
   audio_done = true;

@@ -16,10 +16,14 @@ interface Track {
 }
 
 export class AudioPlayer {
-  /** Packets decoded, scheduled, and dropped for arriving after their playout time. */
+  /**
+   * Packets decoded, scheduled, dropped for being decoded after their playout time, and played in part (their
+   * start was already due: the rest plays, on time).
+   */
   decoded = 0;
   scheduled = 0;
   late = 0;
+  trimmed = 0;
   lastError = "";
   /** Relay clock minus the capture time of the last decoded packet's first sample, when it was decoded (ms). */
   latencyMs = NaN;
@@ -29,9 +33,14 @@ export class AudioPlayer {
   private readonly tracks = new Map<string, Track>();
   readonly supported = typeof AudioDecoder !== "undefined" && typeof AudioContext !== "undefined";
 
+  /**
+   * `onLatency` hears each decoded buffer's latency (relay now minus its first sample's capture time, ms): the
+   * playout delay must cover it, decoding and a busy page included.
+   */
   constructor(
     private readonly relayNowNs: () => bigint,
     private readonly delayMs: () => number,
+    private readonly onLatency: (ms: number) => void = () => {},
   ) {}
 
   get state(): AudioState {
@@ -114,11 +123,16 @@ export class AudioPlayer {
       // Relay time of the buffer's first sample, then where that falls on the audio context's clock.
       const firstNs = BigInt(data.timestamp) * 1000n - BigInt(Math.round((track.preSkip * 1e9) / data.sampleRate));
       this.latencyMs = Number(this.relayNowNs() - firstNs) / 1e6;
+      this.onLatency(this.latencyMs);
       const aheadS = (this.delayMs() - this.latencyMs) / 1000;
       let when = ctx.currentTime + aheadS;
       // Buffers that follow on within 20 ms are joined seamlessly (the context clock ticks in 128-sample steps).
       if (Math.abs(when - track.nextWhen) < 0.02) when = track.nextWhen;
-      if (when < ctx.currentTime) {
+      const durationS = frames / data.sampleRate;
+      // Already due: what is left of it still plays at its time, from the sample due now; a buffer wholly in the
+      // past is dropped.
+      const offsetS = Math.max(0, ctx.currentTime + 0.003 - when);
+      if (offsetS >= durationS) {
         this.late++;
         track.nextWhen = 0;
         return;
@@ -126,8 +140,9 @@ export class AudioPlayer {
       const source = ctx.createBufferSource();
       source.buffer = buffer;
       source.connect(this.gain!);
-      source.start(when);
-      track.nextWhen = when + frames / data.sampleRate;
+      source.start(when + offsetS, offsetS);
+      if (offsetS > 0) this.trimmed++;
+      track.nextWhen = when + durationS;
       this.scheduled++;
     } finally {
       data.close();
