@@ -145,6 +145,10 @@ async function toggleUi(page) {
 
 // ----- the checks
 
+// More URL parameters for every page (TELEMESH_VIEW_PARAMS, e.g. "scale=1&floor=1" for pictures with the look a
+// GPU gives).
+const viewParams = process.env.TELEMESH_VIEW_PARAMS ? `&${process.env.TELEMESH_VIEW_PARAMS}` : "";
+
 async function main() {
   mkdirSync(artifacts, { recursive: true });
   const viewerUrl = await startDemo();
@@ -167,7 +171,7 @@ async function main() {
   page.on("response", (r) => r.status() >= 400 && consoleErrors.push(`HTTP ${r.status()} for ${r.url()}`));
 
   // The room is filled in but not the token: the page waits, showing the empty scene.
-  await page.goto(`${origin}/?room=${room}`);
+  await page.goto(`${origin}/?room=${room}${viewParams}`);
   await page.waitForFunction(() => window.telemeshStats !== undefined, null, { timeout: 20_000 });
   await page.waitForTimeout(1000);
   const empty = await shot(page, "empty");
@@ -300,7 +304,7 @@ async function main() {
 
   await check("a wrong token shows an error", 20_000, async () => {
     const p = await context.newPage();
-    await p.goto(`${origin}/?room=${room}&token=not-the-token`);
+    await p.goto(`${origin}/?room=${room}&token=not-the-token${viewParams}`);
     await p.waitForSelector("#error:not([hidden])", { timeout: 15_000 });
     const text = (await p.textContent("#error")) ?? "";
     await p.close();
