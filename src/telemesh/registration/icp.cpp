@@ -31,23 +31,6 @@ using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<fl
 constexpr std::int64_t kGrain = 2048;
 constexpr float kNoMatch = std::numeric_limits<float>::quiet_NaN();
 
-// Weight of a residual under the kernel with threshold c (IRLS weights w = rho'(r) / r).
-double KernelWeight(RobustKernel kernel, double r, double c) {
-  const double a = std::abs(r);
-  switch (kernel) {
-    case RobustKernel::kNone:
-      return 1.0;
-    case RobustKernel::kHuber:
-      return a <= c ? 1.0 : c / a;
-    case RobustKernel::kTukey: {
-      if (a >= c) return 0.0;
-      const double u = 1.0 - (r / c) * (r / c);
-      return u * u;
-    }
-  }
-  return 1.0;
-}
-
 // Normal equations of the point-to-plane problem, accumulated per chunk.
 struct Normal6 {
   Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
@@ -237,7 +220,7 @@ IcpResult AlignPointToPlane(const PointCloud& source, const PointCloud& target,
             const auto k = static_cast<std::size_t>(kk);
             const float r = s.residual[k];
             if (std::isnan(r)) continue;
-            const double w = KernelWeight(config.kernel, r, c);
+            const double w = KernelWeight(config.kernel, static_cast<double>(r), c);
             if (w <= 0) continue;
             const Eigen::Vector3d p = (R * source.positions[k] + t).cast<double>();
             const Eigen::Vector3d nq = target.normals[s.match[k]].cast<double>();
@@ -270,19 +253,11 @@ IcpResult AlignPointToPlane(const PointCloud& source, const PointCloud& target,
       H += p * Eigen::Matrix<double, 6, 6>::Identity();
       g += p * dev;
     }
-    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eig(H);
-    const Eigen::Matrix<double, 6, 1> lambda = eig.eigenvalues();
-    const Eigen::Matrix<double, 6, 1> proj = eig.eigenvectors().transpose() * (-g);
-    Eigen::Matrix<double, 6, 1> step_e = Eigen::Matrix<double, 6, 1>::Zero();
-    const double floor_lambda = config.degenerate_ratio * lambda(5);
-    for (int k = 0; k < 6; ++k)
-      if (lambda(k) > floor_lambda && lambda(k) > 0) step_e(k) = proj(k) / lambda(k);
-    const Eigen::Matrix<double, 6, 1> xi = eig.eigenvectors() * step_e;
+    const Vector6d xi = SolveDegenerateAware(H, g, config.degenerate_ratio);
     if (!xi.allFinite()) break;
-    const Eigen::Vector3d omega = xi.head<3>(), v = xi.tail<3>();
-    const double angle = omega.norm();
-    const Transform3d step = angle > 0 ? Transform3d::FromAxisAngle(omega / angle, angle, v)
-                                       : Transform3d::FromRt(Eigen::Matrix3d::Identity(), v);
+    const double angle = xi.head<3>().norm();
+    const Eigen::Vector3d v = xi.tail<3>();
+    const Transform3d step = TwistStep(xi);
     T = step * T;
     const bool small = angle < config.stop_rotation_rad && v.norm() < config.stop_translation_m;
     if (small && d <= d_min) {

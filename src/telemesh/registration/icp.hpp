@@ -13,6 +13,7 @@
 #include "telemesh/core/geometry.hpp"
 #include "telemesh/core/parallel.hpp"
 #include "telemesh/core/transform.hpp"
+#include "telemesh/registration/gauss_newton.hpp"
 
 namespace telemesh::registration {
 
@@ -39,8 +40,6 @@ class NearestNeighbors {
 // One representative per voxel of side voxel_m: the mean position and the normalized mean normal
 // (first colour and label). `out` is overwritten. voxel_m <= 0 copies the cloud.
 void VoxelDownsample(const PointCloud& in, double voxel_m, PointCloud& out);
-
-enum class RobustKernel : std::uint8_t { kNone, kHuber, kTukey };
 
 struct IcpConfig {
   int max_iterations = 40;
