@@ -1,5 +1,6 @@
 // Frame-to-frame tracking on real Kinect v1 data (7-Scenes redkitchen, frames 0-99) against the
 // dataset's reference poses: ATE after a rigid alignment, and the time per frame.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <vector>
@@ -7,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include "support/test_data.hpp"
+#include "telemesh/core/process_cpu.hpp"
 #include "telemesh/eval/trajectory_metrics.hpp"
 #include "telemesh/io/datasets.hpp"
 #include "telemesh/tracking/rgbd_tracker.hpp"
@@ -23,8 +25,9 @@ struct Loaded {
 
 struct RunFigures {
   eval::TrajectoryMetrics metrics;
-  double track_ms = 0, model_ms = 0;
+  double track_ms = 0, model_ms = 0, track_cpu_ms = 0;
   int lost = 0;
+  int iterations = 0;
 };
 
 RunFigures RunFrameToFrame(const Loaded& d, const TrackingConfig& cfg, bool use_color) {
@@ -34,7 +37,7 @@ RunFigures RunFrameToFrame(const Loaded& d, const TrackingConfig& cfg, bool use_
   std::vector<eval::TimedPose> est, ref;
   Transform3d T = d.T_world_cam_ref[0];  // start at the reference pose
   RunFigures fig;
-  double track_s = 0, model_s = 0;
+  double track_s = 0, model_s = 0, track_cpu_ms = 0;
   using Clock = std::chrono::steady_clock;
   const ColorImage none;
   for (std::size_t i = 0; i < d.depth.size(); ++i) {
@@ -44,7 +47,10 @@ RunFigures RunFrameToFrame(const Loaded& d, const TrackingConfig& cfg, bool use_
       if (use_color) in.color = d.color[i].view();
       in.intrinsics = d.K;
       const auto t0 = Clock::now();
+      const double c0 = ProcessCpuMs();
       const TrackResult r = tracker.Track(in, model, T);
+      track_cpu_ms += ProcessCpuMs() - c0;
+      fig.iterations += r.iterations;
       track_s += std::chrono::duration<double>(Clock::now() - t0).count();
       if (r.ok)
         T = r.T_world_cam;  // a lost frame keeps the previous pose
@@ -58,12 +64,20 @@ RunFigures RunFrameToFrame(const Loaded& d, const TrackingConfig& cfg, bool use_
                        model);
     model_s += std::chrono::duration<double>(Clock::now() - t0).count();
   }
+  double le = 0, lr = 0;
+  for (std::size_t i = 1; i < est.size(); ++i) {
+    le += TranslationDistance(est[i - 1].T_world_cam, est[i].T_world_cam);
+    lr += TranslationDistance(ref[i - 1].T_world_cam, ref[i].T_world_cam);
+  }
+  std::printf("path %.1f mm estimated, %.1f mm reference, %.1f iterations per frame\n", le * 1e3,
+              lr * 1e3, fig.iterations / 99.0);
   auto m = eval::CompareTrajectories(est, ref);
   EXPECT_TRUE(m) << m.error().message;
   if (m) fig.metrics = *m;
   const auto n = static_cast<double>(d.depth.size() - 1);
   fig.track_ms = 1e3 * track_s / n;
   fig.model_ms = 1e3 * model_s / n;
+  fig.track_cpu_ms = track_cpu_ms / n;
   return fig;
 }
 
@@ -89,23 +103,63 @@ TEST(SevenScenesTracking, FrameToFrameAteOnFrames0To99) {
   ASSERT_EQ(d.color[0].width(), d.K.width);
 
   const TrackingConfig hybrid;
-  TrackingConfig geometric;
+  TrackingConfig geometric = hybrid;
   geometric.photometric_weight = 0;
   const RunFigures h = RunFrameToFrame(d, hybrid, true);
   const RunFigures g = RunFrameToFrame(d, geometric, false);
   for (const auto& [name, f] : {std::pair{"hybrid", h}, std::pair{"geometric", g}}) {
     std::printf(
         "7-Scenes redkitchen 0-99 frame to frame, %s: ATE RMSE %.2f mm (max %.2f mm), RPE %.2f "
-        "mm / %.3f deg, lost %d; %.2f ms per frame tracking + %.2f ms model view (2 threads)\n",
+        "mm / %.3f deg, lost %d; per frame: tracking %.2f ms wall (%.2f ms CPU, both threads) + "
+        "%.2f ms "
+        "model view\n",
         name, f.metrics.ate_rmse_m * 1e3, f.metrics.ate_max_m * 1e3,
         f.metrics.rpe_trans_rmse_m * 1e3, f.metrics.rpe_rot_rmse_deg, f.lost, f.track_ms,
-        f.model_ms);
+        f.track_cpu_ms, f.model_ms);
+  }
+  // Time of one frame pair on a warm tracker, the fastest of 30 runs (this machine is shared: the
+  // fastest run is the one least disturbed).
+  for (const bool color : {true, false}) {
+    const Parallel pool(2);
+    RgbdTracker tracker(color ? hybrid : geometric, pool);
+    const ColorImage none;
+    const ModelView model =
+        ModelViewFromFrame(d.depth[49], color ? d.color[49] : none, d.K, d.T_world_cam_ref[49]);
+    TrackingInput in;
+    in.depth_m = d.depth[50].view();
+    if (color) in.color = d.color[50].view();
+    in.intrinsics = d.K;
+    std::vector<double> ms;
+    ModelView scratch;
+    std::vector<double> model_ms;
+    for (int rep = 0; rep < 30; ++rep) {
+      const auto t0 = std::chrono::steady_clock::now();
+      const TrackResult r = tracker.Track(in, model, d.T_world_cam_ref[49]);
+      const auto t1 = std::chrono::steady_clock::now();
+      ModelViewFromFrame(d.depth[50].view(), in.color, d.K, r.T_world_cam, pool, scratch);
+      const auto t2 = std::chrono::steady_clock::now();
+      ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+      model_ms.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
+    }
+    std::sort(ms.begin(), ms.end());
+    std::sort(model_ms.begin(), model_ms.end());
+    std::printf(
+        "frame 50 against 49, %s, 2 threads: Track %.2f ms fastest, %.2f ms median of 30; "
+        "ModelViewFromFrame %.2f ms fastest\n",
+        color ? "hybrid" : "geometric", ms.front(), ms[15], model_ms.front());
   }
   ::testing::Test::RecordProperty("ate_rmse_mm_hybrid", std::to_string(h.metrics.ate_rmse_m * 1e3));
   ::testing::Test::RecordProperty("ms_per_frame_hybrid", std::to_string(h.track_ms));
+  // Measured here: 8.8 mm (hybrid) and 9.6 mm (geometry only) over the first 0.59 m of the path.
+  // The bound leaves 1.5x for other compilers and thread counts while failing the defects seen
+  // while building this (no depth-noise weights: 20-24 mm; the pose rotations fed back
+  // unorthonormalized: 90 mm and lost frames). For scale, Open3D's hybrid RGB-D odometry gets about
+  // 23 mm frame to frame over frames 0-499 (3.98 m).
   EXPECT_EQ(h.lost, 0);
-  EXPECT_LT(h.metrics.ate_rmse_m, 0.02);
-  EXPECT_LT(g.metrics.ate_rmse_m, 0.02);
+  EXPECT_EQ(g.lost, 0);
+  EXPECT_LT(h.metrics.ate_rmse_m, 0.015);
+  EXPECT_LT(g.metrics.ate_rmse_m, 0.015);
+  EXPECT_LT(h.metrics.rpe_rot_rmse_deg, 0.15);
 }
 
 }  // namespace

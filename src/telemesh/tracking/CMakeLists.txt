@@ -1,1 +1,2 @@
-telemesh_add_stage(tracking SOURCES keyframes.cpp model_view.cpp rgbd_tracker.cpp DEPENDS core preprocess registration)
+telemesh_add_stage(tracking SOURCES keyframes.cpp model_view.cpp rgbd_tracker.cpp DEPENDS core
+                       preprocess registration)

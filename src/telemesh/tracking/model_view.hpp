@@ -33,12 +33,13 @@ inline float Intensity(const Rgb8& c) {
 
 // Fills `out` (buffers reused) from an undistorted depth image in metres (0 = none) taken at
 // T_world_ref with intrinsics K: points by back-projection, normals from the depth grid's
-// neighbours (preprocess::GridNormal's rule; pixels without a normal get no point either), and
-// intensity from `color` when it is registered to depth (same size), else empty.
+// neighbours normal_radius_px away (preprocess::GridNormal's rule on that spacing; pixels without a
+// normal get no point either), and intensity from `color` when it is registered to depth (same
+// size), else empty.
 // Preconditions: depth_m is K.width x K.height.
 void ModelViewFromFrame(ImageView<const float> depth_m, ImageView<const Rgb8> color,
                         const PinholeIntrinsics& K, const Transform3d& T_world_ref,
-                        const Parallel& pool, ModelView& out);
+                        const Parallel& pool, ModelView& out, int normal_radius_px = 2);
 // The same, returning a new view (serial).
 ModelView ModelViewFromFrame(const DepthImageM& depth_m, const ColorImage& color,
                              const PinholeIntrinsics& K, const Transform3d& T_world_ref);

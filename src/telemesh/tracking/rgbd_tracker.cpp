@@ -183,19 +183,16 @@ struct System {
   }
 };
 
+// One row's sums as an 8x8 block [J r 0]^T w [J r 0] in float: the rank-1 update is eight
+// column operations that the compiler vectorizes, instead of 27 scalar read-modify-writes.
 struct RowSums {
-  float h[21] = {};
-  float g[6] = {};
-  // Adds w J J^T and w r J for the row J = [q x a, a].
+  Eigen::Matrix<float, 8, 8> A = Eigen::Matrix<float, 8, 8>::Zero();
+  // Adds w J J^T (and w r J, w r^2) for the row J = [q x a, a].
   void Add(const Eigen::Vector3f& q, const Eigen::Vector3f& a, float w, float r) {
     const Eigen::Vector3f c = q.cross(a);
-    const float J[6] = {c.x(), c.y(), c.z(), a.x(), a.y(), a.z()};
-    int k = 0;
-    for (int i = 0; i < 6; ++i) {
-      const float wi = w * J[i];
-      g[i] += wi * r;
-      for (int j = i; j < 6; ++j) h[k++] += wi * J[j];
-    }
+    Eigen::Matrix<float, 8, 1> J;
+    J << c, a, r, 0.0f;
+    A.noalias() += (w * J) * J.transpose();
   }
 };
 
@@ -204,7 +201,8 @@ struct PassSettings {
   Eigen::Vector3f t;
   float max_pair_d2;
   float min_depth, max_depth;
-  float inv_sigma_geo2, inv_sigma_photo, photo_weight;
+  float sigma_geo, inv_sigma_photo, photo_weight;
+  bool quadratic_noise;
   float kernel_threshold;
   registration::RobustKernel kernel;
   int stride;
@@ -219,7 +217,6 @@ System Pass(const FrameLevel& f, const ModelLevel& m, const PassSettings& s, con
   const LevelCamera& mc = m.cam;
   const float ifx = 1.0f / fc.fx, ify = 1.0f / fc.fy;
   const int rows = (fc.height + s.stride - 1) / s.stride;
-  const float sigma_geo = 1.0f / std::sqrt(s.inv_sigma_geo2);
   return pool.Reduce(
       0, rows, 4, System{},
       [&](std::int64_t r0, std::int64_t r1, System acc) {
@@ -251,8 +248,12 @@ System Pass(const FrameLevel& f, const ModelLevel& m, const PassSettings& s, con
             const float r = n.dot(d);
             ++pairs;
             sse_geo += r * r;
-            const float w = KernelWeight(s.kernel, r / sigma_geo, s.kernel_threshold);
-            row.Add(q, n, w * s.inv_sigma_geo2, r);
+            // Structured-light depth noise grows with z^2 (Khoshelham and Elberink 2012; Nguyen
+            // et al. 2012): far pixels count less.
+            const float sg = s.quadratic_noise ? s.sigma_geo * std::max(0.5f, z * z) : s.sigma_geo;
+            const float isg = 1.0f / sg;
+            const float w = KernelWeight(s.kernel, r * isg, s.kernel_threshold);
+            row.Add(q, n, w * isg * isg, r);
             if (!inten) continue;
             // Bilinear sample of the model's intensity and gradient at (u, v).
             const int x0 = static_cast<int>(std::floor(u)), y0 = static_cast<int>(std::floor(v));
@@ -276,8 +277,11 @@ System Pass(const FrameLevel& f, const ModelLevel& m, const PassSettings& s, con
                              s.photo_weight * s.inv_sigma_photo * s.inv_sigma_photo;
             row.Add(q, a, wc, rc);
           }
-          for (int k = 0; k < 21; ++k) acc.h[k] += row.h[k];
-          for (int k = 0; k < 6; ++k) acc.g[k] += row.g[k];
+          int k = 0;
+          for (int i = 0; i < 6; ++i) {
+            for (int j = i; j < 6; ++j) acc.h[k++] += row.A(i, j);
+            acc.g[i] += row.A(i, 6);
+          }
           acc.sse_geo += sse_geo;
           acc.sse_photo += sse_photo;
           acc.valid += valid;
@@ -368,7 +372,8 @@ struct RgbdTracker::Impl {
                       c.max_pair_distance_m[static_cast<std::size_t>(l)];
       s.min_depth = c.min_depth_m;
       s.max_depth = c.max_depth_m;
-      s.inv_sigma_geo2 = 1.0f / (c.depth_sigma_m * c.depth_sigma_m);
+      s.sigma_geo = c.depth_sigma_m;
+      s.quadratic_noise = c.quadratic_depth_noise;
       s.inv_sigma_photo = 1.0f / c.intensity_sigma;
       s.photo_weight = c.photometric_weight;
       s.kernel = c.kernel;

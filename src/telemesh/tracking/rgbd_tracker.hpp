@@ -30,20 +30,24 @@ inline constexpr int kPyramidLevels = 3;
 // Arrays indexed by pyramid level run from the finest (0, full resolution) to the coarsest (2).
 struct TrackingConfig {
   std::array<int, kPyramidLevels> iterations = {4, 6, 10};
-  // Level 0 uses every finest_stride-th frame pixel in x and y (1 = all).
-  int finest_stride = 1;
+  // Level 0 uses every finest_stride-th frame pixel in x and y (1 = all). On 7-Scenes, 2 is as
+  // accurate as 1 at half the cost.
+  int finest_stride = 2;
   // Projective pairs farther apart than this (3D distance) are not pairs.
   std::array<float, kPyramidLevels> max_pair_distance_m = {0.05f, 0.08f, 0.12f};
   float min_depth_m = 0.1f, max_depth_m = 6.0f;  // frame depth outside is ignored
-  // Residual scales: a geometric residual counts r / depth_sigma_m, a photometric one
-  // sqrt(photometric_weight) * r / intensity_sigma. Huber threshold in those units.
-  float depth_sigma_m = 0.005f;
+  // Residual scales: a geometric residual counts r / sigma(z), a photometric one
+  // sqrt(photometric_weight) * r / intensity_sigma, and the Huber threshold is in those units.
+  // sigma(z) = depth_sigma_m * max(0.5, z^2 / 1 m^2) with quadratic_depth_noise (structured light
+  // and stereo), else depth_sigma_m.
+  float depth_sigma_m = 0.002f;
+  bool quadratic_depth_noise = true;
   float intensity_sigma = 0.05f;
-  float photometric_weight = 0.1f;  // 0 = geometry only
+  float photometric_weight = 0.3f;  // 0 = geometry only
   registration::RobustKernel kernel = registration::RobustKernel::kHuber;
   float kernel_threshold = 1.345f;  // 95 % efficiency on Gaussian residuals
   double degenerate_ratio = 1e-6;   // see registration::SolveDegenerateAware
-  double stop_rotation_rad = 2e-5, stop_translation_m = 2e-5;  // a level ends on a smaller step
+  double stop_rotation_rad = 2e-4, stop_translation_m = 2e-4;  // a level ends on a smaller step
   // Loss checks on the finest level at the final pose (documented in rgbd_tracker.cpp):
   std::size_t min_inliers = 1000;
   double min_inlier_ratio = 0.3;  // inliers / frame pixels with depth
