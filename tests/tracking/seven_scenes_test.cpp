@@ -119,8 +119,9 @@ TEST(SevenScenesTracking, FrameToFrameAteOnFrames0To99) {
   }
   // Time of one frame pair on a warm tracker, the fastest of 30 runs (this machine is shared: the
   // fastest run is the one least disturbed).
-  for (const bool color : {true, false}) {
-    const Parallel pool(2);
+  for (const auto& [color, threads] :
+       {std::pair{true, 2}, std::pair{false, 2}, std::pair{true, 1}, std::pair{false, 1}}) {
+    const Parallel pool(threads);
     RgbdTracker tracker(color ? hybrid : geometric, pool);
     const ColorImage none;
     const ModelView model =
@@ -144,9 +145,9 @@ TEST(SevenScenesTracking, FrameToFrameAteOnFrames0To99) {
     std::sort(ms.begin(), ms.end());
     std::sort(model_ms.begin(), model_ms.end());
     std::printf(
-        "frame 50 against 49, %s, 2 threads: Track %.2f ms fastest, %.2f ms median of 30; "
+        "frame 50 against 49, %s, %d thread(s): Track %.2f ms fastest, %.2f ms median of 30; "
         "ModelViewFromFrame %.2f ms fastest\n",
-        color ? "hybrid" : "geometric", ms.front(), ms[15], model_ms.front());
+        color ? "hybrid" : "geometric", threads, ms.front(), ms[15], model_ms.front());
   }
   ::testing::Test::RecordProperty("ate_rmse_mm_hybrid", std::to_string(h.metrics.ate_rmse_m * 1e3));
   ::testing::Test::RecordProperty("ms_per_frame_hybrid", std::to_string(h.track_ms));

@@ -192,7 +192,8 @@ struct RowSums {
     const Eigen::Vector3f c = q.cross(a);
     Eigen::Matrix<float, 8, 1> J;
     J << c, a, r, 0.0f;
-    A.noalias() += (w * J) * J.transpose();
+    const Eigen::Matrix<float, 8, 1> wJ = w * J;
+    for (int j = 0; j < 7; ++j) A.col(j) += wJ * J(j);
   }
 };
 
