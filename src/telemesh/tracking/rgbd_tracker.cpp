@@ -339,12 +339,14 @@ struct RgbdTracker::Impl {
       // background.
       Image<float>& i0 = model[0].intensity;
       i0.Resize(mv.intensity.width(), mv.intensity.height());
-      for (int y = 0; y < i0.height(); ++y) {
-        const float* src = mv.intensity.Row(y).data();
-        const Eigen::Vector3f* p = mv.points.Row(y).data();
-        float* o = i0.Row(y).data();
-        for (int x = 0; x < i0.width(); ++x) o[x] = p[x].z() > 0 ? src[x] : kNaN;
-      }
+      pool.For(0, i0.height(), 16, [&](std::int64_t y0, std::int64_t y1) {
+        for (int y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+          const float* src = mv.intensity.Row(y).data();
+          const Eigen::Vector3f* p = mv.points.Row(y).data();
+          float* o = i0.Row(y).data();
+          for (int x = 0; x < i0.width(); ++x) o[x] = p[x].z() > 0 ? src[x] : kNaN;
+        }
+      });
       IntensityGradients(i0, model[0].intensity_g, pool);
     }
     for (int l = 1; l < kPyramidLevels; ++l) {
@@ -406,7 +408,11 @@ struct RgbdTracker::Impl {
         const Vector6d xi = registration::SolveDegenerateAware(H, g, c.degenerate_ratio);
         if (!xi.allFinite()) break;
         T_ref_cam = registration::TwistStep(xi) * T_ref_cam;
-        if (xi.head<3>().norm() < c.stop_rotation_rad && xi.tail<3>().norm() < c.stop_translation_m)
+        // Coarser levels only need to bring the pose into the next level's basin: their stop
+        // thresholds double per level.
+        const double level_scale = static_cast<double>(1 << l);
+        if (xi.head<3>().norm() < c.stop_rotation_rad * level_scale &&
+            xi.tail<3>().norm() < c.stop_translation_m * level_scale)
           break;
       }
     }
