@@ -183,11 +183,11 @@ struct System {
   }
 };
 
-// One row's sums as an 8x8 block [J r 0]^T w [J r 0] in float: the rank-1 update is eight
-// column operations that the compiler vectorizes, instead of 27 scalar read-modify-writes.
+// One row's sums as an 8x8 block w [J r 0] [J r 0]^T in float (columns 0-6 used: H, then g):
+// each rank-1 update is seven 8-lane column operations that the compiler vectorizes.
 struct RowSums {
   Eigen::Matrix<float, 8, 8> A = Eigen::Matrix<float, 8, 8>::Zero();
-  // Adds w J J^T (and w r J, w r^2) for the row J = [q x a, a].
+  // Adds w J J^T and w r J for the row J = [q x a, a].
   void Add(const Eigen::Vector3f& q, const Eigen::Vector3f& a, float w, float r) {
     const Eigen::Vector3f c = q.cross(a);
     Eigen::Matrix<float, 8, 1> J;

@@ -43,11 +43,14 @@ struct TrackingConfig {
   float depth_sigma_m = 0.002f;
   bool quadratic_depth_noise = true;
   float intensity_sigma = 0.05f;
-  float photometric_weight = 0.3f;  // 0 = geometry only
+  // 0 = geometry only. The photometric term is used when the frame has colour and the model has
+  // intensity.
+  float photometric_weight = 0.3f;
   registration::RobustKernel kernel = registration::RobustKernel::kHuber;
   float kernel_threshold = 1.345f;  // 95 % efficiency on Gaussian residuals
   double degenerate_ratio = 1e-6;   // see registration::SolveDegenerateAware
-  double stop_rotation_rad = 2e-4, stop_translation_m = 2e-4;  // a level ends on a smaller step
+  // Level l ends on a step smaller than 2^l times these.
+  double stop_rotation_rad = 2e-4, stop_translation_m = 2e-4;
   // Loss checks on the finest level at the final pose (documented in rgbd_tracker.cpp):
   std::size_t min_inliers = 1000;
   double min_inlier_ratio = 0.3;  // inliers / frame pixels with depth
@@ -87,8 +90,10 @@ struct TrackResult {
   Transform3d T_world_cam;  // the estimate (the guess when the input was bad)
   bool ok = false;
   TrackStatus status = TrackStatus::kBadInput;
-  std::size_t inliers = 0;     // finest-level frame pixels with a model pair
-  double inlier_ratio = 0;     // inliers / finest-level frame pixels with depth
+  // Over the finest level's pixels (every finest_stride-th) in the last pass: those with a model
+  // pair closer than max_pair_distance_m[0], and their share of those with depth.
+  std::size_t inliers = 0;
+  double inlier_ratio = 0;
   double rms_geometric_m = 0;  // point-to-plane RMS over the inliers
   double rms_photometric = 0;  // intensity RMS over the inliers with intensity (0..1 units)
   int iterations = 0;          // Gauss–Newton iterations over all levels
@@ -113,8 +118,9 @@ class RgbdTracker {
                     const Transform3d& T_world_guess);
 
   // After a loss: tracks `frame` against the config().relocalise_tries keyframes nearest to
-  // T_world_last, each from its own pose, and returns the best result that passes the checks
-  // (most inliers), or the best failure (ok false) when none does.
+  // T_world_last, each from its own pose, and returns the result with the highest inlier ratio
+  // among those that pass the checks, or the best failure (ok false) when none does. The frame's
+  // gyro prior is not used (it is relative to the model the caller tracked against).
   TrackResult Relocalise(const TrackingInput& frame, const KeyframeStore& keyframes,
                          const Transform3d& T_world_last);
 
