@@ -70,7 +70,7 @@ RunFigures RunFrameToFrame(const Loaded& d, const TrackingConfig& cfg, bool use_
     lr += TranslationDistance(ref[i - 1].T_world_cam, ref[i].T_world_cam);
   }
   std::printf("path %.1f mm estimated, %.1f mm reference, %.1f iterations per frame\n", le * 1e3,
-              lr * 1e3, fig.iterations / 99.0);
+              lr * 1e3, fig.iterations / static_cast<double>(d.depth.size() - 1));
   auto m = eval::CompareTrajectories(est, ref);
   EXPECT_TRUE(m) << m.error().message;
   if (m) fig.metrics = *m;

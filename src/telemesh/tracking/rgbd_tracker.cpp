@@ -247,6 +247,7 @@ System Pass(const FrameLevel& f, const ModelLevel& m, const PassSettings& s, con
             if (!(d.squaredNorm() < s.max_pair_d2)) continue;  // false for NaN points too
             const Eigen::Vector3f& n = m.normals(ui, vi);
             const float r = n.dot(d);
+            if (!(r == r)) continue;  // a model point without a normal (NaN)
             ++pairs;
             sse_geo += r * r;
             // Structured-light depth noise grows with z^2 (Khoshelham and Elberink 2012; Nguyen
