@@ -10,6 +10,8 @@
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
 
+#include "telemesh/core/cpu_features.hpp"
+
 namespace telemesh::tracking {
 namespace {
 
@@ -183,20 +185,6 @@ struct System {
   }
 };
 
-// One row's sums as an 8x8 block w [J r 0] [J r 0]^T in float (columns 0-6 used: H, then g):
-// each rank-1 update is seven 8-lane column operations that the compiler vectorizes.
-struct RowSums {
-  Eigen::Matrix<float, 8, 8> A = Eigen::Matrix<float, 8, 8>::Zero();
-  // Adds w J J^T and w r J for the row J = [q x a, a].
-  void Add(const Eigen::Vector3f& q, const Eigen::Vector3f& a, float w, float r) {
-    const Eigen::Vector3f c = q.cross(a);
-    Eigen::Matrix<float, 8, 1> J;
-    J << c, a, r, 0.0f;
-    const Eigen::Matrix<float, 8, 1> wJ = w * J;
-    for (int j = 0; j < 7; ++j) A.col(j) += wJ * J(j);
-  }
-};
-
 struct PassSettings {
   Eigen::Matrix3f R;
   Eigen::Vector3f t;
@@ -210,86 +198,125 @@ struct PassSettings {
   bool photometric;
 };
 
-// One pass over the frame's pixels at one level: projective pairs and the summed normal
-// equations of the geometric (point-to-plane, KinectFusion) and photometric residuals
-// (Steinbruecker et al. 2011: r = I_model(pi(T p)) - I_frame(u), J = grad I . dpi/dq . dq/dxi).
-System Pass(const FrameLevel& f, const ModelLevel& m, const PassSettings& s, const Parallel& pool) {
+// Eight float lanes (GCC/clang vector extensions): one AVX2 register, or two SSE2 ones in the
+// baseline build. Only used inside RowBody, never across a call (the ABI differs by ISA).
+using F8 = float __attribute__((vector_size(32)));
+
+// One frame row of a pass at one level: projective pairs and the normal equations of the
+// geometric (point-to-plane, KinectFusion) and photometric residuals (Steinbruecker et al. 2011:
+// r = I_model(pi(T p)) - I_frame(u), J = grad I . dpi/dq . dq/dxi), added to `acc`. Each
+// residual adds w [J r 0] [J r]^T to seven 8-lane columns kept in registers (H, then g), summed
+// in float over the row and in double across rows. Inlined into a baseline and an AVX2 copy.
+[[gnu::always_inline]] inline void RowBody(const FrameLevel& f, const ModelLevel& m,
+                                           const PassSettings& s, int y, System& acc) {
   const LevelCamera& fc = f.cam;
   const LevelCamera& mc = m.cam;
   const float ifx = 1.0f / fc.fx, ify = 1.0f / fc.fy;
-  const int rows = (fc.height + s.stride - 1) / s.stride;
+  const float* depth = f.depth.Row(y).data();
+  const float* inten = s.photometric ? f.intensity.Row(y).data() : nullptr;
+  F8 c0{}, c1{}, c2{}, c3{}, c4{}, c5{}, c6{};
+  const auto add = [&](const Eigen::Vector3f& q, const Eigen::Vector3f& a, float w, float r) {
+    const Eigen::Vector3f c = q.cross(a);
+    const F8 J = {c.x(), c.y(), c.z(), a.x(), a.y(), a.z(), r, 0.0f};
+    const F8 wJ = J * w;
+    c0 += wJ * J[0];
+    c1 += wJ * J[1];
+    c2 += wJ * J[2];
+    c3 += wJ * J[3];
+    c4 += wJ * J[4];
+    c5 += wJ * J[5];
+    c6 += wJ * J[6];
+  };
+  float sse_geo = 0, sse_photo = 0;
+  int valid = 0, pairs = 0, photo = 0;
+  const float yn = (static_cast<float>(y) - fc.cy) * ify;
+  for (int x = 0; x < fc.width; x += s.stride) {
+    const float z = depth[x];
+    if (!(z > s.min_depth && z < s.max_depth)) continue;
+    ++valid;
+    const Eigen::Vector3f p((static_cast<float>(x) - fc.cx) * ifx * z, yn * z, z);
+    const Eigen::Vector3f q = s.R * p + s.t;
+    if (!(q.z() > 0)) continue;
+    const float iz = 1.0f / q.z();
+    const float u = mc.fx * q.x() * iz + mc.cx, v = mc.fy * q.y() * iz + mc.cy;
+    if (!(u > -0.5f && v > -0.5f && u < static_cast<float>(mc.width) - 0.5f &&
+          v < static_cast<float>(mc.height) - 0.5f))
+      continue;
+    const int ui = static_cast<int>(u + 0.5f), vi = static_cast<int>(v + 0.5f);
+    const Eigen::Vector3f& mp = m.points(ui, vi);
+    const Eigen::Vector3f d = q - mp;
+    if (!(d.squaredNorm() < s.max_pair_d2)) continue;  // false for NaN points too
+    const Eigen::Vector3f& n = m.normals(ui, vi);
+    const float r = n.dot(d);
+    if (!(r == r)) continue;  // a model point without a normal (NaN)
+    ++pairs;
+    sse_geo += r * r;
+    // Structured-light depth noise grows with z^2 (Khoshelham and Elberink 2012; Nguyen et al.
+    // 2012): far pixels count less.
+    const float sg = s.quadratic_noise ? s.sigma_geo * std::max(0.5f, z * z) : s.sigma_geo;
+    const float isg = 1.0f / sg;
+    add(q, n, KernelWeight(s.kernel, r * isg, s.kernel_threshold) * isg * isg, r);
+    if (!inten) continue;
+    // Bilinear sample of the model's intensity and gradient at (u, v); u, v > -0.5 here.
+    if (!(u >= 0 && v >= 0)) continue;
+    const int x0 = static_cast<int>(u), y0 = static_cast<int>(v);
+    if (x0 + 1 >= mc.width || y0 + 1 >= mc.height) continue;
+    const float ax = u - static_cast<float>(x0), ay = v - static_cast<float>(y0);
+    const IntensityGrad* g0 = &m.intensity_g(x0, y0);
+    const IntensityGrad* g1 = &m.intensity_g(x0, y0 + 1);
+    const float w00 = (1 - ax) * (1 - ay), w10 = ax * (1 - ay), w01 = (1 - ax) * ay, w11 = ax * ay;
+    const float im = w00 * g0[0].i + w10 * g0[1].i + w01 * g1[0].i + w11 * g1[1].i;
+    const float gx = w00 * g0[0].gx + w10 * g0[1].gx + w01 * g1[0].gx + w11 * g1[1].gx;
+    const float gy = w00 * g0[0].gy + w10 * g0[1].gy + w01 * g1[0].gy + w11 * g1[1].gy;
+    const float ic = inten[x];
+    if (!std::isfinite(im + gx + gy + ic)) continue;
+    const float rc = im - ic;
+    ++photo;
+    sse_photo += rc * rc;
+    const float gfx = gx * mc.fx * iz, gfy = gy * mc.fy * iz;
+    const Eigen::Vector3f a(gfx, gfy, -(gfx * q.x() + gfy * q.y()) * iz);
+    add(q, a,
+        KernelWeight(s.kernel, rc * s.inv_sigma_photo, s.kernel_threshold) * s.photo_weight *
+            s.inv_sigma_photo * s.inv_sigma_photo,
+        rc);
+  }
+  const F8 cols[6] = {c0, c1, c2, c3, c4, c5};
+  int k = 0;
+  for (int i = 0; i < 6; ++i) {
+    for (int j = i; j < 6; ++j) acc.h[k++] += cols[j][i];
+    acc.g[i] += c6[i];
+  }
+  acc.sse_geo += sse_geo;
+  acc.sse_photo += sse_photo;
+  acc.valid += valid;
+  acc.pairs += pairs;
+  acc.photo += photo;
+}
+
+void RowBaseline(const FrameLevel& f, const ModelLevel& m, const PassSettings& s, int y,
+                 System& acc) {
+  RowBody(f, m, s, y, acc);
+}
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+[[gnu::target("avx2")]] void RowAvx2(const FrameLevel& f, const ModelLevel& m,
+                                     const PassSettings& s, int y, System& acc) {
+  RowBody(f, m, s, y, acc);
+}
+#endif
+
+// One pass over the frame's pixels at one level, rows in parallel.
+System Pass(const FrameLevel& f, const ModelLevel& m, const PassSettings& s, const Parallel& pool) {
+  auto row = &RowBaseline;
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+  if (CpuHasAvx2()) row = &RowAvx2;
+#endif
+  const int rows = (f.cam.height + s.stride - 1) / s.stride;
   return pool.Reduce(
       0, rows, 4, System{},
       [&](std::int64_t r0, std::int64_t r1, System acc) {
-        for (std::int64_t rr = r0; rr < r1; ++rr) {
-          const int y = static_cast<int>(rr) * s.stride;
-          const float* depth = f.depth.Row(y).data();
-          const float* inten = s.photometric ? f.intensity.Row(y).data() : nullptr;
-          RowSums row;
-          float sse_geo = 0, sse_photo = 0;
-          int valid = 0, pairs = 0, photo = 0;
-          const float yn = (static_cast<float>(y) - fc.cy) * ify;
-          for (int x = 0; x < fc.width; x += s.stride) {
-            const float z = depth[x];
-            if (!(z > s.min_depth && z < s.max_depth)) continue;
-            ++valid;
-            const Eigen::Vector3f p((static_cast<float>(x) - fc.cx) * ifx * z, yn * z, z);
-            const Eigen::Vector3f q = s.R * p + s.t;
-            if (!(q.z() > 0)) continue;
-            const float iz = 1.0f / q.z();
-            const float u = mc.fx * q.x() * iz + mc.cx, v = mc.fy * q.y() * iz + mc.cy;
-            if (!(u > -0.5f && v > -0.5f && u < static_cast<float>(mc.width) - 0.5f &&
-                  v < static_cast<float>(mc.height) - 0.5f))
-              continue;
-            const int ui = static_cast<int>(u + 0.5f), vi = static_cast<int>(v + 0.5f);
-            const Eigen::Vector3f& mp = m.points(ui, vi);
-            const Eigen::Vector3f d = q - mp;
-            if (!(d.squaredNorm() < s.max_pair_d2)) continue;  // false for NaN points too
-            const Eigen::Vector3f& n = m.normals(ui, vi);
-            const float r = n.dot(d);
-            if (!(r == r)) continue;  // a model point without a normal (NaN)
-            ++pairs;
-            sse_geo += r * r;
-            // Structured-light depth noise grows with z^2 (Khoshelham and Elberink 2012; Nguyen
-            // et al. 2012): far pixels count less.
-            const float sg = s.quadratic_noise ? s.sigma_geo * std::max(0.5f, z * z) : s.sigma_geo;
-            const float isg = 1.0f / sg;
-            const float w = KernelWeight(s.kernel, r * isg, s.kernel_threshold);
-            row.Add(q, n, w * isg * isg, r);
-            if (!inten) continue;
-            // Bilinear sample of the model's intensity and gradient at (u, v).
-            const int x0 = static_cast<int>(std::floor(u)), y0 = static_cast<int>(std::floor(v));
-            if (x0 < 0 || y0 < 0 || x0 + 1 >= mc.width || y0 + 1 >= mc.height) continue;
-            const float ax = u - static_cast<float>(x0), ay = v - static_cast<float>(y0);
-            const IntensityGrad* g0 = &m.intensity_g(x0, y0);
-            const IntensityGrad* g1 = &m.intensity_g(x0, y0 + 1);
-            const float w00 = (1 - ax) * (1 - ay), w10 = ax * (1 - ay), w01 = (1 - ax) * ay,
-                        w11 = ax * ay;
-            const float im = w00 * g0[0].i + w10 * g0[1].i + w01 * g1[0].i + w11 * g1[1].i;
-            const float gx = w00 * g0[0].gx + w10 * g0[1].gx + w01 * g1[0].gx + w11 * g1[1].gx;
-            const float gy = w00 * g0[0].gy + w10 * g0[1].gy + w01 * g1[0].gy + w11 * g1[1].gy;
-            const float ic = inten[x];
-            if (!std::isfinite(im + gx + gy + ic)) continue;
-            const float rc = im - ic;
-            ++photo;
-            sse_photo += rc * rc;
-            const float gfx = gx * mc.fx * iz, gfy = gy * mc.fy * iz;
-            const Eigen::Vector3f a(gfx, gfy, -(gfx * q.x() + gfy * q.y()) * iz);
-            const float wc = KernelWeight(s.kernel, rc * s.inv_sigma_photo, s.kernel_threshold) *
-                             s.photo_weight * s.inv_sigma_photo * s.inv_sigma_photo;
-            row.Add(q, a, wc, rc);
-          }
-          int k = 0;
-          for (int i = 0; i < 6; ++i) {
-            for (int j = i; j < 6; ++j) acc.h[k++] += row.A(i, j);
-            acc.g[i] += row.A(i, 6);
-          }
-          acc.sse_geo += sse_geo;
-          acc.sse_photo += sse_photo;
-          acc.valid += valid;
-          acc.pairs += pairs;
-          acc.photo += photo;
-        }
+        for (std::int64_t rr = r0; rr < r1; ++rr)
+          row(f, m, s, static_cast<int>(rr) * s.stride, acc);
         return acc;
       },
       [](System a, const System& b) { return a += b; });
