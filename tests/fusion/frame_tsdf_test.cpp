@@ -74,7 +74,7 @@ TEST(FrameTsdf, MatchesPerCameraIntegration) {
         const FrameTsdfBlock& fb = frame.block(static_cast<std::size_t>(j));
         ASSERT_EQ(fb.index, rb.index);
         for (std::size_t v = 0; v < kBlockVoxels; ++v) {
-          const bool seen = rb.voxels[v].weight > 0;
+          const bool seen = rb.weight[v] > 0;
           const bool frame_seen = fb.tsdf[v] <= 1.0f;
           if (seen != frame_seen) {
             ++mismatched;
@@ -82,7 +82,7 @@ TEST(FrameTsdf, MatchesPerCameraIntegration) {
           }
           if (!seen) continue;
           ++observed;
-          worst = std::max(worst, static_cast<double>(std::abs(fb.tsdf[v] - rb.voxels[v].tsdf)));
+          worst = std::max(worst, static_cast<double>(std::abs(fb.tsdf[v] - rb.tsdf[v])));
         }
       }
       EXPECT_GT(observed, 50000u) << voxel;

@@ -144,10 +144,10 @@ TEST(OccupancyVolume, OnePassIsTheExactBinomialBlurInSparseBlocks) {
             const auto it =
                 field.find({b.x * kBlockSide + x, b.y * kBlockSide + y, b.z * kBlockSide + z});
             const float f = it == field.end() ? 0.0f : it->second;
-            const TsdfVoxel& v =
-                block->voxels[static_cast<std::size_t>((z * kBlockSide + y) * kBlockSide + x)];
-            mismatched += v.tsdf != std::clamp(iso - f, -1.0f, 1.0f) || v.weight != 1.0f;
-            inside += v.tsdf < 0;
+            const auto v = static_cast<std::size_t>((z * kBlockSide + y) * kBlockSide + x);
+            mismatched +=
+                block->tsdf[v] != std::clamp(iso - f, -1.0f, 1.0f) || block->weight[v] != 1.0f;
+            inside += block->tsdf[v] < 0;
           }
     }
     EXPECT_EQ(mismatched, 0u) << "call " << call;
@@ -224,8 +224,8 @@ std::pair<std::size_t, std::size_t> CompareVolumes(const TsdfVolume& a, const Ts
     const TsdfBlock* bb = b.Find(index);
     for (int v = 0; v < kBlockVoxels; ++v) {
       const auto at = static_cast<std::size_t>(v);
-      const float ta = ba ? ba->voxels[at].tsdf : empty.voxels[at].tsdf;
-      const float tb = bb ? bb->voxels[at].tsdf : empty.voxels[at].tsdf;
+      const float ta = ba ? ba->tsdf[at] : empty.tsdf[at];
+      const float tb = bb ? bb->tsdf[at] : empty.tsdf[at];
       // A block one volume lacks reads as all "outside" (iso - 0 > 0) in the other's terms.
       differ += (ba != nullptr) == (bb != nullptr) ? ta != tb : (ba ? ta : tb) < 0.4f;
       inside += (ba && ta < 0) || (bb && tb < 0);
@@ -274,7 +274,7 @@ TEST(OccupancyVolume, FromDepthViewsIsThePointsVolume) {
       for (std::size_t i = 0; i < from_views.num_blocks(); ++i) {
         const TsdfBlock& block = from_views.block(i);
         for (int v = 0; v < kBlockVoxels; ++v) {
-          if (block.voxels[static_cast<std::size_t>(v)].tsdf >= 0.4f) continue;
+          if (block.tsdf[static_cast<std::size_t>(v)] >= 0.4f) continue;
           const float x = static_cast<float>(block.index.x * kBlockSide + v % kBlockSide) * voxel;
           ASSERT_LE(x, crop.hi.x() + 2 * voxel);
         }

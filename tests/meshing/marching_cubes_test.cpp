@@ -34,9 +34,9 @@ TsdfVolume VolumeFromLattice(int n_blocks, float voxel_m, F f) {
         for (int z = 0; z < kBlockSide; ++z)
           for (int y = 0; y < kBlockSide; ++y)
             for (int x = 0; x < kBlockSide; ++x) {
-              auto& v = b.voxels[static_cast<std::size_t>((z * kBlockSide + y) * kBlockSide + x)];
-              v.tsdf = f(bx * kBlockSide + x, by * kBlockSide + y, bz * kBlockSide + z);
-              v.weight = 1;
+              const auto v = static_cast<std::size_t>((z * kBlockSide + y) * kBlockSide + x);
+              b.tsdf[v] = f(bx * kBlockSide + x, by * kBlockSide + y, bz * kBlockSide + z);
+              b.weight[v] = 1;
             }
       }
   return vol;

@@ -29,6 +29,13 @@ inline std::uint64_t PackKey(std::int32_t x, std::int32_t y, std::int32_t z) {
   return (part(x) << 42) | (part(y) << 21) | part(z);
 }
 
+// The open-addressing block tables (linear probing) of FrameTsdf and TsdfVolume: an empty slot, and
+// the first slot of a key in a table of 2^bits slots.
+inline constexpr std::uint64_t kEmptyKey = ~std::uint64_t{0};  // BlockKey never sets bit 63
+inline std::size_t HashSlot(std::uint64_t key, int bits) {
+  return static_cast<std::size_t>((key * 0x9E3779B97F4A7C15ull) >> (64 - bits));
+}
+
 // floor(f) for |f| < 2^31, without a libm call or SSE4.1.
 inline std::int32_t FloorInt(float f) {
   const auto i = static_cast<std::int32_t>(f);
@@ -55,6 +62,7 @@ class BandMarcher {
   BandMarcher(const DepthFrameInput& frame, const TsdfConfig& config)
       : K_(PinholeF::From(frame.intrinsics)),
         trunc_(config.truncation_m),
+        sigmas_(config.truncation_sigmas),
         half_block_m_(0.5f * config.voxel_m * static_cast<float>(kBlockSide)) {
     const Transform3f T_world_cam = frame.T_world_cam.cast<float>();
     const float inv_block_m = 1.0f / (config.voxel_m * static_cast<float>(kBlockSide));
@@ -69,13 +77,21 @@ class BandMarcher {
   Eigen::Vector3f RowDir(int v) const {
     return col1_ * ((static_cast<float>(v) - K_.cy) * inv_fy_) + col2_;
   }
+  // The truncation at depth z: truncation_m, or with truncation_sigmas > 0 at least that many
+  // sigma_z(z) of the Kinect noise model (Nguyen et al. 2012, eq. 5).
+  float Truncation(float z) const {
+    if (sigmas_ <= 0) return trunc_;
+    const float dz = z - 0.4f;
+    return std::max(trunc_, sigmas_ * (0.0012f + 0.0019f * dz * dz));
+  }
   // The blocks along the band [z - trunc, z + trunc] of pixel (u, v) (row_dir = RowDir(v)), depth
   // z in metres: p(s) = origin + s * dir, one multiply-add per axis per sample.
   void March(int u, const Eigen::Vector3f& row_dir, float z, RecentKeys& recent,
              std::vector<std::uint64_t>& keys) const {
     const Eigen::Vector3f dir = col0_ * ((static_cast<float>(u) - K_.cx) * inv_fx_) + row_dir;
-    const float s_end = z + trunc_;
-    for (float s = std::max(z - trunc_, 1e-3f);; s += half_block_m_) {
+    const float trunc = Truncation(z);
+    const float s_end = z + trunc;
+    for (float s = std::max(z - trunc, 1e-3f);; s += half_block_m_) {
       const float si = std::min(s, s_end);
       recent.Add(PackKey(FloorInt(origin_.x() + si * dir.x()), FloorInt(origin_.y() + si * dir.y()),
                          FloorInt(origin_.z() + si * dir.z())),
@@ -98,7 +114,15 @@ class BandMarcher {
     const __m128 dx = _mm_add_ps(_mm_mul_ps(_mm_set1_ps(col0_.x()), av), _mm_set1_ps(row_dir.x()));
     const __m128 dy = _mm_add_ps(_mm_mul_ps(_mm_set1_ps(col0_.y()), av), _mm_set1_ps(row_dir.y()));
     const __m128 dz = _mm_add_ps(_mm_mul_ps(_mm_set1_ps(col0_.z()), av), _mm_set1_ps(row_dir.z()));
-    const __m128 trunc = _mm_set1_ps(trunc_), s_end = _mm_add_ps(zv, trunc);
+    __m128 trunc = _mm_set1_ps(trunc_);
+    if (sigmas_ > 0) {  // Truncation(z) per lane, the same operations
+      const __m128 off = _mm_sub_ps(zv, _mm_set1_ps(0.4f));
+      trunc = _mm_max_ps(
+          trunc, _mm_mul_ps(_mm_set1_ps(sigmas_),
+                            _mm_add_ps(_mm_set1_ps(0.0012f),
+                                       _mm_mul_ps(_mm_mul_ps(_mm_set1_ps(0.0019f), off), off))));
+    }
+    const __m128 s_end = _mm_add_ps(zv, trunc);
     __m128 s = _mm_max_ps(_mm_sub_ps(zv, trunc), _mm_set1_ps(1e-3f));
     const __m128 ox = _mm_set1_ps(origin_.x()), oy = _mm_set1_ps(origin_.y()),
                  oz = _mm_set1_ps(origin_.z()), half = _mm_set1_ps(half_block_m_);
@@ -143,16 +167,9 @@ class BandMarcher {
 
  private:
   PinholeF K_;
-  float trunc_, half_block_m_, inv_fx_ = 0, inv_fy_ = 0;
+  float trunc_, sigmas_, half_block_m_, inv_fx_ = 0, inv_fy_ = 0;
   Eigen::Vector3f col0_, col1_, col2_, origin_;
 };
-
-// The sorted, unique keys (BlockKey) of the blocks within the truncation band along the ray of
-// every valid pixel the mask keeps (every stride-th pixel per axis), sampled at half a block.
-// `chunk_keys` holds per-chunk buffers reused between calls.
-void BandBlockKeys(const DepthFrameInput& frame, const TsdfConfig& config, const Parallel& pool,
-                   std::vector<std::vector<std::uint64_t>>& chunk_keys,
-                   std::vector<std::uint64_t>& keys);
 
 // The chunks' keys, sorted and unique.
 void SortUnique(const std::vector<std::vector<std::uint64_t>>& chunk_keys,

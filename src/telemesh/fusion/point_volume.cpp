@@ -168,10 +168,9 @@ std::vector<BlockIndex> CopyBlocks(const DenseBox& box, TsdfVolume& volume, Acti
             const std::size_t row =
                 box.Index(bx * kBlockSide, by * kBlockSide + y, bz * kBlockSide + z);
             for (int x = 0; x < kBlockSide; ++x) {
-              TsdfVoxel& v =
-                  block.voxels[static_cast<std::size_t>((z * kBlockSide + y) * kBlockSide + x)];
-              v.tsdf = tsdf(row + static_cast<std::size_t>(x));
-              v.weight = weight(row + static_cast<std::size_t>(x));
+              const auto v = static_cast<std::size_t>((z * kBlockSide + y) * kBlockSide + x);
+              block.tsdf[v] = tsdf(row + static_cast<std::size_t>(x));
+              block.weight[v] = weight(row + static_cast<std::size_t>(x));
             }
           }
         }
@@ -271,9 +270,10 @@ void StartBlocks(FrameTsdf& volume, std::size_t n) { volume.Reset(n); }
 void* NewBlock(TsdfVolume& volume, BlockIndex index) { return &volume.AllocateForOverwrite(index); }
 void* NewBlock(FrameTsdf& volume, BlockIndex index) { return &volume.AddBlock(index); }
 void WriteBlock(TsdfVolume&, void* block, const std::uint8_t* sums, const float* level) {
-  TsdfVoxel* voxels = static_cast<TsdfBlock*>(block)->voxels.data();
+  TsdfBlock& b = *static_cast<TsdfBlock*>(block);
   for (std::size_t v = 0; v < static_cast<std::size_t>(kBlockVoxels); ++v)
-    voxels[v] = {level[sums[v]], 1.0f, {}, 0};
+    b.tsdf[v] = level[sums[v]];
+  b.weight.fill(1.0f);
 }
 void WriteBlock(FrameTsdf&, void* block, const std::uint8_t* sums, const float* level) {
   float* tsdf = static_cast<FrameTsdfBlock*>(block)->tsdf.data();

@@ -1,173 +1,267 @@
 #include "telemesh/fusion/tsdf_volume.hpp"
 
-#include "telemesh/fusion/band_blocks.hpp"
-
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
+#include <cstring>
+
+#include "telemesh/core/cpu_features.hpp"
+#include "telemesh/fusion/band_blocks.hpp"
+#include "telemesh/fusion/internal/tsdf_kernel.hpp"
 
 namespace telemesh::fusion {
-namespace internal {
+namespace {
 
-BlockIndex IndexFromKey(std::uint64_t key) {
-  const auto part = [&](int shift) {
-    return static_cast<std::int32_t>(static_cast<std::int64_t>((key >> shift) & 0x1FFFFF) -
-                                     kKeyOffset);
+using internal::F4;
+using internal::I4;
+
+using internal::HashSlot;
+using internal::kEmptyKey;
+// What the voxel loop reads and writes.
+struct IntegrateJob {
+  const internal::View* view;
+  const TsdfConfig* config;
+  TsdfBlock* const* blocks;       // per listed block
+  TsdfColorBlock* const* colors;  // per listed block, or null without colour
+  const Rgb8* image;              // the colour image, pixels as the depth's, or null
+  bool noise_weight;
+};
+
+// The colour running average of Integrate: a = w / (w_old + w) towards the pixel's colour.
+inline void MixColor(Rgb8& voxel, Rgb8 c, float a) {
+  auto mix = [a](std::uint8_t old, std::uint8_t now) {
+    return static_cast<std::uint8_t>(
+        static_cast<float>(old) + a * (static_cast<float>(now) - static_cast<float>(old)) + 0.5f);
   };
-  return {part(42), part(21), part(0)};
+  voxel = {mix(voxel.r, c.r), mix(voxel.g, c.g), mix(voxel.b, c.b)};
 }
 
-void SortUnique(const std::vector<std::vector<std::uint64_t>>& chunk_keys,
-                std::vector<std::uint64_t>& keys) {
-  keys.clear();
-  for (const auto& k : chunk_keys) keys.insert(keys.end(), k.begin(), k.end());
-  std::sort(keys.begin(), keys.end());
-  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+// Blocks [b, e) with SSE2 lanes: the running weighted average of the truncated sdf (Curless &
+// Levoy 1996, eq. 1-2), the weight saturating at max_weight.
+template <bool kAdaptive>
+void IntegrateBlocksSse2(const IntegrateJob& job, std::size_t b, std::size_t e) {
+  const TsdfConfig& config = *job.config;
+  const float max_w = config.max_weight;
+  for (std::size_t i = b; i < e; ++i) {
+    TsdfBlock& block = *job.blocks[i];
+    TsdfColorBlock* color = job.image != nullptr ? job.colors[i] : nullptr;
+    internal::ProjectBlock<kAdaptive>(
+        *job.view, internal::BlockCorner(block.index, config.voxel_m), config.voxel_m, config,
+        [&](int v, I4 seen, F4 t, F4 d, I4 pixel) {
+          F4 w = job.noise_weight ? internal::NoiseWeight4(d) : internal::Splat(1.0f);
+          w = internal::Select(seen, w, F4{});
+          F4 old_t, old_w;
+          std::memcpy(&old_t, block.tsdf.data() + v, sizeof(old_t));
+          std::memcpy(&old_w, block.weight.data() + v, sizeof(old_w));
+          const F4 sum = old_w + w;
+          const F4 safe = internal::Select(seen, sum, internal::Splat(1.0f));
+          const F4 new_t = internal::Select(seen, (old_t * old_w + t * w) / safe, old_t);
+          const F4 new_w =
+              internal::Select(seen, internal::Min(sum, internal::Splat(max_w)), old_w);
+          std::memcpy(block.tsdf.data() + v, &new_t, sizeof(new_t));
+          std::memcpy(block.weight.data() + v, &new_w, sizeof(new_w));
+          if (color == nullptr) return;
+          for (int l = 0; l < internal::kLaneCount; ++l) {
+            if (seen[l] == 0) continue;
+            MixColor((*color)[static_cast<std::size_t>(v + l)], job.image[pixel[l]], w[l] / sum[l]);
+          }
+        });
+  }
 }
 
-void BandBlockKeys(const DepthFrameInput& frame, const TsdfConfig& config, const Parallel& pool,
-                   std::vector<std::vector<std::uint64_t>>& chunk_keys,
-                   std::vector<std::uint64_t>& keys_out) {
-  const DepthImage& depth = *frame.depth;
-  const int width = depth.width(), height = depth.height();
-  const float to_m = 1.0f / depth.units_per_m;
-  const float min_z = config.min_depth_m, max_z = config.max_depth_m;
-  const MaskImage* mask = frame.mask && !frame.mask->empty() ? frame.mask : nullptr;
-  const int stride = std::max(1, config.allocation_stride);
-  const BandMarcher marcher(frame, config);
-  const int chunks = std::max(1, pool.threads() * 4);
-  chunk_keys.resize(static_cast<std::size_t>(chunks));
-  pool.For(0, chunks, 1, [&](std::int64_t cb, std::int64_t ce) {
-    for (std::int64_t c = cb; c < ce; ++c) {
-      std::vector<std::uint64_t>& keys = chunk_keys[static_cast<std::size_t>(c)];
-      keys.clear();
-      RecentKeys recent;
-      const int v0 = static_cast<int>(c * height / chunks),
-                v1 = static_cast<int>((c + 1) * height / chunks);
-      for (int v = v0 - v0 % stride + (v0 % stride ? stride : 0); v < v1; v += stride) {
-        const std::uint16_t* row = depth.raw.Row(v).data();
-        const std::uint8_t* row_mask = mask ? mask->Row(v).data() : nullptr;
-        const Eigen::Vector3f row_dir = marcher.RowDir(v);
-        for (int u = 0; u < width; u += stride) {
-          const float z = static_cast<float>(row[u]) * to_m;
-          if (z < min_z || z > max_z || (row_mask && row_mask[u] == 0)) continue;
-          marcher.March(u, row_dir, z, recent, keys);
+#if TELEMESH_TSDF_AVX2
+// The same with a row of a block in one AVX2 register (the same operations, so the same values).
+template <bool kAdaptive>
+__attribute__((target("avx2"))) void IntegrateBlocksAvx2(const IntegrateJob& job, std::size_t b,
+                                                         std::size_t e) {
+  const TsdfConfig& config = *job.config;
+  const float voxel_m = config.voxel_m;
+  const internal::View& view = *job.view;
+  const internal::Avx2Camera cam = internal::MakeAvx2Camera(view, voxel_m);
+  const Eigen::Vector3f step_y = view.T_cam_world.R.col(1) * voxel_m;
+  const Eigen::Vector3f step_z = view.T_cam_world.R.col(2) * voxel_m;
+  const __m256 one = _mm256_set1_ps(1.0f), max_w = _mm256_set1_ps(config.max_weight);
+  std::array<Eigen::Vector3f, kBlockSide> at_y;
+  for (std::size_t i = b; i < e; ++i) {
+    TsdfBlock& block = *job.blocks[i];
+    TsdfColorBlock* color = job.image != nullptr ? job.colors[i] : nullptr;
+    const Eigen::Vector3f origin =
+        view.T_cam_world * internal::BlockCorner(block.index, config.voxel_m);
+    for (int y = 0; y < kBlockSide; ++y) {
+      at_y[static_cast<std::size_t>(y)] = origin + static_cast<float>(y) * step_y;
+    }
+    for (int z = 0; z < kBlockSide; ++z) {
+      const Eigen::Vector3f at_z = static_cast<float>(z) * step_z;
+      for (int y = 0; y < kBlockSide; ++y) {
+        const int v = (z * kBlockSide + y) * kBlockSide;
+        internal::Avx2Row p;
+        internal::ProjectRowAvx2<kAdaptive>(cam, at_y[static_cast<std::size_t>(y)] + at_z, config,
+                                            p);
+        const int seen_bits = _mm256_movemask_ps(p.seen);
+        if (seen_bits == 0) continue;
+        __m256 w = job.noise_weight ? internal::NoiseWeightAvx2(p.d) : one;
+        w = _mm256_and_ps(p.seen, w);
+        float* tsdf = block.tsdf.data() + v;
+        float* weight = block.weight.data() + v;
+        const __m256 old_t = _mm256_loadu_ps(tsdf), old_w = _mm256_loadu_ps(weight);
+        const __m256 sum = _mm256_add_ps(old_w, w);
+        const __m256 safe = _mm256_blendv_ps(one, sum, p.seen);
+        const __m256 new_t =
+            _mm256_div_ps(_mm256_add_ps(_mm256_mul_ps(old_t, old_w), _mm256_mul_ps(p.t, w)), safe);
+        _mm256_storeu_ps(tsdf, _mm256_blendv_ps(old_t, new_t, p.seen));
+        _mm256_storeu_ps(weight, _mm256_blendv_ps(old_w, _mm256_min_ps(sum, max_w), p.seen));
+        if (color == nullptr) continue;
+        alignas(32) std::array<float, 8> wl, sl;
+        alignas(32) std::array<std::int32_t, 8> pl;
+        _mm256_store_ps(wl.data(), w);
+        _mm256_store_ps(sl.data(), sum);
+        _mm256_store_si256(reinterpret_cast<__m256i*>(pl.data()), p.pixel);
+        for (unsigned bits = static_cast<unsigned>(seen_bits); bits != 0; bits &= bits - 1) {
+          const auto l = static_cast<std::size_t>(std::countr_zero(bits));
+          MixColor((*color)[static_cast<std::size_t>(v) + l], job.image[pl[l]], wl[l] / sl[l]);
         }
       }
     }
-  });
-  SortUnique(chunk_keys, keys_out);
+  }
+}
+#endif
+
+template <bool kAdaptive>
+void IntegrateBlocks(const IntegrateJob& job, bool avx2, std::size_t b, std::size_t e) {
+#if TELEMESH_TSDF_AVX2
+  if (avx2) {
+    IntegrateBlocksAvx2<kAdaptive>(job, b, e);
+    return;
+  }
+#endif
+  (void)avx2;
+  IntegrateBlocksSse2<kAdaptive>(job, b, e);
 }
 
-}  // namespace internal
+}  // namespace
 
 std::uint64_t BlockKey(BlockIndex b) { return internal::PackKey(b.x, b.y, b.z); }
 
-TsdfVolume::TsdfVolume(const TsdfConfig& config) : config_(config) {}
+TsdfVolume::TsdfVolume(const TsdfConfig& config) : config_(config) { Rehash(10); }
 
-const TsdfBlock* TsdfVolume::Find(BlockIndex index) const {
-  const auto it = index_.find(BlockKey(index));
-  return it == index_.end() ? nullptr : &block(it->second);
+std::int64_t TsdfVolume::FindId(BlockIndex index) const {
+  const std::uint64_t key = BlockKey(index);
+  const std::size_t mask = table_keys_.size() - 1;
+  for (std::size_t s = HashSlot(key, table_bits_);; s = (s + 1) & mask) {
+    if (table_keys_[s] == key) return table_slots_[s];
+    if (table_keys_[s] == kEmptyKey) return -1;
+  }
 }
 
-std::uint32_t TsdfVolume::FindOrAllocate(BlockIndex index, bool reset) {
-  const auto [it, inserted] =
-      index_.try_emplace(BlockKey(index), static_cast<std::uint32_t>(num_blocks_));
-  if (inserted) {
-    if (num_blocks_ == slabs_.size() * kSlabBlocks) {
-      slabs_.push_back(std::make_unique<TsdfBlock[]>(kSlabBlocks));
-    } else if (num_blocks_ < slabs_.size() * kSlabBlocks && reused_ && reset) {
-      Block(num_blocks_).voxels.fill(TsdfVoxel{});  // a block from before Clear(): already paged in
-    }
-    Block(num_blocks_++).index = index;
+void TsdfVolume::Rehash(int bits) {
+  table_bits_ = bits;
+  table_keys_.assign(std::size_t{1} << bits, kEmptyKey);
+  table_slots_.assign(std::size_t{1} << bits, 0);
+  const std::size_t mask = table_keys_.size() - 1;
+  for (std::size_t i = 0; i < num_blocks_; ++i) {
+    const std::uint64_t key = BlockKey(block(i).index);
+    std::size_t s = HashSlot(key, bits);
+    while (table_keys_[s] != kEmptyKey) s = (s + 1) & mask;
+    table_keys_[s] = key;
+    table_slots_[s] = static_cast<std::uint32_t>(i);
   }
-  return it->second;
+}
+
+std::uint32_t TsdfVolume::FindOrAllocate(std::uint64_t key, bool reset) {
+  const std::size_t mask = table_keys_.size() - 1;
+  std::size_t s = HashSlot(key, table_bits_);
+  for (;; s = (s + 1) & mask) {
+    if (table_keys_[s] == key) return table_slots_[s];
+    if (table_keys_[s] == kEmptyKey) break;
+  }
+  const std::size_t id = num_blocks_;
+  if (id == slabs_.size() * kSlabBlocks) {
+    slabs_.push_back(std::make_unique<TsdfBlock[]>(kSlabBlocks));
+    if (has_color()) color_slabs_.push_back(std::make_unique<TsdfColorBlock[]>(kSlabBlocks));
+  } else if (id < reset_below_ && reset) {
+    // A block from before Clear(): already paged in, its old values cleared.
+    TsdfBlock& blk = Block(id);
+    blk.tsdf.fill(0.0f);
+    blk.weight.fill(0.0f);
+    if (has_color()) Color(id).fill(Rgb8{});
+  }
+  Block(id).index = internal::IndexFromKey(key);
+  table_keys_[s] = key;
+  table_slots_[s] = static_cast<std::uint32_t>(id);
+  ++num_blocks_;
+  if (2 * num_blocks_ > table_keys_.size()) Rehash(table_bits_ + 1);
+  return static_cast<std::uint32_t>(id);
+}
+
+void TsdfVolume::EnableColor() {
+  if (color_) return;
+  color_ = true;
+  for (std::size_t i = 0; i < slabs_.size(); ++i) {
+    color_slabs_.push_back(std::make_unique<TsdfColorBlock[]>(kSlabBlocks));
+  }
+}
+
+TsdfColorBlock& TsdfVolume::AllocateColor(BlockIndex index) {
+  EnableColor();
+  return Color(FindOrAllocate(BlockKey(index)));
 }
 
 void TsdfVolume::Clear() {
+  reset_below_ = std::max(reset_below_, num_blocks_);
   num_blocks_ = 0;
-  index_.clear();
-  reused_ = true;
+  std::fill(table_keys_.begin(), table_keys_.end(), kEmptyKey);
 }
 
 std::size_t TsdfVolume::MemoryBytes() const {
   return slabs_.size() * kSlabBlocks * sizeof(TsdfBlock) +
-         index_.size() * (sizeof(std::uint64_t) + sizeof(std::uint32_t) + 2 * sizeof(void*));
+         color_slabs_.size() * kSlabBlocks * sizeof(TsdfColorBlock) +
+         table_keys_.size() * (sizeof(std::uint64_t) + sizeof(std::uint32_t)) +
+         depth_m_.capacity() * sizeof(float);
 }
 
 std::vector<BlockIndex> TsdfVolume::Integrate(const DepthFrameInput& frame, const Parallel& pool) {
   const DepthImage& depth = *frame.depth;
   const int width = depth.width(), height = depth.height();
-  const PinholeF K = PinholeF::From(frame.intrinsics);
-  const Transform3f T_cam_world = frame.T_world_cam.Inverse().cast<float>();
-  const float to_m = 1.0f / depth.units_per_m;
-  const float trunc = config_.truncation_m;
-  const float min_z = config_.min_depth_m, max_z = config_.max_depth_m;
-  const MaskImage* mask = frame.mask && !frame.mask->empty() ? frame.mask : nullptr;
+  const bool avx2 = TELEMESH_TSDF_AVX2 != 0 && CpuHasAvx2();
 
-  // 1. Blocks the frame touches.
-  internal::BandBlockKeys(frame, config_, pool, scratch_keys_, merged_keys_);
-
-  std::vector<std::uint32_t> ids(merged_keys_.size());
-  std::vector<BlockIndex> touched(merged_keys_.size());
-  for (std::size_t i = 0; i < merged_keys_.size(); ++i) {
-    touched[i] = internal::IndexFromKey(merged_keys_[i]);
-    ids[i] = FindOrAllocate(touched[i]);
-  }
-
-  // 2. Projective update of every voxel of those blocks (sdf measured along the optical axis, as
-  // Open3D does).
-  const bool noise_weight = config_.weighting == TsdfWeighting::kDepthNoise;
+  // 1. Depth in metres with the mask folded in, and the blocks the frame's band touches.
+  internal::PrepareDepth(frame, config_, pool, avx2, chunk_keys_, depth_m_, keys_);
   const ColorImage* color =
       frame.color && frame.color->width() == width && frame.color->height() == height ? frame.color
                                                                                       : nullptr;
-  const float max_w = config_.max_weight;
-  const bool carve = frame.carve_masked;
-  const Eigen::Vector3f step_x = T_cam_world.R.col(0) * config_.voxel_m;
-  const Eigen::Vector3f step_y = T_cam_world.R.col(1) * config_.voxel_m;
-  const Eigen::Vector3f step_z = T_cam_world.R.col(2) * config_.voxel_m;
-  pool.For(0, static_cast<std::int64_t>(ids.size()), 4, [&](std::int64_t b, std::int64_t e) {
-    for (std::int64_t i = b; i < e; ++i) {
-      TsdfBlock& block = Block(ids[static_cast<std::size_t>(i)]);
-      const Eigen::Vector3f origin =
-          T_cam_world * VoxelCenter(block.index.x * kBlockSide, block.index.y * kBlockSide,
-                                    block.index.z * kBlockSide);
-      TsdfVoxel* voxel = block.voxels.data();
-      for (int z = 0; z < kBlockSide; ++z) {
-        for (int y = 0; y < kBlockSide; ++y) {
-          Eigen::Vector3f p =
-              origin + static_cast<float>(y) * step_y + static_cast<float>(z) * step_z;
-          for (int x = 0; x < kBlockSide; ++x, p += step_x, ++voxel) {
-            if (p.z() <= min_z) continue;
-            const float inv_z = 1.0f / p.z();
-            const float fu = K.fx * p.x() * inv_z + K.cx, fv = K.fy * p.y() * inv_z + K.cy;
-            if (fu < -0.5f || fv < -0.5f) continue;
-            const int u = static_cast<int>(fu + 0.5f), v = static_cast<int>(fv + 0.5f);
-            if (u >= width || v >= height) continue;
-            const float d = static_cast<float>(depth.raw(u, v)) * to_m;
-            if (d < min_z || d > max_z) continue;
-            const float sdf = d - p.z();
-            if (mask && (*mask)(u, v) == 0 && (!carve || sdf < trunc)) continue;
-            if (sdf < -trunc) continue;
-            const float tsdf = std::min(1.0f, sdf / trunc);
-            const float w = noise_weight ? internal::DepthNoiseWeight(d) : 1.0f;
-            const float w_old = voxel->weight, w_sum = w_old + w;
-            voxel->tsdf = (voxel->tsdf * w_old + tsdf * w) / w_sum;
-            if (color) {
-              const Rgb8 c = (*color)(u, v);
-              const float a = w / w_sum;
-              auto mix = [a](std::uint8_t old, std::uint8_t now) {
-                return static_cast<std::uint8_t>(
-                    static_cast<float>(old) +
-                    a * (static_cast<float>(now) - static_cast<float>(old)) + 0.5f);
-              };
-              voxel->color = {mix(voxel->color.r, c.r), mix(voxel->color.g, c.g),
-                              mix(voxel->color.b, c.b)};
-            }
-            voxel->weight = std::min(w_sum, max_w);
-          }
-        }
-      }
+  if (color != nullptr) EnableColor();
+  std::vector<BlockIndex> touched(keys_.size());
+  ids_.resize(keys_.size());
+  for (std::size_t i = 0; i < keys_.size(); ++i) {
+    touched[i] = internal::IndexFromKey(keys_[i]);
+    ids_[i] = FindOrAllocate(keys_[i]);
+  }
+  // Slab pointers of the listed blocks, resolved once (the slabs do not move during the loop).
+  std::vector<TsdfBlock*> blocks(ids_.size());
+  std::vector<TsdfColorBlock*> colors(color != nullptr ? ids_.size() : 0);
+  for (std::size_t i = 0; i < ids_.size(); ++i) {
+    blocks[i] = &Block(ids_[i]);
+    if (color != nullptr) colors[i] = &Color(ids_[i]);
+  }
+
+  // 2. Projective update of every voxel of those blocks (sdf along the optical axis, as Open3D).
+  const internal::View view{PinholeF::From(frame.intrinsics),
+                            frame.T_world_cam.Inverse().cast<float>(), depth_m_.data(), width,
+                            height};
+  const IntegrateJob job{&view,
+                         &config_,
+                         blocks.data(),
+                         colors.data(),
+                         color != nullptr ? color->Row(0).data() : nullptr,
+                         config_.weighting == TsdfWeighting::kDepthNoise};
+  const bool adaptive = config_.truncation_sigmas > 0;
+  pool.For(0, static_cast<std::int64_t>(ids_.size()), 4, [&](std::int64_t b, std::int64_t e) {
+    const auto bs = static_cast<std::size_t>(b), es = static_cast<std::size_t>(e);
+    if (adaptive) {
+      IntegrateBlocks<true>(job, avx2, bs, es);
+    } else {
+      IntegrateBlocks<false>(job, avx2, bs, es);
     }
   });
   return touched;

@@ -1,14 +1,16 @@
-// A sparse truncated signed distance volume of 8^3-voxel blocks in a hash map (voxel hashing,
-// Niessner et al. 2013), integrated projectively from depth images (Curless & Levoy 1996;
-// KinectFusion, Newcombe et al. 2011). Integration reports the blocks it changed, the contract from
-// fusion to meshing.
+// A sparse truncated signed distance volume of 8^3-voxel blocks (voxel hashing, Niessner et al.
+// 2013) that grows as a camera moves (a room scan), integrated projectively from depth images
+// (Curless & Levoy 1996; KinectFusion, Newcombe et al. 2011). Blocks are structs of arrays (tsdf
+// and weight as floats, colour in its own channel only once a colour image is integrated), found
+// through an open-addressing table; the voxel loop, the band march that finds the blocks a frame
+// touches and marching cubes are FrameTsdf's (fusion/internal/tsdf_kernel.hpp). Integration
+// reports the blocks it changed, the contract from fusion to meshing.
 #pragma once
 
 #include <array>
 #include <cstdint>
 #include <memory>
 #include <span>
-#include <unordered_map>
 #include <vector>
 
 #include <Eigen/Core>
@@ -42,7 +44,12 @@ enum class TsdfWeighting {
 struct TsdfConfig {
   float voxel_m = 0.01f;
   float truncation_m = 0.04f;  // the band |sdf| <= truncation around each surface
-  float max_weight = 128.0f;   // running average saturates here, so the volume still adapts
+  // > 0: depth-adaptive truncation, max(truncation_m, truncation_sigmas * sigma_z(z)) with the
+  // Kinect axial noise sigma_z of the pixel's depth z (Nguyen et al. 2012), so the band covers the
+  // noise of far surfaces (3 sigmas: 4 cm at 3.3 m, 8 cm at 4 m). TsdfVolume only; FrameTsdf
+  // ignores it.
+  float truncation_sigmas = 0.0f;
+  float max_weight = 128.0f;  // running average saturates here, so the volume still adapts
   float min_depth_m = 0.1f;
   float max_depth_m = 5.0f;
   TsdfWeighting weighting = TsdfWeighting::kConstant;
@@ -52,18 +59,15 @@ struct TsdfConfig {
   int allocation_stride = 1;
 };
 
-struct TsdfVoxel {
-  float tsdf = 0;    // signed distance / truncation, in [-1, 1]; positive in front of the surface
-  float weight = 0;  // 0 = never observed
-  Rgb8 color;
-  std::uint8_t pad = 0;
-};
-static_assert(sizeof(TsdfVoxel) == 12);
-
+// One block, structure of arrays: voxel (x, y, z) at (z * 8 + y) * 8 + x (x fastest).
 struct TsdfBlock {
   BlockIndex index;
-  std::array<TsdfVoxel, kBlockVoxels> voxels;  // x fastest, then y, then z
+  std::array<float, kBlockVoxels> tsdf;    // signed distance / truncation, in [-1, 1]; positive
+                                           // in front of the surface
+  std::array<float, kBlockVoxels> weight;  // 0 = never observed
 };
+// A block's colour channel (TsdfVolume::color), voxels as in TsdfBlock.
+using TsdfColorBlock = std::array<Rgb8, kBlockVoxels>;
 
 // One depth frame to integrate: undistorted depth (remap distorted sensors first, core/camera.hpp),
 // its pinhole intrinsics, the camera's pose, and optionally a colour image registered to the depth
@@ -87,6 +91,7 @@ class TsdfVolume {
 
   const TsdfConfig& config() const { return config_; }
   // Fuses one frame; returns the (sorted, unique) indices of the blocks it allocated or updated.
+  // A colour image (the depth image's size) turns the colour channel on for every block.
   // Thread-safety: one Integrate at a time; it runs in parallel on `pool`.
   std::vector<BlockIndex> Integrate(const DepthFrameInput& frame, const Parallel& pool);
 
@@ -94,16 +99,29 @@ class TsdfVolume {
   // Block i in allocation order, i < num_blocks(). References stay valid until Clear(), after which
   // they may point at other blocks.
   const TsdfBlock& block(std::size_t i) const { return slabs_[i / kSlabBlocks][i % kSlabBlocks]; }
+  // Block i's colours, or nullptr while the colour channel is off (no colour integrated yet).
+  const TsdfColorBlock* color(std::size_t i) const {
+    return color_ ? &color_slabs_[i / kSlabBlocks][i % kSlabBlocks] : nullptr;
+  }
+  bool has_color() const { return color_; }
+  // The position of the block at `index` (block(Find(index)).index == index), or -1.
+  std::int64_t FindId(BlockIndex index) const;
   // The block at `index`, or nullptr if it was never allocated.
-  const TsdfBlock* Find(BlockIndex index) const;
+  const TsdfBlock* Find(BlockIndex index) const {
+    const std::int64_t id = FindId(index);
+    return id < 0 ? nullptr : &block(static_cast<std::size_t>(id));
+  }
   // The block at `index`, allocated with unobserved voxels if needed (for loading volumes and for
   // tests). References to blocks stay valid until Clear().
-  TsdfBlock& Allocate(BlockIndex index) { return Block(FindOrAllocate(index)); }
+  TsdfBlock& Allocate(BlockIndex index) { return Block(FindOrAllocate(BlockKey(index))); }
   // As Allocate, but a new block's voxels are left as they are (a block reused after Clear() keeps
   // old values): for callers that write every voxel.
   TsdfBlock& AllocateForOverwrite(BlockIndex index) {
-    return Block(FindOrAllocate(index, /*reset=*/false));
+    return Block(FindOrAllocate(BlockKey(index), /*reset=*/false));
   }
+  // The colour channel of the block at `index` (allocated as Allocate does), turning the channel
+  // on for every block if it is off.
+  TsdfColorBlock& AllocateColor(BlockIndex index);
   // World position of the centre of global voxel (i, j, k) (block * 8 + local).
   Eigen::Vector3f VoxelCenter(int i, int j, int k) const {
     return {static_cast<float>(i) * config_.voxel_m, static_cast<float>(j) * config_.voxel_m,
@@ -112,26 +130,36 @@ class TsdfVolume {
   // Removes every block, keeping their memory for the next frames (per-frame volumes never
   // page-fault twice).
   void Clear();
-  // Bytes held by blocks and the index.
+  // Bytes held by blocks, colours and the index.
   std::size_t MemoryBytes() const;
 
  private:
-  // Blocks live in fixed slabs, so growing the volume never copies or moves a block (a 6 KiB block
-  // copied on every vector reallocation, and the page faults of the copy, were a tenth of
-  // integration time).
+  // Blocks live in fixed slabs, so growing the volume never copies or moves a block (a block copied
+  // on every vector reallocation, and the page faults of the copy, were a tenth of integration
+  // time).
   static constexpr std::size_t kSlabBlocks = 256;
-  std::uint32_t FindOrAllocate(BlockIndex index, bool reset = true);
+  std::uint32_t FindOrAllocate(std::uint64_t key, bool reset = true);
+  void EnableColor();
+  void Rehash(int bits);
   TsdfBlock& Block(std::size_t i) { return slabs_[i / kSlabBlocks][i % kSlabBlocks]; }
+  TsdfColorBlock& Color(std::size_t i) { return color_slabs_[i / kSlabBlocks][i % kSlabBlocks]; }
 
   TsdfConfig config_;
   std::vector<std::unique_ptr<TsdfBlock[]>> slabs_;
+  std::vector<std::unique_ptr<TsdfColorBlock[]>> color_slabs_;  // one per slab once color_
+  bool color_ = false;
   std::size_t num_blocks_ = 0;
-  bool reused_ =
-      false;  // slabs hold blocks from before a Clear() that must be reset when handed out again
-  std::unordered_map<std::uint64_t, std::uint32_t> index_;
-  std::vector<std::vector<std::uint64_t>>
-      scratch_keys_;  // per-chunk allocation keys, reused across frames
-  std::vector<std::uint64_t> merged_keys_;
+  std::size_t reset_below_ =
+      0;  // blocks [num_blocks_, reset_below_) hold values from before Clear()
+  // Open addressing (linear probing) from BlockKey to block position, at most half full.
+  std::vector<std::uint64_t> table_keys_;
+  std::vector<std::uint32_t> table_slots_;
+  int table_bits_ = 0;
+  // Per frame, reused: depth in metres (internal::View::depth_m), the band's keys, block ids.
+  std::vector<float> depth_m_;
+  std::vector<std::vector<std::uint64_t>> chunk_keys_;
+  std::vector<std::uint64_t> keys_;
+  std::vector<std::uint32_t> ids_;
 };
 
 }  // namespace telemesh::fusion

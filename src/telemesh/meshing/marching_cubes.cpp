@@ -1,5 +1,7 @@
 #include "telemesh/meshing/marching_cubes.hpp"
 
+#include "telemesh/meshing/internal/block_meshes.hpp"
+
 #include <algorithm>
 #include <bit>
 #include <cmath>
@@ -17,8 +19,6 @@ namespace {
 
 using fusion::BlockIndex;
 using fusion::kBlockSide;
-using fusion::TsdfBlock;
-using fusion::TsdfVoxel;
 
 Eigen::Vector3i CornerOffset(int c) { return {c & 1, (c >> 1) & 1, (c >> 2) & 1}; }
 
@@ -212,7 +212,6 @@ const McCase& MarchingCubesCase(int mask, std::uint8_t joined_faces) {
 // triangles, and the slots of the neighbours that own the other edges.
 struct ExtractScratch::Block {
   std::array<float, 729> value;
-  std::array<std::uint8_t, 729> ok;  // TsdfVolume path only; BlockSurface reads the bit rows
   // Per cache row (y, z), row y + 9 z: bit x set when corner (x, y, z) is observed / inside.
   std::array<std::uint16_t, 81> observed_bits, inside_bits;
   // Per axis and own row (y, z), row y + 8 z: bit x set when edge_vertex of (x, y, z, axis) holds
@@ -317,21 +316,6 @@ constexpr float kEdgeMargin = 0.01f;
 constexpr std::array<std::size_t, 8> kCornerOffset = {Ci(0, 0, 0), Ci(1, 0, 0), Ci(0, 1, 0),
                                                       Ci(1, 1, 0), Ci(0, 0, 1), Ci(1, 0, 1),
                                                       Ci(0, 1, 1), Ci(1, 1, 1)};
-
-// The bit rows of a cache filled as value and ok.
-void BitsFromOk(ExtractScratch::Block& bv) {
-  for (int r = 0; r < C * C; ++r) {
-    std::uint16_t ok = 0, in = 0;
-    for (int x = 0; x < C; ++x) {
-      const std::size_t k = static_cast<std::size_t>(r * C + x);
-      const int o = bv.ok[k] != 0 ? 1 : 0;
-      ok = static_cast<std::uint16_t>(ok | (o << x));
-      in = static_cast<std::uint16_t>(in | ((o & (bv.value[k] < 0 ? 1 : 0)) << x));
-    }
-    bv.observed_bits[static_cast<std::size_t>(r)] = ok;
-    bv.inside_bits[static_cast<std::size_t>(r)] = in;
-  }
-}
 
 // Per row y of layer z of a block, bit x set: the edges from voxel (x, y, z) along +x, +y, +z with
 // both ends observed and a sign change, and the cubes with all 8 corners observed, some inside
@@ -636,6 +620,157 @@ void EnsureBlocks(ExtractScratch& scratch, std::size_t n) {
   }
 }
 
+// A block's data as pass 1 reads it, in either volume's layout: tsdf, and the weights (TsdfVolume;
+// observed where weight > min_weight) or none (FrameTsdf: observed where tsdf <= 1); colours or
+// none. All null where the block does not exist.
+struct HoodBlock {
+  const float* tsdf = nullptr;
+  const float* weight = nullptr;
+  const Rgb8* color = nullptr;
+};
+
+constexpr float kObserved = 1.0f;  // every observed tsdf is <= 1; kUnobserved is above
+static_assert(fusion::FrameTsdfBlock::kUnobserved > kObserved);
+
+// Pass 1 for one block of either layout: the corner cache of its 9^3 voxels (its own and the first
+// layer of its +x/+y/+z neighbours hood[c], c = dx + 2 dy + 4 dz), unobserved values as
+// kUnobserved, with its bit rows, then the vertices on the edges it owns and the cubes that make
+// triangles (BlockSurface).
+void MeshBlock(ExtractScratch::Block& bv, BlockIndex bi, const std::array<HoodBlock, 8>& hood,
+               float min_w, float voxel_m, bool decide, bool colors) {
+  constexpr float kUnobserved = fusion::FrameTsdfBlock::kUnobserved;
+  unsigned any_in = 0, any_out = 0;
+  const auto put_row = [&](int y, int z, const HoodBlock& src, const HoodBlock& next,
+                           std::size_t offset) {
+    float* dst = bv.value.data() + Ci(0, y, z);
+    if (src.tsdf == nullptr) {
+      std::fill(dst, dst + S, kUnobserved);
+    } else if (src.weight == nullptr) {
+      std::memcpy(dst, src.tsdf + offset, S * sizeof(float));
+    } else {
+      for (std::size_t x = 0; x < static_cast<std::size_t>(S); ++x) {
+        dst[x] = src.weight[offset + x] > min_w ? src.tsdf[offset + x] : kUnobserved;
+      }
+    }
+    dst[S] = next.tsdf == nullptr                                    ? kUnobserved
+             : next.weight == nullptr || next.weight[offset] > min_w ? next.tsdf[offset]
+                                                                     : kUnobserved;
+    unsigned ok = 0, in = 0;
+    RowBits(dst, kObserved, ok, in);
+    bv.observed_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(ok);
+    bv.inside_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(in);
+    any_in |= in;
+    any_out |= ok & ~in;
+  };
+  // The block's own rows (y, z < 8) first, their +x ends from hood[1].
+  for (int z = 0; z < S; ++z) {
+    for (int y = 0; y < S; ++y) {
+      put_row(y, z, hood[0], hood[1], static_cast<std::size_t>((z * S + y) * S));
+    }
+  }
+  for (int z = 0; z < C; ++z) {
+    for (int y = z < S ? S : 0; y < C; ++y) {
+      const int nb_yz = (y >= S ? 2 : 0) | (z >= S ? 4 : 0);
+      put_row(y, z, hood[static_cast<std::size_t>(nb_yz)],
+              hood[static_cast<std::size_t>(nb_yz | 1)],
+              static_cast<std::size_t>(((z & (S - 1)) * S + (y & (S - 1))) * S));
+    }
+  }
+  ResetBlock(bv);
+  bv.has_vertices = any_in != 0 && any_out != 0;
+  if (!bv.has_vertices) return;
+  BlockSurface(
+      bv, bi, voxel_m, decide, colors, [&](int x, int y, int z, int axis, float t) -> Rgb8 {
+        const int x1 = x + (axis == 0), y1 = y + (axis == 1), z1 = z + (axis == 2);
+        const int nb1 = (x1 >= S ? 1 : 0) | (y1 >= S ? 2 : 0) | (z1 >= S ? 4 : 0);
+        const Rgb8* own = hood[0].color;
+        const Rgb8* other = hood[static_cast<std::size_t>(nb1)].color;
+        if (own == nullptr || other == nullptr) return Rgb8{};
+        const Rgb8 c0 = own[static_cast<std::size_t>((z * S + y) * S + x)];
+        const Rgb8 c1 = other[static_cast<std::size_t>((((z1 & (S - 1)) * S) + (y1 & (S - 1))) * S +
+                                                       (x1 & (S - 1)))];
+        auto lerp = [t](std::uint8_t a, std::uint8_t c) {
+          return static_cast<std::uint8_t>(
+              static_cast<float>(a) + t * (static_cast<float>(c) - static_cast<float>(a)) + 0.5f);
+        };
+        return {lerp(c0.r, c1.r), lerp(c0.g, c1.g), lerp(c0.b, c1.b)};
+      });
+}
+
+HoodBlock HoodOf(const fusion::TsdfVolume& volume, std::int64_t id) {
+  if (id < 0) return {};
+  const auto i = static_cast<std::size_t>(id);
+  const fusion::TsdfBlock& b = volume.block(i);
+  const fusion::TsdfColorBlock* c = volume.color(i);
+  return {b.tsdf.data(), b.weight.data(), c != nullptr ? c->data() : nullptr};
+}
+
+// Pass 1 over the blocks of scratch.list (each in the volume): owner_of(index) is the list
+// position of the block at `index`, or -1.
+template <typename OwnerOf>
+void MeshList(const fusion::TsdfVolume& volume, const Parallel& pool,
+              const MarchingCubesConfig& config, ExtractScratch& scratch, OwnerOf&& owner_of) {
+  const std::vector<BlockIndex>& list = scratch.list;
+  EnsureBlocks(scratch, list.size());
+  const float min_w = config.min_weight;
+  const float voxel_m = volume.config().voxel_m;
+  pool.For(0, static_cast<std::int64_t>(list.size()), 4, [&](std::int64_t b, std::int64_t e) {
+    for (std::int64_t i = b; i < e; ++i) {
+      const BlockIndex bi = list[static_cast<std::size_t>(i)];
+      ExtractScratch::Block& bv = *scratch.blocks[static_cast<std::size_t>(i)];
+      std::array<HoodBlock, 8> hood{};
+      for (int c = 0; c < 8; ++c) {
+        const BlockIndex nb{bi.x + (c & 1), bi.y + ((c >> 1) & 1), bi.z + ((c >> 2) & 1)};
+        hood[static_cast<std::size_t>(c)] = HoodOf(volume, volume.FindId(nb));
+        bv.owner[static_cast<std::size_t>(c)] =
+            c == 0 ? static_cast<std::int32_t>(i) : owner_of(nb);
+      }
+      MeshBlock(bv, bi, hood, min_w, voxel_m, config.asymptotic_decider, config.colors);
+    }
+  });
+}
+
+// scratch.list: `blocks` and their existing neighbours (sorted, unique), or every block.
+void ListBlocks(const fusion::TsdfVolume& volume, std::span<const BlockIndex> blocks,
+                ExtractScratch& scratch) {
+  std::vector<BlockIndex>& list = scratch.list;
+  list.clear();
+  if (blocks.empty()) {
+    for (std::size_t i = 0; i < volume.num_blocks(); ++i) list.push_back(volume.block(i).index);
+    return;
+  }
+  list.assign(blocks.begin(), blocks.end());
+  // Cubes straddling into a listed block's -x/-y/-z neighbours belong to those neighbours, and the
+  // listed block's own boundary cubes need vertices its +x/+y/+z neighbours own: take both in when
+  // they exist, so the listed region's surface is closed. Duplicates are removed.
+  const std::size_t n = list.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    for (int c = 1; c < 8; ++c) {
+      for (int sign : {-1, 1}) {
+        const BlockIndex nb{list[i].x + sign * (c & 1), list[i].y + sign * ((c >> 1) & 1),
+                            list[i].z + sign * ((c >> 2) & 1)};
+        if (volume.FindId(nb) >= 0) list.push_back(nb);
+      }
+    }
+  }
+  std::sort(list.begin(), list.end());
+  list.erase(std::unique(list.begin(), list.end()), list.end());
+}
+
+// Pass 1 over scratch.list, owners through a map from key to list position.
+void MeshListed(const fusion::TsdfVolume& volume, const Parallel& pool,
+                const MarchingCubesConfig& config, ExtractScratch& scratch) {
+  std::unordered_map<std::uint64_t, std::uint32_t>& slot = scratch.slot;  // key -> list position
+  slot.clear();
+  slot.reserve(scratch.list.size() * 2);
+  for (std::size_t i = 0; i < scratch.list.size(); ++i)
+    slot.emplace(fusion::BlockKey(scratch.list[i]), static_cast<std::uint32_t>(i));
+  MeshList(volume, pool, config, scratch, [&](BlockIndex nb) -> std::int32_t {
+    const auto it = slot.find(fusion::BlockKey(nb));
+    return it == slot.end() ? -1 : static_cast<std::int32_t>(it->second);
+  });
+}
+
 }  // namespace
 
 TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
@@ -649,107 +784,15 @@ TriangleMesh ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
 void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
                  std::span<const BlockIndex> blocks, const MarchingCubesConfig& config,
                  ExtractScratch& scratch, TriangleMesh& mesh) {
-  std::vector<BlockIndex>& list = scratch.list;
-  list.clear();
+  ListBlocks(volume, blocks, scratch);
   if (blocks.empty()) {
-    for (std::size_t i = 0; i < volume.num_blocks(); ++i) list.push_back(volume.block(i).index);
+    // Every block, in allocation order: list positions are the volume's own.
+    MeshList(volume, pool, config, scratch,
+             [&](BlockIndex nb) { return static_cast<std::int32_t>(volume.FindId(nb)); });
   } else {
-    list.assign(blocks.begin(), blocks.end());
+    MeshListed(volume, pool, config, scratch);
   }
-  // Cubes straddling into a listed block's -x/-y/-z neighbours belong to those neighbours, and the
-  // listed block's own boundary cubes need vertices its +x/+y/+z neighbours own: take both in when
-  // they exist, so the listed region's surface is closed. Duplicates are removed.
-  if (!blocks.empty()) {
-    const std::size_t n = list.size();
-    for (std::size_t i = 0; i < n; ++i) {
-      for (int c = 1; c < 8; ++c) {
-        for (int sign : {-1, 1}) {
-          const BlockIndex nb{list[i].x + sign * (c & 1), list[i].y + sign * ((c >> 1) & 1),
-                              list[i].z + sign * ((c >> 2) & 1)};
-          if (volume.Find(nb)) list.push_back(nb);
-        }
-      }
-    }
-    std::sort(list.begin(), list.end());
-    list.erase(std::unique(list.begin(), list.end()), list.end());
-  }
-  EnsureBlocks(scratch, list.size());
-  std::unordered_map<std::uint64_t, std::uint32_t>& slot = scratch.slot;  // key -> list position
-  slot.clear();
-  slot.reserve(list.size() * 2);
-  for (std::size_t i = 0; i < list.size(); ++i)
-    slot.emplace(fusion::BlockKey(list[i]), static_cast<std::uint32_t>(i));
-
-  const float min_w = config.min_weight;
-  const float voxel_m = volume.config().voxel_m;
-
-  // Pass 1, per block: the corner cache, the vertices on the edges the block owns, the cubes that
-  // make triangles.
-  pool.For(0, static_cast<std::int64_t>(list.size()), 4, [&](std::int64_t b, std::int64_t e) {
-    for (std::int64_t i = b; i < e; ++i) {
-      const BlockIndex bi = list[static_cast<std::size_t>(i)];
-      ExtractScratch::Block& bv = *scratch.blocks[static_cast<std::size_t>(i)];
-      std::array<const TsdfBlock*, 8> hood{};
-      for (int c = 0; c < 8; ++c) {
-        const BlockIndex nb{bi.x + (c & 1), bi.y + ((c >> 1) & 1), bi.z + ((c >> 2) & 1)};
-        hood[static_cast<std::size_t>(c)] = volume.Find(nb);
-        const auto it = c == 0 ? slot.end() : slot.find(fusion::BlockKey(nb));
-        bv.owner[static_cast<std::size_t>(c)] =
-            c == 0 ? static_cast<std::int32_t>(i)
-                   : (it == slot.end() ? -1 : static_cast<std::int32_t>(it->second));
-      }
-      // The block's own 8^3 voxels row by row, then the +x/+y/+z layer from the neighbours. A
-      // block whose valid corners all have one sign has no surface: it is skipped after this.
-      bool any_inside = false, any_outside = false;
-      const auto put = [&](std::size_t k, const TsdfBlock* blk, int x, int y, int z) {
-        if (blk == nullptr) {
-          bv.ok[k] = 0;
-          return;
-        }
-        const TsdfVoxel& v = blk->voxels[static_cast<std::size_t>(
-            (((z & (S - 1)) * S) + (y & (S - 1))) * S + (x & (S - 1)))];
-        const bool ok = v.weight > min_w;
-        bv.ok[k] = ok ? 1 : 0;
-        bv.value[k] = v.tsdf;
-        any_inside |= ok & (v.tsdf < 0);
-        any_outside |= ok & (v.tsdf >= 0);
-      };
-      for (int z = 0; z < C; ++z)
-        for (int y = 0; y < C; ++y) {
-          if (z < S && y < S) {
-            for (int x = 0; x < S; ++x) put(Ci(x, y, z), hood[0], x, y, z);
-            put(Ci(S, y, z), hood[1], S, y, z);
-          } else {
-            for (int x = 0; x < C; ++x) {
-              const int nb = (x >= S ? 1 : 0) | (y >= S ? 2 : 0) | (z >= S ? 4 : 0);
-              put(Ci(x, y, z), hood[static_cast<std::size_t>(nb)], x, y, z);
-            }
-          }
-        }
-      ResetBlock(bv);
-      bv.has_vertices = any_inside && any_outside;
-      if (!bv.has_vertices) continue;
-      BitsFromOk(bv);
-      BlockSurface(
-          bv, bi, voxel_m, config.asymptotic_decider, config.colors,
-          [&](int x, int y, int z, int axis, float t) -> Rgb8 {
-            const int x1 = x + (axis == 0), y1 = y + (axis == 1), z1 = z + (axis == 2);
-            const int nb1 = (x1 >= S ? 1 : 0) | (y1 >= S ? 2 : 0) | (z1 >= S ? 4 : 0);
-            const Rgb8 c0 = hood[0]->voxels[static_cast<std::size_t>((z * S + y) * S + x)].color;
-            const Rgb8 c1 = hood[static_cast<std::size_t>(nb1)]
-                                ->voxels[static_cast<std::size_t>(
-                                    (((z1 & (S - 1)) * S) + (y1 & (S - 1))) * S + (x1 & (S - 1)))]
-                                .color;
-            auto lerp = [t](std::uint8_t a, std::uint8_t c) {
-              return static_cast<std::uint8_t>(static_cast<float>(a) +
-                                               t * (static_cast<float>(c) - static_cast<float>(a)) +
-                                               0.5f);
-            };
-            return {lerp(c0.r, c1.r), lerp(c0.g, c1.g), lerp(c0.b, c1.b)};
-          });
-    }
-  });
-  AssembleMesh(scratch, list.size(), pool, config.colors, config.normals,
+  AssembleMesh(scratch, scratch.list.size(), pool, config.colors, config.normals,
                config.drop_unused_vertices, mesh);
 }
 
@@ -758,64 +801,97 @@ void ExtractMesh(const fusion::FrameTsdf& volume, const Parallel& pool,
   const std::size_t n = volume.num_blocks();
   EnsureBlocks(scratch, n);
   const float voxel_m = volume.config().voxel_m;
-  constexpr float kObserved = 1.0f;  // every observed tsdf is <= 1; kUnobserved is above
-  static_assert(fusion::FrameTsdfBlock::kUnobserved > kObserved);
   pool.For(0, static_cast<std::int64_t>(n), 4, [&](std::int64_t b, std::int64_t e) {
     for (std::int64_t i = b; i < e; ++i) {
       const fusion::FrameTsdfBlock& self = volume.block(static_cast<std::size_t>(i));
       const BlockIndex bi = self.index;
       ExtractScratch::Block& bv = *scratch.blocks[static_cast<std::size_t>(i)];
-      std::array<const float*, 8> hood{};
-      hood[0] = self.tsdf.data();
+      std::array<HoodBlock, 8> hood{};
+      hood[0].tsdf = self.tsdf.data();
       bv.owner[0] = static_cast<std::int32_t>(i);
       for (int c = 1; c < 8; ++c) {
         const std::int32_t o =
             volume.Find({bi.x + (c & 1), bi.y + ((c >> 1) & 1), bi.z + ((c >> 2) & 1)});
         bv.owner[static_cast<std::size_t>(c)] = o;
-        hood[static_cast<std::size_t>(c)] =
-            o < 0 ? nullptr : volume.block(static_cast<std::size_t>(o)).tsdf.data();
-      }
-      // The own 8^3 values, then the +x/+y/+z layer from the neighbours (unobserved where a
-      // neighbour is missing), with the bit rows.
-      unsigned any_in = 0, any_out = 0;
-      const auto put_row = [&](int y, int z, const float* src, const float* next,
-                               std::size_t offset) {
-        float* dst = bv.value.data() + Ci(0, y, z);
-        if (src != nullptr) {
-          std::memcpy(dst, src + offset, S * sizeof(float));
-        } else {
-          std::fill(dst, dst + S, fusion::FrameTsdfBlock::kUnobserved);
-        }
-        dst[S] = next != nullptr ? next[offset] : fusion::FrameTsdfBlock::kUnobserved;
-        unsigned ok = 0, in = 0;
-        RowBits(dst, kObserved, ok, in);
-        bv.observed_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(ok);
-        bv.inside_bits[static_cast<std::size_t>(z * C + y)] = static_cast<std::uint16_t>(in);
-        any_in |= in;
-        any_out |= ok & ~in;
-      };
-      // The block's own rows (y, z < 8) first, their +x ends from hood[1].
-      for (int z = 0; z < S; ++z) {
-        for (int y = 0; y < S; ++y) {
-          put_row(y, z, hood[0], hood[1], static_cast<std::size_t>((z * S + y) * S));
+        if (o >= 0) {
+          hood[static_cast<std::size_t>(c)].tsdf =
+              volume.block(static_cast<std::size_t>(o)).tsdf.data();
         }
       }
-      for (int z = 0; z < C; ++z) {
-        for (int y = z < S ? S : 0; y < C; ++y) {
-          const int nb_yz = (y >= S ? 2 : 0) | (z >= S ? 4 : 0);
-          put_row(y, z, hood[static_cast<std::size_t>(nb_yz)],
-                  hood[static_cast<std::size_t>(nb_yz | 1)],
-                  static_cast<std::size_t>(((z & (S - 1)) * S + (y & (S - 1))) * S));
-        }
-      }
-      ResetBlock(bv);
-      bv.has_vertices = any_in != 0 && any_out != 0;
-      if (!bv.has_vertices) continue;
-      BlockSurface(bv, bi, voxel_m, config.asymptotic_decider, false,
-                   [](int, int, int, int, float) { return Rgb8{}; });
+      MeshBlock(bv, bi, hood, 0.0f, voxel_m, config.asymptotic_decider, false);
     }
   });
   AssembleMesh(scratch, n, pool, false, config.normals, config.drop_unused_vertices, mesh);
 }
 
+namespace internal {
+
+void ExtractBlockMeshes(const fusion::TsdfVolume& volume, const Parallel& pool,
+                        std::span<const BlockIndex> list, std::span<const std::uint8_t> keep,
+                        const MarchingCubesConfig& config, ExtractScratch& scratch,
+                        std::span<TriangleMesh> out) {
+  scratch.list.assign(list.begin(), list.end());
+  MeshListed(volume, pool, config, scratch);
+  const std::vector<McCase>& table = FullTable();
+  const bool colors = config.colors;
+  pool.For(0, static_cast<std::int64_t>(list.size()), 1, [&](std::int64_t b, std::int64_t e) {
+    // Per neighbour c of the block: its vertex -> this block's local vertex (-1: not copied yet).
+    std::array<std::vector<std::int32_t>, 8> local;
+    for (std::int64_t i = b; i < e; ++i) {
+      const auto is = static_cast<std::size_t>(i);
+      if (keep[is] == 0) continue;
+      ExtractScratch::Block& bv = *scratch.blocks[is];
+      TriangleMesh& mesh = out[is];
+      mesh.Clear();
+      if (!bv.has_vertices) continue;
+      std::array<const ExtractScratch::Block*, 8> owner{};
+      for (std::size_t c = 0; c < 8; ++c) {
+        const std::int32_t o = bv.owner[c];
+        const ExtractScratch::Block* ob =
+            o < 0 ? nullptr : scratch.blocks[static_cast<std::size_t>(o)].get();
+        owner[c] = ob != nullptr && ob->has_vertices ? ob : nullptr;
+        if (owner[c] != nullptr) local[c].assign(owner[c]->positions.size(), -1);
+      }
+      const auto vertex_of = [&](std::size_t nb, std::uint32_t voxel,
+                                 std::uint8_t axis) -> std::int64_t {
+        const ExtractScratch::Block* ob = owner[nb];
+        if (ob == nullptr) return -1;
+        if (((ob->edge_bits[axis][voxel >> 3] >> (voxel & 7u)) & 1u) == 0) return -1;
+        const auto v = static_cast<std::size_t>(ob->edge_vertex[voxel * 3 + axis]);
+        std::int32_t& l = local[nb][v];
+        if (l < 0) {
+          l = static_cast<std::int32_t>(mesh.positions.size());
+          mesh.positions.push_back(ob->positions[v]);
+          if (colors) mesh.colors.push_back(ob->colors[v]);
+        }
+        return l;
+      };
+      for (const std::uint32_t cube : bv.active) {
+        const auto v = static_cast<int>(cube & 0xFFFFu);
+        const int x = v % S, y = (v / S) % S, z = v / (S * S);
+        const McCase& cs =
+            table[static_cast<std::size_t>((cube >> 16 & 0xFFu) * 64 + (cube >> 24))];
+        const std::array<EdgeHome, 12>& home = EdgeHomes()[static_cast<std::size_t>(
+            (x == S - 1 ? 1 : 0) | (y == S - 1 ? 2 : 0) | (z == S - 1 ? 4 : 0))];
+        for (int t = 0; t + 2 < 37 && cs[static_cast<std::size_t>(t)] >= 0; t += 3) {
+          std::int64_t ids[3];
+          bool complete = true;
+          for (int k = 0; k < 3; ++k) {
+            const EdgeHome& h = home[static_cast<std::size_t>(cs[static_cast<std::size_t>(t + k)])];
+            ids[k] = vertex_of(h.nb, static_cast<std::uint32_t>(v + h.delta), h.axis);
+            complete = complete && ids[k] >= 0;
+          }
+          // As AssembleMesh: a triangle missing a neighbour's vertex is dropped.
+          if (!complete || ids[0] == ids[1] || ids[1] == ids[2] || ids[0] == ids[2]) continue;
+          mesh.triangles.push_back({static_cast<std::uint32_t>(ids[0]),
+                                    static_cast<std::uint32_t>(ids[1]),
+                                    static_cast<std::uint32_t>(ids[2])});
+        }
+      }
+      if (config.normals && !mesh.triangles.empty()) mesh.ComputeVertexNormals();
+    }
+  });
+}
+
+}  // namespace internal
 }  // namespace telemesh::meshing
