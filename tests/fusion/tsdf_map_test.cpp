@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "telemesh/fusion/band_blocks.hpp"
+#include "telemesh/fusion/raycast.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 #include "telemesh/meshing/marching_cubes.hpp"
 
@@ -28,11 +29,14 @@ struct Frame {
   DepthImage depth;
   ColorImage color;
   Transform3d T_world_cam;
+  Image<float> exact_z;               // unrounded depth in metres, 0 where nothing is hit
+  Image<Eigen::Vector3f> normal_cam;  // the surface normal in the camera frame
 };
 
 Frame Render(const Scene& sc, const PinholeIntrinsics& k, const Transform3d& T_world_cam) {
   Frame f{DepthImage{Image<std::uint16_t>(k.width, k.height, 0), 1000.0f},
-          ColorImage(k.width, k.height, Rgb8{}), T_world_cam};
+          ColorImage(k.width, k.height, Rgb8{}), T_world_cam, Image<float>(k.width, k.height, 0),
+          Image<Eigen::Vector3f>(k.width, k.height, Eigen::Vector3f::Zero())};
   const Eigen::Matrix3d& R = T_world_cam.R;
   const Eigen::Vector3d& o = T_world_cam.t;
   for (int v = 0; v < k.height; ++v)
@@ -42,15 +46,21 @@ Frame Render(const Scene& sc, const PinholeIntrinsics& k, const Transform3d& T_w
       double s = -1;
       if (std::abs(d.z()) > 1e-9) s = (sc.wall_z - o.z()) / d.z();
       Eigen::Vector3d p = o + s * d;
+      Eigen::Vector3d n(0, 0, -1);
       const Eigen::Vector3d oc = o - sc.c;
       const double a = d.squaredNorm(), b = 2 * d.dot(oc), cc = oc.squaredNorm() - sc.r * sc.r;
       const double disc = b * b - 4 * a * cc;
       if (disc >= 0) {
         const double hit = (-b - std::sqrt(disc)) / (2 * a);
-        if (hit > 0 && (s < 0 || hit < s)) s = hit;
+        if (hit > 0 && (s < 0 || hit < s)) {
+          s = hit;
+          n = (o + s * d - sc.c).normalized();
+        }
       }
       if (s <= 0) continue;
       p = o + s * d;
+      f.exact_z(u, v) = static_cast<float>(s);
+      f.normal_cam(u, v) = (R.transpose() * n).cast<float>();
       f.depth.raw(u, v) = static_cast<std::uint16_t>(std::lround(s * 1000.0));
       f.color(u, v) = {static_cast<std::uint8_t>(128 + 100 * std::sin(20 * p.x())),
                        static_cast<std::uint8_t>(128 + 100 * std::sin(20 * p.y())),
@@ -270,6 +280,66 @@ TEST(TsdfMap, AdaptiveTruncationWidensTheFarBand) {
     }
     EXPECT_GT(static_cast<double>(on_surface), 0.97 * static_cast<double>(near));
   }
+}
+
+// Raycasting the fused scene from a pose between the integrated ones: hit depths within a quarter
+// voxel of the exact surface, normals along the exact ones, colour where the map has it.
+TEST(TsdfMap, RaycastHitsTheAnalyticSurface) {
+  const PinholeIntrinsics k = Kinect();
+  const Scene scene;
+  constexpr float kVoxel = 0.01f;
+  TsdfVolume volume({.voxel_m = kVoxel, .truncation_m = 4 * kVoxel});
+  for (const Transform3d& T : Poses()) {
+    const Frame f = Render(scene, k, T);
+    (void)volume.Integrate(
+        {.depth = &f.depth, .color = &f.color, .intrinsics = k, .T_world_cam = T}, Parallel(2));
+  }
+  const Transform3d T_world_cam = Transform3d::FromAxisAngle({0.1, 1, 0}, -0.05, {0.1, 0.08, 0.2});
+  const Frame truth = Render(scene, k, T_world_cam);
+  RaycastImages out;
+  Raycast(volume, k, T_world_cam, Parallel(2), out);
+  ASSERT_EQ(out.points.width(), k.width);
+  ASSERT_EQ(out.color.width(), k.width);
+  std::vector<double> errors;
+  std::size_t surface = 0, hits = 0, normals_close = 0, normals = 0, spurious = 0, coloured = 0;
+  for (int v = 1; v + 1 < k.height; ++v)
+    for (int u = 1; u + 1 < k.width; ++u) {
+      const float z = truth.exact_z(u, v);
+      const Eigen::Vector3f& p = out.points(u, v);
+      if (z == 0) {
+        spurious += !std::isnan(p.z());
+        continue;
+      }
+      // Away from depth edges, where the nearest-pixel tsdf is not the surface's.
+      bool edge = false;
+      for (int dv = -1; dv <= 1; ++dv)
+        for (int du = -1; du <= 1; ++du)
+          edge |= std::abs(truth.exact_z(u + du, v + dv) - z) > 0.02f;
+      if (edge) continue;
+      ++surface;
+      if (std::isnan(p.z())) continue;
+      ++hits;
+      errors.push_back(std::abs(p.z() - z));
+      // The hit lies on its pixel's ray.
+      EXPECT_NEAR(p.x() / p.z(), (u - k.cx) / k.fx, 1e-4);
+      const Eigen::Vector3f& n = out.normals(u, v);
+      if (!std::isnan(n.x())) {
+        ++normals;
+        normals_close += n.dot(truth.normal_cam(u, v)) > std::cos(10.0 * M_PI / 180.0);
+      }
+      const Rgb8 c = out.color(u, v);
+      coloured += c.r != 0 || c.g != 0 || c.b != 0;
+    }
+  ASSERT_GT(surface, 30000u);
+  EXPECT_GT(static_cast<double>(hits), 0.98 * static_cast<double>(surface));
+  EXPECT_EQ(spurious, 0u);
+  std::sort(errors.begin(), errors.end());
+  const double median = errors[errors.size() / 2];
+  const double p99 = errors[errors.size() * 99 / 100];
+  EXPECT_LT(median, kVoxel / 10) << "p99 " << p99;
+  EXPECT_LT(p99, kVoxel / 4) << "median " << median;
+  EXPECT_GT(static_cast<double>(normals_close), 0.95 * static_cast<double>(normals));
+  EXPECT_GT(static_cast<double>(coloured), 0.98 * static_cast<double>(hits));
 }
 
 // The block table survives growth past many rehashes and Clear().

@@ -834,9 +834,11 @@ void ExtractBlockMeshes(const fusion::TsdfVolume& volume, const Parallel& pool,
   MeshListed(volume, pool, config, scratch);
   const std::vector<McCase>& table = FullTable();
   const bool colors = config.colors;
-  pool.For(0, static_cast<std::int64_t>(list.size()), 1, [&](std::int64_t b, std::int64_t e) {
-    // Per neighbour c of the block: its vertex -> this block's local vertex (-1: not copied yet).
-    std::array<std::vector<std::int32_t>, 8> local;
+  pool.For(0, static_cast<std::int64_t>(list.size()), 16, [&](std::int64_t b, std::int64_t e) {
+    // Per neighbour c of the block: its vertex -> this block's local vertex, valid where the
+    // entry's high half is this block's stamp (so the maps are never cleared, only grown).
+    std::array<std::vector<std::uint64_t>, 8> local;
+    std::uint64_t stamp = 0;
     for (std::int64_t i = b; i < e; ++i) {
       const auto is = static_cast<std::size_t>(i);
       if (keep[is] == 0) continue;
@@ -844,13 +846,16 @@ void ExtractBlockMeshes(const fusion::TsdfVolume& volume, const Parallel& pool,
       TriangleMesh& mesh = out[is];
       mesh.Clear();
       if (!bv.has_vertices) continue;
+      ++stamp;
       std::array<const ExtractScratch::Block*, 8> owner{};
       for (std::size_t c = 0; c < 8; ++c) {
         const std::int32_t o = bv.owner[c];
         const ExtractScratch::Block* ob =
             o < 0 ? nullptr : scratch.blocks[static_cast<std::size_t>(o)].get();
         owner[c] = ob != nullptr && ob->has_vertices ? ob : nullptr;
-        if (owner[c] != nullptr) local[c].assign(owner[c]->positions.size(), -1);
+        if (owner[c] != nullptr && local[c].size() < owner[c]->positions.size()) {
+          local[c].resize(owner[c]->positions.size(), 0);
+        }
       }
       const auto vertex_of = [&](std::size_t nb, std::uint32_t voxel,
                                  std::uint8_t axis) -> std::int64_t {
@@ -858,13 +863,13 @@ void ExtractBlockMeshes(const fusion::TsdfVolume& volume, const Parallel& pool,
         if (ob == nullptr) return -1;
         if (((ob->edge_bits[axis][voxel >> 3] >> (voxel & 7u)) & 1u) == 0) return -1;
         const auto v = static_cast<std::size_t>(ob->edge_vertex[voxel * 3 + axis]);
-        std::int32_t& l = local[nb][v];
-        if (l < 0) {
-          l = static_cast<std::int32_t>(mesh.positions.size());
+        std::uint64_t& l = local[nb][v];
+        if ((l >> 32) != stamp) {
+          l = (stamp << 32) | mesh.positions.size();
           mesh.positions.push_back(ob->positions[v]);
           if (colors) mesh.colors.push_back(ob->colors[v]);
         }
-        return l;
+        return static_cast<std::int64_t>(l & 0xFFFFFFFFu);
       };
       for (const std::uint32_t cube : bv.active) {
         const auto v = static_cast<int>(cube & 0xFFFFu);
