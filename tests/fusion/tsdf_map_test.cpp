@@ -2,12 +2,17 @@
 // (array-of-structs voxels, one voxel at a time), and the map's options.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
 #include <unordered_map>
 #include <vector>
 
 #include "telemesh/fusion/band_blocks.hpp"
+#include "telemesh/fusion/block_swap.hpp"
 #include "telemesh/fusion/raycast.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 #include "telemesh/meshing/marching_cubes.hpp"
@@ -342,6 +347,72 @@ TEST(TsdfMap, RaycastHitsTheAnalyticSurface) {
   EXPECT_GT(static_cast<double>(coloured), 0.98 * static_cast<double>(hits));
 }
 
+// Blocks swept out of memory by distance and loaded back come back bit-identical, and the blocks
+// that stayed are untouched by the removals around them.
+TEST(TsdfMap, SweptOutBlocksReloadBitIdentical) {
+  const PinholeIntrinsics k = Kinect();
+  const Scene scene;
+  TsdfVolume volume({.voxel_m = 0.01f, .truncation_m = 0.04f});
+  for (const Transform3d& T : Poses()) {
+    const Frame f = Render(scene, k, T);
+    (void)volume.Integrate(
+        {.depth = &f.depth, .color = &f.color, .intrinsics = k, .T_world_cam = T}, Parallel(2));
+  }
+  struct Copy {
+    TsdfBlock block;
+    TsdfColorBlock color;
+  };
+  std::unordered_map<std::uint64_t, Copy> snapshot;
+  for (std::size_t i = 0; i < volume.num_blocks(); ++i) {
+    snapshot[BlockKey(volume.block(i).index)] = {volume.block(i), *volume.color(i)};
+  }
+  const auto same = [&](const TsdfVolume& v, std::size_t i) {
+    const Copy& c = snapshot.at(BlockKey(v.block(i).index));
+    return std::memcmp(c.block.tsdf.data(), v.block(i).tsdf.data(), sizeof(c.block.tsdf)) == 0 &&
+           std::memcmp(c.block.weight.data(), v.block(i).weight.data(), sizeof(c.block.weight)) ==
+               0 &&
+           std::memcmp(c.color.data(), v.color(i)->data(), sizeof(c.color)) == 0;
+  };
+  const std::size_t all = volume.num_blocks();
+  const std::filesystem::path path = std::filesystem::temp_directory_path() /
+                                     ("telemesh-swap-test-" + std::to_string(getpid()) + ".pack");
+  auto swap = BlockSwap::Create(path);
+  ASSERT_TRUE(swap.has_value()) << swap.error().message;
+  // The sphere stays (within 1.2 m of the origin camera), the wall goes.
+  const Eigen::Vector3f centre(0, 0, 1.2f);
+  const auto out = swap->SwapOut(volume, centre, 0.6f);
+  ASSERT_TRUE(out.has_value()) << out.error().message;
+  EXPECT_GT(*out, all / 3);
+  EXPECT_EQ(volume.num_blocks() + *out, all);
+  EXPECT_EQ(swap->stored_blocks(), *out);
+  // Compressed to well under the blocks' bytes in memory.
+  EXPECT_LT(swap->file_bytes(), *out * (sizeof(TsdfBlock) + sizeof(TsdfColorBlock)) / 2);
+  for (std::size_t i = 0; i < volume.num_blocks(); ++i) ASSERT_TRUE(same(volume, i));
+  // Back in, bit-identical.
+  const auto in = swap->SwapIn(volume, centre, 100.0f);
+  ASSERT_TRUE(in.has_value()) << in.error().message;
+  EXPECT_EQ(*in, *out);
+  EXPECT_EQ(volume.num_blocks(), all);
+  EXPECT_EQ(swap->stored_blocks(), 0u);
+  std::size_t identical = 0;
+  for (std::size_t i = 0; i < volume.num_blocks(); ++i) identical += same(volume, i);
+  EXPECT_EQ(identical, all);
+  // Bytes that are not what was written are an error naming the file, not a block.
+  ASSERT_TRUE(swap->SwapOut(volume, centre, 0.6f).has_value());
+  {
+    std::FILE* f = std::fopen(path.c_str(), "r+b");
+    ASSERT_NE(f, nullptr);
+    std::vector<std::uint8_t> junk(static_cast<std::size_t>(swap->file_bytes()), 0x5A);
+    std::fwrite(junk.data(), 1, junk.size(), f);
+    std::fclose(f);
+  }
+  const auto bad = swap->SwapIn(volume, centre, 100.0f);
+  ASSERT_FALSE(bad.has_value());
+  EXPECT_EQ(bad.error().code, ErrorCode::kCorrupt);
+  EXPECT_NE(bad.error().message.find(path.string()), std::string::npos) << bad.error().message;
+  std::filesystem::remove(path);
+}
+
 // The block table survives growth past many rehashes and Clear().
 TEST(TsdfMap, BlockTableGrowsAndClears) {
   TsdfVolume volume;
@@ -362,6 +433,20 @@ TEST(TsdfMap, BlockTableGrowsAndClears) {
   const TsdfBlock& again = volume.Allocate(all[7]);
   EXPECT_EQ(again.tsdf[3], 0.0f);  // a reused block starts unobserved
   EXPECT_EQ(again.weight[3], 0.0f);
+  // Removal keeps every other block findable (backward-shift deletion in the table).
+  for (const BlockIndex& b : all) volume.Allocate(b).tsdf[3] = static_cast<float>(b.y);
+  for (std::size_t i = 0; i < all.size(); i += 2) EXPECT_TRUE(volume.Remove(all[i]));
+  EXPECT_FALSE(volume.Remove(all[0]));
+  EXPECT_EQ(volume.num_blocks(), all.size() / 2);
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    const TsdfBlock* found = volume.Find(all[i]);
+    if (i % 2 == 0) {
+      EXPECT_EQ(found, nullptr);
+    } else {
+      ASSERT_NE(found, nullptr);
+      EXPECT_EQ(found->tsdf[3], static_cast<float>(all[i].y));
+    }
+  }
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include <array>
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <vector>
 
 #include "support/sphere_view.hpp"
@@ -109,7 +110,7 @@ TEST(BlockMeshStore, DirtyUpdateTimeAt2cm) {
   MarchingCubesConfig mc;
   mc.colors = false;
   BlockMeshStore store(mc);
-  double worst_ms = 0, total_ms = 0, full_ms = 0;
+  double worst_ms = 0, total_ms = 0, full_ms = 0, cpu_ms = 0;
   std::size_t dirty_blocks = 0;
   ExtractScratch scratch;
   TriangleMesh full;
@@ -118,10 +119,12 @@ TEST(BlockMeshStore, DirtyUpdateTimeAt2cm) {
       const auto dirty = volume.Integrate(
           {.depth = &v.depth, .intrinsics = testing::KinectV2Depth(), .T_world_cam = v.T_world_cam},
           pool);
+      const std::clock_t c0 = std::clock();  // CPU time of the process, all threads
       const auto t0 = std::chrono::steady_clock::now();
       (void)store.Update(volume, dirty, pool);
       const double ms =
           std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      const double ms_cpu = 1e3 * static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
       const auto t1 = std::chrono::steady_clock::now();
       ExtractMesh(volume, pool, {}, mc, scratch, full);
       const double ms_full =
@@ -130,16 +133,17 @@ TEST(BlockMeshStore, DirtyUpdateTimeAt2cm) {
         worst_ms = std::max(worst_ms, ms);
         total_ms += ms;
         full_ms += ms_full;
+        cpu_ms += ms_cpu;
         dirty_blocks += dirty.size();
       }
     }
   }
   const double n = static_cast<double>(2 * views.size());
   std::printf(
-      "dirty-block update at 2 cm: %.2f ms mean, %.2f ms worst (%.0f dirty blocks/frame; full "
-      "extraction of the %zu blocks %.2f ms)\n",
-      total_ms / n, worst_ms, static_cast<double>(dirty_blocks) / n, volume.num_blocks(),
-      full_ms / n);
+      "dirty-block update at 2 cm, %d threads: %.2f ms mean, %.2f ms worst, %.2f ms CPU (%.0f "
+      "dirty blocks/frame; full extraction of the %zu blocks %.2f ms)\n",
+      pool.threads(), total_ms / n, worst_ms, cpu_ms / n, static_cast<double>(dirty_blocks) / n,
+      volume.num_blocks(), full_ms / n);
   EXPECT_GT(store.size(), 100u);
 }
 

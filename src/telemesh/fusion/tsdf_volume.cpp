@@ -194,6 +194,45 @@ std::uint32_t TsdfVolume::FindOrAllocate(std::uint64_t key, bool reset) {
   return static_cast<std::uint32_t>(id);
 }
 
+void TsdfVolume::EraseSlot(std::size_t slot) {
+  // Backward-shift deletion (Knuth, TAOCP vol. 3, 6.4 Algorithm R): every later key of the probe
+  // run whose home slot is not cyclically in (slot, j] moves back into the hole.
+  const std::size_t mask = table_keys_.size() - 1;
+  std::size_t hole = slot;
+  for (std::size_t j = (hole + 1) & mask; table_keys_[j] != kEmptyKey; j = (j + 1) & mask) {
+    const std::size_t home = HashSlot(table_keys_[j], table_bits_);
+    const bool stays = hole <= j ? (hole < home && home <= j) : (hole < home || home <= j);
+    if (stays) continue;
+    table_keys_[hole] = table_keys_[j];
+    table_slots_[hole] = table_slots_[j];
+    hole = j;
+  }
+  table_keys_[hole] = kEmptyKey;
+}
+
+bool TsdfVolume::Remove(BlockIndex index) {
+  const std::uint64_t key = BlockKey(index);
+  const std::size_t mask = table_keys_.size() - 1;
+  std::size_t s = HashSlot(key, table_bits_);
+  for (; table_keys_[s] != key; s = (s + 1) & mask) {
+    if (table_keys_[s] == kEmptyKey) return false;
+  }
+  const std::size_t id = table_slots_[s];
+  EraseSlot(s);
+  const std::size_t last = num_blocks_ - 1;
+  if (id != last) {
+    Block(id) = Block(last);
+    if (color_) Color(id) = Color(last);
+    const std::uint64_t moved = BlockKey(Block(id).index);
+    std::size_t m = HashSlot(moved, table_bits_);
+    while (table_keys_[m] != moved) m = (m + 1) & mask;
+    table_slots_[m] = static_cast<std::uint32_t>(id);
+  }
+  --num_blocks_;
+  reset_below_ = std::max(reset_below_, last + 1);  // the last position holds stale values now
+  return true;
+}
+
 void TsdfVolume::EnableColor() {
   if (color_) return;
   color_ = true;

@@ -122,6 +122,9 @@ class TsdfVolume {
   // The colour channel of the block at `index` (allocated as Allocate does), turning the channel
   // on for every block if it is off.
   TsdfColorBlock& AllocateColor(BlockIndex index);
+  // Removes the block at `index` (false if there is none). The last block moves into its place:
+  // block ids past it, and references to the last block, change.
+  bool Remove(BlockIndex index);
   // World position of the centre of global voxel (i, j, k) (block * 8 + local).
   Eigen::Vector3f VoxelCenter(int i, int j, int k) const {
     return {static_cast<float>(i) * config_.voxel_m, static_cast<float>(j) * config_.voxel_m,
@@ -141,6 +144,7 @@ class TsdfVolume {
   std::uint32_t FindOrAllocate(std::uint64_t key, bool reset = true);
   void EnableColor();
   void Rehash(int bits);
+  void EraseSlot(std::size_t slot);
   TsdfBlock& Block(std::size_t i) { return slabs_[i / kSlabBlocks][i % kSlabBlocks]; }
   TsdfColorBlock& Color(std::size_t i) { return color_slabs_[i / kSlabBlocks][i % kSlabBlocks]; }
 

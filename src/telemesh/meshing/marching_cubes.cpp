@@ -705,8 +705,8 @@ HoodBlock HoodOf(const fusion::TsdfVolume& volume, std::int64_t id) {
   return {b.tsdf.data(), b.weight.data(), c != nullptr ? c->data() : nullptr};
 }
 
-// Pass 1 over the blocks of scratch.list (each in the volume): owner_of(index) is the list
-// position of the block at `index`, or -1.
+// Pass 1 over the blocks of scratch.list (each in the volume): owner_of(id) is the list position
+// of the volume's block id (>= 0), or -1.
 template <typename OwnerOf>
 void MeshList(const fusion::TsdfVolume& volume, const Parallel& pool,
               const MarchingCubesConfig& config, ExtractScratch& scratch, OwnerOf&& owner_of) {
@@ -721,9 +721,10 @@ void MeshList(const fusion::TsdfVolume& volume, const Parallel& pool,
       std::array<HoodBlock, 8> hood{};
       for (int c = 0; c < 8; ++c) {
         const BlockIndex nb{bi.x + (c & 1), bi.y + ((c >> 1) & 1), bi.z + ((c >> 2) & 1)};
-        hood[static_cast<std::size_t>(c)] = HoodOf(volume, volume.FindId(nb));
+        const std::int64_t id = volume.FindId(nb);
+        hood[static_cast<std::size_t>(c)] = HoodOf(volume, id);
         bv.owner[static_cast<std::size_t>(c)] =
-            c == 0 ? static_cast<std::int32_t>(i) : owner_of(nb);
+            c == 0 ? static_cast<std::int32_t>(i) : (id < 0 ? -1 : owner_of(id));
       }
       MeshBlock(bv, bi, hood, min_w, voxel_m, config.asymptotic_decider, config.colors);
     }
@@ -757,18 +758,17 @@ void ListBlocks(const fusion::TsdfVolume& volume, std::span<const BlockIndex> bl
   list.erase(std::unique(list.begin(), list.end()), list.end());
 }
 
-// Pass 1 over scratch.list, owners through a map from key to list position.
+// Pass 1 over scratch.list, owners through the list position of each volume block.
 void MeshListed(const fusion::TsdfVolume& volume, const Parallel& pool,
                 const MarchingCubesConfig& config, ExtractScratch& scratch) {
-  std::unordered_map<std::uint64_t, std::uint32_t>& slot = scratch.slot;  // key -> list position
-  slot.clear();
-  slot.reserve(scratch.list.size() * 2);
-  for (std::size_t i = 0; i < scratch.list.size(); ++i)
-    slot.emplace(fusion::BlockKey(scratch.list[i]), static_cast<std::uint32_t>(i));
-  MeshList(volume, pool, config, scratch, [&](BlockIndex nb) -> std::int32_t {
-    const auto it = slot.find(fusion::BlockKey(nb));
-    return it == slot.end() ? -1 : static_cast<std::int32_t>(it->second);
-  });
+  std::vector<std::int32_t>& position = scratch.position;  // volume block id -> list position
+  position.assign(volume.num_blocks(), -1);
+  for (std::size_t i = 0; i < scratch.list.size(); ++i) {
+    position[static_cast<std::size_t>(volume.FindId(scratch.list[i]))] =
+        static_cast<std::int32_t>(i);
+  }
+  MeshList(volume, pool, config, scratch,
+           [&](std::int64_t id) { return position[static_cast<std::size_t>(id)]; });
 }
 
 }  // namespace
@@ -788,7 +788,7 @@ void ExtractMesh(const fusion::TsdfVolume& volume, const Parallel& pool,
   if (blocks.empty()) {
     // Every block, in allocation order: list positions are the volume's own.
     MeshList(volume, pool, config, scratch,
-             [&](BlockIndex nb) { return static_cast<std::int32_t>(volume.FindId(nb)); });
+             [](std::int64_t id) { return static_cast<std::int32_t>(id); });
   } else {
     MeshListed(volume, pool, config, scratch);
   }

@@ -44,7 +44,7 @@ class ExtractScratch {
   struct Block;
   std::vector<fusion::BlockIndex> list;
   std::vector<std::unique_ptr<Block>> blocks;
-  std::unordered_map<std::uint64_t, std::uint32_t> slot;
+  std::vector<std::int32_t> position;  // volume block -> list position, for listed blocks
   std::vector<std::uint32_t> remap;  // old -> new vertex, dropping vertices no triangle uses
 };
 
