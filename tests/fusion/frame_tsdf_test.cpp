@@ -204,6 +204,55 @@ TEST(FrameTsdf, FourPixelBandMarchMatchesPerPixel) {
   }
 }
 
+// BandMarcher::March8 (eight pixels in AVX2 lanes, as both engines march where the CPU has AVX2)
+// finds exactly the blocks March finds pixel by pixel, for groups of 1 to 8 pixels, with and
+// without depth-adaptive truncation.
+TEST(FrameTsdf, EightPixelBandMarchMatchesPerPixel) {
+#if TELEMESH_BAND_AVX2
+  if (!CpuHasAvx2()) GTEST_SKIP() << "no AVX2";
+  for (float sigmas : {0.0f, 4.0f}) {
+    for (float voxel : {0.01f, 0.005f}) {
+      const View& view = FrontBack()[0];
+      const DepthFrameInput in = Inputs(true)[0];
+      TsdfConfig config = Config(voxel);
+      config.truncation_sigmas = sigmas;
+      const internal::BandMarcher marcher(in, config);
+      std::size_t group = 1;
+      std::vector<std::uint64_t> one, eight;
+      internal::RecentKeys recent_one, recent_eight;
+      for (int v = 0; v < view.depth.height(); ++v) {
+        const Eigen::Vector3f row_dir = marcher.RowDir(v);
+        std::array<int, 8> us{};
+        std::array<float, 8> zs{};
+        std::size_t n = 0;
+        for (int u = 0; u < view.depth.width(); ++u) {
+          const float z = static_cast<float>(view.depth.raw(u, v)) / view.depth.units_per_m;
+          if (z <= 0) continue;
+          marcher.March(u, row_dir, z, recent_one, one);
+          us[n] = u;
+          zs[n++] = z;
+          if (n == group) {
+            marcher.March8(us.data(), zs.data(), static_cast<int>(n), row_dir, recent_eight, eight);
+            n = 0;
+            group = group % 8 + 1;
+          }
+        }
+        if (n > 0)
+          marcher.March8(us.data(), zs.data(), static_cast<int>(n), row_dir, recent_eight, eight);
+      }
+      for (auto* keys : {&one, &eight}) {
+        std::sort(keys->begin(), keys->end());
+        keys->erase(std::unique(keys->begin(), keys->end()), keys->end());
+      }
+      EXPECT_GT(one.size(), 100u) << voxel;
+      EXPECT_EQ(eight, one) << voxel << " sigmas " << sigmas;
+    }
+  }
+#else
+  GTEST_SKIP() << "no AVX2 build";
+#endif
+}
+
 TEST(FrameTsdf, RejectsBadFrameSets) {
   FrameTsdf frame;
   const Parallel pool(1);

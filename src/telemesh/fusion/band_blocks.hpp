@@ -13,6 +13,12 @@
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#define TELEMESH_BAND_AVX2 1
+#else
+#define TELEMESH_BAND_AVX2 0
+#endif
 
 #include "telemesh/core/parallel.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
@@ -165,7 +171,77 @@ class BandMarcher {
 #endif
   }
 
+#if TELEMESH_BAND_AVX2
+  // March4 for up to eight pixels in AVX2 lanes (the CPU must have AVX2): the same samples in the
+  // same float operations (no FMA; floor is exact in both), so the same keys.
+  __attribute__((target("avx2"))) void March8(const int* u, const float* z, int n,
+                                              const Eigen::Vector3f& row_dir, RecentKeys& recent,
+                                              std::vector<std::uint64_t>& keys) const {
+    alignas(32) float a[8], depth[8];
+    for (int i = 0; i < 8; ++i) {
+      const int k = i < n ? i : 0;  // idle lanes repeat pixel 0 and emit nothing
+      a[i] = (static_cast<float>(u[k]) - K_.cx) * inv_fx_;
+      depth[i] = z[k];
+    }
+    const __m256 av = _mm256_load_ps(a), zv = _mm256_load_ps(depth);
+    const __m256 dx =
+        _mm256_add_ps(_mm256_mul_ps(_mm256_set1_ps(col0_.x()), av), _mm256_set1_ps(row_dir.x()));
+    const __m256 dy =
+        _mm256_add_ps(_mm256_mul_ps(_mm256_set1_ps(col0_.y()), av), _mm256_set1_ps(row_dir.y()));
+    const __m256 dz =
+        _mm256_add_ps(_mm256_mul_ps(_mm256_set1_ps(col0_.z()), av), _mm256_set1_ps(row_dir.z()));
+    __m256 trunc = _mm256_set1_ps(trunc_);
+    if (sigmas_ > 0) {  // Truncation(z) per lane, the same operations
+      const __m256 off = _mm256_sub_ps(zv, _mm256_set1_ps(0.4f));
+      trunc = _mm256_max_ps(
+          trunc,
+          _mm256_mul_ps(
+              _mm256_set1_ps(sigmas_),
+              _mm256_add_ps(_mm256_set1_ps(0.0012f),
+                            _mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(0.0019f), off), off))));
+    }
+    const __m256 s_end = _mm256_add_ps(zv, trunc);
+    __m256 s = _mm256_max_ps(_mm256_sub_ps(zv, trunc), _mm256_set1_ps(1e-3f));
+    const __m256 ox = _mm256_set1_ps(origin_.x()), oy = _mm256_set1_ps(origin_.y()),
+                 oz = _mm256_set1_ps(origin_.z()), half = _mm256_set1_ps(half_block_m_);
+    const __m256i offset = _mm256_set1_epi32(static_cast<std::int32_t>(kKeyOffset)),
+                  bits = _mm256_set1_epi32(0x1FFFFF);
+    const __m256i left = _mm256_setr_epi32(0, 0, 1, 2, 3, 4, 5, 6);
+    unsigned live = (1u << n) - 1;
+    while (live != 0) {
+      const __m256 si = _mm256_min_ps(s, s_end);
+      const __m256i bx = Part8(_mm256_add_ps(ox, _mm256_mul_ps(si, dx)), offset, bits);
+      const __m256i by = Part8(_mm256_add_ps(oy, _mm256_mul_ps(si, dy)), offset, bits);
+      const __m256i bz = Part8(_mm256_add_ps(oz, _mm256_mul_ps(si, dz)), offset, bits);
+      // A lane whose block is the one its left neighbour emits in this step adds nothing.
+      const __m256i same = _mm256_and_si256(
+          _mm256_and_si256(_mm256_cmpeq_epi32(bx, _mm256_permutevar8x32_epi32(bx, left)),
+                           _mm256_cmpeq_epi32(by, _mm256_permutevar8x32_epi32(by, left))),
+          _mm256_cmpeq_epi32(bz, _mm256_permutevar8x32_epi32(bz, left)));
+      const unsigned repeat = static_cast<unsigned>(_mm256_movemask_ps(_mm256_castsi256_ps(same))) &
+                              (live << 1) & 0xFEu;
+      alignas(32) std::uint32_t px[8], py[8], pz[8];
+      _mm256_store_si256(reinterpret_cast<__m256i*>(px), bx);
+      _mm256_store_si256(reinterpret_cast<__m256i*>(py), by);
+      _mm256_store_si256(reinterpret_cast<__m256i*>(pz), bz);
+      for (unsigned l = live & ~repeat; l != 0; l &= l - 1) {
+        const int i = std::countr_zero(l);
+        recent.Add((std::uint64_t{px[i]} << 42) | (std::uint64_t{py[i]} << 21) | pz[i], keys);
+      }
+      live &= ~static_cast<unsigned>(_mm256_movemask_ps(_mm256_cmp_ps(si, s_end, _CMP_GE_OQ)));
+      s = _mm256_add_ps(s, half);
+    }
+  }
+#endif
+
  private:
+#if TELEMESH_BAND_AVX2
+  // floor(f), then PackKey's 21 bits of the coordinate, per lane.
+  __attribute__((target("avx2"))) static __m256i Part8(__m256 f, __m256i offset, __m256i bits) {
+    return _mm256_and_si256(_mm256_add_epi32(_mm256_cvttps_epi32(_mm256_floor_ps(f)), offset),
+                            bits);
+  }
+#endif
   PinholeF K_;
   float trunc_, sigmas_, half_block_m_, inv_fx_ = 0, inv_fy_ = 0;
   Eigen::Vector3f col0_, col1_, col2_, origin_;

@@ -85,17 +85,27 @@ void PrepareDepth(const DepthFrameInput& f, const TsdfConfig& config, const Para
         float* o = out.data() + static_cast<std::size_t>(v) * static_cast<std::size_t>(width);
         const bool march_row = v % stride == 0;
         const Eigen::Vector3f row_dir = marcher.RowDir(v);
-        // Pixels to march, four at a time.
-        std::array<int, 4> pending_u;
-        std::array<float, 4> pending_z;
+        // Pixels to march, four at a time (eight with AVX2).
+        std::array<int, 8> pending_u;
+        std::array<float, 8> pending_z;
         int pending = 0;
+        const auto flush = [&] {
+#if TELEMESH_BAND_AVX2
+          if (avx2) {
+            marcher.March8(pending_u.data(), pending_z.data(), pending, row_dir, recent, keys);
+            pending = 0;
+            return;
+          }
+#endif
+          marcher.March4(pending_u.data(), pending_z.data(), pending, row_dir, recent, keys);
+          pending = 0;
+        };
+        const int group = avx2 ? 8 : 4;
         const auto march = [&](int u) {
           if (u % stride != 0) return;
           pending_u[static_cast<std::size_t>(pending)] = u;
           pending_z[static_cast<std::size_t>(pending)] = o[u];
-          if (++pending < 4) return;
-          marcher.March4(pending_u.data(), pending_z.data(), 4, row_dir, recent, keys);
-          pending = 0;
+          if (++pending == group) flush();
         };
         int u = 0;
 #if TELEMESH_TSDF_AVX2
@@ -150,9 +160,7 @@ void PrepareDepth(const DepthFrameInput& f, const TsdfConfig& config, const Para
           o[u] = d >= min_z && d <= max_z ? d * sign : 0.0f;
           if (march_row && o[u] > 0) march(u);
         }
-        if (pending > 0) {
-          marcher.March4(pending_u.data(), pending_z.data(), pending, row_dir, recent, keys);
-        }
+        if (pending > 0) flush();
       }
     }
   });
