@@ -77,29 +77,36 @@ BlockMeshDelta BlockMeshStore::Update(const fusion::TsdfVolume& volume,
   BlockMeshDelta delta;
   if (dirty.empty()) return delta;
   // The blocks to re-mesh: the cubes reading a dirty voxel belong to its block or to the block's
-  // -x/-y/-z neighbours (those that exist; a missing one may still hold an old mesh to remove).
-  std::vector<BlockIndex> remesh(dirty.begin(), dirty.end());
+  // -x/-y/-z neighbours (flag 1, by volume block id; a neighbour the volume no longer has may still
+  // hold an old mesh, to remove). Marching cubes runs over those and their +x/+y/+z neighbours,
+  // whose vertices their cubes use (flag 2).
+  flags_.assign(volume.num_blocks(), 0);
+  std::vector<BlockIndex> gone;
   for (const BlockIndex& b : dirty) {
-    for (int c = 1; c < 8; ++c) {
-      const BlockIndex nb = Offset(b, c, -1);
-      if (volume.FindId(nb) >= 0 || Find(nb) != nullptr) remesh.push_back(nb);
-    }
-  }
-  std::sort(remesh.begin(), remesh.end());
-  remesh.erase(std::unique(remesh.begin(), remesh.end()), remesh.end());
-  // Marching cubes over those and their +x/+y/+z neighbours, whose vertices their cubes use.
-  list_.clear();
-  for (const BlockIndex& b : remesh) {
     for (int c = 0; c < 8; ++c) {
-      const BlockIndex nb = Offset(b, c, 1);
-      if (volume.FindId(nb) >= 0) list_.push_back(nb);
+      const BlockIndex nb = Offset(b, c, -1);
+      const std::int64_t id = volume.FindId(nb);
+      if (id >= 0) {
+        flags_[static_cast<std::size_t>(id)] |= 1;
+      } else if (Find(nb) != nullptr) {
+        gone.push_back(nb);
+      }
     }
   }
-  std::sort(list_.begin(), list_.end());
-  list_.erase(std::unique(list_.begin(), list_.end()), list_.end());
-  keep_.assign(list_.size(), 0);
-  for (std::size_t i = 0; i < list_.size(); ++i) {
-    keep_[i] = std::binary_search(remesh.begin(), remesh.end(), list_[i]) ? 1 : 0;
+  for (std::size_t id = 0; id < flags_.size(); ++id) {
+    if ((flags_[id] & 1) == 0) continue;
+    const BlockIndex b = volume.block(id).index;
+    for (int c = 0; c < 8; ++c) {
+      const std::int64_t nb = volume.FindId(Offset(b, c, 1));
+      if (nb >= 0) flags_[static_cast<std::size_t>(nb)] |= 2;
+    }
+  }
+  list_.clear();
+  keep_.clear();
+  for (std::size_t id = 0; id < flags_.size(); ++id) {
+    if ((flags_[id] & 2) == 0) continue;
+    list_.push_back(volume.block(id).index);
+    keep_.push_back(flags_[id] & 1);
   }
   if (out_.size() < list_.size()) out_.resize(list_.size());
   MarchingCubesConfig config = config_;
@@ -125,11 +132,13 @@ BlockMeshDelta BlockMeshStore::Update(const fusion::TsdfVolume& volume,
       delta.changed.push_back(b);
     }
   };
-  std::size_t j = 0;
-  for (const BlockIndex& b : remesh) {
-    while (j < list_.size() && list_[j] < b) ++j;
-    apply(b, j < list_.size() && list_[j] == b ? &out_[j] : nullptr);
+  for (std::size_t i = 0; i < list_.size(); ++i) {
+    if (keep_[i] != 0) apply(list_[i], &out_[i]);
   }
+  std::sort(gone.begin(), gone.end());
+  gone.erase(std::unique(gone.begin(), gone.end()), gone.end());
+  for (const BlockIndex& b : gone) apply(b, nullptr);
+  for (auto* l : {&delta.added, &delta.changed, &delta.removed}) std::sort(l->begin(), l->end());
   if (!delta.empty()) version_ = next;
   return delta;
 }

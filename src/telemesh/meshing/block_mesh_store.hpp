@@ -60,7 +60,7 @@ class BlockMeshStore {
   // Reused between updates.
   ExtractScratch scratch_;
   std::vector<fusion::BlockIndex> list_;
-  std::vector<std::uint8_t> keep_;
+  std::vector<std::uint8_t> keep_, flags_;
   std::vector<TriangleMesh> out_;
 };
 

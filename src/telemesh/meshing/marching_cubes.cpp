@@ -834,7 +834,7 @@ void ExtractBlockMeshes(const fusion::TsdfVolume& volume, const Parallel& pool,
   MeshListed(volume, pool, config, scratch);
   const std::vector<McCase>& table = FullTable();
   const bool colors = config.colors;
-  pool.For(0, static_cast<std::int64_t>(list.size()), 16, [&](std::int64_t b, std::int64_t e) {
+  pool.For(0, static_cast<std::int64_t>(list.size()), 64, [&](std::int64_t b, std::int64_t e) {
     // Per neighbour c of the block: its vertex -> this block's local vertex, valid where the
     // entry's high half is this block's stamp (so the maps are never cleared, only grown).
     std::array<std::vector<std::uint64_t>, 8> local;

@@ -11,7 +11,7 @@
 
 namespace telemesh::meshing::internal {
 
-// Marching cubes over `list` (sorted, unique, every block in the volume), through the same passes
+// Marching cubes over `list` (unique, every block in the volume), through the same passes
 // as ExtractMesh; then for each i with keep[i] != 0, out[i] = the triangles of the cubes block
 // list[i] owns (the cube at voxel v spans v..v+1), with its own copy of every vertex they use
 // (vertices on edges that neighbours own are copied from them, bit-identical). A kept block's
