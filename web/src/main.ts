@@ -324,7 +324,7 @@ function updateStats(): void {
     `frames     ${stats.meshFrames} decoded, ${stats.droppedFrames} dropped`,
     `decode     ${stats.decodeMs} ms + texture ${stats.textureMs} ms a frame`,
     `audio      ${audioWords}${stats.audioPackets ? `, ${stats.audioPackets} packets` : ""}`,
-    ...(viewer.gpu.software ? ["render     on the CPU (no GPU): lighter, at reduced resolution"] : []),
+    ...(viewer.renderNote ? [`render     ${viewer.renderNote}`] : []),
     ...(recorder.recording ? [`recording  ${(recorder.bytes / 1e6).toFixed(1)} MB`] : []),
   ].join("\n");
 }

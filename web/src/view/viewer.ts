@@ -81,6 +81,8 @@ export class Viewer {
 
   /** The WebGL implementation, and whether it draws on the CPU (see probeRenderer). */
   readonly gpu = probeRenderer();
+  /** What a CPU renderer leaves out, for the stats overlay ("" with a GPU). */
+  readonly renderNote: string = "";
 
   /**
    * `pixelRatio`: drawing-buffer pixels per CSS pixel (default: the display's, at most 2; 0.75 on a software
@@ -89,7 +91,13 @@ export class Viewer {
   constructor(readonly container: HTMLElement, options: { pixelRatio?: number; floor?: boolean } = {}) {
     const soft = this.gpu.software;
     this.renderer = new THREE.WebGLRenderer({ antialias: !soft });
-    this.renderer.setPixelRatio(options.pixelRatio ?? (soft ? 0.75 : Math.min(window.devicePixelRatio, 2)));
+    const ratio = options.pixelRatio ?? (soft ? 0.75 : Math.min(window.devicePixelRatio, 2));
+    this.renderer.setPixelRatio(ratio);
+    const withFloor = options.floor ?? !soft;
+    if (soft) {
+      const lighter = ["no antialiasing", ...(ratio < 1 ? [`${ratio}x resolution`] : []), ...(withFloor ? [] : ["no floor"])];
+      this.renderNote = `on the CPU (no GPU): ${lighter.join(", ")}`;
+    }
     container.appendChild(this.renderer.domElement);
     this.controls = new OrbitControls(this.camera, this.renderer.domElement);
     this.controls.enableDamping = true;
@@ -112,7 +120,7 @@ export class Viewer {
     disc.rotation.x = -Math.PI / 2;
     disc.position.y = -0.002;
     // On a CPU renderer the disc's pixels cost as much as the person's: the grid alone marks the floor.
-    if (options.floor ?? !soft) this.floor.add(disc);
+    if (withFloor) this.floor.add(disc);
     this.scene.add(this.floor);
     this.content.add(this.people.group, this.map.group);
     this.scene.add(this.content);
