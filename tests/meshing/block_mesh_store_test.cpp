@@ -77,7 +77,10 @@ TEST(BlockMeshStore, AssembledStoreEqualsFullExtraction) {
       EXPECT_FALSE(delta.empty());
       EXPECT_EQ(store.version(), last_version + 1);
       last_version = store.version();
-      for (const auto& [index, version] : before) {
+      for (const auto& entry : before) {
+        // (No structured binding: clang 14 cannot capture one in the lambda below.)
+        const BlockIndex index = entry.first;
+        const std::uint64_t version = entry.second;
         const bool reached = std::any_of(dirty.begin(), dirty.end(), [&](const BlockIndex& d) {
           return d.x - index.x >= 0 && d.x - index.x <= 1 && d.y - index.y >= 0 &&
                  d.y - index.y <= 1 && d.z - index.z >= 0 && d.z - index.z <= 1;

@@ -117,45 +117,12 @@ TEST(SevenScenesTracking, FrameToFrameAteOnFrames0To99) {
         f.metrics.rpe_trans_rmse_m * 1e3, f.metrics.rpe_rot_rmse_deg, f.lost, f.track_ms,
         f.track_cpu_ms, f.model_ms);
   }
-  // Time of one frame pair on a warm tracker, the fastest of 30 runs (this machine is shared: the
-  // fastest run is the one least disturbed).
-  for (const auto& [color, threads] :
-       {std::pair{true, 2}, std::pair{false, 2}, std::pair{true, 1}, std::pair{false, 1}}) {
-    const Parallel pool(threads);
-    RgbdTracker tracker(color ? hybrid : geometric, pool);
-    const ColorImage none;
-    const ModelView model =
-        ModelViewFromFrame(d.depth[49], color ? d.color[49] : none, d.K, d.T_world_cam_ref[49]);
-    TrackingInput in;
-    in.depth_m = d.depth[50].view();
-    if (color) in.color = d.color[50].view();
-    in.intrinsics = d.K;
-    std::vector<double> ms;
-    ModelView scratch;
-    std::vector<double> model_ms;
-    for (int rep = 0; rep < 30; ++rep) {
-      const auto t0 = std::chrono::steady_clock::now();
-      const TrackResult r = tracker.Track(in, model, d.T_world_cam_ref[49]);
-      const auto t1 = std::chrono::steady_clock::now();
-      ModelViewFromFrame(d.depth[50].view(), in.color, d.K, r.T_world_cam, pool, scratch);
-      const auto t2 = std::chrono::steady_clock::now();
-      ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
-      model_ms.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
-    }
-    std::sort(ms.begin(), ms.end());
-    std::sort(model_ms.begin(), model_ms.end());
-    std::printf(
-        "frame 50 against 49, %s, %d thread(s): Track %.2f ms fastest, %.2f ms median of 30; "
-        "ModelViewFromFrame %.2f ms fastest\n",
-        color ? "hybrid" : "geometric", threads, ms.front(), ms[15], model_ms.front());
-  }
   ::testing::Test::RecordProperty("ate_rmse_mm_hybrid", std::to_string(h.metrics.ate_rmse_m * 1e3));
-  ::testing::Test::RecordProperty("ms_per_frame_hybrid", std::to_string(h.track_ms));
   // Measured here: 8.8 mm (hybrid) and 9.6 mm (geometry only) over the first 0.59 m of the path.
   // The bound leaves 1.5x for other compilers and thread counts while failing the defects seen
   // while building this (no depth-noise weights: 20-24 mm; the pose rotations fed back
   // unorthonormalized: 90 mm and lost frames). For scale, Open3D's hybrid RGB-D odometry gets about
-  // 23 mm frame to frame over frames 0-499 (3.98 m).
+  // 23 mm frame to frame over frames 0-499 (3.98 m). Speed is measured by the benchmark, not here.
   EXPECT_EQ(h.lost, 0);
   EXPECT_EQ(g.lost, 0);
   EXPECT_LT(h.metrics.ate_rmse_m, 0.015);
