@@ -4,6 +4,7 @@
 #include <cstring>
 #include <limits>
 #include <sstream>
+#include <stdexcept>
 
 #include <fmt/format.h>
 
@@ -238,8 +239,15 @@ Expected<GltfMesh> DecodeGlb(std::span<const std::uint8_t> bytes) {
   tinygltf::TinyGLTF gltf;
   gltf.SetImageLoader(NoImageDecode, nullptr);
   std::string err, warn;
-  if (!gltf.LoadBinaryFromMemory(&m, &err, &warn, bytes.data(),
-                                 static_cast<unsigned>(bytes.size()))) {
+  bool loaded = false;
+  try {
+    loaded = gltf.LoadBinaryFromMemory(&m, &err, &warn, bytes.data(),
+                                       static_cast<unsigned>(bytes.size()));
+  } catch (const std::exception& e) {
+    // tinygltf 2.5 indexes some arrays of malformed files with .at(): the exception is its error.
+    return MakeError(ErrorCode::kCorrupt, fmt::format("bad GLB: {}", e.what()));
+  }
+  if (!loaded) {
     return MakeError(ErrorCode::kCorrupt, fmt::format("bad GLB: {}", err.empty() ? warn : err));
   }
   if (m.meshes.empty() || m.meshes[0].primitives.empty())
