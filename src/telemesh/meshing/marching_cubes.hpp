@@ -45,7 +45,7 @@ class ExtractScratch {
   std::vector<fusion::BlockIndex> list;
   std::vector<std::unique_ptr<Block>> blocks;
   std::vector<std::int32_t> position;  // volume block -> list position, for listed blocks
-  std::vector<std::uint32_t> remap;  // old -> new vertex, dropping vertices no triangle uses
+  std::vector<std::uint32_t> remap;    // old -> new vertex, dropping vertices no triangle uses
 };
 
 // The mesh of the whole volume (blocks empty = every block), or of the listed blocks only (e.g. the
