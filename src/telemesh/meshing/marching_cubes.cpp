@@ -520,6 +520,19 @@ void DropUnusedVertices(std::vector<std::uint32_t>& remap, bool colors, Triangle
   if (colors) mesh.colors.resize(next);
   for (Triangle& t : mesh.triangles) t = {used[t[0]], used[t[1]], used[t[2]]};
 }
+// The blocks owning the 8 neighbour cells of `bv` (null where none, or one without vertices),
+// resolved once per block.
+std::array<const ExtractScratch::Block*, 8> NeighbourOwners(const ExtractScratch::Block& bv,
+                                                            const ExtractScratch& scratch) {
+  std::array<const ExtractScratch::Block*, 8> owner{};
+  for (std::size_t c = 0; c < 8; ++c) {
+    const std::int32_t o = bv.owner[c];
+    const ExtractScratch::Block* ob =
+        o < 0 ? nullptr : scratch.blocks[static_cast<std::size_t>(o)].get();
+    owner[c] = ob != nullptr && ob->has_vertices ? ob : nullptr;
+  }
+  return owner;
+}
 
 // Pass 2 and the gather: triangles of each block's active cubes with global vertex ids, then the
 // blocks' vertices and triangles appended in list order.
@@ -535,14 +548,7 @@ void AssembleMesh(ExtractScratch& scratch, std::size_t n, const Parallel& pool, 
   pool.For(0, static_cast<std::int64_t>(n), 4, [&](std::int64_t b, std::int64_t e) {
     for (std::int64_t i = b; i < e; ++i) {
       ExtractScratch::Block& bv = *scratch.blocks[static_cast<std::size_t>(i)];
-      // The owners of the 8 neighbour cells, resolved once per block.
-      std::array<const ExtractScratch::Block*, 8> owner{};
-      for (std::size_t c = 0; c < 8; ++c) {
-        const std::int32_t o = bv.owner[c];
-        const ExtractScratch::Block* ob =
-            o < 0 ? nullptr : scratch.blocks[static_cast<std::size_t>(o)].get();
-        owner[c] = ob != nullptr && ob->has_vertices ? ob : nullptr;
-      }
+      const std::array<const ExtractScratch::Block*, 8> owner = NeighbourOwners(bv, scratch);
       const std::array<std::array<EdgeHome, 12>, 8>& homes = EdgeHomes();
       // A cube inside the block (x, y, z < 7) finds every edge vertex in the block itself, at a
       // fixed offset from its own; its crossed edges were all given vertices in pass 1 (its
@@ -847,12 +853,8 @@ void ExtractBlockMeshes(const fusion::TsdfVolume& volume, const Parallel& pool,
       mesh.Clear();
       if (!bv.has_vertices) continue;
       ++stamp;
-      std::array<const ExtractScratch::Block*, 8> owner{};
+      const std::array<const ExtractScratch::Block*, 8> owner = NeighbourOwners(bv, scratch);
       for (std::size_t c = 0; c < 8; ++c) {
-        const std::int32_t o = bv.owner[c];
-        const ExtractScratch::Block* ob =
-            o < 0 ? nullptr : scratch.blocks[static_cast<std::size_t>(o)].get();
-        owner[c] = ob != nullptr && ob->has_vertices ? ob : nullptr;
         if (owner[c] != nullptr && local[c].size() < owner[c]->positions.size()) {
           local[c].resize(owner[c]->positions.size(), 0);
         }

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <utility>
 
 #include <fmt/format.h>
 
@@ -16,30 +17,31 @@ double ScanElapsedMs(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
-// The raycast's images as the tracker's model: the same camera-frame points and normals, and the
+// The raycast's images become the tracker's model: its camera-frame points and normals are swapped
+// in (not copied; Raycast writes every pixel of the buffers it gets back next frame), with the
 // colour's grey level where the map has colour.
-void ToModelView(const fusion::RaycastImages& ray, const PinholeIntrinsics& K,
+void ToModelView(fusion::RaycastImages& ray, const PinholeIntrinsics& K,
                  const Transform3d& T_world_ref, bool intensity, const Parallel& pool,
                  tracking::ModelView& out) {
   out.T_world_ref = T_world_ref;
   out.intrinsics = K;
-  out.points = ray.points;
-  out.normals = ray.normals;
   if (!intensity || ray.color.empty()) {
     out.intensity = Image<float>();
-    return;
-  }
-  const int w = ray.color.width(), h = ray.color.height();
-  out.intensity.Resize(w, h);
-  pool.For(0, h, 16, [&](std::int64_t y0, std::int64_t y1) {
-    for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
-      for (int x = 0; x < w; ++x) {
-        out.intensity(x, y) = std::isfinite(ray.points(x, y).z())
-                                  ? tracking::Intensity(ray.color(x, y))
-                                  : std::numeric_limits<float>::quiet_NaN();
+  } else {
+    const int w = ray.color.width(), h = ray.color.height();
+    out.intensity.Resize(w, h);
+    pool.For(0, h, 16, [&](std::int64_t y0, std::int64_t y1) {
+      for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+        for (int x = 0; x < w; ++x) {
+          out.intensity(x, y) = std::isfinite(ray.points(x, y).z())
+                                    ? tracking::Intensity(ray.color(x, y))
+                                    : std::numeric_limits<float>::quiet_NaN();
+        }
       }
-    }
-  });
+    });
+  }
+  std::swap(out.points, ray.points);
+  std::swap(out.normals, ray.normals);
 }
 
 }  // namespace
