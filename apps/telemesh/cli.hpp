@@ -54,6 +54,7 @@ void RegisterInfo(CLI::App& app);
 void RegisterBench(CLI::App& app);
 void RegisterEval(CLI::App& app);
 void RegisterReconstruct(CLI::App& app);
+void RegisterScan(CLI::App& app);
 void RegisterCalibrate(CLI::App& app);
 void RegisterRecord(CLI::App& app);
 void RegisterReplay(CLI::App& app);

@@ -12,8 +12,6 @@ struct NotBuiltCommand {
 };
 
 constexpr NotBuiltCommand kNotBuilt[] = {
-    {"scan", "Scan a room with a moving camera into a TSDF map (not in this version)",
-     "will scan a room with a moving camera into a TSDF map"},
     {"fleet",
      "Map terrain from a fleet of robots: ingest, workers and the map store (not in this version)",
      "will map terrain from a fleet of robots"},

@@ -9,6 +9,7 @@
 
 #include "capture_options.hpp"
 #include "cli.hpp"
+#include "frame_range.hpp"
 #include "mesh_preview.hpp"
 #include "open_source.hpp"
 #include "progress.hpp"
@@ -17,6 +18,7 @@
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/obj.hpp"
 #include "telemesh/io/ply.hpp"
+#include "telemesh/io/trajectory.hpp"
 
 namespace telemesh::app {
 namespace {
@@ -30,43 +32,10 @@ struct ReconstructArgs {
   std::string format = "ply";
   std::string frames = ":";  // A:B, half open; empty ends mean the stream's ends
   bool is_static = false;
+  std::string poses;  // --poses: a TUM trajectory of the first sensor's depth camera
   bool no_progress = false;
   CaptureOptions capture;
 };
-
-struct FrameRange {
-  std::int64_t first = 0;
-  std::int64_t end = -1;  // -1 = to the end
-};
-
-Expected<FrameRange> ParseRange(const std::string& text) {
-  const auto colon = text.find(':');
-  const auto number = [&](const std::string& s, std::int64_t fallback) -> Expected<std::int64_t> {
-    if (s.empty()) return fallback;
-    std::int64_t v = 0;
-    const auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
-    if (ec != std::errc() || p != s.data() + s.size() || v < 0) {
-      return MakeError(ErrorCode::kInvalidArgument,
-                       fmt::format("--frames: '{}' is not a frame range A:B (non-negative "
-                                   "integers, either may be empty)",
-                                   text));
-    }
-    return v;
-  };
-  FrameRange r;
-  if (colon == std::string::npos) {  // a single frame
-    TELEMESH_ASSIGN_OR_RETURN(r.first, number(text, 0));
-    r.end = r.first + 1;
-    return r;
-  }
-  TELEMESH_ASSIGN_OR_RETURN(r.first, number(text.substr(0, colon), 0));
-  TELEMESH_ASSIGN_OR_RETURN(r.end, number(text.substr(colon + 1), -1));
-  if (r.end >= 0 && r.end <= r.first) {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     fmt::format("--frames: '{}' is empty (B must be greater than A)", text));
-  }
-  return r;
-}
 
 // glb and obj carry the texture (views: the cameras' tiled images; atlas: the baked atlas); ply
 // keeps the uvs but has no place for the image.
@@ -112,6 +81,25 @@ int RunReconstruct(const ReconstructArgs& a) {
   }
   const std::filesystem::path out_dir(a.out);
   pipeline::CapturePipeline capture(src.rig(), *config);
+  // Static fusion takes its poses from --poses, else from the trajectory a scan recorded beside
+  // its frames, else from the source's ground truth.
+  std::string poses_file = a.poses;
+  if (poses_file.empty() && a.is_static && !IsSimSource(a.input) &&
+      std::filesystem::is_regular_file(std::filesystem::path(a.input) / "trajectory.txt") &&
+      std::filesystem::is_regular_file(std::filesystem::path(a.input) / "rig.json")) {
+    poses_file = (std::filesystem::path(a.input) / "trajectory.txt").string();
+  }
+  std::vector<io::TimedPose> poses;
+  if (!poses_file.empty()) {
+    if (!a.is_static) {
+      return Fail(Error{ErrorCode::kInvalidArgument, "--poses applies to --static only"});
+    }
+    auto read = io::ReadTumTrajectory(poses_file);
+    if (!read) return Fail(read.error());
+    poses = std::move(*read);
+    spdlog::info("reconstruct: fusing at the {} poses of {}", poses.size(), poses_file);
+  }
+  const Transform3d T_depth_rig = src.rig().sensors[0].T_rig_depth.Inverse();
 
   std::int64_t total = -1;
   if (src.size() >= 0) {
@@ -138,9 +126,18 @@ int RunReconstruct(const ReconstructArgs& a) {
       continue;
     }
     if (i < range->first) continue;
-    const Transform3d T_world_rig = set.T_world_rig_gt.value_or(Transform3d::Identity());
+    Transform3d T_world_rig = set.T_world_rig_gt.value_or(Transform3d::Identity());
+    if (!poses.empty()) {
+      // The frame set's own time, to within a millisecond.
+      const auto T = io::InterpolatePose(poses, set.t_ns, 1'000'000);
+      if (!T) {
+        ++without_pose;
+        continue;
+      }
+      T_world_rig = *T * T_depth_rig;
+    }
     if (a.is_static) {
-      if (!set.T_world_rig_gt) ++without_pose;
+      if (poses.empty() && !set.T_world_rig_gt) ++without_pose;
       capture.Accumulate(set, pool, T_world_rig, accumulated);
     } else {
       capture.Process(set, pool, last, T_world_rig);
@@ -172,9 +169,13 @@ int RunReconstruct(const ReconstructArgs& a) {
                           {"texture", a.capture.texture},
                           {"voxel_m", a.capture.voxel_m},
                           {"frames", done},
-                          {"static", a.is_static}};
+                          {"static", a.is_static},
+                          {"poses", poses_file.empty() ? "ground truth" : poses_file}};
   if (a.is_static) {
-    if (without_pose > 0) {
+    if (without_pose > 0 && !poses.empty()) {
+      spdlog::warn("reconstruct: {} frame sets have no pose in {}; they were left out",
+                   without_pose, poses_file);
+    } else if (without_pose > 0) {
       spdlog::warn(
           "reconstruct: {} of {} frame sets have no ground-truth pose; they were fused "
           "at the identity",
@@ -228,7 +229,11 @@ void RegisterReconstruct(CLI::App& app) {
   sub->add_option("--frames", a->frames, "Frame sets A:B (half open; A: or :B or N for one frame)")
       ->default_val(a->frames);
   sub->add_flag("--static", a->is_static,
-                "Fuse every frame set at its ground-truth pose into one mesh of a static scene");
+                "Fuse every frame set at its pose into one mesh of a static scene (poses from "
+                "--poses, a scan recording's trajectory.txt, or the source's ground truth)");
+  sub->add_option("--poses", a->poses,
+                  "With --static: a TUM trajectory of the first camera (e.g. one telemesh scan "
+                  "estimated)");
   sub->add_flag("--no-progress", a->no_progress, "No progress bar");
   AddCaptureOptions(sub, a->capture);
   AddTextureOptions(sub, a->capture);

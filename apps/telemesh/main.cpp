@@ -96,6 +96,7 @@ int main(int argc, char** argv) {
   RegisterBench(app);
   RegisterEval(app);
   RegisterReconstruct(app);
+  RegisterScan(app);
   RegisterCalibrate(app);
   RegisterRecord(app);
   RegisterReplay(app);

@@ -5,12 +5,15 @@
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
+#include <span>
 #include <unordered_map>
 #include <vector>
 
 #include <Eigen/Core>
 
 #include "telemesh/core/expected.hpp"
+#include "telemesh/fusion/internal/block_codec.hpp"
 #include "telemesh/fusion/tsdf_volume.hpp"
 
 namespace telemesh::fusion {
@@ -38,6 +41,10 @@ class BlockSwap {
   Expected<std::size_t> SwapIn(TsdfVolume& volume, const Eigen::Vector3f& centre_world,
                                float radius_m);
 
+  // Calls `visit` with each stored block's packed bytes (fusion/internal/block_codec.hpp), in
+  // BlockKey order, without loading them into a volume (for saving a map that is partly on disk).
+  Status ForEachStored(const std::function<Status(std::span<const std::uint8_t> packed)>& visit);
+
   std::size_t stored_blocks() const { return index_.size(); }
   std::uint64_t file_bytes() const { return end_; }
 
@@ -53,7 +60,7 @@ class BlockSwap {
   int level_ = 1;
   std::uint64_t end_ = 0;                           // bytes written
   std::unordered_map<std::uint64_t, Entry> index_;  // by BlockKey
-  std::vector<std::uint8_t> raw_, packed_;
+  internal::BlockCodecScratch scratch_;
 };
 
 }  // namespace telemesh::fusion

@@ -1,0 +1,94 @@
+#include "telemesh/pipeline/scan_input.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace telemesh::pipeline {
+namespace {
+
+bool SameDistortion(const Distortion& a, const Distortion& b) {
+  return a.k1 == b.k1 && a.k2 == b.k2 && a.k3 == b.k3 && a.p1 == b.p1 && a.p2 == b.p2 &&
+         a.k4 == b.k4 && a.k5 == b.k5 && a.k6 == b.k6;
+}
+
+bool HasDistortion(const Distortion& d) { return !SameDistortion(d, Distortion{}); }
+
+}  // namespace
+
+ScanFrameAdapter::ScanFrameAdapter(const SensorCalibration& sensor)
+    : sensor_(sensor), K_(sensor.depth_camera.intrinsics) {
+  const CameraModel& d = sensor.depth_camera;
+  const CameraModel& c = sensor.color_camera;
+  distorted_ = HasDistortion(d.distortion);
+  color_registered_ = c.intrinsics.width == d.intrinsics.width &&
+                      c.intrinsics.height == d.intrinsics.height &&
+                      c.intrinsics.fx == d.intrinsics.fx && c.intrinsics.fy == d.intrinsics.fy &&
+                      c.intrinsics.cx == d.intrinsics.cx && c.intrinsics.cy == d.intrinsics.cy &&
+                      SameDistortion(c.distortion, d.distortion) &&
+                      sensor.T_color_depth.R.isIdentity(0) && sensor.T_color_depth.t.isZero(0);
+  if (distorted_) map_ = BuildUndistortMap(d, K_);
+  if (!color_registered_) {
+    CameraModel pinhole;
+    pinhole.intrinsics = K_;
+    rays_ = BuildRayTable(pinhole);
+  }
+}
+
+void ScanFrameAdapter::Prepare(const RGBDFrame& frame, bool with_color, const Parallel& pool,
+                               DepthImage& depth, ColorImage& color) {
+  if (distorted_) {
+    RemapNearest(frame.depth.raw.view(), map_, depth.raw);
+  } else {
+    depth.raw = frame.depth.raw;  // reuses depth's allocation
+  }
+  depth.units_per_m = frame.depth.units_per_m;
+  const CameraModel& cam = sensor_.color_camera;
+  const bool have_color = with_color && !frame.color.empty() &&
+                          frame.color.width() == cam.intrinsics.width &&
+                          frame.color.height() == cam.intrinsics.height;
+  if (!have_color) {
+    color = ColorImage();
+    return;
+  }
+  if (color_registered_) {
+    if (distorted_) {
+      RemapBilinear(frame.color.view(), map_, color);
+    } else {
+      color = frame.color;
+    }
+    return;
+  }
+  // A separate colour camera: each depth pixel's point, seen from the colour camera.
+  const int w = depth.width(), h = depth.height();
+  color.Resize(w, h);
+  const float inv_units = 1.0f / depth.units_per_m;
+  const Transform3d& T = sensor_.T_color_depth;
+  pool.For(0, h, 16, [&](std::int64_t y0, std::int64_t y1) {
+    for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+      for (int x = 0; x < w; ++x) {
+        const std::uint16_t raw = depth.raw(x, y);
+        Rgb8 out{};
+        if (raw != 0) {
+          const float z = static_cast<float>(raw) * inv_units;
+          const Eigen::Vector2f& r = rays_[static_cast<std::size_t>(y) * w + x];
+          const Eigen::Vector3d p_depth(r.x() * z, r.y() * z, z);
+          const Eigen::Vector3d p_color = T * p_depth;
+          if (p_color.z() > 0) {
+            const Eigen::Vector2d px = cam.Project(p_color);
+            if (cam.InImage(px)) {
+              const Eigen::Vector3f c = SampleBilinear(frame.color, static_cast<float>(px.x()),
+                                                       static_cast<float>(px.y()));
+              const auto q = [](float v) {
+                return static_cast<std::uint8_t>(std::clamp(v + 0.5f, 0.0f, 255.0f));
+              };
+              out = {q(c.x()), q(c.y()), q(c.z())};
+            }
+          }
+        }
+        color(x, y) = out;
+      }
+    }
+  });
+}
+
+}  // namespace telemesh::pipeline
