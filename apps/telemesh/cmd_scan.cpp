@@ -250,7 +250,10 @@ int RunScan(const ScanArgs& a) {
     if (r->fused) integrate_ms.push_back(r->integrate_ms);
     if (!r->delta.empty() || r->mesh_ms > 0) mesh_ms.push_back(r->mesh_ms);
     if (r->relocalised) ++relocalised;
-    if (!r->fused) ++not_fused;
+    if (!r->fused) {
+      ++not_fused;
+      spdlog::debug("scan: frame {} not fused: {}", i, r->track.message);
+    }
     // live view: publish (scan, *r, frame)
     estimate.push_back({set.t_ns, r->T_world_cam});
     est_eval.push_back({static_cast<double>(set.t_ns) * 1e-9, r->T_world_cam});

@@ -1,2 +1,2 @@
-telemesh_add_test(pipeline_test SOURCES capture_test.cpp methods_test.cpp scan_test.cpp source_reader_test.cpp stream_tiers_test.cpp stream_test.cpp LIBS telemesh::pipeline telemesh::sim telemesh::eval
+telemesh_add_test(pipeline_test SOURCES capture_test.cpp methods_test.cpp scan_test.cpp scan_map_test.cpp source_reader_test.cpp stream_tiers_test.cpp stream_test.cpp LIBS telemesh::pipeline telemesh::sim telemesh::eval
   SHARED_FIXTURES StreamEnds)

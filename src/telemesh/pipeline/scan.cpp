@@ -100,7 +100,7 @@ Expected<ScanFrameResult> ScanPipeline::Process(const DepthImage& depth, const C
   r.T_world_cam = T_world_cam.value_or(T_previous);
   if (swap_) {
     // Blocks near the camera come back before it raycasts or integrates there.
-    if (auto st = UpdateSwap(trajectory_.empty() ? r.T_world_cam : T_previous); !st) {
+    if (auto st = UpdateSwap(r.T_world_cam); !st) {
       return Unexpected(st.error());
     }
   }
@@ -116,6 +116,18 @@ Expected<ScanFrameResult> ScanPipeline::Process(const DepthImage& depth, const C
     r.raycast_ms = ScanElapsedMs(t0);
     t0 = Clock::now();
     depth.ToMetres(depth_m_);
+    // Only what the map can hold is tracked against it: depth outside the fused range has no
+    // model to meet and would count as outliers.
+    {
+      const float lo = config_.tsdf.min_depth_m, hi = config_.tsdf.max_depth_m;
+      pool_->For(0, depth_m_.height(), 32, [&](std::int64_t y0, std::int64_t y1) {
+        for (auto y = static_cast<int>(y0); y < static_cast<int>(y1); ++y) {
+          for (float& z : depth_m_.Row(y)) {
+            if (z < lo || z > hi) z = 0;
+          }
+        }
+      });
+    }
     tracking::TrackingInput in;
     in.depth_m = depth_m_.view();
     if (with_color) in.color = color.view();
@@ -166,27 +178,40 @@ meshing::BlockMeshDelta ScanPipeline::FlushMesh() {
   return delta;
 }
 
-Status ScanPipeline::EnableSwap(const std::filesystem::path& path, float radius_m) {
-  const float need = config_.tsdf.max_depth_m + config_.tsdf.truncation_m + 0.75f;
+float ScanPipeline::MinSwapRadius() const {
+  // The farthest a measurement can be from the camera: max depth along the axis, at the image
+  // corner's ray.
+  const double cx = std::max(K_.cx + 0.5, K_.width - 0.5 - K_.cx) / K_.fx;
+  const double cy = std::max(K_.cy + 0.5, K_.height - 0.5 - K_.cy) / K_.fy;
+  const float reach =
+      config_.tsdf.max_depth_m * static_cast<float>(std::sqrt(1 + cx * cx + cy * cy));
+  return reach + config_.tsdf.truncation_m + 0.75f;
+}
+
+Status ScanPipeline::EnableSwap(const std::filesystem::path& path, float radius_m,
+                                float hysteresis_m) {
+  const float need = MinSwapRadius();
   if (!(radius_m >= need)) {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     fmt::format("scan: a swap radius of {} m does not cover the depth range: it "
-                                 "must be at least {:.2f} m (max depth + truncation + 0.75 m)",
-                                 radius_m, need));
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        fmt::format("scan: a swap radius of {} m does not cover the depth range: it "
+                    "must be at least {:.2f} m (the farthest depth + truncation + 0.75 m)",
+                    radius_m, need));
   }
   TELEMESH_ASSIGN_OR_RETURN(fusion::BlockSwap swap, fusion::BlockSwap::Create(path));
   swap_.emplace(std::move(swap));
   swap_radius_m_ = radius_m;
+  swap_hysteresis_m_ = std::max(0.0f, hysteresis_m);
   swapped_in_at_ = swapped_out_at_ =
       Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
   return {};
 }
 
 // Swap in (within the radius) whenever the camera has moved 0.25 m since the last time, and out
-// (beyond the radius plus 1 m of hysteresis) likewise: a frame integrates only blocks within max
+// (beyond the radius plus the hysteresis) likewise: a frame integrates only blocks within max
 // depth + truncation + a block of the camera, which the radius covers with 0.25 m to spare.
 Status ScanPipeline::UpdateSwap(const Transform3d& T_world_cam) {
-  constexpr double kStep = 0.25, kHysteresis = 1.0;
+  constexpr double kStep = 0.25;
   const Eigen::Vector3d c = T_world_cam.t;
   if (!((c - swapped_in_at_).norm() < kStep)) {
     if (auto n = swap_->SwapIn(map_, c.cast<float>(), swap_radius_m_); !n)
@@ -194,8 +219,7 @@ Status ScanPipeline::UpdateSwap(const Transform3d& T_world_cam) {
     swapped_in_at_ = c;
   }
   if (!((c - swapped_out_at_).norm() < kStep)) {
-    auto n =
-        swap_->SwapOut(map_, c.cast<float>(), swap_radius_m_ + static_cast<float>(kHysteresis));
+    auto n = swap_->SwapOut(map_, c.cast<float>(), swap_radius_m_ + swap_hysteresis_m_);
     if (!n) return Unexpected(n.error());
     swapped_out_at_ = c;
   }

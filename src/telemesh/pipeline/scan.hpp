@@ -66,9 +66,12 @@ class ScanPipeline {
 
   // Bounded memory: from now on, blocks farther than radius_m from the camera move into a zstd
   // pack file at `path` (scratch space, created or truncated) and come back when the camera
-  // returns. Their meshes stay in the store. kInvalidArgument when radius_m does not cover the
-  // depth range with a margin (max depth + truncation + 0.75 m); kIo when the file cannot be made.
-  Status EnableSwap(const std::filesystem::path& path, float radius_m);
+  // returns (blocks in memory stay within radius_m + hysteresis_m). Their meshes stay in the
+  // store. kInvalidArgument when radius_m does not cover the depth range with a margin (max depth
+  // at the image corner + truncation + 0.75 m); kIo when the file cannot be made.
+  Status EnableSwap(const std::filesystem::path& path, float radius_m, float hysteresis_m = 1.0f);
+  // The smallest radius EnableSwap accepts for this camera and depth range.
+  float MinSwapRadius() const;
   // The blocks in the swap file (0 without one), and the swap itself (nullptr without one).
   std::size_t swapped_blocks() const { return swap_ ? swap_->stored_blocks() : 0; }
   fusion::BlockSwap* swap() { return swap_ ? &*swap_ : nullptr; }
@@ -104,7 +107,7 @@ class ScanPipeline {
   std::vector<fusion::BlockIndex> dirty_;
   // Swapping (EnableSwap): the radius, and where the camera was at the last swap in / out.
   std::optional<fusion::BlockSwap> swap_;
-  float swap_radius_m_ = 0;
+  float swap_radius_m_ = 0, swap_hysteresis_m_ = 1.0f;
   Eigen::Vector3d swapped_in_at_, swapped_out_at_;
   std::optional<Transform3d> resume_pose_;
   Status UpdateSwap(const Transform3d& T_world_cam);
