@@ -1,7 +1,7 @@
 telemesh_add_test(io_test
   SOURCES depth_zstd_test.cpp openni2_test.cpp image_codec_test.cpp rig_folder_test.cpp rig_json_test.cpp
           azure_kinect_test.cpp bad_input_test.cpp dataset_test.cpp formats_test.cpp replay_test.cpp
-          wav_test.cpp
+          wav_test.cpp depth_formats_test.cpp
   LIBS telemesh::io nlohmann_json::nlohmann_json)
 # The bad-input suite also checks `telemesh info`'s exit code on the built program, where this build
 # has it (the sanitizer build has no apps).

@@ -1,6 +1,7 @@
 #include "telemesh/io/datasets.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <map>
 #include <set>
@@ -67,7 +68,7 @@ class FileListSource final : public IndexedSource {
     RGBDFrame& fr = out.frames[0];
     fr.sensor_id = 0;
     fr.t_capture_ns = f.t_ns;
-    TELEMESH_RETURN_IF_ERROR(ReadDepthPngInto(f.depth, fr.depth.raw));
+    TELEMESH_RETURN_IF_ERROR(ReadDepthImageInto(f.depth, fr.depth.raw));
     fr.depth.units_per_m = cal.depth_units_per_m;
     const PinholeIntrinsics& dk = cal.depth_camera.intrinsics;
     if (fr.depth.width() != dk.width || fr.depth.height() != dk.height) {
@@ -135,7 +136,7 @@ Expected<std::vector<std::string>> ListNames(const fs::path& dir) {
 
 // Width and height of an image file from its header (the first frame fixes the sequence's size).
 Expected<std::pair<int, int>> DepthSize(const fs::path& p) {
-  TELEMESH_ASSIGN_OR_RETURN(auto img, ReadDepthPng(p));
+  TELEMESH_ASSIGN_OR_RETURN(auto img, ReadDepthImage(p));
   return std::pair<int, int>(img.width(), img.height());
 }
 Expected<std::pair<int, int>> ColorSize(const fs::path& p) {
@@ -521,7 +522,8 @@ bool IsImageName(const std::string& n) {
   std::string e = fs::path(n).extension().string();
   std::transform(e.begin(), e.end(), e.begin(),
                  [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return e == ".png" || e == ".jpg" || e == ".jpeg";
+  return e == ".png" || e == ".jpg" || e == ".jpeg" || e == ".tif" || e == ".tiff" || e == ".pgm" ||
+         e == ".ppm";
 }
 
 // Open3D's PinholeCameraIntrinsic JSON: width, height, intrinsic_matrix (3x3, column-major).
@@ -700,6 +702,171 @@ Expected<OpenedSource> OpenIclPoseFolder(const fs::path& dir, const SourceOption
   TELEMESH_ASSIGN_OR_RETURN(Rig rig, MakeRig(frames.front(), k, o2, 5000.0f, meta));
   return Finish("icl-nuim", dir, std::move(frames), std::move(rig), std::move(meta), MaskKind::kPng,
                 opt);
+}
+
+// ------------------------------------------------------------------------------------------------
+// PCL image grabber
+
+namespace {
+
+std::string LowerExt(const std::string& name) {
+  std::string e = fs::path(name).extension().string();
+  std::transform(e.begin(), e.end(), e.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return e;
+}
+
+// The <stamp> of "frame_<stamp>_<role>.<ext>", or nullopt when the name is not of that form.
+std::optional<std::string> PclStamp(const std::string& name, std::string_view role, bool depth) {
+  const std::string e = LowerExt(name);
+  const bool ok_ext = depth ? (e == ".tiff" || e == ".tif" || e == ".png" || e == ".pgm")
+                            : (e == ".tiff" || e == ".tif" || e == ".png" || e == ".jpg" ||
+                               e == ".jpeg" || e == ".ppm");
+  if (!ok_ext || !name.starts_with("frame_")) return std::nullopt;
+  const std::string_view stem = std::string_view(name).substr(0, name.size() - e.size());
+  const std::string suffix = fmt::format("_{}", role);
+  if (!stem.ends_with(suffix) || stem.size() <= 6 + suffix.size()) return std::nullopt;
+  return std::string(stem.substr(6, stem.size() - 6 - suffix.size()));
+}
+
+// Boost's ISO form "YYYYMMDDTHHMMSS[.fffffffff]" (what PCL's recorders put in the names) as ns
+// since 1970, taken as UTC.
+std::optional<std::int64_t> ParseIsoStamp(std::string_view s) {
+  if (s.size() < 15 || s[8] != 'T') return std::nullopt;
+  auto num = [&](std::size_t at, std::size_t n, int& v) {
+    v = 0;
+    for (std::size_t i = at; i < at + n; ++i) {
+      if (s[i] < '0' || s[i] > '9') return false;
+      v = v * 10 + (s[i] - '0');
+    }
+    return true;
+  };
+  int Y, M, D, h, m, sec;
+  if (!num(0, 4, Y) || !num(4, 2, M) || !num(6, 2, D) || !num(9, 2, h) || !num(11, 2, m) ||
+      !num(13, 2, sec))
+    return std::nullopt;
+  const std::chrono::year_month_day ymd{std::chrono::year{Y}, std::chrono::month{unsigned(M)},
+                                        std::chrono::day{unsigned(D)}};
+  if (!ymd.ok() || h > 23 || m > 59 || sec > 60) return std::nullopt;
+  std::int64_t frac_ns = 0;
+  if (s.size() > 15) {
+    const std::size_t digits = s.size() - 16;
+    if (s[15] != '.' || digits < 1 || digits > 9) return std::nullopt;
+    int f = 0;
+    if (!num(16, digits, f)) return std::nullopt;
+    frac_ns = f;
+    for (std::size_t i = digits; i < 9; ++i) frac_ns *= 10;
+  }
+  const std::int64_t days = std::chrono::sys_days(ymd).time_since_epoch().count();
+  return ((days * 24 + h) * 60 + m) * 60 * 1'000'000'000LL + sec * 1'000'000'000LL + frac_ns;
+}
+
+}  // namespace
+
+Expected<OpenedSource> OpenPclImageGrabberFolder(const fs::path& dir, const SourceOptions& opt) {
+  SourceMeta meta;
+  TELEMESH_ASSIGN_OR_RETURN(auto names, ListNames(dir));
+  struct Named {
+    std::string stamp, file;
+  };
+  std::vector<Named> depth, rgb;
+  for (const std::string& n : names) {
+    if (auto s = PclStamp(n, "depth", true)) {
+      depth.push_back({*s, n});
+    } else if (auto c = PclStamp(n, "rgb", false)) {
+      rgb.push_back({*c, n});
+    }
+  }
+  if (depth.empty()) {
+    return MakeError(
+        ErrorCode::kNotFound,
+        fmt::format("{}: no frame_<timestamp>_depth.tiff (.tif, .png, .pgm) files", dir.string()));
+  }
+  std::map<std::string, std::string> rgb_by_stamp;
+  for (const Named& c : rgb) {
+    auto [it, fresh] = rgb_by_stamp.emplace(c.stamp, c.file);
+    if (!fresh) {
+      return MakeError(ErrorCode::kCorrupt,
+                       fmt::format("{}: {} and {} are both the colour of frame {}", dir.string(),
+                                   it->second, c.file, c.stamp));
+    }
+  }
+  std::map<std::string, std::string> depth_by_stamp;
+  for (const Named& d : depth) {
+    auto [it, fresh] = depth_by_stamp.emplace(d.stamp, d.file);
+    if (!fresh) {
+      return MakeError(ErrorCode::kCorrupt,
+                       fmt::format("{}: {} and {} are both the depth of frame {}", dir.string(),
+                                   it->second, d.file, d.stamp));
+    }
+  }
+  // Colour pairs with the depth of the same timestamp; failing that, when the counts agree, in
+  // name order (PCL's ImageGrabber pairs the sorted lists by position).
+  const bool by_stamp = std::all_of(depth.begin(), depth.end(),
+                                    [&](const Named& d) { return rgb_by_stamp.count(d.stamp); });
+  if (!rgb.empty() && !by_stamp) {
+    if (rgb.size() != depth.size()) {
+      const auto lone = std::find_if(depth.begin(), depth.end(),
+                                     [&](const Named& d) { return !rgb_by_stamp.count(d.stamp); });
+      return MakeError(
+          ErrorCode::kNotFound,
+          fmt::format("{}: {} has no frame_{}_rgb image, and the {} rgb images "
+                      "cannot pair with the {} depth images in order",
+                      dir.string(), lone->file, lone->stamp, rgb.size(), depth.size()));
+    }
+    meta.notes.push_back("rgb and depth names differ in timestamp: paired in name order");
+  }
+  std::vector<FrameFiles> frames;
+  std::size_t stamped = 0;
+  for (std::size_t i = 0; i < depth.size(); ++i) {
+    FrameFiles f;
+    f.depth = dir / depth[i].file;
+    if (!rgb.empty()) f.color = dir / (by_stamp ? rgb_by_stamp[depth[i].stamp] : rgb[i].file);
+    if (auto t = ParseIsoStamp(depth[i].stamp)) {
+      f.t_ns = *t;
+      ++stamped;
+    }
+    frames.push_back(std::move(f));
+  }
+  if (stamped == 0) {
+    for (std::size_t i = 0; i < frames.size(); ++i) frames[i].t_ns = NominalTime(i);
+    meta.timestamps_synthesized = true;
+    meta.nominal_rate_hz = kNominalHz;
+  } else if (stamped != frames.size()) {
+    for (const Named& d : depth) {
+      if (!ParseIsoStamp(d.stamp)) {
+        return MakeError(ErrorCode::kCorrupt,
+                         fmt::format("{}: '{}' is not a timestamp (YYYYMMDDTHHMMSS.ffffff), but "
+                                     "other frames have one",
+                                     (dir / d.file).string(), d.stamp));
+      }
+    }
+  } else {
+    // Names sort by time except where fractions differ in length ("05" after "05.5"): sort by time.
+    std::stable_sort(frames.begin(), frames.end(),
+                     [](const FrameFiles& a, const FrameFiles& b) { return a.t_ns < b.t_ns; });
+    meta.notes.push_back(
+        "frame_<YYYYMMDDTHHMMSS.ffffff>: times read as UTC (the recorder writes local time), so "
+        "only their differences are meaningful");
+  }
+  // PCL's ImageGrabber defaults: focal length 525 at 640 pixels across, scaled with the width;
+  // principal point at (width / 2, height / 2) in integers.
+  TELEMESH_ASSIGN_OR_RETURN(auto dsize, DepthSize(frames.front().depth));
+  PinholeIntrinsics k;
+  k.width = dsize.first;
+  k.height = dsize.second;
+  k.fx = k.fy = 525.0 * dsize.first / 640.0;
+  k.cx = static_cast<double>(dsize.first / 2);
+  k.cy = static_cast<double>(dsize.second / 2);
+  if (!opt.intrinsics) {
+    meta.notes.push_back(
+        fmt::format("PCL ImageGrabber default intrinsics {}, {}, {}, {} (525 at 640 px wide)", k.fx,
+                    k.fy, k.cx, k.cy));
+  }
+  meta.notes.push_back("depth in millimetres (PCL's default depth units, 0.001 m)");
+  TELEMESH_ASSIGN_OR_RETURN(Rig rig, MakeRig(frames.front(), k, opt, 1000.0f, meta));
+  return Finish("pcl-image-grabber", dir, std::move(frames), std::move(rig), std::move(meta),
+                MaskKind::kPng, opt);
 }
 
 // ------------------------------------------------------------------------------------------------

@@ -40,6 +40,11 @@ Expected<OpenedSource> OpenIclPoseFolder(const std::filesystem::path& dir,
 // (uva_kinect_person_360).
 Expected<OpenedSource> OpenOpenCvXmlFolder(const std::filesystem::path& dir,
                                            const SourceOptions& options);
+// PCL's ImageGrabber folder (pcl_openni_image recordings): frame_<timestamp>_depth.tiff (or .tif,
+// .png, .pgm; 16-bit mm) and optional frame_<timestamp>_rgb.{tiff,png,jpg,ppm}; PCL's default
+// intrinsics (525 at 640 px wide, principal point at the centre).
+Expected<OpenedSource> OpenPclImageGrabberFolder(const std::filesystem::path& dir,
+                                                 const SourceOptions& options);
 // An organized PCD (height > 1) as one RGB-D frame, intrinsics estimated from the points.
 Expected<OpenedSource> OpenOrganizedPcd(const std::filesystem::path& path,
                                         const SourceOptions& options);

@@ -1,5 +1,7 @@
-// PNG and JPEG in memory and on disk. Decoders distrust their input: sizes are checked against
-// kMaxImagePixels before anything is allocated, and every libpng/libjpeg error becomes an Error.
+// PNG, JPEG, TIFF and Netpbm (PGM/PPM) in memory and on disk. Decoders distrust their input: sizes
+// are checked against kMaxImagePixels before anything is allocated, and every
+// libpng/libjpeg/libtiff error becomes an Error (nothing is printed). Every function is safe to
+// call from several threads.
 #pragma once
 
 #include <cstdint>
@@ -71,14 +73,54 @@ class JpegEncoder {
   unsigned long capacity_ = 0;
 };
 
-// File helpers: the error names the file. The format follows the extension (.png, .jpg/.jpeg) for
-// colour.
-Expected<Image<std::uint16_t>> ReadDepthPng(const std::filesystem::path& path);
+// TIFF (libtiff): the first image of the file, in strips or tiles, uncompressed, LZW, Deflate or
+// PackBits (with or without the horizontal predictor), little- or big-endian, Orientation 1 or 4.
+// Depth is one 16-bit unsigned min-is-black sample per pixel; anything else (colour, 8 or 32 bits,
+// float, several samples) is kUnsupported naming the TIFF field and its value. Sides 1-65535.
+Expected<Image<std::uint16_t>> DecodeTiffGray16(std::span<const std::uint8_t> bytes);
+Status DecodeTiffGray16Into(std::span<const std::uint8_t> bytes, Image<std::uint16_t>& out);
+// 8-bit RGB, RGBA (alpha dropped) or gray (replicated) TIFF, interleaved samples.
+Expected<ColorImage> DecodeTiffRgb(std::span<const std::uint8_t> bytes);
+Status DecodeTiffRgbInto(std::span<const std::uint8_t> bytes, ColorImage& out);
+
+enum class TiffCompression { kNone, kLzw, kDeflate, kPackBits };
+struct TiffWriteOptions {
+  TiffCompression compression = TiffCompression::kDeflate;  // LZW/Deflate use the predictor
+  bool big_endian = false;                                  // "MM" instead of "II"
+  int tile_size = 0;       // 0: strips; else square tiles of this side (a multiple of 16, <= 4096)
+  int rows_per_strip = 0;  // 0: libtiff's default (about 8 KiB per strip)
+};
+Expected<std::vector<std::uint8_t>> EncodeTiff(ImageView<const std::uint16_t> image,
+                                               const TiffWriteOptions& options = {});
+Expected<std::vector<std::uint8_t>> EncodeTiff(ImageView<const Rgb8> image,
+                                               const TiffWriteOptions& options = {});
+
+// Netpbm PGM depth: binary P5 (samples big-endian, as the Netpbm specification says) or plain P2,
+// '#' comments in the header, maxval 256-65535. Samples are raw depth units, not rescaled by
+// maxval; one above maxval is kCorrupt naming the pixel. maxval < 256 (8-bit PGM) is kUnsupported:
+// 8 bits cannot hold depth. Bytes after the first image are ignored.
+Expected<Image<std::uint16_t>> DecodePgm16(std::span<const std::uint8_t> bytes);
+Status DecodePgm16Into(std::span<const std::uint8_t> bytes, Image<std::uint16_t>& out);
+// Binary PPM (P6), any maxval, scaled to 8 bits per channel.
+Expected<ColorImage> DecodePpmRgb(std::span<const std::uint8_t> bytes);
+Status DecodePpmRgbInto(std::span<const std::uint8_t> bytes, ColorImage& out);
+// maxval 256-65535; a pixel above it is kInvalidArgument. `plain` writes P2 instead of P5.
+Expected<std::vector<std::uint8_t>> EncodePgm(ImageView<const std::uint16_t> image,
+                                              int maxval = 65535, bool plain = false);
+Expected<std::vector<std::uint8_t>> EncodePpm(ImageView<const Rgb8> image);
+
+// File helpers: the error names the file. The format follows the extension: depth .png, .tif/.tiff,
+// .pgm; colour .png, .jpg/.jpeg, .tif/.tiff, .ppm. Any other extension is decided by the file's
+// signature.
+Expected<Image<std::uint16_t>> ReadDepthImage(const std::filesystem::path& path);
 Expected<ColorImage> ReadColorImage(const std::filesystem::path& path);
 Expected<Image<std::uint8_t>> ReadMaskPng(const std::filesystem::path& path);
 // File helpers that reuse `out`'s allocation; errors name the file.
-Status ReadDepthPngInto(const std::filesystem::path& path, Image<std::uint16_t>& out);
+Status ReadDepthImageInto(const std::filesystem::path& path, Image<std::uint16_t>& out);
 Status ReadColorImageInto(const std::filesystem::path& path, ColorImage& out);
+// The older names of ReadDepthImage / ReadDepthImageInto: the same readers, every depth format.
+Expected<Image<std::uint16_t>> ReadDepthPng(const std::filesystem::path& path);
+Status ReadDepthPngInto(const std::filesystem::path& path, Image<std::uint16_t>& out);
 Status WriteDepthPng(const std::filesystem::path& path, ImageView<const std::uint16_t> image,
                      int level = 6);
 Status WriteMaskPng(const std::filesystem::path& path, ImageView<const std::uint8_t> image,

@@ -233,6 +233,33 @@ Expected<PathInfo> DescribeFile(const fs::path& path, const DescribeOptions& opt
     info.bit_depth = 8;
     return info;
   }
+  if (ext == ".tif" || ext == ".tiff" || ext == ".pgm" || ext == ".ppm") {
+    TELEMESH_ASSIGN_OR_RETURN(auto bytes, ReadFileBytes(path));
+    const bool tiff = ext == ".tif" || ext == ".tiff";
+    info.format = tiff ? "tiff" : ext == ".pgm" ? "pgm" : "ppm";
+    auto depth = tiff ? DecodeTiffGray16(bytes) : DecodePgm16(bytes);
+    if (depth) {
+      info.kind = "depth_image";
+      info.width = depth->width();
+      info.height = depth->height();
+      info.bit_depth = 16;
+      DepthAccumulator acc;
+      acc.Add(DepthImage{std::move(*depth), 1000.0f});
+      info.depth = acc.Stats();
+      info.notes.push_back("16-bit: depth range assumes millimetres");
+      return info;
+    }
+    if (depth.error().code != ErrorCode::kUnsupported)
+      return Unexpected(depth.error().WithContext(path.string()));
+    // Not depth: a colour image, else the depth error says what the file is.
+    auto color = tiff ? DecodeTiffRgb(bytes) : DecodePpmRgb(bytes);
+    if (!color) return Unexpected(depth.error().WithContext(path.string()));
+    info.kind = "image";
+    info.width = color->width();
+    info.height = color->height();
+    info.bit_depth = 8;
+    return info;
+  }
   if (ext == ".oni")
     return DescribeSource(path, opt);  // errors clearly without OpenNI2 in the build
   if (name.ends_with(".depth.zst")) {

@@ -44,15 +44,20 @@ Expected<Detected> Detect(const fs::path& path, int depth) {
   if (IsFile(path / "rig.json") && IsFile(path / "frames.csv")) return Detected{"rig-folder", path};
   if (IsFile(path / "rgb.txt") && IsFile(path / "depth.txt")) return Detected{"tum", path};
   if (IsFile(path / "associations.txt")) return Detected{"icl-nuim", path};
-  bool xml = false, seven = IsFile(path / "camera-intrinsics.txt");
+  bool xml = false, seven = IsFile(path / "camera-intrinsics.txt"), pcl = false;
   for (fs::directory_iterator it(path, ec), end; !ec && it != end && !xml && !seven;
        it.increment(ec)) {
     const std::string n = it->path().filename().string();
     if (n.ends_with("_camera.xml")) xml = true;
     if (n.starts_with("frame-") && n.ends_with(".depth.png")) seven = true;
+    const std::string low = Lower(n);
+    if (n.starts_with("frame_") && (low.ends_with("_depth.tiff") || low.ends_with("_depth.tif") ||
+                                    low.ends_with("_depth.png") || low.ends_with("_depth.pgm")))
+      pcl = true;
   }
   if (seven) return Detected{"7scenes", path};
   if (xml) return Detected{"opencv-xml", path};
+  if (pcl) return Detected{"pcl-image-grabber", path};
   if (IsDir(path / "depth") &&
       (IsDir(path / "color") || IsDir(path / "image") || IsDir(path / "rgb"))) {
     if (IsFile(path / "pose.txt")) return Detected{"icl-nuim-poses", path};
@@ -69,8 +74,9 @@ Expected<Detected> Detect(const fs::path& path, int depth) {
     if (inside.size() == 1) return inside.front();
   }
   return MakeError(ErrorCode::kNotFound, fmt::format("{}: no RGB-D source found (looked for a rig "
-                                                     "folder, TUM, ICL-NUIM, 7-Scenes, Redwood and "
-                                                     "OpenCV-XML layouts; see docs/formats.md)",
+                                                     "folder, TUM, ICL-NUIM, 7-Scenes, Redwood, "
+                                                     "OpenCV-XML and PCL image-grabber layouts; "
+                                                     "see docs/formats.md)",
                                                      path.string()));
 }
 
@@ -106,6 +112,7 @@ Expected<OpenedSource> OpenDetected(const Detected& d, const SourceOptions& opti
   if (f == "7scenes") return Open7ScenesFolder(d.path, options);
   if (f == "redwood") return OpenRedwoodFolder(d.path, options);
   if (f == "opencv-xml") return OpenOpenCvXmlFolder(d.path, options);
+  if (f == "pcl-image-grabber") return OpenPclImageGrabberFolder(d.path, options);
   if (f == "azure-kinect-mkv") return OpenAzureKinectMkv(d.path, options);
   if (f == "openni2") return OpenOpenNi2(d.path.string(), true, options);
   return OpenOrganizedPcd(d.path, options);
@@ -115,8 +122,9 @@ Expected<OpenedSource> OpenDetected(const Detected& d, const SourceOptions& opti
 
 const std::vector<std::string>& SourceFormats() {
   static const std::vector<std::string> formats = {
-      "rig-folder", "tum",        "icl-nuim",      "icl-nuim-poses",   "7scenes",
-      "redwood",    "opencv-xml", "pcd-organized", "azure-kinect-mkv", "openni2"};
+      "rig-folder", "tum",        "icl-nuim",          "icl-nuim-poses", "7scenes",
+      "redwood",    "opencv-xml", "pcl-image-grabber", "pcd-organized",  "azure-kinect-mkv",
+      "openni2"};
   return formats;
 }
 
