@@ -180,6 +180,7 @@ TEST(Tiff, RejectionsNameTheFileTheFieldAndTheValue) {
   plain.compression = TiffCompression::kNone;
   const auto good = *EncodeTiff(RampDepth(16, 8).view(), plain);
   const auto rgb = *EncodeTiff(RandomColor(16, 8, 1).view(), plain);
+  const auto lzw = *EncodeTiff(RampDepth(16, 8).view(), TiffWriteOptions{TiffCompression::kLzw});
   struct Case {
     const char* file;
     std::vector<std::uint8_t> bytes;
@@ -199,6 +200,7 @@ TEST(Tiff, RejectionsNameTheFileTheFieldAndTheValue) {
       {"rotated.tiff", good, 274, 6, false, {"Orientation 6"}},
       {"zero.tiff", good, 256, 0, false, {"ImageWidth"}},
       {"huge.tiff", good, 257, 40000, false, {"ImageWidth x ImageLength 40000 x 40000"}},
+      {"bomb.tiff", lzw, 257, 16000, false, {"cannot hold 16000 x 16000 pixels"}},
       {"planar.tiff", rgb, 284, 2, true, {"PlanarConfiguration 2", "separate"}},
       {"rgb.tiff", rgb, 0, 0, false, {"SamplesPerPixel 3"}},
   };

@@ -1,7 +1,7 @@
 // PNG, JPEG, TIFF and Netpbm (PGM/PPM) in memory and on disk. Decoders distrust their input: sizes
-// are checked against kMaxImagePixels before anything is allocated, and every
-// libpng/libjpeg/libtiff error becomes an Error (nothing is printed). Every function is safe to
-// call from several threads.
+// are checked against kMaxImagePixels before anything is allocated, and every libpng, libjpeg and
+// libtiff error becomes an Error (nothing is printed). The TIFF and Netpbm functions keep no state
+// between calls (libtiff's messages go to per-call handlers): several threads may call them.
 #pragma once
 
 #include <cstdint>

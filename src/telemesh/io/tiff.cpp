@@ -97,8 +97,8 @@ TIFF* Open(MemFile& f, const char* mode) {
   TIFFOpenOptionsSetWarningHandlerExtR(opts, OnWarning, &f);
   // libtiff's own buffers (strip arrays, codec state); the pixels are allocated by telemesh.
   TIFFOpenOptionsSetMaxSingleMemAlloc(opts, tmsize_t{1} << 30);
-  TIFF* t = TIFFClientOpenExt("file", mode, &f, ReadProc, WriteProc, SeekProc, CloseProc,
-                              SizeProc, MapProc, UnmapProc, opts);
+  TIFF* t = TIFFClientOpenExt("file", mode, &f, ReadProc, WriteProc, SeekProc, CloseProc, SizeProc,
+                              MapProc, UnmapProc, opts);
   TIFFOpenOptionsFree(opts);
   return t;
 }
@@ -275,8 +275,8 @@ Expected<Layout> ReadLayout(TIFF* t, const MemFile& f, Want want) {
       return MakeError(ErrorCode::kCorrupt, "TIFF is tiled but TileWidth or TileLength is 0");
     }
     l.chunk_bytes = pixel_bytes * l.tile_w * l.tile_h;
-    // A tile may overhang the image, but not by more than the image itself.
-    if (l.tile_w > 2 * l.width + 16 || l.tile_h > 2 * l.height + 16) {
+    // A tile may overhang the image (256 x 256 tiles on a small image), but not absurdly.
+    if (l.chunk_bytes > std::max<std::uint64_t>(4 * image_bytes, 4u << 20)) {
       return MakeError(ErrorCode::kCorrupt,
                        fmt::format("TIFF TileWidth x TileLength {} x {} is too large for a {} x {} "
                                    "image",
@@ -298,6 +298,21 @@ Expected<Layout> ReadLayout(TIFF* t, const MemFile& f, Want want) {
       return MakeError(ErrorCode::kCorrupt,
                        fmt::format("TIFF has {} strips, but RowsPerStrip {} needs {}",
                                    TIFFNumberOfStrips(t), l.rows_per_strip, strips));
+    }
+  }
+  if (compression != COMPRESSION_NONE) {
+    // No codec here expands by much more than 1000:1 (Deflate at most 1032:1, LZW about 1400:1 on
+    // constant data, PackBits 64:1): pixels the stored bytes cannot hold are refused before the
+    // image is allocated.
+    std::uint64_t stored = 0;
+    const std::uint32_t chunks = TIFFNumberOfStrips(t);  // strips, or tiles
+    for (std::uint32_t i = 0; i < chunks && stored * 4096 < image_bytes; ++i)
+      stored += TIFFGetStrileByteCount(t, i);
+    if (image_bytes > stored * 4096 + (1u << 20)) {
+      return MakeError(ErrorCode::kCorrupt,
+                       fmt::format("TIFF is truncated: its {} compressed bytes cannot hold {} x {} "
+                                   "pixels ({} bytes)",
+                                   stored, l.width, l.height, image_bytes));
     }
   }
   // Uncompressed pixels must be in the file: refuse before allocating the image.
