@@ -1,7 +1,7 @@
 // Writes the seed corpora for the fuzzers with telemesh's own writers (never copies of shared
 // data):
 //   fuzz_make_seeds OUT_DIR  ->
-//   OUT_DIR/{ply,pcd,png_depth,depth_zstd,rig_json,opencv_xml,trajectory,mesh_frame}/...
+//   OUT_DIR/{ply,pcd,png_depth,depth_zstd,tiff,pgm,rig_json,opencv_xml,trajectory,mesh_frame}/...
 #include <cmath>
 #include <cstdio>
 #include <string>
@@ -68,6 +68,30 @@ int main(int argc, char** argv) {
   io::DepthZstdOptions plain;
   plain.predict = false;
   put("depth_zstd/plain.depth.zst", io::EncodeDepthZstd(depth.view(), 5000.0f, plain));
+  {
+    // One TIFF per codec and layout the reader handles, both byte orders, and a colour one.
+    io::TiffWriteOptions t;
+    t.compression = io::TiffCompression::kNone;
+    put("tiff/strips_none_le.tif", io::EncodeTiff(depth.view(), t));
+    t.compression = io::TiffCompression::kLzw;
+    t.big_endian = true;
+    put("tiff/strips_lzw_be.tif", io::EncodeTiff(depth.view(), t));
+    t.compression = io::TiffCompression::kDeflate;
+    t.tile_size = 16;
+    put("tiff/tiles_deflate_be.tif", io::EncodeTiff(depth.view(), t));
+    t.compression = io::TiffCompression::kPackBits;
+    t.big_endian = false;
+    t.tile_size = 0;
+    t.rows_per_strip = 2;
+    put("tiff/strips_packbits_le.tif", io::EncodeTiff(depth.view(), t));
+    Image<Rgb8> rgb(5, 3, Rgb8{10, 200, 30});
+    put("tiff/rgb_deflate.tif", io::EncodeTiff(rgb.view(), io::TiffWriteOptions{}));
+    put("pgm/depth_p5.pgm", io::EncodePgm(depth.view(), 65535));
+    put("pgm/depth_4095.pgm", io::EncodePgm(depth.view(), 4095));
+    put("pgm/depth_p2.pgm", io::EncodePgm(depth.view(), 65535, true));
+    put_text("pgm/comments.pgm", "P2\n# a comment\n3 2 # size\n1000\n1 2 3\n4 5 1000\n");
+    put("pgm/color.ppm", io::EncodePpm(rgb.view()));
+  }
   Rig rig;
   SensorCalibration s;
   s.name = "cam0";

@@ -331,7 +331,8 @@ TEST(Pgm, RejectionsNameTheFileAndTheField) {
       {"words.pgm", s("P5\nfour 3\n65535\n"), {"width is missing"}},
       {"magic.pgm", s("P4\n4 3\n"), {"P5"}},
       {"color.pgm", s("P6\n4 3\n65535\n"), {"PPM", "P6"}},
-      {"plain.pgm", s("P2\n2 1\n65535\n7\n"), {"pixel (1, 0)", "missing"}},
+      {"plain.pgm", s("P2\n2 1\n65535\n7 x\n"), {"pixel (1, 0)", "missing"}},
+      {"short.pgm", s("P2\n2 2\n65535\n7 8\n"), {"truncated", "2 x 2"}},
   };
   for (const Case& c : cases) {
     SCOPED_TRACE(c.file);

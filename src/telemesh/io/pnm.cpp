@@ -146,7 +146,15 @@ Status DecodePgm16Into(std::span<const std::uint8_t> bytes, Image<std::uint16_t>
     }
     return {};
   }
-  // P2: the samples are decimal numbers separated by whitespace.
+  // P2: the samples are decimal numbers separated by whitespace, so at least two bytes each (the
+  // last one, one): a header asking for more pixels than that is refused before allocating them.
+  const std::uint64_t samples = std::uint64_t(h.width) * std::uint64_t(h.height);
+  if (bytes.size() - h.raster < 2 * samples - 1) {
+    return MakeError(ErrorCode::kCorrupt,
+                     fmt::format("plain PGM is truncated: {} x {} samples need at least {} bytes, "
+                                 "the file has {} after the header",
+                                 h.width, h.height, 2 * samples - 1, bytes.size() - h.raster));
+  }
   out.Resize(h.width, h.height);
   pnm::Cursor c{bytes, h.raster};
   for (int y = 0; y < h.height; ++y) {
