@@ -12,6 +12,7 @@
 #include "telemesh/io/file.hpp"
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/info.hpp"
+#include "telemesh/io/rig_json.hpp"
 #include "telemesh/io/source.hpp"
 
 namespace telemesh::io {
@@ -517,6 +518,36 @@ TEST(DepthFolders, PclImageGrabberDepthOnlyAndMismatches) {
   ASSERT_FALSE(mixed);
   EXPECT_THAT(mixed.error().message, HasSubstr("frame_later_depth.pgm"));
   EXPECT_THAT(mixed.error().message, HasSubstr("'later' is not a timestamp"));
+}
+
+// The rig folder's frames.csv may name TIFF and PGM depth as well as PNG.
+TEST(DepthFolders, RigFolderReadsTiffAndPgmDepth) {
+  telemesh::testing::ScratchDir tmp;
+  const auto& d = tmp.path();
+  Rig rig;
+  SensorCalibration s;
+  s.name = "cam0";
+  s.depth_camera.intrinsics = {16, 12, 20, 20, 7.5, 5.5};
+  s.color_camera = s.depth_camera;
+  rig.sensors.push_back(s);
+  ASSERT_TRUE(WriteFileAtomic(d / "rig.json", std::string_view(RigToJson(rig))));
+  const auto a = RandomDepth(16, 12, 60), b = RandomDepth(16, 12, 61);
+  TiffWriteOptions o;
+  o.big_endian = true;
+  ASSERT_TRUE(WriteFileAtomic(d / "cam0/depth/000000.tiff", *EncodeTiff(a.view(), o)));
+  ASSERT_TRUE(WriteFileAtomic(d / "cam0/depth/000001.pgm", *EncodePgm(b.view())));
+  ASSERT_TRUE(WriteFileAtomic(d / "frames.csv",
+                              std::string_view("frame,sensor,t_capture_ns,depth,color,mask\n"
+                                               "0,0,0,cam0/depth/000000.tiff,,\n"
+                                               "1,0,33333333,cam0/depth/000001.pgm,,\n")));
+  auto src = OpenSourceWithMeta(d);
+  ASSERT_TRUE(src) << src.error().message;
+  EXPECT_EQ(src->meta.format, "rig-folder");
+  FrameSet set;
+  ASSERT_TRUE(*src->source->Next(set));
+  EXPECT_EQ(set.frames.at(0).depth.raw, a);
+  ASSERT_TRUE(*src->source->Next(set));
+  EXPECT_EQ(set.frames.at(0).depth.raw, b);
 }
 
 }  // namespace
