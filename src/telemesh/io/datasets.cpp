@@ -815,6 +815,11 @@ Expected<OpenedSource> OpenPclImageGrabberFolder(const fs::path& dir, const Sour
                       dir.string(), lone->file, lone->stamp, rgb.size(), depth.size()));
     }
     meta.notes.push_back("rgb and depth names differ in timestamp: paired in name order");
+  } else if (rgb.size() > depth.size()) {
+    meta.notes.push_back(
+        fmt::format("{} rgb image(s) without a depth image of the same timestamp "
+                    "are not used",
+                    rgb.size() - depth.size()));
   }
   std::vector<FrameFiles> frames;
   std::size_t stamped = 0;
