@@ -1,7 +1,8 @@
-// telemesh simulate studio|room|fleet|terrain: render the virtual studio (a moving person seen by
-// an RGB-D rig) to a rig folder with its ground truth, a hand-held scan of the furnished room to a
-// TUM sequence, or robots driving on the terrain (HDL-32E Lidar, three cameras, IMU-GPS) to fleet
-// logs (docs/simulator.md, docs/formats.md).
+// telemesh simulate studio|room|floor|fleet|terrain: render the virtual studio (a moving person
+// seen by an RGB-D rig) to a rig folder with its ground truth, a hand-held scan (with IMU) of the
+// furnished room or of a floor of rooms to a TUM sequence, or robots driving on the terrain
+// (HDL-32E Lidar, three cameras, IMU-GPS) to fleet logs (docs/simulator.md, docs/formats.md).
+#include <cmath>
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -50,6 +51,8 @@ struct SimulateArgs {
   double seconds = 60.0;
   double camera_hz = 10.0;
   double speed_mps = 8.0;
+  double area_m2 = 200.0;
+  bool no_imu = false;
 };
 
 // simulate fleet / terrain: robots driving on the terrain's road, written as fleet logs.
@@ -99,9 +102,13 @@ int RunFleet(const SimulateArgs& a, int robots) {
   return kExitOk;
 }
 
-// simulate room: a hand-held camera scanning the furnished room, written as a TUM RGB-D sequence.
-int RunRoom(const SimulateArgs& a) {
+// simulate room / floor: a hand-held camera scanning the furnished room or the floor of rooms,
+// written as a TUM RGB-D sequence with the IMU's samples.
+int RunRoom(const SimulateArgs& a, bool floor) {
   sim::RoomScanConfig c;
+  c.floor = floor;
+  c.floor_config.area_m2 = a.area_m2;
+  c.imu = !a.no_imu;
   c.profile = a.profile;
   c.seed = a.seed;
   c.noise = !a.no_noise;
@@ -109,7 +116,16 @@ int RunRoom(const SimulateArgs& a) {
   c.fps = a.fps;
   auto scan = sim::RoomScan::Create(c, Pool());
   if (!scan) return Fail(scan.error());
-  spdlog::info("simulate: room, hand-held {}, {} frames, seed {}", a.profile, a.frames, a.seed);
+  const sim::RoomScan& sc = **scan;
+  if (floor) {
+    spdlog::info(
+        "simulate: floor of {} rooms and a corridor, {:.1f} m^2, {} triangles; the walk through "
+        "every room takes {:.1f} s ({} frames at {} fps)",
+        sc.floor().rooms.size(), sc.floor().floor_area_m2, sc.scene().triangles.size(),
+        sc.duration_s(), static_cast<std::int64_t>(std::ceil(sc.duration_s() * a.fps)), a.fps);
+  }
+  spdlog::info("simulate: {}, hand-held {}{}, {} frames, seed {}", floor ? "floor" : "room",
+               a.profile, c.imu ? " with IMU" : "", a.frames, a.seed);
   std::optional<sim::TumWriter> writer;
   if (!a.out.empty()) {
     auto w = sim::TumWriter::Create(a.out, **scan);
@@ -119,11 +135,13 @@ int RunRoom(const SimulateArgs& a) {
   FrameSet set;
   set.frames.resize(1);
   const std::int64_t frames = a.out.empty() ? 1 : a.frames;
-  Progress progress("simulate room", frames, !a.no_progress && frames > 1);
+  Progress progress(floor ? "simulate floor" : "simulate room", frames,
+                    !a.no_progress && frames > 1);
   for (std::int64_t i = 0; i < frames; ++i) {
     Transform3d T_world_cam;
     if (Status st = (*scan)->Render(i, Pool(), set.frames[0], T_world_cam); !st)
       return Fail(st.error());
+    if (Status st = (*scan)->ImuSince(i, set.imu); !st) return Fail(st.error());
     if (i == 0 && !a.preview.empty()) {
       Rig rig;
       SensorCalibration cal;
@@ -136,7 +154,8 @@ int RunRoom(const SimulateArgs& a) {
       if (Status st = io::WriteColorImage(a.preview, sheet.view()); !st) return Fail(st.error());
     }
     if (writer) {
-      if (Status st = writer->Write(static_cast<double>(i) / a.fps, set.frames[0], T_world_cam);
+      if (Status st =
+              writer->Write(static_cast<double>(i) / a.fps, set.frames[0], T_world_cam, set.imu);
           !st) {
         return Fail(st.error());
       }
@@ -156,13 +175,14 @@ int Run(const SimulateArgs& a) {
     return Fail(
         Error{ErrorCode::kInvalidArgument, "simulate: give --out DIR, --preview FILE, or both"});
   }
-  if (a.scene == "room") return RunRoom(a);
+  if (a.scene == "room") return RunRoom(a, false);
+  if (a.scene == "floor") return RunRoom(a, true);
   if (a.scene == "fleet") return RunFleet(a, a.robots);
   if (a.scene == "terrain") return RunFleet(a, 1);
   if (a.scene != "studio") {
-    return Fail(
-        Error{ErrorCode::kInvalidArgument,
-              fmt::format("simulate: scene '{}' is not studio, room, fleet or terrain", a.scene)});
+    return Fail(Error{
+        ErrorCode::kInvalidArgument,
+        fmt::format("simulate: scene '{}' is not studio, room, floor, fleet or terrain", a.scene)});
   }
   sim::StudioConfig c;
   c.rig = a.rig;
@@ -235,9 +255,9 @@ void RegisterSimulate(CLI::App& app) {
                                      "room scan, or Lidar robots on a terrain, with exact "
                                      "ground truth");
   sub->add_option("scene", a->scene,
-                  "Scene: studio (people seen by a rig), room (hand-held scan, TUM layout), fleet "
-                  "(robots on the terrain: "
-                  "Lidar, cameras, IMU-GPS logs), terrain (fleet with one robot)")
+                  "Scene: studio (people seen by a rig), room (hand-held scan with IMU, TUM "
+                  "layout), floor (the same through a floor of furnished rooms), fleet (robots on "
+                  "the terrain: Lidar, cameras, IMU-GPS logs), terrain (fleet with one robot)")
       ->default_val("studio");
   sub->add_option("--rig", a->rig, "Rig preset (front-back, ring3, ring4, desk) or a rig.json file")
       ->default_val(a->rig);
@@ -317,6 +337,11 @@ void RegisterSimulate(CLI::App& app) {
   sub->add_option("--speed", a->speed_mps, "fleet, terrain: mean driving speed in m/s")
       ->default_val(a->speed_mps)
       ->check(CLI::Range(0.5, 30.0));
+  sub->add_option("--area", a->area_m2,
+                  "floor: interior floor area of the rooms and the corridor, m^2")
+      ->default_val(a->area_m2)
+      ->check(CLI::Range(30.0, 2000.0));
+  sub->add_flag("--no-imu", a->no_imu, "room, floor: no IMU samples (imu.csv)");
   OnRun(sub, [a] { return Run(*a); });
 }
 

@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
+
 #include "telemesh/core/camera.hpp"
 #include "telemesh/core/expected.hpp"
 #include "telemesh/core/image.hpp"
@@ -28,6 +30,8 @@ struct SensorCalibration {
 
 struct Rig {
   std::vector<SensorCalibration> sensors;
+  // IMU -> rig, when the rig carries an IMU whose samples come in FrameSet::imu.
+  std::optional<Transform3d> T_rig_imu;
 
   std::size_t size() const { return sensors.size(); }
   // The index of the sensor called `name`, or kNotFound naming it.
@@ -49,6 +53,13 @@ struct RGBDFrame {
   MaskImage mask;
 };
 
+// One inertial sample, in the IMU frame (Rig::T_rig_imu).
+struct ImuSample {
+  std::int64_t t_ns = 0;                            // the clock of FrameSet::t_ns
+  Eigen::Vector3d accel = Eigen::Vector3d::Zero();  // specific force, m/s^2 (at rest: 9.81 upwards)
+  Eigen::Vector3d gyro = Eigen::Vector3d::Zero();   // angular rate, rad/s
+};
+
 // The frames of all sensors that belong to one instant.
 struct FrameSet {
   std::int64_t index = 0;  // position in the stream, from 0
@@ -57,6 +68,9 @@ struct FrameSet {
   // Ground-truth pose of the rig in the world, when the source knows it (datasets with poses, the
   // simulator).
   std::optional<Transform3d> T_world_rig_gt;
+  // IMU samples since the previous set (t_ns in (previous set's t_ns, t_ns]), oldest first; empty
+  // when the source has no IMU.
+  std::vector<ImuSample> imu;
 };
 
 // Anything that yields frame sets: dataset readers, recordings, live devices, the simulator. The

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <cmath>
 #include <sstream>
 
 #include <fmt/format.h>
@@ -53,6 +54,90 @@ bool SafeRelativePath(std::string_view p) {
 }  // namespace
 
 // ----------------------------------------------------------------------------------------------
+// imu.csv
+
+std::string ImuCsvHead(const std::optional<Transform3d>& T_rig_imu) {
+  std::string out;
+  if (T_rig_imu) {
+    const Eigen::Quaterniond q = T_rig_imu->Quaternion().normalized();
+    out += fmt::format("# T_rig_imu {} {} {} {} {} {} {}\n", T_rig_imu->t.x(), T_rig_imu->t.y(),
+                       T_rig_imu->t.z(), q.x(), q.y(), q.z(), q.w());
+  }
+  out += kImuCsvHeader;
+  out += '\n';
+  return out;
+}
+
+std::string FormatImuCsv(std::span<const ImuSample> samples) {
+  std::string out;
+  for (const ImuSample& m : samples) {
+    out += fmt::format("{},{},{},{},{},{},{}\n", m.t_ns, m.accel.x(), m.accel.y(), m.accel.z(),
+                       m.gyro.x(), m.gyro.y(), m.gyro.z());
+  }
+  return out;
+}
+
+Expected<ImuCsv> ReadImuCsv(const fs::path& file) {
+  TELEMESH_ASSIGN_OR_RETURN(std::string text, ReadFileText(file, 1u << 30));
+  ImuCsv out;
+  std::istringstream lines(text);
+  std::string line;
+  std::size_t line_no = 0;
+  bool header = false;
+  const auto bad = [&](const std::string& what) {
+    return MakeError(ErrorCode::kCorrupt, fmt::format("{}:{}: {}", file.string(), line_no, what));
+  };
+  const auto number = [](std::string_view f, double& v) {
+    const auto r = std::from_chars(f.data(), f.data() + f.size(), v);
+    return r.ec == std::errc() && r.ptr == f.data() + f.size() && std::isfinite(v);
+  };
+  while (std::getline(lines, line)) {
+    ++line_no;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) continue;
+    if (line[0] == '#') {
+      constexpr std::string_view kTag = "# T_rig_imu ";
+      if (header || !std::string_view(line).starts_with(kTag)) continue;  // a comment
+      std::istringstream in(line.substr(kTag.size()));
+      double v[7];
+      for (double& x : v) {
+        std::string f;
+        if (!(in >> f) || !number(f, x)) return bad("T_rig_imu: expected tx ty tz qx qy qz qw");
+      }
+      const Eigen::Quaterniond q(v[6], v[3], v[4], v[5]);
+      if (std::abs(q.norm() - 1.0) > 1e-6)
+        return bad(fmt::format("T_rig_imu: quaternion norm {} is not 1", q.norm()));
+      out.T_rig_imu =
+          Transform3d::FromRt(q.normalized().toRotationMatrix(), Eigen::Vector3d(v[0], v[1], v[2]));
+      continue;
+    }
+    if (!header) {
+      if (line != kImuCsvHeader)
+        return bad(fmt::format("header is '{}', expected '{}'", line, kImuCsvHeader));
+      header = true;
+      continue;
+    }
+    const auto f = SplitCsv(line);
+    if (f.size() != 7) return bad(fmt::format("{} fields, expected 7", f.size()));
+    ImuSample m;
+    if (!ParseInt(f[0], m.t_ns)) return bad(fmt::format("t_ns '{}' is not an integer", f[0]));
+    if (!out.samples.empty() && m.t_ns < out.samples.back().t_ns)
+      return bad(fmt::format("t_ns {} goes back (previous {})", m.t_ns, out.samples.back().t_ns));
+    constexpr const char* kNames[6] = {"ax", "ay", "az", "gx", "gy", "gz"};
+    for (int k = 0; k < 6; ++k) {
+      double v = 0;
+      if (!number(f[static_cast<std::size_t>(k + 1)], v))
+        return bad(fmt::format("{} '{}' is not a finite number", kNames[k],
+                               f[static_cast<std::size_t>(k + 1)]));
+      (k < 3 ? m.accel : m.gyro)[k % 3] = v;
+    }
+    out.samples.push_back(m);
+  }
+  if (!header) return MakeError(ErrorCode::kCorrupt, fmt::format("{}: no header", file.string()));
+  return out;
+}
+
+// ----------------------------------------------------------------------------------------------
 // writer
 
 Expected<RigFolderWriter> RigFolderWriter::Create(const fs::path& dir, const Rig& rig,
@@ -91,9 +176,11 @@ RigFolderWriter::RigFolderWriter(RigFolderWriter&& o) noexcept
       options_(std::move(o.options_)),
       index_(o.index_),
       gt_(o.gt_),
+      imu_(o.imu_),
       image_bytes_(o.image_bytes_) {
   o.index_ = nullptr;
   o.gt_ = nullptr;
+  o.imu_ = nullptr;
 }
 
 RigFolderWriter& RigFolderWriter::operator=(RigFolderWriter&& o) noexcept {
@@ -104,9 +191,11 @@ RigFolderWriter& RigFolderWriter::operator=(RigFolderWriter&& o) noexcept {
     options_ = std::move(o.options_);
     index_ = o.index_;
     gt_ = o.gt_;
+    imu_ = o.imu_;
     image_bytes_ = o.image_bytes_;
     o.index_ = nullptr;
     o.gt_ = nullptr;
+    o.imu_ = nullptr;
   }
   return *this;
 }
@@ -167,6 +256,18 @@ Status RigFolderWriter::Write(std::int64_t frame_index, const RGBDFrame& frame) 
 
 Status RigFolderWriter::Write(const FrameSet& set) {
   for (const RGBDFrame& f : set.frames) TELEMESH_RETURN_IF_ERROR(Write(set.index, f));
+  if (!set.imu.empty()) {
+    std::string text = FormatImuCsv(set.imu);
+    if (!imu_) {
+      const fs::path path = dir_ / "imu.csv";
+      imu_ = std::fopen(path.c_str(), "wb");
+      if (!imu_) return MakeError(ErrorCode::kIo, fmt::format("{}: cannot create", path.string()));
+      text = ImuCsvHead(rig_.T_rig_imu) + text;
+    }
+    if (std::fputs(text.c_str(), imu_) < 0 || std::fflush(imu_) != 0) {
+      return MakeError(ErrorCode::kIo, fmt::format("{}: cannot append to imu.csv", dir_.string()));
+    }
+  }
   if (!set.T_world_rig_gt || set.frames.empty()) return {};
   // The reader keys poses by the frame set's time, which is that of its lowest sensor id.
   const RGBDFrame* first = &set.frames.front();
@@ -192,6 +293,8 @@ Status RigFolderWriter::Close() {
   bool ok = true;
   if (gt_) ok = std::fclose(gt_) == 0;
   gt_ = nullptr;
+  if (imu_) ok = std::fclose(imu_) == 0 && ok;
+  imu_ = nullptr;
   if (!index_) return {};
   ok = std::fclose(index_) == 0 && ok;
   index_ = nullptr;
@@ -285,6 +388,22 @@ Expected<std::unique_ptr<RigFolderSource>> RigFolderSource::Open(const fs::path&
       }
     }
   }
+  // IMU (optional): frame set k gets the samples with times in (t(k - 1), t(k)]; set 0 every sample
+  // up to its time. Samples after the last set belong to none.
+  const fs::path imu_path = dir / "imu.csv";
+  src->imu_starts_.assign(src->frame_starts_.size() + 1, 0);
+  if (IsFile(imu_path)) {
+    TELEMESH_ASSIGN_OR_RETURN(ImuCsv imu, ReadImuCsv(imu_path));
+    if (imu.T_rig_imu) src->rig_.T_rig_imu = imu.T_rig_imu;
+    src->imu_ = std::move(imu.samples);
+    std::size_t j = 0;
+    for (std::size_t k = 0; k < src->frame_starts_.size(); ++k) {
+      src->imu_starts_[k] = j;
+      const std::int64_t t = src->entries_[src->frame_starts_[k]].t_capture_ns;
+      while (j < src->imu_.size() && src->imu_[j].t_ns <= t) ++j;
+    }
+    src->imu_starts_.back() = j;
+  }
   return src;
 }
 
@@ -299,6 +418,8 @@ Status RigFolderSource::Read(std::size_t i, FrameSet& out) const {
   out.index = entries_[begin].frame_index;
   out.t_ns = entries_[begin].t_capture_ns;
   out.T_world_rig_gt = gt_[i];
+  out.imu.assign(imu_.begin() + static_cast<std::ptrdiff_t>(imu_starts_[i]),
+                 imu_.begin() + static_cast<std::ptrdiff_t>(imu_starts_[i + 1]));
   for (std::size_t k = begin; k < end; ++k) {
     const RigFolderEntry& e = entries_[k];
     RGBDFrame& f = out.frames[k - begin];

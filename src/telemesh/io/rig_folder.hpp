@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -24,10 +25,24 @@ struct RigFolderWriteOptions {
   int zstd_level = 1;  // with depth_format "zstd"
 };
 
+// imu.csv (docs/formats.md): an optional first line "# T_rig_imu tx ty tz qx qy qz qw" (the IMU's
+// extrinsics), the header line kImuCsvHeader, then one sample per line, times never going back.
+inline constexpr const char* kImuCsvHeader = "t_ns,ax,ay,az,gx,gy,gz";
+struct ImuCsv {
+  std::optional<Transform3d> T_rig_imu;
+  std::vector<ImuSample> samples;
+};
+// The file's first lines (extrinsics when given, header).
+std::string ImuCsvHead(const std::optional<Transform3d>& T_rig_imu);
+// One line per sample, shortest round-trip decimals (reading gives the same doubles).
+std::string FormatImuCsv(std::span<const ImuSample> samples);
+// Errors name the file, line and field.
+Expected<ImuCsv> ReadImuCsv(const std::filesystem::path& file);
+
 // Writes frames into a rig folder. Create() writes rig.json at once; each Write() writes the images
 // of one frame and appends its line to frames.csv (flushed, so a crash loses at most the frame
 // being written). A frame set with a ground-truth pose also appends it to groundtruth.txt (TUM: the
-// set's time, T_world_rig).
+// set's time, T_world_rig); one with IMU samples appends them to imu.csv.
 class RigFolderWriter {
  public:
   static Expected<RigFolderWriter> Create(const std::filesystem::path& dir, const Rig& rig,
@@ -39,7 +54,8 @@ class RigFolderWriter {
   // Writes frame `frame_index` of sensor frame.sensor_id (depth, colour if present, mask if
   // present).
   Status Write(std::int64_t frame_index, const RGBDFrame& frame);
-  // Writes every frame of the set at set.index, and its T_world_rig_gt if it has one.
+  // Writes every frame of the set at set.index, its T_world_rig_gt if it has one, and its IMU
+  // samples.
   Status Write(const FrameSet& set);
   // Flushes and closes frames.csv.
   Status Close();
@@ -54,7 +70,8 @@ class RigFolderWriter {
   Rig rig_;
   RigFolderWriteOptions options_;
   std::FILE* index_ = nullptr;
-  std::FILE* gt_ = nullptr;  // groundtruth.txt, opened at the first pose
+  std::FILE* gt_ = nullptr;   // groundtruth.txt, opened at the first pose
+  std::FILE* imu_ = nullptr;  // imu.csv, opened at the first sample
   std::uint64_t image_bytes_ = 0;
 };
 
@@ -67,7 +84,8 @@ struct RigFolderEntry {
 };
 
 // Reads a rig folder as a FrameSource: frame sets in frame-index order, each with the frames of
-// every sensor that has that index (a missing camera is simply absent from the set).
+// every sensor that has that index (a missing camera is simply absent from the set), and, when the
+// folder has an imu.csv, the samples since the previous set (rig().T_rig_imu from its first line).
 class RigFolderSource final : public FrameSource {
  public:
   static Expected<std::unique_ptr<RigFolderSource>> Open(const std::filesystem::path& dir);
@@ -91,6 +109,8 @@ class RigFolderSource final : public FrameSource {
   std::vector<std::optional<Transform3d>> gt_;  // per frame set, from groundtruth.txt
   std::int64_t gt_frames_ = 0;
   std::vector<std::size_t> frame_starts_;  // index into entries_ of each frame set's first entry
+  std::vector<ImuSample> imu_;
+  std::vector<std::size_t> imu_starts_;  // per frame set: its first sample in imu_ (+ one end)
   std::size_t next_ = 0;
 };
 

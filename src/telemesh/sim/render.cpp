@@ -96,8 +96,19 @@ void ViewRenderer::Prepare(const CameraModel& camera) {
            static_cast<float>(d.k6),
            0.0f};
   float r2 = 0.0f;
-  for (const Vector2f& r : rays_) r2 = std::max(r2, r.squaredNorm());
+  ray_lo_ = Vector2f::Constant(1e30f);
+  ray_hi_ = Vector2f::Constant(-1e30f);
+  for (const Vector2f& r : rays_) {
+    r2 = std::max(r2, r.squaredNorm());
+    ray_lo_ = ray_lo_.cwiseMin(r);
+    ray_hi_ = ray_hi_.cwiseMax(r);
+  }
   lens_.r2_max = 1.3f * r2;
+  // Widen the view's bounds a little for chunk culling: a chunk that close to the edge may still
+  // hold a triangle whose straight-edged rasterization reaches a pixel.
+  const Vector2f pad = 0.05f * (ray_hi_ - ray_lo_) + Vector2f::Constant(0.02f);
+  ray_lo_ -= pad;
+  ray_hi_ += pad;
   const std::size_t n = static_cast<std::size_t>(grid_w_) * static_cast<std::size_t>(grid_h_);
   zbuf_.assign(n, 0.0f);
   ids_.assign(n, kNone);
@@ -105,6 +116,94 @@ void ViewRenderer::Prepare(const CameraModel& camera) {
   color_cache_valid_ = false;
   static_valid_ = false;
   prepared_ = true;
+}
+
+bool ViewRenderer::ChunkInView(const Aabb& bounds, const Transform3f& T_cam_world,
+                               const Vector2f& lo, const Vector2f& hi) {
+  // Conservative: the box is out only when all eight corners lie outside one side of the view
+  // pyramid (x / z and y / z outside the ray table's bounds) or in front of the near plane.
+  int out[5] = {0, 0, 0, 0, 0};
+  for (int k = 0; k < 8; ++k) {
+    const Vector3f c(k & 1 ? bounds.max.x() : bounds.min.x(),
+                     k & 2 ? bounds.max.y() : bounds.min.y(),
+                     k & 4 ? bounds.max.z() : bounds.min.z());
+    const Vector3f p = T_cam_world.R * c + T_cam_world.t;
+    out[0] += p.z() < kNear;
+    out[1] += p.x() < lo.x() * p.z();
+    out[2] += p.x() > hi.x() * p.z();
+    out[3] += p.y() < lo.y() * p.z();
+    out[4] += p.y() > hi.y() * p.z();
+  }
+  for (const int n : out)
+    if (n == 8) return false;
+  return true;
+}
+
+bool ViewRenderer::CellWindows(const SceneGeometry& scene, const Transform3f& T_cam_world) {
+  // Luebke & Georges (1995): a cell seen through a portal is seen only within the portal's screen
+  // bounds, intersected along the chain of portals from the camera's cell. Conservative: a portal
+  // that reaches behind the near plane keeps the whole window.
+  const Eigen::Vector3f eye = T_cam_world.Inverse().t;
+  std::uint32_t start = 0;
+  while (start < scene.cells.size() && !scene.cells[start].Contains(eye)) ++start;
+  if (start == scene.cells.size()) return false;
+  cell_window_.assign(scene.cells.size(), Eigen::Vector4f(1, 1, -1, -1));
+  const auto widen = [this](std::uint32_t cell, const Vector2f& lo, const Vector2f& hi) {
+    Eigen::Vector4f& w = cell_window_[cell];
+    if (w.x() > w.z()) {
+      w = Eigen::Vector4f(lo.x(), lo.y(), hi.x(), hi.y());
+    } else {
+      w = Eigen::Vector4f(std::min(w.x(), lo.x()), std::min(w.y(), lo.y()), std::max(w.z(), hi.x()),
+                          std::max(w.w(), hi.y()));
+    }
+  };
+  struct Visit {
+    std::uint32_t cell, from;
+    Vector2f lo, hi;
+    int depth;
+  };
+  std::vector<Visit> stack = {{start, start, ray_lo_, ray_hi_, 0}};
+  widen(start, ray_lo_, ray_hi_);
+  while (!stack.empty()) {
+    const Visit v = stack.back();
+    stack.pop_back();
+    if (v.depth >= 4) continue;
+    for (const ScenePortal& p : scene.portals) {
+      if (p.a != v.cell && p.b != v.cell) continue;
+      const std::uint32_t next = p.a == v.cell ? p.b : p.a;
+      if (next == v.from && v.depth > 0) continue;  // not back the way we came
+      Vector2f lo = Vector2f::Constant(1e30f), hi = Vector2f::Constant(-1e30f);
+      int behind = 0;
+      for (int k = 0; k < 8; ++k) {
+        const Vector3f c(k & 1 ? p.opening.max.x() : p.opening.min.x(),
+                         k & 2 ? p.opening.max.y() : p.opening.min.y(),
+                         k & 4 ? p.opening.max.z() : p.opening.min.z());
+        const Vector3f q = T_cam_world.R * c + T_cam_world.t;
+        if (q.z() < kNear) {
+          ++behind;
+          continue;
+        }
+        const Vector2f n(q.x() / q.z(), q.y() / q.z());
+        lo = lo.cwiseMin(n);
+        hi = hi.cwiseMax(n);
+      }
+      if (behind == 8) continue;
+      if (behind > 0) {  // straddles the near plane: anything in the window may be through it
+        lo = v.lo;
+        hi = v.hi;
+      }
+      // A few pixels' margin: straight-edged rasterization of distorted triangles may reach a
+      // pixel or so beyond the exact rays.
+      lo -= Vector2f::Constant(0.01f);
+      hi += Vector2f::Constant(0.01f);
+      lo = lo.cwiseMax(v.lo);
+      hi = hi.cwiseMin(v.hi);
+      if (lo.x() > hi.x() || lo.y() > hi.y()) continue;
+      widen(next, lo, hi);
+      stack.push_back({next, v.cell, lo, hi, v.depth + 1});
+    }
+  }
+  return true;
 }
 
 void ViewRenderer::EnsureAdjacency(const SceneGeometry& scene) {
@@ -136,19 +235,49 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
   const std::size_t nv = scene.positions.size();
   cam_.resize(nv);
   proj_.resize(nv);
-  pool.For(0, static_cast<std::int64_t>(nv), 8192, [&](std::int64_t b0, std::int64_t b1) {
-    for (auto i = static_cast<std::size_t>(b0); i < static_cast<std::size_t>(b1); ++i) {
-      const Vector3f p = T_cam_world.R * scene.positions[i] + T_cam_world.t;
-      cam_[i] = p;
-      if (p.z() >= kNear) {
-        const float iz = 1.0f / p.z();
-        const Vector2f q = lens.Apply(p.x() * iz, p.y() * iz);
-        proj_[i] = Vector3f(fx * q.x() + cx, fy * q.y() + cy, iz);
-      } else {
-        proj_[i] = Vector3f(0.0f, 0.0f, -1.0f);
-      }
+  const auto transform = [&](std::size_t i) {
+    const Vector3f p = T_cam_world.R * scene.positions[i] + T_cam_world.t;
+    cam_[i] = p;
+    if (p.z() >= kNear) {
+      const float iz = 1.0f / p.z();
+      const Vector2f q = lens.Apply(p.x() * iz, p.y() * iz);
+      proj_[i] = Vector3f(fx * q.x() + cx, fy * q.y() + cy, iz);
+    } else {
+      proj_[i] = Vector3f(0.0f, 0.0f, -1.0f);
     }
-  });
+  };
+  // Chunked scenes: only the chunks whose bounds reach into the view are transformed and set up;
+  // the triangles of the others stay culled (tri_y_ = -1), which is what they would be anyway.
+  const bool chunked = !scene.chunks.empty();
+  visible_chunks_.clear();
+  if (chunked) {
+    const bool portals = !scene.cells.empty() && CellWindows(scene, T_cam_world);
+    for (std::size_t c = 0; c < scene.chunks.size(); ++c) {
+      const SceneChunk& ch = scene.chunks[c];
+      Vector2f lo = ray_lo_, hi = ray_hi_;
+      if (portals) {
+        const Eigen::Vector4f& w = cell_window_[ch.cell];
+        if (w.x() > w.z()) continue;  // a cell the camera does not see
+        lo = {w.x(), w.y()};
+        hi = {w.z(), w.w()};
+      }
+      if (ChunkInView(ch.bounds, T_cam_world, lo, hi))
+        visible_chunks_.push_back(static_cast<std::uint32_t>(c));
+    }
+    pool.For(0, static_cast<std::int64_t>(visible_chunks_.size()), 1,
+             [&](std::int64_t c0, std::int64_t c1) {
+               for (auto c = c0; c < c1; ++c) {
+                 const SceneChunk& ch = scene.chunks[visible_chunks_[static_cast<std::size_t>(c)]];
+                 for (std::size_t i = ch.first_vertex; i < ch.first_vertex + ch.vertex_count; ++i)
+                   transform(i);
+               }
+             });
+  } else {
+    pool.For(0, static_cast<std::int64_t>(nv), 8192, [&](std::int64_t b0, std::int64_t b1) {
+      for (auto i = static_cast<std::size_t>(b0); i < static_cast<std::size_t>(b1); ++i)
+        transform(i);
+    });
+  }
   // Triangle setup: cull back faces and triangles outside the grid; record the rows each one
   // covers. Triangles crossing the near plane are clipped later and conservatively span every row.
   const std::size_t nt = scene.triangles.size();
@@ -157,53 +286,70 @@ void ViewRenderer::Rasterize(const SceneGeometry& scene, const Transform3d& T_wo
   big_.resize(nt);
   bary_.resize(2 * nt);
   const int gw = grid_w_, gh = grid_h_;
-  pool.For(0, static_cast<std::int64_t>(nt), 8192, [&](std::int64_t b0, std::int64_t b1) {
-    for (auto t = static_cast<std::size_t>(b0); t < static_cast<std::size_t>(b1); ++t) {
-      const Triangle& tri = scene.triangles[t];
-      const Vector3f &a = cam_[tri[0]], &b = cam_[tri[1]], &c = cam_[tri[2]];
-      tri_y_[2 * t] = -1;
-      if (a.z() < kNear && b.z() < kNear && c.z() < kNear) continue;
-      const Vector3f normal = (b - a).cross(c - a);
-      if (normal.dot(a) >= 0.0f) continue;  // facing away (or edge-on)
-      const Vector3f unit = normal.normalized();
-      planes_[t] = Eigen::Vector4f(unit.x(), unit.y(), unit.z(), unit.dot(a));
-      // Barycentrics of the point t * ray on the plane (derived from p - v0 = b1 e1 + b2 e2):
-      // b1 = ((p - v0) x e2) . n / |n|^2, b2 = (e1 x (p - v0)) . n / |n|^2, linear in p = t * ray.
-      const Vector3f e1 = b - a, e2 = c - a;
-      const float inv_nn = 1.0f / normal.squaredNorm();
-      const Vector3f u1 = e2.cross(normal) * inv_nn, u2 = normal.cross(e1) * inv_nn;
-      bary_[2 * t] = Eigen::Vector4f(u1.x(), u1.y(), u1.z(), a.cross(e2).dot(normal) * inv_nn);
-      bary_[2 * t + 1] = Eigen::Vector4f(u2.x(), u2.y(), u2.z(), e1.cross(a).dot(normal) * inv_nn);
-      const Vector3f &pa = proj_[tri[0]], &pb = proj_[tri[1]], &pc = proj_[tri[2]];
-      big_[t] = 1;
-      if (pa.z() < 0 || pb.z() < 0 || pc.z() < 0) {
-        tri_y_[2 * t] = 0;
-        tri_y_[2 * t + 1] = gh - 1;
-        continue;
-      }
-      const float umin = std::min({pa.x(), pb.x(), pc.x()}),
-                  umax = std::max({pa.x(), pb.x(), pc.x()});
-      const float vmin = std::min({pa.y(), pb.y(), pc.y()}),
-                  vmax = std::max({pa.y(), pb.y(), pc.y()});
-      if (umax < 0.0f || umin > static_cast<float>(gw - 1) || vmax < 0.0f ||
-          vmin > static_cast<float>(gh - 1))
-        continue;
-      const int y0 = std::max(0, static_cast<int>(std::ceil(vmin)));
-      const int y1 = std::min(gh - 1, static_cast<int>(std::floor(vmax)));
-      const int x0 = static_cast<int>(std::ceil(umin)), x1 = static_cast<int>(std::floor(umax));
-      if (y0 > y1 ||
-          x0 >
-              x1) {  // covers no pixel centre: not rasterized, but a distorted ray may still hit it
-        tri_y_[2 * t] = -2;
-        continue;
-      }
-      tri_y_[2 * t] = y0;
-      tri_y_[2 * t + 1] = y1;
-      // Large on screen: its straight edges may stray from the curved (distorted) ones by a
-      // fraction of a pixel.
-      big_[t] = (umax - umin > 8.0f || vmax - vmin > 8.0f) ? 1 : 0;
+  const auto setup = [&](std::size_t t) {
+    const Triangle& tri = scene.triangles[t];
+    const Vector3f &a = cam_[tri[0]], &b = cam_[tri[1]], &c = cam_[tri[2]];
+    tri_y_[2 * t] = -1;
+    if (a.z() < kNear && b.z() < kNear && c.z() < kNear) return;
+    const Vector3f normal = (b - a).cross(c - a);
+    if (normal.dot(a) >= 0.0f) return;  // facing away (or edge-on)
+    const Vector3f unit = normal.normalized();
+    planes_[t] = Eigen::Vector4f(unit.x(), unit.y(), unit.z(), unit.dot(a));
+    // Barycentrics of the point t * ray on the plane (derived from p - v0 = b1 e1 + b2 e2):
+    // b1 = ((p - v0) x e2) . n / |n|^2, b2 = (e1 x (p - v0)) . n / |n|^2, linear in p = t * ray.
+    const Vector3f e1 = b - a, e2 = c - a;
+    const float inv_nn = 1.0f / normal.squaredNorm();
+    const Vector3f u1 = e2.cross(normal) * inv_nn, u2 = normal.cross(e1) * inv_nn;
+    bary_[2 * t] = Eigen::Vector4f(u1.x(), u1.y(), u1.z(), a.cross(e2).dot(normal) * inv_nn);
+    bary_[2 * t + 1] = Eigen::Vector4f(u2.x(), u2.y(), u2.z(), e1.cross(a).dot(normal) * inv_nn);
+    const Vector3f &pa = proj_[tri[0]], &pb = proj_[tri[1]], &pc = proj_[tri[2]];
+    big_[t] = 1;
+    if (pa.z() < 0 || pb.z() < 0 || pc.z() < 0) {
+      tri_y_[2 * t] = 0;
+      tri_y_[2 * t + 1] = gh - 1;
+      return;
     }
-  });
+    const float umin = std::min({pa.x(), pb.x(), pc.x()}),
+                umax = std::max({pa.x(), pb.x(), pc.x()});
+    const float vmin = std::min({pa.y(), pb.y(), pc.y()}),
+                vmax = std::max({pa.y(), pb.y(), pc.y()});
+    if (umax < 0.0f || umin > static_cast<float>(gw - 1) || vmax < 0.0f ||
+        vmin > static_cast<float>(gh - 1))
+      return;
+    const int y0 = std::max(0, static_cast<int>(std::ceil(vmin)));
+    const int y1 = std::min(gh - 1, static_cast<int>(std::floor(vmax)));
+    const int x0 = static_cast<int>(std::ceil(umin)), x1 = static_cast<int>(std::floor(umax));
+    if (y0 > y1 ||
+        x0 > x1) {  // covers no pixel centre: not rasterized, but a distorted ray may still hit it
+      tri_y_[2 * t] = -2;
+      return;
+    }
+    tri_y_[2 * t] = y0;
+    tri_y_[2 * t + 1] = y1;
+    // Large on screen: its straight edges may stray from the curved (distorted) ones by a
+    // fraction of a pixel.
+    big_[t] = (umax - umin > 8.0f || vmax - vmin > 8.0f) ? 1 : 0;
+  };
+  triangles_set_up_ = nt;
+  if (chunked) {
+    triangles_set_up_ = 0;
+    for (const std::uint32_t c : visible_chunks_)
+      triangles_set_up_ += scene.chunks[c].triangle_count;
+    std::fill(tri_y_.begin(), tri_y_.end(), -1);
+    pool.For(0, static_cast<std::int64_t>(visible_chunks_.size()), 1,
+             [&](std::int64_t c0, std::int64_t c1) {
+               for (auto c = c0; c < c1; ++c) {
+                 const SceneChunk& ch = scene.chunks[visible_chunks_[static_cast<std::size_t>(c)]];
+                 for (std::size_t t = ch.first_triangle; t < ch.first_triangle + ch.triangle_count;
+                      ++t)
+                   setup(t);
+               }
+             });
+  } else {
+    pool.For(0, static_cast<std::int64_t>(nt), 8192, [&](std::int64_t b0, std::int64_t b1) {
+      for (auto t = static_cast<std::size_t>(b0); t < static_cast<std::size_t>(b1); ++t) setup(t);
+    });
+  }
   // Static triangles (the room) seen from an unchanged pose give the same visibility every frame:
   // keep their z-buffer and ids, start each frame from that, and rasterize only the moving ones.
   // Triangles are drawn in index order either way (static first), so the result is identical to

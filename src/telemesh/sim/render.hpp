@@ -59,16 +59,30 @@ class ViewRenderer {
   void ShadeColor(const SceneGeometry& scene, const Lighting& lighting, float noise_dn,
                   std::uint64_t noise_key, const Parallel& pool, ColorImage& out);
 
+  // Triangles the last render transformed and set up: all of them, unless the scene is chunked
+  // (then those of the chunks in view).
+  std::size_t triangles_set_up() const { return triangles_set_up_; }
+
  private:
   void Prepare(const CameraModel& camera);
   void Rasterize(const SceneGeometry& scene, const Transform3d& T_world_cam, const Parallel& pool);
   void EnsureAdjacency(const SceneGeometry& scene);
+  // Whether the box may reach into the view window [lo, hi] (normalized image coordinates).
+  static bool ChunkInView(const Aabb& bounds, const Transform3f& T_cam_world,
+                          const Eigen::Vector2f& lo, const Eigen::Vector2f& hi);
+  // The window each cell is seen through (cell_window_), by portal traversal from the camera's
+  // cell; false when the camera is in no cell (then only the view's bounds cull).
+  bool CellWindows(const SceneGeometry& scene, const Transform3f& T_cam_world);
 
   // Camera the buffers were built for.
   CameraModel camera_;
   bool prepared_ = false;
-  std::vector<Eigen::Vector2f> rays_;  // undistorted normalized coordinates per pixel
-  std::vector<float> ray_inv_norm_;    // 1 / |(rx, ry, 1)| per pixel
+  std::vector<Eigen::Vector2f> rays_;          // undistorted normalized coordinates per pixel
+  std::vector<float> ray_inv_norm_;            // 1 / |(rx, ry, 1)| per pixel
+  Eigen::Vector2f ray_lo_, ray_hi_;            // bounds of the rays (widened), for culling chunks
+  std::vector<std::uint32_t> visible_chunks_;  // of the last Rasterize
+  std::size_t triangles_set_up_ = 0;
+  std::vector<Eigen::Vector4f> cell_window_;  // per cell: lo.x, lo.y, hi.x, hi.y (empty: unseen)
   // The visibility grid is the image: vertices are projected with the lens distortion and triangles
   // drawn with straight edges (exact for undistorted cameras, a sub-pixel approximation of the
   // curved edges otherwise; the resolve pass then checks each pixel's exact ray against its

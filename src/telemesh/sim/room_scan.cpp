@@ -7,6 +7,7 @@
 
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/ply.hpp"
+#include "telemesh/io/rig_folder.hpp"
 #include "telemesh/io/rig_json.hpp"
 #include "telemesh/sim/random.hpp"
 #include "telemesh/sim/rig_preset.hpp"
@@ -17,7 +18,14 @@ namespace fs = std::filesystem;
 namespace {
 constexpr double kScanTwoPi = 2.0 * std::numbers::pi;
 constexpr float kTumUnitsPerM = 5000.0f;
-constexpr double kTremorHz[3] = {1.3, 2.9, 5.3};
+
+// Time of IMU sample k at `rate` Hz, in ns.
+std::int64_t ImuTimeNs(std::int64_t k, double rate) {
+  return static_cast<std::int64_t>(std::llround(static_cast<double>(k) * 1e9 / rate));
+}
+std::int64_t FrameTimeNs(std::int64_t index, double fps) {
+  return static_cast<std::int64_t>(std::llround(static_cast<double>(index) / fps * 1e9));
+}
 }  // namespace
 
 Expected<std::unique_ptr<RoomScan>> RoomScan::Create(const RoomScanConfig& config,
@@ -31,8 +39,21 @@ Expected<std::unique_ptr<RoomScan>> RoomScan::Create(const RoomScanConfig& confi
   TELEMESH_ASSIGN_OR_RETURN(s->profile_, GetSensorProfile(config.profile));
   if (!config.distortion) s->profile_.depth_camera.distortion = Distortion{};
   s->profile_.depth_units_per_m = kTumUnitsPerM;
-  AddStudioRoom(s->scene_);
+  if (config.floor) {
+    FloorConfig fc = config.floor_config;
+    fc.seed = config.seed;
+    TELEMESH_ASSIGN_OR_RETURN(s->floor_, BuildFloor(fc));
+    s->scene_ = std::move(s->floor_.geometry);
+    s->floor_.geometry.Clear();
+  } else {
+    AddStudioRoom(s->scene_);
+  }
   s->scene_.static_triangles = 0;  // the camera moves: nothing to reuse between frames
+  if (config.imu && !(config.imu_noise.rate_hz >= 10.0 && config.imu_noise.rate_hz <= 10000.0)) {
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        fmt::format("IMU rate {} Hz is outside [10, 10000]", config.imu_noise.rate_hz));
+  }
   for (int i = 0; i < 12; ++i) {
     s->phases_[i] =
         kScanTwoPi *
@@ -41,30 +62,68 @@ Expected<std::unique_ptr<RoomScan>> RoomScan::Create(const RoomScanConfig& confi
   return s;
 }
 
-Transform3d RoomScan::PoseAt(double t) const {
-  const double phi = kScanTwoPi * t / 40.0;
-  const Eigen::Vector3d eye(1.6 * std::cos(phi), 1.3 * std::sin(phi),
-                            1.45 + 0.1 * std::sin(kScanTwoPi * t / 7.0));
-  const Eigen::Vector3d target(1.2 * std::cos(phi + 2.4), 1.2 * std::sin(phi + 2.4),
-                               0.9 + 0.2 * std::sin(kScanTwoPi * t / 11.0));
-  Transform3d T = LookAt(eye, target);
-  // Tremor: three sinusoids per axis (translation and rotation), RMS tremor_m / tremor_deg per
-  // axis.
-  Eigen::Vector3d dt = Eigen::Vector3d::Zero(), dr = Eigen::Vector3d::Zero();
-  for (int a = 0; a < 3; ++a) {
-    for (int k = 0; k < 3; ++k) {
-      dt[a] += std::sin(kScanTwoPi * kTremorHz[k] * t + phases_[a * 3 + k]);
-      dr[a] += std::sin(kScanTwoPi * kTremorHz[k] * t + phases_[(a * 3 + k + 5) % 12]);
-    }
+template <typename S>
+kin::Pose<S> RoomScan::Trajectory(S t) const {
+  using std::cos;
+  using std::sin;
+  kin::Pose<S> path;
+  if (config_.floor) {
+    path = WalkPose(floor_, t);
+  } else {
+    const S phi = S(kScanTwoPi / 40.0) * t;
+    const kin::V3<S> eye{S(1.6) * cos(phi), S(1.3) * sin(phi),
+                         S(1.45) + S(0.1) * sin(S(kScanTwoPi / 7.0) * t)};
+    const kin::V3<S> target{S(1.2) * cos(phi + S(2.4)), S(1.2) * sin(phi + S(2.4)),
+                            S(0.9) + S(0.2) * sin(S(kScanTwoPi / 11.0) * t)};
+    path = kin::LookAt(eye, target);
   }
-  // Each sum of three unit sinusoids has RMS sqrt(3/2).
-  const double scale = 1.0 / std::sqrt(1.5);
-  dt *= config_.tremor_m * scale;
-  dr *= config_.tremor_deg * std::numbers::pi / 180.0 * scale;
-  const double angle = dr.norm();
-  const Transform3d tremor = angle > 0 ? Transform3d::FromAxisAngle(dr / angle, angle, dt)
-                                       : Transform3d::FromRt(Eigen::Matrix3d::Identity(), dt);
-  return T * tremor;
+  return path * kin::Tremor(t, phases_, config_.tremor_m, config_.tremor_deg);
+}
+
+Transform3d RoomScan::PoseAt(double t) const { return kin::ToTransform(Trajectory(t)); }
+
+void RoomScan::ImuTruth(double t, Eigen::Vector3d& accel, Eigen::Vector3d& gyro) const {
+  kin::ImuTruth(Trajectory(kin::Jet(t, 1.0, 0.0)), accel, gyro);
+}
+
+Status RoomScan::ImuSince(std::int64_t index, std::vector<telemesh::ImuSample>& out) {
+  out.clear();
+  if (!config_.imu) return {};
+  if (index < 0)
+    return MakeError(ErrorCode::kInvalidArgument, fmt::format("frame index {} < 0", index));
+  const double rate = config_.imu_noise.rate_hz;
+  const std::int64_t t1 = FrameTimeNs(index, config_.fps);
+  // First sample after the previous frame set (all from 0 for the first set).
+  std::int64_t k0 = 0;
+  if (index > 0) {
+    const std::int64_t t0 = FrameTimeNs(index - 1, config_.fps);
+    k0 = std::max<std::int64_t>(
+        0, static_cast<std::int64_t>(static_cast<double>(t0) * 1e-9 * rate) - 2);
+    while (ImuTimeNs(k0, rate) <= t0) ++k0;
+  }
+  if (!imu_errors_ || k0 < imu_next_) {
+    NavNoise noise;
+    noise.imu = config_.imu_noise;
+    if (!config_.noise) {
+      noise.imu.accel_noise_density = noise.imu.accel_bias_walk = noise.imu.accel_bias_initial = 0;
+      noise.imu.gyro_noise_density = noise.imu.gyro_bias_walk = noise.imu.gyro_bias_initial = 0;
+    }
+    imu_errors_ = std::make_unique<NavErrors>(noise, StreamKey(config_.seed, -2, 0, 300));
+    imu_next_ = 0;
+  }
+  ImuSample sample;  // the navigation model's sample (with an attitude this camera does not use)
+  const Eigen::Quaterniond identity = Eigen::Quaterniond::Identity();
+  // Skipped samples still advance the error processes (bias random walks).
+  for (; imu_next_ < k0; ++imu_next_)
+    imu_errors_->NextImu(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), identity, sample);
+  for (; ImuTimeNs(imu_next_, rate) <= t1; ++imu_next_) {
+    Eigen::Vector3d accel, gyro;
+    const double t = static_cast<double>(imu_next_) / rate;
+    ImuTruth(t, accel, gyro);
+    imu_errors_->NextImu(accel, gyro, identity, sample);
+    out.push_back({ImuTimeNs(imu_next_, rate), sample.accel, sample.gyro});
+  }
+  return {};
 }
 
 Status RoomScan::Render(std::int64_t index, const Parallel& pool, RGBDFrame& out,
@@ -80,7 +139,7 @@ Status RoomScan::Render(std::int64_t index, const Parallel& pool, RGBDFrame& out
                        config_.noise ? static_cast<float>(profile_.color_noise_dn) : 0.0f,
                        StreamKey(config_.seed, index, 0, 2), pool, out.color);
   out.sensor_id = 0;
-  out.t_capture_ns = static_cast<std::int64_t>(std::llround(t * 1e9));
+  out.t_capture_ns = FrameTimeNs(index, config_.fps);
   out.mask = MaskImage();
   return {};
 }
@@ -123,12 +182,21 @@ Expected<TumWriter> TumWriter::Create(const fs::path& dir, const RoomScan& scan)
       "groundtruth.txt",
       "# ground truth trajectory\n# telemesh simulate room\n# timestamp tx ty tz qx qy qz qw\n",
       w.gt_));
+  if (scan.config().imu) {
+    TELEMESH_RETURN_IF_ERROR(
+        open("imu.csv", io::ImuCsvHead(Transform3d::Identity()).c_str(), w.imu_));
+  }
   return w;
 }
 
 TumWriter::TumWriter(TumWriter&& o) noexcept
-    : dir_(std::move(o.dir_)), rgb_(o.rgb_), depth_(o.depth_), assoc_(o.assoc_), gt_(o.gt_) {
-  o.rgb_ = o.depth_ = o.assoc_ = o.gt_ = nullptr;
+    : dir_(std::move(o.dir_)),
+      rgb_(o.rgb_),
+      depth_(o.depth_),
+      assoc_(o.assoc_),
+      gt_(o.gt_),
+      imu_(o.imu_) {
+  o.rgb_ = o.depth_ = o.assoc_ = o.gt_ = o.imu_ = nullptr;
 }
 
 TumWriter& TumWriter::operator=(TumWriter&& o) noexcept {
@@ -139,14 +207,16 @@ TumWriter& TumWriter::operator=(TumWriter&& o) noexcept {
     depth_ = o.depth_;
     assoc_ = o.assoc_;
     gt_ = o.gt_;
-    o.rgb_ = o.depth_ = o.assoc_ = o.gt_ = nullptr;
+    imu_ = o.imu_;
+    o.rgb_ = o.depth_ = o.assoc_ = o.gt_ = o.imu_ = nullptr;
   }
   return *this;
 }
 
 TumWriter::~TumWriter() { (void)Close(); }
 
-Status TumWriter::Write(double t_s, const RGBDFrame& frame, const Transform3d& T) {
+Status TumWriter::Write(double t_s, const RGBDFrame& frame, const Transform3d& T,
+                        std::span<const telemesh::ImuSample> imu) {
   if (!rgb_) return MakeError(ErrorCode::kInvalidArgument, "TUM writer is closed");
   const std::string stamp = fmt::format("{:.6f}", t_s);
   TELEMESH_RETURN_IF_ERROR(
@@ -161,12 +231,17 @@ Status TumWriter::Write(double t_s, const RGBDFrame& frame, const Transform3d& T
   std::fprintf(gt_, "%s %.9f %.9f %.9f %.9f %.9f %.9f %.9f\n", stamp.c_str(), T.t.x(), T.t.y(),
                T.t.z(), q.x(), q.y(), q.z(), q.w());
   if (std::fflush(gt_) != 0) return MakeError(ErrorCode::kIo, "groundtruth.txt: cannot append");
+  if (imu_ && !imu.empty()) {
+    const std::string lines = io::FormatImuCsv(imu);
+    if (std::fputs(lines.c_str(), imu_) < 0 || std::fflush(imu_) != 0)
+      return MakeError(ErrorCode::kIo, "imu.csv: cannot append");
+  }
   return {};
 }
 
 Status TumWriter::Close() {
   bool ok = true;
-  for (std::FILE** f : {&rgb_, &depth_, &assoc_, &gt_}) {
+  for (std::FILE** f : {&rgb_, &depth_, &assoc_, &gt_, &imu_}) {
     if (*f) {
       ok = std::fclose(*f) == 0 && ok;
       *f = nullptr;

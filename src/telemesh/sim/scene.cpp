@@ -19,6 +19,24 @@ void SceneGeometry::Clear() {
   materials.clear();
   styles.clear();
   static_triangles = 0;
+  chunks.clear();
+  cells.clear();
+  portals.clear();
+}
+
+void SceneGeometry::CloseChunk(std::uint32_t cell) {
+  SceneChunk c;
+  c.cell = cell;
+  if (!chunks.empty()) {
+    c.first_triangle = chunks.back().first_triangle + chunks.back().triangle_count;
+    c.first_vertex = chunks.back().first_vertex + chunks.back().vertex_count;
+  }
+  c.triangle_count = static_cast<std::uint32_t>(triangles.size()) - c.first_triangle;
+  c.vertex_count = static_cast<std::uint32_t>(positions.size()) - c.first_vertex;
+  if (c.triangle_count == 0) return;
+  for (std::uint32_t v = c.first_vertex; v < c.first_vertex + c.vertex_count; ++v)
+    c.bounds.Extend(positions[v]);
+  chunks.push_back(c);
 }
 
 void SceneGeometry::AddQuad(const Vector3f& p0, const Vector3f& p1, const Vector3f& p2,
@@ -132,6 +150,28 @@ Aabb Box(float x0, float y0, float z0, float x1, float y1, float z1) {
   return b;
 }
 
+struct StudioBox {
+  float x0, y0, z0, x1, y1, z1;
+  Material material;
+  Aabb box() const { return Box(x0, y0, z0, x1, y1, z1); }
+};
+// The studio room's furniture, in drawing order: a table with four legs behind-left of the
+// subject, a tall cabinet, a sofa (seat, back), a low shelf, a floor lamp (stand, shade), a crate.
+constexpr StudioBox kStudioFurniture[] = {
+    {1.6f, 1.2f, 0.72f, 2.8f, 2.0f, 0.76f, Material::kWood},
+    {1.65f, 1.25f, 0.0f, 1.65f + 0.05f, 1.25f + 0.05f, 0.72f, Material::kWood},
+    {1.65f, 1.91f, 0.0f, 1.65f + 0.05f, 1.91f + 0.05f, 0.72f, Material::kWood},
+    {2.71f, 1.25f, 0.0f, 2.71f + 0.05f, 1.25f + 0.05f, 0.72f, Material::kWood},
+    {2.71f, 1.91f, 0.0f, 2.71f + 0.05f, 1.91f + 0.05f, 0.72f, Material::kWood},
+    {-3.4f, 0.8f, 0.0f, -2.9f, 2.2f, 1.9f, Material::kWood},
+    {-2.6f, -3.4f, 0.0f, -0.6f, -2.55f, 0.45f, Material::kFabric},
+    {-2.6f, -3.4f, 0.45f, -0.6f, -3.1f, 0.9f, Material::kFabric},
+    {1.0f, 3.1f, 0.0f, 2.6f, 3.45f, 1.2f, Material::kWood},
+    {2.9f, -2.9f, 0.0f, 2.95f, -2.85f, 1.6f, Material::kMetal},
+    {2.75f, -3.05f, 1.6f, 3.1f, -2.7f, 1.85f, Material::kFabric},
+    {-1.9f, 2.3f, 0.0f, -1.3f, 2.9f, 0.45f, Material::kWood},
+};
+
 }  // namespace
 
 void AddStudioRoom(SceneGeometry& g) {
@@ -149,18 +189,79 @@ void AddStudioRoom(SceneGeometry& g) {
   g.AddTiledQuad({h, -h, 0}, {h, -h, top}, {h, h, top}, {h, h, 0}, Material::kWall,
                  tile);  // x = +h
   // Clutter, kept out of the 1.2 m circle where people move and out of the 2.1 m camera stands'
-  // sight lines' centre. Table with four legs behind-left of the subject.
-  g.AddBox(Box(1.6f, 1.2f, 0.72f, 2.8f, 2.0f, 0.76f), Material::kWood);
-  for (float x : {1.65f, 2.71f})
-    for (float y : {1.25f, 1.91f})
-      g.AddBox(Box(x, y, 0.0f, x + 0.05f, y + 0.05f, 0.72f), Material::kWood);
-  g.AddBox(Box(-3.4f, 0.8f, 0.0f, -2.9f, 2.2f, 1.9f), Material::kWood);        // tall cabinet
-  g.AddBox(Box(-2.6f, -3.4f, 0.0f, -0.6f, -2.55f, 0.45f), Material::kFabric);  // sofa seat
-  g.AddBox(Box(-2.6f, -3.4f, 0.45f, -0.6f, -3.1f, 0.9f), Material::kFabric);   // sofa back
-  g.AddBox(Box(1.0f, 3.1f, 0.0f, 2.6f, 3.45f, 1.2f), Material::kWood);         // low shelf
-  g.AddBox(Box(2.9f, -2.9f, 0.0f, 2.95f, -2.85f, 1.6f), Material::kMetal);     // floor lamp
-  g.AddBox(Box(2.75f, -3.05f, 1.6f, 3.1f, -2.7f, 1.85f), Material::kFabric);   // its shade
-  g.AddBox(Box(-1.9f, 2.3f, 0.0f, -1.3f, 2.9f, 0.45f), Material::kWood);       // a crate
+  // sight lines' centre (the pieces of kStudioFurniture, in these exact coordinates).
+  for (const StudioBox& b : kStudioFurniture) g.AddBox(b.box(), b.material);
+}
+
+namespace {
+
+// Each piece's boxes in kStudioFurniture (first, count), and which way its back faces in the
+// studio.
+constexpr int kPieceBoxes[kFurnitureKinds][2] = {{0, 5}, {5, 1}, {6, 2}, {8, 1}, {9, 2}, {11, 1}};
+const Eigen::Vector2f kPieceBack[kFurnitureKinds] = {{0, 1}, {-1, 0}, {0, -1},
+                                                     {0, 1}, {1, 0},  {0, 1}};
+
+// Rotates (x, y) by quarter turns counter-clockwise.
+Eigen::Vector2f QuarterTurns(const Eigen::Vector2f& p, int k) {
+  switch (((k % 4) + 4) % 4) {
+    case 1:
+      return {-p.y(), p.x()};
+    case 2:
+      return {-p.x(), -p.y()};
+    case 3:
+      return {p.y(), -p.x()};
+    default:
+      return p;
+  }
+}
+// The quarter turns that take the unit axis `from` to `to`.
+int TurnsBetween(const Eigen::Vector2f& from, const Eigen::Vector2f& to) {
+  for (int k = 0; k < 4; ++k)
+    if ((QuarterTurns(from, k) - to).norm() < 1e-3f) return k;
+  return 0;
+}
+
+// The piece's boxes turned so that its back faces `back`, its footprint starting at the origin.
+std::vector<std::pair<Aabb, Material>> PieceBoxes(Furniture kind, const Eigen::Vector2f& back) {
+  const auto k = static_cast<std::size_t>(kind);
+  const int turns = TurnsBetween(kPieceBack[k], back);
+  std::vector<std::pair<Aabb, Material>> out;
+  Eigen::Vector2f lo = Eigen::Vector2f::Constant(1e9f);
+  for (int i = kPieceBoxes[k][0]; i < kPieceBoxes[k][0] + kPieceBoxes[k][1]; ++i) {
+    const Aabb b = kStudioFurniture[static_cast<std::size_t>(i)].box();
+    Aabb r;
+    for (const Vector3f& c : {b.min, b.max}) {
+      const Eigen::Vector2f q = QuarterTurns(c.head<2>(), turns);
+      r.Extend(Vector3f(q.x(), q.y(), c.z()));
+    }
+    lo = lo.cwiseMin(r.min.head<2>());
+    out.emplace_back(r, kStudioFurniture[static_cast<std::size_t>(i)].material);
+  }
+  for (auto& [box, material] : out) {
+    box.min.head<2>() -= lo;
+    box.max.head<2>() -= lo;
+  }
+  return out;
+}
+
+}  // namespace
+
+Eigen::Vector2f FurnitureFootprint(Furniture kind) {
+  Aabb all;
+  for (const auto& [box, material] : PieceBoxes(kind, {0, 1})) all.Extend(box);
+  return {all.max.x(), all.max.y()};
+}
+
+void AddFurniture(SceneGeometry& g, Furniture kind, const Eigen::Vector2f& corner,
+                  const Eigen::Vector2f& back, std::uint32_t cell) {
+  for (const auto& [box, material] : PieceBoxes(kind, back)) {
+    const Vector3f off(corner.x(), corner.y(), 0.0f);
+    Aabb b;
+    b.Extend(box.min + off);
+    b.Extend(box.max + off);
+    g.AddBox(b, material);
+  }
+  g.CloseChunk(cell);
 }
 
 void SceneToMesh(const SceneGeometry& g, TriangleMesh& out) {

@@ -17,6 +17,22 @@
 
 namespace telemesh::sim {
 
+// A part of a scene (a wall, a piece of furniture) that renderers may skip as a whole when its
+// bounds lie outside the view: triangles [first_triangle, +triangle_count) use only vertices
+// [first_vertex, +vertex_count).
+struct SceneChunk {
+  std::uint32_t first_triangle = 0, triangle_count = 0;
+  std::uint32_t first_vertex = 0, vertex_count = 0;
+  Aabb bounds;
+  std::uint32_t cell = 0;  // index into SceneGeometry::cells, when the scene has cells
+};
+
+// An opening between two cells (a doorway): the box spanning it through the wall's thickness.
+struct ScenePortal {
+  std::uint32_t a = 0, b = 0;
+  Aabb opening;
+};
+
 struct SceneGeometry {
   std::vector<Eigen::Vector3f> positions;  // world, this instant
   std::vector<Eigen::Vector3f>
@@ -31,8 +47,19 @@ struct SceneGeometry {
   // The first `static_triangles` triangles never move or change (the room): renderers whose camera
   // stays put cache their shading between frames.
   std::size_t static_triangles = 0;
+  // Empty: draw every triangle. Otherwise the chunks cover every triangle, in order, and the
+  // renderer culls those outside the camera's view (CloseChunk builds them).
+  std::vector<SceneChunk> chunks;
+  // Cells and portals (Luebke & Georges 1995), optional: closed boxes of space (rooms) whose
+  // chunks can be seen from another cell only through chains of portals. A camera inside a cell
+  // then draws only the cells whose portals it sees, each clipped to the portals' screen bounds.
+  std::vector<Aabb> cells;
+  std::vector<ScenePortal> portals;
 
   void Clear();
+  // Ends the chunk that holds everything added since the previous chunk (no-op if nothing was),
+  // in `cell`.
+  void CloseChunk(std::uint32_t cell = 0);
   // Adds a planar quad p0 p1 p2 p3 (counter-clockwise seen from the drawn side) with a flat normal.
   void AddQuad(const Eigen::Vector3f& p0, const Eigen::Vector3f& p1, const Eigen::Vector3f& p2,
                const Eigen::Vector3f& p3, Material material, std::uint8_t label = kBodyIndexNone);
@@ -97,6 +124,17 @@ Eigen::Vector3d BallCentre(const StudioScene& scene, double t_s);
 
 // Adds the studio's furnished room (all of it static) to `g`.
 void AddStudioRoom(SceneGeometry& g);
+
+// The studio room's furniture, piece by piece, for other rooms to reuse.
+enum class Furniture : std::uint8_t { kTable, kCabinet, kSofa, kShelf, kLamp, kCrate };
+inline constexpr int kFurnitureKinds = 6;
+// The footprint of a piece standing with its back to a wall: width along the wall, depth from it.
+Eigen::Vector2f FurnitureFootprint(Furniture kind);
+// Adds the piece standing on the floor z = 0 with the minimum corner of its footprint at `corner`
+// (world x, y), its back turned to `back`: the unit axis direction (+-x or +-y) of the wall behind
+// it. Each piece closes its own chunk, in `cell`.
+void AddFurniture(SceneGeometry& g, Furniture kind, const Eigen::Vector2f& corner,
+                  const Eigen::Vector2f& back, std::uint32_t cell = 0);
 
 // The scene as a plain mesh with per-vertex albedo colours, for ground truth (PLY).
 void SceneToMesh(const SceneGeometry& g, TriangleMesh& out);

@@ -60,11 +60,13 @@ Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames) {
   const std::size_t q = rest.find('?');
   const std::string_view scene = rest.substr(0, q);
   if (scene != "studio") {
-    return MakeError(ErrorCode::kUnsupported,
-                     fmt::format("sim url: scene '{}' is not a studio (sim://room opens the room; "
-                                 "the terrain's robots are "
-                                 "written to files by `telemesh simulate fleet`, not streamed)",
-                                 scene));
+    return MakeError(
+        ErrorCode::kUnsupported,
+        fmt::format("sim url: scene '{}' is not a studio (sim://room and sim://floor open the "
+                    "hand-held scans; "
+                    "the terrain's robots are "
+                    "written to files by `telemesh simulate fleet`, not streamed)",
+                    scene));
   }
   StudioConfig c;
   if (frames) *frames = -1;
@@ -154,6 +156,7 @@ Expected<std::unique_ptr<RoomSource>> RoomSource::Create(const RoomScanConfig& c
   cal.min_depth_m = s->scan_->profile().min_depth_m;
   cal.max_depth_m = s->scan_->profile().max_depth_m;
   s->rig_.sensors.push_back(cal);
+  if (config.imu) s->rig_.T_rig_imu = Transform3d::Identity();  // the IMU sits at the camera
   s->frames_ = frames < 0 ? -1 : frames;
   s->pool_ = &pool;
   return s;
@@ -164,6 +167,7 @@ Expected<bool> RoomSource::Next(FrameSet& out) {
   out.frames.resize(1);
   Transform3d T_world_cam;
   TELEMESH_RETURN_IF_ERROR(scan_->Render(next_, *pool_, out.frames[0], T_world_cam));
+  TELEMESH_RETURN_IF_ERROR(scan_->ImuSince(next_, out.imu));
   out.index = next_;
   out.t_ns = out.frames[0].t_capture_ns;
   out.T_world_rig_gt = T_world_cam;
@@ -172,15 +176,21 @@ Expected<bool> RoomSource::Next(FrameSet& out) {
 }
 
 std::string RoomSource::Describe() const {
-  return fmt::format("simulated room scan, hand-held {}, seed {}", scan_->config().profile,
-                     scan_->config().seed);
+  const RoomScanConfig& c = scan_->config();
+  return fmt::format("simulated {} scan, hand-held {}{}, seed {}",
+                     c.floor
+                         ? fmt::format("floor ({:.0f} m^2, {} rooms)", scan_->floor().floor_area_m2,
+                                       scan_->floor().rooms.size())
+                         : std::string("room"),
+                     c.profile, c.imu ? " with IMU" : "", c.seed);
 }
 
 namespace {
 
-Expected<std::unique_ptr<FrameSource>> OpenRoomSource(std::string_view query,
+Expected<std::unique_ptr<FrameSource>> OpenRoomSource(std::string_view query, bool floor,
                                                       const Parallel& pool) {
   RoomScanConfig c;
+  c.floor = floor;
   std::int64_t frames = -1;
   TELEMESH_RETURN_IF_ERROR(
       ForEachQueryItem(query, [&](std::string_view key, std::string_view value) -> Status {
@@ -190,14 +200,20 @@ Expected<std::unique_ptr<FrameSource>> OpenRoomSource(std::string_view query,
           TELEMESH_ASSIGN_OR_RETURN(c.noise, ParseBool(key, value));
         } else if (key == "distortion") {
           TELEMESH_ASSIGN_OR_RETURN(c.distortion, ParseBool(key, value));
-        } else if (key == "seed" || key == "fps" || key == "frames") {
+        } else if (key == "imu") {
+          TELEMESH_ASSIGN_OR_RETURN(c.imu, ParseBool(key, value));
+        } else if (key == "seed" || key == "fps" || key == "frames" || key == "imu_hz" ||
+                   (floor && key == "area")) {
           TELEMESH_ASSIGN_OR_RETURN(const double v, ParseNumber(key, value));
           if (key == "seed") c.seed = static_cast<std::uint64_t>(std::max(0.0, v));
           if (key == "fps") c.fps = v;
           if (key == "frames") frames = static_cast<std::int64_t>(v);
+          if (key == "imu_hz") c.imu_noise.rate_hz = v;
+          if (key == "area") c.floor_config.area_m2 = v;
         } else {
-          return MakeError(ErrorCode::kInvalidArgument,
-                           fmt::format("sim url: unknown key '{}' for the room", key));
+          return MakeError(
+              ErrorCode::kInvalidArgument,
+              fmt::format("sim url: unknown key '{}' for the {}", key, floor ? "floor" : "room"));
         }
         return {};
       }));
@@ -209,8 +225,13 @@ Expected<std::unique_ptr<FrameSource>> OpenRoomSource(std::string_view query,
 }  // namespace
 
 Expected<std::unique_ptr<FrameSource>> OpenSimSource(std::string_view url, const Parallel& pool) {
-  if (url.substr(0, 10) == "sim://room" && (url.size() == 10 || url[10] == '?')) {
-    return OpenRoomSource(url.size() > 11 ? url.substr(11) : std::string_view(), pool);
+  for (const std::string_view scene :
+       {std::string_view("sim://room"), std::string_view("sim://floor")}) {
+    const std::size_t n = scene.size();
+    if (url.substr(0, n) == scene && (url.size() == n || url[n] == '?')) {
+      return OpenRoomSource(url.size() > n + 1 ? url.substr(n + 1) : std::string_view(),
+                            scene == "sim://floor", pool);
+    }
   }
   std::int64_t frames = -1;
   TELEMESH_ASSIGN_OR_RETURN(StudioConfig config, ParseSimUrl(url, &frames));

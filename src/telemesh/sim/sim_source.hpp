@@ -36,8 +36,9 @@ class SimSource final : public FrameSource {
   const Parallel* pool_ = nullptr;
 };
 
-// The room scene as a live source: one hand-held camera (rig of one sensor at the rig origin,
-// colour registered); each frame set carries the camera's true pose in T_world_rig_gt. `pool` is
+// The room or floor scene as a live source: one hand-held camera (rig of one sensor at the rig
+// origin, colour registered); each frame set carries the camera's true pose in T_world_rig_gt and,
+// with config.imu, the IMU samples since the previous set (rig().T_rig_imu: identity). `pool` is
 // borrowed.
 class RoomSource final : public FrameSource {
  public:
@@ -71,8 +72,9 @@ inline constexpr std::string_view kDemoStudioUrl =
 // Errors name the key and value.
 Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames = nullptr);
 
-// sim://studio?... (ParseSimUrl + SimSource::Create) or sim://room?profile=realsense-d435&seed=1
-// (keys: profile, seed, noise, distortion, fps, frames) as a RoomSource.
+// sim://studio?... (ParseSimUrl + SimSource::Create), or sim://room?profile=realsense-d435&seed=1
+// (keys: profile, seed, noise, distortion, fps, frames, imu (0/1), imu_hz) or
+// sim://floor?area=200&profile=...&seed=1&imu=1 (the same keys and area, m^2) as a RoomSource.
 Expected<std::unique_ptr<FrameSource>> OpenSimSource(std::string_view url, const Parallel& pool);
 
 }  // namespace telemesh::sim
