@@ -20,6 +20,7 @@ telemesh_add_fuzzer(fuzz_wire SOURCES fuzz_wire.cpp LIBS telemesh::codec)
 telemesh_add_fuzzer(fuzz_mesh_frame SOURCES fuzz_mesh_frame.cpp LIBS telemesh::codec)
 telemesh_add_fuzzer(fuzz_udp_fragments SOURCES fuzz_udp_fragments.cpp LIBS telemesh::codec)
 telemesh_add_fuzzer(fuzz_map_file SOURCES fuzz_map_file.cpp LIBS telemesh::fusion)
+telemesh_add_fuzzer(fuzz_imu_csv SOURCES fuzz_imu_csv.cpp LIBS telemesh::io)
 
 # Seed corpora from telemesh's own writers (an ordinary program, not a fuzzer).
 add_executable(fuzz_make_seeds make_seeds.cpp)

@@ -79,13 +79,17 @@ std::string FormatImuCsv(std::span<const ImuSample> samples) {
 
 Expected<ImuCsv> ReadImuCsv(const fs::path& file) {
   TELEMESH_ASSIGN_OR_RETURN(std::string text, ReadFileText(file, 1u << 30));
+  return ParseImuCsv(text, file.string());
+}
+
+Expected<ImuCsv> ParseImuCsv(std::string_view text, std::string_view name) {
   ImuCsv out;
-  std::istringstream lines(text);
+  std::istringstream lines{std::string(text)};
   std::string line;
   std::size_t line_no = 0;
   bool header = false;
   const auto bad = [&](const std::string& what) {
-    return MakeError(ErrorCode::kCorrupt, fmt::format("{}:{}: {}", file.string(), line_no, what));
+    return MakeError(ErrorCode::kCorrupt, fmt::format("{}:{}: {}", name, line_no, what));
   };
   const auto number = [](std::string_view f, double& v) {
     const auto r = std::from_chars(f.data(), f.data() + f.size(), v);
@@ -133,7 +137,7 @@ Expected<ImuCsv> ReadImuCsv(const fs::path& file) {
     }
     out.samples.push_back(m);
   }
-  if (!header) return MakeError(ErrorCode::kCorrupt, fmt::format("{}: no header", file.string()));
+  if (!header) return MakeError(ErrorCode::kCorrupt, fmt::format("{}: no header", name));
   return out;
 }
 

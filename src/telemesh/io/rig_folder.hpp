@@ -9,6 +9,7 @@
 #include <optional>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "telemesh/core/expected.hpp"
@@ -38,6 +39,8 @@ std::string ImuCsvHead(const std::optional<Transform3d>& T_rig_imu);
 std::string FormatImuCsv(std::span<const ImuSample> samples);
 // Errors name the file, line and field.
 Expected<ImuCsv> ReadImuCsv(const std::filesystem::path& file);
+// The same from text; errors name `name` as the file.
+Expected<ImuCsv> ParseImuCsv(std::string_view text, std::string_view name);
 
 // Writes frames into a rig folder. Create() writes rig.json at once; each Write() writes the images
 // of one frame and appends its line to frames.csv (flushed, so a crash loses at most the frame
