@@ -17,6 +17,7 @@ telemesh_add_fuzzer(fuzz_audio SOURCES fuzz_audio.cpp LIBS telemesh::codec)
 telemesh_add_fuzzer(fuzz_wire SOURCES fuzz_wire.cpp LIBS telemesh::codec)
 telemesh_add_fuzzer(fuzz_mesh_frame SOURCES fuzz_mesh_frame.cpp LIBS telemesh::codec)
 telemesh_add_fuzzer(fuzz_udp_fragments SOURCES fuzz_udp_fragments.cpp LIBS telemesh::codec)
+telemesh_add_fuzzer(fuzz_map_update SOURCES fuzz_map_update.cpp LIBS telemesh::codec)
 
 # Seed corpora from telemesh's own writers (an ordinary program, not a fuzzer).
 add_executable(fuzz_make_seeds make_seeds.cpp)

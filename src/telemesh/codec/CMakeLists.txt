@@ -7,7 +7,7 @@ pkg_check_modules(OPUS REQUIRED IMPORTED_TARGET opus)               # Debian lib
 pkg_check_modules(DRACO QUIET IMPORTED_TARGET draco)                # Debian libdraco-dev: the opt-in draco backend
 
 telemesh_add_stage(codec
-  SOURCES wire.cpp messages.cpp fragments.cpp mesh_codec.cpp frame.cpp audio.cpp
+  SOURCES wire.cpp messages.cpp fragments.cpp mesh_codec.cpp frame.cpp audio.cpp map_update.cpp
   DEPENDS core io
   PRIVATE_LIBS meshoptimizer::meshoptimizer liblzf::liblzf ZLIB::ZLIB PkgConfig::ZSTD PkgConfig::OPUS
                nlohmann_json::nlohmann_json)

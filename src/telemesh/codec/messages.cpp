@@ -200,8 +200,8 @@ Expected<StreamInfo> ParseStreamInfo(std::span<const std::uint8_t> payload) {
   StreamInfo m;
   r.Integer("stream_id", m.stream_id, true);
   r.String("kind", m.kind, 16);
-  if (r.ok() && m.kind != "mesh" && m.kind != "audio") {
-    r.Fail(ErrorCode::kCorrupt, fmt::format("kind: '{}' is not mesh or audio", m.kind));
+  if (r.ok() && m.kind != "mesh" && m.kind != "audio" && m.kind != "map" && m.kind != "scan") {
+    r.Fail(ErrorCode::kCorrupt, fmt::format("kind: '{}' is not mesh, audio, map or scan", m.kind));
   }
   r.String("geometry", m.geometry, kMaxNameLength);
   r.String("appearance", m.appearance, kMaxNameLength);
@@ -288,9 +288,10 @@ Expected<Control> ParseControl(std::span<const std::uint8_t> payload) {
   Control m;
   r.String("action", m.action, kMaxNameLength, true);
   if (r.ok() && m.action != "tier" && m.action != "auto" && m.action != "keyframe" &&
-      m.action != "bitrate") {
+      m.action != "bitrate" && m.action != "pause" && m.action != "resume") {
     r.Fail(ErrorCode::kCorrupt,
-           fmt::format("action: '{}' is not tier, auto, keyframe or bitrate", m.action));
+           fmt::format("action: '{}' is not tier, auto, keyframe, bitrate, pause or resume",
+                       m.action));
   }
   r.Integer("tier", m.tier);
   r.Integer("max_kbps", m.max_kbps);
