@@ -1,1 +1,1 @@
-telemesh_add_stage(pipeline SOURCES capture.cpp live.cpp scan.cpp stream.cpp stream_tiers.cpp DEPENDS core preprocess tracking fusion meshing texture codec transport PRIVATE_LIBS fmt::fmt)
+telemesh_add_stage(pipeline SOURCES capture.cpp live.cpp scan.cpp scan_publisher.cpp stream.cpp stream_tiers.cpp DEPENDS core preprocess tracking fusion meshing texture codec transport PRIVATE_LIBS fmt::fmt)

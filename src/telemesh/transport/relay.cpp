@@ -123,7 +123,32 @@ struct Peer {
   // UDP (docs/relay.md, "UDP"): the key offered, and where live messages go once subscribed.
   std::uint32_t udp_key = 0;
   std::optional<asio::ip::udp::endpoint> udp_to;
+  // Viewers: where each map stream (StreamInfo kind "map") stands; absent means kWaiting.
+  enum class MapPhase : std::uint8_t { kWaiting, kSnapshot, kLive };
+  std::map<std::uint64_t, MapPhase> map_phase;
 };
+
+// A map stream's update for viewer `v` (docs/relay.md, "Map snapshots"): a viewer that joined
+// later takes nothing of the stream until a snapshot starts (flags snapshot + keyframe), then the
+// snapshot's continuations and every delta after it; a viewer already in step skips snapshots
+// that others asked for. Called with the room's lock held (updates of a room arrive in order).
+bool TakesMapUpdate(Peer& v, std::uint64_t key, std::uint16_t flags) {
+  using Phase = Peer::MapPhase;
+  const bool snapshot = (flags & codec::kFlagSnapshot) != 0;
+  const bool start = snapshot && (flags & codec::kFlagKeyframe) != 0;
+  std::lock_guard lock(v.mu);
+  auto [it, inserted] = v.map_phase.try_emplace(key, Phase::kWaiting);
+  Phase& phase = it->second;
+  if (start) {
+    if (phase == Phase::kLive) return false;
+    phase = Phase::kSnapshot;
+    return true;
+  }
+  if (snapshot) return phase == Phase::kSnapshot;
+  if (phase == Phase::kWaiting) return false;
+  phase = Phase::kLive;
+  return true;
+}
 
 // Queues under the peer's lock and wakes its writer on the writer's executor.
 EnqueueResult Deliver(const std::shared_ptr<Peer>& p, Queued q, bool keyframe) {
@@ -687,7 +712,8 @@ asio::awaitable<void> Relay::Impl::RunSession(std::shared_ptr<Io> io, asio::stea
     } else {
       room->viewers.push_back(peer);
       // Everything the viewer needs to decode what follows.
-      for (auto& [sid, s] : room->senders)
+      for (auto& [sid, s] : room->senders) {
+        bool map = false;
         for (auto& [id, st] : s.streams) {
           (void)Deliver(peer, Queued{st.info_message, StreamKey(sid, id), Delivery::kAlways},
                         false);
@@ -695,7 +721,16 @@ asio::awaitable<void> Relay::Impl::RunSession(std::shared_ptr<Io> io, asio::stea
             std::lock_guard plock(peer->mu);
             peer->queue.WaitForKeyframe(StreamKey(sid, id));
           }
+          map = map || st.info.kind == "map";
         }
+        // A map's sender answers "keyframe" with a snapshot, which only this viewer takes.
+        if (map) {
+          (void)Deliver(s.peer,
+                        Queued{JsonMessage(MessageType::kControl, codec::Control{"keyframe", 0, 0}),
+                               0, Delivery::kAlways},
+                        false);
+        }
+      }
     }
   }
 
@@ -766,7 +801,8 @@ asio::awaitable<void> Relay::Impl::RunSession(std::shared_ptr<Io> io, asio::stea
       } else if (control->action == "bitrate") {
         std::lock_guard lock(peer->mu);
         peer->max_kbps = control->max_kbps;
-      } else if (control->action == "keyframe") {
+      } else if (control->action == "keyframe" || control->action == "pause" ||
+                 control->action == "resume") {
         std::lock_guard lock(room->mu);
         auto msg = JsonMessage(MessageType::kControl, *control);
         for (auto& [sid, s] : room->senders)
@@ -826,6 +862,8 @@ asio::awaitable<void> Relay::Impl::RunSession(std::shared_ptr<Io> io, asio::stea
     const Delivery delivery = DeliveryOf(h.type);
     const bool keyframe = (h.flags & codec::kFlagKeyframe) != 0;
     const bool tiered = delivery == Delivery::kMesh && st != s.streams.end();
+    const bool map_stream = h.type == MessageType::kMapUpdate && st != s.streams.end() &&
+                            st->second.info.kind == "map";
     // The tiers this sender is encoding now (all it advertised before its first frames).
     std::vector<std::uint32_t> active;
     if (tiered && s.mesh_frames > kActiveTierFrames) {
@@ -846,6 +884,7 @@ asio::awaitable<void> Relay::Impl::RunSession(std::shared_ptr<Io> io, asio::stea
         }
         if (EffectiveTier(viewer_tier, active) != st->second.info.tier) continue;
       }
+      if (map_stream && !TakesMapUpdate(*v, key, h.flags)) continue;
       if (Deliver(v, Queued{msg, key, delivery}, keyframe) == EnqueueResult::kBehind) {
         CloseWith(v, ErrorMsg("behind",
                               "the map updates outran this connection; reconnect for a "
