@@ -18,10 +18,12 @@
 #include "cli.hpp"
 #include "telemesh/codec/audio.hpp"
 #include "telemesh/codec/frame.hpp"
+#include "telemesh/codec/map_update.hpp"
 #include "telemesh/codec/messages.hpp"
 #include "telemesh/codec/wire.hpp"
 #include "telemesh/core/little_endian.hpp"
 #include "telemesh/io/audio_source.hpp"
+#include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/rig_json.hpp"
 #include "telemesh/texture/view_texture.hpp"
 
@@ -385,6 +387,72 @@ Expected<Description> DescribeRecording(std::span<const std::uint8_t> bytes) {
   return d;
 }
 
+std::string_view BlockOpName(codec::BlockOp op) {
+  return op == codec::BlockOp::kAdded     ? "added"
+         : op == codec::BlockOp::kChanged ? "changed"
+                                          : "removed";
+}
+
+Expected<Description> DescribeMapUpdate(const codec::MessageView& m) {
+  codec::MapUpdateDecoder decoder;
+  codec::DecodedMapUpdate u;
+  TELEMESH_RETURN_IF_ERROR(decoder.Decode(m.payload, u));
+  TELEMESH_ASSIGN_OR_RETURN(const auto view, codec::ParseMapUpdate(m.payload));
+  Description d;
+  json blocks = json::array();
+  for (std::size_t i = 0; i < u.blocks.size(); ++i) {
+    auto& b = u.blocks[i];
+    json e = {{"key", {b.key.x, b.key.y, b.key.z}},
+              {"op", std::string(BlockOpName(b.op))},
+              {"version", Str(b.version)},
+              {"geometry_bytes", view.entries[i].geometry.size()},
+              {"num_vertices", b.mesh.num_vertices()},
+              {"num_triangles", b.mesh.num_triangles()}};
+    if (b.op != codec::BlockOp::kRemoved) {
+      b.mesh.ComputeVertexNormals();
+      const std::size_t nv = b.mesh.num_vertices();
+      const std::string k = fmt::format("block{}_", i);
+      d.arrays[k + "positions.f32"] = Raw(b.mesh.positions.data(), nv * 12);
+      d.arrays[k + "normals.f32"] = Raw(b.mesh.normals.data(), nv * 12);
+      d.arrays[k + "indices.u32"] = Raw(b.mesh.triangles.data(), b.mesh.num_triangles() * 12);
+      if (!b.mesh.colors.empty()) d.arrays[k + "colors.u8"] = Raw(b.mesh.colors.data(), nv * 3);
+    }
+    blocks.push_back(e);
+  }
+  d.doc["map_update"] = {{"voxel_m", u.info.voxel_m},
+                         {"block_voxels", u.info.block_voxels},
+                         {"store_version", Str(u.info.store_version)},
+                         {"blocks", blocks}};
+  return d;
+}
+
+Expected<Description> DescribeScanState(const codec::MessageView& m) {
+  codec::ScanState s;
+  TELEMESH_RETURN_IF_ERROR(codec::ParseScanState(m.payload, s));
+  Description d;
+  static constexpr const char* kTracking[] = {"ok", "lost", "relocalised"};
+  json pose = json::array();
+  for (float v : s.T_world_cam) pose.push_back(v);
+  d.doc["scan_state"] = {{"frame_index", Str(s.frame_index)},
+                         {"tracking", kTracking[static_cast<int>(s.tracking)]},
+                         {"paused", s.paused},
+                         {"fused", s.fused},
+                         {"T_world_cam", pose},
+                         {"fx", s.fx},
+                         {"fy", s.fy},
+                         {"cx", s.cx},
+                         {"cy", s.cy},
+                         {"width", s.width},
+                         {"height", s.height},
+                         {"frames_fused", s.frames_fused},
+                         {"frames_lost", s.frames_lost},
+                         {"trajectory_points", s.trajectory.size() / 3},
+                         {"jpeg_bytes", s.jpeg.size()},
+                         {"jpeg_crc32c", codec::Crc32c(s.jpeg)}};
+  d.arrays["trajectory.f32"] = Raw(s.trajectory.data(), s.trajectory.size() * 4);
+  return d;
+}
+
 // Everything the C++ makes of vector `bytes` of `kind`; an error for a corrupt vector is its
 // description ({"error": ...}).
 Description Describe(const fs::path& dir, const std::string& kind,
@@ -409,6 +477,10 @@ Description Describe(const fs::path& dir, const std::string& kind,
       r = DescribeMesh(dir, *m, how);
     } else if (kind == "audio") {
       r = DescribeAudio(*m);
+    } else if (kind == "map_update") {
+      r = DescribeMapUpdate(*m);
+    } else if (kind == "scan_state") {
+      r = DescribeScanState(*m);
     }
     if (r && m) r->doc["header"] = HeaderJson(m->header);
   }
@@ -432,7 +504,7 @@ struct Vector {
         expect(std::move(expect_)),
         note(std::move(note_)) {}
   std::string name;
-  std::string kind;  // json, mesh_frame, audio, recording
+  std::string kind;  // json, mesh_frame, audio, recording, map_update, scan_state
   Bytes bytes;
   MeshDecode how;
   std::string expect;  // corrupt vectors: a substring of the C++ error
@@ -604,6 +676,98 @@ Expected<std::vector<Vector>> MakeVectors() {
     }
     v.emplace_back("recording", "recording", rec, MeshDecode(), "",
                    "stream info, 3 mesh frames, 2 audio");
+  }
+
+  // Map updates: three block patches (grids on a wave, colours by formula) in 16 cm blocks.
+  {
+    auto patch = [](int bx, int by, int bz, int n, int phase) {
+      TriangleMesh m;
+      for (int j = 0; j < n; ++j) {
+        for (int i = 0; i < n; ++i) {
+          const double u = static_cast<double>(i) / (n - 1), w = static_cast<double>(j) / (n - 1);
+          m.positions.push_back({Grid(0.16 * (bx + u)), Grid(0.16 * (by + w)),
+                                 Grid(0.16 * bz + 0.08 + 0.03 * std::sin(6 * u + phase))});
+          m.colors.push_back({static_cast<std::uint8_t>(i * 255 / (n - 1)),
+                              static_cast<std::uint8_t>(j * 255 / (n - 1)),
+                              static_cast<std::uint8_t>((i * 7 + j * 3 + phase * 40) & 255)});
+        }
+      }
+      for (int j = 0; j + 1 < n; ++j) {
+        for (int i = 0; i + 1 < n; ++i) {
+          const auto at = [n](int x, int y) { return static_cast<std::uint32_t>(y * n + x); };
+          m.triangles.push_back({at(i, j), at(i + 1, j), at(i + 1, j + 1)});
+          m.triangles.push_back({at(i, j), at(i + 1, j + 1), at(i, j + 1)});
+        }
+      }
+      return m;
+    };
+    codec::GeometryConfig g;
+    g.position_bits = 12;
+    auto encode = [&](const TriangleMesh& m) -> Expected<Bytes> {
+      codec::GeometryEncoder enc;
+      Bytes out(codec::GeometryEncodeBound(m.num_vertices(), m.num_triangles(), g));
+      TELEMESH_ASSIGN_OR_RETURN(const std::size_t n, enc.Encode(m, g, out));
+      out.resize(n);
+      return out;
+    };
+    TELEMESH_ASSIGN_OR_RETURN(const Bytes g0, encode(patch(0, 0, 0, 5, 0)));
+    TELEMESH_ASSIGN_OR_RETURN(const Bytes g1, encode(patch(-2, 1, 3, 7, 1)));
+    TELEMESH_ASSIGN_OR_RETURN(const Bytes g2, encode(patch(4, -3, -1, 4, 2)));
+    Bytes payload;
+    const std::vector<codec::MapBlockEntry> delta = {
+        {{0, 0, 0}, codec::BlockOp::kAdded, 12, g0},
+        {{-2, 1, 3}, codec::BlockOp::kChanged, 12, g1},
+        {{7, 7, -7}, codec::BlockOp::kRemoved, 12, {}}};
+    TELEMESH_RETURN_IF_ERROR(codec::WriteMapUpdate({0.02f, 8, 12}, delta, payload));
+    v.emplace_back("map_update_delta", "map_update",
+                   Message(MessageType::kMapUpdate, payload, 1, 40, kT0 + 40), MeshDecode(), "",
+                   "map update: one block added, one changed, one removed");
+    const std::vector<codec::MapBlockEntry> snapshot = {
+        {{-2, 1, 3}, codec::BlockOp::kAdded, 12, g1},
+        {{0, 0, 0}, codec::BlockOp::kAdded, 12, g0},
+        {{4, -3, -1}, codec::BlockOp::kAdded, 5, g2}};
+    TELEMESH_RETURN_IF_ERROR(codec::WriteMapUpdate({0.02f, 8, 12}, snapshot, payload));
+    const Bytes snap = Message(MessageType::kMapUpdate, payload, 1, 41, kT0 + 41,
+                               codec::kFlagSnapshot | codec::kFlagKeyframe);
+    v.emplace_back("map_update_snapshot", "map_update", snap, MeshDecode(), "",
+                   "map update: the start of a snapshot (flags snapshot + keyframe), three blocks");
+    // The second block given the first one's key (checksum valid).
+    Bytes dup = snap;
+    const std::size_t second =
+        codec::kHeaderSize + codec::kMapUpdateHeaderSize + codec::kMapBlockHeaderSize + g1.size();
+    Store32(dup.data() + second, static_cast<std::uint32_t>(-2));
+    Store32(dup.data() + second + 4, 1);
+    Store32(dup.data() + second + 8, 3);
+    Store32(dup.data() + 36, codec::Crc32c(std::span(dup).subspan(codec::kHeaderSize),
+                                           codec::Crc32c(std::span(dup).first(36))));
+    v.emplace_back("corrupt_map_update_duplicate", "map_update", dup, MeshDecode(),
+                   "is listed twice", "a block key listed twice in one update");
+
+    codec::ScanState state;
+    state.frame_index = 1234;
+    state.tracking = codec::TrackingState::kRelocalised;
+    state.fused = true;
+    const float pose[16] = {0, -1, 0, 1.25f, 1, 0, 0, -0.5f, 0, 0, 1, 1.5f, 0, 0, 0, 1};
+    std::copy(pose, pose + 16, state.T_world_cam);
+    state.fx = 525.0f;
+    state.fy = 525.0f;
+    state.cx = 319.5f;
+    state.cy = 239.5f;
+    state.width = 640;
+    state.height = 480;
+    state.frames_fused = 1200;
+    state.frames_lost = 35;
+    for (int i = 0; i < 5; ++i) {
+      state.trajectory.insert(state.trajectory.end(), {0.25f * static_cast<float>(i), 1.5f,
+                                                       -0.125f * static_cast<float>(i)});
+    }
+    const std::vector<PinholeIntrinsics> one = {{32, 24, 30, 30, 15.5, 11.5}};
+    const ColorImage picture = MakeTexture(texture::MakeTileLayout(one));
+    TELEMESH_ASSIGN_OR_RETURN(state.jpeg, io::EncodeJpeg(picture.view(), 80));
+    TELEMESH_RETURN_IF_ERROR(codec::WriteScanState(state, payload));
+    v.emplace_back("scan_state", "scan_state",
+                   Message(MessageType::kMapUpdate, payload, 2, 7, kT0 + 42), MeshDecode(), "",
+                   "scan state: pose, intrinsics, a 5-point trajectory and a 32x24 JPEG");
   }
 
   // Corrupt cases.
