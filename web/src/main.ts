@@ -8,6 +8,7 @@ import type { DecodeStats } from "./net/frame_decoder";
 import { AudioPlayer } from "./view/audio";
 import { download, stamp } from "./view/export";
 import { JitterBuffer } from "./view/jitter";
+import { matrixFromRowMajor } from "./view/people";
 import { MODES, Viewer, type Mode } from "./view/viewer";
 import { setupXr } from "./view/xr";
 
@@ -38,6 +39,34 @@ const audio = new AudioPlayer(
   () => jitter.delayMs,
   (ms) => jitter.observe(ms, performance.now()),
 );
+
+// ----- scan mode: the map growing by block deltas, the scan's camera, its picture, pause and bird's-eye
+
+let scanUi = false;
+const scanCounters = { updates: 0, snapshots: 0, blocksApplied: 0, removed: 0, bytes: 0, states: 0, images: 0 };
+let scanPaused = false;
+let scanImageUrl = "";
+let userMovedCamera = false;
+let lastAutoFitMs = 0;
+viewer.controls.addEventListener("start", () => (userMovedCamera = true));
+
+function enableScanUi(): void {
+  if (scanUi) return;
+  scanUi = true;
+  viewer.fogEnabled = false;
+  el("scan-controls").hidden = false;
+  el("scan-panel").hidden = false;
+  viewer.invalidate();
+}
+
+function clearScan(): void {
+  viewer.map.clear();
+  viewer.scan.clear();
+  scanPaused = false;
+  for (const k of Object.keys(scanCounters) as (keyof typeof scanCounters)[]) scanCounters[k] = 0;
+  if (scanImageUrl) URL.revokeObjectURL(scanImageUrl);
+  scanImageUrl = "";
+}
 
 // ----- errors, in words
 
@@ -73,6 +102,7 @@ function attach(s: StreamSource & { readonly decodeStats: DecodeStats }, kind: "
   audio.close();
   jitter.clear();
   viewer.people.clear();
+  clearScan();
   source = s;
   sourceKind = kind;
   connected = false;
@@ -80,7 +110,49 @@ function attach(s: StreamSource & { readonly decodeStats: DecodeStats }, kind: "
     connected = true;
     clearError();
   });
-  s.on("streamInfo", (info) => viewer.people.setInfo(info));
+  s.on("streamInfo", (info) => {
+    if (info.kind === "map") {
+      viewer.map.place(matrixFromRowMajor(info.T_room_rig));
+      enableScanUi();
+    } else if (info.kind === "scan") {
+      viewer.scan.place(matrixFromRowMajor(info.T_room_rig));
+      enableScanUi();
+    } else {
+      viewer.people.setInfo(info);
+    }
+  });
+  s.on("mapUpdate", (u) => {
+    const r = viewer.map.applyBlocks(u.blocks, u.snapshotStart);
+    scanCounters.updates++;
+    if (u.snapshotStart) scanCounters.snapshots++;
+    scanCounters.blocksApplied += r.added + r.replaced;
+    scanCounters.removed += r.removed;
+    scanCounters.bytes += u.bytes;
+    viewer.invalidate();
+    // Follow the growing map until the user takes the camera.
+    const now = performance.now();
+    if (!userMovedCamera && now - lastAutoFitMs > 2000) {
+      lastAutoFitMs = now;
+      viewer.fitCamera();
+    }
+  });
+  s.on("scanState", (state) => {
+    viewer.scan.show(state);
+    viewer.invalidate();
+    scanCounters.states++;
+    scanPaused = state.paused;
+    scanPauseButton.textContent = scanPaused ? "resume scan" : "pause scan";
+    scanPauseButton.classList.toggle("active", scanPaused);
+    if (state.jpeg) {
+      scanCounters.images++;
+      if (scanImageUrl) URL.revokeObjectURL(scanImageUrl);
+      scanImageUrl = URL.createObjectURL(new Blob([state.jpeg as BlobPart], { type: "image/jpeg" }));
+      el<HTMLImageElement>("scan-image").src = scanImageUrl;
+    }
+    el("scan-info").textContent =
+      `frame ${state.frameIndex} · ${state.tracking}${state.paused ? " · paused" : ""}\n` +
+      `${viewer.map.size} blocks · ${viewer.map.triangles.toLocaleString("en")} triangles`;
+  });
   s.on("mesh", (frame, latencyMs) => {
     lastLatencyMs = latencyMs;
     jitter.push(frame, latencyMs, performance.now());
@@ -191,6 +263,15 @@ pauseButton.addEventListener("click", () => {
   pauseButton.textContent = paused ? "play" : "pause";
   pauseButton.classList.toggle("active", paused);
 });
+const scanPauseButton = el<HTMLButtonElement>("scan-pause");
+scanPauseButton.addEventListener("click", () => {
+  if (source instanceof RoomClient) source.control(scanPaused ? "resume" : "pause");
+});
+const birdsEyeButton = el<HTMLButtonElement>("birds-eye");
+birdsEyeButton.addEventListener("click", () => {
+  viewer.setBirdsEye(!viewer.birdsEye);
+  birdsEyeButton.classList.toggle("active", viewer.birdsEye);
+});
 const soundButton = el<HTMLButtonElement>("sound");
 soundButton.addEventListener("click", async () => {
   await audio.toggle();
@@ -240,7 +321,10 @@ window.addEventListener("keydown", (e) => {
 if (params.get("ui") === "0") document.body.classList.add("ui-hidden");
 setupXr(viewer, el("xr-ar"), el("xr-vr"), el("xr-note"));
 
-const startMode = (params.get("mode") ?? "3d") as Mode;
+// "scan" is the 3d mode with the scan's controls (they also appear by themselves for a scan's room).
+const scanParam = params.get("mode") === "scan";
+if (scanParam) enableScanUi();
+const startMode = (scanParam ? "3d" : params.get("mode") ?? "3d") as Mode;
 if (!MODES.includes(startMode)) showError("room", `mode '${startMode}' is not one of ${MODES.join(", ")}`);
 setMode(MODES.includes(startMode) ? startMode : "3d");
 
@@ -304,6 +388,26 @@ function updateStats(): void {
     recording: recorder.recording,
     recordedBytes: recorder.bytes,
     paused,
+    scan: scanUi
+      ? {
+          mapBlocks: viewer.map.size,
+          mapTriangles: viewer.map.triangles,
+          mapUpdates: scanCounters.updates,
+          snapshots: scanCounters.snapshots,
+          blocksApplied: scanCounters.blocksApplied,
+          blocksRemoved: scanCounters.removed,
+          mapBytes: scanCounters.bytes,
+          states: scanCounters.states,
+          images: scanCounters.images,
+          frame: viewer.scan.state?.frameIndex ?? null,
+          tracking: viewer.scan.state?.tracking ?? null,
+          paused: scanPaused,
+          trajectoryPoints: (viewer.scan.state?.trajectory.length ?? 0) / 3,
+          frustumVisible: viewer.scan.frustum.visible,
+          birdsEye: viewer.birdsEye,
+          imageShown: (el<HTMLImageElement>("scan-image").naturalWidth ?? 0) > 0,
+        }
+      : null,
     error: lastError,
     personRect: viewer.peopleRect(),
     pyramidViews: viewer.pyramidViews(),
@@ -324,6 +428,7 @@ function updateStats(): void {
     `frames     ${stats.meshFrames} decoded, ${stats.droppedFrames} dropped`,
     `decode     ${stats.decodeMs} ms + texture ${stats.textureMs} ms a frame`,
     `audio      ${audioWords}${stats.audioPackets ? `, ${stats.audioPackets} packets` : ""}`,
+    ...(scanUi ? [`map        ${viewer.map.size} blocks, ${viewer.map.triangles.toLocaleString("en")} triangles, ${scanCounters.updates} updates`] : []),
     ...(viewer.renderNote ? [`render     ${viewer.renderNote}`] : []),
     ...(recorder.recording ? [`recording  ${(recorder.bytes / 1e6).toFixed(1)} MB`] : []),
   ].join("\n");

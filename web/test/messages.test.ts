@@ -148,9 +148,9 @@ describe("field checks as in codec/messages.cpp", () => {
     ["u32 overflow", () => parseWelcome(enc('{"client_id":4294967296}')), "welcome message: client_id: 4294967296 is out of range"],
     ["string for a number", () => parseStats(enc('{"kbps":"fast"}')), 'stats message: kbps: "fast" is not a number'],
     ["number out of range", () => parseStats(enc('{"kbps":-1}')), "stats message: kbps: -1 is outside [0, 1000000000]"],
-    ["bad action", () => parseControl(enc('{"action":"jump"}')), "control message: action: 'jump' is not tier, auto, keyframe or bitrate"],
+    ["bad action", () => parseControl(enc('{"action":"jump"}')), "control message: action: 'jump' is not tier, auto, keyframe, bitrate, pause or resume"],
     ["long token", () => parseHello(enc(`{"role":"viewer","room":"a","token":"${"x".repeat(257)}"}`)), "hello message: token: 257 characters, at most 256"],
-    ["stream info kind", () => parseStreamInfo(enc('{"stream_id":1,"kind":"video"}'), 1), "stream info message: kind: 'video' is not mesh or audio"],
+    ["stream info kind", () => parseStreamInfo(enc('{"stream_id":1,"kind":"video"}'), 1), "stream info message: kind: 'video' is not mesh, audio, map or scan"],
     ["pose size", () => parseStreamInfo(enc('{"stream_id":1,"T_room_rig":[1,0,0]}'), 1), "stream info message: T_room_rig: is not an array of 16 numbers"],
     [
       "pose not rigid",

@@ -7,7 +7,7 @@ export const VECTOR_DIR = fileURLToPath(new URL("../../tests/vectors/", import.m
 
 export interface ManifestEntry {
   name: string;
-  kind: "json" | "mesh_frame" | "audio" | "recording";
+  kind: "json" | "mesh_frame" | "audio" | "recording" | "map_update" | "scan_state";
   file: string;
   corrupt: boolean;
   files: string[];

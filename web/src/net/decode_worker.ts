@@ -4,6 +4,7 @@
 /// <reference lib="webworker" />
 import "../protocol/draco_browser";
 import { decodeMeshFrame } from "../protocol/frame";
+import { decodeMapUpdate, type DecodedMapUpdate } from "../protocol/map_update";
 import type { DecodedMeshFrame, StreamInfo } from "../protocol/types";
 import type { WorkerReply, WorkerRequest } from "./frame_decoder";
 
@@ -42,10 +43,35 @@ function transferables(frame: DecodedMeshFrame): Transferable[] {
   return list;
 }
 
+function mapTransferables(u: DecodedMapUpdate): Transferable[] {
+  const buffers = new Set<ArrayBuffer>();
+  for (const b of u.blocks) {
+    for (const a of [b.positions, b.indices, b.normals, b.colors]) if (a && a.buffer instanceof ArrayBuffer) buffers.add(a.buffer);
+  }
+  return [...buffers];
+}
+
+// Map updates are decoded one after another (their replies keep their order: decoding awaits).
+let mapChain: Promise<void> = Promise.resolve();
+
 scope.onmessage = async (e: MessageEvent<WorkerRequest>) => {
   const req = e.data;
   if (req.kind === "info") {
     infos.set(req.key, req.info);
+    return;
+  }
+  if (req.kind === "map") {
+    mapChain = mapChain.then(async () => {
+      const t0 = performance.now();
+      try {
+        const update = await decodeMapUpdate(new Uint8Array(req.payload));
+        const reply: WorkerReply = { kind: "map", id: req.id, update, decodeMs: performance.now() - t0 };
+        scope.postMessage(reply, mapTransferables(update));
+      } catch (err) {
+        const reply: WorkerReply = { kind: "error", id: req.id, message: err instanceof Error ? err.message : String(err) };
+        scope.postMessage(reply);
+      }
+    });
     return;
   }
   const t0 = performance.now();

@@ -1,14 +1,17 @@
 // The page's side of the decode worker, shared by the live room client and the clip player. One frame is
 // in the worker at a time; while it is busy, each stream keeps at most one queued frame and a newer one
 // replaces it (latest wins: every frame is a keyframe, so the skipped one is simply counted as dropped).
+import type { DecodedMapUpdate } from "../protocol/map_update";
 import type { DecodedMeshFrame, StreamInfo } from "../protocol/types";
 
 export type WorkerRequest =
   | { kind: "info"; key: string; info: StreamInfo }
-  | { kind: "frame"; key: string; id: number; message: ArrayBuffer };
+  | { kind: "frame"; key: string; id: number; message: ArrayBuffer }
+  | { kind: "map"; id: number; payload: ArrayBuffer };
 
 export type WorkerReply =
   | { kind: "frame"; id: number; frame: DecodedMeshFrame; decodeMs: number; textureMs: number }
+  | { kind: "map"; id: number; update: DecodedMapUpdate; decodeMs: number }
   | { kind: "error"; id: number; message: string };
 
 export function streamKey(senderId: number, streamId: number): string {
@@ -39,6 +42,7 @@ export class FrameDecoder implements DecodeStats {
   ) {
     this.worker = new Worker(new URL("./decode_worker.ts", import.meta.url), { type: "module" });
     this.worker.onmessage = (e: MessageEvent<WorkerReply>) => {
+      if (e.data.kind === "map") return; // a MapDecoder's worker; not this one
       this.busy = false;
       if (!this.closed) {
         if (e.data.kind === "frame") {
@@ -87,5 +91,55 @@ export class FrameDecoder implements DecodeStats {
     this.busy = true;
     const req: WorkerRequest = { kind: "frame", key, id: this.nextId++, message };
     this.worker.postMessage(req, [message]);
+  }
+}
+
+/**
+ * Map updates (reliable, in order: none may be skipped) decoded in a worker of their own, so that a large
+ * snapshot does not hold up mesh frames. Replies come back in the order the updates went in.
+ */
+export class MapDecoder {
+  decodeMs = 0;
+  /** Updates sent to the worker and not yet back. */
+  pending = 0;
+  private readonly worker: Worker;
+  private readonly meta = new Map<number, unknown>();
+  private nextId = 1;
+  private closed = false;
+
+  constructor(
+    private readonly onUpdate: (update: DecodedMapUpdate, meta: unknown) => void,
+    private readonly onError: (message: string) => void,
+  ) {
+    this.worker = new Worker(new URL("./decode_worker.ts", import.meta.url), { type: "module" });
+    this.worker.onmessage = (e: MessageEvent<WorkerReply>) => {
+      const r = e.data;
+      const meta = this.meta.get(r.id);
+      this.meta.delete(r.id);
+      this.pending--;
+      if (this.closed) return;
+      if (r.kind === "map") {
+        this.decodeMs += (r.decodeMs - this.decodeMs) * (this.decodeMs === 0 ? 1 : 0.1);
+        this.onUpdate(r.update, meta);
+      } else if (r.kind === "error") {
+        this.onError(r.message);
+      }
+    };
+    this.worker.onerror = (e) => this.onError(`map decode worker: ${e.message || "failed to start"}`);
+  }
+
+  /** Queues a map-update payload (copied); `meta` comes back with its result. */
+  push(payload: Uint8Array, meta: unknown): void {
+    const id = this.nextId++;
+    this.meta.set(id, meta);
+    this.pending++;
+    const copy = payload.slice().buffer;
+    const req: WorkerRequest = { kind: "map", id, payload: copy };
+    this.worker.postMessage(req, [copy]);
+  }
+
+  close(): void {
+    this.closed = true;
+    this.worker.terminate();
   }
 }

@@ -16,7 +16,9 @@ import {
 import { HEADER_SIZE, MessageType, parseHeader, parseMessage, type WireHeader } from "../protocol/wire";
 import type { RoomClientEvents, SourceStats, StreamInfo, StreamSource } from "../protocol/types";
 import { Emitter, emptyStats, GapCounter, RateMeter } from "./events";
-import { FrameDecoder, streamKey, type DecodeStats } from "./frame_decoder";
+import { FrameDecoder, MapDecoder, streamKey, type DecodeStats } from "./frame_decoder";
+import { mapPayloadKind, parseScanState } from "../protocol/map_update";
+import { FLAG_KEYFRAME, FLAG_SNAPSHOT } from "../protocol/wire";
 
 export interface RoomClientOptions {
   /** `ws://host:port/room/NAME` or `wss://...`. */
@@ -44,6 +46,10 @@ export class RoomClient implements StreamSource {
   private readonly events = new Emitter();
   private readonly ws: WebSocket;
   private readonly decoder: FrameDecoder;
+  private mapDecoder: MapDecoder | null = null;
+  /** Map updates received and decoded, scan states received (for the stats overlay). */
+  mapUpdates = 0;
+  scanStates = 0;
   private readonly infos = new Map<string, StreamInfo>();
   private readonly gaps = new GapCounter();
   private readonly rate = new RateMeter();
@@ -145,6 +151,13 @@ export class RoomClient implements StreamSource {
     }
     this.ws.close();
     this.decoder.close();
+    this.mapDecoder?.close();
+  }
+
+  /** Asks the room's scan to pause or resume integration (Control "pause" / "resume"). */
+  control(action: "pause" | "resume" | "keyframe"): void {
+    if (this.ws.readyState !== WebSocket.OPEN) return;
+    this.ws.send(controlMessage({ action }, this.clientId));
   }
 
   private droppedInStreams = 0;
@@ -254,6 +267,30 @@ export class RoomClient implements StreamSource {
         case MessageType.audio: {
           this.counters.audioPackets++;
           this.events.emit("audio", parseAudioPacket(header, payload));
+          break;
+        }
+        case MessageType.mapUpdate: {
+          const info = this.infos.get(streamKey(header.senderId, header.streamId));
+          if (!info) break; // its stream info comes first
+          const kind = mapPayloadKind(payload);
+          if (info.kind === "scan" && kind === "scan") {
+            this.scanStates++;
+            this.events.emit("scanState", parseScanState(payload), info);
+          } else if (info.kind === "map" && kind === "map") {
+            const snapshot = (header.flags & FLAG_SNAPSHOT) !== 0;
+            const meta = { senderId: header.senderId, streamId: header.streamId, snapshot,
+              snapshotStart: snapshot && (header.flags & FLAG_KEYFRAME) !== 0, bytes: bytes.byteLength, info };
+            this.mapDecoder ??= new MapDecoder(
+              (update, m) => {
+                this.mapUpdates++;
+                this.events.emit("mapUpdate", { ...update, ...(m as typeof meta) });
+              },
+              (message) => this.events.emit("error", { code: "decode", message }),
+            );
+            this.mapDecoder.push(payload, meta);
+          } else {
+            throw new Error(`map update of stream ${header.streamId} (${info.kind}) has a ${kind ?? "unknown"} payload`);
+          }
           break;
         }
         case MessageType.bye:

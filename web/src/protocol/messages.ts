@@ -277,7 +277,7 @@ export interface Stats {
   wantedTier: number;
 }
 export interface Control {
-  action: "tier" | "auto" | "keyframe" | "bitrate";
+  action: "tier" | "auto" | "keyframe" | "bitrate" | "pause" | "resume";
   tier: number;
   maxKbps: number;
 }
@@ -340,8 +340,8 @@ export function parseStats(payload: Uint8Array): Stats {
 export function parseControl(payload: Uint8Array): Control {
   const r = new Reader("control", payload);
   const action = r.string("action", MAX_NAME_LENGTH, "", true);
-  if (action !== "tier" && action !== "auto" && action !== "keyframe" && action !== "bitrate") {
-    r.fail("action", `action: '${action}' is not tier, auto, keyframe or bitrate`);
+  if (!["tier", "auto", "keyframe", "bitrate", "pause", "resume"].includes(action)) {
+    r.fail("action", `action: '${action}' is not tier, auto, keyframe, bitrate, pause or resume`);
   }
   return { action: action as Control["action"], tier: r.u32("tier"), maxKbps: r.u32("max_kbps") };
 }
@@ -405,7 +405,9 @@ export function parseStreamInfo(payload: Uint8Array, senderId: number): StreamIn
   const r = new Reader("stream info", payload);
   const streamId = r.u32("stream_id", true);
   const kind = r.string("kind", 16, "mesh");
-  if (kind !== "mesh" && kind !== "audio") r.fail("kind", `kind: '${kind}' is not mesh or audio`);
+  if (kind !== "mesh" && kind !== "audio" && kind !== "map" && kind !== "scan") {
+    r.fail("kind", `kind: '${kind}' is not mesh, audio, map or scan`);
+  }
   const geometry = r.string("geometry", MAX_NAME_LENGTH);
   const appearance = r.string("appearance", MAX_NAME_LENGTH);
   const tier = r.u32("tier");
@@ -439,7 +441,9 @@ export function parseStreamInfo(payload: Uint8Array, senderId: number): StreamIn
     if (appearance === "none" || appearance === "vertex" || appearance === "views") info.appearance = appearance;
     info.voxelM = voxelM;
     if (rig !== undefined && rig !== null) info.rig = plain(rig);
-  } else {
+  } else if (kind === "map") {
+    info.voxelM = voxelM;
+  } else if (kind === "audio") {
     info.sampleRate = sampleRate;
     info.channels = channels;
     info.frameMs = frameMs;
@@ -570,7 +574,7 @@ export function statsMessage(
 }
 
 export function controlMessage(
-  c: { action: "tier" | "auto" | "keyframe" | "bitrate"; tier?: number; maxKbps?: number },
+  c: { action: Control["action"]; tier?: number; maxKbps?: number },
   senderId = 0,
 ): Uint8Array {
   return buildMessage(

@@ -1,11 +1,26 @@
 // The types the viewer's layers share: what the protocol layer (wire messages, decoders, the room client)
 // hands to the view layer (scene, display modes, audio, overlay). Keep this file small and stable.
 
+import type { DecodedMapUpdate, ScanState } from "./map_update";
+
+/** A decoded map update with where it came from and its header's snapshot flags. */
+export interface MapUpdateEvent extends DecodedMapUpdate {
+  senderId: number;
+  streamId: number;
+  /** Flags snapshot + keyframe: the start of a whole map. */
+  snapshotStart: boolean;
+  /** Flag snapshot: part of a whole map. */
+  snapshot: boolean;
+  bytes: number;
+  info: StreamInfo;
+}
+
 /** A StreamInfo message (docs/wire-format.md), with the sender it came from. */
 export interface StreamInfo {
   senderId: number;
   streamId: number;
-  kind: "mesh" | "audio";
+  /** "map": block mesh deltas of a growing map; "scan": the scan's camera state (both kMapUpdate). */
+  kind: "mesh" | "audio" | "map" | "scan";
   geometry?: string;
   appearance?: "none" | "vertex" | "views";
   tier: number;
@@ -78,6 +93,10 @@ export interface RoomClientEvents {
   /** A mesh frame decoded (in the worker). `latencyMs`: now on the relay clock minus the capture time. */
   mesh: (frame: DecodedMeshFrame, latencyMs: number) => void;
   audio: (packet: AudioPacket) => void;
+  /** A map update decoded (in the worker), in arrival order; `snapshotStart`: the map is replaced from here on. */
+  mapUpdate: (update: MapUpdateEvent) => void;
+  /** The scan's state (camera pose, trajectory, tracking, paused, a picture), as it comes. */
+  scanState: (state: ScanState, info: StreamInfo) => void;
   /** Every wire message as received, before decoding (for recording clips). */
   raw: (message: Uint8Array) => void;
   /** The relay refused us (wrong token, bad room, ...) or a message could not be parsed or decoded. */

@@ -6,6 +6,7 @@ import * as THREE from "three";
 import { OrbitControls } from "three/examples/jsm/controls/OrbitControls.js";
 import { MapLayer } from "./map_layer";
 import { PeopleLayer } from "./people";
+import { ScanView } from "./scan_view";
 
 export type Mode = "3d" | "hologram-pyramid" | "hologram-z" | "xr";
 export const MODES: Mode[] = ["3d", "hologram-pyramid", "hologram-z", "xr"];
@@ -58,6 +59,14 @@ export class Viewer {
   readonly controls: OrbitControls;
   readonly people = new PeopleLayer();
   readonly map = new MapLayer();
+  /** The scan's camera: frustum and trajectory (scan mode). */
+  readonly scan = new ScanView();
+  /** Bird's-eye view: a top-down orthographic camera over the map (scan mode), panned and zoomed. */
+  readonly topCamera = new THREE.OrthographicCamera(-5, 5, 5, -5, 0.05, 200);
+  readonly topControls: OrbitControls;
+  birdsEye = false;
+  /** The floor's fog in the 3d mode (off in scan mode: a scanned room is larger than the fog's reach). */
+  fogEnabled = true;
   /** People and map together; moved in front of the viewer in an XR session. */
   readonly content = new THREE.Group();
   mode: Mode = "3d";
@@ -103,6 +112,11 @@ export class Viewer {
     this.controls.enableDamping = true;
     this.controls.addEventListener("change", () => this.invalidate());
     this.resetCamera();
+    this.topControls = new OrbitControls(this.topCamera, this.renderer.domElement);
+    this.topControls.enableRotate = false;
+    this.topControls.screenSpacePanning = true;
+    this.topControls.enabled = false;
+    this.topControls.addEventListener("change", () => this.invalidate());
 
     this.scene.background = this.background;
     this.scene.fog = this.fog;
@@ -122,7 +136,7 @@ export class Viewer {
     // On a CPU renderer the disc's pixels cost as much as the person's: the grid alone marks the floor.
     if (withFloor) this.floor.add(disc);
     this.scene.add(this.floor);
-    this.content.add(this.people.group, this.map.group);
+    this.content.add(this.people.group, this.map.group, this.scan.group);
     this.scene.add(this.content);
     this.resize();
     window.addEventListener("resize", () => this.resize());
@@ -138,7 +152,8 @@ export class Viewer {
   /** Frames everyone in view (the "fit" button). */
   fitCamera(): void {
     this.invalidate();
-    const box = this.people.bounds();
+    if (this.birdsEye) return this.fitTop();
+    const box = this.people.bounds() ?? this.map.bounds();
     if (!box) return this.resetCamera();
     // The bounds' sphere fits in the narrower of the two fields of view at this distance.
     const sphere = box.getBoundingSphere(new THREE.Sphere());
@@ -150,6 +165,37 @@ export class Viewer {
     this.controls.target.copy(centre);
     this.camera.position.copy(centre).addScaledVector(dir, dist);
     this.controls.update();
+  }
+
+  /** Switches the bird's-eye view on or off (the orbit camera keeps its place meanwhile). */
+  setBirdsEye(on: boolean): void {
+    this.birdsEye = on;
+    this.controls.enabled = !on && this.mode !== "hologram-pyramid" && this.mode !== "hologram-z";
+    this.topControls.enabled = on;
+    if (on) this.fitTop();
+    this.invalidate();
+  }
+
+  /** Frames the map (or the scan's trajectory, or the room's centre) from straight above. */
+  fitTop(): void {
+    const box = this.map.bounds() ?? new THREE.Box3(new THREE.Vector3(-2, 0, -2), new THREE.Vector3(2, 2, 2));
+    const c = box.getCenter(new THREE.Vector3());
+    const s = box.getSize(new THREE.Vector3());
+    const half = Math.max(s.x, s.z, 1) * 0.55;
+    const aspect = this.camera.aspect || 1;
+    const cam = this.topCamera;
+    cam.left = -half * aspect;
+    cam.right = half * aspect;
+    cam.top = half;
+    cam.bottom = -half;
+    cam.zoom = 1;
+    cam.position.set(c.x, box.max.y + 20, c.z);
+    cam.up.set(0, 0, -1); // the room's -z at the top of the screen
+    this.topControls.target.set(c.x, c.y, c.z);
+    cam.lookAt(c.x, c.y, c.z);
+    cam.updateProjectionMatrix();
+    this.topControls.update();
+    this.invalidate();
   }
 
   /** Asks for a render on the next frame (new meshes, changed settings). */
@@ -164,7 +210,7 @@ export class Viewer {
     this.floor.visible = !holo;
     this.scene.background = holo ? this.black : this.background;
     this.scene.fog = holo ? null : this.fog;
-    this.controls.enabled = !holo;
+    this.controls.enabled = !holo && !this.birdsEye;
   }
 
   resize(): void {
@@ -173,6 +219,7 @@ export class Viewer {
     this.renderer.setSize(w, h);
     this.camera.aspect = w / h;
     this.camera.updateProjectionMatrix();
+    if (this.birdsEye) this.fitTop();
     this.invalidate();
   }
 
@@ -223,6 +270,7 @@ export class Viewer {
     }
     const holo = this.mode === "hologram-pyramid" || this.mode === "hologram-z";
     if (holo) this.updateHoloFraming(nowMs);
+    else if (this.birdsEye) this.topControls.update();
     else this.controls.update(); // damping moves the camera on after a drag; "change" marks it dirty
     if (!this.dirty) return;
     this.dirty = false;
@@ -234,7 +282,15 @@ export class Viewer {
     const { width, height } = this.size;
     this.renderer.setScissorTest(false);
     this.renderer.setViewport(0, 0, width, height);
-    this.renderer.render(this.scene, this.camera);
+    if (this.birdsEye || !this.fogEnabled) {
+      // From far above (or across a scanned room) the fog would hide the map.
+      const fog = this.scene.fog;
+      this.scene.fog = null;
+      this.renderer.render(this.scene, this.birdsEye ? this.topCamera : this.camera);
+      this.scene.fog = fog;
+    } else {
+      this.renderer.render(this.scene, this.camera);
+    }
   }
 
   private updateHoloFraming(nowMs: number): void {
