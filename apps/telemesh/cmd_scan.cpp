@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <set>
+#include <thread>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -27,6 +28,7 @@
 #include "telemesh/meshing/marching_cubes.hpp"
 #include "telemesh/pipeline/scan.hpp"
 #include "telemesh/pipeline/scan_input.hpp"
+#include "telemesh/pipeline/scan_publisher.hpp"
 
 namespace telemesh::app {
 namespace {
@@ -50,6 +52,11 @@ struct ScanArgs {
   float swap_radius_m = 0.0f;
   bool no_progress = false;
   // live view: options
+  bool serve = false;  // a relay and the web viewer on 127.0.0.1
+  int port = 8080;
+  std::string token;
+  std::string relay;  // publish to this relay room instead
+  std::string web;
 };
 
 // The recording a scan writes with --record: the raw frames as a rig folder, and the estimated
@@ -188,6 +195,27 @@ int RunScan(const ScanArgs& a) {
     }
   }
   // live view: start
+  std::unique_ptr<pipeline::ScanPublisher> publisher;
+  if (a.serve || !a.relay.empty()) {
+    pipeline::ScanPublisherConfig pc;
+    pc.relay_url = a.relay;
+    pc.port = static_cast<std::uint16_t>(a.port);
+    pc.token = a.token;
+    pc.camera = adapter.intrinsics();
+    pc.web_root = a.web;
+    if (pc.web_root.empty() && std::filesystem::is_directory(TELEMESH_SOURCE_DIR "/web/dist")) {
+      pc.web_root = TELEMESH_SOURCE_DIR "/web/dist";
+    }
+    auto started = pipeline::ScanPublisher::Start(pc);
+    if (!started) return Fail(started.error());
+    publisher = std::move(*started);
+    if (a.relay.empty() && pc.web_root.empty()) {
+      spdlog::info("scan: the web viewer is not built (npm ci && npm run build in web/); room {}",
+                   publisher->viewer_url());
+    } else {
+      spdlog::info("scan: viewer: {}", publisher->viewer_url());
+    }
+  }
 
   std::int64_t total = -1;
   if (src.size() >= 0) {
@@ -252,6 +280,11 @@ int RunScan(const ScanArgs& a) {
     if (r->relocalised) ++relocalised;
     if (!r->fused) ++not_fused;
     // live view: publish (scan, *r, frame)
+    if (publisher) {
+      publisher->Publish(scan, *r, frame);
+      // A viewer paused integration to look around: wait here until it resumes (or leaves).
+      while (publisher->paused()) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
     estimate.push_back({set.t_ns, r->T_world_cam});
     est_eval.push_back({static_cast<double>(set.t_ns) * 1e-9, r->T_world_cam});
     if (reference) ref_eval.push_back({static_cast<double>(set.t_ns) * 1e-9, *reference});
@@ -397,6 +430,18 @@ void RegisterScan(CLI::App& app) {
       ->default_val(a->swap_radius_m);
   sub->add_flag("--no-progress", a->no_progress, "No progress bar");
   // live view: options
+  sub->add_flag("--serve", a->serve,
+                "Show the scan live: a relay and the web viewer on 127.0.0.1 (prints the viewer's "
+                "URL); the map grows by block deltas, a viewer can pause integration");
+  sub->add_option("--port", a->port, "--serve: port on 127.0.0.1 (0 = any free port)")
+      ->default_val(a->port)
+      ->check(CLI::Range(0, 65535));
+  sub->add_option("--token", a->token, "--serve: the room's token (default: a random one)");
+  sub->add_option("--relay", a->relay,
+                  "Publish the live view to this relay room instead "
+                  "(ws://HOST:PORT/room/NAME?token=T, tcp://...)");
+  sub->add_option("--web", a->web,
+                  "--serve: folder of the web viewer (default: web/dist when built)");
   OnRun(sub, [a] { return RunScan(*a); });
 }
 

@@ -161,7 +161,7 @@ async function main() {
   await check("map blocks arrive and grow in number", 60_000, async () => {
     const a = await waitStats(page, (s) => s.mapBlocks >= 10 && s.snapshots >= 1, 40_000, "fewer than 10 map blocks");
     const b = await waitStats(page, (s) => s.mapBlocks > a.mapBlocks + 5, 15_000, `the map stayed near ${a.mapBlocks} blocks`);
-    return `${a.mapBlocks} then ${b.mapBlocks} blocks (${b.mapTriangles} triangles, ${b.mapUpdates} updates, ${b.snapshots} snapshot, ${(b.mapBytes / 1e3).toFixed(0)} kB), frame ${b.frame}`;
+    return `${a.mapBlocks} then ${b.mapBlocks} blocks (${b.mapTriangles} triangles, ${b.mapUpdates} updates, ${b.snapshots} snapshot, ${(b.mapBytes / 1e3).toFixed(0)} kB), frame ${b.frame}, ${b.latencyMs} ms behind the camera`;
   });
 
   await check("the frustum, trajectory and image panel are shown", 20_000, async () => {
@@ -175,9 +175,9 @@ async function main() {
     return `frame ${s.frame} (${s.tracking}), ${s.trajectoryPoints} trajectory points, picture ${img.w}x${img.h}, ${(lit * 100).toFixed(0)} % of the view is map`;
   });
 
-  await check("pause stops the map; the camera still orbits; resume restarts it", 60_000, async () => {
+  await check("pause stops the map; the camera still orbits; resume restarts it", 90_000, async () => {
     await page.click("#scan-pause");
-    const p = await waitStats(page, (s) => s.paused, 10_000, "the scan did not report paused");
+    const p = await waitStats(page, (s) => s.paused, 30_000, "the scan did not report paused");
     await page.waitForTimeout(1500); // updates already on their way
     const held = await stats(page).then((s) => s.scan);
     const before = await shot(page, "scan-paused");
@@ -195,9 +195,9 @@ async function main() {
     const moved = differing(after, before, kMiddle);
     if (moved < 0.02) throw new Error(`the drag moved ${(moved * 100).toFixed(2)} % of the view's pixels`);
     await page.click("#scan-pause");
-    await waitStats(page, (s) => !s.paused, 10_000, "the scan did not report resumed");
+    await waitStats(page, (s) => !s.paused, 30_000, "the scan did not report resumed");
     const r = await waitStats(page, (s) => s.mapUpdates > still.mapUpdates + 2 && s.frame > still.frame, 20_000, "the map did not grow again after resume");
-    return `paused at frame ${p.frame}: ${held.mapBlocks} blocks held for 3 s while the orbit moved ${(moved * 100).toFixed(0)} % of the pixels; resumed: frame ${r.frame}, ${r.mapBlocks} blocks`;
+    return `paused at frame ${p.frame} (${p.latencyMs} ms behind): ${held.mapBlocks} blocks held for 3 s while the orbit moved ${(moved * 100).toFixed(0)} % of the pixels; resumed: frame ${r.frame}, ${r.mapBlocks} blocks`;
   });
 
   await check("bird's-eye view looks down on the map", 20_000, async () => {

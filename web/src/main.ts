@@ -45,6 +45,12 @@ const audio = new AudioPlayer(
 let scanUi = false;
 const scanCounters = { updates: 0, snapshots: 0, blocksApplied: 0, removed: 0, bytes: 0, states: 0, images: 0 };
 let scanPaused = false;
+let scanLatencyMs = NaN;
+// The map and the camera redraw at most kScanRedrawMs apart: on a CPU renderer a redraw of a large map takes
+// longer than the updates' interval, and the page would fall behind the scan.
+const kScanRedrawMs = 250;
+let scanDirty = false;
+let lastScanRedrawMs = 0;
 let scanImageUrl = "";
 let userMovedCamera = false;
 let lastAutoFitMs = 0;
@@ -128,7 +134,7 @@ function attach(s: StreamSource & { readonly decodeStats: DecodeStats }, kind: "
     scanCounters.blocksApplied += r.added + r.replaced;
     scanCounters.removed += r.removed;
     scanCounters.bytes += u.bytes;
-    viewer.invalidate();
+    scanDirty = true;
     // Follow the growing map until the user takes the camera.
     const now = performance.now();
     if (!userMovedCamera && now - lastAutoFitMs > 2000) {
@@ -136,9 +142,10 @@ function attach(s: StreamSource & { readonly decodeStats: DecodeStats }, kind: "
       viewer.fitCamera();
     }
   });
-  s.on("scanState", (state) => {
+  s.on("scanState", (state, _info, latencyMs) => {
+    scanLatencyMs = latencyMs;
     viewer.scan.show(state);
-    viewer.invalidate();
+    scanDirty = true;
     scanCounters.states++;
     scanPaused = state.paused;
     scanPauseButton.textContent = scanPaused ? "resume scan" : "pause scan";
@@ -331,6 +338,11 @@ setMode(MODES.includes(startMode) ? startMode : "3d");
 // ----- the render loop
 
 viewer.renderer.setAnimationLoop((t: number) => {
+  if (scanDirty && t - lastScanRedrawMs >= kScanRedrawMs) {
+    scanDirty = false;
+    lastScanRedrawMs = t;
+    viewer.invalidate();
+  }
   if (source && !paused) {
     for (const f of jitter.take(source.nowRelayNs())) {
       viewer.people.show(f);
@@ -402,6 +414,7 @@ function updateStats(): void {
           frame: viewer.scan.state?.frameIndex ?? null,
           tracking: viewer.scan.state?.tracking ?? null,
           paused: scanPaused,
+          latencyMs: Number.isFinite(scanLatencyMs) ? Math.round(scanLatencyMs) : null,
           trajectoryPoints: (viewer.scan.state?.trajectory.length ?? 0) / 3,
           frustumVisible: viewer.scan.frustum.visible,
           birdsEye: viewer.birdsEye,
@@ -428,7 +441,8 @@ function updateStats(): void {
     `frames     ${stats.meshFrames} decoded, ${stats.droppedFrames} dropped`,
     `decode     ${stats.decodeMs} ms + texture ${stats.textureMs} ms a frame`,
     `audio      ${audioWords}${stats.audioPackets ? `, ${stats.audioPackets} packets` : ""}`,
-    ...(scanUi ? [`map        ${viewer.map.size} blocks, ${viewer.map.triangles.toLocaleString("en")} triangles, ${scanCounters.updates} updates`] : []),
+    ...(scanUi ? [`map        ${viewer.map.size} blocks, ${viewer.map.triangles.toLocaleString("en")} triangles, ${scanCounters.updates} updates`,
+      `scan       frame ${viewer.scan.state?.frameIndex ?? "-"}, ${Number.isFinite(scanLatencyMs) ? Math.round(scanLatencyMs) : "-"} ms behind the camera`] : []),
     ...(viewer.renderNote ? [`render     ${viewer.renderNote}`] : []),
     ...(recorder.recording ? [`recording  ${(recorder.bytes / 1e6).toFixed(1)} MB`] : []),
   ].join("\n");

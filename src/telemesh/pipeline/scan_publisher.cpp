@@ -103,8 +103,12 @@ struct ScanPublisher::Impl {
   bool have_state = false;
   bool resend_state = false;
   bool snapshot_wanted =
-      true;           // the first map message is a snapshot (of what the first frame made)
-  bool busy = false;  // the worker holds taken work
+      true;                // the first map message is a snapshot (of what the first frame made)
+  bool busy = false;       // the worker holds taken work
+  int slow = 1;            // map_period multiplier while viewers fall behind
+  bool flush_now = false;  // Flush: send pending blocks without waiting for map_hz
+  Clock::time_point last_map{};
+  Clock::duration map_period{};
   bool stop = false;
   std::uint32_t viewers = 0;
   std::string error;
@@ -240,8 +244,13 @@ void ScanPublisher::Impl::Run() {
     bool snapshot = false, resend = false;
     {
       std::unique_lock lock(mu);
-      wake.wait_for(lock, std::chrono::milliseconds(100), [&] {
-        return stop || (T_room_world && (!info_sent || !pending.empty() || pending_state ||
+      // Block deltas go at most map_hz times a second: a block changed by several frames in
+      // between is sent once, as it is now.
+      const auto map_due = [&] {
+        return !pending.empty() && (flush_now || Clock::now() - last_map >= map_period * slow);
+      };
+      wake.wait_for(lock, std::chrono::milliseconds(50), [&] {
+        return stop || (T_room_world && (!info_sent || map_due() || pending_state ||
                                          snapshot_wanted || resend_state));
       });
       if (stop) return;
@@ -250,7 +259,10 @@ void ScanPublisher::Impl::Run() {
         info_pose = T_room_world;
         info_sent = true;
       }
-      blocks.swap(pending);
+      if (map_due()) {
+        blocks.swap(pending);
+        last_map = Clock::now();
+      }
       state.swap(pending_state);
       snapshot = snapshot_wanted;
       snapshot_wanted = false;
@@ -357,6 +369,12 @@ void ScanPublisher::Impl::Receive() {
       if (!s) continue;
       std::lock_guard lock(mu);
       viewers = s->viewers;
+      // A viewer's queue at the relay is growing: send the deltas less often (each then carries
+      // more blocks changed in between, but every block once), down to one update in 8 periods.
+      if (s->queued > 8)
+        slow = std::min(slow * 2, 8);
+      else if (s->queued <= 2)
+        slow = std::max(slow / 2, 1);
       // Nobody left to resume it: the scan goes on.
       if (viewers == 0 && paused.exchange(false)) resend_state = have_state;
     }
@@ -405,6 +423,8 @@ Expected<std::unique_ptr<ScanPublisher>> ScanPublisher::Start(const ScanPublishe
   TELEMESH_ASSIGN_OR_RETURN(impl->client,
                             transport::Client::Connect(url, hello, config.connect_timeout));
   impl->sender_id = impl->client->client_id();
+  impl->map_period = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(1.0 / std::max(0.1, config.map_hz)));
   Impl* p = impl.get();
   impl->worker = std::thread([p] { p->Run(); });
   impl->receiver = std::thread([p] { p->Receive(); });
@@ -526,6 +546,7 @@ bool ScanPublisher::Flush(const ScanPipeline& pipeline, std::chrono::millisecond
   m.queued_versions = std::move(now);
   std::unique_lock lock(m.mu);
   for (auto& [key, b] : changed) m.pending[key] = std::move(b);
+  m.flush_now = true;
   m.wake.notify_all();
   const bool drained = m.wake.wait_for(lock, timeout, [&] {
     return m.stop || !m.error.empty() ||

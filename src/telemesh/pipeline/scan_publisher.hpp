@@ -36,6 +36,9 @@ struct ScanPublisherConfig {
   // Block meshes: meshopt, quantized in each block's box (a 16 cm block at 12 bits: 40 µm steps).
   codec::GeometryConfig geometry{
       .position_bits = 12, .send_source_camera = false, .send_uvs = false};
+  // Block deltas per second at most: the blocks changed in between are merged (each sent once, as
+  // it is then), which bounds the bitrate a viewer has to keep up with.
+  double map_hz = 2;
   double state_hz = 10;   // scan state messages per second at most
   double image_hz = 3;    // of them, with the current colour image
   int image_width = 320;  // the picture is decimated to at most this width

@@ -862,8 +862,8 @@ asio::awaitable<void> Relay::Impl::RunSession(std::shared_ptr<Io> io, asio::stea
     const Delivery delivery = DeliveryOf(h.type);
     const bool keyframe = (h.flags & codec::kFlagKeyframe) != 0;
     const bool tiered = delivery == Delivery::kMesh && st != s.streams.end();
-    const bool map_stream = h.type == MessageType::kMapUpdate && st != s.streams.end() &&
-                            st->second.info.kind == "map";
+    const bool map_stream =
+        h.type == MessageType::kMapUpdate && st != s.streams.end() && st->second.info.kind == "map";
     // The tiers this sender is encoding now (all it advertised before its first frames).
     std::vector<std::uint32_t> active;
     if (tiered && s.mesh_frames > kActiveTierFrames) {
@@ -953,6 +953,8 @@ void Relay::Impl::SendPublisherStats(Room& room, Sender& s, std::int64_t now) co
   std::uint32_t wanted = std::numeric_limits<std::uint32_t>::max();
   for (const auto& v : room.viewers) {
     std::lock_guard lock(v->mu);
+    // The longest viewer queue: a map's sender sends its deltas less often while it grows.
+    stats.queued = std::max(stats.queued, static_cast<std::uint32_t>(v->queue.size()));
     // The tier the viewer would take, not the one it gets now: a sender that sends only its
     // smallest tier must still hear that viewers want better, or it would never send better.
     wanted = std::min(wanted, v->tier);

@@ -275,7 +275,8 @@ export class RoomClient implements StreamSource {
           const kind = mapPayloadKind(payload);
           if (info.kind === "scan" && kind === "scan") {
             this.scanStates++;
-            this.events.emit("scanState", parseScanState(payload), info);
+            const latencyMs = Number(this.nowRelayNs() - header.captureTimeNs) / 1e6;
+            this.events.emit("scanState", parseScanState(payload), info, latencyMs);
           } else if (info.kind === "map" && kind === "map") {
             const snapshot = (header.flags & FLAG_SNAPSHOT) !== 0;
             const meta = { senderId: header.senderId, streamId: header.streamId, snapshot,

@@ -96,7 +96,7 @@ export interface RoomClientEvents {
   /** A map update decoded (in the worker), in arrival order; `snapshotStart`: the map is replaced from here on. */
   mapUpdate: (update: MapUpdateEvent) => void;
   /** The scan's state (camera pose, trajectory, tracking, paused, a picture), as it comes. */
-  scanState: (state: ScanState, info: StreamInfo) => void;
+  scanState: (state: ScanState, info: StreamInfo, latencyMs: number) => void;
   /** Every wire message as received, before decoding (for recording clips). */
   raw: (message: Uint8Array) => void;
   /** The relay refused us (wrong token, bad room, ...) or a message could not be parsed or decoded. */
