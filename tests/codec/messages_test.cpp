@@ -113,8 +113,9 @@ TEST(Messages, RefusalsNameMessageFieldAndValue) {
       "hello message: token: 300 characters, at most 256");
   EXPECT_EQ(ErrorOf(ParseStats(Text(R"({"kbps":1e300})"))),
             "stats message: kbps: 1e+300 is outside [0, 1000000000]");
-  EXPECT_EQ(ErrorOf(ParseControl(Text(R"({"action":"reboot"})"))),
-            "control message: action: 'reboot' is not tier, auto, keyframe, bitrate, pause or resume");
+  EXPECT_EQ(
+      ErrorOf(ParseControl(Text(R"({"action":"reboot"})"))),
+      "control message: action: 'reboot' is not tier, auto, keyframe, bitrate, pause or resume");
   EXPECT_EQ(ErrorOf(ParseStreamInfo(Text(R"({"stream_id":1,"T_room_rig":[1,2]})"))),
             "stream info message: T_room_rig: is not an array of 16 numbers");
   EXPECT_EQ(ErrorOf(ParseStreamInfo(
