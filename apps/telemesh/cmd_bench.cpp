@@ -73,7 +73,7 @@ constexpr Suite kSuites[] = {
     {"telepresence", RunHarness<harness::RunTelepresenceSuite>, ""},
     {"codec", RunHarness<harness::RunCodecSuite>, ""},
     {"stream", RunHarness<harness::RunStreamSuite>, ""},
-    {"scan", nullptr, "will measure room scanning: tracking, map integration and meshing"},
+    {"scan", RunHarness<harness::RunScanSuite>, ""},
     {"fleet", nullptr, "will measure fleet mapping: segmentation, reconstruction and uplink"},
 };
 

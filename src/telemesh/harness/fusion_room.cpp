@@ -11,6 +11,7 @@
 
 #include "telemesh/eval/visibility.hpp"
 #include "telemesh/harness/internal/fusion.hpp"
+#include "telemesh/harness/internal/room.hpp"
 #include "telemesh/io/image_codec.hpp"
 #include "telemesh/sim/room_scan.hpp"
 #include "telemesh/sim/scene.hpp"
@@ -68,10 +69,10 @@ TriangleMesh Subdivide(const TriangleMesh& mesh, float max_edge_m) {
   return out;
 }
 
-// Renders frames 0, stride, 2 stride, ... of the scan; keeps their depth and true poses and writes
-// the depth as PNGs into `dir` for the peers.
-Expected<FusionFrames> RenderFrames(sim::RoomScan& scan, int count, int stride, const fs::path& dir,
-                                    const Parallel& pool) {
+}  // namespace
+
+Expected<FusionFrames> RenderRoomFrames(sim::RoomScan& scan, int count, int stride,
+                                        const fs::path& dir, const Parallel& pool) {
   FusionFrames f;
   f.intrinsics = scan.profile().depth_camera.intrinsics;
   RGBDFrame frame;
@@ -88,10 +89,8 @@ Expected<FusionFrames> RenderFrames(sim::RoomScan& scan, int count, int stride, 
   return f;
 }
 
-// The room's triangles that some reference view sees within the fused depth range; `frames` must
-// hold exact (noise-free) depth.
-TriangleMesh SeenSurface(const TriangleMesh& room, const FusionFrames& frames,
-                         const CameraModel& camera) {
+TriangleMesh RoomSeenSurface(const TriangleMesh& room, const FusionFrames& frames,
+                             const CameraModel& camera) {
   std::vector<DepthImageM> depth;
   std::vector<std::size_t> index;
   for (std::size_t i = 0; i < frames.depth.size(); i += kReferenceEvery) index.push_back(i);
@@ -109,8 +108,6 @@ TriangleMesh SeenSurface(const TriangleMesh& room, const FusionFrames& frames,
   }
   return eval::VisibleSubmesh(Subdivide(room, kGtEdgeM), views);
 }
-
-}  // namespace
 
 Status RunFusionRoom(const SuiteContext& ctx, const fs::path& scratch, BenchReport& report) {
   const SuiteOptions& options = ctx.options;
@@ -148,13 +145,13 @@ Status RunFusionRoom(const SuiteContext& ctx, const fs::path& scratch, BenchRepo
                          rc.noise ? "Kinect v1 noise" : "exact depth"));
     const auto t0 = Clock::now();
     TELEMESH_ASSIGN_OR_RETURN(const FusionFrames frames,
-                              RenderFrames(*scan, count, stride, dir, pool));
+                              RenderRoomFrames(*scan, count, stride, dir, pool));
     ctx.Info(fmt::format("bench fusion: rendered in {:.1f} s",
                          std::chrono::duration<double>(Clock::now() - t0).count()));
     if (!rc.noise) {
       // Ground truth from the exact frames; the noisy scan follows the same trajectory.
       sim::SceneToMesh(scan->scene(), room);
-      seen = SeenSurface(room, frames, scan->profile().depth_camera);
+      seen = RoomSeenSurface(room, frames, scan->profile().depth_camera);
       clean_poses = frames.T_world_cam;
       ctx.Info(
           fmt::format("bench fusion: room ground truth {} triangles, {} of them seen (2 cm split)",

@@ -64,5 +64,9 @@ Status RunCodecSuite(const SuiteContext& context, BenchReport& report);
 // latency from capture to decoded at a loopback viewer, and fan-out to many viewers through an
 // in-process relay on 127.0.0.1.
 Status RunStreamSuite(const SuiteContext& context, BenchReport& report);
+// `bench scan`: room scanning with one moving RGB-D camera (pipeline::ScanPipeline): tracking on
+// 7-Scenes and the simulated room, integration and meshing of the map, the map's accuracy against
+// the room's exact surface; with peers, Open3D's odometry and volumes (docs/benchmarks.md).
+Status RunScanSuite(const SuiteContext& context, BenchReport& report);
 
 }  // namespace telemesh::harness
