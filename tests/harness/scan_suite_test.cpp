@@ -24,10 +24,11 @@ double Value(const BenchReport& report, const std::string& case_name, const std:
 TEST(ScanSuite, QuickRunWritesSaneMetricsForEveryCase) {
   TELEMESH_REQUIRE_DATA(dir, "7scenes_redkitchen_tsdf500");
   const Parallel pool(2);
-  SuiteContext ctx{.options = {.quick = true, .peers = false, .data_dir = dir.parent_path()},
-                   .pool = pool,
-                   .log = {},
-                   .progress = {}};
+  SuiteOptions options;
+  options.quick = true;
+  options.peers = false;
+  options.data_dir = dir.parent_path().string();
+  const SuiteContext ctx{.options = options, .pool = pool, .log = {}, .progress = {}};
   BenchReport report("scan");
   const Status st = RunScanSuite(ctx, report);
   ASSERT_TRUE(st) << st.error().message;
