@@ -46,6 +46,11 @@ constexpr float kMaxDepthM = 4.0f;  // the scanner's default range, and Kinect v
 // of the 7-Scenes frames, and telemesh's figures on the same slice stand beside it.
 constexpr int kPeerOdometryFrames = 40;
 
+// The frames Open3D's odometry tracks: the first kPeerOdometryFrames (quick: 10) of `n`.
+std::size_t PeerSlice(std::size_t n, bool quick) {
+  return std::min<std::size_t>(n, quick ? 10 : kPeerOdometryFrames);
+}
+
 double Ms(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
@@ -56,6 +61,12 @@ std::string VoxelName(float voxel_m) {
 }
 
 std::string Verdict(bool met) { return met ? "met" : "missed"; }
+
+void WarnPeer(const SuiteContext& ctx, const std::string& what, const Error& error) {
+  ctx.Warn(fmt::format(
+      "bench scan: {} did not run or failed: {} (scripts/setup --peers installs Open3D)", what,
+      error.message));
+}
 
 // 7-Scenes frames with colour and reference poses; FusionFrames keeps the depth PNG paths for the
 // peers, `color_paths` the colour images'.
@@ -334,7 +345,7 @@ Status Tracking7Scenes(const SuiteContext& ctx, const Sequence& s, const fs::pat
                        BenchReport& report) {
   const bool quick = ctx.options.quick;
   const std::size_t n = s.frames.depth.size();
-  const std::size_t slice = std::min<std::size_t>(n, quick ? 10 : kPeerOdometryFrames);
+  const std::size_t slice = PeerSlice(n, quick);
   const std::string case_name = "7scenes_track";
   const std::string slice_case = fmt::format("7scenes_track_first{}", slice);
   for (const float voxel : {0.02f, 0.01f}) {
@@ -386,7 +397,7 @@ Status Tracking7Scenes(const SuiteContext& ctx, const Sequence& s, const fs::pat
     ctx.Info(fmt::format("bench scan: {} open3d {} ({} frames)", slice_case, v.name, slice));
     auto run = RunOpen3dOdometry(ctx, s, list, slice, v.jacobian, false, scratch / "odometry.log");
     if (!run) {
-      WarnPeerFailed(ctx, fmt::format("Open3D {}", v.name), run.error());
+      WarnPeer(ctx, fmt::format("Open3D {}", v.name), run.error());
       failures.push_back(v.name);
       continue;
     }
@@ -521,7 +532,7 @@ Status MapEngine7Scenes(const SuiteContext& ctx, const Sequence& s, const fs::pa
       ctx.Info(fmt::format("bench scan: {} open3d {}", integrate_case, variant));
       auto run = RunOpen3dTsdf(ctx, s.frames, list, 0.01f, v.volume, tuned, false, scratch);
       if (!run) {
-        WarnPeerFailed(ctx, "Open3D " + variant, run.error());
+        WarnPeer(ctx, "Open3D " + variant, run.error());
         failures.push_back(variant);
         continue;
       }
@@ -603,7 +614,7 @@ Status MapAccuracyRoom(const SuiteContext& ctx, const fs::path& scratch, BenchRe
         ctx.Info(fmt::format("bench scan: {} open3d {}", case_name, v.name));
         auto run = RunOpen3dTsdf(ctx, frames, list, voxel, v.volume, false, true, scratch);
         if (!run) {
-          WarnPeerFailed(ctx, fmt::format("Open3D {} on {}", v.name, case_name), run.error());
+          WarnPeer(ctx, fmt::format("Open3D {} on {}", v.name, case_name), run.error());
           failures.push_back(fmt::format("{}: {}", case_name, v.name));
           continue;
         }
@@ -669,11 +680,11 @@ Status Run(const SuiteContext& ctx, BenchReport& report) {
       {"room-kinect-v1_map_1cm", "fscore_1cm >= 0.95"},
       {"room-kinect-v1_map_5mm", "fscore_1cm >= 0.90"}};
   if (options.peers) {
+    const std::size_t slice = PeerSlice(s.frames.depth.size(), options.quick);
     report.config()["peer_tracking_frames"] = fmt::format(
         "Open3D's odometry tracks frames 0-{} (case 7scenes_track_first{}): it takes "
         "seconds per pair here",
-        std::min<std::size_t>(s.frames.depth.size(), kPeerOdometryFrames) - 1,
-        std::min<std::size_t>(s.frames.depth.size(), kPeerOdometryFrames));
+        slice - 1, slice);
   }
 
   const fs::path scratch =
