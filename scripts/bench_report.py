@@ -207,6 +207,27 @@ def make_plots(doc, img_dir):
         fig.savefig(path, dpi=110)
         plt.close(fig)
         made.append(path)
+    growth = doc.get('config', {}).get('memory_growth')
+    if growth:
+        # Resident memory while a large floor is scanned, against the area mapped so far.
+        fig, ax = plt.subplots(figsize=(6, 3.6))
+        for run in growth:
+            xs = [p['footprint_m2'] for p in run['samples']]
+            ys = [p['rss_mb'] for p in run['samples']]
+            ax.plot(xs, ys, marker='.', label=run['label'])
+        limit = doc.get('config', {}).get('memory_limit_mb')
+        if limit:
+            ax.axhline(limit, color='tab:red', linestyle='--', linewidth=1, label=f'target {limit} MB')
+        ax.set_xlabel('floor area mapped (m²)')
+        ax.set_ylabel('resident memory (MiB)')
+        ax.legend(fontsize=7)
+        m = doc['machine']
+        ax.set_title(f"telemesh scan memory — {m.get('cpu')}", fontsize=8)
+        fig.tight_layout()
+        path = os.path.join(img_dir, f"{doc['suite']}_memory.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        made.append(path)
     return made
 
 # What the machine and the peer libraries do that the figures depend on: measured here, cited by the code's

@@ -308,6 +308,9 @@ int RunScan(const ScanArgs& a) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   const auto m0 = std::chrono::steady_clock::now();
   scan.FlushMesh();
+  if (publisher && !publisher->Flush(scan, std::chrono::seconds(5))) {
+    spdlog::warn("scan: live view: {}", publisher->connection_error());
+  }
   // Everything in memory meshes in one pass (vertices shared across block seams); a map partly on
   // disk is the mesh store's blocks, which hold the swapped-out blocks' meshes too.
   const TriangleMesh mesh = scan.swapped_blocks() == 0 ? meshing::ExtractMesh(scan.map(), pool)

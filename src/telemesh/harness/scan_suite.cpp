@@ -45,6 +45,10 @@ constexpr float kMaxDepthM = 4.0f;  // the scanner's default range, and Kinect v
 // Open3D's legacy odometry takes 1-3 s per 640x480 pair on this machine: it tracks a leading slice
 // of the 7-Scenes frames, and telemesh's figures on the same slice stand beside it.
 constexpr int kPeerOdometryFrames = 40;
+// The memory case's floor scan: indoor depth to 3 m, blocks beyond the smallest radius that covers
+// it (depth at the image corner + truncation + 0.75 m) on disk.
+constexpr double kFloorDepthM = 3.0;
+constexpr double kFloorSwapRadiusM = 5.5;
 
 // The frames Open3D's odometry tracks: the first kPeerOdometryFrames (quick: 10) of `n`.
 std::size_t PeerSlice(std::size_t n, bool quick) {
@@ -636,11 +640,60 @@ Status MapAccuracyRoom(const SuiteContext& ctx, const fs::path& scratch, BenchRe
 }
 
 // Case 5, memory: the peak resident memory of `telemesh scan` on a large simulated floor, run in
-// a child process so that the figure is the scanner's alone. Not measured yet: adds no records.
+// a child process (this program, /proc/self/exe) so that the figure is the scanner's alone, with
+// the growth of its resident memory against the floor area mapped so far.
 Status AddScanMemoryCase(const SuiteContext& ctx, const fs::path& scratch, BenchReport& report) {
-  (void)ctx;
-  (void)scratch;
-  (void)report;
+  const double area = ctx.options.quick ? 40 : 200;
+  const fs::path out = scratch / "floor";
+  const std::string url = fmt::format("sim://floor?area={:.0f}&seed=1&fps=10", area);
+  const std::string case_name = fmt::format("floor_{:.0f}m2_2cm", area);
+  const std::string command = fmt::format(
+      "/proc/self/exe --threads {} scan '{}' --voxel 0.02 --max-depth {} --swap-radius {} "
+      "--mesh-every 5 --out '{}' --no-progress 2>&1",
+      ctx.pool.threads(), url, kFloorDepthM, kFloorSwapRadiusM, out.string());
+  ctx.Info(fmt::format("bench scan: {}: {}", case_name, url));
+  const auto t0 = Clock::now();
+  const std::optional<std::string> log = RunCapture(command);
+  const double wall_s = Ms(t0, Clock::now()) / 1000;
+  if (!log) {
+    ctx.Warn(fmt::format("bench scan: {}: telemesh scan failed", case_name));
+    return MakeError(ErrorCode::kInternal,
+                     fmt::format("bench scan: {} failed: {}", case_name, command));
+  }
+  std::ifstream in(out / "stats.json");
+  const nlohmann::json stats = nlohmann::json::parse(in, nullptr, false);
+  if (!stats.is_object() || !stats.contains("peak_rss_mb")) {
+    return MakeError(ErrorCode::kCorrupt,
+                     fmt::format("bench scan: {}: no stats from telemesh scan", case_name));
+  }
+  const double peak = stats["peak_rss_mb"].get<double>();
+  double mapped = 0;
+  nlohmann::json samples = nlohmann::json::array();
+  for (const auto& m : stats["memory"]) {
+    mapped = std::max(mapped, m["footprint_xy_m2"].get<double>());
+    samples.push_back({{"footprint_m2", m["footprint_xy_m2"]}, {"rss_mb", m["rss_mb"]}});
+  }
+  report.Add(case_name, "telemesh", "peak_rss_mb", peak, "MiB");
+  report.Add(case_name, "telemesh", "area_m2", mapped, "m2");
+  report.Add(case_name, "telemesh", "ms_per_frame",
+             stats["times_ms"]["frame"]["median"].get<double>(), "ms");
+  report.Add(case_name, "telemesh", "blocks", stats["blocks"].get<double>(), "");
+  report.Add(case_name, "telemesh", "blocks_on_disk", stats["blocks_on_disk"].get<double>(), "");
+  if (!ctx.options.quick) {
+    BenchRecord voxblox{case_name, "voxblox", "peak_rss_mb", 673, "MiB", true, "one room, 2 cm"};
+    report.Add(voxblox);
+  }
+  report.config()["memory_limit_mb"] = 512;
+  report.config()["memory_growth"].push_back(
+      {{"label", fmt::format("{} (swap radius {} m)", case_name, kFloorSwapRadiusM)},
+       {"samples", samples}});
+  report.input()["floor"] = fmt::format(
+      "{}: the simulator's floor of furnished rooms, about {:.0f} m², one hand-held camera walking "
+      "through every room at 10 Hz; `telemesh scan` at 2 cm with depth to {} m, blocks farther "
+      "than {} m on disk; {:.0f} s",
+      url, area, kFloorDepthM, kFloorSwapRadiusM, wall_s);
+  ctx.Info(fmt::format("bench scan: {}: peak {:.0f} MiB over {:.0f} m² mapped (target <= 512: {})",
+                       case_name, peak, mapped, Verdict(peak <= 512)));
   return {};
 }
 
