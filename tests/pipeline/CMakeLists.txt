@@ -1,2 +1,3 @@
 telemesh_add_test(pipeline_test SOURCES capture_test.cpp methods_test.cpp scan_test.cpp source_reader_test.cpp stream_tiers_test.cpp stream_test.cpp LIBS telemesh::pipeline telemesh::sim telemesh::eval
   SHARED_FIXTURES StreamEnds)
+telemesh_add_test(scan_long_test SOURCES scan_long_test.cpp scan_loop_test.cpp LIBS telemesh::pipeline telemesh::sim telemesh::eval telemesh::io)

@@ -39,7 +39,7 @@ inline void MixColor(Rgb8& voxel, Rgb8 c, float a) {
 
 // Blocks [b, e) with SSE2 lanes: the running weighted average of the truncated sdf (Curless &
 // Levoy 1996, eq. 1-2), the weight saturating at max_weight.
-template <bool kAdaptive>
+template <bool kAdaptive, bool kRemove>
 void IntegrateBlocksSse2(const IntegrateJob& job, std::size_t b, std::size_t e) {
   const TsdfConfig& config = *job.config;
   const float max_w = config.max_weight;
@@ -54,6 +54,18 @@ void IntegrateBlocksSse2(const IntegrateJob& job, std::size_t b, std::size_t e) 
           F4 old_t, old_w;
           std::memcpy(&old_t, block.tsdf.data() + v, sizeof(old_t));
           std::memcpy(&old_w, block.weight.data() + v, sizeof(old_w));
+          if constexpr (kRemove) {
+            // The running average undone (Curless & Levoy 1996 eq. 1-2 solved for the old
+            // values); a voxel left with no weight is unobserved again.
+            const F4 rest = old_w - w;
+            const I4 kept = seen & (rest > internal::Splat(1e-6f));
+            const F4 safe = internal::Select(kept, rest, internal::Splat(1.0f));
+            const F4 new_t = internal::Select(kept, (old_t * old_w - t * w) / safe, old_t);
+            const F4 new_w = internal::Select(seen, internal::Select(kept, rest, F4{}), old_w);
+            std::memcpy(block.tsdf.data() + v, &new_t, sizeof(new_t));
+            std::memcpy(block.weight.data() + v, &new_w, sizeof(new_w));
+            return;
+          }
           const F4 sum = old_w + w;
           const F4 safe = internal::Select(seen, sum, internal::Splat(1.0f));
           const F4 new_t = internal::Select(seen, (old_t * old_w + t * w) / safe, old_t);
@@ -72,7 +84,7 @@ void IntegrateBlocksSse2(const IntegrateJob& job, std::size_t b, std::size_t e) 
 
 #if TELEMESH_TSDF_AVX2
 // The same with a row of a block in one AVX2 register (the same operations, so the same values).
-template <bool kAdaptive>
+template <bool kAdaptive, bool kRemove>
 __attribute__((target("avx2"))) void IntegrateBlocksAvx2(const IntegrateJob& job, std::size_t b,
                                                          std::size_t e) {
   const TsdfConfig& config = *job.config;
@@ -105,6 +117,17 @@ __attribute__((target("avx2"))) void IntegrateBlocksAvx2(const IntegrateJob& job
         float* tsdf = block.tsdf.data() + v;
         float* weight = block.weight.data() + v;
         const __m256 old_t = _mm256_loadu_ps(tsdf), old_w = _mm256_loadu_ps(weight);
+        if constexpr (kRemove) {
+          const __m256 rest = _mm256_sub_ps(old_w, w);
+          const __m256 kept =
+              _mm256_and_ps(p.seen, _mm256_cmp_ps(rest, _mm256_set1_ps(1e-6f), _CMP_GT_OQ));
+          const __m256 safe = _mm256_blendv_ps(one, rest, kept);
+          const __m256 new_t = _mm256_div_ps(
+              _mm256_sub_ps(_mm256_mul_ps(old_t, old_w), _mm256_mul_ps(p.t, w)), safe);
+          _mm256_storeu_ps(tsdf, _mm256_blendv_ps(old_t, new_t, kept));
+          _mm256_storeu_ps(weight, _mm256_blendv_ps(old_w, _mm256_and_ps(kept, rest), p.seen));
+          continue;
+        }
         const __m256 sum = _mm256_add_ps(old_w, w);
         const __m256 safe = _mm256_blendv_ps(one, sum, p.seen);
         const __m256 new_t =
@@ -127,16 +150,16 @@ __attribute__((target("avx2"))) void IntegrateBlocksAvx2(const IntegrateJob& job
 }
 #endif
 
-template <bool kAdaptive>
+template <bool kAdaptive, bool kRemove>
 void IntegrateBlocks(const IntegrateJob& job, bool avx2, std::size_t b, std::size_t e) {
 #if TELEMESH_TSDF_AVX2
   if (avx2) {
-    IntegrateBlocksAvx2<kAdaptive>(job, b, e);
+    IntegrateBlocksAvx2<kAdaptive, kRemove>(job, b, e);
     return;
   }
 #endif
   (void)avx2;
-  IntegrateBlocksSse2<kAdaptive>(job, b, e);
+  IntegrateBlocksSse2<kAdaptive, kRemove>(job, b, e);
 }
 
 }  // namespace
@@ -260,6 +283,16 @@ std::size_t TsdfVolume::MemoryBytes() const {
 }
 
 std::vector<BlockIndex> TsdfVolume::Integrate(const DepthFrameInput& frame, const Parallel& pool) {
+  return Fuse(frame, pool, /*remove=*/false);
+}
+
+std::vector<BlockIndex> TsdfVolume::Deintegrate(const DepthFrameInput& frame,
+                                                const Parallel& pool) {
+  return Fuse(frame, pool, /*remove=*/true);
+}
+
+std::vector<BlockIndex> TsdfVolume::Fuse(const DepthFrameInput& frame, const Parallel& pool,
+                                         bool remove) {
   const DepthImage& depth = *frame.depth;
   const int width = depth.width(), height = depth.height();
   const bool avx2 = TELEMESH_TSDF_AVX2 != 0 && CpuHasAvx2();
@@ -269,12 +302,23 @@ std::vector<BlockIndex> TsdfVolume::Integrate(const DepthFrameInput& frame, cons
   const ColorImage* color =
       frame.color && frame.color->width() == width && frame.color->height() == height ? frame.color
                                                                                       : nullptr;
+  if (remove) color = nullptr;  // colour averages are not undone
   if (color != nullptr) EnableColor();
-  std::vector<BlockIndex> touched(keys_.size());
-  ids_.resize(keys_.size());
+  std::vector<BlockIndex> touched;
+  touched.reserve(keys_.size());
+  ids_.clear();
   for (std::size_t i = 0; i < keys_.size(); ++i) {
-    touched[i] = internal::IndexFromKey(keys_[i]);
-    ids_[i] = FindOrAllocate(keys_[i]);
+    const BlockIndex index = internal::IndexFromKey(keys_[i]);
+    if (remove) {
+      // Only blocks that exist hold what this frame added (the others were removed or swapped
+      // out).
+      const std::int64_t id = FindId(index);
+      if (id < 0) continue;
+      ids_.push_back(static_cast<std::uint32_t>(id));
+    } else {
+      ids_.push_back(FindOrAllocate(keys_[i]));
+    }
+    touched.push_back(index);
   }
   // Slab pointers of the listed blocks, resolved once (the slabs do not move during the loop).
   std::vector<TsdfBlock*> blocks(ids_.size());
@@ -297,10 +341,16 @@ std::vector<BlockIndex> TsdfVolume::Integrate(const DepthFrameInput& frame, cons
   const bool adaptive = config_.truncation_sigmas > 0;
   pool.For(0, static_cast<std::int64_t>(ids_.size()), 4, [&](std::int64_t b, std::int64_t e) {
     const auto bs = static_cast<std::size_t>(b), es = static_cast<std::size_t>(e);
-    if (adaptive) {
-      IntegrateBlocks<true>(job, avx2, bs, es);
+    if (remove) {
+      if (adaptive) {
+        IntegrateBlocks<true, true>(job, avx2, bs, es);
+      } else {
+        IntegrateBlocks<false, true>(job, avx2, bs, es);
+      }
+    } else if (adaptive) {
+      IntegrateBlocks<true, false>(job, avx2, bs, es);
     } else {
-      IntegrateBlocks<false>(job, avx2, bs, es);
+      IntegrateBlocks<false, false>(job, avx2, bs, es);
     }
   });
   return touched;

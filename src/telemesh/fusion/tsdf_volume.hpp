@@ -94,6 +94,10 @@ class TsdfVolume {
   // A colour image (the depth image's size) turns the colour channel on for every block.
   // Thread-safety: one Integrate at a time; it runs in parallel on `pool`.
   std::vector<BlockIndex> Integrate(const DepthFrameInput& frame, const Parallel& pool);
+  // Takes back what Integrate(frame) added to the tsdf and weights (the same frame, pose and
+  // config): exact while no voxel's weight saturated at max_weight in between. Colour is kept.
+  // Allocates nothing; returns the existing blocks it changed (sorted, unique).
+  std::vector<BlockIndex> Deintegrate(const DepthFrameInput& frame, const Parallel& pool);
 
   std::size_t num_blocks() const { return num_blocks_; }
   // Block i in allocation order, i < num_blocks(). References stay valid until Clear(), after which
@@ -142,6 +146,7 @@ class TsdfVolume {
   // time).
   static constexpr std::size_t kSlabBlocks = 256;
   std::uint32_t FindOrAllocate(std::uint64_t key, bool reset = true);
+  std::vector<BlockIndex> Fuse(const DepthFrameInput& frame, const Parallel& pool, bool remove);
   void EnableColor();
   void Rehash(int bits);
   void EraseSlot(std::size_t slot);

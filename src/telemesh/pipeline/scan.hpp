@@ -16,6 +16,8 @@
 #include "telemesh/fusion/tsdf_volume.hpp"
 #include "telemesh/meshing/block_mesh_store.hpp"
 #include "telemesh/tracking/keyframes.hpp"
+#include "telemesh/tracking/loop_closure.hpp"
+#include "telemesh/tracking/pose_graph.hpp"
 #include "telemesh/tracking/rgbd_tracker.hpp"
 
 namespace telemesh::pipeline {
@@ -33,16 +35,42 @@ struct ScanConfig {
   bool color = true;  // fuse colour, and track with the photometric term
   // Re-mesh the dirty blocks every n-th frame (their dirt accumulates in between); 0 = never.
   int mesh_every = 1;
+  // The map is raycast at 1 / raycast_downscale of the frame's resolution (1 or 2): the tracker's
+  // finest level reads every second frame pixel anyway, and a 2 cm map has no finer detail.
+  int raycast_downscale = 2;
+  // The guess for a frame is the last pose moved on by the last frame's motion (constant
+  // velocity), not the last pose itself.
+  bool constant_velocity = true;
+  // The photometric term compares with the previous frame's intensity (pixel-aligned with the
+  // raycast, which is cast from that frame's pose) instead of the map's voxel colour, which a
+  // 2 cm map blurs.
+  bool previous_frame_intensity = true;
+  // Loop closure: keyframes (loop.keyframe_*) are nodes of a pose graph with odometry edges; a
+  // verified revisit adds a loop edge, the graph is optimised, every frame moves with its
+  // keyframe, and frames that moved more than reintegrate_* are taken out of the map at their old
+  // pose and fused at the new one. For that the scan keeps each fused frame's depth (and colour
+  // at half resolution): about 0.85 MB a VGA frame, for the last max_stored_frames frames (older
+  // ones stay where they were fused).
+  bool loop_closure = true;
+  tracking::LoopClosureConfig loop;
+  tracking::PoseGraphConfig pose_graph;
+  double odometry_sigma_m = 0.01, odometry_sigma_deg = 0.5;  // per keyframe-to-keyframe edge
+  double loop_sigma_m = 0.01, loop_sigma_deg = 0.5;
+  double reintegrate_translation_m = 0.004, reintegrate_rotation_deg = 0.25;
+  std::size_t max_stored_frames = 3000;
 };
 
 struct ScanFrameResult {
   Transform3d T_world_cam;
   bool fused = false;
   bool relocalised = false;
+  bool loop_closed = false;     // a loop closure corrected the map and trajectory this frame
   tracking::TrackResult track;  // (not run for the first frame or with track = false)
   std::size_t dirty_blocks = 0;
   meshing::BlockMeshDelta delta;  // the mesh store's changes (empty when not meshed this frame)
   double raycast_ms = 0, track_ms = 0, integrate_ms = 0, mesh_ms = 0;
+  double loop_ms = 0;  // keyframe, detection, and after a closure optimisation and re-integration
+  std::size_t reintegrated = 0;  // frames moved in the map by a loop closure this frame
 };
 
 class ScanPipeline {
@@ -64,8 +92,22 @@ class ScanPipeline {
   // The pose of every processed frame (lost frames keep their guess), in order.
   const std::vector<Transform3d>& trajectory() const { return trajectory_; }
   std::size_t lost_frames() const { return lost_; }
+  std::size_t loop_closures() const { return loop_closures_; }
+  const tracking::PoseGraph& pose_graph() const { return graph_; }
 
  private:
+  // A frame as the loop closure keeps it: its pose relative to a pose graph node, and what it
+  // fused (depth empty once dropped, or when it was not fused).
+  struct StoredFrame {
+    int node = 0;
+    Transform3d T_node_cam;
+    DepthImage depth;
+    ColorImage color_half;
+  };
+  void LoopClosure(const tracking::TrackingInput& in, const DepthImage& depth,
+                   const ColorImage* color, bool fused, ScanFrameResult& r);
+  std::size_t Reintegrate(const std::vector<Transform3d>& old_poses);
+
   ScanConfig config_;
   PinholeIntrinsics K_;
   const Parallel* pool_;
@@ -75,12 +117,23 @@ class ScanPipeline {
   tracking::KeyframeStore keyframes_;
   std::vector<Transform3d> trajectory_;
   std::size_t lost_ = 0;
+  std::size_t loop_closures_ = 0;
   int frames_ = 0;
   // Reused per frame.
   DepthImageM depth_m_;
   fusion::RaycastImages ray_;
   tracking::ModelView model_;
+  PinholeIntrinsics K_model_;    // the raycast's grid
+  Image<float> prev_intensity_;  // the last tracked frame's grey level on the raycast's grid
+  bool have_prev_intensity_ = false;
+  bool last_tracked_ = false;  // the last frame was tracked (its motion is a velocity)
   std::vector<fusion::BlockIndex> dirty_;
+  // Loop closure.
+  tracking::LoopDetector loop_;
+  tracking::PoseGraph graph_;
+  std::vector<StoredFrame> stored_;
+  std::size_t stored_depths_ = 0, oldest_stored_ = 0;
+  ColorImage color_full_;  // re-integration's upsampled colour
 };
 
 }  // namespace telemesh::pipeline

@@ -1,2 +1,2 @@
-telemesh_add_stage(tracking SOURCES keyframes.cpp model_view.cpp rgbd_tracker.cpp DEPENDS core
+telemesh_add_stage(tracking SOURCES keyframes.cpp model_view.cpp loop_closure.cpp pose_graph.cpp rgbd_tracker.cpp DEPENDS core
                        preprocess registration)

@@ -33,6 +33,11 @@ class KeyframeStore {
   std::size_t Add(const ModelView& view);
   // Fills `out` with at most n slots, nearest to T_world_cam first.
   void Nearest(const Transform3d& T_world_cam, std::size_t n, std::vector<std::size_t>& out) const;
+  // Forgets every keyframe (their poses are stale after a loop closure moved the map).
+  void Clear() {
+    views_.clear();
+    next_ = 0;
+  }
   // The ordering distance of Nearest.
   double Distance(const Transform3d& a, const Transform3d& b) const;
 
