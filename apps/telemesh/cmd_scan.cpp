@@ -51,6 +51,8 @@ struct ScanArgs {
   std::string resume;
   float swap_radius_m = 0.0f;
   bool no_progress = false;
+  bool no_loop_closure = false;
+  int loop_frames = 300;
   // live view: options
   bool serve = false;  // a relay and the web viewer on 127.0.0.1
   int port = 8080;
@@ -164,6 +166,8 @@ int RunScan(const ScanArgs& a) {
   config.track = !a.reference_poses;
   config.color = !a.no_color;
   config.mesh_every = std::max(0, a.mesh_every);
+  config.loop_closure = !a.no_loop_closure;
+  config.max_stored_frames = static_cast<std::size_t>(std::max(0, a.loop_frames));
   pipeline::ScanFrameAdapter adapter(sensor);
   pipeline::ScanPipeline scan(config, adapter.intrinsics(), pool);
 
@@ -353,6 +357,7 @@ int RunScan(const ScanArgs& a) {
                           {"resumed_from", a.resume},
                           {"fused_frames", done - not_fused},
                           {"lost_frames", scan.lost_frames()},
+                          {"loop_closures", scan.loop_closures()},
                           {"relocalised_frames", relocalised},
                           {"blocks", scan.map().num_blocks() + scan.swapped_blocks()},
                           {"blocks_on_disk", scan.swapped_blocks()},
@@ -434,6 +439,12 @@ void RegisterScan(CLI::App& app) {
                   "Keep only blocks within this many metres of the camera in memory; the rest go "
                   "to a compressed file in OUT and come back when revisited (0: keep all)")
       ->default_val(a->swap_radius_m);
+  sub->add_flag("--no-loop-closure", a->no_loop_closure,
+                "No loop closure (no pose graph, no re-integration of moved frames)");
+  sub->add_option("--loop-frames", a->loop_frames,
+                  "Keep the last N fused frames (about 0.85 MB each at 640x480) to re-integrate "
+                  "when a loop closes")
+      ->default_val(a->loop_frames);
   sub->add_flag("--no-progress", a->no_progress, "No progress bar");
   // live view: options
   sub->add_flag("--serve", a->serve,

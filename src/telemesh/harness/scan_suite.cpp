@@ -645,11 +645,13 @@ Status MapAccuracyRoom(const SuiteContext& ctx, const fs::path& scratch, BenchRe
 Status AddScanMemoryCase(const SuiteContext& ctx, const fs::path& scratch, BenchReport& report) {
   const double area = ctx.options.quick ? 40 : 200;
   const fs::path out = scratch / "floor";
-  const std::string url = fmt::format("sim://floor?area={:.0f}&seed=1&fps=10", area);
+  // One walk through every room (the floor's path is periodic), at 10 Hz.
+  const std::string url = fmt::format("sim://floor?area={:.0f}&seed=1&fps=10&frames={}", area,
+                                      ctx.options.quick ? 200 : 5600);
   const std::string case_name = fmt::format("floor_{:.0f}m2_2cm", area);
   const std::string command = fmt::format(
-      "/proc/self/exe --threads {} scan '{}' --voxel 0.02 --max-depth {} --swap-radius {} "
-      "--mesh-every 5 --out '{}' --no-progress 2>&1",
+      "/proc/self/exe --threads {} scan '{}' --reference-poses --voxel 0.02 --max-depth {} "
+      "--swap-radius {} --mesh-every 5 --out '{}' --no-progress 2>&1",
       ctx.pool.threads(), url, kFloorDepthM, kFloorSwapRadiusM, out.string());
   ctx.Info(fmt::format("bench scan: {}: {}", case_name, url));
   const auto t0 = Clock::now();
@@ -674,6 +676,23 @@ Status AddScanMemoryCase(const SuiteContext& ctx, const fs::path& scratch, Bench
     samples.push_back({{"footprint_m2", m["footprint_xy_m2"]}, {"rss_mb", m["rss_mb"]}});
   }
   report.Add(case_name, "telemesh", "peak_rss_mb", peak, "MiB");
+  // What the same process holds after one frame: the program, the simulator's floor and its
+  // renderer, one frame's map.
+  {
+    const fs::path one = scratch / "floor-one";
+    std::string single = command;
+    const std::string frames_key = fmt::format("frames={}", ctx.options.quick ? 200 : 5600);
+    single.replace(single.find(frames_key), frames_key.size(), "frames=1");
+    single.replace(single.find(out.string()), out.string().size(), one.string());
+    if (RunCapture(single)) {
+      std::ifstream in1(one / "stats.json");
+      const nlohmann::json s1 = nlohmann::json::parse(in1, nullptr, false);
+      if (s1.is_object() && s1.contains("peak_rss_mb")) {
+        report.Add(case_name, "telemesh", "first_frame_rss_mb", s1["peak_rss_mb"].get<double>(),
+                   "MiB");
+      }
+    }
+  }
   report.Add(case_name, "telemesh", "area_m2", mapped, "m2");
   report.Add(case_name, "telemesh", "ms_per_frame",
              stats["times_ms"]["frame"]["median"].get<double>(), "ms");
@@ -689,8 +708,8 @@ Status AddScanMemoryCase(const SuiteContext& ctx, const fs::path& scratch, Bench
        {"samples", samples}});
   report.input()["floor"] = fmt::format(
       "{}: the simulator's floor of furnished rooms, about {:.0f} m², one hand-held camera walking "
-      "through every room at 10 Hz; `telemesh scan` at 2 cm with depth to {} m, blocks farther "
-      "than {} m on disk; {:.0f} s",
+      "through every room at 10 Hz; `telemesh scan` at 2 cm at the simulator's poses with depth "
+      "to {} m, blocks farther than {} m on disk; the process renders the floor too; {:.0f} s",
       url, area, kFloorDepthM, kFloorSwapRadiusM, wall_s);
   ctx.Info(fmt::format("bench scan: {}: peak {:.0f} MiB over {:.0f} m² mapped (target <= 512: {})",
                        case_name, peak, mapped, Verdict(peak <= 512)));

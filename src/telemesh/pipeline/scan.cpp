@@ -209,6 +209,11 @@ Expected<ScanFrameResult> ScanPipeline::Process(const DepthImage& depth, const C
     if (with_color) in.color = color.view();
     in.intrinsics = K_;
     LoopClosure(in, depth, with_color ? &color : nullptr, fuse, r);
+    if (swap_error_) {
+      Error e = std::move(*swap_error_);
+      swap_error_.reset();
+      return Unexpected(std::move(e));
+    }
     r.T_world_cam = trajectory_.back();
     r.loop_ms = ScanElapsedMs(t0);
   }
@@ -299,6 +304,19 @@ std::size_t ScanPipeline::Reintegrate(const std::vector<Transform3d>& old_poses)
     if (TranslationDistance(old_poses[i], trajectory_[i]) < config_.reintegrate_translation_m &&
         RotationAngleRad(old_poses[i], trajectory_[i]) < max_rot)
       continue;
+    if (swap_) {
+      // The blocks this frame reaches, at both poses, come back from disk first.
+      for (const Transform3d* T :
+           {&old_poses[i], static_cast<const Transform3d*>(&trajectory_[i])}) {
+        auto n = swap_->SwapIn(map_, T->t.cast<float>(), swap_radius_m_);
+        if (!n) {
+          swap_error_ = n.error();
+          return moved;
+        }
+      }
+      swapped_in_at_ = swapped_out_at_ =
+          Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+    }
     fusion::DepthFrameInput in;
     in.depth = &f.depth;
     in.intrinsics = K_;

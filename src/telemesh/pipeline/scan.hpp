@@ -154,6 +154,7 @@ class ScanPipeline {
   Eigen::Vector3d swapped_in_at_, swapped_out_at_;
   std::optional<Transform3d> resume_pose_;
   Status UpdateSwap(const Transform3d& T_world_cam);
+  std::optional<Error> swap_error_;  // from swapping in during re-integration
   // Loop closure.
   tracking::LoopDetector loop_;
   tracking::PoseGraph graph_;
