@@ -90,6 +90,21 @@ SUITE_NOTES['stream'] = (
     'viewer (web/dist) in headless Chromium with software WebGL (`latency_ms`: capture to the relay\'s write to the '
     'browser). Everything shares the 2 cores.')
 
+SUITE_NOTES['scan'] = (
+    'Room scanning (`telemesh scan`, docs/scanning.md). Tracking cases (`*_track*`): `pipeline::ScanPipeline` '
+    'frame to model (raycast of the map at half resolution, point-to-plane plus photometric Gauss-Newton, loop '
+    'closure on) from the first frame\'s reference pose; `ate_rmse_m` after a rigid alignment and `rpe_*` over one '
+    'frame against the dataset\'s reference poses (7-Scenes: its KinectFusion poses, pseudo ground truth) or the '
+    'simulator\'s exact ones; `ms_per_frame` is raycast plus tracking, `track_integrate_ms` adds the integration. '
+    'Open3D 0.16\'s RGB-D odometry (legacy, frame to frame; hybrid and colour Jacobians) takes seconds per 640x480 '
+    'pair here, so it tracks only the first frames (`*_first40`), beside telemesh\'s figures on the same frames of '
+    'the same run. Integration (`*_integrate_*`): the scan\'s map engine with the reference poses, depth only, '
+    'against Open3D\'s volumes on the same depth. Mesh: `mesh_ms`, the block mesh store\'s update of one frame\'s '
+    'dirty blocks; `extract_ms`, marching cubes over the whole map. Map accuracy (`room*_map_*`): the scan\'s map '
+    'at the simulator\'s poses scored against the room\'s exact surface as in `bench fusion`. Memory '
+    '(`floor_*`): `telemesh scan` of the simulated floor of rooms in a child process, peak resident memory and its '
+    'growth with the area mapped (plot); voxblox\'s published 609-673 MB is for one room at 2 cm.')
+
 TIME_METRICS = ('ms_per_frame', 'ms_per_frame_p90', 'extract_ms')
 ACCURACY_METRICS = ('fscore_5mm', 'fscore_1cm', 'chamfer_mm', 'accuracy_mm', 'completeness_mm')
 
@@ -131,7 +146,8 @@ def suite_section(doc, img_dir, page_dir):
     if doc.get('input'):
         out.append('Input: ' + ', '.join(f'{k} {v}' for k, v in doc['input'].items()) + '.  ')
     if cfg:
-        out.append('Configuration: ' + ', '.join(f'{k} {v}' for k, v in cfg.items()) + '.')
+        # Series (the memory growth) are plotted, not listed.
+        out.append('Configuration: ' + ', '.join(f'{k} {v}' for k, v in cfg.items() if k != 'memory_growth') + '.')
     if suite in SUITE_NOTES:
         out.append('')
         out.append(SUITE_NOTES[suite])

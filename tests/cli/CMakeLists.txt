@@ -1,5 +1,5 @@
 # Command-line tests: the built program and the scripts, run as a user would.
-foreach(t cli_basics check_deps eval bench_fusion reconstruct scan calibrate simulate_fleet record_replay bad_input info_datasets surface_options stream stream_udp vectors demo_script)
+foreach(t cli_basics check_deps eval bench_fusion bench_scan reconstruct scan calibrate simulate_fleet record_replay bad_input info_datasets surface_options stream stream_udp vectors demo_script)
   add_test(NAME cli.${t} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${t}.sh $<TARGET_FILE:telemesh> ${PROJECT_SOURCE_DIR})
   set_tests_properties(cli.${t} PROPERTIES LABELS "integration" TIMEOUT 300)
 endforeach()

@@ -1,4 +1,4 @@
 telemesh_add_test(harness_test
-  SOURCES fusion_test.cpp peers_test.cpp report_test.cpp scan_suite_test.cpp scoring_test.cpp
+  SOURCES fusion_test.cpp peers_test.cpp report_test.cpp scoring_test.cpp
           weld_test.cpp
   LIBS telemesh::harness nlohmann_json::nlohmann_json)

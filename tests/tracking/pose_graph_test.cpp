@@ -100,7 +100,7 @@ TEST(PoseGraph, RobustLoopEdgeLimitsAWrongMatch) {
   const double e_trusted = MaxError(trusted, truth), e_robust = MaxError(robust, truth);
   std::printf("wrong loop edge of 0.5 m: max error %.1f mm trusted, %.1f mm robust\n",
               e_trusted * 1e3, e_robust * 1e3);
-  EXPECT_GT(e_trusted, 0.3);  // trusted, it drags node 20 and everything after it
+  EXPECT_GT(e_trusted, 0.3);             // trusted, it drags node 20 and everything after it
   EXPECT_LT(e_robust, 0.5 * e_trusted);  // measured: 196 mm against 521 mm
 }
 
