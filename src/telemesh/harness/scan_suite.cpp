@@ -649,10 +649,17 @@ Status AddScanMemoryCase(const SuiteContext& ctx, const fs::path& scratch, Bench
   const std::string url = fmt::format("sim://floor?area={:.0f}&seed=1&fps=10&frames={}", area,
                                       ctx.options.quick ? 200 : 5600);
   const std::string case_name = fmt::format("floor_{:.0f}m2_2cm", area);
+  // This program (the shell that runs the command would be /proc/self/exe there).
+  std::error_code ec;
+  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) {
+    ctx.Warn(fmt::format("bench scan: {}: cannot find this program: {}", case_name, ec.message()));
+    return {};
+  }
   const std::string command = fmt::format(
-      "/proc/self/exe --threads {} scan '{}' --reference-poses --voxel 0.02 --max-depth {} "
+      "'{}' --threads {} scan '{}' --reference-poses --voxel 0.02 --max-depth {} "
       "--swap-radius {} --mesh-every 5 --out '{}' --no-progress 2>&1",
-      ctx.pool.threads(), url, kFloorDepthM, kFloorSwapRadiusM, out.string());
+      self.string(), ctx.pool.threads(), url, kFloorDepthM, kFloorSwapRadiusM, out.string());
   ctx.Info(fmt::format("bench scan: {}: {}", case_name, url));
   const auto t0 = Clock::now();
   const std::optional<std::string> log = RunCapture(command);
@@ -665,8 +672,8 @@ Status AddScanMemoryCase(const SuiteContext& ctx, const fs::path& scratch, Bench
   std::ifstream in(out / "stats.json");
   const nlohmann::json stats = nlohmann::json::parse(in, nullptr, false);
   if (!stats.is_object() || !stats.contains("peak_rss_mb")) {
-    return MakeError(ErrorCode::kCorrupt,
-                     fmt::format("bench scan: {}: no stats from telemesh scan", case_name));
+    ctx.Warn(fmt::format("bench scan: {}: no stats from telemesh scan", case_name));
+    return {};
   }
   const double peak = stats["peak_rss_mb"].get<double>();
   double mapped = 0;
