@@ -233,7 +233,7 @@ void RegisterReconstruct(CLI::App& app) {
                 "--poses, a scan recording's trajectory.txt, or the source's ground truth)");
   sub->add_option("--poses", a->poses,
                   "With --static: a TUM trajectory of the first camera (e.g. one telemesh scan "
-                  "estimated)");
+                  "estimated); default: a recording's trajectory.txt, else the source's poses");
   sub->add_flag("--no-progress", a->no_progress, "No progress bar");
   AddCaptureOptions(sub, a->capture);
   AddTextureOptions(sub, a->capture);

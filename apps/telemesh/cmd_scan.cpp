@@ -434,7 +434,8 @@ void RegisterScan(CLI::App& app) {
                 "with reconstruct --static)");
   sub->add_flag("--save-map", a->save_map, "Also write the map to OUT/map.tmap (resume later)");
   sub->add_option("--resume", a->resume,
-                  "Continue the scan saved in this map file, from where it ended");
+                  "Continue the scan saved in this map file, from where it ended (default: a new "
+                  "map)");
   sub->add_option("--swap-radius", a->swap_radius_m,
                   "Keep only blocks within this many metres of the camera in memory; the rest go "
                   "to a compressed file in OUT and come back when revisited (0: keep all)")
@@ -456,7 +457,8 @@ void RegisterScan(CLI::App& app) {
   sub->add_option("--token", a->token, "--serve: the room's token (default: a random one)");
   sub->add_option("--relay", a->relay,
                   "Publish the live view to this relay room instead "
-                  "(ws://HOST:PORT/room/NAME?token=T, tcp://...)");
+                  "(ws://HOST:PORT/room/NAME?token=T, tcp://...; default: none, --serve runs "
+                  "its own)");
   sub->add_option("--web", a->web,
                   "--serve: folder of the web viewer (default: web/dist when built)");
   OnRun(sub, [a] { return RunScan(*a); });

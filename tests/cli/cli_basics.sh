@@ -40,7 +40,7 @@ n = int(head.split("element vertex ")[1].split()[0])
 assert n > 1000, n
 assert open(sys.argv[2], "rb").read(8) == b"\x89PNG\r\n\x1a\n"
 PY
-expect_rc 3 "a command this version does not include exits 3" -- "$bin" scan
-expect_contains "will scan a room" "and says what it will do"
+expect_rc 3 "a command this version does not include exits 3" -- "$bin" fleet
+expect_contains "will map terrain from a fleet of robots" "and says what it will do"
 expect_contains "does not include it yet" "and that this version lacks it"
 finish
