@@ -101,13 +101,7 @@ int RunReconstruct(const ReconstructArgs& a) {
   }
   const Transform3d T_depth_rig = src.rig().sensors[0].T_rig_depth.Inverse();
 
-  std::int64_t total = -1;
-  if (src.size() >= 0) {
-    const std::int64_t last = range->end >= 0 ? std::min(range->end, src.size()) : src.size();
-    total = std::max<std::int64_t>(0, last - range->first);
-  } else if (range->end >= 0) {
-    total = range->end - range->first;
-  }
+  const std::int64_t total = range->Count(src.size());
   Progress progress("reconstruct", total, !a.no_progress);
   nlohmann::json frames = nlohmann::json::array();
   std::vector<double> total_ms;

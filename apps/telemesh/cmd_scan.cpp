@@ -221,13 +221,7 @@ int RunScan(const ScanArgs& a) {
     }
   }
 
-  std::int64_t total = -1;
-  if (src.size() >= 0) {
-    const std::int64_t last = range->end >= 0 ? std::min(range->end, src.size()) : src.size();
-    total = std::max<std::int64_t>(0, last - range->first);
-  } else if (range->end >= 0) {
-    total = range->end - range->first;
-  }
+  const std::int64_t total = range->Count(src.size());
   Progress progress("scan", total, !a.no_progress);
   FrameSet set;
   DepthImage depth;

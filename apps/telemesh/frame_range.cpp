@@ -1,10 +1,19 @@
 #include "frame_range.hpp"
 
+#include <algorithm>
 #include <charconv>
 
 #include <fmt/format.h>
 
 namespace telemesh::app {
+
+std::int64_t FrameRange::Count(std::int64_t source_size) const {
+  if (source_size >= 0) {
+    const std::int64_t last = end >= 0 ? std::min(end, source_size) : source_size;
+    return std::max<std::int64_t>(0, last - first);
+  }
+  return end >= 0 ? end - first : -1;
+}
 
 Expected<FrameRange> ParseRange(const std::string& text) {
   const auto colon = text.find(':');

@@ -11,6 +11,7 @@
 
 #include <gtest/gtest.h>
 
+#include "scan_env.hpp"
 #include "support/test_data.hpp"
 #include "telemesh/core/process_cpu.hpp"
 #include "telemesh/eval/trajectory_metrics.hpp"
@@ -21,15 +22,8 @@
 namespace telemesh::pipeline {
 namespace {
 
-// TELEMESH_SCAN_OPT="key=value,...": overrides for measuring variants without rebuilding.
-double Opt(const char* key, double fallback) {
-  const char* v = std::getenv("TELEMESH_SCAN_OPT");
-  if (v == nullptr) return fallback;
-  const std::string s = std::string(",") + v;
-  const std::string k = std::string(",") + key + "=";
-  const std::size_t at = s.find(k);
-  return at == std::string::npos ? fallback : std::atof(s.c_str() + at + k.size());
-}
+using scan_env::LongRuns;
+using scan_env::Opt;
 
 ScanConfig WithOverrides(ScanConfig c) {
   c.tracking.photometric_weight = static_cast<float>(Opt("pw", c.tracking.photometric_weight));
@@ -48,11 +42,6 @@ ScanConfig WithOverrides(ScanConfig c) {
   c.previous_frame_intensity = Opt("pfi", c.previous_frame_intensity ? 1 : 0) != 0;
   c.tsdf.max_weight = static_cast<float>(Opt("maxw", c.tsdf.max_weight));
   return c;
-}
-
-bool LongRuns() {
-  const char* v = std::getenv("TELEMESH_SCAN_LONG");
-  return v != nullptr && std::string(v) == "1";
 }
 
 struct ScanFigures {

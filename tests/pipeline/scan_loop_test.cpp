@@ -10,6 +10,7 @@
 
 #include <gtest/gtest.h>
 
+#include "scan_env.hpp"
 #include "telemesh/eval/trajectory_metrics.hpp"
 #include "telemesh/pipeline/scan.hpp"
 #include "telemesh/sim/room_scan.hpp"
@@ -18,15 +19,8 @@
 namespace telemesh::pipeline {
 namespace {
 
-// TELEMESH_SCAN_OPT="key=value,...": overrides for measuring variants without rebuilding.
-double Opt(const char* key, double fallback) {
-  const char* v = std::getenv("TELEMESH_SCAN_OPT");
-  if (v == nullptr) return fallback;
-  const std::string s = std::string(",") + v;
-  const std::string k = std::string(",") + key + "=";
-  const std::size_t at = s.find(k);
-  return at == std::string::npos ? fallback : std::atof(s.c_str() + at + k.size());
-}
+using scan_env::LongRuns;
+using scan_env::Opt;
 
 std::unique_ptr<sim::RoomScan> Room(const Parallel& pool, double fps = 30.0, bool noise = true) {
   sim::RoomScanConfig c;
@@ -141,11 +135,6 @@ TEST(ScanLoop, DetectorFindsTheRevisitAndNothingElse) {
   EXPECT_GE(revisit_matches, 3);
   // Measured: 6 revisits (t = 39-46 s), edge errors 6.7-22.5 mm on the D435's noisy depth.
   EXPECT_LT(worst_revisit_error, 0.03);
-}
-
-bool LongRuns() {
-  const char* v = std::getenv("TELEMESH_SCAN_LONG");
-  return v != nullptr && std::string(v) == "1";
 }
 
 // ScanPipeline on the room: CI tracks 3 s of exact depth; TELEMESH_SCAN_LONG=1 one whole loop and

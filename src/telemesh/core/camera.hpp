@@ -33,6 +33,7 @@ struct Distortion {
   bool IsZero() const {
     return k1 == 0 && k2 == 0 && p1 == 0 && p2 == 0 && k3 == 0 && k4 == 0 && k5 == 0 && k6 == 0;
   }
+  friend bool operator==(const Distortion&, const Distortion&) = default;
 };
 
 struct CameraModel {

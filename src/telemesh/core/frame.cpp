@@ -7,6 +7,14 @@
 
 namespace telemesh {
 
+bool SensorCalibration::ColorRegistered() const {
+  const PinholeIntrinsics& d = depth_camera.intrinsics;
+  const PinholeIntrinsics& c = color_camera.intrinsics;
+  return c.width == d.width && c.height == d.height && c.fx == d.fx && c.fy == d.fy &&
+         c.cx == d.cx && c.cy == d.cy && color_camera.distortion == depth_camera.distortion &&
+         T_color_depth.R.isIdentity(0) && T_color_depth.t.isZero(0);
+}
+
 Expected<std::size_t> Rig::Find(const std::string& name) const {
   for (std::size_t i = 0; i < sensors.size(); ++i) {
     if (sensors[i].name == name) return i;

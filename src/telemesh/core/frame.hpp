@@ -26,6 +26,9 @@ struct SensorCalibration {
   float depth_units_per_m = 1000.0f;  // scale of the sensor's raw 16-bit depth
   double min_depth_m = 0.0;           // working range of the sensor; 0 = unknown
   double max_depth_m = 0.0;
+
+  // Colour is registered to depth: the same intrinsics, size and distortion, identity extrinsics.
+  bool ColorRegistered() const;
 };
 
 struct Rig {

@@ -4,28 +4,12 @@
 #include <cmath>
 
 namespace telemesh::pipeline {
-namespace {
-
-bool SameDistortion(const Distortion& a, const Distortion& b) {
-  return a.k1 == b.k1 && a.k2 == b.k2 && a.k3 == b.k3 && a.p1 == b.p1 && a.p2 == b.p2 &&
-         a.k4 == b.k4 && a.k5 == b.k5 && a.k6 == b.k6;
-}
-
-bool HasDistortion(const Distortion& d) { return !SameDistortion(d, Distortion{}); }
-
-}  // namespace
 
 ScanFrameAdapter::ScanFrameAdapter(const SensorCalibration& sensor)
     : sensor_(sensor), K_(sensor.depth_camera.intrinsics) {
   const CameraModel& d = sensor.depth_camera;
-  const CameraModel& c = sensor.color_camera;
-  distorted_ = HasDistortion(d.distortion);
-  color_registered_ = c.intrinsics.width == d.intrinsics.width &&
-                      c.intrinsics.height == d.intrinsics.height &&
-                      c.intrinsics.fx == d.intrinsics.fx && c.intrinsics.fy == d.intrinsics.fy &&
-                      c.intrinsics.cx == d.intrinsics.cx && c.intrinsics.cy == d.intrinsics.cy &&
-                      SameDistortion(c.distortion, d.distortion) &&
-                      sensor.T_color_depth.R.isIdentity(0) && sensor.T_color_depth.t.isZero(0);
+  distorted_ = !d.distortion.IsZero();
+  color_registered_ = sensor.ColorRegistered();
   if (distorted_) map_ = BuildUndistortMap(d, K_);
   if (!color_registered_) {
     CameraModel pinhole;

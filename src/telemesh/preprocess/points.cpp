@@ -60,18 +60,7 @@ Rgb8 SampleBilinearRgb8(const ColorImage& image, float x, float y) {
 
 PointExtractor::PointExtractor(const SensorCalibration& sensor)
     : sensor_(sensor), rays_(BuildRayTable(sensor.depth_camera)) {
-  const CameraModel& d = sensor.depth_camera;
-  const CameraModel& c = sensor.color_camera;
-  const Transform3d& T = sensor.T_color_depth;
-  color_registered_ = c.intrinsics.width == d.intrinsics.width &&
-                      c.intrinsics.height == d.intrinsics.height &&
-                      c.intrinsics.fx == d.intrinsics.fx && c.intrinsics.fy == d.intrinsics.fy &&
-                      c.intrinsics.cx == d.intrinsics.cx && c.intrinsics.cy == d.intrinsics.cy &&
-                      c.distortion.k1 == d.distortion.k1 && c.distortion.k2 == d.distortion.k2 &&
-                      c.distortion.k3 == d.distortion.k3 && c.distortion.p1 == d.distortion.p1 &&
-                      c.distortion.p2 == d.distortion.p2 && c.distortion.k4 == d.distortion.k4 &&
-                      c.distortion.k5 == d.distortion.k5 && c.distortion.k6 == d.distortion.k6 &&
-                      T.R.isIdentity(0) && T.t.isZero(0);
+  color_registered_ = sensor.ColorRegistered();
 }
 
 void PointExtractor::Extract(const RGBDFrame& frame, const Transform3f& T_out_depth,
