@@ -121,11 +121,13 @@ if(TELEMESH_FUZZ)
   add_subdirectory(fuzz)
 endif()
 
-# Everything but the unit tests: the program, the micro-benchmarks and the peers (scripts/build --programs; the
-# Release pass of scripts/test, whose unit tests run in the sanitizer build).
+# Everything but the unit tests: the program, the micro-benchmarks, the peers and the integration tests
+# (scripts/build --programs; the Release pass of scripts/test, whose unit tests run in the sanitizer build).
 if(TARGET telemesh)
   get_property(_benches GLOBAL PROPERTY TELEMESH_BENCHES)
-  set(_programs telemesh ${_benches})
+  # The test executables that hold integration tests (telemesh_add_test INTEGRATION_TESTS) come with the programs.
+  get_property(_integration_tests GLOBAL PROPERTY TELEMESH_INTEGRATION_TESTS)
+  set(_programs telemesh ${_benches} ${_integration_tests})
   if(TARGET telemesh_pcl_mesh)
     list(APPEND _programs telemesh_pcl_mesh)
   endif()

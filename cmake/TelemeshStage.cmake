@@ -49,27 +49,40 @@ function(telemesh_add_feature name)
   set_property(GLOBAL APPEND PROPERTY TELEMESH_FEATURES ${name})
 endfunction()
 
-# telemesh_add_test(NAME SOURCES ... LIBS ... [SHARED_FIXTURES Suite ...]): one GoogleTest executable registered
-# with CTest, one CTest test per GoogleTest test. A suite in SHARED_FIXTURES is one CTest test instead, so its
-# SetUpTestSuite (an expensive shared fixture such as a rendered studio frame) runs once rather than once per test.
+# telemesh_add_test(NAME SOURCES ... LIBS ... [SHARED_FIXTURES Suite ...] [INTEGRATION_TESTS Pattern ...]): one
+# GoogleTest executable registered with CTest, one CTest test per GoogleTest test (label `unit`). A suite in
+# SHARED_FIXTURES is one CTest test instead, so its SetUpTestSuite (an expensive shared fixture such as a rendered
+# studio frame) runs once rather than once per test. Tests matching an INTEGRATION_TESTS pattern (GoogleTest filter
+# syntax, e.g. `Suite.Name` or `Suite.*`: long accuracy runs over real data) are labelled `integration` instead and
+# run only in the optimized build, which then builds this executable with the programs; the sanitizer build leaves
+# them out.
 function(telemesh_add_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;SHARED_FIXTURES" ${ARGN})
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;SHARED_FIXTURES;INTEGRATION_TESTS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_compile_options(${name} PRIVATE ${TELEMESH_WARNINGS})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} telemesh_test_support GTest::gtest GTest::gmock GTest::gtest_main)
+  set(_env "TELEMESH_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
   set(_filter "")
   foreach(suite IN LISTS ARG_SHARED_FIXTURES)
     add_test(NAME ${suite} COMMAND ${name} --gtest_filter=${suite}.*)
-    set_tests_properties(${suite} PROPERTIES LABELS unit ENVIRONMENT "TELEMESH_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+    set_tests_properties(${suite} PROPERTIES LABELS unit ENVIRONMENT "${_env}"
                                              SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
     string(APPEND _filter "${suite}.*:")
   endforeach()
+  string(JOIN ":" _integration ${ARG_INTEGRATION_TESTS})
+  if(_integration)
+    string(APPEND _filter "${_integration}")
+  endif()
   if(_filter)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${_filter}"
-                         PROPERTIES LABELS unit ENVIRONMENT "TELEMESH_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+                         PROPERTIES LABELS unit ENVIRONMENT "${_env}")
   else()
-    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-                         PROPERTIES LABELS unit ENVIRONMENT "TELEMESH_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit ENVIRONMENT "${_env}")
+  endif()
+  if(_integration AND NOT TELEMESH_SANITIZE AND NOT TELEMESH_FUZZ)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "${_integration}"
+                         PROPERTIES LABELS integration ENVIRONMENT "${_env}")
+    set_property(GLOBAL APPEND PROPERTY TELEMESH_INTEGRATION_TESTS ${name})
   endif()
   set_property(GLOBAL APPEND PROPERTY TELEMESH_UNIT_TESTS ${name})
 endfunction()
