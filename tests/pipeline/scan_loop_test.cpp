@@ -25,6 +25,7 @@ using scan_env::Opt;
 std::unique_ptr<sim::RoomScan> Room(const Parallel& pool, double fps = 30.0, bool noise = true) {
   sim::RoomScanConfig c;
   c.noise = Opt("noise", noise ? 1 : 0) != 0;
+  c.profile = scan_env::OptText("profile", c.profile);
   c.distortion = false;  // the pipeline takes undistorted pinhole frames
   c.fps = fps;
   auto scan = sim::RoomScan::Create(c, pool);
