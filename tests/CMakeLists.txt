@@ -1,7 +1,8 @@
 include(GoogleTest)
 
 # Shared helpers for tests: where ../shared/data is, temporary folders.
-add_library(telemesh_test_support STATIC support/test_data.cpp)
+add_library(telemesh_test_support STATIC support/test_data.cpp
+            support/redis_server.cpp)
 target_include_directories(telemesh_test_support PUBLIC ${PROJECT_SOURCE_DIR}/tests)
 target_compile_options(telemesh_test_support PRIVATE ${TELEMESH_WARNINGS})
 target_compile_definitions(telemesh_test_support PRIVATE TELEMESH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
