@@ -8,6 +8,7 @@ pkg_check_modules(DRACO QUIET IMPORTED_TARGET draco)                # Debian lib
 
 telemesh_add_stage(codec
   SOURCES wire.cpp messages.cpp fragments.cpp mesh_codec.cpp frame.cpp audio.cpp map_update.cpp
+          map_node.cpp
   DEPENDS core io
   PRIVATE_LIBS meshoptimizer::meshoptimizer liblzf::liblzf ZLIB::ZLIB PkgConfig::ZSTD PkgConfig::OPUS
                nlohmann_json::nlohmann_json)
