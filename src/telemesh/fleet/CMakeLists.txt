@@ -2,4 +2,6 @@
 # policy, and the workers that share scans through Redis Streams or in-process queues.
 telemesh_add_stage(fleet
   SOURCES types.cpp
+          terrain.cpp
+          sending_policy.cpp
   DEPENDS core io sim codec)

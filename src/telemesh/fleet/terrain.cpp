@@ -1,0 +1,709 @@
+// Terrain nodes (docs/fleet.md, "Terrain nodes"). Seed 003 section 3.2: ground points update a
+// mesh per node, textured from the cameras; non-ground points are coloured and split by node.
+//
+// Per node: a height field of cells x cells (count, mean and variance of the ground heights, an
+// exponentially weighted running estimate once a cell has 1000 points, so it keeps adapting);
+// a texture of texture_px^2 texels with a quality byte each (0: never seen; else higher for a
+// nearer camera); coloured points one per voxel. The scan's cost is bounded by what it touches:
+// each touched cell is textured once per scan by its best camera through an affine map of the
+// cell's texels into the image (three projections per cell instead of one per texel).
+#include "telemesh/fleet/terrain.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <unordered_map>
+
+#include <fmt/format.h>
+#include <zlib.h>
+
+#include "telemesh/core/little_endian.hpp"
+#include "telemesh/io/image_codec.hpp"
+
+namespace telemesh::fleet {
+namespace {
+
+constexpr std::uint32_t kStateMagic = 0x5354'4D54;  // "TMTS"
+constexpr std::uint8_t kStateVersion = 1;
+constexpr std::size_t kStateHeaderSize = 68;
+constexpr Rgb8 kGrey{128, 128, 128};
+constexpr int kDepthBlock = 8;          // pixels per side of a cell of a camera's occluder buffer
+constexpr float kOcclusionRel = 0.05f;  // a surface is hidden behind an occluder this much nearer
+constexpr float kOcclusionAbs = 0.3f;   // ... plus this (metres)
+constexpr std::uint32_t kMeanWindow = 1000;  // cell estimates become exponentially weighted
+
+// A camera ready for projection: world to camera in float, intrinsics, distortion, and the
+// nearest non-ground depth per block of pixels (the occluders this scan saw).
+struct Cam {
+  Eigen::Matrix3f R;
+  Eigen::Vector3f t, centre;
+  float fx, fy, cx, cy;
+  float k[8];
+  bool distorted;
+  int w, h, bw, bh;
+  ImageView<const Rgb8> image;
+  std::vector<float> depth;
+};
+
+// Pixel of p_cam (z > 0): pinhole and OpenCV's rational Brown-Conrady distortion.
+inline void Project(const Cam& c, const Eigen::Vector3f& p, float& u, float& v) {
+  float x = p.x() / p.z(), y = p.y() / p.z();
+  if (c.distorted) {
+    const float r2 = x * x + y * y, r4 = r2 * r2, r6 = r4 * r2;
+    const float radial = (1 + c.k[0] * r2 + c.k[1] * r4 + c.k[4] * r6) /
+                         (1 + c.k[5] * r2 + c.k[6] * r4 + c.k[7] * r6);
+    const float xd = x * radial + 2 * c.k[2] * x * y + c.k[3] * (r2 + 2 * x * x);
+    const float yd = y * radial + c.k[2] * (r2 + 2 * y * y) + 2 * c.k[3] * x * y;
+    x = xd;
+    y = yd;
+  }
+  u = c.fx * x + c.cx;
+  v = c.fy * y + c.cy;
+}
+
+inline bool Inside(const Cam& c, float u, float v) {
+  return u >= -0.5f && v >= -0.5f && u < static_cast<float>(c.w) - 0.5f &&
+         v < static_cast<float>(c.h) - 0.5f;
+}
+
+inline float& DepthAt(Cam& c, float u, float v) {
+  const int bx = std::clamp(static_cast<int>(u + 0.5f) / kDepthBlock, 0, c.bw - 1);
+  const int by = std::clamp(static_cast<int>(v + 0.5f) / kDepthBlock, 0, c.bh - 1);
+  return c.depth[static_cast<std::size_t>(by * c.bw + bx)];
+}
+
+inline bool Occluded(const Cam& c, float u, float v, float z) {
+  const int bx = std::clamp(static_cast<int>(u + 0.5f) / kDepthBlock, 0, c.bw - 1);
+  const int by = std::clamp(static_cast<int>(v + 0.5f) / kDepthBlock, 0, c.bh - 1);
+  return c.depth[static_cast<std::size_t>(by * c.bw + bx)] <
+         z * (1 - kOcclusionRel) - kOcclusionAbs;
+}
+
+inline Rgb8 Sample(const Cam& c, float u, float v) {
+  const int x = std::clamp(static_cast<int>(std::lround(u)), 0, c.w - 1);
+  const int y = std::clamp(static_cast<int>(std::lround(v)), 0, c.h - 1);
+  return c.image(x, y);
+}
+
+std::uint8_t Quality(float dist, float max_range) {
+  const float q = 255.0f - std::round(dist * 254.0f / max_range);
+  return static_cast<std::uint8_t>(std::clamp(q, 1.0f, 255.0f));
+}
+
+std::uint64_t VoxelKey(float lx, float ly, float lz, float inv_voxel) {
+  const auto vx =
+      static_cast<std::uint64_t>(std::clamp(std::floor(lx * inv_voxel), 0.0f, 2097151.0f));
+  const auto vy =
+      static_cast<std::uint64_t>(std::clamp(std::floor(ly * inv_voxel), 0.0f, 2097151.0f));
+  const auto vz = static_cast<std::uint64_t>(
+      std::clamp(std::floor(lz * inv_voxel) + 1048576.0f, 0.0f, 2097151.0f));
+  return vx | vy << 21 | vz << 42;
+}
+
+void PutF32(std::uint8_t* p, float v) {
+  std::uint32_t u;
+  std::memcpy(&u, &v, 4);
+  Store32(p, u);
+}
+float GetF32(const std::uint8_t* p) {
+  const std::uint32_t u = Load32(p);
+  float v;
+  std::memcpy(&v, &u, 4);
+  return v;
+}
+void PutF64(std::uint8_t* p, double v) {
+  std::uint64_t u;
+  std::memcpy(&u, &v, 8);
+  Store64(p, u);
+}
+double GetF64(const std::uint8_t* p) {
+  const std::uint64_t u = Load64(p);
+  double v;
+  std::memcpy(&v, &u, 8);
+  return v;
+}
+
+Unexpected StateError(NodeKey key, std::string what) {
+  return MakeError(ErrorCode::kCorrupt,
+                   fmt::format("terrain node state {}: {}", NodeName(key), what));
+}
+
+}  // namespace
+
+struct TerrainBuilder::Node {
+  NodeKey key;
+  double origin_z = 0;
+  std::vector<std::uint32_t> count;   // per cell, row-major from the south-west corner
+  std::vector<float> mean, var;       // heights relative to origin_z
+  std::vector<Rgb8> texel;            // row 0 is the north edge
+  std::vector<std::uint8_t> quality;  // per texel, 0: never seen
+  std::vector<std::uint8_t> cell_q;   // per cell: the lowest texel quality inside it (derived)
+  std::vector<float> xyz;             // node-local
+  std::vector<std::uint8_t> rgb;
+  std::vector<std::uint8_t> coloured;  // per point: 1 from a camera, 0 grey
+  std::unordered_map<std::uint64_t, std::uint32_t> voxels;
+  std::vector<std::uint32_t> stamp;    // per cell: the last scan that touched it
+  std::vector<std::uint32_t> touched;  // cells this scan touched
+  std::uint32_t node_stamp = 0;        // the last scan that changed the node
+};
+
+struct TerrainBuilder::Scratch {
+  std::uint32_t scan = 0;
+  std::vector<Cam> cams;
+  std::vector<Node*> changed;
+  std::vector<std::int32_t> corner;  // BuildView: vertex of each cell corner, -1 none
+  std::vector<float> corner_z;
+  std::vector<std::uint8_t> corner_n;
+  std::vector<int> texel_cell;  // texel column/row -> cell column/row (same on both axes)
+  std::vector<int> cell_texel;  // cell column/row -> first texel (cells + 1 entries)
+  ColorImage image;
+  std::vector<std::uint8_t> raw;
+};
+
+TerrainBuilder::TerrainBuilder(const TerrainConfig& config)
+    : config_(config), scratch_(std::make_unique<Scratch>()) {
+  cells_ = std::max(1, static_cast<int>(std::lround(config_.node_size_m / config_.cell_m)));
+  cell_m_ = config_.node_size_m / cells_;
+  const int T = config_.texture_px;
+  // Texel u belongs to the cell holding its centre; cells' texels are contiguous ranges.
+  scratch_->texel_cell.resize(static_cast<std::size_t>(T));
+  scratch_->cell_texel.assign(static_cast<std::size_t>(cells_) + 1, T);
+  for (int u = T - 1; u >= 0; --u) {
+    const int c = std::min(cells_ - 1, static_cast<int>((u + 0.5) * cells_ / T));
+    scratch_->texel_cell[static_cast<std::size_t>(u)] = c;
+    scratch_->cell_texel[static_cast<std::size_t>(c)] = u;
+  }
+  for (int c = cells_ - 1; c >= 0; --c) {  // a cell narrower than a texel gets an empty range
+    auto& f = scratch_->cell_texel;
+    f[static_cast<std::size_t>(c)] =
+        std::min(f[static_cast<std::size_t>(c)], f[static_cast<std::size_t>(c) + 1]);
+  }
+}
+TerrainBuilder::~TerrainBuilder() = default;
+TerrainBuilder::TerrainBuilder(TerrainBuilder&&) noexcept = default;
+TerrainBuilder& TerrainBuilder::operator=(TerrainBuilder&&) noexcept = default;
+
+TerrainBuilder::Node& TerrainBuilder::NodeFor(NodeKey key, double z_hint) {
+  auto& slot = nodes_[key];
+  if (!slot) {
+    slot = std::make_unique<Node>();
+    Node& n = *slot;
+    n.key = key;
+    n.origin_z = std::floor(z_hint);
+    const auto nc = static_cast<std::size_t>(cells_) * static_cast<std::size_t>(cells_);
+    const auto nt =
+        static_cast<std::size_t>(config_.texture_px) * static_cast<std::size_t>(config_.texture_px);
+    n.count.assign(nc, 0);
+    n.mean.assign(nc, 0);
+    n.var.assign(nc, 0);
+    n.cell_q.assign(nc, 0);
+    n.stamp.assign(nc, 0);
+    n.texel.assign(nt, kGrey);
+    n.quality.assign(nt, 0);
+  }
+  return *slot;
+}
+
+Status TerrainBuilder::AddScan(const TerrainScan& scan, std::vector<NodeKey>& dirty) {
+  dirty.clear();
+  if (scan.ground.size() != scan.points_world.size()) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("terrain scan: {} ground flags for {} points", scan.ground.size(),
+                                 scan.points_world.size()));
+  }
+  Scratch& s = *scratch_;
+  const std::uint32_t stamp = ++s.scan;
+  s.changed.clear();
+  // Cameras, and the nearest non-ground surface per block of each.
+  s.cams.resize(scan.cameras.size());
+  for (std::size_t k = 0; k < scan.cameras.size(); ++k) {
+    const TerrainCamera& in = scan.cameras[k];
+    if (in.model == nullptr || in.image.empty() || in.image.width() != in.model->intrinsics.width ||
+        in.image.height() != in.model->intrinsics.height) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       fmt::format("terrain scan: camera {} lacks its model or an image of the "
+                                   "model's size",
+                                   k));
+    }
+    Cam& c = s.cams[k];
+    const Transform3d T_cam_world = in.T_world_cam.Inverse();
+    c.R = T_cam_world.R.cast<float>();
+    c.t = T_cam_world.t.cast<float>();
+    c.centre = in.T_world_cam.t.cast<float>();
+    const PinholeIntrinsics& ki = in.model->intrinsics;
+    c.fx = static_cast<float>(ki.fx);
+    c.fy = static_cast<float>(ki.fy);
+    c.cx = static_cast<float>(ki.cx);
+    c.cy = static_cast<float>(ki.cy);
+    const Distortion& d = in.model->distortion;
+    const double kd[8] = {d.k1, d.k2, d.p1, d.p2, d.k3, d.k4, d.k5, d.k6};
+    for (int i = 0; i < 8; ++i) c.k[i] = static_cast<float>(kd[i]);
+    c.distorted = !d.IsZero();
+    c.w = ki.width;
+    c.h = ki.height;
+    c.bw = (c.w + kDepthBlock - 1) / kDepthBlock;
+    c.bh = (c.h + kDepthBlock - 1) / kDepthBlock;
+    c.image = in.image;
+    c.depth.assign(static_cast<std::size_t>(c.bw * c.bh), std::numeric_limits<float>::infinity());
+  }
+  const std::size_t np = scan.points_world.size();
+  for (std::size_t i = 0; i < np; ++i) {
+    if (scan.ground[i] != 0) continue;
+    for (Cam& c : s.cams) {
+      const Eigen::Vector3f p = c.R * scan.points_world[i] + c.t;
+      if (p.z() < 0.3f) continue;
+      float u, v;
+      Project(c, p, u, v);
+      if (!Inside(c, u, v)) continue;
+      float& d = DepthAt(c, u, v);
+      d = std::min(d, p.z());
+    }
+  }
+
+  const double size = config_.node_size_m;
+  const auto inv_cell = static_cast<float>(1.0 / cell_m_);
+  const auto inv_voxel = static_cast<float>(1.0 / config_.point_voxel_m);
+  const auto fsize = static_cast<float>(size);
+  const std::uint32_t min_points = static_cast<std::uint32_t>(std::max(1, config_.min_cell_points));
+  Node* node = nullptr;
+  NodeKey last{std::numeric_limits<std::int32_t>::min(), 0};
+  float ox = 0, oy = 0;
+  auto node_at = [&](const Eigen::Vector3f& p) -> Node& {
+    const NodeKey key = NodeKeyAt(p.x(), p.y(), size);
+    if (node == nullptr || key != last) {
+      node = &NodeFor(key, p.z());
+      last = key;
+      const Eigen::Vector2d o = NodeOrigin(key, size);
+      ox = static_cast<float>(o.x());
+      oy = static_cast<float>(o.y());
+    }
+    return *node;
+  };
+  auto mark = [&](Node& n) {
+    if (n.node_stamp != stamp) {
+      n.node_stamp = stamp;
+      n.touched.clear();
+      s.changed.push_back(&n);
+    }
+  };
+  const float outlier = config_.outlier_m;
+  for (std::size_t i = 0; i < np; ++i) {
+    const Eigen::Vector3f& p = scan.points_world[i];
+    if (!p.allFinite()) continue;
+    Node& n = node_at(p);
+    const float lx = std::clamp(p.x() - ox, 0.0f, fsize), ly = std::clamp(p.y() - oy, 0.0f, fsize);
+    const float lz = static_cast<float>(p.z() - n.origin_z);
+    if (scan.ground[i] != 0) {
+      // Ground: the cell's robust running height.
+      const int cx = std::min(cells_ - 1, static_cast<int>(lx * inv_cell));
+      const int cy = std::min(cells_ - 1, static_cast<int>(ly * inv_cell));
+      const auto c = static_cast<std::size_t>(cy * cells_ + cx);
+      std::uint32_t& cnt = n.count[c];
+      const float delta = lz - n.mean[c];
+      if (cnt >= 3 && std::fabs(delta) > std::max(outlier, 3.0f * std::sqrt(n.var[c]))) continue;
+      cnt = std::min(cnt + 1, 0xFFFF'FFFFu - 1);
+      const float w = 1.0f / static_cast<float>(std::min(cnt, kMeanWindow));
+      n.mean[c] += delta * w;
+      n.var[c] = (1 - w) * (n.var[c] + w * delta * delta);  // West 1979, weighted variance
+      mark(n);
+      if (n.stamp[c] != stamp) {
+        n.stamp[c] = stamp;
+        n.touched.push_back(static_cast<std::uint32_t>(c));
+      }
+      continue;
+    }
+    // Non-ground: colour from the nearest camera that sees the point unoccluded, then one point
+    // per voxel, capped.
+    Rgb8 colour = kGrey;
+    bool seen = false;
+    float best = std::numeric_limits<float>::infinity();
+    for (const Cam& cam : s.cams) {
+      const Eigen::Vector3f q = cam.R * p + cam.t;
+      if (q.z() < 0.3f || q.z() >= best) continue;
+      float u, v;
+      Project(cam, q, u, v);
+      if (!Inside(cam, u, v) || Occluded(cam, u, v, q.z())) continue;
+      best = q.z();
+      colour = Sample(cam, u, v);
+      seen = true;
+    }
+    const std::uint64_t key = VoxelKey(lx, ly, lz, inv_voxel);
+    auto it = n.voxels.find(key);
+    if (it != n.voxels.end()) {
+      const std::uint32_t k = it->second;
+      if (seen && n.coloured[k] == 0) {  // a grey point gets its first camera colour
+        n.coloured[k] = 1;
+        n.rgb[3 * k] = colour.r;
+        n.rgb[3 * k + 1] = colour.g;
+        n.rgb[3 * k + 2] = colour.b;
+        mark(n);
+      }
+      continue;
+    }
+    if (n.coloured.size() >= config_.max_node_points) continue;
+    n.voxels.emplace(key, static_cast<std::uint32_t>(n.coloured.size()));
+    n.xyz.insert(n.xyz.end(), {lx, ly, lz});
+    n.rgb.insert(n.rgb.end(), {colour.r, colour.g, colour.b});
+    n.coloured.push_back(seen ? 1 : 0);
+    mark(n);
+  }
+
+  // Texture of the touched, observed cells: keep-best, the nearest unoccluded camera wins.
+  const int T = config_.texture_px;
+  const auto max_range = static_cast<float>(config_.max_texture_range_m);
+  const auto half = static_cast<float>(cell_m_ / 2);
+  const auto texel_m = static_cast<float>(size / T);
+  for (Node* n : s.changed) {
+    const Eigen::Vector2d o = NodeOrigin(n->key, size);
+    for (const std::uint32_t c : n->touched) {
+      if (n->count[c] < min_points) continue;
+      const int cx = static_cast<int>(c) % cells_, cy = static_cast<int>(c) / cells_;
+      const Eigen::Vector3f centre(static_cast<float>(o.x() + (cx + 0.5) * cell_m_),
+                                   static_cast<float>(o.y() + (cy + 0.5) * cell_m_),
+                                   static_cast<float>(n->origin_z + n->mean[c]));
+      int best = -1;
+      std::uint8_t best_q = n->cell_q[c];
+      for (std::size_t k = 0; k < s.cams.size(); ++k) {
+        const Cam& cam = s.cams[k];
+        const std::uint8_t q = Quality((centre - cam.centre).norm(), max_range);
+        if (q <= best_q || (centre - cam.centre).norm() > max_range) continue;
+        const Eigen::Vector3f pc = cam.R * centre + cam.t;
+        if (pc.z() < 0.5f) continue;
+        float u, v;
+        Project(cam, pc, u, v);
+        if (!Inside(cam, u, v) || Occluded(cam, u, v, pc.z())) continue;
+        best = static_cast<int>(k);
+        best_q = q;
+      }
+      if (best < 0) continue;
+      const Cam& cam = s.cams[static_cast<std::size_t>(best)];
+      // The cell as an affine map from metres (east, north) around its centre to pixels.
+      float u0, v0, ux, vx, uy, vy;
+      Project(cam, cam.R * centre + cam.t, u0, v0);
+      Project(cam, cam.R * (centre + Eigen::Vector3f(half, 0, 0)) + cam.t, ux, vx);
+      Project(cam, cam.R * (centre + Eigen::Vector3f(0, half, 0)) + cam.t, uy, vy);
+      const float jxu = (ux - u0) / half, jxv = (vx - v0) / half;
+      const float jyu = (uy - u0) / half, jyv = (vy - v0) / half;
+      const int tu0 = s.cell_texel[static_cast<std::size_t>(cx)];
+      const int tu1 = s.cell_texel[static_cast<std::size_t>(cx) + 1];
+      // Rows count from the north edge: cell row cy (from the south) is texel rows T-1-...
+      const int tv0 = T - s.cell_texel[static_cast<std::size_t>(cy) + 1];
+      const int tv1 = T - s.cell_texel[static_cast<std::size_t>(cy)];
+      std::uint8_t low = 255;
+      for (int tv = tv0; tv < tv1; ++tv) {
+        const float dy = static_cast<float>(o.y() + size - (tv + 0.5) * texel_m) - centre.y();
+        for (int tu = tu0; tu < tu1; ++tu) {
+          const float dx = static_cast<float>(o.x() + (tu + 0.5) * texel_m) - centre.x();
+          const float u = u0 + jxu * dx + jyu * dy, v = v0 + jxv * dx + jyv * dy;
+          const auto t = static_cast<std::size_t>(tv * T + tu);
+          if (Inside(cam, u, v) && n->quality[t] < best_q) {
+            n->texel[t] = Sample(cam, u, v);
+            n->quality[t] = best_q;
+          }
+          low = std::min(low, n->quality[t]);
+        }
+      }
+      n->cell_q[c] = low;
+    }
+  }
+  for (const Node* n : s.changed) dirty.push_back(n->key);
+  std::sort(dirty.begin(), dirty.end());
+  return {};
+}
+
+bool TerrainBuilder::HasNode(NodeKey key) const { return nodes_.contains(key); }
+
+std::vector<NodeKey> TerrainBuilder::Nodes() const {
+  std::vector<NodeKey> keys;
+  keys.reserve(nodes_.size());
+  for (const auto& [key, n] : nodes_) keys.push_back(key);
+  return keys;
+}
+
+void TerrainBuilder::DropNode(NodeKey key) { nodes_.erase(key); }
+
+std::vector<std::uint8_t> TerrainBuilder::TexelQuality(NodeKey key) const {
+  auto it = nodes_.find(key);
+  return it == nodes_.end() ? std::vector<std::uint8_t>{} : it->second->quality;
+}
+
+TerrainNodeStats TerrainBuilder::Stats(NodeKey key) const {
+  TerrainNodeStats st;
+  auto it = nodes_.find(key);
+  if (it == nodes_.end()) return st;
+  const Node& n = *it->second;
+  const auto min_points = static_cast<std::uint32_t>(std::max(1, config_.min_cell_points));
+  for (std::uint32_t c : n.count) st.observed_cells += c >= min_points ? 1 : 0;
+  st.triangles = 2 * st.observed_cells;
+  st.points = static_cast<std::uint32_t>(n.coloured.size());
+  for (std::uint8_t c : n.coloured) st.coloured_points += c;
+  for (std::uint8_t q : n.quality) st.textured_px += q > 0 ? 1 : 0;
+  // Vertices: the corners of observed cells.
+  std::vector<std::uint8_t> used(static_cast<std::size_t>((cells_ + 1) * (cells_ + 1)), 0);
+  for (int cy = 0; cy < cells_; ++cy) {
+    for (int cx = 0; cx < cells_; ++cx) {
+      if (n.count[static_cast<std::size_t>(cy * cells_ + cx)] < min_points) continue;
+      for (int k = 0; k < 4; ++k) {
+        used[static_cast<std::size_t>((cy + k / 2) * (cells_ + 1) + cx + k % 2)] = 1;
+      }
+    }
+  }
+  for (std::uint8_t u : used) st.vertices += u;
+  return st;
+}
+
+Status TerrainBuilder::BuildView(NodeKey key, codec::MapNode& out) {
+  auto it = nodes_.find(key);
+  if (it == nodes_.end()) {
+    return MakeError(ErrorCode::kNotFound,
+                     fmt::format("terrain node {}: not built", NodeName(key)));
+  }
+  const Node& n = *it->second;
+  Scratch& s = *scratch_;
+  const double size = config_.node_size_m;
+  out.ix = key.ix;
+  out.iy = key.iy;
+  out.size_m = static_cast<float>(size);
+  out.origin_z = n.origin_z;
+  out.removed = false;
+  out.point_xyz = n.xyz;
+  out.point_rgb = n.rgb;
+  out.vertices.clear();
+  out.indices.clear();
+  out.texture_jpeg.clear();
+  // Mesh: a vertex at each corner of an observed cell, its height the mean of the observed cells
+  // around it (in this node); two triangles per observed cell, none over holes.
+  const auto min_points = static_cast<std::uint32_t>(std::max(1, config_.min_cell_points));
+  const int nc = cells_ + 1;
+  s.corner.assign(static_cast<std::size_t>(nc * nc), -1);
+  s.corner_z.assign(static_cast<std::size_t>(nc * nc), 0.0f);
+  s.corner_n.assign(static_cast<std::size_t>(nc * nc), 0);
+  for (int cy = 0; cy < cells_; ++cy) {
+    for (int cx = 0; cx < cells_; ++cx) {
+      const auto c = static_cast<std::size_t>(cy * cells_ + cx);
+      if (n.count[c] < min_points) continue;
+      for (int k = 0; k < 4; ++k) {
+        const auto v = static_cast<std::size_t>((cy + k / 2) * nc + cx + k % 2);
+        s.corner_z[v] += n.mean[c];
+        ++s.corner_n[v];
+      }
+    }
+  }
+  std::uint32_t nv = 0;
+  for (int j = 0; j < nc; ++j) {
+    for (int i = 0; i < nc; ++i) {
+      const auto v = static_cast<std::size_t>(j * nc + i);
+      if (s.corner_n[v] == 0) continue;
+      s.corner[v] = static_cast<std::int32_t>(nv++);
+      const auto x = static_cast<float>(i * cell_m_), y = static_cast<float>(j * cell_m_);
+      out.vertices.insert(out.vertices.end(),
+                          {x, y, s.corner_z[v] / s.corner_n[v], static_cast<float>(x / size),
+                           static_cast<float>(1.0 - y / size)});
+    }
+  }
+  for (int cy = 0; cy < cells_; ++cy) {
+    for (int cx = 0; cx < cells_; ++cx) {
+      if (n.count[static_cast<std::size_t>(cy * cells_ + cx)] < min_points) continue;
+      const auto at = [&](int i, int j) {
+        return static_cast<std::uint32_t>(s.corner[static_cast<std::size_t>(j * nc + i)]);
+      };
+      // Counter-clockwise seen from above (x east, y north).
+      out.indices.insert(out.indices.end(), {at(cx, cy), at(cx + 1, cy), at(cx + 1, cy + 1),
+                                             at(cx, cy), at(cx + 1, cy + 1), at(cx, cy + 1)});
+    }
+  }
+  if (nv > 0) {
+    const int T = config_.texture_px;
+    s.image = ColorImage(T, T);
+    std::copy(n.texel.begin(), n.texel.end(), s.image.data());
+    TELEMESH_ASSIGN_OR_RETURN(
+        out.texture_jpeg,
+        io::EncodeJpeg(ImageView<const Rgb8>(s.image.view()), config_.jpeg_quality));
+  }
+  return {};
+}
+
+Status TerrainBuilder::WriteView(NodeKey key, std::uint64_t node_version,
+                                 std::vector<std::uint8_t>& out) {
+  codec::MapNode view;
+  TELEMESH_RETURN_IF_ERROR(BuildView(key, view));
+  view.node_version = node_version;
+  return codec::WriteMapNode(view, out);
+}
+
+Status TerrainBuilder::SaveState(NodeKey key, std::vector<std::uint8_t>& out) const {
+  auto it = nodes_.find(key);
+  if (it == nodes_.end()) {
+    return MakeError(ErrorCode::kNotFound,
+                     fmt::format("terrain node {}: not built", NodeName(key)));
+  }
+  const Node& n = *it->second;
+  const std::size_t nc = n.count.size(), nt = n.quality.size(), np = n.coloured.size();
+  std::vector<std::uint8_t>& raw = scratch_->raw;
+  raw.resize(nc * 12 + nt * 4 + np * 16);
+  std::uint8_t* p = raw.data();
+  for (std::size_t c = 0; c < nc; ++c) Store32(p + 4 * c, n.count[c]);
+  p += 4 * nc;
+  for (std::size_t c = 0; c < nc; ++c) PutF32(p + 4 * c, n.mean[c]);
+  p += 4 * nc;
+  for (std::size_t c = 0; c < nc; ++c) PutF32(p + 4 * c, n.var[c]);
+  p += 4 * nc;
+  std::memcpy(p, n.texel.data(), 3 * nt);
+  p += 3 * nt;
+  std::memcpy(p, n.quality.data(), nt);
+  p += nt;
+  for (std::size_t k = 0; k < 3 * np; ++k) PutF32(p + 4 * k, n.xyz[k]);
+  p += 12 * np;
+  std::memcpy(p, n.rgb.data(), 3 * np);
+  p += 3 * np;
+  std::memcpy(p, n.coloured.data(), np);
+  uLongf stored = compressBound(static_cast<uLong>(raw.size()));
+  out.assign(kStateHeaderSize + stored, 0);
+  if (compress2(out.data() + kStateHeaderSize, &stored, raw.data(), static_cast<uLong>(raw.size()),
+                6) != Z_OK) {
+    return MakeError(ErrorCode::kInternal, "terrain node state: zlib compress2 failed");
+  }
+  out.resize(kStateHeaderSize + stored);
+  std::uint8_t* h = out.data();
+  Store32(h, kStateMagic);
+  h[4] = kStateVersion;
+  Store32(h + 8, static_cast<std::uint32_t>(key.ix));
+  Store32(h + 12, static_cast<std::uint32_t>(key.iy));
+  PutF64(h + 16, config_.node_size_m);
+  PutF64(h + 24, cell_m_);
+  Store32(h + 32, static_cast<std::uint32_t>(cells_));
+  Store32(h + 36, static_cast<std::uint32_t>(config_.texture_px));
+  PutF64(h + 40, config_.point_voxel_m);
+  PutF64(h + 48, n.origin_z);
+  Store32(h + 56, static_cast<std::uint32_t>(np));
+  Store32(h + 60, static_cast<std::uint32_t>(raw.size()));
+  Store32(h + 64, static_cast<std::uint32_t>(stored));
+  return {};
+}
+
+Status TerrainBuilder::LoadState(std::span<const std::uint8_t> state) {
+  if (state.size() < kStateHeaderSize) {
+    return MakeError(ErrorCode::kCorrupt,
+                     fmt::format("terrain node state: {} bytes is shorter than its {}-byte header",
+                                 state.size(), kStateHeaderSize));
+  }
+  const std::uint8_t* h = state.data();
+  if (Load32(h) != kStateMagic) {
+    return MakeError(ErrorCode::kCorrupt,
+                     fmt::format("terrain node state: magic: 0x{:08X} is not 0x{:08X} (\"TMTS\")",
+                                 Load32(h), kStateMagic));
+  }
+  if (h[4] != kStateVersion) {
+    return MakeError(ErrorCode::kUnsupported,
+                     fmt::format("terrain node state: version: {} is not {}", h[4], kStateVersion));
+  }
+  const NodeKey key{static_cast<std::int32_t>(Load32(h + 8)),
+                    static_cast<std::int32_t>(Load32(h + 12))};
+  const double node_size = GetF64(h + 16), cell = GetF64(h + 24), voxel = GetF64(h + 40);
+  const std::uint32_t cells = Load32(h + 32), tex = Load32(h + 36);
+  if (node_size != config_.node_size_m || cell != cell_m_ ||
+      cells != static_cast<std::uint32_t>(cells_) ||
+      tex != static_cast<std::uint32_t>(config_.texture_px) || voxel != config_.point_voxel_m) {
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        fmt::format("terrain node state {}: made with node_size_m {}, cell_m {} ({} "
+                    "cells), texture_px {}, point_voxel_m {}; this builder has {}, {} "
+                    "({}), {}, {}",
+                    NodeName(key), node_size, cell, cells, tex, voxel, config_.node_size_m, cell_m_,
+                    cells_, config_.texture_px, config_.point_voxel_m));
+  }
+  const double origin_z = GetF64(h + 48);
+  if (!std::isfinite(origin_z))
+    return StateError(key, fmt::format("origin_z: {} is not finite", origin_z));
+  const std::uint32_t np = Load32(h + 56), raw_size = Load32(h + 60), stored = Load32(h + 64);
+  if (np > config_.max_node_points) {
+    return StateError(
+        key, fmt::format("points: {} exceeds max_node_points {}", np, config_.max_node_points));
+  }
+  const std::size_t nc = static_cast<std::size_t>(cells_) * static_cast<std::size_t>(cells_);
+  const std::size_t nt = static_cast<std::size_t>(tex) * tex;
+  const std::size_t want = nc * 12 + nt * 4 + static_cast<std::size_t>(np) * 16;
+  if (raw_size != want) {
+    return StateError(key,
+                      fmt::format("raw_size: {} is not the {} bytes of {} cells, {} texels and "
+                                  "{} points",
+                                  raw_size, want, nc, nt, np));
+  }
+  if (stored != state.size() - kStateHeaderSize) {
+    return StateError(key, fmt::format("stored_size: {} but {} bytes follow the header", stored,
+                                       state.size() - kStateHeaderSize));
+  }
+  std::vector<std::uint8_t>& raw = scratch_->raw;
+  raw.resize(raw_size);
+  uLongf dest = raw_size;
+  uLong src = stored;
+  if (uncompress2(raw.data(), &dest, state.data() + kStateHeaderSize, &src) != Z_OK ||
+      dest != raw_size || src != stored) {
+    return StateError(key, fmt::format("the zlib body of {} bytes does not inflate to raw_size {}",
+                                       stored, raw_size));
+  }
+  auto node = std::make_unique<Node>();
+  Node& n = *node;
+  n.key = key;
+  n.origin_z = origin_z;
+  const std::uint8_t* p = raw.data();
+  n.count.resize(nc);
+  n.mean.resize(nc);
+  n.var.resize(nc);
+  for (std::size_t c = 0; c < nc; ++c) n.count[c] = Load32(p + 4 * c);
+  p += 4 * nc;
+  for (std::size_t c = 0; c < nc; ++c) n.mean[c] = GetF32(p + 4 * c);
+  p += 4 * nc;
+  for (std::size_t c = 0; c < nc; ++c) n.var[c] = GetF32(p + 4 * c);
+  p += 4 * nc;
+  for (std::size_t c = 0; c < nc; ++c) {
+    if (!std::isfinite(n.mean[c]) || !(n.var[c] >= 0) || !std::isfinite(n.var[c])) {
+      return StateError(key, fmt::format("cell {}: height {} / variance {} is not finite", c,
+                                         n.mean[c], n.var[c]));
+    }
+  }
+  n.texel.resize(nt);
+  std::memcpy(n.texel.data(), p, 3 * nt);
+  p += 3 * nt;
+  n.quality.assign(p, p + nt);
+  p += nt;
+  n.xyz.resize(3 * static_cast<std::size_t>(np));
+  for (std::size_t k = 0; k < n.xyz.size(); ++k) n.xyz[k] = GetF32(p + 4 * k);
+  p += 12 * static_cast<std::size_t>(np);
+  n.rgb.assign(p, p + 3 * static_cast<std::size_t>(np));
+  p += 3 * static_cast<std::size_t>(np);
+  n.coloured.assign(p, p + np);
+  const auto inv_voxel = static_cast<float>(1.0 / config_.point_voxel_m);
+  const auto fsize = static_cast<float>(config_.node_size_m);
+  for (std::uint32_t k = 0; k < np; ++k) {
+    const float x = n.xyz[3 * k], y = n.xyz[3 * k + 1], z = n.xyz[3 * k + 2];
+    if (!(x >= 0 && x <= fsize && y >= 0 && y <= fsize) || !std::isfinite(z)) {
+      return StateError(key,
+                        fmt::format("points[{}]: ({}, {}, {}) is outside the node", k, x, y, z));
+    }
+    if (n.coloured[k] > 1)
+      return StateError(
+          key, fmt::format("points[{}]: coloured flag {} is not 0 or 1", k, n.coloured[k]));
+    if (!n.voxels.emplace(VoxelKey(x, y, z, inv_voxel), k).second) {
+      return StateError(key, fmt::format("points[{}]: shares its voxel with an earlier point", k));
+    }
+  }
+  // Derived: the lowest texel quality per cell.
+  const Scratch& s = *scratch_;
+  const int T = config_.texture_px;
+  n.cell_q.assign(nc, 255);
+  for (int tv = 0; tv < T; ++tv) {
+    const int cy = s.texel_cell[static_cast<std::size_t>(T - 1 - tv)];
+    for (int tu = 0; tu < T; ++tu) {
+      auto& q = n.cell_q[static_cast<std::size_t>(cy * cells_ +
+                                                  s.texel_cell[static_cast<std::size_t>(tu)])];
+      q = std::min(q, n.quality[static_cast<std::size_t>(tv * T + tu)]);
+    }
+  }
+  n.stamp.assign(nc, 0);
+  nodes_[key] = std::move(node);
+  return {};
+}
+
+}  // namespace telemesh::fleet
