@@ -1,2 +1,11 @@
+find_package(PkgConfig REQUIRED)  # the Lidar codec test measures float xyz + zstd as a baseline
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 telemesh_add_test(fleet_test SOURCES types_test.cpp LIBS telemesh::fleet)
 telemesh_add_test(fleet_broker_test SOURCES broker_test.cpp LIBS telemesh::fleet)
+telemesh_add_test(fleet_georef_test SOURCES georef_test.cpp LIBS telemesh::fleet)
+telemesh_add_test(fleet_ground_test SOURCES ground_test.cpp LIBS telemesh::fleet)
+telemesh_add_test(fleet_lidar_codec_test SOURCES lidar_codec_test.cpp LIBS telemesh::fleet PkgConfig::ZSTD)
+telemesh_add_test(fleet_robot_source_test SOURCES robot_source_test.cpp LIBS telemesh::fleet telemesh::sim telemesh::io)
+telemesh_add_test(fleet_sending_policy_test SOURCES sending_policy_test.cpp LIBS telemesh::fleet telemesh::sim)
+telemesh_add_test(fleet_terrain_test SOURCES terrain_test.cpp LIBS telemesh::fleet telemesh::sim)
+telemesh_add_test(fleet_uplink_test SOURCES uplink_test.cpp LIBS telemesh::fleet)
