@@ -9,3 +9,5 @@ if(TARGET telemesh)
   add_dependencies(io_test telemesh)
   target_compile_definitions(io_test PRIVATE TELEMESH_CLI="$<TARGET_FILE:telemesh>")
 endif()
+# Velodyne packets and pcap: round trips a simulated revolution, so it links the simulator.
+telemesh_add_test(velodyne_test SOURCES velodyne_test.cpp LIBS telemesh::io telemesh::sim)
