@@ -22,10 +22,12 @@ telemesh_add_fuzzer(fuzz_udp_fragments SOURCES fuzz_udp_fragments.cpp LIBS telem
 telemesh_add_fuzzer(fuzz_map_file SOURCES fuzz_map_file.cpp LIBS telemesh::fusion)
 telemesh_add_fuzzer(fuzz_imu_csv SOURCES fuzz_imu_csv.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_map_update SOURCES fuzz_map_update.cpp LIBS telemesh::codec)
+telemesh_add_fuzzer(fuzz_velodyne SOURCES fuzz_velodyne.cpp LIBS telemesh::io)
 
 # Seed corpora from telemesh's own writers (an ordinary program, not a fuzzer).
 add_executable(fuzz_make_seeds make_seeds.cpp)
 target_link_libraries(fuzz_make_seeds PRIVATE telemesh::io telemesh::codec)
+target_link_libraries(fuzz_make_seeds PRIVATE telemesh::fleet)  # Lidar codec and uplink seeds
 
 # `scripts/build --fuzz` builds this target: every fuzzer and what it needs, nothing else.
 get_property(_fuzzers GLOBAL PROPERTY TELEMESH_FUZZERS)

@@ -16,6 +16,7 @@
 #include "telemesh/io/ply.hpp"
 #include "telemesh/io/rig_json.hpp"
 #include "telemesh/io/trajectory.hpp"
+#include "telemesh/io/velodyne.hpp"
 
 using namespace telemesh;
 
@@ -167,6 +168,35 @@ int main(int argc, char** argv) {
     const codec::TextureRegion regions[] = {{0, 0, 0, 8, 8}, {1, 8, 0, 8, 8}};
     ok = ok && enc.Encode(fm, photo.view(), regions, config, frame).has_value();
     put("mesh_frame/views.bin", frame);
+  }
+  // Velodyne: a short synthetic sweep as one raw packet and as a pcap capture of 3 packets.
+  {
+    io::LidarScan sweep;
+    for (int step = 0; step < 30; ++step) {
+      for (int ring = 0; ring < 32; ring += 3) {
+        const float az = 12.0f * static_cast<float>(step);
+        const float r = 5.0f + 0.1f * static_cast<float>(ring);
+        const float el = (-30.67f + 1.333f * static_cast<float>(ring)) * 0.0174533f;
+        const float a = az * 0.0174533f;
+        sweep.cloud.positions.emplace_back(r * std::cos(el) * std::cos(a),
+                                           r * std::cos(el) * std::sin(a), r * std::sin(el));
+        sweep.ring.push_back(static_cast<std::uint8_t>(ring));
+        sweep.azimuth_deg.push_back(az);
+        sweep.intensity.push_back(static_cast<float>(ring * 8));
+        sweep.time_s.push_back(static_cast<float>(
+            step * io::kHdl32CycleS + io::Hdl32LaserOfRing(ring) * io::kHdl32LaserGapS));
+      }
+    }
+    auto packets = io::EncodeHdl32Packets(sweep, 1.0);
+    ok = ok && packets.has_value();
+    if (packets) {
+      put("velodyne/packet.bin",
+          std::vector<std::uint8_t>(packets->begin(), packets->begin() + io::kHdl32PacketBytes));
+      std::filesystem::create_directories(out / "velodyne", ec);
+      io::Hdl32PcapWriter w;
+      ok = ok && w.Open(out / "velodyne" / "sweep.pcap") && w.WriteRevolution(sweep, 1.0) &&
+           w.Close();
+    }
   }
   if (!ok) std::fprintf(stderr, "fuzz_make_seeds: a writer failed\n");
   return ok ? 0 : 1;

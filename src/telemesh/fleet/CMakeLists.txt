@@ -1,5 +1,9 @@
 # The fleet stage (docs/fleet.md): robot ingest, IMU-GPS to world, ground segmentation, terrain nodes, the sending
 # policy, and the workers that share scans through Redis Streams or in-process queues.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)  # the Lidar codec's channels
 telemesh_add_stage(fleet
   SOURCES types.cpp
-  DEPENDS core io sim codec)
+          lidar_codec.cpp uplink.cpp
+  DEPENDS core io sim codec
+  PRIVATE_LIBS PkgConfig::ZSTD)
