@@ -2,4 +2,6 @@
 # policy, and the workers that share scans through Redis Streams or in-process queues.
 telemesh_add_stage(fleet
   SOURCES types.cpp
+          georef.cpp
+          ground.cpp
   DEPENDS core io sim codec)
