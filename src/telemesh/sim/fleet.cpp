@@ -76,6 +76,10 @@ Expected<std::unique_ptr<Fleet>> Fleet::Create(const FleetConfig& config, const 
     return MakeError(ErrorCode::kInvalidArgument,
                      fmt::format("fleet camera_hz: {} is not 0-30", config.camera_hz));
   }
+  if (!(config.camera_noise_dn >= 0.0 && config.camera_noise_dn <= 20.0)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     fmt::format("fleet camera_noise_dn: {} is not 0-20", config.camera_noise_dn));
+  }
   if (!(config.speed_mps > 0.0 && config.speed_mps <= 30.0)) {
     return MakeError(ErrorCode::kInvalidArgument,
                      fmt::format("fleet speed_mps: {} is not in (0, 30]", config.speed_mps));
@@ -191,6 +195,28 @@ void Fleet::RenderCamera(int robot, int cam, double t, const Parallel& pool, Col
       }
     }
   });
+  if (!config_.camera_noise || config_.camera_noise_dn <= 0.0) return;
+  // The sensor noise after the sky (the sky is seen through the same sensor), as the RGB-D
+  // profiles' colour: one triangular luminance draw per pixel from a hash of the pixel index and a
+  // key of (seed, robot, camera, time in microseconds), added to each channel.
+  const std::uint64_t key =
+      StreamKey(config_.seed, std::llround(t * 1e6),
+                static_cast<std::uint32_t>(robot * kFleetCameras + cam), 0xC0105u);
+  const std::uint32_t key32 = Hash32(static_cast<std::uint32_t>(key ^ (key >> 32)));
+  const auto dn = static_cast<float>(config_.camera_noise_dn);
+  std::uint8_t* const px = reinterpret_cast<std::uint8_t*>(out.data());
+  static_assert(sizeof(Rgb8) == 3);
+  pool.For(0, k.height, 16, [&](std::int64_t y0, std::int64_t y1) {
+    const auto i0 = static_cast<std::uint32_t>(y0 * k.width),
+               i1 = static_cast<std::uint32_t>(y1 * k.width);
+    for (std::uint32_t i = i0; i < i1; ++i) {
+      const float n = dn * Triangular(Hash32(i ^ key32)) + 0.5f;
+      for (int ch = 0; ch < 3; ++ch) {
+        std::uint8_t& v = px[3 * static_cast<std::size_t>(i) + static_cast<std::size_t>(ch)];
+        v = static_cast<std::uint8_t>(std::clamp(FastFloor(static_cast<float>(v) + n), 0, 255));
+      }
+    }
+  });
 }
 
 struct FleetWriter::RobotLog {
@@ -235,6 +261,7 @@ Expected<FleetWriter> FleetWriter::Create(const std::filesystem::path& dir, Flee
                     {"cx", k.cx},
                     {"cy", k.cy},
                     {"rate_hz", c.camera_hz},
+                    {"noise_dn", c.camera_noise ? c.camera_noise_dn : 0.0},
                     {"T_base_cam", PoseJson(fleet.T_base_cam(i))}});
   }
   const NavNoise& n = c.nav;

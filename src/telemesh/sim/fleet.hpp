@@ -33,6 +33,11 @@ struct FleetConfig {
   double speed_mps = 8.0;   // mean driving speed (each robot varies it by +-15 %, smoothly)
   std::string lidar = "hdl-32e";
   LidarNoise lidar_noise;
+  // Colour sensor noise of the cameras, the RGB-D profiles' model (SensorProfile::color_noise_dn):
+  // zero-mean luminance noise per pixel with this standard deviation in grey levels, fresh per
+  // image, drawn from the seed, robot, camera and time. Off: the noise-free rendering.
+  bool camera_noise = true;
+  double camera_noise_dn = 1.5;  // 0-20
   NavNoise nav;
   TerrainConfig terrain;                                        // its seed is replaced by `seed`
   Eigen::Vector3d origin_lat_lon_alt{48.1372, 11.5755, 519.0};  // of the world (ENU) origin
@@ -56,7 +61,8 @@ class Fleet {
   // Lidar revolution `index` of robot k (starting at index / rate); see CastRevolution.
   void Scan(int robot, std::int64_t index, const Parallel& pool, io::LidarScan& out,
             LidarTruth* truth = nullptr);
-  // Camera `cam` of robot k at time t: noise-free colour, sky where nothing is hit.
+  // Camera `cam` of robot k at time t: shaded colour, sky where nothing is hit, and the sensor
+  // noise of config().camera_noise.
   void RenderCamera(int robot, int cam, double t_s, const Parallel& pool, ColorImage& out);
 
   const FleetConfig& config() const { return config_; }

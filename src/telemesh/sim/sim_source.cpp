@@ -8,9 +8,7 @@
 #include <fmt/format.h>
 
 namespace telemesh::sim {
-namespace {
-
-Expected<double> ParseNumber(std::string_view key, std::string_view value) {
+Expected<double> ParseSimUrlNumber(std::string_view key, std::string_view value) {
   const std::string s(value);
   char* end = nullptr;
   const double v = std::strtod(s.c_str(), &end);
@@ -21,17 +19,14 @@ Expected<double> ParseNumber(std::string_view key, std::string_view value) {
   return v;
 }
 
-Expected<bool> ParseBool(std::string_view key, std::string_view value) {
+Expected<bool> ParseSimUrlBool(std::string_view key, std::string_view value) {
   if (value == "1" || value == "true" || value == "on") return true;
   if (value == "0" || value == "false" || value == "off") return false;
   return MakeError(ErrorCode::kInvalidArgument,
                    fmt::format("sim url: {}={} is not 0 or 1", key, value));
 }
 
-// Splits a query "k1=v1&k2=v2" and calls on_item(key, value) for each pair, stopping at the first
-// error.
-template <typename Item>
-Status ForEachQueryItem(std::string_view query, Item&& on_item) {
+Status ForEachSimUrlItem(std::string_view query, const SimUrlItemFn& on_item) {
   while (!query.empty()) {
     const std::size_t amp = query.find('&');
     const std::string_view item = query.substr(0, amp);
@@ -46,6 +41,18 @@ Status ForEachQueryItem(std::string_view query, Item&& on_item) {
     TELEMESH_RETURN_IF_ERROR(on_item(key, value));
   }
   return {};
+}
+
+namespace {
+
+Expected<double> ParseNumber(std::string_view key, std::string_view value) {
+  return ParseSimUrlNumber(key, value);
+}
+Expected<bool> ParseBool(std::string_view key, std::string_view value) {
+  return ParseSimUrlBool(key, value);
+}
+Status ForEachQueryItem(std::string_view query, const SimUrlItemFn& on_item) {
+  return ForEachSimUrlItem(query, on_item);
 }
 
 }  // namespace
@@ -63,9 +70,9 @@ Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames) {
     return MakeError(
         ErrorCode::kUnsupported,
         fmt::format("sim url: scene '{}' is not a studio (sim://room and sim://floor open the "
-                    "hand-held scans; "
-                    "the terrain's robots are "
-                    "written to files by `telemesh simulate fleet`, not streamed)",
+                    "hand-held scans; sim://terrain and sim://fleet are Lidar robots, not RGB-D "
+                    "sources: stream one with `telemesh fleet robot --source "
+                    "sim://terrain?robot=K`)",
                     scene));
   }
   StudioConfig c;

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -76,5 +77,13 @@ Expected<StudioConfig> ParseSimUrl(std::string_view url, std::int64_t* frames = 
 // (keys: profile, seed, noise, distortion, fps, frames, imu (0/1), imu_hz) or
 // sim://floor?area=200&profile=...&seed=1&imu=1 (the same keys and area, m^2) as a RoomSource.
 Expected<std::unique_ptr<FrameSource>> OpenSimSource(std::string_view url, const Parallel& pool);
+
+// The query parsing every sim:// scene shares (the fleet's robot sources too): "k1=v1&k2=v2" calls
+// on_item(key, value) per pair and stops at its first error; numbers and 0/1 switches are checked,
+// with errors naming the key and value.
+using SimUrlItemFn = std::function<Status(std::string_view key, std::string_view value)>;
+Status ForEachSimUrlItem(std::string_view query, const SimUrlItemFn& on_item);
+Expected<double> ParseSimUrlNumber(std::string_view key, std::string_view value);
+Expected<bool> ParseSimUrlBool(std::string_view key, std::string_view value);
 
 }  // namespace telemesh::sim
