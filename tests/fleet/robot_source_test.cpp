@@ -11,6 +11,7 @@
 
 #include "support/test_data.hpp"
 #include "telemesh/io/file.hpp"
+#include "telemesh/io/image_codec.hpp"
 #include "telemesh/io/trajectory.hpp"
 #include "telemesh/sim/fleet.hpp"
 
@@ -242,6 +243,75 @@ TEST(RobotSource, KittiFolderWithPoses) {
   auto uri =
       OpenRobotSource(data.string() + "?poses=poses_velo_estimated_icp.txt&pace=0", {}, pool);
   ASSERT_TRUE(uri) << uri.error().ToString();
+}
+
+TEST(RobotSource, KittiFolderWithTumPosesCalibAndImages) {
+  TELEMESH_REQUIRE_DATA(data, "kitti_velodyne_6frames_patchworkpp");
+  testing::ScratchDir dir;
+  std::filesystem::create_directories(dir.path() / "velodyne");
+  std::filesystem::create_directories(dir.path() / "image_02");
+  for (const char* n : {"000000", "000001"}) {
+    std::filesystem::copy_file(data / "velodyne" / (std::string(n) + ".bin"),
+                               dir.path() / "velodyne" / (std::string(n) + ".bin"));
+  }
+  // One image only (scan 1 has none), 40 x 30 pixels.
+  ColorImage img(40, 30, Rgb8{10, 20, 30});
+  img.data()[5] = {200, 100, 50};
+  auto png = io::EncodePng(img.view());
+  ASSERT_TRUE(png);
+  ASSERT_TRUE(io::WriteFileAtomic(dir.path() / "image_02" / "000000.png", *png));
+  ASSERT_TRUE(io::WriteFileAtomic(dir.path() / "times.txt", "0.5\n0.6\n"));
+  // TUM poses bracketing the scan times: x moves 1 m per 0.2 s.
+  ASSERT_TRUE(io::WriteFileAtomic(dir.path() / "traj.txt",
+                                  "0.4 0 0 0 0 0 0 1\n0.6 1 0 0 0 0 0 1\n0.8 2 0 0 0 0 0 1\n"));
+  // KITTI odometry calib: P2 with fx 700, cx 20, and a 0.06 m baseline term; Tr a rotation of
+  // Velodyne axes (x forward) to camera axes (z forward) with an offset.
+  ASSERT_TRUE(io::WriteFileAtomic(dir.path() / "calib.txt",
+                                  "P0: 700 0 20 0 0 700 15 0 0 0 1 0\n"
+                                  "P2: 700 0 20 42 0 700 15 0 0 0 1 0\n"
+                                  "Tr: 0 -1 0 0.1 0 0 -1 -0.2 1 0 0 -0.3\n"));
+  const Parallel pool(1);
+  RobotSourceOptions o = Fast();
+  o.poses = "traj.txt";
+  o.calib = "calib.txt";
+  auto src = OpenRobotSource(dir.path().string(), o, pool);
+  ASSERT_TRUE(src) << src.error().ToString();
+  RobotFrame f;
+  auto more = (*src)->Next(f);
+  ASSERT_TRUE(more && *more);
+  EXPECT_DOUBLE_EQ(f.t_s, 0.5);
+  EXPECT_NEAR(f.T_world_base.t.x(), 0.5, 1e-9);  // interpolated between 0.4 and 0.6
+  ASSERT_EQ(f.images.size(), 1u);
+  const RobotImage& im = f.images[0];
+  EXPECT_EQ(im.camera, 2);
+  EXPECT_EQ(im.image.width(), 40);
+  EXPECT_EQ(im.model.intrinsics.height, 30);
+  EXPECT_EQ(im.model.intrinsics.fx, 700.0);
+  EXPECT_EQ(im.model.intrinsics.cx, 20.0);
+  EXPECT_EQ(im.image.data()[5].r, 200);
+  // A Velodyne point maps into camera 2 as P2 * Tr * p (homogeneous).
+  const Vector3d p_velo(10, 2, 1);
+  Eigen::Matrix<double, 3, 4> P2, Tr;
+  P2 << 700, 0, 20, 42, 0, 700, 15, 0, 0, 0, 1, 0;
+  Tr << 0, -1, 0, 0.1, 0, 0, -1, -0.2, 1, 0, 0, -0.3;
+  const Vector3d p_cam0 = Tr.leftCols<3>() * p_velo + Tr.col(3);
+  const Vector3d uvw = P2.leftCols<3>() * p_cam0 + P2.col(3);
+  const Vector3d p_cam2 = im.T_base_cam.Inverse() * p_velo;
+  EXPECT_NEAR(p_cam2.x() / p_cam2.z() * 700 + 20, uvw.x() / uvw.z(), 1e-9);
+  EXPECT_NEAR(p_cam2.y() / p_cam2.z() * 700 + 15, uvw.y() / uvw.z(), 1e-9);
+  more = (*src)->Next(f);
+  ASSERT_TRUE(more && *more);
+  EXPECT_NEAR(f.T_world_base.t.x(), 1.0, 1e-9);
+  EXPECT_NEAR(f.velocity_world.x(), 5.0, 1e-6);
+  EXPECT_TRUE(f.images.empty());
+  more = (*src)->Next(f);
+  ASSERT_TRUE(more && !*more);
+  // A pose file of another shape is refused by name.
+  ASSERT_TRUE(io::WriteFileAtomic(dir.path() / "bad.txt", "1 2 3\n"));
+  o.poses = "bad.txt";
+  auto bad = OpenRobotSource(dir.path().string(), o, pool);
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().message.find("bad.txt"), std::string::npos) << bad.error().message;
 }
 
 TEST(RobotSource, ErrorsNameTheKeyValueOrFile) {
