@@ -92,34 +92,58 @@ TEST(RobotSource, LiveSimMatchesTheFleet) {
   }
 }
 
+// Return times of every frame, seconds after opening.
+void Drain(const std::string& uri, const Parallel& pool, std::vector<double>& t) {
+  auto src = OpenRobotSource(uri, RobotSourceOptions(), pool);
+  ASSERT_TRUE(src) << src.error().ToString();
+  RobotFrame frame;
+  t.clear();
+  const auto start = std::chrono::steady_clock::now();
+  while (true) {
+    auto more = (*src)->Next(frame);
+    ASSERT_TRUE(more) << more.error().ToString();
+    if (!*more) break;
+    t.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  }
+}
+
+Status WriteLog(const std::filesystem::path& dir, const sim::FleetConfig& c, const Parallel& pool) {
+  TELEMESH_ASSIGN_OR_RETURN(auto fleet, sim::Fleet::Create(c, pool));
+  TELEMESH_ASSIGN_OR_RETURN(auto w, sim::FleetWriter::Create(dir, *fleet));
+  for (std::int64_t k = 0; k < w.steps(); ++k) TELEMESH_RETURN_IF_ERROR(w.WriteStep(k, pool));
+  return w.Close();
+}
+
 TEST(RobotSource, PacingHoldsTheRateAndPaceZeroRunsFast) {
   const Parallel pool(2);
-  const auto run = [&](const char* uri, std::vector<double>& t) {
-    auto src = OpenRobotSource(uri, RobotSourceOptions(), pool);
-    ASSERT_TRUE(src) << src.error().ToString();
-    RobotFrame frame;
-    t.clear();
-    const auto start = std::chrono::steady_clock::now();
-    while (true) {
-      auto more = (*src)->Next(frame);
-      ASSERT_TRUE(more);
-      if (!*more) break;
-      t.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  testing::ScratchDir dir;
+  sim::FleetConfig c;
+  c.robots = 1;
+  c.seconds = 0.8;
+  c.camera_hz = 0;
+  ASSERT_TRUE(WriteLog(dir.path(), c, pool));
+  std::vector<double> sim_paced, sim_fast, log_paced, log_fast;
+  Drain("sim://terrain?robot=2&seconds=0.8&camera_hz=0", pool, sim_paced);
+  Drain("sim://terrain?robot=2&seconds=0.8&camera_hz=0&pace=0", pool, sim_fast);
+  Drain(dir.path().string() + "?robot=0", pool, log_paced);
+  Drain(dir.path().string() + "?robot=0&pace=0", pool, log_fast);
+  for (const auto* t : {&sim_paced, &sim_fast, &log_paced, &log_fast}) ASSERT_EQ(t->size(), 8u);
+  for (const auto* t : {&sim_paced, &log_paced}) {
+    for (std::size_t n = 1; n < t->size(); ++n) {
+      // Never sooner than 0.1 s after the frame before, nor than 0.1 n s after frame 0 (steady
+      // clock; sleeping never wakes early).
+      EXPECT_GE((*t)[n] - (*t)[n - 1], 0.1 - 1e-4) << n;
+      EXPECT_GE((*t)[n] - (*t)[0], 0.1 * static_cast<double>(n) - 1e-4) << n;
     }
-  };
-  std::vector<double> paced, fast;
-  run("sim://terrain?robot=2&seconds=0.8&camera_hz=0", paced);
-  run("sim://terrain?robot=2&seconds=0.8&camera_hz=0&pace=0", fast);
-  ASSERT_EQ(paced.size(), 8u);
-  ASSERT_EQ(fast.size(), 8u);
-  for (std::size_t n = 1; n < paced.size(); ++n) {
-    // Frame n is due 0.1 n s after frame 0 (steady clock; sleeping never wakes early).
-    EXPECT_GE(paced[n] - paced[0], 0.1 * static_cast<double>(n) - 1e-4) << n;
   }
-  const double paced_s = paced.back() - paced.front(), fast_s = fast.back() - fast.front();
-  EXPECT_GE(paced_s / 7.0, 0.1 - 1e-4);
-  EXPECT_LT(fast_s, paced_s) << "pace=0 should not wait for the sensor's clock";
-  std::printf("7 intervals: paced %.3f s, pace=0 %.3f s\n", paced_s, fast_s);
+  const auto span = [](const std::vector<double>& t) { return t.back() - t.front(); };
+  // Reading a 1.6 MB revolution takes milliseconds: unpaced, the log runs far faster than 10 Hz.
+  EXPECT_LT(span(log_fast), 0.5 * span(log_paced));
+  // The simulator costs tens of milliseconds per revolution on two threads, so unpaced it is at
+  // least not slower than paced (on a loaded machine it may be about as slow).
+  EXPECT_LE(span(sim_fast), 1.1 * span(sim_paced));
+  std::printf("7 intervals: sim paced %.3f s, pace=0 %.3f s; log paced %.3f s, pace=0 %.3f s\n",
+              span(sim_paced), span(sim_fast), span(log_paced), span(log_fast));
 }
 
 TEST(RobotSource, FleetLogReadsBackToTheSamePointsAndPoses) {
@@ -130,14 +154,7 @@ TEST(RobotSource, FleetLogReadsBackToTheSamePointsAndPoses) {
   c.seconds = 1.2;
   c.camera_hz = 5;
   c.seed = 9;
-  {
-    auto fleet = sim::Fleet::Create(c, pool);
-    ASSERT_TRUE(fleet);
-    auto w = sim::FleetWriter::Create(dir.path(), **fleet);
-    ASSERT_TRUE(w) << w.error().ToString();
-    for (std::int64_t k = 0; k < w->steps(); ++k) ASSERT_TRUE(w->WriteStep(k, pool));
-    ASSERT_TRUE(w->Close());
-  }
+  ASSERT_TRUE(WriteLog(dir.path(), c, pool));
   auto live = OpenRobotSource("sim://terrain?robots=1&robot=0&seconds=1.2&camera_hz=5&seed=9",
                               Fast(), pool);
   auto log = OpenRobotSource((dir.path() / "robot_0").string(), Fast(), pool);

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "telemesh/sim/fleet.hpp"
+#include "telemesh/sim/sim_source.hpp"
 
 namespace telemesh::sim {
 namespace {
@@ -136,6 +137,19 @@ TEST(FleetCameraNoise, OffIsTheNoiseFreeRenderingWithSky) {
     }
     EXPECT_GT(surface, 50000u);
     EXPECT_GT(sky, 10000u);
+  }
+}
+
+// The robots are not RGB-D sources: opening them as one names the robot source that streams them.
+TEST(FleetCameraNoise, TerrainAsAnRgbdSourceNamesTheRobotSource) {
+  const Parallel pool(1);
+  for (const char* url : {"sim://terrain?robot=2", "sim://fleet?robots=3"}) {
+    auto s = OpenSimSource(url, pool);
+    ASSERT_FALSE(s) << url;
+    EXPECT_EQ(s.error().code, ErrorCode::kUnsupported);
+    EXPECT_NE(s.error().message.find("telemesh fleet robot --source sim://terrain?robot=K"),
+              std::string::npos)
+        << s.error().message;
   }
 }
 

@@ -37,24 +37,29 @@ Unexpected Invalid(std::string message) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Pacing: frame n is returned no earlier than n / rate after frame 0 was (on a steady clock), so a
-// consumer sees the sensor's rate; a late frame is returned at once (the schedule does not slip).
+// Pacing: frame n is returned no earlier than n / rate after frame 0 (on a steady clock) and never
+// sooner than 1 / rate after the frame before it, so a consumer never sees the source faster than
+// its sensor; a source that falls behind runs as fast as it can, without bursts to catch up.
 class Pacer {
  public:
   void Wait(std::int64_t n, double rate_hz) {
     using Clock = std::chrono::steady_clock;
+    const auto seconds = [](double s) {
+      return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
+    };
     if (n == 0 || !started_) {
-      start_ = Clock::now();
+      start_ = last_ = Clock::now();
       started_ = true;
       return;
     }
-    const auto due = start_ + std::chrono::duration_cast<Clock::duration>(
-                                  std::chrono::duration<double>(static_cast<double>(n) / rate_hz));
+    const auto due = std::max(start_ + seconds(static_cast<double>(n) / rate_hz),
+                              last_ + seconds(1.0 / rate_hz));
     std::this_thread::sleep_until(due);
+    last_ = Clock::now();
   }
 
  private:
-  std::chrono::steady_clock::time_point start_;
+  std::chrono::steady_clock::time_point start_, last_;
   bool started_ = false;
 };
 
