@@ -43,19 +43,19 @@ Unexpected Invalid(std::string message) {
 class Pacer {
  public:
   void Wait(std::int64_t n, double rate_hz) {
-    using Clock = std::chrono::steady_clock;
+    using SteadyClock = std::chrono::steady_clock;
     const auto seconds = [](double s) {
-      return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
+      return std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(s));
     };
     if (n == 0 || !started_) {
-      start_ = last_ = Clock::now();
+      start_ = last_ = SteadyClock::now();
       started_ = true;
       return;
     }
     const auto due = std::max(start_ + seconds(static_cast<double>(n) / rate_hz),
                               last_ + seconds(1.0 / rate_hz));
     std::this_thread::sleep_until(due);
-    last_ = Clock::now();
+    last_ = SteadyClock::now();
   }
 
  private:
