@@ -126,3 +126,42 @@ export interface StreamSource {
   readonly stats: SourceStats;
   close(): void;
 }
+
+// ----- fleet maps (protocol/map_node.ts): "TMND" map nodes and "TMFR" robot states in kMapUpdate payloads
+
+/** One node of a fleet map, decoded: a cell of the map's grid with its ground mesh, texture and points. */
+export interface MapNode {
+  ix: number;
+  iy: number;
+  /** The cell's side (metres): it covers [ix*s, (ix+1)*s) x [iy*s, (iy+1)*s) in the map's ENU frame. */
+  sizeM: number;
+  /** The node left the map: no parts. */
+  removed: boolean;
+  /** Increases by one per stored update of the node (a u64; exact up to 2^53). */
+  version: number;
+  /** Heights in the parts are relative to this (metres, ENU up). */
+  originZ: number;
+  /** Non-ground points, node-local (x - ix*s, y - iy*s, z - origin_z), and their r, g, b (0-255). */
+  points: { positions: Float32Array; colors: Uint8Array } | null;
+  /** The ground seen from above: u to +x, v to -y (row 0 is the node's north edge). */
+  jpeg: Uint8Array | null;
+  /** The ground's height field: node-local positions, u v per vertex, three indices per triangle. */
+  mesh: { positions: Float32Array; uvs: Float32Array; indices: Uint32Array } | null;
+  /** The payload's size. */
+  bytes: number;
+}
+
+/** One robot's state: its time, position (ENU metres) and heading of base_link x from east, counter-clockwise. */
+export interface RobotState {
+  robot: number;
+  tS: number;
+  x: number;
+  y: number;
+  z: number;
+  yawRad: number;
+}
+
+/** A TMFR payload: every robot's latest state. */
+export interface FleetRobots {
+  robots: RobotState[];
+}

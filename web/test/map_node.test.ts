@@ -1,0 +1,209 @@
+import { existsSync, readdirSync, readFileSync } from "node:fs";
+import { join } from "node:path";
+import { describe, expect, it } from "vitest";
+import { decodeMapNode, fleetPayloadKind, parseFleetRobots, parseMapNode } from "../src/protocol/map_node";
+import { mapPayloadKind } from "../src/protocol/map_update";
+import { parseMessage } from "../src/protocol/wire";
+import {
+  FAKE_JPEG, flatNode, type PartSpec, indicesRaw, mapNodePayload, part, pointsRaw, removedNode, robotsPayload, verticesRaw, zlib,
+} from "./fleet_payloads";
+import { VECTOR_DIR } from "./vectors";
+
+async function error(p: Uint8Array): Promise<string> {
+  try {
+    await decodeMapNode(p);
+    return "";
+  } catch (err) {
+    return (err as Error).message;
+  }
+}
+
+function robotsError(p: Uint8Array): string {
+  try {
+    parseFleetRobots(p);
+    return "";
+  } catch (err) {
+    return (err as Error).message;
+  }
+}
+
+const tri = () => [part(3, verticesRaw([0, 0, 0, 0, 1, 1, 0, 0, 1, 1, 0, 1, 0, 0, 0])), part(4, indicesRaw([0, 1, 2]))];
+
+describe("TMND map nodes", () => {
+  it("decodes every part, stored raw and zlib-compressed alike", async () => {
+    for (const zlibbed of [false, true]) {
+      const payload = flatNode(-3, 7, 42, { h: 1.5, zlibbed });
+      expect(fleetPayloadKind(payload)).toBe("node");
+      expect(mapPayloadKind(payload)).toBeNull();
+      const n = await decodeMapNode(payload);
+      expect([n.ix, n.iy, n.version, n.removed, n.originZ]).toEqual([-3, 7, 42, false, 100]);
+      expect(n.sizeM).toBeCloseTo(12.7, 5);
+      expect(n.points!.positions).toEqual(new Float32Array([1, 1, 2.5, 2, 2, 3.5, 3, 3, 4.5]));
+      expect([...n.points!.colors]).toEqual([255, 0, 0, 0, 255, 0, 0, 0, 255]);
+      expect(n.jpeg).toEqual(FAKE_JPEG);
+      expect(n.mesh!.positions.length).toBe(27);
+      expect(n.mesh!.uvs.length).toBe(18);
+      expect(n.mesh!.indices.length).toBe(24);
+      expect(n.mesh!.positions[3 * 8]).toBeCloseTo(12.7, 5);
+      expect(n.mesh!.positions[3 * 8 + 2]).toBe(1.5);
+      expect([n.mesh!.uvs[16], n.mesh!.uvs[17]]).toEqual([1, 0]);
+      expect(n.bytes).toBe(payload.length);
+    }
+  });
+
+  it("compresses: the zlib payload of a large node is smaller and decodes to the same arrays", async () => {
+    const xyz: number[] = [], rgb: number[] = [];
+    for (let i = 0; i < 5000; ++i) xyz.push(i % 13, (i * 7) % 13, 0.5), rgb.push(i % 256, 0, 128);
+    const raw = mapNodePayload({ parts: [part(1, pointsRaw(xyz, rgb))] });
+    const packed = mapNodePayload({ parts: [part(1, pointsRaw(xyz, rgb), 1)] });
+    expect(packed.length).toBeLessThan(raw.length / 2);
+    const a = await decodeMapNode(raw), b = await decodeMapNode(packed);
+    expect(b.points!.positions).toEqual(a.points!.positions);
+    expect(b.points!.colors).toEqual(a.points!.colors);
+    expect(a.points!.positions.length).toBe(15000);
+  });
+
+  it("decodes a removed node (no parts) and a node without parts", async () => {
+    const r = await decodeMapNode(removedNode(4, -2, 9));
+    expect([r.removed, r.version, r.points, r.mesh, r.jpeg]).toEqual([true, 9, null, null, null]);
+    const e = await decodeMapNode(mapNodePayload({ ix: 1, iy: 1 }));
+    expect(e.removed).toBe(false);
+  });
+
+  it("names the field and value of a malformed header", async () => {
+    const good = flatNode(2, 3, 1);
+    const edit = (f: (p: Uint8Array, v: DataView) => void) => {
+      const p = good.slice();
+      f(p, new DataView(p.buffer));
+      return error(p);
+    };
+    expect(await error(good.subarray(0, 39))).toBe("map node: 39 bytes is shorter than its 40-byte header");
+    expect(await edit((p) => (p[0] = 0x55))).toBe('map node: magic: 0x444E4D55 is not 0x444E4D54 ("TMND")');
+    expect(await edit((p) => (p[4] = 2))).toBe("map node: version: 2 is not 1");
+    expect(await edit((p) => (p[5] = 4))).toBe("map node: flags: 0x04 has unknown bits");
+    expect(await edit((_, v) => v.setUint16(6, 3, true))).toBe("map node: reserved: 3 is not 0");
+    expect(await edit((_, v) => v.setFloat32(16, -1, true))).toBe("map node (2, 3): size_m: -1 is not a positive finite size");
+    expect(await edit((_, v) => v.setFloat32(16, NaN, true))).toBe("map node (2, 3): size_m: NaN is not a positive finite size");
+    expect(await edit((_, v) => v.setUint32(20, 5, true))).toBe("map node (2, 3): part_count: 5 is more than 4");
+    expect(await edit((_, v) => v.setFloat64(32, Infinity, true))).toBe("map node (2, 3): origin_z: Infinity is not finite");
+    expect(await edit((p) => (p[5] = 1))).toBe("map node (2, 3): removed, but part_count is 4");
+    expect(await error(mapNodePayload({ ix: 2, iy: 3, trailing: 3 }))).toBe("map node (2, 3): 3 bytes after the last of 0 parts");
+    expect(await error(mapNodePayload({ partCount: 1 }))).toBe("map node (0, 0): part 0: header at byte 40 runs past the end (40 bytes)");
+  });
+
+  it("names the part and field of a malformed part", async () => {
+    const one = (p: PartSpec) => error(mapNodePayload({ parts: [p] }));
+    const pts = pointsRaw([1, 2, 3], [4, 5, 6]);
+    expect(await one({ kind: 5, compression: 0, raw: pts })).toBe(
+      "map node (0, 0): part 0: kind: 5 is not 1 (points), 2 (texture), 3 (vertices) or 4 (indices)");
+    expect(await one({ kind: 1, compression: 3, raw: pts })).toBe(
+      "map node (0, 0): part 0 (points): compression: 3 is not 0 (none), 1 (zlib) or 2 (jpeg)");
+    expect(await one({ kind: 2, compression: 0, raw: FAKE_JPEG })).toBe("map node (0, 0): part 0 (texture): compression: 0 is not 2 (jpeg)");
+    expect(await one({ kind: 1, compression: 2, raw: pts })).toBe("map node (0, 0): part 0 (points): compression: 2 (jpeg) is for the texture only");
+    expect(await one({ kind: 1, compression: 0, raw: pts, reserved: 1 })).toBe("map node (0, 0): part 0 (points): reserved: 1 is not 0");
+    expect(await one({ kind: 1, compression: 1, raw: pts, rawSize: 65 << 20 })).toBe(
+      "map node (0, 0): part 0 (points): raw_size: 68157440 exceeds the limit of 67108864");
+    expect(await one({ kind: 1, compression: 0, raw: pts, rawSize: 20 })).toBe(
+      "map node (0, 0): part 0 (points): raw_size 20 differs from stored_size 19 (compression 0 stores the raw bytes)");
+    expect(await one({ kind: 1, compression: 0, raw: pointsRaw([1, 2, 3, 4], [1, 2, 3]) })).toBe(
+      "map node (0, 0): part 0 (points): n: 1 points need 19 bytes, raw_size is 23");
+    expect(await one({ kind: 1, compression: 0, raw: pointsRaw([1, NaN, 3], [1, 2, 3]) })).toBe(
+      "map node (0, 0): part 0 (points): y of element 0 is not finite");
+    expect(await one({ kind: 2, compression: 2, raw: Uint8Array.from([1, 2, 3]) })).toBe(
+      "map node (0, 0): part 0 (texture): does not start with the JPEG marker FF D8");
+    expect(await one({ kind: 3, compression: 0, raw: Uint8Array.from([1, 0]) })).toBe(
+      "map node (0, 0): part 0 (vertices): raw_size: 2 is shorter than its 4-byte count");
+    // zlib: raw_size checked against what the stream inflates to; a corrupt stream is named.
+    expect(await one({ kind: 1, compression: 1, raw: pts, rawSize: 18 })).toBe(
+      "map node (0, 0): part 0 (points): the zlib stream inflates past raw_size 18");
+    expect(await one({ kind: 1, compression: 1, raw: pts, rawSize: 30 })).toBe(
+      "map node (0, 0): part 0 (points): the zlib stream inflates to 19 bytes, raw_size is 30");
+    const broken = zlib(pts);
+    broken[5] ^= 0xff;
+    broken[6] ^= 0xff;
+    expect(await one({ kind: 1, compression: 1, raw: pts, stored: broken })).toMatch(/^map node \(0, 0\): part 0 \(points\): the zlib stream is corrupt/);
+    // A stored size past the end.
+    const p = mapNodePayload({ parts: [part(1, pts)] });
+    expect(await error(p.subarray(0, p.length - 1))).toBe("map node (0, 0): part 0 (points): stored_size: 19 bytes but 18 left");
+  });
+
+  it("checks the mesh: indices below the vertex count, each kind once, vertices with indices", async () => {
+    expect((await decodeMapNode(mapNodePayload({ parts: tri() }))).mesh!.indices).toEqual(new Uint32Array([0, 1, 2]));
+    expect(await error(mapNodePayload({ parts: [tri()[0]!, part(4, indicesRaw([0, 1, 3]))] }))).toBe(
+      "map node (0, 0): indices: index 3 of triangle 0 is not below the 3 vertices");
+    expect(await error(mapNodePayload({ parts: [tri()[0]!, part(4, indicesRaw([0, 1, 2, 2]))] }))).toBe(
+      "map node (0, 0): part 1 (indices): m: 1 triangles need 16 bytes, raw_size is 20");
+    expect(await error(mapNodePayload({ parts: [tri()[1]!] }))).toBe("map node (0, 0): an indices part without a vertices part");
+    expect(await error(mapNodePayload({ parts: [tri()[0]!] }))).toBe("map node (0, 0): a vertices part without an indices part");
+    expect(await error(mapNodePayload({ parts: [...tri(), tri()[0]!] }))).toBe("map node (0, 0): part 2 (vertices): the node has a second vertices part");
+    expect(await error(mapNodePayload({ parts: [part(3, verticesRaw([0, 0, 0, 0, Infinity])), tri()[1]!] }))).toBe(
+      "map node (0, 0): part 0 (vertices): v of element 0 is not finite");
+  });
+
+  it("reads the framing without inflating (parseMapNode)", () => {
+    const v = parseMapNode(flatNode(1, 2, 3, { zlibbed: true }));
+    expect(v.parts.map((p) => [p.kind, p.compression])).toEqual([["points", 1], ["texture", 2], ["vertices", 1], ["indices", 1]]);
+  });
+});
+
+describe("TMFR robot states", () => {
+  it("decodes every robot", () => {
+    const p = robotsPayload([
+      { robot: 1, tS: 12.5, x: 10, y: -20, z: 1.25, yawRad: 0.5 },
+      { robot: 7, tS: 12.5, x: -3, y: 4, z: 0, yawRad: -3 },
+    ]);
+    expect(fleetPayloadKind(p)).toBe("robots");
+    expect(parseFleetRobots(p).robots).toEqual([
+      { robot: 1, tS: 12.5, x: 10, y: -20, z: 1.25, yawRad: 0.5 },
+      { robot: 7, tS: 12.5, x: -3, y: 4, z: 0, yawRad: -3 },
+    ]);
+    expect(parseFleetRobots(robotsPayload([])).robots).toEqual([]);
+  });
+
+  it("names the field and value of malformed states", () => {
+    const r = { robot: 3, tS: 1, x: 0, y: 0 };
+    expect(robotsError(robotsPayload([r]).subarray(0, 11))).toBe("fleet robots: 11 bytes is shorter than its 12-byte header");
+    expect(robotsError(robotsPayload([r], { version: 2 }))).toBe("fleet robots: version: 2 is not 1");
+    expect(robotsError(robotsPayload([r], { count: 2 }))).toBe("fleet robots: robot_count: 2 robots need 108 bytes, the payload has 60");
+    expect(robotsError(robotsPayload([], { count: 5000 }))).toBe("fleet robots: robot_count: 5000 exceeds the limit of 4096");
+    expect(robotsError(robotsPayload([r, r]))).toBe("fleet robots: robot 3 is listed twice");
+    expect(robotsError(robotsPayload([{ ...r, yawRad: NaN }]))).toBe("fleet robots: robot 3: yaw_rad: NaN is not finite");
+    expect(robotsError(robotsPayload([{ ...r, reserved: 1 }]))).toBe("fleet robots: robot 3: reserved: 1 is not 0");
+    const bad = robotsPayload([r]);
+    bad[1] = 0x4e;
+    expect(robotsError(bad)).toBe('fleet robots: magic: 0x52464E54 is not 0x52464D54 ("TMFR")');
+  });
+});
+
+// The C++ encoder's vectors (tests/vectors/map_node*): a wire message or a bare payload, with an optional JSON
+// document beside it. Skipped until they exist.
+const vectorFiles = existsSync(VECTOR_DIR)
+  ? readdirSync(VECTOR_DIR).filter((f) => /^(corrupt_)?map_node.*\.(bin|tmmsg)$/.test(f)).sort()
+  : [];
+
+describe.skipIf(vectorFiles.length === 0)("TMND map nodes: the C++ encoder's vectors", () => {
+  for (const file of vectorFiles) {
+    it(file, async () => {
+      const b = readFileSync(join(VECTOR_DIR, file));
+      const bytes = new Uint8Array(b.buffer, b.byteOffset, b.byteLength).slice();
+      const payload = fleetPayloadKind(bytes) === "node" ? bytes : parseMessage(bytes).payload;
+      const docFile = join(VECTOR_DIR, file.replace(/\.(bin|tmmsg)$/, ".json"));
+      // eslint-disable-next-line @typescript-eslint/no-explicit-any
+      const doc: Record<string, any> = existsSync(docFile) ? JSON.parse(readFileSync(docFile, "utf8")) : {};
+      if (file.startsWith("corrupt_") || doc.corrupt === true) {
+        await expect(decodeMapNode(payload)).rejects.toThrow(doc.error ?? /map node/);
+        return;
+      }
+      const n = await decodeMapNode(payload);
+      const want = (doc.map_node ?? doc) as Record<string, unknown>;
+      if (want.ix !== undefined) expect(n.ix).toBe(want.ix);
+      if (want.iy !== undefined) expect(n.iy).toBe(want.iy);
+      if (want.node_version !== undefined) expect(String(n.version)).toBe(String(want.node_version));
+      if (want.removed !== undefined) expect(n.removed).toBe(want.removed);
+      if (want.num_points !== undefined) expect((n.points?.positions.length ?? 0) / 3).toBe(want.num_points);
+      if (want.num_vertices !== undefined) expect((n.mesh?.positions.length ?? 0) / 3).toBe(want.num_vertices);
+      if (want.num_triangles !== undefined) expect((n.mesh?.indices.length ?? 0) / 3).toBe(want.num_triangles);
+      if (want.jpeg_bytes !== undefined) expect(n.jpeg?.length ?? 0).toBe(want.jpeg_bytes);
+    });
+  }
+});
