@@ -1,12 +1,17 @@
 // The viewer page: connects to a relay room (or replays a clip), shows everyone through a jitter buffer in
 // the chosen display mode, plays their audio on the same timeline, and keeps the stats overlay and
-// window.telemeshStats up to date.
+// window.telemeshStats up to date. A room's kMapUpdate payloads pick the map modes: "TMMU"/"TMSS" the scan
+// mode, "TMND"/"TMFR" the map mode (a fleet's map nodes and robots).
+import * as THREE from "three";
 import { ClipPlayer, ClipRecorder } from "./net/clip";
 import { RoomClient } from "./net/room_client";
 import type { StreamSource } from "./protocol/types";
 import type { DecodeStats } from "./net/frame_decoder";
 import { AudioPlayer } from "./view/audio";
+import { decodeMapNode, fleetPayloadKind, parseFleetRobots } from "./protocol/map_node";
+import { FLAG_KEYFRAME, FLAG_SNAPSHOT, HEADER_SIZE, MessageType, parseHeader } from "./protocol/wire";
 import { download, stamp } from "./view/export";
+import { FleetCamera, FleetOverview, FleetView, robotColour } from "./view/fleet_view";
 import { JitterBuffer } from "./view/jitter";
 import { matrixFromRowMajor } from "./view/people";
 import { MODES, Viewer, type Mode } from "./view/viewer";
@@ -74,6 +79,127 @@ function clearScan(): void {
   scanImageUrl = "";
 }
 
+// ----- map mode: a fleet's map (nodes: ground mesh, texture, points) and its robots, live
+
+let fleetUi = false;
+const fleet = new FleetView();
+viewer.content.add(fleet.group);
+const fleetCamera = new FleetCamera(viewer.camera, viewer.controls.target);
+let fleetOverview: FleetOverview | null = null;
+// Nodes decode in arrival order (the zlib parts inflate asynchronously): one chain.
+let fleetChain: Promise<void> = Promise.resolve();
+let fleetDecoding = 0;
+let fleetErrors = 0;
+let fleetLatencyMs = NaN;
+let fleetFramed = false;
+let fleetNodesAtFit = 0;
+let lastFleetMs = 0;
+let lastFleetRedrawMs = 0;
+let lastOverviewMs = 0;
+// A CPU renderer redraws the moving robots at most 10 times a second.
+const kFleetRedrawMs = viewer.gpu.software ? 100 : 0;
+// Set while the room client handles a fleet payload it does not know, so that its protocol error is not shown.
+let fleetMessageInFlight = false;
+
+function hideFloor(): void {
+  // The room's floor grid (24 m at height 0) would cut through a map's terrain.
+  viewer.scene.traverse((o) => {
+    if (o instanceof THREE.GridHelper && o.parent) o.parent.visible = false;
+  });
+  viewer.invalidate();
+}
+
+function enableFleetUi(): void {
+  if (fleetUi) return;
+  fleetUi = true;
+  // A fleet room is no scan: the scan's controls go.
+  scanUi = false;
+  el("scan-controls").hidden = true;
+  el("scan-panel").hidden = true;
+  el("fleet-controls").hidden = false;
+  el("fleet-panel").hidden = false;
+  viewer.fogEnabled = false;
+  hideFloor();
+  // Maps span hundreds of metres.
+  viewer.camera.near = 0.3;
+  viewer.camera.far = Math.max(viewer.camera.far, 5000);
+  viewer.camera.updateProjectionMatrix();
+  fleetOverview = new FleetOverview(el<HTMLCanvasElement>("fleet-overview"), fleet, (ix, iy) => {
+    const centre = fleet.nodeCentre(ix, iy);
+    if (!centre) return;
+    followSelect.value = "";
+    fleetCamera.flyTo(centre, performance.now());
+    userMovedCamera = true;
+  });
+  viewer.invalidate();
+}
+
+function clearFleet(): void {
+  fleet.clear();
+  fleetChain = Promise.resolve();
+  fleetDecoding = 0;
+  fleetErrors = 0;
+  fleetLatencyMs = NaN;
+  fleetFramed = false;
+  fleetNodesAtFit = 0;
+  fleetCamera.follow = null;
+}
+
+function fitFleet(): void {
+  const box = fleet.bounds();
+  if (!box) return;
+  fleetCamera.frame(box);
+  viewer.controls.update();
+  viewer.invalidate();
+  fleetFramed = true;
+  fleetNodesAtFit = fleet.nodeCount;
+}
+
+/** The raw hook: a kMapUpdate message whose payload is a map node (TMND) or the robots' state (TMFR). */
+function onFleetMessage(s: StreamSource, message: Uint8Array): void {
+  if (message.byteLength < HEADER_SIZE + 4 || message[5] !== MessageType.mapUpdate) return;
+  let header;
+  try {
+    header = parseHeader(message);
+  } catch {
+    return; // the source reports it
+  }
+  const payload = message.subarray(HEADER_SIZE, HEADER_SIZE + header.payloadSize);
+  const kind = fleetPayloadKind(payload);
+  if (!kind) return;
+  fleetMessageInFlight = true;
+  queueMicrotask(() => (fleetMessageInFlight = false));
+  enableFleetUi();
+  if (header.captureTimeNs > 0n) fleetLatencyMs = Number(s.nowRelayNs() - header.captureTimeNs) / 1e6;
+  const snapshotStart = (header.flags & FLAG_SNAPSHOT) !== 0 && (header.flags & FLAG_KEYFRAME) !== 0;
+  if (kind === "robots") {
+    try {
+      fleet.applyRobots(parseFleetRobots(payload).robots);
+    } catch (err) {
+      fleetErrors++;
+      showError("decode", err instanceof Error ? err.message : String(err));
+    }
+    return;
+  }
+  const bytes = payload.slice();
+  fleetDecoding++;
+  fleetChain = fleetChain
+    .then(async () => {
+      const node = await decodeMapNode(bytes);
+      if (source !== s) return; // another source took over meanwhile
+      fleet.applyNode(node, performance.now(), snapshotStart);
+      scanDirty = true;
+    })
+    .catch((err) => {
+      if (source !== s) return;
+      fleetErrors++;
+      showError("decode", err instanceof Error ? err.message : String(err));
+    })
+    .finally(() => {
+      if (source === s) fleetDecoding--;
+    });
+}
+
 // ----- errors, in words
 
 const kErrorWords: Record<string, string> = {
@@ -109,6 +235,7 @@ function attach(s: StreamSource & { readonly decodeStats: DecodeStats }, kind: "
   jitter.clear();
   viewer.people.clear();
   clearScan();
+  clearFleet();
   source = s;
   sourceKind = kind;
   connected = false;
@@ -118,8 +245,8 @@ function attach(s: StreamSource & { readonly decodeStats: DecodeStats }, kind: "
   });
   s.on("streamInfo", (info) => {
     if (info.kind === "map") {
+      // A scan's map (its first update turns the scan's controls on) or a fleet's (the map mode).
       viewer.map.place(matrixFromRowMajor(info.T_room_rig));
-      enableScanUi();
     } else if (info.kind === "scan") {
       viewer.scan.place(matrixFromRowMajor(info.T_room_rig));
       enableScanUi();
@@ -128,6 +255,7 @@ function attach(s: StreamSource & { readonly decodeStats: DecodeStats }, kind: "
     }
   });
   s.on("mapUpdate", (u) => {
+    enableScanUi();
     const r = viewer.map.applyBlocks(u.blocks, u.snapshotStart);
     scanCounters.updates++;
     if (u.snapshotStart) scanCounters.snapshots++;
@@ -170,8 +298,13 @@ function attach(s: StreamSource & { readonly decodeStats: DecodeStats }, kind: "
     jitter.observe(Number(s.nowRelayNs() - packet.captureTimeNs) / 1e6 - durationMs, performance.now());
     audio.push(packet);
   });
-  s.on("raw", (message) => recorder.observe(message));
+  s.on("raw", (message) => {
+    recorder.observe(message);
+    onFleetMessage(s, message);
+  });
   s.on("error", (e) => {
+    // The room client does not know the fleet's payloads; the raw hook above handled them.
+    if (fleetMessageInFlight && e.code === "protocol") return;
     // A decode error on one frame is reported but the stream goes on.
     showError(e.code, e.message);
   });
@@ -234,6 +367,7 @@ tierSelect.addEventListener("change", () => {
 const modeSelect = el<HTMLSelectElement>("mode");
 function setMode(mode: Mode): void {
   viewer.setMode(mode);
+  if (fleetUi) hideFloor();
   modeSelect.value = mode;
   const holo = mode === "hologram-pyramid" || mode === "hologram-z";
   el("holo-controls").hidden = !holo;
@@ -262,7 +396,35 @@ el("fullscreen").addEventListener("click", () => {
   if (document.fullscreenElement) void document.exitFullscreen();
   else void document.documentElement.requestFullscreen();
 });
-el("fit").addEventListener("click", () => viewer.fitCamera());
+el("fit").addEventListener("click", () => (fleetUi ? fitFleet() : viewer.fitCamera()));
+const followSelect = el<HTMLSelectElement>("follow");
+followSelect.addEventListener("change", () => {
+  fleetCamera.follow = followSelect.value === "" ? null : Number(followSelect.value);
+  if (fleetCamera.follow !== null) {
+    userMovedCamera = true;
+    // From the whole map's distance a robot is a dot: come closer, keeping the direction.
+    const offset = viewer.camera.position.clone().sub(viewer.controls.target);
+    if (offset.length() > 60) viewer.camera.position.copy(viewer.controls.target).add(offset.setLength(40));
+  }
+  viewer.invalidate();
+});
+const followParam = params.get("follow");
+/** Adds a "follow robot N" choice for every robot seen; applies ?follow=N once robot N exists. */
+function updateFollowChoices(): void {
+  for (const id of fleet.robotIds()) {
+    if (followSelect.querySelector(`option[value="${id}"]`)) continue;
+    const option = document.createElement("option");
+    option.value = String(id);
+    option.textContent = `follow robot ${id}`;
+    option.style.color = `#${robotColour(id).toString(16).padStart(6, "0")}`;
+    followSelect.appendChild(option);
+    if (followParam === String(id)) {
+      followSelect.value = option.value;
+      fleetCamera.follow = id;
+      userMovedCamera = true;
+    }
+  }
+}
 const pauseButton = el<HTMLButtonElement>("pause");
 pauseButton.addEventListener("click", () => {
   paused = !paused;
@@ -331,13 +493,43 @@ setupXr(viewer, el("xr-ar"), el("xr-vr"), el("xr-note"));
 // "scan" is the 3d mode with the scan's controls (they also appear by themselves for a scan's room).
 const scanParam = params.get("mode") === "scan";
 if (scanParam) enableScanUi();
-const startMode = (scanParam ? "3d" : params.get("mode") ?? "3d") as Mode;
+// "map" is the 3d mode with the map mode's controls (they also appear by themselves for a fleet's room).
+const mapParam = params.get("mode") === "map";
+if (mapParam) enableFleetUi();
+const startMode = (scanParam || mapParam ? "3d" : params.get("mode") ?? "3d") as Mode;
 if (!MODES.includes(startMode)) showError("room", `mode '${startMode}' is not one of ${MODES.join(", ")}`);
 setMode(MODES.includes(startMode) ? startMode : "3d");
+if (mapParam) {
+  // setMode keeps the mode=map the page was opened with.
+  const url = new URL(location.href);
+  url.searchParams.set("mode", "map");
+  history.replaceState(null, "", url);
+}
 
 // ----- the render loop
 
 viewer.renderer.setAnimationLoop((t: number) => {
+  if (fleetUi) {
+    const dtS = lastFleetMs ? (t - lastFleetMs) / 1000 : 0;
+    lastFleetMs = t;
+    const robotsMoved = fleet.advance(dtS);
+    const cameraMoved = fleetCamera.update(t, fleet);
+    // Frame the first nodes (or robots), then follow the growing map until the user takes the camera.
+    const grew = fleet.nodeCount > fleetNodesAtFit;
+    if (!fleetFramed || (!userMovedCamera && fleetCamera.follow === null && !fleetCamera.flying && grew && t - lastAutoFitMs > 2000)) {
+      lastAutoFitMs = t;
+      fitFleet();
+    }
+    if ((robotsMoved || cameraMoved) && t - lastFleetRedrawMs >= kFleetRedrawMs) {
+      lastFleetRedrawMs = t;
+      viewer.invalidate();
+    }
+    if (fleetOverview && t - lastOverviewMs >= 250) {
+      lastOverviewMs = t;
+      const target = viewer.controls.target;
+      fleetOverview.draw(performance.now(), [target.x, -target.z]);
+    }
+  }
   if (scanDirty && t - lastScanRedrawMs >= kScanRedrawMs) {
     scanDirty = false;
     lastScanRedrawMs = t;
@@ -421,6 +613,37 @@ function updateStats(): void {
           imageShown: (el<HTMLImageElement>("scan-image").naturalWidth ?? 0) > 0,
         }
       : null,
+    fleet: fleetUi
+      ? {
+          nodes: fleet.nodeCount,
+          points: fleet.points,
+          triangles: fleet.triangles,
+          robots: fleet.robotCount,
+          updates: fleet.counters.nodeUpdates + fleet.counters.robotUpdates,
+          nodeUpdates: fleet.counters.nodeUpdates,
+          robotUpdates: fleet.counters.robotUpdates,
+          nodesAdded: fleet.counters.added,
+          nodesReplaced: fleet.counters.replaced,
+          nodesRemoved: fleet.counters.removed,
+          staleNodes: fleet.counters.stale,
+          snapshots: fleet.counters.snapshots,
+          nodeBytes: fleet.counters.bytes,
+          texturedNodes: fleet.nodeList().filter((n) => n.textured).length,
+          decoding: fleetDecoding,
+          errors: fleetErrors,
+          latencyMs: Number.isFinite(fleetLatencyMs) ? Math.round(fleetLatencyMs) : null,
+          follow: fleetCamera.follow,
+          robotPoses: fleet.robotPoses().map((p) => ({
+            id: p.id,
+            x: Math.round(p.x * 100) / 100,
+            y: Math.round(p.y * 100) / 100,
+            z: Math.round(p.z * 100) / 100,
+            yawRad: Math.round(p.yawRad * 1000) / 1000,
+          })),
+          cameraTarget: viewer.controls.target.toArray().map((v) => Math.round(v * 100) / 100),
+          overviewShown: !el("fleet-panel").hidden,
+        }
+      : null,
     error: lastError,
     personRect: viewer.peopleRect(),
     pyramidViews: viewer.pyramidViews(),
@@ -430,6 +653,11 @@ function updateStats(): void {
     updatedAtMs: Math.round(now),
   };
   window.telemeshStats = stats;
+  if (fleetUi) {
+    updateFollowChoices();
+    el("fleet-info").textContent = `${fleet.nodeCount} nodes · ${fleet.robotCount} robots\n` +
+      `${Number.isFinite(fleetLatencyMs) ? `${Math.round(fleetLatencyMs)} ms behind the map server` : "-"}`;
+  }
   const lat = stats.latencyMs === null ? "-" : `${stats.latencyMs.toFixed(1)} ms`;
   statsBox.textContent = [
     `${sourceKind === "clip" ? "clip" : connected ? "connected" : sourceKind === "room" ? "connecting" : "not connected"}` +
@@ -443,6 +671,8 @@ function updateStats(): void {
     `audio      ${audioWords}${stats.audioPackets ? `, ${stats.audioPackets} packets` : ""}`,
     ...(scanUi ? [`map        ${viewer.map.size} blocks, ${viewer.map.triangles.toLocaleString("en")} triangles, ${scanCounters.updates} updates`,
       `scan       frame ${viewer.scan.state?.frameIndex ?? "-"}, ${Number.isFinite(scanLatencyMs) ? Math.round(scanLatencyMs) : "-"} ms behind the camera`] : []),
+    ...(fleetUi ? [`fleet map  ${fleet.nodeCount} nodes, ${fleet.points.toLocaleString("en")} points, ${fleet.triangles.toLocaleString("en")} triangles`,
+      `robots     ${fleet.robotCount}${fleetCamera.follow !== null ? `, following robot ${fleetCamera.follow}` : ""}, ${fleet.counters.nodeUpdates + fleet.counters.robotUpdates} updates`] : []),
     ...(viewer.renderNote ? [`render     ${viewer.renderNote}`] : []),
     ...(recorder.recording ? [`recording  ${(recorder.bytes / 1e6).toFixed(1)} MB`] : []),
   ].join("\n");
