@@ -1,7 +1,7 @@
 import { existsSync, readdirSync, readFileSync } from "node:fs";
 import { join } from "node:path";
 import { describe, expect, it } from "vitest";
-import { decodeMapNode, fleetPayloadKind, parseFleetRobots, parseMapNode } from "../src/protocol/map_node";
+import { decodeMapNode, fleetPayloadKind, MapNodeError, parseFleetRobots, parseMapNode } from "../src/protocol/map_node";
 import { mapPayloadKind } from "../src/protocol/map_update";
 import { parseMessage } from "../src/protocol/wire";
 import {
@@ -172,6 +172,49 @@ describe("TMFR robot states", () => {
     const bad = robotsPayload([r]);
     bad[1] = 0x4e;
     expect(robotsError(bad)).toBe('fleet robots: magic: 0x52464E54 is not 0x52464D54 ("TMFR")');
+  });
+});
+
+describe("the decoders refuse damaged payloads with their own errors", () => {
+  // A seeded generator (xorshift32), so that a failure repeats.
+  let seed = 0x2545f491;
+  const rand = (n: number) => {
+    seed ^= seed << 13;
+    seed ^= seed >>> 17;
+    seed ^= seed << 5;
+    return (seed >>> 0) % n;
+  };
+  const damage = (good: Uint8Array): Uint8Array => {
+    const p = good.slice(0, rand(4) === 0 ? rand(good.length + 1) : good.length);
+    for (let k = 1 + rand(3); k > 0 && p.length > 0; --k) p[rand(p.length)] = rand(256);
+    return p;
+  };
+
+  it("TMND: truncations and flipped bytes decode or throw MapNodeError, never another error", async () => {
+    const goods = [flatNode(1, -1, 3), flatNode(2, 2, 1, { zlibbed: true }), removedNode(0, 0, 1)];
+    let refused = 0, decoded = 0;
+    for (let i = 0; i < 600; ++i) {
+      try {
+        await decodeMapNode(damage(goods[i % goods.length]!));
+        decoded++;
+      } catch (err) {
+        expect(err).toBeInstanceOf(MapNodeError);
+        refused++;
+      }
+    }
+    expect(refused).toBeGreaterThan(300);
+    expect(refused + decoded).toBe(600);
+  });
+
+  it("TMFR: the same", () => {
+    const good = robotsPayload([{ robot: 1, tS: 1, x: 2, y: 3 }, { robot: 2, tS: 1, x: 4, y: 5 }]);
+    for (let i = 0; i < 600; ++i) {
+      try {
+        parseFleetRobots(damage(good));
+      } catch (err) {
+        expect(err).toBeInstanceOf(MapNodeError);
+      }
+    }
   });
 });
 
