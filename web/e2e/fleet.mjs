@@ -8,6 +8,9 @@
 //                               here byte by byte: a 3 x 3 grid of map nodes (height-field ground, a JPEG the
 //                               page's own encoder made, coloured points) of which one is replaced by a newer
 //                               version and one removed, and two robots driving circles, their state at 5 Hz.
+//   node e2e/fleet.mjs --relay  the same map and robots through a relay (`TELEMESH_BIN serve --port 0`): a second
+//                               page publishes them over WebSocket as a map server would (a snapshot when the
+//                               relay asks for one, then deltas), and the viewer joins the room.
 // Checks that the page switches to the map mode, that nodes and robots appear (with the counts the clip holds),
 // that robots move smoothly, that the overview and "follow robot" move the camera, and that the page logged no
 // errors; saves screenshots to TELEMESH_ARTIFACTS. Bounded (3 minutes). Exit code 0 only when every check passes.
@@ -24,12 +27,14 @@ const webDir = resolve(dirname(fileURLToPath(import.meta.url)), "..");
 const dist = resolve(webDir, "dist");
 const bin = process.env.TELEMESH_BIN ?? resolve(webDir, "../build/apps/telemesh/telemesh");
 const artifacts = process.env.TELEMESH_ARTIFACTS ?? "/tmp/telemesh-browser-artifacts";
-const clipMode = process.argv.includes("--clip");
+const relayMode = process.argv.includes("--relay");
+const clipMode = process.argv.includes("--clip") || relayMode; // both know the map they sent
 const kRunLimitMs = 180_000;
 const results = [];
 let server = null; // the map server (live) or the static server (clip)
 let browser = null;
 let serverLog = "";
+let publisherPage = null; // --relay: the page that publishes the map
 
 const log = (...a) => console.log(...a);
 
@@ -99,6 +104,121 @@ function startMapServer() {
     60_000,
     "map server start",
   );
+}
+
+// ----- relay: `telemesh serve` and a publisher page
+
+const kPublishToken = "fleet-publish";
+const kViewToken = "fleet-view";
+
+function startRelay() {
+  if (!existsSync(bin)) throw new Error(`telemesh program not found at ${bin} (set TELEMESH_BIN)`);
+  const args = ["serve", "--port", "0", "--web", dist, "--publish-token", kPublishToken, "--subscribe-token", kViewToken, "--duration", "170"];
+  const child = spawn(bin, args, { stdio: ["ignore", "pipe", "pipe"] });
+  server = child;
+  return withTimeout(
+    new Promise((resolveUrl, reject) => {
+      const onData = (d) => {
+        serverLog += d.toString();
+        const m = /relay listening on (127\.0\.0\.1:\d+)/.exec(serverLog);
+        if (m) resolveUrl(`http://${m[1]}/`);
+      };
+      child.stdout.on("data", onData);
+      child.stderr.on("data", onData);
+      child.once("exit", (code) => reject(new Error(`telemesh serve exited (${code}) before listening:\n${serverLog}`)));
+    }),
+    30_000,
+    "relay start",
+  );
+}
+
+/**
+ * Runs in a page: publishes the map to the relay's room as a map server does. Every message of the stream is
+ * framed here (the header's capture time on this page's clock). A Control "keyframe" (a viewer joined) is
+ * answered with a snapshot of the nodes held now, its first message flagged snapshot + keyframe; two seconds
+ * after the first snapshot node (1, 1) gets version 2, three seconds after it node (2, 2) is removed. The robots'
+ * state goes out every 200 ms.
+ */
+async function publish({ url, token, nodes, newer, removal, robots }) {
+  const table = new Uint32Array(256);
+  for (let i = 0; i < 256; ++i) {
+    let c = i;
+    for (let k = 0; k < 8; ++k) c = c & 1 ? 0x82f63b78 ^ (c >>> 1) : c >>> 1;
+    table[i] = c >>> 0;
+  }
+  const crc = (bytes, seed = 0) => {
+    let c = ~seed >>> 0;
+    for (const b of bytes) c = table[(c ^ b) & 0xff] ^ (c >>> 8);
+    return ~c >>> 0;
+  };
+  const nowNs = () => BigInt(Math.round((performance.timeOrigin + performance.now()) * 1e6));
+  let sequence = 0;
+  let clientId = 0; // the welcome's: every message after the hello carries it as sender_id
+  const frame = (type, payload, flags = 0) => {
+    const out = new Uint8Array(40 + payload.length);
+    const v = new DataView(out.buffer);
+    v.setUint32(0, 0x48534d54, true);
+    out[4] = 1;
+    out[5] = type;
+    v.setUint16(6, flags, true);
+    v.setUint32(8, type === 1 ? 0 : 1, true);
+    v.setUint32(12, clientId, true);
+    v.setBigUint64(16, BigInt(sequence++), true);
+    v.setBigInt64(24, nowNs(), true);
+    v.setUint32(32, payload.length, true);
+    out.set(payload, 40);
+    v.setUint32(36, crc(payload, crc(out.subarray(0, 36))), true);
+    return out;
+  };
+  const json = (o) => new TextEncoder().encode(JSON.stringify(o));
+  const held = new Map(nodes.map((n, i) => [i, Uint8Array.from(n)]));
+  const ws = new WebSocket(url);
+  ws.binaryType = "arraybuffer";
+  const log = [];
+  window.publisherLog = log;
+  await new Promise((resolve, reject) => {
+    ws.onopen = () => ws.send(frame(1, json({ role: "publisher", room: "fleet", token, name: "map server (test)", client_time_ns: Number(nowNs()) })));
+    ws.onerror = () => reject(new Error("publisher: no WebSocket connection"));
+    ws.onmessage = (e) => {
+      const b = new Uint8Array(e.data);
+      if (b[5] === 2) {
+        clientId = JSON.parse(new TextDecoder().decode(b.subarray(40))).client_id;
+        resolve();
+      }
+      if (b[5] === 10) reject(new Error(`publisher refused: ${new TextDecoder().decode(b.subarray(40))}`));
+    };
+  });
+  ws.send(frame(3, json({ stream_id: 1, kind: "map" })));
+  log.push("welcomed");
+  let snapshots = 0;
+  const snapshot = () => {
+    const list = [...held.values()];
+    list.forEach((p, i) => ws.send(frame(8, p, i === 0 ? 3 : 2)));
+    log.push(`snapshot of ${list.length} nodes`);
+    if (snapshots++ === 0) {
+      setTimeout(() => {
+        held.set(4, Uint8Array.from(newer));
+        ws.send(frame(8, held.get(4)));
+        log.push("node (1, 1) version 2");
+      }, 2000);
+      setTimeout(() => {
+        held.delete(8);
+        ws.send(frame(8, Uint8Array.from(removal)));
+        log.push("node (2, 2) removed");
+      }, 3000);
+    }
+  };
+  ws.onmessage = (e) => {
+    const b = new Uint8Array(e.data);
+    if (b[5] === 10) log.push(`refused: ${new TextDecoder().decode(b.subarray(40))}`);
+    if (b[5] !== 7) return;
+    const control = JSON.parse(new TextDecoder().decode(b.subarray(40)));
+    if (control.action === "keyframe") snapshot();
+  };
+  let k = 0;
+  setInterval(() => {
+    if (ws.readyState === WebSocket.OPEN) ws.send(frame(8, Uint8Array.from(robots[k++ % robots.length])));
+  }, 200);
 }
 
 // ----- clip: the page served from dist, a clip built from the formats (docs/wire-format.md, docs/viewer.md)
@@ -252,6 +372,15 @@ function robotsPayload(t) {
   return b.done();
 }
 
+/** The map as the relay's publisher sends it: the 3 x 3 nodes (index iy * 3 + ix), node (1, 1)'s version 2, node (2, 2)'s removal, 60 s of robots. */
+function buildStream(jpeg) {
+  const nodes = [];
+  for (let iy = 0; iy < 3; ++iy) for (let ix = 0; ix < 3; ++ix) nodes.push(Array.from(mapNode(ix, iy, 1, jpeg).payload));
+  const robots = [];
+  for (let k = 0; k <= 300; ++k) robots.push(Array.from(robotsPayload(k * 0.2)));
+  return { nodes, newer: Array.from(mapNode(1, 1, 2, jpeg, 0.5).payload), removal: Array.from(removedNode(2, 2, 2)), robots };
+}
+
 /** The clip, and what the page should hold after one pass of it. */
 function buildClip(jpeg) {
   const messages = [message(3, new TextEncoder().encode('{"stream_id":1,"kind":"map"}'), { timeNs: 0n })];
@@ -325,10 +454,10 @@ const dist2 = (a, b) => Math.hypot(a.x - b.x, a.y - b.y);
 async function main() {
   mkdirSync(artifacts, { recursive: true });
   if (!existsSync(resolve(dist, "index.html"))) throw new Error(`${dist}/index.html is missing: run npm run build first`);
-  const pageUrl = clipMode ? await startStaticServer() : await startMapServer();
+  const pageUrl = relayMode ? await startRelay() : clipMode ? await startStaticServer() : await startMapServer();
   const url = new URL(pageUrl);
   if (url.hostname !== "127.0.0.1") throw new Error(`the viewer is served on ${url.hostname}, not 127.0.0.1`);
-  log(`map viewer at ${url.origin}${clipMode ? " (clip)" : `/?room=${url.searchParams.get("room")}&token=***`}`);
+  log(`map viewer at ${url.origin}${relayMode ? " (relay)" : clipMode ? " (clip)" : `/?room=${url.searchParams.get("room")}&token=***`}`);
 
   browser = await chromium.launch({
     executablePath: "/usr/bin/chromium",
@@ -340,13 +469,13 @@ async function main() {
   page.on("pageerror", (e) => consoleErrors.push(e.message));
   page.on("console", (m) => m.type() === "error" && !/Failed to load resource/.test(m.text()) && consoleErrors.push(m.text()));
   page.on("response", (r) => r.status() >= 400 && consoleErrors.push(`HTTP ${r.status()} for ${r.url()}`));
-  await page.goto(pageUrl);
-  await page.waitForFunction(() => window.telemeshStats !== undefined, null, { timeout: 20_000 });
+  await page.goto(relayMode ? `${pageUrl}status` : pageUrl);
 
   let want = null;
+  let jpeg = null;
   if (clipMode) {
     // The ground's picture, encoded by the browser's own JPEG encoder: a checkerboard with a road across.
-    const jpeg = await page.evaluate(async () => {
+    jpeg = await page.evaluate(async () => {
       const c = new OffscreenCanvas(128, 128);
       const g = c.getContext("2d");
       for (let y = 0; y < 8; ++y) for (let x = 0; x < 8; ++x) {
@@ -358,6 +487,24 @@ async function main() {
       const blob = await c.convertToBlob({ type: "image/jpeg", quality: 0.85 });
       return Array.from(new Uint8Array(await blob.arrayBuffer()));
     });
+  }
+  if (relayMode) {
+    // The publisher first (in a page of its own), then the viewer joins the room.
+    want = buildClip(Uint8Array.from(jpeg)).want;
+    const publisher = (publisherPage = await context.newPage());
+    publisher.on("pageerror", (e) => consoleErrors.push(`publisher: ${e.message}`));
+    await publisher.goto(`${pageUrl}status`);
+    const wsUrl = `ws://${new URL(pageUrl).host}/room/fleet`;
+    void publisher.evaluate(publish, { url: wsUrl, token: kPublishToken, ...buildStream(Uint8Array.from(jpeg)) })
+      .catch((err) => { log(`publisher failed: ${err.message}`); consoleErrors.push(`publisher: ${err.message}`); });
+    await publisher.waitForTimeout(1500);
+    await page.goto(`${pageUrl}?room=fleet&token=${kViewToken}`);
+    await page.bringToFront(); // a page in the background gets few animation frames
+  } else {
+    await page.goto(pageUrl);
+  }
+  await page.waitForFunction(() => window.telemeshStats !== undefined, null, { timeout: 20_000 });
+  if (clipMode && !relayMode) {
     const built = buildClip(Uint8Array.from(jpeg));
     want = built.want;
     writeFileSync(resolve(artifacts, "fleet.tmrec"), built.clip);
@@ -391,24 +538,31 @@ async function main() {
 
   await check("robots appear and move smoothly", 40_000, async () => {
     const a = await waitFleet(page, (f) => f.robots >= 2 && f.robotPoses.length >= 2, 30_000, "fewer than 2 robots");
+    // The overlay's numbers change four times a second: sample them for 4 s, each change once, with its time.
     const samples = [];
-    for (let i = 0; i < 20; ++i) {
-      samples.push((await stats(page)).fleet.robotPoses);
-      await page.waitForTimeout(150);
+    const t0 = Date.now();
+    while (Date.now() - t0 < 4000) {
+      const s = await stats(page);
+      if (!samples.length || s.updatedAtMs !== samples[samples.length - 1].t) samples.push({ t: s.updatedAtMs, poses: s.fleet.robotPoses });
+      await page.waitForTimeout(60);
     }
-    const moved = [], steps = [];
+    const moved = [], speeds = [];
     for (const id of a.robotPoses.map((p) => p.id)) {
-      const track = samples.map((s) => s.find((p) => p.id === id)).filter(Boolean);
-      moved.push(dist2(track[0], track[track.length - 1]));
-      for (let i = 1; i < track.length; ++i) steps.push(dist2(track[i - 1], track[i]));
+      const track = samples.map((s) => ({ t: s.t, p: s.poses.find((p) => p.id === id) })).filter((s) => s.p);
+      moved.push(dist2(track[0].p, track[track.length - 1].p));
+      // Speeds over windows of at least 0.6 s (a frame's timing blurs shorter ones).
+      for (let i = 0, j = 0; i < track.length; ++i) {
+        while (j < track.length && track[j].t - track[i].t < 600) ++j;
+        if (j === track.length) break;
+        speeds.push(dist2(track[i].p, track[j].p) / ((track[j].t - track[i].t) / 1000));
+      }
     }
-    if (Math.min(...moved) < 1) throw new Error(`in 3 s the robots moved ${moved.map((m) => m.toFixed(2)).join(", ")} m`);
-    // Smooth: between samples 150 ms apart no robot stands still for long or jumps (the clip drives 2.5 m/s).
-    const still = steps.filter((s) => s < 0.01).length;
-    if (clipMode && (Math.max(...steps) > 1.5 || still > steps.length / 4)) {
-      throw new Error(`steps of ${Math.min(...steps).toFixed(2)}-${Math.max(...steps).toFixed(2)} m, ${still} of ${steps.length} standing still`);
-    }
-    return `${a.robots} robots moved ${moved.map((m) => m.toFixed(1)).join(", ")} m in 3 s, steps ${Math.min(...steps).toFixed(2)}-${Math.max(...steps).toFixed(2)} m per 150 ms`;
+    if (Math.min(...moved) < 1) throw new Error(`in 4 s the robots moved ${moved.map((m) => m.toFixed(2)).join(", ")} m`);
+    const lo = Math.min(...speeds), hi = Math.max(...speeds);
+    // Smooth: the robots drive 2.5 m/s; the shown time runs at 0.5-1.5 times the page's clock. A marker that
+    // stood and jumped would show near 0 and far above.
+    if (clipMode && (lo < 1 || hi > 5)) throw new Error(`speeds over 0.6 s windows from ${lo.toFixed(2)} to ${hi.toFixed(2)} m/s (driving 2.5 m/s)`);
+    return `${a.robots} robots moved ${moved.map((m) => m.toFixed(1)).join(", ")} m in 4 s; ${speeds.length} speeds over 0.6 s windows ${lo.toFixed(2)}-${hi.toFixed(2)} m/s (${samples.length} samples)`;
   });
 
   await check("a click on the overview flies the camera to that node", 20_000, async () => {
@@ -463,6 +617,10 @@ try {
   const message = err instanceof Error ? err.message : String(err);
   results.push({ name: "setup", ok: false, seconds: 0, message });
   log(`FAIL setup: ${message}`);
+}
+if (results.some((r) => !r.ok) && publisherPage) {
+  const said = await publisherPage.evaluate(() => window.publisherLog).catch(() => null);
+  log(`the publisher: ${JSON.stringify(said)}`);
 }
 if (results.some((r) => !r.ok) && serverLog) log(`the map server said:\n${serverLog.split("\n").slice(-15).join("\n")}`);
 await cleanup();
