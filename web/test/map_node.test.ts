@@ -82,62 +82,65 @@ describe("TMND map nodes", () => {
     expect(await edit((p) => (p[4] = 2))).toBe("map node: version: 2 is not 1");
     expect(await edit((p) => (p[5] = 4))).toBe("map node: flags: 0x04 has unknown bits");
     expect(await edit((_, v) => v.setUint16(6, 3, true))).toBe("map node: reserved: 3 is not 0");
-    expect(await edit((_, v) => v.setFloat32(16, -1, true))).toBe("map node (2, 3): size_m: -1 is not a positive finite size");
-    expect(await edit((_, v) => v.setFloat32(16, NaN, true))).toBe("map node (2, 3): size_m: NaN is not a positive finite size");
-    expect(await edit((_, v) => v.setUint32(20, 5, true))).toBe("map node (2, 3): part_count: 5 is more than 4");
-    expect(await edit((_, v) => v.setFloat64(32, Infinity, true))).toBe("map node (2, 3): origin_z: Infinity is not finite");
-    expect(await edit((p) => (p[5] = 1))).toBe("map node (2, 3): removed, but part_count is 4");
-    expect(await error(mapNodePayload({ ix: 2, iy: 3, trailing: 3 }))).toBe("map node (2, 3): 3 bytes after the last of 0 parts");
-    expect(await error(mapNodePayload({ partCount: 1 }))).toBe("map node (0, 0): part 0: header at byte 40 runs past the end (40 bytes)");
+    expect(await edit((_, v) => v.setFloat32(16, -1, true))).toBe("map node: size_m: -1 is not a positive size");
+    expect(await edit((_, v) => v.setFloat32(16, NaN, true))).toBe("map node: size_m: NaN is not a positive size");
+    expect(await edit((_, v) => v.setUint32(20, 5, true))).toBe("map node: part_count: 5 is not 0-4");
+    expect(await edit((_, v) => v.setFloat64(32, Infinity, true))).toBe("map node: origin_z: Infinity is not finite");
+    expect(await edit((p) => (p[5] = 1))).toBe("map node: part_count: 4 on a removed node (must be 0)");
+    expect(await error(mapNodePayload({ ix: 2, iy: 3, trailing: 3 }))).toBe("map node: 3 trailing bytes after the last part");
+    expect(await edit((p) => (p[5] = 2))).toBe("map node: flags: 0x02 has unknown bits");
+    expect(await error(mapNodePayload({ partCount: 1 }))).toBe("map node: part 0: header at byte 40 runs past the end (40 bytes)");
   });
 
   it("names the part and field of a malformed part", async () => {
     const one = (p: PartSpec) => error(mapNodePayload({ parts: [p] }));
     const pts = pointsRaw([1, 2, 3], [4, 5, 6]);
     expect(await one({ kind: 5, compression: 0, raw: pts })).toBe(
-      "map node (0, 0): part 0: kind: 5 is not 1 (points), 2 (texture), 3 (vertices) or 4 (indices)");
+      "map node: part 0: kind: 5 is not 1-4");
     expect(await one({ kind: 1, compression: 3, raw: pts })).toBe(
-      "map node (0, 0): part 0 (points): compression: 3 is not 0 (none), 1 (zlib) or 2 (jpeg)");
-    expect(await one({ kind: 2, compression: 0, raw: FAKE_JPEG })).toBe("map node (0, 0): part 0 (texture): compression: 0 is not 2 (jpeg)");
-    expect(await one({ kind: 1, compression: 2, raw: pts })).toBe("map node (0, 0): part 0 (points): compression: 2 (jpeg) is for the texture only");
-    expect(await one({ kind: 1, compression: 0, raw: pts, reserved: 1 })).toBe("map node (0, 0): part 0 (points): reserved: 1 is not 0");
+      "map node: points part: compression: 3 is not 0-2");
+    expect(await one({ kind: 2, compression: 0, raw: FAKE_JPEG })).toBe("map node: texture part: compression: 0 is not allowed (the texture must be 2, jpeg)");
+    expect(await one({ kind: 1, compression: 2, raw: pts })).toBe("map node: points part: compression: 2 is not allowed (jpeg is for the texture only)");
+    expect(await one({ kind: 1, compression: 0, raw: pts, reserved: 1 })).toBe("map node: points part: reserved: 1 is not 0");
     expect(await one({ kind: 1, compression: 1, raw: pts, rawSize: 65 << 20 })).toBe(
-      "map node (0, 0): part 0 (points): raw_size: 68157440 exceeds the limit of 67108864");
+      "map node: points part: raw_size: 68157440 exceeds the limit of 67108864");
     expect(await one({ kind: 1, compression: 0, raw: pts, rawSize: 20 })).toBe(
-      "map node (0, 0): part 0 (points): raw_size 20 differs from stored_size 19 (compression 0 stores the raw bytes)");
+      "map node: points part: stored_size 19 differs from raw_size 20 without zlib");
     expect(await one({ kind: 1, compression: 0, raw: pointsRaw([1, 2, 3, 4], [1, 2, 3]) })).toBe(
-      "map node (0, 0): part 0 (points): n: 1 points need 19 bytes, raw_size is 23");
+      "map node: points part: count 1 needs 19 bytes, raw_size is 23");
     expect(await one({ kind: 1, compression: 0, raw: pointsRaw([1, NaN, 3], [1, 2, 3]) })).toBe(
-      "map node (0, 0): part 0 (points): y of element 0 is not finite");
+      "map node: points[1]: NaN is not finite");
     expect(await one({ kind: 2, compression: 2, raw: Uint8Array.from([1, 2, 3]) })).toBe(
-      "map node (0, 0): part 0 (texture): does not start with the JPEG marker FF D8");
+      "map node: texture part: does not start with a JPEG SOI marker");
     expect(await one({ kind: 3, compression: 0, raw: Uint8Array.from([1, 0]) })).toBe(
-      "map node (0, 0): part 0 (vertices): raw_size: 2 is shorter than its 4-byte count");
+      "map node: vertices part: raw_size: 2 lacks its count");
     // zlib: raw_size checked against what the stream inflates to; a corrupt stream is named.
     expect(await one({ kind: 1, compression: 1, raw: pts, rawSize: 18 })).toBe(
-      "map node (0, 0): part 0 (points): the zlib stream inflates past raw_size 18");
+      `map node: points part: zlib stream of ${zlib(pts).length} bytes does not inflate to raw_size 18 (it inflates to more)`);
     expect(await one({ kind: 1, compression: 1, raw: pts, rawSize: 30 })).toBe(
-      "map node (0, 0): part 0 (points): the zlib stream inflates to 19 bytes, raw_size is 30");
+      `map node: points part: zlib stream of ${zlib(pts).length} bytes does not inflate to raw_size 30 (19 bytes out)`);
     const broken = zlib(pts);
     broken[5] ^= 0xff;
     broken[6] ^= 0xff;
-    expect(await one({ kind: 1, compression: 1, raw: pts, stored: broken })).toMatch(/^map node \(0, 0\): part 0 \(points\): the zlib stream is corrupt/);
+    expect(await one({ kind: 1, compression: 1, raw: pts, stored: broken })).toMatch(new RegExp(`^map node: points part: zlib stream of ${zlib(pts).length} bytes does not inflate to raw_size 19 \\(`));
     // A stored size past the end.
     const p = mapNodePayload({ parts: [part(1, pts)] });
-    expect(await error(p.subarray(0, p.length - 1))).toBe("map node (0, 0): part 0 (points): stored_size: 19 bytes but 18 left");
+    expect(await error(p.subarray(0, p.length - 1))).toBe("map node: points part: stored_size: 19 bytes but 18 left");
   });
 
-  it("checks the mesh: indices below the vertex count, each kind once, vertices with indices", async () => {
+  it("checks the mesh: indices below the vertex count, each kind once", async () => {
     expect((await decodeMapNode(mapNodePayload({ parts: tri() }))).mesh!.indices).toEqual(new Uint32Array([0, 1, 2]));
     expect(await error(mapNodePayload({ parts: [tri()[0]!, part(4, indicesRaw([0, 1, 3]))] }))).toBe(
-      "map node (0, 0): indices: index 3 of triangle 0 is not below the 3 vertices");
+      "map node: indices[2]: 3 is not below the vertex count 3");
     expect(await error(mapNodePayload({ parts: [tri()[0]!, part(4, indicesRaw([0, 1, 2, 2]))] }))).toBe(
-      "map node (0, 0): part 1 (indices): m: 1 triangles need 16 bytes, raw_size is 20");
-    expect(await error(mapNodePayload({ parts: [tri()[1]!] }))).toBe("map node (0, 0): an indices part without a vertices part");
-    expect(await error(mapNodePayload({ parts: [tri()[0]!] }))).toBe("map node (0, 0): a vertices part without an indices part");
-    expect(await error(mapNodePayload({ parts: [...tri(), tri()[0]!] }))).toBe("map node (0, 0): part 2 (vertices): the node has a second vertices part");
+      "map node: indices part: count 1 needs 16 bytes, raw_size is 20");
+    // As the C++ decoder: indices alone index no vertex; vertices alone are a mesh without triangles.
+    expect(await error(mapNodePayload({ parts: [tri()[1]!] }))).toBe("map node: indices[0]: 0 is not below the vertex count 0");
+    const alone = await decodeMapNode(mapNodePayload({ parts: [tri()[0]!] }));
+    expect([alone.mesh!.positions.length, alone.mesh!.indices.length]).toEqual([9, 0]);
+    expect(await error(mapNodePayload({ parts: [...tri(), tri()[0]!] }))).toBe("map node: part 2: kind 3 (vertices) is listed twice");
     expect(await error(mapNodePayload({ parts: [part(3, verticesRaw([0, 0, 0, 0, Infinity])), tri()[1]!] }))).toBe(
-      "map node (0, 0): part 0 (vertices): v of element 0 is not finite");
+      "map node: vertices[4]: Infinity is not finite");
   });
 
   it("reads the framing without inflating (parseMapNode)", () => {
@@ -165,10 +168,9 @@ describe("TMFR robot states", () => {
     expect(robotsError(robotsPayload([r]).subarray(0, 11))).toBe("fleet robots: 11 bytes is shorter than its 12-byte header");
     expect(robotsError(robotsPayload([r], { version: 2 }))).toBe("fleet robots: version: 2 is not 1");
     expect(robotsError(robotsPayload([r], { count: 2 }))).toBe("fleet robots: robot_count: 2 robots need 108 bytes, the payload has 60");
-    expect(robotsError(robotsPayload([], { count: 5000 }))).toBe("fleet robots: robot_count: 5000 exceeds the limit of 4096");
-    expect(robotsError(robotsPayload([r, r]))).toBe("fleet robots: robot 3 is listed twice");
-    expect(robotsError(robotsPayload([{ ...r, yawRad: NaN }]))).toBe("fleet robots: robot 3: yaw_rad: NaN is not finite");
-    expect(robotsError(robotsPayload([{ ...r, reserved: 1 }]))).toBe("fleet robots: robot 3: reserved: 1 is not 0");
+    expect(robotsError(robotsPayload([], { count: 5000 }))).toBe("fleet robots: robot_count: 5000 exceeds 4096");
+    expect(robotsError(robotsPayload([{ ...r, yawRad: NaN }]))).toBe("fleet robots: robots[0].yaw_rad: NaN is not finite");
+    expect(robotsError(robotsPayload([{ ...r, reserved: 1 }]))).toBe("fleet robots: robots[0]: reserved is not 0");
     const bad = robotsPayload([r]);
     bad[1] = 0x4e;
     expect(robotsError(bad)).toBe('fleet robots: magic: 0x52464E54 is not 0x52464D54 ("TMFR")');

@@ -2,8 +2,10 @@
 // "TMND", one map node of the shared map (its coloured non-ground points, the ground's texture as a JPEG
 // seen from above, the ground's height-field mesh; docs/viewer.md, "Map mode"), and "TMFR", the robots'
 // state. All little-endian. The input is untrusted: every count and size is checked before it is used,
-// and an error names the field and its value. zlib parts are inflated by the browser's (and Node's)
-// DecompressionStream("deflate"), so the node decoder is async.
+// and an error names the field and its value, in the C++ decoder's words (codec/map_node.cpp) where the
+// two can agree (a float prints as JavaScript writes it; a zlib failure says what the stream said). zlib
+// parts are inflated by the browser's (and Node's) DecompressionStream("deflate"), so the node decoder is
+// async.
 import type { FleetRobots, MapNode, RobotState } from "./types";
 
 export const MAP_NODE_MAGIC = 0x444e4d54; // "TMND"
@@ -75,34 +77,35 @@ export function parseMapNode(payload: Uint8Array): MapNodeView {
   if (magic !== MAP_NODE_MAGIC) fail(`map node: magic: 0x${hex8(magic)} is not 0x${hex8(MAP_NODE_MAGIC)} ("TMND")`);
   if (payload[4] !== 1) fail(`map node: version: ${payload[4]} is not 1`, "unsupported");
   const flags = payload[5]!;
-  if ((flags & ~MAP_NODE_FLAG_REMOVED) !== 0) fail(`map node: flags: 0x${flags.toString(16).toUpperCase().padStart(2, "0")} has unknown bits`, "unsupported");
+  if ((flags & ~MAP_NODE_FLAG_REMOVED) !== 0) fail(`map node: flags: 0x${flags.toString(16).toUpperCase().padStart(2, "0")} has unknown bits`);
   const reserved = v.getUint16(6, true);
   if (reserved !== 0) fail(`map node: reserved: ${reserved} is not 0`);
   const ix = v.getInt32(8, true);
   const iy = v.getInt32(12, true);
-  const where = `map node (${ix}, ${iy})`;
+  const where = "map node";
   const sizeM = v.getFloat32(16, true);
-  if (!(sizeM > 0) || !Number.isFinite(sizeM)) fail(`${where}: size_m: ${sizeM} is not a positive finite size`);
+  if (!(sizeM > 0) || !Number.isFinite(sizeM)) fail(`${where}: size_m: ${sizeM} is not a positive size`);
   const count = v.getUint32(20, true);
-  if (count > 4) fail(`${where}: part_count: ${count} is more than 4`);
-  const removed = (flags & MAP_NODE_FLAG_REMOVED) !== 0;
-  if (removed && count !== 0) fail(`${where}: removed, but part_count is ${count}`);
   const version = Number(v.getBigUint64(24, true));
   const originZ = v.getFloat64(32, true);
   if (!Number.isFinite(originZ)) fail(`${where}: origin_z: ${originZ} is not finite`);
+  const removed = (flags & MAP_NODE_FLAG_REMOVED) !== 0;
+  if (count > 4) fail(`${where}: part_count: ${count} is not 0-4`);
+  if (removed && count !== 0) fail(`${where}: part_count: ${count} on a removed node (must be 0)`);
   const parts: MapNodePart[] = [];
   let at = MAP_NODE_HEADER_SIZE;
   for (let i = 0; i < count; ++i) {
     if (n - at < MAP_NODE_PART_HEADER_SIZE) fail(`${where}: part ${i}: header at byte ${at} runs past the end (${n} bytes)`);
     const kindCode = payload[at]!;
-    if (kindCode < 1 || kindCode > 4) fail(`${where}: part ${i}: kind: ${kindCode} is not 1 (points), 2 (texture), 3 (vertices) or 4 (indices)`, "unsupported");
+    if (kindCode < 1 || kindCode > 4) fail(`${where}: part ${i}: kind: ${kindCode} is not 1-4`, "unsupported");
     const kind = PART_NAMES[kindCode - 1]!;
-    const what = `${where}: part ${i} (${kind})`;
-    if (parts.some((p) => p.kind === kind)) fail(`${what}: the node has a second ${kind} part`);
+    const what = `${where}: ${kind} part`;
+    if (parts.some((p) => p.kind === kind)) fail(`${where}: part ${i}: kind ${kindCode} (${kind}) is listed twice`);
     const compression = payload[at + 1]!;
-    if (compression > 2) fail(`${what}: compression: ${compression} is not 0 (none), 1 (zlib) or 2 (jpeg)`, "unsupported");
-    if (kind === "texture" && compression !== Compression.jpeg) fail(`${what}: compression: ${compression} is not 2 (jpeg)`);
-    if (kind !== "texture" && compression === Compression.jpeg) fail(`${what}: compression: 2 (jpeg) is for the texture only`);
+    if (compression > 2) fail(`${what}: compression: ${compression} is not 0-2`, "unsupported");
+    if ((kind === "texture") !== (compression === Compression.jpeg)) {
+      fail(`${what}: compression: ${compression} is not allowed (${kind === "texture" ? "the texture must be 2, jpeg" : "jpeg is for the texture only"})`);
+    }
     const partReserved = v.getUint16(at + 2, true);
     if (partReserved !== 0) fail(`${what}: reserved: ${partReserved} is not 0`);
     const rawSize = v.getUint32(at + 4, true);
@@ -111,12 +114,12 @@ export function parseMapNode(payload: Uint8Array): MapNodeView {
     if (rawSize > MAX_PART_RAW_SIZE) fail(`${what}: raw_size: ${rawSize} exceeds the limit of ${MAX_PART_RAW_SIZE}`, "out_of_range");
     if (storedSize > n - at) fail(`${what}: stored_size: ${storedSize} bytes but ${n - at} left`);
     if (compression !== Compression.zlib && rawSize !== storedSize) {
-      fail(`${what}: raw_size ${rawSize} differs from stored_size ${storedSize} (compression ${compression} stores the raw bytes)`);
+      fail(`${what}: stored_size ${storedSize} differs from raw_size ${rawSize} without zlib`);
     }
     parts.push({ kind, compression, rawSize, stored: payload.subarray(at, at + storedSize) });
     at += storedSize;
   }
-  if (at !== n) fail(`${where}: ${n - at} bytes after the last of ${count} parts`);
+  if (at !== n) fail(`${where}: ${n - at} trailing bytes after the last part`);
   return { ix, iy, sizeM, removed, version, originZ, parts };
 }
 
@@ -130,7 +133,7 @@ export async function inflateZlib(stored: Uint8Array, rawSize: number, what: str
     for (;;) {
       const { done, value } = await reader.read();
       if (done) break;
-      if (value.length > rawSize - got) fail(`${what}: the zlib stream inflates past raw_size ${rawSize}`);
+      if (value.length > rawSize - got) fail(`${what}: zlib stream of ${stored.length} bytes does not inflate to raw_size ${rawSize} (it inflates to more)`);
       out.set(value, got);
       got += value.length;
     }
@@ -139,9 +142,9 @@ export async function inflateZlib(stored: Uint8Array, rawSize: number, what: str
       await reader.cancel().catch(() => {});
       throw err;
     }
-    fail(`${what}: the zlib stream is corrupt (${err instanceof Error ? err.message : String(err)})`);
+    fail(`${what}: zlib stream of ${stored.length} bytes does not inflate to raw_size ${rawSize} (${err instanceof Error ? err.message : String(err)})`);
   }
-  if (got !== rawSize) fail(`${what}: the zlib stream inflates to ${got} bytes, raw_size is ${rawSize}`);
+  if (got !== rawSize) fail(`${what}: zlib stream of ${stored.length} bytes does not inflate to raw_size ${rawSize} (${got} bytes out)`);
   return out;
 }
 
@@ -156,46 +159,44 @@ function f32s(raw: Uint8Array, offset: number, count: number): Float32Array {
   return out;
 }
 
-function checkFinite(a: Float32Array, what: string, stride: number, names: string): void {
+function checkFinite(a: Float32Array, field: string): void {
   for (let i = 0; i < a.length; ++i) {
-    if (!Number.isFinite(a[i]!)) fail(`${what}: ${names[i % stride]} of element ${Math.floor(i / stride)} is not finite`);
+    if (!Number.isFinite(a[i]!)) fail(`map node: ${field}[${i}]: ${a[i]} is not finite`);
   }
 }
 
 /** Decodes a TMND payload: framing, then every part inflated and checked (counts against raw_size, indices < n). */
 export async function decodeMapNode(payload: Uint8Array): Promise<MapNode> {
   const view = parseMapNode(payload);
-  const where = `map node (${view.ix}, ${view.iy})`;
   const node: MapNode = {
     ix: view.ix, iy: view.iy, sizeM: view.sizeM, removed: view.removed, version: view.version, originZ: view.originZ,
     points: null, jpeg: null, mesh: null, bytes: payload.length,
   };
-  let vertexCount = -1;
+  let vertexCount = 0;
   let vertices: { positions: Float32Array; uvs: Float32Array } | null = null;
   let indices: Uint32Array | null = null;
   for (let i = 0; i < view.parts.length; ++i) {
     const p = view.parts[i]!;
-    const what = `${where}: part ${i} (${p.kind})`;
-    const raw = await rawOf(p, what);
-    const dv = new DataView(raw.buffer, raw.byteOffset, raw.byteLength);
+    const what = `map node: ${p.kind} part`;
     if (p.kind === "texture") {
-      if (raw.length < 3 || raw[0] !== 0xff || raw[1] !== 0xd8) fail(`${what}: does not start with the JPEG marker FF D8`);
-      node.jpeg = raw.slice();
+      const jpeg = p.stored;
+      if (jpeg.length < 2 || jpeg[0] !== 0xff || jpeg[1] !== 0xd8) fail(`${what}: does not start with a JPEG SOI marker`);
+      node.jpeg = jpeg.slice();
       continue;
     }
-    if (raw.length < 4) fail(`${what}: raw_size: ${raw.length} is shorter than its 4-byte count`);
+    const raw = await rawOf(p, what);
+    const dv = new DataView(raw.buffer, raw.byteOffset, raw.byteLength);
+    if (raw.length < 4) fail(`${what}: raw_size: ${raw.length} lacks its count`);
     const count = dv.getUint32(0, true);
+    const want = 4 + (p.kind === "points" ? 15 : p.kind === "vertices" ? 20 : 12) * count;
+    if (want !== raw.length) fail(`${what}: count ${count} needs ${want} bytes, raw_size is ${raw.length}`);
     if (p.kind === "points") {
-      const want = 4 + 15 * count;
-      if (want !== raw.length) fail(`${what}: n: ${count} points need ${want} bytes, raw_size is ${raw.length}`);
       const positions = f32s(raw, 4, 3 * count);
-      checkFinite(positions, what, 3, "xyz");
+      checkFinite(positions, "points");
       node.points = { positions, colors: raw.slice(4 + 12 * count, want) };
     } else if (p.kind === "vertices") {
-      const want = 4 + 20 * count;
-      if (want !== raw.length) fail(`${what}: n: ${count} vertices need ${want} bytes, raw_size is ${raw.length}`);
       const all = f32s(raw, 4, 5 * count);
-      checkFinite(all, what, 5, "xyzuv");
+      checkFinite(all, "vertices");
       const positions = new Float32Array(3 * count);
       const uvs = new Float32Array(2 * count);
       for (let k = 0; k < count; ++k) {
@@ -208,22 +209,17 @@ export async function decodeMapNode(payload: Uint8Array): Promise<MapNode> {
       vertexCount = count;
       vertices = { positions, uvs };
     } else {
-      const want = 4 + 12 * count;
-      if (want !== raw.length) fail(`${what}: m: ${count} triangles need ${want} bytes, raw_size is ${raw.length}`);
       indices = new Uint32Array(3 * count);
       for (let k = 0; k < indices.length; ++k) indices[k] = dv.getUint32(4 + 4 * k, true);
     }
   }
-  if (indices && !vertices) fail(`${where}: an indices part without a vertices part`);
-  if (vertices && !indices) fail(`${where}: a vertices part without an indices part`);
-  if (vertices && indices) {
+  // As the C++ decoder: each part may come alone; an index must be below the vertex count (0 without vertices).
+  if (indices) {
     for (let k = 0; k < indices.length; ++k) {
-      if (indices[k]! >= vertexCount) {
-        fail(`${where}: indices: index ${indices[k]} of triangle ${Math.floor(k / 3)} is not below the ${vertexCount} vertices`, "out_of_range");
-      }
+      if (indices[k]! >= vertexCount) fail(`map node: indices[${k}]: ${indices[k]} is not below the vertex count ${vertexCount}`);
     }
-    node.mesh = { positions: vertices.positions, uvs: vertices.uvs, indices };
   }
+  if (vertices) node.mesh = { positions: vertices.positions, uvs: vertices.uvs, indices: indices ?? new Uint32Array(0) };
   return node;
 }
 
@@ -237,18 +233,14 @@ export function parseFleetRobots(payload: Uint8Array): FleetRobots {
   if (payload[4] !== 1) fail(`fleet robots: version: ${payload[4]} is not 1`, "unsupported");
   if (payload[5] !== 0 || v.getUint16(6, true) !== 0) fail("fleet robots: reserved bytes 5-7 are not 0");
   const count = v.getUint32(8, true);
-  if (count > MAX_FLEET_ROBOTS) fail(`fleet robots: robot_count: ${count} exceeds the limit of ${MAX_FLEET_ROBOTS}`, "out_of_range");
+  if (count > MAX_FLEET_ROBOTS) fail(`fleet robots: robot_count: ${count} exceeds ${MAX_FLEET_ROBOTS}`, "out_of_range");
   const want = FLEET_ROBOTS_HEADER_SIZE + FLEET_ROBOT_SIZE * count;
   if (want !== n) fail(`fleet robots: robot_count: ${count} robots need ${want} bytes, the payload has ${n}`);
   const robots: RobotState[] = [];
-  const seen = new Set<number>();
   for (let i = 0; i < count; ++i) {
     const at = FLEET_ROBOTS_HEADER_SIZE + FLEET_ROBOT_SIZE * i;
     const robot = v.getUint32(at, true);
-    if (seen.has(robot)) fail(`fleet robots: robot ${robot} is listed twice`);
-    seen.add(robot);
-    const robotReserved = v.getUint32(at + 4, true);
-    if (robotReserved !== 0) fail(`fleet robots: robot ${robot}: reserved: ${robotReserved} is not 0`);
+    if (v.getUint32(at + 4, true) !== 0) fail(`fleet robots: robots[${i}]: reserved is not 0`);
     const r: RobotState = {
       robot,
       tS: v.getFloat64(at + 8, true),
@@ -258,7 +250,7 @@ export function parseFleetRobots(payload: Uint8Array): FleetRobots {
       yawRad: v.getFloat64(at + 40, true),
     };
     for (const key of ["tS", "x", "y", "z", "yawRad"] as const) {
-      if (!Number.isFinite(r[key])) fail(`fleet robots: robot ${robot}: ${{ tS: "t_s", x: "x", y: "y", z: "z", yawRad: "yaw_rad" }[key]}: ${r[key]} is not finite`);
+      if (!Number.isFinite(r[key])) fail(`fleet robots: robots[${i}].${{ tS: "t_s", x: "x", y: "y", z: "z", yawRad: "yaw_rad" }[key]}: ${r[key]} is not finite`);
     }
     robots.push(r);
   }
