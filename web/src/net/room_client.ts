@@ -18,6 +18,7 @@ import type { RoomClientEvents, SourceStats, StreamInfo, StreamSource } from "..
 import { Emitter, emptyStats, GapCounter, RateMeter } from "./events";
 import { FrameDecoder, MapDecoder, streamKey, type DecodeStats } from "./frame_decoder";
 import { mapPayloadKind, parseScanState } from "../protocol/map_update";
+import { fleetPayloadKind } from "../protocol/map_node";
 import { FLAG_KEYFRAME, FLAG_SNAPSHOT } from "../protocol/wire";
 
 export interface RoomClientOptions {
@@ -289,6 +290,8 @@ export class RoomClient implements StreamSource {
               (message) => this.events.emit("error", { code: "decode", message }),
             );
             this.mapDecoder.push(payload, meta);
+          } else if (fleetPayloadKind(payload) !== null) {
+            // A fleet map's nodes and robots: the page takes them from the `raw` event (view/fleet_view.ts).
           } else {
             throw new Error(`map update of stream ${header.streamId} (${info.kind}) has a ${kind ?? "unknown"} payload`);
           }
