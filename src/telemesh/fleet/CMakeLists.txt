@@ -9,8 +9,10 @@ telemesh_add_stage(fleet
           ground.cpp
           lidar_codec.cpp
           robot_source.cpp
+          run.cpp
           sending_policy.cpp
           terrain.cpp
           uplink.cpp
+          workers.cpp
   DEPENDS core io sim codec storage
   PRIVATE_LIBS PkgConfig::ZSTD)
