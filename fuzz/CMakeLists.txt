@@ -22,6 +22,7 @@ telemesh_add_fuzzer(fuzz_udp_fragments SOURCES fuzz_udp_fragments.cpp LIBS telem
 telemesh_add_fuzzer(fuzz_map_file SOURCES fuzz_map_file.cpp LIBS telemesh::fusion)
 telemesh_add_fuzzer(fuzz_imu_csv SOURCES fuzz_imu_csv.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_map_update SOURCES fuzz_map_update.cpp LIBS telemesh::codec)
+telemesh_add_fuzzer(fuzz_map_node SOURCES fuzz_map_node.cpp LIBS telemesh::codec)
 
 # Seed corpora from telemesh's own writers (an ordinary program, not a fuzzer).
 add_executable(fuzz_make_seeds make_seeds.cpp)

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "telemesh/codec/frame.hpp"
+#include "telemesh/codec/map_node.hpp"
 #include "telemesh/io/depth_zstd.hpp"
 #include "telemesh/io/file.hpp"
 #include "telemesh/io/gltf.hpp"
@@ -167,6 +168,37 @@ int main(int argc, char** argv) {
     const codec::TextureRegion regions[] = {{0, 0, 0, 8, 8}, {1, 8, 0, 8, 8}};
     ok = ok && enc.Encode(fm, photo.view(), regions, config, frame).has_value();
     put("mesh_frame/views.bin", frame);
+  }
+  // Fleet map nodes: every part zlib-compressed, the same raw, a removed node; robots' state.
+  {
+    std::filesystem::create_directories(out / "map_node", ec);
+    codec::MapNode node;
+    node.ix = -2;
+    node.iy = 5;
+    node.node_version = 3;
+    node.origin_z = 519.5;
+    for (std::size_t i = 0; i < m.positions.size(); ++i) {
+      const Eigen::Vector3f& p = m.positions[i];
+      node.point_xyz.insert(node.point_xyz.end(), {p.x(), p.y(), p.z()});
+      node.point_rgb.insert(node.point_rgb.end(), {m.colors[i].r, m.colors[i].g, m.colors[i].b});
+      node.vertices.insert(node.vertices.end(), {p.x(), p.y(), p.z(), m.uvs[i].x(), m.uvs[i].y()});
+    }
+    for (const auto& t : m.triangles) node.indices.insert(node.indices.end(), {t[0], t[1], t[2]});
+    auto jpeg = io::EncodeJpeg(photo.view(), 80);
+    ok = ok && jpeg.has_value();
+    if (jpeg) node.texture_jpeg = *jpeg;
+    std::vector<std::uint8_t> bytes;
+    ok = ok && codec::WriteMapNode(node, bytes).has_value();
+    put("map_node/zlib.tmnd", bytes);
+    ok = ok && codec::WriteMapNode(node, bytes, {.compress = false}).has_value();
+    put("map_node/raw.tmnd", bytes);
+    codec::MapNode removed;
+    removed.removed = true;
+    ok = ok && codec::WriteMapNode(removed, bytes).has_value();
+    put("map_node/removed.tmnd", bytes);
+    const codec::FleetRobotState robots[] = {{0, 1.5, 10, -4, 519, 0.5}, {2, 1.5, -30, 8, 521, 3}};
+    ok = ok && codec::WriteFleetRobots(robots, bytes).has_value();
+    put("map_node/robots.tmfr", bytes);
   }
   if (!ok) std::fprintf(stderr, "fuzz_make_seeds: a writer failed\n");
   return ok ? 0 : 1;
