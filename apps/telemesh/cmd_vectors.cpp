@@ -18,6 +18,7 @@
 #include "cli.hpp"
 #include "telemesh/codec/audio.hpp"
 #include "telemesh/codec/frame.hpp"
+#include "telemesh/codec/map_node.hpp"
 #include "telemesh/codec/map_update.hpp"
 #include "telemesh/codec/messages.hpp"
 #include "telemesh/codec/wire.hpp"
@@ -453,6 +454,57 @@ Expected<Description> DescribeScanState(const codec::MessageView& m) {
   return d;
 }
 
+Expected<Description> DescribeMapNode(const codec::MessageView& m) {
+  codec::MapNode n;
+  TELEMESH_RETURN_IF_ERROR(codec::DecodeMapNode(m.payload, n));
+  Description d;
+  json parts = json::array();
+  for (std::size_t at = codec::kMapNodeHeaderSize;
+       at + codec::kMapNodePartHeaderSize <= m.payload.size();) {
+    const std::uint8_t* p = m.payload.data() + at;
+    parts.push_back({{"kind", p[0]},
+                     {"compression", p[1]},
+                     {"raw_size", Load32(p + 4)},
+                     {"stored_size", Load32(p + 8)}});
+    at += codec::kMapNodePartHeaderSize + Load32(p + 8);
+  }
+  d.doc["map_node"] = {{"ix", n.ix},
+                       {"iy", n.iy},
+                       {"size_m", n.size_m},
+                       {"node_version", Str(n.node_version)},
+                       {"origin_z", n.origin_z},
+                       {"removed", n.removed},
+                       {"parts", parts},
+                       {"points", n.point_xyz.size() / 3},
+                       {"vertices", n.vertices.size() / 5},
+                       {"triangles", n.indices.size() / 3},
+                       {"texture_bytes", n.texture_jpeg.size()},
+                       {"texture_crc32c", codec::Crc32c(n.texture_jpeg)}};
+  d.arrays["points_xyz.f32"] = Raw(n.point_xyz.data(), n.point_xyz.size() * 4);
+  d.arrays["points_rgb.u8"] = Raw(n.point_rgb.data(), n.point_rgb.size());
+  d.arrays["vertices.f32"] = Raw(n.vertices.data(), n.vertices.size() * 4);
+  d.arrays["indices.u32"] = Raw(n.indices.data(), n.indices.size() * 4);
+  d.arrays["texture.jpg"] = n.texture_jpeg;
+  return d;
+}
+
+Expected<Description> DescribeFleetRobots(const codec::MessageView& m) {
+  std::vector<codec::FleetRobotState> robots;
+  TELEMESH_RETURN_IF_ERROR(codec::ParseFleetRobots(m.payload, robots));
+  Description d;
+  json list = json::array();
+  for (const auto& r : robots) {
+    list.push_back({{"robot", r.robot},
+                    {"t_s", r.t_s},
+                    {"x", r.x},
+                    {"y", r.y},
+                    {"z", r.z},
+                    {"yaw_rad", r.yaw_rad}});
+  }
+  d.doc["fleet_robots"] = {{"robots", list}};
+  return d;
+}
+
 // Everything the C++ makes of vector `bytes` of `kind`; an error for a corrupt vector is its
 // description ({"error": ...}).
 Description Describe(const fs::path& dir, const std::string& kind,
@@ -481,6 +533,10 @@ Description Describe(const fs::path& dir, const std::string& kind,
       r = DescribeMapUpdate(*m);
     } else if (kind == "scan_state") {
       r = DescribeScanState(*m);
+    } else if (kind == "map_node") {
+      r = DescribeMapNode(*m);
+    } else if (kind == "fleet_robots") {
+      r = DescribeFleetRobots(*m);
     }
     if (r && m) r->doc["header"] = HeaderJson(m->header);
   }
@@ -504,7 +560,8 @@ struct Vector {
         expect(std::move(expect_)),
         note(std::move(note_)) {}
   std::string name;
-  std::string kind;  // json, mesh_frame, audio, recording, map_update, scan_state
+  std::string kind;  // json, mesh_frame, audio, recording, map_update, scan_state, map_node,
+                     // fleet_robots
   Bytes bytes;
   MeshDecode how;
   std::string expect;  // corrupt vectors: a substring of the C++ error
@@ -768,6 +825,48 @@ Expected<std::vector<Vector>> MakeVectors() {
     v.emplace_back("scan_state", "scan_state",
                    Message(MessageType::kMapUpdate, payload, 2, 7, kT0 + 42), MeshDecode(), "",
                    "scan state: pose, intrinsics, a 5-point trajectory and a 32x24 JPEG");
+
+    // A fleet map node: a 4 x 3 vertex height field over the node with a 32 x 32 texture, and 20
+    // coloured points.
+    codec::MapNode node;
+    node.ix = -3;
+    node.iy = 12;
+    node.size_m = 12.7f;
+    node.node_version = 17;
+    node.origin_z = 519.25;
+    for (int j = 0; j < 3; ++j) {
+      for (int i = 0; i < 4; ++i) {
+        const float x = 12.7f * static_cast<float>(i) / 3, y = 12.7f * static_cast<float>(j) / 2;
+        node.vertices.insert(node.vertices.end(), {Grid(x), Grid(y), Grid(0.125 * i - 0.25 * j),
+                                                   Grid(x / 12.7), Grid(1.0 - y / 12.7)});
+      }
+    }
+    for (std::uint32_t j = 0; j < 2; ++j) {
+      for (std::uint32_t i = 0; i < 3; ++i) {
+        const std::uint32_t a = j * 4 + i;
+        node.indices.insert(node.indices.end(), {a, a + 1, a + 5, a, a + 5, a + 4});
+      }
+    }
+    for (int i = 0; i < 20; ++i) {
+      node.point_xyz.insert(node.point_xyz.end(),
+                            {Grid(0.6 * i + 0.3), Grid(12.0 - 0.5 * i), Grid(1.0 + 0.1 * (i % 7))});
+      node.point_rgb.insert(node.point_rgb.end(), {static_cast<std::uint8_t>(12 * i), 90,
+                                                   static_cast<std::uint8_t>(250 - 10 * i)});
+    }
+    const std::vector<PinholeIntrinsics> square = {{32, 32, 30, 30, 15.5, 15.5}};
+    const ColorImage ground = MakeTexture(texture::MakeTileLayout(square));
+    TELEMESH_ASSIGN_OR_RETURN(node.texture_jpeg, io::EncodeJpeg(ground.view(), 80));
+    Bytes node_payload;
+    TELEMESH_RETURN_IF_ERROR(codec::WriteMapNode(node, node_payload));
+    v.emplace_back("map_node", "map_node",
+                   Message(MessageType::kMapUpdate, node_payload, 3, 9, kT0 + 43), MeshDecode(), "",
+                   "fleet map node: 20 points, a 32x32 texture, 12 vertices, 12 triangles, zlib");
+    const codec::FleetRobotState robots[] = {{0, 12.5, 10.25, -4.5, 519.75, 0.5},
+                                             {2, 12.5, -30.125, 8.0, 521.0, -2.75}};
+    TELEMESH_RETURN_IF_ERROR(codec::WriteFleetRobots(robots, node_payload));
+    v.emplace_back("fleet_robots", "fleet_robots",
+                   Message(MessageType::kMapUpdate, node_payload, 3, 10, kT0 + 44), MeshDecode(),
+                   "", "fleet robots' state: two robots");
   }
 
   // Corrupt cases.

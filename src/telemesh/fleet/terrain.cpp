@@ -192,15 +192,12 @@ TerrainBuilder::Node& TerrainBuilder::NodeFor(NodeKey key, double z_hint) {
     n.key = key;
     n.origin_z = std::floor(z_hint);
     const auto nc = static_cast<std::size_t>(cells_) * static_cast<std::size_t>(cells_);
-    const auto nt =
-        static_cast<std::size_t>(config_.texture_px) * static_cast<std::size_t>(config_.texture_px);
     n.count.assign(nc, 0);
     n.mean.assign(nc, 0);
     n.var.assign(nc, 0);
     n.cell_q.assign(nc, 0);
     n.stamp.assign(nc, 0);
-    n.texel.assign(nt, kGrey);
-    n.quality.assign(nt, 0);
+    // The texture is allocated when a camera first sees the node.
   }
   return *slot;
 }
@@ -377,6 +374,10 @@ Status TerrainBuilder::AddScan(const TerrainScan& scan, std::vector<NodeKey>& di
         best_q = q;
       }
       if (best < 0) continue;
+      if (n->quality.empty()) {
+        n->texel.assign(static_cast<std::size_t>(T) * static_cast<std::size_t>(T), kGrey);
+        n->quality.assign(static_cast<std::size_t>(T) * static_cast<std::size_t>(T), 0);
+      }
       const Cam& cam = s.cams[static_cast<std::size_t>(best)];
       // The cell as an affine map from metres (east, north) around its centre to pixels.
       float u0, v0, ux, vx, uy, vy;
@@ -513,7 +514,7 @@ Status TerrainBuilder::BuildView(NodeKey key, codec::MapNode& out) {
                                              at(cx, cy), at(cx + 1, cy + 1), at(cx, cy + 1)});
     }
   }
-  if (nv > 0) {
+  if (nv > 0 && !n.texel.empty()) {
     const int T = config_.texture_px;
     s.image = ColorImage(T, T);
     std::copy(n.texel.begin(), n.texel.end(), s.image.data());
@@ -568,6 +569,7 @@ Status TerrainBuilder::SaveState(NodeKey key, std::vector<std::uint8_t>& out) co
   std::uint8_t* h = out.data();
   Store32(h, kStateMagic);
   h[4] = kStateVersion;
+  h[5] = nt > 0 ? 1 : 0;  // bit 0: the node has a texture
   Store32(h + 8, static_cast<std::uint32_t>(key.ix));
   Store32(h + 12, static_cast<std::uint32_t>(key.iy));
   PutF64(h + 16, config_.node_size_m);
@@ -622,7 +624,11 @@ Status TerrainBuilder::LoadState(std::span<const std::uint8_t> state) {
         key, fmt::format("points: {} exceeds max_node_points {}", np, config_.max_node_points));
   }
   const std::size_t nc = static_cast<std::size_t>(cells_) * static_cast<std::size_t>(cells_);
-  const std::size_t nt = static_cast<std::size_t>(tex) * tex;
+  if ((h[5] & ~1u) != 0 || h[6] != 0 || h[7] != 0) {
+    return StateError(
+        key, fmt::format("flags: 0x{:02X} {:02X} {:02X} are not 0 or 1 0 0", h[5], h[6], h[7]));
+  }
+  const std::size_t nt = (h[5] & 1) != 0 ? static_cast<std::size_t>(tex) * tex : 0;
   const std::size_t want = nc * 12 + nt * 4 + static_cast<std::size_t>(np) * 16;
   if (raw_size != want) {
     return StateError(key,
@@ -691,8 +697,8 @@ Status TerrainBuilder::LoadState(std::span<const std::uint8_t> state) {
   }
   // Derived: the lowest texel quality per cell.
   const Scratch& s = *scratch_;
-  const int T = config_.texture_px;
-  n.cell_q.assign(nc, 255);
+  const int T = nt > 0 ? config_.texture_px : 0;
+  n.cell_q.assign(nc, nt > 0 ? 255 : 0);
   for (int tv = 0; tv < T; ++tv) {
     const int cy = s.texel_cell[static_cast<std::size_t>(T - 1 - tv)];
     for (int tu = 0; tu < T; ++tu) {
