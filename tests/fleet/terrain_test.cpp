@@ -392,8 +392,8 @@ TEST(TerrainNodes, TimePerScan) {
   for (double m : ms) mean += m / static_cast<double>(ms.size());
   std::printf(
       "[ terrain  ] AddScan on one thread (HDL-32E, 3 cameras 640x480): mean %.2f ms, "
-      "median %.2f ms, max %.2f ms over %zu scans; %.1f dirty nodes per scan\n",
-      mean, ms[ms.size() / 2], ms.back(), ms.size(),
+      "median %.2f ms, min %.2f ms, max %.2f ms over %zu scans; %.1f dirty nodes per scan\n",
+      mean, ms[ms.size() / 2], ms.front(), ms.back(), ms.size(),
       static_cast<double>(b.dirty_total) / static_cast<double>(ms.size()));
   // The contract is 10 ms on a quiet machine; shared test machines get slack.
   EXPECT_LT(ms[ms.size() / 2], 40.0);

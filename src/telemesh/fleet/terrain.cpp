@@ -13,7 +13,6 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
-#include <unordered_map>
 
 #include <fmt/format.h>
 #include <zlib.h>
@@ -81,8 +80,9 @@ inline bool Occluded(const Cam& c, float u, float v, float z) {
 }
 
 inline Rgb8 Sample(const Cam& c, float u, float v) {
-  const int x = std::clamp(static_cast<int>(std::lround(u)), 0, c.w - 1);
-  const int y = std::clamp(static_cast<int>(std::lround(v)), 0, c.h - 1);
+  // Inside() holds: u, v >= -0.5, so truncation rounds to nearest.
+  const int x = std::min(static_cast<int>(u + 0.5f), c.w - 1);
+  const int y = std::min(static_cast<int>(v + 0.5f), c.h - 1);
   return c.image(x, y);
 }
 
@@ -100,6 +100,51 @@ std::uint64_t VoxelKey(float lx, float ly, float lz, float inv_voxel) {
       std::clamp(std::floor(lz * inv_voxel) + 1048576.0f, 0.0f, 2097151.0f));
   return vx | vy << 21 | vz << 42;
 }
+
+// Voxel key -> point index, open addressing with linear probing: the non-ground points' lookup is
+// the scan's hottest loop, and std::unordered_map's bucket chains miss the cache on every point.
+class VoxelTable {
+ public:
+  const std::uint32_t* Find(std::uint64_t key) const {
+    if (keys_.empty()) return nullptr;
+    for (std::size_t i = Slot(key);; i = (i + 1) & mask_) {
+      if (keys_[i] == key) return &values_[i];
+      if (keys_[i] == kEmpty) return nullptr;
+    }
+  }
+  // Precondition: the key is not in the table.
+  void Insert(std::uint64_t key, std::uint32_t value) {
+    if (2 * (size_ + 1) > keys_.size()) Grow();
+    std::size_t i = Slot(key);
+    while (keys_[i] != kEmpty) i = (i + 1) & mask_;
+    keys_[i] = key;
+    values_[i] = value;
+    ++size_;
+  }
+
+ private:
+  static constexpr std::uint64_t kEmpty = ~std::uint64_t{0};  // VoxelKey uses 63 bits
+  std::size_t Slot(std::uint64_t key) const {
+    const std::uint64_t h = key * 0x9E37'79B9'7F4A'7C15ull;
+    return static_cast<std::size_t>(h >> 32) & mask_;
+  }
+  void Grow() {
+    std::vector<std::uint64_t> keys = std::move(keys_);
+    std::vector<std::uint32_t> values = std::move(values_);
+    const std::size_t cap = std::max<std::size_t>(1024, 2 * keys.size());
+    keys_.assign(cap, kEmpty);
+    values_.assign(cap, 0);
+    mask_ = cap - 1;
+    size_ = 0;
+    for (std::size_t i = 0; i < keys.size(); ++i) {
+      if (keys[i] != kEmpty) Insert(keys[i], values[i]);
+    }
+  }
+  std::vector<std::uint64_t> keys_;
+  std::vector<std::uint32_t> values_;
+  std::size_t mask_ = 0;
+  std::uint32_t size_ = 0;
+};
 
 void PutF32(std::uint8_t* p, float v) {
   std::uint32_t u;
@@ -142,7 +187,7 @@ struct TerrainBuilder::Node {
   std::vector<float> xyz;             // node-local
   std::vector<std::uint8_t> rgb;
   std::vector<std::uint8_t> coloured;  // per point: 1 from a camera, 0 grey
-  std::unordered_map<std::uint64_t, std::uint32_t> voxels;
+  VoxelTable voxels;
   std::vector<std::uint32_t> stamp;    // per cell: the last scan that touched it
   std::vector<std::uint32_t> touched;  // cells this scan touched
   std::uint32_t node_stamp = 0;        // the last scan that changed the node
@@ -152,6 +197,7 @@ struct TerrainBuilder::Scratch {
   std::uint32_t scan = 0;
   std::vector<Cam> cams;
   std::vector<Node*> changed;
+  std::vector<Node*> grid;           // AddScan: nodes around the scan
   std::vector<std::int32_t> corner;  // BuildView: vertex of each cell corner, -1 none
   std::vector<float> corner_z;
   std::vector<std::uint8_t> corner_n;
@@ -266,10 +312,29 @@ Status TerrainBuilder::AddScan(const TerrainScan& scan, std::vector<NodeKey>& di
   Node* node = nullptr;
   NodeKey last{std::numeric_limits<std::int32_t>::min(), 0};
   float ox = 0, oy = 0;
+  // Nodes near the scan's first point through a grid of pointers (filled on first use), others
+  // through the map: consecutive points of a revolution hop between nodes all the time.
+  constexpr int kGridHalf = 16, kGridSide = 2 * kGridHalf + 1;
+  s.grid.assign(kGridSide * kGridSide, nullptr);
+  NodeKey grid_centre{0, 0};
+  for (const Eigen::Vector3f& p : scan.points_world) {
+    if (p.allFinite()) {
+      grid_centre = NodeKeyAt(p.x(), p.y(), size);
+      break;
+    }
+  }
   auto node_at = [&](const Eigen::Vector3f& p) -> Node& {
     const NodeKey key = NodeKeyAt(p.x(), p.y(), size);
     if (node == nullptr || key != last) {
-      node = &NodeFor(key, p.z());
+      const int gx = key.ix - grid_centre.ix + kGridHalf;
+      const int gy = key.iy - grid_centre.iy + kGridHalf;
+      if (gx >= 0 && gy >= 0 && gx < kGridSide && gy < kGridSide) {
+        Node*& slot = s.grid[static_cast<std::size_t>(gy * kGridSide + gx)];
+        if (slot == nullptr) slot = &NodeFor(key, p.z());
+        node = slot;
+      } else {
+        node = &NodeFor(key, p.z());
+      }
       last = key;
       const Eigen::Vector2d o = NodeOrigin(key, size);
       ox = static_cast<float>(o.x());
@@ -326,9 +391,8 @@ Status TerrainBuilder::AddScan(const TerrainScan& scan, std::vector<NodeKey>& di
       seen = true;
     }
     const std::uint64_t key = VoxelKey(lx, ly, lz, inv_voxel);
-    auto it = n.voxels.find(key);
-    if (it != n.voxels.end()) {
-      const std::uint32_t k = it->second;
+    if (const std::uint32_t* found = n.voxels.Find(key)) {
+      const std::uint32_t k = *found;
       if (seen && n.coloured[k] == 0) {  // a grey point gets its first camera colour
         n.coloured[k] = 1;
         n.rgb[3 * k] = colour.r;
@@ -339,7 +403,7 @@ Status TerrainBuilder::AddScan(const TerrainScan& scan, std::vector<NodeKey>& di
       continue;
     }
     if (n.coloured.size() >= config_.max_node_points) continue;
-    n.voxels.emplace(key, static_cast<std::uint32_t>(n.coloured.size()));
+    n.voxels.Insert(key, static_cast<std::uint32_t>(n.coloured.size()));
     n.xyz.insert(n.xyz.end(), {lx, ly, lz});
     n.rgb.insert(n.rgb.end(), {colour.r, colour.g, colour.b});
     n.coloured.push_back(seen ? 1 : 0);
@@ -691,9 +755,11 @@ Status TerrainBuilder::LoadState(std::span<const std::uint8_t> state) {
     if (n.coloured[k] > 1)
       return StateError(
           key, fmt::format("points[{}]: coloured flag {} is not 0 or 1", k, n.coloured[k]));
-    if (!n.voxels.emplace(VoxelKey(x, y, z, inv_voxel), k).second) {
+    const std::uint64_t vk = VoxelKey(x, y, z, inv_voxel);
+    if (n.voxels.Find(vk) != nullptr) {
       return StateError(key, fmt::format("points[{}]: shares its voxel with an earlier point", k));
     }
+    n.voxels.Insert(vk, k);
   }
   // Derived: the lowest texel quality per cell.
   const Scratch& s = *scratch_;
