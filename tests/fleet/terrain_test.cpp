@@ -9,6 +9,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <map>
 #include <set>
@@ -319,14 +320,17 @@ TEST(TerrainNodes, StateRoundTripsBitExactlyAndMergesTheNextScanTheSame) {
   TerrainBuilder loaded(b.builder.config());
   TerrainBuilder copy(b.builder.config());
   std::vector<std::uint8_t> state, again;
+  std::size_t smallest = SIZE_MAX, largest = 0;
   for (const NodeKey key : b.builder.Nodes()) {
     ASSERT_TRUE(b.builder.SaveState(key, state).has_value());
+    smallest = std::min(smallest, state.size());
+    largest = std::max(largest, state.size());
     ASSERT_TRUE(loaded.LoadState(state).has_value());
     ASSERT_TRUE(copy.LoadState(state).has_value());
     ASSERT_TRUE(loaded.SaveState(key, again).has_value());
     ASSERT_EQ(state, again) << NodeName(key);
   }
-  std::printf("[ terrain  ] node state: %zu bytes for the last node\n", state.size());
+  std::printf("[ terrain  ] node states: %zu to %zu bytes\n", smallest, largest);
   // The next scan merged into the loaded nodes gives the same states as merged into a builder that
   // never left memory (here: a second copy, so the shared fixture stays as built).
   s.Load(kScans);
