@@ -9,6 +9,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <map>
 #include <set>
@@ -319,14 +320,17 @@ TEST(TerrainNodes, StateRoundTripsBitExactlyAndMergesTheNextScanTheSame) {
   TerrainBuilder loaded(b.builder.config());
   TerrainBuilder copy(b.builder.config());
   std::vector<std::uint8_t> state, again;
+  std::size_t smallest = SIZE_MAX, largest = 0;
   for (const NodeKey key : b.builder.Nodes()) {
     ASSERT_TRUE(b.builder.SaveState(key, state).has_value());
+    smallest = std::min(smallest, state.size());
+    largest = std::max(largest, state.size());
     ASSERT_TRUE(loaded.LoadState(state).has_value());
     ASSERT_TRUE(copy.LoadState(state).has_value());
     ASSERT_TRUE(loaded.SaveState(key, again).has_value());
     ASSERT_EQ(state, again) << NodeName(key);
   }
-  std::printf("[ terrain  ] node state: %zu bytes for the last node\n", state.size());
+  std::printf("[ terrain  ] node states: %zu to %zu bytes\n", smallest, largest);
   // The next scan merged into the loaded nodes gives the same states as merged into a builder that
   // never left memory (here: a second copy, so the shared fixture stays as built).
   s.Load(kScans);
@@ -392,8 +396,8 @@ TEST(TerrainNodes, TimePerScan) {
   for (double m : ms) mean += m / static_cast<double>(ms.size());
   std::printf(
       "[ terrain  ] AddScan on one thread (HDL-32E, 3 cameras 640x480): mean %.2f ms, "
-      "median %.2f ms, max %.2f ms over %zu scans; %.1f dirty nodes per scan\n",
-      mean, ms[ms.size() / 2], ms.back(), ms.size(),
+      "median %.2f ms, min %.2f ms, max %.2f ms over %zu scans; %.1f dirty nodes per scan\n",
+      mean, ms[ms.size() / 2], ms.front(), ms.back(), ms.size(),
       static_cast<double>(b.dirty_total) / static_cast<double>(ms.size()));
   // The contract is 10 ms on a quiet machine; shared test machines get slack.
   EXPECT_LT(ms[ms.size() / 2], 40.0);
