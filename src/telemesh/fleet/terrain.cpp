@@ -15,7 +15,7 @@
 #include <limits>
 
 #include <fmt/format.h>
-#include <zlib.h>
+#include <zstd.h>
 
 #include "telemesh/core/little_endian.hpp"
 #include "telemesh/io/image_codec.hpp"
@@ -623,11 +623,14 @@ Status TerrainBuilder::SaveState(NodeKey key, std::vector<std::uint8_t>& out) co
   std::memcpy(p, n.rgb.data(), 3 * np);
   p += 3 * np;
   std::memcpy(p, n.coloured.data(), np);
-  uLongf stored = compressBound(static_cast<uLong>(raw.size()));
-  out.assign(kStateHeaderSize + stored, 0);
-  if (compress2(out.data() + kStateHeaderSize, &stored, raw.data(), static_cast<uLong>(raw.size()),
-                6) != Z_OK) {
-    return MakeError(ErrorCode::kInternal, "terrain node state: zlib compress2 failed");
+  // zstd at level 1: a state is written for every node a scan changes, so its compression is on
+  // the reconstruction's critical path (zlib at level 6 took most of a scan's time).
+  out.assign(kStateHeaderSize + ZSTD_compressBound(raw.size()), 0);
+  const std::size_t stored = ZSTD_compress(
+      out.data() + kStateHeaderSize, out.size() - kStateHeaderSize, raw.data(), raw.size(), 1);
+  if (ZSTD_isError(stored) != 0) {
+    return MakeError(ErrorCode::kInternal,
+                     std::string("terrain node state: zstd: ") + ZSTD_getErrorName(stored));
   }
   out.resize(kStateHeaderSize + stored);
   std::uint8_t* h = out.data();
@@ -706,12 +709,12 @@ Status TerrainBuilder::LoadState(std::span<const std::uint8_t> state) {
   }
   std::vector<std::uint8_t>& raw = scratch_->raw;
   raw.resize(raw_size);
-  uLongf dest = raw_size;
-  uLong src = stored;
-  if (uncompress2(raw.data(), &dest, state.data() + kStateHeaderSize, &src) != Z_OK ||
-      dest != raw_size || src != stored) {
-    return StateError(key, fmt::format("the zlib body of {} bytes does not inflate to raw_size {}",
-                                       stored, raw_size));
+  const std::size_t got =
+      ZSTD_decompress(raw.data(), raw.size(), state.data() + kStateHeaderSize, stored);
+  if (ZSTD_isError(got) != 0 || got != raw_size) {
+    return StateError(
+        key, fmt::format("the zstd body of {} bytes does not decompress to raw_size {}", stored,
+                         raw_size));
   }
   auto node = std::make_unique<Node>();
   Node& n = *node;

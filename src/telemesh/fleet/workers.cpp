@@ -201,6 +201,7 @@ struct Worker::Impl {
   };
   std::map<NodeKey, Cached> cache;
   std::vector<NodeKey> touched, dirty, unsent;
+  std::vector<std::uint8_t> ground;
   std::vector<std::uint8_t> state, view;
 
   Impl(const WorkerConfig& c, Broker& b, storage::MapStore& s)
@@ -365,6 +366,14 @@ struct Worker::Impl {
     const std::string id = ScanName({seg.robot, seg.seq});
     if (seg.end_of_stream) {
       ++stats.ends;
+      // Other workers may still hold this robot's last scans: wait (bounded) until this end is
+      // the stream's only entry left in the group, so the views below include them.
+      const auto wait_start = WorkClock::now();
+      while (WorkClock::now() - wait_start < std::chrono::seconds(30)) {
+        TELEMESH_ASSIGN_OR_RETURN(const StreamLag lag, broker->Lag(e.stream, Group()));
+        if (lag.undelivered == 0 && lag.pending <= 1) break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      }
       return FlushViews(id);
     }
     TELEMESH_ASSIGN_OR_RETURN(const RobotFrame frame, DecodeUplink(seg.uplink));
@@ -373,11 +382,24 @@ struct Worker::Impl {
                        fmt::format("segmented scan {}: {} ground flags for {} points", id,
                                    seg.ground.size(), frame.scan.cloud.positions.size()));
     FrameToWorld(frame, config.revolution_s, world);
+    ground.assign(seg.ground.begin(), seg.ground.end());
+    if (config.max_range_m > 0) {
+      const Eigen::Vector2f c = frame.T_world_base.t.head<2>().cast<float>();
+      const auto r2 = static_cast<float>(config.max_range_m * config.max_range_m);
+      std::size_t n = 0;
+      for (std::size_t i = 0; i < world.size(); ++i) {
+        if ((world[i].head<2>() - c).squaredNorm() > r2) continue;
+        world[n] = world[i];
+        ground[n++] = ground[i];
+      }
+      world.resize(n);
+      ground.resize(n);
+    }
     std::vector<TerrainCamera> cameras;
     cameras.reserve(frame.images.size());
     for (const RobotImage& im : frame.images)
       cameras.push_back({&im.model, frame.T_world_base * im.T_base_cam, im.image.view()});
-    const TerrainScan scan{world, seg.ground, cameras};
+    const TerrainScan scan{world, ground, cameras};
     const PlanarPose pose{frame.T_world_base.t.head<2>(), Yaw(frame.T_world_base)};
     const std::uint32_t max_triangles =
         static_cast<std::uint32_t>(2 * builder.cells_per_side() * builder.cells_per_side());

@@ -94,6 +94,10 @@ struct WorkerConfig {
   int robots_every_ms = 1000;        // how often the robots' streams are looked up
   std::size_t segmented_maxlen = 600;
   double revolution_s = 0.1;  // Lidar revolution (motion during the sweep)
+  // Reconstruction keeps the points within this horizontal distance of the robot (0: all). The
+  // HDL-32E reaches 100 m, where its rings are metres apart; every node a scan touches is a state
+  // to store, so this bounds a scan's cost (40 m: about 45 nodes instead of about 105).
+  double max_range_m = 40.0;
   GroundConfig ground;
   TerrainConfig terrain;
   SendingPolicyConfig policy;
