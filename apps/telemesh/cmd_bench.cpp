@@ -74,7 +74,7 @@ constexpr Suite kSuites[] = {
     {"codec", RunHarness<harness::RunCodecSuite>, ""},
     {"stream", RunHarness<harness::RunStreamSuite>, ""},
     {"scan", RunHarness<harness::RunScanSuite>, ""},
-    {"fleet", nullptr, "will measure fleet mapping: segmentation, reconstruction and uplink"},
+    {"fleet", RunHarness<harness::RunFleetSuite>, ""},
 };
 
 struct Args {

@@ -1,18 +1,33 @@
 #include "telemesh/fleet/ground.hpp"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <filesystem>
 #include <vector>
 
 #include <gtest/gtest.h>
 
+#include "support/test_data.hpp"
 #include "telemesh/core/parallel.hpp"
 #include "telemesh/fleet/georef.hpp"
+#include "telemesh/io/pcd.hpp"
 #include "telemesh/sim/fleet.hpp"
 #include "telemesh/sim/random.hpp"
 
 namespace telemesh::fleet {
 namespace {
+
+// The patch method's settings for airborne clouds (bench fleet uses the same).
+GroundConfig AirborneConfig() {
+  GroundConfig cfg;
+  cfg.method = GroundMethod::kPatchPlanes;
+  cfg.max_range_m = 0;
+  cfg.patch = AirbornePatchConfig();
+  return cfg;
+}
 
 // Simulated HDL-32E revolutions (with range noise and dropouts) in the segmenter's frame: world
 // points by their firing-time pose, minus base_link's position at the revolution's start.
@@ -134,6 +149,39 @@ TEST(GroundSegmenter, PatchPlanesOnUnorderedCloud) {
   std::printf("unordered: precision %.4f recall %.4f\n", g.precision, g.recall);
   EXPECT_GT(g.precision, 0.98);
   EXPECT_GT(g.recall, 0.95);
+}
+
+// ISPRS airborne sample 31 (unordered; ground = the points also in samp31-utm-ground.pcd): the
+// patch method from the lowest patch, with the airborne settings of `bench fleet`.
+TEST(GroundSegmenter, PatchPlanesOnIsprsSample31) {
+  TELEMESH_REQUIRE_DATA(dir, "pcl_isprs_terrain_ground");
+  auto all = io::ReadPcd(dir / "samp31-utm.pcd");
+  auto ground = io::ReadPcd(dir / "samp31-utm-ground.pcd");
+  ASSERT_TRUE(all && ground);
+  using Key = std::array<std::uint32_t, 3>;
+  auto key = [](const Eigen::Vector3f& p) {
+    Key k;
+    std::memcpy(k.data(), p.data(), sizeof(k));
+    return k;
+  };
+  std::vector<Key> g;
+  for (const Eigen::Vector3f& p : ground->cloud.positions) g.push_back(key(p));
+  std::sort(g.begin(), g.end());
+  Eigen::Vector3f lo = all->cloud.positions[0];
+  for (const Eigen::Vector3f& p : all->cloud.positions) lo = lo.cwiseMin(p);
+  std::vector<Eigen::Vector3f> pts;
+  std::vector<std::uint8_t> truth;
+  for (const Eigen::Vector3f& p : all->cloud.positions) {
+    pts.push_back(p - lo);
+    truth.push_back(std::binary_search(g.begin(), g.end(), key(p)) ? 1 : 0);
+  }
+  GroundSegmenter seg(AirborneConfig());
+  std::vector<std::uint8_t> labels;
+  seg.Segment(pts, labels);
+  const GroundScore s = ScoreGround(labels, truth);
+  std::printf("samp31: precision %.4f recall %.4f F1 %.4f\n", s.precision, s.recall, s.f1);
+  EXPECT_GT(s.precision, 0.95);
+  EXPECT_GT(s.recall, 0.8);
 }
 
 TEST(GroundScore, CountsAgainstTruth) {

@@ -313,6 +313,12 @@ void GroundSegmenter::PatchPlanes(std::span<const Vector3f> points,
     }
   }
 
+  occupied_ = accepted_ = 0;
+  for (std::size_t k = 0; k < cells; ++k) {
+    if (offset_[k] == offset_[k + 1]) continue;
+    ++occupied_;
+    accepted_ += (patches_[k].state & kAccepted) != 0;
+  }
   // Labels: against the patch's own plane where it was accepted, else against the mean of its
   // accepted neighbours' planes (a patch whose low points are a car roof may still hold ground).
   for (std::size_t k = 0; k < cells; ++k) {
@@ -358,6 +364,21 @@ void GroundSegmenter::PatchPlanes(std::span<const Vector3f> points,
       if (dz < pc.ground_band_m && dz > -pc.below_m) labels[i] = kGroundLabel;
     }
   }
+}
+
+PatchPlanesConfig AirbornePatchConfig() {
+  PatchPlanesConfig p;
+  p.cell_m = 3.0f;
+  p.seed_band_m = 0.5f;
+  p.fit_band_m = 0.2f;
+  p.ground_band_m = 0.3f;
+  p.below_m = 1.0f;
+  p.min_normal_z = 0.7f;
+  p.max_edge_step_m = 2.0f;
+  p.max_slope_change = 0.6f;
+  p.start_at_origin = false;
+  p.min_start_points = 4;
+  return p;
 }
 
 GroundScore ScoreGround(std::span<const std::uint8_t> predicted,

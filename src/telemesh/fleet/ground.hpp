@@ -58,6 +58,10 @@ struct GroundConfig {
   PatchPlanesConfig patch;
 };
 
+// Patch settings for airborne clouds (no sensor at the origin, about 1 point per square metre):
+// larger patches whose planes may differ more at a shared edge, grown from the lowest patch.
+PatchPlanesConfig AirbornePatchConfig();
+
 // Input frame: z up along gravity, in metres; for Lidar scans the origin is base_link at the
 // revolution's start (the robot on the ground, so ground is near z = ground_z_m there), e.g. the
 // world points of ScanToWorld minus T_world_base.t. kVerticalLine groups points into columns by
@@ -67,6 +71,9 @@ class GroundSegmenter {
  public:
   explicit GroundSegmenter(const GroundConfig& config = {}) : config_(config) {}
   const GroundConfig& config() const { return config_; }
+  // kPatchPlanes: patches holding points, and those of them accepted as ground, in the last call.
+  std::size_t occupied_patches() const { return occupied_; }
+  std::size_t accepted_patches() const { return accepted_; }
   // labels: one per point, kGroundLabel or kNonGroundLabel.
   void Segment(std::span<const Eigen::Vector3f> points, std::vector<std::uint8_t>& labels,
                std::span<const float> azimuth_deg = {});
@@ -87,6 +94,7 @@ class GroundSegmenter {
   std::vector<std::int32_t> key_, offset_, order_, queue_;
   std::vector<float> range_;
   std::vector<Patch> patches_;
+  std::size_t occupied_ = 0, accepted_ = 0;
 };
 
 // Precision, recall and F1 of `predicted` ground labels against `truth` (truth_ground = ground).

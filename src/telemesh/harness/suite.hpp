@@ -68,5 +68,9 @@ Status RunStreamSuite(const SuiteContext& context, BenchReport& report);
 // 7-Scenes and the simulated room, integration and meshing of the map, the map's accuracy against
 // the room's exact surface; with peers, Open3D's odometry and volumes (docs/benchmarks.md).
 Status RunScanSuite(const SuiteContext& context, BenchReport& report);
+// `bench fleet`: ground segmentation per HDL-32E scan of the fleet simulator (both methods, one
+// thread) scored on the simulator's labels, the patch method on the ISPRS airborne samples; with
+// peers, PCL's ProgressiveMorphologicalFilter on the same clouds.
+Status RunFleetSuite(const SuiteContext& context, BenchReport& report);
 
 }  // namespace telemesh::harness
