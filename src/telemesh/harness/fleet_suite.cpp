@@ -289,8 +289,7 @@ Status RunFleetSuite(const SuiteContext& ctx, BenchReport& report) {
       std::vector<double> ms;
       Pooled pooled;
       // The filter takes seconds per scan: it runs on the first scans only (their median).
-      const std::size_t pcl_scans =
-          std::min<std::size_t>(sim_clouds.size(), options.quick ? 2 : 10);
+      const std::size_t pcl_scans = std::min<std::size_t>(sim_clouds.size(), options.quick ? 1 : 5);
       report.config()["pcl_scans"] = pcl_scans;
       const std::vector<Cloud> pcl_clouds(
           sim_clouds.begin(), sim_clouds.begin() + static_cast<std::ptrdiff_t>(pcl_scans));
