@@ -31,7 +31,7 @@ INSERT OR IGNORE INTO counters VALUES ('change_seq', 0);
 // A prepared statement; reset on destruction so the cached one can run again.
 class Stmt {
  public:
-  Stmt(sqlite3* db, const char* sql, Error& error, const std::string& path) : db_(db) {
+  Stmt(sqlite3* db, const char* sql, Error& error, const std::string& path) {
     if (sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr) != SQLITE_OK) {
       error = Error{ErrorCode::kIo, fmt::format("{}: {}", path, sqlite3_errmsg(db))};
     }
@@ -64,7 +64,6 @@ class Stmt {
   }
 
  private:
-  sqlite3* db_;
   sqlite3_stmt* stmt_ = nullptr;
 };
 
