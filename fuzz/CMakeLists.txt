@@ -23,6 +23,8 @@ telemesh_add_fuzzer(fuzz_map_file SOURCES fuzz_map_file.cpp LIBS telemesh::fusio
 telemesh_add_fuzzer(fuzz_imu_csv SOURCES fuzz_imu_csv.cpp LIBS telemesh::io)
 telemesh_add_fuzzer(fuzz_map_update SOURCES fuzz_map_update.cpp LIBS telemesh::codec)
 telemesh_add_fuzzer(fuzz_velodyne SOURCES fuzz_velodyne.cpp LIBS telemesh::io)
+telemesh_add_fuzzer(fuzz_lidar_codec SOURCES fuzz_lidar_codec.cpp LIBS telemesh::fleet)
+telemesh_add_fuzzer(fuzz_uplink SOURCES fuzz_uplink.cpp LIBS telemesh::fleet)
 
 # Seed corpora from telemesh's own writers (an ordinary program, not a fuzzer).
 add_executable(fuzz_make_seeds make_seeds.cpp)

@@ -1,12 +1,15 @@
 // Writes the seed corpora for the fuzzers with telemesh's own writers (never copies of shared
 // data):
 //   fuzz_make_seeds OUT_DIR  ->
-//   OUT_DIR/{ply,pcd,png_depth,depth_zstd,tiff,pgm,rig_json,opencv_xml,trajectory,mesh_frame}/...
+//   OUT_DIR/{ply,pcd,png_depth,depth_zstd,tiff,pgm,rig_json,opencv_xml,trajectory,mesh_frame,
+//            velodyne,lidar_codec,uplink}/...
 #include <cmath>
 #include <cstdio>
 #include <string>
 
 #include "telemesh/codec/frame.hpp"
+#include "telemesh/fleet/lidar_codec.hpp"
+#include "telemesh/fleet/uplink.hpp"
 #include "telemesh/io/depth_zstd.hpp"
 #include "telemesh/io/file.hpp"
 #include "telemesh/io/gltf.hpp"
@@ -197,6 +200,35 @@ int main(int argc, char** argv) {
       ok = ok && w.Open(out / "velodyne" / "sweep.pcap") && w.WriteRevolution(sweep, 1.0) &&
            w.Close();
     }
+    // The same sweep through the Lidar codec (u8 and float intensity, with an exception), and in
+    // an uplink frame with one small image.
+    put("lidar_codec/sweep.tmlc", fleet::EncodeLidarScan(sweep));
+    io::LidarScan odd = sweep;
+    odd.intensity[0] = 0.5f;
+    odd.cloud.labels.assign(odd.cloud.size(), 3);
+    odd.cloud.positions.push_back(odd.cloud.positions[0] * 2.0f);
+    odd.ring.push_back(odd.ring[0]);
+    odd.azimuth_deg.push_back(odd.azimuth_deg[0]);
+    odd.intensity.push_back(1.0f);
+    odd.time_s.push_back(odd.time_s[0]);
+    odd.cloud.labels.push_back(1);
+    put("lidar_codec/exceptions.tmlc", fleet::EncodeLidarScan(odd));
+    fleet::RobotFrame frame;
+    frame.robot = 1;
+    frame.seq = 7;
+    frame.t_s = 0.7;
+    frame.has_geo = true;
+    frame.geo.lat_deg = 48.1;
+    frame.geo.lon_deg = 11.5;
+    frame.scan = sweep;
+    fleet::RobotImage im;
+    im.model.intrinsics = {16, 8, 20, 20, 7.5, 3.5};
+    im.image = photo;
+    frame.images.push_back(im);
+    put("uplink/frame.bin", fleet::EncodeUplink(frame));
+    frame.images.clear();
+    frame.has_geo = false;
+    put("uplink/no_images.bin", fleet::EncodeUplink(frame));
   }
   if (!ok) std::fprintf(stderr, "fuzz_make_seeds: a writer failed\n");
   return ok ? 0 : 1;

@@ -11,3 +11,4 @@ if(TARGET telemesh)
 endif()
 # Velodyne packets and pcap: round trips a simulated revolution, so it links the simulator.
 telemesh_add_test(velodyne_test SOURCES velodyne_test.cpp LIBS telemesh::io telemesh::sim)
+target_sources(io_test PRIVATE lidar_pcd_test.cpp)  # organized Lidar PCDs

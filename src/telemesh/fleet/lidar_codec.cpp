@@ -16,7 +16,7 @@ namespace {
 constexpr std::uint8_t kCodecMagic[4] = {'T', 'M', 'L', 'C'};
 constexpr std::uint8_t kVersion = 1;
 constexpr std::size_t kHeaderBytes = 4 + 1 + 1 + 2 + 2 + 2 + 8 + 8 + 4 + 4;
-constexpr std::uint64_t kMaxPoints = std::uint64_t{1} << 26;
+constexpr std::uint64_t kMaxPoints = std::uint64_t{1} << 24;
 constexpr std::uint64_t kMaxCells = std::uint64_t{1} << 24;
 constexpr std::int64_t kAzUnits = 3'600'000;  // column azimuths in 1e-4 degree
 constexpr double kDeg = std::numbers::pi / 180.0;
@@ -49,7 +49,8 @@ void Put(std::vector<std::uint8_t>& o, T v) {
   o.insert(o.end(), b, b + sizeof(T));
 }
 
-// LOCO-I / JPEG-LS median edge detector over the left (a), below (b) and diagonal (c) neighbours.
+// LOCO-I / JPEG-LS median edge detector (Weinberger et al. 2000) over the left (a), below (b) and
+// diagonal (c) neighbours.
 std::int64_t Med(std::int64_t a, std::int64_t b, std::int64_t c) {
   if (c >= std::max(a, b)) return std::min(a, b);
   if (c <= std::min(a, b)) return std::max(a, b);
@@ -128,6 +129,15 @@ class ChannelReader {
       return MakeError(ErrorCode::kCorrupt,
                        fmt::format("Lidar codec: channel {}: {} packed bytes, {} left (truncated)",
                                    what, packed, b_.size() - pos_));
+    }
+    if (raw > 0) {
+      const unsigned long long declared = ZSTD_getFrameContentSize(b_.data() + pos_, packed);
+      if (declared != raw) {
+        return MakeError(ErrorCode::kCorrupt,
+                         fmt::format("Lidar codec: channel {}: zstd frame declares {} bytes, the "
+                                     "channel {}",
+                                     what, static_cast<long long>(declared), raw));
+      }
     }
     std::vector<std::uint8_t> out(raw);
     if (raw > 0) {

@@ -45,7 +45,7 @@ Expected<std::vector<std::uint8_t>> EncodeLidarScan(const io::LidarScan& scan,
                                                     LidarCodecStats* stats = nullptr);
 
 // Safe on untrusted bytes: every size and count is checked before it is used (kCorrupt naming the
-// field and value); at most 2^26 points are accepted.
+// field and value); at most 2^24 points are accepted.
 Expected<io::LidarScan> DecodeLidarScan(std::span<const std::uint8_t> bytes);
 
 }  // namespace telemesh::fleet

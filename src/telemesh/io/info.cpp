@@ -18,6 +18,7 @@
 #include "telemesh/io/ply.hpp"
 #include "telemesh/io/rig_folder.hpp"
 #include "telemesh/io/trajectory.hpp"
+#include "telemesh/io/velodyne.hpp"
 
 namespace telemesh::io {
 namespace fs = std::filesystem;
@@ -157,6 +158,23 @@ Expected<PathInfo> DescribeFile(const fs::path& path, const DescribeOptions& opt
     info.encoding = pcd.encoding == PcdEncoding::kAscii    ? "ascii"
                     : pcd.encoding == PcdEncoding::kBinary ? "binary"
                                                            : "binary_compressed";
+    if (IsLidarPcd(pcd)) {
+      const LidarScan scan = LidarScanFromPcd(pcd);
+      info.kind = "lidar_scan";
+      PointStats(scan.cloud.positions, info);
+      info.points = static_cast<std::int64_t>(pcd.cloud.size());
+      int rings = 0;
+      for (std::uint8_t r : scan.ring) rings = std::max(rings, r + 1);
+      info.notes.push_back(
+          pcd.organized()
+              ? fmt::format("Lidar scan: {} rings x {} azimuth steps, {} points with a return "
+                            "(NaN and zero points left out){}",
+                            pcd.height, pcd.width, scan.cloud.size(),
+                            scan.ring.empty() ? "" : "; ring 0 is the lowest beam")
+              : fmt::format("Lidar scan: {} rings, {} points with a return", rings,
+                            scan.cloud.size()));
+      return info;
+    }
     PointStats(pcd.cloud.positions, info);
     if (pcd.organized()) {
       TELEMESH_ASSIGN_OR_RETURN(OpenedSource s, OpenOrganizedPcd(path, opt.source));
@@ -167,6 +185,27 @@ Expected<PathInfo> DescribeFile(const fs::path& path, const DescribeOptions& opt
                         "organized: opens as a one-frame RGB-D source (format pcd-organized)");
       info.meta = std::move(s.meta);
     }
+    return info;
+  }
+  if (ext == ".pcap") {
+    Hdl32PcapReader reader;
+    TELEMESH_RETURN_IF_ERROR(reader.Open(path));
+    info.kind = "lidar_scan";
+    info.format = "velodyne-hdl32e-pcap";
+    info.fields = {"x", "y", "z", "intensity", "ring", "azimuth", "t"};
+    LidarScan scan;
+    std::vector<Eigen::Vector3f> all;
+    std::int64_t revolutions = 0;
+    for (;;) {
+      TELEMESH_ASSIGN_OR_RETURN(bool more, reader.Next(scan));
+      if (!more) break;
+      ++revolutions;
+      all.insert(all.end(), scan.cloud.positions.begin(), scan.cloud.positions.end());
+    }
+    PointStats(all, info);
+    info.notes.push_back(
+        fmt::format("{} revolutions from {} packets ({} not HDL-32E data on UDP port {}, skipped)",
+                    revolutions, reader.packets(), reader.skipped_packets(), kHdl32DefaultPort));
     return info;
   }
   if (ext == ".ply") {

@@ -1,5 +1,6 @@
 #include "telemesh/io/lidar.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -143,6 +144,84 @@ Status WriteLidarPcd(const std::filesystem::path& path, const LidarScan& scan) {
   auto bytes = EncodeLidarPcd(scan);
   if (!bytes) return Unexpected(bytes.error().WithContext(path.string()));
   return WriteFileAtomic(path, *bytes);
+}
+
+bool IsLidarPcd(const PcdCloud& pcd) {
+  if (std::find(pcd.fields.begin(), pcd.fields.end(), "ring") != pcd.fields.end()) return true;
+  if (!pcd.organized()) return false;
+  // A depth camera sees everything in front of it; a spinning Lidar sees all around, mostly near
+  // the horizon.
+  std::size_t finite = 0, up = 0, down = 0;
+  for (const Eigen::Vector3f& p : pcd.cloud.positions) {
+    if (!p.allFinite() || p.isZero()) continue;
+    ++finite;
+    const float r = p.norm();
+    if (p.z() > 0.2f * r) ++up;
+    if (p.z() < -0.2f * r) ++down;
+  }
+  return finite > 0 && static_cast<double>(std::max(up, down)) < 0.9 * static_cast<double>(finite);
+}
+
+LidarScan LidarScanFromPcd(const PcdCloud& pcd) {
+  const PointCloud& c = pcd.cloud;
+  const std::size_t n = c.size();
+  // Rings: the field, else the row of an organized cloud (up to 256 rows).
+  std::vector<int> ring;
+  if (pcd.ring.size() == n) {
+    ring.assign(pcd.ring.begin(), pcd.ring.end());
+  } else if (pcd.organized() && pcd.height <= 256 && pcd.width > 0) {
+    ring.resize(n);
+    for (std::size_t i = 0; i < n; ++i)
+      ring[i] = static_cast<int>(i / static_cast<std::size_t>(pcd.width));
+  }
+  const auto keep = [&](std::size_t i) {
+    const Eigen::Vector3f& p = c.positions[i];
+    return p.allFinite() && !p.isZero();
+  };
+  bool flip = false;
+  int max_ring = 0;
+  if (!ring.empty()) {
+    // Ring 0 must be the lowest beam: compare the mean elevation of the lowest and highest numbers.
+    int lo = 1 << 30, hi = -1;
+    for (std::size_t i = 0; i < n; ++i)
+      if (keep(i)) lo = std::min(lo, ring[i]), hi = std::max(hi, ring[i]);
+    double el_lo = 0, el_hi = 0;
+    std::size_t n_lo = 0, n_hi = 0;
+    for (std::size_t i = 0; i < n && hi > lo; ++i) {
+      if (!keep(i)) continue;
+      const Eigen::Vector3f& p = c.positions[i];
+      const double el = std::asin(std::clamp(static_cast<double>(p.z() / p.norm()), -1.0, 1.0));
+      if (ring[i] == lo) el_lo += el, ++n_lo;
+      if (ring[i] == hi) el_hi += el, ++n_hi;
+    }
+    flip = n_lo > 0 && n_hi > 0 &&
+           el_lo / static_cast<double>(n_lo) > el_hi / static_cast<double>(n_hi);
+    max_ring = std::max(hi, 0);
+    if (max_ring > 255) ring.clear();  // LidarScan rings are 8-bit
+  }
+  LidarScan s;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!keep(i)) continue;
+    s.cloud.positions.push_back(c.positions[i]);
+    if (!c.labels.empty()) s.cloud.labels.push_back(c.labels[i]);
+    if (!pcd.intensity.empty()) s.intensity.push_back(pcd.intensity[i]);
+    if (!ring.empty())
+      s.ring.push_back(static_cast<std::uint8_t>(flip ? max_ring - ring[i] : ring[i]));
+    if (!pcd.azimuth_deg.empty()) s.azimuth_deg.push_back(pcd.azimuth_deg[i]);
+    if (!pcd.time_s.empty()) s.time_s.push_back(static_cast<float>(pcd.time_s[i]));
+  }
+  return s;
+}
+
+Expected<LidarScan> ReadLidarPcd(const std::filesystem::path& path) {
+  TELEMESH_ASSIGN_OR_RETURN(PcdCloud pcd, ReadPcd(path));
+  if (!IsLidarPcd(pcd)) {
+    return MakeError(ErrorCode::kUnsupported,
+                     fmt::format("{}: not a Lidar scan (no ring field, and an {} cloud of points "
+                                 "in front of one camera)",
+                                 path.string(), pcd.organized() ? "organized" : "unorganized"));
+  }
+  return LidarScanFromPcd(pcd);
 }
 
 }  // namespace telemesh::io

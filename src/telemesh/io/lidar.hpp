@@ -10,6 +10,7 @@
 
 #include "telemesh/core/expected.hpp"
 #include "telemesh/core/geometry.hpp"
+#include "telemesh/io/pcd.hpp"
 
 namespace telemesh::io {
 
@@ -38,5 +39,17 @@ Status WriteKittiBin(const std::filesystem::path& path, const LidarScan& scan);
 // Precondition checked: every attribute empty or one per point.
 Expected<std::vector<std::uint8_t>> EncodeLidarPcd(const LidarScan& scan);
 Status WriteLidarPcd(const std::filesystem::path& path, const LidarScan& scan);
+
+// Whether a PCD holds a Lidar scan rather than a camera's depth grid: it has a `ring` field, or it
+// is organized and its points are not in front of one camera (fewer than 90 % of the finite
+// points within 78 degrees of the +z or of the -z axis). Organized Lidar clouds (Velodyne and
+// Ouster drivers) have one row per beam and one column per azimuth step.
+bool IsLidarPcd(const PcdCloud& pcd);
+// The scan in a PCD: the finite, non-zero points with intensity, labels, ring (the `ring` field,
+// else an organized cloud's row), azimuth and time as the file has them. Rings are renumbered so
+// that 0 is the lowest beam where the file counts from the top (Ouster).
+LidarScan LidarScanFromPcd(const PcdCloud& pcd);
+// ReadPcd + LidarScanFromPcd; kUnsupported naming the file when IsLidarPcd is false.
+Expected<LidarScan> ReadLidarPcd(const std::filesystem::path& path);
 
 }  // namespace telemesh::io

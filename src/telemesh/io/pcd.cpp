@@ -2,6 +2,7 @@
 
 #include <lzf.h>
 
+#include <algorithm>
 #include <bit>
 #include <charconv>
 #include <cmath>
@@ -255,6 +256,9 @@ Rgb8 Unpack(std::uint32_t v) {
 
 struct Roles {
   int x = -1, y = -1, z = -1, nx = -1, ny = -1, nz = -1, rgb = -1, intensity = -1, label = -1;
+  int ring = -1, azimuth = -1, time = -1;
+  double time_scale = 1.0;
+  bool time_absolute = false;
 };
 
 Roles FindRoles(const std::vector<Field>& fields) {
@@ -280,6 +284,15 @@ Roles FindRoles(const std::vector<Field>& fields) {
       r.intensity = k;
     else if (n == "label")
       r.label = k;
+    else if (n == "ring")
+      r.ring = k;
+    else if (n == "azimuth")
+      r.azimuth = k;
+    else if ((n == "t" || n == "time" || n == "timestamp") && r.time < 0) {
+      r.time = k;
+      r.time_scale = n == "t" && fields[i].type != 'F' ? 1e-9 : 1.0;  // Ouster: uint32 ns
+      r.time_absolute = n == "timestamp";
+    }
   }
   return r;
 }
@@ -295,6 +308,9 @@ void Fill(const Layout& L, const Roles& r, std::size_t n, Access&& at, PcdCloud&
   if (r.rgb >= 0) c.colors.resize(n);
   if (r.intensity >= 0) out.intensity.resize(n);
   if (r.label >= 0) c.labels.resize(n);
+  if (r.ring >= 0) out.ring.resize(n);
+  if (r.azimuth >= 0) out.azimuth_deg.resize(n);
+  if (r.time >= 0) out.time_s.resize(n);
   auto val = [&](int f, std::size_t i) {
     const Field& fd = L.fields[static_cast<std::size_t>(f)];
     return ReadValue(at(f, i), fd.type, fd.size);
@@ -312,6 +328,19 @@ void Fill(const Layout& L, const Roles& r, std::size_t n, Access&& at, PcdCloud&
       const double l = val(r.label, i);
       c.labels[i] = static_cast<std::uint8_t>(l < 0 ? 0 : l > 255 ? 255 : l);
     }
+    if (r.ring >= 0) {
+      const double v = val(r.ring, i);
+      out.ring[i] = static_cast<std::uint16_t>(v >= 0 && v <= 65535 ? v : 0);
+    }
+    if (r.azimuth >= 0) out.azimuth_deg[i] = static_cast<float>(val(r.azimuth, i));
+    if (r.time >= 0) out.time_s[i] = val(r.time, i) * r.time_scale;
+  }
+  if (r.time_absolute && n > 0) {
+    double t0 = std::numeric_limits<double>::infinity();
+    for (double t : out.time_s)
+      if (std::isfinite(t)) t0 = std::min(t0, t);
+    if (std::isfinite(t0))
+      for (double& t : out.time_s) t -= t0;
   }
 }
 

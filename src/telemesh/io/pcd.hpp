@@ -25,6 +25,12 @@ struct PcdCloud {
   PointCloud
       cloud;  // x y z -> positions, normal_x/y/z -> normals, rgb/rgba -> colors, label -> labels
   std::vector<float> intensity;  // the `intensity` field, or empty
+  // Lidar fields (Velodyne and Ouster drivers, io::EncodeLidarPcd), each empty when absent:
+  std::vector<std::uint16_t> ring;  // `ring`
+  std::vector<float> azimuth_deg;   // `azimuth` (degrees)
+  // `t` or `time` in seconds; `t` of integer type is Ouster's nanoseconds; `timestamp` (absolute
+  // seconds) is made relative to its smallest value.
+  std::vector<double> time_s;
   Transform3d viewpoint;  // VIEWPOINT (sensor pose in the cloud's frame), identity when absent
   std::vector<std::string> fields;  // every field name in the file, including those not kept above
   PcdEncoding encoding = PcdEncoding::kBinary;

@@ -7,6 +7,7 @@
 
 #include "telemesh/io/azure_kinect.hpp"
 #include "telemesh/io/datasets.hpp"
+#include "telemesh/io/lidar.hpp"
 #include "telemesh/io/openni2.hpp"
 #include "telemesh/io/pcd.hpp"
 #include "telemesh/io/rig_folder.hpp"
@@ -115,6 +116,20 @@ Expected<OpenedSource> OpenDetected(const Detected& d, const SourceOptions& opti
   if (f == "pcl-image-grabber") return OpenPclImageGrabberFolder(d.path, options);
   if (f == "azure-kinect-mkv") return OpenAzureKinectMkv(d.path, options);
   if (f == "openni2") return OpenOpenNi2(d.path.string(), true, options);
+  // An organized Lidar scan (one row per beam) is no camera's depth grid: say so before the
+  // intrinsics fit fails on it.
+  TELEMESH_ASSIGN_OR_RETURN(PcdCloud pcd, ReadPcd(d.path));
+  if (IsLidarPcd(pcd)) {
+    return MakeError(
+        ErrorCode::kUnsupported,
+        fmt::format("{}: a Lidar scan ({} x {} points{}), not an RGB-D source; read it with the "
+                    "Lidar and fleet commands (`telemesh info {}` describes it)",
+                    d.path.string(), pcd.width, pcd.height,
+                    std::find(pcd.fields.begin(), pcd.fields.end(), "ring") != pcd.fields.end()
+                        ? ", ring field"
+                        : "",
+                    d.path.string()));
+  }
   return OpenOrganizedPcd(d.path, options);
 }
 
