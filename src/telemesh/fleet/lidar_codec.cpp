@@ -49,6 +49,12 @@ void Put(std::vector<std::uint8_t>& o, T v) {
   o.insert(o.end(), b, b + sizeof(T));
 }
 
+// Two's-complement addition: decoded residuals are untrusted, so sums wrap instead of overflowing
+// (results out of range are then refused by the checks that follow).
+std::int64_t WrapAdd(std::int64_t a, std::int64_t b) {
+  return static_cast<std::int64_t>(static_cast<std::uint64_t>(a) + static_cast<std::uint64_t>(b));
+}
+
 // LOCO-I / JPEG-LS median edge detector (Weinberger et al. 2000) over the left (a), below (b) and
 // diagonal (c) neighbours.
 std::int64_t Med(std::int64_t a, std::int64_t b, std::int64_t c) {
@@ -283,7 +289,9 @@ Expected<std::vector<std::uint8_t>> EncodeLidarScan(const io::LidarScan& scan,
     const auto bin = static_cast<std::size_t>(std::llround(az * bins / 360.0) % bins);
     const std::size_t cell = bin * static_cast<std::size_t>(rings) + scan.ring[i];
     const double steps = std::round(r / cfg.range_step_m);
-    const bool time_ok = scan.time_s.empty() || std::isfinite(scan.time_s[i]);
+    // Times beyond 2^40 steps (31 hours at 0.1 us) stay exceptions, so no difference overflows.
+    const bool time_ok = scan.time_s.empty() || (std::isfinite(scan.time_s[i]) &&
+                                                 std::abs(scan.time_s[i] / cfg.time_step_s) < 1e12);
     if (cell_point[cell] >= 0 || steps > 2147483647.0 || !time_ok) {
       exceptions.push_back(static_cast<std::uint32_t>(i));
       continue;
@@ -483,7 +491,7 @@ Expected<io::LidarScan> DecodeLidarScan(std::span<const std::uint8_t> bytes) {
     }
     if (!any) continue;
     TELEMESH_ASSIGN_OR_RETURN(std::int64_t da, col.Next());
-    const std::int64_t A = static_cast<std::int64_t>(b) * kAzUnits / bins + da;
+    const std::int64_t A = WrapAdd(static_cast<std::int64_t>(b) * kAzUnits / bins, da);
     if (A < 0 || A >= kAzUnits)
       return bad(fmt::format("bin {} azimuth {} is not in 0..360 degrees", b,
                              static_cast<double>(A) * 1e-4));
@@ -491,8 +499,8 @@ Expected<io::LidarScan> DecodeLidarScan(std::span<const std::uint8_t> bytes) {
     std::int64_t base = 0;
     if (flags & kTime) {
       TELEMESH_ASSIGN_OR_RETURN(std::int64_t dd, tb.Next());
-      const std::int64_t delta = prev_base_delta + dd;
-      base = prev_base + delta;
+      const std::int64_t delta = WrapAdd(prev_base_delta, dd);
+      base = WrapAdd(prev_base, delta);
       prev_base_delta = delta;
       prev_base = base;
     }
@@ -504,7 +512,7 @@ Expected<io::LidarScan> DecodeLidarScan(std::span<const std::uint8_t> bytes) {
         continue;
       }
       TELEMESH_ASSIGN_OR_RETURN(std::int64_t res, rng.Next());
-      const std::int64_t qv = pred.Predict(r, below) + res;
+      const std::int64_t qv = WrapAdd(pred.Predict(r, below), res);
       if (qv < 0 || qv > 2147483647)
         return bad(fmt::format("bin {} ring {}: range {} steps is out of range", b, r, qv));
       pred.Update(r, qv, below);
@@ -516,9 +524,9 @@ Expected<io::LidarScan> DecodeLidarScan(std::span<const std::uint8_t> bytes) {
       if (flags & kAzimuth) s.azimuth_deg.push_back(static_cast<float>(az));
       if (flags & kTime) {
         TELEMESH_ASSIGN_OR_RETURN(std::int64_t d, to.Next());
-        const std::int64_t off = last_off[static_cast<std::size_t>(r)] + d;
+        const std::int64_t off = WrapAdd(last_off[static_cast<std::size_t>(r)], d);
         last_off[static_cast<std::size_t>(r)] = off;
-        s.time_s.push_back(static_cast<float>(static_cast<double>(base + off) * time_step));
+        s.time_s.push_back(static_cast<float>(static_cast<double>(WrapAdd(base, off)) * time_step));
       }
       if (flags & kIntensityU8) {
         s.intensity.push_back(inten_ch[k]);
