@@ -221,12 +221,12 @@ Expected<std::vector<std::uint8_t>> EncodeLidarScan(const io::LidarScan& scan,
   }
   if (!(cfg.range_step_m > 0) || !std::isfinite(cfg.range_step_m) || !(cfg.time_step_s > 0) ||
       !std::isfinite(cfg.time_step_s) || cfg.azimuth_bins < 1 || cfg.azimuth_bins > 65535 ||
-      !(cfg.angle_tolerance_deg >= 0)) {
+      !(cfg.angle_step_deg >= 1e-6 && cfg.angle_step_deg <= 0.065)) {
     return MakeError(
         ErrorCode::kInvalidArgument,
         fmt::format("Lidar codec: settings out of range (range step {} m, time step "
-                    "{} s, {} azimuth bins, angle tolerance {} degrees)",
-                    cfg.range_step_m, cfg.time_step_s, cfg.azimuth_bins, cfg.angle_tolerance_deg));
+                    "{} s, {} azimuth bins, angle step {} degrees, 1e-6 to 0.065)",
+                    cfg.range_step_m, cfg.time_step_s, cfg.azimuth_bins, cfg.angle_step_deg));
   }
   std::uint8_t flags = 0;
   if (!scan.intensity.empty()) {
@@ -271,7 +271,9 @@ Expected<std::vector<std::uint8_t>> EncodeLidarScan(const io::LidarScan& scan,
   std::vector<std::int64_t> col_az(static_cast<std::size_t>(bins), -1);
   std::vector<std::int64_t> q(cells, 0);
   std::vector<std::uint32_t> exceptions;
-  const double sin_tol = std::sin(cfg.angle_tolerance_deg * kDeg);
+  const auto angle_units = static_cast<std::uint16_t>(std::lround(cfg.angle_step_deg * 1e6));
+  const double angle_step = angle_units * 1e-6;
+  std::vector<std::int64_t> d_az(cells, 0), d_el(cells, 0);
   for (std::size_t i = 0; i < n; ++i) {
     const Eigen::Vector3d p = scan.cloud.positions[i].cast<double>();
     const double r = p.norm();
@@ -297,11 +299,12 @@ Expected<std::vector<std::uint8_t>> EncodeLidarScan(const io::LidarScan& scan,
       continue;
     }
     const std::int64_t A = col_az[bin] >= 0 ? col_az[bin] : std::llround(az * 1e4) % kAzUnits;
-    const Eigen::Vector3d d = Ray(static_cast<double>(A) * 1e-4, elevation[scan.ring[i]]);
-    if ((p / r).cross(d).norm() > sin_tol || (p / r).dot(d) <= 0) {
-      exceptions.push_back(static_cast<std::uint32_t>(i));
-      continue;
-    }
+    // The point's own direction as residuals from the bin's azimuth and the ring's elevation.
+    double daz = std::atan2(p.y(), p.x()) / kDeg - static_cast<double>(A) * 1e-4;
+    daz -= 360.0 * std::round(daz / 360.0);
+    const double del = std::asin(std::clamp(p.z() / r, -1.0, 1.0)) / kDeg - elevation[scan.ring[i]];
+    d_az[cell] = std::llround(daz / angle_step);
+    d_el[cell] = std::llround(del / angle_step);
     col_az[bin] = A;
     cell_point[cell] = static_cast<std::int32_t>(i);
     q[cell] = static_cast<std::int64_t>(steps);
@@ -309,8 +312,10 @@ Expected<std::vector<std::uint8_t>> EncodeLidarScan(const io::LidarScan& scan,
   const std::size_t image_points = n - exceptions.size();
 
   // Channels.
-  std::vector<std::uint8_t> occupancy((cells + 7) / 8, 0), col_ch, range_ch, tbase_ch, toff_ch,
-      inten_ch, label_ch, exc_ch;
+  std::vector<std::uint8_t> occupancy((cells + 7) / 8, 0), col_ch, range_ch, daz_ch, del_ch,
+      tbase_ch, toff_ch, inten_ch, label_ch, exc_ch;
+  std::vector<std::int64_t> last_daz(static_cast<std::size_t>(rings), 0),
+      last_del(static_cast<std::size_t>(rings), 0);
   RangePredictor pred(rings);
   std::vector<std::int64_t> last_off(static_cast<std::size_t>(rings), 0);
   std::int64_t prev_base = 0, prev_base_delta = 0;
@@ -350,6 +355,10 @@ Expected<std::vector<std::uint8_t>> EncodeLidarScan(const io::LidarScan& scan,
       PutVarint(range_ch, ZigZag(q[cell] - pred.Predict(r, below)));
       pred.Update(r, q[cell], below);
       below = q[cell];
+      PutVarint(daz_ch, ZigZag(d_az[cell] - last_daz[static_cast<std::size_t>(r)]));
+      PutVarint(del_ch, ZigZag(d_el[cell] - last_del[static_cast<std::size_t>(r)]));
+      last_daz[static_cast<std::size_t>(r)] = d_az[cell];
+      last_del[static_cast<std::size_t>(r)] = d_el[cell];
       if (flags & kTime) {
         const std::int64_t off = T(pi) - base;
         PutVarint(toff_ch, ZigZag(off - last_off[static_cast<std::size_t>(r)]));
@@ -379,15 +388,15 @@ Expected<std::vector<std::uint8_t>> EncodeLidarScan(const io::LidarScan& scan,
   out.push_back(flags);
   Put<std::uint16_t>(out, static_cast<std::uint16_t>(rings));
   Put<std::uint16_t>(out, static_cast<std::uint16_t>(bins));
-  Put<std::uint16_t>(out, 0);
+  Put<std::uint16_t>(out, angle_units);
   Put<double>(out, cfg.range_step_m);
   Put<double>(out, cfg.time_step_s);
   Put<std::uint32_t>(out, static_cast<std::uint32_t>(image_points));
   Put<std::uint32_t>(out, static_cast<std::uint32_t>(exceptions.size()));
   std::vector<std::uint8_t> el_ch;
   for (float e : elevation) Put<float>(el_ch, e);
-  for (const auto* ch : {&el_ch, &occupancy, &col_ch, &range_ch, &tbase_ch, &toff_ch, &inten_ch,
-                         &label_ch, &exc_ch}) {
+  for (const auto* ch : {&el_ch, &occupancy, &col_ch, &range_ch, &daz_ch, &del_ch, &tbase_ch,
+                         &toff_ch, &inten_ch, &label_ch, &exc_ch}) {
     TELEMESH_RETURN_IF_ERROR(PutChannel(out, *ch, cfg.zstd_level));
   }
   if (stats != nullptr) *stats = {image_points, exceptions.size(), out.size()};
@@ -410,7 +419,7 @@ Expected<io::LidarScan> DecodeLidarScan(std::span<const std::uint8_t> bytes) {
   TELEMESH_ASSIGN_OR_RETURN(std::uint8_t flags, rd.Get<std::uint8_t>("flags"));
   TELEMESH_ASSIGN_OR_RETURN(std::uint16_t rings16, rd.Get<std::uint16_t>("rings"));
   TELEMESH_ASSIGN_OR_RETURN(std::uint16_t bins16, rd.Get<std::uint16_t>("bins"));
-  TELEMESH_ASSIGN_OR_RETURN(std::uint16_t reserved, rd.Get<std::uint16_t>("reserved"));
+  TELEMESH_ASSIGN_OR_RETURN(std::uint16_t reserved, rd.Get<std::uint16_t>("angle step"));
   TELEMESH_ASSIGN_OR_RETURN(double range_step, rd.Get<double>("range step"));
   TELEMESH_ASSIGN_OR_RETURN(double time_step, rd.Get<double>("time step"));
   TELEMESH_ASSIGN_OR_RETURN(std::uint32_t image_points, rd.Get<std::uint32_t>("image points"));
@@ -421,7 +430,8 @@ Expected<io::LidarScan> DecodeLidarScan(std::span<const std::uint8_t> bytes) {
   if (flags & ~0x3F) return bad(fmt::format("flags 0x{:02X} has unknown bits", flags));
   if ((flags & kIntensityU8) && !(flags & kIntensity))
     return bad("flags: u8 intensity without intensity");
-  if (reserved != 0) return bad(fmt::format("reserved field is {}, not 0", reserved));
+  if (reserved == 0) return bad("angle step is 0");
+  const double angle_step = reserved * 1e-6;
   const int rings = rings16, bins = bins16;
   if (rings > 256) return bad(fmt::format("rings {} is more than 256", rings));
   if (bins < 1) return bad("bins is 0");
@@ -443,6 +453,8 @@ Expected<io::LidarScan> DecodeLidarScan(std::span<const std::uint8_t> bytes) {
   TELEMESH_ASSIGN_OR_RETURN(auto col_ch,
                             rd.Channel("column azimuths", std::size_t(bins) * 10, false));
   TELEMESH_ASSIGN_OR_RETURN(auto range_ch, rd.Channel("ranges", np * 10, false));
+  TELEMESH_ASSIGN_OR_RETURN(auto daz_ch, rd.Channel("azimuth residuals", np * 10, false));
+  TELEMESH_ASSIGN_OR_RETURN(auto del_ch, rd.Channel("elevation residuals", np * 10, false));
   TELEMESH_ASSIGN_OR_RETURN(
       auto tbase_ch, rd.Channel("time bases", (flags & kTime) ? std::size_t(bins) * 10 : 0, false));
   TELEMESH_ASSIGN_OR_RETURN(auto toff_ch,
@@ -478,7 +490,10 @@ Expected<io::LidarScan> DecodeLidarScan(std::span<const std::uint8_t> bytes) {
   if (flags & kTime) s.time_s.reserve(n);
   if (flags & kLabels) s.cloud.labels.reserve(n);
   VarintReader col(col_ch, "column azimuths"), rng(range_ch, "ranges"), tb(tbase_ch, "time bases"),
-      to(toff_ch, "time offsets");
+      to(toff_ch, "time offsets"), rda(daz_ch, "azimuth residuals"),
+      rde(del_ch, "elevation residuals");
+  std::vector<std::int64_t> last_daz(static_cast<std::size_t>(rings), 0),
+      last_del(static_cast<std::size_t>(rings), 0);
   RangePredictor pred(rings);
   std::vector<std::int64_t> last_off(static_cast<std::size_t>(rings), 0);
   std::int64_t prev_base = 0, prev_base_delta = 0;
@@ -517,8 +532,16 @@ Expected<io::LidarScan> DecodeLidarScan(std::span<const std::uint8_t> bytes) {
         return bad(fmt::format("bin {} ring {}: range {} steps is out of range", b, r, qv));
       pred.Update(r, qv, below);
       below = qv;
+      TELEMESH_ASSIGN_OR_RETURN(std::int64_t ea, rda.Next());
+      TELEMESH_ASSIGN_OR_RETURN(std::int64_t ee, rde.Next());
+      const std::int64_t da_r = WrapAdd(last_daz[static_cast<std::size_t>(r)], ea);
+      const std::int64_t de_r = WrapAdd(last_del[static_cast<std::size_t>(r)], ee);
+      last_daz[static_cast<std::size_t>(r)] = da_r;
+      last_del[static_cast<std::size_t>(r)] = de_r;
       const Eigen::Vector3d p =
-          Ray(az, elevation[static_cast<std::size_t>(r)]) * (static_cast<double>(qv) * range_step);
+          Ray(az + static_cast<double>(da_r) * angle_step,
+              elevation[static_cast<std::size_t>(r)] + static_cast<double>(de_r) * angle_step) *
+          (static_cast<double>(qv) * range_step);
       s.cloud.positions.push_back(p.cast<float>());
       s.ring.push_back(static_cast<std::uint8_t>(r));
       if (flags & kAzimuth) s.azimuth_deg.push_back(static_cast<float>(az));
