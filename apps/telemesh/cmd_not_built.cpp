@@ -1,5 +1,7 @@
 // The subcommands this version does not include yet: each says what it will do and exits with
 // kExitNotBuilt. Adding one removes its row here and adds its own cmd_<name>.cpp.
+#include <array>
+
 #include "cli.hpp"
 
 namespace telemesh::app {
@@ -11,11 +13,8 @@ struct NotBuiltCommand {
   const char* will;         // the same as a sentence's predicate, for the error
 };
 
-constexpr NotBuiltCommand kNotBuilt[] = {
-    {"fleet",
-     "Map terrain from a fleet of robots: ingest, workers and the map store (not in this version)",
-     "will map terrain from a fleet of robots"},
-};
+// Every command of this version is built (`fleet map` says it is not, in cmd_fleet.cpp).
+constexpr std::array<NotBuiltCommand, 0> kNotBuilt{};
 
 }  // namespace
 

@@ -97,6 +97,7 @@ int main(int argc, char** argv) {
   RegisterEval(app);
   RegisterReconstruct(app);
   RegisterScan(app);
+  RegisterFleet(app);
   RegisterCalibrate(app);
   RegisterRecord(app);
   RegisterReplay(app);

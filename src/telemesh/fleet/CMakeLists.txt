@@ -5,6 +5,7 @@ pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)  # the Lidar codec's ch
 telemesh_add_stage(fleet
   SOURCES types.cpp
           broker.cpp
+          export.cpp
           georef.cpp
           ground.cpp
           lidar_codec.cpp
