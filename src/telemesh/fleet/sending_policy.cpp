@@ -105,7 +105,9 @@ void SendingPolicy::TakeUnsent(std::uint32_t robot, const PlanarPose& pose, bool
     if (!st.ground_unsent && st.unsent_points == 0) continue;
     const Eigen::Vector2d c = NodeCentre(it->first.second, s);
     const bool behind =
-        v.dot(c - pose.position) < 0 && OrthogonalLineDistance(v, pose.position, c) > s;
+        config_.left_behind_m > 0
+            ? (c - pose.position).norm() > config_.left_behind_m
+            : v.dot(c - pose.position) < 0 && OrthogonalLineDistance(v, pose.position, c) > s;
     if (!all && !behind) continue;
     if (st.ground_unsent) {
       // What went is the node's final state: Algorithm 2 continues from it.

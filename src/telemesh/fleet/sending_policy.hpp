@@ -23,6 +23,11 @@ struct SendingPolicyConfig {
   // once it is behind the robot's orthogonal line by more than a node, so the map gets its final
   // state.
   bool send_left_behind = true;
+  // When > 0, "left behind" is instead: the node's centre farther than this from the robot. A
+  // worker that reconstructs within a range R sets R plus half a node's diagonal: such a node
+  // cannot change any more (a 360-degree Lidar keeps changing the nodes just behind the robot,
+  // which the orthogonal line alone would send on every scan).
+  double left_behind_m = 0;
 };
 
 // A robot's pose on the plane: position P and heading V = (cos yaw, sin yaw).

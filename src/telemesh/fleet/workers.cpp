@@ -152,6 +152,8 @@ Expected<bool> RobotClient::Step() {
   const auto t0 = WorkClock::now();
   frame_.robot = robot_;
   frame_.seq = next_seq_;
+  // Per-point classes are the simulator's ground truth, which a robot does not have.
+  frame_.scan.cloud.labels.clear();
   // Images at the texture's rate: a frame carries them when 1 / image_hz has passed.
   if (config_.image_hz <= 0) {
     frame_.images.clear();
@@ -210,7 +212,15 @@ struct Worker::Impl {
         store(&s),
         segmenter(c.ground),
         builder(c.terrain),
-        policy(c.policy) {}
+        policy(PolicyFor(c)) {}
+
+  static SendingPolicyConfig PolicyFor(const WorkerConfig& c) {
+    SendingPolicyConfig p = c.policy;
+    p.node_size_m = c.terrain.node_size_m;
+    if (c.max_range_m > 0 && p.left_behind_m <= 0)
+      p.left_behind_m = c.max_range_m + 0.75 * c.terrain.node_size_m;
+    return p;
+  }
 
   const char* Group() const {
     return config.role == WorkerRole::kSegment ? kSegmentGroup : kReconstructGroup;
@@ -403,6 +413,10 @@ struct Worker::Impl {
     const PlanarPose pose{frame.T_world_base.t.head<2>(), Yaw(frame.T_world_base)};
     const std::uint32_t max_triangles =
         static_cast<std::uint32_t>(2 * builder.cells_per_side() * builder.cells_per_side());
+    // Nodes the policy held back that the robot has now left behind: their views go out with this
+    // scan.
+    policy.TakeUnsent(seg.robot, pose, false, unsent);
+    std::sort(unsent.begin(), unsent.end());
     // A conflict with another worker on one node: reload what changed and merge again. The nodes
     // already stored report kAlreadyApplied on the next pass and are reloaded.
     for (int attempt = 0; attempt < 5; ++attempt) {
@@ -424,6 +438,7 @@ struct Worker::Impl {
         const std::uint32_t added =
             st.points - std::min(st.points, before == points_before.end() ? 0u : before->second);
         if (added > 0 && policy.SendPoints(seg.robot, k, added)) send = true;
+        if (std::binary_search(unsent.begin(), unsent.end(), k)) send = true;
         ts = WorkClock::now();
         TELEMESH_ASSIGN_OR_RETURN(const auto r, Store(k, id, send));
         store_ms += MsSince(ts);
@@ -431,10 +446,10 @@ struct Worker::Impl {
       }
       if (!conflict) break;
     }
-    // Nodes the policy held back that the robot has now left behind get their final view.
-    policy.TakeUnsent(seg.robot, pose, false, unsent);
+    // Nodes the policy held back that the robot has now left behind get their final view (those
+    // this scan changed got it above).
     for (const NodeKey& k : unsent) {
-      if (!builder.HasNode(k)) continue;
+      if (!builder.HasNode(k) || std::binary_search(dirty.begin(), dirty.end(), k)) continue;
       const auto ts = WorkClock::now();
       TELEMESH_ASSIGN_OR_RETURN(const auto r, Store(k, id, true));
       (void)r;
