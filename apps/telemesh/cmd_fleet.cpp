@@ -204,7 +204,9 @@ Status WriteExport(storage::MapStore& store, const fs::path& dir, const fleet::M
     TELEMESH_RETURN_IF_ERROR(io::WritePly(dir / "map_points.ply", ex.points));
     files["points"] = "map_points.ply";
   }
-  nlohmann::json frame = {{"frame", "east-north-up, metres"}, {"nodes", ex.nodes}};
+  nlohmann::json frame = {{"frame", "east-north-up, metres"},
+                          {"nodes", ex.nodes},
+                          {"node_bounds", {ex.min_ix, ex.min_iy, ex.max_ix, ex.max_iy}}};
   if (ex.origin_lat_lon_alt)
     frame["origin"] = {{"lat_deg", ex.origin_lat_lon_alt->x()},
                        {"lon_deg", ex.origin_lat_lon_alt->y()},
@@ -437,6 +439,8 @@ void RegisterFleet(CLI::App& app) {
       "Serve the map live to viewers: region queries and pushed node updates (not in this "
       "version)");
   map->allow_extras();
+  auto serve = std::make_shared<bool>(false);
+  map->add_flag("--serve", *serve, "Serve the map on 127.0.0.1");
   OnRun(map, [] { return NotBuilt("fleet map", "will serve the fleet map live to viewers"); });
 }
 

@@ -28,6 +28,12 @@ Expected<MapExport> ExportRegion(storage::MapStore& store, const MapRegion& regi
       return MakeError(ErrorCode::kCorrupt,
                        fmt::format("map node {}_{}: {}", v.ix, v.iy, ok.error().message));
     if (node.removed) continue;
+    if (out.nodes == 0) {
+      out.min_ix = out.max_ix = node.ix;
+      out.min_iy = out.max_iy = node.iy;
+    }
+    out.min_ix = std::min(out.min_ix, node.ix), out.max_ix = std::max(out.max_ix, node.ix);
+    out.min_iy = std::min(out.min_iy, node.iy), out.max_iy = std::max(out.max_iy, node.iy);
     ++out.nodes;
     const Eigen::Vector3f o(static_cast<float>(node.ix * static_cast<double>(node.size_m)),
                             static_cast<float>(node.iy * static_cast<double>(node.size_m)),

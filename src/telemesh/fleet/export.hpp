@@ -24,7 +24,8 @@ struct MapExport {
   TriangleMesh ground;  // positions in ENU metres, per-vertex colours
   PointCloud points;    // coloured non-ground points in ENU metres
   std::size_t nodes = 0;
-  std::optional<Eigen::Vector3d> origin_lat_lon_alt;  // from the store, when recorded
+  std::int32_t min_ix = 0, min_iy = 0, max_ix = 0, max_iy = 0;  // of the exported nodes
+  std::optional<Eigen::Vector3d> origin_lat_lon_alt;            // from the store, when recorded
 };
 
 // kCorrupt (naming the node) when a stored view does not decode.

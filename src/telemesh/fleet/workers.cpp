@@ -24,6 +24,7 @@ namespace {
 constexpr std::uint32_t kSegmentedMagic = 0x4753'4D54;  // "TMSG"
 constexpr std::uint32_t kEndMagic = 0x4E45'4D54;        // "TMEN"
 constexpr std::uint8_t kSegmentedVersion = 1;
+constexpr std::uint32_t kEndUpdateBit = 0x8000'0000u;
 constexpr std::size_t kSegmentedHeader = 28;  // magic, version+pad, robot, seq, uplink size, points
 
 using WorkClock = std::chrono::steady_clock;
@@ -375,6 +376,10 @@ struct Worker::Impl {
     TELEMESH_ASSIGN_OR_RETURN(const SegmentedView seg, ParseSegmented(e.payload));
     const std::string id = ScanName({seg.robot, seg.seq});
     if (seg.end_of_stream) {
+      // The views refreshed at an end are updates of their own, named apart from the robot's scans
+      // (the robot's id with the top bit set, the end's sequence): a robot that reconnects goes
+      // on with the scan this end's seq names.
+      const std::string end_id = ScanName({seg.robot | kEndUpdateBit, seg.seq});
       ++stats.ends;
       // Other workers may still hold this robot's last scans: wait (bounded) until this end is
       // the stream's only entry left in the group, so the views below include them.
@@ -384,7 +389,7 @@ struct Worker::Impl {
         if (lag.undelivered == 0 && lag.pending <= 1) break;
         std::this_thread::sleep_for(std::chrono::milliseconds(20));
       }
-      return FlushViews(id);
+      return FlushViews(end_id);
     }
     TELEMESH_ASSIGN_OR_RETURN(const RobotFrame frame, DecodeUplink(seg.uplink));
     if (frame.scan.cloud.positions.size() != seg.ground.size())
