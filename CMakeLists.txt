@@ -60,7 +60,7 @@ if(TELEMESH_FUZZ)
   # instrumentation: its comparison tracing slows the other stages' unit tests several times over.
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
-  set(TELEMESH_FUZZED_STAGES core io codec fusion)
+  set(TELEMESH_FUZZED_STAGES core io codec fusion fleet)
 endif()
 
 include(cmake/Dependencies.cmake)
