@@ -105,6 +105,15 @@ SUITE_NOTES['scan'] = (
     '(`floor_*`): `telemesh scan` of the simulated floor of rooms in a child process, peak resident memory and its '
     'growth with the area mapped (plot); voxblox\'s published 609-673 MB is for one room at 2 cm.')
 
+SUITE_NOTES['fleet'] = (
+    'Fleet mapping (docs/fleet.md). Ground segmentation per Lidar scan on one thread: `hdl-32e sim`, 30 '
+    'revolutions of the simulated fleet\'s HDL-32E (range noise and dropouts on), scored against the simulator\'s '
+    'per-point labels; `isprs airborne`, the 15 ISPRS filter-test samples (airborne, not ring-structured), scored '
+    'against their bare-earth subsets. `vertical-line` is seed 003 Algorithm 1, `patch-planes` our plane-per-patch '
+    'method (it also takes unordered points); PCL 1.13\'s `ProgressiveMorphologicalFilter` runs on the same points '
+    'in its own process with the settings in the config (5 of the simulated scans: it takes seconds per scan). '
+    '`segment_ms` is the median, `ratio_vs_pcl` PCL\'s median over ours.')
+
 TIME_METRICS = ('ms_per_frame', 'ms_per_frame_p90', 'extract_ms')
 ACCURACY_METRICS = ('fscore_5mm', 'fscore_1cm', 'chamfer_mm', 'accuracy_mm', 'completeness_mm')
 
