@@ -50,6 +50,7 @@ struct RobotArgs {
   std::int64_t frames = -1;
   double image_hz = 2;
   int jpeg_quality = 80;
+  bool intensity = false;
 };
 
 int RunRobot(const RobotArgs& a) {
@@ -68,6 +69,7 @@ int RunRobot(const RobotArgs& a) {
   fleet::RobotClientConfig rc;
   rc.image_hz = a.image_hz;
   rc.uplink.jpeg_quality = a.jpeg_quality;
+  rc.send_intensity = a.intensity;
   auto client = fleet::RobotClient::Create(**source, **broker, **store, rc);
   if (!client) return Fail(client.error());
   spdlog::info("fleet robot {}: {} -> {}", (*client)->robot(), (*source)->Describe(), a.redis);
@@ -364,6 +366,9 @@ void RegisterFleet(CLI::App& app) {
   robot->add_option("--jpeg-quality", r->jpeg_quality, "JPEG quality of the images")
       ->default_val(r->jpeg_quality)
       ->check(CLI::Range(1, 100));
+  robot->add_flag(
+      "--intensity", r->intensity,
+      "Also send the Lidar's intensity (the map does not use it; about 40 % more bytes)");
   OnRun(robot, [r] { return RunRobot(*r); });
 
   auto w = std::make_shared<WorkerArgs>();

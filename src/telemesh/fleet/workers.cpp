@@ -155,6 +155,7 @@ Expected<bool> RobotClient::Step() {
   frame_.seq = next_seq_;
   // Per-point classes are the simulator's ground truth, which a robot does not have.
   frame_.scan.cloud.labels.clear();
+  if (!config_.send_intensity) frame_.scan.intensity.clear();
   // Images at the texture's rate: a frame carries them when 1 / image_hz has passed.
   if (config_.image_hz <= 0) {
     frame_.images.clear();

@@ -47,6 +47,9 @@ struct RobotClientConfig {
   UplinkConfig uplink;
   double image_hz = 2;       // camera images sent per second at most (0: none); the texture's rate
   std::size_t maxlen = 600;  // the ingest stream's bound (a minute at 10 Hz)
+  // Lidar intensity is about 40 % of a compressed HDL-32E revolution and the map does not use it
+  // (colour comes from the cameras): off by default.
+  bool send_intensity = false;
 };
 
 struct RobotClientStats {
