@@ -5,7 +5,8 @@ telemesh_add_test(fleet_broker_test SOURCES broker_test.cpp LIBS telemesh::fleet
 telemesh_add_test(fleet_georef_test SOURCES georef_test.cpp LIBS telemesh::fleet)
 telemesh_add_test(fleet_ground_test SOURCES ground_test.cpp LIBS telemesh::fleet)
 telemesh_add_test(fleet_lidar_codec_test SOURCES lidar_codec_test.cpp LIBS telemesh::fleet PkgConfig::ZSTD)
-telemesh_add_test(fleet_robot_source_test SOURCES robot_source_test.cpp LIBS telemesh::fleet telemesh::sim telemesh::io)
+telemesh_add_test(fleet_robot_source_test SOURCES robot_source_test.cpp LIBS telemesh::fleet telemesh::sim telemesh::io
+  INTEGRATION_TESTS RobotSource.PacingHoldsTheRateAndPaceZeroRunsFast RobotSource.LiveSimMatchesTheFleet)
 # The minute-long and multi-scan simulated runs are accuracy checks of the optimized build (integration); the
 # sanitizer build keeps the round trips and the small cases.
 telemesh_add_test(fleet_sending_policy_test SOURCES sending_policy_test.cpp LIBS telemesh::fleet telemesh::sim

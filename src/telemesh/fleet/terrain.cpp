@@ -205,6 +205,11 @@ struct TerrainBuilder::Scratch {
   std::vector<int> cell_texel;  // cell column/row -> first texel (cells + 1 entries)
   ColorImage image;
   std::vector<std::uint8_t> raw;
+  // SaveState's compressor: zstd level 1 with its content checksum, so a damaged state is refused.
+  struct CctxFree {
+    void operator()(ZSTD_CCtx* c) const { ZSTD_freeCCtx(c); }
+  };
+  std::unique_ptr<ZSTD_CCtx, CctxFree> cctx;
 };
 
 TerrainBuilder::TerrainBuilder(const TerrainConfig& config)
@@ -614,20 +619,27 @@ Status TerrainBuilder::SaveState(NodeKey key, std::vector<std::uint8_t>& out) co
   p += 4 * nc;
   for (std::size_t c = 0; c < nc; ++c) PutF32(p + 4 * c, n.var[c]);
   p += 4 * nc;
-  std::memcpy(p, n.texel.data(), 3 * nt);
+  if (nt > 0) std::memcpy(p, n.texel.data(), 3 * nt);  // memcpy's pointers must not be null
   p += 3 * nt;
-  std::memcpy(p, n.quality.data(), nt);
+  if (nt > 0) std::memcpy(p, n.quality.data(), nt);
   p += nt;
   for (std::size_t k = 0; k < 3 * np; ++k) PutF32(p + 4 * k, n.xyz[k]);
   p += 12 * np;
-  std::memcpy(p, n.rgb.data(), 3 * np);
+  if (np > 0) std::memcpy(p, n.rgb.data(), 3 * np);
   p += 3 * np;
-  std::memcpy(p, n.coloured.data(), np);
+  if (np > 0) std::memcpy(p, n.coloured.data(), np);
   // zstd at level 1: a state is written for every node a scan changes, so its compression is on
   // the reconstruction's critical path (zlib at level 6 took most of a scan's time).
   out.assign(kStateHeaderSize + ZSTD_compressBound(raw.size()), 0);
-  const std::size_t stored = ZSTD_compress(
-      out.data() + kStateHeaderSize, out.size() - kStateHeaderSize, raw.data(), raw.size(), 1);
+  if (!scratch_->cctx) {
+    scratch_->cctx.reset(ZSTD_createCCtx());
+    if (!scratch_->cctx)
+      return MakeError(ErrorCode::kInternal, "terrain node state: no zstd context");
+    ZSTD_CCtx_setParameter(scratch_->cctx.get(), ZSTD_c_compressionLevel, 1);
+    ZSTD_CCtx_setParameter(scratch_->cctx.get(), ZSTD_c_checksumFlag, 1);
+  }
+  const std::size_t stored = ZSTD_compress2(scratch_->cctx.get(), out.data() + kStateHeaderSize,
+                                            out.size() - kStateHeaderSize, raw.data(), raw.size());
   if (ZSTD_isError(stored) != 0) {
     return MakeError(ErrorCode::kInternal,
                      std::string("terrain node state: zstd: ") + ZSTD_getErrorName(stored));
@@ -737,7 +749,7 @@ Status TerrainBuilder::LoadState(std::span<const std::uint8_t> state) {
     }
   }
   n.texel.resize(nt);
-  std::memcpy(n.texel.data(), p, 3 * nt);
+  if (nt > 0) std::memcpy(n.texel.data(), p, 3 * nt);
   p += 3 * nt;
   n.quality.assign(p, p + nt);
   p += nt;
