@@ -3,7 +3,8 @@ pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 telemesh_add_test(fleet_test SOURCES types_test.cpp LIBS telemesh::fleet)
 telemesh_add_test(fleet_broker_test SOURCES broker_test.cpp LIBS telemesh::fleet)
 telemesh_add_test(fleet_georef_test SOURCES georef_test.cpp LIBS telemesh::fleet)
-telemesh_add_test(fleet_ground_test SOURCES ground_test.cpp LIBS telemesh::fleet)
+telemesh_add_test(fleet_ground_test SOURCES ground_test.cpp LIBS telemesh::fleet
+  INTEGRATION_TESTS GroundSegmenter.PatchPlanesOnSimulatedScans GroundSegmenter.VerticalLineOnSimulatedScans)
 telemesh_add_test(fleet_lidar_codec_test SOURCES lidar_codec_test.cpp LIBS telemesh::fleet PkgConfig::ZSTD)
 telemesh_add_test(fleet_robot_source_test SOURCES robot_source_test.cpp LIBS telemesh::fleet telemesh::sim telemesh::io
   INTEGRATION_TESTS RobotSource.PacingHoldsTheRateAndPaceZeroRunsFast RobotSource.LiveSimMatchesTheFleet)
