@@ -10,3 +10,4 @@ telemesh_add_test(fleet_sending_policy_test SOURCES sending_policy_test.cpp LIBS
 telemesh_add_test(fleet_terrain_test SOURCES terrain_test.cpp LIBS telemesh::fleet telemesh::sim)
 telemesh_add_test(fleet_uplink_test SOURCES uplink_test.cpp LIBS telemesh::fleet)
 telemesh_add_test(fleet_run_test SOURCES run_test.cpp LIBS telemesh::fleet)
+telemesh_add_test(fleet_map_server_test SOURCES map_server_test.cpp LIBS telemesh::fleet telemesh::transport)

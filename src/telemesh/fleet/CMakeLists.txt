@@ -10,10 +10,11 @@ telemesh_add_stage(fleet
           ground.cpp
           lidar_codec.cpp
           robot_source.cpp
+          map_server.cpp
           run.cpp
           sending_policy.cpp
           terrain.cpp
           uplink.cpp
           workers.cpp
-  DEPENDS core io sim codec storage
+  DEPENDS core io sim codec storage transport
   PRIVATE_LIBS PkgConfig::ZSTD)

@@ -29,6 +29,7 @@
 #include "telemesh/transport/udp.hpp"
 
 #include <boost/asio/ip/udp.hpp>
+#include <boost/asio/thread_pool.hpp>
 
 namespace telemesh::transport {
 
@@ -243,6 +244,9 @@ struct Relay::Impl {
   std::uint64_t rejected = 0;
   std::map<std::uint32_t, std::weak_ptr<Peer>> udp_viewers;  // by client id, while offered
 
+  std::optional<asio::thread_pool> http_pool;  // runs config.http_handler
+  std::atomic<int> http_waiting{0};
+
   std::optional<asio::ip::udp::socket> udp;
   std::mutex udp_mu;  // sends from every writer's strand
   std::atomic<std::uint32_t> udp_message_id{1};
@@ -269,6 +273,7 @@ struct Relay::Impl {
                               std::string address, bool over_limit);
   template <class S>
   asio::awaitable<void> ServeHttp(S& stream, const http::request<http::string_body>& req);
+  asio::awaitable<HttpReply> CallHttpHandler(std::string_view target);
   template <class Io>
   asio::awaitable<void> RunSession(std::shared_ptr<Io> io, asio::steady_timer& watchdog,
                                    std::string address, std::string url_room, bool over_limit);
@@ -500,7 +505,58 @@ http::status ResolveStatic(const fs::path& root, std::string_view target, fs::pa
   return http::status::ok;
 }
 
+// The value of `key` in a URL query ("a=1&token=x"), percent-decoded; nullopt when absent or
+// malformed.
+std::optional<std::string> QueryValue(std::string_view query, std::string_view key) {
+  for (std::size_t start = 0; start <= query.size();) {
+    const std::size_t end = std::min(query.find('&', start), query.size());
+    const std::string_view item = query.substr(start, end - start);
+    const std::size_t eq = item.find('=');
+    if (item.substr(0, eq) == key) {
+      std::string value;
+      if (eq == std::string_view::npos) return value;
+      if (!PercentDecode(item.substr(eq + 1), value)) return std::nullopt;
+      return value;
+    }
+    start = end + 1;
+  }
+  return std::nullopt;
+}
+
 }  // namespace
+
+// Off the io threads: the handler may read a database. The token is checked here, before it runs.
+asio::awaitable<HttpReply> Relay::Impl::CallHttpHandler(std::string_view target) {
+  const std::size_t q = target.find('?');
+  const std::string_view query = q == std::string_view::npos ? "" : target.substr(q + 1);
+  std::string path;
+  if (!PercentDecode(target.substr(0, q), path))
+    co_return HttpReply{400, "text/plain", "malformed path\n"};
+  const std::optional<std::string> token = QueryValue(query, "token");
+  if (!TokenMatches(TokensFor(config.http_room).subscribe, token.value_or("")))
+    co_return HttpReply{401, "text/plain", "wrong or missing token\n"};
+  if (http_waiting.fetch_add(1) >= 16) {
+    http_waiting.fetch_sub(1);
+    co_return HttpReply{503, "text/plain", "busy\n"};
+  }
+  const std::string query_text(query);
+  HttpReply reply = co_await asio::co_spawn(
+      http_pool->get_executor(),
+      [this, &path, &query_text]() -> asio::awaitable<HttpReply> {
+        std::optional<HttpReply> r;
+        try {
+          r = config.http_handler(path, query_text);
+        } catch (const std::exception& e) {
+          r = HttpReply{500, "text/plain", std::string(e.what()) + "\n"};
+        }
+        co_return r ? std::move(*r) : HttpReply{404, "text/plain", "not found\n"};
+      },
+      kAwait);
+  http_waiting.fetch_sub(1);
+  if (reply.body.size() > config.limits.max_payload)
+    reply = HttpReply{500, "text/plain", "the answer is larger than the relay's payload limit\n"};
+  co_return reply;
+}
 
 template <class S>
 asio::awaitable<void> Relay::Impl::ServeHttp(S& stream,
@@ -517,6 +573,13 @@ asio::awaitable<void> Relay::Impl::ServeHttp(S& stream,
     res.set(http::field::content_type, "application/json");
     res.set(http::field::cache_control, "no-store");
     res.body() = StatusJson();
+  } else if (config.http_handler && !config.http_prefix.empty() &&
+             path.rfind(config.http_prefix, 0) == 0) {
+    HttpReply reply = co_await CallHttpHandler(target);
+    res.result(static_cast<http::status>(reply.status));
+    res.set(http::field::content_type, reply.content_type);
+    res.set(http::field::cache_control, "no-store");
+    res.body() = std::move(reply.body);
   } else {
     fs::path file;
     const http::status st = ResolveStatic(web_root, target, file);
@@ -1262,6 +1325,7 @@ Expected<std::unique_ptr<Relay>> Relay::Start(const RelayConfig& config) {
     impl->udp->set_option(asio::socket_base::send_buffer_size(4 << 20), ec);
     impl->udp_datagram.resize(codec::kDefaultMtu);
   }
+  if (config.http_handler) impl->http_pool.emplace(1);
   impl->start_ns = NowNs();
   impl->ticker.emplace(*impl->context);
   Impl* self = impl.get();
@@ -1294,6 +1358,11 @@ void Relay::Stop() {
   for (auto& t : impl_->threads)
     if (t.joinable()) t.join();
   impl_->threads.clear();
+  // A handler still running finishes (its answer goes nowhere) before the context goes.
+  if (impl_->http_pool) {
+    impl_->http_pool->stop();
+    impl_->http_pool->join();
+  }
   {
     std::lock_guard lock(impl_->mu);
     for (auto& [name, room] : impl_->rooms) {

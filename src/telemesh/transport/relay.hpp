@@ -8,9 +8,12 @@
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
+#include <string_view>
 
 #include "telemesh/codec/wire.hpp"
 #include "telemesh/core/expected.hpp"
@@ -22,6 +25,18 @@ struct RoomTokens {
   std::string publish;
   std::string subscribe;
 };
+
+// An answer of RelayConfig::http_handler.
+struct HttpReply {
+  int status = 200;
+  std::string content_type = "application/json";
+  std::string body;
+};
+
+// Answers GET/HEAD requests under RelayConfig::http_prefix: the decoded path and the raw query
+// (without '?'); nullopt is 404.
+using HttpHandler =
+    std::function<std::optional<HttpReply>(std::string_view path, std::string_view query)>;
 
 struct RelayConfig {
   std::string bind = "127.0.0.1";  // loopback unless told otherwise
@@ -46,6 +61,13 @@ struct RelayConfig {
   // > 0: viewers may take their live messages (mesh frames, audio) as fragments over UDP from
   // this port on the bind address (docs/relay.md, "UDP"); 0: no UDP.
   std::uint16_t udp_port = 0;
+  // Extra HTTP routes (e.g. a map server's region queries, docs/relay.md "HTTP routes"): GET and
+  // HEAD requests whose path starts with `http_prefix` go to `http_handler` on a thread of their
+  // own (never an io thread; at most 16 waiting, then 503), and only with `?token=` equal to the
+  // subscribe token of room `http_room` (401 otherwise). A body over limits.max_payload is 500.
+  std::string http_prefix;
+  std::string http_room;
+  HttpHandler http_handler;
 };
 
 // Reads a token file into `config`: {"default": {"publish": "...", "subscribe": "..."},
