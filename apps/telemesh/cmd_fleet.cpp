@@ -1,7 +1,8 @@
 // telemesh fleet robot|worker|run|export: fleet mapping (docs/fleet.md). Robots publish one frame
 // per Lidar revolution to Redis Streams; segmentation and reconstruction workers in consumer
 // groups build the map's nodes in the map store; `run` is all of it in one process (in-process
-// queues and a SQLite file, or Redis); `export` writes a region as meshes.
+// queues and a SQLite file, or Redis); `export` writes a region as meshes; `map --serve` serves
+// the map live to viewers.
 #include <chrono>
 #include <csignal>
 #include <filesystem>
@@ -13,6 +14,7 @@
 #include "cli.hpp"
 #include "mesh_preview.hpp"
 #include "telemesh/fleet/export.hpp"
+#include "telemesh/fleet/map_server.hpp"
 #include "telemesh/fleet/run.hpp"
 #include "telemesh/io/gltf.hpp"
 #include "telemesh/io/image_codec.hpp"
@@ -173,7 +175,35 @@ struct RunArgs {
   double max_range_m = 40;
   bool every_update = false;
   bool no_progress = false;
+  bool serve = false;  // the map server on the run's store while it runs
+  int port = 8080;
+  std::string token;
+  std::string web;
 };
+
+// The map server on `store`: a relay on 127.0.0.1:port with the web viewer; prints its URL.
+Expected<std::unique_ptr<fleet::MapServer>> StartMapServer(const std::string& label,
+                                                           const std::string& store, int port,
+                                                           const std::string& token,
+                                                           const std::string& web) {
+  fleet::MapServerConfig mc;
+  mc.store = store;
+  mc.port = static_cast<std::uint16_t>(port);
+  mc.token = token;
+  mc.web_root = web;
+  if (mc.web_root.empty() && fs::is_directory(TELEMESH_SOURCE_DIR "/web/dist"))
+    mc.web_root = TELEMESH_SOURCE_DIR "/web/dist";
+  TELEMESH_ASSIGN_OR_RETURN(auto server, fleet::MapServer::Start(mc));
+  if (mc.web_root.empty()) {
+    spdlog::info("{}: the web viewer is not built (npm ci && npm run build in web/); room {}",
+                 label, server->viewer_url());
+  } else {
+    spdlog::info("{}: viewer: {}", label, server->viewer_url());
+  }
+  spdlog::info("{}: region queries: http://127.0.0.1:{}/fleet/nodes?token=...", label,
+               server->port());
+  return server;
+}
 
 // The robot sources of `--robots N --source S`: the simulated fleet's robots, or a fleet log's.
 std::vector<std::string> RobotUris(const std::string& source, int robots) {
@@ -270,12 +300,21 @@ int RunRun(const RunArgs& a) {
                                            fc.origin_lat_lon_alt.y(), fc.origin_lat_lon_alt.z());
     if (auto st = (*store)->PutMeta(fleet::kOriginMetaKey, origin); !st) return Fail(st.error());
   }
+  std::unique_ptr<fleet::MapServer> server;
+  if (a.serve) {
+    auto started = StartMapServer("fleet run", c.store, a.port, a.token, a.web);
+    if (!started) return Fail(started.error());
+    server = std::move(*started);
+  }
   spdlog::info(
       "fleet run: {} robot(s) from {}, {} segmentation and {} reconstruction worker(s), "
       "map in {}",
       a.robots, a.source, a.segment_workers, a.reconstruct_workers, c.store);
   auto stats = fleet::RunFleet(c, Pool());
   if (!stats) return Fail(stats.error());
+  // Viewers get the last views before the server goes.
+  if (server && !server->Flush(std::chrono::seconds(10)))
+    spdlog::warn("fleet run: the map server did not send every view: {}", server->error());
   auto store = storage::OpenMapStore(c.store);
   if (!store) return Fail(store.error());
   nlohmann::json files;
@@ -336,6 +375,49 @@ int RunExport(const ExportArgs& a) {
 }
 
 }  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// fleet map
+
+struct MapArgs {
+  bool serve = false;
+  std::string store;
+  int port = 8080;
+  std::string token;
+  std::string web;
+  double seconds = 0;
+};
+
+volatile std::sig_atomic_t g_stop_map = 0;
+
+int RunMap(const MapArgs& a) {
+  if (!a.serve)
+    return Fail(Error{ErrorCode::kInvalidArgument,
+                      "fleet map: nothing to do without --serve (fleet export writes the map)"});
+  if (a.store.rfind("redis://", 0) != 0 && !fs::is_regular_file(a.store))
+    return Fail(Error{ErrorCode::kNotFound, fmt::format("--store: {}: no such map file", a.store)});
+  auto server = StartMapServer("fleet map", a.store, a.port, a.token, a.web);
+  if (!server) return Fail(server.error());
+  std::signal(SIGTERM, [](int) { g_stop_map = 1; });
+  std::signal(SIGINT, [](int) { g_stop_map = 1; });
+  const auto t0 = FleetClock::now();
+  auto last_log = t0;
+  while (g_stop_map == 0) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    const auto now = FleetClock::now();
+    if (a.seconds > 0 && now - t0 >= std::chrono::duration<double>(a.seconds)) break;
+    if (const std::string e = (*server)->error();
+        !e.empty() && now - last_log > std::chrono::seconds(5)) {
+      spdlog::warn("fleet map: {}", e);
+      last_log = now;
+    }
+  }
+  const auto n = (*server)->counters();
+  spdlog::info(
+      "fleet map: {} nodes, {} node updates, {} snapshots, {} robot states, {:.2f} MB sent",
+      n.nodes, n.node_updates, n.snapshots, n.robot_states, static_cast<double>(n.bytes) / 1e6);
+  return kExitOk;
+}
 
 void RegisterFleet(CLI::App& app) {
   CLI::App* fleet = app.add_subcommand(
@@ -423,6 +505,15 @@ void RegisterFleet(CLI::App& app) {
   run->add_flag("--every-update", a->every_update,
                 "Refresh a node's view on every update instead of by the sending policy");
   run->add_flag("--no-progress", a->no_progress, "No progress lines");
+  run->add_flag("--serve", a->serve,
+                "Serve the map live while the run goes on (as fleet map --serve; prints the "
+                "viewer's URL)");
+  run->add_option("--port", a->port, "--serve: port on 127.0.0.1 (0 = any free port)")
+      ->default_val(a->port)
+      ->check(CLI::Range(0, 65535));
+  run->add_option("--token", a->token, "--serve: the room's token (default: a random one)");
+  run->add_option("--web", a->web,
+                  "--serve: folder of the web viewer (default: web/dist when built)");
   OnRun(run, [a] { return RunRun(*a); });
 
   auto e = std::make_shared<ExportArgs>();
@@ -434,14 +525,21 @@ void RegisterFleet(CLI::App& app) {
       ->expected(4);
   OnRun(exp, [e] { return RunExport(*e); });
 
+  auto m = std::make_shared<MapArgs>();
   CLI::App* map = fleet->add_subcommand(
-      "map",
-      "Serve the map live to viewers: region queries and pushed node updates (not in this "
-      "version)");
-  map->allow_extras();
-  auto serve = std::make_shared<bool>(false);
-  map->add_flag("--serve", *serve, "Serve the map on 127.0.0.1");
-  OnRun(map, [] { return NotBuilt("fleet map", "will serve the fleet map live to viewers"); });
+      "map", "Serve the map live to viewers: pushed node updates, robots and region queries");
+  map->add_flag("--serve", m->serve,
+                "A relay and the web viewer on 127.0.0.1 (prints the viewer's URL)");
+  map->add_option("--store", m->store, "The map: a SQLite file or redis://...")->required();
+  map->add_option("--port", m->port, "Port on 127.0.0.1 (0 = any free port)")
+      ->default_val(m->port)
+      ->check(CLI::Range(0, 65535));
+  map->add_option("--token", m->token, "The room's token (default: a random one)");
+  map->add_option("--web", m->web, "Folder of the web viewer (default: web/dist when built)");
+  map->add_option("--seconds", m->seconds, "Stop after this many seconds (0: until Ctrl-C)")
+      ->default_val(m->seconds)
+      ->check(CLI::NonNegativeNumber);
+  OnRun(map, [m] { return RunMap(*m); });
 }
 
 }  // namespace telemesh::app

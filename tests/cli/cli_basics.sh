@@ -40,7 +40,6 @@ n = int(head.split("element vertex ")[1].split()[0])
 assert n > 1000, n
 assert open(sys.argv[2], "rb").read(8) == b"\x89PNG\r\n\x1a\n"
 PY
-expect_rc 3 "a command this version does not include exits 3" -- "$bin" fleet map --serve
-expect_contains "will serve the fleet map live" "and says what it will do"
-expect_contains "does not include it yet" "and that this version lacks it"
+expect_rc 2 "fleet map without --store is a usage error" -- "$bin" fleet map --serve
+expect_contains "--store" "and names the missing option"
 finish

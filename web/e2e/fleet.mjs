@@ -2,7 +2,8 @@
 // the scan mode. Two ways to feed the page:
 //   node e2e/fleet.mjs          live: starts the fleet's map server (TELEMESH_BIN, default
 //                               ../build/apps/telemesh/telemesh; its command line in TELEMESH_FLEET_ARGS, default
-//                               `fleet run --robots 2 --source sim://terrain --seconds 20 --serve --port 0 --web DIST`)
+//                               `fleet run --robots 2 --source sim://terrain --frames 40 --no-pace --serve --port 0
+//                               --web DIST --out TMP`)
 //                               and opens the viewer URL it prints ("viewer: http://127.0.0.1:PORT/?...").
 //   node e2e/fleet.mjs --clip   self-contained: serves web/dist on 127.0.0.1 itself and opens a clip (.tmrec) built
 //                               here byte by byte: a 3 x 3 grid of map nodes (height-field ground, a JPEG the
@@ -15,8 +16,9 @@
 // that robots move smoothly, that the overview and "follow robot" move the camera, and that the page logged no
 // errors; saves screenshots to TELEMESH_ARTIFACTS. Bounded (3 minutes). Exit code 0 only when every check passes.
 import { spawn } from "node:child_process";
-import { existsSync, mkdirSync, readFileSync, writeFileSync } from "node:fs";
+import { existsSync, mkdirSync, mkdtempSync, readFileSync, rmSync, writeFileSync } from "node:fs";
 import { createServer } from "node:http";
+import { tmpdir } from "node:os";
 import { dirname, extname, resolve } from "node:path";
 import { fileURLToPath } from "node:url";
 import { deflateSync } from "node:zlib";
@@ -35,6 +37,7 @@ let server = null; // the map server (live) or the static server (clip)
 let browser = null;
 let serverLog = "";
 let publisherPage = null; // --relay: the page that publishes the map
+let runDir = null; // live: the fleet run's output folder (TMP in TELEMESH_FLEET_ARGS), removed at the end
 
 const log = (...a) => console.log(...a);
 
@@ -52,6 +55,8 @@ async function cleanup() {
     if (!exited) server.kill("SIGKILL");
   }
   server = null;
+  if (runDir) rmSync(runDir, { recursive: true, force: true });
+  runDir = null;
 }
 
 const watchdog = setTimeout(async () => {
@@ -85,9 +90,11 @@ async function check(name, ms, fn) {
 
 function startMapServer() {
   if (!existsSync(bin)) throw new Error(`telemesh program not found at ${bin} (set TELEMESH_BIN)`);
+  runDir = mkdtempSync(resolve(tmpdir(), "telemesh-fleet-"));
   const args = process.env.TELEMESH_FLEET_ARGS
-    ? process.env.TELEMESH_FLEET_ARGS.split(/\s+/).filter(Boolean).map((a) => a.replace("DIST", dist))
-    : ["fleet", "run", "--robots", "2", "--source", "sim://terrain", "--seconds", "20", "--serve", "--port", "0", "--web", dist];
+    ? process.env.TELEMESH_FLEET_ARGS.split(/\s+/).filter(Boolean).map((a) => a.replace("DIST", dist).replace("TMP", runDir))
+    : ["fleet", "run", "--robots", "2", "--source", "sim://terrain", "--frames", "40", "--no-pace", "--serve", "--port", "0",
+      "--web", dist, "--out", runDir, "--no-progress"];
   const child = spawn(bin, args, { stdio: ["ignore", "pipe", "pipe"] });
   server = child;
   return withTimeout(
