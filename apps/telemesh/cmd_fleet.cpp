@@ -175,11 +175,14 @@ struct RunArgs {
   double max_range_m = 40;
   bool every_update = false;
   bool no_progress = false;
-  bool serve = false;  // the map server on the run's store while it runs
+  bool serve = false;   // the map server on the run's store while it runs
+  double linger_s = 0;  // and this long after it
   int port = 8080;
   std::string token;
   std::string web;
 };
+
+volatile std::sig_atomic_t g_stop_map = 0;
 
 // The map server on `store`: a relay on 127.0.0.1:port with the web viewer; prints its URL.
 Expected<std::unique_ptr<fleet::MapServer>> StartMapServer(const std::string& label,
@@ -341,6 +344,14 @@ int RunRun(const RunArgs& a) {
                               {"nodes", stats->nodes},
                               {"files", files}};
   if (WriteJson(doc, (out / "stats.json").string()) != kExitOk) return kExitError;
+  if (server && a.linger_s > 0) {
+    spdlog::info("fleet run: serving the map {:.0f} s more (Ctrl-C stops)", a.linger_s);
+    std::signal(SIGTERM, [](int) { g_stop_map = 1; });
+    std::signal(SIGINT, [](int) { g_stop_map = 1; });
+    const auto end = FleetClock::now() + std::chrono::duration<double>(a.linger_s);
+    while (g_stop_map == 0 && FleetClock::now() < end)
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
   spdlog::info(
       "fleet run: {} frames ({:.2f} MB uplink) in {:.1f} s, {} nodes, {} views, backlog "
       "at most {}; {}",
@@ -387,8 +398,6 @@ struct MapArgs {
   std::string web;
   double seconds = 0;
 };
-
-volatile std::sig_atomic_t g_stop_map = 0;
 
 int RunMap(const MapArgs& a) {
   if (!a.serve)
@@ -514,6 +523,10 @@ void RegisterFleet(CLI::App& app) {
   run->add_option("--token", a->token, "--serve: the room's token (default: a random one)");
   run->add_option("--web", a->web,
                   "--serve: folder of the web viewer (default: web/dist when built)");
+  run->add_option("--linger", a->linger_s,
+                  "--serve: keep serving the map this many seconds after the run (Ctrl-C stops)")
+      ->default_val(a->linger_s)
+      ->check(CLI::NonNegativeNumber);
   OnRun(run, [a] { return RunRun(*a); });
 
   auto e = std::make_shared<ExportArgs>();

@@ -3,7 +3,8 @@
 //   node e2e/fleet.mjs          live: starts the fleet's map server (TELEMESH_BIN, default
 //                               ../build/apps/telemesh/telemesh; its command line in TELEMESH_FLEET_ARGS, default
 //                               `fleet run --robots 2 --source sim://terrain --frames 40 --no-pace --serve --port 0
-//                               --web DIST --out TMP`)
+//                               --web DIST --out TMP --linger 240`: the map stays served after the run, until
+//                               the checks end)
 //                               and opens the viewer URL it prints ("viewer: http://127.0.0.1:PORT/?...").
 //   node e2e/fleet.mjs --clip   self-contained: serves web/dist on 127.0.0.1 itself and opens a clip (.tmrec) built
 //                               here byte by byte: a 3 x 3 grid of map nodes (height-field ground, a JPEG the
@@ -14,7 +15,7 @@
 //                               relay asks for one, then deltas), and the viewer joins the room.
 // Checks that the page switches to the map mode, that nodes and robots appear (with the counts the clip holds),
 // that robots move smoothly, that the overview and "follow robot" move the camera, and that the page logged no
-// errors; saves screenshots to TELEMESH_ARTIFACTS. Bounded (3 minutes). Exit code 0 only when every check passes.
+// errors; saves screenshots to TELEMESH_ARTIFACTS. Bounded (4.5 minutes). Exit code 0 only when every check passes.
 import { spawn } from "node:child_process";
 import { existsSync, mkdirSync, mkdtempSync, readFileSync, rmSync, writeFileSync } from "node:fs";
 import { createServer } from "node:http";
@@ -31,7 +32,7 @@ const bin = process.env.TELEMESH_BIN ?? resolve(webDir, "../build/apps/telemesh/
 const artifacts = process.env.TELEMESH_ARTIFACTS ?? "/tmp/telemesh-browser-artifacts";
 const relayMode = process.argv.includes("--relay");
 const clipMode = process.argv.includes("--clip") || relayMode; // both know the map they sent
-const kRunLimitMs = 180_000;
+const kRunLimitMs = 270_000;
 const results = [];
 let server = null; // the map server (live) or the static server (clip)
 let browser = null;
@@ -94,7 +95,7 @@ function startMapServer() {
   const args = process.env.TELEMESH_FLEET_ARGS
     ? process.env.TELEMESH_FLEET_ARGS.split(/\s+/).filter(Boolean).map((a) => a.replace("DIST", dist).replace("TMP", runDir))
     : ["fleet", "run", "--robots", "2", "--source", "sim://terrain", "--frames", "40", "--no-pace", "--serve", "--port", "0",
-      "--web", dist, "--out", runDir, "--no-progress"];
+      "--web", dist, "--out", runDir, "--no-progress", "--linger", "240"];
   const child = spawn(bin, args, { stdio: ["ignore", "pipe", "pipe"] });
   server = child;
   return withTimeout(
@@ -455,6 +456,26 @@ async function waitFleet(page, predicate, ms, what) {
   }
 }
 
+/** Live: the map server's nodes with a view and those whose view has a texture part (GET /fleet/nodes, /fleet/node/). */
+async function serverNodes(pageUrl) {
+  const token = encodeURIComponent(pageUrl.searchParams.get("token") ?? "");
+  const list = await (await fetch(`${pageUrl.origin}/fleet/nodes?token=${token}`)).json();
+  let nodes = 0, textured = 0;
+  for (const { ix, iy } of list) {
+    const r = await fetch(`${pageUrl.origin}/fleet/node/${ix}_${iy}?token=${token}`);
+    if (r.status === 404) continue; // no view yet
+    if (!r.ok) throw new Error(`GET /fleet/node/${ix}_${iy}: HTTP ${r.status}`);
+    const b = Buffer.from(await r.arrayBuffer());
+    if (b.readUInt32LE(0) !== 0x444e4d54 || (b[5] & 1)) continue; // not a node, or removed
+    nodes++;
+    for (let i = 0, at = 40; i < b.readUInt32LE(20); ++i) {
+      if (b[at] === 2) textured++;
+      at += 12 + b.readUInt32LE(at + 8);
+    }
+  }
+  return { nodes, textured };
+}
+
 const kMiddle = { x: 200, y: 120, width: 640, height: 420 };
 const dist2 = (a, b) => Math.hypot(a.x - b.x, a.y - b.y);
 
@@ -535,14 +556,7 @@ async function main() {
     return `${f.nodes} nodes (${f.nodesAdded} added, ${f.nodesReplaced} replaced, ${f.nodesRemoved} removed, ${f.staleNodes} stale), ${f.points} points, ${f.triangles} triangles, ${(f.nodeBytes / 1e3).toFixed(0)} kB`;
   });
 
-  await check("the ground is textured and the map fills the view", 30_000, async () => {
-    const f = await waitFleet(page, (f) => f.texturedNodes === f.nodes && f.nodes > 0, 20_000, "not every node's picture was decoded");
-    await page.waitForTimeout(500);
-    const lit = notBackground(await shot(page, "fleet"), kMiddle);
-    if (lit < 0.2) throw new Error(`only ${(lit * 100).toFixed(1)} % of the view shows the map`);
-    return `${f.texturedNodes} of ${f.nodes} nodes textured, ${(lit * 100).toFixed(0)} % of the view is map`;
-  });
-
+  // Before the pictures: a live run's robots drive only while their sources last.
   await check("robots appear and move smoothly", 40_000, async () => {
     const a = await waitFleet(page, (f) => f.robots >= 2 && f.robotPoses.length >= 2, 30_000, "fewer than 2 robots");
     // The overlay's numbers change four times a second: sample them for 4 s, each change once, with its time.
@@ -572,7 +586,44 @@ async function main() {
     return `${a.robots} robots moved ${moved.map((m) => m.toFixed(1)).join(", ")} m in 4 s; ${speeds.length} speeds over 0.6 s windows ${lo.toFixed(2)}-${hi.toFixed(2)} m/s (${samples.length} samples)`;
   });
 
-  await check("a click on the overview flies the camera to that node", 20_000, async () => {
+  await check("the ground is textured and the map fills the view", clipMode ? 30_000 : 190_000, async () => {
+    let f;
+    if (clipMode) {
+      f = await waitFleet(page, (f) => f.texturedNodes === f.nodes && f.nodes > 0, 20_000, "not every node's picture was decoded");
+    } else {
+      // Live, the map grows while the robots drive, and a node no camera has seen has no picture: once the run has
+      // ended, a viewer that joins then (this page, reloaded) gets the snapshot, every node's view once; the map
+      // server's region queries tell which nodes it holds and which carry a texture, until the page shows the same.
+      // (The page decodes node versions in the order they come, each one: a page that watched the whole run
+      // still has hundreds of superseded versions to decode when it ends, on a CPU-rendered headless Chromium.)
+      const t0 = Date.now();
+      while (!/serving the map/.test(serverLog)) {
+        if (Date.now() - t0 > 90_000) throw new Error("the fleet run did not end within 90 s");
+        await page.waitForTimeout(500);
+      }
+      await page.reload();
+      await page.waitForFunction(() => window.telemeshStats !== undefined, null, { timeout: 20_000 });
+      let want = null;
+      for (;;) {
+        f = (await stats(page)).fleet;
+        if (f.decoding === 0) {
+          want = await serverNodes(url);
+          if (f.nodes === want.nodes && f.texturedNodes === want.textured) break;
+        }
+        if (Date.now() - t0 > 180_000) {
+          throw new Error(`the page shows ${f.nodes} nodes, ${f.texturedNodes} textured (${f.decoding} decoding); the server holds ${want ? `${want.nodes}, ${want.textured} textured` : "?"}`);
+        }
+        await page.waitForTimeout(2000);
+      }
+    }
+    await page.waitForTimeout(500);
+    const lit = notBackground(await shot(page, "fleet"), kMiddle);
+    // The clip's 3 x 3 nodes fill the view; a live run's two robots map two patches about 180 m apart.
+    if (lit < (clipMode ? 0.2 : 0.03)) throw new Error(`only ${(lit * 100).toFixed(1)} % of the view shows the map`);
+    return `${f.texturedNodes} of ${f.nodes} nodes textured, ${(lit * 100).toFixed(0)} % of the view is map`;
+  });
+
+  await check("a click on the overview flies the camera to that node", clipMode ? 20_000 : 45_000, async () => {
     const before = (await stats(page)).fleet.cameraTarget;
     const box = await page.$eval("#fleet-overview", (e) => {
       const r = e.getBoundingClientRect();
@@ -580,7 +631,10 @@ async function main() {
     });
     // The canvas's cell under each point is the page's business: try points until one lands on a node.
     let target = null;
-    for (const [fx, fy] of [[0.2, 0.2], [0.5, 0.5], [0.8, 0.8], [0.2, 0.8], [0.8, 0.2]]) {
+    // Live, the nodes cover only parts of the overview: try a grid of points after the clip's five.
+    const points = [[0.2, 0.2], [0.5, 0.5], [0.8, 0.8], [0.2, 0.8], [0.8, 0.2]];
+    if (!clipMode) for (let fy = 0.1; fy < 1; fy += 0.2) for (let fx = 0.1; fx < 1; fx += 0.2) points.push([fx, fy]);
+    for (const [fx, fy] of points) {
       await page.mouse.click(box.x + fx * box.w, box.y + fy * box.h);
       await page.waitForTimeout(1200);
       const t = (await stats(page)).fleet.cameraTarget;

@@ -90,10 +90,12 @@ struct MapServer::Impl {
   struct SentNode {
     std::uint64_t version = 0;
     Bytes view;
+    Clock::time_point sent_at{};
   };
   std::map<Key, SentNode> sent;
   std::set<Key> dirty;  // changed in the store, not read yet
   std::deque<Key> dirty_order;
+  std::map<Key, Clock::time_point> deferred;  // changed again too soon after a send: when due
   std::uint64_t change_seq = 0;
   std::uint64_t map_sequence = 0;
   Clock::time_point next_robots{};
@@ -195,9 +197,30 @@ bool MapServer::Impl::Poll() {
     if (dirty.insert(k).second) dirty_order.push_back(k);
   }
   change_seq = std::max(change_seq, changes->seq);
+  const auto now = Clock::now();
+  for (auto it = deferred.begin(); it != deferred.end();) {
+    if (it->second > now) {
+      ++it;
+      continue;
+    }
+    if (dirty.insert(it->first).second) dirty_order.push_back(it->first);
+    it = deferred.erase(it);
+  }
   std::size_t read = 0;
   while (!dirty_order.empty() && read < config.max_nodes_per_poll) {
     const Key k = dirty_order.front();
+    if (auto it = sent.find(k); it != sent.end() && !deferred.contains(k) &&
+                                now - it->second.sent_at < config.min_node_interval) {
+      deferred[k] = it->second.sent_at + config.min_node_interval;
+      dirty_order.pop_front();
+      dirty.erase(k);
+      continue;
+    }
+    if (deferred.contains(k)) {  // read when due
+      dirty_order.pop_front();
+      dirty.erase(k);
+      continue;
+    }
     auto record = store->Get(k.first, k.second);
     if (!record) {
       SetStoreError(record.error());
@@ -213,6 +236,7 @@ bool MapServer::Impl::Poll() {
     SentNode& s = sent[k];
     s.version = version;
     s.view = std::move(record->view);
+    s.sent_at = now;
     if (!SendMessage(codec::MessageType::kMapUpdate, 0, s.view)) return false;
     std::lock_guard lock(mu);
     ++counters.node_updates;
@@ -222,10 +246,10 @@ bool MapServer::Impl::Poll() {
     std::lock_guard lock(mu);
     store_error.clear();
     ++counters.polls;
-    caught_up = dirty_order.empty();
+    caught_up = dirty_order.empty() && deferred.empty();
   }
   wake.notify_all();
-  return dirty_order.empty();
+  return dirty_order.empty() && deferred.empty();
 }
 
 void MapServer::Impl::Run() {

@@ -30,7 +30,10 @@ struct MapServerConfig {
   std::string web_root;  // own relay: the web viewer's folder (empty: none)
   std::chrono::milliseconds poll_period{100};
   std::size_t max_nodes_per_poll = 256;  // node views read from the store per poll at most
-  double robots_hz = 5;                  // robots' state messages per second
+  // A node sent less than this long ago waits until then (and goes once, as it is then): a robot
+  // passing by refreshes a node's view every few scans, and viewers decode each one.
+  std::chrono::milliseconds min_node_interval{2000};
+  double robots_hz = 5;  // robots' state messages per second
   std::chrono::milliseconds connect_timeout{10000};
 };
 
