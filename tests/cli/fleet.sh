@@ -44,5 +44,6 @@ expect_rc 1 "a worker with an unknown role is refused" -- "$bin" fleet worker --
 expect_contains "--role: 'paint'" "and the error names it"
 expect_rc 1 "a store that is not a map is refused" -- "$bin" fleet export --store "$d/run/preview.png" --out "$d/bad"
 expect_contains "preview.png" "and the error names the file"
-expect_rc 3 "serving the map live is not in this version" -- "$bin" fleet map --serve
+expect_rc 2 "serving the map needs a store" -- "$bin" fleet map --serve
+expect_contains "--store" "and the error names the option"
 finish
