@@ -19,5 +19,5 @@ telemesh_add_test(fleet_terrain_test SOURCES terrain_test.cpp LIBS telemesh::fle
 telemesh_add_test(fleet_uplink_test SOURCES uplink_test.cpp LIBS telemesh::fleet)
 telemesh_add_test(fleet_run_test SOURCES run_test.cpp LIBS telemesh::fleet
   INTEGRATION_TESTS FleetRun.TwoSimulatedRobotsInOneProcessFillTheMap FleetRun.OverRedisTheSameRunGivesTheSameMap)
-telemesh_add_test(fleet_run_test SOURCES run_test.cpp LIBS telemesh::fleet)
-telemesh_add_test(fleet_map_server_test SOURCES map_server_test.cpp LIBS telemesh::fleet telemesh::transport)
+telemesh_add_test(fleet_map_server_test SOURCES map_server_test.cpp LIBS telemesh::fleet telemesh::transport
+  INTEGRATION_TESTS MapServer.LateViewerGetsEveryNodeThenDeltasAndRegionQueriesAnswer)
