@@ -112,7 +112,23 @@ SUITE_NOTES['fleet'] = (
     'against their bare-earth subsets. `vertical-line` is seed 003 Algorithm 1, `patch-planes` our plane-per-patch '
     'method (it also takes unordered points); PCL 1.13\'s `ProgressiveMorphologicalFilter` runs on the same points '
     'in its own process with the settings in the config (5 of the simulated scans: it takes seconds per scan). '
-    '`segment_ms` is the median, `ratio_vs_pcl` PCL\'s median over ours.')
+    '`segment_ms` is the median, `ratio_vs_pcl` PCL\'s median over ours. '
+    'The pipeline runs on a fleet log written first by the simulator (`fleet_log` in the input: 3 robots, 20 s, '
+    'Lidar at 10 Hz, cameras at 2 Hz; kept in the temporary folder and reused). `fleet log robot 0`: '
+    '`reconstruct_ms` is one reconstruction worker\'s time per scan (decode, world coordinates, node loads, merge, '
+    'views, stores: in-process queues, a SQLite store), `store_ms` its map-store part, `add_scan_ms` '
+    '`TerrainBuilder::AddScan` alone on the same segmented scans; seed 003 published 35 ms. `uplink per robot`: '
+    'bytes each robot client published per second of robot time at the default 2 images per second, split into '
+    'the Lidar (the codec) and the JPEG images, beside float xyz with zstd alone (`baseline`). `sending policy '
+    'robot 0`: viewer payloads written by seed 003\'s sending policy against refreshing every update, on the same '
+    'scans; `ratio_saved` is the share of view bytes saved. `redis workers`: a redis-server of its own on '
+    '127.0.0.1, the log\'s scans published first, then N worker processes per role (`telemesh fleet worker`); '
+    '`scans_per_s` from their start until both groups are done; `latency_ms` is robot 0 sending one scan at a time '
+    'to idle workers, from its publish until both groups acknowledged it (a scan is acknowledged after its node '
+    'updates are stored; views follow the sending policy). `sustained`: the robots in real time from the log in '
+    'one process (`fleet::RunFleet`, one worker thread per role), the backlog (entries undelivered or pending in '
+    'both groups) sampled once a second while the robots run: its maximum, its last value, its least-squares slope '
+    '(plot) and the time to drain it after the robots stopped.')
 
 TIME_METRICS = ('ms_per_frame', 'ms_per_frame_p90', 'extract_ms')
 ACCURACY_METRICS = ('fscore_5mm', 'fscore_1cm', 'chamfer_mm', 'accuracy_mm', 'completeness_mm')
@@ -156,7 +172,8 @@ def suite_section(doc, img_dir, page_dir):
         out.append('Input: ' + ', '.join(f'{k} {v}' for k, v in doc['input'].items()) + '.  ')
     if cfg:
         # Series (the memory growth) are plotted, not listed.
-        out.append('Configuration: ' + ', '.join(f'{k} {v}' for k, v in cfg.items() if k != 'memory_growth') + '.')
+        out.append('Configuration: ' + ', '.join(f'{k} {v}' for k, v in cfg.items()
+                                                if k not in ('memory_growth', 'backlog_series')) + '.')
     if suite in SUITE_NOTES:
         out.append('')
         out.append(SUITE_NOTES[suite])
@@ -250,6 +267,20 @@ def make_plots(doc, img_dir):
         ax.set_title(f"telemesh scan memory — {m.get('cpu')}", fontsize=8)
         fig.tight_layout()
         path = os.path.join(img_dir, f"{doc['suite']}_memory.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        made.append(path)
+    series = doc.get('config', {}).get('backlog_series')
+    if series:
+        # The sustained fleet's backlog while the robots run.
+        fig, ax = plt.subplots(figsize=(6, 3.6))
+        ax.plot([p['t_s'] for p in series], [p['backlog'] for p in series], marker='.')
+        ax.set_xlabel('time (s)')
+        ax.set_ylabel('backlog (entries)')
+        m = doc['machine']
+        ax.set_title(f"telemesh fleet sustained backlog — {m.get('cpu')}", fontsize=8)
+        fig.tight_layout()
+        path = os.path.join(img_dir, f"{doc['suite']}_backlog.png")
         fig.savefig(path, dpi=110)
         plt.close(fig)
         made.append(path)
