@@ -397,6 +397,9 @@ Expected<LocalRun> RunLocal(const RecordedRobot& rec, bool every_update, const s
 // applied as the worker does), and the uplink's parts per frame.
 struct ScanParts {
   std::vector<double> add_scan_ms;
+  // Per scan, over the nodes it changed: their states saved and their views written (what a
+  // worker's store step does besides the store's own Apply), and how many nodes that is.
+  std::vector<double> save_state_ms, write_view_ms, dirty_nodes;
   std::uint64_t frames = 0, lidar_bytes = 0, image_bytes = 0, float_zstd_bytes = 0, images = 0;
 };
 
@@ -450,6 +453,13 @@ Expected<ScanParts> MeasureScans(const RecordedRobot& rec, const fleet::WorkerCo
     const auto t0 = Clock::now();
     TELEMESH_RETURN_IF_ERROR(builder.AddScan(scan, dirty));
     parts.add_scan_ms.push_back(MsSince(t0));
+    const auto t1 = Clock::now();
+    for (const fleet::NodeKey& k : dirty) TELEMESH_RETURN_IF_ERROR(builder.SaveState(k, out));
+    parts.save_state_ms.push_back(MsSince(t1));
+    const auto t2 = Clock::now();
+    for (const fleet::NodeKey& k : dirty) TELEMESH_RETURN_IF_ERROR(builder.WriteView(k, 1, out));
+    parts.write_view_ms.push_back(MsSince(t2));
+    parts.dirty_nodes.push_back(static_cast<double>(dirty.size()));
   }
   return parts;
 }
@@ -633,12 +643,14 @@ Expected<RedisRun> RunRedis(const SuiteContext& ctx, const std::vector<RecordedR
   if (ec) return MakeError(ErrorCode::kNotFound, "cannot find this program (/proc/self/exe)");
   std::vector<std::unique_ptr<Child>> procs;
   const auto t0 = Clock::now();
+  // The workers are stopped at the end (SIGTERM) and die with this process; --idle-exit only
+  // bounds them otherwise (segmentation is done long before reconstruction, so it idles).
   for (const char* role : {"segment", "reconstruct"}) {
     for (int k = 0; k < workers; ++k) {
       const std::string name = fmt::format("{}-{}", role, k);
       TELEMESH_ASSIGN_OR_RETURN(
           auto p, Child::Spawn({self.string(), "--threads", "1", "fleet", "worker", "--role", role,
-                                "--redis", url, "--consumer", name, "--idle-exit", "30"},
+                                "--redis", url, "--consumer", name, "--idle-exit", "600"},
                                dir / (name + ".log")));
       procs.push_back(std::move(p));
     }
@@ -772,11 +784,19 @@ Status AddPipelineCases(const SuiteContext& ctx, BenchReport& report) {
     report.Add(rcase, "telemesh", "store_ms", s.median, "ms", "worker");
     report.Add(rcase, "telemesh", "add_scan_ms", a.median, "ms", "terrain-builder");
     report.Add(rcase, "telemesh", "add_scan_ms_p90", a.p90, "ms", "terrain-builder");
+    report.Add(rcase, "telemesh", "save_state_ms", Summarize(parts.save_state_ms).median, "ms",
+               "terrain-builder");
+    report.Add(rcase, "telemesh", "write_view_ms", Summarize(parts.write_view_ms).median, "ms",
+               "terrain-builder");
+    report.Add(rcase, "telemesh", "dirty_nodes", Summarize(parts.dirty_nodes).median, "nodes",
+               "terrain-builder");
     report.Add(BenchRecord{rcase, "seed-003", "reconstruct_ms", 35, "ms", true, ""});
     ctx.Info(fmt::format(
         "bench fleet: reconstruction {:.1f} ms per scan (median, p90 {:.1f}; store {:.1f} ms), "
-        "AddScan alone {:.1f} ms, over {} scans",
-        t.median, t.p90, s.median, a.median, t.n));
+        "AddScan alone {:.1f} ms, over {} scans; per scan, the {:.0f} nodes it changed: states "
+        "saved {:.1f} ms, views written {:.1f} ms",
+        t.median, t.p90, s.median, a.median, t.n, Summarize(parts.dirty_nodes).median,
+        Summarize(parts.save_state_ms).median, Summarize(parts.write_view_ms).median));
   }
   // Uplink per robot at the default image rate.
   {
