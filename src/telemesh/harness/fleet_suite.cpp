@@ -919,6 +919,9 @@ Status AddPipelineCases(const SuiteContext& ctx, BenchReport& report) {
     report.Add(scase, "telemesh", "max_backlog", static_cast<double>(st.max_lag), "entries");
     report.Add(scase, "telemesh", "final_backlog", final_backlog, "entries");
     report.Add(scase, "telemesh", "backlog_slope", slope, "entries/s");
+    // RunFleet drains for at most 60 s after the robots stopped: what was left then.
+    report.Add(scase, "telemesh", "backlog_after_drain", static_cast<double>(st.final_lag),
+               "entries");
     report.Add(scase, "telemesh", "drain_s", st.wall_s - (ts.empty() ? 0 : ts.back()), "s");
     report.Add(scase, "telemesh", "scans", static_cast<double>(frames), "scans");
     report.config()["sustained_workers"] = fmt::format("{} segment, {} reconstruct (threads)",
