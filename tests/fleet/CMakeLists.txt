@@ -15,7 +15,7 @@ telemesh_add_test(fleet_sending_policy_test SOURCES sending_policy_test.cpp LIBS
 telemesh_add_test(fleet_terrain_test SOURCES terrain_test.cpp LIBS telemesh::fleet telemesh::sim
   INTEGRATION_TESTS TerrainNodes.MeshHeightsFollowTheGround TerrainNodes.TrianglesOnlyOverObservedCells
                     TerrainNodes.TextureMatchesTheSceneSeenFromElsewhere TerrainNodes.NonGroundPointsAreColouredAndBounded
-                    TerrainNodes.TimePerScan)
+                    TerrainNodes.TimePerScan TerrainNodes.ViewRoundTripsThroughTheCodec)
 telemesh_add_test(fleet_uplink_test SOURCES uplink_test.cpp LIBS telemesh::fleet)
 telemesh_add_test(fleet_run_test SOURCES run_test.cpp LIBS telemesh::fleet
   INTEGRATION_TESTS FleetRun.TwoSimulatedRobotsInOneProcessFillTheMap FleetRun.OverRedisTheSameRunGivesTheSameMap)
