@@ -111,7 +111,10 @@ bool WaitUntil(F done, std::chrono::milliseconds timeout) {
 
 TEST(ScanPublisher, ViewersOldAndLateEndWithTheStoreAndPauseReachesTheScan) {
   const Parallel pool(2);
-  auto room = sim::RoomScan::Create({.noise = false, .distortion = false}, pool);
+  sim::RoomScanConfig rc;
+  rc.noise = false;
+  rc.distortion = false;
+  auto room = sim::RoomScan::Create(rc, pool);
   ASSERT_TRUE(room) << room.error().message;
   const PinholeIntrinsics K = (*room)->profile().depth_camera.intrinsics;
   ScanConfig config;
