@@ -27,29 +27,6 @@ Unexpected NodeInvalid(std::string message) {
   return MakeError(ErrorCode::kInvalidArgument, "map node: " + std::move(message));
 }
 
-void NodeStoreF32(std::uint8_t* p, float v) {
-  std::uint32_t u;
-  std::memcpy(&u, &v, 4);
-  Store32(p, u);
-}
-float NodeLoadF32(const std::uint8_t* p) {
-  const std::uint32_t u = Load32(p);
-  float v;
-  std::memcpy(&v, &u, 4);
-  return v;
-}
-void NodeStoreF64(std::uint8_t* p, double v) {
-  std::uint64_t u;
-  std::memcpy(&u, &v, 8);
-  Store64(p, u);
-}
-double NodeLoadF64(const std::uint8_t* p) {
-  const std::uint64_t u = Load64(p);
-  double v;
-  std::memcpy(&v, &u, 8);
-  return v;
-}
-
 const char* NodePartName(std::uint8_t kind) {
   switch (kind) {
     case 1:
@@ -72,7 +49,7 @@ void NodeAppendU32(std::vector<std::uint8_t>& b, std::uint32_t v) {
 void NodeAppendF32s(std::vector<std::uint8_t>& b, std::span<const float> v) {
   const std::size_t at = b.size();
   b.resize(at + 4 * v.size());
-  for (std::size_t i = 0; i < v.size(); ++i) NodeStoreF32(b.data() + at + 4 * i, v[i]);
+  for (std::size_t i = 0; i < v.size(); ++i) StoreF32(b.data() + at + 4 * i, v[i]);
 }
 
 // Appends one part: its header, then `raw` as it is (none, jpeg) or as one zlib stream.
@@ -161,9 +138,9 @@ Status WriteMapNode(const MapNode& node, std::vector<std::uint8_t>& out,
   h[5] = node.removed ? kNodeFlagRemoved : 0;
   Store32(h + 8, static_cast<std::uint32_t>(node.ix));
   Store32(h + 12, static_cast<std::uint32_t>(node.iy));
-  NodeStoreF32(h + 16, node.size_m);
+  StoreF32(h + 16, node.size_m);
   Store64(h + 24, node.node_version);
-  NodeStoreF64(h + 32, node.origin_z);
+  StoreF64(h + 32, node.origin_z);
   std::uint32_t parts = 0;
   std::vector<std::uint8_t> raw;
   if (!node.point_xyz.empty()) {
@@ -221,13 +198,13 @@ Status DecodeMapNode(std::span<const std::uint8_t> payload, MapNode& out,
   if (Load16(h + 6) != 0) return NodeCorrupt(fmt::format("reserved: {} is not 0", Load16(h + 6)));
   out.ix = static_cast<std::int32_t>(Load32(h + 8));
   out.iy = static_cast<std::int32_t>(Load32(h + 12));
-  out.size_m = NodeLoadF32(h + 16);
+  out.size_m = LoadF32(h + 16);
   if (!(out.size_m > 0) || !std::isfinite(out.size_m)) {
     return NodeCorrupt(fmt::format("size_m: {} is not a positive size", out.size_m));
   }
   const std::uint32_t parts = Load32(h + 20);
   out.node_version = Load64(h + 24);
-  out.origin_z = NodeLoadF64(h + 32);
+  out.origin_z = LoadF64(h + 32);
   if (!std::isfinite(out.origin_z))
     return NodeCorrupt(fmt::format("origin_z: {} is not finite", out.origin_z));
   out.removed = (h[5] & kNodeFlagRemoved) != 0;
@@ -318,12 +295,12 @@ Status DecodeMapNode(std::span<const std::uint8_t> payload, MapNode& out,
     const std::uint8_t* d = body.data() + 4;
     if (kind == 1) {
       out.point_xyz.resize(3 * n);
-      for (std::size_t k = 0; k < 3 * n; ++k) out.point_xyz[k] = NodeLoadF32(d + 4 * k);
+      for (std::size_t k = 0; k < 3 * n; ++k) out.point_xyz[k] = LoadF32(d + 4 * k);
       out.point_rgb.assign(d + 12 * n, d + 15 * n);
       TELEMESH_RETURN_IF_ERROR(NodeCheckFinite(out.point_xyz, "points"));
     } else if (kind == 3) {
       out.vertices.resize(5 * n);
-      for (std::size_t k = 0; k < 5 * n; ++k) out.vertices[k] = NodeLoadF32(d + 4 * k);
+      for (std::size_t k = 0; k < 5 * n; ++k) out.vertices[k] = LoadF32(d + 4 * k);
       TELEMESH_RETURN_IF_ERROR(NodeCheckFinite(out.vertices, "vertices"));
     } else {
       out.indices.resize(3 * n);
@@ -364,7 +341,7 @@ Status WriteFleetRobots(std::span<const FleetRobotState> robots, std::vector<std
             ErrorCode::kInvalidArgument,
             fmt::format("fleet robots: robot {}: a value {} is not finite", r.robot, v[k]));
       }
-      NodeStoreF64(q + 8 + 8 * k, v[k]);
+      StoreF64(q + 8 + 8 * k, v[k]);
     }
   }
   return {};
@@ -405,7 +382,7 @@ Status ParseFleetRobots(std::span<const std::uint8_t> payload, std::vector<Fleet
     double* v[5] = {&r.t_s, &r.x, &r.y, &r.z, &r.yaw_rad};
     static constexpr const char* kNames[5] = {"t_s", "x", "y", "z", "yaw_rad"};
     for (int k = 0; k < 5; ++k) {
-      *v[k] = NodeLoadF64(q + 8 + 8 * k);
+      *v[k] = LoadF64(q + 8 + 8 * k);
       if (!std::isfinite(*v[k])) {
         return corrupt(fmt::format("robots[{}].{}: {} is not finite", i, kNames[k], *v[k]));
       }

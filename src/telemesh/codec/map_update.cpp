@@ -28,18 +28,6 @@ Unexpected CorruptMap(std::string message) {
   return MakeError(ErrorCode::kCorrupt, std::move(message));
 }
 
-float LoadMapF32(const std::uint8_t* p) {
-  const std::uint32_t u = Load32(p);
-  float v;
-  std::memcpy(&v, &u, 4);
-  return v;
-}
-void StoreMapF32(std::uint8_t* p, float v) {
-  std::uint32_t u;
-  std::memcpy(&u, &v, 4);
-  Store32(p, u);
-}
-
 std::string BlockKeyText(const MapBlockKey& k) {
   return fmt::format("({}, {}, {})", k.x, k.y, k.z);
 }
@@ -109,7 +97,7 @@ Status WriteMapUpdate(const MapUpdateInfo& info, std::span<const MapBlockEntry> 
   Store32(p, kMapUpdateMagic);
   p[4] = kMapUpdateVersion;
   Store16(p + 6, info.block_voxels);
-  StoreMapF32(p + 8, info.voxel_m);
+  StoreF32(p + 8, info.voxel_m);
   Store32(p + 12, static_cast<std::uint32_t>(entries.size()));
   Store64(p + 16, info.store_version);
   p += kMapUpdateHeaderSize;
@@ -145,7 +133,7 @@ Expected<MapUpdateView> ParseMapUpdate(std::span<const std::uint8_t> payload,
   if (h[5] != 0) return CorruptMap(fmt::format("map update: reserved byte 5 is {}, not 0", h[5]));
   MapUpdateView v;
   v.info.block_voxels = Load16(h + 6);
-  v.info.voxel_m = LoadMapF32(h + 8);
+  v.info.voxel_m = LoadF32(h + 8);
   v.info.store_version = Load64(h + 16);
   const std::uint32_t count = Load32(h + 12);
   if (v.info.block_voxels < 1 || v.info.block_voxels > 1024) {
@@ -271,11 +259,11 @@ Status WriteScanState(const ScanState& s, std::vector<std::uint8_t>& out) {
   p[5] = static_cast<std::uint8_t>(s.tracking);
   p[6] = static_cast<std::uint8_t>((s.paused ? kStatePaused : 0) | (s.fused ? kStateFused : 0));
   Store64(p + 8, s.frame_index);
-  for (int i = 0; i < 16; ++i) StoreMapF32(p + 16 + 4 * i, s.T_world_cam[i]);
-  StoreMapF32(p + 80, s.fx);
-  StoreMapF32(p + 84, s.fy);
-  StoreMapF32(p + 88, s.cx);
-  StoreMapF32(p + 92, s.cy);
+  for (int i = 0; i < 16; ++i) StoreF32(p + 16 + 4 * i, s.T_world_cam[i]);
+  StoreF32(p + 80, s.fx);
+  StoreF32(p + 84, s.fy);
+  StoreF32(p + 88, s.cx);
+  StoreF32(p + 92, s.cy);
   Store16(p + 96, s.width);
   Store16(p + 98, s.height);
   Store32(p + 100, s.frames_fused);
@@ -284,7 +272,7 @@ Status WriteScanState(const ScanState& s, std::vector<std::uint8_t>& out) {
   Store32(p + 112, static_cast<std::uint32_t>(s.jpeg.size()));
   p += kScanStateHeaderSize;
   for (float v : s.trajectory) {
-    StoreMapF32(p, v);
+    StoreF32(p, v);
     p += 4;
   }
   if (!s.jpeg.empty()) std::memcpy(p, s.jpeg.data(), s.jpeg.size());
@@ -336,7 +324,7 @@ Status ParseScanState(std::span<const std::uint8_t> payload, ScanState& s,
                     points, jpeg, want, payload.size()));
   }
   for (int i = 0; i < 16; ++i) {
-    s.T_world_cam[i] = LoadMapF32(p + 16 + 4 * i);
+    s.T_world_cam[i] = LoadF32(p + 16 + 4 * i);
     if (!std::isfinite(s.T_world_cam[i])) {
       return CorruptMap(fmt::format("scan state: T_world_cam[{}] is not finite", i));
     }
@@ -345,17 +333,17 @@ Status ParseScanState(std::span<const std::uint8_t> payload, ScanState& s,
   s.paused = (p[6] & kStatePaused) != 0;
   s.fused = (p[6] & kStateFused) != 0;
   s.frame_index = Load64(p + 8);
-  s.fx = LoadMapF32(p + 80);
-  s.fy = LoadMapF32(p + 84);
-  s.cx = LoadMapF32(p + 88);
-  s.cy = LoadMapF32(p + 92);
+  s.fx = LoadF32(p + 80);
+  s.fy = LoadF32(p + 84);
+  s.cx = LoadF32(p + 88);
+  s.cy = LoadF32(p + 92);
   s.width = Load16(p + 96);
   s.height = Load16(p + 98);
   s.frames_fused = Load32(p + 100);
   s.frames_lost = Load32(p + 104);
   s.trajectory.resize(std::size_t{points} * 3);
   const std::uint8_t* t = p + kScanStateHeaderSize;
-  for (std::size_t i = 0; i < s.trajectory.size(); ++i) s.trajectory[i] = LoadMapF32(t + 4 * i);
+  for (std::size_t i = 0; i < s.trajectory.size(); ++i) s.trajectory[i] = LoadF32(t + 4 * i);
   const std::uint8_t* j = t + std::size_t{points} * 12;
   s.jpeg.assign(j, j + jpeg);
   if (jpeg > 0 && (jpeg < 3 || j[0] != 0xFF || j[1] != 0xD8)) {

@@ -42,18 +42,6 @@ constexpr std::size_t kPositionStride = 8;   // u16 x, y, z, 0
 constexpr std::size_t kAttributeStride = 4;  // u8 r, g, b, camera
 constexpr std::size_t kUvStride = 4;         // u16 u, v
 
-void StoreF32(std::uint8_t* p, float v) {
-  std::uint32_t u;
-  std::memcpy(&u, &v, 4);
-  Store32(p, u);
-}
-float LoadF32(const std::uint8_t* p) {
-  const std::uint32_t u = Load32(p);
-  float v;
-  std::memcpy(&v, &u, 4);
-  return v;
-}
-
 std::uint32_t Levels(int bits) { return (1u << bits) - 1u; }
 
 // Uniform scalar quantization in the bounding box: q = round((p - origin) / step) with

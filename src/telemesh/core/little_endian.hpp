@@ -2,6 +2,7 @@
 // (docs/wire-format.md, docs/codec.md, docs/formats.md). The caller guarantees the bytes exist.
 #pragma once
 
+#include <bit>
 #include <cstdint>
 
 namespace telemesh {
@@ -27,5 +28,10 @@ constexpr void Store32(std::uint8_t* p, std::uint32_t v) {
 constexpr void Store64(std::uint8_t* p, std::uint64_t v) {
   for (int i = 0; i < 8; ++i) p[i] = static_cast<std::uint8_t>(v >> (8 * i));
 }
+// IEEE-754 binary32 / binary64 as their little-endian bit patterns.
+constexpr float LoadF32(const std::uint8_t* p) { return std::bit_cast<float>(Load32(p)); }
+constexpr double LoadF64(const std::uint8_t* p) { return std::bit_cast<double>(Load64(p)); }
+constexpr void StoreF32(std::uint8_t* p, float v) { Store32(p, std::bit_cast<std::uint32_t>(v)); }
+constexpr void StoreF64(std::uint8_t* p, double v) { Store64(p, std::bit_cast<std::uint64_t>(v)); }
 
 }  // namespace telemesh

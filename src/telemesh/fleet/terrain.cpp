@@ -146,29 +146,6 @@ class VoxelTable {
   std::uint32_t size_ = 0;
 };
 
-void PutF32(std::uint8_t* p, float v) {
-  std::uint32_t u;
-  std::memcpy(&u, &v, 4);
-  Store32(p, u);
-}
-float GetF32(const std::uint8_t* p) {
-  const std::uint32_t u = Load32(p);
-  float v;
-  std::memcpy(&v, &u, 4);
-  return v;
-}
-void PutF64(std::uint8_t* p, double v) {
-  std::uint64_t u;
-  std::memcpy(&u, &v, 8);
-  Store64(p, u);
-}
-double GetF64(const std::uint8_t* p) {
-  const std::uint64_t u = Load64(p);
-  double v;
-  std::memcpy(&v, &u, 8);
-  return v;
-}
-
 Unexpected StateError(NodeKey key, std::string what) {
   return MakeError(ErrorCode::kCorrupt,
                    fmt::format("terrain node state {}: {}", NodeName(key), what));
@@ -615,15 +592,15 @@ Status TerrainBuilder::SaveState(NodeKey key, std::vector<std::uint8_t>& out) co
   std::uint8_t* p = raw.data();
   for (std::size_t c = 0; c < nc; ++c) Store32(p + 4 * c, n.count[c]);
   p += 4 * nc;
-  for (std::size_t c = 0; c < nc; ++c) PutF32(p + 4 * c, n.mean[c]);
+  for (std::size_t c = 0; c < nc; ++c) StoreF32(p + 4 * c, n.mean[c]);
   p += 4 * nc;
-  for (std::size_t c = 0; c < nc; ++c) PutF32(p + 4 * c, n.var[c]);
+  for (std::size_t c = 0; c < nc; ++c) StoreF32(p + 4 * c, n.var[c]);
   p += 4 * nc;
   if (nt > 0) std::memcpy(p, n.texel.data(), 3 * nt);  // memcpy's pointers must not be null
   p += 3 * nt;
   if (nt > 0) std::memcpy(p, n.quality.data(), nt);
   p += nt;
-  for (std::size_t k = 0; k < 3 * np; ++k) PutF32(p + 4 * k, n.xyz[k]);
+  for (std::size_t k = 0; k < 3 * np; ++k) StoreF32(p + 4 * k, n.xyz[k]);
   p += 12 * np;
   if (np > 0) std::memcpy(p, n.rgb.data(), 3 * np);
   p += 3 * np;
@@ -651,12 +628,12 @@ Status TerrainBuilder::SaveState(NodeKey key, std::vector<std::uint8_t>& out) co
   h[5] = nt > 0 ? 1 : 0;  // bit 0: the node has a texture
   Store32(h + 8, static_cast<std::uint32_t>(key.ix));
   Store32(h + 12, static_cast<std::uint32_t>(key.iy));
-  PutF64(h + 16, config_.node_size_m);
-  PutF64(h + 24, cell_m_);
+  StoreF64(h + 16, config_.node_size_m);
+  StoreF64(h + 24, cell_m_);
   Store32(h + 32, static_cast<std::uint32_t>(cells_));
   Store32(h + 36, static_cast<std::uint32_t>(config_.texture_px));
-  PutF64(h + 40, config_.point_voxel_m);
-  PutF64(h + 48, n.origin_z);
+  StoreF64(h + 40, config_.point_voxel_m);
+  StoreF64(h + 48, n.origin_z);
   Store32(h + 56, static_cast<std::uint32_t>(np));
   Store32(h + 60, static_cast<std::uint32_t>(raw.size()));
   Store32(h + 64, static_cast<std::uint32_t>(stored));
@@ -681,7 +658,7 @@ Status TerrainBuilder::LoadState(std::span<const std::uint8_t> state) {
   }
   const NodeKey key{static_cast<std::int32_t>(Load32(h + 8)),
                     static_cast<std::int32_t>(Load32(h + 12))};
-  const double node_size = GetF64(h + 16), cell = GetF64(h + 24), voxel = GetF64(h + 40);
+  const double node_size = LoadF64(h + 16), cell = LoadF64(h + 24), voxel = LoadF64(h + 40);
   const std::uint32_t cells = Load32(h + 32), tex = Load32(h + 36);
   if (node_size != config_.node_size_m || cell != cell_m_ ||
       cells != static_cast<std::uint32_t>(cells_) ||
@@ -694,7 +671,7 @@ Status TerrainBuilder::LoadState(std::span<const std::uint8_t> state) {
                     NodeName(key), node_size, cell, cells, tex, voxel, config_.node_size_m, cell_m_,
                     cells_, config_.texture_px, config_.point_voxel_m));
   }
-  const double origin_z = GetF64(h + 48);
+  const double origin_z = LoadF64(h + 48);
   if (!std::isfinite(origin_z))
     return StateError(key, fmt::format("origin_z: {} is not finite", origin_z));
   const std::uint32_t np = Load32(h + 56), raw_size = Load32(h + 60), stored = Load32(h + 64);
@@ -738,9 +715,9 @@ Status TerrainBuilder::LoadState(std::span<const std::uint8_t> state) {
   n.var.resize(nc);
   for (std::size_t c = 0; c < nc; ++c) n.count[c] = Load32(p + 4 * c);
   p += 4 * nc;
-  for (std::size_t c = 0; c < nc; ++c) n.mean[c] = GetF32(p + 4 * c);
+  for (std::size_t c = 0; c < nc; ++c) n.mean[c] = LoadF32(p + 4 * c);
   p += 4 * nc;
-  for (std::size_t c = 0; c < nc; ++c) n.var[c] = GetF32(p + 4 * c);
+  for (std::size_t c = 0; c < nc; ++c) n.var[c] = LoadF32(p + 4 * c);
   p += 4 * nc;
   for (std::size_t c = 0; c < nc; ++c) {
     if (!std::isfinite(n.mean[c]) || !(n.var[c] >= 0) || !std::isfinite(n.var[c])) {
@@ -754,7 +731,7 @@ Status TerrainBuilder::LoadState(std::span<const std::uint8_t> state) {
   n.quality.assign(p, p + nt);
   p += nt;
   n.xyz.resize(3 * static_cast<std::size_t>(np));
-  for (std::size_t k = 0; k < n.xyz.size(); ++k) n.xyz[k] = GetF32(p + 4 * k);
+  for (std::size_t k = 0; k < n.xyz.size(); ++k) n.xyz[k] = LoadF32(p + 4 * k);
   p += 12 * static_cast<std::size_t>(np);
   n.rgb.assign(p, p + 3 * static_cast<std::size_t>(np));
   p += 3 * static_cast<std::size_t>(np);
